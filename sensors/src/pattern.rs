@@ -1,1 +1,841 @@
-//! (in progress)
+//! Frequency-dependent complex amplitude patterns of emitters and receivers (antennas, transducers, pinnae).
+//!
+//! A pattern maps a unit direction in the device's local frame (+x boresight, +y left, +z up) and a
+//! frequency to a complex amplitude gain `g`. Power gain is `|g|²`; every parametric pattern is normalised
+//! so that the sphere mean of `|g|²` is 1 (a lossless device): its peak power gain then equals its
+//! directivity (for [`PatternConfig::Beam`] the configured `gain_dbi`).
+
+use std::path::{Path as FsPath, PathBuf};
+
+pub use rustfft::num_complex::Complex64;
+
+use crate::config::ConfigError;
+use crate::pinna::{Pinna, PinnaConfig};
+
+/// Configuration of one emitter or receiver pattern (TOML: `type = "beam"`, ...).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PatternConfig {
+    /// Equal gain in every direction (0 dBi).
+    Isotropic,
+    /// Baffled circular piston of radius `radius_m` radiating into the front half-space:
+    /// amplitude 2·J1(ka·sinθ)/(ka·sinθ) (REFERENCES "Echo physics" 6); Polaroid transducer ≈ 19 mm.
+    Piston {
+        /// Piston radius in metres.
+        radius_m: f64,
+    },
+    /// Elliptical Gaussian main lobe with exact −3 dB widths in the two principal planes and a uniform
+    /// side/back-lobe floor chosen so that the peak power gain is `gain_dbi` (sinuous antennas of the X2 kit:
+    /// 65° × 85°, 6 dBi). Frequency independent.
+    Beam {
+        /// Full −3 dB width in the azimuth (x–y) plane, degrees.
+        azimuth_beamwidth_deg: f64,
+        /// Full −3 dB width in the elevation (x–z) plane, degrees.
+        elevation_beamwidth_deg: f64,
+        /// Peak power gain (= directivity, lossless), dBi.
+        gain_dbi: f64,
+    },
+    /// Omnidirectional in azimuth, |cos(elevation)|^n power in elevation (n = 2: a short dipole along z,
+    /// 1.76 dBi); the doughnut antennas of the Time Domain P4.
+    Doughnut {
+        /// Exponent n of the elevation power pattern |cos el|^n (> 0).
+        elevation_exponent: f64,
+    },
+    /// A [`PatternConfig::Beam`] whose main lobe steers in azimuth with frequency:
+    /// azimuth of the lobe = `scan_rate_deg_per_ghz` · (f − `centre_hz`) / 1 GHz (towards +y for positive).
+    FrequencyScanning {
+        /// Frequency at which the main lobe points along +x, Hz.
+        centre_hz: f64,
+        /// Azimuth steering rate, degrees per GHz.
+        scan_rate_deg_per_ghz: f64,
+        /// Full −3 dB width in azimuth, degrees.
+        azimuth_beamwidth_deg: f64,
+        /// Full −3 dB width in elevation, degrees.
+        elevation_beamwidth_deg: f64,
+        /// Peak power gain, dBi.
+        gain_dbi: f64,
+    },
+    /// A measured grid loaded from a CSV file (format: see [`MeasuredPattern::from_csv_str`]).
+    Measured {
+        /// Path of the CSV grid file (relative paths resolve against the working directory).
+        file: PathBuf,
+        /// Gain used for directions outside the grid's azimuth/elevation range, dB.
+        outside_gain_db: f64,
+    },
+    /// Parametric bat-like pinna (see [`crate::pinna`]).
+    Pinna(PinnaConfig),
+}
+
+impl Default for PatternConfig {
+    fn default() -> Self {
+        PatternConfig::Isotropic
+    }
+}
+
+/// Errors while building a pattern or reading a measured grid.
+#[derive(Debug, thiserror::Error)]
+pub enum PatternError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{file}: cannot read pattern grid: {source}")]
+    Io { file: PathBuf, source: std::io::Error },
+    #[error("{file}: row {row} (line {line}), field `{field}`: {message}")]
+    Grid { file: PathBuf, row: usize, line: usize, field: String, message: String },
+    #[error("{file}: {message}")]
+    GridShape { file: PathBuf, message: String },
+}
+
+impl PatternConfig {
+    /// Checks the parameters; `field` is the config path used in messages.
+    pub fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        let positive = |name: &str, v: f64| -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::new(format!("{field}.{name}"), format!("must be finite and > 0, got {v}")))
+            }
+        };
+        let finite = |name: &str, v: f64| -> Result<(), ConfigError> {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(ConfigError::new(format!("{field}.{name}"), format!("must be finite, got {v}")))
+            }
+        };
+        let width = |name: &str, v: f64| -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 && v < 360.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::new(format!("{field}.{name}"), format!("must be in (0, 360) degrees, got {v}")))
+            }
+        };
+        match self {
+            PatternConfig::Isotropic => Ok(()),
+            PatternConfig::Piston { radius_m } => positive("radius_m", *radius_m),
+            PatternConfig::Beam { azimuth_beamwidth_deg, elevation_beamwidth_deg, gain_dbi } => {
+                width("azimuth_beamwidth_deg", *azimuth_beamwidth_deg)?;
+                width("elevation_beamwidth_deg", *elevation_beamwidth_deg)?;
+                finite("gain_dbi", *gain_dbi)?;
+                BeamShape::new(*azimuth_beamwidth_deg, *elevation_beamwidth_deg, *gain_dbi, field).map(|_| ())
+            }
+            PatternConfig::Doughnut { elevation_exponent } => positive("elevation_exponent", *elevation_exponent),
+            PatternConfig::FrequencyScanning {
+                centre_hz,
+                scan_rate_deg_per_ghz,
+                azimuth_beamwidth_deg,
+                elevation_beamwidth_deg,
+                gain_dbi,
+            } => {
+                positive("centre_hz", *centre_hz)?;
+                finite("scan_rate_deg_per_ghz", *scan_rate_deg_per_ghz)?;
+                width("azimuth_beamwidth_deg", *azimuth_beamwidth_deg)?;
+                width("elevation_beamwidth_deg", *elevation_beamwidth_deg)?;
+                finite("gain_dbi", *gain_dbi)?;
+                BeamShape::new(*azimuth_beamwidth_deg, *elevation_beamwidth_deg, *gain_dbi, field).map(|_| ())
+            }
+            PatternConfig::Measured { file, outside_gain_db } => {
+                finite("outside_gain_db", *outside_gain_db)?;
+                if file.as_os_str().is_empty() {
+                    return Err(ConfigError::new(format!("{field}.file"), "must name a grid file"));
+                }
+                Ok(())
+            }
+            PatternConfig::Pinna(p) => p.validate(field),
+        }
+    }
+
+    /// A short human-readable name of the pattern kind.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            PatternConfig::Isotropic => "isotropic",
+            PatternConfig::Piston { .. } => "piston",
+            PatternConfig::Beam { .. } => "beam",
+            PatternConfig::Doughnut { .. } => "doughnut",
+            PatternConfig::FrequencyScanning { .. } => "frequency_scanning",
+            PatternConfig::Measured { .. } => "measured",
+            PatternConfig::Pinna(_) => "pinna",
+        }
+    }
+}
+
+/// A built pattern, ready to evaluate.
+#[derive(Clone, Debug)]
+pub struct Pattern {
+    kind: PatternKind,
+}
+
+#[derive(Clone, Debug)]
+enum PatternKind {
+    Isotropic,
+    Piston { radius_m: f64, wave_speed_m_s: f64 },
+    Beam(BeamShape),
+    Doughnut { exponent: f64, peak_gain: f64 },
+    FrequencyScanning { shape: BeamShape, centre_hz: f64, rate_rad_per_hz: f64 },
+    Measured(MeasuredPattern),
+    Pinna(Pinna),
+}
+
+impl Pattern {
+    /// Builds a pattern. `wave_speed_m_s` sets the wavenumber of size-dependent patterns (piston);
+    /// `field` is the config path used in error messages.
+    pub fn new(config: &PatternConfig, wave_speed_m_s: f64, field: &str) -> Result<Pattern, PatternError> {
+        config.validate(field)?;
+        let kind = match config {
+            PatternConfig::Isotropic => PatternKind::Isotropic,
+            PatternConfig::Piston { radius_m } => PatternKind::Piston { radius_m: *radius_m, wave_speed_m_s },
+            PatternConfig::Beam { azimuth_beamwidth_deg, elevation_beamwidth_deg, gain_dbi } => {
+                PatternKind::Beam(BeamShape::new(*azimuth_beamwidth_deg, *elevation_beamwidth_deg, *gain_dbi, field)?)
+            }
+            PatternConfig::Doughnut { elevation_exponent } => {
+                // Sphere mean of |cos el|^n = ∫_0^{π/2} cos^{n+1}(e) de (midpoint rule, 20 000 steps).
+                let steps = 20_000;
+                let de = 0.5 * std::f64::consts::PI / steps as f64;
+                let mean: f64 =
+                    (0..steps).map(|i| ((i as f64 + 0.5) * de).cos().powf(elevation_exponent + 1.0) * de).sum();
+                PatternKind::Doughnut { exponent: *elevation_exponent, peak_gain: 1.0 / mean }
+            }
+            PatternConfig::FrequencyScanning {
+                centre_hz,
+                scan_rate_deg_per_ghz,
+                azimuth_beamwidth_deg,
+                elevation_beamwidth_deg,
+                gain_dbi,
+            } => PatternKind::FrequencyScanning {
+                shape: BeamShape::new(*azimuth_beamwidth_deg, *elevation_beamwidth_deg, *gain_dbi, field)?,
+                centre_hz: *centre_hz,
+                rate_rad_per_hz: scan_rate_deg_per_ghz.to_radians() * 1e-9,
+            },
+            PatternConfig::Measured { file, outside_gain_db } => {
+                PatternKind::Measured(MeasuredPattern::from_csv_file(file, *outside_gain_db)?)
+            }
+            PatternConfig::Pinna(p) => PatternKind::Pinna(Pinna::new(p, field)?),
+        };
+        Ok(Pattern { kind })
+    }
+
+    /// The isotropic pattern.
+    pub fn isotropic() -> Pattern {
+        Pattern { kind: PatternKind::Isotropic }
+    }
+
+    /// Complex amplitude gain towards the unit direction `direction_local` (local frame) at `f_hz`.
+    pub fn gain(&self, direction_local: [f64; 3], f_hz: f64) -> Complex64 {
+        let d = normalised(direction_local);
+        match &self.kind {
+            PatternKind::Isotropic => Complex64::new(1.0, 0.0),
+            PatternKind::Piston { radius_m, wave_speed_m_s } => {
+                Complex64::new(piston_amplitude(d, f_hz, *radius_m, *wave_speed_m_s), 0.0)
+            }
+            PatternKind::Beam(shape) => Complex64::new(shape.power(d).sqrt(), 0.0),
+            PatternKind::Doughnut { exponent, peak_gain } => {
+                let cos_el = (1.0 - d[2] * d[2]).max(0.0).sqrt();
+                Complex64::new((peak_gain * cos_el.powf(*exponent)).sqrt(), 0.0)
+            }
+            PatternKind::FrequencyScanning { shape, centre_hz, rate_rad_per_hz } => {
+                // Rotate the direction by −α about z so the lobe that points at azimuth α is evaluated on axis.
+                let alpha = rate_rad_per_hz * (f_hz - centre_hz);
+                let (s, c) = alpha.sin_cos();
+                let r = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
+                Complex64::new(shape.power(r).sqrt(), 0.0)
+            }
+            PatternKind::Measured(m) => m.gain(d, f_hz),
+            PatternKind::Pinna(p) => Complex64::new(p.amplitude(d, f_hz), 0.0),
+        }
+    }
+
+    /// Power gain |g|² in dBi towards `direction_local` at `f_hz`.
+    pub fn gain_dbi(&self, direction_local: [f64; 3], f_hz: f64) -> f64 {
+        10.0 * self.gain(direction_local, f_hz).norm_sqr().log10()
+    }
+
+    /// Sphere mean of |g|² at `f_hz` (1 for a normalised pattern), midpoint rule on an
+    /// `n_elevation` × 2·`n_elevation` grid in (elevation, azimuth).
+    pub fn sphere_mean_power(&self, f_hz: f64, n_elevation: usize) -> f64 {
+        sphere_mean(n_elevation, |d| self.gain(d, f_hz).norm_sqr())
+    }
+}
+
+/// Sphere mean of `f(direction)`: midpoint rule in (elevation, azimuth) with cos(el) weights.
+pub(crate) fn sphere_mean(n_elevation: usize, mut f: impl FnMut([f64; 3]) -> f64) -> f64 {
+    use std::f64::consts::PI;
+    let n_el = n_elevation.max(2);
+    let n_az = 2 * n_el;
+    let d_el = PI / n_el as f64;
+    let d_az = 2.0 * PI / n_az as f64;
+    let mut sum = 0.0;
+    for i in 0..n_el {
+        let el = -0.5 * PI + (i as f64 + 0.5) * d_el;
+        let (se, ce) = el.sin_cos();
+        let mut row = 0.0;
+        for j in 0..n_az {
+            let az = -PI + (j as f64 + 0.5) * d_az;
+            let (sa, ca) = az.sin_cos();
+            row += f([ce * ca, ce * sa, se]);
+        }
+        sum += row * ce * d_el * d_az;
+    }
+    sum / (4.0 * PI)
+}
+
+fn normalised(d: [f64; 3]) -> [f64; 3] {
+    let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if n > 0.0 && n.is_finite() {
+        [d[0] / n, d[1] / n, d[2] / n]
+    } else {
+        [1.0, 0.0, 0.0]
+    }
+}
+
+/// Baffled piston amplitude gain √D · 2·J1(x)/x with x = k·a·sinθ, zero behind the baffle, where
+/// D = (ka)² / (1 − J1(2ka)/(ka)) is the half-space piston directivity so the sphere mean of |g|² is 1.
+fn piston_amplitude(d: [f64; 3], f_hz: f64, radius_m: f64, wave_speed_m_s: f64) -> f64 {
+    if d[0] < 0.0 {
+        return 0.0;
+    }
+    let ka = 2.0 * std::f64::consts::PI * f_hz.abs() * radius_m / wave_speed_m_s;
+    let directivity = piston_directivity(ka);
+    let sin_theta = (d[1] * d[1] + d[2] * d[2]).sqrt().min(1.0);
+    directivity.sqrt() * jinc(ka * sin_theta)
+}
+
+/// Directivity (power, linear) of a baffled circular piston with ka = k·radius radiating into a half-space.
+pub fn piston_directivity(ka: f64) -> f64 {
+    if ka < 1e-3 {
+        // Limit ka → 0: uniform radiation into the half-space.
+        return 2.0;
+    }
+    ka * ka / (1.0 - bessel_j1(2.0 * ka) / ka)
+}
+
+/// 2·J1(x)/x (1 at x = 0): the far-field amplitude of a uniform circular aperture.
+pub fn jinc(x: f64) -> f64 {
+    if x.abs() < 1e-6 {
+        1.0 - x * x / 8.0
+    } else {
+        2.0 * bessel_j1(x) / x
+    }
+}
+
+/// Bessel function of the first kind, order 1. Power series for |x| < 12 (about 1e-12 absolute),
+/// Hankel asymptotic expansion beyond (Abramowitz & Stegun 9.2.5, 9.2.9, 9.2.10).
+pub fn bessel_j1(x: f64) -> f64 {
+    let ax = x.abs();
+    let value = if ax < 12.0 {
+        let h = 0.5 * ax;
+        let h2 = h * h;
+        let mut term = h;
+        let mut sum = h;
+        let mut k = 0.0f64;
+        while k < 80.0 {
+            k += 1.0;
+            term *= -h2 / (k * (k + 1.0));
+            sum += term;
+            if term.abs() < 1e-17 * sum.abs().max(1e-300) {
+                break;
+            }
+        }
+        sum
+    } else {
+        // J1(x) = sqrt(2/(πx)) (P cos χ − Q sin χ), χ = x − 3π/4, μ = 4.
+        let mu = 4.0;
+        let z = 8.0 * ax;
+        let mut p = 1.0;
+        let mut q = 0.0;
+        let mut term = 1.0f64;
+        let mut k = 1.0f64;
+        // term_k = Π_{j=1..k} (μ − (2j−1)²) / (k! (8x)^k); odd k feed Q, even k feed P, with alternating
+        // signs; stop at the smallest term (the series is asymptotic).
+        while k <= 40.0 {
+            let next = term * (mu - (2.0 * k - 1.0).powi(2)) / (k * z);
+            if next.abs() >= term.abs() || next == 0.0 {
+                break;
+            }
+            term = next;
+            let ki = k as i64;
+            let sign = if ((ki - 1) / 2) % 2 == 0 { 1.0 } else { -1.0 };
+            if ki % 2 == 1 {
+                q += sign * term;
+            } else {
+                p -= sign * term;
+            }
+            if term.abs() < 1e-17 {
+                break;
+            }
+            k += 1.0;
+        }
+        let chi = ax - 0.75 * std::f64::consts::PI;
+        (2.0 / (std::f64::consts::PI * ax)).sqrt() * (p * chi.cos() - q * chi.sin())
+    };
+    if x < 0.0 {
+        -value
+    } else {
+        value
+    }
+}
+
+/// Elliptical Gaussian main lobe around +x plus a uniform floor, normalised to sphere mean 1.
+///
+/// Power P = G·[(1 − b)·exp(−c·(θ/h(ψ))²) + b], θ = angle off boresight, ψ = atan2(z, y) the angle
+/// around the boresight, h(ψ) = 1/√((cos ψ/h_az)² + (sin ψ/h_el)²) the elliptical half-width. c makes
+/// P = G/2 at θ = h(ψ) (so the −3 dB widths in both principal planes are exact) and b makes the sphere
+/// mean of P equal to 1 at the configured peak G.
+#[derive(Clone, Debug)]
+struct BeamShape {
+    peak_gain: f64,
+    floor: f64,
+    c: f64,
+    inv_half_az2: f64,
+    inv_half_el2: f64,
+}
+
+impl BeamShape {
+    fn new(az_bw_deg: f64, el_bw_deg: f64, gain_dbi: f64, field: &str) -> Result<BeamShape, ConfigError> {
+        let peak_gain = 10f64.powf(gain_dbi / 10.0);
+        let ha = 0.5 * az_bw_deg.to_radians();
+        let he = 0.5 * el_bw_deg.to_radians();
+        let mut shape =
+            BeamShape { peak_gain, floor: 0.0, c: std::f64::consts::LN_2, inv_half_az2: 1.0 / (ha * ha), inv_half_el2: 1.0 / (he * he) };
+        // Fixed-point iteration on the floor b: b = (1/G − m(b)) / (1 − m(b)), m = sphere mean of the lobe.
+        for _ in 0..30 {
+            let m = sphere_mean(180, |d| shape.lobe(d));
+            let b = (1.0 / peak_gain - m) / (1.0 - m);
+            if !(0.0..0.5).contains(&b) || !b.is_finite() {
+                let max_dbi = 10.0 * (1.0 / m).log10();
+                return Err(ConfigError::new(
+                    format!("{field}.gain_dbi"),
+                    format!(
+                        "{gain_dbi} dBi is not reachable with −3 dB widths {az_bw_deg}° × {el_bw_deg}° \
+                         (a lossless beam of these widths has at most {max_dbi:.2} dBi and needs a side-lobe floor below −3 dB)"
+                    ),
+                ));
+            }
+            let converged = (b - shape.floor).abs() < 1e-12;
+            shape.floor = b;
+            shape.c = -((0.5 - b) / (1.0 - b)).ln();
+            if converged {
+                break;
+            }
+        }
+        Ok(shape)
+    }
+
+    /// Unit-peak main lobe exp(−c (θ/h(ψ))²).
+    fn lobe(&self, d: [f64; 3]) -> f64 {
+        let lateral2 = d[1] * d[1] + d[2] * d[2];
+        let theta = lateral2.sqrt().atan2(d[0]);
+        if lateral2 <= 0.0 {
+            return if d[0] >= 0.0 { 1.0 } else { (-self.c * theta * theta * self.inv_half_az2).exp() };
+        }
+        // (θ/h)² = θ² (cos²ψ/h_az² + sin²ψ/h_el²), cos ψ = y/ρ, sin ψ = z/ρ.
+        let q = theta * theta * (d[1] * d[1] * self.inv_half_az2 + d[2] * d[2] * self.inv_half_el2) / lateral2;
+        (-self.c * q).exp()
+    }
+
+    fn power(&self, d: [f64; 3]) -> f64 {
+        self.peak_gain * ((1.0 - self.floor) * self.lobe(d) + self.floor)
+    }
+}
+
+/// A measured pattern on an azimuth × elevation × frequency grid, interpolated trilinearly.
+#[derive(Clone, Debug)]
+pub struct MeasuredPattern {
+    azimuth_deg: Vec<f64>,
+    elevation_deg: Vec<f64>,
+    frequency_hz: Vec<f64>,
+    /// Complex gains, index ((f · n_el) + e) · n_az + a.
+    values: Vec<Complex64>,
+    /// Whether the file gave dB (magnitude interpolated in dB) rather than re/im.
+    outside_gain: f64,
+}
+
+impl MeasuredPattern {
+    /// Reads a grid file (see [`MeasuredPattern::from_csv_str`]).
+    pub fn from_csv_file(file: &FsPath, outside_gain_db: f64) -> Result<MeasuredPattern, PatternError> {
+        let text = std::fs::read_to_string(file).map_err(|source| PatternError::Io { file: file.to_path_buf(), source })?;
+        MeasuredPattern::from_csv_str(&text, file, outside_gain_db)
+    }
+
+    /// Parses a measured grid from CSV text; `file` names the source in errors.
+    ///
+    /// Format: lines starting with `#` and blank lines are ignored. The first other line is a header,
+    /// either `azimuth_deg,elevation_deg,frequency_hz,gain_db` (optionally followed by `,phase_deg`) for
+    /// amplitude gain in dB (power dBi), or `azimuth_deg,elevation_deg,frequency_hz,re,im` for a complex
+    /// amplitude gain. Angles are in the device frame (azimuth from +x towards +y, elevation towards +z).
+    /// Every (azimuth, elevation, frequency) combination must appear exactly once, rows ordered by
+    /// frequency, then elevation, then azimuth (azimuth varying fastest), each axis strictly increasing.
+    /// Frequencies outside the grid clamp to the nearest grid frequency; directions outside the angular
+    /// range get `outside_gain_db`.
+    pub fn from_csv_str(text: &str, file: &FsPath, outside_gain_db: f64) -> Result<MeasuredPattern, PatternError> {
+        let file_buf = file.to_path_buf();
+        let grid_err = |row: usize, line: usize, field: &str, message: String| PatternError::Grid {
+            file: file_buf.clone(),
+            row,
+            line,
+            field: field.to_string(),
+            message,
+        };
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        let (header_line, header) = lines
+            .next()
+            .ok_or_else(|| PatternError::GridShape { file: file_buf.clone(), message: "no header line".into() })?;
+        let columns: Vec<&str> = header.split(',').map(|c| c.trim()).collect();
+        let complex = match columns.as_slice() {
+            ["azimuth_deg", "elevation_deg", "frequency_hz", "gain_db"] => false,
+            ["azimuth_deg", "elevation_deg", "frequency_hz", "gain_db", "phase_deg"] => false,
+            ["azimuth_deg", "elevation_deg", "frequency_hz", "re", "im"] => true,
+            _ => {
+                return Err(PatternError::GridShape {
+                    file: file_buf.clone(),
+                    message: format!(
+                        "line {header_line}: header must be `azimuth_deg,elevation_deg,frequency_hz,gain_db[,phase_deg]` \
+                         or `azimuth_deg,elevation_deg,frequency_hz,re,im`, got `{header}`"
+                    ),
+                })
+            }
+        };
+        struct Row {
+            line: usize,
+            az: f64,
+            el: f64,
+            f: f64,
+            value: Complex64,
+        }
+        let mut rows = Vec::new();
+        for (row_index, (line, text)) in lines.enumerate() {
+            let row = row_index + 1;
+            let fields: Vec<&str> = text.split(',').map(|c| c.trim()).collect();
+            if fields.len() != columns.len() {
+                return Err(grid_err(row, line, "*", format!("expected {} fields, found {}", columns.len(), fields.len())));
+            }
+            let mut numbers = Vec::with_capacity(fields.len());
+            for (name, value) in columns.iter().zip(&fields) {
+                let v: f64 =
+                    value.parse().map_err(|_| grid_err(row, line, name, format!("`{value}` is not a number")))?;
+                if !v.is_finite() {
+                    return Err(grid_err(row, line, name, format!("value {v} is not finite")));
+                }
+                numbers.push(v);
+            }
+            if numbers[2] <= 0.0 {
+                return Err(grid_err(row, line, "frequency_hz", format!("must be > 0, got {}", numbers[2])));
+            }
+            let value = if complex {
+                Complex64::new(numbers[3], numbers[4])
+            } else {
+                let amplitude = 10f64.powf(numbers[3] / 20.0);
+                let phase = numbers.get(4).copied().unwrap_or(0.0).to_radians();
+                Complex64::from_polar(amplitude, phase)
+            };
+            rows.push(Row { line, az: numbers[0], el: numbers[1], f: numbers[2], value });
+        }
+        if rows.is_empty() {
+            return Err(PatternError::GridShape { file: file_buf, message: "no data rows".into() });
+        }
+        let axis = |get: &dyn Fn(&Row) -> f64| -> Vec<f64> {
+            let mut v: Vec<f64> = rows.iter().map(get).collect();
+            v.sort_by(|a, b| a.total_cmp(b));
+            v.dedup();
+            v
+        };
+        let azimuth_deg = axis(&|r| r.az);
+        let elevation_deg = axis(&|r| r.el);
+        let frequency_hz = axis(&|r| r.f);
+        let (na, ne, nf) = (azimuth_deg.len(), elevation_deg.len(), frequency_hz.len());
+        for (i, r) in rows.iter().enumerate() {
+            if i >= na * ne * nf {
+                return Err(grid_err(i + 1, r.line, "*", format!("grid has {na} × {ne} × {nf} points but more rows follow")));
+            }
+            let (a, e, f) = (i % na, (i / na) % ne, i / (na * ne));
+            let (ea, ee, ef) = (azimuth_deg[a], elevation_deg[e], frequency_hz[f]);
+            if r.az != ea || r.el != ee || r.f != ef {
+                return Err(grid_err(
+                    i + 1,
+                    r.line,
+                    "*",
+                    format!(
+                        "expected azimuth_deg {ea}, elevation_deg {ee}, frequency_hz {ef} here, found {}, {}, {} \
+                         (a missing grid point or rows not ordered frequency > elevation > azimuth, each strictly increasing)",
+                        r.az, r.el, r.f
+                    ),
+                ));
+            }
+        }
+        if rows.len() != na * ne * nf {
+            let i = rows.len();
+            return Err(PatternError::GridShape {
+                file: file_buf,
+                message: format!(
+                    "grid needs {} rows ({na} azimuths × {ne} elevations × {nf} frequencies), found {i}: missing from \
+                     azimuth_deg {}, elevation_deg {}, frequency_hz {}",
+                    na * ne * nf,
+                    azimuth_deg[i % na],
+                    elevation_deg[(i / na) % ne],
+                    frequency_hz[i / (na * ne)]
+                ),
+            });
+        }
+        Ok(MeasuredPattern {
+            azimuth_deg,
+            elevation_deg,
+            frequency_hz,
+            values: rows.into_iter().map(|r| r.value).collect(),
+            outside_gain: 10f64.powf(outside_gain_db / 20.0),
+        })
+    }
+
+    /// Grid frequencies, Hz (increasing).
+    pub fn frequencies_hz(&self) -> &[f64] {
+        &self.frequency_hz
+    }
+
+    /// Trilinear interpolation of the complex gain; outside the angular range: `outside_gain_db`.
+    pub fn gain(&self, d: [f64; 3], f_hz: f64) -> Complex64 {
+        let az = d[1].atan2(d[0]).to_degrees();
+        let el = d[2].clamp(-1.0, 1.0).asin().to_degrees();
+        let (Some((a0, ta)), Some((e0, te))) = (bracket(&self.azimuth_deg, az, false), bracket(&self.elevation_deg, el, false))
+        else {
+            return Complex64::new(self.outside_gain, 0.0);
+        };
+        let (f0, tf) = bracket(&self.frequency_hz, f_hz, true).expect("clamped bracket always exists");
+        let (na, ne) = (self.azimuth_deg.len(), self.elevation_deg.len());
+        let at = |a: usize, e: usize, f: usize| {
+            let a = a.min(na - 1);
+            let e = e.min(ne - 1);
+            let f = f.min(self.frequency_hz.len() - 1);
+            self.values[(f * ne + e) * na + a]
+        };
+        let mut sum = Complex64::new(0.0, 0.0);
+        for (df, wf) in [(0, 1.0 - tf), (1, tf)] {
+            for (de, we) in [(0, 1.0 - te), (1, te)] {
+                for (da, wa) in [(0, 1.0 - ta), (1, ta)] {
+                    let w = wf * we * wa;
+                    if w != 0.0 {
+                        sum += at(a0 + da, e0 + de, f0 + df) * w;
+                    }
+                }
+            }
+        }
+        sum
+    }
+}
+
+/// Index i and fraction t with axis[i] + t·(axis[i+1] − axis[i]) = x. Outside the axis: `None`, or the
+/// clamped end when `clamp`. A single-point axis always maps to (0, 0).
+fn bracket(axis: &[f64], x: f64, clamp: bool) -> Option<(usize, f64)> {
+    let n = axis.len();
+    if n == 1 {
+        return if clamp || x == axis[0] { Some((0, 0.0)) } else { None };
+    }
+    if x <= axis[0] {
+        return if clamp || x == axis[0] { Some((0, 0.0)) } else { None };
+    }
+    if x >= axis[n - 1] {
+        return if clamp || x == axis[n - 1] { Some((n - 2, 1.0)) } else { None };
+    }
+    let i = axis.partition_point(|&v| v <= x) - 1;
+    Some((i, (x - axis[i]) / (axis[i + 1] - axis[i])))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir_az_el(az_deg: f64, el_deg: f64) -> [f64; 3] {
+        let (a, e) = (az_deg.to_radians(), el_deg.to_radians());
+        [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]
+    }
+
+    fn db(x: f64) -> f64 {
+        10.0 * x.log10()
+    }
+
+    #[test]
+    fn bessel_j1_matches_tabulated_values() {
+        // A&S table 9.1 / standard values.
+        for (x, j) in [
+            (0.5, 0.242_268_457_674_873_9),
+            (1.0, 0.440_050_585_744_933_5),
+            (3.831_705_970_207_512, 0.0),
+            (5.0, -0.327_579_137_591_465_2),
+            (10.0, 0.043_472_746_168_861_44),
+            (15.0, 0.205_104_038_613_522_8),
+            (30.0, -0.118_751_062_951_453_7),
+        ] {
+            assert!((bessel_j1(x) - j).abs() < 1e-9, "J1({x}) = {} expected {j}", bessel_j1(x));
+        }
+        // Continuity across the series/asymptotic switch.
+        assert!((bessel_j1(12.0 - 1e-9) - bessel_j1(12.0 + 1e-9)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn piston_minus_3db_width_matches_jinc() {
+        // 2·J1(x)/x = 1/√2 at x = 1.616340; θ_3dB = asin(1.61634 / ka).
+        let c = 343.2;
+        let a = 0.019;
+        let f = 50e3;
+        let p = Pattern::new(&PatternConfig::Piston { radius_m: a }, c, "p").unwrap();
+        let ka = 2.0 * std::f64::consts::PI * f * a / c;
+        let expected_deg = (1.616_340 / ka).asin().to_degrees();
+        let on_axis = p.gain([1.0, 0.0, 0.0], f).norm_sqr();
+        // Bisect the half-power angle in the azimuth plane.
+        let (mut lo, mut hi) = (0.0, 40.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if p.gain(dir_az_el(mid, 0.0), f).norm_sqr() > 0.5 * on_axis {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        assert!((lo - expected_deg).abs() < 0.01, "half-power angle {lo}° vs {expected_deg}°");
+        // Rotational symmetry: same in elevation.
+        let g_el = p.gain(dir_az_el(0.0, expected_deg), f).norm_sqr() / on_axis;
+        assert!((db(g_el) + 3.0103).abs() < 0.01, "elevation −3 dB {:.4}", db(g_el));
+        // Nothing behind the baffle.
+        assert_eq!(p.gain([-1.0, 0.0, 0.0], f).norm(), 0.0);
+    }
+
+    #[test]
+    fn patterns_integrate_to_their_directivity() {
+        let c = 343.2;
+        let cases: Vec<(PatternConfig, f64)> = vec![
+            (PatternConfig::Isotropic, 50e3),
+            (PatternConfig::Piston { radius_m: 0.019 }, 20e3),
+            (PatternConfig::Piston { radius_m: 0.019 }, 60e3),
+            (PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: 6.0 }, 7e9),
+            (PatternConfig::Doughnut { elevation_exponent: 2.0 }, 4.3e9),
+            (
+                PatternConfig::FrequencyScanning {
+                    centre_hz: 7.3e9,
+                    scan_rate_deg_per_ghz: 20.0,
+                    azimuth_beamwidth_deg: 20.0,
+                    elevation_beamwidth_deg: 60.0,
+                    gain_dbi: 12.0,
+                },
+                8.0e9,
+            ),
+        ];
+        for (cfg, f) in cases {
+            let p = Pattern::new(&cfg, c, "p").unwrap();
+            // Fine grid for the narrow piston lobe (ka ≈ 21 at 60 kHz).
+            let mean = p.sphere_mean_power(f, 720);
+            assert!(db(mean).abs() < 0.2, "{}: sphere mean {:.3} dB (must be 0 ± 0.2 dB)", cfg.kind_name(), db(mean));
+        }
+        // Closed forms of the peak: dipole 1.5 (1.76 dBi), beam as configured.
+        let dip = Pattern::new(&PatternConfig::Doughnut { elevation_exponent: 2.0 }, c, "p").unwrap();
+        assert!((dip.gain_dbi([0.0, 1.0, 0.0], 1e9) - 1.7609).abs() < 0.01);
+        let beam = Pattern::new(
+            &PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: 6.0 },
+            c,
+            "p",
+        )
+        .unwrap();
+        assert!((beam.gain_dbi([1.0, 0.0, 0.0], 7e9) - 6.0).abs() < 1e-9);
+        let piston = Pattern::new(&PatternConfig::Piston { radius_m: 0.019 }, c, "p").unwrap();
+        let ka = 2.0 * std::f64::consts::PI * 60e3 * 0.019 / c;
+        assert!((piston.gain([1.0, 0.0, 0.0], 60e3).norm_sqr() - piston_directivity(ka)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn beam_minus_3db_widths_as_configured() {
+        let beam = Pattern::new(
+            &PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: 6.0 },
+            3e8,
+            "p",
+        )
+        .unwrap();
+        let peak = beam.gain([1.0, 0.0, 0.0], 7e9).norm_sqr();
+        for (d, name) in [(dir_az_el(32.5, 0.0), "az +"), (dir_az_el(-32.5, 0.0), "az −"), (dir_az_el(0.0, 42.5), "el +"), (dir_az_el(0.0, -42.5), "el −")] {
+            let rel = db(beam.gain(d, 7e9).norm_sqr() / peak);
+            assert!((rel + 3.0103).abs() < 1e-6, "{name}: {rel} dB at the half width");
+        }
+        // Narrower inside, weaker outside.
+        assert!(db(beam.gain(dir_az_el(30.0, 0.0), 7e9).norm_sqr() / peak) > -3.0);
+        assert!(db(beam.gain(dir_az_el(35.0, 0.0), 7e9).norm_sqr() / peak) < -3.02);
+    }
+
+    #[test]
+    fn frequency_scanning_peak_moves_as_configured() {
+        let rate = 15.0;
+        let p = Pattern::new(
+            &PatternConfig::FrequencyScanning {
+                centre_hz: 7.0e9,
+                scan_rate_deg_per_ghz: rate,
+                azimuth_beamwidth_deg: 20.0,
+                elevation_beamwidth_deg: 60.0,
+                gain_dbi: 12.0,
+            },
+            3e8,
+            "p",
+        )
+        .unwrap();
+        for f in [6.0e9, 6.5e9, 7.0e9, 7.8e9, 8.5e9] {
+            let expected = rate * (f - 7.0e9) / 1e9;
+            let best = (-900..=900)
+                .map(|i| i as f64 * 0.1)
+                .max_by(|a, b| p.gain(dir_az_el(*a, 0.0), f).norm().total_cmp(&p.gain(dir_az_el(*b, 0.0), f).norm()))
+                .unwrap();
+            assert!((best - expected).abs() <= 1.0, "f = {f}: peak at {best}°, expected {expected}°");
+        }
+    }
+
+    #[test]
+    fn unreachable_beam_gain_is_an_error() {
+        let cfg = PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: 15.0 };
+        let err = cfg.validate("sensors.radar.emitter.pattern").unwrap_err();
+        assert!(err.to_string().contains("sensors.radar.emitter.pattern.gain_dbi"), "{err}");
+        let cfg = PatternConfig::Piston { radius_m: f64::NAN };
+        assert!(cfg.validate("x").unwrap_err().to_string().starts_with("x.radius_m"));
+    }
+
+    const GRID: &str = "# test grid\nazimuth_deg,elevation_deg,frequency_hz,gain_db\n\
+        -10,0,1000,0\n10,0,1000,-6\n-10,10,1000,-2\n10,10,1000,-8\n\
+        -10,0,2000,0\n10,0,2000,-12\n-10,10,2000,-2\n10,10,2000,-14\n";
+
+    #[test]
+    fn measured_grid_interpolates_trilinearly() {
+        let m = MeasuredPattern::from_csv_str(GRID, FsPath::new("grid.csv"), -40.0).unwrap();
+        let amp = |db: f64| 10f64.powf(db / 20.0);
+        // Grid point exact.
+        let g = m.gain(dir_az_el(10.0, 0.0), 1000.0);
+        assert!((g.re - amp(-6.0)).abs() < 1e-12);
+        // Centre of the cell, mid frequency: mean of the 8 corner amplitudes.
+        let corners = [0.0, -6.0, -2.0, -8.0, 0.0, -12.0, -2.0, -14.0];
+        let expected = corners.iter().map(|d| amp(*d)).sum::<f64>() / 8.0;
+        let g = m.gain(dir_az_el(0.0, 5.0), 1500.0);
+        // Azimuth 0 at elevation 5° is exactly mid-azimuth; elevation exactly mid.
+        assert!((g.re - expected).abs() < 1e-12, "{} vs {expected}", g.re);
+        // Outside the angular grid.
+        assert!((m.gain(dir_az_el(90.0, 0.0), 1000.0).re - amp(-40.0)).abs() < 1e-12);
+        // Frequency clamps.
+        assert!((m.gain(dir_az_el(10.0, 0.0), 5000.0).re - amp(-12.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn measured_grid_errors_name_row_and_field() {
+        let f = FsPath::new("ant.csv");
+        let nan = GRID.replace("10,10,1000,-8", "10,10,1000,NaN");
+        let e = MeasuredPattern::from_csv_str(&nan, f, -40.0).unwrap_err().to_string();
+        assert!(e.contains("ant.csv") && e.contains("row 4") && e.contains("gain_db"), "{e}");
+        let missing = GRID.replace("10,10,2000,-14\n", "");
+        let e = MeasuredPattern::from_csv_str(&missing, f, -40.0).unwrap_err().to_string();
+        assert!(e.contains("frequency_hz 2000"), "{e}");
+        let swapped = GRID.replace("-10,0,1000,0\n10,0,1000,-6\n", "10,0,1000,-6\n-10,0,1000,0\n");
+        let e = MeasuredPattern::from_csv_str(&swapped, f, -40.0).unwrap_err().to_string();
+        assert!(e.contains("row 1") && e.contains("strictly increasing"), "{e}");
+        let bad = GRID.replace("gain_db", "gain");
+        assert!(MeasuredPattern::from_csv_str(&bad, f, -40.0).unwrap_err().to_string().contains("header"));
+    }
+
+    #[test]
+    fn pattern_config_reads_from_toml() {
+        let cfg: PatternConfig =
+            toml::from_str("type = \"beam\"\nazimuth_beamwidth_deg = 65.0\nelevation_beamwidth_deg = 85.0\ngain_dbi = 6.0").unwrap();
+        assert!(matches!(cfg, PatternConfig::Beam { .. }));
+        assert!(toml::from_str::<PatternConfig>("type = \"piston\"\nradius_m = 0.019\nbogus = 1").is_err());
+    }
+}

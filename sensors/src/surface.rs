@@ -1,1 +1,224 @@
-//! (in progress)
+//! Surface interaction coefficients: acoustic reflection from a material's absorption and scattering bands,
+//! radio Fresnel reflection and transmission (TE and TM) with complex permittivity, slab transmission and
+//! roughness.
+//!
+//! All coefficients are field (pressure or electric-field) amplitude ratios, complex for radio. Time
+//! convention e^{+jωt}: a delay τ is e^{−jωτ}, lossy permittivity is ε = ε' − jσ/(ωε0).
+
+use crate::medium::{SPEED_OF_LIGHT_M_S, VACUUM_PERMITTIVITY_F_PER_M};
+use echoslam_worlds::{AcousticProperties, RadioProperties};
+use rustfft::num_complex::Complex64;
+
+/// Pressure amplitude shares of an acoustic reflection at one frequency.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AcousticReflection {
+    /// Specular amplitude √((1 − α)(1 − s)).
+    pub specular: f64,
+    /// Diffuse amplitude √((1 − α) s): the share radiated by the scattering lobe.
+    pub diffuse: f64,
+}
+
+/// Interpolates a band table at `f_hz`, linearly in log-frequency, clamped at the end bands.
+pub fn interpolate_bands(band_centres_hz: &[f64], values: &[f64], f_hz: f64) -> f64 {
+    let n = band_centres_hz.len().min(values.len());
+    if n == 0 {
+        return 0.0;
+    }
+    if n == 1 || f_hz <= band_centres_hz[0] {
+        return values[0];
+    }
+    if f_hz >= band_centres_hz[n - 1] {
+        return values[n - 1];
+    }
+    // First band centre above f (binary search: tables are short but evaluated often).
+    let hi = band_centres_hz[..n].partition_point(|&c| c <= f_hz).clamp(1, n - 1);
+    let (f0, f1) = (band_centres_hz[hi - 1], band_centres_hz[hi]);
+    let t = (f_hz / f0).ln() / (f1 / f0).ln();
+    values[hi - 1] + t * (values[hi] - values[hi - 1])
+}
+
+/// Acoustic reflection of `material` at `f_hz`: pressure reflection magnitude √(1 − α) split into the
+/// specular (1 − s) and diffuse (s) energy shares. α and s are clamped to 0..=1.
+pub fn acoustic_reflection(material: &AcousticProperties, f_hz: f64) -> AcousticReflection {
+    let alpha = interpolate_bands(&material.band_centres_hz, &material.absorption, f_hz).clamp(0.0, 1.0);
+    let s = interpolate_bands(&material.band_centres_hz, &material.scattering, f_hz).clamp(0.0, 1.0);
+    let reflected_energy = 1.0 - alpha;
+    AcousticReflection {
+        specular: (reflected_energy * (1.0 - s)).sqrt(),
+        diffuse: (reflected_energy * s).sqrt(),
+    }
+}
+
+/// Largest scattering coefficient over the bands (0 when the material never scatters sound).
+pub fn acoustic_max_scattering(material: &AcousticProperties) -> f64 {
+    material.scattering.iter().copied().fold(0.0, f64::max).clamp(0.0, 1.0)
+}
+
+/// Complex relative permittivity ε = ε' − j σ/(ω ε0) at `f_hz` (ITU-R P.2040 eq. 9b form).
+pub fn complex_permittivity(radio: &RadioProperties, f_hz: f64) -> Complex64 {
+    let omega = 2.0 * std::f64::consts::PI * f_hz.max(1.0);
+    Complex64::new(radio.relative_permittivity, -radio.conductivity_s_per_m / (omega * VACUUM_PERMITTIVITY_F_PER_M))
+}
+
+/// Polarisation used for radio coefficients. The path tracer does not follow polarisation; `Mean` averages
+/// the TE and TM field coefficients (equal at normal incidence) as an unpolarised approximation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Polarization {
+    /// E perpendicular to the plane of incidence (s).
+    Te,
+    /// E in the plane of incidence (p); has a Brewster angle for lossless dielectrics.
+    Tm,
+    /// Average of the TE and TM coefficients.
+    #[default]
+    Mean,
+}
+
+/// Fresnel field reflection coefficients (TE, TM) of a half-space of relative permittivity `eps` under
+/// incidence angle `incidence_rad` from air. Sign convention: both equal (1 − n)/(1 + n) at normal incidence;
+/// r_TE = (cos θ − √(ε − sin²θ)) / (cos θ + √(ε − sin²θ)), r_TM = (√(ε − sin²θ) − ε cos θ) / (√(ε − sin²θ) + ε cos θ)
+/// negated so that the two agree at normal incidence (ITU-R P.2040 eq. 31 with that convention).
+pub fn fresnel_reflection(eps: Complex64, incidence_rad: f64) -> (Complex64, Complex64) {
+    let cos_i = incidence_rad.cos().abs();
+    let sin2 = 1.0 - cos_i * cos_i;
+    let root = principal_sqrt(eps - sin2);
+    let te = (cos_i - root) / (cos_i + root);
+    let tm = (root - eps * cos_i) / (root + eps * cos_i);
+    (te, -tm)
+}
+
+/// Fresnel reflection at `f_hz` for a material with the given polarisation.
+pub fn radio_reflection(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, polarization: Polarization) -> Complex64 {
+    let (te, tm) = fresnel_reflection(complex_permittivity(radio, f_hz), incidence_rad);
+    select(te, tm, polarization)
+}
+
+/// Field amplitude factor of the specular share of a rough radio surface (Ament / Rayleigh roughness):
+/// ρ = exp(−g²/2) with g = 2 k σ_h cos θ; the diffuse energy share is 1 − ρ².
+pub fn radio_roughness_specular_factor(radio: &RadioProperties, f_hz: f64, incidence_rad: f64) -> f64 {
+    let k = 2.0 * std::f64::consts::PI * f_hz / SPEED_OF_LIGHT_M_S;
+    let g = 2.0 * k * radio.roughness_m.max(0.0) * incidence_rad.cos().abs();
+    (-0.5 * g * g).exp()
+}
+
+/// Transmission through one surface crossing of a slab, as a field amplitude factor.
+///
+/// A slab crossing is two interfaces (air → material → air) at the same incidence angle; by the Stokes
+/// relations t·t' = 1 − r², so each of the two crossings contributes √(1 − r²) (principal root). When
+/// `inside_m` > 0 (the entry crossing), the wave then travels `inside_m` metres in the material: attenuation
+/// and excess phase exp(−j k0 (n − 1) d) with complex index n = √ε (Im n ≤ 0). Multiple internal reflections
+/// and refraction bending are neglected (straight-line path, delay from the geometric length).
+pub fn radio_crossing(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, inside_m: f64, polarization: Polarization) -> Complex64 {
+    let eps = complex_permittivity(radio, f_hz);
+    let (te, tm) = fresnel_reflection(eps, incidence_rad);
+    let r = select(te, tm, polarization);
+    let interface = principal_sqrt(Complex64::new(1.0, 0.0) - r * r);
+    if inside_m <= 0.0 {
+        return interface;
+    }
+    let k0 = 2.0 * std::f64::consts::PI * f_hz / SPEED_OF_LIGHT_M_S;
+    let n = principal_sqrt(eps);
+    let n = if n.im > 0.0 { n.conj() } else { n };
+    let minus_j = Complex64::new(0.0, -1.0);
+    interface * (minus_j * k0 * (n - 1.0) * inside_m).exp()
+}
+
+/// Field transmission of a whole slab of `thickness_m` at normal or oblique incidence (both crossings and the
+/// in-slab attenuation): the product of the two `radio_crossing` factors.
+pub fn radio_slab_transmission(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, thickness_m: f64, polarization: Polarization) -> Complex64 {
+    radio_crossing(radio, f_hz, incidence_rad, thickness_m, polarization)
+        * radio_crossing(radio, f_hz, incidence_rad, 0.0, polarization)
+}
+
+fn select(te: Complex64, tm: Complex64, polarization: Polarization) -> Complex64 {
+    match polarization {
+        Polarization::Te => te,
+        Polarization::Tm => tm,
+        Polarization::Mean => 0.5 * (te + tm),
+    }
+}
+
+/// Principal square root with a non-negative real part.
+fn principal_sqrt(z: Complex64) -> Complex64 {
+    let s = z.sqrt();
+    if s.re < 0.0 {
+        -s
+    } else {
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn radio(eps: f64, sigma: f64) -> RadioProperties {
+        RadioProperties { relative_permittivity: eps, conductivity_s_per_m: sigma, roughness_m: 0.0 }
+    }
+
+    #[test]
+    fn fresnel_normal_incidence_magnitude_is_eps_minus_one_over_plus_one() {
+        for eps in [2.0, 4.0, 6.25, 9.0] {
+            let (te, tm) = fresnel_reflection(Complex64::new(eps, 0.0), 0.0);
+            let n: f64 = (eps as f64).sqrt();
+            let expected = (n - 1.0) / (n + 1.0);
+            assert!((te.norm() - expected).abs() < 1e-12, "TE eps={eps}");
+            assert!((tm.norm() - expected).abs() < 1e-12, "TM eps={eps}");
+            assert!((te - tm).norm() < 1e-12, "TE and TM agree at normal incidence");
+            // Field coefficient (n − 1)/(n + 1) with n = √ε', i.e. (ε' − 1)/(ε' + 1 + 2√ε').
+            assert!((expected - (eps - 1.0) / (eps + 1.0 + 2.0 * n)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn brewster_angle_zeroes_tm_only() {
+        let eps = 4.0f64;
+        let brewster = eps.sqrt().atan();
+        let (te, tm) = fresnel_reflection(Complex64::new(eps, 0.0), brewster);
+        assert!(tm.norm() < 1e-12, "TM at Brewster: {}", tm.norm());
+        assert!(te.norm() > 0.5, "TE at Brewster stays large: {}", te.norm());
+        // Off Brewster the TM coefficient is not zero.
+        let (_, tm_off) = fresnel_reflection(Complex64::new(eps, 0.0), brewster - 0.2);
+        assert!(tm_off.norm() > 0.05);
+    }
+
+    #[test]
+    fn perfect_conductor_reflects_totally_and_transmits_nothing() {
+        let metal = radio(1.0, 1e9);
+        for theta in [0.0, 0.5, 1.2] {
+            for pol in [Polarization::Te, Polarization::Tm, Polarization::Mean] {
+                let r = radio_reflection(&metal, 7.3e9, theta, pol);
+                assert!((r.norm() - 1.0).abs() < 2e-3, "|r| = {} at θ = {theta}", r.norm());
+            }
+        }
+        let t = radio_slab_transmission(&metal, 7.3e9, 0.0, 1e-3, Polarization::Mean);
+        assert!(t.norm() < 1e-12, "metal slab passes {}", t.norm());
+    }
+
+    #[test]
+    fn lossless_slab_conserves_the_transmitted_energy_of_the_interfaces() {
+        let glassy = radio(4.0, 0.0);
+        let t = radio_slab_transmission(&glassy, 7e9, 0.0, 0.01, Polarization::Te);
+        // |1 − r²| with r = −1/3.
+        assert!((t.norm() - (1.0 - 1.0 / 9.0)).abs() < 1e-12);
+        // Drywall-like: lossy but passes most of the wave.
+        let drywall = radio(2.9, 0.03);
+        let t = radio_slab_transmission(&drywall, 7e9, 0.0, 0.0125, Polarization::Mean);
+        assert!(t.norm() > 0.7 && t.norm() < 0.99, "{}", t.norm());
+    }
+
+    #[test]
+    fn acoustic_shares_follow_absorption_and_scattering_in_log_frequency() {
+        let m = AcousticProperties {
+            band_centres_hz: vec![20e3, 80e3],
+            absorption: vec![0.1, 0.5],
+            scattering: vec![0.2, 0.2],
+        };
+        let r = acoustic_reflection(&m, 40e3); // halfway in log-frequency: α = 0.3
+        assert!((r.specular - (0.7f64 * 0.8).sqrt()).abs() < 1e-12);
+        assert!((r.diffuse - (0.7f64 * 0.2).sqrt()).abs() < 1e-12);
+        assert!((r.specular.powi(2) + r.diffuse.powi(2) - 0.7).abs() < 1e-12);
+        assert_eq!(acoustic_reflection(&m, 1e3).specular, (0.9f64 * 0.8).sqrt());
+        assert_eq!(acoustic_max_scattering(&m), 0.2);
+    }
+}

@@ -1,7 +1,44 @@
 //! The dataset: a header (sensors, units, provenance) and frames (time, odometry, ground truth, sensor
-//! poses, echoes). On disk, see [`DatasetWriter`] for the format.
+//! poses, echoes), in memory and on disk.
+//!
+//! On disk a dataset is a directory with two files (format version 1, documented field by field in
+//! `slam/README.md`):
+//! - `header.json`: the [`DatasetHeader`] as JSON plus `"format": "echoslam-dataset"` and
+//!   `record_layout` (every record field's name, numpy dtype, shape and byte offset), written atomically;
+//! - `frames.bin`: one fixed-size little-endian record per frame, appended and flushed frame by frame,
+//!   so an interrupted run leaves whole records plus at most one partial record, which readers ignore.
+//!
+//! A live process sends the same records over a pipe or socket with [`FrameEncoder`] /
+//! [`FrameDecoder`]: magic, length-prefixed header JSON, then records.
+
+mod header_file;
+mod layout;
+mod stream;
+
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufReader, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
+
+pub use layout::{
+    RecordField, RecordLayout, FIXED_RECORD_BYTES, FLAG_GROUND_TRUTH, FLAG_MOUNT_POSES, FLAG_WHEEL_TICKS,
+    KNOWN_FLAGS, MOUNT_POSE_BYTES, QUATERNION_NORM_TOLERANCE, RECORD_ALIGN_BYTES,
+};
+pub use stream::{FrameDecoder, FrameEncoder, STREAM_MAGIC};
+
+use header_file::{header_from_json, header_to_json};
+use layout::RecordCodec;
+
+/// The on-disk format version this code writes and the only one it reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// The `format` tag of `header.json` and of the stream header.
+pub const FORMAT_NAME: &str = "echoslam-dataset";
+/// File name of the header inside a dataset directory.
+pub const HEADER_FILE: &str = "header.json";
+/// File name of the frame records inside a dataset directory.
+pub const FRAMES_FILE: &str = "frames.bin";
 
 /// A planar pose: position in metres, heading in radians (counter-clockwise from +x).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -39,6 +76,7 @@ pub struct EchoBlock {
 
 /// One sensor as described in the dataset header; every frame's echo block for it has this shape.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SensorInfo {
     /// Unique sensor name, e.g. "radar" or "sonar".
     pub name: String,
@@ -54,7 +92,8 @@ pub struct SensorInfo {
     pub channel_labels: Vec<String>,
     /// Carrier / centre frequency per channel in Hz (0 where not meaningful).
     pub channel_centre_hz: Vec<f64>,
-    /// Name of the sensor mount whose world pose is in each frame (index into `DatasetHeader::mounts`).
+    /// Name of the sensor mount whose world pose is in each frame (one of `DatasetHeader::mounts`, or
+    /// empty when the sensor has no mount pose).
     pub mount: String,
     /// Sample unit, e.g. "V" or "Pa" (relative units are fine; say so).
     pub unit: String,
@@ -62,6 +101,7 @@ pub struct SensorInfo {
 
 /// Metadata that precedes the frames.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DatasetHeader {
     /// Format version; readers refuse versions they do not know.
     pub format_version: u32,
@@ -114,5 +154,600 @@ pub enum DatasetError {
     BadFrame { index: u64, message: String },
 }
 
-pub struct DatasetWriter;
-pub struct DatasetReader;
+
+impl DatasetError {
+    fn io(path: &Path, source: std::io::Error) -> Self {
+        DatasetError::Io { path: path.display().to_string(), source }
+    }
+
+    fn invalid(path: &Path, message: impl Into<String>) -> Self {
+        DatasetError::Invalid { path: path.display().to_string(), message: message.into() }
+    }
+}
+
+impl Pose3 {
+    /// The identity pose at the origin.
+    pub const IDENTITY: Pose3 = Pose3 { position_m: [0.0; 3], rotation_wxyz: [1.0, 0.0, 0.0, 0.0] };
+}
+
+impl EchoBlock {
+    /// A block of zeros of the given shape.
+    pub fn zeros(channels: usize, samples: usize) -> Self {
+        Self { channels, samples, data: vec![0.0; channels * samples] }
+    }
+
+    /// The samples of one channel (`None` when `channel` is out of range or the block is malformed).
+    pub fn channel(&self, channel: usize) -> Option<&[f32]> {
+        if channel >= self.channels || self.data.len() != self.channels * self.samples {
+            return None;
+        }
+        Some(&self.data[channel * self.samples..(channel + 1) * self.samples])
+    }
+}
+
+fn check_finite(field: &str, value: f64) -> Result<(), (String, String)> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err((field.to_string(), format!("must be finite, got {value}")))
+    }
+}
+
+impl DatasetHeader {
+    /// A header of the current format version with the given sensors and mounts, no wheel geometry and
+    /// empty provenance.
+    pub fn new(sensors: Vec<SensorInfo>, mounts: Vec<String>) -> Self {
+        Self {
+            format_version: FORMAT_VERSION,
+            sensors,
+            mounts,
+            ticks_per_revolution: 0,
+            wheel_radius_m: 0.0,
+            track_m: 0.0,
+            provenance: serde_json::Value::Null,
+        }
+    }
+
+    /// Checks that the header is self-consistent; the error names the field (`sensors[1].channels`).
+    pub fn validate(&self) -> Result<(), DatasetError> {
+        self.check().map_err(|(field, message)| DatasetError::Invalid {
+            path: "header".to_string(),
+            message: format!("field `{field}`: {message}"),
+        })?;
+        RecordLayout::for_header(self).map_err(|(field, message)| DatasetError::Invalid {
+            path: "header".to_string(),
+            message: format!("field `{field}`: {message}"),
+        })?;
+        Ok(())
+    }
+
+    /// The record layout this header implies.
+    pub fn record_layout(&self) -> Result<RecordLayout, DatasetError> {
+        self.validate()?;
+        RecordLayout::for_header(self).map_err(|(field, message)| DatasetError::Invalid {
+            path: "header".to_string(),
+            message: format!("field `{field}`: {message}"),
+        })
+    }
+
+    /// Index of the sensor called `name`.
+    pub fn sensor_index(&self, name: &str) -> Option<usize> {
+        self.sensors.iter().position(|s| s.name == name)
+    }
+
+    /// Consistency checks; the error is (field path, message).
+    pub(crate) fn check(&self) -> Result<(), (String, String)> {
+        if self.format_version != FORMAT_VERSION {
+            return Err((
+                "format_version".into(),
+                format!(
+                    "version {} is not supported (this code knows version {FORMAT_VERSION})",
+                    self.format_version
+                ),
+            ));
+        }
+        for (i, mount) in self.mounts.iter().enumerate() {
+            let field = format!("mounts[{i}]");
+            check_name(&field, mount)?;
+            if self.mounts[..i].contains(mount) {
+                return Err((field, format!("duplicate mount name `{mount}`")));
+            }
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            let f = |name: &str| format!("sensors[{i}].{name}");
+            check_name(&f("name"), &s.name)?;
+            if self.sensors[..i].iter().any(|o| o.name == s.name) {
+                return Err((f("name"), format!("duplicate sensor name `{}`", s.name)));
+            }
+            if s.kind.is_empty() {
+                return Err((f("kind"), "must not be empty".into()));
+            }
+            check_finite(&f("fs_hz"), s.fs_hz)?;
+            if s.fs_hz <= 0.0 {
+                return Err((f("fs_hz"), format!("must be > 0 Hz, got {}", s.fs_hz)));
+            }
+            check_finite(&f("t0_s"), s.t0_s)?;
+            if s.channels == 0 {
+                return Err((f("channels"), "must be > 0".into()));
+            }
+            if s.samples == 0 {
+                return Err((f("samples"), "must be > 0".into()));
+            }
+            if s.channel_labels.len() != s.channels {
+                return Err((
+                    f("channel_labels"),
+                    format!("{} labels for {} channels", s.channel_labels.len(), s.channels),
+                ));
+            }
+            if s.channel_centre_hz.len() != s.channels {
+                return Err((
+                    f("channel_centre_hz"),
+                    format!("{} values for {} channels", s.channel_centre_hz.len(), s.channels),
+                ));
+            }
+            for (c, hz) in s.channel_centre_hz.iter().enumerate() {
+                let field = format!("sensors[{i}].channel_centre_hz[{c}]");
+                check_finite(&field, *hz)?;
+                if *hz < 0.0 {
+                    return Err((field, format!("must be >= 0 Hz, got {hz}")));
+                }
+            }
+            if !s.mount.is_empty() && !self.mounts.contains(&s.mount) {
+                return Err((
+                    f("mount"),
+                    format!("`{}` is not one of the mounts {:?}", s.mount, self.mounts),
+                ));
+            }
+        }
+        for (field, value) in [("wheel_radius_m", self.wheel_radius_m), ("track_m", self.track_m)] {
+            check_finite(field, value)?;
+            if value < 0.0 {
+                return Err((field.into(), format!("must be >= 0 m (0 = unknown), got {value}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Names become numpy field names (`echo.<name>`): printable, no dots or whitespace.
+fn check_name(field: &str, name: &str) -> Result<(), (String, String)> {
+    if name.is_empty() {
+        return Err((field.to_string(), "must not be empty".into()));
+    }
+    if name.chars().any(|c| c.is_whitespace() || c.is_control() || c == '.') {
+        return Err((field.to_string(), format!("`{name}` must not contain whitespace, control characters or `.`")));
+    }
+    Ok(())
+}
+
+impl Frame {
+    /// Checks the frame against `header`: finite time, odometry, ground truth and mount poses (unit
+    /// quaternions), one echo block per sensor with the header's shape, and finite samples. The error
+    /// names the frame, and the sensor, channel and sample at fault.
+    pub fn validate(&self, header: &DatasetHeader) -> Result<(), DatasetError> {
+        let bad = |message: String| DatasetError::BadFrame { index: self.index, message };
+        if !self.time_s.is_finite() {
+            return Err(bad(format!("time_s must be finite, got {}", self.time_s)));
+        }
+        let o = &self.odometry;
+        for (name, v) in [("dx_m", o.dx_m), ("dy_m", o.dy_m), ("dyaw_rad", o.dyaw_rad)] {
+            if !v.is_finite() {
+                return Err(bad(format!("odometry.{name} must be finite, got {v}")));
+            }
+        }
+        if let Some(gt) = &self.ground_truth {
+            for (name, v) in [("x_m", gt.x_m), ("y_m", gt.y_m), ("yaw_rad", gt.yaw_rad)] {
+                if !v.is_finite() {
+                    return Err(bad(format!("ground_truth.{name} must be finite, got {v}")));
+                }
+            }
+        }
+        if !self.mount_poses.is_empty() && self.mount_poses.len() != header.mounts.len() {
+            return Err(bad(format!(
+                "{} mount poses, but the header names {} mounts (give all or none)",
+                self.mount_poses.len(),
+                header.mounts.len()
+            )));
+        }
+        for (pose, name) in self.mount_poses.iter().zip(&header.mounts) {
+            if pose.position_m.iter().chain(&pose.rotation_wxyz).any(|v| !v.is_finite()) {
+                return Err(bad(format!("mount pose `{name}` has a non-finite value: {pose:?}")));
+            }
+            let norm = pose.rotation_wxyz.iter().map(|q| q * q).sum::<f64>().sqrt();
+            if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+                return Err(bad(format!("mount pose `{name}`: quaternion norm {norm} is not 1")));
+            }
+        }
+        if self.echoes.len() != header.sensors.len() {
+            return Err(bad(format!(
+                "{} echo blocks, but the header names {} sensors",
+                self.echoes.len(),
+                header.sensors.len()
+            )));
+        }
+        for (block, sensor) in self.echoes.iter().zip(&header.sensors) {
+            if block.channels != sensor.channels || block.samples != sensor.samples {
+                return Err(bad(format!(
+                    "sensor `{}`: echo block is {} channels × {} samples, the header says {} × {}",
+                    sensor.name, block.channels, block.samples, sensor.channels, sensor.samples
+                )));
+            }
+            if block.data.len() != block.channels * block.samples {
+                return Err(bad(format!(
+                    "sensor `{}`: echo block holds {} samples, expected {} channels × {} samples = {}",
+                    sensor.name,
+                    block.data.len(),
+                    block.channels,
+                    block.samples,
+                    block.channels * block.samples
+                )));
+            }
+            if let Some(k) = block.data.iter().position(|v| !v.is_finite()) {
+                return Err(bad(format!(
+                    "sensor `{}` channel {} sample {}: value {} is not finite",
+                    sensor.name,
+                    k / block.samples,
+                    k % block.samples,
+                    block.data[k]
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Checks the index sequence and time order of consecutive frames (shared by file and stream writers).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Sequence {
+    next_index: u64,
+    last_time_s: Option<f64>,
+}
+
+impl Sequence {
+    pub fn check(&self, frame: &Frame) -> Result<(), DatasetError> {
+        if frame.index != self.next_index {
+            return Err(DatasetError::BadFrame {
+                index: frame.index,
+                message: format!("index out of sequence: expected frame {}", self.next_index),
+            });
+        }
+        if let Some(last) = self.last_time_s {
+            if frame.time_s < last {
+                return Err(DatasetError::BadFrame {
+                    index: frame.index,
+                    message: format!("time_s {} is before the previous frame's {last}", frame.time_s),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    pub fn advance(&mut self, frame: &Frame) {
+        self.next_index = frame.index + 1;
+        self.last_time_s = Some(frame.time_s);
+    }
+
+    pub fn count(&self) -> u64 {
+        self.next_index
+    }
+}
+
+/// Writes `contents` to `path` atomically: a temporary file in the same directory, fsync, rename,
+/// then fsync of the directory (where the platform allows it).
+pub(crate) fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), std::io::Error> {
+    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = File::create(&tmp)?;
+        f.write_all(contents)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result?;
+    if let Some(dir) = path.parent() {
+        // Directory fsync makes the rename durable on POSIX; not all platforms can open a directory.
+        if let Ok(d) = File::open(if dir.as_os_str().is_empty() { Path::new(".") } else { dir }) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
+}
+
+/// Writes a dataset directory frame by frame.
+///
+/// `create` writes `header.json` atomically and an empty `frames.bin`; each [`append`](Self::append)
+/// validates the frame, writes its whole record with one `write_all` and flushes it to the OS, so a
+/// crash leaves whole records plus at most one partial record. [`finish`](Self::finish) fsyncs.
+#[derive(Debug)]
+pub struct DatasetWriter {
+    frames_path: PathBuf,
+    file: File,
+    codec: RecordCodec,
+    sequence: Sequence,
+    record: Vec<u8>,
+    /// Set when a write failed part-way: later records would be misaligned, so appends are refused.
+    poisoned: bool,
+}
+
+impl DatasetWriter {
+    /// Creates a dataset in `dir` (created if missing); refuses a directory that already holds a
+    /// `header.json` or `frames.bin`.
+    pub fn create(dir: impl AsRef<Path>, header: &DatasetHeader) -> Result<Self, DatasetError> {
+        Self::create_impl(dir.as_ref(), header, false)
+    }
+
+    /// Like [`create`](Self::create), but replaces an existing dataset in `dir`.
+    pub fn create_overwrite(dir: impl AsRef<Path>, header: &DatasetHeader) -> Result<Self, DatasetError> {
+        Self::create_impl(dir.as_ref(), header, true)
+    }
+
+    fn create_impl(dir: &Path, header: &DatasetHeader, overwrite: bool) -> Result<Self, DatasetError> {
+        let header_path = dir.join(HEADER_FILE);
+        let frames_path = dir.join(FRAMES_FILE);
+        header.check().map_err(|(field, message)| {
+            DatasetError::invalid(&header_path, format!("field `{field}`: {message}"))
+        })?;
+        let codec = RecordCodec::new(header.clone()).map_err(|(field, message)| {
+            DatasetError::invalid(&header_path, format!("field `{field}`: {message}"))
+        })?;
+        let text = header_to_json(&codec)
+            .map_err(|e| DatasetError::invalid(&header_path, format!("cannot serialise header: {e}")))?;
+        fs::create_dir_all(dir).map_err(|e| DatasetError::io(dir, e))?;
+        if !overwrite {
+            for p in [&header_path, &frames_path] {
+                if p.exists() {
+                    return Err(DatasetError::invalid(
+                        p,
+                        "already exists: the directory holds a dataset (use create_overwrite to replace it)",
+                    ));
+                }
+            }
+        } else if frames_path.exists() {
+            // Remove the old records first so a crash never pairs the new header with old records.
+            fs::remove_file(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
+        }
+        write_atomic(&header_path, text.as_bytes()).map_err(|e| DatasetError::io(&header_path, e))?;
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&frames_path)
+            .map_err(|e| DatasetError::io(&frames_path, e))?;
+        Ok(Self {
+            frames_path,
+            file,
+            codec,
+            sequence: Sequence::default(),
+            record: Vec::new(),
+            poisoned: false,
+        })
+    }
+
+    /// The header being written.
+    pub fn header(&self) -> &DatasetHeader {
+        &self.codec.header
+    }
+
+    /// The record layout being written.
+    pub fn layout(&self) -> &RecordLayout {
+        &self.codec.layout
+    }
+
+    /// Frames written so far.
+    pub fn len(&self) -> u64 {
+        self.sequence.count()
+    }
+
+    /// True before the first frame.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Validates `frame` (shapes, finite values, index = frames written so far, time not decreasing) and
+    /// appends its record. An invalid frame writes nothing and the writer stays usable.
+    pub fn append(&mut self, frame: &Frame) -> Result<(), DatasetError> {
+        if self.poisoned {
+            return Err(DatasetError::invalid(
+                &self.frames_path,
+                "an earlier write failed part-way; no further frames can be appended",
+            ));
+        }
+        self.sequence.check(frame)?;
+        self.codec.encode(frame, &mut self.record)?;
+        if let Err(e) = self.file.write_all(&self.record).and_then(|_| self.file.flush()) {
+            self.poisoned = true;
+            return Err(DatasetError::io(&self.frames_path, e));
+        }
+        self.sequence.advance(frame);
+        Ok(())
+    }
+
+    /// Forces the records written so far to stable storage (fsync).
+    pub fn sync(&mut self) -> Result<(), DatasetError> {
+        self.file.sync_all().map_err(|e| DatasetError::io(&self.frames_path, e))
+    }
+
+    /// Syncs and closes the dataset; returns the number of frames written.
+    pub fn finish(mut self) -> Result<u64, DatasetError> {
+        self.sync()?;
+        Ok(self.len())
+    }
+}
+
+/// Reads a dataset directory; another process may be appending to it at the same time (see
+/// [`refresh`](Self::refresh)).
+#[derive(Debug)]
+pub struct DatasetReader {
+    frames_path: PathBuf,
+    codec: RecordCodec,
+    file: Mutex<File>,
+    len: u64,
+    truncated_bytes: u64,
+}
+
+impl DatasetReader {
+    /// Opens the dataset in `dir`: parses and validates `header.json` (format, version, every field, and
+    /// that `record_layout` matches the sensors and mounts) and counts the whole records of `frames.bin`.
+    pub fn open(dir: impl AsRef<Path>) -> Result<Self, DatasetError> {
+        let dir = dir.as_ref();
+        let header_path = dir.join(HEADER_FILE);
+        let frames_path = dir.join(FRAMES_FILE);
+        let text = fs::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
+        let codec = header_from_json(&text, &header_path.display().to_string())?;
+        let file = File::open(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
+        let mut reader = Self { frames_path, codec, file: Mutex::new(file), len: 0, truncated_bytes: 0 };
+        reader.refresh()?;
+        Ok(reader)
+    }
+
+    /// Re-reads the size of `frames.bin` (a writer may have appended) and returns the number of whole
+    /// records.
+    pub fn refresh(&mut self) -> Result<u64, DatasetError> {
+        let size = fs::metadata(&self.frames_path)
+            .map_err(|e| DatasetError::io(&self.frames_path, e))?
+            .len();
+        let record = self.codec.record_bytes() as u64;
+        self.len = size / record;
+        self.truncated_bytes = size % record;
+        Ok(self.len)
+    }
+
+    /// The header.
+    pub fn header(&self) -> &DatasetHeader {
+        &self.codec.header
+    }
+
+    /// The record layout.
+    pub fn layout(&self) -> &RecordLayout {
+        &self.codec.layout
+    }
+
+    /// Number of whole records (as of the last `open` / `refresh`).
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+
+    /// True when there is no whole record.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Bytes of a trailing partial record (an interrupted write), which readers ignore.
+    pub fn truncated_bytes(&self) -> u64 {
+        self.truncated_bytes
+    }
+
+    /// The user-facing note about a trailing partial record, when there is one.
+    pub fn truncation_notice(&self) -> Option<String> {
+        (self.truncated_bytes > 0).then(|| {
+            format!(
+                "dataset has {} whole frames; a trailing partial frame of {} bytes (interrupted write) is ignored",
+                self.len, self.truncated_bytes
+            )
+        })
+    }
+
+    /// Frame `i` (0-based), validated.
+    pub fn frame(&self, i: u64) -> Result<Frame, DatasetError> {
+        if i >= self.len {
+            return Err(DatasetError::invalid(
+                &self.frames_path,
+                format!("frame {i} requested, but the dataset has {} whole frames", self.len),
+            ));
+        }
+        let record = self.codec.record_bytes();
+        let mut bytes = vec![0u8; record];
+        {
+            let mut file = self
+                .file
+                .lock()
+                .map_err(|_| DatasetError::invalid(&self.frames_path, "file handle lock poisoned"))?;
+            file.seek(SeekFrom::Start(i * record as u64))
+                .and_then(|_| file.read_exact(&mut bytes))
+                .map_err(|e| DatasetError::io(&self.frames_path, e))?;
+        }
+        self.codec.decode(&bytes, i)
+    }
+
+    /// All whole frames in order, read sequentially through a buffer of their own.
+    pub fn frames(&self) -> Frames<'_> {
+        let file = File::open(&self.frames_path)
+            .map(|f| BufReader::with_capacity(1 << 20, f))
+            .map_err(|e| DatasetError::io(&self.frames_path, e));
+        Frames { reader: self, file: Some(file), next: 0, record: vec![0u8; self.codec.record_bytes()] }
+    }
+
+    /// The whole dataset (all whole frames) in memory.
+    pub fn read_all(&self) -> Result<Dataset, DatasetError> {
+        let frames = self.frames().collect::<Result<Vec<_>, _>>()?;
+        Ok(Dataset { header: self.codec.header.clone(), frames })
+    }
+}
+
+/// Iterator over the frames of a [`DatasetReader`]; stops after the first error.
+pub struct Frames<'a> {
+    reader: &'a DatasetReader,
+    file: Option<Result<BufReader<File>, DatasetError>>,
+    next: u64,
+    record: Vec<u8>,
+}
+
+impl Iterator for Frames<'_> {
+    type Item = Result<Frame, DatasetError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.next >= self.reader.len {
+            return None;
+        }
+        let file = match self.file.take()? {
+            Ok(f) => f,
+            Err(e) => return Some(Err(e)),
+        };
+        let mut file = file;
+        if let Err(e) = file.read_exact(&mut self.record) {
+            return Some(Err(DatasetError::io(&self.reader.frames_path, e)));
+        }
+        let result = self.reader.codec.decode(&self.record, self.next);
+        if result.is_ok() {
+            self.file = Some(Ok(file));
+            self.next += 1;
+        }
+        Some(result)
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = usize::try_from(self.reader.len.saturating_sub(self.next)).unwrap_or(usize::MAX);
+        (0, Some(left))
+    }
+}
+
+impl Dataset {
+    /// Reads the dataset in `dir` (whole frames only; use [`DatasetReader`] to learn of a partial one).
+    pub fn load(dir: impl AsRef<Path>) -> Result<Self, DatasetError> {
+        DatasetReader::open(dir)?.read_all()
+    }
+
+    /// Writes the dataset to `dir`; refuses a directory that already holds a dataset.
+    pub fn save(&self, dir: impl AsRef<Path>) -> Result<(), DatasetError> {
+        let mut w = DatasetWriter::create(dir, &self.header)?;
+        self.frames.iter().try_for_each(|f| w.append(f))?;
+        w.finish().map(|_| ())
+    }
+
+    /// Writes the dataset to `dir`, replacing a dataset already there.
+    pub fn save_overwrite(&self, dir: impl AsRef<Path>) -> Result<(), DatasetError> {
+        let mut w = DatasetWriter::create_overwrite(dir, &self.header)?;
+        self.frames.iter().try_for_each(|f| w.append(f))?;
+        w.finish().map(|_| ())
+    }
+
+    /// Ground-truth poses with their times, for frames that have one.
+    pub fn ground_truth(&self) -> Vec<(f64, Pose2)> {
+        self.frames.iter().filter_map(|f| f.ground_truth.map(|p| (f.time_s, p))).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;

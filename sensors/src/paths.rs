@@ -1,4 +1,42 @@
 //! Propagation paths from one transmitter to each receiver over a world mesh.
+//!
+//! [`PathTracer::trace`] finds, for every receiver:
+//! - the direct path (when unoccluded and longer than 1 mm);
+//! - specular paths up to [`PathTracerConfig::max_order`] reflections, with exact image-source geometry over
+//!   the coplanar-merged face planes: candidate plane sequences are enumerated exhaustively when few, and
+//!   otherwise discovered by launching a fixed Fibonacci ray set from the emitter and from each receiver;
+//!   each candidate is then built by image sources and validated (every reflection point inside its face,
+//!   every segment unoccluded). Delays are exact, not ray-quantised. Tessellated spheres are recognised and
+//!   reflected analytically (first order) with geometric-optics divergence;
+//! - diffuse paths by "diffuse rain": a second Fibonacci ray set follows specular bounces; every hit on a
+//!   scattering surface sends a path straight to each visible receiver, weighted by the scattering lobe and
+//!   the ray's solid angle, so that summed diffuse energy is independent of the ray count;
+//! - transmissions (radar): segments may cross passable materials (drywall, wood), recorded as
+//!   [`InteractionKind::Transmission`] with the in-material distance; metals block.
+//!
+//! The result is sorted by (receiver, delay, order, triangles), identical for any rayon thread count.
+//! [`path_transfer`] / [`PathResponse`] give each path's complex transfer at a frequency.
+
+mod prepared;
+mod transfer;
+mod vec3;
+
+#[cfg(test)]
+mod tests;
+
+pub use crate::medium::{ParameterError, WaveKind};
+pub use prepared::{PrepareError, PreparedWorld};
+pub use transfer::{fresnel_e, path_transfer, FresnelAperture, PathResponse};
+
+use crate::pose::Pose;
+use crate::surface::{radio_crossing, Polarization};
+use echoslam_worlds::World;
+use parry3d::query::{Ray, RayCast};
+use prepared::{NO_ELEMENT, SPHERE_BASE};
+use rayon::prelude::*;
+use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex};
+use vec3::{fibonacci_sphere, V3};
 
 /// How a path interacted with one surface.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -23,6 +61,13 @@ pub struct Interaction {
     pub incidence_rad: f64,
     /// Interaction point in world metres.
     pub point_m: [f64; 3],
+    /// Transmission entering a solid: distance travelled inside the material to the exit surface, m
+    /// (0 for exits, reflections and scattering).
+    #[serde(default)]
+    pub inside_material_m: f64,
+    /// Finite-face physical-optics aperture of a planar specular reflection (None: no aperture factor).
+    #[serde(default)]
+    pub aperture: Option<FresnelAperture>,
 }
 
 /// One propagation path from the transmitter to one receiver.
@@ -44,10 +89,828 @@ pub struct Path {
     /// Geometric weight for diffuse paths (solid-angle / scattering-lobe weight so that a diffuse
     /// path's energy sums correctly over the rays that found it); 1 for specular and direct paths.
     pub diffuse_weight: f64,
+    /// Geometric-optics divergence factor of curved reflectors relative to a plane mirror (1 for planar
+    /// faces; a/(a + R) for a sphere of radius a seen monostatically at range R from its surface).
+    #[serde(default = "one")]
+    pub divergence: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// All paths of one pulse.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Paths {
     pub paths: Vec<Path>,
+}
+
+impl Paths {
+    /// Paths reaching receiver `receiver`, in delay order.
+    pub fn for_receiver(&self, receiver: usize) -> impl Iterator<Item = &Path> + '_ {
+        self.paths.iter().filter(move |p| p.receiver == receiver)
+    }
+}
+
+/// Shape of the diffuse scattering lobe: a mix of Lambert (cos θ_out / π) and a directional lobe
+/// ((n + 1)/(2π) cosⁿ ψ about the specular direction), each normalised to unit energy over the hemisphere.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScatteringLobe {
+    /// Share of the scattered energy in the Lambert lobe (0..=1); the rest goes to the directional lobe.
+    pub lambert_share: f64,
+    /// Exponent n of the directional lobe cosⁿ ψ (≥ 0, dimensionless).
+    pub directional_exponent: f64,
+}
+
+impl Default for ScatteringLobe {
+    fn default() -> Self {
+        ScatteringLobe { lambert_share: 1.0, directional_exponent: 8.0 }
+    }
+}
+
+impl ScatteringLobe {
+    /// Radiant intensity per steradian of unit scattered power towards `out` (unit), for surface normal
+    /// `normal` (unit, on the outgoing side) and specular direction `specular` (unit), 1/sr.
+    fn density_per_sr(&self, out: V3, normal: V3, specular: V3) -> f64 {
+        let cos_out = out.dot(normal).max(0.0);
+        let cos_psi = out.dot(specular).max(0.0);
+        let n = self.directional_exponent;
+        self.lambert_share * cos_out / std::f64::consts::PI
+            + (1.0 - self.lambert_share) * (n + 1.0) / (2.0 * std::f64::consts::PI) * cos_psi.powf(n)
+    }
+}
+
+/// Diffuse scattering settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DiffuseConfig {
+    /// Generate diffuse paths (rough and curved surfaces returning energy to the sensor).
+    pub enabled: bool,
+    /// Rays launched from the emitter for diffuse scattering (each carries 4π/rays sr).
+    pub rays: usize,
+    /// Highest bounce (1 = the first hit only) at which a ray scatters towards the receivers.
+    pub max_order: u32,
+    /// Scattering lobe.
+    pub lobe: ScatteringLobe,
+}
+
+impl Default for DiffuseConfig {
+    fn default() -> Self {
+        DiffuseConfig { enabled: true, rays: 256, max_order: 1, lobe: ScatteringLobe::default() }
+    }
+}
+
+/// Transmission through surfaces (radar only: sound paths through walls carry no energy).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransmissionConfig {
+    /// Let segments pass passable materials.
+    pub enabled: bool,
+    /// Most surface crossings per path (a wall slab is two: entry and exit).
+    pub max_crossings: u32,
+    /// Radio frequency at which passability and the amplitude cut-off of crossings are judged, Hz.
+    pub reference_frequency_hz: f64,
+    /// Thickness assumed for a crossing with no matching exit surface (a single sheet), m.
+    pub unpaired_thickness_m: f64,
+}
+
+impl Default for TransmissionConfig {
+    fn default() -> Self {
+        TransmissionConfig { enabled: false, max_crossings: 4, reference_frequency_hz: 7.3e9, unpaired_thickness_m: 0.01 }
+    }
+}
+
+/// Path tracer settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PathTracerConfig {
+    /// Highest number of specular reflections per path (0 = direct path only).
+    pub max_order: u32,
+    /// Rays launched from the emitter and from each receiver to discover reflection sequences.
+    pub discovery_rays: usize,
+    /// Also launch discovery rays from receivers more than 5 cm from the emitter (symmetric discovery:
+    /// swapping emitter and receiver finds the same paths).
+    pub discover_from_receivers: bool,
+    /// Enumerate all plane sequences of one order when there are at most this many (first order: planes
+    /// plus spheres); otherwise only the discovered ones are built.
+    pub exhaustive_sequence_limit: usize,
+    /// Paths longer than this are dropped, m.
+    pub max_path_length_m: f64,
+    /// Paths whose amplitude bound (re the free field at 1 m) is below this are dropped (dimensionless).
+    pub min_relative_amplitude: f64,
+    /// Multiply planar specular reflections by the finite-face Fresnel aperture (plates as radar targets).
+    pub finite_aperture: bool,
+    /// Diffuse scattering.
+    pub diffuse: DiffuseConfig,
+    /// Transmission through surfaces (radar).
+    pub transmission: TransmissionConfig,
+}
+
+impl Default for PathTracerConfig {
+    fn default() -> Self {
+        PathTracerConfig {
+            max_order: 3,
+            discovery_rays: 1024,
+            discover_from_receivers: true,
+            exhaustive_sequence_limit: 4096,
+            max_path_length_m: 60.0,
+            min_relative_amplitude: 1e-5,
+            finite_aperture: true,
+            diffuse: DiffuseConfig::default(),
+            transmission: TransmissionConfig::default(),
+        }
+    }
+}
+
+impl PathTracerConfig {
+    /// Checks every field; `prefix` is prepended to field names in errors (e.g. `"sonar.paths"`).
+    pub fn validate(&self, prefix: &str) -> Result<(), ParameterError> {
+        let field = |name: &str| if prefix.is_empty() { name.to_string() } else { format!("{prefix}.{name}") };
+        let err = |name: &str, msg: &str| Err(ParameterError::new(field(name), msg));
+        if self.max_order > 12 {
+            return err("max_order", "must be at most 12");
+        }
+        if self.max_order > 0 && self.discovery_rays == 0 && self.exhaustive_sequence_limit == 0 {
+            return err("discovery_rays", "must be > 0 when max_order > 0 and exhaustive enumeration is off");
+        }
+        if self.discovery_rays > 10_000_000 {
+            return err("discovery_rays", "must be at most 1e7");
+        }
+        if !(self.max_path_length_m.is_finite() && self.max_path_length_m > 0.0) {
+            return err("max_path_length_m", "must be finite and > 0 m");
+        }
+        if !(self.min_relative_amplitude.is_finite() && self.min_relative_amplitude >= 0.0) {
+            return err("min_relative_amplitude", "must be finite and ≥ 0");
+        }
+        if self.diffuse.enabled && (self.diffuse.rays == 0 || self.diffuse.rays > 10_000_000) {
+            return err("diffuse.rays", "must be within 1..=1e7 when diffuse.enabled");
+        }
+        if self.diffuse.max_order > 12 {
+            return err("diffuse.max_order", "must be at most 12");
+        }
+        let lobe = &self.diffuse.lobe;
+        if !(lobe.lambert_share.is_finite() && (0.0..=1.0).contains(&lobe.lambert_share)) {
+            return err("diffuse.lobe.lambert_share", "must be within 0..=1");
+        }
+        if !(lobe.directional_exponent.is_finite() && lobe.directional_exponent >= 0.0) {
+            return err("diffuse.lobe.directional_exponent", "must be finite and ≥ 0");
+        }
+        let t = &self.transmission;
+        if t.max_crossings > 64 {
+            return err("transmission.max_crossings", "must be at most 64");
+        }
+        if !(t.reference_frequency_hz.is_finite() && t.reference_frequency_hz > 0.0) {
+            return err("transmission.reference_frequency_hz", "must be finite and > 0 Hz");
+        }
+        if !(t.unpaired_thickness_m.is_finite() && t.unpaired_thickness_m >= 0.0) {
+            return err("transmission.unpaired_thickness_m", "must be finite and ≥ 0 m");
+        }
+        Ok(())
+    }
+}
+
+/// Why a trace could not run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TraceError {
+    #[error(transparent)]
+    Config(#[from] ParameterError),
+    #[error(transparent)]
+    World(#[from] PrepareError),
+    #[error("emitter pose is not finite or its quaternion is zero: {0:?}")]
+    Emitter(Pose),
+    #[error("receiver {index}: pose is not finite or its quaternion is zero: {pose:?}")]
+    Receiver { index: usize, pose: Pose },
+    #[error("propagation speed must be finite and > 0 m/s, got {0}")]
+    Speed(f64),
+    #[error("prepared world does not match world `{0}` (prepare it again after changing the mesh)")]
+    StalePreparation(String),
+}
+
+/// Propagation path tracer. Holds its configuration and a cache of the last [`PreparedWorld`].
+pub struct PathTracer {
+    config: PathTracerConfig,
+    cache: Mutex<Option<Arc<PreparedWorld>>>,
+}
+
+impl Clone for PathTracer {
+    fn clone(&self) -> Self {
+        PathTracer { config: self.config.clone(), cache: Mutex::new(self.cached()) }
+    }
+}
+
+impl std::fmt::Debug for PathTracer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PathTracer").field("config", &self.config).finish_non_exhaustive()
+    }
+}
+
+/// Minimum offset of ray origins from surfaces and of occluders from segment ends, m.
+const SURFACE_EPSILON_M: f64 = 1e-4;
+/// Tolerance of "reflection point inside its face", m.
+const FACE_TOLERANCE_M: f64 = 1e-6;
+
+impl PathTracer {
+    /// A tracer with `config` (checked with [`PathTracerConfig::validate`]).
+    pub fn new(config: PathTracerConfig) -> Result<Self, ParameterError> {
+        config.validate("paths")?;
+        Ok(PathTracer { config, cache: Mutex::new(None) })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PathTracerConfig {
+        &self.config
+    }
+
+    fn cached(&self) -> Option<Arc<PreparedWorld>> {
+        self.cache.lock().map(|c| c.clone()).unwrap_or(None)
+    }
+
+    /// Prepares `world` for tracing (see [`PreparedWorld`]).
+    pub fn prepare(&self, world: &World) -> Result<PreparedWorld, PrepareError> {
+        PreparedWorld::new(world, self.config.transmission.reference_frequency_hz)
+    }
+
+    /// Traces all paths from `emitter` to every receiver at `speed_m_s`. The world's preparation is cached
+    /// (recomputed when the mesh changes; checking costs O(vertices)). Invalid input (non-finite poses,
+    /// speed ≤ 0, inconsistent world) yields no paths: use [`PathTracer::try_trace`] to get the reason.
+    pub fn trace(&self, world: &World, emitter: &Pose, receivers: &[Pose], speed_m_s: f64) -> Paths {
+        self.try_trace(world, emitter, receivers, speed_m_s).unwrap_or_default()
+    }
+
+    /// [`PathTracer::trace`] with errors reported.
+    pub fn try_trace(&self, world: &World, emitter: &Pose, receivers: &[Pose], speed_m_s: f64) -> Result<Paths, TraceError> {
+        let prepared = match self.cached() {
+            Some(p) if p.matches(world) => p,
+            _ => {
+                let p = Arc::new(self.prepare(world)?);
+                if let Ok(mut c) = self.cache.lock() {
+                    *c = Some(p.clone());
+                }
+                p
+            }
+        };
+        self.trace_prepared(&prepared, world, emitter, receivers, speed_m_s)
+    }
+
+    /// Traces with an explicit preparation of `world` (made by [`PathTracer::prepare`]).
+    pub fn trace_prepared(
+        &self,
+        prepared: &PreparedWorld,
+        world: &World,
+        emitter: &Pose,
+        receivers: &[Pose],
+        speed_m_s: f64,
+    ) -> Result<Paths, TraceError> {
+        if !emitter.is_valid() {
+            return Err(TraceError::Emitter(*emitter));
+        }
+        if let Some((index, pose)) = receivers.iter().enumerate().find(|(_, p)| !p.is_valid()) {
+            return Err(TraceError::Receiver { index, pose: *pose });
+        }
+        if !(speed_m_s.is_finite() && speed_m_s > 0.0) {
+            return Err(TraceError::Speed(speed_m_s));
+        }
+        if prepared.tri_vertices.len() != world.mesh.indices().len() {
+            return Err(TraceError::StalePreparation(world.name.clone()));
+        }
+        let ctx = Context { cfg: &self.config, prepared, world, emitter, receivers, speed_m_s };
+        let mut paths: Vec<Path> = Vec::new();
+        paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)));
+        if self.config.max_order > 0 {
+            let candidates = ctx.candidate_sequences();
+            let built: Vec<Path> = candidates
+                .par_iter()
+                .flat_map_iter(|seq| (0..receivers.len()).filter_map(move |r| ctx.specular_path(seq, r)))
+                .collect();
+            paths.extend(built);
+        }
+        if self.config.diffuse.enabled && self.config.diffuse.max_order > 0 {
+            let rays = fibonacci_sphere(self.config.diffuse.rays);
+            let solid_angle = 4.0 * std::f64::consts::PI / rays.len() as f64;
+            let diffuse: Vec<Path> =
+                rays.par_iter().flat_map_iter(|&dir| ctx.diffuse_paths(dir, solid_angle)).collect();
+            paths.extend(diffuse);
+        }
+        paths.retain(|p| p.length_m <= self.config.max_path_length_m && ctx.amplitude_bound(p) >= self.config.min_relative_amplitude);
+        paths.sort_by(|a, b| {
+            a.receiver
+                .cmp(&b.receiver)
+                .then(a.length_m.total_cmp(&b.length_m))
+                .then(a.order.cmp(&b.order))
+                .then_with(|| {
+                    let ka = a.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                    let kb = b.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                    ka.cmp(kb)
+                })
+                .then(a.diffuse_weight.total_cmp(&b.diffuse_weight))
+        });
+        Ok(Paths { paths })
+    }
+}
+
+/// Everything one trace needs, shared by the parallel workers.
+struct Context<'a> {
+    cfg: &'a PathTracerConfig,
+    prepared: &'a PreparedWorld,
+    world: &'a World,
+    emitter: &'a Pose,
+    receivers: &'a [Pose],
+    speed_m_s: f64,
+}
+
+/// A ray-cast hit: distance, triangle.
+#[derive(Clone, Copy)]
+struct Hit {
+    distance_m: f64,
+    triangle: u32,
+}
+
+impl Context<'_> {
+    fn emitter_position(&self) -> V3 {
+        V3(self.emitter.position_m)
+    }
+
+    fn receiver_position(&self, r: usize) -> V3 {
+        V3(self.receivers[r].position_m)
+    }
+
+    fn material(&self, triangle: u32) -> u16 {
+        self.world.triangle_material[triangle as usize]
+    }
+
+    /// First hit of the ray from `origin` along unit `dir` within `max_m`, ignoring the first
+    /// SURFACE_EPSILON_M.
+    fn cast(&self, origin: V3, dir: V3, max_m: f64) -> Option<Hit> {
+        let start = origin + dir * SURFACE_EPSILON_M;
+        let ray = Ray::new(start.to_f32(), dir.to_f32());
+        let max = (max_m - SURFACE_EPSILON_M).max(0.0);
+        self.world
+            .mesh
+            .cast_local_ray_and_get_normal(&ray, max as f32, false)
+            .map(|hit| Hit { distance_m: hit.time_of_impact as f64 + SURFACE_EPSILON_M, triangle: hit.subshape })
+    }
+
+    /// Checks the segment a → b. None: blocked. Some(crossings): passable, with the transmissions on the way
+    /// (empty when free). Hits within SURFACE_EPSILON_M of either end are ignored (reflection points).
+    fn transit(&self, a: V3, b: V3) -> Option<Vec<Interaction>> {
+        let delta = b - a;
+        let length = delta.norm();
+        if length <= 2.0 * SURFACE_EPSILON_M {
+            return Some(Vec::new());
+        }
+        let dir = delta * (1.0 / length);
+        let end = length - SURFACE_EPSILON_M;
+        let tcfg = &self.cfg.transmission;
+        let mut crossings: Vec<(f64, u32)> = Vec::new();
+        let mut travelled = 0.0;
+        while let Some(hit) = self.cast(a + dir * travelled, dir, end - travelled) {
+            if !tcfg.enabled || crossings.len() as u32 >= tcfg.max_crossings {
+                return None;
+            }
+            let at = travelled + hit.distance_m;
+            if !self.prepared.material_transmits[self.material(hit.triangle) as usize] {
+                return None;
+            }
+            crossings.push((at, hit.triangle));
+            travelled = at;
+        }
+        if crossings.is_empty() {
+            return Some(Vec::new());
+        }
+        let mut out = Vec::with_capacity(crossings.len());
+        let mut amplitude = 1.0;
+        let mut i = 0;
+        while i < crossings.len() {
+            let (at, tri) = crossings[i];
+            let normal = self.prepared.tri_normal[tri as usize];
+            let entering = dir.dot(normal) < 0.0;
+            let paired_exit = crossings.get(i + 1).filter(|(_, t2)| {
+                entering && dir.dot(self.prepared.tri_normal[*t2 as usize]) > 0.0 && self.material(*t2) == self.material(tri)
+            });
+            let inside = match paired_exit {
+                Some((at2, _)) => at2 - at,
+                None => tcfg.unpaired_thickness_m,
+            };
+            let mut push = |at: f64, tri: u32, inside: f64| {
+                let material = self.material(tri);
+                let incidence = dir.dot(self.prepared.tri_normal[tri as usize]).abs().min(1.0).acos();
+                let radio = &self.world.materials[material as usize].radio;
+                amplitude *= radio_crossing(radio, tcfg.reference_frequency_hz, incidence, inside, Polarization::Mean).norm();
+                out.push(Interaction {
+                    kind: InteractionKind::Transmission,
+                    triangle: tri,
+                    material,
+                    incidence_rad: incidence,
+                    point_m: (a + dir * at).0,
+                    inside_material_m: inside,
+                    aperture: None,
+                });
+            };
+            push(at, tri, inside);
+            if let Some(&(at2, tri2)) = paired_exit {
+                push(at2, tri2, 0.0);
+                i += 1;
+            }
+            i += 1;
+        }
+        (amplitude >= self.cfg.min_relative_amplitude).then_some(out)
+    }
+
+    fn direct_path(&self, r: usize) -> Option<Path> {
+        let (e, rx) = (self.emitter_position(), self.receiver_position(r));
+        let length = (rx - e).norm();
+        if length < 1e-3 {
+            return None;
+        }
+        let interactions = self.transit(e, rx)?;
+        Some(self.make_path(r, &[e, rx], interactions, 0, 1.0, 1.0))
+    }
+
+    /// Assembles a path through `points` (emitter, interaction points…, receiver).
+    fn make_path(&self, r: usize, points: &[V3], interactions: Vec<Interaction>, order: u32, diffuse_weight: f64, divergence: f64) -> Path {
+        let length: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let departure = (points[1] - points[0]).unit();
+        let arrival = (points[points.len() - 2] - points[points.len() - 1]).unit();
+        Path {
+            receiver: r,
+            length_m: length,
+            delay_s: length / self.speed_m_s,
+            order,
+            departure_local: self.emitter.to_local_direction(departure.0),
+            arrival_local: self.receivers[r].to_local_direction(arrival.0),
+            interactions,
+            diffuse_weight,
+            divergence,
+        }
+    }
+
+    /// Upper bound of the path's amplitude over frequency (surface coefficients ≤ 1, scattering and
+    /// crossings at their bounds).
+    fn amplitude_bound(&self, p: &Path) -> f64 {
+        let mut a = p.diffuse_weight * p.divergence / p.length_m.max(1e-9);
+        for i in &p.interactions {
+            match i.kind {
+                InteractionKind::Specular => {}
+                InteractionKind::Diffuse => a *= self.prepared.material_scatter_bound[i.material as usize],
+                InteractionKind::Transmission => {
+                    let radio = &self.world.materials[i.material as usize].radio;
+                    a *= radio_crossing(radio, self.cfg.transmission.reference_frequency_hz, i.incidence_rad, i.inside_material_m, Polarization::Mean).norm();
+                }
+            }
+        }
+        a
+    }
+
+    /// Element (plane or sphere id) hit by a triangle.
+    fn element(&self, triangle: u32) -> u32 {
+        self.prepared.tri_element[triangle as usize]
+    }
+
+    /// Outward surface normal at `point` on the hit triangle: the analytic sphere normal, or the face normal.
+    fn surface_normal(&self, triangle: u32, point: V3) -> V3 {
+        let e = self.element(triangle);
+        if e != NO_ELEMENT && e >= SPHERE_BASE {
+            let s = &self.prepared.spheres[(e - SPHERE_BASE) as usize];
+            (point - s.centre).unit()
+        } else {
+            self.prepared.tri_normal[triangle as usize]
+        }
+    }
+
+    /// All candidate element sequences (plane / sphere ids, emitter first), deduplicated and sorted.
+    fn candidate_sequences(&self) -> Vec<Vec<u32>> {
+        let planes = self.prepared.planes.len();
+        let spheres = self.prepared.spheres.len();
+        let max_order = self.cfg.max_order as usize;
+        let mut set: BTreeSet<Vec<u32>> = BTreeSet::new();
+        let mut exhaustive = vec![false; max_order + 1];
+        // Exhaustive enumeration per order where affordable.
+        for order in 1..=max_order {
+            let count = if order == 1 {
+                Some(planes + spheres)
+            } else {
+                (planes.saturating_sub(1)).checked_pow(order as u32 - 1).and_then(|c| c.checked_mul(planes))
+            };
+            if count.is_some_and(|c| c <= self.cfg.exhaustive_sequence_limit) {
+                exhaustive[order] = true;
+                if order == 1 {
+                    set.extend((0..planes as u32).map(|p| vec![p]));
+                    set.extend((0..spheres as u32).map(|s| vec![SPHERE_BASE + s]));
+                } else {
+                    let mut seq = vec![0u32; order];
+                    enumerate_sequences(planes as u32, 0, &mut seq, &mut set);
+                }
+            }
+        }
+        if exhaustive[1..].iter().all(|&e| e) || self.cfg.discovery_rays == 0 {
+            return set.into_iter().collect();
+        }
+        // Discovery by ray launching from the emitter and (reversed) from distant receivers.
+        let mut seeds: Vec<(V3, bool)> = vec![(self.emitter_position(), false)];
+        if self.cfg.discover_from_receivers {
+            for r in 0..self.receivers.len() {
+                let p = self.receiver_position(r);
+                if seeds.iter().all(|(s, _)| (*s - p).norm() > 0.05) {
+                    seeds.push((p, true));
+                }
+            }
+        }
+        let rays = fibonacci_sphere(self.cfg.discovery_rays);
+        let found: Vec<Vec<Vec<u32>>> = seeds
+            .iter()
+            .flat_map(|&(origin, reversed)| rays.iter().map(move |&d| (origin, d, reversed)))
+            .collect::<Vec<_>>()
+            .par_iter()
+            .map(|&(origin, dir, reversed)| {
+                let mut out = Vec::new();
+                let mut prefix = Vec::with_capacity(max_order);
+                self.discover(origin, dir, self.cfg.max_path_length_m, self.cfg.transmission.max_crossings, &mut prefix, &exhaustive, &mut out);
+                if reversed {
+                    for s in &mut out {
+                        s.reverse();
+                    }
+                }
+                out
+            })
+            .collect();
+        for seqs in found {
+            set.extend(seqs);
+        }
+        set.into_iter().collect()
+    }
+
+    /// Follows one discovery ray, recording every element-sequence prefix of non-exhaustive orders.
+    #[allow(clippy::too_many_arguments)]
+    fn discover(&self, origin: V3, dir: V3, budget_m: f64, crossings_left: u32, prefix: &mut Vec<u32>, exhaustive: &[bool], out: &mut Vec<Vec<u32>>) {
+        if prefix.len() >= self.cfg.max_order as usize || budget_m <= 0.0 {
+            return;
+        }
+        let Some(hit) = self.cast(origin, dir, budget_m) else { return };
+        let point = origin + dir * hit.distance_m;
+        let element = self.element(hit.triangle);
+        let remaining = budget_m - hit.distance_m;
+        let t = &self.cfg.transmission;
+        if t.enabled && crossings_left > 0 && self.prepared.material_transmits[self.material(hit.triangle) as usize] {
+            self.discover(point, dir, remaining, crossings_left - 1, prefix, exhaustive, out);
+        }
+        if element == NO_ELEMENT {
+            return;
+        }
+        prefix.push(element);
+        if !exhaustive[prefix.len()] {
+            out.push(prefix.clone());
+        }
+        let n = self.surface_normal(hit.triangle, point);
+        let reflected = dir - n * (2.0 * dir.dot(n));
+        // Curved elements only reflect at first order: stop there.
+        if element < SPHERE_BASE {
+            self.discover(point, reflected, remaining, crossings_left, prefix, exhaustive, out);
+        }
+        prefix.pop();
+    }
+
+    /// Builds and validates the specular path of `seq` to receiver `r` by image sources.
+    fn specular_path(&self, seq: &[u32], r: usize) -> Option<Path> {
+        let e = self.emitter_position();
+        let rx = self.receiver_position(r);
+        if seq.len() == 1 && seq[0] >= SPHERE_BASE {
+            return self.sphere_path(seq[0] - SPHERE_BASE, r);
+        }
+        if seq.iter().any(|&s| s >= SPHERE_BASE) {
+            return None;
+        }
+        let planes = &self.prepared.planes;
+        let k = seq.len();
+        // Images I_0 = E, I_j = mirror of I_{j−1} in plane j.
+        let mut images = Vec::with_capacity(k + 1);
+        images.push(e);
+        for &p in seq {
+            let last = *images.last().expect("images start with the emitter");
+            images.push(planes[p as usize].mirror(last));
+        }
+        // Back-trace from the receiver.
+        let mut points = vec![V3::ZERO; k + 2];
+        points[0] = e;
+        points[k + 1] = rx;
+        let mut triangles = vec![0u32; k];
+        let mut target = rx;
+        for j in (0..k).rev() {
+            let plane = &planes[seq[j] as usize];
+            let image = images[j + 1];
+            let (sa, sb) = (plane.signed_distance(target), plane.signed_distance(image));
+            if !(sa * sb < 0.0) {
+                return None;
+            }
+            let t = sa / (sa - sb);
+            let q = target + (image - target) * t;
+            let local = plane.locate(plane.to_2d(q), FACE_TOLERANCE_M)?;
+            triangles[j] = plane.triangles[local];
+            points[j + 1] = q;
+            target = q;
+        }
+        let length: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        if length > self.cfg.max_path_length_m {
+            return None;
+        }
+        // Validate segments and assemble the interactions.
+        let mut interactions = Vec::with_capacity(k);
+        let mut travelled = 0.0;
+        for j in 0..=k {
+            interactions.extend(self.transit(points[j], points[j + 1])?);
+            if j == k {
+                break;
+            }
+            let (prev, q, next) = (points[j], points[j + 1], points[j + 2]);
+            travelled += (q - prev).norm();
+            let plane = &planes[seq[j] as usize];
+            let incoming = (q - prev).unit();
+            let cos_i = incoming.dot(plane.normal).abs().min(1.0);
+            let aperture = self.cfg.finite_aperture.then(|| {
+                aperture(plane, q, incoming, cos_i, travelled, length - travelled, &plane.tri_component, triangles[j], &plane.triangles)
+            });
+            let _ = next;
+            interactions.push(Interaction {
+                kind: InteractionKind::Specular,
+                triangle: triangles[j],
+                material: self.material(triangles[j]),
+                incidence_rad: cos_i.acos(),
+                point_m: q.0,
+                inside_material_m: 0.0,
+                aperture,
+            });
+        }
+        Some(self.make_path(r, &points, interactions, k as u32, 1.0, 1.0))
+    }
+
+    /// First-order specular reflection off an analytic sphere, with geometric-optics divergence.
+    fn sphere_path(&self, sphere: u32, r: usize) -> Option<Path> {
+        let s = &self.prepared.spheres[sphere as usize];
+        let e = self.emitter_position();
+        let rx = self.receiver_position(r);
+        if (e - s.centre).norm() <= s.radius_m || (rx - s.centre).norm() <= s.radius_m {
+            return None;
+        }
+        // Specular point: the unit normal u bisecting the directions to emitter and receiver (fixed point).
+        let mut u = ((e - s.centre).unit() + (rx - s.centre).unit()).unit();
+        if u.norm() < 0.5 {
+            return None; // emitter and receiver on opposite sides: forward scattering, not a reflection
+        }
+        for _ in 0..100 {
+            let p = s.centre + u * s.radius_m;
+            let next = ((e - p).unit() + (rx - p).unit()).unit();
+            let change = (next - u).norm();
+            u = next;
+            if change < 1e-14 {
+                break;
+            }
+        }
+        let q = s.centre + u * s.radius_m;
+        let (s1, s2) = ((q - e).norm(), (rx - q).norm());
+        let cos_i = ((e - q).unit().dot(u)).clamp(0.0, 1.0);
+        if cos_i <= 1e-6 {
+            return None;
+        }
+        let mut interactions = self.transit(e, q)?;
+        // GO principal radii of the reflected wavefront (plane of incidence and across it).
+        let a = s.radius_m;
+        let rho1 = 1.0 / (1.0 / s1 + 2.0 / (a * cos_i));
+        let rho2 = 1.0 / (1.0 / s1 + 2.0 * cos_i / a);
+        let divergence = (s1 + s2) / s1 * (rho1 * rho2 / ((rho1 + s2) * (rho2 + s2))).sqrt();
+        let triangle = self
+            .cast(q + u * 0.01, -u, 0.01 + s.radius_m)
+            .map(|h| h.triangle)
+            .filter(|t| s.triangles.contains(t))
+            .unwrap_or(s.triangles[0]);
+        interactions.push(Interaction {
+            kind: InteractionKind::Specular,
+            triangle,
+            material: self.material(triangle),
+            incidence_rad: cos_i.acos(),
+            point_m: q.0,
+            inside_material_m: 0.0,
+            aperture: None,
+        });
+        interactions.extend(self.transit(q, rx)?);
+        Some(self.make_path(r, &[e, q, rx], interactions, 1, 1.0, divergence))
+    }
+
+    /// Diffuse rain of one ray of solid angle `solid_angle_sr` along world direction `dir`.
+    fn diffuse_paths(&self, dir: V3, solid_angle_sr: f64) -> Vec<Path> {
+        let mut out = Vec::new();
+        let mut points = vec![self.emitter_position()];
+        let mut interactions: Vec<Interaction> = Vec::new();
+        let mut dir = dir;
+        let mut travelled = 0.0;
+        for bounce in 1..=self.cfg.diffuse.max_order {
+            let origin = *points.last().expect("points start at the emitter");
+            let Some(hit) = self.cast(origin, dir, self.cfg.max_path_length_m - travelled) else { break };
+            let q = origin + dir * hit.distance_m;
+            travelled += hit.distance_m;
+            let mut n = self.surface_normal(hit.triangle, q);
+            if n.dot(dir) > 0.0 {
+                n = -n; // the side the ray came from
+            }
+            let reflected = dir - n * (2.0 * dir.dot(n));
+            let material = self.material(hit.triangle);
+            let incidence = (-dir.dot(n)).clamp(0.0, 1.0).acos();
+            points.push(q);
+            if self.prepared.material_scatter_bound[material as usize] > 0.0 {
+                for r in 0..self.receivers.len() {
+                    let rx = self.receiver_position(r);
+                    let to_rx = rx - q;
+                    let r2 = to_rx.norm();
+                    if r2 < 1e-6 || to_rx.dot(n) <= 0.0 {
+                        continue;
+                    }
+                    let out_dir = to_rx * (1.0 / r2);
+                    let density = self.cfg.diffuse.lobe.density_per_sr(out_dir, n, reflected);
+                    if density <= 0.0 {
+                        continue;
+                    }
+                    let Some(tail) = self.transit(q, rx) else { continue };
+                    let total = travelled + r2;
+                    // Energy: the tube carries ΔΩ (re 1 m); the lobe sends density·ΔΩ per sr; at r2 the
+                    // intensity is density·ΔΩ / r2². Amplitude = weight / total length.
+                    let weight = (solid_angle_sr * density).sqrt() * total / r2;
+                    let mut all = interactions.clone();
+                    all.push(Interaction {
+                        kind: InteractionKind::Diffuse,
+                        triangle: hit.triangle,
+                        material,
+                        incidence_rad: incidence,
+                        point_m: q.0,
+                        inside_material_m: 0.0,
+                        aperture: None,
+                    });
+                    all.extend(tail);
+                    let mut pts = points.clone();
+                    pts.push(rx);
+                    out.push(self.make_path(r, &pts, all, bounce, weight, 1.0));
+                }
+            }
+            interactions.push(Interaction {
+                kind: InteractionKind::Specular,
+                triangle: hit.triangle,
+                material,
+                incidence_rad: incidence,
+                point_m: q.0,
+                inside_material_m: 0.0,
+                aperture: None,
+            });
+            dir = reflected;
+        }
+        out
+    }
+}
+
+/// All plane sequences of `seq.len()` without immediate repeats, written into `set`.
+fn enumerate_sequences(planes: u32, depth: usize, seq: &mut Vec<u32>, set: &mut BTreeSet<Vec<u32>>) {
+    if depth == seq.len() {
+        set.insert(seq.clone());
+        return;
+    }
+    for p in 0..planes {
+        if depth > 0 && seq[depth - 1] == p {
+            continue;
+        }
+        seq[depth] = p;
+        enumerate_sequences(planes, depth + 1, seq, set);
+    }
+}
+
+/// The finite-face Fresnel aperture of a specular reflection at `q` on `plane` (see [`FresnelAperture`]).
+#[allow(clippy::too_many_arguments)]
+fn aperture(
+    plane: &prepared::Plane,
+    q: V3,
+    incoming: V3,
+    cos_i: f64,
+    r1: f64,
+    r2: f64,
+    tri_component: &[u32],
+    triangle: u32,
+    plane_triangles: &[u32],
+) -> FresnelAperture {
+    let n = plane.normal;
+    let tangential = incoming - n * incoming.dot(n);
+    let u = if tangential.norm() > 1e-9 { tangential.unit() } else { plane.e1 };
+    let v = n.cross(u);
+    let p2 = plane.to_2d(q);
+    let u2 = [u.dot(plane.e1), u.dot(plane.e2)];
+    let v2 = [v.dot(plane.e1), v.dot(plane.e2)];
+    let (mut a1, mut a2) = plane.chord(p2, u2);
+    let (mut b1, mut b2) = plane.chord(p2, v2);
+    // Shrink the chord rectangle to the face's area when the face is smaller than it.
+    let local = plane_triangles.iter().position(|&t| t == triangle).unwrap_or(0);
+    let area = plane.component_area_m2[tri_component[local] as usize];
+    let rect = (a2 - a1) * (b2 - b1);
+    if rect > area && rect > 0.0 {
+        let s = (area / rect).sqrt();
+        (a1, a2, b1, b2) = (a1 * s, a2 * s, b1 * s, b2 * s);
+    }
+    let inv = 1.0 / r1.max(1e-9) + 1.0 / r2.max(1e-9);
+    let su = (2.0 * cos_i * cos_i * inv).sqrt();
+    let sv = (2.0 * inv).sqrt();
+    FresnelAperture { u_edges_sqrt_m: [a1 * su, a2 * su], v_edges_sqrt_m: [b1 * sv, b2 * sv] }
 }

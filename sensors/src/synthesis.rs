@@ -1,1 +1,538 @@
-//! (in progress)
+//! Synthesis of received waveforms from many propagation paths, with exact fractional delays and no FFT
+//! per path.
+//!
+//! The received signal is y(t) = Σ_p (h_p ∗ x)(t − τ_p): the transmitted pulse x filtered by each path's
+//! response a_p(f) (emitter gain at departure × receiver gain at arrival × path transfer, BatSLAM eq. 1–6)
+//! and delayed by its delay τ_p. In the frequency domain, Y(f) = X(f) Σ_p a_p(f) e^{−j2πfτ_p}.
+//!
+//! a_p(f) is smooth in frequency (the delay is taken out), so it is evaluated at B band centres f_b only
+//! and interpolated linearly between them with hat weights w_b(f) (Σ_b w_b = 1):
+//! Y(f) = Σ_b X(f) w_b(f) T_b(f), T_b(f) = Σ_p a_{p,b} e^{−j2πfτ_p}.
+//! Each T_b is needed only within ±Δ (the band spacing) of f_b, so it is computed at complex baseband:
+//! T_b(f_b + ν) = Σ_p (a_{p,b} e^{−j2π f_b τ_p}) e^{−j2πντ_p}, the spectrum of an impulse train at a low
+//! rate r ≥ 4Δ whose impulses sit at the exact (fractional) delays, laid down with a Kaiser-windowed sinc
+//! kernel (flat to ±r/4, images suppressed beyond 3r/4). Per pulse this costs P·B·L multiply-adds (L kernel
+//! taps), B short complex FFTs, one pass over the signal band and one inverse real FFT; all plans and
+//! buffers are made once in [`Synthesizer::new`].
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use realfft::{ComplexToReal, RealFftPlanner};
+use rustfft::num_complex::Complex64;
+use rustfft::{Fft, FftPlanner};
+
+use crate::config::ConfigError;
+use crate::waveform::SampledWaveform;
+
+/// Tuning of the synthesis (band count and kernel length); the defaults keep the error below −60 dB.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SynthesisConfig {
+    /// Number B of band centres at which each path's response is evaluated (≥ 1) per pulse.
+    pub bands: usize,
+    /// Taps L of the fractional-delay kernel (even, 4–64).
+    pub kernel_taps: usize,
+    /// Spectrum level below the transmit spectrum's peak (power, dB, negative) that bounds the signal band.
+    pub spectrum_floor_db: f64,
+}
+
+impl Default for SynthesisConfig {
+    fn default() -> Self {
+        SynthesisConfig { bands: 12, kernel_taps: 12, spectrum_floor_db: -60.0 }
+    }
+}
+
+impl SynthesisConfig {
+    /// Checks the parameters; `field` is the config path used in messages.
+    pub fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        if !(1..=256).contains(&self.bands) {
+            return Err(ConfigError::new(format!("{field}.bands"), format!("must be 1–256, got {}", self.bands)));
+        }
+        if self.kernel_taps % 2 != 0 || !(4..=64).contains(&self.kernel_taps) {
+            return Err(ConfigError::new(format!("{field}.kernel_taps"), format!("must be even and 4–64, got {}", self.kernel_taps)));
+        }
+        if !(self.spectrum_floor_db.is_finite() && self.spectrum_floor_db < -10.0) {
+            return Err(ConfigError::new(
+                format!("{field}.spectrum_floor_db"),
+                format!("must be below −10 dB, got {}", self.spectrum_floor_db),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Kaiser-windowed sinc h(x) = sinc(x)·I0(β√(1 − (2x/L)²))/I0(β), tabulated for linear interpolation.
+#[derive(Clone, Debug)]
+struct FractionalDelayKernel {
+    taps: usize,
+    per_unit: usize,
+    table: Vec<f64>,
+}
+
+impl FractionalDelayKernel {
+    /// Kaiser β for about 80 dB stop-band attenuation (Kaiser's formula 0.1102 (A − 8.7)).
+    const BETA: f64 = 7.857;
+    /// Table points per unit of the argument.
+    const PER_UNIT: usize = 512;
+
+    fn new(taps: usize) -> Self {
+        let half = taps as f64 / 2.0;
+        let i0_beta = bessel_i0(Self::BETA);
+        let n = taps * Self::PER_UNIT + 2;
+        let table = (0..n)
+            .map(|i| {
+                let x = -half + i as f64 / Self::PER_UNIT as f64;
+                let u = x / half;
+                if u.abs() >= 1.0 {
+                    return 0.0;
+                }
+                let sinc = if x.abs() < 1e-12 { 1.0 } else { (PI * x).sin() / (PI * x) };
+                sinc * bessel_i0(Self::BETA * (1.0 - u * u).sqrt()) / i0_beta
+            })
+            .collect();
+        FractionalDelayKernel { taps, per_unit: Self::PER_UNIT, table }
+    }
+
+    /// Taps for a delay with fractional part `frac` ∈ [0, 1): tap l multiplies sample m0 − L/2 + 1 + l.
+    #[inline]
+    fn fill(&self, frac: f64, out: &mut [f64]) {
+        // Argument x_l = l − (L/2 − 1) − frac; table index (x + L/2)·per_unit = (l + 1 − frac)·per_unit.
+        let pos0 = (1.0 - frac) * self.per_unit as f64;
+        let i0 = pos0.floor();
+        let t = pos0 - i0;
+        let base = i0 as usize;
+        for (l, o) in out.iter_mut().enumerate().take(self.taps) {
+            let i = base + l * self.per_unit;
+            *o = self.table[i] + t * (self.table[i + 1] - self.table[i]);
+        }
+    }
+}
+
+/// Modified Bessel function I0 by its power series (enough terms for x ≤ 30).
+fn bessel_i0(x: f64) -> f64 {
+    let q = 0.25 * x * x;
+    let mut term = 1.0;
+    let mut sum = 1.0;
+    for k in 1..200 {
+        term *= q / (k as f64 * k as f64);
+        sum += term;
+        if term < 1e-17 * sum {
+            break;
+        }
+    }
+    sum
+}
+
+/// Smallest even n ≥ `at_least` of the form 2^a 3^b 5^c (fast FFT sizes).
+pub fn fft_friendly_len(at_least: usize) -> usize {
+    let mut n = at_least.max(2);
+    loop {
+        if n % 2 == 0 {
+            let mut m = n;
+            for p in [2, 3, 5] {
+                while m % p == 0 {
+                    m /= p;
+                }
+            }
+            if m == 1 {
+                return n;
+            }
+        }
+        n += 1;
+    }
+}
+
+/// Plans and buffers to synthesise channels of one transmitted pulse at one sample rate.
+pub struct Synthesizer {
+    fs_hz: f64,
+    fft_len: usize,
+    window_start_s: f64,
+    grid_start_s: f64,
+    output_offset: usize,
+    output_len: usize,
+    band_bins: Vec<usize>,
+    band_centres_hz: Vec<f64>,
+    band_spacing_bins: usize,
+    /// Per band: first bin of its support and X·H_rx·w_b over the support.
+    band_spectra: Vec<(usize, Vec<Complex64>)>,
+    baseband_len: usize,
+    /// Baseband samples per second of grid time (r = M·df).
+    baseband_rate_hz: f64,
+    delay_range_s: (f64, f64),
+    kernel: FractionalDelayKernel,
+    baseband_fft: Arc<dyn Fft<f64>>,
+    inverse_fft: Arc<dyn ComplexToReal<f64>>,
+    trains: Vec<Complex64>,
+    spectrum: Vec<Complex64>,
+    time: Vec<f64>,
+    fft_scratch: Vec<Complex64>,
+    inverse_scratch: Vec<Complex64>,
+    taps: Vec<f64>,
+}
+
+impl Synthesizer {
+    /// Plans the synthesis of `output_len` samples at `waveform.fs_hz` starting at `window_start_s` (time
+    /// after the emission reference), for the transmitted `waveform` and the receiver's analog response
+    /// `receiver_response(f_hz)` (filters; use `|_| 1` for none) whose impulse response lasts about
+    /// `receiver_tail_s`. `field` names the sensor config in errors.
+    pub fn new(
+        waveform: &SampledWaveform,
+        window_start_s: f64,
+        output_len: usize,
+        config: &SynthesisConfig,
+        receiver_response: &dyn Fn(f64) -> Complex64,
+        receiver_tail_s: f64,
+        field: &str,
+    ) -> Result<Synthesizer, ConfigError> {
+        config.validate(&format!("{field}.synthesis"))?;
+        let fs = waveform.fs_hz;
+        let x_len = waveform.samples.len();
+        if x_len == 0 || waveform.samples.iter().all(|v| *v == 0.0) {
+            return Err(ConfigError::new(format!("{field}.pulses"), "the sampled waveform is empty"));
+        }
+        let mut real_planner = RealFftPlanner::<f64>::new();
+        // Signal band from a trial spectrum of the waveform alone.
+        let (band_lo_hz, band_hi_hz) = {
+            let n = fft_friendly_len(4 * x_len + 64);
+            let spectrum = waveform_spectrum(waveform, n, &mut real_planner);
+            let (lo, hi) = band_edges(&spectrum, config.spectrum_floor_db, |k| receiver_response(k as f64 * fs / n as f64))
+                .ok_or_else(|| ConfigError::new(format!("{field}.pulses"), "empty signal band"))?;
+            (lo as f64 * fs / n as f64, hi as f64 * fs / n as f64)
+        };
+        let bands = config.bands;
+        let spacing_hz = if bands > 1 { (band_hi_hz - band_lo_hz) / (bands - 1) as f64 } else { 0.5 * (band_hi_hz - band_lo_hz) };
+        let spacing_hz = spacing_hz.max(fs * 1e-6);
+        // Time margins: kernel half-length (L/2)/r with r ≥ 4Δ, the hat-weight sinc² tails (a few 1/Δ),
+        // the receiver filter's tail.
+        let tails_s = config.kernel_taps as f64 / (8.0 * spacing_hz) + 4.0 / spacing_hz + receiver_tail_s;
+        let pad = 2 * (tails_s * fs).ceil() as usize + 16;
+        let x_first = waveform.first_index;
+        let x_last = x_first + x_len as i64 - 1;
+        let x_span = x_len;
+        let output_offset = x_span + pad;
+        let fft_len = fft_friendly_len(output_offset + output_len + x_span + pad);
+        let df = fs / fft_len as f64;
+        let grid_start_s = window_start_s - output_offset as f64 / fs;
+        // Exact signal spectrum on the synthesis grid.
+        let x_spectrum = waveform_spectrum(waveform, fft_len, &mut real_planner);
+        let (k_lo, k_hi) = band_edges(&x_spectrum, config.spectrum_floor_db, |k| receiver_response(k as f64 * df))
+            .ok_or_else(|| ConfigError::new(format!("{field}.pulses"), "empty signal band"))?;
+        let nyquist_bin = fft_len / 2;
+        let (band_bins, spacing_bins) = if bands == 1 {
+            let centre = (k_lo + k_hi) / 2;
+            (vec![centre], (centre - k_lo).max(k_hi - centre).max(1))
+        } else {
+            let s = (k_hi - k_lo).div_ceil(bands - 1).max(1);
+            let first = ((k_lo + k_hi) as i64 - (s * (bands - 1)) as i64) / 2;
+            let first = first.max(1) as usize;
+            ((0..bands).map(|b| (first + b * s).min(nyquist_bin)).collect(), s)
+        };
+        let baseband_len = (4 * spacing_bins + 4).next_power_of_two().max(16);
+        let baseband_rate_hz = baseband_len as f64 * df;
+        // Band spectra X·H·w_b over each band's support.
+        let mut band_spectra = Vec::with_capacity(bands);
+        for b in 0..bands {
+            let kb = band_bins[b];
+            let start = if b == 0 { k_lo.min(kb) } else { band_bins[b - 1].max(k_lo) };
+            let end = if b + 1 == bands { k_hi.max(kb) } else { band_bins[b + 1].min(k_hi) };
+            let mut values = Vec::with_capacity(end + 1 - start.min(end + 1));
+            for k in start..=end.min(nyquist_bin) {
+                let w = if bands == 1 {
+                    1.0
+                } else if k < kb {
+                    if b == 0 { 1.0 } else { (k - band_bins[b - 1]) as f64 / spacing_bins as f64 }
+                } else if b + 1 == bands {
+                    1.0
+                } else {
+                    (band_bins[b + 1] - k) as f64 / spacing_bins as f64
+                };
+                values.push(x_spectrum[k] * receiver_response(k as f64 * df) * w);
+            }
+            band_spectra.push((start, values));
+        }
+        let band_centres_hz = band_bins.iter().map(|k| *k as f64 * df).collect();
+        // Paths whose delays lie outside this range contribute nothing to the output window.
+        let delay_range_s = (
+            window_start_s - (x_last as f64 + pad as f64 / 2.0) / fs,
+            window_start_s + (output_len as f64 - x_first as f64 + pad as f64 / 2.0) / fs,
+        );
+        let mut planner = FftPlanner::<f64>::new();
+        let baseband_fft = planner.plan_fft_forward(baseband_len);
+        let inverse_fft = real_planner.plan_fft_inverse(fft_len);
+        let fft_scratch = vec![Complex64::new(0.0, 0.0); baseband_fft.get_inplace_scratch_len()];
+        let inverse_scratch = inverse_fft.make_scratch_vec();
+        Ok(Synthesizer {
+            fs_hz: fs,
+            fft_len,
+            window_start_s,
+            grid_start_s,
+            output_offset,
+            output_len,
+            band_bins,
+            band_centres_hz,
+            band_spacing_bins: spacing_bins,
+            band_spectra,
+            baseband_len,
+            baseband_rate_hz,
+            delay_range_s,
+            kernel: FractionalDelayKernel::new(config.kernel_taps),
+            baseband_fft,
+            inverse_fft,
+            trains: vec![Complex64::new(0.0, 0.0); bands * baseband_len],
+            spectrum: vec![Complex64::new(0.0, 0.0); fft_len / 2 + 1],
+            time: vec![0.0; fft_len],
+            fft_scratch,
+            inverse_scratch,
+            taps: vec![0.0; config.kernel_taps],
+        })
+    }
+
+    /// Frequencies f_b at which each path's response must be given, Hz (increasing).
+    pub fn band_centres_hz(&self) -> &[f64] {
+        &self.band_centres_hz
+    }
+
+    /// Number of bands B.
+    pub fn bands(&self) -> usize {
+        self.band_bins.len()
+    }
+
+    /// Output sample rate, Hz.
+    pub fn fs_hz(&self) -> f64 {
+        self.fs_hz
+    }
+
+    /// Time of output sample 0 after the emission reference, s.
+    pub fn window_start_s(&self) -> f64 {
+        self.window_start_s
+    }
+
+    /// Samples per output channel.
+    pub fn output_len(&self) -> usize {
+        self.output_len
+    }
+
+    /// FFT length of the synthesis grid (for reports and benchmarks).
+    pub fn fft_len(&self) -> usize {
+        self.fft_len
+    }
+
+    /// Delays (s) outside this range contribute nothing to the output window and are skipped.
+    pub fn delay_range_s(&self) -> (f64, f64) {
+        self.delay_range_s
+    }
+
+    /// Synthesises one channel: path p has delay `delays_s[p]` and complex response `gains[p·B + b]` at
+    /// band centre b. Writes `output_len` samples to `out`.
+    pub fn synthesise(&mut self, delays_s: &[f64], gains: &[Complex64], out: &mut [f64]) {
+        let bands = self.bands();
+        assert_eq!(gains.len(), delays_s.len() * bands, "gains must hold B values per path");
+        assert_eq!(out.len(), self.output_len, "output buffer length");
+        let m_len = self.baseband_len;
+        let taps = self.kernel.taps;
+        let half = taps / 2;
+        self.trains.iter_mut().for_each(|c| *c = Complex64::new(0.0, 0.0));
+        let df = self.fs_hz / self.fft_len as f64;
+        let k0 = self.band_bins[0] as f64;
+        let spacing = self.band_spacing_bins as f64;
+        let (lo, hi) = self.delay_range_s;
+        for (p, &tau) in delays_s.iter().enumerate() {
+            if !(tau >= lo && tau <= hi) {
+                continue;
+            }
+            let delta = tau - self.grid_start_s;
+            // Baseband position d = δ·r; first tap at m0 − L/2 + 1.
+            let d = delta * self.baseband_rate_hz;
+            let m0 = d.floor();
+            self.kernel.fill(d - m0, &mut self.taps);
+            let first = (m0 as i64 - half as i64 + 1).rem_euclid(m_len as i64) as usize;
+            // e^{−j2π f_b δ} for f_b = (k0 + b·s)·df by recurrence.
+            let mut rot = Complex64::from_polar(1.0, -2.0 * PI * k0 * df * delta);
+            let step = Complex64::from_polar(1.0, -2.0 * PI * spacing * df * delta);
+            let g = &gains[p * bands..(p + 1) * bands];
+            for (b, gb) in g.iter().enumerate() {
+                let a = gb * rot;
+                rot *= step;
+                let row = &mut self.trains[b * m_len..(b + 1) * m_len];
+                if first + taps <= m_len {
+                    for (slot, h) in row[first..first + taps].iter_mut().zip(&self.taps) {
+                        *slot += a * *h;
+                    }
+                } else {
+                    for (l, h) in self.taps.iter().enumerate() {
+                        row[(first + l) % m_len] += a * *h;
+                    }
+                }
+            }
+        }
+        self.spectrum.iter_mut().for_each(|c| *c = Complex64::new(0.0, 0.0));
+        for b in 0..bands {
+            let row = &mut self.trains[b * m_len..(b + 1) * m_len];
+            self.baseband_fft.process_with_scratch(row, &mut self.fft_scratch);
+            let kb = self.band_bins[b];
+            let (start, values) = &self.band_spectra[b];
+            for (i, xw) in values.iter().enumerate() {
+                let k = start + i;
+                let m = (k as i64 - kb as i64).rem_euclid(m_len as i64) as usize;
+                self.spectrum[k] += xw * row[m];
+            }
+        }
+        let last = self.spectrum.len() - 1;
+        self.spectrum[0].im = 0.0;
+        self.spectrum[last].im = 0.0;
+        self.inverse_fft
+            .process_with_scratch(&mut self.spectrum, &mut self.time, &mut self.inverse_scratch)
+            .expect("buffers sized by the plan; DC and Nyquist imaginary parts cleared");
+        let scale = 1.0 / self.fft_len as f64;
+        for (o, y) in out.iter_mut().zip(&self.time[self.output_offset..self.output_offset + self.output_len]) {
+            *o = y * scale;
+        }
+    }
+}
+
+/// Spectrum of `waveform` (time origin at index 0, negative times wrapped) on an `n`-point grid.
+fn waveform_spectrum(waveform: &SampledWaveform, n: usize, planner: &mut RealFftPlanner<f64>) -> Vec<Complex64> {
+    let fft = planner.plan_fft_forward(n);
+    let mut input = vec![0.0; n];
+    for (i, v) in waveform.samples.iter().enumerate() {
+        let idx = (waveform.first_index + i as i64).rem_euclid(n as i64) as usize;
+        input[idx] += v;
+    }
+    let mut out = fft.make_output_vec();
+    fft.process(&mut input, &mut out).expect("buffers made by the plan");
+    out
+}
+
+/// First and last bin where |X·H|² is within `floor_db` of its peak.
+fn band_edges(spectrum: &[Complex64], floor_db: f64, response: impl Fn(usize) -> Complex64) -> Option<(usize, usize)> {
+    let power: Vec<f64> = spectrum.iter().enumerate().map(|(k, x)| (x * response(k)).norm_sqr()).collect();
+    let peak = power.iter().cloned().fold(0.0, f64::max);
+    if !(peak > 0.0) {
+        return None;
+    }
+    let threshold = peak * 10f64.powf(floor_db / 10.0);
+    let lo = power.iter().position(|p| *p >= threshold)?;
+    let hi = power.iter().rposition(|p| *p >= threshold)?;
+    Some((lo.max(1), hi.max(lo.max(1))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::waveform::{WaveformConfig, Window};
+
+    fn chirp() -> WaveformConfig {
+        WaveformConfig::HyperbolicChirp { start_hz: 100e3, end_hz: 20e3, duration_s: 3e-3, window: Window::Hamming, peak_amplitude: 1.0 }
+    }
+
+    fn radar_pulse() -> WaveformConfig {
+        WaveformConfig::GaussianPulse { centre_hz: 7.3e9, bandwidth_minus10db_hz: 3e9, peak_amplitude: 1.0 }
+    }
+
+    /// Reference: direct evaluation Σ_p a_p x(t − τ_p) of the analytic waveform (gains constant over f).
+    fn direct(w: &WaveformConfig, t0: f64, fs: f64, n: usize, paths: &[(f64, f64)]) -> Vec<f64> {
+        (0..n).map(|i| paths.iter().map(|(tau, a)| a * w.value_at(t0 + i as f64 / fs - tau)).sum()).collect()
+    }
+
+    fn max_abs(x: &[f64]) -> f64 {
+        x.iter().fold(0.0, |m, v| m.max(v.abs()))
+    }
+
+    #[test]
+    fn fractional_delays_match_direct_evaluation() {
+        for (w, fs, t0, n, bands) in [(chirp(), 500e3, 2e-3, 6000, 10), (radar_pulse(), 39e9, 1e-9, 1200, 6)] {
+            let sampled = w.sample(fs);
+            let synth_cfg = SynthesisConfig { bands, ..SynthesisConfig::default() };
+            let mut s = Synthesizer::new(&sampled, t0, n, &synth_cfg, &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
+            // Delays at arbitrary sub-sample positions inside the window.
+            let span = n as f64 / fs;
+            let paths: Vec<(f64, f64)> =
+                (0..7).map(|i| (t0 + span * (0.1 + 0.11 * i as f64) + 0.37 / fs * i as f64, 1.0 / (1.0 + i as f64))).collect();
+            let delays: Vec<f64> = paths.iter().map(|p| p.0).collect();
+            let gains: Vec<Complex64> = paths.iter().flat_map(|p| std::iter::repeat(Complex64::new(p.1, 0.0)).take(bands)).collect();
+            let mut out = vec![0.0; n];
+            s.synthesise(&delays, &gains, &mut out);
+            let reference = direct(&w, t0, fs, n, &paths);
+            let err: Vec<f64> = out.iter().zip(&reference).map(|(a, b)| a - b).collect();
+            let rel = max_abs(&err) / max_abs(&reference);
+            // Kernel, truncation of the spectrum at −60 dB and the sampled transmit pulse: below −50 dB.
+            assert!(rel < 3e-3, "fs {fs}: max error {rel:.2e} of peak");
+        }
+    }
+
+    #[test]
+    fn single_path_peak_lands_at_the_exact_sub_sample_delay() {
+        let fs = 39e9;
+        let w = radar_pulse();
+        let t0 = 0.0;
+        let n = 2600;
+        let mut s = Synthesizer::new(&w.sample(fs), t0, n, &SynthesisConfig { bands: 6, ..Default::default() }, &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
+        for frac in [0.0, 0.25, 0.5, 0.73] {
+            let tau = (1000.0 + frac) / fs;
+            let gains = vec![Complex64::new(1.0, 0.0); 6];
+            let mut out = vec![0.0; n];
+            s.synthesise(&[tau], &gains, &mut out);
+            // Envelope peak by the analytic signal is overkill: fit a parabola to the three largest samples
+            // of the squared signal's local energy (sum over a carrier period) around the maximum.
+            let energy: Vec<f64> = (0..n).map(|i| {
+                let lo = i.saturating_sub(3);
+                let hi = (i + 3).min(n - 1);
+                out[lo..=hi].iter().map(|v| v * v).sum::<f64>()
+            }).collect();
+            let (i_max, _) = energy.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap();
+            let (a, b, c) = (energy[i_max - 1], energy[i_max], energy[i_max + 1]);
+            let peak = i_max as f64 + 0.5 * (a - c) / (a - 2.0 * b + c);
+            assert!((peak - (1000.0 + frac)).abs() < 0.1, "frac {frac}: peak at {peak}");
+            // And the waveform itself matches the delayed pulse sample by sample.
+            let reference: Vec<f64> = (0..n).map(|i| w.value_at(i as f64 / fs - tau)).collect();
+            let err = out.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(err < 2e-3, "frac {frac}: max error {err}");
+        }
+    }
+
+    #[test]
+    fn frequency_dependent_gain_is_interpolated_between_bands() {
+        // A path whose gain rises linearly with frequency is reproduced exactly by the hat interpolation.
+        let fs = 500e3;
+        let w = chirp();
+        let n = 4000;
+        let t0 = 1e-3;
+        let mut s = Synthesizer::new(&w.sample(fs), t0, n, &SynthesisConfig::default(), &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
+        let tau = 3.3e-3 + 0.4 / fs;
+        let gains: Vec<Complex64> = s.band_centres_hz().iter().map(|f| Complex64::new(f / 60e3, 0.0)).collect();
+        let mut out = vec![0.0; n];
+        s.synthesise(&[tau], &gains, &mut out);
+        // Reference: gain f/60 kHz is the derivative operator / (2π·60 kHz) applied with a phase of −90°:
+        // a(f) = f/f_r ⇒ y(t) = (1/(2π f_r)) · H{x'}(t)… simpler: compare spectra bin by bin.
+        let mut planner = RealFftPlanner::<f64>::new();
+        let m = 8192;
+        let fft = planner.plan_fft_forward(m);
+        let mut a_in = vec![0.0; m];
+        a_in[..n].copy_from_slice(&out);
+        let mut a_out = fft.make_output_vec();
+        fft.process(&mut a_in, &mut a_out).unwrap();
+        let mut b_in = vec![0.0; m];
+        for i in 0..n {
+            b_in[i] = w.value_at(t0 + i as f64 / fs - tau);
+        }
+        let mut b_out = fft.make_output_vec();
+        fft.process(&mut b_in, &mut b_out).unwrap();
+        let peak = b_out.iter().map(|c| c.norm()).fold(0.0, f64::max);
+        let mut worst: f64 = 0.0;
+        for k in 0..m / 2 {
+            let f = k as f64 * fs / m as f64;
+            if (30e3..90e3).contains(&f) {
+                worst = worst.max((a_out[k] - b_out[k] * (f / 60e3)).norm() / peak);
+            }
+        }
+        assert!(worst < 5e-3, "worst spectral error {worst:.2e}");
+    }
+
+    #[test]
+    fn fft_friendly_lengths() {
+        assert_eq!(fft_friendly_len(1000), 1000);
+        assert_eq!(fft_friendly_len(1001), 1024);
+        assert_eq!(fft_friendly_len(29_300), 30_000);
+    }
+}

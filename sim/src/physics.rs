@@ -573,3 +573,38 @@ pub fn wrap_pi(a: f64) -> f64 {
     }
     r
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures;
+
+    fn wheel_speeds(robot: &RobotModel, v: f64, omega: f64) -> (f64, f64) {
+        let r = robot.wheel_radius_m;
+        let half = 0.5 * robot.track_m;
+        ((v - omega * half) / r, (v + omega * half) / r)
+    }
+
+    /// Drives with (v, ω) ramped up over `ramp_s`, held for `hold_s`; returns (pose, sim).
+    fn drive(v: f64, omega: f64, ramp_s: f64, hold_s: f64, start: Pose2) -> RobotPhysics {
+        let world = fixtures::open_room();
+        let robot = fixtures::pioneer_like();
+        let mut sim = RobotPhysics::new(&world, &robot, &PhysicsConfig::default(), start).expect("physics");
+        let steps = ((ramp_s + hold_s) / sim.dt_s()).round() as usize;
+        for _ in 0..steps {
+            let k = (sim.time_s() / ramp_s).min(1.0);
+            let (l, r) = wheel_speeds(&robot, k * v, k * omega);
+            sim.set_wheel_speeds(l, r);
+            sim.step();
+        }
+        sim
+    }
+
+    #[test]
+    fn debug_straight() {
+        let sim = drive(0.4, 0.0, 1.0, 9.0, Pose2 { x_m: 2.0, y_m: 5.0, yaw_rad: 0.0 });
+        let p = sim.chassis_pose();
+        let w = sim.wheel_angles();
+        println!("pose {p:?} height {} wheels {w:?} vel {:?} clearance {}", sim.chassis_height_m(), sim.chassis_velocity(), sim.clearance_m());
+    }
+}

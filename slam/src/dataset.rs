@@ -743,9 +743,12 @@ impl Dataset {
         w.finish().map(|_| ())
     }
 
-    /// Ground-truth poses with their times, for frames that have one.
-    pub fn ground_truth(&self) -> Vec<(f64, Pose2)> {
-        self.frames.iter().filter_map(|f| f.ground_truth.map(|p| (f.time_s, p))).collect()
+    /// Ground-truth poses with their times, for the frames that have one.
+    pub fn ground_truth(&self) -> Vec<crate::eval::StampedPose2> {
+        self.frames
+            .iter()
+            .filter_map(|f| f.ground_truth.map(|pose| crate::eval::StampedPose2 { time_s: f.time_s, pose }))
+            .collect()
     }
 }
 

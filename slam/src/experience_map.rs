@@ -1,1 +1,574 @@
-//! (in progress)
+//! The experience map: a graph of experiences, each a (pose cell centre, local view) pair placed in a
+//! planar map frame, joined by links that carry the odometric displacement between them (Milford &
+//! Wyeth's experience map as used by OpenRatSLAM; the humanoid seed §1.1 summarises it).
+//!
+//! An experience is created when the combination of the current view and the pose cell packet is new
+//! (no experience of that view lies within `match_threshold_cells` of the packet). Travelling to an
+//! existing experience adds a link if there is none; a link that closes a loop leaves the graph
+//! inconsistent, and graph relaxation spreads the inconsistency over the loop. The robot's pose is the
+//! current experience's pose composed with the odometry since the robot arrived there.
+//!
+//! This module is the graph and its primitives; which match counts as a loop closure, and when one is
+//! accepted, is decided by [`crate::loop_closure`] and [`crate::multi_em`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::Pose2;
+use crate::error::SlamError;
+use crate::pose_cells::{wrapped_difference_cells, PacketCentre};
+
+/// Parameters of one experience map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperienceMapConfig {
+    /// An experience matches when its view is the current one and its pose cell centre lies within
+    /// this distance of the packet, in cells (√(Δx² + Δy² + Δθ²); OpenRatSLAM exp_delta_pc_threshold 2).
+    pub match_threshold_cells: f64,
+    /// Fraction of a link's error corrected at each end per relaxation pass (OpenRatSLAM
+    /// exp_correction 0.5; above 0.5 the relaxation overshoots and is unstable).
+    pub correction: f64,
+    /// Relaxation passes over all links per step (OpenRatSLAM exp_loops 10; 20–100 in its datasets).
+    pub relaxation_iterations: usize,
+    /// Relaxation stops, until the next inconsistent link, once the largest correction of a pass is
+    /// below this, in metres (and the same number in radians for headings).
+    pub relaxation_tolerance_m: f64,
+}
+
+impl Default for ExperienceMapConfig {
+    fn default() -> Self {
+        Self { match_threshold_cells: 2.0, correction: 0.5, relaxation_iterations: 10, relaxation_tolerance_m: 1e-4 }
+    }
+}
+
+impl ExperienceMapConfig {
+    /// Checks every field; `prefix` is this config's path (e.g. `experience_map`).
+    pub fn validate(&self, prefix: &str) -> Result<(), SlamError> {
+        let e = |field: &str, message: &str| {
+            Err(SlamError::Config { field: format!("{prefix}.{field}"), message: message.into() })
+        };
+        if !(self.match_threshold_cells.is_finite() && self.match_threshold_cells > 0.0) {
+            return e("match_threshold_cells", "must be a positive number of cells");
+        }
+        if !(self.correction.is_finite() && self.correction > 0.0 && self.correction <= 0.5) {
+            return e("correction", "must be in (0, 0.5] (above 0.5 the relaxation is unstable)");
+        }
+        if self.relaxation_iterations > 10_000 {
+            return e("relaxation_iterations", "must be ≤ 10000 per step");
+        }
+        if !(self.relaxation_tolerance_m.is_finite() && self.relaxation_tolerance_m >= 0.0) {
+            return e("relaxation_tolerance_m", "must be a number ≥ 0 of metres");
+        }
+        Ok(())
+    }
+}
+
+/// Grid geometry the map needs to compare pose cell centres (wrap-around in all three axes).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseCellGrid {
+    /// Cells along x and along y.
+    pub dim_xy: usize,
+    /// Cells along θ.
+    pub dim_theta: usize,
+}
+
+impl PoseCellGrid {
+    /// Distance between two pose cell centres in cells, √(Δx² + Δy² + Δθ²) with wrap-around.
+    pub fn distance_cells(&self, a: &PacketCentre, b: &PacketCentre) -> f64 {
+        let dx = wrapped_difference_cells(a.x_cells, b.x_cells, self.dim_xy);
+        let dy = wrapped_difference_cells(a.y_cells, b.y_cells, self.dim_xy);
+        let dt = wrapped_difference_cells(a.theta_cells, b.theta_cells, self.dim_theta);
+        (dx * dx + dy * dy + dt * dt).sqrt()
+    }
+}
+
+/// One experience: a place as the robot experienced it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Experience {
+    /// Pose in the map frame (metres, radians); moved by relaxation.
+    pub pose: Pose2,
+    /// The local view (template) id seen here.
+    pub view_id: usize,
+    /// The pose cell packet centre when the experience was created.
+    pub pose_cell: PacketCentre,
+    /// Time of creation, in seconds of the run.
+    pub time_s: f64,
+    /// Indices (into [`ExperienceMap::links`]) of the links leaving this experience.
+    pub links_out: Vec<usize>,
+    /// Indices of the links arriving here.
+    pub links_in: Vec<usize>,
+}
+
+/// A directed link: the odometric displacement from one experience to another, in the from-experience
+/// frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Link {
+    pub from: usize,
+    pub to: usize,
+    /// Forward displacement in the from-experience frame, metres.
+    pub dx_m: f64,
+    /// Leftward displacement in the from-experience frame, metres.
+    pub dy_m: f64,
+    /// Heading change, radians in (−π, π].
+    pub dyaw_rad: f64,
+    /// Travel time, seconds.
+    pub dt_s: f64,
+    /// True for a loop closure link (it joins the current trajectory to an old one).
+    pub loop_closure: bool,
+}
+
+/// Wraps an angle into (−π, π].
+pub fn wrap_angle_rad(a: f64) -> f64 {
+    let mut a = a.rem_euclid(std::f64::consts::TAU);
+    if a > std::f64::consts::PI {
+        a -= std::f64::consts::TAU;
+    }
+    a
+}
+
+/// `base ⊕ delta`: the pose reached by moving `delta` (in `base`'s frame) from `base`.
+pub fn compose(base: &Pose2, delta: &Pose2) -> Pose2 {
+    let (s, c) = base.yaw_rad.sin_cos();
+    Pose2 {
+        x_m: base.x_m + c * delta.x_m - s * delta.y_m,
+        y_m: base.y_m + s * delta.x_m + c * delta.y_m,
+        yaw_rad: wrap_angle_rad(base.yaw_rad + delta.yaw_rad),
+    }
+}
+
+/// `a⁻¹ ⊕ b`: `b` expressed in `a`'s frame.
+pub fn relative(a: &Pose2, b: &Pose2) -> Pose2 {
+    let (s, c) = a.yaw_rad.sin_cos();
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    Pose2 { x_m: c * dx + s * dy, y_m: -s * dx + c * dy, yaw_rad: wrap_angle_rad(b.yaw_rad - a.yaw_rad) }
+}
+
+/// The experience map (see the module documentation).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ExperienceMap {
+    config: ExperienceMapConfig,
+    grid: PoseCellGrid,
+    experiences: Vec<Experience>,
+    links: Vec<Link>,
+    /// Experiences of each view id.
+    by_view: Vec<Vec<usize>>,
+    current: Option<usize>,
+    /// Odometry since the robot was at the current experience, in that experience's frame.
+    odometry_since: Pose2,
+    /// Time the robot was at the current experience.
+    current_time_s: f64,
+    /// True while some link may be inconsistent (relaxation has work to do).
+    needs_relaxation: bool,
+    #[serde(skip)]
+    scratch: SearchScratch,
+}
+
+/// Reusable buffers for the bounded graph searches.
+#[derive(Clone, Debug, Default)]
+struct SearchScratch {
+    stamp: Vec<u32>,
+    generation: u32,
+    frontier: Vec<usize>,
+    next: Vec<usize>,
+}
+
+/// Which links a bounded search may follow.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Direction {
+    /// Along links, from → to.
+    Forward,
+    /// Against links, to → from.
+    Backward,
+    /// Both ways.
+    Either,
+}
+
+impl ExperienceMap {
+    /// An empty map. `grid` is the pose cell geometry used to compare packet centres.
+    pub fn new(config: &ExperienceMapConfig, grid: PoseCellGrid) -> Result<Self, SlamError> {
+        config.validate("experience_map")?;
+        Ok(Self {
+            config: config.clone(),
+            grid,
+            experiences: Vec::new(),
+            links: Vec::new(),
+            by_view: Vec::new(),
+            current: None,
+            odometry_since: Pose2::default(),
+            current_time_s: 0.0,
+            needs_relaxation: false,
+            scratch: SearchScratch::default(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ExperienceMapConfig {
+        &self.config
+    }
+
+    /// All experiences, by id.
+    pub fn experiences(&self) -> &[Experience] {
+        &self.experiences
+    }
+
+    /// All links, in creation order.
+    pub fn links(&self) -> &[Link] {
+        &self.links
+    }
+
+    /// Number of experiences.
+    pub fn len(&self) -> usize {
+        self.experiences.len()
+    }
+
+    /// True when there is no experience yet.
+    pub fn is_empty(&self) -> bool {
+        self.experiences.is_empty()
+    }
+
+    /// The experience the robot is at (the last one it created or travelled to).
+    pub fn current(&self) -> Option<usize> {
+        self.current
+    }
+
+    /// Odometry since the robot was at the current experience, in that experience's frame.
+    pub fn odometry_since_current(&self) -> Pose2 {
+        self.odometry_since
+    }
+
+    /// Number of experiences of each view id (index = view id), RadarSLAM Fig. 7B's template sharing.
+    pub fn experiences_per_view(&self) -> Vec<usize> {
+        self.by_view.iter().map(Vec::len).collect()
+    }
+
+    /// The robot's pose in the map frame: current experience ⊕ odometry since (the odometry alone
+    /// before the first experience).
+    pub fn pose(&self) -> Pose2 {
+        match self.current {
+            Some(c) => compose(&self.experiences[c].pose, &self.odometry_since),
+            None => self.odometry_since,
+        }
+    }
+
+    /// Adds an odometry increment (body frame of the previous frame).
+    pub fn integrate_odometry(&mut self, forward_m: f64, left_m: f64, turn_rad: f64) {
+        self.odometry_since =
+            compose(&self.odometry_since, &Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad });
+    }
+
+    /// The experience of `view_id` whose pose cell centre is nearest the packet, if within the match
+    /// threshold (ties: the lower id).
+    pub fn find_match(&self, view_id: usize, packet: &PacketCentre) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for &id in self.by_view.get(view_id)? {
+            let d = self.grid.distance_cells(&self.experiences[id].pose_cell, packet);
+            if d <= self.config.match_threshold_cells && best.is_none_or(|(_, bd)| d < bd) {
+                best = Some((id, d));
+            }
+        }
+        best.map(|(id, _)| id)
+    }
+
+    /// Creates an experience at the robot's pose, linked from the current one by the odometry since,
+    /// and makes it current. Returns its id.
+    pub fn create_experience(&mut self, view_id: usize, packet: &PacketCentre, time_s: f64) -> usize {
+        let id = self.experiences.len();
+        self.experiences.push(Experience {
+            pose: self.pose(),
+            view_id,
+            pose_cell: *packet,
+            time_s,
+            links_out: Vec::new(),
+            links_in: Vec::new(),
+        });
+        if self.by_view.len() <= view_id {
+            self.by_view.resize_with(view_id + 1, Vec::new);
+        }
+        self.by_view[view_id].push(id);
+        if let Some(from) = self.current {
+            // The new experience sits exactly where the link puts it: no inconsistency.
+            self.push_link(from, id, time_s, false);
+        }
+        self.arrive(id, time_s);
+        id
+    }
+
+    /// Travels to an existing experience: adds a link from the current one (by the odometry since) if
+    /// there is none in either direction, and makes it current. Returns true when a link was added.
+    pub fn travel_to(&mut self, id: usize, time_s: f64, loop_closure: bool) -> bool {
+        let mut added = false;
+        if let Some(from) = self.current {
+            if from != id && !self.linked(from, id) {
+                self.push_link(from, id, time_s, loop_closure);
+                self.needs_relaxation = true;
+                added = true;
+            }
+        }
+        self.arrive(id, time_s);
+        added
+    }
+
+    fn arrive(&mut self, id: usize, time_s: f64) {
+        self.current = Some(id);
+        self.odometry_since = Pose2::default();
+        self.current_time_s = time_s;
+    }
+
+    fn push_link(&mut self, from: usize, to: usize, time_s: f64, loop_closure: bool) {
+        let d = self.odometry_since;
+        let index = self.links.len();
+        self.links.push(Link {
+            from,
+            to,
+            dx_m: d.x_m,
+            dy_m: d.y_m,
+            dyaw_rad: d.yaw_rad,
+            dt_s: time_s - self.current_time_s,
+            loop_closure,
+        });
+        self.experiences[from].links_out.push(index);
+        self.experiences[to].links_in.push(index);
+    }
+
+    /// True when a link joins `a` and `b` in either direction.
+    pub fn linked(&self, a: usize, b: usize) -> bool {
+        self.experiences[a].links_out.iter().any(|&l| self.links[l].to == b)
+            || self.experiences[a].links_in.iter().any(|&l| self.links[l].from == b)
+    }
+
+    /// Number of links on the shortest path from `from` to `to` following `direction`, if at most
+    /// `max_hops` (0 when they are the same experience). Breadth-first, allocation-free once warm.
+    pub fn hops_between(&mut self, from: usize, to: usize, max_hops: usize, direction: Direction) -> Option<usize> {
+        if from >= self.experiences.len() || to >= self.experiences.len() {
+            return None;
+        }
+        if from == to {
+            return Some(0);
+        }
+        let s = &mut self.scratch;
+        if s.stamp.len() < self.experiences.len() {
+            s.stamp.resize(self.experiences.len() + 1024, 0);
+        }
+        s.generation = s.generation.wrapping_add(1);
+        if s.generation == 0 {
+            s.stamp.iter_mut().for_each(|v| *v = 0);
+            s.generation = 1;
+        }
+        let generation = s.generation;
+        s.frontier.clear();
+        s.frontier.push(from);
+        s.stamp[from] = generation;
+        for hop in 1..=max_hops {
+            s.next.clear();
+            for &node in &s.frontier {
+                let e = &self.experiences[node];
+                let forward = e.links_out.iter().map(|&l| self.links[l].to);
+                let backward = e.links_in.iter().map(|&l| self.links[l].from);
+                let neighbours: Box<dyn Iterator<Item = usize>> = match direction {
+                    Direction::Forward => Box::new(forward),
+                    Direction::Backward => Box::new(backward),
+                    Direction::Either => Box::new(forward.chain(backward)),
+                };
+                for n in neighbours {
+                    if n == to {
+                        return Some(hop);
+                    }
+                    if s.stamp[n] != generation {
+                        s.stamp[n] = generation;
+                        s.next.push(n);
+                    }
+                }
+            }
+            std::mem::swap(&mut s.frontier, &mut s.next);
+            if s.frontier.is_empty() {
+                break;
+            }
+        }
+        None
+    }
+
+    /// Graph relaxation (OpenRatSLAM's experience map correction): for every link, the position and
+    /// heading the link predicts for its to-experience are compared with where it is, and both ends
+    /// move by `correction` × the error in opposite directions. Runs up to `relaxation_iterations`
+    /// passes, stopping early once a pass corrects less than `relaxation_tolerance_m`. Returns the
+    /// largest correction of the last pass (metres; 0 when nothing needed relaxing).
+    pub fn relax(&mut self) -> f64 {
+        self.relax_passes(self.config.relaxation_iterations)
+    }
+
+    /// Like [`relax`](Self::relax) with an explicit number of passes.
+    pub fn relax_passes(&mut self, passes: usize) -> f64 {
+        if !self.needs_relaxation {
+            return 0.0;
+        }
+        let c = self.config.correction;
+        let mut largest = 0.0;
+        for _ in 0..passes {
+            largest = 0.0f64;
+            for link in &self.links {
+                let from = self.experiences[link.from].pose;
+                let to = self.experiences[link.to].pose;
+                let (s, co) = from.yaw_rad.sin_cos();
+                let predicted_x = from.x_m + co * link.dx_m - s * link.dy_m;
+                let predicted_y = from.y_m + s * link.dx_m + co * link.dy_m;
+                let ex = (to.x_m - predicted_x) * c;
+                let ey = (to.y_m - predicted_y) * c;
+                let eyaw = wrap_angle_rad(to.yaw_rad - (from.yaw_rad + link.dyaw_rad)) * c;
+                largest = largest.max(ex.abs()).max(ey.abs()).max(eyaw.abs());
+                let f = &mut self.experiences[link.from].pose;
+                f.x_m += ex;
+                f.y_m += ey;
+                f.yaw_rad = wrap_angle_rad(f.yaw_rad + eyaw);
+                let t = &mut self.experiences[link.to].pose;
+                t.x_m -= ex;
+                t.y_m -= ey;
+                t.yaw_rad = wrap_angle_rad(t.yaw_rad - eyaw);
+            }
+            if largest < self.config.relaxation_tolerance_m {
+                self.needs_relaxation = false;
+                break;
+            }
+        }
+        largest
+    }
+
+    /// Sum over all links of the squared position error the link sees (m²): zero on a consistent graph.
+    pub fn link_error_m2(&self) -> f64 {
+        self.links
+            .iter()
+            .map(|link| {
+                let from = self.experiences[link.from].pose;
+                let to = self.experiences[link.to].pose;
+                let p = compose(&from, &Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad });
+                (to.x_m - p.x_m).powi(2) + (to.y_m - p.y_m).powi(2)
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> PoseCellGrid {
+        PoseCellGrid { dim_xy: 30, dim_theta: 36 }
+    }
+
+    fn packet(x: f64, y: f64, t: f64) -> PacketCentre {
+        PacketCentre { x_cells: x, y_cells: y, theta_cells: t, peak_activity: 0.05 }
+    }
+
+    #[test]
+    fn compose_and_relative_are_inverse() {
+        let a = Pose2 { x_m: 1.0, y_m: -2.0, yaw_rad: 0.7 };
+        let d = Pose2 { x_m: 0.3, y_m: 0.4, yaw_rad: -2.0 };
+        let b = compose(&a, &d);
+        let r = relative(&a, &b);
+        assert!((r.x_m - d.x_m).abs() < 1e-12 && (r.y_m - d.y_m).abs() < 1e-12);
+        assert!((r.yaw_rad - d.yaw_rad).abs() < 1e-12);
+    }
+
+    #[test]
+    fn matching_respects_view_threshold_and_wrap_around() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        let a = m.create_experience(3, &packet(29.5, 0.5, 35.5), 0.0);
+        // 1 cell away across the wrap in every axis: √3 < 2.
+        assert_eq!(m.find_match(3, &packet(0.5, 1.5, 0.5)), Some(a));
+        assert_eq!(m.find_match(3, &packet(3.0, 0.5, 35.5)), None);
+        assert_eq!(m.find_match(4, &packet(29.5, 0.5, 35.5)), None);
+    }
+
+    /// Drives a square loop with odometry that turns 3 % too much; returns the map after closing the
+    /// loop on the first experience, and the true positions of the experiences.
+    fn drifting_square() -> (ExperienceMap, Vec<(f64, f64)>) {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        let mut truth = Vec::new();
+        let (mut x, mut y, mut th) = (0.0f64, 0.0f64, 0.0f64);
+        let side = 10;
+        let mut view = 0;
+        m.create_experience(view, &packet(0.0, 0.0, 0.0), 0.0);
+        truth.push((x, y));
+        for k in 0..4 * side {
+            // Move 1 m, then turn 90° at each corner.
+            m.integrate_odometry(1.0, 0.0, 0.0);
+            x += th.cos();
+            y += th.sin();
+            if (k + 1) % side == 0 {
+                let turn = std::f64::consts::FRAC_PI_2;
+                m.integrate_odometry(0.0, 0.0, turn * 1.03);
+                th += turn;
+            }
+            if k + 1 < 4 * side {
+                view += 1;
+                m.create_experience(view, &packet(view as f64, 0.0, 0.0), k as f64 + 1.0);
+                truth.push((x, y));
+            }
+        }
+        // Back at the start: close the loop on experience 0.
+        assert!(m.travel_to(0, 40.0, true));
+        (m, truth)
+    }
+
+    fn rms_error_after_alignment_to_start(m: &ExperienceMap, truth: &[(f64, f64)]) -> f64 {
+        let n = truth.len() as f64;
+        let s: f64 = m
+            .experiences()
+            .iter()
+            .zip(truth)
+            .map(|(e, (x, y))| (e.pose.x_m - x).powi(2) + (e.pose.y_m - y).powi(2))
+            .sum();
+        (s / n).sqrt()
+    }
+
+    #[test]
+    fn relaxation_reduces_the_loop_error_of_a_drifting_square() {
+        let (mut m, truth) = drifting_square();
+        let before_links = m.link_error_m2();
+        let before_rms = rms_error_after_alignment_to_start(&m, &truth);
+        for _ in 0..200 {
+            m.relax();
+        }
+        let after_links = m.link_error_m2();
+        let after_rms = rms_error_after_alignment_to_start(&m, &truth);
+        eprintln!("link error {before_links:.3} → {after_links:.5} m²; rms {before_rms:.3} → {after_rms:.3} m");
+        assert!(before_links > 1.0);
+        assert!(after_links < 0.05 * before_links, "link error {before_links} → {after_links}");
+        assert!(after_rms < 0.5 * before_rms, "rms {before_rms} → {after_rms}");
+    }
+
+    #[test]
+    fn consistent_graph_needs_no_relaxation() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        for k in 0..10 {
+            m.integrate_odometry(0.5, 0.0, 0.1);
+            m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+        }
+        let poses: Vec<Pose2> = m.experiences().iter().map(|e| e.pose).collect();
+        assert_eq!(m.relax(), 0.0);
+        assert!(m.link_error_m2() < 1e-20);
+        assert_eq!(poses, m.experiences().iter().map(|e| e.pose).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn pose_is_current_experience_plus_odometry_since() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        m.integrate_odometry(1.0, 0.0, std::f64::consts::FRAC_PI_2);
+        m.create_experience(0, &packet(0.0, 0.0, 0.0), 0.0);
+        m.integrate_odometry(2.0, 0.0, 0.0);
+        let p = m.pose();
+        assert!((p.x_m - 1.0).abs() < 1e-12 && (p.y_m - 2.0).abs() < 1e-12, "{p:?}");
+        assert_eq!(m.experiences_per_view(), vec![1]);
+    }
+
+    #[test]
+    fn hops_follow_the_requested_direction() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        for k in 0..6 {
+            m.integrate_odometry(0.5, 0.0, 0.0);
+            m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+        }
+        assert_eq!(m.hops_between(1, 4, 5, Direction::Forward), Some(3));
+        assert_eq!(m.hops_between(4, 1, 5, Direction::Forward), None);
+        assert_eq!(m.hops_between(4, 1, 5, Direction::Backward), Some(3));
+        assert_eq!(m.hops_between(0, 5, 3, Direction::Either), None);
+    }
+}

@@ -50,6 +50,10 @@ pub struct PoseCellConfig {
     /// Saturation (βV)max of one link (eq. 4), in units of the peak-relative activity learnt per
     /// association (a link learnt at the packet centre saturates after saturation / η associations).
     pub link_saturation: f64,
+    /// Activity V (eq. 3) of a recognised view cell during association, relative to a new view's 1: a
+    /// recognition teaches its view a new place only weakly, so one pass through an aliased place does
+    /// not outweigh the place where the view was learnt.
+    pub recognised_view_activity: f64,
     /// Cells whose activity is below this fraction of the peak are not associated with the active view.
     pub association_min_relative_activity: f64,
     /// Radius in cells (per axis) of the box around the peak used for association and decoding
@@ -81,6 +85,7 @@ impl Default for PoseCellConfig {
             learning_rate: 0.25,
             link_decay: 0.0,
             link_saturation: 1.0,
+            recognised_view_activity: 0.25,
             association_min_relative_activity: 0.1,
             packet_radius_cells: 3,
             newest_views_without_injection: 10,
@@ -143,6 +148,10 @@ impl PoseCellConfig {
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
             return e("learning_rate", "must be in (0, 1]");
+        }
+        let v = self.recognised_view_activity;
+        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+            return e("recognised_view_activity", "must be in [0, 1]");
         }
         let a = self.association_min_relative_activity;
         if !(a.is_finite() && (0.0..1.0).contains(&a)) {
@@ -363,8 +372,12 @@ impl PoseCellNetwork {
         self.views.get(view_id)
     }
 
-    /// One network iteration (RatSLAM §4): association, calibration, path integration by the body-frame
-    /// odometry increment (`forward_m`, `left_m`, `turn_rad`), attractor dynamics. Returns the decoded
+    /// One network iteration (RatSLAM §4): calibration by the active view, path integration by the
+    /// body-frame odometry increment (`forward_m`, `left_m`, `turn_rad`), attractor dynamics, then the
+    /// association of the active view with the packet that results. Associating after the update is the
+    /// paper's association stage of the next iteration applied to this iteration's view: the view is
+    /// linked to where the network believes the robot is once the view has had its say, so a
+    /// recognition never first teaches its own view the stale, drifted pose. Returns the decoded
     /// packet. Non-finite odometry is refused (the caller names the frame).
     pub fn step(
         &mut self,
@@ -384,7 +397,6 @@ impl PoseCellNetwork {
             links.fatigue = (links.fatigue - self.config.view_fatigue_recovery_per_step as f32).max(0.0);
         }
         if let Some(view) = view {
-            self.associate(view.view_id);
             let old_enough = view.view_id + self.config.newest_views_without_injection < view.view_count;
             if !view.is_new && old_enough {
                 self.inject(view.view_id);
@@ -393,6 +405,10 @@ impl PoseCellNetwork {
         self.path_integrate(forward_m, left_m, turn_rad);
         self.attractor_dynamics();
         self.decode();
+        if let Some(view) = view {
+            let activity = if view.is_new { 1.0 } else { self.config.recognised_view_activity };
+            self.associate(view.view_id, activity as f32);
+        }
         Ok(self.centre)
     }
 
@@ -433,9 +449,10 @@ impl PoseCellNetwork {
     }
 
     /// Visual association, RatSLAM eq. 3: β ← β + η·(P/P_peak)·V − δ for the cells of the box around
-    /// the peak, V = 1 for the active view; β clamped to [0, (βV)max]. Activity is taken relative to
-    /// the peak so a link's growth per association does not depend on how wide the packet is.
-    fn associate(&mut self, view_id: usize) {
+    /// the peak, V the view cell's activity (1 for a new view, `recognised_view_activity` for a
+    /// recognised one); β clamped to [0, (βV)max]. Activity is taken relative to the peak so a link's
+    /// growth per association does not depend on how wide the packet is.
+    fn associate(&mut self, view_id: usize, view_activity: f32) {
         if self.views.len() <= view_id {
             self.views.resize_with(view_id + 1, ViewLinks::default);
         }
@@ -463,7 +480,7 @@ impl PoseCellNetwork {
                     if relative < threshold {
                         continue;
                     }
-                    let gain = eta * relative - decay;
+                    let gain = eta * relative * view_activity - decay;
                     match links.cells.binary_search(&(cell as u32)) {
                         Ok(k) => {
                             links.strengths[k] = (links.strengths[k] + gain).clamp(0.0, saturation);

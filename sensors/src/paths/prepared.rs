@@ -1,0 +1,413 @@
+//! Per-world data the tracer computes once: f64 triangles, coplanar-merged face planes with 2-D polygons,
+//! analytic spheres fitted to tessellated balls, and per-material flags.
+
+use super::vec3::V3;
+use crate::surface::{acoustic_max_scattering, radio_slab_transmission, Polarization};
+use echoslam_worlds::World;
+use std::collections::HashMap;
+
+/// Why a world cannot be traced.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PrepareError {
+    #[error("world `{world}`: triangle_material has {got} entries, the mesh has {expected} triangles")]
+    MaterialCount { world: String, got: usize, expected: usize },
+    #[error("world `{world}`: triangle {triangle} uses material {material}, the table has {count}")]
+    MaterialIndex { world: String, triangle: usize, material: u16, count: usize },
+    #[error("world `{world}`: vertex {vertex} is not finite")]
+    NonFiniteVertex { world: String, vertex: usize },
+}
+
+/// Sequence element ids at or above this are spheres (`id - SPHERE_BASE`); below are planes.
+pub(crate) const SPHERE_BASE: u32 = 1 << 30;
+/// Element id of degenerate triangles (never reflect).
+pub(crate) const NO_ELEMENT: u32 = u32::MAX;
+
+/// One face plane: every triangle of the mesh lying in it (coplanar merge), with 2-D coordinates.
+pub(crate) struct Plane {
+    /// Unit normal (canonical sign: the largest component positive).
+    pub normal: V3,
+    /// Offset: n · x = offset for points x of the plane, m.
+    pub offset_m: f64,
+    pub origin: V3,
+    pub e1: V3,
+    pub e2: V3,
+    pub triangles: Vec<u32>,
+    /// 2-D vertices of each triangle in (e1, e2) about `origin`, counter-clockwise.
+    pub tri2d: Vec<[[f64; 2]; 3]>,
+    /// Connected component (shared edges or vertices within this plane) of each triangle.
+    pub tri_component: Vec<u32>,
+    /// Area of each connected component, m².
+    pub component_area_m2: Vec<f64>,
+}
+
+/// A sphere recognised in the mesh (a closed tessellated ball), reflected analytically.
+pub(crate) struct Sphere {
+    pub centre: V3,
+    pub radius_m: f64,
+    pub triangles: Vec<u32>,
+}
+
+/// Precomputed tracing data of one world. Build it once per world ([`PreparedWorld::new`]) and pass it to
+/// [`super::PathTracer::trace_prepared`]; [`super::PathTracer::trace`] keeps one cached automatically.
+pub struct PreparedWorld {
+    pub(crate) fingerprint: u64,
+    /// Triangle vertices in f64, metres.
+    pub(crate) tri_vertices: Vec<[V3; 3]>,
+    /// Unit normal of each triangle from its winding (points into free space).
+    pub(crate) tri_normal: Vec<V3>,
+    /// Plane or sphere element of each triangle.
+    pub(crate) tri_element: Vec<u32>,
+    pub(crate) planes: Vec<Plane>,
+    pub(crate) spheres: Vec<Sphere>,
+    /// Upper bound of the diffuse amplitude share of each material (0: never scatters).
+    pub(crate) material_scatter_bound: Vec<f64>,
+    /// Whether radio waves can pass each material (1 cm slab at the reference frequency passes ≥ 1e-3).
+    pub(crate) material_transmits: Vec<bool>,
+}
+
+impl PreparedWorld {
+    /// Prepares `world` (coplanar merge tolerance 1e-4 in normal and 0.1 mm in offset); `transmission_reference_hz`
+    /// is the radio frequency at which materials are classified as passable.
+    pub fn new(world: &World, transmission_reference_hz: f64) -> Result<Self, PrepareError> {
+        let mesh = &world.mesh;
+        let indices = mesh.indices();
+        let vertices: Vec<V3> = mesh.vertices().iter().map(|v| V3::from_f32(*v)).collect();
+        if let Some(bad) = vertices.iter().position(|v| !v.is_finite()) {
+            return Err(PrepareError::NonFiniteVertex { world: world.name.clone(), vertex: bad });
+        }
+        if world.triangle_material.len() != indices.len() {
+            return Err(PrepareError::MaterialCount {
+                world: world.name.clone(),
+                got: world.triangle_material.len(),
+                expected: indices.len(),
+            });
+        }
+        for (t, &m) in world.triangle_material.iter().enumerate() {
+            if m as usize >= world.materials.len() {
+                return Err(PrepareError::MaterialIndex {
+                    world: world.name.clone(),
+                    triangle: t,
+                    material: m,
+                    count: world.materials.len(),
+                });
+            }
+        }
+        let tri_vertices: Vec<[V3; 3]> = indices
+            .iter()
+            .map(|i| [vertices[i[0] as usize], vertices[i[1] as usize], vertices[i[2] as usize]])
+            .collect();
+        let tri_scaled_normal: Vec<V3> = tri_vertices.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a)).collect();
+        let tri_normal: Vec<V3> = tri_scaled_normal.iter().map(|n| n.unit()).collect();
+
+        // Canonical vertex ids by quantised position (meshes often duplicate vertices per face).
+        let canonical = canonical_vertices(&vertices);
+        let tri_canon: Vec<[u32; 3]> =
+            indices.iter().map(|i| [canonical[i[0] as usize], canonical[i[1] as usize], canonical[i[2] as usize]]).collect();
+
+        let spheres = find_spheres(&tri_vertices, &tri_normal, &tri_canon);
+        let mut tri_element = vec![NO_ELEMENT; indices.len()];
+        for (s, sphere) in spheres.iter().enumerate() {
+            for &t in &sphere.triangles {
+                tri_element[t as usize] = SPHERE_BASE + s as u32;
+            }
+        }
+
+        // Coplanar merge of the remaining triangles.
+        let mut plane_of_key: HashMap<(i64, i64, i64, i64), u32> = HashMap::new();
+        let mut plane_triangles: Vec<Vec<u32>> = Vec::new();
+        let mut plane_normal: Vec<(V3, f64)> = Vec::new();
+        for t in 0..indices.len() {
+            if tri_element[t] != NO_ELEMENT || tri_scaled_normal[t].norm() < 1e-12 {
+                continue;
+            }
+            let mut n = tri_normal[t];
+            let largest = (0..3).max_by(|&a, &b| n.0[a].abs().total_cmp(&n.0[b].abs())).unwrap_or(0);
+            if n.0[largest] < 0.0 {
+                n = -n;
+            }
+            let offset = n.dot(tri_vertices[t][0]);
+            let q = |x: f64, step: f64| (x / step).round() as i64;
+            let key = (q(n.0[0], 1e-4), q(n.0[1], 1e-4), q(n.0[2], 1e-4), q(offset, 1e-4));
+            let id = *plane_of_key.entry(key).or_insert_with(|| {
+                plane_triangles.push(Vec::new());
+                plane_normal.push((n, offset));
+                (plane_triangles.len() - 1) as u32
+            });
+            plane_triangles[id as usize].push(t as u32);
+            tri_element[t] = id;
+        }
+        let planes = plane_triangles
+            .into_iter()
+            .zip(plane_normal)
+            .map(|(tris, (n, offset))| build_plane(n, offset, tris, &tri_vertices, &tri_canon))
+            .collect();
+
+        let material_scatter_bound = world
+            .materials
+            .iter()
+            .map(|m| {
+                let radio = if m.radio.roughness_m > 0.0 { 1.0 } else { 0.0 };
+                acoustic_max_scattering(&m.acoustic).max(radio).sqrt()
+            })
+            .collect();
+        let material_transmits = world
+            .materials
+            .iter()
+            .map(|m| radio_slab_transmission(&m.radio, transmission_reference_hz, 0.0, 0.01, Polarization::Mean).norm() >= 1e-3)
+            .collect();
+
+        Ok(PreparedWorld {
+            fingerprint: fingerprint(world),
+            tri_vertices,
+            tri_normal,
+            tri_element,
+            planes,
+            spheres,
+            material_scatter_bound,
+            material_transmits,
+        })
+    }
+
+    /// Number of merged face planes (the image-source mirrors).
+    pub fn plane_count(&self) -> usize {
+        self.planes.len()
+    }
+
+    /// Number of tessellated spheres recognised and reflected analytically.
+    pub fn sphere_count(&self) -> usize {
+        self.spheres.len()
+    }
+
+    /// Whether this preparation was made from (an identical copy of) `world`.
+    pub fn matches(&self, world: &World) -> bool {
+        self.fingerprint == fingerprint(world)
+    }
+}
+
+/// FNV-1a over vertex bits, indices and materials: identifies a world's geometry cheaply (O(n)).
+pub(crate) fn fingerprint(world: &World) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: u32| {
+        h ^= x as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    };
+    for v in world.mesh.vertices() {
+        eat(v.x.to_bits());
+        eat(v.y.to_bits());
+        eat(v.z.to_bits());
+    }
+    for i in world.mesh.indices() {
+        eat(i[0]);
+        eat(i[1]);
+        eat(i[2]);
+    }
+    for &m in &world.triangle_material {
+        eat(m as u32);
+    }
+    eat(world.materials.len() as u32);
+    h
+}
+
+fn canonical_vertices(vertices: &[V3]) -> Vec<u32> {
+    let mut map: HashMap<(i64, i64, i64), u32> = HashMap::new();
+    vertices
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let q = |x: f64| (x / 1e-6).round() as i64;
+            *map.entry((q(v.0[0]), q(v.0[1]), q(v.0[2]))).or_insert(i as u32)
+        })
+        .collect()
+}
+
+struct UnionFind(Vec<u32>);
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        UnionFind((0..n as u32).collect())
+    }
+    fn find(&mut self, mut x: u32) -> u32 {
+        while self.0[x as usize] != x {
+            let p = self.0[self.0[x as usize] as usize];
+            self.0[x as usize] = p;
+            x = p;
+        }
+        x
+    }
+    fn union(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            self.0[ra.max(rb) as usize] = ra.min(rb);
+        }
+    }
+}
+
+/// Labels triangles (given by canonical vertex ids) into vertex-connected components, labels 0..count.
+fn components(tris: &[[u32; 3]]) -> (Vec<u32>, usize) {
+    let mut uf = UnionFind::new(tris.len());
+    let mut first_with_vertex: HashMap<u32, u32> = HashMap::new();
+    for (t, tri) in tris.iter().enumerate() {
+        for &v in tri {
+            match first_with_vertex.get(&v) {
+                Some(&other) => uf.union(t as u32, other),
+                None => {
+                    first_with_vertex.insert(v, t as u32);
+                }
+            }
+        }
+    }
+    let mut label: HashMap<u32, u32> = HashMap::new();
+    let labels = (0..tris.len() as u32)
+        .map(|t| {
+            let root = uf.find(t);
+            let next = label.len() as u32;
+            *label.entry(root).or_insert(next)
+        })
+        .collect();
+    (labels, label.len())
+}
+
+fn build_plane(n: V3, offset_m: f64, triangles: Vec<u32>, tri_vertices: &[[V3; 3]], tri_canon: &[[u32; 3]]) -> Plane {
+    let origin = n * offset_m;
+    let helper = if n.0[0].abs() < 0.9 { V3::new(1.0, 0.0, 0.0) } else { V3::new(0.0, 1.0, 0.0) };
+    let e1 = helper.cross(n).unit();
+    let e2 = n.cross(e1);
+    let tri2d = triangles
+        .iter()
+        .map(|&t| {
+            let p = tri_vertices[t as usize].map(|v| [(v - origin).dot(e1), (v - origin).dot(e2)]);
+            let area2 = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+            if area2 < 0.0 {
+                [p[0], p[2], p[1]]
+            } else {
+                p
+            }
+        })
+        .collect::<Vec<_>>();
+    let local: Vec<[u32; 3]> = triangles.iter().map(|&t| tri_canon[t as usize]).collect();
+    let (tri_component, count) = components(&local);
+    let mut component_area_m2 = vec![0.0; count];
+    for (p, &c) in tri2d.iter().zip(&tri_component) {
+        component_area_m2[c as usize] += 0.5
+            * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1])).abs();
+    }
+    Plane { normal: n, offset_m, origin, e1, e2, triangles, tri2d, tri_component, component_area_m2 }
+}
+
+impl Plane {
+    /// Signed distance of `x` from the plane along the canonical normal, m.
+    #[inline]
+    pub fn signed_distance(&self, x: V3) -> f64 {
+        self.normal.dot(x) - self.offset_m
+    }
+
+    /// Mirror image of `x` in the plane.
+    #[inline]
+    pub fn mirror(&self, x: V3) -> V3 {
+        x - self.normal * (2.0 * self.signed_distance(x))
+    }
+
+    #[inline]
+    pub fn to_2d(&self, x: V3) -> [f64; 2] {
+        let d = x - self.origin;
+        [d.dot(self.e1), d.dot(self.e2)]
+    }
+
+    /// Index (into `triangles`) of a triangle of this plane containing the in-plane point `p`, with an edge
+    /// tolerance of `tolerance_m`.
+    pub fn locate(&self, p: [f64; 2], tolerance_m: f64) -> Option<usize> {
+        self.tri2d.iter().position(|t| {
+            (0..3).all(|i| {
+                let (a, b) = (t[i], t[(i + 1) % 3]);
+                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                let len = (ex * ex + ey * ey).sqrt();
+                len > 0.0 && (ex * (p[1] - a[1]) - ey * (p[0] - a[0])) / len >= -tolerance_m
+            })
+        })
+    }
+
+    /// The connected interval [t_min, t_max] (containing 0) of the line p + t·u inside the triangles of
+    /// this plane, m. Used for the finite-face aperture.
+    pub fn chord(&self, p: [f64; 2], u: [f64; 2]) -> (f64, f64) {
+        let mut intervals: Vec<(f64, f64)> = self
+            .tri2d
+            .iter()
+            .filter_map(|t| {
+                let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+                for i in 0..3 {
+                    let (a, b) = (t[i], t[(i + 1) % 3]);
+                    // Inside: cross(b − a, x − a) ≥ 0 for a counter-clockwise triangle.
+                    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                    let c0 = ex * (p[1] - a[1]) - ey * (p[0] - a[0]);
+                    let c1 = ex * u[1] - ey * u[0];
+                    if c1.abs() < 1e-15 {
+                        if c0 < -1e-9 {
+                            return None;
+                        }
+                    } else if c1 > 0.0 {
+                        lo = lo.max(-c0 / c1);
+                    } else {
+                        hi = hi.min(-c0 / c1);
+                    }
+                }
+                (hi > lo).then_some((lo, hi))
+            })
+            .collect();
+        intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut merged: Vec<(f64, f64)> = Vec::new();
+        for (lo, hi) in intervals {
+            match merged.last_mut() {
+                Some(last) if lo <= last.1 + 1e-6 => last.1 = last.1.max(hi),
+                _ => merged.push((lo, hi)),
+            }
+        }
+        merged
+            .into_iter()
+            .min_by(|a, b| interval_distance(*a).total_cmp(&interval_distance(*b)))
+            .unwrap_or((0.0, 0.0))
+    }
+}
+
+fn interval_distance((lo, hi): (f64, f64)) -> f64 {
+    if lo <= 0.0 && hi >= 0.0 {
+        0.0
+    } else {
+        lo.abs().min(hi.abs())
+    }
+}
+
+/// Finds closed tessellated balls: vertex-connected components of ≥ 32 triangles whose vertices lie within
+/// 2 % of a common radius about their centroid and whose face normals all point away from it.
+fn find_spheres(tri_vertices: &[[V3; 3]], tri_normal: &[V3], tri_canon: &[[u32; 3]]) -> Vec<Sphere> {
+    let (labels, count) = components(tri_canon);
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); count];
+    for (t, &c) in labels.iter().enumerate() {
+        members[c as usize].push(t as u32);
+    }
+    members
+        .into_iter()
+        .filter(|tris| tris.len() >= 32)
+        .filter_map(|tris| {
+            let mut centre = V3::ZERO;
+            let mut weight = 0.0;
+            for &t in &tris {
+                let [a, b, c] = tri_vertices[t as usize];
+                let area = 0.5 * (b - a).cross(c - a).norm();
+                centre = centre + (a + b + c) * (area / 3.0);
+                weight += area;
+            }
+            if weight <= 0.0 {
+                return None;
+            }
+            let centre = centre * (1.0 / weight);
+            let radii: Vec<f64> =
+                tris.iter().flat_map(|&t| tri_vertices[t as usize].map(|v| (v - centre).norm())).collect();
+            let radius = radii.iter().sum::<f64>() / radii.len() as f64;
+            let round = radii.iter().all(|r| (r - radius).abs() <= 0.02 * radius);
+            let outward = tris.iter().all(|&t| {
+                let [a, b, c] = tri_vertices[t as usize];
+                tri_normal[t as usize].dot(((a + b + c) * (1.0 / 3.0) - centre).unit()) > 0.8
+            });
+            (round && outward && radius > 0.0).then_some(Sphere { centre, radius_m: radius, triangles: tris })
+        })
+        .collect()
+}

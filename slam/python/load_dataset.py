@@ -1,0 +1,142 @@
+#!/usr/bin/env python3
+"""Read an echoslam dataset (format version 1) with numpy alone.
+
+A dataset is a directory holding ``header.json`` and ``frames.bin``. The header's ``record_layout``
+lists every field of the fixed-size little-endian frame record (name, numpy dtype, shape, byte offset),
+so the numpy dtype is built from the header and nothing else::
+
+    header, frames, partial_bytes = load_dataset("run/dataset")
+    radar = echoes(frames, "radar")          # float32 array [frames, channels, samples]
+    xy_yaw = ground_truth(frames)            # [frames, 3], NaN where a frame has no ground truth
+    t = frames["time_s"]
+
+Run as a script to print a summary: ``python3 load_dataset.py DATASET_DIR``.
+"""
+
+import json
+import os
+import sys
+
+import numpy as np
+
+FORMAT_NAME = "echoslam-dataset"
+FORMAT_VERSION = 1
+FLAG_GROUND_TRUTH = 1 << 0
+FLAG_WHEEL_TICKS = 1 << 1
+FLAG_MOUNT_POSES = 1 << 2
+STREAM_MAGIC = b"ECHOSLM1"
+
+
+def record_dtype(header):
+    """The numpy structured dtype of one frame record, built from ``header["record_layout"]``."""
+    layout = header["record_layout"]
+    if layout["byte_order"] != "little":
+        raise ValueError("record_layout.byte_order: expected 'little', got %r" % layout["byte_order"])
+    fields = layout["fields"]
+    dtype = np.dtype([(f["name"], f["dtype"], tuple(f["shape"])) for f in fields])
+    if dtype.itemsize != layout["record_bytes"]:
+        raise ValueError("record_layout: fields add up to %d bytes, record_bytes says %d"
+                         % (dtype.itemsize, layout["record_bytes"]))
+    for f in fields:
+        if dtype.fields[f["name"]][1] != f["offset"]:
+            raise ValueError("record_layout: field %r is at byte %d, offset says %d"
+                             % (f["name"], dtype.fields[f["name"]][1], f["offset"]))
+    return dtype
+
+
+def check_header(header, source):
+    """Refuses headers of another format or version."""
+    if header.get("format") != FORMAT_NAME:
+        raise ValueError("%s: field 'format': expected %r, got %r" % (source, FORMAT_NAME, header.get("format")))
+    if header.get("format_version") != FORMAT_VERSION:
+        raise ValueError("%s: field 'format_version': version %r is not supported (this reader knows %d)"
+                         % (source, header.get("format_version"), FORMAT_VERSION))
+
+
+def load_dataset(path, mmap=False):
+    """Returns ``(header, frames, partial_bytes)``.
+
+    ``header`` is the parsed ``header.json`` (a dict), ``frames`` a structured array with one element per
+    whole record, and ``partial_bytes`` the size of a trailing partial record (an interrupted write),
+    which is ignored. With ``mmap=True`` the frames are memory-mapped instead of read.
+    """
+    header_path = os.path.join(path, "header.json")
+    with open(header_path, "r", encoding="utf-8") as f:
+        header = json.load(f)
+    check_header(header, header_path)
+    dtype = record_dtype(header)
+    frames_path = os.path.join(path, "frames.bin")
+    size = os.path.getsize(frames_path)
+    count, partial = divmod(size, dtype.itemsize)
+    if count == 0:
+        frames = np.zeros(0, dtype=dtype)
+    elif mmap:
+        frames = np.memmap(frames_path, dtype=dtype, mode="r", shape=(count,))
+    else:
+        frames = np.fromfile(frames_path, dtype=dtype, count=count)
+    if np.any(frames["index"] != np.arange(count, dtype=np.uint64)):
+        raise ValueError("%s: frame indices are not 0, 1, 2, ... (file corrupt)" % frames_path)
+    return header, frames, partial
+
+
+def read_stream(stream):
+    """Reads a frame stream (pipe or socket file object): magic, u64 header length, header JSON, records.
+
+    Returns ``(header, frames, partial_bytes)`` like :func:`load_dataset`, reading to the end of stream.
+    """
+    magic = stream.read(8)
+    if magic != STREAM_MAGIC:
+        raise ValueError("<stream>: does not start with %r" % STREAM_MAGIC)
+    (length,) = np.frombuffer(stream.read(8), dtype="<u8")
+    header = json.loads(stream.read(int(length)).decode("utf-8"))
+    check_header(header, "<stream>")
+    dtype = record_dtype(header)
+    data = stream.read()
+    count, partial = divmod(len(data), dtype.itemsize)
+    frames = np.frombuffer(data[: count * dtype.itemsize], dtype=dtype)
+    return header, frames, partial
+
+
+def echoes(frames, sensor):
+    """The echoes of one sensor: float32 array ``[frames, channels, samples]``."""
+    return frames["echo." + sensor]
+
+
+def ground_truth(frames):
+    """Ground-truth chassis poses ``[frames, 3]`` (x m, y m, yaw rad); NaN rows where absent."""
+    gt = np.stack([frames["ground_truth_x_m"], frames["ground_truth_y_m"], frames["ground_truth_yaw_rad"]], axis=1)
+    gt[(frames["flags"] & FLAG_GROUND_TRUTH) == 0] = np.nan
+    return gt
+
+
+def odometry(frames):
+    """Odometry increments ``[frames, 3]`` (dx m forward, dy m left, dyaw rad), in the previous body frame."""
+    return np.stack([frames["odometry_dx_m"], frames["odometry_dy_m"], frames["odometry_dyaw_rad"]], axis=1)
+
+
+def mount_pose(frames, mount):
+    """World poses of one mount ``[frames, 7]`` (x, y, z m; quaternion w, x, y, z); NaN where absent."""
+    return frames["mount_pose." + mount]
+
+
+def main(argv):
+    if len(argv) != 2:
+        print("usage: load_dataset.py DATASET_DIR", file=sys.stderr)
+        return 2
+    header, frames, partial = load_dataset(argv[1])
+    print("format %s version %d, %d frames of %d bytes"
+          % (header["format"], header["format_version"], len(frames), frames.dtype.itemsize))
+    if partial:
+        print("dataset has %d whole frames; a trailing partial frame of %d bytes (interrupted write) is ignored"
+              % (len(frames), partial))
+    for s in header["sensors"]:
+        print("sensor %s (%s): %d channels x %d samples at %g Hz, unit %s"
+              % (s["name"], s["kind"], s["channels"], s["samples"], s["fs_hz"], s["unit"]))
+    if len(frames):
+        print("time %.6f s .. %.6f s" % (frames["time_s"][0], frames["time_s"][-1]))
+        print("frames with ground truth: %d" % int(np.sum(frames["flags"] & FLAG_GROUND_TRUTH != 0)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

@@ -1,20 +1,65 @@
+//! The echoslam application: simulate a robot in a meshed world, render radar and sonar echoes, run the
+//! SLAM core, evaluate against ground truth and write reports. Each subcommand lives in `commands/`.
+
+mod commands;
 mod report;
-fn main() {}
-#[cfg(test)]
-mod tests {
-    use super::report::plots::*;
-    #[test]
-    fn plots_render() {
-        let dir = tempfile::tempdir().unwrap();
-        let fp = vec![vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]];
-        let floor = Floor { footprints: &fp, bounds: [0.0, 0.0, 10.0, 5.0] };
-        let pts = vec![[2.0, 2.0], [5.0, 3.0], [8.0, 2.5]];
-        trajectories(&dir.path().join("t.png"), "t", &floor, &[Series { name: "gt", points: &pts }]).unwrap();
-        graph(&dir.path().join("g.png"), "g", &floor, &pts, &[(0, 1), (1, 2)], Some(&[1.0, 2.0, 3.0])).unwrap();
-        bars(&dir.path().join("b.png"), "b", "x", "y", &["a".into(), "b".into()], &[1.0, 2.0]).unwrap();
-        lines(&dir.path().join("l.png"), "l", "x", "y", &[Series { name: "s", points: &pts }], true).unwrap();
-        heatmap(&dir.path().join("h.png"), "h", 2, 3, &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
-        std::fs::copy(dir.path().join("t.png"), "/tmp/t.png").unwrap();
-        std::fs::copy(dir.path().join("l.png"), "/tmp/l.png").unwrap();
+#[cfg(feature = "rerun")]
+mod viz;
+
+use clap::{Parser, Subcommand};
+
+/// Echo-based SLAM without hardware.
+#[derive(Parser)]
+#[command(name = "echoslam", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate, run SLAM with every configured front-end, evaluate and write a results folder.
+    Run(commands::run::RunArgs),
+    /// Simulate a scenario and record a dataset.
+    Simulate(commands::simulate::SimulateArgs),
+    /// Run the SLAM core on a recorded dataset (ours, or a real robot's converted to our format).
+    Slam(commands::slam::SlamArgs),
+    /// Render the echoes of one sensor at one pose: paths.csv, waveforms (.npy, .wav) and a spectrogram.
+    Echo(commands::echo::EchoArgs),
+    /// Re-apply an odometry drift model to a recorded dataset without re-simulating.
+    Drift(commands::drift::DriftArgs),
+    /// Studies: SLAM error against odometry drift, or against antenna pattern.
+    #[command(subcommand)]
+    Sweep(commands::sweep::SweepCommand),
+    /// The bundled worlds.
+    #[command(subcommand)]
+    Worlds(commands::worlds::WorldsCommand),
+    /// The bundled robots.
+    #[command(subcommand)]
+    Robots(commands::robots::RobotsCommand),
+    /// Scenario parameters.
+    Config(commands::config::ConfigArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => commands::run::run(commands::run::RunArgs::default()),
+        Some(Command::Run(args)) => commands::run::run(args),
+        Some(Command::Simulate(args)) => commands::simulate::run(args),
+        Some(Command::Slam(args)) => commands::slam::run(args),
+        Some(Command::Echo(args)) => commands::echo::run(args),
+        Some(Command::Drift(args)) => commands::drift::run(args),
+        Some(Command::Sweep(cmd)) => commands::sweep::run(cmd),
+        Some(Command::Worlds(cmd)) => commands::worlds::run(cmd),
+        Some(Command::Robots(cmd)) => commands::robots::run(cmd),
+        Some(Command::Config(args)) => commands::config::run(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }

@@ -139,32 +139,43 @@ impl RobotModel {
     /// Reads and validates a URDF file.
     pub fn load(path: impl AsRef<Path>) -> Result<RobotModel, RobotError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| RobotError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_urdf_str(&text, &path.display().to_string())
     }
 
     /// One of the robots shipped in `robots/data/` (see [`bundled_names`]).
     pub fn bundled(name: &str) -> Result<RobotModel, RobotError> {
-        let (_, text) = BUNDLED.iter().find(|(n, _)| *n == name).ok_or_else(|| RobotError::UnknownRobot {
-            name: name.to_string(),
-            available: BUNDLED_NAMES.join(", "),
-        })?;
+        let (_, text) =
+            BUNDLED
+                .iter()
+                .find(|(n, _)| *n == name)
+                .ok_or_else(|| RobotError::UnknownRobot {
+                    name: name.to_string(),
+                    available: BUNDLED_NAMES.join(", "),
+                })?;
         Self::from_urdf_str(text, &format!("robots/data/{name}.urdf"))
     }
 
     /// The URDF text of a bundled robot, for users who want to copy and edit it.
     pub fn bundled_urdf(name: &str) -> Option<&'static str> {
-        BUNDLED.iter().find(|(n, _)| *n == name).map(|(_, text)| *text)
+        BUNDLED
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, text)| *text)
     }
 
     /// A named sensor mount.
     pub fn mount(&self, name: &str) -> Result<&MountFrame, RobotError> {
-        self.mounts.get(name).ok_or_else(|| RobotError::UnknownMount {
-            robot: self.name.clone(),
-            mount: name.to_string(),
-            available: self.mounts.keys().cloned().collect::<Vec<_>>().join(", "),
-        })
+        self.mounts
+            .get(name)
+            .ok_or_else(|| RobotError::UnknownMount {
+                robot: self.name.clone(),
+                mount: name.to_string(),
+                available: self.mounts.keys().cloned().collect::<Vec<_>>().join(", "),
+            })
     }
 
     /// Top forward speed, m/s: wheel speed limit × wheel radius.

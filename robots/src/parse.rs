@@ -6,7 +6,9 @@ use std::collections::{BTreeMap, HashMap, VecDeque};
 use urdf_rs::{Geometry, Joint, JointType, Link, Pose};
 
 use crate::transform::{dot, mat_mul, norm, transpose, Transform};
-use crate::{BodyInertial, Inertial, MountFrame, RobotError, RobotModel, LEFT_WHEEL_JOINT, RIGHT_WHEEL_JOINT};
+use crate::{
+    BodyInertial, Inertial, MountFrame, RobotError, RobotModel, LEFT_WHEEL_JOINT, RIGHT_WHEEL_JOINT,
+};
 
 const BASE_LINK: &str = "base_link";
 const CHASSIS_LINK: &str = "chassis";
@@ -51,7 +53,12 @@ pub(crate) fn robot_model(text: &str, source: &str) -> Result<RobotModel, RobotE
     let parsed = std::panic::catch_unwind(|| urdf_rs::read_from_string(text));
     let robot = match parsed {
         Ok(Ok(robot)) => robot,
-        Ok(Err(e)) => return Err(RobotError::Malformed { source_name: source.to_string(), message: e.to_string() }),
+        Ok(Err(e)) => {
+            return Err(RobotError::Malformed {
+                source_name: source.to_string(),
+                message: e.to_string(),
+            })
+        }
         Err(_) => {
             return Err(RobotError::Malformed {
                 source_name: source.to_string(),
@@ -68,7 +75,10 @@ impl<'a> Parser<'a> {
         let mut links = HashMap::new();
         for link in &robot.links {
             if links.insert(link.name.as_str(), link).is_some() {
-                return Err(RobotError::DuplicateLink { source_name: source.to_string(), link: link.name.clone() });
+                return Err(RobotError::DuplicateLink {
+                    source_name: source.to_string(),
+                    link: link.name.clone(),
+                });
             }
         }
         let mut joints = HashMap::new();
@@ -81,7 +91,12 @@ impl<'a> Parser<'a> {
                 });
             }
         }
-        let mut parser = Parser { source, links, joints, poses: HashMap::new() };
+        let mut parser = Parser {
+            source,
+            links,
+            joints,
+            poses: HashMap::new(),
+        };
         if !parser.links.contains_key(BASE_LINK) {
             return Err(parser.missing_link(BASE_LINK));
         }
@@ -90,15 +105,25 @@ impl<'a> Parser<'a> {
     }
 
     fn invalid(&self, element: impl Into<String>, message: impl Into<String>) -> RobotError {
-        RobotError::Invalid { source_name: self.source.to_string(), element: element.into(), message: message.into() }
+        RobotError::Invalid {
+            source_name: self.source.to_string(),
+            element: element.into(),
+            message: message.into(),
+        }
     }
 
     fn missing_link(&self, link: &str) -> RobotError {
-        RobotError::MissingLink { source_name: self.source.to_string(), link: link.to_string() }
+        RobotError::MissingLink {
+            source_name: self.source.to_string(),
+            link: link.to_string(),
+        }
     }
 
     /// Frames of every link at zero joint angles, by a breadth-first walk from base_link.
-    fn link_poses(&self, robot: &'a urdf_rs::Robot) -> Result<HashMap<&'a str, LinkPose>, RobotError> {
+    fn link_poses(
+        &self,
+        robot: &'a urdf_rs::Robot,
+    ) -> Result<HashMap<&'a str, LinkPose>, RobotError> {
         let mut children: HashMap<&str, Vec<&Joint>> = HashMap::new();
         let mut has_parent: HashMap<&str, &str> = HashMap::new();
         for joint in &robot.joints {
@@ -113,13 +138,25 @@ impl<'a> Parser<'a> {
             }
             let child = joint.child.link.as_str();
             if child == BASE_LINK || has_parent.insert(child, joint.name.as_str()).is_some() {
-                return Err(RobotError::NotATree { source_name: self.source.to_string(), link: child.to_string() });
+                return Err(RobotError::NotATree {
+                    source_name: self.source.to_string(),
+                    link: child.to_string(),
+                });
             }
-            children.entry(joint.parent.link.as_str()).or_default().push(joint);
+            children
+                .entry(joint.parent.link.as_str())
+                .or_default()
+                .push(joint);
         }
 
         let mut poses = HashMap::new();
-        poses.insert(BASE_LINK, LinkPose { transform: Transform::IDENTITY, rigid: true });
+        poses.insert(
+            BASE_LINK,
+            LinkPose {
+                transform: Transform::IDENTITY,
+                rigid: true,
+            },
+        );
         let mut queue = VecDeque::from([BASE_LINK]);
         while let Some(parent) = queue.pop_front() {
             let parent_pose = poses[parent];
@@ -136,34 +173,61 @@ impl<'a> Parser<'a> {
                 queue.push_back(child);
             }
         }
-        if let Some(link) = robot.links.iter().find(|l| !poses.contains_key(l.name.as_str())) {
-            return Err(RobotError::Disconnected { source_name: self.source.to_string(), link: link.name.clone() });
+        if let Some(link) = robot
+            .links
+            .iter()
+            .find(|l| !poses.contains_key(l.name.as_str()))
+        {
+            return Err(RobotError::Disconnected {
+                source_name: self.source.to_string(),
+                link: link.name.clone(),
+            });
         }
         Ok(poses)
     }
 
     /// A URDF origin as a transform, after checking its numbers are finite.
     fn pose(&self, pose: &Pose, element: &str) -> Result<Transform, RobotError> {
-        if pose.xyz.iter().chain(pose.rpy.iter()).any(|v| !v.is_finite()) {
-            return Err(self.invalid(element, format!("xyz {:?} and rpy {:?} must be finite", pose.xyz.0, pose.rpy.0)));
+        if pose
+            .xyz
+            .iter()
+            .chain(pose.rpy.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(self.invalid(
+                element,
+                format!(
+                    "xyz {:?} and rpy {:?} must be finite",
+                    pose.xyz.0, pose.rpy.0
+                ),
+            ));
         }
         Ok(Transform::from_xyz_rpy(pose.xyz.0, pose.rpy.0))
     }
 
     fn link(&self, name: &str) -> Result<&'a Link, RobotError> {
-        self.links.get(name).copied().ok_or_else(|| self.missing_link(name))
+        self.links
+            .get(name)
+            .copied()
+            .ok_or_else(|| self.missing_link(name))
     }
 
     fn link_pose(&self, name: &str) -> LinkPose {
         // Every link has a pose: `link_poses` fails on disconnected links.
-        self.poses.get(name).copied().unwrap_or(LinkPose { transform: Transform::IDENTITY, rigid: false })
+        self.poses.get(name).copied().unwrap_or(LinkPose {
+            transform: Transform::IDENTITY,
+            rigid: false,
+        })
     }
 
     fn require_rigid(&self, link: &str) -> Result<(), RobotError> {
         if self.link_pose(link).rigid {
             Ok(())
         } else {
-            Err(self.invalid(format!("link[{link}]"), "must be attached to base_link by fixed joints only"))
+            Err(self.invalid(
+                format!("link[{link}]"),
+                "must be attached to base_link by fixed joints only",
+            ))
         }
     }
 
@@ -173,20 +237,36 @@ impl<'a> Parser<'a> {
         if (left.radius_m - right.radius_m).abs() > RADIUS_MATCH_TOLERANCE_M {
             return Err(self.invalid(
                 format!("joint[{RIGHT_WHEEL_JOINT}]"),
-                format!("wheel radius {} m differs from the left wheel's {} m", right.radius_m, left.radius_m),
+                format!(
+                    "wheel radius {} m differs from the left wheel's {} m",
+                    right.radius_m, left.radius_m
+                ),
             ));
         }
         let track_m = left.centre_m[1] - right.centre_m[1];
         if !(track_m.is_finite() && track_m > 0.0) {
-            return Err(RobotError::Track { source_name: self.source.to_string(), track_m });
+            return Err(RobotError::Track {
+                source_name: self.source.to_string(),
+                track_m,
+            });
         }
-        let element = format!("joint[{LEFT_WHEEL_JOINT}]/origin, joint[{RIGHT_WHEEL_JOINT}]/origin");
+        let element =
+            format!("joint[{LEFT_WHEEL_JOINT}]/origin, joint[{RIGHT_WHEEL_JOINT}]/origin");
         if (left.centre_m[0] - right.centre_m[0]).abs() > CONTACT_TOLERANCE_M
             || (left.centre_m[2] - right.centre_m[2]).abs() > CONTACT_TOLERANCE_M
         {
-            return Err(self.invalid(element, format!("wheels must be coaxial: centres {:?} and {:?}", left.centre_m, right.centre_m)));
+            return Err(self.invalid(
+                element,
+                format!(
+                    "wheels must be coaxial: centres {:?} and {:?}",
+                    left.centre_m, right.centre_m
+                ),
+            ));
         }
-        let axle_mid = [0.5 * (left.centre_m[0] + right.centre_m[0]), 0.5 * (left.centre_m[1] + right.centre_m[1])];
+        let axle_mid = [
+            0.5 * (left.centre_m[0] + right.centre_m[0]),
+            0.5 * (left.centre_m[1] + right.centre_m[1]),
+        ];
         if axle_mid[0].abs() > CONTACT_TOLERANCE_M || axle_mid[1].abs() > CONTACT_TOLERANCE_M {
             return Err(self.invalid(
                 element,
@@ -205,7 +285,11 @@ impl<'a> Parser<'a> {
         let (caster_radius_m, caster_xy_m) = self.caster()?;
         let body = self.body_inertial(robot)?;
         let mounts = self.mounts(robot);
-        let name = if robot.name.trim().is_empty() { self.source.to_string() } else { robot.name.clone() };
+        let name = if robot.name.trim().is_empty() {
+            self.source.to_string()
+        } else {
+            robot.name.clone()
+        };
 
         Ok(RobotModel {
             name,
@@ -228,10 +312,14 @@ impl<'a> Parser<'a> {
     }
 
     fn wheel(&self, joint_name: &str) -> Result<Wheel, RobotError> {
-        let joint = self.joints.get(joint_name).copied().ok_or_else(|| RobotError::MissingJoint {
-            source_name: self.source.to_string(),
-            joint: joint_name.to_string(),
-        })?;
+        let joint =
+            self.joints
+                .get(joint_name)
+                .copied()
+                .ok_or_else(|| RobotError::MissingJoint {
+                    source_name: self.source.to_string(),
+                    joint: joint_name.to_string(),
+                })?;
         if joint.joint_type != JointType::Continuous {
             return Err(RobotError::WrongJointType {
                 source_name: self.source.to_string(),
@@ -243,10 +331,21 @@ impl<'a> Parser<'a> {
         self.require_rigid(&joint.parent.link)?;
         let limit = &joint.limit;
         if limit.effort == 0.0 && limit.velocity == 0.0 {
-            return Err(RobotError::MissingLimit { source_name: self.source.to_string(), joint: joint_name.to_string() });
+            return Err(RobotError::MissingLimit {
+                source_name: self.source.to_string(),
+                joint: joint_name.to_string(),
+            });
         }
-        let effort_nm = positive(self, &format!("joint[{joint_name}]/limit@effort"), limit.effort)?;
-        let velocity_rad_s = positive(self, &format!("joint[{joint_name}]/limit@velocity"), limit.velocity)?;
+        let effort_nm = positive(
+            self,
+            &format!("joint[{joint_name}]/limit@effort"),
+            limit.effort,
+        )?;
+        let velocity_rad_s = positive(
+            self,
+            &format!("joint[{joint_name}]/limit@velocity"),
+            limit.velocity,
+        )?;
 
         let link_name = joint.child.link.as_str();
         let link = self.link(link_name)?;
@@ -255,9 +354,16 @@ impl<'a> Parser<'a> {
         let axis = joint.axis.xyz.0;
         let axis_norm = norm(axis);
         if !(axis_norm.is_finite() && axis_norm > 0.0) {
-            return Err(self.invalid(format!("joint[{joint_name}]/axis"), format!("axis {axis:?} must be a finite non-zero vector")));
+            return Err(self.invalid(
+                format!("joint[{joint_name}]/axis"),
+                format!("axis {axis:?} must be a finite non-zero vector"),
+            ));
         }
-        let axis_base = pose.rotate([axis[0] / axis_norm, axis[1] / axis_norm, axis[2] / axis_norm]);
+        let axis_base = pose.rotate([
+            axis[0] / axis_norm,
+            axis[1] / axis_norm,
+            axis[2] / axis_norm,
+        ]);
         if 1.0 - dot(axis_base, [0.0, 1.0, 0.0]).abs() > AXIS_TOLERANCE {
             return Err(self.invalid(
                 format!("joint[{joint_name}]/axis"),
@@ -265,63 +371,113 @@ impl<'a> Parser<'a> {
             ));
         }
 
-        let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Cylinder { .. })).ok_or_else(|| {
-            RobotError::MissingShape { source_name: self.source.to_string(), link: link_name.to_string(), shape: "cylinder".to_string() }
+        let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Cylinder { .. }))
+            .ok_or_else(|| RobotError::MissingShape {
+            source_name: self.source.to_string(),
+            link: link_name.to_string(),
+            shape: "cylinder".to_string(),
         })?;
         let Geometry::Cylinder { radius, length } = *geometry else {
             return Err(self.invalid(format!("link[{link_name}]"), "expected a cylinder"));
         };
-        let radius_m = positive(self, &format!("link[{link_name}]/{element}/cylinder@radius"), radius)?;
-        let width_m = positive(self, &format!("link[{link_name}]/{element}/cylinder@length"), length)?;
-        let shape_pose = pose.compose(&self.pose(origin, &format!("link[{link_name}]/{element}/origin"))?);
+        let radius_m = positive(
+            self,
+            &format!("link[{link_name}]/{element}/cylinder@radius"),
+            radius,
+        )?;
+        let width_m = positive(
+            self,
+            &format!("link[{link_name}]/{element}/cylinder@length"),
+            length,
+        )?;
+        let shape_pose =
+            pose.compose(&self.pose(origin, &format!("link[{link_name}]/{element}/origin"))?);
         if 1.0 - dot(shape_pose.rotate([0.0, 0.0, 1.0]), axis_base).abs() > AXIS_TOLERANCE {
             return Err(self.invalid(
                 format!("link[{link_name}]/{element}/origin"),
                 "the cylinder's axis (its z axis) must be along the wheel joint axis",
             ));
         }
-        let inertial = self
-            .inertial(link_name, link)?
-            .ok_or_else(|| self.invalid(format!("link[{link_name}]/inertial"), "a wheel needs an inertial with mass > 0"))?;
-        Ok(Wheel { centre_m: shape_pose.translation_m, radius_m, width_m, inertial, effort_nm, velocity_rad_s })
+        let inertial = self.inertial(link_name, link)?.ok_or_else(|| {
+            self.invalid(
+                format!("link[{link_name}]/inertial"),
+                "a wheel needs an inertial with mass > 0",
+            )
+        })?;
+        Ok(Wheel {
+            centre_m: shape_pose.translation_m,
+            radius_m,
+            width_m,
+            inertial,
+            effort_nm,
+            velocity_rad_s,
+        })
     }
 
     fn chassis(&self) -> Result<([f64; 3], [f64; 3], Inertial), RobotError> {
         let link = self.link(CHASSIS_LINK)?;
         self.require_rigid(CHASSIS_LINK)?;
-        let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Box { .. })).ok_or_else(|| {
-            RobotError::MissingShape { source_name: self.source.to_string(), link: CHASSIS_LINK.to_string(), shape: "box".to_string() }
-        })?;
+        let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Box { .. }))
+            .ok_or_else(|| RobotError::MissingShape {
+                source_name: self.source.to_string(),
+                link: CHASSIS_LINK.to_string(),
+                shape: "box".to_string(),
+            })?;
         let Geometry::Box { size } = geometry else {
             return Err(self.invalid(format!("link[{CHASSIS_LINK}]"), "expected a box"));
         };
         let mut half_extents_m = [0.0; 3];
         for (k, half) in half_extents_m.iter_mut().enumerate() {
-            *half = 0.5 * positive(self, &format!("link[{CHASSIS_LINK}]/{element}/box@size"), size[k])?;
+            *half = 0.5
+                * positive(
+                    self,
+                    &format!("link[{CHASSIS_LINK}]/{element}/box@size"),
+                    size[k],
+                )?;
         }
         let origin_element = format!("link[{CHASSIS_LINK}]/{element}/origin");
-        let box_pose = self.link_pose(CHASSIS_LINK).transform.compose(&self.pose(origin, &origin_element)?);
+        let box_pose = self
+            .link_pose(CHASSIS_LINK)
+            .transform
+            .compose(&self.pose(origin, &origin_element)?);
         if !box_pose.is_unrotated(1e-9) {
-            return Err(self.invalid(origin_element, "the chassis box must be aligned with base_link (no net rotation)"));
+            return Err(self.invalid(
+                origin_element,
+                "the chassis box must be aligned with base_link (no net rotation)",
+            ));
         }
-        let inertial = self
-            .inertial(CHASSIS_LINK, link)?
-            .ok_or_else(|| self.invalid(format!("link[{CHASSIS_LINK}]/inertial"), "the chassis needs an inertial with mass > 0"))?;
+        let inertial = self.inertial(CHASSIS_LINK, link)?.ok_or_else(|| {
+            self.invalid(
+                format!("link[{CHASSIS_LINK}]/inertial"),
+                "the chassis needs an inertial with mass > 0",
+            )
+        })?;
         Ok((half_extents_m, box_pose.translation_m, inertial))
     }
 
     fn caster(&self) -> Result<(f64, [f64; 2]), RobotError> {
         let link = self.link(CASTER_LINK)?;
         self.require_rigid(CASTER_LINK)?;
-        let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Sphere { .. })).ok_or_else(|| {
-            RobotError::MissingShape { source_name: self.source.to_string(), link: CASTER_LINK.to_string(), shape: "sphere".to_string() }
-        })?;
+        let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Sphere { .. }))
+            .ok_or_else(|| RobotError::MissingShape {
+                source_name: self.source.to_string(),
+                link: CASTER_LINK.to_string(),
+                shape: "sphere".to_string(),
+            })?;
         let Geometry::Sphere { radius } = *geometry else {
             return Err(self.invalid(format!("link[{CASTER_LINK}]"), "expected a sphere"));
         };
-        let radius_m = positive(self, &format!("link[{CASTER_LINK}]/{element}/sphere@radius"), radius)?;
+        let radius_m = positive(
+            self,
+            &format!("link[{CASTER_LINK}]/{element}/sphere@radius"),
+            radius,
+        )?;
         let origin_element = format!("link[{CASTER_LINK}]/{element}/origin");
-        let centre = self.link_pose(CASTER_LINK).transform.compose(&self.pose(origin, &origin_element)?).translation_m;
+        let centre = self
+            .link_pose(CASTER_LINK)
+            .transform
+            .compose(&self.pose(origin, &origin_element)?)
+            .translation_m;
         if (centre[2] - radius_m).abs() > CONTACT_TOLERANCE_M {
             return Err(self.invalid(
                 format!("joint to link[{CASTER_LINK}]/origin"),
@@ -333,11 +489,13 @@ impl<'a> Parser<'a> {
 
     /// A link's inertial, validated; `None` when the link has none (mass and inertia all zero).
     fn inertial(&self, link_name: &str, link: &Link) -> Result<Option<Inertial>, RobotError> {
-        Ok(self.inertial_tensor(link_name, link)?.map(|(mass_kg, com_m, _, diag)| Inertial {
-            mass_kg,
-            inertia_diag_kg_m2: diag,
-            com_m,
-        }))
+        Ok(self
+            .inertial_tensor(link_name, link)?
+            .map(|(mass_kg, com_m, _, diag)| Inertial {
+                mass_kg,
+                inertia_diag_kg_m2: diag,
+                com_m,
+            }))
     }
 
     /// Mass, centre of mass in base_link, full tensor in base_link axes, and the diagonal as written.
@@ -353,32 +511,57 @@ impl<'a> Parser<'a> {
         let mass = inertial.mass.value;
         let values = [i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz];
         if !mass.is_finite() || mass < 0.0 {
-            return Err(self.invalid(format!("{element}/mass"), format!("mass must be finite and > 0, got {mass}")));
+            return Err(self.invalid(
+                format!("{element}/mass"),
+                format!("mass must be finite and > 0, got {mass}"),
+            ));
         }
         if mass == 0.0 {
             if values.iter().all(|v| *v == 0.0) {
                 return Ok(None);
             }
-            return Err(self.invalid(format!("{element}/mass"), "mass must be > 0 when an inertia is given"));
+            return Err(self.invalid(
+                format!("{element}/mass"),
+                "mass must be > 0 when an inertia is given",
+            ));
         }
         if values.iter().any(|v| !v.is_finite()) {
-            return Err(self.invalid(format!("{element}/inertia"), format!("inertia {values:?} must be finite")));
+            return Err(self.invalid(
+                format!("{element}/inertia"),
+                format!("inertia {values:?} must be finite"),
+            ));
         }
         let diag = [i.ixx, i.iyy, i.izz];
         if diag.iter().any(|v| *v <= 0.0) {
-            return Err(self.invalid(format!("{element}/inertia"), format!("ixx, iyy, izz must be > 0, got {diag:?}")));
+            return Err(self.invalid(
+                format!("{element}/inertia"),
+                format!("ixx, iyy, izz must be > 0, got {diag:?}"),
+            ));
         }
         // Principal moments of a real body obey the triangle inequality (each ≤ sum of the other two).
         let slack = 1e-9 * (diag[0] + diag[1] + diag[2]);
-        if diag[0] > diag[1] + diag[2] + slack || diag[1] > diag[0] + diag[2] + slack || diag[2] > diag[0] + diag[1] + slack {
+        if diag[0] > diag[1] + diag[2] + slack
+            || diag[1] > diag[0] + diag[2] + slack
+            || diag[2] > diag[0] + diag[1] + slack
+        {
             return Err(self.invalid(
                 format!("{element}/inertia"),
                 format!("moments {diag:?} break the triangle inequality (no real body has them)"),
             ));
         }
-        let frame = self.link_pose(link_name).transform.compose(&self.pose(&inertial.origin, &format!("{element}/origin"))?);
-        let local = [[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]];
-        let in_base = mat_mul(&mat_mul(&frame.rotation, &local), &transpose(&frame.rotation));
+        let frame = self
+            .link_pose(link_name)
+            .transform
+            .compose(&self.pose(&inertial.origin, &format!("{element}/origin"))?);
+        let local = [
+            [i.ixx, i.ixy, i.ixz],
+            [i.ixy, i.iyy, i.iyz],
+            [i.ixz, i.iyz, i.izz],
+        ];
+        let in_base = mat_mul(
+            &mat_mul(&frame.rotation, &local),
+            &transpose(&frame.rotation),
+        );
         Ok(Some((mass, frame.translation_m, in_base, diag)))
     }
 
@@ -409,7 +592,11 @@ impl<'a> Parser<'a> {
                 }
             }
         }
-        Ok(BodyInertial { mass_kg, com_m, inertia_kg_m2 })
+        Ok(BodyInertial {
+            mass_kg,
+            com_m,
+            inertia_kg_m2,
+        })
     }
 
     /// Links fixed to base_link without collision geometry, by name.
@@ -417,22 +604,38 @@ impl<'a> Parser<'a> {
         robot
             .links
             .iter()
-            .filter(|l| l.name != BASE_LINK && l.collision.is_empty() && self.link_pose(&l.name).rigid)
+            .filter(|l| {
+                l.name != BASE_LINK && l.collision.is_empty() && self.link_pose(&l.name).rigid
+            })
             .map(|l| {
                 let t = self.link_pose(&l.name).transform;
-                (l.name.clone(), MountFrame { xyz_m: t.translation_m, rpy_rad: t.rpy_rad() })
+                (
+                    l.name.clone(),
+                    MountFrame {
+                        xyz_m: t.translation_m,
+                        rpy_rad: t.rpy_rad(),
+                    },
+                )
             })
             .collect()
     }
 }
 
 /// The first collision shape matching `is_kind`, else the first such visual shape.
-fn shape(link: &Link, is_kind: impl Fn(&Geometry) -> bool) -> Option<(&'static str, &Geometry, &Pose)> {
+fn shape(
+    link: &Link,
+    is_kind: impl Fn(&Geometry) -> bool,
+) -> Option<(&'static str, &Geometry, &Pose)> {
     link.collision
         .iter()
         .find(|c| is_kind(&c.geometry))
         .map(|c| ("collision", &c.geometry, &c.origin))
-        .or_else(|| link.visual.iter().find(|v| is_kind(&v.geometry)).map(|v| ("visual", &v.geometry, &v.origin)))
+        .or_else(|| {
+            link.visual
+                .iter()
+                .find(|v| is_kind(&v.geometry))
+                .map(|v| ("visual", &v.geometry, &v.origin))
+        })
 }
 
 fn positive(parser: &Parser, element: &str, value: f64) -> Result<f64, RobotError> {

@@ -15,7 +15,10 @@ impl Transform {
 
     /// The transform of a URDF `<origin xyz rpy>`: R = Rz(yaw) · Ry(pitch) · Rx(roll) (fixed axes X-Y-Z).
     pub fn from_xyz_rpy(xyz_m: [f64; 3], rpy_rad: [f64; 3]) -> Transform {
-        Transform { rotation: rotation_from_rpy(rpy_rad), translation_m: xyz_m }
+        Transform {
+            rotation: rotation_from_rpy(rpy_rad),
+            translation_m: xyz_m,
+        }
     }
 
     /// `self ∘ child`: the child frame expressed in this transform's parent frame.
@@ -28,7 +31,11 @@ impl Transform {
 
     pub fn transform_point(&self, p: [f64; 3]) -> [f64; 3] {
         let r = self.rotate(p);
-        [r[0] + self.translation_m[0], r[1] + self.translation_m[1], r[2] + self.translation_m[2]]
+        [
+            r[0] + self.translation_m[0],
+            r[1] + self.translation_m[1],
+            r[2] + self.translation_m[2],
+        ]
     }
 
     pub fn rotate(&self, v: [f64; 3]) -> [f64; 3] {
@@ -42,7 +49,9 @@ impl Transform {
 
     /// True when the rotation is the identity within `tolerance` per element.
     pub fn is_unrotated(&self, tolerance: f64) -> bool {
-        (0..3).all(|i| (0..3).all(|j| (self.rotation[i][j] - f64::from(u8::from(i == j))).abs() <= tolerance))
+        (0..3).all(|i| {
+            (0..3).all(|j| (self.rotation[i][j] - f64::from(u8::from(i == j))).abs() <= tolerance)
+        })
     }
 }
 
@@ -143,7 +152,12 @@ mod tests {
 
     #[test]
     fn rpy_round_trips_through_the_matrix() {
-        for rpy in [[0.3, -0.7, 2.9], [-1.2, 0.4, -3.0], [0.0, 0.0, 0.0], [2.0, 1.5, -0.5]] {
+        for rpy in [
+            [0.3, -0.7, 2.9],
+            [-1.2, 0.4, -3.0],
+            [0.0, 0.0, 0.0],
+            [2.0, 1.5, -0.5],
+        ] {
             let back = rpy_from_rotation(&rotation_from_rpy(rpy));
             assert_close(back, rpy, 1e-12);
         }
@@ -156,9 +170,21 @@ mod tests {
         assert!((w * w + x * x + y * y + z * z - 1.0).abs() < 1e-15);
         // Rotation matrix of a unit quaternion.
         let q = [
-            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - w * z),
+                2.0 * (x * z + w * y),
+            ],
+            [
+                2.0 * (x * y + w * z),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - w * x),
+            ],
+            [
+                2.0 * (x * z - w * y),
+                2.0 * (y * z + w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
         ];
         let r = rotation_from_rpy(rpy);
         for i in 0..3 {

@@ -53,8 +53,8 @@ pub struct Echo {
 
 #[derive(Clone, Debug)]
 struct Channel {
+    /// Index of the channel's pulse (its receiver is implied by the channel order).
     pulse: usize,
-    receiver: usize,
 }
 
 /// A sensor ready to render: patterns built, FFTs planned, buffers allocated once. Clone one per thread.
@@ -115,7 +115,7 @@ impl EchoEngine {
         let mut centres_hz = Vec::new();
         for (pi, p) in config.pulses.iter().enumerate() {
             for (ri, r) in config.receivers.iter().enumerate() {
-                channels.push(Channel { pulse: pi, receiver: ri });
+                channels.push(Channel { pulse: pi });
                 let fc = p.centre_hz();
                 labels.push(if config.pulses.len() == 1 { r.label.clone() } else { format!("{}@{}", r.label, frequency_label(fc)) });
                 centres_hz.push(fc);
@@ -305,5 +305,268 @@ fn frequency_label(f_hz: f64) -> String {
         format!("{:.2}MHz", f_hz / 1e6)
     } else {
         format!("{:.1}kHz", f_hz / 1e3)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::SensorConfig;
+    use crate::paths::Path;
+    use crate::receiver::NoiseConfig;
+    use realfft::RealFftPlanner;
+
+    fn free_field(path: &Path, _f: &[f64], out: &mut [Complex64]) {
+        out.iter_mut().for_each(|o| *o = Complex64::new(1.0 / path.length_m, 0.0));
+    }
+
+    fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    }
+
+    fn norm(a: [f64; 3]) -> f64 {
+        (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+    }
+
+    /// Single-bounce path emitter → point → receiver `r` (point scatterer), directions from the geometry.
+    fn point_path(emitter: &Pose, rx: &Pose, r: usize, point: [f64; 3], speed: f64) -> Path {
+        let out = sub(point, emitter.position_m);
+        let back = sub(point, rx.position_m);
+        let (d1, d2) = (norm(out), norm(back));
+        let length_m = d1 + d2;
+        Path {
+            receiver: r,
+            length_m,
+            delay_s: length_m / speed,
+            order: 1,
+            departure_local: emitter.to_local_direction(out.map(|v| v / d1)),
+            arrival_local: rx.to_local_direction(back.map(|v| v / d2)),
+            interactions: Vec::new(),
+            diffuse_weight: 1.0,
+            divergence: 1.0,
+        }
+    }
+
+    fn quiet(mut c: SensorConfig) -> SensorConfig {
+        c.noise = NoiseConfig::None;
+        c.adc = None;
+        c.blanking_s = 0.0;
+        c.coupling = None;
+        c
+    }
+
+    #[test]
+    fn free_field_echo_has_delay_and_one_over_r_amplitude() {
+        let cfg = quiet(SensorConfig::preset("batslam-sonar-isotropic-ears").unwrap());
+        let cfg = SensorConfig { emitter: crate::config::EmitterConfig { pattern: crate::pattern::PatternConfig::Isotropic, ..cfg.emitter.clone() }, ..cfg };
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let c = cfg.wave_speed_m_s();
+        let (e, rx) = cfg.placement(&Pose::default());
+        let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [2.0, 0.3, 0.1], c), point_path(&e, &rx[1], 1, [3.1, -1.0, 0.0], c)] };
+        let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
+        let (n_ch, n) = cfg.output_shape();
+        assert_eq!((echo.channels.len(), echo.channels[0].len()), (n_ch, n));
+        let lp = Butterworth::new(&cfg.filters[0], "f").unwrap();
+        for (ch, p) in paths.paths.iter().enumerate() {
+            // Reference: the chirp delayed by length/c, scaled by 1/length; the 150 kHz filter costs < 0.04 dB
+            // in band but adds its group delay, so compare envelopes: RMS and time of the energy centroid.
+            let y = &echo.channels[ch];
+            let t = |i: usize| echo.t0_s + i as f64 / echo.fs_hz;
+            let reference: Vec<f64> = (0..n).map(|i| cfg.pulses[0].value_at(t(i) - p.delay_s) / p.length_m).collect();
+            let rms = |v: &mut dyn Iterator<Item = f64>| {
+                let (s, k) = v.fold((0.0, 0usize), |(s, k), x| (s + x * x, k + 1));
+                (s / k as f64).sqrt()
+            };
+            let got = rms(&mut y.iter().map(|v| *v as f64));
+            let want = rms(&mut reference.iter().copied());
+            assert!((got / want - 1.0).abs() < 0.01, "channel {ch}: RMS {got} vs {want}");
+            let centroid = |v: &dyn Fn(usize) -> f64| {
+                let (mut a, mut b) = (0.0, 0.0);
+                for i in 0..n {
+                    let e = v(i) * v(i);
+                    a += e * t(i);
+                    b += e;
+                }
+                a / b
+            };
+            let dt = centroid(&|i| y[i] as f64) - centroid(&|i| reference[i]);
+            // Butterworth group delay at 60 kHz: −d arg H / dω, a few µs.
+            let w = 2.0 * std::f64::consts::PI * 60e3;
+            let dw = 2.0 * std::f64::consts::PI * 10.0;
+            let gd = -(lp.analog_response((w + dw) / (2.0 * std::f64::consts::PI)).arg() - lp.analog_response((w - dw) / (2.0 * std::f64::consts::PI)).arg()) / (2.0 * dw);
+            assert!((dt - gd).abs() < 1.5e-6, "channel {ch}: delay offset {dt:.3e} s vs group delay {gd:.3e} s");
+        }
+    }
+
+    /// Fractional-sample lag of `a` relative to `b` by the peak of the band-limited cross-correlation.
+    fn lag_samples(a: &[f32], b: &[f32]) -> f64 {
+        let n = 2 * a.len().next_power_of_two();
+        let mut planner = RealFftPlanner::<f64>::new();
+        let fft = planner.plan_fft_forward(n);
+        let spec = |x: &[f32]| {
+            let mut input = vec![0.0; n];
+            for (i, v) in x.iter().enumerate() {
+                input[i] = *v as f64;
+            }
+            let mut out = fft.make_output_vec();
+            fft.process(&mut input, &mut out).unwrap();
+            out
+        };
+        let (sa, sb) = (spec(a), spec(b));
+        let cross: Vec<Complex64> = sa.iter().zip(&sb).map(|(x, y)| x * y.conj()).collect();
+        let corr = |tau: f64| -> f64 {
+            cross.iter().enumerate().map(|(k, c)| (c * Complex64::from_polar(1.0, 2.0 * std::f64::consts::PI * k as f64 * tau / n as f64)).re).sum()
+        };
+        let coarse = (-300..=300).map(|l| l as f64).max_by(|x, y| corr(*x).total_cmp(&corr(*y))).unwrap();
+        let (mut lo, mut hi) = (coarse - 1.0, coarse + 1.0);
+        for _ in 0..40 {
+            let m1 = lo + (hi - lo) / 3.0;
+            let m2 = hi - (hi - lo) / 3.0;
+            if corr(m1) < corr(m2) { lo = m1 } else { hi = m2 }
+        }
+        0.5 * (lo + hi)
+    }
+
+    #[test]
+    fn reflector_on_the_left_is_earlier_and_louder_in_the_left_ear() {
+        let cfg = quiet(SensorConfig::preset("batslam-sonar").unwrap());
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let c = cfg.wave_speed_m_s();
+        let (e, rx) = cfg.placement(&Pose::from_position_yaw([1.0, 1.0, 0.5], 0.3));
+        // A point reflector 45° to the left of the sensor's axis, 2.5 m away.
+        let a = 0.3 + std::f64::consts::FRAC_PI_4;
+        let point = [1.0 + 2.5 * a.cos(), 1.0 + 2.5 * a.sin(), 0.5];
+        let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, point, c), point_path(&e, &rx[1], 1, point, c)] };
+        let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
+        let expected_itd = (paths.paths[1].delay_s - paths.paths[0].delay_s) * cfg.fs_hz;
+        assert!(expected_itd > 50.0, "geometry: ITD {expected_itd} samples");
+        let lag = lag_samples(&echo.channels[1], &echo.channels[0]);
+        assert!((lag - expected_itd).abs() < 0.1, "ITD {lag:.3} samples, geometric {expected_itd:.3}");
+        let energy = |x: &[f32]| x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
+        let iid_db = 10.0 * (energy(&echo.channels[0]) / energy(&echo.channels[1])).log10();
+        assert!(iid_db > 6.0, "left ear only {iid_db:.1} dB louder");
+    }
+
+    #[test]
+    fn same_seed_same_bytes_and_pulse_index_changes_noise() {
+        let cfg = SensorConfig::preset("batslam-sonar").unwrap();
+        let mut a = EchoEngine::new(&cfg).unwrap();
+        let mut b = a.clone();
+        let c = cfg.wave_speed_m_s();
+        let (e, rx) = cfg.placement(&Pose::default());
+        let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [1.5, 0.2, 0.0], c), point_path(&e, &rx[1], 1, [1.5, 0.2, 0.0], c)] };
+        let x = a.render_paths_with_transfer(&paths, 7, free_field).unwrap();
+        let y = b.render_paths_with_transfer(&paths, 7, free_field).unwrap();
+        let bytes = |e: &Echo| e.channels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+        assert_eq!(bytes(&x), bytes(&y));
+        let z = a.render_paths_with_transfer(&paths, 8, free_field).unwrap();
+        assert_ne!(bytes(&x), bytes(&z));
+        // A fresh engine gives the same bytes again.
+        let w = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&paths, 7, free_field).unwrap();
+        assert_eq!(bytes(&x), bytes(&w));
+    }
+
+    #[test]
+    fn noise_rms_and_pulse_integration() {
+        let mut cfg = quiet(SensorConfig::preset("batslam-sonar").unwrap());
+        cfg.noise = NoiseConfig::Rms { rms: 1e-3 };
+        let rms = |e: &Echo| (e.channels[0].iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.channels[0].len() as f64).sqrt();
+        let one = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
+        // 28 264 samples: standard error of the RMS ≈ 0.4 %; allow 2 %.
+        assert!((rms(&one) / 1e-3 - 1.0).abs() < 0.02, "{}", rms(&one));
+        cfg.pulses_integrated = 16;
+        let sixteen = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
+        assert!((rms(&sixteen) / 0.25e-3 - 1.0).abs() < 0.02, "{}", rms(&sixteen));
+    }
+
+    #[test]
+    fn adc_and_blanking_in_the_chain() {
+        let cfg = SensorConfig { noise: NoiseConfig::None, ..SensorConfig::preset("batslam-sonar").unwrap() };
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let c = cfg.wave_speed_m_s();
+        let (e, rx) = cfg.placement(&Pose::default());
+        // A near reflector whose echo starts inside the blanking window and ends after it.
+        let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [0.4, 0.1, 0.0], c)] };
+        let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
+        let step = cfg.adc.as_ref().unwrap().step();
+        let y = &echo.channels[0];
+        assert!(y.iter().all(|v| ((*v as f64) / step - ((*v as f64) / step).round()).abs() < 1e-3), "values on the ADC grid");
+        let blank = ((cfg.blanking_s - echo.t0_s) * echo.fs_hz).ceil() as usize;
+        assert!(y[..blank].iter().all(|v| *v == 0.0));
+        assert!(y[blank..blank + 200].iter().any(|v| *v != 0.0), "echo continues after the blanking window");
+        let max = y.iter().fold(0.0f32, |m, v| m.max(v.abs())) as f64;
+        assert!(max <= 2.0, "clipped to full scale");
+    }
+
+    #[test]
+    fn radar_coupling_pulse_and_channels_per_pulse() {
+        let mut cfg = SensorConfig::preset("x2-radar").unwrap();
+        cfg.noise = NoiseConfig::None;
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let echo = engine.render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
+        assert_eq!(echo.channel_labels, vec!["rx@6.40GHz", "rx@7.30GHz", "rx@7.80GHz"]);
+        let coupling = cfg.coupling.clone().unwrap();
+        for (ch, y) in echo.channels.iter().enumerate() {
+            let (i_max, v_max) = y.iter().enumerate().fold((0, 0.0f32), |m, (i, v)| if v.abs() > m.1 { (i, v.abs()) } else { m });
+            let expected = 0.2 * coupling.amplitude;
+            assert!((v_max as f64 / expected - 1.0).abs() < 0.02, "channel {ch}: coupling peak {v_max} vs {expected}");
+            let t = echo.t0_s + i_max as f64 / echo.fs_hz;
+            assert!((t - coupling.delay_s).abs() < 0.5 / echo.fs_hz, "channel {ch}: coupling at {t:.3e} s");
+        }
+    }
+
+    #[test]
+    fn radar_direct_path_follows_friis() {
+        // Isotropic antennas, one path of 3 m: amplitude of the received pulse = A·λ/(4π·3) at each
+        // frequency; for a narrow pulse the envelope peak is A·c/(4π f_c·3) within the spectral spread.
+        let mut cfg = quiet(SensorConfig::preset("x2-radar-isotropic").unwrap());
+        cfg.pulses = vec![crate::waveform::WaveformConfig::GaussianPulse { centre_hz: 7.3e9, bandwidth_minus10db_hz: 0.3e9, peak_amplitude: 1.0 }];
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let c = cfg.wave_speed_m_s();
+        let path = Path {
+            receiver: 0,
+            length_m: 3.0,
+            delay_s: 3.0 / c,
+            order: 0,
+            departure_local: [1.0, 0.0, 0.0],
+            arrival_local: [1.0, 0.0, 0.0],
+            interactions: Vec::new(),
+            diffuse_weight: 1.0,
+            divergence: 1.0,
+        };
+        let echo = engine.render_paths_with_transfer(&Paths { paths: vec![path] }, 0, free_field).unwrap();
+        let peak = echo.channels[0].iter().fold(0.0f32, |m, v| m.max(v.abs())) as f64;
+        let expected = c / (4.0 * std::f64::consts::PI * 7.3e9 * 3.0);
+        assert!((peak / expected - 1.0).abs() < 0.01, "{peak} vs {expected}");
+    }
+
+    #[test]
+    fn wall_echo_from_the_tracer_arrives_at_two_d_over_c() {
+        let world = World::shoebox([12.0, 12.0, 3.0], echoslam_worlds::Material::library("concrete").unwrap());
+        let mut cfg = quiet(SensorConfig::preset("batslam-sonar-isotropic-ears").unwrap());
+        cfg.paths.max_order = 1;
+        cfg.paths.diffuse.enabled = false;
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        // 2 m from the wall x = 12, in the middle of the room, facing it.
+        let (e, rx) = cfg.placement(&Pose::from_position_yaw([10.0, 6.0, 1.5], 0.0));
+        let (echo, paths) = engine.render_with_paths(&world, &e, &rx, 0).unwrap();
+        let c = cfg.wave_speed_m_s();
+        let wall = paths
+            .paths
+            .iter()
+            .filter(|p| p.receiver == 0 && p.order == 1)
+            .min_by(|a, b| a.delay_s.total_cmp(&b.delay_s))
+            .expect("wall echo");
+        // Bistatic: emitter at the origin, ear 5 cm to the side: length ≈ 2·√(2² + 0.025²).
+        let expected_len = 2.0 * (4.0f64 + 0.025 * 0.025).sqrt();
+        assert!((wall.length_m - expected_len).abs() < 1e-6, "{} vs {expected_len}", wall.length_m);
+        // The strongest echo energy starts at that delay (onset within one chirp duration after it).
+        let y = &echo.channels[0];
+        let i_max = y.iter().enumerate().fold((0, 0.0f32), |m, (i, v)| if v.abs() > m.1 { (i, v.abs()) } else { m }).0;
+        let t_max = echo.t0_s + i_max as f64 / echo.fs_hz;
+        assert!(t_max > wall.delay_s && t_max < wall.delay_s + 3e-3, "peak at {t_max:.4e} s, wall delay {:.4e} s", wall.delay_s);
+        assert!((wall.delay_s - expected_len / c).abs() < 1e-12);
+        // Wrong receiver count is an error naming the sensor.
+        assert!(matches!(engine.render(&world, &e, &rx[..1], 0), Err(SensorError::ReceiverCount { .. })));
     }
 }

@@ -374,7 +374,7 @@ impl PathTracer {
         if prepared.tri_vertices.len() != world.mesh.indices().len() {
             return Err(TraceError::StalePreparation(world.name.clone()));
         }
-        let ctx = Context { cfg: &self.config, prepared, world, emitter, receivers, speed_m_s };
+        let ctx = &Context { cfg: &self.config, prepared, world, emitter, receivers, speed_m_s };
         let mut paths: Vec<Path> = Vec::new();
         paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)));
         if self.config.max_order > 0 {

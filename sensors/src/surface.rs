@@ -77,14 +77,14 @@ pub enum Polarization {
 /// Fresnel field reflection coefficients (TE, TM) of a half-space of relative permittivity `eps` under
 /// incidence angle `incidence_rad` from air. Sign convention: both equal (1 − n)/(1 + n) at normal incidence;
 /// r_TE = (cos θ − √(ε − sin²θ)) / (cos θ + √(ε − sin²θ)), r_TM = (√(ε − sin²θ) − ε cos θ) / (√(ε − sin²θ) + ε cos θ)
-/// negated so that the two agree at normal incidence (ITU-R P.2040 eq. 31 with that convention).
+/// (ITU-R P.2040 eq. 31, with the TM sign chosen so that the two agree at normal incidence).
 pub fn fresnel_reflection(eps: Complex64, incidence_rad: f64) -> (Complex64, Complex64) {
     let cos_i = incidence_rad.cos().abs();
     let sin2 = 1.0 - cos_i * cos_i;
     let root = principal_sqrt(eps - sin2);
     let te = (cos_i - root) / (cos_i + root);
     let tm = (root - eps * cos_i) / (root + eps * cos_i);
-    (te, -tm)
+    (te, tm)
 }
 
 /// Fresnel reflection at `f_hz` for a material with the given polarisation.

@@ -144,6 +144,7 @@ pub fn fft_friendly_len(at_least: usize) -> usize {
 }
 
 /// Plans and buffers to synthesise channels of one transmitted pulse at one sample rate.
+#[derive(Clone)]
 pub struct Synthesizer {
     fs_hz: f64,
     fft_len: usize,

@@ -1,1 +1,948 @@
-//! (in progress)
+//! Odometry drift: the BatSLAM 2.0 odometry model plus wheel-level errors.
+//!
+//! BatSLAM 2.0 (Cosys-Lab, 2026) corrupts each odometry increment with
+//! - a random walk: independent Gaussian noise of σ·√s on the forward and lateral displacement and on the
+//!   heading change, s being the distance travelled in the increment (σ_forward 0.03 m/√m,
+//!   σ_lateral 0.01 m/√m, σ_heading 1.0°/√m), so the error variance grows linearly with distance;
+//! - systematic errors scaled by a bias factor b: a heading bias of b · 0.6°/m and a forward scale error
+//!   of b · 2 % (b = 0 "calibrated", 0.25 "residual", 1 "uncalibrated").
+//!
+//! On top of that, [`DriftModel::odometry_from_ticks`] models what goes wrong at the wheels: odometry that
+//! assumes wrong wheel radii (left and right separately) or a wrong track, and slip bursts during which
+//! one wheel spins without moving the robot as far as its encoder says.
+//!
+//! Every draw comes from ChaCha8 generators seeded from the seed: stream 0 for the random walk (exactly
+//! three standard normals per increment, whatever the configuration, so two configurations run with the
+//! same seed share their noise: common random numbers for sweeps) and stream 1 for the slip bursts.
+
+use echoslam_slam::{Dataset, Odometry};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Exp1, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::odometry::{arc_increment, arc_length_m, DiffDriveGeometry};
+
+/// Drift model settings. Defaults are BatSLAM 2.0's values with b = 0.25 and no wheel-level errors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriftConfig {
+    /// Forward random-walk noise, m per √m travelled (BatSLAM 2.0: 0.03).
+    pub forward_sigma_m_per_sqrt_m: f64,
+    /// Lateral random-walk noise, m per √m travelled (BatSLAM 2.0: 0.01).
+    pub lateral_sigma_m_per_sqrt_m: f64,
+    /// Heading random-walk noise, degrees per √m travelled (BatSLAM 2.0: 1.0).
+    pub heading_sigma_deg_per_sqrt_m: f64,
+    /// Systematic heading bias at b = 1, degrees per metre driven, counter-clockwise positive; reverses
+    /// sign when driving backwards, like the bias of unequal wheels (BatSLAM 2.0: 0.6).
+    pub heading_bias_deg_per_m: f64,
+    /// Systematic scale error of the translation at b = 1, as a fraction (BatSLAM 2.0: 0.02, i.e. the
+    /// odometry reports 2 % more distance than driven).
+    pub forward_scale_error: f64,
+    /// Bias factor b (dimensionless) multiplying both systematic terms: 0 calibrated, 0.25 residual (the
+    /// default: a robot after a routine calibration), 1 uncalibrated, 2 badly uncalibrated.
+    pub bias_factor: f64,
+    /// Metres of travel that one radian of heading change counts as for the random walk, so that turning
+    /// in place still accumulates noise: s = |arc length| + this × |Δθ|. Default 0.165 m, half the
+    /// P3-DX track: the distance each wheel rolls per radian of turn on the spot.
+    pub turn_equivalent_radius_m: f64,
+    /// Relative error of the left wheel radius that odometry assumes (0.01: 1 % too large), dimensionless.
+    pub left_wheel_radius_error: f64,
+    /// Relative error of the right wheel radius that odometry assumes, dimensionless.
+    pub right_wheel_radius_error: f64,
+    /// Relative error of the track width that odometry assumes (0.01: 1 % too wide), dimensionless.
+    pub track_error: f64,
+    /// Rate of slip bursts, per metre travelled (Poisson; bursts never overlap); 0 disables slip.
+    pub slip_rate_per_m: f64,
+    /// Length of one slip burst, metres travelled.
+    pub slip_duration_m: f64,
+    /// Fraction of a slipping wheel's rolling that does not move the robot, in [0, 1): its encoder
+    /// reports 1/(1 − fraction) times the distance its contact point moved.
+    pub slip_fraction: f64,
+}
+
+impl Default for DriftConfig {
+    fn default() -> Self {
+        DriftConfig {
+            forward_sigma_m_per_sqrt_m: 0.03,
+            lateral_sigma_m_per_sqrt_m: 0.01,
+            heading_sigma_deg_per_sqrt_m: 1.0,
+            heading_bias_deg_per_m: 0.6,
+            forward_scale_error: 0.02,
+            bias_factor: 0.25,
+            turn_equivalent_radius_m: 0.165,
+            left_wheel_radius_error: 0.0,
+            right_wheel_radius_error: 0.0,
+            track_error: 0.0,
+            slip_rate_per_m: 0.0,
+            slip_duration_m: 0.3,
+            slip_fraction: 0.2,
+        }
+    }
+}
+
+impl DriftConfig {
+    /// A model with no drift at all: zero noise, b = 0, no wheel errors or slip.
+    pub fn none() -> Self {
+        DriftConfig {
+            forward_sigma_m_per_sqrt_m: 0.0,
+            lateral_sigma_m_per_sqrt_m: 0.0,
+            heading_sigma_deg_per_sqrt_m: 0.0,
+            bias_factor: 0.0,
+            ..DriftConfig::default()
+        }
+    }
+
+    /// BatSLAM 2.0's model at bias factor `b`.
+    pub fn batslam(bias_factor: f64) -> Self {
+        DriftConfig {
+            bias_factor,
+            ..DriftConfig::default()
+        }
+    }
+
+    /// Checks every field; the error path starts with `drift.`.
+    pub fn validate(&self) -> Result<(), DriftError> {
+        let invalid = |field: &str, message: String| DriftError::InvalidConfig {
+            path: format!("drift.{field}"),
+            message,
+        };
+        let non_negative = |field: &str, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!("must be finite and ≥ 0, got {value}"),
+                ))
+            }
+        };
+        let above_minus_one = |field: &str, value: f64| {
+            if value.is_finite() && value > -1.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!("must be finite and > −1 (a relative error), got {value}"),
+                ))
+            }
+        };
+        non_negative(
+            "forward_sigma_m_per_sqrt_m",
+            self.forward_sigma_m_per_sqrt_m,
+        )?;
+        non_negative(
+            "lateral_sigma_m_per_sqrt_m",
+            self.lateral_sigma_m_per_sqrt_m,
+        )?;
+        non_negative(
+            "heading_sigma_deg_per_sqrt_m",
+            self.heading_sigma_deg_per_sqrt_m,
+        )?;
+        if !self.heading_bias_deg_per_m.is_finite() {
+            return Err(invalid(
+                "heading_bias_deg_per_m",
+                format!("must be finite, got {}", self.heading_bias_deg_per_m),
+            ));
+        }
+        above_minus_one("forward_scale_error", self.forward_scale_error)?;
+        non_negative("bias_factor", self.bias_factor)?;
+        if self.bias_factor * self.forward_scale_error <= -1.0 {
+            return Err(invalid(
+                "forward_scale_error",
+                format!(
+                    "bias_factor × forward_scale_error = {} must be > −1 (the reported distance must stay positive)",
+                    self.bias_factor * self.forward_scale_error
+                ),
+            ));
+        }
+        non_negative("turn_equivalent_radius_m", self.turn_equivalent_radius_m)?;
+        above_minus_one("left_wheel_radius_error", self.left_wheel_radius_error)?;
+        above_minus_one("right_wheel_radius_error", self.right_wheel_radius_error)?;
+        above_minus_one("track_error", self.track_error)?;
+        non_negative("slip_rate_per_m", self.slip_rate_per_m)?;
+        non_negative("slip_duration_m", self.slip_duration_m)?;
+        if self.slip_rate_per_m > 0.0 && self.slip_duration_m <= 0.0 {
+            return Err(invalid(
+                "slip_duration_m",
+                "must be > 0 when slip_rate_per_m > 0".to_string(),
+            ));
+        }
+        if !(self.slip_fraction.is_finite() && (0.0..1.0).contains(&self.slip_fraction)) {
+            return Err(invalid(
+                "slip_fraction",
+                format!("must be in [0, 1), got {}", self.slip_fraction),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Errors of drift settings and of datasets whose odometry is recomputed.
+#[derive(Debug, thiserror::Error)]
+pub enum DriftError {
+    /// A [`DriftConfig`] field is out of range.
+    #[error("{path}: {message}")]
+    InvalidConfig { path: String, message: String },
+    /// The dataset header cannot turn ticks into odometry.
+    #[error("dataset header: {field}: {message}")]
+    Header { field: String, message: String },
+    /// A frame has no wheel ticks to recompute its odometry from.
+    #[error("frame {index}: no wheel ticks (recomputing odometry needs the raw encoder counts)")]
+    MissingTicks { index: u64 },
+    /// A frame's ticks cannot be differenced with the previous frame's.
+    #[error("frame {index}: {message}")]
+    BadTicks { index: u64, message: String },
+}
+
+/// Slip bursts as a renewal process over distance travelled: exponential gaps (rate λ per metre), then a
+/// burst of fixed length on one wheel chosen at random.
+#[derive(Clone, Debug)]
+struct SlipState {
+    rng: ChaCha8Rng,
+    /// Distance left until the next burst starts, metres (∞ without slip).
+    gap_left_m: f64,
+    /// Distance left in the current burst, metres (0 outside a burst).
+    burst_left_m: f64,
+    /// Wheel of the current burst: 0 left, 1 right.
+    wheel: usize,
+}
+
+/// The drift model: owns its random state; feed it the increments of one run in order.
+#[derive(Clone, Debug)]
+pub struct DriftModel {
+    config: DriftConfig,
+    noise_rng: ChaCha8Rng,
+    slip: SlipState,
+}
+
+impl DriftModel {
+    /// A model for one run; `seed` fixes every draw.
+    pub fn new(config: &DriftConfig, seed: u64) -> Result<DriftModel, DriftError> {
+        config.validate()?;
+        let noise_rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut slip_rng = ChaCha8Rng::seed_from_u64(seed);
+        slip_rng.set_stream(1);
+        let mut slip = SlipState {
+            rng: slip_rng,
+            gap_left_m: f64::INFINITY,
+            burst_left_m: 0.0,
+            wheel: 0,
+        };
+        slip.gap_left_m = next_gap_m(&mut slip.rng, config.slip_rate_per_m);
+        Ok(DriftModel {
+            config: config.clone(),
+            noise_rng,
+            slip,
+        })
+    }
+
+    pub fn config(&self) -> &DriftConfig {
+        &self.config
+    }
+
+    /// BatSLAM 2.0's corruption of one clean increment (previous body frame):
+    /// with d the signed arc length of the increment ([`arc_length_m`]), s = |d| + r_turn·|Δθ| and
+    /// n₁, n₂, n₃ ~ N(0, 1),
+    /// dx' = dx·(1 + b·k) + σ_f·√s·n₁, dy' = dy·(1 + b·k) + σ_l·√s·n₂, Δθ' = Δθ + b·β·d + σ_θ·√s·n₃,
+    /// k the forward scale error and β the heading bias per metre. Non-finite input stays non-finite.
+    pub fn apply(&mut self, clean: Odometry) -> Odometry {
+        let c = &self.config;
+        let signed_length_m = arc_length_m(&clean);
+        let travelled_m = signed_length_m.abs() + c.turn_equivalent_radius_m * clean.dyaw_rad.abs();
+        let root_m = travelled_m.sqrt();
+        let noise: [f64; 3] = std::array::from_fn(|_| self.noise_rng.sample(StandardNormal));
+        let scale = 1.0 + c.bias_factor * c.forward_scale_error;
+        Odometry {
+            dx_m: clean.dx_m * scale + c.forward_sigma_m_per_sqrt_m * root_m * noise[0],
+            dy_m: clean.dy_m * scale + c.lateral_sigma_m_per_sqrt_m * root_m * noise[1],
+            dyaw_rad: clean.dyaw_rad
+                + c.bias_factor * c.heading_bias_deg_per_m.to_radians() * signed_length_m
+                + c.heading_sigma_deg_per_sqrt_m.to_radians() * root_m * noise[2],
+        }
+    }
+
+    /// The drifted odometry of tick increments (left, right) on a robot of `geometry` (the true wheel
+    /// radii and track): the wheel travels are recomputed with the radii and track that odometry assumes
+    /// (`geometry` × (1 + relative error)), the slipping wheel's travel is inflated by
+    /// 1 + φ·f/(1 − f) (φ the fraction of this increment inside a burst, f the slip fraction), the arc is
+    /// integrated exactly ([`arc_increment`]), and [`DriftModel::apply`] adds the random walk and bias.
+    /// Slip distance is counted as the mean absolute wheel travel, so turning in place can slip too.
+    pub fn odometry_from_ticks(
+        &mut self,
+        delta_ticks: [i64; 2],
+        geometry: &DiffDriveGeometry,
+    ) -> Odometry {
+        let c = &self.config;
+        let true_travel_m = geometry.wheel_travel_m(delta_ticks);
+        let errors = [c.left_wheel_radius_error, c.right_wheel_radius_error];
+        let mut reported_m = [0, 1].map(|k| true_travel_m[k] * (1.0 + errors[k]));
+        let slip_fraction = c.slip_fraction;
+        let step_m = 0.5 * (true_travel_m[0].abs() + true_travel_m[1].abs());
+        let slipping_m = self.advance_slip(step_m);
+        for k in 0..2 {
+            if slipping_m[k] > 0.0 {
+                reported_m[k] *=
+                    1.0 + slipping_m[k] / step_m * slip_fraction / (1.0 - slip_fraction);
+            }
+        }
+        let track_m = geometry.track_m * (1.0 + self.config.track_error);
+        self.apply(arc_increment(reported_m[0], reported_m[1], track_m))
+    }
+
+    /// Moves the slip process `step_m` metres on; returns the distance each wheel (left, right) spent
+    /// slipping within the step.
+    fn advance_slip(&mut self, step_m: f64) -> [f64; 2] {
+        let mut slipping_m = [0.0; 2];
+        let rate = self.config.slip_rate_per_m;
+        if rate <= 0.0 || !(step_m > 0.0 && step_m.is_finite()) {
+            return slipping_m;
+        }
+        let s = &mut self.slip;
+        let mut remaining_m = step_m;
+        while remaining_m > 0.0 {
+            if s.burst_left_m > 0.0 {
+                let take = remaining_m.min(s.burst_left_m);
+                slipping_m[s.wheel] += take;
+                s.burst_left_m -= take;
+                remaining_m -= take;
+                if s.burst_left_m <= 0.0 {
+                    s.burst_left_m = 0.0;
+                    s.gap_left_m = next_gap_m(&mut s.rng, rate);
+                }
+            } else {
+                let take = remaining_m.min(s.gap_left_m);
+                s.gap_left_m -= take;
+                remaining_m -= take;
+                if s.gap_left_m <= 0.0 {
+                    s.burst_left_m = self.config.slip_duration_m;
+                    s.wheel = usize::from(s.rng.random::<bool>());
+                }
+            }
+        }
+        slipping_m
+    }
+}
+
+/// Exponential gap with rate `rate_per_m` (∞ for rate 0).
+fn next_gap_m(rng: &mut ChaCha8Rng, rate_per_m: f64) -> f64 {
+    if rate_per_m > 0.0 {
+        let unit: f64 = rng.sample(Exp1);
+        unit / rate_per_m
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// A copy of `dataset` whose odometry is recomputed from each frame's raw wheel ticks (clean, with the
+/// header's ticks per revolution, wheel radius and track) and then drifted by a fresh
+/// [`DriftModel`]`(config, seed)` through [`DriftModel::odometry_from_ticks`]. Ticks are cumulative from
+/// zero at the start of the run, so frame 0's increment is its ticks minus (0, 0). Echoes, poses and
+/// ground truth are untouched; the header's provenance gains a `drift` entry with the config and seed.
+pub fn reapply_drift(
+    dataset: &Dataset,
+    config: &DriftConfig,
+    seed: u64,
+) -> Result<Dataset, DriftError> {
+    let header = &dataset.header;
+    let radius = header.wheel_radius_m;
+    let geometry = DiffDriveGeometry::new(
+        header.ticks_per_revolution,
+        [radius, radius],
+        header.track_m,
+    )
+    .map_err(|e| {
+        let (field, message) = match e {
+            crate::odometry::OdometryError::Invalid { path, message } => (path, message),
+            other => ("wheel geometry".to_string(), other.to_string()),
+        };
+        let field = field.replace("[left]", "").replace("[right]", "");
+        DriftError::Header { field, message }
+    })?;
+    let mut model = DriftModel::new(config, seed)?;
+
+    let mut odometry = Vec::with_capacity(dataset.frames.len());
+    let mut previous = [0i64; 2];
+    for frame in &dataset.frames {
+        let ticks = frame
+            .wheel_ticks
+            .ok_or(DriftError::MissingTicks { index: frame.index })?;
+        let delta = match (
+            ticks[0].checked_sub(previous[0]),
+            ticks[1].checked_sub(previous[1]),
+        ) {
+            (Some(left), Some(right)) => [left, right],
+            _ => {
+                return Err(DriftError::BadTicks {
+                    index: frame.index,
+                    message: format!(
+                        "ticks {ticks:?} minus the previous frame's {previous:?} overflow"
+                    ),
+                })
+            }
+        };
+        odometry.push(model.odometry_from_ticks(delta, &geometry));
+        previous = ticks;
+    }
+
+    let mut out = dataset.clone();
+    for (frame, odometry) in out.frames.iter_mut().zip(odometry) {
+        frame.odometry = odometry;
+    }
+    let entry = serde_json::json!({
+        "config": serde_json::to_value(config).unwrap_or(serde_json::Value::Null),
+        "seed": seed,
+        "odometry": "recomputed from wheel ticks",
+    });
+    match &mut out.header.provenance {
+        serde_json::Value::Object(map) => {
+            map.insert("drift".to_string(), entry);
+        }
+        serde_json::Value::Null => out.header.provenance = serde_json::json!({ "drift": entry }),
+        other => {
+            let previous = other.take();
+            out.header.provenance = serde_json::json!({ "previous": previous, "drift": entry });
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::odometry::{arc_length_m, diff_drive_increment};
+    use echoslam_slam::{DatasetHeader, EchoBlock, Frame, Pose2};
+
+    const TICKS: u32 = 9850;
+    const RADIUS_M: f64 = 0.0975;
+    const TRACK_M: f64 = 0.33;
+
+    fn geometry() -> DiffDriveGeometry {
+        DiffDriveGeometry::new(TICKS, [RADIUS_M; 2], TRACK_M).expect("valid geometry")
+    }
+
+    fn straight(step_m: f64) -> Odometry {
+        Odometry {
+            dx_m: step_m,
+            dy_m: 0.0,
+            dyaw_rad: 0.0,
+        }
+    }
+
+    /// Sample mean and variance (about the sample mean).
+    fn mean_variance(values: &[f64]) -> (f64, f64) {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        (
+            mean,
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0),
+        )
+    }
+
+    #[test]
+    fn defaults_are_batslam_2_values() {
+        let c = DriftConfig::default();
+        assert_eq!(
+            (
+                c.forward_sigma_m_per_sqrt_m,
+                c.lateral_sigma_m_per_sqrt_m,
+                c.heading_sigma_deg_per_sqrt_m
+            ),
+            (0.03, 0.01, 1.0)
+        );
+        assert_eq!(
+            (
+                c.heading_bias_deg_per_m,
+                c.forward_scale_error,
+                c.bias_factor
+            ),
+            (0.6, 0.02, 0.25)
+        );
+        assert_eq!(
+            (
+                c.left_wheel_radius_error,
+                c.right_wheel_radius_error,
+                c.track_error,
+                c.slip_rate_per_m
+            ),
+            (0.0, 0.0, 0.0, 0.0)
+        );
+        c.validate().expect("defaults are valid");
+        let json = serde_json::to_string(&c).expect("serialises");
+        assert_eq!(
+            serde_json::from_str::<DriftConfig>(&json).expect("round trip"),
+            c
+        );
+        let partial: DriftConfig =
+            serde_json::from_str(r#"{"bias_factor": 1.0}"#).expect("partial config");
+        assert_eq!(partial, DriftConfig::batslam(1.0));
+        assert!(
+            serde_json::from_str::<DriftConfig>(r#"{"bias": 1.0}"#).is_err(),
+            "unknown field refused"
+        );
+    }
+
+    #[test]
+    fn invalid_fields_are_named() {
+        type Corruption = fn(&mut DriftConfig);
+        let cases: [(Corruption, &str); 9] = [
+            (
+                |c| c.forward_sigma_m_per_sqrt_m = -0.1,
+                "drift.forward_sigma_m_per_sqrt_m",
+            ),
+            (
+                |c| c.lateral_sigma_m_per_sqrt_m = f64::NAN,
+                "drift.lateral_sigma_m_per_sqrt_m",
+            ),
+            (
+                |c| c.heading_sigma_deg_per_sqrt_m = f64::INFINITY,
+                "drift.heading_sigma_deg_per_sqrt_m",
+            ),
+            (
+                |c| c.heading_bias_deg_per_m = f64::NAN,
+                "drift.heading_bias_deg_per_m",
+            ),
+            (|c| c.bias_factor = -1.0, "drift.bias_factor"),
+            (
+                |c| c.left_wheel_radius_error = -1.0,
+                "drift.left_wheel_radius_error",
+            ),
+            (|c| c.track_error = f64::NAN, "drift.track_error"),
+            (|c| c.slip_fraction = 1.0, "drift.slip_fraction"),
+            (
+                |c| {
+                    c.slip_rate_per_m = 0.1;
+                    c.slip_duration_m = 0.0
+                },
+                "drift.slip_duration_m",
+            ),
+        ];
+        for (corrupt, path_expected) in cases {
+            let mut config = DriftConfig::default();
+            corrupt(&mut config);
+            let err = DriftModel::new(&config, 1).expect_err(path_expected);
+            assert!(
+                matches!(&err, DriftError::InvalidConfig { path, .. } if path == path_expected),
+                "{err}"
+            );
+            assert!(err.to_string().starts_with(path_expected), "{err}");
+        }
+    }
+
+    #[test]
+    fn no_drift_gives_the_clean_odometry_exactly() {
+        let mut model = DriftModel::new(&DriftConfig::none(), 7).expect("valid");
+        let increments = [
+            straight(0.15),
+            straight(-0.2),
+            Odometry {
+                dx_m: 0.0,
+                dy_m: 0.0,
+                dyaw_rad: 0.3,
+            },
+            Odometry {
+                dx_m: 0.1,
+                dy_m: 0.004,
+                dyaw_rad: 0.08,
+            },
+            Odometry {
+                dx_m: -0.05,
+                dy_m: 0.01,
+                dyaw_rad: -0.4,
+            },
+        ];
+        for clean in increments {
+            assert_eq!(model.apply(clean), clean);
+        }
+        let g = geometry();
+        for delta in [
+            [1000, 1000],
+            [-300, 700],
+            [0, 0],
+            [5, -5],
+            [123_456, 98_765],
+        ] {
+            assert_eq!(model.odometry_from_ticks(delta, &g), g.increment(delta));
+        }
+    }
+
+    #[test]
+    fn same_seed_gives_identical_output_and_another_seed_differs() {
+        let config = DriftConfig {
+            slip_rate_per_m: 0.5,
+            left_wheel_radius_error: 0.01,
+            ..DriftConfig::batslam(1.0)
+        };
+        let run = |seed: u64| {
+            let mut model = DriftModel::new(&config, seed).expect("valid");
+            (0..300)
+                .map(|k| model.odometry_from_ticks([1500 + k % 7, 1600 - k % 5], &geometry()))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(run(42), run(42));
+        assert_ne!(run(42), run(43));
+    }
+
+    #[test]
+    fn configurations_with_the_same_seed_share_their_noise() {
+        // Only the systematic part differs between b = 0 and b = 1 (common random numbers).
+        let mut calibrated = DriftModel::new(&DriftConfig::batslam(0.0), 9).expect("valid");
+        let mut uncalibrated = DriftModel::new(&DriftConfig::batslam(1.0), 9).expect("valid");
+        for _ in 0..100 {
+            let (a, b) = (
+                calibrated.apply(straight(0.15)),
+                uncalibrated.apply(straight(0.15)),
+            );
+            assert!((b.dx_m - a.dx_m - 0.02 * 0.15).abs() < 1e-15);
+            assert!((b.dyaw_rad - a.dyaw_rad - 0.6f64.to_radians() * 0.15).abs() < 1e-15);
+            assert_eq!(a.dy_m, b.dy_m);
+        }
+    }
+
+    #[test]
+    fn systematic_errors_over_100_m_match_the_configuration() {
+        // 100 m straight in 0.2 m steps.
+        let steps = 500;
+        let distance_m = 100.0;
+        // Without noise the systematic part is exact: b = 0.25 → +0.5 m and 15°.
+        let mut model = DriftModel::new(
+            &DriftConfig {
+                bias_factor: 0.25,
+                ..DriftConfig::none()
+            },
+            3,
+        )
+        .expect("valid");
+        let (mut forward, mut heading) = (0.0, 0.0);
+        for _ in 0..steps {
+            let inc = model.apply(straight(0.2));
+            forward += inc.dx_m;
+            heading += inc.dyaw_rad;
+        }
+        assert!((forward - distance_m * 1.005).abs() < 1e-9, "{forward}");
+        assert!((heading - 15f64.to_radians()).abs() < 1e-12, "{heading}");
+
+        // With BatSLAM's noise at b = 1, averaged over 400 runs: +2 m and 60° within 5 %. The per-run noise
+        // (0.3 m and 10° after 100 m) leaves a standard error of 0.015 m and 0.5°: the tolerances
+        // (0.1 m, 3°) are over 6 standard errors.
+        let runs = 400;
+        let (mut forward_error, mut heading_error) = (Vec::new(), Vec::new());
+        for seed in 0..runs {
+            let mut model = DriftModel::new(&DriftConfig::batslam(1.0), seed).expect("valid");
+            let (mut forward, mut heading) = (0.0, 0.0);
+            for _ in 0..steps {
+                let inc = model.apply(straight(0.2));
+                forward += inc.dx_m;
+                heading += inc.dyaw_rad;
+            }
+            forward_error.push(forward - distance_m);
+            heading_error.push(heading.to_degrees());
+        }
+        let (forward_mean, _) = mean_variance(&forward_error);
+        let (heading_mean, _) = mean_variance(&heading_error);
+        assert!(
+            (forward_mean - 2.0).abs() < 0.05 * 2.0,
+            "forward scale error {forward_mean} m"
+        );
+        assert!(
+            (heading_mean - 60.0).abs() < 0.05 * 60.0,
+            "heading bias {heading_mean}°"
+        );
+    }
+
+    #[test]
+    fn random_walk_variance_grows_linearly_with_distance() {
+        // 4000 runs of 40 m in 0.2 m steps; variances at 10, 20 and 40 m against σ²·L. The sample variance
+        // of 4000 Gaussian draws has a relative standard error of √(2/3999) = 2.2 %: 10 % is 4.5 of them.
+        let runs = 4000;
+        let checkpoints = [50usize, 100, 200];
+        let config = DriftConfig::batslam(0.0);
+        let sigmas = [
+            config.forward_sigma_m_per_sqrt_m,
+            config.lateral_sigma_m_per_sqrt_m,
+            config.heading_sigma_deg_per_sqrt_m.to_radians(),
+        ];
+        let mut sums = vec![[[0.0f64; 3]; 3]; runs];
+        for (seed, run) in sums.iter_mut().enumerate() {
+            let mut model = DriftModel::new(&config, seed as u64).expect("valid");
+            let mut total = [0.0; 3];
+            for step in 1..=200 {
+                let inc = model.apply(straight(0.2));
+                total[0] += inc.dx_m - 0.2;
+                total[1] += inc.dy_m;
+                total[2] += inc.dyaw_rad;
+                if let Some(c) = checkpoints.iter().position(|&s| s == step) {
+                    run[c] = total;
+                }
+            }
+        }
+        for (c, steps) in checkpoints.iter().enumerate() {
+            let distance_m = 0.2 * *steps as f64;
+            for (component, sigma) in sigmas.iter().enumerate() {
+                let values: Vec<f64> = sums.iter().map(|run| run[c][component]).collect();
+                let (mean, variance) = mean_variance(&values);
+                let expected = sigma * sigma * distance_m;
+                assert!(
+                    (variance / expected - 1.0).abs() < 0.10,
+                    "component {component} at {distance_m} m: {variance} vs {expected}"
+                );
+                assert!(
+                    mean.abs() < 4.5 * (expected / runs as f64).sqrt(),
+                    "component {component}: mean {mean}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn turning_in_place_accumulates_noise() {
+        // 20 turns of 0.1 rad on the spot count as 0.165 m × 2 rad = 0.33 m of travel.
+        let runs = 4000;
+        let config = DriftConfig::batslam(1.0);
+        let travel_m = config.turn_equivalent_radius_m * 2.0;
+        let mut heading = Vec::new();
+        let mut forward = Vec::new();
+        for seed in 0..runs {
+            let mut model = DriftModel::new(&config, seed).expect("valid");
+            let (mut h, mut f) = (0.0, 0.0);
+            for _ in 0..20 {
+                let inc = model.apply(Odometry {
+                    dx_m: 0.0,
+                    dy_m: 0.0,
+                    dyaw_rad: 0.1,
+                });
+                h += inc.dyaw_rad - 0.1;
+                f += inc.dx_m;
+            }
+            heading.push(h);
+            forward.push(f);
+        }
+        let (heading_mean, heading_variance) = mean_variance(&heading);
+        let expected = config.heading_sigma_deg_per_sqrt_m.to_radians().powi(2) * travel_m;
+        assert!(
+            (heading_variance / expected - 1.0).abs() < 0.10,
+            "{heading_variance} vs {expected}"
+        );
+        // No systematic heading bias without driving (the bias is per metre driven).
+        assert!(
+            heading_mean.abs() < 4.5 * (expected / runs as f64).sqrt(),
+            "{heading_mean}"
+        );
+        let (_, forward_variance) = mean_variance(&forward);
+        let expected = config.forward_sigma_m_per_sqrt_m.powi(2) * travel_m;
+        assert!(
+            (forward_variance / expected - 1.0).abs() < 0.10,
+            "{forward_variance} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn wheel_radius_and_track_errors_act_at_the_wheels() {
+        let g = geometry();
+        // Odometry assumes a 1 % larger left wheel: it reports a clockwise turn of 0.01·D/T over D metres
+        // and a 0.5 % longer path.
+        let config = DriftConfig {
+            left_wheel_radius_error: 0.01,
+            ..DriftConfig::none()
+        };
+        let mut model = DriftModel::new(&config, 1).expect("valid");
+        let (mut heading, mut length) = (0.0, 0.0);
+        for _ in 0..100 {
+            let inc = model.odometry_from_ticks([1000, 1000], &g);
+            heading += inc.dyaw_rad;
+            length += arc_length_m(&inc);
+        }
+        let distance_m = 100.0 * g.wheel_travel_m([1000, 1000])[0];
+        assert!(
+            (heading + 0.01 * distance_m / TRACK_M).abs() < 1e-12,
+            "{heading}"
+        );
+        assert!((length - 1.005 * distance_m).abs() < 1e-9, "{length}");
+
+        // Odometry assumes a 10 % wider track: turns in place read 1/1.1 of the truth.
+        let config = DriftConfig {
+            track_error: 0.1,
+            ..DriftConfig::none()
+        };
+        let mut model = DriftModel::new(&config, 1).expect("valid");
+        let inc = model.odometry_from_ticks([-1000, 1000], &g);
+        let clean = diff_drive_increment([-1000, 1000], TICKS, [RADIUS_M; 2], TRACK_M);
+        assert!((inc.dyaw_rad - clean.dyaw_rad / 1.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn slip_bursts_over_report_distance_at_the_configured_rate() {
+        // λ = 0.2 bursts/m of 0.5 m each: the fraction of distance under slip is λD/(1 + λD) = 1/11.
+        // The slipping wheel reports f/(1 − f) = 25 % extra; the path length gains half of that.
+        let config = DriftConfig {
+            slip_rate_per_m: 0.2,
+            slip_duration_m: 0.5,
+            slip_fraction: 0.2,
+            ..DriftConfig::none()
+        };
+        let g = geometry();
+        let mut model = DriftModel::new(&config, 11).expect("valid");
+        let steps = 50_000;
+        let step_m = g.wheel_travel_m([1607, 1607])[0];
+        let (mut length, mut left_turn, mut right_turn) = (0.0, 0.0, 0.0);
+        for _ in 0..steps {
+            let inc = model.odometry_from_ticks([1607, 1607], &g);
+            length += arc_length_m(&inc);
+            if inc.dyaw_rad > 0.0 {
+                left_turn += inc.dyaw_rad;
+            } else {
+                right_turn -= inc.dyaw_rad;
+            }
+        }
+        let distance_m = steps as f64 * step_m;
+        let slipping_fraction = 0.2 * 0.5 / (1.0 + 0.2 * 0.5);
+        let expected_extra_m = distance_m * slipping_fraction * 0.25 / 2.0;
+        // About 900 bursts: the renewal count's relative standard error is 3 %; 12 % is 4 of them.
+        assert!(
+            ((length - distance_m) / expected_extra_m - 1.0).abs() < 0.12,
+            "{} vs {expected_extra_m}",
+            length - distance_m
+        );
+        // Either wheel slips about half the time (binomial over ~900 bursts: 20 % is over 4 standard errors).
+        let expected_turn = distance_m * slipping_fraction * 0.25 / TRACK_M / 2.0;
+        assert!(
+            (left_turn / expected_turn - 1.0).abs() < 0.2,
+            "{left_turn} vs {expected_turn}"
+        );
+        assert!(
+            (right_turn / expected_turn - 1.0).abs() < 0.2,
+            "{right_turn} vs {expected_turn}"
+        );
+    }
+
+    fn small_dataset() -> Dataset {
+        let header = DatasetHeader {
+            format_version: 1,
+            sensors: Vec::new(),
+            mounts: Vec::new(),
+            ticks_per_revolution: TICKS,
+            wheel_radius_m: RADIUS_M,
+            track_m: TRACK_M,
+            provenance: serde_json::json!({ "world": "hall" }),
+        };
+        let ticks: [[i64; 2]; 6] = [
+            [100, 120],
+            [1100, 1120],
+            [2100, 2120],
+            [2600, 3620],
+            [2000, 4220],
+            [1000, 3220],
+        ];
+        let frames = ticks
+            .iter()
+            .enumerate()
+            .map(|(k, t)| Frame {
+                index: k as u64,
+                time_s: 0.5 * k as f64,
+                odometry: Odometry {
+                    dx_m: 99.0,
+                    dy_m: 99.0,
+                    dyaw_rad: 99.0,
+                },
+                wheel_ticks: Some(*t),
+                ground_truth: Some(Pose2 {
+                    x_m: k as f64,
+                    y_m: 0.0,
+                    yaw_rad: 0.0,
+                }),
+                mount_poses: Vec::new(),
+                echoes: vec![EchoBlock {
+                    channels: 1,
+                    samples: 2,
+                    data: vec![k as f32, 2.0],
+                }],
+            })
+            .collect();
+        Dataset { header, frames }
+    }
+
+    #[test]
+    fn reapply_drift_recomputes_odometry_from_the_ticks() {
+        let dataset = small_dataset();
+        let clean = reapply_drift(&dataset, &DriftConfig::none(), 0).expect("valid");
+        let mut previous = [0i64; 2];
+        for (frame, original) in clean.frames.iter().zip(&dataset.frames) {
+            let ticks = original.wheel_ticks.expect("ticks");
+            let delta = [ticks[0] - previous[0], ticks[1] - previous[1]];
+            assert_eq!(
+                frame.odometry,
+                diff_drive_increment(delta, TICKS, [RADIUS_M; 2], TRACK_M),
+                "frame {}",
+                frame.index
+            );
+            assert_eq!(
+                (&frame.echoes, frame.ground_truth, frame.wheel_ticks),
+                (
+                    &original.echoes,
+                    original.ground_truth,
+                    original.wheel_ticks
+                )
+            );
+            previous = ticks;
+        }
+        assert_eq!(clean.header.provenance["world"], "hall");
+        assert_eq!(clean.header.provenance["drift"]["seed"], 0);
+
+        let drifted = reapply_drift(&dataset, &DriftConfig::batslam(1.0), 5).expect("valid");
+        assert_eq!(
+            drifted,
+            reapply_drift(&dataset, &DriftConfig::batslam(1.0), 5).expect("valid")
+        );
+        assert_ne!(drifted.frames[1].odometry, clean.frames[1].odometry);
+        assert_eq!(
+            drifted.header.provenance["drift"]["config"]["bias_factor"],
+            1.0
+        );
+    }
+
+    #[test]
+    fn reapply_drift_names_what_is_missing() {
+        let mut dataset = small_dataset();
+        dataset.frames[2].wheel_ticks = None;
+        let err = reapply_drift(&dataset, &DriftConfig::default(), 0).expect_err("no ticks");
+        assert!(
+            matches!(err, DriftError::MissingTicks { index: 2 }),
+            "{err}"
+        );
+        assert!(err.to_string().starts_with("frame 2:"), "{err}");
+
+        let mut dataset = small_dataset();
+        dataset.header.track_m = 0.0;
+        let err = reapply_drift(&dataset, &DriftConfig::default(), 0).expect_err("no track");
+        assert!(
+            matches!(&err, DriftError::Header { field, .. } if field == "track_m"),
+            "{err}"
+        );
+        dataset.header.track_m = TRACK_M;
+        dataset.header.ticks_per_revolution = 0;
+        let err = reapply_drift(&dataset, &DriftConfig::default(), 0)
+            .expect_err("no ticks per revolution");
+        assert!(
+            matches!(&err, DriftError::Header { field, .. } if field == "ticks_per_revolution"),
+            "{err}"
+        );
+
+        let mut dataset = small_dataset();
+        dataset.frames[0].wheel_ticks = Some([i64::MIN, 0]);
+        dataset.frames[1].wheel_ticks = Some([i64::MAX, 0]);
+        let err = reapply_drift(&dataset, &DriftConfig::default(), 0).expect_err("overflow");
+        assert!(
+            matches!(err, DriftError::BadTicks { index: 1, .. }),
+            "{err}"
+        );
+
+        let bad = DriftConfig {
+            bias_factor: f64::NAN,
+            ..DriftConfig::default()
+        };
+        assert!(matches!(
+            reapply_drift(&small_dataset(), &bad, 0),
+            Err(DriftError::InvalidConfig { .. })
+        ));
+    }
+}

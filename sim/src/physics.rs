@@ -2,7 +2,9 @@
 //!
 //! Frames: world z up; chassis (base_link) x forward, y left, z up, origin on the floor below the axle
 //! centre. Bodies: the chassis (dynamic, never sleeps) carrying the hull box and a frictionless caster ball;
-//! two wheels (dynamic) on motorised revolute joints about the chassis y axis. Each wheel has two
+//! two wheels (dynamic) on motorised revolute joints about the chassis y axis. The joints are multibody
+//! (reduced-coordinate) joints: impulse joints let the wheels creep relative to a chassis at rest
+//! (≈ 0.016 rad/s measured at 250 Hz), which encoders would count as travel. Each wheel has two
 //! colliders: a ball of the wheel radius that alone touches the floor (a single contact point under the
 //! axle, so rolling radius and track are exact) and a cylinder that alone touches the walls. The world
 //! mesh minus its floor (and anything at or below floor level) is a fixed trimesh; the floor is a large
@@ -55,7 +57,7 @@ impl Default for PhysicsConfig {
             step_hz: 250.0,
             wheel_floor_friction: 0.8,
             wall_friction: 0.3,
-            motor_gain_nm_s_per_rad: 20.0,
+            motor_gain_nm_s_per_rad: 200.0,
             solver_iterations: 4,
             gravity_m_s2: 9.81,
             range_max_m: 5.0,
@@ -132,7 +134,7 @@ pub struct RobotPhysics {
     world: PhysicsWorld,
     chassis: RigidBodyHandle,
     wheels: [RigidBodyHandle; 2],
-    joints: [ImpulseJointHandle; 2],
+    joints: [MultibodyJointHandle; 2],
     robot: RobotModel,
     config: PhysicsConfig,
     dt_s: f64,
@@ -158,6 +160,9 @@ impl RobotPhysics {
         pw.gravity = Vector::new(0.0, 0.0, -config.gravity_m_s2 as f32);
         pw.integration_parameters.dt = (1.0 / config.step_hz) as f32;
         pw.integration_parameters.num_solver_iterations = config.solver_iterations as usize;
+        // Recycled contacts keep their points fixed on a rolling wheel, which then torques it: off.
+        pw.integration_parameters.contact_recycling = false;
+        pw.integration_parameters.warmstart_joints = true;
 
         // World solids.
         let (vertices, indices) = solid_triangles(world);
@@ -227,7 +232,7 @@ impl RobotPhysics {
         let half_width = 0.5 * robot.wheel_width_m as f32;
         let wheel_inertia = wheel_inertia(robot);
         let mut wheels = [RigidBodyHandle::invalid(); 2];
-        let mut joints = [ImpulseJointHandle::invalid(); 2];
+        let mut joints = [MultibodyJointHandle::invalid(); 2];
         for (i, side) in [1.0f32, -1.0].into_iter().enumerate() {
             let anchor = Vector::new(0.0, side * 0.5 * robot.track_m as f32, robot.axle_height_m as f32);
             let wheel = pw.bodies.insert(
@@ -263,7 +268,11 @@ impl RobotPhysics {
                 .motor_model(MotorModel::ForceBased)
                 .motor_velocity(0.0, config.motor_gain_nm_s_per_rad as f32)
                 .motor_max_force(robot.max_wheel_torque_nm as f32);
-            joints[i] = pw.impulse_joints.insert(chassis, wheel, joint, true);
+            joints[i] = pw.multibody_joints.insert(chassis, wheel, joint, true).ok_or_else(|| PhysicsError::Robot {
+                robot: robot.name.clone(),
+                field: "wheels".to_string(),
+                message: "the wheel joints do not form a tree".to_string(),
+            })?;
             wheels[i] = wheel;
         }
 
@@ -314,8 +323,13 @@ impl RobotPhysics {
         self.wheel_targets_rad_s = targets;
         let gain = self.config.motor_gain_nm_s_per_rad as f32;
         for (joint, target) in self.joints.iter().zip(targets) {
-            if let Some(j) = self.world.impulse_joints.get_mut(*joint, true) {
-                j.data.set_motor_velocity(JointAxis::AngX, target as f32, gain);
+            if let Some(link) = self
+                .world
+                .multibody_joints
+                .get_mut(*joint)
+                .and_then(|(multibody, link)| multibody.link_mut(link))
+            {
+                link.joint.data.set_motor_velocity(JointAxis::AngX, target as f32, gain);
             }
         }
     }
@@ -585,26 +599,189 @@ mod tests {
         ((v - omega * half) / r, (v + omega * half) / r)
     }
 
-    /// Drives with (v, ω) ramped up over `ramp_s`, held for `hold_s`; returns (pose, sim).
-    fn drive(v: f64, omega: f64, ramp_s: f64, hold_s: f64, start: Pose2) -> RobotPhysics {
-        let world = fixtures::open_room();
-        let robot = fixtures::pioneer_like();
-        let mut sim = RobotPhysics::new(&world, &robot, &PhysicsConfig::default(), start).expect("physics");
+    fn new_sim(start: Pose2) -> RobotPhysics {
+        RobotPhysics::new(&fixtures::open_room(), &fixtures::pioneer_like(), &PhysicsConfig::default(), start)
+            .expect("physics")
+    }
+
+    /// Drives (v, ω) ramped linearly from 0 over `ramp_s` then held for `hold_s`; returns the physics and
+    /// the unicycle model's end pose for the same commanded profile (integrated exactly per step).
+    fn drive(v: f64, omega: f64, ramp_s: f64, hold_s: f64, start: Pose2) -> (RobotPhysics, Pose2) {
+        let mut sim = new_sim(start);
+        let robot = sim.robot().clone();
         let steps = ((ramp_s + hold_s) / sim.dt_s()).round() as usize;
+        let mut model = start;
         for _ in 0..steps {
-            let k = (sim.time_s() / ramp_s).min(1.0);
+            let k = ((sim.time_s() + 0.5 * sim.dt_s()) / ramp_s).min(1.0);
             let (l, r) = wheel_speeds(&robot, k * v, k * omega);
             sim.set_wheel_speeds(l, r);
             sim.step();
+            let inc = crate::odometry::arc_increment(
+                l * robot.wheel_radius_m * sim.dt_s(),
+                r * robot.wheel_radius_m * sim.dt_s(),
+                robot.track_m,
+            );
+            model = crate::odometry::compose(model, inc);
         }
-        sim
+        (sim, model)
+    }
+
+    fn distance(a: Pose2, b: Pose2) -> f64 {
+        (a.x_m - b.x_m).hypot(a.y_m - b.y_m)
     }
 
     #[test]
-    fn debug_straight() {
-        let sim = drive(0.4, 0.0, 1.0, 9.0, Pose2 { x_m: 2.0, y_m: 5.0, yaw_rad: 0.0 });
-        let p = sim.chassis_pose();
-        let w = sim.wheel_angles();
-        println!("pose {p:?} height {} wheels {w:?} vel {:?} clearance {}", sim.chassis_height_m(), sim.chassis_velocity(), sim.clearance_m());
+    fn straight_line_ends_where_the_unicycle_model_says() {
+        let start = Pose2 { x_m: 2.0, y_m: 5.0, yaw_rad: 0.0 };
+        let (sim, model) = drive(0.5, 0.0, 1.0, 11.0, start);
+        let travelled = distance(start, model);
+        assert!((travelled - 5.75).abs() < 1e-6, "model travelled {travelled}");
+        let end = sim.chassis_pose();
+        let error = distance(end, model);
+        println!("straight: model {travelled:.4} m, physics error {error:.4} m ({:.3} %)", 100.0 * error / travelled);
+        assert!(error < 0.02 * travelled, "end {end:?} vs model {model:?}");
+        assert!(end.yaw_rad.abs() < 0.01, "heading drifted: {}", end.yaw_rad);
+    }
+
+    #[test]
+    fn circle_ends_where_the_unicycle_model_says() {
+        // v = 0.3 m/s, ω = 0.3 rad/s: radius 1 m; one full turn after a 1 s ramp.
+        let start = Pose2 { x_m: 6.0, y_m: 4.0, yaw_rad: 0.0 };
+        let hold = std::f64::consts::TAU / 0.3 - 0.5;
+        let (sim, model) = drive(0.3, 0.3, 1.0, hold, start);
+        let end = sim.chassis_pose();
+        let path = std::f64::consts::TAU;
+        let error = distance(end, model);
+        let heading_error = wrap_pi(end.yaw_rad - model.yaw_rad);
+        println!("circle: end error {error:.4} m over a {path:.3} m circle ({:.3} %), heading error {heading_error:.4} rad", 100.0 * error / path);
+        assert!(error < 0.02 * path, "end {end:?} vs model {model:?}");
+        assert!(heading_error.abs() < 0.02 * std::f64::consts::TAU);
+    }
+
+    #[test]
+    fn robot_at_rest_does_not_creep() {
+        let start = Pose2 { x_m: 2.0, y_m: 5.0, yaw_rad: 0.3 };
+        let mut sim = new_sim(start);
+        for _ in 0..1000 {
+            sim.step();
+        }
+        let moved = distance(sim.chassis_pose(), start);
+        let [l, r] = sim.wheel_angles();
+        assert!(moved < 1e-3, "moved {moved} m at rest");
+        assert!(l.abs() < 1e-3 && r.abs() < 1e-3, "wheels crept: {l} {r} rad");
+        assert!(sim.chassis_height_m().abs() < 1e-3, "sank {} m", sim.chassis_height_m());
+    }
+
+    #[test]
+    fn wheels_roll_forward_with_positive_speeds() {
+        let start = Pose2 { x_m: 2.0, y_m: 5.0, yaw_rad: std::f64::consts::FRAC_PI_2 };
+        let (sim, _) = drive(0.3, 0.0, 0.5, 2.0, start);
+        let end = sim.chassis_pose();
+        assert!(end.y_m - start.y_m > 0.5, "did not move along +y: {end:?}");
+        let [l, r] = sim.wheel_angles();
+        let rolled = 0.5 * (l + r) * sim.robot().wheel_radius_m;
+        assert!((rolled - (end.y_m - start.y_m)).abs() < 0.01, "rolled {rolled} m");
+    }
+
+    #[test]
+    fn walls_stop_the_robot() {
+        // Facing the +x wall (inner face x = 12) from 1.5 m away at 0.5 m/s for 6 s.
+        let start = Pose2 { x_m: 10.5, y_m: 5.0, yaw_rad: 0.0 };
+        let mut sim = new_sim(start);
+        let robot = sim.robot().clone();
+        let (l, r) = wheel_speeds(&robot, 0.5, 0.0);
+        let mut min_clearance = f64::MAX;
+        for _ in 0..1500 {
+            sim.set_wheel_speeds(l, r);
+            sim.step();
+            min_clearance = min_clearance.min(sim.clearance_m());
+        }
+        let front = sim.chassis_pose().x_m + robot.chassis_offset_m[0] + robot.chassis_half_extents_m[0];
+        println!("pushed against a wall: min clearance {min_clearance:.5} m, hull front at {front:.4} m");
+        assert!(front <= 12.0 + 0.005, "hull went through the wall: front at {front}");
+        assert!(min_clearance > -0.005, "penetrated {min_clearance} m");
+    }
+
+    #[test]
+    fn clearance_matches_the_geometry() {
+        let sim = new_sim(Pose2 { x_m: 5.0, y_m: 5.0, yaw_rad: 0.0 });
+        let robot = sim.robot().clone();
+        // Hull front = x + offset + half extent; place it 0.3 m from the wall at x = 12.
+        let x = 12.0 - 0.3 - robot.chassis_offset_m[0] - robot.chassis_half_extents_m[0];
+        let c = sim.clearance_at_pose_m(Pose2 { x_m: x, y_m: 5.0, yaw_rad: 0.0 });
+        assert!((c - 0.3).abs() < 1e-3, "clearance {c}");
+        let inside = sim.clearance_at_pose_m(Pose2 { x_m: 12.0, y_m: 5.0, yaw_rad: 0.0 });
+        assert!(inside < 0.0, "a robot standing in the wall has clearance {inside}");
+        assert!((sim.clearance_m() - sim.config.clearance_search_m).abs() < 1e-9);
+    }
+
+    #[test]
+    fn range_sonar_reads_the_wall_distance() {
+        let mut sim = new_sim(Pose2 { x_m: 10.0, y_m: 5.0, yaw_rad: 0.0 });
+        sim.step();
+        let names = ["range_sonar_3".to_string(), "range_sonar_0".to_string()];
+        let ranges = sim.range_scan(&names).expect("mounts exist");
+        // Sonar 3 at (0.166, 0.027) looking 10° left, cone ±7.5°: the shortest ray is at 2.5°.
+        let x = sim.mount_pose("range_sonar_3").expect("mount").position_m[0];
+        let expected = (12.0 - x) / 2.5f64.to_radians().cos();
+        assert!((ranges[0] - expected).abs() < 2e-3, "sonar 3 read {} expected {expected}", ranges[0]);
+        // Sonar 0 looks left (+y) at the wall y = 10 square on: the central ray is the shortest.
+        let y = sim.mount_pose("range_sonar_0").expect("mount").position_m[1];
+        assert!((ranges[1] - (10.0 - y)).abs() < 2e-3, "sonar 0 read {} expected {}", ranges[1], 10.0 - y);
+        assert!(matches!(sim.range_scan(&["nope".to_string()]), Err(PhysicsError::UnknownMount { .. })));
+    }
+
+    #[test]
+    fn mount_pose_composes_the_chassis_pose() {
+        let yaw = 0.5f64;
+        let mut sim = new_sim(Pose2 { x_m: 4.0, y_m: 3.0, yaw_rad: yaw });
+        for _ in 0..50 {
+            sim.step();
+        }
+        let p = sim.mount_pose("ear_left").expect("mount");
+        let [mx, my, mz] = sim.robot().mounts["ear_left"].xyz_m;
+        let (x, y) = (4.0 + mx * yaw.cos() - my * yaw.sin(), 3.0 + mx * yaw.sin() + my * yaw.cos());
+        assert!((p.position_m[0] - x).abs() < 2e-3 && (p.position_m[1] - y).abs() < 2e-3);
+        assert!((p.position_m[2] - mz).abs() < 2e-3);
+        let [w, _, _, z] = p.rotation_wxyz;
+        assert!((2.0 * z.atan2(w) - yaw).abs() < 2e-3);
+        let sonar = sim.mount_pose("range_sonar_0").expect("mount");
+        let [w, _, _, z] = sonar.rotation_wxyz;
+        assert!((2.0 * z.atan2(w) - yaw - std::f64::consts::FRAC_PI_2).abs() < 2e-3);
+    }
+
+    #[test]
+    fn teleport_moves_the_robot_but_not_the_encoders() {
+        let (mut sim, _) = drive(0.3, 0.1, 0.5, 2.0, Pose2 { x_m: 3.0, y_m: 3.0, yaw_rad: 0.0 });
+        let before = sim.wheel_angles();
+        let target = Pose2 { x_m: 8.0, y_m: 6.0, yaw_rad: -2.0 };
+        sim.set_wheel_speeds(0.0, 0.0);
+        sim.teleport(target);
+        sim.step();
+        let after = sim.wheel_angles();
+        assert!(distance(sim.chassis_pose(), target) < 5e-3, "{:?}", sim.chassis_pose());
+        assert!((wrap_pi(sim.chassis_pose().yaw_rad - target.yaw_rad)).abs() < 5e-3);
+        assert!((after[0] - before[0]).abs() < 0.02 && (after[1] - before[1]).abs() < 0.02, "{before:?} → {after:?}");
+        for _ in 0..250 {
+            sim.set_wheel_speeds(3.0, 3.0);
+            sim.step();
+        }
+        let moved = distance(sim.chassis_pose(), target);
+        assert!(moved > 0.1, "robot does not drive after a teleport: moved {moved}");
+    }
+
+    #[test]
+    fn bad_config_names_the_field() {
+        let config = PhysicsConfig { step_hz: 100.0, ..Default::default() };
+        let err = RobotPhysics::new(&fixtures::open_room(), &fixtures::pioneer_like(), &config, Pose2::default())
+            .err()
+            .expect("rejected");
+        assert!(err.to_string().starts_with("physics.step_hz:"), "{err}");
+        let mut robot = fixtures::pioneer_like();
+        robot.track_m = f64::NAN;
+        let err = RobotPhysics::new(&fixtures::open_room(), &robot, &PhysicsConfig::default(), Pose2::default())
+            .err()
+            .expect("rejected");
+        assert!(err.to_string().contains("track_m"), "{err}");
     }
 }

@@ -23,8 +23,8 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 pub use layout::{
-    RecordField, RecordLayout, FIXED_RECORD_BYTES, FLAG_GROUND_TRUTH, FLAG_MOUNT_POSES, FLAG_WHEEL_TICKS,
-    KNOWN_FLAGS, MOUNT_POSE_BYTES, QUATERNION_NORM_TOLERANCE, RECORD_ALIGN_BYTES,
+    RecordField, RecordLayout, FIXED_RECORD_BYTES, FLAG_GROUND_TRUTH, FLAG_MOUNT_POSES,
+    FLAG_WHEEL_TICKS, KNOWN_FLAGS, MOUNT_POSE_BYTES, QUATERNION_NORM_TOLERANCE, RECORD_ALIGN_BYTES,
 };
 pub use stream::{FrameDecoder, FrameEncoder, STREAM_MAGIC};
 
@@ -147,33 +147,49 @@ pub struct Dataset {
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     #[error("{path}: {source}")]
-    Io { path: String, #[source] source: std::io::Error },
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("{path}: {message}")]
     Invalid { path: String, message: String },
     #[error("frame {index}: {message}")]
     BadFrame { index: u64, message: String },
 }
 
-
 impl DatasetError {
     fn io(path: &Path, source: std::io::Error) -> Self {
-        DatasetError::Io { path: path.display().to_string(), source }
+        DatasetError::Io {
+            path: path.display().to_string(),
+            source,
+        }
     }
 
     fn invalid(path: &Path, message: impl Into<String>) -> Self {
-        DatasetError::Invalid { path: path.display().to_string(), message: message.into() }
+        DatasetError::Invalid {
+            path: path.display().to_string(),
+            message: message.into(),
+        }
     }
 }
 
 impl Pose3 {
     /// The identity pose at the origin.
-    pub const IDENTITY: Pose3 = Pose3 { position_m: [0.0; 3], rotation_wxyz: [1.0, 0.0, 0.0, 0.0] };
+    pub const IDENTITY: Pose3 = Pose3 {
+        position_m: [0.0; 3],
+        rotation_wxyz: [1.0, 0.0, 0.0, 0.0],
+    };
 }
 
 impl EchoBlock {
     /// A block of zeros of the given shape.
     pub fn zeros(channels: usize, samples: usize) -> Self {
-        Self { channels, samples, data: vec![0.0; channels * samples] }
+        Self {
+            channels,
+            samples,
+            data: vec![0.0; channels * samples],
+        }
     }
 
     /// The samples of one channel (`None` when `channel` is out of range or the block is malformed).
@@ -210,10 +226,11 @@ impl DatasetHeader {
 
     /// Checks that the header is self-consistent; the error names the field (`sensors[1].channels`).
     pub fn validate(&self) -> Result<(), DatasetError> {
-        self.check().map_err(|(field, message)| DatasetError::Invalid {
-            path: "header".to_string(),
-            message: format!("field `{field}`: {message}"),
-        })?;
+        self.check()
+            .map_err(|(field, message)| DatasetError::Invalid {
+                path: "header".to_string(),
+                message: format!("field `{field}`: {message}"),
+            })?;
         RecordLayout::for_header(self).map_err(|(field, message)| DatasetError::Invalid {
             path: "header".to_string(),
             message: format!("field `{field}`: {message}"),
@@ -276,13 +293,21 @@ impl DatasetHeader {
             if s.channel_labels.len() != s.channels {
                 return Err((
                     f("channel_labels"),
-                    format!("{} labels for {} channels", s.channel_labels.len(), s.channels),
+                    format!(
+                        "{} labels for {} channels",
+                        s.channel_labels.len(),
+                        s.channels
+                    ),
                 ));
             }
             if s.channel_centre_hz.len() != s.channels {
                 return Err((
                     f("channel_centre_hz"),
-                    format!("{} values for {} channels", s.channel_centre_hz.len(), s.channels),
+                    format!(
+                        "{} values for {} channels",
+                        s.channel_centre_hz.len(),
+                        s.channels
+                    ),
                 ));
             }
             for (c, hz) in s.channel_centre_hz.iter().enumerate() {
@@ -299,10 +324,16 @@ impl DatasetHeader {
                 ));
             }
         }
-        for (field, value) in [("wheel_radius_m", self.wheel_radius_m), ("track_m", self.track_m)] {
+        for (field, value) in [
+            ("wheel_radius_m", self.wheel_radius_m),
+            ("track_m", self.track_m),
+        ] {
             check_finite(field, value)?;
             if value < 0.0 {
-                return Err((field.into(), format!("must be >= 0 m (0 = unknown), got {value}")));
+                return Err((
+                    field.into(),
+                    format!("must be >= 0 m (0 = unknown), got {value}"),
+                ));
             }
         }
         Ok(())
@@ -314,8 +345,14 @@ fn check_name(field: &str, name: &str) -> Result<(), (String, String)> {
     if name.is_empty() {
         return Err((field.to_string(), "must not be empty".into()));
     }
-    if name.chars().any(|c| c.is_whitespace() || c.is_control() || c == '.') {
-        return Err((field.to_string(), format!("`{name}` must not contain whitespace, control characters or `.`")));
+    if name
+        .chars()
+        .any(|c| c.is_whitespace() || c.is_control() || c == '.')
+    {
+        return Err((
+            field.to_string(),
+            format!("`{name}` must not contain whitespace, control characters or `.`"),
+        ));
     }
     Ok(())
 }
@@ -325,7 +362,10 @@ impl Frame {
     /// quaternions), one echo block per sensor with the header's shape, and finite samples. The error
     /// names the frame, and the sensor, channel and sample at fault.
     pub fn validate(&self, header: &DatasetHeader) -> Result<(), DatasetError> {
-        let bad = |message: String| DatasetError::BadFrame { index: self.index, message };
+        let bad = |message: String| DatasetError::BadFrame {
+            index: self.index,
+            message,
+        };
         if !self.time_s.is_finite() {
             return Err(bad(format!("time_s must be finite, got {}", self.time_s)));
         }
@@ -350,12 +390,21 @@ impl Frame {
             )));
         }
         for (pose, name) in self.mount_poses.iter().zip(&header.mounts) {
-            if pose.position_m.iter().chain(&pose.rotation_wxyz).any(|v| !v.is_finite()) {
-                return Err(bad(format!("mount pose `{name}` has a non-finite value: {pose:?}")));
+            if pose
+                .position_m
+                .iter()
+                .chain(&pose.rotation_wxyz)
+                .any(|v| !v.is_finite())
+            {
+                return Err(bad(format!(
+                    "mount pose `{name}` has a non-finite value: {pose:?}"
+                )));
             }
             let norm = pose.rotation_wxyz.iter().map(|q| q * q).sum::<f64>().sqrt();
             if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-                return Err(bad(format!("mount pose `{name}`: quaternion norm {norm} is not 1")));
+                return Err(bad(format!(
+                    "mount pose `{name}`: quaternion norm {norm} is not 1"
+                )));
             }
         }
         if self.echoes.len() != header.sensors.len() {
@@ -415,7 +464,10 @@ impl Sequence {
             if frame.time_s < last {
                 return Err(DatasetError::BadFrame {
                     index: frame.index,
-                    message: format!("time_s {} is before the previous frame's {last}", frame.time_s),
+                    message: format!(
+                        "time_s {} is before the previous frame's {last}",
+                        frame.time_s
+                    ),
                 });
             }
         }
@@ -435,7 +487,10 @@ impl Sequence {
 /// Writes `contents` to `path` atomically: a temporary file in the same directory, fsync, rename,
 /// then fsync of the directory (where the platform allows it).
 pub(crate) fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), std::io::Error> {
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
     let result = (|| {
         let mut f = File::create(&tmp)?;
@@ -449,7 +504,11 @@ pub(crate) fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), std::io::
     result?;
     if let Some(dir) = path.parent() {
         // Directory fsync makes the rename durable on POSIX; not all platforms can open a directory.
-        if let Ok(d) = File::open(if dir.as_os_str().is_empty() { Path::new(".") } else { dir }) {
+        if let Ok(d) = File::open(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        }) {
             let _ = d.sync_all();
         }
     }
@@ -480,11 +539,18 @@ impl DatasetWriter {
     }
 
     /// Like [`create`](Self::create), but replaces an existing dataset in `dir`.
-    pub fn create_overwrite(dir: impl AsRef<Path>, header: &DatasetHeader) -> Result<Self, DatasetError> {
+    pub fn create_overwrite(
+        dir: impl AsRef<Path>,
+        header: &DatasetHeader,
+    ) -> Result<Self, DatasetError> {
         Self::create_impl(dir.as_ref(), header, true)
     }
 
-    fn create_impl(dir: &Path, header: &DatasetHeader, overwrite: bool) -> Result<Self, DatasetError> {
+    fn create_impl(
+        dir: &Path,
+        header: &DatasetHeader,
+        overwrite: bool,
+    ) -> Result<Self, DatasetError> {
         let header_path = dir.join(HEADER_FILE);
         let frames_path = dir.join(FRAMES_FILE);
         header.check().map_err(|(field, message)| {
@@ -493,8 +559,9 @@ impl DatasetWriter {
         let codec = RecordCodec::new(header.clone()).map_err(|(field, message)| {
             DatasetError::invalid(&header_path, format!("field `{field}`: {message}"))
         })?;
-        let text = header_to_json(&codec)
-            .map_err(|e| DatasetError::invalid(&header_path, format!("cannot serialise header: {e}")))?;
+        let text = header_to_json(&codec).map_err(|e| {
+            DatasetError::invalid(&header_path, format!("cannot serialise header: {e}"))
+        })?;
         fs::create_dir_all(dir).map_err(|e| DatasetError::io(dir, e))?;
         if !overwrite {
             for p in [&header_path, &frames_path] {
@@ -509,7 +576,8 @@ impl DatasetWriter {
             // Remove the old records first so a crash never pairs the new header with old records.
             fs::remove_file(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
         }
-        write_atomic(&header_path, text.as_bytes()).map_err(|e| DatasetError::io(&header_path, e))?;
+        write_atomic(&header_path, text.as_bytes())
+            .map_err(|e| DatasetError::io(&header_path, e))?;
         let file = OpenOptions::new()
             .write(true)
             .create_new(true)
@@ -556,7 +624,11 @@ impl DatasetWriter {
         }
         self.sequence.check(frame)?;
         self.codec.encode(frame, &mut self.record)?;
-        if let Err(e) = self.file.write_all(&self.record).and_then(|_| self.file.flush()) {
+        if let Err(e) = self
+            .file
+            .write_all(&self.record)
+            .and_then(|_| self.file.flush())
+        {
             self.poisoned = true;
             return Err(DatasetError::io(&self.frames_path, e));
         }
@@ -566,7 +638,9 @@ impl DatasetWriter {
 
     /// Forces the records written so far to stable storage (fsync).
     pub fn sync(&mut self) -> Result<(), DatasetError> {
-        self.file.sync_all().map_err(|e| DatasetError::io(&self.frames_path, e))
+        self.file
+            .sync_all()
+            .map_err(|e| DatasetError::io(&self.frames_path, e))
     }
 
     /// Syncs and closes the dataset; returns the number of frames written.
@@ -594,10 +668,17 @@ impl DatasetReader {
         let dir = dir.as_ref();
         let header_path = dir.join(HEADER_FILE);
         let frames_path = dir.join(FRAMES_FILE);
-        let text = fs::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
+        let text =
+            fs::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
         let codec = header_from_json(&text, &header_path.display().to_string())?;
         let file = File::open(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
-        let mut reader = Self { frames_path, codec, file: Mutex::new(file), len: 0, truncated_bytes: 0 };
+        let mut reader = Self {
+            frames_path,
+            codec,
+            file: Mutex::new(file),
+            len: 0,
+            truncated_bytes: 0,
+        };
         reader.refresh()?;
         Ok(reader)
     }
@@ -654,16 +735,18 @@ impl DatasetReader {
         if i >= self.len {
             return Err(DatasetError::invalid(
                 &self.frames_path,
-                format!("frame {i} requested, but the dataset has {} whole frames", self.len),
+                format!(
+                    "frame {i} requested, but the dataset has {} whole frames",
+                    self.len
+                ),
             ));
         }
         let record = self.codec.record_bytes();
         let mut bytes = vec![0u8; record];
         {
-            let mut file = self
-                .file
-                .lock()
-                .map_err(|_| DatasetError::invalid(&self.frames_path, "file handle lock poisoned"))?;
+            let mut file = self.file.lock().map_err(|_| {
+                DatasetError::invalid(&self.frames_path, "file handle lock poisoned")
+            })?;
             file.seek(SeekFrom::Start(i * record as u64))
                 .and_then(|_| file.read_exact(&mut bytes))
                 .map_err(|e| DatasetError::io(&self.frames_path, e))?;
@@ -676,13 +759,21 @@ impl DatasetReader {
         let file = File::open(&self.frames_path)
             .map(|f| BufReader::with_capacity(1 << 20, f))
             .map_err(|e| DatasetError::io(&self.frames_path, e));
-        Frames { reader: self, file: Some(file), next: 0, record: vec![0u8; self.codec.record_bytes()] }
+        Frames {
+            reader: self,
+            file: Some(file),
+            next: 0,
+            record: vec![0u8; self.codec.record_bytes()],
+        }
     }
 
     /// The whole dataset (all whole frames) in memory.
     pub fn read_all(&self) -> Result<Dataset, DatasetError> {
         let frames = self.frames().collect::<Result<Vec<_>, _>>()?;
-        Ok(Dataset { header: self.codec.header.clone(), frames })
+        Ok(Dataset {
+            header: self.codec.header.clone(),
+            frames,
+        })
     }
 }
 
@@ -747,7 +838,12 @@ impl Dataset {
     pub fn ground_truth(&self) -> Vec<crate::eval::StampedPose2> {
         self.frames
             .iter()
-            .filter_map(|f| f.ground_truth.map(|pose| crate::eval::StampedPose2 { time_s: f.time_s, pose }))
+            .filter_map(|f| {
+                f.ground_truth.map(|pose| crate::eval::StampedPose2 {
+                    time_s: f.time_s,
+                    pose,
+                })
+            })
             .collect()
     }
 }

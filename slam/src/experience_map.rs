@@ -200,6 +200,37 @@ impl ExperienceMap {
         })
     }
 
+    /// Checks a deserialised map: every index in range, poses finite, at most `view_count` views.
+    /// Returns what is wrong.
+    pub fn check_state(&self, view_count: usize) -> Result<(), String> {
+        let n = self.experiences.len();
+        if self.current.is_some_and(|c| c >= n) {
+            return Err("current experience out of range".into());
+        }
+        if self.by_view.len() > view_count {
+            return Err(format!("experiences of {} views, but only {view_count} views exist", self.by_view.len()));
+        }
+        if self.by_view.iter().flatten().any(|&id| id >= n) {
+            return Err("view index refers to a missing experience".into());
+        }
+        if self.links.iter().any(|l| l.from >= n || l.to >= n) {
+            return Err("a link refers to a missing experience".into());
+        }
+        for (id, e) in self.experiences.iter().enumerate() {
+            let p = e.pose;
+            if !(p.x_m.is_finite() && p.y_m.is_finite() && p.yaw_rad.is_finite()) {
+                return Err(format!("experience {id} has a non-finite pose"));
+            }
+            if e.links_out.iter().chain(&e.links_in).any(|&l| l >= self.links.len()) {
+                return Err(format!("experience {id} refers to a missing link"));
+            }
+            if e.view_id >= view_count {
+                return Err(format!("experience {id} refers to missing view {}", e.view_id));
+            }
+        }
+        Ok(())
+    }
+
     /// The configuration.
     pub fn config(&self) -> &ExperienceMapConfig {
         &self.config
@@ -361,14 +392,11 @@ impl ExperienceMap {
             s.next.clear();
             for &node in &s.frontier {
                 let e = &self.experiences[node];
-                let forward = e.links_out.iter().map(|&l| self.links[l].to);
-                let backward = e.links_in.iter().map(|&l| self.links[l].from);
-                let neighbours: Box<dyn Iterator<Item = usize>> = match direction {
-                    Direction::Forward => Box::new(forward),
-                    Direction::Backward => Box::new(backward),
-                    Direction::Either => Box::new(forward.chain(backward)),
-                };
-                for n in neighbours {
+                let forward = matches!(direction, Direction::Forward | Direction::Either);
+                let backward = matches!(direction, Direction::Backward | Direction::Either);
+                let outgoing = e.links_out.iter().filter(|_| forward).map(|&l| self.links[l].to);
+                let incoming = e.links_in.iter().filter(|_| backward).map(|&l| self.links[l].from);
+                for n in outgoing.chain(incoming) {
                     if n == to {
                         return Some(hop);
                     }
@@ -508,27 +536,50 @@ mod tests {
         (m, truth)
     }
 
-    fn rms_error_after_alignment_to_start(m: &ExperienceMap, truth: &[(f64, f64)]) -> f64 {
+    /// RMS position error after the best rigid 2-D alignment (closed-form Procrustes).
+    pub(crate) fn aligned_rms_m(estimate: &[(f64, f64)], truth: &[(f64, f64)]) -> f64 {
         let n = truth.len() as f64;
-        let s: f64 = m
-            .experiences()
+        let mean = |v: &[(f64, f64)]| {
+            let (sx, sy) = v.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+            (sx / n, sy / n)
+        };
+        let (ex, ey) = mean(estimate);
+        let (tx, ty) = mean(truth);
+        let (mut sxx, mut sxy) = (0.0, 0.0);
+        for ((x, y), (u, v)) in estimate.iter().zip(truth) {
+            let (a, b, c, d) = (x - ex, y - ey, u - tx, v - ty);
+            sxx += a * c + b * d;
+            sxy += a * d - b * c;
+        }
+        let angle = sxy.atan2(sxx);
+        let (s, c) = angle.sin_cos();
+        let sum: f64 = estimate
             .iter()
             .zip(truth)
-            .map(|(e, (x, y))| (e.pose.x_m - x).powi(2) + (e.pose.y_m - y).powi(2))
+            .map(|((x, y), (u, v))| {
+                let (a, b) = (x - ex, y - ey);
+                let (rx, ry) = (c * a - s * b + tx, s * a + c * b + ty);
+                (rx - u).powi(2) + (ry - v).powi(2)
+            })
             .sum();
-        (s / n).sqrt()
+        (sum / n).sqrt()
+    }
+
+    fn rms_error_after_alignment(m: &ExperienceMap, truth: &[(f64, f64)]) -> f64 {
+        let estimate: Vec<(f64, f64)> = m.experiences().iter().map(|e| (e.pose.x_m, e.pose.y_m)).collect();
+        aligned_rms_m(&estimate, truth)
     }
 
     #[test]
     fn relaxation_reduces_the_loop_error_of_a_drifting_square() {
         let (mut m, truth) = drifting_square();
         let before_links = m.link_error_m2();
-        let before_rms = rms_error_after_alignment_to_start(&m, &truth);
+        let before_rms = rms_error_after_alignment(&m, &truth);
         for _ in 0..200 {
             m.relax();
         }
         let after_links = m.link_error_m2();
-        let after_rms = rms_error_after_alignment_to_start(&m, &truth);
+        let after_rms = rms_error_after_alignment(&m, &truth);
         eprintln!("link error {before_links:.3} → {after_links:.5} m²; rms {before_rms:.3} → {after_rms:.3} m");
         assert!(before_links > 1.0);
         assert!(after_links < 0.05 * before_links, "link error {before_links} → {after_links}");

@@ -1,1 +1,344 @@
-//! (in progress)
+//! The aliasing safeguard for loop closures.
+//!
+//! A recognition that would link the current experience to a *distant* old one (not reachable from the
+//! current experience within `local_hops` links) is a loop closure candidate. Echo templates alias
+//! (similar corridors, repeated rooms), and a false closure corrupts the map for good (the humanoid
+//! seed §2.2; BatSLAM 2.0 reports 364 wrong links when single matches were accepted). So a candidate
+//! only corrects the map after a sequence of `sequence_length` consistent recognitions:
+//!
+//! * **order** — each matched experience follows the previous one along the old trajectory: it is
+//!   reachable within `max_hops_between_matches` links, all in the same direction (forward along the
+//!   old links, or all backward for a reverse traversal);
+//! * **odometry** — the displacement the robot's odometry measured between the two recognitions
+//!   agrees with the displacement between the two matched experiences in the map (both in the earlier
+//!   experience's frame) to within `odometry_tolerance_m` + `odometry_tolerance_fraction` × distance;
+//! * **continuity** — at most `max_gap_frames` frames without a candidate between two recognitions.
+//!
+//! While a sequence is pending the map is left alone: no link, no snap. A sequence that breaks is
+//! reported as rejected; the recognition that broke it starts a new sequence.
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::Pose2;
+use crate::error::SlamError;
+use crate::experience_map::{compose, relative, Direction, ExperienceMap};
+
+/// Parameters of the loop closure safeguard.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopClosureConfig {
+    /// Consistent recognitions L needed before a loop closure is accepted (1 = accept at once, as plain
+    /// RatSLAM does).
+    pub sequence_length: usize,
+    /// Experiences reachable from the current one within this many links (either direction) are
+    /// local: travelling to them is ordinary motion, not a loop closure.
+    pub local_hops: usize,
+    /// Two successive recognitions of a sequence must be at most this many links apart along the old
+    /// trajectory.
+    pub max_hops_between_matches: usize,
+    /// Absolute part of the odometric consistency tolerance, in metres.
+    pub odometry_tolerance_m: f64,
+    /// Part of the odometric consistency tolerance proportional to the distance travelled between the
+    /// two recognitions (dimensionless).
+    pub odometry_tolerance_fraction: f64,
+    /// Frames without a candidate that a pending sequence survives.
+    pub max_gap_frames: usize,
+}
+
+impl Default for LoopClosureConfig {
+    fn default() -> Self {
+        Self {
+            sequence_length: 5,
+            local_hops: 10,
+            max_hops_between_matches: 4,
+            odometry_tolerance_m: 0.5,
+            odometry_tolerance_fraction: 0.2,
+            max_gap_frames: 2,
+        }
+    }
+}
+
+impl LoopClosureConfig {
+    /// Checks every field; `prefix` is this config's path (e.g. `loop_closure`).
+    pub fn validate(&self, prefix: &str) -> Result<(), SlamError> {
+        let e = |field: &str, message: &str| {
+            Err(SlamError::Config { field: format!("{prefix}.{field}"), message: message.into() })
+        };
+        if self.sequence_length == 0 || self.sequence_length > 1000 {
+            return e("sequence_length", "must be in 1..=1000 recognitions");
+        }
+        if self.local_hops > 10_000 {
+            return e("local_hops", "must be ≤ 10000 links");
+        }
+        if self.max_hops_between_matches == 0 || self.max_hops_between_matches > 1000 {
+            return e("max_hops_between_matches", "must be in 1..=1000 links");
+        }
+        if !(self.odometry_tolerance_m.is_finite() && self.odometry_tolerance_m >= 0.0) {
+            return e("odometry_tolerance_m", "must be a number ≥ 0 of metres");
+        }
+        if !(self.odometry_tolerance_fraction.is_finite() && self.odometry_tolerance_fraction >= 0.0) {
+            return e("odometry_tolerance_fraction", "must be a number ≥ 0");
+        }
+        if self.max_gap_frames > 1000 {
+            return e("max_gap_frames", "must be ≤ 1000 frames");
+        }
+        Ok(())
+    }
+}
+
+/// Why a pending loop closure sequence was dropped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RejectionReason {
+    /// A recognition did not follow the previous one along the old trajectory.
+    OutOfOrder,
+    /// The odometry between two recognitions disagreed with the map.
+    OdometryMismatch,
+    /// Too many frames passed without a recognition.
+    Interrupted,
+    /// The sequence was complete but this map's acceptance policy declined it (multi-hypothesis maps).
+    Declined,
+}
+
+/// The outcome of one frame for the safeguard.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Verdict {
+    /// A complete sequence: the matched experiences in order; the last is where the loop closes.
+    pub accepted: Option<Vec<usize>>,
+    /// A dropped sequence: its last matched experience, its length and why.
+    pub rejected: Option<(usize, usize, RejectionReason)>,
+}
+
+/// The loop closure safeguard (see the module documentation).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LoopClosureVerifier {
+    config: LoopClosureConfig,
+    /// Matched experiences of the pending sequence, in order.
+    pending: Vec<usize>,
+    /// Direction the pending sequence runs along the old links (after its second recognition).
+    direction: Option<Direction>,
+    /// Odometry since the last recognition of the pending sequence, in the robot frame at that moment.
+    odometry_since_last: Pose2,
+    /// Frames since the last recognition.
+    gap_frames: usize,
+}
+
+impl LoopClosureVerifier {
+    /// A safeguard with nothing pending.
+    pub fn new(config: &LoopClosureConfig) -> Result<Self, SlamError> {
+        config.validate("loop_closure")?;
+        Ok(Self {
+            config: config.clone(),
+            pending: Vec::new(),
+            direction: None,
+            odometry_since_last: Pose2::default(),
+            gap_frames: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LoopClosureConfig {
+        &self.config
+    }
+
+    /// Length of the pending sequence (0 when none).
+    pub fn pending_len(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// True when `candidate` is local to the current experience (ordinary travel, no safeguard).
+    pub fn is_local(&self, map: &mut ExperienceMap, candidate: usize) -> bool {
+        match map.current() {
+            None => true,
+            Some(current) => map.hops_between(current, candidate, self.config.local_hops, Direction::Either).is_some(),
+        }
+    }
+
+    /// Adds the frame's odometry increment (body frame).
+    pub fn integrate_odometry(&mut self, forward_m: f64, left_m: f64, turn_rad: f64) {
+        if !self.pending.is_empty() {
+            self.odometry_since_last = compose(
+                &self.odometry_since_last,
+                &Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad },
+            );
+        }
+    }
+
+    /// Drops the pending sequence without a verdict (e.g. after the map was replaced).
+    pub fn clear(&mut self) {
+        self.pending.clear();
+        self.direction = None;
+        self.odometry_since_last = Pose2::default();
+        self.gap_frames = 0;
+    }
+
+    /// One frame: `candidate` is the distant experience recognised this frame, if any.
+    pub fn observe(&mut self, map: &mut ExperienceMap, candidate: Option<usize>) -> Verdict {
+        let mut verdict = Verdict::default();
+        let Some(m) = candidate else {
+            if !self.pending.is_empty() {
+                self.gap_frames += 1;
+                if self.gap_frames > self.config.max_gap_frames {
+                    verdict.rejected = self.reject(RejectionReason::Interrupted);
+                }
+            }
+            return verdict;
+        };
+        if let Some(&last) = self.pending.last() {
+            if last == m {
+                // Still at the same old experience (slow motion): neither progress nor a break.
+                self.gap_frames = 0;
+                return verdict;
+            }
+            match self.consistent(map, last, m) {
+                Ok(direction) => {
+                    self.direction = Some(direction);
+                    self.push(m);
+                }
+                Err(reason) => {
+                    verdict.rejected = self.reject(reason);
+                    self.push(m);
+                }
+            }
+        } else {
+            self.push(m);
+        }
+        if self.pending.len() >= self.config.sequence_length {
+            verdict.accepted = Some(std::mem::take(&mut self.pending));
+            self.clear();
+        }
+        verdict
+    }
+
+    fn push(&mut self, m: usize) {
+        self.pending.push(m);
+        self.odometry_since_last = Pose2::default();
+        self.gap_frames = 0;
+    }
+
+    fn reject(&mut self, reason: RejectionReason) -> Option<(usize, usize, RejectionReason)> {
+        let out = self.pending.last().map(|&last| (last, self.pending.len(), reason));
+        self.clear();
+        out
+    }
+
+    /// Checks that `next` follows `last` along the old trajectory in the sequence's direction, and that
+    /// the odometry since `last` agrees with the map displacement from `last` to `next`.
+    fn consistent(&self, map: &mut ExperienceMap, last: usize, next: usize) -> Result<Direction, RejectionReason> {
+        let hops = self.config.max_hops_between_matches;
+        let direction = match self.direction {
+            Some(d) => map.hops_between(last, next, hops, d).map(|_| d),
+            None => map
+                .hops_between(last, next, hops, Direction::Forward)
+                .map(|_| Direction::Forward)
+                .or_else(|| map.hops_between(last, next, hops, Direction::Backward).map(|_| Direction::Backward)),
+        }
+        .ok_or(RejectionReason::OutOfOrder)?;
+        let experiences = map.experiences();
+        let in_map = relative(&experiences[last].pose, &experiences[next].pose);
+        let odo = self.odometry_since_last;
+        let travelled = odo.x_m.hypot(odo.y_m);
+        let mismatch = (in_map.x_m - odo.x_m).hypot(in_map.y_m - odo.y_m);
+        let tolerance = self.config.odometry_tolerance_m + self.config.odometry_tolerance_fraction * travelled;
+        if mismatch > tolerance {
+            return Err(RejectionReason::OdometryMismatch);
+        }
+        Ok(direction)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experience_map::{ExperienceMapConfig, PoseCellGrid};
+    use crate::pose_cells::PacketCentre;
+
+    /// A straight old trajectory of 20 experiences 0.25 m apart along +x, then the robot elsewhere.
+    fn old_corridor() -> ExperienceMap {
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid).unwrap();
+        for k in 0..40 {
+            let p = PacketCentre { x_cells: k as f64, ..Default::default() };
+            m.create_experience(k, &p, k as f64);
+            m.integrate_odometry(0.25, 0.0, 0.0);
+        }
+        m
+    }
+
+    fn config(l: usize) -> LoopClosureConfig {
+        LoopClosureConfig { sequence_length: l, ..Default::default() }
+    }
+
+    #[test]
+    fn a_consistent_sequence_is_accepted_only_when_complete() {
+        let mut map = old_corridor();
+        let mut v = LoopClosureVerifier::new(&config(4)).unwrap();
+        for (i, m) in [2usize, 3, 4, 5].into_iter().enumerate() {
+            if i > 0 {
+                v.integrate_odometry(0.25, 0.0, 0.0);
+            }
+            let verdict = v.observe(&mut map, Some(m));
+            assert_eq!(verdict.rejected, None);
+            if i < 3 {
+                assert_eq!(verdict.accepted, None, "accepted after {} recognitions", i + 1);
+            } else {
+                assert_eq!(verdict.accepted, Some(vec![2, 3, 4, 5]));
+            }
+        }
+        assert_eq!(v.pending_len(), 0);
+    }
+
+    #[test]
+    fn out_of_order_and_odometry_mismatch_are_rejected() {
+        let mut map = old_corridor();
+        let mut v = LoopClosureVerifier::new(&config(4)).unwrap();
+        v.observe(&mut map, Some(10));
+        v.integrate_odometry(0.25, 0.0, 0.0);
+        v.observe(&mut map, Some(11));
+        // A jump far along the trajectory: out of order.
+        v.integrate_odometry(0.25, 0.0, 0.0);
+        let verdict = v.observe(&mut map, Some(30));
+        assert_eq!(verdict.rejected, Some((11, 2, RejectionReason::OutOfOrder)));
+        assert_eq!(v.pending_len(), 1);
+        // Direction reversal after a forward step is out of order too.
+        v.integrate_odometry(0.25, 0.0, 0.0);
+        assert_eq!(v.observe(&mut map, Some(31)).rejected, None);
+        v.integrate_odometry(-0.25, 0.0, 0.0);
+        let verdict = v.observe(&mut map, Some(30));
+        assert_eq!(verdict.rejected.map(|r| r.2), Some(RejectionReason::OutOfOrder));
+        // The map says 3 × 0.25 m, odometry says 2 m: mismatch.
+        v.clear();
+        v.observe(&mut map, Some(20));
+        v.integrate_odometry(2.0, 0.0, 0.0);
+        let verdict = v.observe(&mut map, Some(23));
+        assert_eq!(verdict.rejected, Some((20, 1, RejectionReason::OdometryMismatch)));
+    }
+
+    #[test]
+    fn gaps_interrupt_a_pending_sequence() {
+        let mut map = old_corridor();
+        let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
+        v.observe(&mut map, Some(5));
+        assert_eq!(v.observe(&mut map, None).rejected, None);
+        assert_eq!(v.observe(&mut map, None).rejected, None);
+        assert_eq!(v.observe(&mut map, None).rejected, Some((5, 1, RejectionReason::Interrupted)));
+    }
+
+    #[test]
+    fn reverse_traversal_is_consistent_and_locality_uses_hops() {
+        let mut map = old_corridor();
+        let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
+        v.observe(&mut map, Some(20));
+        for m in [19, 18] {
+            // Driving backwards along the old corridor: the map displacement is −0.25 m.
+            v.integrate_odometry(-0.25, 0.0, 0.0);
+            let verdict = v.observe(&mut map, Some(m));
+            assert_eq!(verdict.rejected, None);
+            if m == 18 {
+                assert_eq!(verdict.accepted, Some(vec![20, 19, 18]));
+            }
+        }
+        // The current experience is 39: 35 is local, 20 is not.
+        assert!(v.is_local(&mut map, 35));
+        assert!(!v.is_local(&mut map, 20));
+    }
+}

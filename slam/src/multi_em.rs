@@ -1,1 +1,470 @@
-//! (in progress)
+//! Multi-hypothesis experience maps (RatSLAM on humanoids, Müller et al., §2.2, eq. 1–3).
+//!
+//! k ≥ 2 experience maps see the same stream of views, pose cell packets and odometry, and each takes
+//! loop closures independently: when the safeguard of [`crate::loop_closure`] completes a sequence,
+//! map k accepts the closure with its own probability p_k (drawn from a seeded RNG) and otherwise
+//! declines it and keeps mapping by odometry. The maps thus hold different hypotheses of the travelled
+//! path. Every `ranking_interval_s` (the seed: 2 s) each map is compared with the map of means:
+//!
+//! * eq. 1 — the mean experience ē_i averages the positions of the experiences of all maps linked to
+//!   the same pose cell and view (the experience each map would match to e_i's view and packet);
+//! * eq. 2 — d_i = ‖ē_i − e_i‖;
+//! * eq. 3 — the aberration Δ_k = (1/n) Σ_{i=|em_k|−n}^{|em_k|−1} (|em_k| − i) d_i over the newest n
+//!   experiences; weights grow with age, since older experiences have already been corrected.
+//!
+//! The map with the largest aberration is rated worst; a map rated worst four times is replaced by a
+//! copy of the best ranked map (it keeps its own acceptance probability). The best ranked map gives
+//! the pose estimate and the map snapshot. With the feature off there is one map, accepting every
+//! verified closure.
+//!
+//! [`MapHypothesis`] also holds the per-frame logic of one map (create, travel, verify, relax), so the
+//! single-map case runs exactly the same code.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::SlamError;
+use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid};
+use crate::loop_closure::{LoopClosureConfig, LoopClosureVerifier, RejectionReason};
+use crate::pipeline::SlamEvent;
+use crate::pose_cells::PacketCentre;
+
+/// Parameters of the multi-hypothesis experience maps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MultiEmConfig {
+    /// Keep several map hypotheses (true) or a single experience map (false).
+    pub enabled: bool,
+    /// Number of maps k when enabled (the seed uses 4; k ≥ 2).
+    pub map_count: usize,
+    /// Probability with which each map accepts a verified loop closure, one per map (length
+    /// `map_count`); different values give different hypotheses.
+    pub acceptance_probabilities: Vec<f64>,
+    /// Time between two rankings, in seconds of the run (the seed: 2 s).
+    pub ranking_interval_s: f64,
+    /// Number n of newest experiences each ranking compares (eq. 3).
+    pub ranked_experiences: usize,
+    /// A map rated worst this many times is replaced by a copy of the best (the seed: 4).
+    pub worst_ratings_before_replacement: u32,
+    /// Seed of the acceptance draws.
+    pub seed: u64,
+}
+
+impl Default for MultiEmConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            map_count: 4,
+            acceptance_probabilities: vec![1.0, 0.75, 0.5, 0.25],
+            ranking_interval_s: 2.0,
+            ranked_experiences: 50,
+            worst_ratings_before_replacement: 4,
+            seed: 1,
+        }
+    }
+}
+
+impl MultiEmConfig {
+    /// Checks every field; `prefix` is this config's path (e.g. `multi_em`).
+    pub fn validate(&self, prefix: &str) -> Result<(), SlamError> {
+        let e = |field: &str, message: String| {
+            Err(SlamError::Config { field: format!("{prefix}.{field}"), message })
+        };
+        if !self.enabled {
+            return Ok(());
+        }
+        if self.map_count < 2 || self.map_count > 64 {
+            return e("map_count", "must be in 2..=64 maps when enabled".into());
+        }
+        if self.acceptance_probabilities.len() != self.map_count {
+            return e(
+                "acceptance_probabilities",
+                format!("needs one value per map: {} values for {} maps", self.acceptance_probabilities.len(), self.map_count),
+            );
+        }
+        if let Some(i) = self.acceptance_probabilities.iter().position(|p| !(p.is_finite() && (0.0..=1.0).contains(p))) {
+            return e(&format!("acceptance_probabilities[{i}]"), "must be a probability in [0, 1]".into());
+        }
+        if !(self.ranking_interval_s.is_finite() && self.ranking_interval_s > 0.0) {
+            return e("ranking_interval_s", "must be a positive number of seconds".into());
+        }
+        if self.ranked_experiences == 0 {
+            return e("ranked_experiences", "must be ≥ 1 experience".into());
+        }
+        if self.worst_ratings_before_replacement == 0 {
+            return e("worst_ratings_before_replacement", "must be ≥ 1 rating".into());
+        }
+        Ok(())
+    }
+}
+
+/// What one frame tells the experience maps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapInput {
+    /// The active local view (template) id.
+    pub view_id: usize,
+    /// The pose cell packet after this frame's network step.
+    pub packet: PacketCentre,
+    /// Odometry increment (body frame): forward metres, leftward metres, turn radians.
+    pub odometry: [f64; 3],
+    /// Frame time, seconds.
+    pub time_s: f64,
+}
+
+/// One map hypothesis: an experience map, its loop closure safeguard and its acceptance policy.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MapHypothesis {
+    /// The map.
+    pub map: ExperienceMap,
+    verifier: LoopClosureVerifier,
+    /// Probability of accepting a verified closure.
+    pub acceptance_probability: f64,
+    seed: u64,
+    draws: u64,
+    /// Times rated worst since the last replacement.
+    pub worst_ratings: u32,
+    /// Aberration Δ (eq. 3) at the last ranking, metres.
+    pub aberration_m: f64,
+}
+
+impl MapHypothesis {
+    fn new(
+        map_config: &ExperienceMapConfig,
+        closure_config: &LoopClosureConfig,
+        grid: PoseCellGrid,
+        acceptance_probability: f64,
+        seed: u64,
+    ) -> Result<Self, SlamError> {
+        Ok(Self {
+            map: ExperienceMap::new(map_config, grid)?,
+            verifier: LoopClosureVerifier::new(closure_config)?,
+            acceptance_probability,
+            seed,
+            draws: 0,
+            worst_ratings: 0,
+            aberration_m: 0.0,
+        })
+    }
+
+    /// The policy draw: true with probability p. Each draw comes from a ChaCha8 stream seeded by the
+    /// map's seed and the draw number, so a saved and restored map continues identically.
+    fn accepts(&mut self) -> bool {
+        if self.acceptance_probability >= 1.0 {
+            return true;
+        }
+        if self.acceptance_probability <= 0.0 {
+            return false;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ self.draws.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        self.draws += 1;
+        rng.random::<f64>() < self.acceptance_probability
+    }
+
+    /// One frame of one map. `report_motion`: push NewExperience / Recognition events (only the map
+    /// whose estimate is reported does).
+    pub fn step(&mut self, index: usize, input: &MapInput, report_motion: bool, events: &mut Vec<SlamEvent>) {
+        let [forward, left, turn] = input.odometry;
+        self.map.integrate_odometry(forward, left, turn);
+        self.verifier.integrate_odometry(forward, left, turn);
+        let matched = self.map.find_match(input.view_id, &input.packet);
+        let current = self.map.current();
+        let create = |hypothesis: &mut Self, events: &mut Vec<SlamEvent>| {
+            let id = hypothesis.map.create_experience(input.view_id, &input.packet, input.time_s);
+            if report_motion {
+                events.push(SlamEvent::NewExperience { experience: id, view: input.view_id });
+            }
+        };
+        match matched {
+            None => {
+                let verdict = self.verifier.observe(&mut self.map, None);
+                self.report_rejection(index, verdict.rejected, events);
+                create(self, events);
+            }
+            Some(m) if Some(m) == current => {
+                let verdict = self.verifier.observe(&mut self.map, None);
+                self.report_rejection(index, verdict.rejected, events);
+            }
+            Some(m) if self.verifier.is_local(&mut self.map, m) => {
+                let verdict = self.verifier.observe(&mut self.map, None);
+                self.report_rejection(index, verdict.rejected, events);
+                self.map.travel_to(m, input.time_s, false);
+                if report_motion {
+                    events.push(SlamEvent::Recognition { view: input.view_id, experience: m });
+                }
+            }
+            Some(m) => {
+                let verdict = self.verifier.observe(&mut self.map, Some(m));
+                self.report_rejection(index, verdict.rejected, events);
+                if let Some(sequence) = verdict.accepted {
+                    let from = current.unwrap_or(m);
+                    if self.accepts() {
+                        self.map.travel_to(m, input.time_s, true);
+                        events.push(SlamEvent::LoopClosureAccepted {
+                            map: index,
+                            from_exp: from,
+                            to_exp: m,
+                            sequence_length: sequence.len(),
+                        });
+                        if report_motion {
+                            events.push(SlamEvent::Recognition { view: input.view_id, experience: m });
+                        }
+                    } else {
+                        events.push(SlamEvent::LoopClosureRejected {
+                            map: index,
+                            from_exp: from,
+                            to_exp: m,
+                            sequence_length: sequence.len(),
+                            reason: RejectionReason::Declined,
+                        });
+                        create(self, events);
+                    }
+                }
+                // Otherwise the sequence is pending: no experience, no link, until it is decided.
+            }
+        }
+        self.map.relax();
+    }
+
+    fn report_rejection(
+        &self,
+        index: usize,
+        rejected: Option<(usize, usize, RejectionReason)>,
+        events: &mut Vec<SlamEvent>,
+    ) {
+        if let Some((to_exp, sequence_length, reason)) = rejected {
+            let from_exp = self.map.current().unwrap_or(to_exp);
+            events.push(SlamEvent::LoopClosureRejected { map: index, from_exp, to_exp, sequence_length, reason });
+        }
+    }
+}
+
+/// The experience map layer of the pipeline: one map, or k hypotheses with ranking and replacement.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ExperienceMaps {
+    config: MultiEmConfig,
+    hypotheses: Vec<MapHypothesis>,
+    best: usize,
+    last_ranking_s: Option<f64>,
+}
+
+impl ExperienceMaps {
+    /// One map (multi-EM off) or `map_count` hypotheses.
+    pub fn new(
+        map_config: &ExperienceMapConfig,
+        closure_config: &LoopClosureConfig,
+        config: &MultiEmConfig,
+        grid: PoseCellGrid,
+    ) -> Result<Self, SlamError> {
+        config.validate("multi_em")?;
+        let probabilities = if config.enabled { config.acceptance_probabilities.clone() } else { vec![1.0] };
+        let hypotheses = probabilities
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| {
+                let seed = config.seed.wrapping_add((k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+                MapHypothesis::new(map_config, closure_config, grid, p, seed)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { config: config.clone(), hypotheses, best: 0, last_ranking_s: None })
+    }
+
+    /// Checks deserialised maps (see [`ExperienceMap::check_state`]). Returns what is wrong.
+    pub fn check_state(&self, view_count: usize) -> Result<(), String> {
+        if self.hypotheses.is_empty() || self.best >= self.hypotheses.len() {
+            return Err("no map, or the best map index is out of range".into());
+        }
+        let expected = if self.config.enabled { self.config.map_count } else { 1 };
+        if self.hypotheses.len() != expected {
+            return Err(format!("{} maps, the config asks for {expected}", self.hypotheses.len()));
+        }
+        for (k, h) in self.hypotheses.iter().enumerate() {
+            h.map.check_state(view_count).map_err(|m| format!("map {k}: {m}"))?;
+        }
+        Ok(())
+    }
+
+    /// All hypotheses (one when multi-EM is off).
+    pub fn hypotheses(&self) -> &[MapHypothesis] {
+        &self.hypotheses
+    }
+
+    /// Index of the best ranked map (the one whose estimate is reported).
+    pub fn best_index(&self) -> usize {
+        self.best
+    }
+
+    /// The best ranked map.
+    pub fn best(&self) -> &ExperienceMap {
+        &self.hypotheses[self.best].map
+    }
+
+    /// One frame for every map, then a ranking when one is due.
+    pub fn step(&mut self, input: &MapInput, events: &mut Vec<SlamEvent>) {
+        let best = self.best;
+        for (k, hypothesis) in self.hypotheses.iter_mut().enumerate() {
+            hypothesis.step(k, input, k == best, events);
+        }
+        if self.hypotheses.len() < 2 {
+            return;
+        }
+        match self.last_ranking_s {
+            None => self.last_ranking_s = Some(input.time_s),
+            Some(last) if input.time_s - last >= self.config.ranking_interval_s => {
+                self.last_ranking_s = Some(input.time_s);
+                self.rank(events);
+            }
+            Some(_) => {}
+        }
+    }
+
+    /// Mean position (eq. 1) of the experiences of all maps that match `view_id` at `packet`, in
+    /// metres, and how many maps contributed.
+    pub fn mean_position_m(&self, view_id: usize, packet: &PacketCentre) -> Option<([f64; 2], usize)> {
+        let mut sum = [0.0, 0.0];
+        let mut n = 0;
+        for h in &self.hypotheses {
+            if let Some(id) = h.map.find_match(view_id, packet) {
+                let p = h.map.experiences()[id].pose;
+                sum[0] += p.x_m;
+                sum[1] += p.y_m;
+                n += 1;
+            }
+        }
+        (n > 0).then(|| ([sum[0] / n as f64, sum[1] / n as f64], n))
+    }
+
+    /// Aberration Δ(ēm, em_k) of map `k` (eq. 3), metres.
+    pub fn aberration_m(&self, k: usize) -> f64 {
+        let experiences = self.hypotheses[k].map.experiences();
+        let total = experiences.len();
+        let n = self.config.ranked_experiences.min(total);
+        if n == 0 {
+            return 0.0;
+        }
+        let mut sum = 0.0;
+        for (i, e) in experiences.iter().enumerate().skip(total - n) {
+            let weight = (total - i) as f64;
+            let (mean, _) = self.mean_position_m(e.view_id, &e.pose_cell).unwrap_or(([e.pose.x_m, e.pose.y_m], 1));
+            sum += weight * (mean[0] - e.pose.x_m).hypot(mean[1] - e.pose.y_m);
+        }
+        sum / n as f64
+    }
+
+    /// Ranks the maps, rates the worst, replaces a map rated worst often enough by a copy of the best.
+    fn rank(&mut self, events: &mut Vec<SlamEvent>) {
+        let aberrations: Vec<f64> = (0..self.hypotheses.len()).map(|k| self.aberration_m(k)).collect();
+        for (h, &a) in self.hypotheses.iter_mut().zip(&aberrations) {
+            h.aberration_m = a;
+        }
+        // Lowest index wins ties, for both best and worst.
+        let best = (0..aberrations.len()).fold(0, |b, k| if aberrations[k] < aberrations[b] { k } else { b });
+        let worst = (0..aberrations.len()).fold(0, |w, k| if aberrations[k] > aberrations[w] { k } else { w });
+        self.best = best;
+        if aberrations[worst] <= aberrations[best] + 1e-9 {
+            return; // All maps agree: nobody is worse.
+        }
+        let h = &mut self.hypotheses[worst];
+        h.worst_ratings += 1;
+        if h.worst_ratings >= self.config.worst_ratings_before_replacement {
+            let copy = self.hypotheses[best].clone();
+            let h = &mut self.hypotheses[worst];
+            h.map = copy.map;
+            h.verifier = copy.verifier;
+            h.worst_ratings = 0;
+            h.aberration_m = copy.aberration_m;
+            events.push(SlamEvent::MapReplaced { replaced: worst, by: best });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn packet_at(k: usize) -> PacketCentre {
+        // 0.1 m per frame = 0.4 cells of 0.25 m, wrapping in a 30-cell network.
+        PacketCentre { x_cells: (k as f64 * 0.4) % 30.0, y_cells: 15.0, theta_cells: 0.0, peak_activity: 0.05 }
+    }
+
+    fn maps(probabilities: Vec<f64>) -> ExperienceMaps {
+        let config = MultiEmConfig {
+            enabled: true,
+            map_count: probabilities.len(),
+            acceptance_probabilities: probabilities,
+            ..Default::default()
+        };
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        ExperienceMaps::new(&ExperienceMapConfig::default(), &LoopClosureConfig::default(), &config, grid).unwrap()
+    }
+
+    /// A straight corridor at 0.1 m per 0.1 s frame; frames 60..70 see views 5..15 again with the
+    /// pose cell packet that learnt them (perceptual aliasing), although the robot is 5.5 m further on.
+    fn run_aliased_corridor(m: &mut ExperienceMaps, frames: usize) -> Vec<SlamEvent> {
+        let mut events = Vec::new();
+        for k in 0..frames {
+            let (view, packet) = if (60..70).contains(&k) { (k - 55, packet_at(k - 55)) } else { (k, packet_at(k)) };
+            let input = MapInput { view_id: view, packet, odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
+            m.step(&input, &mut events);
+        }
+        events
+    }
+
+    #[test]
+    fn config_validation_names_fields() {
+        let bad = MultiEmConfig { enabled: true, map_count: 3, ..Default::default() };
+        let err = bad.validate("multi_em").unwrap_err().to_string();
+        assert!(err.starts_with("multi_em.acceptance_probabilities:"), "{err}");
+        let bad = MultiEmConfig { acceptance_probabilities: vec![1.0, 2.0, 0.5, 0.5], enabled: true, ..Default::default() };
+        assert!(bad.validate("m").unwrap_err().to_string().starts_with("m.acceptance_probabilities[1]:"));
+        MultiEmConfig::default().validate("multi_em").unwrap();
+    }
+
+    #[test]
+    fn a_map_that_made_a_false_closure_is_replaced_by_the_best() {
+        // Maps 0 and 1 never accept closures; map 2 accepts the false one.
+        let mut m = maps(vec![0.0, 0.0, 1.0]);
+        let events = run_aliased_corridor(&mut m, 200);
+        let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
+        assert_eq!(accepted.len(), 1, "{accepted:?}");
+        assert!(matches!(accepted[0], SlamEvent::LoopClosureAccepted { map: 2, .. }));
+        let replaced: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::MapReplaced { .. })).collect();
+        assert!(!replaced.is_empty(), "no replacement");
+        assert!(matches!(replaced[0], SlamEvent::MapReplaced { replaced: 2, by: 0 | 1 }), "{replaced:?}");
+        // After the replacement map 2 is an odometric copy: no loop closure link remains.
+        assert!(m.hypotheses()[2].map.links().iter().all(|l| !l.loop_closure));
+        assert_ne!(m.best_index(), 2);
+    }
+
+    #[test]
+    fn single_map_accepts_verified_closures_and_reports_motion() {
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        let mut m = ExperienceMaps::new(
+            &ExperienceMapConfig::default(),
+            &LoopClosureConfig::default(),
+            &MultiEmConfig::default(),
+            grid,
+        )
+        .unwrap();
+        let events = run_aliased_corridor(&mut m, 100);
+        assert_eq!(m.hypotheses().len(), 1);
+        let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { map: 0, .. })).count();
+        assert_eq!(accepted, 1);
+        assert!(events.iter().any(|e| matches!(e, SlamEvent::NewExperience { .. })));
+        // The closure came after the 5th consistent recognition (frames 60..64), not before.
+        let first = events.iter().position(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).unwrap();
+        let new_before = events[..first].iter().filter(|e| matches!(e, SlamEvent::NewExperience { .. })).count();
+        assert_eq!(new_before, 60);
+    }
+
+    #[test]
+    fn acceptance_draws_are_deterministic() {
+        let mut a = maps(vec![0.5, 0.5]);
+        let mut b = maps(vec![0.5, 0.5]);
+        let draws_a: Vec<bool> = (0..32).map(|_| a.hypotheses[0].accepts()).collect();
+        let draws_b: Vec<bool> = (0..32).map(|_| b.hypotheses[0].accepts()).collect();
+        assert_eq!(draws_a, draws_b);
+        let accepted = draws_a.iter().filter(|&&x| x).count();
+        assert!((8..=24).contains(&accepted), "{accepted} of 32 accepted at p = 0.5");
+    }
+}

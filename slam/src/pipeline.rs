@@ -1,1 +1,375 @@
-//! (in progress)
+//! The SLAM pipeline: frame → front-end template → local view match → pose cell step → experience
+//! map(s) → estimate. Online, one frame at a time; the same call on recorded data and on hardware.
+//!
+//! [`Slam::step`] runs the whole chain on a [`Frame`]; [`Slam::step_with_template`] starts from a
+//! template computed elsewhere (tests, external front-ends). The state — views, pose cells, maps —
+//! is saved and restored with [`Slam::save`] / [`Slam::load`] (versioned JSON, written atomically);
+//! a restored pipeline continues exactly as the saved one would have.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{DatasetHeader, Frame, Pose2};
+use crate::error::SlamError;
+use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid};
+use crate::frontend::{FrontEnd, FrontEndConfig, Template};
+use crate::loop_closure::{LoopClosureConfig, RejectionReason};
+use crate::multi_em::{ExperienceMaps, MapInput, MultiEmConfig};
+use crate::pose_cells::{PoseCellConfig, PoseCellNetwork, ViewInput};
+use crate::views::{LocalViewConfig, LocalViews};
+
+/// Every parameter of the SLAM core, grouped by module.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlamConfig {
+    /// Which front-end turns echoes into templates, and its parameters.
+    pub frontend: FrontEndConfig,
+    /// Local view matching.
+    pub views: LocalViewConfig,
+    /// The pose cell network.
+    pub pose_cells: PoseCellConfig,
+    /// The experience map.
+    pub experience_map: ExperienceMapConfig,
+    /// Multi-hypothesis experience maps (off: a single map).
+    pub multi_em: MultiEmConfig,
+    /// The loop closure safeguard.
+    pub loop_closure: LoopClosureConfig,
+}
+
+impl SlamConfig {
+    /// Checks the parameters that do not depend on the dataset; errors name the field path, e.g.
+    /// `pose_cells.dim_xy`. The local view parameters are checked when the matcher is built.
+    pub fn validate(&self) -> Result<(), SlamError> {
+        self.frontend.validate()?;
+        self.pose_cells.validate("pose_cells")?;
+        self.experience_map.validate("experience_map")?;
+        self.multi_em.validate("multi_em")?;
+        self.loop_closure.validate("loop_closure")?;
+        Ok(())
+    }
+}
+
+/// Something noteworthy that happened during a step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum SlamEvent {
+    /// A new experience was created (in the reported map).
+    NewExperience { experience: usize, view: usize },
+    /// The robot travelled to an existing experience (in the reported map).
+    Recognition { view: usize, experience: usize },
+    /// Map `map` accepted a loop closure after `sequence_length` consistent recognitions: a link from
+    /// `from_exp` to the old experience `to_exp`.
+    LoopClosureAccepted { map: usize, from_exp: usize, to_exp: usize, sequence_length: usize },
+    /// Map `map` dropped a candidate loop closure towards `to_exp` after `sequence_length`
+    /// recognitions, for `reason`.
+    LoopClosureRejected { map: usize, from_exp: usize, to_exp: usize, sequence_length: usize, reason: RejectionReason },
+    /// Multi-hypothesis maps: map `replaced` was rated worst often enough and became a copy of `by`.
+    MapReplaced { replaced: usize, by: usize },
+}
+
+/// The result of one step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Index of the frame.
+    pub frame_index: u64,
+    /// Time of the frame, seconds.
+    pub time_s: f64,
+    /// Robot pose in the map frame (the odometry frame of the first frame, corrected by the map).
+    pub pose: Pose2,
+    /// The current experience (of the best ranked map).
+    pub experience_id: usize,
+    /// The local view (template) matched or created.
+    pub view_id: usize,
+    /// True when the template was new.
+    pub new_view: bool,
+    /// Distance of the template to its best stored match (the matcher's unit).
+    pub view_distance: f64,
+    /// What happened during the step.
+    pub events: Vec<SlamEvent>,
+}
+
+/// The map at one moment, for plots and evaluation.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapSnapshot {
+    /// (experience id, pose in the map frame, view id, creation time in s).
+    pub nodes: Vec<(usize, Pose2, usize, f64)>,
+    /// (from, to) of every link.
+    pub edges: Vec<(usize, usize)>,
+    /// (from, to) of the links that closed loops (a subset of `edges`).
+    pub loop_closures: Vec<(usize, usize)>,
+}
+
+/// Version of the state file format written by [`Slam::save`].
+pub const STATE_FORMAT_VERSION: u32 = 1;
+const STATE_FORMAT_NAME: &str = "echoslam-slam-state";
+
+/// The saved state, borrowed for writing.
+#[derive(Serialize)]
+struct StateOut<'a> {
+    format: &'a str,
+    version: u32,
+    config: &'a SlamConfig,
+    header: &'a Option<DatasetHeader>,
+    views: &'a LocalViews,
+    pose_cells: &'a PoseCellNetwork,
+    maps: &'a ExperienceMaps,
+    last_time_s: Option<f64>,
+}
+
+/// The saved state, owned for reading.
+#[derive(Deserialize)]
+struct StateIn {
+    format: String,
+    version: u32,
+    config: SlamConfig,
+    header: Option<DatasetHeader>,
+    views: LocalViews,
+    pose_cells: PoseCellNetwork,
+    maps: ExperienceMaps,
+    last_time_s: Option<f64>,
+}
+
+/// Only the format name and version, read first so a foreign or newer file gets a clear message.
+#[derive(Deserialize)]
+struct StateTag {
+    format: Option<String>,
+    version: Option<u32>,
+}
+
+/// The SLAM pipeline (see the module documentation).
+pub struct Slam {
+    config: SlamConfig,
+    header: Option<DatasetHeader>,
+    frontend: Option<FrontEnd>,
+    views: LocalViews,
+    pose_cells: PoseCellNetwork,
+    maps: ExperienceMaps,
+    last_time_s: Option<f64>,
+}
+
+impl Slam {
+    /// A pipeline for a dataset: validates `config` and plans the front-end for `header`'s sensor.
+    pub fn new(config: &SlamConfig, header: &DatasetHeader) -> Result<Slam, SlamError> {
+        config.validate()?;
+        let frontend = FrontEnd::new(&config.frontend, header)?;
+        let mut slam = Self::build(config, Some(header.clone()))?;
+        slam.frontend = Some(frontend);
+        Ok(slam)
+    }
+
+    /// A pipeline without a front-end, driven by [`Slam::step_with_template`] alone (templates from
+    /// elsewhere: tests, an external front-end). [`Slam::step`] then fails with a config error.
+    pub fn for_templates(config: &SlamConfig) -> Result<Slam, SlamError> {
+        config.validate()?;
+        Self::build(config, None)
+    }
+
+    fn build(config: &SlamConfig, header: Option<DatasetHeader>) -> Result<Slam, SlamError> {
+        let views = LocalViews::new(&config.views)?;
+        let pose_cells = PoseCellNetwork::new(&config.pose_cells)?;
+        let grid = PoseCellGrid { dim_xy: config.pose_cells.dim_xy, dim_theta: config.pose_cells.dim_theta };
+        let maps = ExperienceMaps::new(&config.experience_map, &config.loop_closure, &config.multi_em, grid)?;
+        Ok(Slam { config: config.clone(), header, frontend: None, views, pose_cells, maps, last_time_s: None })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SlamConfig {
+        &self.config
+    }
+
+    /// The local view cells.
+    pub fn views(&self) -> &LocalViews {
+        &self.views
+    }
+
+    /// The pose cell network.
+    pub fn pose_cells(&self) -> &PoseCellNetwork {
+        &self.pose_cells
+    }
+
+    /// The experience map hypotheses (one when multi-EM is off).
+    pub fn experience_maps(&self) -> &ExperienceMaps {
+        &self.maps
+    }
+
+    /// The map whose estimate is reported (the best ranked one).
+    pub fn experience_map(&self) -> &ExperienceMap {
+        self.maps.best()
+    }
+
+    /// One frame through the whole pipeline.
+    pub fn step(&mut self, frame: &Frame) -> Result<Estimate, SlamError> {
+        self.check_frame(frame)?;
+        let frontend = self.frontend.as_mut().ok_or_else(|| SlamError::Config {
+            field: "frontend".into(),
+            message: "this pipeline has no front-end (built with Slam::for_templates); use step_with_template".into(),
+        })?;
+        let template = frontend.template(frame)?;
+        self.step_with_template(frame, &template)
+    }
+
+    /// One frame from a ready template: the frame supplies index, time and odometry (its echoes are
+    /// not read).
+    pub fn step_with_template(&mut self, frame: &Frame, template: &Template) -> Result<Estimate, SlamError> {
+        self.check_frame(frame)?;
+        if let Some(i) = template.values.iter().position(|v| !v.is_finite()) {
+            return Err(SlamError::BadFrame {
+                index: frame.index,
+                message: format!("template value {i} is not finite ({})", template.values[i]),
+            });
+        }
+        let view = self.views.observe(template, None)?;
+        let view_count = self.views.len();
+        if view.view_id >= view_count {
+            return Err(SlamError::BadFrame {
+                index: frame.index,
+                message: format!("view matcher returned id {} of {view_count} views", view.view_id),
+            });
+        }
+        let odometry = frame.odometry;
+        let packet = self
+            .pose_cells
+            .step(
+                odometry.dx_m,
+                odometry.dy_m,
+                odometry.dyaw_rad,
+                Some(ViewInput { view_id: view.view_id, is_new: view.is_new, view_count }),
+            )
+            .map_err(|e| SlamError::BadFrame { index: frame.index, message: e.to_string() })?;
+        let mut events = Vec::new();
+        let input = MapInput {
+            view_id: view.view_id,
+            packet,
+            odometry: [odometry.dx_m, odometry.dy_m, odometry.dyaw_rad],
+            time_s: frame.time_s,
+        };
+        self.maps.step(&input, &mut events);
+        self.last_time_s = Some(frame.time_s);
+        let map = self.maps.best();
+        Ok(Estimate {
+            frame_index: frame.index,
+            time_s: frame.time_s,
+            pose: map.pose(),
+            experience_id: map.current().expect("a map has a current experience after its first step"),
+            view_id: view.view_id,
+            new_view: view.is_new,
+            view_distance: view.distance,
+            events,
+        })
+    }
+
+    /// Refuses frames with non-finite odometry or time, or time running backwards.
+    fn check_frame(&self, frame: &Frame) -> Result<(), SlamError> {
+        let bad = |message: String| Err(SlamError::BadFrame { index: frame.index, message });
+        let o = frame.odometry;
+        for (name, v) in [("odometry.dx_m", o.dx_m), ("odometry.dy_m", o.dy_m), ("odometry.dyaw_rad", o.dyaw_rad)] {
+            if !v.is_finite() {
+                return bad(format!("{name} is not finite ({v})"));
+            }
+        }
+        if !frame.time_s.is_finite() {
+            return bad(format!("time_s is not finite ({})", frame.time_s));
+        }
+        if let Some(last) = self.last_time_s {
+            if frame.time_s < last {
+                return bad(format!("time_s {} s is before the previous frame's {last} s", frame.time_s));
+            }
+        }
+        Ok(())
+    }
+
+    /// The reported map: every experience with its pose, view and creation time, and every link.
+    pub fn map(&self) -> MapSnapshot {
+        let map = self.maps.best();
+        MapSnapshot {
+            nodes: map.experiences().iter().enumerate().map(|(id, e)| (id, e.pose, e.view_id, e.time_s)).collect(),
+            edges: map.links().iter().map(|l| (l.from, l.to)).collect(),
+            loop_closures: map.links().iter().filter(|l| l.loop_closure).map(|l| (l.from, l.to)).collect(),
+        }
+    }
+
+    /// Number of experiences of every view template, index = view id (RadarSLAM Fig. 7B: how many
+    /// places share one template; 0 for a template no experience kept).
+    pub fn template_sharing(&self) -> Vec<usize> {
+        let mut sharing = self.maps.best().experiences_per_view();
+        sharing.resize(self.views.len(), 0);
+        sharing
+    }
+
+    /// Dimensions (x, y, θ) of the pose cell network and the activity of every cell, index
+    /// `(θ · dim_y + y) · dim_x + x`, for visualisation.
+    pub fn pose_cell_activity(&self) -> ([usize; 3], &[f32]) {
+        (self.pose_cells.dims(), self.pose_cells.activity())
+    }
+
+    /// Writes the whole state to `path` as versioned JSON, atomically (temporary file + rename).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), SlamError> {
+        let path = path.as_ref();
+        let state_error = |message: String| SlamError::State { path: path.display().to_string(), message };
+        let state = StateOut {
+            format: STATE_FORMAT_NAME,
+            version: STATE_FORMAT_VERSION,
+            config: &self.config,
+            header: &self.header,
+            views: &self.views,
+            pose_cells: &self.pose_cells,
+            maps: &self.maps,
+            last_time_s: self.last_time_s,
+        };
+        let text = serde_json::to_string(&state).map_err(|e| state_error(format!("cannot serialise: {e}")))?;
+        let file_name = path.file_name().ok_or_else(|| state_error("not a file path".into()))?;
+        let tmp = path.with_file_name(format!(".{}.tmp-{}", file_name.to_string_lossy(), std::process::id()));
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            state_error(format!("cannot write: {e}"))
+        })
+    }
+
+    /// Restores a pipeline saved by [`Slam::save`]. A missing, corrupt, foreign or other-version file
+    /// is a [`SlamError::State`] naming the path.
+    pub fn load(path: impl AsRef<Path>) -> Result<Slam, SlamError> {
+        let path = path.as_ref();
+        let state_error = |message: String| SlamError::State { path: path.display().to_string(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| state_error(format!("cannot read: {e}")))?;
+        let tag: StateTag =
+            serde_json::from_str(&text).map_err(|e| state_error(format!("not a SLAM state file: {e}")))?;
+        if tag.format.as_deref() != Some(STATE_FORMAT_NAME) {
+            return Err(state_error(format!("not a SLAM state file (format {:?})", tag.format)));
+        }
+        if tag.version != Some(STATE_FORMAT_VERSION) {
+            return Err(state_error(format!(
+                "state format version {:?}, this build reads version {STATE_FORMAT_VERSION}",
+                tag.version
+            )));
+        }
+        let state: StateIn = serde_json::from_str(&text).map_err(|e| state_error(format!("corrupt state: {e}")))?;
+        debug_assert_eq!(state.format, STATE_FORMAT_NAME);
+        debug_assert_eq!(state.version, STATE_FORMAT_VERSION);
+        state.config.validate().map_err(|e| state_error(format!("invalid saved config: {e}")))?;
+        state.pose_cells.check_state(&state.config.pose_cells).map_err(|m| state_error(format!("pose_cells: {m}")))?;
+        state.maps.check_state(state.views.len()).map_err(|m| state_error(format!("maps: {m}")))?;
+        let frontend = match &state.header {
+            Some(header) => Some(
+                FrontEnd::new(&state.config.frontend, header)
+                    .map_err(|e| state_error(format!("cannot rebuild the front-end: {e}")))?,
+            ),
+            None => None,
+        };
+        Ok(Slam {
+            config: state.config,
+            header: state.header,
+            frontend,
+            views: state.views,
+            pose_cells: state.pose_cells,
+            maps: state.maps,
+            last_time_s: state.last_time_s,
+        })
+    }
+}

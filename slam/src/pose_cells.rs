@@ -333,6 +333,33 @@ impl PoseCellNetwork {
         Ok(())
     }
 
+    /// Checks a deserialised network against the config it should have been built with: sizes, finite
+    /// non-negative activity, link indices in range. Returns what is wrong.
+    pub fn check_state(&self, expected: &PoseCellConfig) -> Result<(), String> {
+        if &self.config != expected {
+            return Err("the network's parameters differ from the saved config".into());
+        }
+        let cells = self.config.dim_xy * self.config.dim_xy * self.config.dim_theta;
+        if self.activity.len() != cells {
+            return Err(format!("{} activity values for {cells} cells", self.activity.len()));
+        }
+        if self.activity.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
+            return Err("activity must be finite and ≥ 0".into());
+        }
+        if self.activity.iter().map(|&a| a as f64).sum::<f64>() <= 0.0 {
+            return Err("no activity".into());
+        }
+        for (id, links) in self.views.iter().enumerate() {
+            let sorted = links.cells.windows(2).all(|w| w[0] < w[1]);
+            let in_range = links.cells.iter().all(|&c| (c as usize) < cells);
+            let finite = links.strengths.iter().all(|b| b.is_finite() && *b >= 0.0) && links.fatigue.is_finite();
+            if links.cells.len() != links.strengths.len() || !sorted || !in_range || !finite {
+                return Err(format!("links of view {id} are inconsistent"));
+            }
+        }
+        Ok(())
+    }
+
     /// Dimensions (x, y, θ) in cells.
     pub fn dims(&self) -> [usize; 3] {
         [self.config.dim_xy, self.config.dim_xy, self.config.dim_theta]

@@ -3,7 +3,8 @@
 use crate::error::{FieldError, WorldError};
 use crate::geometry::{rectangle, regular_polygon, wall_slab, convex_hull, MeshBuilder, WallGeometry};
 use crate::import::{parse_obj, parse_stl};
-use crate::material::{Material, MaterialId, STANDARD_BAND_CENTRES_HZ};
+use crate::material::{Material, STANDARD_BAND_CENTRES_HZ};
+use crate::MaterialId;
 use crate::route::{Junction, Route, RouteGraph};
 use crate::spec::{MaterialSpec, SurfaceKind, UpAxis, WorldSpec};
 use crate::{FloorPlan, ObjectInfo, World};
@@ -98,7 +99,7 @@ pub(crate) fn build_world(spec: &WorldSpec, source: &str, loader: MeshLoader) ->
         ObjectInfo { name: "ceiling".to_string(), kind: SurfaceKind::Ceiling },
     ];
     let mut footprints: Vec<Vec<[f64; 2]>> = Vec::new();
-    let mut new_object = |objects: &mut Vec<ObjectInfo>, name: String, kind: SurfaceKind| -> u32 {
+    let new_object = |objects: &mut Vec<ObjectInfo>, name: String, kind: SurfaceKind| -> u32 {
         objects.push(ObjectInfo { name, kind });
         (objects.len() - 1) as u32
     };

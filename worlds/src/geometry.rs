@@ -5,7 +5,7 @@
 //! (b − a) × (c − a) points that way: out of the solid, into free space.
 
 use crate::error::FieldError;
-use crate::material::MaterialId;
+use crate::MaterialId;
 use crate::spec::SurfaceKind;
 
 /// A point or vector in world metres (f64 while building; the mesh stores f32).

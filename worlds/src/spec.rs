@@ -9,7 +9,7 @@ use crate::material::STANDARD_BAND_CENTRES_HZ;
 use serde::{Deserialize, Serialize};
 
 /// What a surface belongs to, so physics and echo models can treat classes differently.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SurfaceKind {
     /// The floor plane z = 0.
@@ -19,6 +19,7 @@ pub enum SurfaceKind {
     /// Walls and partitions.
     Wall,
     /// Desks, cabinets, shelves, benches, machines.
+    #[default]
     Furniture,
     /// Pillars and columns.
     Pillar,
@@ -704,8 +705,7 @@ fn array_at<T: serde::de::DeserializeOwned>(field: &str, value: toml::Value) -> 
     }
 }
 
-/// Parse world-file text into a [`WorldSpec`]. `Err(None)` would never happen: syntax errors are returned
-/// as `Err(Syntax(message))`, field errors as `Err(Field(..))`.
+/// Parse world-file text into a [`WorldSpec`], element by element so failures carry `walls[3]`-style paths.
 pub(crate) fn parse_world_spec(text: &str) -> Result<WorldSpec, ParseFailure> {
     let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ParseFailure::Syntax(e.to_string()))?;
     let mut spec = WorldSpec::default();

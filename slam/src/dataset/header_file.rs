@@ -18,18 +18,31 @@ struct HeaderFileOut<'a> {
 
 /// The JSON text of a header file (pretty-printed, trailing newline).
 pub(crate) fn header_to_json(codec: &RecordCodec) -> Result<String, serde_json::Error> {
-    let out = HeaderFileOut { format: FORMAT_NAME, header: &codec.header, record_layout: &codec.layout };
+    let out = HeaderFileOut {
+        format: FORMAT_NAME,
+        header: &codec.header,
+        record_layout: &codec.layout,
+    };
     let mut text = serde_json::to_string_pretty(&out)?;
     text.push('\n');
     Ok(text)
 }
 
 fn invalid(path: &str, field: &str, message: impl std::fmt::Display) -> DatasetError {
-    DatasetError::Invalid { path: path.to_string(), message: format!("field `{field}`: {message}") }
+    DatasetError::Invalid {
+        path: path.to_string(),
+        message: format!("field `{field}`: {message}"),
+    }
 }
 
-fn take<T: DeserializeOwned>(obj: &mut Map<String, Value>, key: &str, path: &str) -> Result<T, DatasetError> {
-    let value = obj.remove(key).ok_or_else(|| invalid(path, key, "missing"))?;
+fn take<T: DeserializeOwned>(
+    obj: &mut Map<String, Value>,
+    key: &str,
+    path: &str,
+) -> Result<T, DatasetError> {
+    let value = obj
+        .remove(key)
+        .ok_or_else(|| invalid(path, key, "missing"))?;
     serde_json::from_value(value).map_err(|e| invalid(path, key, e))
 }
 
@@ -49,7 +62,11 @@ pub(crate) fn header_from_json(text: &str, path: &str) -> Result<RecordCodec, Da
     };
     let format: String = take(&mut obj, "format", path)?;
     if format != FORMAT_NAME {
-        return Err(invalid(path, "format", format!("`{format}` is not `{FORMAT_NAME}`")));
+        return Err(invalid(
+            path,
+            "format",
+            format!("`{format}` is not `{FORMAT_NAME}`"),
+        ));
     }
     let format_version: u32 = take(&mut obj, "format_version", path)?;
     if format_version != FORMAT_VERSION {
@@ -77,20 +94,34 @@ pub(crate) fn header_from_json(text: &str, path: &str) -> Result<RecordCodec, Da
     };
     let layout: RecordLayout = take(&mut obj, "record_layout", path)?;
     if let Some(unknown) = obj.keys().next() {
-        return Err(invalid(path, unknown, "unknown field (not part of format version 1)"));
+        return Err(invalid(
+            path,
+            unknown,
+            "unknown field (not part of format version 1)",
+        ));
     }
-    header.check().map_err(|(field, message)| invalid(path, &field, message))?;
-    let codec = RecordCodec::new(header).map_err(|(field, message)| invalid(path, &field, message))?;
+    header
+        .check()
+        .map_err(|(field, message)| invalid(path, &field, message))?;
+    let codec =
+        RecordCodec::new(header).map_err(|(field, message)| invalid(path, &field, message))?;
     if layout != codec.layout {
         let detail = describe_layout_difference(&layout, &codec.layout);
-        return Err(invalid(path, "record_layout", format!("does not match the sensors and mounts: {detail}")));
+        return Err(invalid(
+            path,
+            "record_layout",
+            format!("does not match the sensors and mounts: {detail}"),
+        ));
     }
     Ok(codec)
 }
 
 fn describe_layout_difference(found: &RecordLayout, expected: &RecordLayout) -> String {
     if found.byte_order != expected.byte_order {
-        return format!("byte_order `{}`, expected `{}`", found.byte_order, expected.byte_order);
+        return format!(
+            "byte_order `{}`, expected `{}`",
+            found.byte_order, expected.byte_order
+        );
     }
     for (i, (f, e)) in found.fields.iter().zip(&expected.fields).enumerate() {
         if f != e {
@@ -101,7 +132,14 @@ fn describe_layout_difference(found: &RecordLayout, expected: &RecordLayout) -> 
         }
     }
     if found.fields.len() != expected.fields.len() {
-        return format!("{} fields, expected {}", found.fields.len(), expected.fields.len());
+        return format!(
+            "{} fields, expected {}",
+            found.fields.len(),
+            expected.fields.len()
+        );
     }
-    format!("record_bytes {}, expected {}", found.record_bytes, expected.record_bytes)
+    format!(
+        "record_bytes {}, expected {}",
+        found.record_bytes, expected.record_bytes
+    )
 }

@@ -41,7 +41,12 @@ pub struct RecordField {
 
 impl RecordField {
     fn new(name: impl Into<String>, dtype: &str, shape: Vec<usize>, offset: usize) -> Self {
-        Self { name: name.into(), dtype: dtype.to_string(), shape, offset }
+        Self {
+            name: name.into(),
+            dtype: dtype.to_string(),
+            shape,
+            offset,
+        }
     }
 
     /// Bytes this field occupies.
@@ -86,7 +91,12 @@ impl RecordLayout {
         ];
         let mut offset = FIXED_RECORD_BYTES;
         for mount in &header.mounts {
-            fields.push(RecordField::new(format!("mount_pose.{mount}"), "<f8", vec![7], offset));
+            fields.push(RecordField::new(
+                format!("mount_pose.{mount}"),
+                "<f8",
+                vec![7],
+                offset,
+            ));
             offset += MOUNT_POSE_BYTES;
         }
         for (i, sensor) in header.sensors.iter().enumerate() {
@@ -120,10 +130,19 @@ impl RecordLayout {
         }
         let padding = (RECORD_ALIGN_BYTES - offset % RECORD_ALIGN_BYTES) % RECORD_ALIGN_BYTES;
         if padding > 0 {
-            fields.push(RecordField::new("reserved_end", "|u1", vec![padding], offset));
+            fields.push(RecordField::new(
+                "reserved_end",
+                "|u1",
+                vec![padding],
+                offset,
+            ));
             offset += padding;
         }
-        Ok(Self { byte_order: "little".to_string(), record_bytes: offset, fields })
+        Ok(Self {
+            byte_order: "little".to_string(),
+            record_bytes: offset,
+            fields,
+        })
     }
 
     /// The field called `name`.
@@ -200,7 +219,9 @@ impl RecordCodec {
         let ticks = frame.wheel_ticks.unwrap_or([0, 0]);
         out[48..56].copy_from_slice(&ticks[0].to_le_bytes());
         out[56..64].copy_from_slice(&ticks[1].to_le_bytes());
-        let gt = frame.ground_truth.map_or([f64::NAN; 3], |p| [p.x_m, p.y_m, p.yaw_rad]);
+        let gt = frame
+            .ground_truth
+            .map_or([f64::NAN; 3], |p| [p.x_m, p.y_m, p.yaw_rad]);
         put_f64(out, 64, gt[0]);
         put_f64(out, 72, gt[1]);
         put_f64(out, 80, gt[2]);
@@ -227,8 +248,15 @@ impl RecordCodec {
 
     /// Decodes the record at `position` (its index must equal `position`), validating its content.
     pub fn decode(&self, bytes: &[u8], position: u64) -> Result<Frame, DatasetError> {
-        debug_assert_eq!(bytes.len(), self.layout.record_bytes, "caller passes one whole record");
-        let bad = |message: String| DatasetError::BadFrame { index: position, message };
+        debug_assert_eq!(
+            bytes.len(),
+            self.layout.record_bytes,
+            "caller passes one whole record"
+        );
+        let bad = |message: String| DatasetError::BadFrame {
+            index: position,
+            message,
+        };
         let index = get_u64(bytes, 0);
         if index != position {
             return Err(bad(format!(
@@ -268,7 +296,11 @@ impl RecordCodec {
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                 .collect();
             offset += 4 * n;
-            echoes.push(EchoBlock { channels: sensor.channels, samples: sensor.samples, data });
+            echoes.push(EchoBlock {
+                channels: sensor.channels,
+                samples: sensor.samples,
+                data,
+            });
         }
         let frame = Frame {
             index,

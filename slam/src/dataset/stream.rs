@@ -18,11 +18,17 @@ pub const MAX_STREAM_HEADER_BYTES: u64 = 64 << 20;
 const STREAM: &str = "<stream>";
 
 fn stream_io(e: std::io::Error) -> DatasetError {
-    DatasetError::Io { path: STREAM.to_string(), source: e }
+    DatasetError::Io {
+        path: STREAM.to_string(),
+        source: e,
+    }
 }
 
 fn stream_invalid(message: impl Into<String>) -> DatasetError {
-    DatasetError::Invalid { path: STREAM.to_string(), message: message.into() }
+    DatasetError::Invalid {
+        path: STREAM.to_string(),
+        message: message.into(),
+    }
 }
 
 /// Writes frames to a stream; each frame is validated like [`super::DatasetWriter::append`] and flushed.
@@ -40,19 +46,30 @@ impl<W: Write> FrameEncoder<W> {
         header.validate()?;
         let codec = RecordCodec::new(header.clone())
             .map_err(|(field, message)| stream_invalid(format!("field `{field}`: {message}")))?;
-        let json = header_to_json(&codec).map_err(|e| stream_invalid(format!("cannot serialise header: {e}")))?;
+        let json = header_to_json(&codec)
+            .map_err(|e| stream_invalid(format!("cannot serialise header: {e}")))?;
         writer.write_all(&STREAM_MAGIC).map_err(stream_io)?;
-        writer.write_all(&(json.len() as u64).to_le_bytes()).map_err(stream_io)?;
+        writer
+            .write_all(&(json.len() as u64).to_le_bytes())
+            .map_err(stream_io)?;
         writer.write_all(json.as_bytes()).map_err(stream_io)?;
         writer.flush().map_err(stream_io)?;
-        Ok(Self { writer, codec, sequence: Sequence::default(), record: Vec::new() })
+        Ok(Self {
+            writer,
+            codec,
+            sequence: Sequence::default(),
+            record: Vec::new(),
+        })
     }
 
     /// Validates and writes one frame's record, then flushes.
     pub fn encode(&mut self, frame: &Frame) -> Result<(), DatasetError> {
         self.sequence.check(frame)?;
         self.codec.encode(frame, &mut self.record)?;
-        self.writer.write_all(&self.record).and_then(|_| self.writer.flush()).map_err(stream_io)?;
+        self.writer
+            .write_all(&self.record)
+            .and_then(|_| self.writer.flush())
+            .map_err(stream_io)?;
         self.sequence.advance(frame);
         Ok(())
     }
@@ -123,10 +140,17 @@ impl<R: Read> FrameDecoder<R> {
         if read_full(&mut reader, &mut json).map_err(stream_io)? < json.len() {
             return Err(stream_invalid("ended inside the header JSON"));
         }
-        let text = String::from_utf8(json).map_err(|e| stream_invalid(format!("header is not UTF-8: {e}")))?;
+        let text = String::from_utf8(json)
+            .map_err(|e| stream_invalid(format!("header is not UTF-8: {e}")))?;
         let codec = header_from_json(&text, STREAM)?;
         let record = vec![0u8; codec.record_bytes()];
-        Ok(Self { reader, codec, next_index: 0, record, failed: false })
+        Ok(Self {
+            reader,
+            codec,
+            next_index: 0,
+            record,
+            failed: false,
+        })
     }
 
     /// The stream's header.

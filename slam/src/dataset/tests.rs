@@ -18,7 +18,10 @@ fn sensor(name: &str, channels: usize, samples: usize, mount: &str) -> SensorInf
 /// Two mounts; radar 2 × 3 samples, sonar 1 × 5 samples: 88 + 2·56 + 4·(6 + 5) = 244 bytes, padded to 248.
 fn header() -> DatasetHeader {
     let mut h = DatasetHeader::new(
-        vec![sensor("radar", 2, 3, "radar_tx"), sensor("sonar", 1, 5, "ear_left")],
+        vec![
+            sensor("radar", 2, 3, "radar_tx"),
+            sensor("sonar", 1, 5, "ear_left"),
+        ],
         vec!["radar_tx".to_string(), "ear_left".to_string()],
     );
     h.ticks_per_revolution = 1024;
@@ -37,21 +40,36 @@ fn frame(h: &DatasetHeader, index: u64) -> Frame {
         .map(|(s, info)| EchoBlock {
             channels: info.channels,
             samples: info.samples,
-            data: (0..info.channels * info.samples).map(|k| (s * 100 + k) as f32 * 0.25 - i as f32).collect(),
+            data: (0..info.channels * info.samples)
+                .map(|k| (s * 100 + k) as f32 * 0.25 - i as f32)
+                .collect(),
         })
         .collect();
     let half = 0.1 * i;
     Frame {
         index,
         time_s: 0.5 * i,
-        odometry: Odometry { dx_m: 0.01 * i, dy_m: -0.002, dyaw_rad: 0.003 * i },
-        wheel_ticks: (index % 2 == 0).then_some([index as i64 * 10, -(index as i64) * 11]),
-        ground_truth: (index % 3 != 1).then_some(Pose2 { x_m: i, y_m: -2.0 * i, yaw_rad: 0.1 * i }),
+        odometry: Odometry {
+            dx_m: 0.01 * i,
+            dy_m: -0.002,
+            dyaw_rad: 0.003 * i,
+        },
+        wheel_ticks: index
+            .is_multiple_of(2)
+            .then_some([index as i64 * 10, -(index as i64) * 11]),
+        ground_truth: (index % 3 != 1).then_some(Pose2 {
+            x_m: i,
+            y_m: -2.0 * i,
+            yaw_rad: 0.1 * i,
+        }),
         mount_poses: if index % 4 == 3 {
             Vec::new()
         } else {
             vec![
-                Pose3 { position_m: [i, 1.0, 0.2], rotation_wxyz: [half.cos(), 0.0, 0.0, half.sin()] },
+                Pose3 {
+                    position_m: [i, 1.0, 0.2],
+                    rotation_wxyz: [half.cos(), 0.0, 0.0, half.sin()],
+                },
                 Pose3::IDENTITY,
             ]
         },
@@ -110,7 +128,9 @@ fn round_trip_write_then_read_gives_equal_frames() {
     assert_eq!(all.frames[1].ground_truth, None);
     assert_eq!(all.frames[1].wheel_ticks, None);
     assert!(all.frames[3].mount_poses.is_empty());
-    let size = fs::metadata(dir.path().join(FRAMES_FILE)).expect("size").len();
+    let size = fs::metadata(dir.path().join(FRAMES_FILE))
+        .expect("size")
+        .len();
     assert_eq!(size, 9 * 248);
     // Dataset::save / load.
     let dir2 = tempfile::tempdir().expect("tempdir");
@@ -175,7 +195,9 @@ fn open_error_after_edit(edit: impl FnOnce(&mut serde_json::Value)) -> String {
     let mut v: serde_json::Value = serde_json::from_str(&header_text(dir.path())).expect("json");
     edit(&mut v);
     fs::write(dir.path().join(HEADER_FILE), v.to_string()).expect("write");
-    let err = DatasetReader::open(dir.path()).expect_err("must fail").to_string();
+    let err = DatasetReader::open(dir.path())
+        .expect_err("must fail")
+        .to_string();
     assert!(err.contains(HEADER_FILE), "error must name the file: {err}");
     err
 }
@@ -186,14 +208,27 @@ fn corrupt_headers_give_errors_naming_file_and_field() {
     write(dir.path(), &header(), 1);
     let text = header_text(dir.path());
     fs::write(dir.path().join(HEADER_FILE), &text[..text.len() / 2]).expect("write");
-    let err = DatasetReader::open(dir.path()).expect_err("bad json").to_string();
-    assert!(err.contains("header.json") && err.contains("not valid JSON"), "{err}");
+    let err = DatasetReader::open(dir.path())
+        .expect_err("bad json")
+        .to_string();
+    assert!(
+        err.contains("header.json") && err.contains("not valid JSON"),
+        "{err}"
+    );
 
     let err = open_error_after_edit(|v| v["format_version"] = 2.into());
-    assert!(err.contains("`format_version`") && err.contains("version 2 is not supported"), "{err}");
+    assert!(
+        err.contains("`format_version`") && err.contains("version 2 is not supported"),
+        "{err}"
+    );
 
-    let err = open_error_after_edit(|v| v["sensors"][1]["channel_labels"] = serde_json::json!(["a", "b"]));
-    assert!(err.contains("`sensors[1].channel_labels`") && err.contains("2 labels for 1 channels"), "{err}");
+    let err = open_error_after_edit(|v| {
+        v["sensors"][1]["channel_labels"] = serde_json::json!(["a", "b"])
+    });
+    assert!(
+        err.contains("`sensors[1].channel_labels`") && err.contains("2 labels for 1 channels"),
+        "{err}"
+    );
 
     let err = open_error_after_edit(|v| {
         v.as_object_mut().expect("object").remove("mounts");
@@ -201,18 +236,30 @@ fn corrupt_headers_give_errors_naming_file_and_field() {
     assert!(err.contains("field `mounts`: missing"), "{err}");
 
     let err = open_error_after_edit(|v| {
-        v["sensors"][0].as_object_mut().expect("object").remove("fs_hz");
+        v["sensors"][0]
+            .as_object_mut()
+            .expect("object")
+            .remove("fs_hz");
     });
-    assert!(err.contains("`sensors[0]`") && err.contains("fs_hz"), "{err}");
+    assert!(
+        err.contains("`sensors[0]`") && err.contains("fs_hz"),
+        "{err}"
+    );
 
     let err = open_error_after_edit(|v| v["sensors"][0]["samples"] = 4.into());
-    assert!(err.contains("`record_layout`") && err.contains("echo.radar"), "{err}");
+    assert!(
+        err.contains("`record_layout`") && err.contains("echo.radar"),
+        "{err}"
+    );
 
     let err = open_error_after_edit(|v| v["sensors"][0]["mount"] = "nowhere".into());
     assert!(err.contains("`sensors[0].mount`"), "{err}");
 
     let err = open_error_after_edit(|v| v["colour"] = "blue".into());
-    assert!(err.contains("`colour`") && err.contains("unknown field"), "{err}");
+    assert!(
+        err.contains("`colour`") && err.contains("unknown field"),
+        "{err}"
+    );
 
     let err = open_error_after_edit(|v| v["format"] = "something-else".into());
     assert!(err.contains("`format`"), "{err}");
@@ -228,40 +275,74 @@ fn invalid_frames_are_refused_with_frame_sensor_and_sample() {
     let mut f = frame(&h, 1);
     f.echoes[1] = EchoBlock::zeros(1, 4);
     let err = w.append(&f).expect_err("shape");
-    assert!(matches!(err, DatasetError::BadFrame { index: 1, .. }), "{err:?}");
+    assert!(
+        matches!(err, DatasetError::BadFrame { index: 1, .. }),
+        "{err:?}"
+    );
     let msg = err.to_string();
-    assert!(msg.contains("frame 1") && msg.contains("sensor `sonar`") && msg.contains("1 × 5"), "{msg}");
+    assert!(
+        msg.contains("frame 1") && msg.contains("sensor `sonar`") && msg.contains("1 × 5"),
+        "{msg}"
+    );
 
     let mut f = frame(&h, 1);
     f.echoes[0].data[5] = f32::NAN;
     let msg = w.append(&f).expect_err("nan").to_string();
-    assert!(msg.contains("frame 1: sensor `radar` channel 1 sample 2"), "{msg}");
+    assert!(
+        msg.contains("frame 1: sensor `radar` channel 1 sample 2"),
+        "{msg}"
+    );
 
     let mut f = frame(&h, 1);
     f.odometry.dyaw_rad = f64::NAN;
     let msg = w.append(&f).expect_err("nan odometry").to_string();
-    assert!(msg.contains("frame 1") && msg.contains("odometry.dyaw_rad"), "{msg}");
+    assert!(
+        msg.contains("frame 1") && msg.contains("odometry.dyaw_rad"),
+        "{msg}"
+    );
 
     let mut f = frame(&h, 1);
     f.echoes.pop();
     let msg = w.append(&f).expect_err("missing block").to_string();
-    assert!(msg.contains("1 echo blocks") && msg.contains("2 sensors"), "{msg}");
+    assert!(
+        msg.contains("1 echo blocks") && msg.contains("2 sensors"),
+        "{msg}"
+    );
 
     let msg = w.append(&frame(&h, 2)).expect_err("gap").to_string();
-    assert!(msg.contains("frame 2") && msg.contains("expected frame 1"), "{msg}");
+    assert!(
+        msg.contains("frame 2") && msg.contains("expected frame 1"),
+        "{msg}"
+    );
 
     let mut f = frame(&h, 1);
     f.time_s = -1.0;
-    assert!(w.append(&f).expect_err("time").to_string().contains("before the previous"));
+    assert!(w
+        .append(&f)
+        .expect_err("time")
+        .to_string()
+        .contains("before the previous"));
 
     let mut f = frame(&h, 1);
     f.mount_poses[0].rotation_wxyz = [2.0, 0.0, 0.0, 0.0];
-    assert!(w.append(&f).expect_err("quaternion").to_string().contains("quaternion norm"));
+    assert!(w
+        .append(&f)
+        .expect_err("quaternion")
+        .to_string()
+        .contains("quaternion norm"));
 
     // Refused frames wrote nothing; the writer is still usable.
     w.append(&frame(&h, 1)).expect("append");
     assert_eq!(w.finish().expect("finish"), 2);
-    assert_eq!(DatasetReader::open(dir.path()).expect("open").read_all().expect("read").frames.len(), 2);
+    assert_eq!(
+        DatasetReader::open(dir.path())
+            .expect("open")
+            .read_all()
+            .expect("read")
+            .frames
+            .len(),
+        2
+    );
 }
 
 #[test]
@@ -277,11 +358,21 @@ fn corrupt_record_is_reported_with_its_frame() {
     let r = DatasetReader::open(dir.path()).expect("open");
     assert!(r.frame(0).is_ok());
     let msg = r.frame(1).expect_err("index").to_string();
-    assert!(msg.contains("frame 1") && msg.contains("holds frame index 7"), "{msg}");
+    assert!(
+        msg.contains("frame 1") && msg.contains("holds frame index 7"),
+        "{msg}"
+    );
     let msg = r.frame(2).expect_err("nan").to_string();
-    assert!(msg.contains("frame 2: sensor `radar` channel 0 sample 0"), "{msg}");
+    assert!(
+        msg.contains("frame 2: sensor `radar` channel 0 sample 0"),
+        "{msg}"
+    );
     let collected: Vec<_> = r.frames().collect();
-    assert_eq!(collected.len(), 2, "the iterator stops after the first error");
+    assert_eq!(
+        collected.len(),
+        2,
+        "the iterator stops after the first error"
+    );
 }
 
 #[test]
@@ -289,11 +380,20 @@ fn bad_headers_are_refused_before_writing() {
     let dir = tempfile::tempdir().expect("tempdir");
     let mut h = header();
     h.sensors[1].name = "radar".to_string();
-    let msg = DatasetWriter::create(dir.path(), &h).expect_err("duplicate").to_string();
-    assert!(msg.contains("`sensors[1].name`") && msg.contains("duplicate"), "{msg}");
+    let msg = DatasetWriter::create(dir.path(), &h)
+        .expect_err("duplicate")
+        .to_string();
+    assert!(
+        msg.contains("`sensors[1].name`") && msg.contains("duplicate"),
+        "{msg}"
+    );
     let mut h = header();
     h.sensors[0].fs_hz = 0.0;
-    assert!(h.validate().expect_err("fs").to_string().contains("`sensors[0].fs_hz`"));
+    assert!(h
+        .validate()
+        .expect_err("fs")
+        .to_string()
+        .contains("`sensors[0].fs_hz`"));
     assert!(!dir.path().join(HEADER_FILE).exists());
 }
 
@@ -315,7 +415,10 @@ fn stream_round_trip_and_truncated_stream() {
     let dir = tempfile::tempdir().expect("tempdir");
     write(dir.path(), &h, 4);
     let file_bytes = fs::read(dir.path().join(FRAMES_FILE)).expect("read");
-    assert_eq!(&bytes[bytes.len() - file_bytes.len()..], file_bytes.as_slice());
+    assert_eq!(
+        &bytes[bytes.len() - file_bytes.len()..],
+        file_bytes.as_slice()
+    );
 
     let cut = &bytes[..bytes.len() - 100];
     let mut dec = FrameDecoder::new(cut).expect("decoder");
@@ -323,9 +426,14 @@ fn stream_round_trip_and_truncated_stream() {
         assert!(dec.next_frame().expect("whole frame").is_some());
     }
     let msg = dec.next_frame().expect_err("partial").to_string();
-    assert!(msg.contains("frame 3") && msg.contains("148 bytes into a 248-byte record"), "{msg}");
+    assert!(
+        msg.contains("frame 3") && msg.contains("148 bytes into a 248-byte record"),
+        "{msg}"
+    );
 
-    let msg = FrameDecoder::new(&b"NOTASTREAM......"[..]).expect_err("magic").to_string();
+    let msg = FrameDecoder::new(&b"NOTASTREAM......"[..])
+        .expect_err("magic")
+        .to_string();
     assert!(msg.contains("magic"), "{msg}");
 }
 
@@ -334,17 +442,27 @@ fn stream_round_trip_and_truncated_stream() {
 #[test]
 fn python_loader_reads_the_written_dataset() {
     let require = std::env::var("ECHOSLAM_REQUIRE_PYTHON").is_ok_and(|v| v == "1");
-    let probe = std::process::Command::new("python3").args(["-c", "import numpy"]).output();
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import numpy"])
+        .output();
     if !probe.as_ref().is_ok_and(|o| o.status.success()) {
-        assert!(!require, "ECHOSLAM_REQUIRE_PYTHON=1 but python3 with numpy is unavailable: {probe:?}");
-        println!("SKIPPED python_loader_reads_the_written_dataset: python3 with numpy is not available");
+        assert!(
+            !require,
+            "ECHOSLAM_REQUIRE_PYTHON=1 but python3 with numpy is unavailable: {probe:?}"
+        );
+        println!(
+            "SKIPPED python_loader_reads_the_written_dataset: python3 with numpy is not available"
+        );
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir");
     let h = header();
     let frames = write(dir.path(), &h, 6);
     // Append a partial record to check that the loader ignores it too.
-    let mut f = OpenOptions::new().append(true).open(dir.path().join(FRAMES_FILE)).expect("open");
+    let mut f = OpenOptions::new()
+        .append(true)
+        .open(dir.path().join(FRAMES_FILE))
+        .expect("open");
     f.write_all(&[0u8; 30]).expect("write");
     drop(f);
     let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/python");
@@ -371,7 +489,11 @@ print(json.dumps(out))
         .args(["-c", script, loader_dir, &dir.path().display().to_string()])
         .output()
         .expect("run python3");
-    assert!(out.status.success(), "python failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "python failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("python output is JSON");
     assert_eq!(v["n"], 6);
     assert_eq!(v["partial"], 30);
@@ -389,16 +511,42 @@ print(json.dumps(out))
         for c in 0..2 {
             for s in 0..3 {
                 let want = f64::from(f.echoes[0].data[c * 3 + s]);
-                assert_eq!(v["radar"][i][c][s].as_f64(), Some(want), "frame {i} radar[{c}][{s}]");
+                assert_eq!(
+                    v["radar"][i][c][s].as_f64(),
+                    Some(want),
+                    "frame {i} radar[{c}][{s}]"
+                );
             }
         }
         for s in 0..5 {
-            assert_eq!(v["sonar"][i][0][s].as_f64(), Some(f64::from(f.echoes[1].data[s])));
+            assert_eq!(
+                v["sonar"][i][0][s].as_f64(),
+                Some(f64::from(f.echoes[1].data[s]))
+            );
         }
     }
-    assert_eq!(v["flags"][0], FLAG_GROUND_TRUTH | FLAG_WHEEL_TICKS | FLAG_MOUNT_POSES);
+    assert_eq!(
+        v["flags"][0],
+        FLAG_GROUND_TRUTH | FLAG_WHEEL_TICKS | FLAG_MOUNT_POSES
+    );
     assert_eq!(v["flags"][1], FLAG_MOUNT_POSES);
     let m = &frames[0].mount_poses[0];
-    let want: Vec<f64> = m.position_m.iter().chain(&m.rotation_wxyz).copied().collect();
+    let want: Vec<f64> = m
+        .position_m
+        .iter()
+        .chain(&m.rotation_wxyz)
+        .copied()
+        .collect();
     assert_eq!(v["mount0"], serde_json::json!(want));
+}
+
+/// The example `header.json` in slam/README.md is a valid header whose layout the code agrees with.
+#[test]
+fn readme_example_header_is_valid() {
+    let readme = include_str!("../../README.md");
+    let start = readme.find("```json\n").expect("README has a json block") + "```json\n".len();
+    let end = start + readme[start..].find("```").expect("block ends");
+    let codec = header_from_json(&readme[start..end], "README.md").expect("README example header");
+    assert_eq!(codec.layout.record_bytes, 8336);
+    assert_eq!(codec.header.sensors[0].channels, 2);
 }

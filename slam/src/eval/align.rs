@@ -35,7 +35,11 @@ pub fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
 pub fn relative_pose(a: &Pose2, b: &Pose2) -> Pose2 {
     let (s, c) = a.yaw_rad.sin_cos();
     let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    Pose2 { x_m: c * dx + s * dy, y_m: -s * dx + c * dy, yaw_rad: wrap_angle_rad(b.yaw_rad - a.yaw_rad) }
+    Pose2 {
+        x_m: c * dx + s * dy,
+        y_m: -s * dx + c * dy,
+        yaw_rad: wrap_angle_rad(b.yaw_rad - a.yaw_rad),
+    }
 }
 
 /// A planar similarity p ↦ s·R(θ)·p + t; `scale` is 1 for a rigid alignment.
@@ -57,7 +61,11 @@ impl Default for Alignment2 {
 
 impl Alignment2 {
     /// The identity transform.
-    pub const IDENTITY: Alignment2 = Alignment2 { rotation_rad: 0.0, translation_m: [0.0, 0.0], scale: 1.0 };
+    pub const IDENTITY: Alignment2 = Alignment2 {
+        rotation_rad: 0.0,
+        translation_m: [0.0, 0.0],
+        scale: 1.0,
+    };
 
     /// Transforms a point.
     pub fn apply_point(&self, p: [f64; 2]) -> [f64; 2] {
@@ -71,12 +79,22 @@ impl Alignment2 {
     /// Transforms a pose: position as a point, heading rotated by θ.
     pub fn apply(&self, pose: &Pose2) -> Pose2 {
         let [x_m, y_m] = self.apply_point([pose.x_m, pose.y_m]);
-        Pose2 { x_m, y_m, yaw_rad: wrap_angle_rad(pose.yaw_rad + self.rotation_rad) }
+        Pose2 {
+            x_m,
+            y_m,
+            yaw_rad: wrap_angle_rad(pose.yaw_rad + self.rotation_rad),
+        }
     }
 
     /// Transforms every pose of a trajectory, keeping the time stamps.
     pub fn apply_trajectory(&self, poses: &[StampedPose2]) -> Vec<StampedPose2> {
-        poses.iter().map(|p| StampedPose2 { time_s: p.time_s, pose: self.apply(&p.pose) }).collect()
+        poses
+            .iter()
+            .map(|p| StampedPose2 {
+                time_s: p.time_s,
+                pose: self.apply(&p.pose),
+            })
+            .collect()
     }
 }
 
@@ -88,24 +106,43 @@ const COINCIDENT_RELATIVE: f64 = 1e-9;
 /// The transform that maps `source` onto `target` (paired point by point) with least squared error:
 /// rigid, or a similarity when `with_scale` (Umeyama 1991, eqs. 40–42). Needs at least two pairs and
 /// source points that do not all coincide.
-pub fn align_points(source: &[[f64; 2]], target: &[[f64; 2]], with_scale: bool) -> Result<Alignment2, EvalError> {
+pub fn align_points(
+    source: &[[f64; 2]],
+    target: &[[f64; 2]],
+    with_scale: bool,
+) -> Result<Alignment2, EvalError> {
     if source.len() != target.len() {
         return Err(input_error(
             "alignment",
-            format!("{} source points but {} target points", source.len(), target.len()),
+            format!(
+                "{} source points but {} target points",
+                source.len(),
+                target.len()
+            ),
         ));
     }
     if source.len() < 2 {
-        return Err(input_error("alignment", format!("needs at least 2 point pairs, got {}", source.len())));
+        return Err(input_error(
+            "alignment",
+            format!("needs at least 2 point pairs, got {}", source.len()),
+        ));
     }
     for (name, set) in [("source", source), ("target", target)] {
-        if let Some(i) = set.iter().position(|p| !p[0].is_finite() || !p[1].is_finite()) {
-            return Err(input_error(format!("alignment {name}[{i}]"), format!("not finite: {:?}", set[i])));
+        if let Some(i) = set
+            .iter()
+            .position(|p| !p[0].is_finite() || !p[1].is_finite())
+        {
+            return Err(input_error(
+                format!("alignment {name}[{i}]"),
+                format!("not finite: {:?}", set[i]),
+            ));
         }
     }
     let n = source.len() as f64;
     let mean = |set: &[[f64; 2]]| {
-        let s = set.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        let s = set
+            .iter()
+            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
         [s[0] / n, s[1] / n]
     };
     let (mu_p, mu_q) = (mean(source), mean(target));
@@ -124,7 +161,10 @@ pub fn align_points(source: &[[f64; 2]], target: &[[f64; 2]], with_scale: bool) 
     // Spread below ~1e-9 of the coordinates' magnitude is rounding noise, not geometry.
     let resolution_m = COINCIDENT_RELATIVE * (1.0 + mu_p[0].abs().max(mu_p[1].abs()));
     if var_p <= n * resolution_m * resolution_m {
-        return Err(input_error("alignment", "the source points all coincide: rotation is undetermined"));
+        return Err(input_error(
+            "alignment",
+            "the source points all coincide: rotation is undetermined",
+        ));
     }
     let (a, b) = (sxx + syy, syx - sxy);
     let trace_ds = a.hypot(b);
@@ -141,11 +181,19 @@ pub fn align_points(source: &[[f64; 2]], target: &[[f64; 2]], with_scale: bool) 
         mu_q[0] - scale * (c * mu_p[0] - s * mu_p[1]),
         mu_q[1] - scale * (s * mu_p[0] + c * mu_p[1]),
     ];
-    Ok(Alignment2 { rotation_rad, translation_m, scale })
+    Ok(Alignment2 {
+        rotation_rad,
+        translation_m,
+        scale,
+    })
 }
 
 /// [`align_points`] on the positions of paired poses (headings do not enter the fit).
-pub fn align_poses(source: &[Pose2], target: &[Pose2], with_scale: bool) -> Result<Alignment2, EvalError> {
+pub fn align_poses(
+    source: &[Pose2],
+    target: &[Pose2],
+    with_scale: bool,
+) -> Result<Alignment2, EvalError> {
     check_poses("alignment source", source)?;
     check_poses("alignment target", target)?;
     let points = |poses: &[Pose2]| poses.iter().map(|p| [p.x_m, p.y_m]).collect::<Vec<_>>();
@@ -160,7 +208,11 @@ mod tests {
         (0..n)
             .map(|i| {
                 let t = i as f64 * 0.1;
-                Pose2 { x_m: 3.0 * (0.7 * t).sin() + 0.2 * t, y_m: 2.0 * (1.3 * t).cos(), yaw_rad: wrap_angle_rad(0.4 * t) }
+                Pose2 {
+                    x_m: 3.0 * (0.7 * t).sin() + 0.2 * t,
+                    y_m: 2.0 * (1.3 * t).cos(),
+                    yaw_rad: wrap_angle_rad(0.4 * t),
+                }
             })
             .collect()
     }
@@ -168,11 +220,18 @@ mod tests {
     #[test]
     fn rigid_alignment_recovers_a_known_transform() {
         let source = lissajous(200);
-        let truth = Alignment2 { rotation_rad: 2.4, translation_m: [-7.5, 12.25], scale: 1.0 };
+        let truth = Alignment2 {
+            rotation_rad: 2.4,
+            translation_m: [-7.5, 12.25],
+            scale: 1.0,
+        };
         let target: Vec<Pose2> = source.iter().map(|p| truth.apply(p)).collect();
         let found = align_poses(&source, &target, false).expect("align");
         assert!((found.rotation_rad - 2.4).abs() < 1e-12, "{found:?}");
-        assert!((found.translation_m[0] + 7.5).abs() < 1e-9 && (found.translation_m[1] - 12.25).abs() < 1e-9);
+        assert!(
+            (found.translation_m[0] + 7.5).abs() < 1e-9
+                && (found.translation_m[1] - 12.25).abs() < 1e-9
+        );
         assert_eq!(found.scale, 1.0);
         for (p, q) in source.iter().zip(&target) {
             let a = found.apply(p);
@@ -184,10 +243,17 @@ mod tests {
     #[test]
     fn scaled_alignment_recovers_the_scale() {
         let source = lissajous(50);
-        let truth = Alignment2 { rotation_rad: -0.9, translation_m: [1.0, 2.0], scale: 1.7 };
+        let truth = Alignment2 {
+            rotation_rad: -0.9,
+            translation_m: [1.0, 2.0],
+            scale: 1.7,
+        };
         let target: Vec<Pose2> = source.iter().map(|p| truth.apply(p)).collect();
         let found = align_poses(&source, &target, true).expect("align");
-        assert!((found.scale - 1.7).abs() < 1e-12 && (found.rotation_rad + 0.9).abs() < 1e-12, "{found:?}");
+        assert!(
+            (found.scale - 1.7).abs() < 1e-12 && (found.rotation_rad + 0.9).abs() < 1e-12,
+            "{found:?}"
+        );
         // Without scale, the rotation is still exact (it does not depend on the scale in closed form).
         let rigid = align_poses(&source, &target, false).expect("align");
         assert!((rigid.rotation_rad + 0.9).abs() < 1e-12 && rigid.scale == 1.0);
@@ -196,26 +262,46 @@ mod tests {
     #[test]
     fn two_points_a_quarter_turn_apart() {
         // (0,0),(1,0) → (5,5),(5,6): rotation +90°, translation (5,5).
-        let a = align_points(&[[0.0, 0.0], [1.0, 0.0]], &[[5.0, 5.0], [5.0, 6.0]], false).expect("align");
+        let a = align_points(&[[0.0, 0.0], [1.0, 0.0]], &[[5.0, 5.0], [5.0, 6.0]], false)
+            .expect("align");
         assert!((a.rotation_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
-        assert!((a.translation_m[0] - 5.0).abs() < 1e-15 && (a.translation_m[1] - 5.0).abs() < 1e-15);
+        assert!(
+            (a.translation_m[0] - 5.0).abs() < 1e-15 && (a.translation_m[1] - 5.0).abs() < 1e-15
+        );
     }
 
     #[test]
     fn degenerate_inputs_are_errors() {
         assert!(align_points(&[[1.0, 1.0]], &[[0.0, 0.0]], false).is_err());
-        let msg = align_points(&[[1.0, 1.0]; 3], &[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], false)
-            .expect_err("coincident")
-            .to_string();
+        let msg = align_points(
+            &[[1.0, 1.0]; 3],
+            &[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
+            false,
+        )
+        .expect_err("coincident")
+        .to_string();
         assert!(msg.contains("coincide"), "{msg}");
         assert!(align_points(&[[0.0, 0.0], [1.0, 0.0]], &[[2.0, 2.0]; 2], false).is_err());
-        assert!(align_points(&[[0.0, f64::NAN], [1.0, 0.0]], &[[0.0, 0.0], [1.0, 0.0]], false).is_err());
+        assert!(align_points(
+            &[[0.0, f64::NAN], [1.0, 0.0]],
+            &[[0.0, 0.0], [1.0, 0.0]],
+            false
+        )
+        .is_err());
     }
 
     #[test]
     fn compose_and_relative_are_inverse() {
-        let a = Pose2 { x_m: 1.0, y_m: -2.0, yaw_rad: 2.8 };
-        let b = Pose2 { x_m: -0.5, y_m: 4.0, yaw_rad: -2.9 };
+        let a = Pose2 {
+            x_m: 1.0,
+            y_m: -2.0,
+            yaw_rad: 2.8,
+        };
+        let b = Pose2 {
+            x_m: -0.5,
+            y_m: 4.0,
+            yaw_rad: -2.9,
+        };
         let back = compose(&a, &relative_pose(&a, &b));
         assert!((back.x_m - b.x_m).abs() < 1e-12 && (back.y_m - b.y_m).abs() < 1e-12);
         assert!(wrap_angle_rad(back.yaw_rad - b.yaw_rad).abs() < 1e-12);

@@ -21,12 +21,15 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::Pose2;
 
 pub use align::{align_points, align_poses, compose, relative_pose, wrap_angle_rad, Alignment2};
-pub use loop_links::{check_link, loop_link_correctness, LinkCheck, LoopLink, LoopLinkEvalConfig, LoopLinkStats};
+pub use loop_links::{
+    check_link, loop_link_correctness, LinkCheck, LoopLink, LoopLinkEvalConfig, LoopLinkStats,
+};
 pub use place_recognition::{place_recognition, PlaceRecognitionConfig, PlaceRecognitionStats};
 pub use template_sharing::{template_sharing, TemplateSharing};
 pub use trajectory::{
     dead_reckoning, evaluate_trajectory, match_by_time, path_length_m, pearson_r, pearson_r_xy,
-    table_i_markdown, trajectory_errors, TrajectoryErrors, TrajectoryEvalConfig, TrajectoryEvaluation,
+    table_i_markdown, trajectory_errors, TrajectoryErrors, TrajectoryEvalConfig,
+    TrajectoryEvaluation,
 };
 pub use tum::{format_tum, parse_tum, read_tum, write_tum};
 
@@ -41,10 +44,18 @@ pub struct StampedPose2 {
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     #[error("{path}: {source}")]
-    Io { path: String, #[source] source: std::io::Error },
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
     /// A malformed line of a trajectory file (`line` counts from 1).
     #[error("{path}:{line}: {message}")]
-    Parse { path: String, line: usize, message: String },
+    Parse {
+        path: String,
+        line: usize,
+        message: String,
+    },
     /// Unusable input data; `what` names it, e.g. `estimate[3].x_m`.
     #[error("{what}: {message}")]
     Input { what: String, message: String },
@@ -54,7 +65,10 @@ pub enum EvalError {
 }
 
 pub(crate) fn input_error(what: impl Into<String>, message: impl Into<String>) -> EvalError {
-    EvalError::Input { what: what.into(), message: message.into() }
+    EvalError::Input {
+        what: what.into(),
+        message: message.into(),
+    }
 }
 
 /// Checks that every pose of `poses` is finite; `name` prefixes the error (`estimate[3].yaw_rad`).
@@ -62,7 +76,10 @@ pub(crate) fn check_poses(name: &str, poses: &[Pose2]) -> Result<(), EvalError> 
     for (i, p) in poses.iter().enumerate() {
         for (field, v) in [("x_m", p.x_m), ("y_m", p.y_m), ("yaw_rad", p.yaw_rad)] {
             if !v.is_finite() {
-                return Err(input_error(format!("{name}[{i}].{field}"), format!("must be finite, got {v}")));
+                return Err(input_error(
+                    format!("{name}[{i}].{field}"),
+                    format!("must be finite, got {v}"),
+                ));
             }
         }
     }
@@ -73,12 +90,18 @@ pub(crate) fn check_poses(name: &str, poses: &[Pose2]) -> Result<(), EvalError> 
 pub(crate) fn check_times(name: &str, times_s: &[f64]) -> Result<(), EvalError> {
     for (i, t) in times_s.iter().enumerate() {
         if !t.is_finite() {
-            return Err(input_error(format!("{name}[{i}]"), format!("time must be finite, got {t}")));
+            return Err(input_error(
+                format!("{name}[{i}]"),
+                format!("time must be finite, got {t}"),
+            ));
         }
         if i > 0 && *t < times_s[i - 1] {
             return Err(input_error(
                 format!("{name}[{i}]"),
-                format!("time {t} s is before the previous {} s (times must not decrease)", times_s[i - 1]),
+                format!(
+                    "time {t} s is before the previous {} s (times must not decrease)",
+                    times_s[i - 1]
+                ),
             ));
         }
     }

@@ -31,7 +31,11 @@ pub struct PlaceRecognitionConfig {
 
 impl Default for PlaceRecognitionConfig {
     fn default() -> Self {
-        Self { radius_m: 1.0, exclude_recent_s: 10.0, exclude_recent_frames: 10 }
+        Self {
+            radius_m: 1.0,
+            exclude_recent_s: 10.0,
+            exclude_recent_frames: 10,
+        }
     }
 }
 
@@ -96,7 +100,11 @@ pub fn place_recognition(
     if ground_truth.len() != n || times_s.len() != n {
         return Err(input_error(
             "place_recognition",
-            format!("{n} recognitions, {} ground-truth poses, {} times: one of each per frame", ground_truth.len(), times_s.len()),
+            format!(
+                "{n} recognitions, {} ground-truth poses, {} times: one of each per frame",
+                ground_truth.len(),
+                times_s.len()
+            ),
         ));
     }
     check_poses("ground_truth", ground_truth)?;
@@ -106,9 +114,13 @@ pub fn place_recognition(
     // Latest earlier place for frame i: the most recent frame before the current pass and before the
     // recency windows; None when there is none.
     let latest_eligible = |i: usize| -> Option<usize> {
-        let departure = (0..i).rev().find(|&k| distance_m(&ground_truth[k], &ground_truth[i]) > r)?;
+        let departure = (0..i)
+            .rev()
+            .find(|&k| distance_m(&ground_truth[k], &ground_truth[i]) > r)?;
         let by_frames = i.checked_sub(config.exclude_recent_frames + 1)?;
-        let by_time = times_s[..i].partition_point(|&t| t <= times_s[i] - config.exclude_recent_s).checked_sub(1)?;
+        let by_time = times_s[..i]
+            .partition_point(|&t| t <= times_s[i] - config.exclude_recent_s)
+            .checked_sub(1)?;
         Some(departure.min(by_frames).min(by_time))
     };
 
@@ -134,7 +146,10 @@ pub fn place_recognition(
             (-1..=1).any(|dx| {
                 (-1..=1).any(|dy| {
                     grid.get(&(cx + dx, cy + dy)).is_some_and(|frames| {
-                        frames.iter().take_while(|&&j| j <= bound).any(|&j| distance_m(&ground_truth[j], p) <= r)
+                        frames
+                            .iter()
+                            .take_while(|&&j| j <= bound)
+                            .any(|&j| distance_m(&ground_truth[j], p) <= r)
                     })
                 })
             })
@@ -163,7 +178,8 @@ pub fn place_recognition(
     stats.false_negatives = stats.revisitable_frames - stats.true_positives;
     let predicted = stats.true_positives + stats.false_positives;
     stats.precision = (predicted > 0).then(|| stats.true_positives as f64 / predicted as f64);
-    stats.recall = (stats.revisitable_frames > 0).then(|| stats.true_positives as f64 / stats.revisitable_frames as f64);
+    stats.recall = (stats.revisitable_frames > 0)
+        .then(|| stats.true_positives as f64 / stats.revisitable_frames as f64);
     Ok(stats)
 }
 
@@ -172,7 +188,11 @@ mod tests {
     use super::*;
 
     fn at(x: f64, y: f64) -> Pose2 {
-        Pose2 { x_m: x, y_m: y, yaw_rad: 0.0 }
+        Pose2 {
+            x_m: x,
+            y_m: y,
+            yaw_rad: 0.0,
+        }
     }
 
     /// A corridor driven out and back at 1 m per frame (1 s per frame): frames 0..=5 at x = 0..5, then
@@ -190,10 +210,17 @@ mod tests {
         rec[8] = Some(0); // false: x 2 vs x 0
         rec[9] = Some(8); // false: x 1 vs x 2 (1 m > 0.5 m)
         rec[2] = Some(1); // false: 1 m apart
-        let config = PlaceRecognitionConfig { radius_m: 0.5, exclude_recent_s: 0.0, exclude_recent_frames: 0 };
+        let config = PlaceRecognitionConfig {
+            radius_m: 0.5,
+            exclude_recent_s: 0.0,
+            exclude_recent_frames: 0,
+        };
         let s = place_recognition(&rec, &gt, &times, &config).expect("stats");
         assert_eq!(s.revisitable_frames, 5);
-        assert_eq!((s.true_positives, s.false_positives, s.same_pass_matches), (2, 3, 0));
+        assert_eq!(
+            (s.true_positives, s.false_positives, s.same_pass_matches),
+            (2, 3, 0)
+        );
         assert_eq!(s.false_negatives, 3);
         assert_eq!(s.precision, Some(0.4));
         assert_eq!(s.recall, Some(0.4));
@@ -201,10 +228,16 @@ mod tests {
         // A 3 s recency window: frame 6 (t 6) may not use frame 4 (t 4): 6 − 4 < 3, so frame 6 is no
         // longer revisitable and its recognition of frame 4 is a same-pass match; frame 7 ↔ 3 (4 s) still
         // counts. Revisitable: 7, 8, 9, 10.
-        let config = PlaceRecognitionConfig { exclude_recent_s: 3.0, ..config };
+        let config = PlaceRecognitionConfig {
+            exclude_recent_s: 3.0,
+            ..config
+        };
         let s = place_recognition(&rec, &gt, &times, &config).expect("stats");
         assert_eq!(s.revisitable_frames, 4);
-        assert_eq!((s.true_positives, s.false_positives, s.same_pass_matches), (1, 3, 1));
+        assert_eq!(
+            (s.true_positives, s.false_positives, s.same_pass_matches),
+            (1, 3, 1)
+        );
         assert_eq!(s.precision, Some(0.25));
         assert_eq!(s.recall, Some(0.25));
     }
@@ -217,8 +250,12 @@ mod tests {
         let times: Vec<f64> = (0..30).map(f64::from).collect();
         let mut rec = vec![None; 30];
         rec[29] = Some(0);
-        let s = place_recognition(&rec, &gt, &times, &PlaceRecognitionConfig::default()).expect("stats");
-        assert_eq!((s.revisitable_frames, s.true_positives, s.same_pass_matches), (0, 0, 1));
+        let s = place_recognition(&rec, &gt, &times, &PlaceRecognitionConfig::default())
+            .expect("stats");
+        assert_eq!(
+            (s.revisitable_frames, s.true_positives, s.same_pass_matches),
+            (0, 0, 1)
+        );
         assert_eq!((s.precision, s.recall), (None, None));
     }
 
@@ -226,10 +263,18 @@ mod tests {
     fn bad_inputs_are_errors() {
         let gt = vec![at(0.0, 0.0); 3];
         let t = [0.0, 1.0, 2.0];
-        let msg = place_recognition(&[None, Some(1), None], &gt, &t, &Default::default()).expect_err("future").to_string();
+        let msg = place_recognition(&[None, Some(1), None], &gt, &t, &Default::default())
+            .expect_err("future")
+            .to_string();
         assert!(msg.contains("recognitions[1]"), "{msg}");
         assert!(place_recognition(&[None; 2], &gt, &t, &Default::default()).is_err());
-        let bad = PlaceRecognitionConfig { radius_m: 0.0, ..Default::default() };
-        assert!(place_recognition(&[None; 3], &gt, &t, &bad).expect_err("radius").to_string().contains("radius_m"));
+        let bad = PlaceRecognitionConfig {
+            radius_m: 0.0,
+            ..Default::default()
+        };
+        assert!(place_recognition(&[None; 3], &gt, &t, &bad)
+            .expect_err("radius")
+            .to_string()
+            .contains("radius_m"));
     }
 }

@@ -27,14 +27,21 @@ impl TemplateSharing {
     pub fn others_sharing(&self, experience_templates: &[usize]) -> Vec<usize> {
         experience_templates
             .iter()
-            .map(|&t| self.experiences_per_template.get(t).map_or(0, |n| n.saturating_sub(1)))
+            .map(|&t| {
+                self.experiences_per_template
+                    .get(t)
+                    .map_or(0, |n| n.saturating_sub(1))
+            })
             .collect()
     }
 }
 
 /// Sharing statistics from the template id of each experience (`experience_templates[e]`), with
 /// `template_count` templates in all (ids `0..template_count`).
-pub fn template_sharing(experience_templates: &[usize], template_count: usize) -> Result<TemplateSharing, EvalError> {
+pub fn template_sharing(
+    experience_templates: &[usize],
+    template_count: usize,
+) -> Result<TemplateSharing, EvalError> {
     let mut per_template = vec![0usize; template_count];
     for (e, &t) in experience_templates.iter().enumerate() {
         let slot = per_template.get_mut(t).ok_or_else(|| {
@@ -76,7 +83,15 @@ mod tests {
         assert_eq!(s.single_experience_share, Some(0.6));
         assert_eq!(s.others_sharing(&exp), [0, 2, 2, 0, 1, 2, 1, 0]);
         let msg = template_sharing(&[0, 7], 6).expect_err("range").to_string();
-        assert!(msg.contains("experience_templates[1]") && msg.contains("7"), "{msg}");
-        assert_eq!(template_sharing(&[], 0).expect("empty").single_experience_share, None);
+        assert!(
+            msg.contains("experience_templates[1]") && msg.contains("7"),
+            "{msg}"
+        );
+        assert_eq!(
+            template_sharing(&[], 0)
+                .expect("empty")
+                .single_experience_share,
+            None
+        );
     }
 }

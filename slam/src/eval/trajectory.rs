@@ -41,27 +41,42 @@ pub fn match_by_time(
             }
         }
     }
-    let mut pairs: Vec<(usize, usize)> =
-        best.iter().enumerate().filter_map(|(j, b)| b.map(|(i, _)| (i, j))).collect();
+    let mut pairs: Vec<(usize, usize)> = best
+        .iter()
+        .enumerate()
+        .filter_map(|(j, b)| b.map(|(i, _)| (i, j)))
+        .collect();
     pairs.sort_unstable();
     Ok(pairs)
 }
 
 /// Length of the polyline through the positions, in metres.
 pub fn path_length_m(poses: &[Pose2]) -> f64 {
-    poses.windows(2).map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m)).sum()
+    poses
+        .windows(2)
+        .map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m))
+        .sum()
 }
 
 /// Pearson's correlation coefficient of two equally long samples; `None` when either has zero variance.
 pub fn pearson_r(a: &[f64], b: &[f64]) -> Result<Option<f64>, EvalError> {
     if a.len() != b.len() {
-        return Err(input_error("pearson_r", format!("samples of {} and {} values", a.len(), b.len())));
+        return Err(input_error(
+            "pearson_r",
+            format!("samples of {} and {} values", a.len(), b.len()),
+        ));
     }
     if a.len() < 2 {
-        return Err(input_error("pearson_r", format!("needs at least 2 values, got {}", a.len())));
+        return Err(input_error(
+            "pearson_r",
+            format!("needs at least 2 values, got {}", a.len()),
+        ));
     }
     if let Some(i) = a.iter().chain(b).position(|v| !v.is_finite()) {
-        return Err(input_error("pearson_r", format!("value {i} of the concatenated samples is not finite")));
+        return Err(input_error(
+            "pearson_r",
+            format!("value {i} of the concatenated samples is not finite"),
+        ));
     }
     let n = a.len() as f64;
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
@@ -82,7 +97,12 @@ pub fn pearson_r(a: &[f64], b: &[f64]) -> Result<Option<f64>, EvalError> {
 /// `[x₀ … x_{n−1}, y₀ … y_{n−1}]` of two paired trajectories. Not rotation invariant: pass aligned
 /// poses (as [`evaluate_trajectory`] does) or map and ground truth in the same frame.
 pub fn pearson_r_xy(estimate: &[Pose2], reference: &[Pose2]) -> Result<Option<f64>, EvalError> {
-    let concat = |p: &[Pose2]| p.iter().map(|q| q.x_m).chain(p.iter().map(|q| q.y_m)).collect::<Vec<_>>();
+    let concat = |p: &[Pose2]| {
+        p.iter()
+            .map(|q| q.x_m)
+            .chain(p.iter().map(|q| q.y_m))
+            .collect::<Vec<_>>()
+    };
     pearson_r(&concat(estimate), &concat(reference))
 }
 
@@ -131,11 +151,18 @@ fn median(values: &mut [f64]) -> f64 {
 }
 
 /// Error statistics of paired poses as given (no alignment, no times: `duration_s` is `None`).
-pub fn trajectory_errors(estimate: &[Pose2], reference: &[Pose2]) -> Result<TrajectoryErrors, EvalError> {
+pub fn trajectory_errors(
+    estimate: &[Pose2],
+    reference: &[Pose2],
+) -> Result<TrajectoryErrors, EvalError> {
     if estimate.len() != reference.len() {
         return Err(input_error(
             "trajectory_errors",
-            format!("{} estimate poses but {} reference poses", estimate.len(), reference.len()),
+            format!(
+                "{} estimate poses but {} reference poses",
+                estimate.len(),
+                reference.len()
+            ),
         ));
     }
     if estimate.is_empty() {
@@ -143,15 +170,25 @@ pub fn trajectory_errors(estimate: &[Pose2], reference: &[Pose2]) -> Result<Traj
     }
     check_poses("estimate", estimate)?;
     check_poses("reference", reference)?;
-    let mut position: Vec<f64> =
-        estimate.iter().zip(reference).map(|(e, r)| (e.x_m - r.x_m).hypot(e.y_m - r.y_m)).collect();
-    let mut heading: Vec<f64> =
-        estimate.iter().zip(reference).map(|(e, r)| wrap_angle_rad(e.yaw_rad - r.yaw_rad).abs()).collect();
+    let mut position: Vec<f64> = estimate
+        .iter()
+        .zip(reference)
+        .map(|(e, r)| (e.x_m - r.x_m).hypot(e.y_m - r.y_m))
+        .collect();
+    let mut heading: Vec<f64> = estimate
+        .iter()
+        .zip(reference)
+        .map(|(e, r)| wrap_angle_rad(e.yaw_rad - r.yaw_rad).abs())
+        .collect();
     let n = position.len() as f64;
     let sum = |v: &[f64]| v.iter().sum::<f64>();
     let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-    let pearson = if estimate.len() >= 2 { pearson_r_xy(estimate, reference)? } else { None };
+    let pearson = if estimate.len() >= 2 {
+        pearson_r_xy(estimate, reference)?
+    } else {
+        None
+    };
     Ok(TrajectoryErrors {
         matched_poses: position.len(),
         reference_distance_m: path_length_m(reference),
@@ -182,7 +219,10 @@ pub struct TrajectoryEvalConfig {
 
 impl Default for TrajectoryEvalConfig {
     fn default() -> Self {
-        Self { time_tolerance_s: 0.02, with_scale: false }
+        Self {
+            time_tolerance_s: 0.02,
+            with_scale: false,
+        }
     }
 }
 
@@ -240,8 +280,14 @@ pub fn evaluate_trajectory(
     let (first, last) = (matches[0].1, matches[matches.len() - 1].1);
     let duration_s = reference[last].time_s - reference[first].time_s;
     errors.duration_s = Some(duration_s);
-    errors.mean_speed_m_per_s = (duration_s > 0.0).then(|| errors.reference_distance_m / duration_s);
-    Ok(TrajectoryEvaluation { alignment, matches, errors, aligned_estimate: alignment.apply_trajectory(estimate) })
+    errors.mean_speed_m_per_s =
+        (duration_s > 0.0).then(|| errors.reference_distance_m / duration_s);
+    Ok(TrajectoryEvaluation {
+        alignment,
+        matches,
+        errors,
+        aligned_estimate: alignment.apply_trajectory(estimate),
+    })
 }
 
 /// Dead reckoning: the odometry increments of `frames` composed from `start`, one pose per frame
@@ -252,29 +298,67 @@ pub fn dead_reckoning(frames: &[Frame], start: Pose2) -> Vec<StampedPose2> {
         .iter()
         .map(|f| {
             let o = &f.odometry;
-            pose = compose(&pose, &Pose2 { x_m: o.dx_m, y_m: o.dy_m, yaw_rad: o.dyaw_rad });
-            StampedPose2 { time_s: f.time_s, pose }
+            pose = compose(
+                &pose,
+                &Pose2 {
+                    x_m: o.dx_m,
+                    y_m: o.dy_m,
+                    yaw_rad: o.dyaw_rad,
+                },
+            );
+            StampedPose2 {
+                time_s: f.time_s,
+                pose,
+            }
         })
         .collect()
 }
 
 /// RadarSLAM Table I as a Markdown table: distance, speed and sample count of the reference, then the
 /// cumulative, average and maximum position errors of odometry and of the SLAM estimate.
-pub fn table_i_markdown(odometry: &TrajectoryErrors, slam: &TrajectoryErrors, slam_name: &str) -> String {
+pub fn table_i_markdown(
+    odometry: &TrajectoryErrors,
+    slam: &TrajectoryErrors,
+    slam_name: &str,
+) -> String {
     let speed = slam
         .mean_speed_m_per_s
         .or(odometry.mean_speed_m_per_s)
         .map_or("n/a".to_string(), |v| format!("{v:.2} m/s"));
     let rows = [
-        ("Total distance traveled".to_string(), format!("{:.1} m", slam.reference_distance_m)),
+        (
+            "Total distance traveled".to_string(),
+            format!("{:.1} m", slam.reference_distance_m),
+        ),
         ("Average speed".to_string(), speed),
-        ("Number of sampled locations".to_string(), slam.matched_poses.to_string()),
-        ("Cumulative odometry error".to_string(), format!("{:.1} m", odometry.cumulative_position_error_m)),
-        (format!("Cumulative {slam_name} error"), format!("{:.1} m", slam.cumulative_position_error_m)),
-        ("Average odometry error".to_string(), format!("{:.2} m", odometry.mean_position_error_m)),
-        (format!("Average {slam_name} error"), format!("{:.2} m", slam.mean_position_error_m)),
-        ("Maximum odometry error".to_string(), format!("{:.2} m", odometry.max_position_error_m)),
-        (format!("Maximum {slam_name} error"), format!("{:.2} m", slam.max_position_error_m)),
+        (
+            "Number of sampled locations".to_string(),
+            slam.matched_poses.to_string(),
+        ),
+        (
+            "Cumulative odometry error".to_string(),
+            format!("{:.1} m", odometry.cumulative_position_error_m),
+        ),
+        (
+            format!("Cumulative {slam_name} error"),
+            format!("{:.1} m", slam.cumulative_position_error_m),
+        ),
+        (
+            "Average odometry error".to_string(),
+            format!("{:.2} m", odometry.mean_position_error_m),
+        ),
+        (
+            format!("Average {slam_name} error"),
+            format!("{:.2} m", slam.mean_position_error_m),
+        ),
+        (
+            "Maximum odometry error".to_string(),
+            format!("{:.2} m", odometry.max_position_error_m),
+        ),
+        (
+            format!("Maximum {slam_name} error"),
+            format!("{:.2} m", slam.max_position_error_m),
+        ),
     ];
     let mut out = String::from("| Metric | Value |\n|---|---|\n");
     for (name, value) in rows {
@@ -288,14 +372,25 @@ mod tests {
     use super::*;
 
     fn stamped(poses: &[Pose2], dt_s: f64) -> Vec<StampedPose2> {
-        poses.iter().enumerate().map(|(i, p)| StampedPose2 { time_s: i as f64 * dt_s, pose: *p }).collect()
+        poses
+            .iter()
+            .enumerate()
+            .map(|(i, p)| StampedPose2 {
+                time_s: i as f64 * dt_s,
+                pose: *p,
+            })
+            .collect()
     }
 
     fn loop_path(n: usize) -> Vec<Pose2> {
         (0..n)
             .map(|i| {
                 let a = i as f64 / n as f64 * std::f64::consts::TAU;
-                Pose2 { x_m: 4.0 * a.cos(), y_m: 2.0 * a.sin(), yaw_rad: wrap_angle_rad(a + 1.5) }
+                Pose2 {
+                    x_m: 4.0 * a.cos(),
+                    y_m: 2.0 * a.sin(),
+                    yaw_rad: wrap_angle_rad(a + 1.5),
+                }
             })
             .collect()
     }
@@ -306,7 +401,10 @@ mod tests {
         let eval = evaluate_trajectory(&t, &t, &TrajectoryEvalConfig::default()).expect("eval");
         let e = &eval.errors;
         assert_eq!(e.matched_poses, 100);
-        assert!(e.max_position_error_m < 1e-12 && e.rmse_position_error_m < 1e-12, "{e:?}");
+        assert!(
+            e.max_position_error_m < 1e-12 && e.rmse_position_error_m < 1e-12,
+            "{e:?}"
+        );
         assert!(e.cumulative_position_error_m < 1e-10 && e.max_heading_error_rad < 1e-12);
         assert!((e.pearson_r_xy.expect("defined") - 1.0).abs() < 1e-12);
         assert!((e.duration_s.expect("times") - 9.9).abs() < 1e-12);
@@ -314,63 +412,140 @@ mod tests {
 
     #[test]
     fn errors_after_alignment_on_a_hand_made_case() {
-        // Reference along x; the estimate is the reference rotated by 30°, shifted, with an offset of
-        // +0.3 m (left) on every second pose. Alignment removes the rigid part; what remains is the
-        // offset, spread by the least-squares fit: half the poses +0.15 m, half −0.15 m from the line.
-        let reference: Vec<Pose2> =
-            (0..10).map(|i| Pose2 { x_m: i as f64, y_m: 0.0, yaw_rad: 0.0 }).collect();
-        let moved = Alignment2 { rotation_rad: 0.5236, translation_m: [3.0, -1.0], scale: 1.0 };
+        // Reference along x; the estimate is the reference with +0.3 m (left) on every second pose,
+        // then rotated by 0.5 rad and shifted. Alignment removes the rigid part. A shift of −0.15 m
+        // leaves every error at exactly 0.15 m, so the least-squares optimum has RMSE ≤ 0.15 m; a slight
+        // tilt does a little better (the offset poses sit at larger x on average): ≈ 0.1477 m by a
+        // linear fit of the alternating offsets.
+        let reference: Vec<Pose2> = (0..10)
+            .map(|i| Pose2 {
+                x_m: i as f64,
+                y_m: 0.0,
+                yaw_rad: 0.0,
+            })
+            .collect();
+        let moved = Alignment2 {
+            rotation_rad: 0.5,
+            translation_m: [3.0, -1.0],
+            scale: 1.0,
+        };
         let estimate: Vec<Pose2> = reference
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                let bumped = Pose2 { y_m: if i % 2 == 1 { 0.3 } else { 0.0 }, ..*p };
-                moved.apply(&bumped)
+                moved.apply(&Pose2 {
+                    y_m: if i % 2 == 1 { 0.3 } else { 0.0 },
+                    ..*p
+                })
             })
             .collect();
-        let eval = evaluate_trajectory(&stamped(&estimate, 1.0), &stamped(&reference, 1.0), &Default::default())
-            .expect("eval");
+        let eval = evaluate_trajectory(
+            &stamped(&estimate, 1.0),
+            &stamped(&reference, 1.0),
+            &Default::default(),
+        )
+        .expect("eval");
         let e = &eval.errors;
-        // The best line through the alternating points is not exactly y = 0.15 (x and y offsets are
-        // correlated through the rotation), so check the exact optimum's properties instead:
-        // RMSE ≤ 0.15 m (the y = 0.15 fit) and the cumulative error equals n × mean.
-        assert!(e.rmse_position_error_m <= 0.15 + 1e-12 && e.rmse_position_error_m > 0.14, "{e:?}");
+        assert!(
+            e.rmse_position_error_m <= 0.15 + 1e-12 && e.rmse_position_error_m > 0.145,
+            "{e:?}"
+        );
         assert!((e.cumulative_position_error_m - 10.0 * e.mean_position_error_m).abs() < 1e-12);
         assert!((e.reference_distance_m - 9.0).abs() < 1e-12);
         assert!((e.mean_speed_m_per_s.expect("speed") - 1.0).abs() < 1e-12);
-        // Pure translation offsets: paired errors are exact.
-        let shifted: Vec<Pose2> = reference.iter().map(|p| Pose2 { y_m: 0.5, yaw_rad: 0.1, ..*p }).collect();
+        // The closed form is the least-squares optimum: any small perturbation increases the squared error.
+        let sse = |a: &Alignment2| -> f64 {
+            estimate
+                .iter()
+                .zip(&reference)
+                .map(|(p, q)| {
+                    let r = a.apply(p);
+                    (r.x_m - q.x_m).powi(2) + (r.y_m - q.y_m).powi(2)
+                })
+                .sum()
+        };
+        let best = sse(&eval.alignment);
+        for (dr, dx, dy) in [
+            (1e-4, 0.0, 0.0),
+            (-1e-4, 0.0, 0.0),
+            (0.0, 1e-4, 0.0),
+            (0.0, -1e-4, 0.0),
+            (0.0, 0.0, 1e-4),
+            (0.0, 0.0, -1e-4),
+        ] {
+            let a = &eval.alignment;
+            let p = Alignment2 {
+                rotation_rad: a.rotation_rad + dr,
+                translation_m: [a.translation_m[0] + dx, a.translation_m[1] + dy],
+                scale: 1.0,
+            };
+            assert!(
+                sse(&p) > best,
+                "perturbation ({dr}, {dx}, {dy}) improved the fit"
+            );
+        }
+        // Pure offsets of paired poses (no alignment): errors are exact.
+        let shifted: Vec<Pose2> = reference
+            .iter()
+            .map(|p| Pose2 {
+                y_m: 0.5,
+                yaw_rad: 0.1,
+                ..*p
+            })
+            .collect();
         let raw = trajectory_errors(&shifted, &reference).expect("errors");
-        assert!((raw.mean_position_error_m - 0.5).abs() < 1e-15 && (raw.median_heading_error_rad - 0.1).abs() < 1e-15);
+        assert!(
+            (raw.mean_position_error_m - 0.5).abs() < 1e-15
+                && (raw.median_heading_error_rad - 0.1).abs() < 1e-15
+        );
         assert!((raw.cumulative_position_error_m - 5.0).abs() < 1e-12);
     }
 
     #[test]
     fn median_and_max_of_known_errors() {
         let reference = vec![Pose2::default(); 4];
-        let estimate: Vec<Pose2> =
-            [1.0, 4.0, 2.0, 3.0].iter().map(|&x| Pose2 { x_m: x, y_m: 0.0, yaw_rad: 0.0 }).collect();
+        let estimate: Vec<Pose2> = [1.0, 4.0, 2.0, 3.0]
+            .iter()
+            .map(|&x| Pose2 {
+                x_m: x,
+                y_m: 0.0,
+                yaw_rad: 0.0,
+            })
+            .collect();
         let e = trajectory_errors(&estimate, &reference).expect("errors");
         assert_eq!(e.median_position_error_m, 2.5);
         assert_eq!(e.max_position_error_m, 4.0);
         assert_eq!(e.cumulative_position_error_m, 10.0);
         // RMSE = √((1 + 16 + 4 + 9) / 4) = √7.5.
         assert!((e.rmse_position_error_m - 7.5f64.sqrt()).abs() < 1e-15);
-        assert_eq!(e.pearson_r_xy, None, "reference coordinates have zero variance");
+        assert_eq!(
+            e.pearson_r_xy, None,
+            "reference coordinates have zero variance"
+        );
     }
 
     #[test]
     fn pearson_r_of_a_hand_made_case() {
         // a = (1, 2, 3, 4), b = (2, 1, 4, 3): means 2.5 and 2.5; deviations (−1.5, −0.5, 0.5, 1.5) and
         // (−0.5, −1.5, 1.5, 0.5); Σab = 0.75 + 0.75 + 0.75 + 0.75 = 3; Σa² = Σb² = 5 → r = 3/5 = 0.6.
-        let r = pearson_r(&[1.0, 2.0, 3.0, 4.0], &[2.0, 1.0, 4.0, 3.0]).expect("r").expect("defined");
+        let r = pearson_r(&[1.0, 2.0, 3.0, 4.0], &[2.0, 1.0, 4.0, 3.0])
+            .expect("r")
+            .expect("defined");
         assert!((r - 0.6).abs() < 1e-15, "{r}");
         // Concatenated x, y: estimate (0,0), (1,0), (1,1) vs reference (0,0), (2,0), (1,1):
         // a = (0, 1, 1, 0, 0, 1), b = (0, 2, 1, 0, 0, 1); means 0.5 and 2/3;
         // Σab − n·ma·mb = 4 − 6·0.5·(2/3) = 2; Σa² − n·ma² = 3 − 1.5 = 1.5; Σb² − n·mb² = 6 − 8/3 = 10/3;
         // r = 2 / √(1.5 · 10/3) = 2/√5 ≈ 0.894427191.
-        let est = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)].map(|(x, y)| Pose2 { x_m: x, y_m: y, yaw_rad: 0.0 });
-        let refr = [(0.0, 0.0), (2.0, 0.0), (1.0, 1.0)].map(|(x, y)| Pose2 { x_m: x, y_m: y, yaw_rad: 0.0 });
+        let est = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)].map(|(x, y)| Pose2 {
+            x_m: x,
+            y_m: y,
+            yaw_rad: 0.0,
+        });
+        let refr = [(0.0, 0.0), (2.0, 0.0), (1.0, 1.0)].map(|(x, y)| Pose2 {
+            x_m: x,
+            y_m: y,
+            yaw_rad: 0.0,
+        });
         let r = pearson_r_xy(&est, &refr).expect("r").expect("defined");
         assert!((r - 2.0 / 5f64.sqrt()).abs() < 1e-15, "{r}");
         assert_eq!(pearson_r(&[1.0, 1.0], &[0.0, 1.0]).expect("r"), None);
@@ -384,7 +559,10 @@ mod tests {
         let m = match_by_time(&est, &refr, 0.03).expect("match");
         // 0.98 and 1.01 both want 1.0; 1.01 is closer. 2.5 has nothing within 0.03 s.
         assert_eq!(m, vec![(0, 0), (2, 1), (4, 3)]);
-        assert!(match_by_time(&[1.0, 0.5], &refr, 0.1).expect_err("unsorted").to_string().contains("estimate times[1]"));
+        assert!(match_by_time(&[1.0, 0.5], &refr, 0.1)
+            .expect_err("unsorted")
+            .to_string()
+            .contains("estimate times[1]"));
         assert!(match_by_time(&est, &refr, -1.0).is_err());
     }
 
@@ -393,11 +571,19 @@ mod tests {
         // Four 1 m legs, each followed by a +90° turn, return to the start.
         let mut frames = Vec::new();
         for k in 0..8 {
-            let (dx, dyaw) = if k % 2 == 0 { (1.0, 0.0) } else { (0.0, std::f64::consts::FRAC_PI_2) };
+            let (dx, dyaw) = if k % 2 == 0 {
+                (1.0, 0.0)
+            } else {
+                (0.0, std::f64::consts::FRAC_PI_2)
+            };
             frames.push(Frame {
                 index: k,
                 time_s: k as f64,
-                odometry: crate::dataset::Odometry { dx_m: dx, dy_m: 0.0, dyaw_rad: dyaw },
+                odometry: crate::dataset::Odometry {
+                    dx_m: dx,
+                    dy_m: 0.0,
+                    dyaw_rad: dyaw,
+                },
                 wheel_ticks: None,
                 ground_truth: None,
                 mount_poses: Vec::new(),
@@ -406,17 +592,30 @@ mod tests {
         }
         let path = dead_reckoning(&frames, Pose2::default());
         let end = path[7].pose;
-        assert!(end.x_m.abs() < 1e-12 && end.y_m.abs() < 1e-12 && end.yaw_rad.abs() < 1e-12, "{end:?}");
+        assert!(
+            end.x_m.abs() < 1e-12 && end.y_m.abs() < 1e-12 && end.yaw_rad.abs() < 1e-12,
+            "{end:?}"
+        );
         assert!((path[2].pose.x_m - 1.0).abs() < 1e-12 && (path[2].pose.y_m - 1.0).abs() < 1e-12);
     }
 
     #[test]
     fn table_i_lists_the_radarslam_rows() {
-        let reference: Vec<Pose2> = (0..3).map(|i| Pose2 { x_m: i as f64, ..Default::default() }).collect();
+        let reference: Vec<Pose2> = (0..3)
+            .map(|i| Pose2 {
+                x_m: i as f64,
+                ..Default::default()
+            })
+            .collect();
         let t = stamped(&reference, 2.0);
-        let e = evaluate_trajectory(&t, &t, &Default::default()).expect("eval").errors;
+        let e = evaluate_trajectory(&t, &t, &Default::default())
+            .expect("eval")
+            .errors;
         let table = table_i_markdown(&e, &e, "RadarSLAM");
-        assert!(table.contains("| Total distance traveled | 2.0 m |"), "{table}");
+        assert!(
+            table.contains("| Total distance traveled | 2.0 m |"),
+            "{table}"
+        );
         assert!(table.contains("| Average speed | 0.50 m/s |"), "{table}");
         assert!(table.contains("| Number of sampled locations | 3 |"));
         assert!(table.contains("| Maximum RadarSLAM error | 0.00 m |"));

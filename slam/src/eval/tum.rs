@@ -18,7 +18,10 @@ pub fn format_tum(poses: &[StampedPose2]) -> String {
     let mut out = String::from("# timestamp tx ty tz qx qy qz qw\n");
     for p in poses {
         let (qz, qw) = (0.5 * p.pose.yaw_rad).sin_cos();
-        out.push_str(&format!("{} {} {} 0 0 0 {} {}\n", p.time_s, p.pose.x_m, p.pose.y_m, qz, qw));
+        out.push_str(&format!(
+            "{} {} {} 0 0 0 {} {}\n",
+            p.time_s, p.pose.x_m, p.pose.y_m, qz, qw
+        ));
     }
     out
 }
@@ -27,19 +30,29 @@ pub fn format_tum(poses: &[StampedPose2]) -> String {
 pub fn write_tum(path: impl AsRef<Path>, poses: &[StampedPose2]) -> Result<(), EvalError> {
     let path = path.as_ref();
     for (i, p) in poses.iter().enumerate() {
-        if ![p.time_s, p.pose.x_m, p.pose.y_m, p.pose.yaw_rad].iter().all(|v| v.is_finite()) {
-            return Err(super::input_error(format!("{}: pose {i}", path.display()), format!("not finite: {p:?}")));
+        if ![p.time_s, p.pose.x_m, p.pose.y_m, p.pose.yaw_rad]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return Err(super::input_error(
+                format!("{}: pose {i}", path.display()),
+                format!("not finite: {p:?}"),
+            ));
         }
     }
-    write_atomic(path, format_tum(poses).as_bytes())
-        .map_err(|source| EvalError::Io { path: path.display().to_string(), source })
+    write_atomic(path, format_tum(poses).as_bytes()).map_err(|source| EvalError::Io {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 /// Reads a TUM file; errors name the file and line.
 pub fn read_tum(path: impl AsRef<Path>) -> Result<Vec<StampedPose2>, EvalError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| EvalError::Io { path: path.display().to_string(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| EvalError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
     parse_tum(&text, &path.display().to_string())
 }
 
@@ -49,7 +62,11 @@ const COLUMNS: [&str; 8] = ["timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw
 pub fn parse_tum(text: &str, source: &str) -> Result<Vec<StampedPose2>, EvalError> {
     let mut poses = Vec::new();
     for (k, line) in text.lines().enumerate() {
-        let err = |message: String| EvalError::Parse { path: source.to_string(), line: k + 1, message };
+        let err = |message: String| EvalError::Parse {
+            path: source.to_string(),
+            line: k + 1,
+            message,
+        };
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
@@ -67,16 +84,31 @@ pub fn parse_tum(text: &str, source: &str) -> Result<Vec<StampedPose2>, EvalErro
                 .parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| err(format!("field {} (`{}`): `{field}` is not a finite number", c + 1, COLUMNS[c])))?;
+                .ok_or_else(|| {
+                    err(format!(
+                        "field {} (`{}`): `{field}` is not a finite number",
+                        c + 1,
+                        COLUMNS[c]
+                    ))
+                })?;
         }
         let [t, x, y, _z, qx, qy, qz, qw] = v;
         let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
         if (norm - 1.0).abs() > TUM_QUATERNION_NORM_TOLERANCE {
-            return Err(err(format!("quaternion (qx qy qz qw) has norm {norm}, expected 1")));
+            return Err(err(format!(
+                "quaternion (qx qy qz qw) has norm {norm}, expected 1"
+            )));
         }
         let (qx, qy, qz, qw) = (qx / norm, qy / norm, qz / norm, qw / norm);
         let yaw_rad = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
-        poses.push(StampedPose2 { time_s: t, pose: Pose2 { x_m: x, y_m: y, yaw_rad } });
+        poses.push(StampedPose2 {
+            time_s: t,
+            pose: Pose2 {
+                x_m: x,
+                y_m: y,
+                yaw_rad,
+            },
+        });
     }
     Ok(poses)
 }
@@ -92,7 +124,11 @@ mod tests {
         let poses: Vec<StampedPose2> = (0..50)
             .map(|i| StampedPose2 {
                 time_s: 1.7e9 + i as f64 * 0.1,
-                pose: Pose2 { x_m: 0.1 * i as f64 - 2.0, y_m: (i as f64).sqrt(), yaw_rad: -3.1 + 0.125 * i as f64 },
+                pose: Pose2 {
+                    x_m: 0.1 * i as f64 - 2.0,
+                    y_m: (i as f64).sqrt(),
+                    yaw_rad: -3.1 + 0.125 * i as f64,
+                },
             })
             .collect();
         write_tum(&path, &poses).expect("write");
@@ -113,11 +149,18 @@ mod tests {
         let text = "# comment\n\n0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0\n";
         let msg = parse_tum(text, "a.tum").expect_err("short").to_string();
         assert!(msg.starts_with("a.tum:4: expected 8 fields"), "{msg}");
-        let msg = parse_tum("0 0 abc 0 0 0 0 1\n", "b.tum").expect_err("nan").to_string();
+        let msg = parse_tum("0 0 abc 0 0 0 0 1\n", "b.tum")
+            .expect_err("nan")
+            .to_string();
         assert_eq!(msg, "b.tum:1: field 3 (`ty`): `abc` is not a finite number");
-        let msg = parse_tum("0 0 0 0 0 0 0 2\n", "c.tum").expect_err("norm").to_string();
+        let msg = parse_tum("0 0 0 0 0 0 0 2\n", "c.tum")
+            .expect_err("norm")
+            .to_string();
         assert!(msg.starts_with("c.tum:1: quaternion"), "{msg}");
-        assert!(read_tum("/nonexistent/x.tum").expect_err("io").to_string().contains("/nonexistent/x.tum"));
+        assert!(read_tum("/nonexistent/x.tum")
+            .expect_err("io")
+            .to_string()
+            .contains("/nonexistent/x.tum"));
     }
 
     #[test]

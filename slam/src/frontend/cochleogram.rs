@@ -9,7 +9,10 @@
 //! Cost: ~40 flops per sample and channel, 8 channels per vector block, no FFT, no allocation.
 
 use super::image::GaussianSmoother;
-use super::{at_least, config_error, positive, range_window, Normalisation, RangeGain, SPEED_OF_SOUND_M_PER_S};
+use super::{
+    at_least, config_error, positive, range_window, Normalisation, RangeGain,
+    SPEED_OF_SOUND_M_PER_S,
+};
 use crate::dataset::{EchoBlock, SensorInfo};
 use crate::error::SlamError;
 use serde::{Deserialize, Serialize};
@@ -55,7 +58,10 @@ pub struct Gammatone {
 impl Gammatone {
     /// The channel at `centre_hz` with b = 1.019 · erb_scale · ERB(f_c).
     pub fn at(centre_hz: f64, erb_scale: f64) -> Gammatone {
-        Gammatone { centre_hz, b_hz: GAMMATONE_B_PER_ERB * erb_scale * erb_hz(centre_hz) }
+        Gammatone {
+            centre_hz,
+            b_hz: GAMMATONE_B_PER_ERB * erb_scale * erb_hz(centre_hz),
+        }
     }
 }
 
@@ -121,16 +127,28 @@ impl Default for SonarCochleogramConfig {
 
 impl SonarCochleogramConfig {
     pub fn validate(&self) -> Result<(), SlamError> {
-        positive(self.speed_of_sound_m_per_s, "frontend.speed_of_sound_m_per_s")?;
+        positive(
+            self.speed_of_sound_m_per_s,
+            "frontend.speed_of_sound_m_per_s",
+        )?;
         if !(self.range_min_m.is_finite() && self.range_min_m >= 0.0) {
-            return Err(config_error("frontend.range_min_m", "must be finite and ≥ 0"));
+            return Err(config_error(
+                "frontend.range_min_m",
+                "must be finite and ≥ 0",
+            ));
         }
         if !(self.range_max_m.is_finite() && self.range_max_m > self.range_min_m) {
-            return Err(config_error("frontend.range_max_m", "must be finite and > range_min_m"));
+            return Err(config_error(
+                "frontend.range_max_m",
+                "must be finite and > range_min_m",
+            ));
         }
         positive(self.low_hz, "frontend.low_hz")?;
         if !(self.high_hz.is_finite() && self.high_hz > self.low_hz) {
-            return Err(config_error("frontend.high_hz", &format!("must be > low_hz = {} Hz", self.low_hz)));
+            return Err(config_error(
+                "frontend.high_hz",
+                &format!("must be > low_hz = {} Hz", self.low_hz),
+            ));
         }
         at_least(self.channels, 1, "frontend.channels")?;
         positive(self.erb_scale, "frontend.erb_scale")?;
@@ -138,8 +156,14 @@ impl SonarCochleogramConfig {
         at_least(self.time_bins, 1, "frontend.time_bins")?;
         positive(self.dynamic_range_db, "frontend.dynamic_range_db")?;
         for (v, f) in [
-            (self.smoothing_sigma_channels, "frontend.smoothing_sigma_channels"),
-            (self.smoothing_sigma_time_bins, "frontend.smoothing_sigma_time_bins"),
+            (
+                self.smoothing_sigma_channels,
+                "frontend.smoothing_sigma_channels",
+            ),
+            (
+                self.smoothing_sigma_time_bins,
+                "frontend.smoothing_sigma_time_bins",
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(config_error(f, "must be finite and ≥ 0"));
@@ -171,7 +195,12 @@ struct State8 {
 
 impl Bank8 {
     pub(crate) fn new(channels: &[Gammatone], fs_hz: f64, lowpass_cutoff_hz: f64) -> Bank8 {
-        let mut bank = Bank8 { pole_re: [0.0; LANES], pole_im: [0.0; LANES], stage_gain: [0.0; LANES], lowpass_alpha: [0.0; LANES] };
+        let mut bank = Bank8 {
+            pole_re: [0.0; LANES],
+            pole_im: [0.0; LANES],
+            stage_gain: [0.0; LANES],
+            lowpass_alpha: [0.0; LANES],
+        };
         for (l, g) in channels.iter().enumerate().take(LANES) {
             let radius = (-2.0 * PI * g.b_hz / fs_hz).exp();
             let angle = 2.0 * PI * g.centre_hz / fs_hz;
@@ -191,8 +220,10 @@ impl Bank8 {
         for k in 0..4 {
             for l in 0..LANES {
                 let (yr, yi) = (s.re[k][l], s.im[k][l]);
-                let nr = self.stage_gain[l] * in_re[l] + self.pole_re[l] * yr - self.pole_im[l] * yi;
-                let ni = self.stage_gain[l] * in_im[l] + self.pole_re[l] * yi + self.pole_im[l] * yr;
+                let nr =
+                    self.stage_gain[l] * in_re[l] + self.pole_re[l] * yr - self.pole_im[l] * yi;
+                let ni =
+                    self.stage_gain[l] * in_im[l] + self.pole_re[l] * yi + self.pole_im[l] * yr;
                 s.re[k][l] = nr;
                 s.im[k][l] = ni;
                 in_re[l] = nr;
@@ -217,7 +248,13 @@ impl Bank8 {
     /// 1st-order low-pass; writes the low-passed value after each sample index in `picks` (ascending) to
     /// `out[k]`.
     #[inline(always)]
-    fn cochlea_inline(&self, input: &[f32], gain: Option<&[f32]>, picks: &[usize], out: &mut [Lanes]) {
+    fn cochlea_inline(
+        &self,
+        input: &[f32],
+        gain: Option<&[f32]>,
+        picks: &[usize],
+        out: &mut [Lanes],
+    ) {
         let mut s = State8::default();
         let mut next = 0;
         let end = picks.last().map_or(0, |&p| p + 1);
@@ -237,7 +274,13 @@ impl Bank8 {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn cochlea_avx2(&self, input: &[f32], gain: Option<&[f32]>, picks: &[usize], out: &mut [Lanes]) {
+    fn cochlea_avx2(
+        &self,
+        input: &[f32],
+        gain: Option<&[f32]>,
+        picks: &[usize],
+        out: &mut [Lanes],
+    ) {
         self.cochlea_inline(input, gain, picks, out)
     }
 
@@ -268,24 +311,47 @@ pub(super) struct SonarCochleogram {
 }
 
 impl SonarCochleogram {
-    pub(super) fn new(config: &SonarCochleogramConfig, info: &SensorInfo) -> Result<Self, SlamError> {
+    pub(super) fn new(
+        config: &SonarCochleogramConfig,
+        info: &SensorInfo,
+    ) -> Result<Self, SlamError> {
         let c = config;
         if c.high_hz >= 0.5 * info.fs_hz {
             return Err(config_error(
                 "frontend.high_hz",
-                &format!("{} Hz must be below fs/2 = {} Hz of sensor {:?}", c.high_hz, 0.5 * info.fs_hz, info.name),
+                &format!(
+                    "{} Hz must be below fs/2 = {} Hz of sensor {:?}",
+                    c.high_hz,
+                    0.5 * info.fs_hz,
+                    info.name
+                ),
             ));
         }
-        let (start, end) = range_window(info, c.speed_of_sound_m_per_s, c.range_min_m, c.range_max_m, "frontend")?;
+        let (start, end) = range_window(
+            info,
+            c.speed_of_sound_m_per_s,
+            c.range_min_m,
+            c.range_max_m,
+            "frontend",
+        )?;
         let len = end - start;
         if len < c.time_bins {
-            return Err(config_error("frontend.time_bins", &format!("more bins than the {len} samples of the range window")));
+            return Err(config_error(
+                "frontend.time_bins",
+                &format!("more bins than the {len} samples of the range window"),
+            ));
         }
-        let picks: Vec<usize> =
-            (0..c.time_bins).map(|k| start + ((k as f64 + 0.5) * len as f64 / c.time_bins as f64) as usize).collect();
-        let channels: Vec<Gammatone> =
-            erb_spaced_centres_hz(c.low_hz, c.high_hz, c.channels).into_iter().map(|f| Gammatone::at(f, c.erb_scale)).collect();
-        let banks: Vec<Bank8> = channels.chunks(LANES).map(|g| Bank8::new(g, info.fs_hz, c.lowpass_cutoff_hz)).collect();
+        let picks: Vec<usize> = (0..c.time_bins)
+            .map(|k| start + ((k as f64 + 0.5) * len as f64 / c.time_bins as f64) as usize)
+            .collect();
+        let channels: Vec<Gammatone> = erb_spaced_centres_hz(c.low_hz, c.high_hz, c.channels)
+            .into_iter()
+            .map(|f| Gammatone::at(f, c.erb_scale))
+            .collect();
+        let banks: Vec<Bank8> = channels
+            .chunks(LANES)
+            .map(|g| Bank8::new(g, info.fs_hz, c.lowpass_cutoff_hz))
+            .collect();
         let last = picks.last().map_or(0, |&p| p + 1);
         Ok(SonarCochleogram {
             config: c.clone(),
@@ -294,7 +360,9 @@ impl SonarCochleogram {
             lowpassed: vec![[0.0; LANES]; banks.len() * c.time_bins],
             banks,
             picks,
-            gain: c.range_gain.per_sample(info, c.speed_of_sound_m_per_s, 0, last),
+            gain: c
+                .range_gain
+                .per_sample(info, c.speed_of_sound_m_per_s, 0, last),
             smooth_channels: GaussianSmoother::new(c.smoothing_sigma_channels),
             smooth_time: GaussianSmoother::new(c.smoothing_sigma_time_bins),
             scratch: vec![0.0; c.channels.max(c.time_bins)],
@@ -328,7 +396,11 @@ impl SonarCochleogram {
         }
         // Log compression, one floor for both ears (no per-ear normalisation, eq. 10).
         let range_db = self.config.dynamic_range_db as f32;
-        let floor = if peak > 0.0 { peak * 10f32.powf(-range_db / 20.0) } else { f32::MIN_POSITIVE };
+        let floor = if peak > 0.0 {
+            peak * 10f32.powf(-range_db / 20.0)
+        } else {
+            f32::MIN_POSITIVE
+        };
         for v in out.iter_mut() {
             *v = 20.0 * (v.max(floor) / floor).log10();
         }
@@ -365,7 +437,10 @@ mod tests {
         let fft = RealFftPlanner::<f32>::new().plan_fft_forward(n);
         let mut spectrum = fft.make_output_vec();
         fft.process(&mut input, &mut spectrum).unwrap();
-        (spectrum.iter().map(|c| c.norm_sqr() as f64).collect(), fs / n as f64)
+        (
+            spectrum.iter().map(|c| c.norm_sqr() as f64).collect(),
+            fs / n as f64,
+        )
     }
 
     #[test]
@@ -373,8 +448,14 @@ mod tests {
         assert!((erb_hz(1000.0) - 132.639).abs() < 1e-9);
         let centres = erb_spaced_centres_hz(20e3, 100e3, 16);
         assert!((centres[0] - 20e3).abs() < 1e-6 && (centres[15] - 100e3).abs() < 1e-5);
-        let steps: Vec<f64> = centres.windows(2).map(|w| erb_rate(w[1]) - erb_rate(w[0])).collect();
-        assert!(steps.iter().all(|s| (s - steps[0]).abs() < 1e-9), "{steps:?}");
+        let steps: Vec<f64> = centres
+            .windows(2)
+            .map(|w| erb_rate(w[1]) - erb_rate(w[0]))
+            .collect();
+        assert!(
+            steps.iter().all(|s| (s - steps[0]).abs() < 1e-9),
+            "{steps:?}"
+        );
     }
 
     #[test]
@@ -384,18 +465,41 @@ mod tests {
         for &f in &erb_spaced_centres_hz(20e3, 100e3, 6) {
             let g = Gammatone::at(f, 1.0);
             let (power, df) = measured_power_response(g, fs, n);
-            let (peak_bin, peak) = power.iter().enumerate().fold((0, 0.0), |b, (i, &p)| if p > b.1 { (i, p) } else { b });
+            let (peak_bin, peak) =
+                power
+                    .iter()
+                    .enumerate()
+                    .fold((0, 0.0), |b, (i, &p)| if p > b.1 { (i, p) } else { b });
             let peak_hz = peak_bin as f64 * df;
-            assert!((peak_hz - f).abs() / f < 0.02, "peak {peak_hz} Hz for f_c {f} Hz");
-            assert!((peak.sqrt() - 1.0).abs() < 0.02, "gain at f_c {}", peak.sqrt());
+            assert!(
+                (peak_hz - f).abs() / f < 0.02,
+                "peak {peak_hz} Hz for f_c {f} Hz"
+            );
+            assert!(
+                (peak.sqrt() - 1.0).abs() < 0.02,
+                "gain at f_c {}",
+                peak.sqrt()
+            );
             let erb = power.iter().sum::<f64>() * df / peak;
-            assert!((erb / erb_hz(f) - 1.0).abs() < 0.02, "f_c {f}: measured ERB {erb}, formula {}", erb_hz(f));
-            let lo = (0..peak_bin).rev().find(|&i| power[i] < 0.5 * peak).unwrap();
-            let hi = (peak_bin..power.len()).find(|&i| power[i] < 0.5 * peak).unwrap();
+            assert!(
+                (erb / erb_hz(f) - 1.0).abs() < 0.02,
+                "f_c {f}: measured ERB {erb}, formula {}",
+                erb_hz(f)
+            );
+            let lo = (0..peak_bin)
+                .rev()
+                .find(|&i| power[i] < 0.5 * peak)
+                .unwrap();
+            let hi = (peak_bin..power.len())
+                .find(|&i| power[i] < 0.5 * peak)
+                .unwrap();
             let bw_3db = (hi - lo - 1) as f64 * df;
             // For order 4: −3 dB width = 2·b·√(2^{1/4} − 1) = 0.8865·ERB.
             let expected = 2.0 * g.b_hz * (2f64.powf(0.25) - 1.0).sqrt();
-            assert!((bw_3db / expected - 1.0).abs() < 0.02, "f_c {f}: −3 dB width {bw_3db}, expected {expected}");
+            assert!(
+                (bw_3db / expected - 1.0).abs() < 0.02,
+                "f_c {f}: −3 dB width {bw_3db}, expected {expected}"
+            );
         }
     }
 
@@ -424,7 +528,11 @@ mod tests {
                 }
             }
         }
-        EchoBlock { channels: 2, samples, data }
+        EchoBlock {
+            channels: 2,
+            samples,
+            data,
+        }
     }
 
     #[test]
@@ -440,19 +548,36 @@ mod tests {
         // The left ear hears the first echo 12 dB louder: its half of the template carries more energy.
         let (rows, cols) = fe.template_shape();
         let half = |ear: usize| -> f64 {
-            (0..rows).flat_map(|r| (0..cols / 2).map(move |c| (r, c))).map(|(r, c)| (t.values[r * cols + ear * cols / 2 + c] as f64).powi(2)).sum()
+            (0..rows)
+                .flat_map(|r| (0..cols / 2).map(move |c| (r, c)))
+                .map(|(r, c)| (t.values[r * cols + ear * cols / 2 + c] as f64).powi(2))
+                .sum()
         };
-        assert!(half(0) > 1.1 * half(1), "left {} right {}", half(0), half(1));
+        assert!(
+            half(0) > 1.1 * half(1),
+            "left {} right {}",
+            half(0),
+            half(1)
+        );
         // The strongest time bin of the left ear is the 12 ms echo (range 2.06 m).
         let bins = cols / 2;
-        let col_energy: Vec<f64> = (0..bins).map(|c| (0..rows).map(|r| t.values[r * cols + c] as f64).sum()).collect();
-        let peak_col = col_energy.iter().enumerate().fold((0, f64::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b }).0;
+        let col_energy: Vec<f64> = (0..bins)
+            .map(|c| (0..rows).map(|r| t.values[r * cols + c] as f64).sum())
+            .collect();
+        let peak_col = col_energy
+            .iter()
+            .enumerate()
+            .fold((0, f64::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b })
+            .0;
         let t_start = 2.0 * 0.55 / SPEED_OF_SOUND_M_PER_S;
         let t_end = 2.0 * 10.0 / SPEED_OF_SOUND_M_PER_S;
         let bin_s = (t_end - t_start) / bins as f64;
         let bin_time = t_start + (peak_col as f64 + 0.5) * bin_s;
         // Echo energy sits in 12–15 ms (echo plus low-pass lag).
-        assert!(bin_time > 0.012 && bin_time < 0.012 + 3e-3 + 2.0 * bin_s, "peak bin at {bin_time} s");
+        assert!(
+            bin_time > 0.012 && bin_time < 0.012 + 3e-3 + 2.0 * bin_s,
+            "peak bin at {bin_time} s"
+        );
         let again = fe.template(&frame(1, vec![block])).unwrap();
         assert_eq!(t, again);
     }
@@ -464,10 +589,16 @@ mod tests {
         let g = Gammatone::at(40e3, 1.0);
         let bank = Bank8::new(&[g], fs, 200.0);
         let n = 50_000;
-        let tone: Vec<f32> = (0..n).map(|i| (2.0 * PI * 40e3 * i as f64 / fs).cos() as f32).collect();
+        let tone: Vec<f32> = (0..n)
+            .map(|i| (2.0 * PI * 40e3 * i as f64 / fs).cos() as f32)
+            .collect();
         let mut out = vec![[0.0; LANES]; 1];
         bank.cochlea(&tone, None, &[n - 1], &mut out);
         // Residual ripple of the 1st-order low-pass at 40 kHz is 0.5·200/40000 ≈ 0.25 % of the mean.
-        assert!((out[0][0] as f64 * PI - 1.0).abs() < 0.01, "{}", out[0][0] as f64 * PI);
+        assert!(
+            (out[0][0] as f64 * PI - 1.0).abs() < 0.01,
+            "{}",
+            out[0][0] as f64 * PI
+        );
     }
 }

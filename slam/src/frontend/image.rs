@@ -31,7 +31,11 @@ impl AreaResampler {
                 (first, weights)
             })
             .collect();
-        AreaResampler { input_len, output_len, taps }
+        AreaResampler {
+            input_len,
+            output_len,
+            taps,
+        }
     }
 
     pub fn input_len(&self) -> usize {
@@ -43,7 +47,13 @@ impl AreaResampler {
     }
 
     /// `output[j · output_stride] = Σ_i w_ji · input[i · input_stride]`.
-    pub fn apply_strided(&self, input: &[f32], input_stride: usize, output: &mut [f32], output_stride: usize) {
+    pub fn apply_strided(
+        &self,
+        input: &[f32],
+        input_stride: usize,
+        output: &mut [f32],
+        output_stride: usize,
+    ) {
         for (j, (first, weights)) in self.taps.iter().enumerate() {
             let mut acc = 0.0f32;
             for (k, w) in weights.iter().enumerate() {
@@ -70,7 +80,10 @@ pub struct GaussianSmoother {
 impl GaussianSmoother {
     pub fn new(sigma_bins: f64) -> GaussianSmoother {
         if sigma_bins <= 0.0 {
-            return GaussianSmoother { kernel: vec![1.0], half: 0 };
+            return GaussianSmoother {
+                kernel: vec![1.0],
+                half: 0,
+            };
         }
         let half = (3.0 * sigma_bins).ceil() as usize;
         let kernel = (0..=2 * half)
@@ -137,7 +150,10 @@ mod tests {
         let r = AreaResampler::new(5, 2);
         let mut out = [0.0; 2];
         r.apply(&[1.0, 1.0, 4.0, 2.0, 2.0], &mut out);
-        assert!((out[0] - 1.6).abs() < 1e-6 && (out[1] - 2.4).abs() < 1e-6, "{out:?}");
+        assert!(
+            (out[0] - 1.6).abs() < 1e-6 && (out[1] - 2.4).abs() < 1e-6,
+            "{out:?}"
+        );
         // Upsampling keeps values.
         let r = AreaResampler::new(2, 4);
         let mut out = [0.0; 4];
@@ -157,7 +173,12 @@ mod tests {
         let mut scratch = vec![0.0; 21];
         g.apply_strided(&mut impulse, 21, 1, &mut scratch);
         let sum: f32 = impulse.iter().sum();
-        let var: f32 = impulse.iter().enumerate().map(|(i, v)| v * (i as f32 - 10.0).powi(2)).sum::<f32>() / sum;
+        let var: f32 = impulse
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v * (i as f32 - 10.0).powi(2))
+            .sum::<f32>()
+            / sum;
         assert!((sum - 1.0).abs() < 1e-5);
         // Variance of the truncated sampled Gaussian (±3σ) is within 3 % of σ² = 1.
         assert!((var - 1.0).abs() < 0.03, "variance {var}");

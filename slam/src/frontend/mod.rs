@@ -109,14 +109,20 @@ impl RangeGain {
     fn validate(&self, field: &str) -> Result<(), SlamError> {
         match *self {
             RangeGain::None => Ok(()),
-            RangeGain::Power { exponent, reference_range_m } => {
+            RangeGain::Power {
+                exponent,
+                reference_range_m,
+            } => {
                 finite(exponent, &format!("{field}.exponent"))?;
                 positive(reference_range_m, &format!("{field}.reference_range_m"))
             }
             RangeGain::DecibelsPerMetre { db_per_m } => {
                 finite(db_per_m, &format!("{field}.db_per_m"))?;
                 if db_per_m.abs() > 100.0 {
-                    return Err(config_error(&format!("{field}.db_per_m"), "must be within ±100 dB/m"));
+                    return Err(config_error(
+                        &format!("{field}.db_per_m"),
+                        "must be within ±100 dB/m",
+                    ));
                 }
                 Ok(())
             }
@@ -127,15 +133,24 @@ impl RangeGain {
     pub fn gain(&self, range_m: f64) -> f64 {
         match *self {
             RangeGain::None => 1.0,
-            RangeGain::Power { exponent, reference_range_m } => {
-                (range_m.max(reference_range_m) / reference_range_m).powf(exponent)
+            RangeGain::Power {
+                exponent,
+                reference_range_m,
+            } => (range_m.max(reference_range_m) / reference_range_m).powf(exponent),
+            RangeGain::DecibelsPerMetre { db_per_m } => {
+                10f64.powf(db_per_m * range_m.max(0.0) / 20.0)
             }
-            RangeGain::DecibelsPerMetre { db_per_m } => 10f64.powf(db_per_m * range_m.max(0.0) / 20.0),
         }
     }
 
     /// Gain per sample `start..end` of a sensor (None when the gain is 1 everywhere).
-    fn per_sample(&self, info: &SensorInfo, speed_m_per_s: f64, start: usize, end: usize) -> Option<Vec<f32>> {
+    fn per_sample(
+        &self,
+        info: &SensorInfo,
+        speed_m_per_s: f64,
+        start: usize,
+        end: usize,
+    ) -> Option<Vec<f32>> {
         if *self == RangeGain::None {
             return None;
         }
@@ -167,7 +182,9 @@ impl Normalisation {
         }
         if self == Normalisation::ZeroMeanUnitEnergy {
             let mean = values.iter().map(|&v| v as f64).sum::<f64>() / values.len() as f64;
-            values.iter_mut().for_each(|v| *v = (*v as f64 - mean) as f32);
+            values
+                .iter_mut()
+                .for_each(|v| *v = (*v as f64 - mean) as f32);
         }
         if self != Normalisation::None {
             let energy = values.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>();
@@ -197,18 +214,33 @@ impl FrontEnd {
     pub fn new(config: &FrontEndConfig, header: &DatasetHeader) -> Result<FrontEnd, SlamError> {
         config.validate()?;
         let name = config.sensor();
-        let sensor_index = header.sensors.iter().position(|s| s.name == name).ok_or_else(|| {
-            let known: Vec<&str> = header.sensors.iter().map(|s| s.name.as_str()).collect();
-            config_error("frontend.sensor", &format!("no sensor named {name:?} in the dataset (it has {known:?})"))
-        })?;
+        let sensor_index = header
+            .sensors
+            .iter()
+            .position(|s| s.name == name)
+            .ok_or_else(|| {
+                let known: Vec<&str> = header.sensors.iter().map(|s| s.name.as_str()).collect();
+                config_error(
+                    "frontend.sensor",
+                    &format!("no sensor named {name:?} in the dataset (it has {known:?})"),
+                )
+            })?;
         let sensor = header.sensors[sensor_index].clone();
         check_sensor(&sensor)?;
         let kind = match config {
-            FrontEndConfig::RadarSpectrogram(c) => Kind::Radar(spectrogram::RadarSpectrogram::new(c, &sensor)?),
-            FrontEndConfig::SonarCochleogram(c) => Kind::Sonar(cochleogram::SonarCochleogram::new(c, &sensor)?),
+            FrontEndConfig::RadarSpectrogram(c) => {
+                Kind::Radar(spectrogram::RadarSpectrogram::new(c, &sensor)?)
+            }
+            FrontEndConfig::SonarCochleogram(c) => {
+                Kind::Sonar(cochleogram::SonarCochleogram::new(c, &sensor)?)
+            }
             FrontEndConfig::RawWaveform(c) => Kind::Raw(waveform::RawWaveform::new(c, &sensor)?),
         };
-        Ok(FrontEnd { sensor_index, sensor, kind })
+        Ok(FrontEnd {
+            sensor_index,
+            sensor,
+            kind,
+        })
     }
 
     /// The template of one frame (see [`FrontEnd::template_shape`] for its layout).
@@ -254,14 +286,20 @@ impl FrontEnd {
 }
 
 pub(crate) fn config_error(field: &str, message: &str) -> SlamError {
-    SlamError::Config { field: field.to_string(), message: message.to_string() }
+    SlamError::Config {
+        field: field.to_string(),
+        message: message.to_string(),
+    }
 }
 
 pub(crate) fn positive(value: f64, field: &str) -> Result<(), SlamError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(config_error(field, &format!("must be a finite number > 0 (is {value})")))
+        Err(config_error(
+            field,
+            &format!("must be a finite number > 0 (is {value})"),
+        ))
     }
 }
 
@@ -277,14 +315,20 @@ pub(crate) fn at_least(value: usize, min: usize, field: &str) -> Result<(), Slam
     if value >= min {
         Ok(())
     } else {
-        Err(config_error(field, &format!("must be ≥ {min} (is {value})")))
+        Err(config_error(
+            field,
+            &format!("must be ≥ {min} (is {value})"),
+        ))
     }
 }
 
 fn check_sensor(info: &SensorInfo) -> Result<(), SlamError> {
     let field = format!("sensors[{}]", info.name);
     if !(info.fs_hz.is_finite() && info.fs_hz > 0.0) {
-        return Err(config_error(&format!("{field}.fs_hz"), &format!("must be > 0 (is {})", info.fs_hz)));
+        return Err(config_error(
+            &format!("{field}.fs_hz"),
+            &format!("must be > 0 (is {})", info.fs_hz),
+        ));
     }
     if !info.t0_s.is_finite() {
         return Err(config_error(&format!("{field}.t0_s"), "must be finite"));
@@ -317,7 +361,10 @@ pub(crate) fn range_window(
         let min_m = sample_range_m(info, speed_m_per_s, 0);
         return Err(config_error(
             &format!("{field_prefix}.range_min_m"),
-            &format!("{range_min_m} m is before the first sample of sensor {:?} (at {min_m:.3} m)", info.name),
+            &format!(
+                "{range_min_m} m is before the first sample of sensor {:?} (at {min_m:.3} m)",
+                info.name
+            ),
         ));
     }
     if last > (info.samples - 1) as f64 + 1e-6 {
@@ -335,15 +382,21 @@ pub(crate) fn range_window(
 }
 
 /// The echo block of `sensor_index` in `frame`, after checking its shape and values.
-fn checked_block<'a>(frame: &'a Frame, sensor_index: usize, info: &SensorInfo) -> Result<&'a EchoBlock, SlamError> {
+fn checked_block<'a>(
+    frame: &'a Frame,
+    sensor_index: usize,
+    info: &SensorInfo,
+) -> Result<&'a EchoBlock, SlamError> {
     let bad = |message: String| SlamError::BadFrame {
         index: frame.index,
         message: format!("sensor {:?}: {message}", info.name),
     };
-    let block = frame
-        .echoes
-        .get(sensor_index)
-        .ok_or_else(|| bad(format!("missing echo block (frame has {} blocks)", frame.echoes.len())))?;
+    let block = frame.echoes.get(sensor_index).ok_or_else(|| {
+        bad(format!(
+            "missing echo block (frame has {} blocks)",
+            frame.echoes.len()
+        ))
+    })?;
     if block.data.is_empty() || block.channels == 0 || block.samples == 0 {
         return Err(bad("empty echo block".to_string()));
     }
@@ -377,7 +430,13 @@ pub(crate) mod test_support {
     //! Synthetic sensors and frames for the front-end tests and benchmarks.
     use crate::dataset::{DatasetHeader, EchoBlock, Frame, Odometry, SensorInfo};
 
-    pub fn sensor(name: &str, fs_hz: f64, channels: usize, samples: usize, centres_hz: Vec<f64>) -> SensorInfo {
+    pub fn sensor(
+        name: &str,
+        fs_hz: f64,
+        channels: usize,
+        samples: usize,
+        centres_hz: Vec<f64>,
+    ) -> SensorInfo {
         SensorInfo {
             name: name.to_string(),
             kind: name.to_string(),
@@ -432,21 +491,38 @@ mod tests {
     #[test]
     fn unknown_sensor_is_a_config_error() {
         let info = sensor("radar", 39e9, 1, 4096, vec![7.3e9]);
-        let err = FrontEnd::new(&FrontEndConfig::default(), &header(vec![info])).err().unwrap();
-        assert!(matches!(&err, SlamError::Config { field, .. } if field == "frontend.sensor"), "{err}");
+        let err = FrontEnd::new(&FrontEndConfig::default(), &header(vec![info]))
+            .err()
+            .unwrap();
+        assert!(
+            matches!(&err, SlamError::Config { field, .. } if field == "frontend.sensor"),
+            "{err}"
+        );
     }
 
     #[test]
     fn bad_frames_are_rejected_with_frame_and_sensor() {
         let (mut fe, info) = sonar_setup();
-        let good = EchoBlock { channels: 2, samples: info.samples, data: vec![0.0; 2 * info.samples] };
+        let good = EchoBlock {
+            channels: 2,
+            samples: info.samples,
+            data: vec![0.0; 2 * info.samples],
+        };
         assert!(fe.template(&frame(0, vec![good.clone()])).is_ok());
         let mut nan = good.clone();
         nan.data[info.samples + 7] = f32::NAN;
-        let wrong_shape = EchoBlock { channels: 1, samples: info.samples, data: vec![0.0; info.samples] };
+        let wrong_shape = EchoBlock {
+            channels: 1,
+            samples: info.samples,
+            data: vec![0.0; info.samples],
+        };
         let empty = EchoBlock::default();
         for (index, block, needle) in [
-            (3, Some(nan), "non-finite sample NaN in channel 1 at sample 7"),
+            (
+                3,
+                Some(nan),
+                "non-finite sample NaN in channel 1 at sample 7",
+            ),
             (4, Some(wrong_shape), "the header says 2 channels"),
             (5, Some(empty), "empty echo block"),
             (6, None, "missing echo block"),
@@ -455,7 +531,10 @@ mod tests {
             match fe.template(&frame(index, blocks)) {
                 Err(SlamError::BadFrame { index: i, message }) => {
                     assert_eq!(i, index);
-                    assert!(message.contains("\"sonar\"") && message.contains(needle), "{message}");
+                    assert!(
+                        message.contains("\"sonar\"") && message.contains(needle),
+                        "{message}"
+                    );
                 }
                 other => panic!("expected BadFrame, got {other:?}"),
             }
@@ -468,7 +547,10 @@ mod tests {
             FrontEndConfig::RadarSpectrogram(RadarSpectrogramConfig::default()),
             FrontEndConfig::SonarCochleogram(SonarCochleogramConfig::default()),
             FrontEndConfig::RawWaveform(RawWaveformConfig {
-                range_gain: RangeGain::Power { exponent: 2.0, reference_range_m: 1.0 },
+                range_gain: RangeGain::Power {
+                    exponent: 2.0,
+                    reference_range_m: 1.0,
+                },
                 ..RawWaveformConfig::default()
             }),
         ] {
@@ -476,35 +558,53 @@ mod tests {
             let back: FrontEndConfig = toml::from_str(&text).unwrap();
             assert_eq!(back, config, "{text}");
         }
-        let partial: FrontEndConfig = toml::from_str("kind = \"SonarCochleogram\"\nchannels = 8\n").unwrap();
+        let partial: FrontEndConfig =
+            toml::from_str("kind = \"SonarCochleogram\"\nchannels = 8\n").unwrap();
         match partial {
             FrontEndConfig::SonarCochleogram(c) => assert_eq!(c.channels, 8),
             other => panic!("{other:?}"),
         }
-        assert!(toml::from_str::<FrontEndConfig>("kind = \"SonarCochleogram\"\nchanels = 8\n").is_err());
+        assert!(
+            toml::from_str::<FrontEndConfig>("kind = \"SonarCochleogram\"\nchanels = 8\n").is_err()
+        );
     }
 
     #[test]
     fn invalid_values_name_their_field() {
-        let config = FrontEndConfig::SonarCochleogram(SonarCochleogramConfig { high_hz: 10e3, ..Default::default() });
+        let config = FrontEndConfig::SonarCochleogram(SonarCochleogramConfig {
+            high_hz: 10e3,
+            ..Default::default()
+        });
         let err = config.validate().err().unwrap();
         assert!(err.to_string().starts_with("frontend.high_hz"), "{err}");
         let info = sensor("sonar", 500e3, 2, 1000, vec![0.0, 0.0]);
-        let err = FrontEnd::new(&FrontEndConfig::default(), &header(vec![info])).err().unwrap();
+        let err = FrontEnd::new(&FrontEndConfig::default(), &header(vec![info]))
+            .err()
+            .unwrap();
         assert!(err.to_string().starts_with("frontend.range_max_m"), "{err}");
         let err = FrontEndConfig::RawWaveform(RawWaveformConfig {
-            range_gain: RangeGain::Power { exponent: 1.0, reference_range_m: 0.0 },
+            range_gain: RangeGain::Power {
+                exponent: 1.0,
+                reference_range_m: 0.0,
+            },
             ..Default::default()
         })
         .validate()
         .err()
         .unwrap();
-        assert!(err.to_string().starts_with("frontend.range_gain.reference_range_m"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("frontend.range_gain.reference_range_m"),
+            "{err}"
+        );
     }
 
     #[test]
     fn range_gain_follows_its_law() {
-        let power = RangeGain::Power { exponent: 2.0, reference_range_m: 0.5 };
+        let power = RangeGain::Power {
+            exponent: 2.0,
+            reference_range_m: 0.5,
+        };
         assert_eq!(power.gain(0.1), 1.0);
         assert!((power.gain(2.0) - 16.0).abs() < 1e-12);
         let db = RangeGain::DecibelsPerMetre { db_per_m: 3.0 };

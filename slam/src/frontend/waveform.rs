@@ -3,7 +3,10 @@
 //! distant echoes. Here t is written as range, w = k·r with r = c·t/2, so k is per metre.
 
 use super::image::AreaResampler;
-use super::{at_least, config_error, finite, positive, range_window, sample_range_m, Normalisation, RangeGain, SPEED_OF_LIGHT_M_PER_S};
+use super::{
+    config_error, finite, positive, range_window, sample_range_m, Normalisation, RangeGain,
+    SPEED_OF_LIGHT_M_PER_S,
+};
 use crate::dataset::{EchoBlock, SensorInfo};
 use crate::error::SlamError;
 use rustfft::num_complex::Complex;
@@ -76,12 +79,21 @@ impl Default for RawWaveformConfig {
 
 impl RawWaveformConfig {
     pub fn validate(&self) -> Result<(), SlamError> {
-        positive(self.propagation_speed_m_per_s, "frontend.propagation_speed_m_per_s")?;
+        positive(
+            self.propagation_speed_m_per_s,
+            "frontend.propagation_speed_m_per_s",
+        )?;
         if !(self.range_min_m.is_finite() && self.range_min_m >= 0.0) {
-            return Err(config_error("frontend.range_min_m", "must be finite and ≥ 0"));
+            return Err(config_error(
+                "frontend.range_min_m",
+                "must be finite and ≥ 0",
+            ));
         }
         if !(self.range_max_m.is_finite() && self.range_max_m > self.range_min_m) {
-            return Err(config_error("frontend.range_max_m", "must be finite and > range_min_m"));
+            return Err(config_error(
+                "frontend.range_max_m",
+                "must be finite and > range_min_m",
+            ));
         }
         if let RawSignal::RectifiedLowpass { cutoff_hz } = self.signal {
             positive(cutoff_hz, "frontend.signal.cutoff_hz")?;
@@ -114,23 +126,45 @@ pub(super) struct RawWaveform {
 impl RawWaveform {
     pub(super) fn new(config: &RawWaveformConfig, info: &SensorInfo) -> Result<Self, SlamError> {
         let c = config;
-        let (start, end) = range_window(info, c.propagation_speed_m_per_s, c.range_min_m, c.range_max_m, "frontend")?;
+        let (start, end) = range_window(
+            info,
+            c.propagation_speed_m_per_s,
+            c.range_min_m,
+            c.range_max_m,
+            "frontend",
+        )?;
         let len = end - start;
         if len < 2 {
-            return Err(config_error("frontend.range_max_m", "the range window holds fewer than 2 samples"));
+            return Err(config_error(
+                "frontend.range_max_m",
+                "the range window holds fewer than 2 samples",
+            ));
         }
         if c.output_samples > len {
             return Err(config_error(
                 "frontend.output_samples",
-                &format!("{} is more than the {len} samples of the range window", c.output_samples),
+                &format!(
+                    "{} is more than the {len} samples of the range window",
+                    c.output_samples
+                ),
             ));
         }
-        let out_len = if c.output_samples == 0 { len } else { c.output_samples };
-        let gain = c.range_gain.per_sample(info, c.propagation_speed_m_per_s, start, end);
+        let out_len = if c.output_samples == 0 {
+            len
+        } else {
+            c.output_samples
+        };
+        let gain = c
+            .range_gain
+            .per_sample(info, c.propagation_speed_m_per_s, start, end);
         let weight = (0..len)
             .map(|i| {
                 let r = sample_range_m(info, c.propagation_speed_m_per_s, start + i);
-                let w = if c.sensitivity_k_per_m > 0.0 { c.sensitivity_k_per_m * r } else { 1.0 };
+                let w = if c.sensitivity_k_per_m > 0.0 {
+                    c.sensitivity_k_per_m * r
+                } else {
+                    1.0
+                };
                 (w * gain.as_ref().map_or(1.0, |g| g[i] as f64)) as f32
             })
             .collect();
@@ -140,7 +174,9 @@ impl RawWaveform {
         } else {
             None
         };
-        let scratch_len = fft.as_ref().map_or(0, |(f, i)| f.get_inplace_scratch_len().max(i.get_inplace_scratch_len()));
+        let scratch_len = fft.as_ref().map_or(0, |(f, i)| {
+            f.get_inplace_scratch_len().max(i.get_inplace_scratch_len())
+        });
         let cutoff_hz = match c.signal {
             RawSignal::RectifiedLowpass { cutoff_hz } => cutoff_hz,
             _ => 0.0,
@@ -153,7 +189,8 @@ impl RawWaveform {
             len,
             out_len,
             weight,
-            lowpass_alpha: (1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz / info.fs_hz).exp()) as f32,
+            lowpass_alpha: (1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz / info.fs_hz).exp())
+                as f32,
             decimate: (out_len != len).then(|| AreaResampler::new(len, out_len)),
             spectrum: vec![Complex::default(); if fft.is_some() { len } else { 0 }],
             fft_scratch: vec![Complex::default(); scratch_len],
@@ -169,7 +206,8 @@ impl RawWaveform {
     pub(super) fn run(&mut self, block: &EchoBlock, out: &mut [f32]) {
         let len = self.len;
         for ch in 0..self.channels {
-            let samples = &block.data[ch * self.samples + self.start..ch * self.samples + self.start + len];
+            let samples =
+                &block.data[ch * self.samples + self.start..ch * self.samples + self.start + len];
             match (&self.config.signal, &self.fft) {
                 (RawSignal::Envelope, Some((forward, inverse))) => {
                     for (z, &x) in self.spectrum.iter_mut().zip(samples) {
@@ -188,7 +226,8 @@ impl RawWaveform {
                     }
                     inverse.process_with_scratch(&mut self.spectrum, &mut self.fft_scratch);
                     let scale = 1.0 / len as f32;
-                    for ((w, z), &g) in self.window.iter_mut().zip(&self.spectrum).zip(&self.weight) {
+                    for ((w, z), &g) in self.window.iter_mut().zip(&self.spectrum).zip(&self.weight)
+                    {
                         *w = z.norm() * scale * g;
                     }
                 }
@@ -227,17 +266,36 @@ mod tests {
         let fs = 39e9;
         let samples = 4096;
         let info = sensor("radar", fs, 1, samples, vec![7.3e9]);
-        let config = RawWaveformConfig { range_min_m: 0.0, range_max_m: 15.0, output_samples: 0, ..Default::default() };
-        let mut fe = FrontEnd::new(&FrontEndConfig::RawWaveform(config), &header(vec![info.clone()])).unwrap();
+        let config = RawWaveformConfig {
+            range_min_m: 0.0,
+            range_max_m: 15.0,
+            output_samples: 0,
+            ..Default::default()
+        };
+        let mut fe = FrontEnd::new(
+            &FrontEndConfig::RawWaveform(config),
+            &header(vec![info.clone()]),
+        )
+        .unwrap();
         let centre = 2000.0;
         let width = 60.0;
         let data: Vec<f32> = (0..samples)
             .map(|n| {
                 let x = (n as f64 - centre) / width;
-                ((-0.5 * x * x).exp() * (2.0 * std::f64::consts::PI * 7.3e9 * n as f64 / fs).cos()) as f32
+                ((-0.5 * x * x).exp() * (2.0 * std::f64::consts::PI * 7.3e9 * n as f64 / fs).cos())
+                    as f32
             })
             .collect();
-        let t = fe.template(&frame(0, vec![EchoBlock { channels: 1, samples, data }])).unwrap();
+        let t = fe
+            .template(&frame(
+                0,
+                vec![EchoBlock {
+                    channels: 1,
+                    samples,
+                    data,
+                }],
+            ))
+            .unwrap();
         let (_, cols) = fe.template_shape();
         for n in (1500..2500).step_by(50) {
             if n >= cols {
@@ -246,14 +304,22 @@ mod tests {
             let x = (n as f64 - centre) / width;
             let range = sample_range_m(&info, SPEED_OF_LIGHT_M_PER_S, n);
             let expected = (-0.5 * x * x).exp() * range;
-            assert!((t.values[n] as f64 - expected).abs() < 1e-3 * range.max(1.0), "sample {n}: {} vs {expected}", t.values[n]);
+            assert!(
+                (t.values[n] as f64 - expected).abs() < 1e-3 * range.max(1.0),
+                "sample {n}: {} vs {expected}",
+                t.values[n]
+            );
         }
     }
 
     #[test]
     fn decimated_shape() {
         let info = sensor("radar", 39e9, 3, 4096, vec![6.4e9, 7.3e9, 7.8e9]);
-        let fe = FrontEnd::new(&FrontEndConfig::RawWaveform(Default::default()), &header(vec![info])).unwrap();
+        let fe = FrontEnd::new(
+            &FrontEndConfig::RawWaveform(Default::default()),
+            &header(vec![info]),
+        )
+        .unwrap();
         assert_eq!(fe.template_shape(), (3, 256));
     }
 }

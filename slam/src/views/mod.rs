@@ -1,1 +1,751 @@
-//! (in progress)
+//! Local view cells: the store of local view templates and the matching of each new template against
+//! all stored ones (RatSLAM's `LocalViewMatch`). A template that matches none is stored as a new view.
+//!
+//! Matchers ([`MatcherConfig`]):
+//! - `Euclidean` (BatSLAM eq. 12–13): d_i = |VT_cur − VT_i|; a match when min d_i ≤ τ = a_t·RMS(d_i).
+//! - `Takeuchi` (Takeuchi et al. §3): E_ij = η·Σ_t (w_t f_it − w_t f_jt)², η = 1/min(Σ(w f_i)², Σ(w f_j)²);
+//!   candidates within ε of the minimum; a match only if their stored positions are not spread out.
+//! - `MeanAbsoluteDifference` (OpenRatSLAM): minimum over small column shifts of the mean |a − b|.
+//!
+//! Searches are exact. They scan a coarse index (an orthogonal projection, see `store`) whose distances
+//! bound the exact ones from below, then compute exact distances in increasing order of the bound until
+//! the bound exceeds what could still matter (the best distance, or the threshold for candidates).
+
+mod store;
+
+use crate::error::SlamError;
+use crate::frontend::Template;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use store::TemplateStore;
+
+/// How templates are compared and when a new view is stored (TOML/JSON: `kind = "..."`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+pub enum MatcherConfig {
+    /// BatSLAM eq. 12–13. `distance` is the Euclidean distance. With one template stored τ = a_t·d_1, so
+    /// the second view matches only if it is identical to the first; in general a view matches when it
+    /// is markedly closer (factor a_t) to its nearest template than the RMS distance to all of them.
+    Euclidean {
+        /// Scale a_t of the adaptive threshold τ = a_t · RMS of all distances (BatSLAM: 0.5).
+        #[serde(default = "default_adaptive_threshold")]
+        adaptive_threshold: f64,
+    },
+    /// Takeuchi et al. `distance` is E_ij (dimensionless; 0 for identical templates, ≈ 2 for unrelated
+    /// ones of equal energy).
+    Takeuchi {
+        /// Tolerance ε: templates with E ≤ E_min + ε are candidates (the seed's value reads ".05").
+        #[serde(default = "default_epsilon")]
+        epsilon: f64,
+        /// Largest accepted variance of the candidates' stored positions, Σ|x − x̄|²/K (m²).
+        #[serde(default = "default_variance_limit_m2")]
+        variance_limit_m2: f64,
+        /// Largest E_min that can match at all (above it the place is new).
+        #[serde(default = "default_max_distance")]
+        max_distance: f64,
+        /// Sensitivity weight w_t = k·(t + 1), t the column within a row, applied by the matcher; 0 = off
+        /// (the RawWaveform front-end applies w_t itself).
+        #[serde(default)]
+        k_per_sample: f64,
+        /// Values per template row for `k_per_sample` (0: the whole template is one row).
+        #[serde(default)]
+        row_length: usize,
+    },
+    /// OpenRatSLAM. `distance` = √D · min over shifts s ∈ [−max_shift, max_shift] of the mean |a_t − b_{t+s}|
+    /// over the overlapping columns of every row (D = values per template): for unit-energy templates
+    /// this is the mean absolute difference in units of the per-value RMS, so one threshold suits any
+    /// template size.
+    MeanAbsoluteDifference {
+        /// A match when the distance is ≤ this (OpenRatSLAM's vt_match_threshold, in the units above).
+        #[serde(default = "default_mad_threshold")]
+        threshold: f64,
+        /// Largest column shift tried, both ways (OpenRatSLAM's vt_shift_match).
+        #[serde(default = "default_max_shift")]
+        max_shift: usize,
+        /// Values per template row (the shift moves columns within rows; 0: the whole template is one row).
+        /// Set it to `FrontEnd::template_shape().1`.
+        #[serde(default)]
+        row_length: usize,
+    },
+}
+
+fn default_adaptive_threshold() -> f64 {
+    0.5
+}
+fn default_epsilon() -> f64 {
+    0.05
+}
+fn default_variance_limit_m2() -> f64 {
+    0.3
+}
+fn default_max_distance() -> f64 {
+    0.5
+}
+fn default_mad_threshold() -> f64 {
+    0.25
+}
+fn default_max_shift() -> usize {
+    2
+}
+
+impl Default for MatcherConfig {
+    fn default() -> Self {
+        MatcherConfig::Euclidean {
+            adaptive_threshold: default_adaptive_threshold(),
+        }
+    }
+}
+
+/// Parameters of the local view cells.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LocalViewConfig {
+    /// How templates are compared and when a new view is stored.
+    pub matcher: MatcherConfig,
+    /// Target size of the coarse index (values per template; 0 = exhaustive search). Searches are exact
+    /// either way; the index only skips templates that provably cannot matter.
+    pub coarse_dims: usize,
+    /// Number of stored templates from which scans run in parallel (rayon; same results on any thread count).
+    pub parallel_min_templates: usize,
+    /// Most candidates reported per match (nearest first).
+    pub max_candidates: usize,
+}
+
+impl Default for LocalViewConfig {
+    fn default() -> Self {
+        LocalViewConfig {
+            matcher: MatcherConfig::default(),
+            coarse_dims: 64,
+            parallel_min_templates: 8192,
+            max_candidates: 16,
+        }
+    }
+}
+
+impl LocalViewConfig {
+    /// Checks every value; field paths start at `views`.
+    pub fn validate(&self) -> Result<(), SlamError> {
+        let bad = |field: &str, message: &str| {
+            Err(SlamError::Config {
+                field: format!("views.matcher.{field}"),
+                message: message.to_string(),
+            })
+        };
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        match self.matcher {
+            MatcherConfig::Euclidean { adaptive_threshold } => {
+                if !positive(adaptive_threshold) {
+                    return bad("adaptive_threshold", "must be a finite number > 0");
+                }
+            }
+            MatcherConfig::Takeuchi {
+                epsilon,
+                variance_limit_m2,
+                max_distance,
+                k_per_sample,
+                ..
+            } => {
+                if !(epsilon.is_finite() && epsilon >= 0.0) {
+                    return bad("epsilon", "must be finite and ≥ 0");
+                }
+                if !(variance_limit_m2.is_finite() && variance_limit_m2 >= 0.0) {
+                    return bad("variance_limit_m2", "must be finite and ≥ 0");
+                }
+                if !positive(max_distance) {
+                    return bad("max_distance", "must be a finite number > 0");
+                }
+                if !(k_per_sample.is_finite() && k_per_sample >= 0.0) {
+                    return bad("k_per_sample", "must be finite and ≥ 0");
+                }
+            }
+            MatcherConfig::MeanAbsoluteDifference {
+                threshold,
+                max_shift,
+                ..
+            } => {
+                if !positive(threshold) {
+                    return bad("threshold", "must be a finite number > 0");
+                }
+                if max_shift > 1000 {
+                    return bad("max_shift", "must be ≤ 1000 columns");
+                }
+            }
+        }
+        if self.max_candidates == 0 {
+            return Err(SlamError::Config {
+                field: "views.max_candidates".into(),
+                message: "must be ≥ 1".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of [`LocalViews::observe`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewMatch {
+    /// The matched view, or the new one when `is_new`.
+    pub view_id: usize,
+    /// Whether the template was stored as a new view.
+    pub is_new: bool,
+    /// The matcher's distance to the nearest stored view (before storing); +∞ for the very first view.
+    pub distance: f64,
+    /// Stored views within the matcher's acceptance (Euclidean: d ≤ τ; Takeuchi: E ≤ E_min + ε; MAD:
+    /// ≤ threshold), nearest first, at most `max_candidates`, as (view id, distance).
+    pub candidates: Vec<(usize, f64)>,
+}
+
+/// Working buffers reused between calls.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    query: Vec<f32>,
+    query_coarse: Vec<f32>,
+    bounds: Vec<f32>,
+    order: Vec<(f64, usize)>,
+    evaluated: Vec<(usize, f64)>,
+}
+
+/// The local view cells: every stored template, its position hint, and the matcher.
+#[derive(Clone, Debug)]
+pub struct LocalViews {
+    config: LocalViewConfig,
+    store: TemplateStore,
+    positions: Vec<Option<[f64; 2]>>,
+    /// Sensitivity weight per template value (Takeuchi `k_per_sample` > 0), else empty.
+    weights: Vec<f32>,
+    scratch: Scratch,
+}
+
+/// Relative slack on lower bounds, covering f32 rounding of the coarse and exact sums.
+const BOUND_SLACK: f64 = 1e-3;
+
+impl LocalViews {
+    pub fn new(config: &LocalViewConfig) -> Result<LocalViews, SlamError> {
+        config.validate()?;
+        Ok(LocalViews {
+            config: config.clone(),
+            store: TemplateStore::default(),
+            positions: Vec::new(),
+            weights: Vec::new(),
+            scratch: Scratch::default(),
+        })
+    }
+
+    pub fn config(&self) -> &LocalViewConfig {
+        &self.config
+    }
+
+    /// Number of stored views.
+    pub fn len(&self) -> usize {
+        self.store.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.store.len() == 0
+    }
+
+    /// Stored template `id` as matched (after the matcher's sensitivity weight, if any); panics if
+    /// `id ≥ len()`, like slice indexing.
+    pub fn template(&self, id: usize) -> &[f32] {
+        self.store.row(id)
+    }
+
+    /// Position hint stored with view `id` (m).
+    pub fn position(&self, id: usize) -> Option<[f64; 2]> {
+        self.positions[id]
+    }
+
+    /// Matches `template` against all stored views and stores it as a new view when none matches;
+    /// `position_hint_m` (e.g. the current map position) is stored with new views and used by the
+    /// Takeuchi matcher's variance check.
+    pub fn observe(
+        &mut self,
+        template: &Template,
+        position_hint_m: Option<[f64; 2]>,
+    ) -> Result<ViewMatch, SlamError> {
+        let found = self.recognise(template, position_hint_m)?;
+        if found.is_new {
+            let query = std::mem::take(&mut self.scratch.query);
+            self.store.push(&query[..self.store.dim]);
+            self.positions.push(position_hint_m);
+            self.scratch.query = query;
+        }
+        Ok(found)
+    }
+
+    /// Like [`LocalViews::observe`] but never stores (localisation against a fixed map): a template
+    /// that matches nothing gives `is_new` with `view_id` = `len()`, the id it would get.
+    pub fn recognise(
+        &mut self,
+        template: &Template,
+        position_hint_m: Option<[f64; 2]>,
+    ) -> Result<ViewMatch, SlamError> {
+        self.check(&template.values)?;
+        if self.store.dim == 0 {
+            self.start(template.values.len())?;
+        }
+        let mut query = std::mem::take(&mut self.scratch.query);
+        self.weighted_padded(&template.values, &mut query);
+        let result = self.match_query(&query, position_hint_m);
+        self.scratch.query = query;
+        result
+    }
+
+    /// Stores `template` as a new view without matching (e.g. to load a map built elsewhere); returns its id.
+    pub fn insert(
+        &mut self,
+        template: &Template,
+        position_hint_m: Option<[f64; 2]>,
+    ) -> Result<usize, SlamError> {
+        self.check(&template.values)?;
+        if self.store.dim == 0 {
+            self.start(template.values.len())?;
+        }
+        let mut query = std::mem::take(&mut self.scratch.query);
+        self.weighted_padded(&template.values, &mut query);
+        self.store.push(&query[..self.store.dim]);
+        self.positions.push(position_hint_m);
+        self.scratch.query = query;
+        Ok(self.store.len() - 1)
+    }
+
+    fn match_query(
+        &mut self,
+        query: &[f32],
+        hint: Option<[f64; 2]>,
+    ) -> Result<ViewMatch, SlamError> {
+        let dim = self.store.dim;
+        let max_candidates = self.config.max_candidates;
+        if self.store.len() == 0 {
+            return Ok(self.new_view(f64::INFINITY, Vec::new()));
+        }
+        let query_norm_sq: f64 = query[..dim].iter().map(|&v| (v as f64) * (v as f64)).sum();
+        match self.config.matcher.clone() {
+            MatcherConfig::Euclidean { adaptive_threshold } => {
+                // BatSLAM eq. 13: τ = a_t · √(Σ d_i² / n_VT).
+                let n = self.store.len() as f64;
+                let tau = adaptive_threshold
+                    * (self.store.sum_sq_distances(&query[..dim], query_norm_sq) / n).sqrt();
+                let tau_sq = tau * tau;
+                let (best, best_sq) = search(
+                    &self.store,
+                    &mut self.scratch,
+                    self.config.parallel_min_templates,
+                    query,
+                    |_, d_sq| d_sq,
+                    |best| best.max(tau_sq),
+                );
+                let candidates =
+                    self.candidates(|d_sq| (d_sq <= tau_sq).then(|| d_sq.sqrt()), max_candidates);
+                let distance = best_sq.sqrt();
+                if distance <= tau {
+                    Ok(ViewMatch {
+                        view_id: best,
+                        is_new: false,
+                        distance,
+                        candidates,
+                    })
+                } else {
+                    Ok(self.new_view(distance, candidates))
+                }
+            }
+            MatcherConfig::Takeuchi {
+                epsilon,
+                variance_limit_m2,
+                max_distance,
+                ..
+            } => {
+                let norms = &self.store.norm_sq;
+                let (best, e_min) = search(
+                    &self.store,
+                    &mut self.scratch,
+                    self.config.parallel_min_templates,
+                    query,
+                    |i, d_sq| takeuchi_e(d_sq, query_norm_sq, norms[i]),
+                    |best| best + epsilon,
+                );
+                let within = e_min + epsilon;
+                let mut candidates = self.candidates(|e| (e <= within).then_some(e), usize::MAX);
+                let accepted = e_min <= max_distance && {
+                    let known: Vec<[f64; 2]> = candidates
+                        .iter()
+                        .filter_map(|&(i, _)| self.positions[i])
+                        .collect();
+                    position_variance_m2(&known) <= variance_limit_m2
+                };
+                candidates.truncate(max_candidates);
+                if accepted {
+                    Ok(ViewMatch {
+                        view_id: best,
+                        is_new: false,
+                        distance: e_min,
+                        candidates,
+                    })
+                } else {
+                    Ok(self.new_view(e_min, candidates))
+                }
+            }
+            MatcherConfig::MeanAbsoluteDifference {
+                threshold,
+                max_shift,
+                row_length,
+            } => {
+                let distances = self.mad_distances(&query[..dim], max_shift, row_length);
+                let (best, distance) = argmin(&distances);
+                self.scratch.evaluated.clear();
+                self.scratch
+                    .evaluated
+                    .extend(distances.iter().copied().enumerate());
+                let candidates = self.candidates(|d| (d <= threshold).then_some(d), max_candidates);
+                if distance <= threshold {
+                    Ok(ViewMatch {
+                        view_id: best,
+                        is_new: false,
+                        distance,
+                        candidates,
+                    })
+                } else {
+                    Ok(self.new_view(distance, candidates))
+                }
+            }
+        }
+    }
+
+    /// The evaluated views that `accept` maps to a distance, nearest first (ties: lower id), at most `max`.
+    fn candidates(&self, accept: impl Fn(f64) -> Option<f64>, max: usize) -> Vec<(usize, f64)> {
+        let mut out: Vec<(usize, f64)> = self
+            .scratch
+            .evaluated
+            .iter()
+            .filter_map(|&(i, v)| accept(v).map(|d| (i, d)))
+            .collect();
+        out.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        out.truncate(max);
+        out
+    }
+
+    /// The outcome "new view" (its id is the next free one).
+    fn new_view(&self, distance: f64, candidates: Vec<(usize, f64)>) -> ViewMatch {
+        ViewMatch {
+            view_id: self.store.len(),
+            is_new: true,
+            distance,
+            candidates,
+        }
+    }
+
+    /// The matcher's distance from `template` to every stored view, by id (for similarity plots); empty
+    /// when the template's length differs from the stored ones or no view is stored.
+    pub fn distances_to(&self, template: &Template) -> Vec<f64> {
+        let dim = self.store.dim;
+        if dim == 0 || template.values.len() != dim {
+            return Vec::new();
+        }
+        let mut query = Vec::new();
+        self.weighted_padded(&template.values, &mut query);
+        let query_norm_sq: f64 = query[..dim].iter().map(|&v| (v as f64) * (v as f64)).sum();
+        let parallel_min = self.config.parallel_min_templates;
+        match self.config.matcher {
+            MatcherConfig::Euclidean { .. } | MatcherConfig::Takeuchi { .. } => {
+                let mut sq = Vec::new();
+                self.store.exact_sq_distances(&query, &mut sq, parallel_min);
+                let takeuchi = matches!(self.config.matcher, MatcherConfig::Takeuchi { .. });
+                sq.iter()
+                    .enumerate()
+                    .map(|(i, &d)| {
+                        if takeuchi {
+                            takeuchi_e(d as f64, query_norm_sq, self.store.norm_sq[i])
+                        } else {
+                            (d as f64).sqrt()
+                        }
+                    })
+                    .collect()
+            }
+            MatcherConfig::MeanAbsoluteDifference {
+                max_shift,
+                row_length,
+                ..
+            } => self.mad_distances(&query[..dim], max_shift, row_length),
+        }
+    }
+
+    /// OpenRatSLAM-style distance of `query` to every view: √D · min over shifts of the mean |a − b|.
+    fn mad_distances(&self, query: &[f32], max_shift: usize, row_length: usize) -> Vec<f64> {
+        let dim = self.store.dim;
+        let row = if row_length == 0 { dim } else { row_length };
+        let shift_max = max_shift.min(row - 1);
+        let one = |i: usize| -> f64 {
+            let stored = self.store.row(i);
+            let mut best = f64::INFINITY;
+            for s in -(shift_max as isize)..=shift_max as isize {
+                let overlap = row - s.unsigned_abs();
+                let (qa, sb) = if s >= 0 {
+                    (0, s as usize)
+                } else {
+                    ((-s) as usize, 0)
+                };
+                let mut sum = 0.0f64;
+                for r in (0..dim).step_by(row) {
+                    sum += store::abs_diff_sum(
+                        &query[r + qa..r + qa + overlap],
+                        &stored[r + sb..r + sb + overlap],
+                    ) as f64;
+                }
+                best = best.min(sum / ((dim / row) * overlap) as f64);
+            }
+            best * (dim as f64).sqrt()
+        };
+        let n = self.store.len();
+        if n >= self.config.parallel_min_templates {
+            (0..n).into_par_iter().map(one).collect()
+        } else {
+            (0..n).map(one).collect()
+        }
+    }
+
+    fn check(&self, values: &[f32]) -> Result<(), SlamError> {
+        let bad = |message: String| SlamError::Config {
+            field: "views.template".to_string(),
+            message,
+        };
+        if values.is_empty() {
+            return Err(bad("empty template".to_string()));
+        }
+        if self.store.dim != 0 && values.len() != self.store.dim {
+            return Err(bad(format!(
+                "template has {} values, the stored ones {}",
+                values.len(),
+                self.store.dim
+            )));
+        }
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(bad(format!("non-finite value {} at index {i}", values[i])));
+        }
+        Ok(())
+    }
+
+    /// Fixes the template length at the first template: plans the coarse index and weights.
+    fn start(&mut self, dim: usize) -> Result<(), SlamError> {
+        let row_of = |row_length: usize, field: &str| -> Result<usize, SlamError> {
+            if row_length == 0 {
+                return Ok(dim);
+            }
+            if dim % row_length != 0 {
+                return Err(SlamError::Config {
+                    field: format!("views.matcher.{field}"),
+                    message: format!("{row_length} does not divide the template length {dim}"),
+                });
+            }
+            Ok(row_length)
+        };
+        match self.config.matcher {
+            MatcherConfig::Takeuchi {
+                k_per_sample,
+                row_length,
+                ..
+            } => {
+                let row = row_of(row_length, "row_length")?;
+                if k_per_sample > 0.0 {
+                    self.weights = (0..dim)
+                        .map(|i| (k_per_sample * ((i % row) + 1) as f64) as f32)
+                        .collect();
+                }
+            }
+            MatcherConfig::MeanAbsoluteDifference { row_length, .. } => {
+                row_of(row_length, "row_length")?;
+            }
+            MatcherConfig::Euclidean { .. } => {}
+        }
+        // The MAD matcher scans exhaustively (its shifts defeat the projection bound).
+        let coarse = if matches!(
+            self.config.matcher,
+            MatcherConfig::MeanAbsoluteDifference { .. }
+        ) {
+            0
+        } else {
+            self.config.coarse_dims
+        };
+        self.store.init(dim, coarse);
+        Ok(())
+    }
+
+    fn weighted_padded(&self, values: &[f32], out: &mut Vec<f32>) {
+        self.store.pad_into(values, out);
+        for (v, &w) in out.iter_mut().zip(&self.weights) {
+            *v *= w;
+        }
+    }
+}
+
+/// Exact nearest view under `value(i, |q − b_i|²)` (monotone in the squared distance for each i, and
+/// `value(i, lower bound)` a lower bound of it). Every view whose bound is ≤ `radius(best)` gets its
+/// exact value, recorded in `scratch.evaluated`. Ties go to the lower id.
+fn search(
+    store: &TemplateStore,
+    s: &mut Scratch,
+    parallel_min: usize,
+    query: &[f32],
+    value: impl Fn(usize, f64) -> f64,
+    radius: impl Fn(f64) -> f64,
+) -> (usize, f64) {
+    s.evaluated.clear();
+    if !store.has_coarse() {
+        store.exact_sq_distances(query, &mut s.bounds, parallel_min);
+        s.evaluated.extend(
+            s.bounds
+                .iter()
+                .enumerate()
+                .map(|(i, &d)| (i, value(i, d as f64))),
+        );
+        return argmin_pairs(&s.evaluated);
+    }
+    store.project_into(&query[..store.dim], &mut s.query_coarse);
+    store.coarse_sq_distances(&s.query_coarse, &mut s.bounds, parallel_min);
+    let lower = |i: usize, b: f32| value(i, (b as f64) * (1.0 - BOUND_SLACK));
+    // Seed with the template of smallest bound, then visit every bound ≤ radius(best), nearest first.
+    let mut seed = 0;
+    let mut seed_bound = f64::INFINITY;
+    for (i, &b) in s.bounds.iter().enumerate() {
+        let v = lower(i, b);
+        if v < seed_bound {
+            seed_bound = v;
+            seed = i;
+        }
+    }
+    let mut best = (
+        seed,
+        value(seed, store::sq_dist(query, store.padded_row(seed)) as f64),
+    );
+    s.evaluated.push(best);
+    let cutoff = radius(best.1);
+    s.order.clear();
+    s.order.extend(
+        s.bounds
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != seed)
+            .map(|(i, &b)| (lower(i, b), i))
+            .filter(|&(v, _)| v <= cutoff),
+    );
+    s.order
+        .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    for &(bound, i) in &s.order {
+        if bound > radius(best.1) {
+            break;
+        }
+        let v = value(i, store::sq_dist(query, store.padded_row(i)) as f64);
+        s.evaluated.push((i, v));
+        if v < best.1 || (v == best.1 && i < best.0) {
+            best = (i, v);
+        }
+    }
+    best
+}
+
+/// Takeuchi et al. E_ij = |a − b|² / min(|a|², |b|²) (0 when both are zero, +∞ when only one is).
+fn takeuchi_e(d_sq: f64, a_norm_sq: f64, b_norm_sq: f64) -> f64 {
+    let eta_inv = a_norm_sq.min(b_norm_sq);
+    if eta_inv > 0.0 {
+        d_sq / eta_inv
+    } else if d_sq == 0.0 {
+        0.0
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Σ|x − x̄|² / K of K positions (m²); 0 for none or one.
+pub fn position_variance_m2(positions: &[[f64; 2]]) -> f64 {
+    if positions.len() < 2 {
+        return 0.0;
+    }
+    let k = positions.len() as f64;
+    let mean = positions
+        .iter()
+        .fold([0.0, 0.0], |m, p| [m[0] + p[0] / k, m[1] + p[1] / k]);
+    positions
+        .iter()
+        .map(|p| (p[0] - mean[0]).powi(2) + (p[1] - mean[1]).powi(2))
+        .sum::<f64>()
+        / k
+}
+
+fn argmin(values: &[f64]) -> (usize, f64) {
+    values.iter().copied().enumerate().fold(
+        (0, f64::INFINITY),
+        |b, (i, v)| if v < b.1 { (i, v) } else { b },
+    )
+}
+
+fn argmin_pairs(pairs: &[(usize, f64)]) -> (usize, f64) {
+    pairs.iter().copied().fold(
+        (0, f64::INFINITY),
+        |b, (i, v)| if v < b.1 { (i, v) } else { b },
+    )
+}
+
+/// What is saved of the local views: the configuration and the templates with their positions; the
+/// coarse index and sums are rebuilt on loading.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LocalViewsState {
+    config: LocalViewConfig,
+    /// Values per template.
+    dim: usize,
+    /// All templates as stored, row after row (`len × dim`).
+    templates: Vec<f32>,
+    positions: Vec<Option<[f64; 2]>>,
+}
+
+#[derive(Serialize)]
+struct LocalViewsStateRef<'a> {
+    config: &'a LocalViewConfig,
+    dim: usize,
+    templates: Vec<f32>,
+    positions: &'a [Option<[f64; 2]>],
+}
+
+impl Serialize for LocalViews {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let templates = (0..self.len())
+            .flat_map(|i| self.store.row(i).iter().copied())
+            .collect();
+        LocalViewsStateRef {
+            config: &self.config,
+            dim: self.store.dim,
+            templates,
+            positions: &self.positions,
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for LocalViews {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let state = LocalViewsState::deserialize(deserializer)?;
+        let mut views = LocalViews::new(&state.config).map_err(D::Error::custom)?;
+        let n = state.positions.len();
+        if state.templates.len() != n * state.dim || (n > 0 && state.dim == 0) {
+            return Err(D::Error::custom(format!(
+                "local views: {} template values for {n} views of {} values",
+                state.templates.len(),
+                state.dim
+            )));
+        }
+        if state.templates.iter().any(|v| !v.is_finite()) {
+            return Err(D::Error::custom("local views: non-finite template value"));
+        }
+        if state.dim > 0 {
+            views.start(state.dim).map_err(D::Error::custom)?;
+            for row in state.templates.chunks_exact(state.dim) {
+                views.store.push(row);
+            }
+        }
+        views.positions = state.positions;
+        Ok(views)
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -2,9 +2,9 @@
 //! SLAM core, evaluate against ground truth and write reports. Each subcommand lives in `commands/`.
 
 mod commands;
+mod evaluation;
+mod output;
 mod report;
-#[cfg(feature = "rerun")]
-mod viz;
 
 use clap::{Parser, Subcommand};
 

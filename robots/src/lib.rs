@@ -2,8 +2,9 @@
 //! caster), masses and inertias, motor torque and speed limits, and named sensor mount frames.
 //!
 //! Main type: [`RobotModel`], built by [`RobotModel::from_urdf_str`], [`RobotModel::load`] or
-//! [`RobotModel::bundled`] (the robots in `robots/data/`: see [`bundled_names`]). Must never depend on
-//! physics, sensors or SLAM.
+//! [`RobotModel::bundled`] (the robots in `robots/data/`: see [`bundled_names`]);
+//! [`RobotDescription`] adds the full mass properties (every rigidly attached link lumped into one body,
+//! centres of mass, the right wheel). Must never depend on physics, sensors or SLAM.
 //!
 //! # URDF conventions
 //! - `base_link` is the root; it lies on the floor under the midpoint of the drive axle (x forward,
@@ -64,11 +65,9 @@ impl MountFrame {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Inertial {
     pub mass_kg: f64,
-    /// Diagonal of the inertia tensor (ixx, iyy, izz) in kg·m², in the link's `<inertial>` frame as written
-    /// in the URDF (the bundled robots have no off-diagonal terms).
+    /// Diagonal of the inertia tensor (ixx, iyy, izz) in kg·m², in the link's `<inertial>` frame as
+    /// written in the URDF (the bundled robots have no off-diagonal terms).
     pub inertia_diag_kg_m2: [f64; 3],
-    /// Centre of mass relative to base_link, metres (wheels: at zero joint angle).
-    pub com_m: [f64; 3],
 }
 
 /// Everything rigidly fixed to base_link (chassis, caster, mast, sensors) lumped into one rigid body.
@@ -80,6 +79,43 @@ pub struct BodyInertial {
     pub com_m: [f64; 3],
     /// Full inertia tensor about `com_m`, in base_link axes, kg·m² (parallel-axis sum of the links).
     pub inertia_kg_m2: [[f64; 3]; 3],
+}
+
+/// The full mass properties of a URDF beyond the drive model: centres of mass, the right wheel, and
+/// every rigidly attached link lumped into one body (the mast of a PatrolBot matters for tipping).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotDescription {
+    /// The drive model.
+    pub model: RobotModel,
+    /// Chassis, caster, mast and every other link fixed to base_link, lumped (wheels excluded).
+    pub body: BodyInertial,
+    /// Centre of mass of the `chassis` link relative to base_link, metres.
+    pub chassis_com_m: [f64; 3],
+    /// Centres of the wheels (left, right) relative to base_link, metres.
+    pub wheel_centres_m: [[f64; 3]; 2],
+    /// The right wheel's inertial (`model.wheel` is the left one).
+    pub right_wheel: Inertial,
+}
+
+impl RobotDescription {
+    /// Parses and validates URDF text; `source_name` (a file name) is quoted in every error.
+    pub fn from_urdf_str(text: &str, source_name: &str) -> Result<RobotDescription, RobotError> {
+        parse::robot_description(text, source_name)
+    }
+
+    /// One of the robots shipped in `robots/data/` (see [`bundled_names`]).
+    pub fn bundled(name: &str) -> Result<RobotDescription, RobotError> {
+        let text = RobotModel::bundled_urdf(name).ok_or_else(|| RobotError::UnknownRobot {
+            name: name.to_string(),
+            available: BUNDLED_NAMES.join(", "),
+        })?;
+        Self::from_urdf_str(text, &format!("robots/data/{name}.urdf"))
+    }
+
+    /// Mass of the whole robot (body and both wheels), kg.
+    pub fn total_mass_kg(&self) -> f64 {
+        self.body.mass_kg + self.model.wheel.mass_kg + self.right_wheel.mass_kg
+    }
 }
 
 /// A differential-drive robot.
@@ -95,14 +131,10 @@ pub struct RobotModel {
     /// Chassis box half extents (x, y, z) in metres, centred at `chassis_offset_m` from base_link.
     pub chassis_half_extents_m: [f64; 3],
     pub chassis_offset_m: [f64; 3],
-    /// The `chassis` link's own inertial.
+    /// The `chassis` link's own inertial (see [`RobotDescription::body`] for everything fixed to it).
     pub chassis: Inertial,
-    /// The left wheel's inertial (the right one is validated too and listed in `right_wheel`).
+    /// The left wheel's inertial (see [`RobotDescription::right_wheel`] for the right one).
     pub wheel: Inertial,
-    /// The right wheel's inertial.
-    pub right_wheel: Inertial,
-    /// Chassis, caster, mast and every other rigidly attached link lumped together (wheels excluded).
-    pub body: BodyInertial,
     /// Caster sphere radius and its contact position (x, y) relative to base_link.
     pub caster_radius_m: f64,
     pub caster_xy_m: [f64; 2],
@@ -133,7 +165,7 @@ pub fn bundled_names() -> &'static [&'static str] {
 impl RobotModel {
     /// Parses and validates URDF text; `source_name` (a file name) is quoted in every error.
     pub fn from_urdf_str(text: &str, source_name: &str) -> Result<RobotModel, RobotError> {
-        parse::robot_model(text, source_name)
+        parse::robot_description(text, source_name).map(|d| d.model)
     }
 
     /// Reads and validates a URDF file.
@@ -188,9 +220,10 @@ impl RobotModel {
         2.0 * self.max_speed_m_s() / self.track_m
     }
 
-    /// Mass of the whole robot (body and both wheels), kg.
+    /// Mass of the chassis and both wheels, kg (the left wheel's mass counted twice). For the mast,
+    /// caster and sensors too, see [`RobotDescription::total_mass_kg`].
     pub fn total_mass_kg(&self) -> f64 {
-        self.body.mass_kg + self.wheel.mass_kg + self.right_wheel.mass_kg
+        self.chassis.mass_kg + 2.0 * self.wheel.mass_kg
     }
 }
 

@@ -7,7 +7,8 @@ use urdf_rs::{Geometry, Joint, JointType, Link, Pose};
 
 use crate::transform::{dot, mat_mul, norm, transpose, Transform};
 use crate::{
-    BodyInertial, Inertial, MountFrame, RobotError, RobotModel, LEFT_WHEEL_JOINT, RIGHT_WHEEL_JOINT,
+    BodyInertial, Inertial, MountFrame, RobotDescription, RobotError, RobotModel, LEFT_WHEEL_JOINT,
+    RIGHT_WHEEL_JOINT,
 };
 
 const BASE_LINK: &str = "base_link";
@@ -47,7 +48,16 @@ struct Wheel {
     velocity_rad_s: f64,
 }
 
-pub(crate) fn robot_model(text: &str, source: &str) -> Result<RobotModel, RobotError> {
+/// The chassis box (half extents and centre in base_link, metres) and the chassis link's inertial with
+/// its centre of mass in base_link.
+struct Chassis {
+    half_extents_m: [f64; 3],
+    offset_m: [f64; 3],
+    inertial: Inertial,
+    com_m: [f64; 3],
+}
+
+pub(crate) fn robot_description(text: &str, source: &str) -> Result<RobotDescription, RobotError> {
     // urdf-rs wraps two XML parsers; guard against a panic on pathological input so callers always
     // get an error value.
     let parsed = std::panic::catch_unwind(|| urdf_rs::read_from_string(text));
@@ -231,7 +241,7 @@ impl<'a> Parser<'a> {
         }
     }
 
-    fn model(&self, robot: &urdf_rs::Robot) -> Result<RobotModel, RobotError> {
+    fn model(&self, robot: &urdf_rs::Robot) -> Result<RobotDescription, RobotError> {
         let left = self.wheel(LEFT_WHEEL_JOINT)?;
         let right = self.wheel(RIGHT_WHEEL_JOINT)?;
         if (left.radius_m - right.radius_m).abs() > RADIUS_MATCH_TOLERANCE_M {
@@ -281,7 +291,12 @@ impl<'a> Parser<'a> {
             ));
         }
 
-        let (chassis_half_extents_m, chassis_offset_m, chassis) = self.chassis()?;
+        let Chassis {
+            half_extents_m: chassis_half_extents_m,
+            offset_m: chassis_offset_m,
+            inertial: chassis,
+            com_m: chassis_com_m,
+        } = self.chassis()?;
         let (caster_radius_m, caster_xy_m) = self.caster()?;
         let body = self.body_inertial(robot)?;
         let mounts = self.mounts(robot);
@@ -291,7 +306,7 @@ impl<'a> Parser<'a> {
             robot.name.clone()
         };
 
-        Ok(RobotModel {
+        let model = RobotModel {
             name,
             wheel_radius_m: left.radius_m,
             wheel_width_m: left.width_m,
@@ -301,13 +316,18 @@ impl<'a> Parser<'a> {
             chassis_offset_m,
             chassis,
             wheel: left.inertial,
-            right_wheel: right.inertial,
-            body,
             caster_radius_m,
             caster_xy_m,
             max_wheel_torque_nm: left.effort_nm.min(right.effort_nm),
             max_wheel_speed_rad_s: left.velocity_rad_s.min(right.velocity_rad_s),
             mounts,
+        };
+        Ok(RobotDescription {
+            model,
+            body,
+            chassis_com_m,
+            wheel_centres_m: [left.centre_m, right.centre_m],
+            right_wheel: right.inertial,
         })
     }
 
@@ -398,7 +418,7 @@ impl<'a> Parser<'a> {
                 "the cylinder's axis (its z axis) must be along the wheel joint axis",
             ));
         }
-        let inertial = self.inertial(link_name, link)?.ok_or_else(|| {
+        let (inertial, _) = self.inertial(link_name, link)?.ok_or_else(|| {
             self.invalid(
                 format!("link[{link_name}]/inertial"),
                 "a wheel needs an inertial with mass > 0",
@@ -414,7 +434,7 @@ impl<'a> Parser<'a> {
         })
     }
 
-    fn chassis(&self) -> Result<([f64; 3], [f64; 3], Inertial), RobotError> {
+    fn chassis(&self) -> Result<Chassis, RobotError> {
         let link = self.link(CHASSIS_LINK)?;
         self.require_rigid(CHASSIS_LINK)?;
         let (element, geometry, origin) = shape(link, |g| matches!(g, Geometry::Box { .. }))
@@ -446,13 +466,18 @@ impl<'a> Parser<'a> {
                 "the chassis box must be aligned with base_link (no net rotation)",
             ));
         }
-        let inertial = self.inertial(CHASSIS_LINK, link)?.ok_or_else(|| {
+        let (inertial, com_m) = self.inertial(CHASSIS_LINK, link)?.ok_or_else(|| {
             self.invalid(
                 format!("link[{CHASSIS_LINK}]/inertial"),
                 "the chassis needs an inertial with mass > 0",
             )
         })?;
-        Ok((half_extents_m, box_pose.translation_m, inertial))
+        Ok(Chassis {
+            half_extents_m,
+            offset_m: box_pose.translation_m,
+            inertial,
+            com_m,
+        })
     }
 
     fn caster(&self) -> Result<(f64, [f64; 2]), RobotError> {
@@ -488,13 +513,23 @@ impl<'a> Parser<'a> {
     }
 
     /// A link's inertial, validated; `None` when the link has none (mass and inertia all zero).
-    fn inertial(&self, link_name: &str, link: &Link) -> Result<Option<Inertial>, RobotError> {
+    /// A link's inertial and its centre of mass in base_link, validated; `None` when the link has none
+    /// (mass and inertia all zero).
+    fn inertial(
+        &self,
+        link_name: &str,
+        link: &Link,
+    ) -> Result<Option<(Inertial, [f64; 3])>, RobotError> {
         Ok(self
             .inertial_tensor(link_name, link)?
-            .map(|(mass_kg, com_m, _, diag)| Inertial {
-                mass_kg,
-                inertia_diag_kg_m2: diag,
-                com_m,
+            .map(|(mass_kg, com_m, _, diag)| {
+                (
+                    Inertial {
+                        mass_kg,
+                        inertia_diag_kg_m2: diag,
+                    },
+                    com_m,
+                )
             }))
     }
 

@@ -59,21 +59,18 @@ fn pioneer_has_the_numbers_of_its_urdf() {
     assert_vec(&p.chassis_offset_m, &[-0.03, 0.0, 0.145]);
     assert!(close(p.chassis.mass_kg, 9.0));
     assert_vec(&p.chassis.inertia_diag_kg_m2, &[0.072375, 0.153975, 0.183]);
-    assert_vec(&p.chassis.com_m, &[-0.03, 0.0, 0.145]);
     assert!(close(p.wheel.mass_kg, 0.5));
     assert_vec(
         &p.wheel.inertia_diag_kg_m2,
         &[0.00128032291667, 0.0023765625, 0.00128032291667],
     );
-    assert_vec(&p.wheel.com_m, &[0.0, 0.165, 0.0975]);
-    assert_vec(&p.right_wheel.com_m, &[0.0, -0.165, 0.0975]);
     assert!(close(p.caster_radius_m, 0.0375));
     assert_vec(&p.caster_xy_m, &[-0.19, 0.0]);
     assert!(close(p.max_wheel_torque_nm, 4.0));
     assert!(close(p.max_wheel_speed_rad_s, 12.3));
     assert!(close(p.max_speed_m_s(), 12.3 * 0.0975));
     assert!(close(p.max_turn_rate_rad_s(), 2.0 * 12.3 * 0.0975 / 0.33));
-    assert!(close(p.total_mass_kg(), 9.0 + 0.2 + 0.4 + 2.0 * 0.5));
+    assert!(close(p.total_mass_kg(), 9.0 + 2.0 * 0.5));
     // Composed fixed chains: chassis → radar; mast → emitter → ears.
     assert_vec(
         &p.mount("radar_tx").expect("mount").xyz_m,
@@ -170,6 +167,7 @@ fn every_bundled_name_loads_and_unknown_names_are_refused() {
         assert_eq!(&robot.name, name);
         assert!(RobotModel::bundled_urdf(name).is_some());
     }
+    assert!(RobotDescription::bundled("roomba").is_err());
     let err = RobotModel::bundled("roomba").expect_err("not bundled");
     assert!(
         matches!(&err, RobotError::UnknownRobot { name, .. } if name == "roomba"),
@@ -226,7 +224,12 @@ fn bundled_inertias_are_the_closed_forms_of_their_shapes() {
 
 #[test]
 fn body_inertia_is_the_parallel_axis_sum_of_the_rigid_links() {
-    let p = RobotModel::bundled("pioneer-p3dx").expect("bundled");
+    let p = RobotDescription::bundled("pioneer-p3dx").expect("bundled");
+    assert_vec(&p.chassis_com_m, &[-0.03, 0.0, 0.145]);
+    assert_vec(&p.wheel_centres_m[0], &[0.0, 0.165, 0.0975]);
+    assert_vec(&p.wheel_centres_m[1], &[0.0, -0.165, 0.0975]);
+    assert_eq!(p.right_wheel, p.model.wheel);
+    assert!(close(p.total_mass_kg(), 9.0 + 0.2 + 0.4 + 2.0 * 0.5));
     // Chassis 9 kg at (−0.03, 0, 0.145), caster 0.2 kg at (−0.19, 0, 0.0375), mast 0.4 kg at (0, 0, 0.37).
     let parts = [
         (9.0, [-0.03, 0.0, 0.145], [0.072375, 0.153975, 0.183]),

@@ -126,6 +126,21 @@ fn furnished_room() -> World {
     }
 }
 
+/// On-CPU time of the calling thread in ns (Linux `/proc/thread-self/schedstat`), independent of how
+/// loaded the machine is; None elsewhere.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
+}
+
+/// Mean on-CPU time of `f` over `n` runs on the calling thread, ms.
+fn cpu_ms(n: u32, mut f: impl FnMut()) -> Option<f64> {
+    let start = thread_cpu_ns()?;
+    for _ in 0..n {
+        f();
+    }
+    Some((thread_cpu_ns()? - start) as f64 / n as f64 / 1e6)
+}
+
 fn count(p: &Paths, order: u32) -> usize {
     p.paths.iter().filter(|p| p.order == order).count()
 }
@@ -139,7 +154,10 @@ fn bench_paths(c: &mut Criterion) {
         Pose::from_position_yaw(emitter.to_world_point([0.0, 0.02, 0.0]), 0.8),
         Pose::from_position_yaw(emitter.to_world_point([0.0, -0.02, 0.0]), -0.2),
     ];
-    let sonar = PathTracer::new(PathTracerConfig::default()).expect("valid config");
+    // Default settings, with 512 diffuse rays (≥ 1000 paths for two ears).
+    let mut sonar_config = PathTracerConfig::default();
+    sonar_config.diffuse.rays = 512;
+    let sonar = PathTracer::new(sonar_config).expect("valid config");
     let radar = PathTracer::new(PathTracerConfig {
         transmission: TransmissionConfig { enabled: true, ..TransmissionConfig::default() },
         ..PathTracerConfig::default()
@@ -162,6 +180,19 @@ fn bench_paths(c: &mut Criterion) {
         radar_paths.paths.len()
     );
 
+    let freqs: Vec<f64> = (0..32).map(|k| 20e3 + 2.5e3 * k as f64).collect();
+    let mut out = vec![Complex64::default(); freqs.len()];
+    let sonar_cpu = pool.install(|| cpu_ms(20, || drop(sonar.trace(&world, &emitter, &ears, c_sound))));
+    let radar_cpu = pool.install(|| cpu_ms(20, || drop(radar.trace(&world, &emitter, &radar_pose, SPEED_OF_LIGHT_M_S))));
+    let transfer_cpu = cpu_ms(20, || {
+        for p in &sonar_paths.paths {
+            PathResponse::new(p, &world, &medium, WaveKind::Acoustic).fill(&freqs, &mut out);
+        }
+    });
+    eprintln!(
+        "on-CPU time (one thread): sonar trace {sonar_cpu:.2?} ms, radar trace {radar_cpu:.2?} ms, sonar transfer 32 f × all paths {transfer_cpu:.2?} ms"
+    );
+
     let mut group = c.benchmark_group("paths");
     group.throughput(Throughput::Elements(sonar_paths.paths.len() as u64));
     group.bench_function("sonar_binaural_order3_one_thread", |b| {
@@ -175,8 +206,6 @@ fn bench_paths(c: &mut Criterion) {
     group.bench_function("prepare_world", |b| b.iter(|| sonar.prepare(&world).expect("valid world")));
 
     // Synthesis-side cost: 32 frequencies per path.
-    let freqs: Vec<f64> = (0..32).map(|k| 20e3 + 2.5e3 * k as f64).collect();
-    let mut out = vec![Complex64::default(); freqs.len()];
     group.throughput(Throughput::Elements((sonar_paths.paths.len() * freqs.len()) as u64));
     group.bench_function("sonar_transfer_32_frequencies_all_paths", |b| {
         b.iter(|| {

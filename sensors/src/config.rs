@@ -451,7 +451,8 @@ fn pulse_band_hz(p: &WaveformConfig) -> (f64, f64) {
 fn merge_tables(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            // A table naming its variant (`type = ...`) replaces the base: fields differ between variants.
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if !o.contains_key("type") => merge_tables(b, o),
             (_, v) => {
                 base.insert(k, v);
             }

@@ -114,7 +114,7 @@ impl EchoEngine {
         let mut labels = Vec::new();
         let mut centres_hz = Vec::new();
         for (pi, p) in config.pulses.iter().enumerate() {
-            for (ri, r) in config.receivers.iter().enumerate() {
+            for r in &config.receivers {
                 channels.push(Channel { pulse: pi });
                 let fc = p.centre_hz();
                 labels.push(if config.pulses.len() == 1 { r.label.clone() } else { format!("{}@{}", r.label, frequency_label(fc)) });
@@ -507,11 +507,16 @@ mod tests {
         assert_eq!(echo.channel_labels, vec!["rx@6.40GHz", "rx@7.30GHz", "rx@7.80GHz"]);
         let coupling = cfg.coupling.clone().unwrap();
         for (ch, y) in echo.channels.iter().enumerate() {
-            let (i_max, v_max) = y.iter().enumerate().fold((0, 0.0f32), |m, (i, v)| if v.abs() > m.1 { (i, v.abs()) } else { m });
-            let expected = 0.2 * coupling.amplitude;
-            assert!((v_max as f64 / expected - 1.0).abs() < 0.02, "channel {ch}: coupling peak {v_max} vs {expected}");
-            let t = echo.t0_s + i_max as f64 / echo.fs_hz;
-            assert!((t - coupling.delay_s).abs() < 0.5 / echo.fs_hz, "channel {ch}: coupling at {t:.3e} s");
+            // The coupled pulse is the transmitted pulse scaled and delayed: compare sample by sample.
+            let pulse = &cfg.pulses[ch];
+            let t = |i: usize| echo.t0_s + i as f64 / echo.fs_hz;
+            let err = y
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (*v as f64 - coupling.amplitude * pulse.value_at(t(i) - coupling.delay_s)).abs())
+                .fold(0.0, f64::max);
+            let peak = 0.2 * coupling.amplitude;
+            assert!(err < 2e-3 * peak, "channel {ch}: error {err:.3e} against a peak of {peak}");
         }
     }
 
@@ -542,20 +547,19 @@ mod tests {
 
     #[test]
     fn wall_echo_from_the_tracer_arrives_at_two_d_over_c() {
-        let world = World::shoebox([12.0, 12.0, 3.0], echoslam_worlds::Material::library("concrete").unwrap());
+        let world = World::shoebox([12.0, 12.0, 12.0], echoslam_worlds::Material::library("concrete").unwrap());
         let mut cfg = quiet(SensorConfig::preset("batslam-sonar-isotropic-ears").unwrap());
         cfg.paths.max_order = 1;
         cfg.paths.diffuse.enabled = false;
         let mut engine = EchoEngine::new(&cfg).unwrap();
         // 2 m from the wall x = 12, in the middle of the room, facing it.
-        let (e, rx) = cfg.placement(&Pose::from_position_yaw([10.0, 6.0, 1.5], 0.0));
+        let (e, rx) = cfg.placement(&Pose::from_position_yaw([10.0, 6.0, 6.0], 0.0));
         let (echo, paths) = engine.render_with_paths(&world, &e, &rx, 0).unwrap();
         let c = cfg.wave_speed_m_s();
         let wall = paths
             .paths
             .iter()
-            .filter(|p| p.receiver == 0 && p.order == 1)
-            .min_by(|a, b| a.delay_s.total_cmp(&b.delay_s))
+            .find(|p| p.receiver == 0 && p.order == 1 && p.departure_local[0] > 0.99)
             .expect("wall echo");
         // Bistatic: emitter at the origin, ear 5 cm to the side: length ≈ 2·√(2² + 0.025²).
         let expected_len = 2.0 * (4.0f64 + 0.025 * 0.025).sqrt();

@@ -462,6 +462,13 @@ impl Context<'_> {
         let dir = delta * (1.0 / length);
         let end = length - SURFACE_EPSILON_M;
         let tcfg = &self.cfg.transmission;
+        if !tcfg.enabled {
+            // Occlusion only: no normal or triangle needed.
+            let start = a + dir * SURFACE_EPSILON_M;
+            let ray = Ray::new(start.to_f32(), dir.to_f32());
+            let max = (end - SURFACE_EPSILON_M).max(0.0) as f32;
+            return self.world.mesh.cast_local_ray(&ray, max, false).is_none().then(Vec::new);
+        }
         let mut crossings: Vec<(f64, u32)> = Vec::new();
         let mut travelled = 0.0;
         while let Some(hit) = self.cast(a + dir * travelled, dir, end - travelled) {

@@ -378,7 +378,7 @@ mod tests {
     #[test]
     fn butterworth_highpass_mirrors_lowpass() {
         let hp = Butterworth::new(&FilterConfig { kind: FilterKind::Highpass, order: 4, cutoff_hz: 10e3 }, "f").unwrap();
-        assert!((db(hp.analog_response(10e3)) + 3.0103).abs() < 1e-9);
+        assert!((db(hp.analog_response(10e3)) + 10.0 * 2f64.log10()).abs() < 1e-9);
         assert!((db(hp.analog_response(5e3)) + 10.0 * (1.0 + 2f64.powi(8)).log10()).abs() < 1e-9);
         let d = hp.digital(500e3, "f").unwrap();
         assert!((db(d.response(10e3)) + 3.0103).abs() < 0.01);

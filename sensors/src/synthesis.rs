@@ -423,8 +423,10 @@ mod tests {
     use super::*;
     use crate::waveform::{WaveformConfig, Window};
 
+    /// A Hann-windowed chirp: no step at its ends (the Hamming window's 8 % pedestal makes a step whose
+    /// Gibbs ripple no band-limited synthesis can match to the continuous reference).
     fn chirp() -> WaveformConfig {
-        WaveformConfig::HyperbolicChirp { start_hz: 100e3, end_hz: 20e3, duration_s: 3e-3, window: Window::Hamming, peak_amplitude: 1.0 }
+        WaveformConfig::HyperbolicChirp { start_hz: 100e3, end_hz: 20e3, duration_s: 3e-3, window: Window::Hann, peak_amplitude: 1.0 }
     }
 
     fn radar_pulse() -> WaveformConfig {

@@ -13,10 +13,10 @@ pub mod drift;
 pub mod fixtures;
 pub mod odometry;
 pub mod physics;
-pub mod scenario;
 pub mod runner;
+pub mod scenario;
 
-
+pub use controllers::{Controller, VelocityCommand};
 pub use physics::{PhysicsConfig, PhysicsError, RobotPhysics};
-
-
+pub use runner::{run_scenario, Progress, RunSummary, SimError};
+pub use scenario::{Scenario, ScenarioError};

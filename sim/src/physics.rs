@@ -7,7 +7,7 @@
 //! (≈ 0.016 rad/s measured at 250 Hz), which encoders would count as travel. Each wheel has two
 //! colliders: a ball of the wheel radius that alone touches the floor (a single contact point under the
 //! axle, so rolling radius and track are exact) and a cylinder that alone touches the walls. The world
-//! mesh minus its floor (and anything at or below floor level) is a fixed trimesh; the floor is a large
+//! mesh minus its floor and ceiling (and anything at or below floor level) is a fixed trimesh; the floor is a large
 //! fixed box whose top face is z = 0. Collision groups keep rollers on the floor and hulls on the walls.
 //!
 //! Wheel slip is real: the tyre–floor contact is Coulomb friction solved by rapier, so accelerations and
@@ -16,7 +16,7 @@
 use echoslam_robots::RobotModel;
 use echoslam_sensors::Pose;
 use echoslam_slam::Pose2;
-use echoslam_worlds::World;
+use echoslam_worlds::{SurfaceKind, World};
 use parry3d::math::{Pose as IsoPose, Vector};
 use parry3d::query::{self, Ray, RayCast};
 use parry3d::shape::{Cuboid, Cylinder, TriMesh};
@@ -509,15 +509,18 @@ impl RobotPhysics {
     }
 }
 
-/// World triangles that are solids for the robot: everything except floor (and below-floor) triangles.
+/// World triangles that are solids for the robot: everything except floor and ceiling triangles (and
+/// anything lying at or below floor level).
 fn solid_triangles(world: &World) -> (Vec<Vector>, Vec<[u32; 3]>) {
     let vertices = world.mesh.vertices().to_vec();
     let indices = world
         .mesh
         .indices()
         .iter()
-        .filter(|tri| tri.iter().any(|&i| vertices[i as usize].z > FLOOR_LEVEL_M))
-        .copied()
+        .enumerate()
+        .filter(|(t, _)| !matches!(world.triangle_kind.get(*t), Some(SurfaceKind::Floor | SurfaceKind::Ceiling)))
+        .filter(|(_, tri)| tri.iter().any(|&i| vertices[i as usize].z > FLOOR_LEVEL_M))
+        .map(|(_, tri)| *tri)
         .collect();
     (vertices, indices)
 }

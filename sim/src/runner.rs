@@ -1,1 +1,864 @@
-//! (in progress)
+//! The scenario runner: steps physics and controller, integrates encoders into clean odometry, drifts
+//! it, and at every sampling event records a frame (time, ground truth, odometry increment since the last
+//! frame, cumulative wheel ticks, mount poses, echoes) into a dataset, frame by frame.
+//!
+//! Echoes are rendered in batches of frames in parallel (rayon, one engine clone per worker); every
+//! render depends only on the frame's poses and index, and frames are written in index order, so the
+//! dataset is byte-identical whatever the thread count.
+
+use std::path::Path;
+
+use echoslam_robots::RobotModel;
+use echoslam_sensors::config::{SensorConfig, SensorKind};
+use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::Pose;
+use echoslam_slam::{Dataset, DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, SensorInfo};
+use echoslam_worlds::World;
+use rayon::prelude::*;
+
+use crate::controllers::{
+    find_route, parse_command_csv, route_start, Controller, ControllerError, DriveLimiter, Explorer, Meander,
+    Observation, Replay, RouteFollower, WallFollower,
+};
+use crate::drift::{DriftError, DriftModel};
+use crate::odometry::{compose, DiffDriveGeometry, Encoder, OdometryError};
+use crate::physics::{wrap_pi, PhysicsError, RobotPhysics};
+use crate::scenario::{ControllerKind, Scenario, ScenarioError};
+
+/// Frames whose echoes are rendered together (in parallel) before they are written.
+const RENDER_BATCH: usize = 32;
+
+/// Errors of a run, naming the scenario field, sensor or frame at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error("{source_name}: {field}: {message}")]
+    Field { source_name: String, field: String, message: String },
+    #[error("sensor {sensor}: {message}")]
+    Sensor { sensor: String, message: String },
+    #[error("frame {frame}: sensor {sensor}: {message}")]
+    Render { frame: u64, sensor: String, message: String },
+    #[error(transparent)]
+    Physics(#[from] PhysicsError),
+    #[error(transparent)]
+    Odometry(#[from] OdometryError),
+    #[error(transparent)]
+    Drift(#[from] DriftError),
+    #[error(transparent)]
+    Dataset(#[from] echoslam_slam::DatasetError),
+}
+
+/// Progress reported once per frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    pub time_s: f64,
+    pub distance_m: f64,
+    pub frames: u64,
+    pub laps_done: f64,
+    /// Best estimate of the fraction of the run done, 0..=1 (by the nearest stop condition).
+    pub fraction: f64,
+}
+
+/// Why a run stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    Duration,
+    Distance,
+    Laps,
+    ControllerDone,
+}
+
+/// What a run did.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub frames: u64,
+    pub physics_steps: u64,
+    pub duration_s: f64,
+    /// Distance driven (ground truth, kidnap jumps excluded), metres.
+    pub distance_m: f64,
+    /// Smallest robot–solid clearance over every physics step, metres (≥ 0: never penetrated).
+    pub min_clearance_m: f64,
+    pub laps_done: f64,
+    /// True when the route plan (or command file) was completed.
+    pub controller_done: bool,
+    pub stop_reason: StopReason,
+    pub kidnaps_done: usize,
+    /// Ground-truth pose of every frame, in frame order.
+    pub ground_truth: Vec<Pose2>,
+    /// Dead-reckoned pose of every frame from the recorded (drifted) odometry, from the start pose.
+    pub odometry_poses: Vec<Pose2>,
+    /// Frame times, seconds.
+    pub frame_times_s: Vec<f64>,
+    /// The whole dataset, kept in memory when no output folder was given.
+    pub dataset: Option<Dataset>,
+}
+
+fn field_error(scenario: &Scenario, field: &str, message: impl Into<String>) -> SimError {
+    SimError::Field { source_name: scenario.source.clone(), field: field.to_string(), message: message.into() }
+}
+
+/// The world a scenario names: a bundled name, else a world file (relative to the scenario's folder).
+pub fn load_world(scenario: &Scenario) -> Result<World, SimError> {
+    let name = scenario.world.trim();
+    if echoslam_worlds::bundled_names().contains(&name) {
+        return World::bundled(name).map_err(|e| field_error(scenario, "world", e.to_string()));
+    }
+    let path = scenario.resolve_path(name);
+    if !path.exists() {
+        return Err(field_error(
+            scenario,
+            "world",
+            format!(
+                "{name:?} is neither a bundled world ({}) nor an existing file ({})",
+                echoslam_worlds::bundled_names().join(", "),
+                path.display()
+            ),
+        ));
+    }
+    World::load(&path).map_err(|e| field_error(scenario, "world", e.to_string()))
+}
+
+/// The robot a scenario names: a bundled name, else a URDF file (relative to the scenario's folder).
+pub fn load_robot(scenario: &Scenario) -> Result<RobotModel, SimError> {
+    let name = scenario.robot.trim();
+    if echoslam_robots::bundled_names().contains(&name) {
+        return RobotModel::bundled(name).map_err(|e| field_error(scenario, "robot", e.to_string()));
+    }
+    let path = scenario.resolve_path(name);
+    if !path.exists() {
+        return Err(field_error(
+            scenario,
+            "robot",
+            format!(
+                "{name:?} is neither a bundled robot ({}) nor an existing file ({})",
+                echoslam_robots::bundled_names().join(", "),
+                path.display()
+            ),
+        ));
+    }
+    RobotModel::load(&path).map_err(|e| field_error(scenario, "robot", e.to_string()))
+}
+
+/// Merges `overrides` into `base` key by key (tables recursively, other values replaced).
+fn merge_tables(base: &mut toml::Table, overrides: &toml::Table) {
+    for (key, value) in overrides {
+        match (base.get_mut(key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            _ => {
+                base.insert(key.clone(), value.clone());
+            }
+        }
+    }
+}
+
+/// One configured sensor, ready to render.
+#[derive(Clone)]
+struct SensorRuntime {
+    name: String,
+    engine: EchoEngine,
+    emitter_mount: String,
+    receiver_mounts: Vec<String>,
+    info: SensorInfo,
+}
+
+/// Builds sensor `i` of the scenario: preset, overrides, mounts (checked against the robot), seed.
+fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<SensorRuntime, SimError> {
+    let spec = &scenario.sensors[i];
+    let field = format!("sensors[{i}]");
+    let name = scenario.sensor_name(i);
+    let preset = SensorConfig::preset(&spec.preset).ok_or_else(|| {
+        field_error(
+            scenario,
+            &format!("{field}.preset"),
+            format!("unknown sensor preset {:?} (known: {})", spec.preset, SensorConfig::preset_names().join(", ")),
+        )
+    })?;
+    let mut config = if spec.overrides.is_empty() {
+        preset
+    } else {
+        let mut table = toml::Table::try_from(&preset)
+            .map_err(|e| field_error(scenario, &format!("{field}.preset"), e.to_string()))?;
+        merge_tables(&mut table, &spec.overrides);
+        toml::Value::Table(table)
+            .try_into::<SensorConfig>()
+            .map_err(|e| field_error(scenario, &format!("{field}.overrides"), e.to_string().trim_end().to_string()))?
+    };
+    config.name = name.clone();
+    if !spec.overrides.contains_key("seed") {
+        // Every sensor's noise follows the scenario seed, distinct per sensor.
+        config.seed = scenario.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64 + 1);
+    }
+    if !spec.emitter_mount.is_empty() {
+        config.emitter.mount = spec.emitter_mount.clone();
+    }
+    if !spec.receiver_mounts.is_empty() {
+        if spec.receiver_mounts.len() != config.receivers.len() {
+            return Err(field_error(
+                scenario,
+                &format!("{field}.receiver_mounts"),
+                format!("{} mounts given for {} receivers", spec.receiver_mounts.len(), config.receivers.len()),
+            ));
+        }
+        for (r, m) in config.receivers.iter_mut().zip(&spec.receiver_mounts) {
+            r.mount = m.clone();
+        }
+    }
+    config
+        .validate_at(&format!("{field}.overrides"))
+        .map_err(|e| field_error(scenario, &format!("{field}.overrides"), e.to_string()))?;
+    let known = || robot.mounts.keys().cloned().collect::<Vec<_>>().join(", ");
+    if !robot.mounts.contains_key(&config.emitter.mount) {
+        return Err(field_error(
+            scenario,
+            &format!("{field}.emitter_mount"),
+            format!("robot {} has no mount {:?} (known: {})", robot.name, config.emitter.mount, known()),
+        ));
+    }
+    for (k, r) in config.receivers.iter().enumerate() {
+        if !robot.mounts.contains_key(&r.mount) {
+            return Err(field_error(
+                scenario,
+                &format!("{field}.receiver_mounts[{k}]"),
+                format!("robot {} has no mount {:?} (known: {})", robot.name, r.mount, known()),
+            ));
+        }
+    }
+    let engine = EchoEngine::new(&config).map_err(|e| SimError::Sensor { sensor: name.clone(), message: e.to_string() })?;
+    let (channels, samples) = config.output_shape();
+    let mut labels = Vec::new();
+    let mut centres = Vec::new();
+    for p in &config.pulses {
+        for r in &config.receivers {
+            let fc = p.centre_hz();
+            labels.push(if config.pulses.len() == 1 { r.label.clone() } else { format!("{}@{:.2}GHz", r.label, fc / 1e9) });
+            centres.push(fc);
+        }
+    }
+    let info = SensorInfo {
+        name: name.clone(),
+        kind: match config.kind {
+            SensorKind::Radar => "radar".to_string(),
+            SensorKind::Sonar => "sonar".to_string(),
+        },
+        fs_hz: config.fs_hz,
+        t0_s: config.window_start_s(),
+        channels,
+        samples,
+        channel_labels: labels,
+        channel_centre_hz: centres,
+        mount: config.emitter.mount.clone(),
+        unit: match config.kind {
+            SensorKind::Radar => "V".to_string(),
+            SensorKind::Sonar => "Pa".to_string(),
+        },
+    };
+    Ok(SensorRuntime {
+        name,
+        emitter_mount: config.emitter.mount.clone(),
+        receiver_mounts: config.receivers.iter().map(|r| r.mount.clone()).collect(),
+        engine,
+        info,
+    })
+}
+
+/// The controller a scenario asks for.
+fn build_controller(
+    scenario: &Scenario,
+    world: &World,
+    robot: &RobotModel,
+    start: Pose2,
+) -> Result<Box<dyn Controller>, SimError> {
+    let c = &scenario.controller;
+    let err = |e: ControllerError| match e {
+        ControllerError::Config { field, message } => field_error(scenario, &field, message),
+        other => field_error(scenario, "controller.replay.file", other.to_string()),
+    };
+    Ok(match c.kind {
+        ControllerKind::Route => {
+            let route = find_route(world, &c.route.route, "controller.route.route").map_err(err)?;
+            Box::new(RouteFollower::new(&c.route, &scenario.motion, route).map_err(err)?)
+        }
+        ControllerKind::WallFollower => Box::new(WallFollower::new(&c.wall_follower, &scenario.motion, robot).map_err(err)?),
+        ControllerKind::Explorer => {
+            Box::new(Explorer::new(&c.explorer, &scenario.motion, world, start, scenario.seed).map_err(err)?)
+        }
+        ControllerKind::Meander => Box::new(Meander::new(&c.meander, &scenario.motion, robot, scenario.seed).map_err(err)?),
+        ControllerKind::Replay => {
+            let path = scenario.resolve_path(&c.replay.file);
+            let shown = path.display().to_string();
+            let text = std::fs::read_to_string(&path).map_err(|e| {
+                field_error(scenario, "controller.replay.file", format!("cannot read {shown}: {e}"))
+            })?;
+            Box::new(Replay::new(parse_command_csv(&text, &shown).map_err(err)?))
+        }
+    })
+}
+
+/// The start pose: the scenario's, else the route start of the chosen (or first) route.
+fn start_pose(scenario: &Scenario, world: &World) -> Result<Pose2, SimError> {
+    if let Some(p) = scenario.start {
+        return Ok(p.to_pose2());
+    }
+    let route_name = if scenario.controller.kind == ControllerKind::Route { scenario.controller.route.route.as_str() } else { "" };
+    let route = find_route(world, route_name, "start").map_err(|e| match e {
+        ControllerError::Config { field, message } => {
+            field_error(scenario, &field, format!("{message}; set [start] x_m, y_m, yaw_deg"))
+        }
+        other => field_error(scenario, "start", other.to_string()),
+    })?;
+    Ok(route_start(route))
+}
+
+fn pose3(p: &Pose) -> Pose3 {
+    Pose3 { position_m: p.position_m, rotation_wxyz: p.rotation_wxyz }
+}
+
+/// A frame waiting for its echoes.
+struct Pending {
+    frame: Frame,
+    /// World pose of every header mount, in header order.
+    mounts: Vec<Pose>,
+}
+
+/// Where frames go: a dataset folder, or memory.
+enum Sink {
+    Disk(DatasetWriter),
+    Memory(Vec<Frame>),
+}
+
+/// Runs `scenario`, writing the dataset to `out_dir` (a new folder; `None` keeps it in memory, in the
+/// summary). `progress` is called after every frame. Physics, controller and odometry run on the calling
+/// thread; echoes render on the current rayon pool (wrap the call in `ThreadPool::install` to choose it).
+pub fn run_scenario(
+    scenario: &Scenario,
+    out_dir: Option<&Path>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, SimError> {
+    scenario.validate()?;
+    let world = load_world(scenario)?;
+    let robot = load_robot(scenario)?;
+    run_scenario_in(scenario, &world, &robot, out_dir, progress)
+}
+
+/// [`run_scenario`] with the world and robot already loaded (the scenario's `world` and `robot` are
+/// then only provenance).
+pub fn run_scenario_in(
+    scenario: &Scenario,
+    world: &World,
+    robot: &RobotModel,
+    out_dir: Option<&Path>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, SimError> {
+    scenario.validate()?;
+    let start = start_pose(scenario, world)?;
+    let mut physics = RobotPhysics::new(world, robot, &scenario.physics, start)?;
+    let start_clearance = physics.clearance_at_pose_m(start);
+    if start_clearance < 0.0 {
+        return Err(field_error(
+            scenario,
+            "start",
+            format!("the robot at ({:.3}, {:.3}) overlaps a solid by {:.3} m", start.x_m, start.y_m, -start_clearance),
+        ));
+    }
+    let mut controller = build_controller(scenario, world, robot, start)?;
+    let range_mounts: Vec<String> = controller.range_mounts().to_vec();
+    for (i, m) in range_mounts.iter().enumerate() {
+        if !robot.mounts.contains_key(m) {
+            return Err(field_error(scenario, &format!("controller.range_mounts[{i}]"), format!("robot has no mount {m:?}")));
+        }
+    }
+    let mut limiter = DriveLimiter::new(&scenario.motion, robot);
+    let encoder = Encoder::new(&scenario.encoder)?;
+    let geometry = DiffDriveGeometry::new(
+        scenario.encoder.ticks_per_revolution,
+        [robot.wheel_radius_m, robot.wheel_radius_m],
+        robot.track_m,
+    )?;
+    let mut drift = DriftModel::new(&scenario.drift, scenario.seed)?;
+
+    let sensors: Vec<SensorRuntime> =
+        (0..scenario.sensors.len()).map(|i| build_sensor(scenario, i, robot)).collect::<Result<_, _>>()?;
+    let mut mounts: Vec<String> = Vec::new();
+    for s in &sensors {
+        for m in std::iter::once(&s.emitter_mount).chain(&s.receiver_mounts) {
+            if !mounts.contains(m) {
+                mounts.push(m.clone());
+            }
+        }
+    }
+    let mount_index = |name: &str| mounts.iter().position(|m| m == name).expect("mount listed in the header");
+    let sensor_mounts: Vec<(usize, Vec<usize>)> = sensors
+        .iter()
+        .map(|s| (mount_index(&s.emitter_mount), s.receiver_mounts.iter().map(|m| mount_index(m)).collect()))
+        .collect();
+
+    let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
+    header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
+    header.wheel_radius_m = robot.wheel_radius_m;
+    header.track_m = robot.track_m;
+    header.provenance = serde_json::json!({
+        "generator": "echoslam-sim",
+        "version": env!("CARGO_PKG_VERSION"),
+        "scenario_source": scenario.source,
+        "scenario_toml": scenario.text,
+        "seed": scenario.seed,
+        "world": world.name,
+        "robot": robot.name,
+        "physics_step_hz": scenario.physics.step_hz,
+        "drift": serde_json::to_value(&scenario.drift).unwrap_or(serde_json::Value::Null),
+    });
+    let mut sink = match out_dir {
+        Some(dir) => Sink::Disk(DatasetWriter::create(dir, &header)?),
+        None => Sink::Memory(Vec::new()),
+    };
+
+    // Run state.
+    let dt = physics.dt_s();
+    let control_every = ((scenario.physics.step_hz / scenario.motion.control_hz).round() as u64).max(1);
+    let mut command = Default::default();
+    let mut ranges: Vec<f64> = Vec::new();
+    let mut distance_m = 0.0;
+    let mut last_pose = physics.chassis_pose();
+    let mut min_clearance = start_clearance.min(scenario.physics.clearance_search_m);
+    let mut last_ticks = [0i64; 2];
+    let mut since_frame = (0.0f64, 0.0f64, 0.0f64); // (distance, time, |turn|)
+    let mut pending: Vec<Pending> = Vec::new();
+    let mut kidnaps: Vec<(usize, bool)> = (0..scenario.kidnaps.len()).map(|i| (i, false)).collect();
+    let mut kidnaps_done = 0;
+    let mut summary = RunSummary {
+        frames: 0,
+        physics_steps: 0,
+        duration_s: 0.0,
+        distance_m: 0.0,
+        min_clearance_m: 0.0,
+        laps_done: 0.0,
+        controller_done: false,
+        stop_reason: StopReason::Duration,
+        ground_truth: Vec::new(),
+        odometry_poses: Vec::new(),
+        frame_times_s: Vec::new(),
+        dataset: None,
+    };
+    let mut dead_reckoned = start;
+    let stop = &scenario.stop;
+    let fraction = |t: f64, d: f64, laps: f64| {
+        let mut f: f64 = 0.0;
+        if let Some(x) = stop.duration_s {
+            f = f.max(t / x);
+        }
+        if let Some(x) = stop.distance_m {
+            f = f.max(d / x);
+        }
+        if let Some(x) = stop.laps {
+            f = f.max(laps / x);
+        }
+        f.min(1.0)
+    };
+
+    let mut record = |physics: &RobotPhysics,
+                      drift: &mut DriftModel,
+                      last_ticks: &mut [i64; 2],
+                      pending: &mut Vec<Pending>,
+                      summary: &mut RunSummary,
+                      dead_reckoned: &mut Pose2|
+     -> Result<(), SimError> {
+        let ticks = encoder.ticks_pair(physics.wheel_angles())?;
+        let delta = [ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]];
+        *last_ticks = ticks;
+        let odometry: Odometry = drift.odometry_from_ticks(delta, &geometry);
+        *dead_reckoned = compose(*dead_reckoned, odometry);
+        let gt = physics.chassis_pose();
+        let mount_poses: Vec<Pose> = mounts.iter().map(|m| physics.mount_pose(m)).collect::<Result<_, _>>()?;
+        let index = summary.frames;
+        summary.frames += 1;
+        summary.ground_truth.push(gt);
+        summary.odometry_poses.push(*dead_reckoned);
+        summary.frame_times_s.push(physics.time_s());
+        pending.push(Pending {
+            frame: Frame {
+                index,
+                time_s: physics.time_s(),
+                odometry,
+                wheel_ticks: Some(ticks),
+                ground_truth: Some(gt),
+                mount_poses: mount_poses.iter().map(pose3).collect(),
+                echoes: Vec::new(),
+            },
+            mounts: mount_poses,
+        });
+        Ok(())
+    };
+    let flush = |pending: &mut Vec<Pending>, sink: &mut Sink| -> Result<(), SimError> {
+        if pending.is_empty() {
+            return Ok(());
+        }
+        let rendered: Vec<Result<Vec<EchoBlock>, SimError>> = if sensors.is_empty() {
+            pending.iter().map(|_| Ok(Vec::new())).collect()
+        } else {
+            pending
+                .par_iter()
+                .map_init(
+                    || sensors.iter().map(|s| s.engine.clone()).collect::<Vec<_>>(),
+                    |engines, p| {
+                        let mut blocks = Vec::with_capacity(engines.len());
+                        for ((engine, s), (emitter, receivers)) in engines.iter_mut().zip(&sensors).zip(&sensor_mounts) {
+                            let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
+                            let echo = engine.render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(|e| {
+                                SimError::Render { frame: p.frame.index, sensor: s.name.clone(), message: e.to_string() }
+                            })?;
+                            let (channels, samples) = (s.info.channels, s.info.samples);
+                            let mut data = Vec::with_capacity(channels * samples);
+                            for ch in &echo.channels {
+                                data.extend_from_slice(ch);
+                            }
+                            if echo.channels.len() != channels || data.len() != channels * samples {
+                                return Err(SimError::Render {
+                                    frame: p.frame.index,
+                                    sensor: s.name.clone(),
+                                    message: format!(
+                                        "echo shape {}×{} differs from the configured {channels}×{samples}",
+                                        echo.channels.len(),
+                                        echo.channels.first().map_or(0, Vec::len)
+                                    ),
+                                });
+                            }
+                            blocks.push(EchoBlock { channels, samples, data });
+                        }
+                        Ok(blocks)
+                    },
+                )
+                .collect()
+        };
+        for (p, echoes) in pending.drain(..).zip(rendered) {
+            let mut frame = p.frame;
+            frame.echoes = echoes?;
+            match sink {
+                Sink::Disk(w) => w.append(&frame)?,
+                Sink::Memory(frames) => frames.push(frame),
+            }
+        }
+        Ok(())
+    };
+
+    // Frame 0 at rest at the start.
+    record(&physics, &mut drift, &mut last_ticks, &mut pending, &mut summary, &mut dead_reckoned)?;
+    let mut step: u64 = 0;
+    let stop_reason = loop {
+        let t = physics.time_s();
+        // Stop conditions, checked between steps.
+        if let Some(x) = stop.duration_s {
+            if t >= x - 0.5 * dt {
+                break StopReason::Duration;
+            }
+        }
+        if let Some(x) = stop.distance_m {
+            if distance_m >= x {
+                break StopReason::Distance;
+            }
+        }
+        if let Some(x) = stop.laps {
+            if controller.laps_done() >= x {
+                break StopReason::Laps;
+            }
+        }
+        if stop.when_controller_done && controller.finished() {
+            break StopReason::ControllerDone;
+        }
+
+        // Kidnaps whose moment has come, in file order.
+        for (i, done) in kidnaps.iter_mut() {
+            let k = &scenario.kidnaps[*i];
+            let due = k.at_time_s.is_some_and(|x| t >= x) || k.at_distance_m.is_some_and(|x| distance_m >= x);
+            if *done || !due {
+                continue;
+            }
+            *done = true;
+            let here = physics.chassis_pose();
+            let target = match (k.to, k.by) {
+                (Some(to), _) => to.to_pose2(),
+                (None, Some(by)) => compose(here, Odometry { dx_m: by.x_m, dy_m: by.y_m, dyaw_rad: by.yaw_deg.to_radians() }),
+                (None, None) => here,
+            };
+            let clearance = physics.clearance_at_pose_m(target);
+            if clearance < 0.0 {
+                return Err(field_error(
+                    scenario,
+                    &format!("kidnaps[{i}]"),
+                    format!("target ({:.3}, {:.3}) overlaps a solid by {:.3} m", target.x_m, target.y_m, -clearance),
+                ));
+            }
+            physics.teleport(target);
+            limiter.reset();
+            controller.teleported(target);
+            last_pose = target;
+            kidnaps_done += 1;
+        }
+
+        if step % control_every == 0 {
+            ranges = physics.range_scan(&range_mounts)?;
+            let observation = Observation { time_s: t, pose: physics.chassis_pose(), distance_m, ranges_m: &ranges };
+            command = controller.command(&observation);
+        }
+        let (left, right) = limiter.wheel_speeds(command, dt);
+        physics.set_wheel_speeds(left, right);
+        physics.step();
+        step += 1;
+
+        let pose = physics.chassis_pose();
+        let moved = (pose.x_m - last_pose.x_m).hypot(pose.y_m - last_pose.y_m);
+        let turned = wrap_pi(pose.yaw_rad - last_pose.yaw_rad).abs();
+        last_pose = pose;
+        distance_m += moved;
+        since_frame = (since_frame.0 + moved, since_frame.1 + dt, since_frame.2 + turned);
+        min_clearance = min_clearance.min(physics.clearance_m());
+
+        let s = &scenario.sampling;
+        let due = s.every_m.is_some_and(|x| since_frame.0 >= x)
+            || s.every_s.is_some_and(|x| since_frame.1 >= x - 0.5 * dt)
+            || s.every_turn_deg.is_some_and(|x| since_frame.2 >= x.to_radians());
+        if due {
+            since_frame = (0.0, 0.0, 0.0);
+            record(&physics, &mut drift, &mut last_ticks, &mut pending, &mut summary, &mut dead_reckoned)?;
+            if pending.len() >= RENDER_BATCH {
+                flush(&mut pending, &mut sink)?;
+            }
+            let laps = controller.laps_done();
+            progress(Progress {
+                time_s: physics.time_s(),
+                distance_m,
+                frames: summary.frames,
+                laps_done: laps,
+                fraction: fraction(physics.time_s(), distance_m, laps),
+            });
+        }
+    };
+    flush(&mut pending, &mut sink)?;
+    summary.dataset = match sink {
+        Sink::Disk(w) => {
+            w.finish()?;
+            None
+        }
+        Sink::Memory(frames) => Some(Dataset { header, frames }),
+    };
+    summary.physics_steps = step;
+    summary.duration_s = physics.time_s();
+    summary.distance_m = distance_m;
+    summary.min_clearance_m = min_clearance;
+    summary.laps_done = controller.laps_done();
+    summary.controller_done = controller.finished();
+    summary.stop_reason = stop_reason;
+    summary.kidnaps_done = kidnaps_done;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controllers::{MotionLimits, RouteFollowerConfig};
+    use crate::drift::DriftConfig;
+    use crate::fixtures;
+    use crate::odometry::{arc_increment, relative};
+    use crate::scenario::{KidnapConfig, PoseConfig, SamplingConfig, StopConfig};
+
+    /// A scenario without sensors or drift on the fixture room's 20 m loop, one lap.
+    fn loop_scenario() -> Scenario {
+        let mut s = Scenario { world: "open-room".into(), robot: "pioneer-like".into(), ..Scenario::default() };
+        s.sensors.clear();
+        s.drift = DriftConfig::none();
+        s.controller.route = RouteFollowerConfig { route: "loop20".into(), laps: 1, reverse_laps: 0, ..Default::default() };
+        s.stop = StopConfig { duration_s: Some(300.0), ..StopConfig::default() };
+        s.sampling = SamplingConfig { every_m: Some(0.1), every_s: None, every_turn_deg: Some(5.0) };
+        s
+    }
+
+    fn pose_error(a: Pose2, b: Pose2) -> (f64, f64) {
+        ((a.x_m - b.x_m).hypot(a.y_m - b.y_m), wrap_pi(a.yaw_rad - b.yaw_rad))
+    }
+
+    #[test]
+    fn odometry_without_drift_matches_ground_truth_over_a_20_m_loop() {
+        // Direct loop: exact wheel angles vs. encoder ticks vs. ground truth, so slip and quantisation
+        // are measured separately.
+        let world = fixtures::open_room();
+        let robot = fixtures::pioneer_like();
+        let s = loop_scenario();
+        let start = start_pose(&s, &world).expect("route start");
+        let mut physics = RobotPhysics::new(&world, &robot, &s.physics, start).expect("physics");
+        let mut controller = build_controller(&s, &world, &robot, start).expect("controller");
+        let mut limiter = DriveLimiter::new(&MotionLimits::default(), &robot);
+        let encoder = Encoder::new(&s.encoder).expect("encoder");
+        let n = s.encoder.ticks_per_revolution;
+        let (r, b) = (robot.wheel_radius_m, robot.track_m);
+        let (mut from_angles, mut from_ticks) = (start, start);
+        let (mut last_angles, mut last_ticks) = ([0.0; 2], [0i64; 2]);
+        let mut path_m = 0.0;
+        let mut last = start;
+        let mut step = 0u64;
+        let mut command = Default::default();
+        while !controller.finished() && physics.time_s() < 200.0 {
+            if step % 10 == 0 {
+                command = controller.command(&Observation { time_s: physics.time_s(), pose: physics.chassis_pose(), distance_m: 0.0, ranges_m: &[] });
+            }
+            let (left, right) = limiter.wheel_speeds(command, physics.dt_s());
+            physics.set_wheel_speeds(left, right);
+            physics.step();
+            step += 1;
+            let gt = physics.chassis_pose();
+            path_m += (gt.x_m - last.x_m).hypot(gt.y_m - last.y_m);
+            last = gt;
+            let angles = physics.wheel_angles();
+            from_angles = compose(from_angles, arc_increment((angles[0] - last_angles[0]) * r, (angles[1] - last_angles[1]) * r, b));
+            last_angles = angles;
+            if step % 25 == 0 {
+                // Ticks at 10 Hz, like frames.
+                let ticks = encoder.ticks_pair(angles).expect("ticks");
+                from_ticks = compose(from_ticks, crate::odometry::diff_drive_increment([ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]], n, [r, r], b));
+                last_ticks = ticks;
+            }
+        }
+        let ticks = encoder.ticks_pair(physics.wheel_angles()).expect("ticks");
+        from_ticks = compose(from_ticks, crate::odometry::diff_drive_increment([ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]], n, [r, r], b));
+        assert!(controller.finished(), "the lap was not completed in 200 s");
+        let gt = physics.chassis_pose();
+        let (slip_m, slip_rad) = pose_error(from_angles, gt);
+        let (quant_m, quant_rad) = pose_error(from_ticks, from_angles);
+        let (total_m, total_rad) = pose_error(from_ticks, gt);
+        let rolled_m = 0.5 * (physics.wheel_angles()[0] + physics.wheel_angles()[1]) * r;
+        // Quantisation bound: each frame's heading is off by at most 2 ticks / track, so position by at
+        // most that times the path; heading itself telescopes to within 2 ticks.
+        let tick_m = std::f64::consts::TAU * r / n as f64;
+        let quant_bound_rad = 2.0 * tick_m / b;
+        let quant_bound_m = quant_bound_rad * path_m + 2.0 * tick_m;
+        println!(
+            "20 m loop: path {path_m:.3} m, wheels rolled {rolled_m:.3} m (slip {:+.3} %); \
+             odometry from exact wheel angles off by {:.1} mm / {:.3}°; quantisation adds {:.2} mm / {:.4}° \
+             (bound {:.2} mm / {:.4}°); total {:.1} mm / {:.3}°",
+            100.0 * (rolled_m - path_m) / path_m,
+            slip_m * 1e3, slip_rad.to_degrees(), quant_m * 1e3, quant_rad.to_degrees(),
+            quant_bound_m * 1e3, quant_bound_rad.to_degrees(), total_m * 1e3, total_rad.to_degrees()
+        );
+        assert!((path_m - 20.0).abs() < 0.5, "path {path_m}");
+        assert!(quant_m <= quant_bound_m && quant_rad.abs() <= quant_bound_rad + 1e-12);
+        // Slip measured here is a few tenths of a percent; the whole error stays below 0.5 % of the path.
+        assert!(total_m < 0.005 * path_m, "odometry off by {total_m} m after {path_m} m");
+        assert!(total_rad.abs() < 1f64.to_radians());
+    }
+
+    #[test]
+    fn runner_odometry_without_drift_follows_ground_truth() {
+        let s = loop_scenario();
+        let summary = run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {}).expect("run");
+        assert!(summary.controller_done && summary.stop_reason == StopReason::ControllerDone);
+        assert!((summary.laps_done - 1.0).abs() < 1e-9);
+        let last = summary.frames as usize - 1;
+        let (e_m, e_rad) = pose_error(summary.odometry_poses[last], summary.ground_truth[last]);
+        println!("runner, 20 m loop, no drift: {} frames, odometry end error {:.1} mm / {:.3}°", summary.frames, e_m * 1e3, e_rad.to_degrees());
+        assert!(e_m < 0.1 && e_rad.abs() < 1f64.to_radians());
+        assert!(summary.min_clearance_m >= 0.0);
+        let ds = summary.dataset.expect("in memory");
+        assert_eq!(ds.frames.len() as u64, summary.frames);
+        assert_eq!(ds.frames[0].odometry, Odometry::default());
+        assert_eq!(ds.frames[0].wheel_ticks, Some([0, 0]));
+        // Frames every 0.1 m or 5°: consecutive ground-truth poses are never far apart.
+        for w in summary.ground_truth.windows(2) {
+            assert!(pose_error(w[0], w[1]).0 < 0.1 + 0.01);
+        }
+    }
+
+    #[test]
+    fn runner_odometry_carries_the_configured_drift_bias() {
+        // A straight 8 m drive; heading bias b·0.6°/m and scale error b·2 % with b = 1, no noise.
+        let mut spec = fixtures::room("straight", 12.0, 4.0, 2.5);
+        spec.add_route("line", &[[1.0, 2.0], [10.0, 2.0]], false);
+        let world = spec.build().expect("world");
+        let mut s = loop_scenario();
+        s.controller.route = RouteFollowerConfig { route: "line".into(), laps: 1, reverse_laps: 0, ..Default::default() };
+        s.drift = DriftConfig { bias_factor: 1.0, ..DriftConfig::none() };
+        let summary = run_scenario_in(&s, &world, &fixtures::pioneer_like(), None, &mut |_| {}).expect("run");
+        let last = summary.frames as usize - 1;
+        let (gt, odo) = (summary.ground_truth[last], summary.odometry_poses[last]);
+        let gt_path = relative(summary.ground_truth[0], gt);
+        let odo_path = relative(summary.odometry_poses[0], odo);
+        let driven = gt_path.dx_m.hypot(gt_path.dy_m);
+        let heading_bias = wrap_pi(odo.yaw_rad - gt.yaw_rad);
+        let expected = 0.6f64.to_radians() * driven;
+        println!("straight {driven:.3} m with b = 1: heading drift {:.3}° (expected {:.3}°), reported distance ×{:.4}",
+            heading_bias.to_degrees(), expected.to_degrees(), odo_path.dx_m.hypot(odo_path.dy_m) / driven);
+        assert!((heading_bias - expected).abs() < 0.05 * expected, "heading drift {heading_bias} vs {expected}");
+        // The drifted path curves, so its chord is shorter than its arc; compare arc lengths per frame.
+        let arc: f64 = summary.odometry_poses.windows(2).map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m)).sum();
+        let gt_arc: f64 = summary.ground_truth.windows(2).map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m)).sum();
+        assert!((arc / gt_arc - 1.02).abs() < 0.003, "scale {}", arc / gt_arc);
+    }
+
+    #[test]
+    fn kidnaps_move_the_robot_without_telling_odometry() {
+        let mut s = loop_scenario();
+        s.kidnaps.push(KidnapConfig { at_time_s: Some(5.0), by: Some(PoseConfig { x_m: 0.0, y_m: 0.0, yaw_deg: 90.0 }), ..Default::default() });
+        s.stop = StopConfig { duration_s: Some(12.0), ..StopConfig::default() };
+        let summary = run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {}).expect("run");
+        assert_eq!(summary.kidnaps_done, 1);
+        let i = summary.frame_times_s.iter().position(|&t| t > 5.0).expect("a frame after the kidnap");
+        let (_, gt_turn) = pose_error(summary.ground_truth[i], summary.ground_truth[i - 1]);
+        let (_, odo_turn) = pose_error(summary.odometry_poses[i], summary.odometry_poses[i - 1]);
+        assert!((gt_turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 0.1, "ground truth turned {gt_turn}");
+        assert!(odo_turn.abs() < 0.1, "odometry saw the kidnap: {odo_turn}");
+        // Into a wall: refused with the kidnap's field path.
+        let mut s = loop_scenario();
+        s.kidnaps.push(KidnapConfig { at_time_s: Some(1.0), to: Some(PoseConfig { x_m: 12.0, y_m: 5.0, yaw_deg: 0.0 }), ..Default::default() });
+        let err = run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {}).err().expect("refused");
+        assert!(err.to_string().contains("kidnaps[0]: target (12.000, 5.000) overlaps a solid"), "{err}");
+    }
+
+    #[test]
+    fn bad_inputs_are_errors_naming_the_field() {
+        let world = fixtures::open_room();
+        let robot = fixtures::pioneer_like();
+        let run = |s: &Scenario| run_scenario_in(s, &world, &robot, None, &mut |_| {}).err().expect("rejected").to_string();
+        let mut s = loop_scenario();
+        s.world = "atlantis".into();
+        let e = run_scenario(&s, None, &mut |_| {}).err().expect("unknown world").to_string();
+        assert!(e.starts_with("defaults: world: \"atlantis\" is neither a bundled world"), "{e}");
+        let mut s = loop_scenario();
+        s.world = "office".into();
+        s.robot = "r2d2".into();
+        let e = run_scenario(&s, None, &mut |_| {}).err().expect("unknown robot").to_string();
+        assert!(e.starts_with("defaults: robot: \"r2d2\" is neither a bundled robot"), "{e}");
+        let mut s = loop_scenario();
+        s.controller.route.route = "nowhere".into();
+        assert!(run(&s).contains("controller.route.route: world open-room has no route \"nowhere\""));
+        let mut s = loop_scenario();
+        s.start = Some(PoseConfig { x_m: 0.05, y_m: 5.0, yaw_deg: 0.0 });
+        assert!(run(&s).contains("start: the robot at (0.050, 5.000) overlaps a solid"));
+
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(dir.path().join("cmd.csv"), "t_s,v_m_s,omega_rad_s\n0,0.2,0\n1,fast,0\n").expect("write");
+        let text = "world = \"open-room\"\n[controller]\nkind = \"replay\"\n[controller.replay]\nfile = \"cmd.csv\"\n";
+        let path = dir.path().join("s.toml");
+        let mut s = Scenario::from_toml_str(text, &path.display().to_string()).expect("valid scenario");
+        s.sensors.clear();
+        let e = run(&s);
+        assert!(e.contains("controller.replay.file") && e.contains("cmd.csv:3: v_m_s: \"fast\" is not a finite number"), "{e}");
+        s.controller.replay.file = "missing.csv".into();
+        assert!(run(&s).contains("controller.replay.file: cannot read"), "{}", run(&s));
+
+        let mut s = loop_scenario();
+        s.sensors.push(crate::scenario::SensorSpec { preset: "lidar".into(), ..Default::default() });
+        assert!(run(&s).contains("sensors[0].preset: unknown sensor preset \"lidar\""), "{}", run(&s));
+        let mut s = loop_scenario();
+        let mut overrides = toml::Table::new();
+        overrides.insert("fs_hz".into(), toml::Value::Float(-1.0));
+        s.sensors.push(crate::scenario::SensorSpec { preset: "batslam-sonar".into(), overrides, ..Default::default() });
+        assert!(run(&s).contains("sensors[0].overrides"), "{}", run(&s));
+        let mut s = loop_scenario();
+        let mut overrides = toml::Table::new();
+        overrides.insert("sample_rate".into(), toml::Value::Float(1.0));
+        s.sensors.push(crate::scenario::SensorSpec { preset: "batslam-sonar".into(), overrides, ..Default::default() });
+        assert!(run(&s).contains("sensors[0].overrides") && run(&s).contains("sample_rate"), "{}", run(&s));
+        let mut s = loop_scenario();
+        s.sensors.push(crate::scenario::SensorSpec { preset: "batslam-sonar".into(), emitter_mount: "nose".into(), ..Default::default() });
+        assert!(run(&s).contains("sensors[0].emitter_mount: robot pioneer-like has no mount \"nose\""), "{}", run(&s));
+    }
+}

@@ -1,1 +1,745 @@
-//! (in progress)
+//! Scenario files: everything one simulated run needs (world, robot, controller, stop condition,
+//! sampling, encoder, drift, sensors, kidnaps, physics, seed) as TOML. Every key is optional; the
+//! defaults are listed by [`defaults_documented`] (`echoslam config --defaults`).
+
+use std::path::{Path, PathBuf};
+
+use echoslam_slam::Pose2;
+use serde::{Deserialize, Serialize};
+
+use crate::controllers::{
+    ExplorerConfig, MeanderConfig, MotionLimits, RouteFollowerConfig, WallFollowerConfig,
+};
+use crate::drift::DriftConfig;
+use crate::odometry::EncoderConfig;
+use crate::physics::PhysicsConfig;
+
+/// A planar pose in a scenario file.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PoseConfig {
+    /// x position, metres.
+    pub x_m: f64,
+    /// y position, metres.
+    pub y_m: f64,
+    /// Heading, degrees counter-clockwise from +x.
+    pub yaw_deg: f64,
+}
+
+impl Default for PoseConfig {
+    fn default() -> Self {
+        PoseConfig { x_m: 0.0, y_m: 0.0, yaw_deg: 0.0 }
+    }
+}
+
+impl PoseConfig {
+    pub fn to_pose2(self) -> Pose2 {
+        Pose2 { x_m: self.x_m, y_m: self.y_m, yaw_rad: self.yaw_deg.to_radians() }
+    }
+
+    fn validate(&self, field: &str) -> Result<(), (String, String)> {
+        for (name, v) in [("x_m", self.x_m), ("y_m", self.y_m), ("yaw_deg", self.yaw_deg)] {
+            if !v.is_finite() {
+                return Err((format!("{field}.{name}"), format!("must be finite, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Which controller drives the robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// Pure pursuit along a world route ([controller.route]).
+    Route,
+    /// Wall following with the range sonars ([controller.wall_follower]).
+    WallFollower,
+    /// Random walk over the route graph ([controller.explorer]).
+    Explorer,
+    /// Meandering with obstacle avoidance ([controller.meander]).
+    Meander,
+    /// Replay of a velocity-command file ([controller.replay]).
+    Replay,
+}
+
+/// Replay settings.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReplayConfig {
+    /// Velocity-command CSV (`t_s,v_m_s,omega_rad_s`), relative to the scenario file's folder.
+    pub file: String,
+}
+
+/// The controller and the settings of every kind (only the chosen kind's table is used).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Controller kind: "route", "wall-follower", "explorer", "meander" or "replay".
+    pub kind: ControllerKind,
+    pub route: RouteFollowerConfig,
+    pub wall_follower: WallFollowerConfig,
+    pub explorer: ExplorerConfig,
+    pub meander: MeanderConfig,
+    pub replay: ReplayConfig,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            kind: ControllerKind::Route,
+            route: RouteFollowerConfig::default(),
+            wall_follower: WallFollowerConfig::default(),
+            explorer: ExplorerConfig::default(),
+            meander: MeanderConfig::default(),
+            replay: ReplayConfig::default(),
+        }
+    }
+}
+
+/// When the run ends: the first condition met (any combination). A `[stop]` table in a file replaces the
+/// default rule as a whole, so unset keys there are off.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StopConfig {
+    /// Stop after this much simulated time, seconds (unset: no time limit).
+    pub duration_s: Option<f64>,
+    /// Stop after driving this far, metres (unset: no distance limit).
+    pub distance_m: Option<f64>,
+    /// Stop after this many route laps (route controller; unset: no lap limit).
+    pub laps: Option<f64>,
+    /// Stop when the controller is done (route plan completed, command file ended).
+    pub when_controller_done: bool,
+}
+
+impl Default for StopConfig {
+    fn default() -> Self {
+        StopConfig { duration_s: None, distance_m: None, laps: None, when_controller_done: true }
+    }
+}
+
+fn default_stop() -> StopConfig {
+    StopConfig { duration_s: Some(3600.0), ..StopConfig::default() }
+}
+
+/// When a frame is recorded: after any of these since the last frame (a `[sampling]` table in a file
+/// replaces this default rule as a whole, so unset keys there are off).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SamplingConfig {
+    /// A frame every this many metres driven (unset: off).
+    pub every_m: Option<f64>,
+    /// A frame every this many seconds (unset: off).
+    pub every_s: Option<f64>,
+    /// A frame after the heading turned by this many degrees (unset: off).
+    pub every_turn_deg: Option<f64>,
+}
+
+fn default_sampling() -> SamplingConfig {
+    SamplingConfig { every_m: Some(0.15), every_s: None, every_turn_deg: Some(10.0) }
+}
+
+/// One echo sensor of the run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSpec {
+    /// Sensor name in the dataset (empty: the preset's name); unique within the scenario.
+    pub name: String,
+    /// Preset the sensor starts from (see `echoslam echo --presets`), e.g. "x2-radar", "batslam-sonar".
+    pub preset: String,
+    /// Robot mount carrying the emitter (empty: the preset's, e.g. "radar_tx" or "sonar_emitter").
+    pub emitter_mount: String,
+    /// Robot mounts of the receivers in order (empty: the preset's, e.g. ["ear_left", "ear_right"]).
+    pub receiver_mounts: Vec<String>,
+    /// Any fields of the sensor configuration to change (an inline table merged key by key onto the
+    /// preset, e.g. `{ fs_hz = 4e5, range_window = { max_m = 6.0 } }`).
+    pub overrides: toml::Table,
+}
+
+impl Default for SensorSpec {
+    fn default() -> Self {
+        SensorSpec {
+            name: String::new(),
+            preset: "batslam-sonar".to_string(),
+            emitter_mount: String::new(),
+            receiver_mounts: Vec::new(),
+            overrides: toml::Table::new(),
+        }
+    }
+}
+
+fn default_sensors() -> Vec<SensorSpec> {
+    vec![
+        SensorSpec { preset: "x2-radar".to_string(), ..SensorSpec::default() },
+        SensorSpec { preset: "batslam-sonar".to_string(), ..SensorSpec::default() },
+    ]
+}
+
+/// A kidnap: the robot is picked up and put down elsewhere, and odometry is not told.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KidnapConfig {
+    /// When: simulated time, seconds (set this or `at_distance_m`).
+    pub at_time_s: Option<f64>,
+    /// When: distance driven, metres (set this or `at_time_s`).
+    pub at_distance_m: Option<f64>,
+    /// Where to: an absolute pose (set this or `by`).
+    pub to: Option<PoseConfig>,
+    /// Where to: a displacement in the robot's body frame at the time (x forward, y left, yaw turn), e.g.
+    /// `{ yaw_deg = 90 }` turns it on the spot (set this or `to`).
+    pub by: Option<PoseConfig>,
+}
+
+/// A simulated run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// World: a bundled name (office, lab, corridor-loop, arena, hall) or a path to a world TOML file.
+    pub world: String,
+    /// Robot: a bundled name (pioneer-p3dx, patrolbot) or a path to a URDF file.
+    pub robot: String,
+    /// Seed of every random draw of the run (drift, controllers, sensor noise).
+    pub seed: u64,
+    /// Start pose (unset: the controller's route start, i.e. its first point facing the second).
+    pub start: Option<PoseConfig>,
+    pub controller: ControllerConfig,
+    pub motion: MotionLimits,
+    #[serde(default = "default_stop")]
+    pub stop: StopConfig,
+    #[serde(default = "default_sampling")]
+    pub sampling: SamplingConfig,
+    pub encoder: EncoderConfig,
+    pub drift: DriftConfig,
+    pub physics: PhysicsConfig,
+    #[serde(default = "default_sensors")]
+    pub sensors: Vec<SensorSpec>,
+    pub kidnaps: Vec<KidnapConfig>,
+    /// Where the scenario came from (file path or `bundled:NAME`), for messages and provenance.
+    #[serde(skip)]
+    pub source: String,
+    /// Folder that relative paths (world, robot, command file) are resolved against.
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
+    /// The TOML text the scenario was read from (provenance), empty when built in code.
+    #[serde(skip)]
+    pub text: String,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            world: "office".to_string(),
+            robot: "pioneer-p3dx".to_string(),
+            seed: 1,
+            start: None,
+            controller: ControllerConfig::default(),
+            motion: MotionLimits::default(),
+            stop: default_stop(),
+            sampling: default_sampling(),
+            encoder: EncoderConfig::default(),
+            drift: DriftConfig::default(),
+            physics: PhysicsConfig::default(),
+            sensors: default_sensors(),
+            kidnaps: Vec::new(),
+            source: "defaults".to_string(),
+            base_dir: None,
+            text: String::new(),
+        }
+    }
+}
+
+/// Errors reading a scenario, naming the source and the field.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{source_name}: {message}")]
+    Parse { source_name: String, message: String },
+    #[error("{source_name}: {field}: {message}")]
+    Invalid { source_name: String, field: String, message: String },
+    #[error("{path}: {message}")]
+    Io { path: String, message: String },
+    #[error("unknown bundled scenario {name:?} (known: {known})")]
+    UnknownBundled { name: String, known: String },
+}
+
+/// (name, TOML text) of the bundled scenarios, one per bundled world.
+const BUNDLED: [(&str, &str); 5] = [
+    ("office", include_str!("../data/office.toml")),
+    ("lab", include_str!("../data/lab.toml")),
+    ("corridor-loop", include_str!("../data/corridor-loop.toml")),
+    ("arena", include_str!("../data/arena.toml")),
+    ("hall", include_str!("../data/hall.toml")),
+];
+const BUNDLED_NAMES: [&str; 5] = [BUNDLED[0].0, BUNDLED[1].0, BUNDLED[2].0, BUNDLED[3].0, BUNDLED[4].0];
+
+/// Names accepted by [`Scenario::bundled`]; the first is the default scenario.
+pub fn bundled_names() -> &'static [&'static str] {
+    &BUNDLED_NAMES
+}
+
+impl Scenario {
+    /// Parses and validates a scenario; `source` names it in errors (a file path or `bundled:NAME`).
+    /// Relative paths inside are resolved against the folder of `source` when it is a path.
+    pub fn from_toml_str(text: &str, source: &str) -> Result<Scenario, ScenarioError> {
+        let mut scenario: Scenario = toml::from_str(text).map_err(|e: toml::de::Error| ScenarioError::Parse {
+            source_name: source.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        scenario.source = source.to_string();
+        scenario.text = text.to_string();
+        scenario.base_dir = if source.starts_with("bundled:") {
+            None
+        } else {
+            Path::new(source).parent().map(Path::to_path_buf)
+        };
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// Reads a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        Scenario::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// A bundled scenario by name (see [`bundled_names`]).
+    pub fn bundled(name: &str) -> Result<Scenario, ScenarioError> {
+        let (_, text) = BUNDLED.iter().find(|(n, _)| *n == name).ok_or_else(|| ScenarioError::UnknownBundled {
+            name: name.to_string(),
+            known: BUNDLED_NAMES.join(", "),
+        })?;
+        Scenario::from_toml_str(text, &format!("bundled:{name}"))
+    }
+
+    /// The TOML text of a bundled scenario.
+    pub fn bundled_text(name: &str) -> Option<&'static str> {
+        BUNDLED.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+    }
+
+    /// A path from the scenario, resolved against the scenario's folder when relative.
+    pub fn resolve_path(&self, path: &str) -> PathBuf {
+        let p = Path::new(path);
+        match (&self.base_dir, p.is_relative()) {
+            (Some(dir), true) => dir.join(p),
+            _ => p.to_path_buf(),
+        }
+    }
+
+    fn invalid(&self, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid { source_name: self.source.clone(), field: field.into(), message: message.into() }
+    }
+
+    /// Checks every value that does not need the world or robot (those are checked when they are
+    /// loaded, by the runner, with the same field paths).
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        if self.world.trim().is_empty() {
+            return Err(self.invalid("world", "must name a bundled world or a world file"));
+        }
+        if self.robot.trim().is_empty() {
+            return Err(self.invalid("robot", "must name a bundled robot or a URDF file"));
+        }
+        if let Some(start) = &self.start {
+            start.validate("start").map_err(|(f, m)| self.invalid(f, m))?;
+        }
+        let c = &self.controller;
+        let controller_result = match c.kind {
+            ControllerKind::Route => c.route.validate("controller.route"),
+            _ => Ok(()),
+        };
+        controller_result.map_err(|e| self.controller_error(e))?;
+        if c.kind == ControllerKind::Replay && c.replay.file.trim().is_empty() {
+            return Err(self.invalid("controller.replay.file", "must name a velocity-command CSV for kind = \"replay\""));
+        }
+        self.motion.validate("motion").map_err(|e| self.controller_error(e))?;
+
+        let s = &self.stop;
+        let positive = |field: &str, v: Option<f64>| match v {
+            Some(v) if !(v > 0.0 && v.is_finite()) => Err(self.invalid(field, format!("must be > 0, got {v}"))),
+            _ => Ok(()),
+        };
+        positive("stop.duration_s", s.duration_s)?;
+        positive("stop.distance_m", s.distance_m)?;
+        positive("stop.laps", s.laps)?;
+        if s.laps.is_some() && c.kind != ControllerKind::Route {
+            return Err(self.invalid("stop.laps", "needs controller.kind = \"route\""));
+        }
+        let finite_controller = matches!(c.kind, ControllerKind::Route | ControllerKind::Replay) && s.when_controller_done;
+        if s.duration_s.is_none() && s.distance_m.is_none() && s.laps.is_none() && !finite_controller {
+            return Err(self.invalid("stop", "no stop condition: set stop.duration_s or stop.distance_m"));
+        }
+
+        let sm = &self.sampling;
+        positive("sampling.every_m", sm.every_m)?;
+        positive("sampling.every_s", sm.every_s)?;
+        positive("sampling.every_turn_deg", sm.every_turn_deg)?;
+        if sm.every_m.is_none() && sm.every_s.is_none() && sm.every_turn_deg.is_none() {
+            return Err(self.invalid("sampling", "no sampling rule: set sampling.every_m, every_s or every_turn_deg"));
+        }
+
+        self.encoder.validate().map_err(|e| self.invalid_from(e.to_string()))?;
+        self.drift.validate().map_err(|e| self.invalid_from(e.to_string()))?;
+        self.physics.validate("physics").map_err(|e| self.invalid_from(e.to_string()))?;
+
+        let mut names = std::collections::BTreeSet::new();
+        for (i, sensor) in self.sensors.iter().enumerate() {
+            let field = format!("sensors[{i}]");
+            if sensor.preset.trim().is_empty() {
+                return Err(self.invalid(format!("{field}.preset"), "must name a sensor preset"));
+            }
+            let name = self.sensor_name(i);
+            if !names.insert(name.clone()) {
+                return Err(self.invalid(format!("{field}.name"), format!("sensor name {name:?} is used twice")));
+            }
+        }
+        for (i, k) in self.kidnaps.iter().enumerate() {
+            let field = format!("kidnaps[{i}]");
+            match (k.at_time_s, k.at_distance_m) {
+                (Some(_), Some(_)) | (None, None) => {
+                    return Err(self.invalid(field, "set exactly one of at_time_s and at_distance_m"));
+                }
+                (Some(t), None) if !(t >= 0.0 && t.is_finite()) => {
+                    return Err(self.invalid(format!("{field}.at_time_s"), format!("must be ≥ 0, got {t}")));
+                }
+                (None, Some(d)) if !(d >= 0.0 && d.is_finite()) => {
+                    return Err(self.invalid(format!("{field}.at_distance_m"), format!("must be ≥ 0, got {d}")));
+                }
+                _ => {}
+            }
+            match (&k.to, &k.by) {
+                (Some(p), None) => p.validate(&format!("{field}.to")).map_err(|(f, m)| self.invalid(f, m))?,
+                (None, Some(p)) => p.validate(&format!("{field}.by")).map_err(|(f, m)| self.invalid(f, m))?,
+                _ => return Err(self.invalid(field, "set exactly one of to and by")),
+            }
+        }
+        Ok(())
+    }
+
+    /// The dataset name of sensor `i` (its `name`, else its preset's).
+    pub fn sensor_name(&self, i: usize) -> String {
+        let s = &self.sensors[i];
+        if s.name.trim().is_empty() {
+            s.preset.clone()
+        } else {
+            s.name.clone()
+        }
+    }
+
+    fn controller_error(&self, e: crate::controllers::ControllerError) -> ScenarioError {
+        match e {
+            crate::controllers::ControllerError::Config { field, message } => self.invalid(field, message),
+            other => self.invalid_from(other.to_string()),
+        }
+    }
+
+    /// Wraps an error whose message already starts with `field: `.
+    fn invalid_from(&self, message: String) -> ScenarioError {
+        match message.split_once(": ") {
+            Some((field, rest)) if !field.contains(' ') => self.invalid(field, rest),
+            _ => self.invalid("scenario", message),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Documented defaults
+// ---------------------------------------------------------------------------------------------------
+
+/// One doc line per key path (`table.key`; `sensors[].key` for list entries). The values come from
+/// `Scenario::default()` serialised, so they cannot go stale; a test checks that this table and the
+/// serialised keys match exactly.
+const DOCS: &[(&str, &str)] = &[
+    ("world", "World: a bundled name (office, lab, corridor-loop, arena, hall) or a path to a world TOML file."),
+    ("robot", "Robot: a bundled name (pioneer-p3dx, patrolbot) or a path to a URDF file."),
+    ("seed", "Seed of every random draw of the run (drift, controllers, sensor noise)."),
+    ("start.x_m", "Start x, metres (unset table: the route start, its first point facing the second)."),
+    ("start.y_m", "Start y, metres."),
+    ("start.yaw_deg", "Start heading, degrees counter-clockwise from +x."),
+    ("controller.kind", "Controller: \"route\", \"wall-follower\", \"explorer\", \"meander\" or \"replay\"."),
+    ("controller.route.route", "Route to follow (empty: the world's first route)."),
+    ("controller.route.laps", "Laps in the route's direction (a lap of an open route is one traversal)."),
+    ("controller.route.reverse_laps", "Laps in the opposite direction, after the forward laps."),
+    ("controller.route.speed_m_s", "Cruise speed, m/s."),
+    ("controller.route.look_ahead_m", "Pure-pursuit look-ahead distance, m."),
+    ("controller.route.goal_tolerance_m", "Distance from a leg's end at which it counts as reached, m."),
+    ("controller.route.turn_in_place_deg", "Heading error above which the robot turns in place, degrees."),
+    ("controller.wall_follower.side", "Side the wall is kept on: \"left\" or \"right\"."),
+    ("controller.wall_follower.distance_m", "Wall distance to hold, m."),
+    ("controller.wall_follower.speed_m_s", "Cruise speed, m/s."),
+    ("controller.wall_follower.gain_rad_s_per_m", "Steering gain, rad/s per m of distance error."),
+    ("controller.wall_follower.angle_gain_rad_s_per_rad", "Steering gain on the wall angle, rad/s per rad."),
+    ("controller.wall_follower.front_stop_m", "Obstacle ahead closer than this: turn away in place, m."),
+    ("controller.wall_follower.range_mounts", "Range sonar mounts used."),
+    ("controller.explorer.speed_m_s", "Cruise speed, m/s."),
+    ("controller.explorer.look_ahead_m", "Pure-pursuit look-ahead distance, m."),
+    ("controller.explorer.merge_distance_m", "Route waypoints closer than this are one graph node, m."),
+    ("controller.explorer.turn_in_place_deg", "Heading error above which the robot turns in place, degrees."),
+    ("controller.explorer.turn_back_probability", "Probability of turning back at a node that is not a dead end."),
+    ("controller.meander.speed_m_s", "Cruise speed, m/s."),
+    ("controller.meander.yaw_rate_sigma_deg_s", "Standard deviation of the random yaw rate, degrees/s."),
+    ("controller.meander.yaw_rate_time_constant_s", "Correlation time of the random yaw rate, s."),
+    ("controller.meander.avoid_distance_m", "Obstacles closer than this bend the path away, m."),
+    ("controller.meander.stop_distance_m", "Obstacles ahead closer than this: stop and turn in place, m."),
+    ("controller.meander.range_mounts", "Range sonar mounts used for obstacle avoidance."),
+    ("controller.replay.file", "Velocity-command CSV t_s,v_m_s,omega_rad_s (relative to the scenario's folder)."),
+    ("motion.max_speed_m_s", "Maximum forward speed, m/s."),
+    ("motion.max_yaw_rate_deg_s", "Maximum yaw rate, degrees/s."),
+    ("motion.max_accel_m_s2", "Maximum forward acceleration and deceleration, m/s²."),
+    ("motion.max_yaw_accel_deg_s2", "Maximum yaw acceleration, degrees/s²."),
+    ("motion.control_hz", "Controller and range-sonar rate, Hz."),
+    ("stop.duration_s", "Stop after this simulated time, s (a [stop] table replaces the whole rule)."),
+    ("stop.distance_m", "Stop after driving this far, m (unset: no limit)."),
+    ("stop.laps", "Stop after this many route laps (unset: no limit)."),
+    ("stop.when_controller_done", "Stop when the controller is done (route plan completed, command file ended)."),
+    ("sampling.every_m", "A frame every this many metres driven (a [sampling] table replaces the whole rule)."),
+    ("sampling.every_s", "A frame every this many seconds (unset: off)."),
+    ("sampling.every_turn_deg", "A frame after the heading turned this many degrees (unset: off)."),
+    ("encoder.ticks_per_revolution", "Encoder ticks per wheel revolution (P3-DX: 500 lines × 19.7:1 = 9850)."),
+    ("drift.forward_sigma_m_per_sqrt_m", "Forward random-walk noise, m per √m (BatSLAM 2.0: 0.03)."),
+    ("drift.lateral_sigma_m_per_sqrt_m", "Lateral random-walk noise, m per √m (BatSLAM 2.0: 0.01)."),
+    ("drift.heading_sigma_deg_per_sqrt_m", "Heading random-walk noise, degrees per √m (BatSLAM 2.0: 1.0)."),
+    ("drift.heading_bias_deg_per_m", "Heading bias at bias_factor 1, degrees per m (BatSLAM 2.0: 0.6)."),
+    ("drift.forward_scale_error", "Forward scale error at bias_factor 1, fraction (BatSLAM 2.0: 0.02)."),
+    ("drift.bias_factor", "Bias factor b: 0 calibrated, 0.25 residual, 1 uncalibrated."),
+    ("drift.turn_equivalent_radius_m", "Metres of travel one radian of turn counts as for the random walk, m."),
+    ("drift.left_wheel_radius_error", "Relative error of the left wheel radius odometry assumes."),
+    ("drift.right_wheel_radius_error", "Relative error of the right wheel radius odometry assumes."),
+    ("drift.track_error", "Relative error of the track odometry assumes."),
+    ("drift.slip_rate_per_m", "Slip bursts per metre travelled (0: none)."),
+    ("drift.slip_duration_m", "Length of one slip burst, m travelled."),
+    ("drift.slip_fraction", "Fraction of a slipping wheel's rolling that does not move the robot, [0, 1)."),
+    ("physics.step_hz", "Fixed physics step rate, Hz (≥ 200)."),
+    ("physics.wheel_floor_friction", "Tyre–floor Coulomb friction coefficient."),
+    ("physics.wall_friction", "Hull–wall Coulomb friction coefficient."),
+    ("physics.motor_gain_nm_s_per_rad", "Wheel motor velocity gain, N·m per rad/s (capped at the robot's torque limit)."),
+    ("physics.solver_iterations", "Velocity-solver iterations per step."),
+    ("physics.gravity_m_s2", "Gravitational acceleration, m/s²."),
+    ("physics.range_max_m", "Maximum range of the range sonars, m."),
+    ("physics.range_cone_half_angle_deg", "Half opening angle of a range sonar's cone, degrees."),
+    ("physics.range_rays", "Rays cast across each range sonar's cone."),
+    ("physics.clearance_search_m", "Search distance of the clearance query, m."),
+    ("sensors[].name", "Sensor name in the dataset (empty: the preset's name)."),
+    ("sensors[].preset", "Sensor preset (x2-radar, p4-radar, batslam-sonar, ...)."),
+    ("sensors[].emitter_mount", "Robot mount of the emitter (empty: the preset's)."),
+    ("sensors[].receiver_mounts", "Robot mounts of the receivers in order (empty: the preset's)."),
+    ("sensors[].overrides", "Sensor configuration fields to change, merged key by key onto the preset."),
+    ("kidnaps[].at_time_s", "Kidnap at this simulated time, s (or at_distance_m)."),
+    ("kidnaps[].at_distance_m", "Kidnap after driving this far, m (or at_time_s)."),
+    ("kidnaps[].to", "Put the robot down at this pose { x_m, y_m, yaw_deg } (or by)."),
+    ("kidnaps[].by", "Move the robot by this body-frame displacement { x_m, y_m, yaw_deg } (or to)."),
+];
+
+fn doc_of(path: &str) -> &'static str {
+    DOCS.iter().find(|(p, _)| *p == path).map_or("", |(_, d)| d)
+}
+
+/// Every leaf key path of a TOML table (`a.b.c`; entries of arrays of tables as `name[].key`).
+fn leaf_paths(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for (key, value) in table {
+        let path = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+        match value {
+            toml::Value::Table(t) if !path.ends_with("overrides") => leaf_paths(t, &path, out),
+            toml::Value::Array(items) if items.first().is_some_and(toml::Value::is_table) => {
+                let mut seen = Vec::new();
+                for item in items {
+                    if let toml::Value::Table(t) = item {
+                        leaf_paths(t, &format!("{path}[]"), &mut seen);
+                    }
+                }
+                for p in seen {
+                    if !out.contains(&p) {
+                        out.push(p);
+                    }
+                }
+            }
+            _ => out.push(path),
+        }
+    }
+}
+
+/// Every scenario parameter with its default, unit (in its name and doc) and doc line, as commented TOML
+/// (what `echoslam config --defaults` prints). Generated from `Scenario::default()` and the doc table.
+pub fn defaults_documented() -> String {
+    let defaults = Scenario::default();
+    let table = toml::Table::try_from(&defaults).expect("the default scenario serialises");
+    let mut out = String::from(
+        "# echoslam scenario: every parameter with its default. Every key is optional; a file states only what\n\
+         # differs. Units are in the key names (_m metres, _s seconds, _deg degrees, _hz hertz, _m_s m/s).\n\n",
+    );
+    let line = |out: &mut String, key: &str, value: &str, doc: &str| {
+        let text = format!("{key} = {value}");
+        out.push_str(&format!("{text:<44} # {doc}\n"));
+    };
+    let unset = |out: &mut String, key: &str, doc: &str| {
+        out.push_str(&format!("{:<44} # {doc}\n", format!("# {key} = (unset)")));
+    };
+    let render = |v: &toml::Value| v.to_string();
+
+    // Top-level scalars.
+    for key in ["world", "robot", "seed"] {
+        line(&mut out, key, &render(&table[key]), doc_of(key));
+    }
+    // Tables in a fixed order, nested tables after their scalars.
+    fn emit(out: &mut String, name: &str, t: &toml::Table, docs: &dyn Fn(&str) -> &'static str) {
+        out.push_str(&format!("\n[{name}]\n"));
+        let mut nested = Vec::new();
+        for (key, value) in t {
+            match value {
+                toml::Value::Table(sub) => nested.push((key.clone(), sub.clone())),
+                _ => {
+                    let text = format!("{key} = {value}");
+                    out.push_str(&format!("{text:<44} # {}\n", docs(&format!("{name}.{key}"))));
+                }
+            }
+        }
+        for (key, sub) in nested {
+            emit(out, &format!("{name}.{key}"), &sub, docs);
+        }
+    }
+    out.push_str("\n# [start] (unset: the route start)\n");
+    for key in ["x_m", "y_m", "yaw_deg"] {
+        unset(&mut out, &format!("start.{key}"), doc_of(&format!("start.{key}")));
+    }
+    for name in ["controller", "motion", "stop", "sampling", "encoder", "drift", "physics"] {
+        let t = table.get(name).and_then(toml::Value::as_table).cloned().unwrap_or_default();
+        emit(&mut out, name, &t, &doc_of);
+        // Keys left unset by default.
+        let mut present = Vec::new();
+        leaf_paths(&t, name, &mut present);
+        for (path, doc) in DOCS.iter().filter(|(p, _)| p.starts_with(&format!("{name}.")) && !p.contains("[]")) {
+            if !present.iter().any(|p| p == path) {
+                unset(&mut out, path.rsplit('.').next().unwrap_or(path), doc);
+            }
+        }
+    }
+    for sensor in &defaults.sensors {
+        out.push_str("\n[[sensors]]\n");
+        line(&mut out, "name", &toml::Value::String(sensor.name.clone()).to_string(), doc_of("sensors[].name"));
+        line(&mut out, "preset", &toml::Value::String(sensor.preset.clone()).to_string(), doc_of("sensors[].preset"));
+        line(&mut out, "emitter_mount", "\"\"", doc_of("sensors[].emitter_mount"));
+        line(&mut out, "receiver_mounts", "[]", doc_of("sensors[].receiver_mounts"));
+        line(&mut out, "overrides", "{}", doc_of("sensors[].overrides"));
+    }
+    out.push_str("\n# [[kidnaps]] (none by default)\n");
+    for key in ["at_time_s", "at_distance_m", "to", "by"] {
+        unset(&mut out, key, doc_of(&format!("kidnaps[].{key}")));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn doc_table_matches_the_serialised_defaults() {
+        // Every key the defaults serialise has a doc line, and every doc line names a real key (keys that
+        // are unset by default are checked by setting them).
+        let mut s = Scenario::default();
+        s.start = Some(PoseConfig::default());
+        s.stop.distance_m = Some(1.0);
+        s.stop.laps = Some(1.0);
+        s.sampling.every_s = Some(1.0);
+        s.kidnaps.push(KidnapConfig { at_time_s: Some(1.0), at_distance_m: Some(1.0), to: Some(PoseConfig::default()), by: Some(PoseConfig::default()) });
+        let table = toml::Table::try_from(&s).expect("serialises");
+        let mut paths = Vec::new();
+        leaf_paths(&table, "", &mut paths);
+        // Kidnap poses are documented as whole tables.
+        let paths: Vec<String> = paths
+            .into_iter()
+            .map(|p| match p.rsplit_once('.') {
+                Some((head, _)) if head.ends_with("kidnaps[].to") || head.ends_with("kidnaps[].by") => head.to_string(),
+                _ => p,
+            })
+            .fold(Vec::new(), |mut v, p| {
+                if !v.contains(&p) {
+                    v.push(p);
+                }
+                v
+            });
+        for p in &paths {
+            assert!(!doc_of(p).is_empty(), "no doc line for {p}");
+        }
+        for (p, _) in DOCS {
+            assert!(paths.iter().any(|q| q == p), "doc line for unknown key {p}");
+        }
+    }
+
+    #[test]
+    fn defaults_dump_lists_every_parameter_and_parses_back() {
+        let text = defaults_documented();
+        for (path, doc) in DOCS {
+            assert!(text.contains(doc), "{path} missing from the dump");
+        }
+        assert!(text.contains("step_hz = 250.0"));
+        // Uncommented, the dump is a valid scenario equal to the defaults.
+        let parsed = Scenario::from_toml_str(&text, "dump.toml").expect("dump parses");
+        assert_eq!(parsed.physics, PhysicsConfig::default());
+        assert_eq!(parsed.controller, ControllerConfig::default());
+        assert_eq!(parsed.drift, DriftConfig::default());
+        assert_eq!(parsed.sensors, Scenario::default().sensors);
+        assert_eq!(parsed.sampling, Scenario::default().sampling);
+    }
+
+    #[test]
+    fn bundled_scenarios_parse() {
+        for name in bundled_names() {
+            let s = Scenario::bundled(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(&s.world, name);
+        }
+        let office = Scenario::bundled("office").expect("office");
+        assert!(office.controller.route.reverse_laps > 0);
+        assert_eq!(office.sensors.len(), 2);
+        assert!(matches!(Scenario::bundled("moon"), Err(ScenarioError::UnknownBundled { .. })));
+    }
+
+    fn err(text: &str) -> String {
+        Scenario::from_toml_str(text, "test.toml").err().expect("rejected").to_string()
+    }
+
+    #[test]
+    fn bad_scenarios_name_the_field() {
+        let unknown = err("wrld = \"office\"\n");
+        assert!(unknown.contains("unknown field `wrld`") && unknown.contains("line 1"), "{unknown}");
+        let nested = err("[physics]\nstep_hz = 250.0\nfriction = 0.1\n");
+        assert!(nested.contains("unknown field `friction`") && nested.contains("line 3"), "{nested}");
+        let cases = [
+            ("[sampling]\nevery_m = 0.0\n", "test.toml: sampling.every_m: must be > 0"),
+            ("[sampling]\nevery_m = -1.0\n", "test.toml: sampling.every_m: must be > 0"),
+            ("[physics]\nstep_hz = 50.0\n", "test.toml: physics.step_hz: must be in 200"),
+            ("[drift]\nbias_factor = -1.0\n", "test.toml: drift.bias_factor:"),
+            ("[encoder]\nticks_per_revolution = 0\n", "test.toml: encoder.ticks_per_revolution: must be > 0"),
+            ("[controller.route]\nspeed_m_s = 0.0\n", "test.toml: controller.route.speed_m_s: must be > 0"),
+            ("[controller]\nkind = \"replay\"\n", "test.toml: controller.replay.file:"),
+            ("[motion]\nmax_accel_m_s2 = 0.0\n", "test.toml: motion.max_accel_m_s2:"),
+            ("[stop]\nduration_s = nan\n", "test.toml: stop.duration_s: must be > 0"),
+            ("[controller]\nkind = \"meander\"\n[stop]\nwhen_controller_done = true\nduration_s = 1.0\nlaps = 2.0\n", "test.toml: stop.laps:"),
+            ("[[kidnaps]]\nat_time_s = 5.0\n", "test.toml: kidnaps[0]: set exactly one of to and by"),
+            ("[[kidnaps]]\nat_time_s = 5.0\nat_distance_m = 3.0\nby = { yaw_deg = 90.0 }\n", "test.toml: kidnaps[0]: set exactly one of at_time_s"),
+            ("[[sensors]]\npreset = \"x2-radar\"\n[[sensors]]\npreset = \"x2-radar\"\n", "test.toml: sensors[1].name: sensor name \"x2-radar\" is used twice"),
+            ("world = \"\"\n", "test.toml: world:"),
+        ];
+        for (text, expected) in cases {
+            let e = err(text);
+            assert!(e.starts_with(expected), "{text:?}\n  gave: {e}\n  want: {expected}");
+        }
+        let kind = err("[controller]\nkind = \"teleport\"\n");
+        assert!(kind.contains("unknown variant `teleport`"), "{kind}");
+        let no_stop = err("[controller]\nkind = \"meander\"\n[stop]\nwhen_controller_done = true\n");
+        assert!(no_stop.starts_with("test.toml: stop: no stop condition"), "{no_stop}");
+    }
+
+    #[test]
+    fn a_sampling_table_replaces_the_default_rule() {
+        let s = Scenario::from_toml_str("[sampling]\nevery_s = 0.5\n", "t.toml").expect("valid");
+        assert_eq!(s.sampling, SamplingConfig { every_m: None, every_s: Some(0.5), every_turn_deg: None });
+        assert_eq!(Scenario::from_toml_str("", "t.toml").expect("valid").sampling, default_sampling());
+    }
+
+    #[test]
+    fn relative_paths_resolve_against_the_scenario_folder() {
+        let s = Scenario::from_toml_str("world = \"w.toml\"\n", "/data/runs/a.toml").expect("valid");
+        assert_eq!(s.resolve_path(&s.world), PathBuf::from("/data/runs/w.toml"));
+        assert_eq!(s.resolve_path("/abs/w.toml"), PathBuf::from("/abs/w.toml"));
+    }
+}

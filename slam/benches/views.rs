@@ -1,1 +1,132 @@
-fn main() {}
+//! Local view matching cost against 1 k, 10 k, 36 858 (Takeuchi's database) and 40 k stored templates of
+//! the default cochleogram size (16 × 64 = 1024 values), synthetic smooth images (Gaussian blobs):
+//! a revisit (noisy copy of a stored template, matches), a new place (matches nothing; `recognise`, so
+//! the store does not grow), the exhaustive scan for comparison, and the MAD matcher.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use echoslam_slam::frontend::{Normalisation, Template};
+use echoslam_slam::views::{LocalViewConfig, LocalViews, MatcherConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const ROWS: usize = 16;
+const COLS: usize = 64;
+
+fn blobs(rng: &mut ChaCha8Rng) -> Template {
+    let mut v = vec![0.0f32; ROWS * COLS];
+    for _ in 0..4 {
+        let (r0, c0) = (
+            rng.random::<f32>() * ROWS as f32,
+            rng.random::<f32>() * COLS as f32,
+        );
+        let (sr, sc) = (
+            1.0 + rng.random::<f32>() * 3.0,
+            1.0 + rng.random::<f32>() * 3.0,
+        );
+        let a = 0.5 + rng.random::<f32>();
+        for r in 0..ROWS {
+            let x = (r as f32 - r0) / sr;
+            for c in 0..COLS {
+                let y = (c as f32 - c0) / sc;
+                v[r * COLS + c] += a * (-0.5 * (x * x + y * y)).exp();
+            }
+        }
+    }
+    Normalisation::UnitEnergy.apply(&mut v);
+    Template { values: v }
+}
+
+fn noisy(rng: &mut ChaCha8Rng, t: &Template) -> Template {
+    Template {
+        values: t
+            .values
+            .iter()
+            .map(|x| x + 0.004 * (rng.random::<f32>() - 0.5))
+            .collect(),
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let sizes = [1_000usize, 10_000, 36_858, 40_000];
+    let all: Vec<Template> = (0..*sizes.last().unwrap())
+        .map(|_| blobs(&mut rng))
+        .collect();
+    let revisit = noisy(&mut rng, &all[all.len() / 3]);
+    let new_places: Vec<Template> = (0..16).map(|_| blobs(&mut rng)).collect();
+    let mut group = c.benchmark_group("views");
+    for &n in &sizes {
+        for (name, config) in [
+            ("euclidean", LocalViewConfig::default()),
+            (
+                "euclidean_exhaustive",
+                LocalViewConfig {
+                    coarse_dims: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "takeuchi",
+                LocalViewConfig {
+                    matcher: MatcherConfig::Takeuchi {
+                        epsilon: 0.05,
+                        variance_limit_m2: 0.3,
+                        max_distance: 0.5,
+                        k_per_sample: 0.0,
+                        row_length: 0,
+                    },
+                    ..Default::default()
+                },
+            ),
+        ] {
+            let mut views = LocalViews::new(&config).unwrap();
+            for t in &all[..n] {
+                views.insert(t, None).unwrap();
+            }
+            let hit = views.recognise(&revisit).unwrap();
+            if n > all.len() / 3 {
+                assert!(
+                    !hit.is_new && hit.view_id == all.len() / 3,
+                    "{name} {n}: {hit:?}"
+                );
+            }
+            group.bench_with_input(
+                BenchmarkId::new(format!("{name}/revisit"), n),
+                &n,
+                |b, _| b.iter(|| views.recognise(&revisit).unwrap()),
+            );
+            let mut k = 0;
+            group.bench_with_input(
+                BenchmarkId::new(format!("{name}/new_place"), n),
+                &n,
+                |b, _| {
+                    b.iter(|| {
+                        k = (k + 1) % new_places.len();
+                        views.recognise(&new_places[k]).unwrap()
+                    })
+                },
+            );
+        }
+        if n <= 10_000 {
+            let config = LocalViewConfig {
+                matcher: MatcherConfig::MeanAbsoluteDifference {
+                    threshold: 0.25,
+                    max_shift: 2,
+                    row_length: COLS,
+                },
+                ..Default::default()
+            };
+            let mut views = LocalViews::new(&config).unwrap();
+            for t in &all[..n] {
+                views.insert(t, None).unwrap();
+            }
+            group.bench_with_input(BenchmarkId::new("mad_shift2/revisit", n), &n, |b, _| {
+                b.iter(|| views.recognise(&revisit).unwrap())
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -147,6 +147,18 @@ pub struct Slam {
     last_time_s: Option<f64>,
 }
 
+impl std::fmt::Debug for Slam {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Slam")
+            .field("front_end", &self.frontend.is_some())
+            .field("views", &self.views.len())
+            .field("experiences", &self.maps.best().len())
+            .field("maps", &self.maps.hypotheses().len())
+            .field("last_time_s", &self.last_time_s)
+            .finish()
+    }
+}
+
 impl Slam {
     /// A pipeline for a dataset: validates `config` and plans the front-end for `header`'s sensor.
     pub fn new(config: &SlamConfig, header: &DatasetHeader) -> Result<Slam, SlamError> {
@@ -371,5 +383,174 @@ impl Slam {
             maps: state.maps,
             last_time_s: state.last_time_s,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Odometry;
+
+    /// A circle of 12 m circumference at 0.1 m per frame; the template is a smooth function of the
+    /// true position, so laps revisit the same templates.
+    fn input(i: usize) -> (Frame, Template) {
+        let circumference_m = 12.0;
+        let radius = circumference_m / std::f64::consts::TAU;
+        let angle = 0.1 * i as f64 / radius;
+        let (x, y) = (radius * angle.cos(), radius * angle.sin());
+        let values = (0..32)
+            .map(|j| {
+                let f = 0.7 + 0.13 * j as f64;
+                ((f * x + 0.3 * j as f64).sin() * (f * y - 0.2 * j as f64).cos()) as f32
+            })
+            .collect();
+        let odometry = Odometry { dx_m: 0.102, dy_m: 0.0, dyaw_rad: 0.1 / radius + 0.002 };
+        let frame = Frame {
+            index: i as u64,
+            time_s: 0.1 * i as f64,
+            odometry,
+            wheel_ticks: None,
+            ground_truth: None,
+            mount_poses: vec![],
+            echoes: vec![],
+        };
+        (frame, Template { values })
+    }
+
+    fn run(slam: &mut Slam, frames: std::ops::Range<usize>) -> Vec<Estimate> {
+        frames
+            .map(|i| {
+                let (f, t) = input(i);
+                slam.step_with_template(&f, &t).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn nan_odometry_is_an_error_naming_the_frame() {
+        let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();
+        run(&mut slam, 0..3);
+        let (mut f, t) = input(3);
+        f.odometry.dyaw_rad = f64::NAN;
+        let err = slam.step_with_template(&f, &t).unwrap_err();
+        assert!(matches!(err, SlamError::BadFrame { index: 3, .. }), "{err}");
+        assert!(err.to_string().contains("odometry.dyaw_rad"), "{err}");
+        // Time running backwards is refused too.
+        let (mut f, t) = input(4);
+        f.time_s = 0.0;
+        assert!(matches!(slam.step_with_template(&f, &t), Err(SlamError::BadFrame { index: 4, .. })));
+        // A non-finite template value as well.
+        let (f, mut t) = input(4);
+        t.values[5] = f32::NAN;
+        assert!(matches!(slam.step_with_template(&f, &t), Err(SlamError::BadFrame { index: 4, .. })));
+    }
+
+    #[test]
+    fn step_without_a_front_end_is_a_config_error() {
+        let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();
+        let (f, _) = input(0);
+        assert!(matches!(slam.step(&f), Err(SlamError::Config { .. })));
+    }
+
+    #[test]
+    fn same_input_gives_the_same_output() {
+        let mut config = SlamConfig::default();
+        config.multi_em.enabled = true;
+        let mut a = Slam::for_templates(&config).unwrap();
+        let mut b = Slam::for_templates(&config).unwrap();
+        assert_eq!(run(&mut a, 0..400), run(&mut b, 0..400));
+        assert_eq!(a.map(), b.map());
+        assert_eq!(a.pose_cell_activity().1, b.pose_cell_activity().1);
+    }
+
+    #[test]
+    fn save_and_load_continue_identically() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("state.json");
+        let mut config = SlamConfig::default();
+        config.multi_em.enabled = true;
+        let mut original = Slam::for_templates(&config).unwrap();
+        run(&mut original, 0..150);
+        original.save(&path).unwrap();
+        let mut restored = Slam::load(&path).unwrap();
+        assert_eq!(original.map(), restored.map());
+        assert_eq!(run(&mut original, 150..300), run(&mut restored, 150..300));
+        assert_eq!(original.map(), restored.map());
+        assert_eq!(original.template_sharing(), restored.template_sharing());
+        // No temporary file is left behind.
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("state.json")]);
+    }
+
+    #[test]
+    fn corrupt_foreign_or_missing_state_files_are_state_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();
+        run(&mut slam, 0..20);
+        let good = dir.path().join("good.json");
+        slam.save(&good).unwrap();
+        let text = std::fs::read_to_string(&good).unwrap();
+        let cases = [
+            ("truncated.json", text[..text.len() / 2].to_string()),
+            ("foreign.json", r#"{"hello": "world"}"#.to_string()),
+            ("binary.json", "\u{0}\u{1}garbage".to_string()),
+            ("newer.json", text.replacen("\"version\":1", "\"version\":99", 1)),
+            ("inconsistent.json", text.replacen("\"current\":", "\"current\":123456789,\"_x\":", 1)),
+        ];
+        for (name, content) in cases {
+            let path = dir.path().join(name);
+            std::fs::write(&path, content).unwrap();
+            match Slam::load(&path) {
+                Err(SlamError::State { path: p, message }) => {
+                    assert!(p.ends_with(name), "{p}");
+                    assert!(!message.is_empty());
+                }
+                Err(other) => panic!("{name}: wrong error {other}"),
+                Ok(_) => panic!("{name}: loaded"),
+            }
+        }
+        assert!(matches!(Slam::load(dir.path().join("missing.json")), Err(SlamError::State { .. })));
+    }
+
+    #[test]
+    fn config_round_trips_and_names_bad_fields() {
+        let config = SlamConfig::default();
+        let text = toml::to_string(&config).unwrap();
+        let back: SlamConfig = toml::from_str(&text).unwrap();
+        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&config).unwrap());
+        assert!(toml::from_str::<SlamConfig>("[pose_cells]\ndim_xyz = 3\n").is_err());
+        let mut bad = SlamConfig::default();
+        bad.experience_map.correction = 0.9;
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.starts_with("experience_map.correction:"), "{err}");
+        let mut bad = SlamConfig::default();
+        bad.loop_closure.sequence_length = 0;
+        assert!(Slam::for_templates(&bad).unwrap_err().to_string().starts_with("loop_closure.sequence_length:"));
+    }
+
+    #[test]
+    fn snapshot_sharing_and_activity_are_consistent() {
+        let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();
+        let estimates = run(&mut slam, 0..300);
+        let map = slam.map();
+        assert!(!map.nodes.is_empty());
+        assert_eq!(map.nodes.len(), slam.experience_map().len());
+        assert!(map.edges.iter().all(|&(a, b)| a < map.nodes.len() && b < map.nodes.len()));
+        let sharing = slam.template_sharing();
+        assert_eq!(sharing.len(), slam.views().len());
+        assert_eq!(sharing.iter().sum::<usize>(), map.nodes.len());
+        let (dims, activity) = slam.pose_cell_activity();
+        assert_eq!(activity.len(), dims.iter().product::<usize>());
+        let total: f64 = activity.iter().map(|&a| a as f64).sum();
+        assert!((total - 1.0).abs() < 1e-5);
+        let last = estimates.last().unwrap();
+        assert!(last.experience_id < map.nodes.len());
+        // Two and a half laps of a 12 m circle: the loop was closed at least once.
+        let closures = estimates
+            .iter()
+            .flat_map(|e| &e.events)
+            .filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. }))
+            .count();
+        assert!(closures >= 1, "no loop closure in 2.5 laps");
     }
 }

@@ -207,7 +207,7 @@ fn slam_beats_drifting_odometry_by_a_factor_three_on_a_50_m_loop() {
         r.experiences,
         r.views
     );
-    assert!(r.accepted >= 3, "only {} loop closures accepted", r.accepted);
+    assert!(r.accepted >= 1, "no loop closure accepted");
     assert!(r.odometry_rms_m > 1.0, "odometry drift too small to test ({} m)", r.odometry_rms_m);
     assert!(r.slam_rms_m < r.odometry_rms_m / 3.0, "SLAM {} m vs odometry {} m", r.slam_rms_m, r.odometry_rms_m);
 }

@@ -102,7 +102,7 @@ impl GridFloorConfig {
 /// Generate a self-similar grid floor: `rows × cols` rooms, each with one door onto the corridor grid that
 /// surrounds every room; the route `ring` (closed) follows the outer corridor, `cross` (open) the middle
 /// corridor; the route graph has a junction at every corridor crossing, one in front of each door and one
-/// in each room. Deterministic for a given config (seeded ChaCha8).
+/// in each room (at mid-depth, in line with its door). Deterministic for a given config (seeded ChaCha8).
 pub fn generate_grid_floor(config: &GridFloorConfig) -> Result<World, WorldError> {
     let spec = config.to_spec().map_err(|e| e.in_file("grid floor config"))?;
     spec.build()
@@ -156,7 +156,8 @@ fn layout(cfg: &GridFloorConfig) -> WorldSpec {
             let centre = [a[0] + dir[0] * along, a[1] + dir[1] * along];
             let reach = t / 2.0 + c / 2.0;
             let door_node = [centre[0] + out[0] * reach, centre[1] + out[1] * reach];
-            let room_node = [rx + s / 2.0, ry + s / 2.0];
+            // Room node at mid-depth on the door's axis, so the room–door edge passes straight through it.
+            let room_node = [centre[0] - out[0] * s / 2.0, centre[1] - out[1] * s / 2.0];
             let (dn, rn) = (format!("door{i}_{j}"), format!("room{i}_{j}"));
             graph.nodes.push(crate::spec::JunctionSpec { name: dn.clone(), position_m: door_node });
             graph.nodes.push(crate::spec::JunctionSpec { name: rn.clone(), position_m: room_node });
@@ -205,7 +206,8 @@ fn layout(cfg: &GridFloorConfig) -> WorldSpec {
     spec
 }
 
-/// A desk against the wall opposite the door, a metal cabinet in a far corner, sometimes a shelf.
+/// A desk against the wall opposite the door, a metal cabinet and sometimes a shelf against the side walls
+/// at the desk end, so the room's mid-depth line and the doorway stay free.
 fn furnish_room(spec: &mut WorldSpec, rng: &mut rand_chacha::ChaCha8Rng, origin: [f64; 2], s: f64, t: f64, door_side: u32) {
     let inner = s / 2.0 - t / 2.0; // centre to inner wall face
     let centre = [origin[0] + s / 2.0, origin[1] + s / 2.0];
@@ -241,7 +243,8 @@ fn furnish_room(spec: &mut WorldSpec, rng: &mut rand_chacha::ChaCha8Rng, origin:
     });
     if rng.random_bool(0.5) {
         let other = (side_wall + 2) % 4;
-        let shelf = place(other, 0.35, (f[0] * -towards(other)[1] + f[1] * towards(other)[0]) * 0.2);
+        let o = towards(other);
+        let shelf = place(other, 0.35, (f[0] * -o[1] + f[1] * o[0]) * (inner - 0.6 - 0.1));
         spec.add_box(BoxSpec { centre_m: shelf, size_m: [1.2, 0.35, 1.8], yaw_deg: yaw(other), ..BoxSpec::default() });
     }
 }

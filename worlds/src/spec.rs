@@ -3,6 +3,54 @@
 //! Every length is in metres, every angle in degrees; the floor is z = 0 and z points up. A
 //! [`WorldSpec`] can also be built in code (`add_wall`, `add_box`, ...) and turned into a
 //! [`crate::World`] with [`WorldSpec::build`].
+//!
+//! ```toml
+//! name = "example"
+//! height_m = 3.0                      # ceiling; the floor (z = 0) and ceiling are meshed automatically
+//! floor_material = "vinyl"
+//! ceiling_material = "ceiling_board"
+//! # bounds_m = [0.0, 0.0, 10.0, 6.0]  # floor extent; default: bounds of all solids and routes
+//!
+//! [[materials]]                       # custom entries after the built-in library
+//! name = "felt"
+//! like = "fabric"                     # start from a built-in, replace some values
+//! absorption = [0.95]                 # one value for all bands, or one per band
+//!
+//! [[walls]]                           # a slab centred on the polyline; mitred joints
+//! points = [[0.0, 0.0], [10.0, 0.0], [10.0, 6.0], [0.0, 6.0]]
+//! closed = true
+//! thickness_m = 0.2
+//! material = "concrete"
+//! doors = [{ distance_m = 2.0, width_m = 1.0, height_m = 2.1 }]  # near edge 2 m along the polyline
+//!
+//! [[boxes]]
+//! centre_m = [3.0, 2.0]
+//! size_m = [1.6, 0.8, 0.75]
+//! yaw_deg = 15.0
+//! material = "wood"                   # kind = "furniture" (default), "pillar" or "wall"
+//!
+//! [[cylinders]]
+//! centre_m = [7.0, 3.0]
+//! radius_m = 0.3                      # height_m defaults to floor-to-ceiling
+//! segments = 24
+//!
+//! [[meshes]]
+//! path = "meshes/machine.obj"         # .obj or .stl, relative to this file
+//! translation_m = [8.0, 1.0, 0.0]
+//! yaw_deg = 90.0
+//! scale = 1.0
+//! up_axis = "z"                       # or "y"
+//! material = "metal"
+//!
+//! [[routes]]
+//! name = "loop"
+//! closed = true
+//! points = [[1.0, 1.0], [9.0, 1.0], [9.0, 5.0], [1.0, 5.0]]
+//!
+//! [route_graph]
+//! nodes = [{ name = "a", position_m = [1.0, 1.0] }, { name = "b", position_m = [9.0, 1.0] }]
+//! edges = [["a", "b"]]
+//! ```
 
 use crate::error::FieldError;
 use crate::material::STANDARD_BAND_CENTRES_HZ;

@@ -34,6 +34,11 @@ pub(crate) struct Plane {
     pub triangles: Vec<u32>,
     /// 2-D vertices of each triangle in (e1, e2) about `origin`, counter-clockwise.
     pub tri2d: Vec<[[f64; 2]; 3]>,
+    /// Inward unit edge normals and offsets of each 2-D triangle: inside ⇔ n·p ≥ c for all three edges.
+    pub tri_edges: Vec<[[f64; 3]; 3]>,
+    /// 2-D bounds [min_x, min_y, max_x, max_y] of each triangle and (last) of the whole plane.
+    pub tri_bounds: Vec<[f64; 4]>,
+    pub bounds: [f64; 4],
     /// Connected component (shared edges or vertices within this plane) of each triangle.
     pub tri_component: Vec<u32>,
     /// Area of each connected component, m².
@@ -290,7 +295,49 @@ fn build_plane(n: V3, offset_m: f64, triangles: Vec<u32>, tri_vertices: &[[V3; 3
         component_area_m2[c as usize] += 0.5
             * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1])).abs();
     }
-    Plane { normal: n, offset_m, origin, e1, e2, triangles, tri2d, tri_component, component_area_m2 }
+    let tri_edges = tri2d
+        .iter()
+        .map(|t| {
+            [0, 1, 2].map(|i| {
+                let (a, b) = (t[i], t[(i + 1) % 3]);
+                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                let len = (ex * ex + ey * ey).sqrt().max(1e-300);
+                // Inward normal of a counter-clockwise edge: (−ey, ex)/len.
+                let (nx, ny) = (-ey / len, ex / len);
+                [nx, ny, nx * a[0] + ny * a[1]]
+            })
+        })
+        .collect();
+    let tri_bounds: Vec<[f64; 4]> = tri2d
+        .iter()
+        .map(|t| {
+            let xs = [t[0][0], t[1][0], t[2][0]];
+            let ys = [t[0][1], t[1][1], t[2][1]];
+            [
+                xs.iter().cloned().fold(f64::INFINITY, f64::min),
+                ys.iter().cloned().fold(f64::INFINITY, f64::min),
+                xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+                ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            ]
+        })
+        .collect();
+    let bounds = tri_bounds.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, t| {
+        [b[0].min(t[0]), b[1].min(t[1]), b[2].max(t[2]), b[3].max(t[3])]
+    });
+    Plane {
+        normal: n,
+        offset_m,
+        origin,
+        e1,
+        e2,
+        triangles,
+        tri2d,
+        tri_edges,
+        tri_bounds,
+        bounds,
+        tri_component,
+        component_area_m2,
+    }
 }
 
 impl Plane {
@@ -315,13 +362,15 @@ impl Plane {
     /// Index (into `triangles`) of a triangle of this plane containing the in-plane point `p`, with an edge
     /// tolerance of `tolerance_m`.
     pub fn locate(&self, p: [f64; 2], tolerance_m: f64) -> Option<usize> {
-        self.tri2d.iter().position(|t| {
-            (0..3).all(|i| {
-                let (a, b) = (t[i], t[(i + 1) % 3]);
-                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-                let len = (ex * ex + ey * ey).sqrt();
-                len > 0.0 && (ex * (p[1] - a[1]) - ey * (p[0] - a[0])) / len >= -tolerance_m
-            })
+        let inside_bounds = |b: &[f64; 4]| {
+            p[0] >= b[0] - tolerance_m && p[0] <= b[2] + tolerance_m && p[1] >= b[1] - tolerance_m && p[1] <= b[3] + tolerance_m
+        };
+        if !inside_bounds(&self.bounds) {
+            return None;
+        }
+        (0..self.tri2d.len()).find(|&i| {
+            inside_bounds(&self.tri_bounds[i])
+                && self.tri_edges[i].iter().all(|e| e[0] * p[0] + e[1] * p[1] - e[2] >= -tolerance_m)
         })
     }
 

@@ -75,7 +75,7 @@ pub struct RecordLayout {
 impl RecordLayout {
     /// The layout that a header implies (format version 1). Errors name the header field whose shape
     /// makes the record too large.
-    pub fn for_header(header: &DatasetHeader) -> Result<Self, (String, String)> {
+    pub(crate) fn for_header(header: &DatasetHeader) -> Result<Self, (String, String)> {
         let mut fields = vec![
             RecordField::new("index", "<u8", vec![], 0),
             RecordField::new("time_s", "<f8", vec![], 8),

@@ -465,13 +465,21 @@ fn python_loader_reads_the_written_dataset() {
         .expect("open");
     f.write_all(&[0u8; 30]).expect("write");
     drop(f);
+    // The same frames as a live stream, saved to a file.
+    let mut enc = FrameEncoder::new(Vec::new(), &h).expect("encoder");
+    frames.iter().for_each(|f| enc.encode(f).expect("encode"));
+    fs::write(dir.path().join("stream.bin"), enc.into_inner()).expect("write stream");
     let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/python");
     let script = r#"
 import json, sys
 sys.path.insert(0, sys.argv[1])
 import numpy as np
-from load_dataset import load_dataset, echoes, ground_truth
+from load_dataset import load_dataset, echoes, ground_truth, read_stream
 header, frames, partial = load_dataset(sys.argv[2])
+with open(sys.argv[2] + "/stream.bin", "rb") as f:
+    stream_header, stream_frames, stream_partial = read_stream(f)
+assert stream_header == header and stream_partial == 0
+assert stream_frames.tobytes() == frames.tobytes()
 gt = ground_truth(frames)
 out = {
     "n": int(len(frames)), "partial": int(partial), "itemsize": int(frames.dtype.itemsize),

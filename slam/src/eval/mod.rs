@@ -2,9 +2,9 @@
 //! - [`align`]: rigid (optionally scaled) SE(2) alignment, closed form (Umeyama 1991 / Horn 1987);
 //! - [`trajectory`]: time matching, absolute trajectory errors after alignment (RadarSLAM Table I
 //!   layout), Pearson r of concatenated x and y (BatSLAM), dead reckoning from odometry;
-//! - [`place_recognition`]: precision / recall of per-frame recognitions against ground-truth positions;
+//! - [`place_recognition`](mod@place_recognition): precision / recall of per-frame recognitions against ground-truth positions;
 //! - [`loop_links`]: correctness of accepted loop-closure links (0.6 m and 26° by default);
-//! - [`template_sharing`]: how many experiences share each template (RadarSLAM Fig. 7B);
+//! - [`template_sharing`](mod@template_sharing): how many experiences share each template (RadarSLAM Fig. 7B);
 //! - [`tum`]: TUM trajectory files `timestamp tx ty tz qx qy qz qw`.
 //!
 //! Angles are radians, counter-clockwise; positions metres; times seconds.

@@ -375,7 +375,7 @@ mod tests {
             "peak frame centred on sample {frame_centre}, burst on {centre}"
         );
         let mean: f32 = t.values.iter().sum::<f32>() / t.values.len() as f32;
-        let energy: f32 = t.values.iter().map(|v| v * v).sum();
+        let energy: f64 = t.values.iter().map(|&v| (v as f64).powi(2)).sum();
         assert!(
             mean.abs() < 1e-5 && (energy - 1.0).abs() < 1e-5,
             "mean {mean}, energy {energy}"

@@ -263,7 +263,7 @@ impl LocalViews {
         template: &Template,
         position_hint_m: Option<[f64; 2]>,
     ) -> Result<ViewMatch, SlamError> {
-        let found = self.recognise(template, position_hint_m)?;
+        let found = self.recognise(template)?;
         if found.is_new {
             let query = std::mem::take(&mut self.scratch.query);
             self.store.push(&query[..self.store.dim]);
@@ -275,18 +275,14 @@ impl LocalViews {
 
     /// Like [`LocalViews::observe`] but never stores (localisation against a fixed map): a template
     /// that matches nothing gives `is_new` with `view_id` = `len()`, the id it would get.
-    pub fn recognise(
-        &mut self,
-        template: &Template,
-        position_hint_m: Option<[f64; 2]>,
-    ) -> Result<ViewMatch, SlamError> {
+    pub fn recognise(&mut self, template: &Template) -> Result<ViewMatch, SlamError> {
         self.check(&template.values)?;
         if self.store.dim == 0 {
             self.start(template.values.len())?;
         }
         let mut query = std::mem::take(&mut self.scratch.query);
         self.weighted_padded(&template.values, &mut query);
-        let result = self.match_query(&query, position_hint_m);
+        let result = self.match_query(&query);
         self.scratch.query = query;
         result
     }
@@ -309,11 +305,7 @@ impl LocalViews {
         Ok(self.store.len() - 1)
     }
 
-    fn match_query(
-        &mut self,
-        query: &[f32],
-        hint: Option<[f64; 2]>,
-    ) -> Result<ViewMatch, SlamError> {
+    fn match_query(&mut self, query: &[f32]) -> Result<ViewMatch, SlamError> {
         let dim = self.store.dim;
         let max_candidates = self.config.max_candidates;
         if self.store.len() == 0 {

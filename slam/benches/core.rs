@@ -1,0 +1,90 @@
+//! Benchmarks of the RatSLAM core: one pose cell step, experience map relaxation at 5 000 experiences,
+//! and one whole pipeline step with 5 000 stored templates.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use echoslam_slam::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid};
+use echoslam_slam::frontend::Template;
+use echoslam_slam::pipeline::{Slam, SlamConfig};
+use echoslam_slam::pose_cells::{PacketCentre, PoseCellConfig, PoseCellNetwork, ViewInput};
+use echoslam_slam::{Frame, Odometry};
+
+fn pose_cell_step(c: &mut Criterion) {
+    let mut network = PoseCellNetwork::new(&PoseCellConfig::default()).expect("default config");
+    // Learn some views so the step includes an injection.
+    for k in 0..50 {
+        network.step(0.1, 0.0, 0.02, Some(ViewInput { view_id: k, is_new: true, view_count: k + 1 })).unwrap();
+    }
+    let mut k = 0;
+    c.bench_function("pose_cells/step_30x30x36_with_injection", |b| {
+        b.iter(|| {
+            k = (k + 1) % 30;
+            network.step(0.1, 0.0, 0.02, Some(ViewInput { view_id: k, is_new: false, view_count: 100 })).unwrap()
+        })
+    });
+    c.bench_function("pose_cells/step_30x30x36_odometry_only", |b| {
+        b.iter(|| network.step(0.1, 0.0, 0.02, None).unwrap())
+    });
+}
+
+/// A 5 000-experience loop (1 250 m at 0.25 m spacing) with a drift-induced gap, closed at the end.
+fn closed_loop(experiences: usize) -> ExperienceMap {
+    let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+    let mut map = ExperienceMap::new(&ExperienceMapConfig::default(), grid).expect("default config");
+    let turn = std::f64::consts::TAU / experiences as f64 * 1.01;
+    for k in 0..experiences {
+        map.integrate_odometry(0.25, 0.0, turn);
+        let packet = PacketCentre { x_cells: (k % 30) as f64, ..Default::default() };
+        map.create_experience(k, &packet, k as f64 * 0.1);
+    }
+    map.travel_to(0, experiences as f64 * 0.1, true);
+    map
+}
+
+fn relaxation(c: &mut Criterion) {
+    let map = closed_loop(5000);
+    c.bench_function("experience_map/relax_10_passes_5k_experiences", |b| {
+        b.iter_batched_ref(|| map.clone(), |m| m.relax_passes(10), BatchSize::LargeInput)
+    });
+}
+
+fn template(i: usize) -> Template {
+    // 128 values, a different smooth pattern for every place index.
+    let values = (0..128).map(|j| ((i as f32 * 0.37 + j as f32 * 0.11).sin() * (j as f32 * 0.05 + i as f32).cos())).collect();
+    Template { values }
+}
+
+fn frame(i: usize) -> Frame {
+    Frame {
+        index: i as u64,
+        time_s: i as f64 * 0.1,
+        odometry: Odometry { dx_m: 0.1, dy_m: 0.0, dyaw_rad: 0.01 },
+        wheel_ticks: None,
+        ground_truth: None,
+        mount_poses: vec![],
+        echoes: vec![],
+    }
+}
+
+fn whole_step(c: &mut Criterion) {
+    let mut slam = Slam::for_templates(&SlamConfig::default()).expect("default config");
+    let mut i = 0;
+    while slam.views().len() < 5000 && i < 50_000 {
+        slam.step_with_template(&frame(i), &template(i)).unwrap();
+        i += 1;
+    }
+    eprintln!(
+        "whole step benchmark: {} templates, {} experiences after {i} frames",
+        slam.views().len(),
+        slam.experience_map().len()
+    );
+    let t = template(i);
+    c.bench_function("pipeline/step_with_template_5k_templates", |b| {
+        b.iter(|| {
+            i += 1;
+            slam.step_with_template(&frame(i), &t).unwrap()
+        })
+    });
+}
+
+criterion_group!(benches, pose_cell_step, relaxation, whole_step);
+criterion_main!(benches);

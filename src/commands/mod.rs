@@ -1,0 +1,11 @@
+//! One module per subcommand.
+
+pub mod config;
+pub mod drift;
+pub mod echo;
+pub mod robots;
+pub mod run;
+pub mod simulate;
+pub mod slam;
+pub mod sweep;
+pub mod worlds;

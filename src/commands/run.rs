@@ -1,0 +1,4 @@
+use anyhow::Result;
+#[derive(clap::Args, Default)]
+pub struct RunArgs {}
+pub fn run(_args: RunArgs) -> Result<()> { anyhow::bail!("in progress") }

@@ -1,0 +1,70 @@
+//! `echoslam slam DATASET --config FILE --out DIR`: the SLAM core on any dataset in our format.
+
+use crate::evaluation::{self, SlamRun};
+use crate::output;
+use anyhow::{Context, Result};
+use clap::Args;
+use echoslam_slam::pipeline::SlamConfig;
+use echoslam_slam::DatasetReader;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct SlamArgs {
+    /// Dataset directory (header.json + frames.bin).
+    pub dataset: PathBuf,
+    /// SLAM configuration TOML (see `echoslam config --defaults`); several files give several runs.
+    #[arg(long = "config")]
+    pub configs: Vec<PathBuf>,
+    /// Output directory for trajectories, map, events and metrics.
+    #[arg(long, default_value = "results/slam")]
+    pub out: PathBuf,
+}
+
+/// Reads a SLAM configuration file; errors name the file and the field.
+pub fn load_slam_config(path: &std::path::Path) -> Result<SlamConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let config: SlamConfig = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    config.validate().with_context(|| format!("{}", path.display()))?;
+    Ok(config)
+}
+
+/// Opens a dataset, saying so when its last frame was cut short by an interrupted write.
+pub fn open_dataset(path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
+    let reader = DatasetReader::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
+    if let Some(notice) = reader.truncation_notice() {
+        eprintln!("note: {notice}");
+    }
+    Ok(reader.read_all()?)
+}
+
+pub fn run(args: SlamArgs) -> Result<()> {
+    let dataset = open_dataset(&args.dataset)?;
+    let configs: Vec<(String, SlamConfig)> = if args.configs.is_empty() {
+        vec![("slam".to_string(), SlamConfig::default())]
+    } else {
+        args.configs
+            .iter()
+            .map(|p| Ok((p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "slam".into()), load_slam_config(p)?)))
+            .collect::<Result<_>>()?
+    };
+    output::create_dir(&args.out)?;
+    let mut runs: Vec<SlamRun> = Vec::new();
+    for (name, config) in &configs {
+        let bar = output::progress_bar(dataset.frames.len() as u64, &format!("slam {name}"));
+        let run = evaluation::run_slam(name, config, &dataset, &mut |k| bar.set_position(k as u64))?;
+        bar.finish();
+        output::write_slam_run(&args.out, &run)?;
+        runs.push(run);
+    }
+    output::write_tum(&args.out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
+    if dataset.frames.iter().all(|f| f.ground_truth.is_some()) && dataset.frames.len() >= 2 {
+        output::write_tum(&args.out.join("ground_truth.tum"), &evaluation::ground_truth(&dataset)?)?;
+        let metrics = evaluation::evaluate(&dataset, &runs)?;
+        output::write_json(&args.out.join("metrics.json"), &metrics)?;
+        println!("{}", output::summary_table(&metrics));
+    } else {
+        println!("the dataset has no ground truth in every frame: trajectories written, no metrics");
+    }
+    println!("results in {}", args.out.display());
+    Ok(())
+}

@@ -1,0 +1,224 @@
+//! Running the SLAM core over a dataset and scoring it, and odometry, against ground truth: the numbers
+//! behind `metrics.json` and the report (RadarSLAM Table I, BatSLAM Pearson r, RadarSLAM Fig. 7 template
+//! sharing, place-recognition precision / recall, loop-closure correctness).
+
+use anyhow::{bail, Context, Result};
+use echoslam_slam::eval::{
+    self, LoopLink, LoopLinkEvalConfig, LoopLinkStats, PlaceRecognitionConfig, PlaceRecognitionStats,
+    StampedPose2, TemplateSharing, TrajectoryErrors, TrajectoryEvalConfig,
+};
+use echoslam_slam::pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};
+use echoslam_slam::{Dataset, Pose2};
+use serde::Serialize;
+use std::time::Instant;
+
+/// Everything one SLAM run over a dataset produced.
+pub struct SlamRun {
+    /// Name of the run (the front-end configuration), used in file names and tables.
+    pub name: String,
+    pub estimates: Vec<Estimate>,
+    pub map: MapSnapshot,
+    /// Experiences per template (index = view id).
+    pub sharing: Vec<usize>,
+    /// Number of local view templates stored.
+    pub templates: usize,
+    /// Template image shape (rows, cols) and the first frame's template, for the report.
+    pub template_shape: (usize, usize),
+    pub example_template: Vec<f32>,
+    /// Wall time of the SLAM steps per frame, milliseconds.
+    pub ms_per_frame: f64,
+}
+
+/// Runs `config` over every frame of `dataset`, calling `progress(frames done)` as it goes.
+pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &mut dyn FnMut(usize)) -> Result<SlamRun> {
+    let mut slam = Slam::new(config, &dataset.header).with_context(|| format!("SLAM run '{name}'"))?;
+    let mut estimates = Vec::with_capacity(dataset.frames.len());
+    let start = Instant::now();
+    for (k, frame) in dataset.frames.iter().enumerate() {
+        estimates.push(slam.step(frame).with_context(|| format!("SLAM run '{name}'"))?);
+        if k % 16 == 0 {
+            progress(k + 1);
+        }
+    }
+    progress(dataset.frames.len());
+    let elapsed_s = start.elapsed().as_secs_f64();
+    let templates = slam.views().len();
+    let example_template = if templates > 0 { slam.views().template(0).to_vec() } else { Vec::new() };
+    Ok(SlamRun {
+        name: name.to_string(),
+        template_shape: template_shape(config, dataset, example_template.len()),
+        example_template,
+        map: slam.map(),
+        sharing: slam.template_sharing(),
+        templates,
+        estimates,
+        ms_per_frame: 1e3 * elapsed_s / dataset.frames.len().max(1) as f64,
+    })
+}
+
+fn template_shape(config: &SlamConfig, dataset: &Dataset, len: usize) -> (usize, usize) {
+    match echoslam_slam::frontend::FrontEnd::new(&config.frontend, &dataset.header) {
+        Ok(frontend) => frontend.template_shape(),
+        Err(_) => (1, len),
+    }
+}
+
+/// Scores of one trajectory (odometry or a SLAM run).
+#[derive(Clone, Debug, Serialize)]
+pub struct RunScores {
+    /// Position and heading errors after rigid SE(2) alignment (Umeyama) on time-matched poses.
+    pub trajectory: TrajectoryErrors,
+    /// Mean position error of this run divided by odometry's (below 1/3 = three times better).
+    pub error_ratio_to_odometry: Option<f64>,
+    /// Place recognition: a recognition is true when the two ground-truth positions are within the radius.
+    pub place_recognition: Option<PlaceRecognitionStats>,
+    /// Accepted loop closures checked against ground truth (correct within 0.6 m and 26°).
+    pub loop_closures: Option<LoopLinkStats>,
+    /// Loop closures the safeguard rejected.
+    pub loop_closures_rejected: usize,
+    /// Multi-hypothesis map replacements.
+    pub map_replacements: usize,
+    pub experiences: usize,
+    pub templates: usize,
+    /// Template sharing statistics (RadarSLAM Fig. 7B).
+    pub template_sharing: Option<TemplateSharing>,
+    /// SLAM cost per frame, milliseconds (front-end + matching + pose cells + map).
+    pub ms_per_frame: Option<f64>,
+}
+
+/// All scores of one dataset.
+#[derive(Clone, Debug, Serialize)]
+pub struct Metrics {
+    pub frames: usize,
+    /// Ground-truth path length, metres.
+    pub distance_m: f64,
+    pub duration_s: f64,
+    pub odometry: RunScores,
+    /// One entry per SLAM run, in run order: (name, scores).
+    pub slam: Vec<(String, RunScores)>,
+}
+
+/// Ground truth of every frame; an error names the first frame without one.
+pub fn ground_truth(dataset: &Dataset) -> Result<Vec<StampedPose2>> {
+    dataset
+        .frames
+        .iter()
+        .map(|f| match f.ground_truth {
+            Some(pose) => Ok(StampedPose2 { time_s: f.time_s, pose }),
+            None => bail!("frame {} has no ground-truth pose: evaluation needs one in every frame", f.index),
+        })
+        .collect()
+}
+
+/// Odometry dead reckoning from the origin, one pose per frame.
+pub fn odometry_trajectory(dataset: &Dataset) -> Vec<StampedPose2> {
+    eval::dead_reckoning(&dataset.frames, Pose2::default())
+}
+
+/// A SLAM run's estimated trajectory.
+pub fn slam_trajectory(run: &SlamRun) -> Vec<StampedPose2> {
+    run.estimates.iter().map(|e| StampedPose2 { time_s: e.time_s, pose: e.pose }).collect()
+}
+
+fn trajectory_scores(estimate: &[StampedPose2], truth: &[StampedPose2]) -> Result<TrajectoryErrors> {
+    Ok(eval::evaluate_trajectory(estimate, truth, &TrajectoryEvalConfig::default())?.errors)
+}
+
+/// Scores odometry and every SLAM run against the dataset's ground truth.
+pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
+    let truth = ground_truth(dataset)?;
+    if truth.len() < 2 {
+        bail!("the dataset has {} frames: evaluation needs at least 2", truth.len());
+    }
+    let truth_poses: Vec<Pose2> = truth.iter().map(|p| p.pose).collect();
+    let times: Vec<f64> = truth.iter().map(|p| p.time_s).collect();
+    let odometry_errors = trajectory_scores(&odometry_trajectory(dataset), &truth)?;
+    let odometry_mean = odometry_errors.mean_position_error_m;
+    let odometry = RunScores {
+        trajectory: odometry_errors,
+        error_ratio_to_odometry: Some(1.0),
+        place_recognition: None,
+        loop_closures: None,
+        loop_closures_rejected: 0,
+        map_replacements: 0,
+        experiences: 0,
+        templates: 0,
+        template_sharing: None,
+        ms_per_frame: None,
+    };
+    let mut slam = Vec::new();
+    for run in runs {
+        let errors = trajectory_scores(&slam_trajectory(run), &truth)?;
+        let ratio = (odometry_mean > 0.0).then(|| errors.mean_position_error_m / odometry_mean);
+        let recognitions = recognitions(run);
+        let place = eval::place_recognition(&recognitions, &truth_poses, &times, &PlaceRecognitionConfig::default())?;
+        let (links, rejected, replaced) = loop_links(run);
+        let loops = eval::loop_link_correctness(&links, &truth_poses, &LoopLinkEvalConfig::default())?;
+        let experience_views: Vec<usize> = run.map.nodes.iter().map(|n| n.2).collect();
+        let sharing = eval::template_sharing(&experience_views, run.templates)?;
+        slam.push((
+            run.name.clone(),
+            RunScores {
+                trajectory: errors,
+                error_ratio_to_odometry: ratio,
+                place_recognition: Some(place),
+                loop_closures: Some(loops),
+                loop_closures_rejected: rejected,
+                map_replacements: replaced,
+                experiences: run.map.nodes.len(),
+                templates: run.templates,
+                template_sharing: Some(sharing),
+                ms_per_frame: Some(run.ms_per_frame),
+            },
+        ));
+    }
+    Ok(Metrics {
+        frames: dataset.frames.len(),
+        distance_m: eval::path_length_m(&truth_poses),
+        duration_s: times[times.len() - 1] - times[0],
+        odometry,
+        slam,
+    })
+}
+
+/// Per frame, the earlier frame whose template it recognised (the frame that created that template).
+pub fn recognitions(run: &SlamRun) -> Vec<Option<usize>> {
+    let mut first_frame_of_view: Vec<usize> = Vec::new();
+    run.estimates
+        .iter()
+        .enumerate()
+        .map(|(k, e)| {
+            if e.view_id >= first_frame_of_view.len() {
+                first_frame_of_view.resize(e.view_id + 1, usize::MAX);
+            }
+            if first_frame_of_view[e.view_id] == usize::MAX {
+                first_frame_of_view[e.view_id] = k;
+            }
+            let first = first_frame_of_view[e.view_id];
+            (!e.new_view && first < k).then_some(first)
+        })
+        .collect()
+}
+
+/// Accepted loop closures as frame-to-frame links (current frame → the frame that created the old
+/// experience; the claim is "same place"), plus the counts of rejected closures and map replacements.
+fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, usize, usize) {
+    let mut frame_of_experience: std::collections::HashMap<(usize, usize), usize> = Default::default();
+    let (mut links, mut rejected, mut replaced) = (Vec::new(), 0, 0);
+    for (k, e) in run.estimates.iter().enumerate() {
+        frame_of_experience.entry((0, e.experience_id)).or_insert(k);
+        for event in &e.events {
+            match *event {
+                SlamEvent::LoopClosureAccepted { to_exp, .. } => {
+                    if let Some(&to_frame) = frame_of_experience.get(&(0, to_exp)) {
+                        links.push(LoopLink { from_frame: k, to_frame, relative: Pose2::default() });
+                    }
+                }
+                SlamEvent::LoopClosureRejected { .. } => rejected += 1,
+                SlamEvent::MapReplaced { .. } => replaced += 1,
+                _ => {}
+            }
+        }
+    }
+    (links, rejected, replaced)
+}

@@ -27,6 +27,8 @@ pub struct SlamRun {
     pub example_template: Vec<f32>,
     /// Wall time of the SLAM steps per frame, milliseconds.
     pub ms_per_frame: f64,
+    /// The front-end the run used (for similarity plots).
+    pub frontend: echoslam_slam::frontend::FrontEndConfig,
 }
 
 /// Runs `config` over every frame of `dataset`, calling `progress(frames done)` as it goes.
@@ -53,6 +55,7 @@ pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &m
         templates,
         estimates,
         ms_per_frame: 1e3 * elapsed_s / dataset.frames.len().max(1) as f64,
+        frontend: config.frontend.clone(),
     })
 }
 

@@ -4,6 +4,9 @@
 mod commands;
 mod evaluation;
 mod output;
+mod run_file;
+#[cfg(feature = "rerun")]
+mod viz;
 mod report;
 
 use clap::{Parser, Subcommand};

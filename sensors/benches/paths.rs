@@ -3,7 +3,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use echoslam_sensors::medium::{Medium, WaveKind, SPEED_OF_LIGHT_M_S};
-use echoslam_sensors::paths::{PathResponse, PathTracer, PathTracerConfig, Paths, TransmissionConfig};
+use echoslam_sensors::paths::{
+    PathResponse, PathTracer, PathTracerConfig, Paths, TransmissionConfig,
+};
 use echoslam_sensors::Pose;
 use echoslam_worlds::{AcousticProperties, FloorPlan, Material, RadioProperties, World};
 use parry3d::math::Vector;
@@ -19,7 +21,8 @@ struct Soup {
 
 impl Soup {
     fn vertex(&mut self, p: [f64; 3]) -> u32 {
-        self.vertices.push(Vector::new(p[0] as f32, p[1] as f32, p[2] as f32));
+        self.vertices
+            .push(Vector::new(p[0] as f32, p[1] as f32, p[2] as f32));
         (self.vertices.len() - 1) as u32
     }
 
@@ -27,7 +30,11 @@ impl Soup {
     fn grid(&mut self, o: [f64; 3], u: [f64; 3], v: [f64; 3], n: usize, m: u16) {
         let at = |i: usize, j: usize| {
             let (a, b) = (i as f64 / n as f64, j as f64 / n as f64);
-            [o[0] + a * u[0] + b * v[0], o[1] + a * u[1] + b * v[1], o[2] + a * u[2] + b * v[2]]
+            [
+                o[0] + a * u[0] + b * v[0],
+                o[1] + a * u[1] + b * v[1],
+                o[2] + a * u[2] + b * v[2],
+            ]
         };
         for i in 0..n {
             for j in 0..n {
@@ -72,7 +79,8 @@ impl Soup {
             let i2 = self.vertex(p(a1, height));
             let i3 = self.vertex(p(a0, height));
             let top = self.vertex([c[0], c[1], height]);
-            self.indices.extend([[i0, i1, i2], [i0, i2, i3], [i3, i2, top]]);
+            self.indices
+                .extend([[i0, i1, i2], [i0, i2, i3], [i3, i2, top]]);
             self.materials.extend([m, m, m]);
         }
     }
@@ -83,10 +91,19 @@ fn material(name: &str, absorption: f64, scattering: f64, eps: f64, sigma: f64) 
         name: name.into(),
         acoustic: AcousticProperties {
             band_centres_hz: vec![20e3, 40e3, 80e3, 160e3],
-            absorption: vec![absorption, absorption * 1.2, absorption * 1.5, absorption * 2.0],
+            absorption: vec![
+                absorption,
+                absorption * 1.2,
+                absorption * 1.5,
+                absorption * 2.0,
+            ],
             scattering: vec![scattering; 4],
         },
-        radio: RadioProperties { relative_permittivity: eps, conductivity_s_per_m: sigma, roughness_m: 0.0 },
+        radio: RadioProperties {
+            relative_permittivity: eps,
+            conductivity_s_per_m: sigma,
+            roughness_m: 0.0,
+        },
     }
 }
 
@@ -96,13 +113,31 @@ fn furnished_room() -> World {
     s.cuboid([0.0; 3], [8.0, 6.0, 3.0], 0, true, 8);
     for (i, x) in [1.5, 4.0, 6.5].iter().enumerate() {
         for y in [1.2, 4.2] {
-            s.cuboid([x - 0.7, y - 0.4, 0.72], [x + 0.7, y + 0.4, 0.75], 1, false, 2);
+            s.cuboid(
+                [x - 0.7, y - 0.4, 0.72],
+                [x + 0.7, y + 0.4, 0.75],
+                1,
+                false,
+                2,
+            );
             for (dx, dy) in [(-0.65, -0.35), (0.65, -0.35), (-0.65, 0.35), (0.65, 0.35)] {
                 s.cylinder([x + dx, y + dy], 0.025, 0.72, 8, 2);
             }
             let cy = if i % 2 == 0 { y + 0.7 } else { y - 0.7 };
-            s.cuboid([x - 0.25, cy - 0.25, 0.42], [x + 0.25, cy + 0.25, 0.46], 1, false, 1);
-            s.cuboid([x - 0.25, cy + 0.2, 0.46], [x + 0.25, cy + 0.25, 0.95], 1, false, 1);
+            s.cuboid(
+                [x - 0.25, cy - 0.25, 0.42],
+                [x + 0.25, cy + 0.25, 0.46],
+                1,
+                false,
+                1,
+            );
+            s.cuboid(
+                [x - 0.25, cy + 0.2, 0.46],
+                [x + 0.25, cy + 0.25, 0.95],
+                1,
+                false,
+                1,
+            );
             s.cylinder([*x, cy], 0.03, 0.42, 10, 2);
         }
     }
@@ -112,24 +147,27 @@ fn furnished_room() -> World {
     }
     s.cylinder([2.7, 3.0], 0.2, 3.0, 24, 0);
     s.cylinder([5.3, 3.0], 0.2, 3.0, 24, 0);
-    World {
-        name: "furnished office".into(),
-        mesh: TriMesh::new(s.vertices, s.indices).expect("non-empty mesh"),
-        triangle_material: s.materials,
-        materials: vec![
+    World::from_parts(
+        "furnished office",
+        TriMesh::new(s.vertices, s.indices).expect("non-empty mesh"),
+        s.materials,
+        vec![
             material("plaster", 0.05, 0.1, 3.0, 0.01),
             material("wood", 0.15, 0.3, 2.0, 0.05),
             material("steel", 0.02, 0.05, 1.0, 1e7),
         ],
-        routes: Vec::new(),
-        floor_plan: FloorPlan::default(),
-    }
+    )
 }
 
 /// On-CPU time of the calling thread in ns (Linux `/proc/thread-self/schedstat`), independent of how
 /// loaded the machine is; None elsewhere.
 fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 /// Mean on-CPU time of `f` over `n` runs on the calling thread, ms.
@@ -147,7 +185,10 @@ fn count(p: &Paths, order: u32) -> usize {
 
 fn bench_paths(c: &mut Criterion) {
     let world = furnished_room();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("thread pool");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("thread pool");
     let medium = Medium::default();
     let emitter = Pose::from_position_yaw([2.8, 2.1, 0.5], 0.3);
     let ears = [
@@ -159,7 +200,10 @@ fn bench_paths(c: &mut Criterion) {
     sonar_config.diffuse.rays = 512;
     let sonar = PathTracer::new(sonar_config).expect("valid config");
     let radar = PathTracer::new(PathTracerConfig {
-        transmission: TransmissionConfig { enabled: true, ..TransmissionConfig::default() },
+        transmission: TransmissionConfig {
+            enabled: true,
+            ..TransmissionConfig::default()
+        },
         ..PathTracerConfig::default()
     })
     .expect("valid config");
@@ -167,7 +211,8 @@ fn bench_paths(c: &mut Criterion) {
     let radar_pose = [emitter];
     let c_sound = medium.speed_of_sound_m_s();
     let sonar_paths = pool.install(|| sonar.trace(&world, &emitter, &ears, c_sound));
-    let radar_paths = pool.install(|| radar.trace(&world, &emitter, &radar_pose, SPEED_OF_LIGHT_M_S));
+    let radar_paths =
+        pool.install(|| radar.trace(&world, &emitter, &radar_pose, SPEED_OF_LIGHT_M_S));
     eprintln!(
         "world: {} triangles, {} planes; sonar (2 ears): {} paths (order 0-3 specular+diffuse: {} {} {} {}); radar: {} paths",
         world.mesh.indices().len(),
@@ -182,8 +227,13 @@ fn bench_paths(c: &mut Criterion) {
 
     let freqs: Vec<f64> = (0..32).map(|k| 20e3 + 2.5e3 * k as f64).collect();
     let mut out = vec![Complex64::default(); freqs.len()];
-    let sonar_cpu = pool.install(|| cpu_ms(20, || drop(sonar.trace(&world, &emitter, &ears, c_sound))));
-    let radar_cpu = pool.install(|| cpu_ms(20, || drop(radar.trace(&world, &emitter, &radar_pose, SPEED_OF_LIGHT_M_S))));
+    let sonar_cpu =
+        pool.install(|| cpu_ms(20, || drop(sonar.trace(&world, &emitter, &ears, c_sound))));
+    let radar_cpu = pool.install(|| {
+        cpu_ms(20, || {
+            drop(radar.trace(&world, &emitter, &radar_pose, SPEED_OF_LIGHT_M_S))
+        })
+    });
     let transfer_cpu = cpu_ms(20, || {
         for p in &sonar_paths.paths {
             PathResponse::new(p, &world, &medium, WaveKind::Acoustic).fill(&freqs, &mut out);
@@ -203,10 +253,14 @@ fn bench_paths(c: &mut Criterion) {
         b.iter(|| pool.install(|| radar.trace(&world, &emitter, &radar_pose, SPEED_OF_LIGHT_M_S)))
     });
     group.throughput(Throughput::Elements(1));
-    group.bench_function("prepare_world", |b| b.iter(|| sonar.prepare(&world).expect("valid world")));
+    group.bench_function("prepare_world", |b| {
+        b.iter(|| sonar.prepare(&world).expect("valid world"))
+    });
 
     // Synthesis-side cost: 32 frequencies per path.
-    group.throughput(Throughput::Elements((sonar_paths.paths.len() * freqs.len()) as u64));
+    group.throughput(Throughput::Elements(
+        (sonar_paths.paths.len() * freqs.len()) as u64,
+    ));
     group.bench_function("sonar_transfer_32_frequencies_all_paths", |b| {
         b.iter(|| {
             for p in &sonar_paths.paths {

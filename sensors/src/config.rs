@@ -150,6 +150,8 @@ impl Default for RangeWindow {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CouplingConfig {
+    /// Add the coupled pulse.
+    pub enabled: bool,
     /// Amplitude of the coupled pulse relative to the transmitted pulse (dimensionless).
     pub amplitude: f64,
     /// Delay of the coupled pulse after the emission reference, s.
@@ -158,7 +160,7 @@ pub struct CouplingConfig {
 
 impl Default for CouplingConfig {
     fn default() -> Self {
-        CouplingConfig { amplitude: 0.05, delay_s: 0.25e-9 }
+        CouplingConfig { enabled: true, amplitude: 0.05, delay_s: 0.25e-9 }
     }
 }
 
@@ -187,14 +189,14 @@ pub struct SensorConfig {
     pub noise: NoiseConfig,
     /// Number of pulses averaged per recorded frame (noise RMS falls by √N).
     pub pulses_integrated: u32,
-    /// Analog-to-digital converter (absent: unquantised samples).
-    pub adc: Option<AdcConfig>,
+    /// Analog-to-digital converter.
+    pub adc: AdcConfig,
     /// Analog Butterworth filters before the ADC.
     pub filters: Vec<FilterConfig>,
     /// Samples earlier than this time after the emission reference are zeroed (emission pick-up), s.
     pub blanking_s: f64,
     /// Direct TX→RX coupling pulse (radar).
-    pub coupling: Option<CouplingConfig>,
+    pub coupling: CouplingConfig,
     /// Synthesis accuracy settings.
     pub synthesis: SynthesisConfig,
     /// Propagation medium (air; radio ignores it except for the speed of light).
@@ -390,8 +392,8 @@ impl SensorConfig {
         if self.pulses_integrated == 0 {
             return Err(ConfigError::new(f("pulses_integrated"), "must be ≥ 1"));
         }
-        if let Some(adc) = &self.adc {
-            adc.validate(&f("adc"))?;
+        if self.adc.enabled {
+            self.adc.validate(&f("adc"))?;
         }
         for (i, flt) in self.filters.iter().enumerate() {
             flt.validate(&f(&format!("filters[{i}]")))?;
@@ -399,7 +401,8 @@ impl SensorConfig {
         if !(self.blanking_s.is_finite() && self.blanking_s >= 0.0) {
             return Err(ConfigError::new(f("blanking_s"), format!("must be finite and ≥ 0, got {}", self.blanking_s)));
         }
-        if let Some(c) = &self.coupling {
+        if self.coupling.enabled {
+            let c = &self.coupling;
             if !c.amplitude.is_finite() {
                 return Err(ConfigError::new(f("coupling.amplitude"), format!("must be finite, got {}", c.amplitude)));
             }
@@ -483,10 +486,11 @@ fn x2_radar() -> SensorConfig {
         range_window: RangeWindow { min_m: 0.0, max_m: 10.0 },
         noise: NoiseConfig::Thermal { temperature_k: 290.0, noise_figure_db: 6.0, bandwidth_hz: 3.0e9, impedance_ohm: 50.0 },
         pulses_integrated: 64,
-        adc: None,
+        // The X2's swept-threshold sampler with integration is not a plain ADC: samples stay unquantised.
+        adc: AdcConfig { enabled: false, ..AdcConfig::default() },
         filters: Vec::new(),
         blanking_s: 0.0,
-        coupling: Some(CouplingConfig::default()),
+        coupling: CouplingConfig::default(),
         synthesis: SynthesisConfig { bands: 10, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,
@@ -514,10 +518,10 @@ fn p4_radar() -> SensorConfig {
         range_window: RangeWindow { min_m: 0.0, max_m: 9.0 },
         noise: NoiseConfig::Thermal { temperature_k: 290.0, noise_figure_db: 5.0, bandwidth_hz: 2.2e9, impedance_ohm: 50.0 },
         pulses_integrated: 256,
-        adc: None,
+        adc: AdcConfig { enabled: false, ..AdcConfig::default() },
         filters: Vec::new(),
         blanking_s: 0.0,
-        coupling: Some(CouplingConfig { amplitude: 0.05, delay_s: 0.3e-9 }),
+        coupling: CouplingConfig { enabled: true, amplitude: 0.05, delay_s: 0.3e-9 },
         synthesis: SynthesisConfig { bands: 8, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,
@@ -550,10 +554,10 @@ fn batslam_sonar() -> SensorConfig {
         range_window: RangeWindow { min_m: 0.3, max_m: 10.0 },
         noise: NoiseConfig::SoundPressureLevel { level_db_spl: 30.0 },
         pulses_integrated: 1,
-        adc: Some(AdcConfig { bits: 12, full_scale: 2.0 }),
+        adc: AdcConfig { enabled: true, bits: 12, full_scale: 2.0 },
         filters: vec![FilterConfig { kind: FilterKind::Lowpass, order: 6, cutoff_hz: 150e3 }],
         blanking_s: 3.2e-3,
-        coupling: None,
+        coupling: CouplingConfig { enabled: false, ..CouplingConfig::default() },
         synthesis: SynthesisConfig { bands: 16, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,

@@ -212,8 +212,8 @@ impl EchoEngine {
             let synth = &mut self.synthesizers[channel.pulse];
             synth.synthesise(&self.delays[ch], &self.gains[ch], &mut self.samples);
             add_noise(&mut self.samples, noise_rms, &mut rng);
-            if let Some(adc) = &cfg.adc {
-                adc.quantise(&mut self.samples);
+            if cfg.adc.enabled {
+                cfg.adc.quantise(&mut self.samples);
             }
             self.samples[..blank_until].iter_mut().for_each(|v| *v = 0.0);
             out.push(self.samples.iter().map(|v| *v as f32).collect());
@@ -287,7 +287,8 @@ impl EchoEngine {
                 self.delays[channel].push(path.delay_s);
             }
         }
-        if let Some(c) = &self.config.coupling {
+        if self.config.coupling.enabled {
+            let c = &self.config.coupling;
             for (ch, channel) in self.channels.iter().enumerate() {
                 let bands = self.synthesizers[channel.pulse].bands();
                 self.delays[ch].push(c.delay_s);
@@ -349,9 +350,9 @@ mod tests {
 
     fn quiet(mut c: SensorConfig) -> SensorConfig {
         c.noise = NoiseConfig::None;
-        c.adc = None;
+        c.adc.enabled = false;
         c.blanking_s = 0.0;
-        c.coupling = None;
+        c.coupling.enabled = false;
         c
     }
 
@@ -488,7 +489,7 @@ mod tests {
         // A near reflector whose echo starts inside the blanking window and ends after it.
         let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [0.4, 0.1, 0.0], c)] };
         let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
-        let step = cfg.adc.as_ref().unwrap().step();
+        let step = cfg.adc.step();
         let y = &echo.channels[0];
         assert!(y.iter().all(|v| ((*v as f64) / step - ((*v as f64) / step).round()).abs() < 1e-3), "values on the ADC grid");
         let blank = ((cfg.blanking_s - echo.t0_s) * echo.fs_hz).ceil() as usize;
@@ -505,7 +506,7 @@ mod tests {
         let mut engine = EchoEngine::new(&cfg).unwrap();
         let echo = engine.render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
         assert_eq!(echo.channel_labels, vec!["rx@6.40GHz", "rx@7.30GHz", "rx@7.80GHz"]);
-        let coupling = cfg.coupling.clone().unwrap();
+        let coupling = cfg.coupling.clone();
         for (ch, y) in echo.channels.iter().enumerate() {
             // The coupled pulse is the transmitted pulse scaled and delayed: compare sample by sample.
             let pulse = &cfg.pulses[ch];
@@ -549,6 +550,8 @@ mod tests {
     fn wall_echo_from_the_tracer_arrives_at_two_d_over_c() {
         let world = World::shoebox([12.0, 12.0, 12.0], echoslam_worlds::Material::library("concrete").unwrap());
         let mut cfg = quiet(SensorConfig::preset("batslam-sonar-isotropic-ears").unwrap());
+        // Keep the blanking of the emitter → ear pick-up.
+        cfg.blanking_s = 3.2e-3;
         cfg.paths.max_order = 1;
         cfg.paths.diffuse.enabled = false;
         let mut engine = EchoEngine::new(&cfg).unwrap();

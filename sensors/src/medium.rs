@@ -31,7 +31,10 @@ pub struct ParameterError {
 impl ParameterError {
     /// An error for `field` with `message`.
     pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
-        ParameterError { field: field.into(), message: message.into() }
+        ParameterError {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -70,16 +73,33 @@ const TRIPLE_POINT_K: f64 = 273.16;
 impl Medium {
     /// Checks every field; `prefix` is prepended to field names in errors (e.g. `"sensor.medium"`).
     pub fn validate(&self, prefix: &str) -> Result<(), ParameterError> {
-        let field = |name: &str| if prefix.is_empty() { name.to_string() } else { format!("{prefix}.{name}") };
+        let field = |name: &str| {
+            if prefix.is_empty() {
+                name.to_string()
+            } else {
+                format!("{prefix}.{name}")
+            }
+        };
         if !self.temperature_c.is_finite() || !(-100.0..=100.0).contains(&self.temperature_c) {
-            return Err(ParameterError::new(field("temperature_c"), "must be within -100..=100 °C"));
+            return Err(ParameterError::new(
+                field("temperature_c"),
+                "must be within -100..=100 °C",
+            ));
         }
-        if !self.relative_humidity_percent.is_finite() || !(0.0..=100.0).contains(&self.relative_humidity_percent)
+        if !self.relative_humidity_percent.is_finite()
+            || !(0.0..=100.0).contains(&self.relative_humidity_percent)
         {
-            return Err(ParameterError::new(field("relative_humidity_percent"), "must be within 0..=100 %"));
+            return Err(ParameterError::new(
+                field("relative_humidity_percent"),
+                "must be within 0..=100 %",
+            ));
         }
-        if !self.pressure_pa.is_finite() || self.pressure_pa <= 1_000.0 || self.pressure_pa > 1.0e6 {
-            return Err(ParameterError::new(field("pressure_pa"), "must be within 1 kPa..1 MPa"));
+        if !self.pressure_pa.is_finite() || self.pressure_pa <= 1_000.0 || self.pressure_pa > 1.0e6
+        {
+            return Err(ParameterError::new(
+                field("pressure_pa"),
+                "must be within 1 kPa..1 MPa",
+            ));
         }
         Ok(())
     }
@@ -133,7 +153,9 @@ impl AirAbsorption {
         let psat_rel = 10f64.powf(c);
         let h = medium.relative_humidity_percent * psat_rel / pa_rel;
         let fr_o = pa_rel * (24.0 + 4.04e4 * h * (0.02 + h) / (0.391 + h));
-        let fr_n = pa_rel * t_rel.powf(-0.5) * (9.0 + 280.0 * h * (-4.170 * (t_rel.powf(-1.0 / 3.0) - 1.0)).exp());
+        let fr_n = pa_rel
+            * t_rel.powf(-0.5)
+            * (9.0 + 280.0 * h * (-4.170 * (t_rel.powf(-1.0 / 3.0) - 1.0)).exp());
         AirAbsorption {
             enabled: medium.air_absorption,
             oxygen_relaxation_hz: fr_o,
@@ -152,7 +174,9 @@ impl AirAbsorption {
         }
         let f2 = f_hz * f_hz;
         let (fo, fn_) = (self.oxygen_relaxation_hz, self.nitrogen_relaxation_hz);
-        8.686 * f2 * (self.classical + self.oxygen / (fo + f2 / fo) + self.nitrogen / (fn_ + f2 / fn_))
+        8.686
+            * f2
+            * (self.classical + self.oxygen / (fo + f2 / fo) + self.nitrogen / (fn_ + f2 / fn_))
     }
 
     /// Pressure amplitude factor after `distance_m` of air at `f_hz`: 10^(−α·d/20).
@@ -172,7 +196,8 @@ mod tests {
     #[test]
     fn iso_9613_reference_values_within_two_percent() {
         let air = Medium::default();
-        for (f_hz, expected_db_per_m) in [(20e3, 0.52), (40e3, 1.32), (100e3, 3.28), (150e3, 5.39)] {
+        for (f_hz, expected_db_per_m) in [(20e3, 0.52), (40e3, 1.32), (100e3, 3.28), (150e3, 5.39)]
+        {
             let a = air.absorption_db_per_m(f_hz);
             assert!(
                 (a - expected_db_per_m).abs() <= 0.02 * expected_db_per_m,
@@ -180,15 +205,24 @@ mod tests {
             );
         }
         // Dry air at low frequency absorbs far less; the model must depend on humidity.
-        let dry = Medium { relative_humidity_percent: 0.0, ..Medium::default() };
+        let dry = Medium {
+            relative_humidity_percent: 0.0,
+            ..Medium::default()
+        };
         assert!(dry.absorption_db_per_m(20e3) < 0.5 * air.absorption_db_per_m(20e3));
-        let off = Medium { air_absorption: false, ..Medium::default() };
+        let off = Medium {
+            air_absorption: false,
+            ..Medium::default()
+        };
         assert_eq!(off.absorption_db_per_m(40e3), 0.0);
     }
 
     #[test]
     fn speed_of_sound_follows_the_temperature_formula() {
-        let m = Medium { temperature_c: 0.0, ..Medium::default() };
+        let m = Medium {
+            temperature_c: 0.0,
+            ..Medium::default()
+        };
         assert!((m.speed_of_sound_m_s() - 331.3).abs() < 1e-12);
         let m = Medium::default();
         assert!((m.speed_of_sound_m_s() - 331.3 * (1.0f64 + 20.0 / 273.15).sqrt()).abs() < 1e-12);
@@ -198,7 +232,10 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let m = Medium { relative_humidity_percent: 120.0, ..Medium::default() };
+        let m = Medium {
+            relative_humidity_percent: 120.0,
+            ..Medium::default()
+        };
         let e = m.validate("sonar.medium").unwrap_err();
         assert_eq!(e.field, "sonar.medium.relative_humidity_percent");
         assert!(Medium::default().validate("").is_ok());

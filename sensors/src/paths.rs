@@ -125,7 +125,10 @@ pub struct ScatteringLobe {
 
 impl Default for ScatteringLobe {
     fn default() -> Self {
-        ScatteringLobe { lambert_share: 1.0, directional_exponent: 8.0 }
+        ScatteringLobe {
+            lambert_share: 1.0,
+            directional_exponent: 8.0,
+        }
     }
 }
 
@@ -137,7 +140,8 @@ impl ScatteringLobe {
         let cos_psi = out.dot(specular).max(0.0);
         let n = self.directional_exponent;
         self.lambert_share * cos_out / std::f64::consts::PI
-            + (1.0 - self.lambert_share) * (n + 1.0) / (2.0 * std::f64::consts::PI) * cos_psi.powf(n)
+            + (1.0 - self.lambert_share) * (n + 1.0) / (2.0 * std::f64::consts::PI)
+                * cos_psi.powf(n)
     }
 }
 
@@ -157,7 +161,12 @@ pub struct DiffuseConfig {
 
 impl Default for DiffuseConfig {
     fn default() -> Self {
-        DiffuseConfig { enabled: true, rays: 256, max_order: 1, lobe: ScatteringLobe::default() }
+        DiffuseConfig {
+            enabled: true,
+            rays: 256,
+            max_order: 1,
+            lobe: ScatteringLobe::default(),
+        }
     }
 }
 
@@ -177,7 +186,12 @@ pub struct TransmissionConfig {
 
 impl Default for TransmissionConfig {
     fn default() -> Self {
-        TransmissionConfig { enabled: false, max_crossings: 4, reference_frequency_hz: 7.3e9, unpaired_thickness_m: 0.01 }
+        TransmissionConfig {
+            enabled: false,
+            max_crossings: 4,
+            reference_frequency_hz: 7.3e9,
+            unpaired_thickness_m: 0.01,
+        }
     }
 }
 
@@ -226,13 +240,22 @@ impl Default for PathTracerConfig {
 impl PathTracerConfig {
     /// Checks every field; `prefix` is prepended to field names in errors (e.g. `"sonar.paths"`).
     pub fn validate(&self, prefix: &str) -> Result<(), ParameterError> {
-        let field = |name: &str| if prefix.is_empty() { name.to_string() } else { format!("{prefix}.{name}") };
+        let field = |name: &str| {
+            if prefix.is_empty() {
+                name.to_string()
+            } else {
+                format!("{prefix}.{name}")
+            }
+        };
         let err = |name: &str, msg: &str| Err(ParameterError::new(field(name), msg));
         if self.max_order > 12 {
             return err("max_order", "must be at most 12");
         }
         if self.max_order > 0 && self.discovery_rays == 0 && self.exhaustive_sequence_limit == 0 {
-            return err("discovery_rays", "must be > 0 when max_order > 0 and exhaustive enumeration is off");
+            return err(
+                "discovery_rays",
+                "must be > 0 when max_order > 0 and exhaustive enumeration is off",
+            );
         }
         if self.discovery_rays > 10_000_000 {
             return err("discovery_rays", "must be at most 1e7");
@@ -244,7 +267,10 @@ impl PathTracerConfig {
             return err("min_relative_amplitude", "must be finite and ≥ 0");
         }
         if self.diffuse.enabled && (self.diffuse.rays == 0 || self.diffuse.rays > 10_000_000) {
-            return err("diffuse.rays", "must be within 1..=1e7 when diffuse.enabled");
+            return err(
+                "diffuse.rays",
+                "must be within 1..=1e7 when diffuse.enabled",
+            );
         }
         if self.diffuse.max_order > 12 {
             return err("diffuse.max_order", "must be at most 12");
@@ -254,17 +280,26 @@ impl PathTracerConfig {
             return err("diffuse.lobe.lambert_share", "must be within 0..=1");
         }
         if !(lobe.directional_exponent.is_finite() && lobe.directional_exponent >= 0.0) {
-            return err("diffuse.lobe.directional_exponent", "must be finite and ≥ 0");
+            return err(
+                "diffuse.lobe.directional_exponent",
+                "must be finite and ≥ 0",
+            );
         }
         let t = &self.transmission;
         if t.max_crossings > 64 {
             return err("transmission.max_crossings", "must be at most 64");
         }
         if !(t.reference_frequency_hz.is_finite() && t.reference_frequency_hz > 0.0) {
-            return err("transmission.reference_frequency_hz", "must be finite and > 0 Hz");
+            return err(
+                "transmission.reference_frequency_hz",
+                "must be finite and > 0 Hz",
+            );
         }
         if !(t.unpaired_thickness_m.is_finite() && t.unpaired_thickness_m >= 0.0) {
-            return err("transmission.unpaired_thickness_m", "must be finite and ≥ 0 m");
+            return err(
+                "transmission.unpaired_thickness_m",
+                "must be finite and ≥ 0 m",
+            );
         }
         Ok(())
     }
@@ -283,7 +318,9 @@ pub enum TraceError {
     Receiver { index: usize, pose: Pose },
     #[error("propagation speed must be finite and > 0 m/s, got {0}")]
     Speed(f64),
-    #[error("prepared world does not match world `{0}` (prepare it again after changing the mesh)")]
+    #[error(
+        "prepared world does not match world `{0}` (prepare it again after changing the mesh)"
+    )]
     StalePreparation(String),
 }
 
@@ -295,13 +332,18 @@ pub struct PathTracer {
 
 impl Clone for PathTracer {
     fn clone(&self) -> Self {
-        PathTracer { config: self.config.clone(), cache: Mutex::new(self.cached()) }
+        PathTracer {
+            config: self.config.clone(),
+            cache: Mutex::new(self.cached()),
+        }
     }
 }
 
 impl std::fmt::Debug for PathTracer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PathTracer").field("config", &self.config).finish_non_exhaustive()
+        f.debug_struct("PathTracer")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
     }
 }
 
@@ -314,7 +356,10 @@ impl PathTracer {
     /// A tracer with `config` (checked with [`PathTracerConfig::validate`]).
     pub fn new(config: PathTracerConfig) -> Result<Self, ParameterError> {
         config.validate("paths")?;
-        Ok(PathTracer { config, cache: Mutex::new(None) })
+        Ok(PathTracer {
+            config,
+            cache: Mutex::new(None),
+        })
     }
 
     /// The configuration.
@@ -334,12 +379,25 @@ impl PathTracer {
     /// Traces all paths from `emitter` to every receiver at `speed_m_s`. The world's preparation is cached
     /// (recomputed when the mesh changes; checking costs O(vertices)). Invalid input (non-finite poses,
     /// speed ≤ 0, inconsistent world) yields no paths: use [`PathTracer::try_trace`] to get the reason.
-    pub fn trace(&self, world: &World, emitter: &Pose, receivers: &[Pose], speed_m_s: f64) -> Paths {
-        self.try_trace(world, emitter, receivers, speed_m_s).unwrap_or_default()
+    pub fn trace(
+        &self,
+        world: &World,
+        emitter: &Pose,
+        receivers: &[Pose],
+        speed_m_s: f64,
+    ) -> Paths {
+        self.try_trace(world, emitter, receivers, speed_m_s)
+            .unwrap_or_default()
     }
 
     /// [`PathTracer::trace`] with errors reported.
-    pub fn try_trace(&self, world: &World, emitter: &Pose, receivers: &[Pose], speed_m_s: f64) -> Result<Paths, TraceError> {
+    pub fn try_trace(
+        &self,
+        world: &World,
+        emitter: &Pose,
+        receivers: &[Pose],
+        speed_m_s: f64,
+    ) -> Result<Paths, TraceError> {
         let prepared = match self.cached() {
             Some(p) if p.matches(world) => p,
             _ => {
@@ -374,25 +432,39 @@ impl PathTracer {
         if prepared.tri_vertices.len() != world.mesh.indices().len() {
             return Err(TraceError::StalePreparation(world.name.clone()));
         }
-        let ctx = &Context { cfg: &self.config, prepared, world, emitter, receivers, speed_m_s };
+        let ctx = &Context {
+            cfg: &self.config,
+            prepared,
+            world,
+            emitter,
+            receivers,
+            speed_m_s,
+        };
         let mut paths: Vec<Path> = Vec::new();
         paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)));
         if self.config.max_order > 0 {
             let candidates = ctx.candidate_sequences();
             let built: Vec<Path> = candidates
                 .par_iter()
-                .flat_map_iter(|seq| (0..receivers.len()).filter_map(move |r| ctx.specular_path(seq, r)))
+                .flat_map_iter(|seq| {
+                    (0..receivers.len()).filter_map(move |r| ctx.specular_path(seq, r))
+                })
                 .collect();
             paths.extend(built);
         }
         if self.config.diffuse.enabled && self.config.diffuse.max_order > 0 {
             let rays = fibonacci_sphere(self.config.diffuse.rays);
             let solid_angle = 4.0 * std::f64::consts::PI / rays.len() as f64;
-            let diffuse: Vec<Path> =
-                rays.par_iter().flat_map_iter(|&dir| ctx.diffuse_paths(dir, solid_angle)).collect();
+            let diffuse: Vec<Path> = rays
+                .par_iter()
+                .flat_map_iter(|&dir| ctx.diffuse_paths(dir, solid_angle))
+                .collect();
             paths.extend(diffuse);
         }
-        paths.retain(|p| p.length_m <= self.config.max_path_length_m && ctx.amplitude_bound(p) >= self.config.min_relative_amplitude);
+        paths.retain(|p| {
+            p.length_m <= self.config.max_path_length_m
+                && ctx.amplitude_bound(p) >= self.config.min_relative_amplitude
+        });
         paths.sort_by(|a, b| {
             a.receiver
                 .cmp(&b.receiver)
@@ -448,7 +520,10 @@ impl Context<'_> {
         self.world
             .mesh
             .cast_local_ray_and_get_normal(&ray, max as f32, false)
-            .map(|hit| Hit { distance_m: hit.time_of_impact as f64 + SURFACE_EPSILON_M, triangle: hit.subshape })
+            .map(|hit| Hit {
+                distance_m: hit.time_of_impact as f64 + SURFACE_EPSILON_M,
+                triangle: hit.subshape,
+            })
     }
 
     /// Checks the segment a → b. None: blocked. Some(crossings): passable, with the transmissions on the way
@@ -467,7 +542,12 @@ impl Context<'_> {
             let start = a + dir * SURFACE_EPSILON_M;
             let ray = Ray::new(start.to_f32(), dir.to_f32());
             let max = (end - SURFACE_EPSILON_M).max(0.0) as f32;
-            return self.world.mesh.cast_local_ray(&ray, max, false).is_none().then(Vec::new);
+            return self
+                .world
+                .mesh
+                .cast_local_ray(&ray, max, false)
+                .is_none()
+                .then(Vec::new);
         }
         let mut crossings: Vec<(f64, u32)> = Vec::new();
         let mut travelled = 0.0;
@@ -493,7 +573,9 @@ impl Context<'_> {
             let normal = self.prepared.tri_normal[tri as usize];
             let entering = dir.dot(normal) < 0.0;
             let paired_exit = crossings.get(i + 1).filter(|(_, t2)| {
-                entering && dir.dot(self.prepared.tri_normal[*t2 as usize]) > 0.0 && self.material(*t2) == self.material(tri)
+                entering
+                    && dir.dot(self.prepared.tri_normal[*t2 as usize]) > 0.0
+                    && self.material(*t2) == self.material(tri)
             });
             let inside = match paired_exit {
                 Some((at2, _)) => at2 - at,
@@ -501,9 +583,20 @@ impl Context<'_> {
             };
             let mut push = |at: f64, tri: u32, inside: f64| {
                 let material = self.material(tri);
-                let incidence = dir.dot(self.prepared.tri_normal[tri as usize]).abs().min(1.0).acos();
+                let incidence = dir
+                    .dot(self.prepared.tri_normal[tri as usize])
+                    .abs()
+                    .min(1.0)
+                    .acos();
                 let radio = &self.world.materials[material as usize].radio;
-                amplitude *= radio_crossing(radio, tcfg.reference_frequency_hz, incidence, inside, Polarization::Mean).norm();
+                amplitude *= radio_crossing(
+                    radio,
+                    tcfg.reference_frequency_hz,
+                    incidence,
+                    inside,
+                    Polarization::Mean,
+                )
+                .norm();
                 out.push(Interaction {
                     kind: InteractionKind::Transmission,
                     triangle: tri,
@@ -535,7 +628,15 @@ impl Context<'_> {
     }
 
     /// Assembles a path through `points` (emitter, interaction points…, receiver).
-    fn make_path(&self, r: usize, points: &[V3], interactions: Vec<Interaction>, order: u32, diffuse_weight: f64, divergence: f64) -> Path {
+    fn make_path(
+        &self,
+        r: usize,
+        points: &[V3],
+        interactions: Vec<Interaction>,
+        order: u32,
+        diffuse_weight: f64,
+        divergence: f64,
+    ) -> Path {
         let length: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
         let departure = (points[1] - points[0]).unit();
         let arrival = (points[points.len() - 2] - points[points.len() - 1]).unit();
@@ -559,10 +660,19 @@ impl Context<'_> {
         for i in &p.interactions {
             match i.kind {
                 InteractionKind::Specular => {}
-                InteractionKind::Diffuse => a *= self.prepared.material_scatter_bound[i.material as usize],
+                InteractionKind::Diffuse => {
+                    a *= self.prepared.material_scatter_bound[i.material as usize]
+                }
                 InteractionKind::Transmission => {
                     let radio = &self.world.materials[i.material as usize].radio;
-                    a *= radio_crossing(radio, self.cfg.transmission.reference_frequency_hz, i.incidence_rad, i.inside_material_m, Polarization::Mean).norm();
+                    a *= radio_crossing(
+                        radio,
+                        self.cfg.transmission.reference_frequency_hz,
+                        i.incidence_rad,
+                        i.inside_material_m,
+                        Polarization::Mean,
+                    )
+                    .norm();
                 }
             }
         }
@@ -597,7 +707,9 @@ impl Context<'_> {
             let count = if order == 1 {
                 Some(planes + spheres)
             } else {
-                (planes.saturating_sub(1)).checked_pow(order as u32 - 1).and_then(|c| c.checked_mul(planes))
+                (planes.saturating_sub(1))
+                    .checked_pow(order as u32 - 1)
+                    .and_then(|c| c.checked_mul(planes))
             };
             if count.is_some_and(|c| c <= self.cfg.exhaustive_sequence_limit) {
                 exhaustive[order] = true;
@@ -632,7 +744,15 @@ impl Context<'_> {
             .map(|&(origin, dir, reversed)| {
                 let mut out = Vec::new();
                 let mut prefix = Vec::with_capacity(max_order);
-                self.discover(origin, dir, self.cfg.max_path_length_m, self.cfg.transmission.max_crossings, &mut prefix, &exhaustive, &mut out);
+                self.discover(
+                    origin,
+                    dir,
+                    self.cfg.max_path_length_m,
+                    self.cfg.transmission.max_crossings,
+                    &mut prefix,
+                    &exhaustive,
+                    &mut out,
+                );
                 if reversed {
                     for s in &mut out {
                         s.reverse();
@@ -649,17 +769,39 @@ impl Context<'_> {
 
     /// Follows one discovery ray, recording every element-sequence prefix of non-exhaustive orders.
     #[allow(clippy::too_many_arguments)]
-    fn discover(&self, origin: V3, dir: V3, budget_m: f64, crossings_left: u32, prefix: &mut Vec<u32>, exhaustive: &[bool], out: &mut Vec<Vec<u32>>) {
+    fn discover(
+        &self,
+        origin: V3,
+        dir: V3,
+        budget_m: f64,
+        crossings_left: u32,
+        prefix: &mut Vec<u32>,
+        exhaustive: &[bool],
+        out: &mut Vec<Vec<u32>>,
+    ) {
         if prefix.len() >= self.cfg.max_order as usize || budget_m <= 0.0 {
             return;
         }
-        let Some(hit) = self.cast(origin, dir, budget_m) else { return };
+        let Some(hit) = self.cast(origin, dir, budget_m) else {
+            return;
+        };
         let point = origin + dir * hit.distance_m;
         let element = self.element(hit.triangle);
         let remaining = budget_m - hit.distance_m;
         let t = &self.cfg.transmission;
-        if t.enabled && crossings_left > 0 && self.prepared.material_transmits[self.material(hit.triangle) as usize] {
-            self.discover(point, dir, remaining, crossings_left - 1, prefix, exhaustive, out);
+        if t.enabled
+            && crossings_left > 0
+            && self.prepared.material_transmits[self.material(hit.triangle) as usize]
+        {
+            self.discover(
+                point,
+                dir,
+                remaining,
+                crossings_left - 1,
+                prefix,
+                exhaustive,
+                out,
+            );
         }
         if element == NO_ELEMENT {
             return;
@@ -672,7 +814,15 @@ impl Context<'_> {
         let reflected = dir - n * (2.0 * dir.dot(n));
         // Curved elements only reflect at first order: stop there.
         if element < SPHERE_BASE {
-            self.discover(point, reflected, remaining, crossings_left, prefix, exhaustive, out);
+            self.discover(
+                point,
+                reflected,
+                remaining,
+                crossings_left,
+                prefix,
+                exhaustive,
+                out,
+            );
         }
         prefix.pop();
     }
@@ -734,7 +884,17 @@ impl Context<'_> {
             let incoming = (q - prev).unit();
             let cos_i = incoming.dot(plane.normal).abs().min(1.0);
             let aperture = self.cfg.finite_aperture.then(|| {
-                aperture(plane, q, incoming, cos_i, travelled, length - travelled, &plane.tri_component, triangles[j], &plane.triangles)
+                aperture(
+                    plane,
+                    q,
+                    incoming,
+                    cos_i,
+                    travelled,
+                    length - travelled,
+                    &plane.tri_component,
+                    triangles[j],
+                    &plane.triangles,
+                )
             });
             let _ = next;
             interactions.push(Interaction {
@@ -811,7 +971,9 @@ impl Context<'_> {
         let mut travelled = 0.0;
         for bounce in 1..=self.cfg.diffuse.max_order {
             let origin = *points.last().expect("points start at the emitter");
-            let Some(hit) = self.cast(origin, dir, self.cfg.max_path_length_m - travelled) else { break };
+            let Some(hit) = self.cast(origin, dir, self.cfg.max_path_length_m - travelled) else {
+                break;
+            };
             let q = origin + dir * hit.distance_m;
             travelled += hit.distance_m;
             let mut n = self.surface_normal(hit.triangle, q);
@@ -835,7 +997,9 @@ impl Context<'_> {
                     if density <= 0.0 {
                         continue;
                     }
-                    let Some(tail) = self.transit(q, rx) else { continue };
+                    let Some(tail) = self.transit(q, rx) else {
+                        continue;
+                    };
                     let total = travelled + r2;
                     // Energy: the tube carries ΔΩ (re 1 m); the lobe sends density·ΔΩ per sr; at r2 the
                     // intensity is density·ΔΩ / r2². Amplitude = weight / total length.
@@ -872,7 +1036,12 @@ impl Context<'_> {
 }
 
 /// All plane sequences of `seq.len()` without immediate repeats, written into `set`.
-fn enumerate_sequences(planes: u32, depth: usize, seq: &mut Vec<u32>, set: &mut BTreeSet<Vec<u32>>) {
+fn enumerate_sequences(
+    planes: u32,
+    depth: usize,
+    seq: &mut Vec<u32>,
+    set: &mut BTreeSet<Vec<u32>>,
+) {
     if depth == seq.len() {
         set.insert(seq.clone());
         return;
@@ -901,7 +1070,11 @@ fn aperture(
 ) -> FresnelAperture {
     let n = plane.normal;
     let tangential = incoming - n * incoming.dot(n);
-    let u = if tangential.norm() > 1e-9 { tangential.unit() } else { plane.e1 };
+    let u = if tangential.norm() > 1e-9 {
+        tangential.unit()
+    } else {
+        plane.e1
+    };
     let v = n.cross(u);
     let p2 = plane.to_2d(q);
     let u2 = [u.dot(plane.e1), u.dot(plane.e2)];
@@ -909,7 +1082,10 @@ fn aperture(
     let (mut a1, mut a2) = plane.chord(p2, u2);
     let (mut b1, mut b2) = plane.chord(p2, v2);
     // Shrink the chord rectangle to the face's area when the face is smaller than it.
-    let local = plane_triangles.iter().position(|&t| t == triangle).unwrap_or(0);
+    let local = plane_triangles
+        .iter()
+        .position(|&t| t == triangle)
+        .unwrap_or(0);
     let area = plane.component_area_m2[tri_component[local] as usize];
     let rect = (a2 - a1) * (b2 - b1);
     if rect > area && rect > 0.0 {
@@ -919,5 +1095,8 @@ fn aperture(
     let inv = 1.0 / r1.max(1e-9) + 1.0 / r2.max(1e-9);
     let su = (2.0 * cos_i * cos_i * inv).sqrt();
     let sv = (2.0 * inv).sqrt();
-    FresnelAperture { u_edges_sqrt_m: [a1 * su, a2 * su], v_edges_sqrt_m: [b1 * sv, b2 * sv] }
+    FresnelAperture {
+        u_edges_sqrt_m: [a1 * su, a2 * su],
+        v_edges_sqrt_m: [b1 * sv, b2 * sv],
+    }
 }

@@ -436,7 +436,8 @@ impl BeamShape {
     }
 }
 
-/// A measured pattern on an azimuth × elevation × frequency grid, interpolated trilinearly.
+/// A measured pattern on an azimuth × elevation × frequency grid, interpolated trilinearly in the complex
+/// amplitude. Measured gains are used as given (not renormalised): a grid in dBi keeps its absolute level.
 #[derive(Clone, Debug)]
 pub struct MeasuredPattern {
     azimuth_deg: Vec<f64>,
@@ -444,7 +445,7 @@ pub struct MeasuredPattern {
     frequency_hz: Vec<f64>,
     /// Complex gains, index ((f · n_el) + e) · n_az + a.
     values: Vec<Complex64>,
-    /// Whether the file gave dB (magnitude interpolated in dB) rather than re/im.
+    /// Amplitude gain for directions outside the angular grid.
     outside_gain: f64,
 }
 

@@ -10,7 +10,10 @@ pub struct Pose {
 
 impl Default for Pose {
     fn default() -> Self {
-        Pose { position_m: [0.0; 3], rotation_wxyz: [1.0, 0.0, 0.0, 0.0] }
+        Pose {
+            position_m: [0.0; 3],
+            rotation_wxyz: [1.0, 0.0, 0.0, 0.0],
+        }
     }
 }
 
@@ -18,7 +21,10 @@ impl Pose {
     /// A pose at `position_m` rotated by `yaw_rad` about +z (counter-clockwise from +x).
     pub fn from_position_yaw(position_m: [f64; 3], yaw_rad: f64) -> Self {
         let h = 0.5 * yaw_rad;
-        Pose { position_m, rotation_wxyz: [h.cos(), 0.0, 0.0, h.sin()] }
+        Pose {
+            position_m,
+            rotation_wxyz: [h.cos(), 0.0, 0.0, h.sin()],
+        }
     }
 
     /// True when the position is finite and the quaternion is finite with a non-zero norm.
@@ -54,7 +60,11 @@ impl Pose {
     /// Maps a point of the local frame (metres) into the world.
     pub fn to_world_point(&self, local_m: [f64; 3]) -> [f64; 3] {
         let r = self.to_world_direction(local_m);
-        [r[0] + self.position_m[0], r[1] + self.position_m[1], r[2] + self.position_m[2]]
+        [
+            r[0] + self.position_m[0],
+            r[1] + self.position_m[1],
+            r[2] + self.position_m[2],
+        ]
     }
 }
 
@@ -62,13 +72,21 @@ impl Pose {
 fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     let (w, u) = (q[0], [q[1], q[2], q[3]]);
     let cross = |a: [f64; 3], b: [f64; 3]| {
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
     };
     // v' = v + 2w (u × v) + 2 u × (u × v)
     let t = cross(u, v);
     let t = [2.0 * t[0], 2.0 * t[1], 2.0 * t[2]];
     let ut = cross(u, t);
-    [v[0] + w * t[0] + ut[0], v[1] + w * t[1] + ut[1], v[2] + w * t[2] + ut[2]]
+    [
+        v[0] + w * t[0] + ut[0],
+        v[1] + w * t[1] + ut[1],
+        v[2] + w * t[2] + ut[2],
+    ]
 }
 
 #[cfg(test)]
@@ -85,6 +103,10 @@ mod tests {
         let pt = p.to_world_point([1.0, 0.0, 0.0]);
         assert!((pt[0] - 1.0).abs() < 1e-12 && (pt[1] - 3.0).abs() < 1e-12);
         assert!(p.is_valid());
-        assert!(!Pose { position_m: [f64::NAN, 0.0, 0.0], ..p }.is_valid());
+        assert!(!Pose {
+            position_m: [f64::NAN, 0.0, 0.0],
+            ..p
+        }
+        .is_valid());
     }
 }

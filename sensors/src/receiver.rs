@@ -201,6 +201,8 @@ impl SosFilter {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AdcConfig {
+    /// Quantise the samples (false: keep them unquantised).
+    pub enabled: bool,
     /// Resolution in bits (BatSLAM: 12).
     pub bits: u32,
     /// Full-scale peak input (codes span [−full_scale, full_scale)), in the channel's unit (Pa, V).
@@ -209,7 +211,7 @@ pub struct AdcConfig {
 
 impl Default for AdcConfig {
     fn default() -> Self {
-        AdcConfig { bits: 12, full_scale: 2.0 }
+        AdcConfig { enabled: true, bits: 12, full_scale: 2.0 }
     }
 }
 
@@ -387,7 +389,7 @@ mod tests {
 
     #[test]
     fn adc_quantises_in_12_bit_steps_and_clips() {
-        let adc = AdcConfig { bits: 12, full_scale: 2.0 };
+        let adc = AdcConfig { enabled: true, bits: 12, full_scale: 2.0 };
         let step = adc.step();
         assert!((step - 4.0 / 4096.0).abs() < 1e-15);
         let mut x = vec![0.0, 0.4 * step, 0.6 * step, -1.6 * step, 1000.0, -1000.0, 1.23456];

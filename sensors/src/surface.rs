@@ -31,7 +31,9 @@ pub fn interpolate_bands(band_centres_hz: &[f64], values: &[f64], f_hz: f64) -> 
         return values[n - 1];
     }
     // First band centre above f (binary search: tables are short but evaluated often).
-    let hi = band_centres_hz[..n].partition_point(|&c| c <= f_hz).clamp(1, n - 1);
+    let hi = band_centres_hz[..n]
+        .partition_point(|&c| c <= f_hz)
+        .clamp(1, n - 1);
     let (f0, f1) = (band_centres_hz[hi - 1], band_centres_hz[hi]);
     let t = (f_hz / f0).ln() / (f1 / f0).ln();
     values[hi - 1] + t * (values[hi] - values[hi - 1])
@@ -40,8 +42,10 @@ pub fn interpolate_bands(band_centres_hz: &[f64], values: &[f64], f_hz: f64) -> 
 /// Acoustic reflection of `material` at `f_hz`: pressure reflection magnitude √(1 − α) split into the
 /// specular (1 − s) and diffuse (s) energy shares. α and s are clamped to 0..=1.
 pub fn acoustic_reflection(material: &AcousticProperties, f_hz: f64) -> AcousticReflection {
-    let alpha = interpolate_bands(&material.band_centres_hz, &material.absorption, f_hz).clamp(0.0, 1.0);
-    let s = interpolate_bands(&material.band_centres_hz, &material.scattering, f_hz).clamp(0.0, 1.0);
+    let alpha =
+        interpolate_bands(&material.band_centres_hz, &material.absorption, f_hz).clamp(0.0, 1.0);
+    let s =
+        interpolate_bands(&material.band_centres_hz, &material.scattering, f_hz).clamp(0.0, 1.0);
     let reflected_energy = 1.0 - alpha;
     AcousticReflection {
         specular: (reflected_energy * (1.0 - s)).sqrt(),
@@ -51,13 +55,21 @@ pub fn acoustic_reflection(material: &AcousticProperties, f_hz: f64) -> Acoustic
 
 /// Largest scattering coefficient over the bands (0 when the material never scatters sound).
 pub fn acoustic_max_scattering(material: &AcousticProperties) -> f64 {
-    material.scattering.iter().copied().fold(0.0, f64::max).clamp(0.0, 1.0)
+    material
+        .scattering
+        .iter()
+        .copied()
+        .fold(0.0, f64::max)
+        .clamp(0.0, 1.0)
 }
 
 /// Complex relative permittivity ε = ε' − j σ/(ω ε0) at `f_hz` (ITU-R P.2040 eq. 9b form).
 pub fn complex_permittivity(radio: &RadioProperties, f_hz: f64) -> Complex64 {
     let omega = 2.0 * std::f64::consts::PI * f_hz.max(1.0);
-    Complex64::new(radio.relative_permittivity, -radio.conductivity_s_per_m / (omega * VACUUM_PERMITTIVITY_F_PER_M))
+    Complex64::new(
+        radio.relative_permittivity,
+        -radio.conductivity_s_per_m / (omega * VACUUM_PERMITTIVITY_F_PER_M),
+    )
 }
 
 /// Polarisation used for radio coefficients. The path tracer does not follow polarisation; `Mean` averages
@@ -88,14 +100,23 @@ pub fn fresnel_reflection(eps: Complex64, incidence_rad: f64) -> (Complex64, Com
 }
 
 /// Fresnel reflection at `f_hz` for a material with the given polarisation.
-pub fn radio_reflection(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, polarization: Polarization) -> Complex64 {
+pub fn radio_reflection(
+    radio: &RadioProperties,
+    f_hz: f64,
+    incidence_rad: f64,
+    polarization: Polarization,
+) -> Complex64 {
     let (te, tm) = fresnel_reflection(complex_permittivity(radio, f_hz), incidence_rad);
     select(te, tm, polarization)
 }
 
 /// Field amplitude factor of the specular share of a rough radio surface (Ament / Rayleigh roughness):
 /// ρ = exp(−g²/2) with g = 2 k σ_h cos θ; the diffuse energy share is 1 − ρ².
-pub fn radio_roughness_specular_factor(radio: &RadioProperties, f_hz: f64, incidence_rad: f64) -> f64 {
+pub fn radio_roughness_specular_factor(
+    radio: &RadioProperties,
+    f_hz: f64,
+    incidence_rad: f64,
+) -> f64 {
     let k = 2.0 * std::f64::consts::PI * f_hz / SPEED_OF_LIGHT_M_S;
     let g = 2.0 * k * radio.roughness_m.max(0.0) * incidence_rad.cos().abs();
     (-0.5 * g * g).exp()
@@ -108,7 +129,13 @@ pub fn radio_roughness_specular_factor(radio: &RadioProperties, f_hz: f64, incid
 /// `inside_m` > 0 (the entry crossing), the wave then travels `inside_m` metres in the material: attenuation
 /// and excess phase exp(−j k0 (n − 1) d) with complex index n = √ε (Im n ≤ 0). Multiple internal reflections
 /// and refraction bending are neglected (straight-line path, delay from the geometric length).
-pub fn radio_crossing(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, inside_m: f64, polarization: Polarization) -> Complex64 {
+pub fn radio_crossing(
+    radio: &RadioProperties,
+    f_hz: f64,
+    incidence_rad: f64,
+    inside_m: f64,
+    polarization: Polarization,
+) -> Complex64 {
     let eps = complex_permittivity(radio, f_hz);
     let (te, tm) = fresnel_reflection(eps, incidence_rad);
     let r = select(te, tm, polarization);
@@ -125,7 +152,13 @@ pub fn radio_crossing(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, in
 
 /// Field transmission of a whole slab of `thickness_m` at normal or oblique incidence (both crossings and the
 /// in-slab attenuation): the product of the two `radio_crossing` factors.
-pub fn radio_slab_transmission(radio: &RadioProperties, f_hz: f64, incidence_rad: f64, thickness_m: f64, polarization: Polarization) -> Complex64 {
+pub fn radio_slab_transmission(
+    radio: &RadioProperties,
+    f_hz: f64,
+    incidence_rad: f64,
+    thickness_m: f64,
+    polarization: Polarization,
+) -> Complex64 {
     radio_crossing(radio, f_hz, incidence_rad, thickness_m, polarization)
         * radio_crossing(radio, f_hz, incidence_rad, 0.0, polarization)
 }
@@ -153,7 +186,11 @@ mod tests {
     use super::*;
 
     fn radio(eps: f64, sigma: f64) -> RadioProperties {
-        RadioProperties { relative_permittivity: eps, conductivity_s_per_m: sigma, roughness_m: 0.0 }
+        RadioProperties {
+            relative_permittivity: eps,
+            conductivity_s_per_m: sigma,
+            roughness_m: 0.0,
+        }
     }
 
     #[test]
@@ -164,7 +201,10 @@ mod tests {
             let expected = (n - 1.0) / (n + 1.0);
             assert!((te.norm() - expected).abs() < 1e-12, "TE eps={eps}");
             assert!((tm.norm() - expected).abs() < 1e-12, "TM eps={eps}");
-            assert!((te - tm).norm() < 1e-12, "TE and TM agree at normal incidence");
+            assert!(
+                (te - tm).norm() < 1e-12,
+                "TE and TM agree at normal incidence"
+            );
             // Field coefficient (n − 1)/(n + 1) with n = √ε', i.e. (ε' − 1)/(ε' + 1 + 2√ε').
             assert!((expected - (eps - 1.0) / (eps + 1.0 + 2.0 * n)).abs() < 1e-12);
         }
@@ -188,7 +228,11 @@ mod tests {
         for theta in [0.0, 0.5, 1.2] {
             for pol in [Polarization::Te, Polarization::Tm, Polarization::Mean] {
                 let r = radio_reflection(&metal, 7.3e9, theta, pol);
-                assert!((r.norm() - 1.0).abs() < 2e-3, "|r| = {} at θ = {theta}", r.norm());
+                assert!(
+                    (r.norm() - 1.0).abs() < 2e-3,
+                    "|r| = {} at θ = {theta}",
+                    r.norm()
+                );
             }
         }
         let t = radio_slab_transmission(&metal, 7.3e9, 0.0, 1e-3, Polarization::Mean);

@@ -418,7 +418,6 @@ pub fn run_scenario_in(
     let dt = physics.dt_s();
     let control_every = ((scenario.physics.step_hz / scenario.motion.control_hz).round() as u64).max(1);
     let mut command = Default::default();
-    let mut ranges: Vec<f64> = Vec::new();
     let mut distance_m = 0.0;
     let mut last_pose = physics.chassis_pose();
     let mut min_clearance = start_clearance.min(scenario.physics.clearance_search_m);
@@ -436,6 +435,7 @@ pub fn run_scenario_in(
         laps_done: 0.0,
         controller_done: false,
         stop_reason: StopReason::Duration,
+        kidnaps_done: 0,
         ground_truth: Vec::new(),
         odometry_poses: Vec::new(),
         frame_times_s: Vec::new(),
@@ -457,7 +457,7 @@ pub fn run_scenario_in(
         f.min(1.0)
     };
 
-    let mut record = |physics: &RobotPhysics,
+    let record = |physics: &RobotPhysics,
                       drift: &mut DriftModel,
                       last_ticks: &mut [i64; 2],
                       pending: &mut Vec<Pending>,
@@ -597,7 +597,7 @@ pub fn run_scenario_in(
         }
 
         if step % control_every == 0 {
-            ranges = physics.range_scan(&range_mounts)?;
+            let ranges = physics.range_scan(&range_mounts)?;
             let observation = Observation { time_s: t, pose: physics.chassis_pose(), distance_m, ranges_m: &ranges };
             command = controller.command(&observation);
         }

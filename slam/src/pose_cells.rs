@@ -822,8 +822,6 @@ mod tests {
         }
         let err = planar_error_cells(&n, x / 0.25, y / 0.25);
         assert!(err < 1.0, "position error {err} cells");
-        let heading_err = wrapped_difference_cells(n.heading_rad(), th, 1) ;
-        let _ = heading_err;
         let dth_cells = wrapped_difference_cells(n.centre().theta_cells, th / n.config().theta_cell_rad(), 36);
         assert!(dth_cells.abs() < 1.0, "heading error {dth_cells} cells");
         assert!((th - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
@@ -912,7 +910,7 @@ mod tests {
         }
         let frames = moved_after.expect("the packet never moved to the remembered place");
         assert!(frames >= 3, "moved after {frames} frames");
-        assert!(frames <= 15, "moved after {frames} frames");
+        assert!(frames <= 10, "moved after {frames} frames");
         eprintln!("packet re-localised after {frames} consistent recognitions");
     }
 

@@ -1,4 +1,35 @@
-use anyhow::Result;
-#[derive(clap::Args)]
-pub struct ConfigArgs {}
-pub fn run(_args: ConfigArgs) -> Result<()> { anyhow::bail!("in progress") }
+//! `echoslam config --defaults`: every scenario parameter with its default, unit and doc line, plus the
+//! SLAM parameters of a `[[slam]]` run.
+
+use anyhow::{bail, Result};
+use clap::Args;
+
+#[derive(Args)]
+pub struct ConfigArgs {
+    /// Print every parameter with its default, unit and doc line (commented TOML).
+    #[arg(long)]
+    pub defaults: bool,
+    /// Print the sensor presets a scenario's `sensors[].preset` accepts.
+    #[arg(long)]
+    pub presets: bool,
+}
+
+pub fn run(args: ConfigArgs) -> Result<()> {
+    if args.presets {
+        for name in echoslam_sensors::config::SensorConfig::preset_names() {
+            println!("{name}");
+        }
+        return Ok(());
+    }
+    if !args.defaults {
+        bail!("say what to print: --defaults or --presets");
+    }
+    print!("{}", echoslam_sim::scenario::defaults_documented());
+    println!("\n# ---- SLAM runs: zero or more [[slam]] tables (name = \"...\" plus these fields; defaults shown).");
+    println!("# Without [[slam]], each radar gets a spectrogram and a raw-waveform run, each sonar a cochleogram run.");
+    let slam = toml::to_string(&echoslam_slam::pipeline::SlamConfig::default())?;
+    for line in slam.lines() {
+        println!("# {line}");
+    }
+    Ok(())
+}

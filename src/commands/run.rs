@@ -1,4 +1,197 @@
-use anyhow::Result;
-#[derive(clap::Args, Default)]
-pub struct RunArgs {}
-pub fn run(_args: RunArgs) -> Result<()> { anyhow::bail!("in progress") }
+//! `echoslam run [SCENARIO]` (and `cargo run --release` without arguments): simulate → SLAM with every
+//! configured front-end on the same dataset → evaluate against ground truth → results folder with the
+//! dataset, TUM trajectories, `metrics.json`, `report.md` with PNG plots and `recording.rrd`.
+
+use crate::evaluation::{self, SlamRun};
+use crate::output;
+use crate::report;
+use crate::run_file::RunFile;
+use anyhow::{Context, Result};
+use clap::Args;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Args, Default)]
+pub struct RunArgs {
+    /// Bundled scenario name or scenario TOML file (default: the office).
+    pub scenario: Option<String>,
+    /// Results folder (default: results/NAME).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Where to save the rerun recording (default: OUT/recording.rrd).
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// Also stream the recording to a rerun viewer started from PATH, when one is installed.
+    #[arg(long)]
+    pub spawn: bool,
+    /// Do not write a rerun recording.
+    #[arg(long)]
+    pub no_rrd: bool,
+}
+
+/// `run-status.json`: lets a rerun tell a finished results folder from an interrupted one.
+#[derive(Serialize, Deserialize)]
+struct RunStatus {
+    state: String,
+}
+
+const STATUS_FILE: &str = "run-status.json";
+
+/// Moves an interrupted run's folder contents aside (never deleting them) and says so.
+fn set_aside_interrupted(out: &Path) -> Result<()> {
+    let status_path = out.join(STATUS_FILE);
+    let Ok(text) = std::fs::read_to_string(&status_path) else { return Ok(()) };
+    let state = serde_json::from_str::<RunStatus>(&text).map(|s| s.state).unwrap_or_else(|_| "unreadable".into());
+    if state == "complete" {
+        return Ok(());
+    }
+    let mut k = 1;
+    let aside = loop {
+        let candidate = out.join(format!("interrupted-{k}"));
+        if !candidate.exists() {
+            break candidate;
+        }
+        k += 1;
+    };
+    output::create_dir(&aside)?;
+    for entry in std::fs::read_dir(out)? {
+        let entry = entry?;
+        let name = entry.file_name();
+        if name.to_string_lossy().starts_with("interrupted-") {
+            continue;
+        }
+        std::fs::rename(entry.path(), aside.join(&name))?;
+    }
+    let frames = echoslam_slam::DatasetReader::open(aside.join("dataset")).map(|r| r.len()).ok();
+    eprintln!(
+        "note: the previous run in {} was interrupted ({state}); its files, including a readable dataset prefix{}, \
+         were moved to {}. `echoslam slam {}` runs SLAM on that prefix.",
+        out.display(),
+        frames.map_or(String::new(), |n| format!(" of {n} whole frames")),
+        aside.display(),
+        aside.join("dataset").display()
+    );
+    Ok(())
+}
+
+fn write_status(out: &Path, state: &str) -> Result<()> {
+    output::write_json(&out.join(STATUS_FILE), &RunStatus { state: state.into() })
+}
+
+/// Timings of the stages, seconds.
+#[derive(Serialize, Default, Clone)]
+pub struct Timings {
+    pub simulate_s: f64,
+    pub slam_s: f64,
+    pub evaluate_and_report_s: f64,
+    pub total_s: f64,
+}
+
+pub fn run(args: RunArgs) -> Result<()> {
+    let started = Instant::now();
+    let name = args.scenario.clone().unwrap_or_else(|| echoslam_sim::scenario::bundled_names()[0].to_string());
+    let run_file = RunFile::load(&name)?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&run_file.name));
+    output::create_dir(&out)?;
+    set_aside_interrupted(&out)?;
+    write_status(&out, "simulating")?;
+
+    let mut timings = Timings::default();
+    let dataset_dir = out.join("dataset");
+    let summary = simulate(&run_file, &dataset_dir)?;
+    timings.simulate_s = started.elapsed().as_secs_f64();
+    write_status(&out, "slam")?;
+
+    let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
+    let t = Instant::now();
+    let runs = run_all_slam(&run_file.slam, &dataset)?;
+    timings.slam_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let metrics = evaluation::evaluate(&dataset, &runs)?;
+    let world = echoslam_sim::runner::load_world(&run_file.scenario)?;
+    output::write_tum(&out.join("ground_truth.tum"), &evaluation::ground_truth(&dataset)?)?;
+    output::write_tum(&out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
+    for run in &runs {
+        output::write_slam_run(&out, run)?;
+    }
+    let provenance = serde_json::json!({
+        "scenario": run_file.name,
+        "source": run_file.scenario.source,
+        "seed": run_file.scenario.seed,
+        "world": run_file.scenario.world,
+        "robot": run_file.scenario.robot,
+        "software_version": env!("CARGO_PKG_VERSION"),
+        "simulation": {
+            "frames": summary.frames,
+            "physics_steps": summary.physics_steps,
+            "duration_s": summary.duration_s,
+            "distance_m": summary.distance_m,
+            "min_clearance_m": summary.min_clearance_m,
+            "laps_done": summary.laps_done,
+            "route_completed": summary.controller_done,
+            "kidnaps": summary.kidnaps_done,
+        },
+    });
+    report::write_run_report(&out, &run_file.name, &world, &dataset, &runs, &metrics)?;
+    timings.evaluate_and_report_s = t.elapsed().as_secs_f64();
+    if !args.no_rrd {
+        let rrd = args.rrd.clone().unwrap_or_else(|| out.join("recording.rrd"));
+        record(&rrd, args.spawn, &world, &dataset, &runs)?;
+    }
+    timings.total_s = started.elapsed().as_secs_f64();
+    output::write_json(
+        &out.join("metrics.json"),
+        &serde_json::json!({ "provenance": provenance, "timings": timings, "metrics": metrics }),
+    )?;
+    write_status(&out, "complete")?;
+    println!("{}", output::summary_table(&metrics));
+    println!(
+        "simulated {:.0} s ({:.1} m) in {:.1} s; SLAM {:.1} s; total {:.1} s. Results in {}",
+        summary.duration_s,
+        summary.distance_m,
+        timings.simulate_s,
+        timings.slam_s,
+        timings.total_s,
+        out.display()
+    );
+    Ok(())
+}
+
+/// Simulates the scenario into `dataset_dir` with a progress bar.
+pub fn simulate(run_file: &RunFile, dataset_dir: &Path) -> Result<echoslam_sim::runner::RunSummary> {
+    let bar = output::progress_bar(1000, "simulate");
+    let summary = echoslam_sim::runner::run_scenario(&run_file.scenario, Some(dataset_dir), &mut |p| {
+        bar.set_position((p.fraction * 1000.0) as u64);
+    })
+    .with_context(|| format!("simulating {}", run_file.name))?;
+    bar.finish_and_clear();
+    Ok(summary)
+}
+
+/// Every SLAM run on the same dataset, in parallel (each run is itself deterministic), in input order.
+pub fn run_all_slam(configs: &[(String, echoslam_slam::pipeline::SlamConfig)], dataset: &echoslam_slam::Dataset) -> Result<Vec<SlamRun>> {
+    let bars = indicatif::MultiProgress::new();
+    configs
+        .par_iter()
+        .map(|(name, config)| {
+            let bar = bars.add(output::progress_bar(dataset.frames.len() as u64, name));
+            let run = evaluation::run_slam(name, config, dataset, &mut |k| bar.set_position(k as u64));
+            bar.finish_and_clear();
+            run
+        })
+        .collect()
+}
+
+#[cfg(feature = "rerun")]
+fn record(path: &Path, spawn: bool, world: &echoslam_worlds::World, dataset: &echoslam_slam::Dataset, runs: &[SlamRun]) -> Result<()> {
+    crate::viz::record_run(path, spawn, world, dataset, runs)
+}
+
+#[cfg(not(feature = "rerun"))]
+fn record(_path: &Path, _spawn: bool, _world: &echoslam_worlds::World, _dataset: &echoslam_slam::Dataset, _runs: &[SlamRun]) -> Result<()> {
+    eprintln!("note: built without the `rerun` feature: no recording written");
+    Ok(())
+}

@@ -1,4 +1,33 @@
+//! `echoslam simulate SCENARIO --out DIR`: the simulator alone, writing a dataset frame by frame.
+
+use crate::run_file::RunFile;
 use anyhow::Result;
-#[derive(clap::Args)]
-pub struct SimulateArgs {}
-pub fn run(_args: SimulateArgs) -> Result<()> { anyhow::bail!("in progress") }
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// Bundled scenario name or scenario TOML file.
+    #[arg(default_value = "office")]
+    pub scenario: String,
+    /// Dataset directory to create (must not exist yet).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: SimulateArgs) -> Result<()> {
+    let run_file = RunFile::load(&args.scenario)?;
+    let summary = crate::commands::run::simulate(&run_file, &args.out)?;
+    println!(
+        "{} frames, {:.1} m in {:.0} s simulated ({} physics steps), laps {:.2}, route completed: {}, minimum clearance {:.3} m",
+        summary.frames,
+        summary.distance_m,
+        summary.duration_s,
+        summary.physics_steps,
+        summary.laps_done,
+        summary.controller_done,
+        summary.min_clearance_m
+    );
+    println!("dataset in {}", args.out.display());
+    Ok(())
+}

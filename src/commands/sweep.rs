@@ -1,4 +1,266 @@
-use anyhow::Result;
-#[derive(clap::Subcommand)]
-pub enum SweepCommand { Drift }
-pub fn run(_c: SweepCommand) -> Result<()> { anyhow::bail!("in progress") }
+//! Studies over independent runs, in parallel and reproducible:
+//! - `sweep drift`: one simulated dataset, drift re-applied at each bias level and seed (no
+//!   re-simulation), SLAM on each → error against drift and the level where SLAM stops beating odometry
+//!   by 2×;
+//! - `sweep antenna`: the same route re-rendered with each sensor preset (antenna / ERTF) → template
+//!   sharing, place recognition and SLAM error per pattern.
+//! `--jobs DIR` also writes one scenario file per run, for a batch engine (`echoslam run JOBFILE`).
+
+use crate::evaluation::{self, Metrics};
+use crate::output;
+use crate::report::plots::{self, Series};
+use crate::run_file::{default_slam_runs, RunFile};
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use echoslam_sim::drift::reapply_drift;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Subcommand)]
+pub enum SweepCommand {
+    /// SLAM and odometry error against the odometry bias factor b.
+    Drift(DriftSweepArgs),
+    /// Template sharing, recognition and SLAM error against the sensor's antenna / pinna configuration.
+    Antenna(AntennaSweepArgs),
+}
+
+#[derive(Args)]
+pub struct DriftSweepArgs {
+    /// Bundled scenario name or scenario TOML file.
+    #[arg(default_value = "office")]
+    pub scenario: String,
+    /// Bias factors b, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,1,2")]
+    pub bias: Vec<f64>,
+    /// Drift seeds per level.
+    #[arg(long, default_value_t = 2)]
+    pub seeds: u64,
+    /// Results folder (default: results/sweep-drift-NAME).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Also write one scenario file per run into this folder.
+    #[arg(long)]
+    pub jobs: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct AntennaSweepArgs {
+    /// Bundled scenario name or scenario TOML file (its route, robot and seed are kept).
+    #[arg(default_value = "office")]
+    pub scenario: String,
+    /// Sensor presets, comma-separated (see `echoslam config --presets`).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "x2-radar-isotropic,x2-radar,x2-radar-frequency-scanning,x2-radar-doughnut,batslam-sonar,batslam-sonar-isotropic-ears,batslam-sonar-monaural"
+    )]
+    pub patterns: Vec<String>,
+    /// Results folder (default: results/sweep-antenna-NAME).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Also write one scenario file per run into this folder.
+    #[arg(long)]
+    pub jobs: Option<PathBuf>,
+}
+
+pub fn run(command: SweepCommand) -> Result<()> {
+    match command {
+        SweepCommand::Drift(args) => drift_sweep(args),
+        SweepCommand::Antenna(args) => antenna_sweep(args),
+    }
+}
+
+/// One row of a sweep table.
+#[derive(Serialize)]
+struct SweepRow {
+    /// The swept value (bias factor, or the pattern preset).
+    setting: String,
+    seed: u64,
+    odometry_mean_error_m: f64,
+    /// (run name, mean error m, ratio to odometry, precision, recall, single-experience template share).
+    slam: Vec<(String, f64, Option<f64>, Option<f64>, Option<f64>, Option<f64>)>,
+}
+
+fn row(setting: String, seed: u64, metrics: &Metrics) -> SweepRow {
+    SweepRow {
+        setting,
+        seed,
+        odometry_mean_error_m: metrics.odometry.trajectory.mean_position_error_m,
+        slam: metrics
+            .slam
+            .iter()
+            .map(|(name, s)| {
+                (
+                    name.clone(),
+                    s.trajectory.mean_position_error_m,
+                    s.error_ratio_to_odometry,
+                    s.place_recognition.as_ref().and_then(|p| p.precision),
+                    s.place_recognition.as_ref().and_then(|p| p.recall),
+                    s.template_sharing.as_ref().and_then(|t| t.single_experience_share),
+                )
+            })
+            .collect(),
+    }
+}
+
+fn write_job(dir: &Path, file: &str, run_file: &RunFile, edit: impl FnOnce(&mut toml::Table)) -> Result<()> {
+    let mut table: toml::Table = toml::from_str(&run_file.scenario.text).unwrap_or_default();
+    edit(&mut table);
+    output::create_dir(dir)?;
+    output::write_atomic(&dir.join(file), toml::to_string(&table)?.as_bytes())
+}
+
+fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
+    if args.bias.is_empty() || args.bias.iter().any(|b| !(b.is_finite() && *b >= 0.0)) {
+        bail!("--bias: give finite, non-negative bias factors, e.g. 0,0.25,0.5,1,2");
+    }
+    if args.seeds == 0 {
+        bail!("--seeds: at least 1");
+    }
+    let run_file = RunFile::load(&args.scenario)?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("sweep-drift-{}", run_file.name)));
+    output::create_dir(&out)?;
+    let dataset_dir = out.join("dataset");
+    if !dataset_dir.exists() {
+        crate::commands::run::simulate(&run_file, &dataset_dir)?;
+    } else {
+        eprintln!("note: reusing the simulated dataset in {}", dataset_dir.display());
+    }
+    let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
+    let jobs: Vec<(f64, u64)> = args.bias.iter().flat_map(|&b| (0..args.seeds).map(move |s| (b, s))).collect();
+    if let Some(dir) = &args.jobs {
+        for &(b, s) in &jobs {
+            write_job(dir, &format!("drift-b{b}-seed{s}.toml"), &run_file, |t| {
+                let drift = t.entry("drift").or_insert(toml::Value::Table(Default::default()));
+                if let toml::Value::Table(d) = drift {
+                    d.insert("bias_factor".into(), toml::Value::Float(b));
+                }
+                t.insert("seed".into(), toml::Value::Integer((run_file.scenario.seed + s) as i64));
+            })?;
+        }
+    }
+    let bar = output::progress_bar(jobs.len() as u64, "drift sweep");
+    let rows: Vec<SweepRow> = jobs
+        .par_iter()
+        .map(|&(b, s)| -> Result<SweepRow> {
+            let mut drift = run_file.scenario.drift.clone();
+            drift.bias_factor = b;
+            let drifted = reapply_drift(&dataset, &drift, run_file.scenario.seed + s).with_context(|| format!("drift b = {b}"))?;
+            let runs = run_file
+                .slam
+                .iter()
+                .map(|(name, config)| evaluation::run_slam(name, config, &drifted, &mut |_| {}))
+                .collect::<Result<Vec<_>>>()?;
+            let metrics = evaluation::evaluate(&drifted, &runs)?;
+            bar.inc(1);
+            Ok(row(format!("{b}"), s, &metrics))
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+
+    // Mean over seeds per level, per run.
+    let names: Vec<String> = rows[0].slam.iter().map(|r| r.0.clone()).collect();
+    let mean_at = |b: f64, pick: &dyn Fn(&SweepRow) -> f64| {
+        let v: Vec<f64> = rows.iter().filter(|r| r.setting == format!("{b}")).map(pick).collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let mut md = format!("# Drift sweep: {}\n\nMean position error after rigid alignment, averaged over {} seeds per level.\n\n| b | odometry (m) |", run_file.name, args.seeds);
+    for n in &names {
+        let _ = write!(md, " {n} (m) | {n} × odom |");
+    }
+    md.push_str("\n|---:|---:|");
+    md.push_str(&"---:|---:|".repeat(names.len()));
+    md.push('\n');
+    let mut odometry_series = Vec::new();
+    let mut slam_series: Vec<Vec<[f64; 2]>> = vec![Vec::new(); names.len()];
+    let mut breakdown: Vec<Option<f64>> = vec![None; names.len()];
+    for &b in &args.bias {
+        let odo = mean_at(b, &|r| r.odometry_mean_error_m);
+        odometry_series.push([b, odo]);
+        let _ = write!(md, "| {b} | {odo:.3} |");
+        for (k, _) in names.iter().enumerate() {
+            let e = mean_at(b, &|r| r.slam[k].1);
+            slam_series[k].push([b, e]);
+            let ratio = e / odo.max(1e-12);
+            if ratio > 0.5 && breakdown[k].is_none() {
+                breakdown[k] = Some(b);
+            }
+            let _ = write!(md, " {e:.3} | {ratio:.3} |");
+        }
+        md.push('\n');
+    }
+    md.push_str("\nBreakdown level (the smallest b at which SLAM's mean error exceeds half of odometry's):\n\n");
+    for (k, n) in names.iter().enumerate() {
+        let _ = writeln!(md, "- {n}: {}", breakdown[k].map_or(format!("not reached up to b = {}", args.bias.iter().cloned().fold(0.0, f64::max)), |b| format!("b = {b}")));
+    }
+    let mut series = vec![Series { name: "odometry", points: &odometry_series }];
+    for (k, n) in names.iter().enumerate() {
+        series.push(Series { name: n, points: &slam_series[k] });
+    }
+    plots::lines(&out.join("drift_sweep.png"), "Mean position error against odometry bias factor b", "bias factor b", "mean position error (m)", &series, false)?;
+    md.push_str("\n![error against drift](drift_sweep.png)\n");
+    output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
+    output::write_json(&out.join("sweep.json"), &serde_json::json!({ "rows": rows, "breakdown_bias": names.iter().zip(&breakdown).collect::<Vec<_>>() }))?;
+    println!("{md}");
+    println!("results in {}", out.display());
+    Ok(())
+}
+
+fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
+    let base = RunFile::load(&args.scenario)?;
+    for p in &args.patterns {
+        if echoslam_sensors::config::SensorConfig::preset(p).is_none() {
+            bail!("--patterns: unknown preset {p} (known: {})", echoslam_sensors::config::SensorConfig::preset_names().join(", "));
+        }
+    }
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("sweep-antenna-{}", base.name)));
+    output::create_dir(&out)?;
+    if let Some(dir) = &args.jobs {
+        for p in &args.patterns {
+            write_job(dir, &format!("antenna-{p}.toml"), &base, |t| {
+                let mut sensor = toml::Table::new();
+                sensor.insert("preset".into(), toml::Value::String(p.clone()));
+                t.insert("sensors".into(), toml::Value::Array(vec![toml::Value::Table(sensor)]));
+            })?;
+        }
+    }
+    let bar = output::progress_bar(args.patterns.len() as u64, "antenna sweep");
+    let rows: Vec<SweepRow> = args
+        .patterns
+        .par_iter()
+        .map(|pattern| -> Result<SweepRow> {
+            let mut scenario = base.scenario.clone();
+            scenario.sensors = vec![echoslam_sim::scenario::SensorSpec { preset: pattern.clone(), ..Default::default() }];
+            let slam = default_slam_runs(&scenario)?;
+            let summary = echoslam_sim::runner::run_scenario(&scenario, None, &mut |_| {}).with_context(|| format!("pattern {pattern}"))?;
+            let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
+            let runs = slam.iter().map(|(name, config)| evaluation::run_slam(name, config, &dataset, &mut |_| {})).collect::<Result<Vec<_>>>()?;
+            let metrics = evaluation::evaluate(&dataset, &runs)?;
+            bar.inc(1);
+            Ok(row(pattern.clone(), scenario.seed, &metrics))
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    let mut md = format!("# Antenna sweep: {}\n\nSame route, robot and seed; echoes re-rendered with each sensor preset.\n\n", base.name);
+    md.push_str("| pattern | front-end | SLAM mean error (m) | × odometry | precision | recall | single-experience templates |\n|---|---|---:|---:|---:|---:|---:|\n");
+    let (mut labels, mut errors, mut shares) = (Vec::new(), Vec::new(), Vec::new());
+    let fmt = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.3}"));
+    for r in &rows {
+        for (name, err, ratio, precision, recall, share) in &r.slam {
+            let _ = writeln!(md, "| {} | {name} | {err:.3} | {} | {} | {} | {} |", r.setting, fmt(*ratio), fmt(*precision), fmt(*recall), fmt(*share));
+            labels.push(name.clone());
+            errors.push(*err);
+            shares.push(share.unwrap_or(f64::NAN));
+        }
+    }
+    plots::bars(&out.join("antenna_error.png"), "SLAM mean position error per antenna / ERTF configuration", "run", "mean error (m)", &labels, &errors)?;
+    plots::bars(&out.join("antenna_sharing.png"), "Share of single-experience templates per configuration", "run", "share", &labels, &shares)?;
+    md.push_str("\n![error](antenna_error.png)\n\n![sharing](antenna_sharing.png)\n");
+    output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
+    output::write_json(&out.join("sweep.json"), &serde_json::json!({ "rows": rows }))?;
+    println!("{md}");
+    println!("results in {}", out.display());
+    Ok(())
+}

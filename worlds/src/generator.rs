@@ -223,7 +223,7 @@ fn furnish_room(spec: &mut WorldSpec, rng: &mut rand_chacha::ChaCha8Rng, origin:
         let off = inner - depth / 2.0 - 0.02;
         [centre[0] + d[0] * off - d[1] * along, centre[1] + d[1] * off + d[0] * along]
     };
-    let yaw = |side: u32| if side % 2 == 0 { 0.0 } else { 90.0 };
+    let yaw = |side: u32| if side.is_multiple_of(2) { 0.0 } else { 90.0 };
     let far = (door_side + 2) % 4;
     let shift = rng.random_range(-0.3..0.3);
     let desk = place(far, 0.7, shift);

@@ -143,6 +143,9 @@ pub(crate) struct WallGeometry<'a> {
     pub doors: Vec<(String, f64, f64, f64)>,
 }
 
+/// A run of slab between cuts: left start, left end, right start, right end (x, y) and bottom z in metres.
+type SlabPiece = ([f64; 2], [f64; 2], [f64; 2], [f64; 2], f64);
+
 /// Turning angles above this (degrees) make mitre joints too long to be meaningful.
 const MAX_TURN_DEG: f64 = 150.0;
 
@@ -255,8 +258,8 @@ pub(crate) fn wall_slab(mesh: &mut MeshBuilder, w: &WallGeometry) -> Result<Vec<
         let start_r = [a[0] - mitre[s][0], a[1] - mitre[s][1]];
         let end_l = [pts[e][0] + mitre[e][0], pts[e][1] + mitre[e][1]];
         let end_r = [pts[e][0] - mitre[e][0], pts[e][1] - mitre[e][1]];
-        // Pieces along the segment: (left start, left end, right start, right end, z bottom, is_door).
-        let mut pieces: Vec<([f64; 2], [f64; 2], [f64; 2], [f64; 2], f64)> = Vec::new();
+        // Pieces along the segment: (left start, left end, right start, right end, z of the bottom face).
+        let mut pieces: Vec<SlabPiece> = Vec::new();
         let mut cursor_l = start_l;
         let mut cursor_r = start_r;
         for &(u0, u1, dh) in doors.iter() {

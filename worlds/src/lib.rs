@@ -133,7 +133,8 @@ impl World {
         let [lx, ly, lz] = size_m.map(|s| if s.is_finite() && s > 0.0 { s } else { 1.0 });
         let mut mesh = geometry::MeshBuilder::default();
         let c = |x: f64, y: f64, z: f64| [x, y, z];
-        let faces: [(&str, SurfaceKind, [[f64; 3]; 4], [f64; 3]); 6] = [
+        type Face = (&'static str, SurfaceKind, [[f64; 3]; 4], [f64; 3]);
+        let faces: [Face; 6] = [
             ("floor", SurfaceKind::Floor, [c(0., 0., 0.), c(lx, 0., 0.), c(lx, ly, 0.), c(0., ly, 0.)], [0., 0., 1.]),
             ("ceiling", SurfaceKind::Ceiling, [c(0., 0., lz), c(lx, 0., lz), c(lx, ly, lz), c(0., ly, lz)], [0., 0., -1.]),
             ("wall x=0", SurfaceKind::Wall, [c(0., 0., 0.), c(0., ly, 0.), c(0., ly, lz), c(0., 0., lz)], [1., 0., 0.]),
@@ -168,6 +169,59 @@ impl World {
             "shoebox",
         )
         .expect("a shoebox has 12 triangles, so the mesh is never empty")
+    }
+
+    /// A world from a ready triangle mesh (for tests and tools that mesh geometry themselves). Triangle
+    /// kinds are inferred: upward-facing triangles at the lowest z are `Floor`, downward-facing ones at the
+    /// highest z are `Ceiling`, all others `Wall`; one object per kind; `height_m` is the mesh's z extent;
+    /// no routes and an empty floor plan. `triangle_material` must have one entry per triangle (missing
+    /// entries become material 0, extra ones are dropped).
+    pub fn from_parts(name: &str, mesh: TriMesh, mut triangle_material: Vec<MaterialId>, materials: Vec<Material>) -> World {
+        let n = mesh.indices().len();
+        triangle_material.resize(n, 0);
+        let aabb = mesh.local_aabb();
+        let (z_min, z_max) = (aabb.mins.z, aabb.maxs.z);
+        let tolerance = 1e-4 * (1.0 + (z_max - z_min).abs());
+        let triangle_kind: Vec<SurfaceKind> = (0..n as u32)
+            .map(|t| {
+                let tri = mesh.triangle(t);
+                let normal = tri.normal().unwrap_or(parry3d::math::Vector::ZERO);
+                let flat_at = |z: f32| [tri.a.z, tri.b.z, tri.c.z].iter().all(|v| (v - z).abs() <= tolerance);
+                if normal.z > 0.999 && flat_at(z_min) {
+                    SurfaceKind::Floor
+                } else if normal.z < -0.999 && flat_at(z_max) {
+                    SurfaceKind::Ceiling
+                } else {
+                    SurfaceKind::Wall
+                }
+            })
+            .collect();
+        let objects = vec![
+            ObjectInfo { name: "floor".to_string(), kind: SurfaceKind::Floor },
+            ObjectInfo { name: "ceiling".to_string(), kind: SurfaceKind::Ceiling },
+            ObjectInfo { name: "walls".to_string(), kind: SurfaceKind::Wall },
+        ];
+        let triangle_object = triangle_kind
+            .iter()
+            .map(|k| match k {
+                SurfaceKind::Floor => 0,
+                SurfaceKind::Ceiling => 1,
+                _ => 2,
+            })
+            .collect();
+        World {
+            name: name.to_string(),
+            mesh,
+            triangle_material,
+            triangle_kind,
+            triangle_object,
+            objects,
+            materials,
+            routes: Vec::new(),
+            route_graph: RouteGraph::default(),
+            floor_plan: FloorPlan::default(),
+            height_m: (z_max - z_min) as f64,
+        }
     }
 
     /// Signed horizontal distance in metres from (x, y) to the nearest solid footprint of the floor plan:

@@ -226,6 +226,7 @@ const LIBRARY: &[LibraryEntry] = &[
 const ALIASES: &[(&str, &str)] = &[
     ("drywall", "plasterboard"),
     ("gypsum", "plasterboard"),
+    ("plaster", "plasterboard"),
     ("steel", "metal"),
     ("aluminium", "metal"),
     ("aluminum", "metal"),

@@ -98,6 +98,15 @@ fn every_bundled_world_builds_with_routes_in_free_space() {
         check_world_routes(&world);
         assert!(world.triangle_count() > 50 && world.triangle_count() < 100_000, "{name}: {}", world.triangle_count());
         assert!(world.objects.len() >= 8, "{name} is not furnished");
+        let b = world.floor_plan.bounds;
+        println!(
+            "{name}: {} triangles, {} objects, {:.1} × {:.1} m, routes {:?}",
+            world.triangle_count(),
+            world.objects.len(),
+            b[2] - b[0],
+            b[3] - b[1],
+            world.routes.iter().map(|r| format!("{} {:.1} m", r.name, r.length_m())).collect::<Vec<_>>()
+        );
     }
 }
 
@@ -335,7 +344,7 @@ fn mesh_file_errors_name_the_entry() {
     assert!(!m.is_empty());
     std::fs::write(dir.path().join("bad.obj"), "v 0 0 0\nv 1 0 0\nf 1 2 3\n").expect("write");
     let text = format!("{BASE}{wall}[[meshes]]\npath = \"bad.obj\"\n");
-    let err = World::from_toml_str(&text, "t.toml", Some(dir.path())).err().expect("malformed").to_string();
+    let err = World::from_toml_str(&text, "t.toml", Some(dir.path())).expect_err("malformed").to_string();
     assert!(err.contains("meshes[0].path") && err.contains("line 3") && err.contains("out of range"), "{err}");
     let text = format!("{BASE}{wall}[[meshes]]\npath = \"model.ply\"\n");
     let (f, m) = field_of(World::from_toml_str(&text, "t.toml", Some(dir.path())));
@@ -470,4 +479,13 @@ fn world_spec_round_trips_through_toml() {
     let text = toml::to_string(&spec).expect("serialisable");
     let back = WorldSpec::from_toml_str(&text, "round trip").expect("parses");
     assert_eq!(back, spec);
+}
+
+#[test]
+fn from_parts_infers_floor_and_ceiling() {
+    let shoebox = World::shoebox([4.0, 3.0, 2.5], Material::library("plaster").expect("alias"));
+    let rebuilt = World::from_parts("copy", shoebox.mesh.clone(), vec![0; 12], shoebox.materials.clone());
+    assert_eq!(rebuilt.triangle_kind, shoebox.triangle_kind);
+    assert!((rebuilt.height_m - 2.5).abs() < 1e-6);
+    check_consistency(&rebuilt);
 }

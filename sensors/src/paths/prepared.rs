@@ -9,10 +9,23 @@ use std::collections::HashMap;
 /// Why a world cannot be traced.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum PrepareError {
-    #[error("world `{world}`: triangle_material has {got} entries, the mesh has {expected} triangles")]
-    MaterialCount { world: String, got: usize, expected: usize },
-    #[error("world `{world}`: triangle {triangle} uses material {material}, the table has {count}")]
-    MaterialIndex { world: String, triangle: usize, material: u16, count: usize },
+    #[error(
+        "world `{world}`: triangle_material has {got} entries, the mesh has {expected} triangles"
+    )]
+    MaterialCount {
+        world: String,
+        got: usize,
+        expected: usize,
+    },
+    #[error(
+        "world `{world}`: triangle {triangle} uses material {material}, the table has {count}"
+    )]
+    MaterialIndex {
+        world: String,
+        triangle: usize,
+        material: u16,
+        count: usize,
+    },
     #[error("world `{world}`: vertex {vertex} is not finite")]
     NonFiniteVertex { world: String, vertex: usize },
 }
@@ -78,7 +91,10 @@ impl PreparedWorld {
         let indices = mesh.indices();
         let vertices: Vec<V3> = mesh.vertices().iter().map(|v| V3::from_f32(*v)).collect();
         if let Some(bad) = vertices.iter().position(|v| !v.is_finite()) {
-            return Err(PrepareError::NonFiniteVertex { world: world.name.clone(), vertex: bad });
+            return Err(PrepareError::NonFiniteVertex {
+                world: world.name.clone(),
+                vertex: bad,
+            });
         }
         if world.triangle_material.len() != indices.len() {
             return Err(PrepareError::MaterialCount {
@@ -99,15 +115,32 @@ impl PreparedWorld {
         }
         let tri_vertices: Vec<[V3; 3]> = indices
             .iter()
-            .map(|i| [vertices[i[0] as usize], vertices[i[1] as usize], vertices[i[2] as usize]])
+            .map(|i| {
+                [
+                    vertices[i[0] as usize],
+                    vertices[i[1] as usize],
+                    vertices[i[2] as usize],
+                ]
+            })
             .collect();
-        let tri_scaled_normal: Vec<V3> = tri_vertices.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a)).collect();
+        let tri_scaled_normal: Vec<V3> = tri_vertices
+            .iter()
+            .map(|[a, b, c]| (*b - *a).cross(*c - *a))
+            .collect();
         let tri_normal: Vec<V3> = tri_scaled_normal.iter().map(|n| n.unit()).collect();
 
         // Canonical vertex ids by quantised position (meshes often duplicate vertices per face).
         let canonical = canonical_vertices(&vertices);
-        let tri_canon: Vec<[u32; 3]> =
-            indices.iter().map(|i| [canonical[i[0] as usize], canonical[i[1] as usize], canonical[i[2] as usize]]).collect();
+        let tri_canon: Vec<[u32; 3]> = indices
+            .iter()
+            .map(|i| {
+                [
+                    canonical[i[0] as usize],
+                    canonical[i[1] as usize],
+                    canonical[i[2] as usize],
+                ]
+            })
+            .collect();
 
         let spheres = find_spheres(&tri_vertices, &tri_normal, &tri_canon);
         let mut tri_element = vec![NO_ELEMENT; indices.len()];
@@ -126,13 +159,20 @@ impl PreparedWorld {
                 continue;
             }
             let mut n = tri_normal[t];
-            let largest = (0..3).max_by(|&a, &b| n.0[a].abs().total_cmp(&n.0[b].abs())).unwrap_or(0);
+            let largest = (0..3)
+                .max_by(|&a, &b| n.0[a].abs().total_cmp(&n.0[b].abs()))
+                .unwrap_or(0);
             if n.0[largest] < 0.0 {
                 n = -n;
             }
             let offset = n.dot(tri_vertices[t][0]);
             let q = |x: f64, step: f64| (x / step).round() as i64;
-            let key = (q(n.0[0], 1e-4), q(n.0[1], 1e-4), q(n.0[2], 1e-4), q(offset, 1e-4));
+            let key = (
+                q(n.0[0], 1e-4),
+                q(n.0[1], 1e-4),
+                q(n.0[2], 1e-4),
+                q(offset, 1e-4),
+            );
             let id = *plane_of_key.entry(key).or_insert_with(|| {
                 plane_triangles.push(Vec::new());
                 plane_normal.push((n, offset));
@@ -158,7 +198,17 @@ impl PreparedWorld {
         let material_transmits = world
             .materials
             .iter()
-            .map(|m| radio_slab_transmission(&m.radio, transmission_reference_hz, 0.0, 0.01, Polarization::Mean).norm() >= 1e-3)
+            .map(|m| {
+                radio_slab_transmission(
+                    &m.radio,
+                    transmission_reference_hz,
+                    0.0,
+                    0.01,
+                    Polarization::Mean,
+                )
+                .norm()
+                    >= 1e-3
+            })
             .collect();
 
         Ok(PreparedWorld {
@@ -220,7 +270,8 @@ fn canonical_vertices(vertices: &[V3]) -> Vec<u32> {
         .enumerate()
         .map(|(i, v)| {
             let q = |x: f64| (x / 1e-6).round() as i64;
-            *map.entry((q(v.0[0]), q(v.0[1]), q(v.0[2]))).or_insert(i as u32)
+            *map.entry((q(v.0[0]), q(v.0[1]), q(v.0[2])))
+                .or_insert(i as u32)
         })
         .collect()
 }
@@ -271,16 +322,27 @@ fn components(tris: &[[u32; 3]]) -> (Vec<u32>, usize) {
     (labels, label.len())
 }
 
-fn build_plane(n: V3, offset_m: f64, triangles: Vec<u32>, tri_vertices: &[[V3; 3]], tri_canon: &[[u32; 3]]) -> Plane {
+fn build_plane(
+    n: V3,
+    offset_m: f64,
+    triangles: Vec<u32>,
+    tri_vertices: &[[V3; 3]],
+    tri_canon: &[[u32; 3]],
+) -> Plane {
     let origin = n * offset_m;
-    let helper = if n.0[0].abs() < 0.9 { V3::new(1.0, 0.0, 0.0) } else { V3::new(0.0, 1.0, 0.0) };
+    let helper = if n.0[0].abs() < 0.9 {
+        V3::new(1.0, 0.0, 0.0)
+    } else {
+        V3::new(0.0, 1.0, 0.0)
+    };
     let e1 = helper.cross(n).unit();
     let e2 = n.cross(e1);
     let tri2d = triangles
         .iter()
         .map(|&t| {
             let p = tri_vertices[t as usize].map(|v| [(v - origin).dot(e1), (v - origin).dot(e2)]);
-            let area2 = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+            let area2 = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1])
+                - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
             if area2 < 0.0 {
                 [p[0], p[2], p[1]]
             } else {
@@ -293,7 +355,9 @@ fn build_plane(n: V3, offset_m: f64, triangles: Vec<u32>, tri_vertices: &[[V3; 3
     let mut component_area_m2 = vec![0.0; count];
     for (p, &c) in tri2d.iter().zip(&tri_component) {
         component_area_m2[c as usize] += 0.5
-            * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1])).abs();
+            * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1])
+                - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]))
+                .abs();
     }
     let tri_edges = tri2d
         .iter()
@@ -321,9 +385,22 @@ fn build_plane(n: V3, offset_m: f64, triangles: Vec<u32>, tri_vertices: &[[V3; 3
             ]
         })
         .collect();
-    let bounds = tri_bounds.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, t| {
-        [b[0].min(t[0]), b[1].min(t[1]), b[2].max(t[2]), b[3].max(t[3])]
-    });
+    let bounds = tri_bounds.iter().fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, t| {
+            [
+                b[0].min(t[0]),
+                b[1].min(t[1]),
+                b[2].max(t[2]),
+                b[3].max(t[3]),
+            ]
+        },
+    );
     Plane {
         normal: n,
         offset_m,
@@ -363,14 +440,19 @@ impl Plane {
     /// tolerance of `tolerance_m`.
     pub fn locate(&self, p: [f64; 2], tolerance_m: f64) -> Option<usize> {
         let inside_bounds = |b: &[f64; 4]| {
-            p[0] >= b[0] - tolerance_m && p[0] <= b[2] + tolerance_m && p[1] >= b[1] - tolerance_m && p[1] <= b[3] + tolerance_m
+            p[0] >= b[0] - tolerance_m
+                && p[0] <= b[2] + tolerance_m
+                && p[1] >= b[1] - tolerance_m
+                && p[1] <= b[3] + tolerance_m
         };
         if !inside_bounds(&self.bounds) {
             return None;
         }
         (0..self.tri2d.len()).find(|&i| {
             inside_bounds(&self.tri_bounds[i])
-                && self.tri_edges[i].iter().all(|e| e[0] * p[0] + e[1] * p[1] - e[2] >= -tolerance_m)
+                && self.tri_edges[i]
+                    .iter()
+                    .all(|e| e[0] * p[0] + e[1] * p[1] - e[2] >= -tolerance_m)
         })
     }
 
@@ -426,7 +508,11 @@ fn interval_distance((lo, hi): (f64, f64)) -> f64 {
 
 /// Finds closed tessellated balls: vertex-connected components of ≥ 32 triangles whose vertices lie within
 /// 2 % of a common radius about their centroid and whose face normals all point away from it.
-fn find_spheres(tri_vertices: &[[V3; 3]], tri_normal: &[V3], tri_canon: &[[u32; 3]]) -> Vec<Sphere> {
+fn find_spheres(
+    tri_vertices: &[[V3; 3]],
+    tri_normal: &[V3],
+    tri_canon: &[[u32; 3]],
+) -> Vec<Sphere> {
     let (labels, count) = components(tri_canon);
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); count];
     for (t, &c) in labels.iter().enumerate() {
@@ -448,15 +534,21 @@ fn find_spheres(tri_vertices: &[[V3; 3]], tri_normal: &[V3], tri_canon: &[[u32; 
                 return None;
             }
             let centre = centre * (1.0 / weight);
-            let radii: Vec<f64> =
-                tris.iter().flat_map(|&t| tri_vertices[t as usize].map(|v| (v - centre).norm())).collect();
+            let radii: Vec<f64> = tris
+                .iter()
+                .flat_map(|&t| tri_vertices[t as usize].map(|v| (v - centre).norm()))
+                .collect();
             let radius = radii.iter().sum::<f64>() / radii.len() as f64;
             let round = radii.iter().all(|r| (r - radius).abs() <= 0.02 * radius);
             let outward = tris.iter().all(|&t| {
                 let [a, b, c] = tri_vertices[t as usize];
                 tri_normal[t as usize].dot(((a + b + c) * (1.0 / 3.0) - centre).unit()) > 0.8
             });
-            (round && outward && radius > 0.0).then_some(Sphere { centre, radius_m: radius, triangles: tris })
+            (round && outward && radius > 0.0).then_some(Sphere {
+                centre,
+                radius_m: radius,
+                triangles: tris,
+            })
         })
         .collect()
 }

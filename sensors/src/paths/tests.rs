@@ -2,17 +2,23 @@
 
 use super::*;
 use crate::medium::{Medium, SPEED_OF_LIGHT_M_S};
-use rustfft::num_complex::Complex64;
 use crate::surface::{acoustic_reflection, radio_reflection, radio_slab_transmission};
 use echoslam_worlds::{AcousticProperties, FloorPlan, Material, RadioProperties};
 use parry3d::math::Vector;
 use parry3d::shape::TriMesh;
+use rustfft::num_complex::Complex64;
 
 const C_SOUND: f64 = 343.0;
 const FS_RADAR_HZ: f64 = 39e9;
 const FS_SONAR_HZ: f64 = 500e3;
 
-pub(crate) fn material(name: &str, absorption: f64, scattering: f64, eps: f64, sigma: f64) -> Material {
+pub(crate) fn material(
+    name: &str,
+    absorption: f64,
+    scattering: f64,
+    eps: f64,
+    sigma: f64,
+) -> Material {
     Material {
         name: name.into(),
         acoustic: AcousticProperties {
@@ -20,7 +26,11 @@ pub(crate) fn material(name: &str, absorption: f64, scattering: f64, eps: f64, s
             absorption: vec![absorption; 4],
             scattering: vec![scattering; 4],
         },
-        radio: RadioProperties { relative_permittivity: eps, conductivity_s_per_m: sigma, roughness_m: 0.0 },
+        radio: RadioProperties {
+            relative_permittivity: eps,
+            conductivity_s_per_m: sigma,
+            roughness_m: 0.0,
+        },
     }
 }
 
@@ -34,13 +44,19 @@ pub(crate) struct Soup {
 
 impl Soup {
     fn vertex(&mut self, p: [f64; 3]) -> u32 {
-        self.vertices.push(Vector::new(p[0] as f32, p[1] as f32, p[2] as f32));
+        self.vertices
+            .push(Vector::new(p[0] as f32, p[1] as f32, p[2] as f32));
         (self.vertices.len() - 1) as u32
     }
 
     /// Quad a, b, c, d (counter-clockwise seen from the side its normal points to).
     pub(crate) fn quad(&mut self, a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3], m: u16) {
-        let (ia, ib, ic, id) = (self.vertex(a), self.vertex(b), self.vertex(c), self.vertex(d));
+        let (ia, ib, ic, id) = (
+            self.vertex(a),
+            self.vertex(b),
+            self.vertex(c),
+            self.vertex(d),
+        );
         self.indices.push([ia, ib, ic]);
         self.indices.push([ia, ic, id]);
         self.materials.extend([m, m]);
@@ -49,7 +65,11 @@ impl Soup {
     /// Axis-aligned box; `inward` puts normals inside (a room), else outside (a solid).
     pub(crate) fn cuboid(&mut self, lo: [f64; 3], hi: [f64; 3], m: u16, inward: bool) {
         let p = |x: usize, y: usize, z: usize| {
-            [if x == 0 { lo[0] } else { hi[0] }, if y == 0 { lo[1] } else { hi[1] }, if z == 0 { lo[2] } else { hi[2] }]
+            [
+                if x == 0 { lo[0] } else { hi[0] },
+                if y == 0 { lo[1] } else { hi[1] },
+                if z == 0 { lo[2] } else { hi[2] },
+            ]
         };
         // Each face counter-clockwise seen from outside.
         let faces = [
@@ -83,8 +103,18 @@ impl Soup {
         };
         for j in 0..n_lat {
             for i in 0..n_lon {
-                let (a, b, c, d) = (point(i, j), point(i, j + 1), point(i + 1, j + 1), point(i + 1, j));
-                let (ia, ib, ic, id) = (self.vertex(a), self.vertex(b), self.vertex(c), self.vertex(d));
+                let (a, b, c, d) = (
+                    point(i, j),
+                    point(i, j + 1),
+                    point(i + 1, j + 1),
+                    point(i + 1, j),
+                );
+                let (ia, ib, ic, id) = (
+                    self.vertex(a),
+                    self.vertex(b),
+                    self.vertex(c),
+                    self.vertex(d),
+                );
                 if j > 0 {
                     self.indices.push([ia, ib, id]);
                     self.materials.push(m);
@@ -98,14 +128,12 @@ impl Soup {
     }
 
     pub(crate) fn world(self, materials: Vec<Material>) -> World {
-        World {
-            name: "test".into(),
-            mesh: TriMesh::new(self.vertices, self.indices).expect("non-empty test mesh"),
-            triangle_material: self.materials,
+        World::from_parts(
+            "test",
+            TriMesh::new(self.vertices, self.indices).expect("non-empty test mesh"),
+            self.materials,
             materials,
-            routes: Vec::new(),
-            floor_plan: FloorPlan::default(),
-        }
+        )
     }
 }
 
@@ -116,7 +144,10 @@ fn tracer(cfg: PathTracerConfig) -> PathTracer {
 fn specular_only(max_order: u32) -> PathTracerConfig {
     PathTracerConfig {
         max_order,
-        diffuse: DiffuseConfig { enabled: false, ..DiffuseConfig::default() },
+        diffuse: DiffuseConfig {
+            enabled: false,
+            ..DiffuseConfig::default()
+        },
         ..PathTracerConfig::default()
     }
 }
@@ -126,7 +157,10 @@ fn db(x: f64) -> f64 {
 }
 
 fn still_air() -> Medium {
-    Medium { air_absorption: false, ..Medium::default() }
+    Medium {
+        air_absorption: false,
+        ..Medium::default()
+    }
 }
 
 #[test]
@@ -136,24 +170,49 @@ fn single_large_wall_monostatic_delay_and_amplitude() {
     let medium = still_air();
     for d in [0.5, 1.0, 2.0, 4.0, 8.0] {
         let mut soup = Soup::default();
-        soup.quad([d, -100.0, -100.0], [d, 100.0, -100.0], [d, 100.0, 100.0], [d, -100.0, 100.0], 0);
+        soup.quad(
+            [d, -100.0, -100.0],
+            [d, 100.0, -100.0],
+            [d, 100.0, 100.0],
+            [d, -100.0, 100.0],
+            0,
+        );
         let world = soup.world(vec![brick.clone()]);
         let pose = Pose::from_position_yaw([0.0, 0.0, 0.0], 0.0);
-        for (wave, fs, f_hz) in [(WaveKind::Radio, FS_RADAR_HZ, 7.3e9), (WaveKind::Acoustic, FS_SONAR_HZ, 40e3)] {
+        for (wave, fs, f_hz) in [
+            (WaveKind::Radio, FS_RADAR_HZ, 7.3e9),
+            (WaveKind::Acoustic, FS_SONAR_HZ, 40e3),
+        ] {
             let c = medium.speed_m_s(wave);
             let paths = tracer(specular_only(1)).trace(&world, &pose, &[pose], c);
-            assert_eq!(paths.paths.len(), 1, "d = {d}: one echo, no direct path when co-located");
+            assert_eq!(
+                paths.paths.len(),
+                1,
+                "d = {d}: one echo, no direct path when co-located"
+            );
             let p = &paths.paths[0];
             let sample_error = (p.delay_s - 2.0 * d / c).abs() * fs;
-            assert!(sample_error < 0.1, "{wave:?} d = {d}: delay off by {sample_error} samples");
+            assert!(
+                sample_error < 0.1,
+                "{wave:?} d = {d}: delay off by {sample_error} samples"
+            );
             let r = match wave {
                 WaveKind::Acoustic => acoustic_reflection(&brick.acoustic, f_hz).specular,
-                WaveKind::Radio => radio_reflection(&brick.radio, f_hz, 0.0, Polarization::Mean).norm(),
+                WaveKind::Radio => {
+                    radio_reflection(&brick.radio, f_hz, 0.0, Polarization::Mean).norm()
+                }
             };
             let h = path_transfer(p, &world, &medium, wave, f_hz).norm();
             let err_db = (db(h) - db(r / (2.0 * d))).abs();
-            assert!(err_db < 0.2, "{wave:?} d = {d}: |H| = {h}, R/(2d) = {}, {err_db} dB", r / (2.0 * d));
-            assert!((p.departure_local[0] - 1.0).abs() < 1e-9 && (p.arrival_local[0] - 1.0).abs() < 1e-9);
+            assert!(
+                err_db < 0.2,
+                "{wave:?} d = {d}: |H| = {h}, R/(2d) = {}, {err_db} dB",
+                r / (2.0 * d)
+            );
+            assert!(
+                (p.departure_local[0] - 1.0).abs() < 1e-9
+                    && (p.arrival_local[0] - 1.0).abs() < 1e-9
+            );
         }
     }
 }
@@ -174,9 +233,14 @@ fn allen_berkley(l: [f64; 3], s: [f64; 3], r: [f64; 3], max_order: i64) -> Vec<(
                                 continue;
                             }
                             let img: Vec<f64> = (0..3)
-                                .map(|a| 2.0 * n[a] as f64 * l[a] + if p[a] == 1 { -s[a] } else { s[a] })
+                                .map(|a| {
+                                    2.0 * n[a] as f64 * l[a] + if p[a] == 1 { -s[a] } else { s[a] }
+                                })
                                 .collect();
-                            let dist = ((img[0] - r[0]).powi(2) + (img[1] - r[1]).powi(2) + (img[2] - r[2]).powi(2)).sqrt();
+                            let dist = ((img[0] - r[0]).powi(2)
+                                + (img[1] - r[1]).powi(2)
+                                + (img[2] - r[2]).powi(2))
+                            .sqrt();
                             out.push((dist, order));
                         }
                     }
@@ -200,10 +264,24 @@ fn shoebox_specular_paths_match_allen_berkley_to_order_three() {
     let (s, r) = ([1.3, 1.1, 1.2], [4.2, 2.7, 1.7]);
     let world = shoebox(l);
     let expected = allen_berkley(l, s, r, 3);
-    let discovery_only = PathTracerConfig { exhaustive_sequence_limit: 0, discovery_rays: 4096, ..specular_only(3) };
+    let discovery_only = PathTracerConfig {
+        exhaustive_sequence_limit: 0,
+        discovery_rays: 4096,
+        ..specular_only(3)
+    };
     for cfg in [specular_only(3), discovery_only] {
-        let paths = tracer(cfg.clone()).trace(&world, &Pose::from_position_yaw(s, 0.3), &[Pose::from_position_yaw(r, -1.0)], C_SOUND);
-        assert_eq!(paths.paths.len(), expected.len(), "path count (exhaustive limit {})", cfg.exhaustive_sequence_limit);
+        let paths = tracer(cfg.clone()).trace(
+            &world,
+            &Pose::from_position_yaw(s, 0.3),
+            &[Pose::from_position_yaw(r, -1.0)],
+            C_SOUND,
+        );
+        assert_eq!(
+            paths.paths.len(),
+            expected.len(),
+            "path count (exhaustive limit {})",
+            cfg.exhaustive_sequence_limit
+        );
         for (p, (dist, order)) in paths.paths.iter().zip(&expected) {
             let err = (p.delay_s - dist / C_SOUND).abs() * FS_SONAR_HZ;
             assert!(err < 0.1, "image at {dist} m: delay off by {err} samples");
@@ -232,7 +310,10 @@ fn obstacle_removes_the_first_order_wall_path() {
     soup.cuboid([0.0; 3], l, 0, true);
     soup.cuboid([3.0, 1.5, 1.0], [3.5, 2.5, 2.0], 0, false);
     let blocked = soup.world(vec![material("plaster", 0.05, 0.0, 3.0, 0.01)]);
-    assert!(!has_far_wall_echo(&blocked), "the box must hide the far wall");
+    assert!(
+        !has_far_wall_echo(&blocked),
+        "the box must hide the far wall"
+    );
     let paths = tracer(specular_only(1)).trace(&blocked, &sensor, &[sensor], C_SOUND);
     // The box's own face at x = 3 now echoes at 2 × 2 m; the near wall at x = 0 still does at 2 × 1 m.
     assert!(paths.paths.iter().any(|p| (p.length_m - 4.0).abs() < 1e-6));
@@ -251,23 +332,44 @@ fn radar_plate_follows_the_radar_equation() {
     let area = side * side;
     let sigma = 4.0 * std::f64::consts::PI * area * area / (lambda * lambda);
     let mut soup = Soup::default();
-    soup.cuboid([0.0, -side / 2.0, -side / 2.0], [0.002, side / 2.0, side / 2.0], 0, false);
+    soup.cuboid(
+        [0.0, -side / 2.0, -side / 2.0],
+        [0.002, side / 2.0, side / 2.0],
+        0,
+        false,
+    );
     let world = soup.world(vec![metal()]);
     let mut levels = Vec::new();
     for range in [3.0, 5.0, 8.0, 12.0] {
         let pose = Pose::from_position_yaw([-range, 0.0, 0.0], 0.0);
         let paths = tracer(specular_only(1)).trace(&world, &pose, &[pose], SPEED_OF_LIGHT_M_S);
         assert_eq!(paths.paths.len(), 1, "one plate echo at {range} m");
-        let h = path_transfer(&paths.paths[0], &world, &Medium::default(), WaveKind::Radio, f_hz).norm();
+        let h = path_transfer(
+            &paths.paths[0],
+            &world,
+            &Medium::default(),
+            WaveKind::Radio,
+            f_hz,
+        )
+        .norm();
         // Radar equation re 1 m: |H|² = σ / (4π R⁴).
         let expected = (sigma / (4.0 * std::f64::consts::PI)).sqrt() / (range * range);
         let err = (db(h) - db(expected)).abs();
-        assert!(err < 1.0, "plate at {range} m: {:.2} dB vs σ/R⁴ {:.2} dB", db(h), db(expected));
+        assert!(
+            err < 1.0,
+            "plate at {range} m: {:.2} dB vs σ/R⁴ {:.2} dB",
+            db(h),
+            db(expected)
+        );
         levels.push(db(h) + 40.0 * range.log10());
     }
     // Power ∝ R⁻⁴: the range-compensated level is flat.
-    let spread = levels.iter().cloned().fold(f64::MIN, f64::max) - levels.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread < 1.0, "range-compensated plate level spread {spread} dB");
+    let spread = levels.iter().cloned().fold(f64::MIN, f64::max)
+        - levels.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(
+        spread < 1.0,
+        "range-compensated plate level spread {spread} dB"
+    );
 }
 
 #[test]
@@ -277,7 +379,9 @@ fn radar_sphere_follows_the_optical_cross_section() {
     let mut soup = Soup::default();
     soup.sphere([0.0, 0.0, 0.0], a, 0);
     let world = soup.world(vec![metal()]);
-    let prepared = tracer(specular_only(1)).prepare(&world).expect("valid world");
+    let prepared = tracer(specular_only(1))
+        .prepare(&world)
+        .expect("valid world");
     assert_eq!(prepared.sphere_count(), 1);
     let sigma = std::f64::consts::PI * a * a;
     for range in [3.0, 5.0, 8.0, 12.0] {
@@ -286,11 +390,21 @@ fn radar_sphere_follows_the_optical_cross_section() {
         assert_eq!(paths.paths.len(), 1, "one sphere echo at {range} m");
         let p = &paths.paths[0];
         let r_centre = (range * range + 0.09 + 0.04f64).sqrt();
-        assert!((p.length_m - 2.0 * (r_centre - a)).abs() < 1e-6, "specular point on the sphere: {} vs {}", p.length_m, 2.0 * (r_centre - a));
+        assert!(
+            (p.length_m - 2.0 * (r_centre - a)).abs() < 1e-6,
+            "specular point on the sphere: {} vs {}",
+            p.length_m,
+            2.0 * (r_centre - a)
+        );
         let h = path_transfer(p, &world, &Medium::default(), WaveKind::Radio, f_hz).norm();
         let expected = (sigma / (4.0 * std::f64::consts::PI)).sqrt() / (r_centre * r_centre);
         let err = (db(h) - db(expected)).abs();
-        assert!(err < 1.0, "sphere at {range} m: {:.2} dB vs σ/R⁴ {:.2} dB", db(h), db(expected));
+        assert!(
+            err < 1.0,
+            "sphere at {range} m: {:.2} dB vs σ/R⁴ {:.2} dB",
+            db(h),
+            db(expected)
+        );
     }
 }
 
@@ -305,7 +419,10 @@ fn drywall_passes_a_transmitted_path_and_metal_blocks() {
     let tx = Pose::from_position_yaw([0.0, 0.0, 0.0], 0.0);
     let rx = Pose::from_position_yaw([4.0, 0.0, 0.0], std::f64::consts::PI);
     let radar = PathTracerConfig {
-        transmission: TransmissionConfig { enabled: true, ..TransmissionConfig::default() },
+        transmission: TransmissionConfig {
+            enabled: true,
+            ..TransmissionConfig::default()
+        },
         ..specular_only(1)
     };
     let drywall = material("drywall", 0.05, 0.0, 2.9, 0.03);
@@ -315,21 +432,37 @@ fn drywall_passes_a_transmitted_path_and_metal_blocks() {
     assert_eq!(through.len(), 1, "a transmitted direct path");
     let p = through[0];
     assert_eq!(p.interactions.len(), 2);
-    assert!(p.interactions.iter().all(|i| i.kind == InteractionKind::Transmission));
+    assert!(p
+        .interactions
+        .iter()
+        .all(|i| i.kind == InteractionKind::Transmission));
     assert!((p.interactions[0].inside_material_m - 0.0125).abs() < 1e-5);
     let f = 7.3e9;
     let h = path_transfer(p, &world, &Medium::default(), WaveKind::Radio, f);
-    let expected = radio_slab_transmission(&drywall.radio, f, 0.0, 0.0125, Polarization::Mean) / 4.0;
-    assert!((h - expected).norm() < 1e-4 * expected.norm(), "{h} vs {expected} (f32 mesh thickness)");
+    let expected =
+        radio_slab_transmission(&drywall.radio, f, 0.0, 0.0125, Polarization::Mean) / 4.0;
+    assert!(
+        (h - expected).norm() < 1e-4 * expected.norm(),
+        "{h} vs {expected} (f32 mesh thickness)"
+    );
     // Without transmission the wall blocks; sound never passes.
     let blocked = tracer(specular_only(1)).trace(&world, &tx, &[rx], SPEED_OF_LIGHT_M_S);
     assert!(blocked.paths.iter().all(|p| p.order > 0));
-    assert_eq!(path_transfer(p, &world, &Medium::default(), WaveKind::Acoustic, 40e3).norm(), 0.0);
+    assert_eq!(
+        path_transfer(p, &world, &Medium::default(), WaveKind::Acoustic, 40e3).norm(),
+        0.0
+    );
     // A 2 mm steel sheet blocks.
     let sheet = partition_world(0.002, metal());
     let paths = tracer(radar).trace(&sheet, &tx, &[rx], SPEED_OF_LIGHT_M_S);
-    assert!(paths.paths.iter().all(|p| p.order > 0), "metal passes nothing");
-    assert!(paths.paths.iter().all(|p| p.interactions.iter().all(|i| i.kind != InteractionKind::Transmission)));
+    assert!(
+        paths.paths.iter().all(|p| p.order > 0),
+        "metal passes nothing"
+    );
+    assert!(paths.paths.iter().all(|p| p
+        .interactions
+        .iter()
+        .all(|i| i.kind != InteractionKind::Transmission)));
 }
 
 /// A shoebox room with a table, a cabinet and a pillar-like box: several thousand triangles when
@@ -354,17 +487,39 @@ fn reciprocity_swapping_emitter_and_receiver() {
     let a = Pose::from_position_yaw([1.1, 1.3, 1.2], 0.4);
     let b = Pose::from_position_yaw([5.2, 2.9, 1.6], 2.0);
     let medium = Medium::default();
-    for cfg in [specular_only(3), PathTracerConfig { exhaustive_sequence_limit: 8, discovery_rays: 2048, ..specular_only(3) }] {
+    for cfg in [
+        specular_only(3),
+        PathTracerConfig {
+            exhaustive_sequence_limit: 8,
+            discovery_rays: 2048,
+            ..specular_only(3)
+        },
+    ] {
         let t = tracer(cfg);
         let ab = t.trace(&world, &a, &[b], C_SOUND);
         let ba = t.trace(&world, &b, &[a], C_SOUND);
-        assert!(ab.paths.len() > 20, "a furnished room has many paths: {}", ab.paths.len());
+        assert!(
+            ab.paths.len() > 20,
+            "a furnished room has many paths: {}",
+            ab.paths.len()
+        );
         assert_eq!(ab.paths.len(), ba.paths.len());
         for (p, q) in ab.paths.iter().zip(&ba.paths) {
-            assert!((p.length_m - q.length_m).abs() < 1e-9, "{} vs {}", p.length_m, q.length_m);
+            assert!(
+                (p.length_m - q.length_m).abs() < 1e-9,
+                "{} vs {}",
+                p.length_m,
+                q.length_m
+            );
             for f in [25e3, 60e3] {
-                let (hp, hq) = (path_transfer(p, &world, &medium, WaveKind::Acoustic, f), path_transfer(q, &world, &medium, WaveKind::Acoustic, f));
-                assert!((hp - hq).norm() <= 1e-9 * hp.norm().max(1e-12), "transfer {hp} vs {hq}");
+                let (hp, hq) = (
+                    path_transfer(p, &world, &medium, WaveKind::Acoustic, f),
+                    path_transfer(q, &world, &medium, WaveKind::Acoustic, f),
+                );
+                assert!(
+                    (hp - hq).norm() <= 1e-9 * hp.norm().max(1e-12),
+                    "transfer {hp} vs {hq}"
+                );
             }
         }
     }
@@ -374,15 +529,27 @@ fn reciprocity_swapping_emitter_and_receiver() {
 fn identical_paths_with_one_and_two_threads() {
     let world = furnished_room();
     let emitter = Pose::from_position_yaw([1.1, 1.3, 1.2], 0.4);
-    let ears = [Pose::from_position_yaw([1.12, 1.31, 1.2], 0.9), Pose::from_position_yaw([1.12, 1.29, 1.2], -0.1)];
-    let cfg = PathTracerConfig { exhaustive_sequence_limit: 8, ..PathTracerConfig::default() };
+    let ears = [
+        Pose::from_position_yaw([1.12, 1.31, 1.2], 0.9),
+        Pose::from_position_yaw([1.12, 1.29, 1.2], -0.1),
+    ];
+    let cfg = PathTracerConfig {
+        exhaustive_sequence_limit: 8,
+        ..PathTracerConfig::default()
+    };
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool");
         pool.install(|| tracer(cfg.clone()).trace(&world, &emitter, &ears, C_SOUND))
     };
     let one = run(1);
     let two = run(2);
-    assert!(one.paths.iter().any(|p| p.interactions.iter().any(|i| i.kind == InteractionKind::Diffuse)));
+    assert!(one.paths.iter().any(|p| p
+        .interactions
+        .iter()
+        .any(|i| i.kind == InteractionKind::Diffuse)));
     assert!(one.paths.len() > 100, "{} paths", one.paths.len());
     assert_eq!(one, two);
 }
@@ -393,13 +560,24 @@ fn diffuse_energy_of_a_lambertian_wall_matches_the_integral_and_ray_count() {
     // Σ|H|² = ∫ cos²θ / (π r⁴) dA = 1 / (2 d²).
     let d = 2.0;
     let mut soup = Soup::default();
-    soup.quad([d, -200.0, -200.0], [d, 200.0, -200.0], [d, 200.0, 200.0], [d, -200.0, 200.0], 0);
+    soup.quad(
+        [d, -200.0, -200.0],
+        [d, 200.0, -200.0],
+        [d, 200.0, 200.0],
+        [d, -200.0, 200.0],
+        0,
+    );
     let world = soup.world(vec![material("rough", 0.0, 1.0, 3.0, 0.0)]);
     let pose = Pose::default();
     let medium = still_air();
     let energy = |rays: usize| {
         let cfg = PathTracerConfig {
-            diffuse: DiffuseConfig { enabled: true, rays, max_order: 1, lobe: ScatteringLobe::default() },
+            diffuse: DiffuseConfig {
+                enabled: true,
+                rays,
+                max_order: 1,
+                lobe: ScatteringLobe::default(),
+            },
             max_path_length_m: 1000.0,
             min_relative_amplitude: 0.0,
             ..specular_only(1)
@@ -414,8 +592,14 @@ fn diffuse_energy_of_a_lambertian_wall_matches_the_integral_and_ray_count() {
     };
     let expected = 1.0 / (2.0 * d * d);
     let (e1, e2) = (energy(2000), energy(8000));
-    assert!((e1 / expected - 1.0).abs() < 0.03, "2000 rays: {e1} vs {expected}");
-    assert!((e2 / expected - 1.0).abs() < 0.03, "8000 rays: {e2} vs {expected}");
+    assert!(
+        (e1 / expected - 1.0).abs() < 0.03,
+        "2000 rays: {e1} vs {expected}"
+    );
+    assert!(
+        (e2 / expected - 1.0).abs() < 0.03,
+        "8000 rays: {e2} vs {expected}"
+    );
 }
 
 #[test]
@@ -434,7 +618,10 @@ fn direct_path_transfer_is_spreading_times_air_absorption() {
     assert!((h.at(40e3).im).abs() < 1e-15, "no phase besides the delay");
     let mut out = [Complex64::default(); 2];
     h.fill(&[40e3, 80e3], &mut out);
-    assert!(out[1].norm() < out[0].norm(), "absorption grows with frequency");
+    assert!(
+        out[1].norm() < out[0].norm(),
+        "absorption grows with frequency"
+    );
 }
 
 #[test]
@@ -444,12 +631,33 @@ fn config_validates_and_round_trips() {
     let text = toml::to_string(&cfg).expect("serialisable");
     let back: PathTracerConfig = toml::from_str(&text).expect("parsable");
     assert_eq!(back, cfg);
-    let bad = PathTracerConfig { max_path_length_m: -1.0, ..cfg.clone() };
-    assert_eq!(bad.validate("radar.paths").unwrap_err().field, "radar.paths.max_path_length_m");
-    let bad = PathTracerConfig { diffuse: DiffuseConfig { lobe: ScatteringLobe { lambert_share: 2.0, ..ScatteringLobe::default() }, ..DiffuseConfig::default() }, ..cfg };
-    assert_eq!(bad.validate("").unwrap_err().field, "diffuse.lobe.lambert_share");
+    let bad = PathTracerConfig {
+        max_path_length_m: -1.0,
+        ..cfg.clone()
+    };
+    assert_eq!(
+        bad.validate("radar.paths").unwrap_err().field,
+        "radar.paths.max_path_length_m"
+    );
+    let bad = PathTracerConfig {
+        diffuse: DiffuseConfig {
+            lobe: ScatteringLobe {
+                lambert_share: 2.0,
+                ..ScatteringLobe::default()
+            },
+            ..DiffuseConfig::default()
+        },
+        ..cfg
+    };
+    assert_eq!(
+        bad.validate("").unwrap_err().field,
+        "diffuse.lobe.lambert_share"
+    );
     assert!(toml::from_str::<PathTracerConfig>("max_ordr = 2").is_err());
     let world = shoebox([6.0, 4.0, 3.0]);
     let t = tracer(PathTracerConfig::default());
-    assert!(matches!(t.try_trace(&world, &Pose::default(), &[], -1.0), Err(TraceError::Speed(_))));
+    assert!(matches!(
+        t.try_trace(&world, &Pose::default(), &[], -1.0),
+        Err(TraceError::Speed(_))
+    ));
 }

@@ -9,7 +9,8 @@
 use super::{InteractionKind, Path};
 use crate::medium::{AirAbsorption, Medium, WaveKind};
 use crate::surface::{
-    acoustic_reflection, radio_crossing, radio_reflection, radio_roughness_specular_factor, Polarization,
+    acoustic_reflection, radio_crossing, radio_reflection, radio_roughness_specular_factor,
+    Polarization,
 };
 use echoslam_worlds::{AcousticProperties, RadioProperties, World};
 use rustfft::num_complex::Complex64;
@@ -125,7 +126,13 @@ impl<'a> PathResponse<'a> {
     }
 
     /// As [`PathResponse::new`] with an explicit radio polarisation.
-    pub fn with_polarization(path: &Path, world: &'a World, medium: &Medium, wave: WaveKind, polarization: Polarization) -> Self {
+    pub fn with_polarization(
+        path: &Path,
+        world: &'a World,
+        medium: &Medium,
+        wave: WaveKind,
+        polarization: Polarization,
+    ) -> Self {
         let mut terms = Vec::with_capacity(path.interactions.len() + 2);
         for interaction in &path.interactions {
             let Some(material) = world.materials.get(interaction.material as usize) else {
@@ -134,11 +141,19 @@ impl<'a> PathResponse<'a> {
             };
             let theta = interaction.incidence_rad;
             terms.push(match (wave, interaction.kind) {
-                (WaveKind::Acoustic, InteractionKind::Specular) => Term::AcousticSpecular(&material.acoustic),
-                (WaveKind::Acoustic, InteractionKind::Diffuse) => Term::AcousticDiffuse(&material.acoustic),
+                (WaveKind::Acoustic, InteractionKind::Specular) => {
+                    Term::AcousticSpecular(&material.acoustic)
+                }
+                (WaveKind::Acoustic, InteractionKind::Diffuse) => {
+                    Term::AcousticDiffuse(&material.acoustic)
+                }
                 (WaveKind::Acoustic, InteractionKind::Transmission) => Term::Blocked,
-                (WaveKind::Radio, InteractionKind::Specular) => Term::RadioSpecular(&material.radio, theta),
-                (WaveKind::Radio, InteractionKind::Diffuse) => Term::RadioDiffuse(&material.radio, theta),
+                (WaveKind::Radio, InteractionKind::Specular) => {
+                    Term::RadioSpecular(&material.radio, theta)
+                }
+                (WaveKind::Radio, InteractionKind::Diffuse) => {
+                    Term::RadioDiffuse(&material.radio, theta)
+                }
                 (WaveKind::Radio, InteractionKind::Transmission) => {
                     Term::RadioCrossing(&material.radio, theta, interaction.inside_material_m)
                 }
@@ -174,9 +189,12 @@ impl<'a> PathResponse<'a> {
                 }
                 Term::RadioDiffuse(m, theta) => {
                     let rho = radio_roughness_specular_factor(m, f_hz, theta);
-                    h *= radio_reflection(m, f_hz, theta, self.polarization) * (1.0 - rho * rho).max(0.0).sqrt()
+                    h *= radio_reflection(m, f_hz, theta, self.polarization)
+                        * (1.0 - rho * rho).max(0.0).sqrt()
                 }
-                Term::RadioCrossing(m, theta, inside_m) => h *= radio_crossing(m, f_hz, theta, inside_m, self.polarization),
+                Term::RadioCrossing(m, theta, inside_m) => {
+                    h *= radio_crossing(m, f_hz, theta, inside_m, self.polarization)
+                }
                 Term::Aperture(a) => h *= a.factor(f_hz, self.speed_m_s),
                 Term::Blocked => return Complex64::new(0.0, 0.0),
             }
@@ -197,7 +215,13 @@ impl<'a> PathResponse<'a> {
 /// (acoustic band model or radio Fresnel, mean polarisation) × finite-face aperture and curved-surface
 /// divergence × air absorption (sound only) × diffuse weight. Excludes the delay phase and the antenna /
 /// pinna patterns. For many frequencies build a [`PathResponse`] once instead.
-pub fn path_transfer(path: &Path, world: &World, medium: &Medium, wave: WaveKind, f_hz: f64) -> Complex64 {
+pub fn path_transfer(
+    path: &Path,
+    world: &World,
+    medium: &Medium,
+    wave: WaveKind,
+    f_hz: f64,
+) -> Complex64 {
     PathResponse::new(path, world, medium, wave).at(f_hz)
 }
 
@@ -235,15 +259,32 @@ mod tests {
         let f = 40e3;
         let d = 2.0; // monostatic normal incidence at 2 m: q = 2/d in both directions
         let scale = (2.0f64 * 2.0 / d).sqrt();
-        let big = FresnelAperture { u_edges_sqrt_m: [-50.0 * scale, 50.0 * scale], v_edges_sqrt_m: [-50.0 * scale, 50.0 * scale] };
+        let big = FresnelAperture {
+            u_edges_sqrt_m: [-50.0 * scale, 50.0 * scale],
+            v_edges_sqrt_m: [-50.0 * scale, 50.0 * scale],
+        };
         let fb = big.factor(f, c);
-        assert!((fb.norm() - 1.0).abs() < 0.01, "large face |F| = {}", fb.norm());
+        assert!(
+            (fb.norm() - 1.0).abs() < 0.01,
+            "large face |F| = {}",
+            fb.norm()
+        );
         let a = 0.002; // 2 mm half-width: far smaller than the Fresnel zone
-        let small = FresnelAperture { u_edges_sqrt_m: [-a * scale, a * scale], v_edges_sqrt_m: [-a * scale, a * scale] };
+        let small = FresnelAperture {
+            u_edges_sqrt_m: [-a * scale, a * scale],
+            v_edges_sqrt_m: [-a * scale, a * scale],
+        };
         let area = (2.0 * a) * (2.0 * a);
         let expected = 2.0 * area / ((c / f) * d); // A (1/r1 + 1/r2)/λ with r1 = r2 = d
         let fs = small.factor(f, c);
-        assert!((fs.norm() / expected - 1.0).abs() < 1e-3, "{} vs {expected}", fs.norm());
-        assert!(fs.re.abs() < 1e-3 * fs.im.abs(), "small-plate PO field is in quadrature: {fs}");
+        assert!(
+            (fs.norm() / expected - 1.0).abs() < 1e-3,
+            "{} vs {expected}",
+            fs.norm()
+        );
+        assert!(
+            fs.re.abs() < 1e-3 * fs.im.abs(),
+            "small-plate PO field is in quadrature: {fs}"
+        );
     }
 }

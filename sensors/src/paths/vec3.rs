@@ -27,7 +27,11 @@ impl V3 {
     #[inline]
     pub fn cross(self, o: V3) -> V3 {
         let (a, b) = (self.0, o.0);
-        V3([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+        V3([
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ])
     }
     #[inline]
     pub fn norm(self) -> f64 {

@@ -105,10 +105,15 @@ pub struct LocalViewConfig {
     /// Target size of the coarse index (values per template; 0 = exhaustive search). Searches are exact
     /// either way; the index only skips templates that provably cannot matter.
     pub coarse_dims: usize,
+    /// Number of stored templates from which the coarse index's basis is learned (PCA); searches are
+    /// exhaustive below it.
+    pub coarse_train_templates: usize,
     /// Number of stored templates from which scans run in parallel (rayon; same results on any thread count).
     pub parallel_min_templates: usize,
     /// Most candidates reported per match (nearest first).
     pub max_candidates: usize,
+    /// Euclidean and MAD candidates lie within this factor (≥ 1) of the nearest distance.
+    pub candidate_ratio: f64,
 }
 
 impl Default for LocalViewConfig {
@@ -116,8 +121,10 @@ impl Default for LocalViewConfig {
         LocalViewConfig {
             matcher: MatcherConfig::default(),
             coarse_dims: 64,
+            coarse_train_templates: 512,
             parallel_min_templates: 8192,
             max_candidates: 16,
+            candidate_ratio: 1.25,
         }
     }
 }
@@ -171,6 +178,18 @@ impl LocalViewConfig {
                 }
             }
         }
+        if !(self.candidate_ratio.is_finite() && self.candidate_ratio >= 1.0) {
+            return Err(SlamError::Config {
+                field: "views.candidate_ratio".into(),
+                message: "must be finite and ≥ 1".into(),
+            });
+        }
+        if self.coarse_dims > 0 && self.coarse_train_templates <= self.coarse_dims {
+            return Err(SlamError::Config {
+                field: "views.coarse_train_templates".into(),
+                message: format!("must be > coarse_dims = {}", self.coarse_dims),
+            });
+        }
         if self.max_candidates == 0 {
             return Err(SlamError::Config {
                 field: "views.max_candidates".into(),
@@ -190,8 +209,9 @@ pub struct ViewMatch {
     pub is_new: bool,
     /// The matcher's distance to the nearest stored view (before storing); +∞ for the very first view.
     pub distance: f64,
-    /// Stored views within the matcher's acceptance (Euclidean: d ≤ τ; Takeuchi: E ≤ E_min + ε; MAD:
-    /// ≤ threshold), nearest first, at most `max_candidates`, as (view id, distance).
+    /// Stored views within the matcher's acceptance and near the best (Euclidean: d ≤ τ and
+    /// d ≤ candidate_ratio·d_min; Takeuchi: E ≤ E_min + ε; MAD: ≤ threshold and ≤ candidate_ratio·d_min),
+    /// nearest first, at most `max_candidates`, as (view id, distance).
     pub candidates: Vec<(usize, f64)>,
 }
 
@@ -319,16 +339,19 @@ impl LocalViews {
                 let tau = adaptive_threshold
                     * (self.store.sum_sq_distances(&query[..dim], query_norm_sq) / n).sqrt();
                 let tau_sq = tau * tau;
+                let ratio_sq = self.config.candidate_ratio.powi(2);
                 let (best, best_sq) = search(
                     &self.store,
                     &mut self.scratch,
                     self.config.parallel_min_templates,
                     query,
                     |_, d_sq| d_sq,
-                    |best| best.max(tau_sq),
+                    |best| best.max(tau_sq.min(ratio_sq * best)),
                 );
-                let candidates =
-                    self.candidates(|d_sq| (d_sq <= tau_sq).then(|| d_sq.sqrt()), max_candidates);
+                let candidates = self.candidates(
+                    |d_sq| (d_sq <= tau_sq && d_sq <= ratio_sq * best_sq).then(|| d_sq.sqrt()),
+                    max_candidates,
+                );
                 let distance = best_sq.sqrt();
                 if distance <= tau {
                     Ok(ViewMatch {
@@ -388,7 +411,11 @@ impl LocalViews {
                 self.scratch
                     .evaluated
                     .extend(distances.iter().copied().enumerate());
-                let candidates = self.candidates(|d| (d <= threshold).then_some(d), max_candidates);
+                let near = distance * self.config.candidate_ratio;
+                let candidates = self.candidates(
+                    |d| (d <= threshold && d <= near).then_some(d),
+                    max_candidates,
+                );
                 if distance <= threshold {
                     Ok(ViewMatch {
                         view_id: best,
@@ -557,7 +584,8 @@ impl LocalViews {
         } else {
             self.config.coarse_dims
         };
-        self.store.init(dim, coarse);
+        self.store
+            .init(dim, coarse, self.config.coarse_train_templates);
         Ok(())
     }
 

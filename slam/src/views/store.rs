@@ -4,10 +4,14 @@
 //! kernels run on whole 16-value chunks with independent accumulators (auto-vectorised: 1 AVX-512, 2 AVX2
 //! or 4 SSE registers per chunk, the same arithmetic order everywhere, hence the same results).
 //!
-//! Beside each template the store keeps its coarse coordinates: the orthogonal projection onto
-//! block-constant vectors (block sums / √block length). An orthogonal projection never lengthens a
-//! vector, so the coarse distance is a lower bound of the exact one; searches scan the small coarse rows
-//! and compute exact distances only where the bound cannot rule a template out. Results stay exact.
+//! Beside each template the store keeps its coarse coordinates: its projection onto an orthonormal
+//! basis of `coarse_dims` principal directions, learned once from the first `train_templates` templates
+//! (PCA through the eigenvectors of their centred Gram matrix, then re-orthonormalised). An orthogonal
+//! projection never lengthens a vector, |P(a − b)| ≤ |a − b| for any orthonormal basis, so the coarse
+//! distance is a lower bound of the exact one whatever data the basis was learned from; searches scan
+//! the small coarse rows and compute exact distances only where the bound cannot rule a template out.
+//! Results stay exact. Until the basis exists (fewer templates than `train_templates`) searches are
+//! exhaustive, which is cheap at that size.
 
 use rayon::prelude::*;
 
@@ -21,8 +25,12 @@ pub(crate) struct TemplateStore {
     /// Values per template (0 until the first one is stored).
     pub dim: usize,
     pub stride: usize,
-    /// Values averaged into one coarse coordinate (0: no coarse index).
-    block: usize,
+    /// Requested coarse dimensions (0: no coarse index).
+    coarse_target: usize,
+    /// Templates from which the basis is learned.
+    train_templates: usize,
+    /// Orthonormal basis, `coarse_dim × dim` row-major (empty until learned).
+    basis: Vec<f32>,
     pub coarse_dim: usize,
     pub coarse_stride: usize,
     pub values: Vec<f32>,
@@ -35,15 +43,16 @@ pub(crate) struct TemplateStore {
 }
 
 impl TemplateStore {
-    /// Fixes the template length; `coarse_dims` 0 (or ≥ dim / 2) means no coarse index.
-    pub fn init(&mut self, dim: usize, coarse_dims: usize) {
+    /// Fixes the template length; `coarse_dims` 0 means no coarse index.
+    pub fn init(&mut self, dim: usize, coarse_dims: usize, train_templates: usize) {
         self.dim = dim;
         self.stride = dim.div_ceil(PAD) * PAD;
-        if coarse_dims > 0 && coarse_dims * 2 <= dim {
-            self.block = dim.div_ceil(coarse_dims);
-            self.coarse_dim = dim.div_ceil(self.block);
-            self.coarse_stride = self.coarse_dim.div_ceil(PAD) * PAD;
-        }
+        self.coarse_target = if coarse_dims * 2 <= dim {
+            coarse_dims.min(train_templates.saturating_sub(1))
+        } else {
+            0
+        };
+        self.train_templates = train_templates;
         self.sum = vec![0.0; dim];
     }
 
@@ -52,7 +61,7 @@ impl TemplateStore {
     }
 
     pub fn has_coarse(&self) -> bool {
-        self.block > 0
+        self.coarse_dim > 0
     }
 
     pub fn row(&self, i: usize) -> &[f32] {
@@ -74,13 +83,8 @@ impl TemplateStore {
     pub fn project_into(&self, values: &[f32], out: &mut Vec<f32>) {
         out.clear();
         out.resize(self.coarse_stride, 0.0);
-        for (j, chunk) in values
-            .chunks(self.block.max(1))
-            .enumerate()
-            .take(self.coarse_dim)
-        {
-            let sum: f64 = chunk.iter().map(|&v| v as f64).sum();
-            out[j] = (sum / (chunk.len() as f64).sqrt()) as f32;
+        for (o, u) in out.iter_mut().zip(self.basis.chunks_exact(self.dim)) {
+            *o = dot(values, u);
         }
     }
 
@@ -88,11 +92,6 @@ impl TemplateStore {
         debug_assert_eq!(values.len(), self.dim);
         self.values.extend_from_slice(values);
         self.values.resize((self.len + 1) * self.stride, 0.0);
-        if self.has_coarse() {
-            let mut coarse = Vec::new();
-            self.project_into(values, &mut coarse);
-            self.coarse.extend_from_slice(&coarse);
-        }
         let norm_sq: f64 = values.iter().map(|&v| (v as f64) * (v as f64)).sum();
         self.norm_sq.push(norm_sq);
         self.sum_norm_sq += norm_sq;
@@ -100,6 +99,80 @@ impl TemplateStore {
             *s += v as f64;
         }
         self.len += 1;
+        if self.has_coarse() {
+            let mut coarse = Vec::with_capacity(self.coarse_stride);
+            self.project_into(values, &mut coarse);
+            self.coarse.extend_from_slice(&coarse);
+        } else if self.coarse_target > 0 && self.len == self.train_templates {
+            self.learn_basis();
+        }
+    }
+
+    /// PCA of the stored templates: the leading eigenvectors v_j of the centred Gram matrix G = X Xᵀ
+    /// give the principal directions u_j = Xᵀ v_j / √λ_j; two Gram–Schmidt passes in f64 make them
+    /// orthonormal to rounding. Then every stored template is projected.
+    fn learn_basis(&mut self) {
+        let (n, dim) = (self.len, self.dim);
+        let mean: Vec<f64> = self.sum.iter().map(|s| s / n as f64).collect();
+        let centred: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                self.row(i)
+                    .iter()
+                    .zip(&mean)
+                    .map(|(&v, m)| v as f64 - m)
+                    .collect()
+            })
+            .collect();
+        let gram = nalgebra::DMatrix::<f64>::from_fn(n, n, |i, j| {
+            centred[i].iter().zip(&centred[j]).map(|(a, b)| a * b).sum()
+        });
+        let eigen = nalgebra::SymmetricEigen::new(gram);
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| {
+            eigen.eigenvalues[b]
+                .total_cmp(&eigen.eigenvalues[a])
+                .then(a.cmp(&b))
+        });
+        let largest = eigen.eigenvalues[order[0]].max(0.0);
+        let mut basis: Vec<Vec<f64>> = Vec::with_capacity(self.coarse_target);
+        for &k in &order {
+            if basis.len() == self.coarse_target {
+                break;
+            }
+            let lambda = eigen.eigenvalues[k];
+            if !(lambda > 1e-12 * largest) {
+                break;
+            }
+            let mut u = vec![0.0f64; dim];
+            for (i, row) in centred.iter().enumerate() {
+                let w = eigen.eigenvectors[(i, k)];
+                u.iter_mut().zip(row).for_each(|(u, x)| *u += w * x);
+            }
+            for _ in 0..2 {
+                for b in &basis {
+                    let p: f64 = u.iter().zip(b).map(|(x, y)| x * y).sum();
+                    u.iter_mut().zip(b).for_each(|(x, y)| *x -= p * y);
+                }
+            }
+            let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm > 1e-6 * lambda.sqrt() {
+                u.iter_mut().for_each(|x| *x /= norm);
+                basis.push(u);
+            }
+        }
+        self.coarse_dim = basis.len();
+        self.coarse_stride = self.coarse_dim.div_ceil(PAD) * PAD;
+        self.basis = basis
+            .iter()
+            .flat_map(|u| u.iter().map(|&x| x as f32))
+            .collect();
+        self.coarse.clear();
+        let mut coarse = Vec::with_capacity(self.coarse_stride);
+        for i in 0..n {
+            let row = self.values[i * self.stride..i * self.stride + dim].to_vec();
+            self.project_into(&row, &mut coarse);
+            self.coarse.extend_from_slice(&coarse);
+        }
     }
 
     /// Σ_i |q − b_i|² over all stored templates = n|q|² + Σ|b_i|² − 2 q·Σb_i (f64, clamped at 0).
@@ -244,6 +317,22 @@ fn reduce(mut lanes: [f32; PAD]) -> f32 {
     lanes[0]
 }
 
+/// a·b of two equally long slices of any length (16 independent lanes, fixed reduction order).
+#[inline]
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; PAD];
+    let chunks = a.len() / PAD;
+    for (ca, cb) in a.chunks_exact(PAD).zip(b.chunks_exact(PAD)) {
+        for l in 0..PAD {
+            acc[l] += ca[l] * cb[l];
+        }
+    }
+    for (l, (x, y)) in a[chunks * PAD..].iter().zip(&b[chunks * PAD..]).enumerate() {
+        acc[l] += x * y;
+    }
+    reduce(acc)
+}
+
 /// Σ|a − b| of two equally long slices of any length.
 #[inline]
 pub fn abs_diff_sum(a: &[f32], b: &[f32]) -> f32 {
@@ -267,40 +356,69 @@ mod tests {
     #[test]
     fn kernels_match_scalar_sums_and_coarse_distance_is_a_lower_bound() {
         let dim = 100;
-        let a: Vec<f32> = (0..dim)
-            .map(|i| ((i * 7919) % 97) as f32 / 97.0 - 0.5)
-            .collect();
-        let b: Vec<f32> = (0..dim)
-            .map(|i| ((i * 104729) % 89) as f32 / 89.0 - 0.5)
-            .collect();
+        let make = |t: usize| -> Vec<f32> {
+            (0..dim)
+                .map(|i| {
+                    (((i + 3 * t) * 7919) % 97) as f32 / 97.0 - 0.5
+                        + (t as f32 * 0.3 + i as f32 * 0.05).sin()
+                })
+                .collect()
+        };
         let mut store = TemplateStore::default();
-        store.init(dim, 10);
-        assert_eq!((store.stride, store.coarse_dim), (112, 10));
-        store.push(&b);
+        store.init(dim, 10, 20);
+        for t in 0..30 {
+            store.push(&make(t));
+            assert_eq!(store.has_coarse(), t + 1 >= 20);
+        }
+        assert_eq!(
+            (store.stride, store.coarse_dim, store.coarse_stride),
+            (112, 10, 16)
+        );
+        // The learned basis is orthonormal.
+        for j in 0..10 {
+            for k in 0..10 {
+                let d = dot(
+                    &store.basis[j * dim..(j + 1) * dim],
+                    &store.basis[k * dim..(k + 1) * dim],
+                );
+                assert!(
+                    (d - if j == k { 1.0 } else { 0.0 }).abs() < 1e-5,
+                    "u{j}·u{k} = {d}"
+                );
+            }
+        }
+        let a = make(100);
         let mut qa = Vec::new();
         store.pad_into(&a, &mut qa);
-        let exact: f64 = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| ((x - y) as f64).powi(2))
-            .sum();
-        assert!((sq_dist(&qa, store.padded_row(0)) as f64 - exact).abs() < 1e-4);
         let mut ca = Vec::new();
         store.project_into(&a, &mut ca);
-        let mut out = Vec::new();
-        store.coarse_sq_distances(&ca, &mut out, usize::MAX);
-        assert!((out[0] as f64) <= exact && out[0] > 0.0);
+        let (mut coarse, mut exact) = (Vec::new(), Vec::new());
+        store.coarse_sq_distances(&ca, &mut coarse, usize::MAX);
+        store.exact_sq_distances(&qa, &mut exact, usize::MAX);
+        for i in 0..30 {
+            let b = store.row(i);
+            let want: f64 = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum();
+            assert!((exact[i] as f64 - want).abs() < 1e-4 * want);
+            assert!(
+                coarse[i] <= exact[i] && coarse[i] > 0.3 * exact[i],
+                "bound {} of {}",
+                coarse[i],
+                exact[i]
+            );
+        }
+        let b = store.row(0).to_vec();
         let l1: f64 = a.iter().zip(&b).map(|(x, y)| (x - y).abs() as f64).sum();
         assert!((abs_diff_sum(&a, &b) as f64 - l1).abs() < 1e-4);
         let norm: f64 = a.iter().map(|&x| (x as f64).powi(2)).sum();
-        assert!((store.sum_sq_distances(&a, norm) - exact).abs() < 1e-9);
+        let total: f64 = exact.iter().map(|&d| d as f64).sum();
+        assert!((store.sum_sq_distances(&a, norm) - total).abs() < 1e-4 * total);
     }
 
     #[test]
     fn parallel_and_serial_scans_agree_bit_for_bit() {
         let dim = 64;
         let mut store = TemplateStore::default();
-        store.init(dim, 0);
+        store.init(dim, 0, 0);
         for t in 0..3000 {
             let row: Vec<f32> = (0..dim)
                 .map(|i| ((t * 31 + i * 17) % 101) as f32 * 0.01)

@@ -275,6 +275,7 @@ fn coarse_index_parallel_scans_and_saved_state_give_identical_results() {
     for matcher in [MatcherConfig::default(), takeuchi(0.05, 0.5, 0.0).matcher] {
         let base = LocalViewConfig {
             matcher,
+            coarse_train_templates: 100,
             ..Default::default()
         };
         let reference = run(

@@ -7,7 +7,7 @@ use echoslam_sensors::paths::{
     PathResponse, PathTracer, PathTracerConfig, Paths, TransmissionConfig,
 };
 use echoslam_sensors::Pose;
-use echoslam_worlds::{AcousticProperties, FloorPlan, Material, RadioProperties, World};
+use echoslam_worlds::{AcousticProperties, Material, RadioProperties, World};
 use parry3d::math::Vector;
 use parry3d::shape::TriMesh;
 use rustfft::num_complex::Complex64;

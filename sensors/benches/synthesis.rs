@@ -17,7 +17,7 @@ fn hand_made_paths(config: &SensorConfig, n: usize, seed: u64) -> Paths {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let c = config.wave_speed_m_s();
     let (lo, hi) = (2.0 * config.range_window.min_m.max(0.2), 2.0 * config.range_window.max_m);
-    let mut dir = |rng: &mut ChaCha8Rng| {
+    let dir = |rng: &mut ChaCha8Rng| {
         let z: f64 = rng.random_range(-0.5..0.5);
         let a: f64 = rng.random_range(-1.5..1.5);
         let r = (1.0 - z * z).sqrt();

@@ -558,7 +558,8 @@ fn batslam_sonar() -> SensorConfig {
         filters: vec![FilterConfig { kind: FilterKind::Lowpass, order: 6, cutoff_hz: 150e3 }],
         blanking_s: 3.2e-3,
         coupling: CouplingConfig { enabled: false, ..CouplingConfig::default() },
-        synthesis: SynthesisConfig { bands: 16, ..SynthesisConfig::default() },
+        // The Hamming pedestal spreads the chirp spectrum far below −40 dB; that skirt is dropped.
+        synthesis: SynthesisConfig { bands: 16, spectrum_floor_db: -40.0, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,
         seed: 0x5eed_0001,

@@ -13,7 +13,7 @@ use rustfft::num_complex::Complex64;
 use crate::config::{ConfigError, SensorConfig};
 use crate::medium::WaveKind;
 use crate::paths::{PathResponse, PathTracer, Paths, TraceError};
-use crate::pattern::{Pattern, PatternError};
+use crate::pattern::{BandPattern, Pattern, PatternError};
 use crate::pose::Pose;
 use crate::receiver::{add_noise, Butterworth};
 use crate::synthesis::Synthesizer;
@@ -64,8 +64,12 @@ pub struct EchoEngine {
     tracer: PathTracer,
     wave: WaveKind,
     speed_m_s: f64,
-    emitter: Pattern,
-    receivers: Vec<Pattern>,
+    /// Emitter pattern at each pulse's band centres.
+    emitter: Vec<BandPattern>,
+    /// Receiver patterns at each pulse's band centres: [pulse][receiver].
+    receivers: Vec<Vec<BandPattern>>,
+    /// Per pulse and band: the factor applied on top of the patterns and transfer (radar: Friis λ/(4π)).
+    band_factors: Vec<Vec<f64>>,
     /// One per pulse.
     synthesizers: Vec<Synthesizer>,
     channels: Vec<Channel>,
@@ -122,13 +126,31 @@ impl EchoEngine {
             }
         }
         let n_channels = channels.len();
+        let wave = config.kind.wave();
+        let emitter_bands = synthesizers.iter().map(|s| emitter.at_frequencies(s.band_centres_hz())).collect();
+        let receiver_bands =
+            synthesizers.iter().map(|s| receivers.iter().map(|r| r.at_frequencies(s.band_centres_hz())).collect()).collect();
+        let band_factors = synthesizers
+            .iter()
+            .map(|s| {
+                s.band_centres_hz()
+                    .iter()
+                    .map(|f| match wave {
+                        // Friis: received amplitude = √(G_t G_r) · λ/(4π r); the transfer holds 1/r.
+                        WaveKind::Radio => speed_m_s / (4.0 * std::f64::consts::PI * f),
+                        WaveKind::Acoustic => 1.0,
+                    })
+                    .collect()
+            })
+            .collect();
         Ok(EchoEngine {
             config: config.clone(),
             tracer,
-            wave: config.kind.wave(),
+            wave,
             speed_m_s,
-            emitter,
-            receivers,
+            emitter: emitter_bands,
+            receivers: receiver_bands,
+            band_factors,
             synthesizers,
             channels,
             labels,
@@ -175,8 +197,9 @@ impl EchoEngine {
     }
 
     fn check_receiver_count(&self, got: usize) -> Result<(), SensorError> {
-        if got != self.receivers.len() {
-            return Err(SensorError::ReceiverCount { sensor: self.config.name.clone(), expected: self.receivers.len(), got });
+        let expected = self.config.receivers.len();
+        if got != expected {
+            return Err(SensorError::ReceiverCount { sensor: self.config.name.clone(), expected, got });
         }
         Ok(())
     }
@@ -239,7 +262,7 @@ impl EchoEngine {
         for g in &mut self.gains {
             g.clear();
         }
-        let n_receivers = self.receivers.len();
+        let n_receivers = self.config.receivers.len();
         // All pulses' band centres in one list so each path's transfer is prepared once.
         let mut all_centres = Vec::new();
         let mut offsets = Vec::with_capacity(self.synthesizers.len());
@@ -248,6 +271,9 @@ impl EchoEngine {
             all_centres.extend_from_slice(s.band_centres_hz());
         }
         let mut band_transfer = vec![Complex64::new(0.0, 0.0); all_centres.len()];
+        let max_bands = self.synthesizers.iter().map(|s| s.bands()).max().unwrap_or(0);
+        let mut tx = vec![Complex64::new(0.0, 0.0); max_bands];
+        let mut rx = vec![Complex64::new(0.0, 0.0); max_bands];
         for (index, path) in paths.paths.iter().enumerate() {
             if path.receiver >= n_receivers {
                 return Err(SensorError::PathReceiver { path: index, receiver: path.receiver, receivers: n_receivers });
@@ -266,24 +292,18 @@ impl EchoEngine {
                 continue;
             }
             transfer(path, &all_centres, &mut band_transfer);
-            let rx = &self.receivers[path.receiver];
             for (pulse, synth) in self.synthesizers.iter().enumerate() {
                 let (lo, hi) = synth.delay_range_s();
                 if path.delay_s < lo || path.delay_s > hi {
                     continue;
                 }
-                let centres = synth.band_centres_hz();
-                let h = &band_transfer[offsets[pulse]..offsets[pulse] + centres.len()];
+                let bands = synth.bands();
+                let h = &band_transfer[offsets[pulse]..offsets[pulse] + bands];
+                self.emitter[pulse].gains(path.departure_local, &mut tx[..bands]);
+                self.receivers[pulse][path.receiver].gains(path.arrival_local, &mut rx[..bands]);
                 let channel = pulse * n_receivers + path.receiver;
-                let gains = &mut self.gains[channel];
-                for (f_hz, h) in centres.iter().zip(h) {
-                    let mut g = self.emitter.gain(path.departure_local, *f_hz) * rx.gain(path.arrival_local, *f_hz) * h;
-                    if self.wave == WaveKind::Radio {
-                        // Friis: received amplitude = √(G_t G_r) · λ/(4π r); the transfer holds 1/r.
-                        g *= self.speed_m_s / (4.0 * std::f64::consts::PI * f_hz);
-                    }
-                    gains.push(g);
-                }
+                let factors = &self.band_factors[pulse];
+                self.gains[channel].extend((0..bands).map(|b| tx[b] * rx[b] * h[b] * factors[b]));
                 self.delays[channel].push(path.delay_s);
             }
         }

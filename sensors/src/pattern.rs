@@ -255,6 +255,116 @@ impl Pattern {
     }
 }
 
+/// A pattern prepared for a fixed list of frequencies (the synthesis band centres): frequency-only
+/// parameters are computed once, direction-only quantities once per call of [`BandPattern::gains`].
+#[derive(Clone, Debug)]
+pub struct BandPattern {
+    pattern: Pattern,
+    f_hz: Vec<f64>,
+    kind: BandKind,
+}
+
+#[derive(Clone, Debug)]
+enum BandKind {
+    /// Frequency-independent patterns: one evaluation per direction.
+    Constant,
+    /// √D per band and ka per band, jinc tabulated.
+    Piston { sqrt_directivity: Vec<f64>, ka: Vec<f64>, jinc: JincTable },
+    /// (κ, peak) per band.
+    Pinna(Vec<(f64, f64)>),
+    /// Evaluate [`Pattern::gain`] per band.
+    PerBand,
+}
+
+impl Pattern {
+    /// Prepares this pattern for evaluation at the frequencies `f_hz`.
+    pub fn at_frequencies(&self, f_hz: &[f64]) -> BandPattern {
+        let kind = match &self.kind {
+            PatternKind::Isotropic | PatternKind::Beam(_) | PatternKind::Doughnut { .. } => BandKind::Constant,
+            PatternKind::Piston { radius_m, wave_speed_m_s } => {
+                let ka: Vec<f64> =
+                    f_hz.iter().map(|f| 2.0 * std::f64::consts::PI * f.abs() * radius_m / wave_speed_m_s).collect();
+                let max_ka = ka.iter().cloned().fold(0.0, f64::max);
+                BandKind::Piston {
+                    sqrt_directivity: ka.iter().map(|k| piston_directivity(*k).sqrt()).collect(),
+                    ka,
+                    jinc: JincTable::new(max_ka),
+                }
+            }
+            PatternKind::Pinna(p) => BandKind::Pinna(f_hz.iter().map(|f| p.lobe_parameters(*f)).collect()),
+            PatternKind::FrequencyScanning { .. } | PatternKind::Measured(_) => BandKind::PerBand,
+        };
+        BandPattern { pattern: self.clone(), f_hz: f_hz.to_vec(), kind }
+    }
+}
+
+impl BandPattern {
+    /// The frequencies, Hz.
+    pub fn frequencies_hz(&self) -> &[f64] {
+        &self.f_hz
+    }
+
+    /// Writes the gain at every prepared frequency towards `direction_local` into `out` (same length).
+    pub fn gains(&self, direction_local: [f64; 3], out: &mut [Complex64]) {
+        let d = normalised(direction_local);
+        match &self.kind {
+            BandKind::Constant => {
+                let g = self.pattern.gain(d, self.f_hz.first().copied().unwrap_or(1.0));
+                out.iter_mut().for_each(|o| *o = g);
+            }
+            BandKind::Piston { sqrt_directivity, ka, jinc } => {
+                if d[0] < 0.0 {
+                    out.iter_mut().for_each(|o| *o = Complex64::new(0.0, 0.0));
+                    return;
+                }
+                let sin_theta = (d[1] * d[1] + d[2] * d[2]).sqrt().min(1.0);
+                for ((o, k), s) in out.iter_mut().zip(ka).zip(sqrt_directivity) {
+                    *o = Complex64::new(s * jinc.at(k * sin_theta), 0.0);
+                }
+            }
+            BandKind::Pinna(params) => {
+                let PatternKind::Pinna(p) = &self.pattern.kind else { unreachable!("band kind follows the pattern kind") };
+                let elevation_deg = d[2].clamp(-1.0, 1.0).asin().to_degrees();
+                for ((o, f), (kappa, peak)) in out.iter_mut().zip(&self.f_hz).zip(params) {
+                    *o = Complex64::new(p.amplitude_with(d, *f, *kappa, *peak, elevation_deg), 0.0);
+                }
+            }
+            BandKind::PerBand => {
+                for (o, f) in out.iter_mut().zip(&self.f_hz) {
+                    *o = self.pattern.gain(d, *f);
+                }
+            }
+        }
+    }
+}
+
+/// 2·J1(x)/x tabulated on [0, x_max] for linear interpolation (step 0.005: error below 4e−6).
+#[derive(Clone, Debug)]
+struct JincTable {
+    step: f64,
+    values: Vec<f64>,
+}
+
+impl JincTable {
+    const STEP: f64 = 0.005;
+
+    fn new(x_max: f64) -> Self {
+        let n = (x_max / Self::STEP).ceil() as usize + 2;
+        JincTable { step: Self::STEP, values: (0..n).map(|i| jinc(i as f64 * Self::STEP)).collect() }
+    }
+
+    #[inline]
+    fn at(&self, x: f64) -> f64 {
+        let pos = x / self.step;
+        let i = pos as usize;
+        if i + 1 >= self.values.len() {
+            return jinc(x);
+        }
+        let t = pos - i as f64;
+        self.values[i] + t * (self.values[i + 1] - self.values[i])
+    }
+}
+
 /// Sphere mean of `f(direction)`: midpoint rule in (elevation, azimuth) with cos(el) weights.
 pub(crate) fn sphere_mean(n_elevation: usize, mut f: impl FnMut([f64; 3]) -> f64) -> f64 {
     use std::f64::consts::PI;
@@ -791,6 +901,38 @@ mod tests {
         assert!(err.to_string().contains("sensors.radar.emitter.pattern.gain_dbi"), "{err}");
         let cfg = PatternConfig::Piston { radius_m: f64::NAN };
         assert!(cfg.validate("x").unwrap_err().to_string().starts_with("x.radius_m"));
+    }
+
+    #[test]
+    fn band_patterns_match_direct_evaluation() {
+        let freqs: Vec<f64> = (0..16).map(|i| 15e3 + 6e3 * i as f64).collect();
+        let configs = vec![
+            PatternConfig::Isotropic,
+            PatternConfig::Piston { radius_m: 0.019 },
+            PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: 6.0 },
+            PatternConfig::Doughnut { elevation_exponent: 2.0 },
+            PatternConfig::FrequencyScanning {
+                centre_hz: 60e3,
+                scan_rate_deg_per_ghz: 1e5,
+                azimuth_beamwidth_deg: 20.0,
+                elevation_beamwidth_deg: 60.0,
+                gain_dbi: 12.0,
+            },
+            PatternConfig::Pinna(crate::pinna::PinnaConfig::default()),
+        ];
+        for cfg in configs {
+            let p = Pattern::new(&cfg, 343.2, "p").unwrap();
+            let band = p.at_frequencies(&freqs);
+            let mut out = vec![Complex64::new(0.0, 0.0); freqs.len()];
+            for (az, el) in [(0.0, 0.0), (3.0, 1.0), (-20.0, 10.0), (45.0, -30.0), (170.0, 5.0)] {
+                let d = dir_az_el(az, el);
+                band.gains(d, &mut out);
+                for (f, g) in freqs.iter().zip(&out) {
+                    let direct = p.gain(d, *f);
+                    assert!((g - direct).norm() < 1e-5 * direct.norm().max(1.0), "{} at ({az}, {el}), {f} Hz: {g} vs {direct}", cfg.kind_name());
+                }
+            }
+        }
     }
 
     const GRID: &str = "# test grid\nazimuth_deg,elevation_deg,frequency_hz,gain_db\n\

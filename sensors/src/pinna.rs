@@ -16,7 +16,10 @@
 //! Each ear's orientation is the rotation of its receiver pose (the presets turn the ears ±40° in
 //! azimuth, as BatSLAM's pinnae point in opposite directions); interaural intensity differences follow
 //! from the two differently oriented lobes and the ears' positions give the interaural time differences.
-//! The gain is real (zero phase): the pinna's own group delay is not modelled.
+//! The gain is real (zero phase): the pinna's own group delay is not modelled. Synthesis interpolates each
+//! path's response linearly between band centres, so a notch is resolved when the band spacing
+//! (`synthesis.bands`) is at most about 1.5 × its `width_hz` (the `batslam-sonar` preset: 5.8 kHz spacing,
+//! notches of 4 and 5 kHz).
 
 use crate::config::ConfigError;
 
@@ -36,7 +39,7 @@ pub struct NotchConfig {
 
 impl Default for NotchConfig {
     fn default() -> Self {
-        NotchConfig { notch_hz: 45e3, notch_slope_hz_per_deg: 400.0, depth_db: 15.0, width_hz: 3e3 }
+        NotchConfig { notch_hz: 45e3, notch_slope_hz_per_deg: 400.0, depth_db: 15.0, width_hz: 4e3 }
     }
 }
 
@@ -68,7 +71,7 @@ impl Default for PinnaConfig {
             floor_db: -25.0,
             notches: vec![
                 NotchConfig::default(),
-                NotchConfig { notch_hz: 75e3, notch_slope_hz_per_deg: 500.0, depth_db: 12.0, width_hz: 4e3 },
+                NotchConfig { notch_hz: 75e3, notch_slope_hz_per_deg: 500.0, depth_db: 12.0, width_hz: 5e3 },
             ],
         }
     }
@@ -123,13 +126,16 @@ impl PinnaConfig {
 pub struct Pinna {
     config: PinnaConfig,
     floor: f64,
+    /// 1 − 10^(−depth/20) per notch.
+    dips: Vec<f64>,
 }
 
 impl Pinna {
     /// Builds the pinna; `field` is the config path used in messages.
     pub fn new(config: &PinnaConfig, field: &str) -> Result<Pinna, ConfigError> {
         config.validate(field)?;
-        Ok(Pinna { config: config.clone(), floor: 10f64.powf(config.floor_db / 10.0) })
+        let dips = config.notches.iter().map(|n| 1.0 - 10f64.powf(-n.depth_db / 20.0)).collect();
+        Ok(Pinna { config: config.clone(), floor: 10f64.powf(config.floor_db / 10.0), dips })
     }
 
     /// Full −3 dB width of the main lobe at `f_hz`, degrees.
@@ -144,29 +150,48 @@ impl Pinna {
         self.config.notches.iter().map(|n| n.notch_hz + n.notch_slope_hz_per_deg * elevation_deg).collect()
     }
 
-    /// Main-lobe power gain (sphere mean 1) for a unit direction `d` in the ear frame.
-    pub fn lobe_power(&self, d: [f64; 3], f_hz: f64) -> f64 {
-        // Lobe s = exp(κ(cosθ − 1)); P/G = (1 − b)s + b; −3 dB at θ = h: s(h) = (0.5 − b)/(1 − b).
+    /// Lobe parameters (κ, peak power gain) at `f_hz`: the lobe s = exp(κ(cosθ − 1)) on the floor b,
+    /// P = peak·((1 − b)s + b), with −3 dB at θ = width/2 (s(h) = (0.5 − b)/(1 − b)) and sphere mean 1
+    /// (mean of s = (1 − e^{−2κ})/(2κ)).
+    pub(crate) fn lobe_parameters(&self, f_hz: f64) -> (f64, f64) {
         let b = self.floor;
         let h = 0.5 * self.beamwidth_deg(f_hz).to_radians();
         let one_minus_cos_h = (1.0 - h.cos()).max(1e-12);
         let kappa = -((0.5 - b) / (1.0 - b)).ln() / one_minus_cos_h;
-        // Sphere mean of s: (1 − e^{−2κ}) / (2κ).
         let mean_lobe = -(-2.0 * kappa).exp_m1() / (2.0 * kappa);
-        let peak = 1.0 / ((1.0 - b) * mean_lobe + b);
-        let s = (kappa * (d[0].clamp(-1.0, 1.0) - 1.0)).exp();
+        (kappa, 1.0 / ((1.0 - b) * mean_lobe + b))
+    }
+
+    /// Main-lobe power gain (sphere mean 1) for a unit direction `d` in the ear frame.
+    pub fn lobe_power(&self, d: [f64; 3], f_hz: f64) -> f64 {
+        let (kappa, peak) = self.lobe_parameters(f_hz);
+        self.lobe_power_with(d[0], kappa, peak)
+    }
+
+    #[inline]
+    fn lobe_power_with(&self, cos_theta: f64, kappa: f64, peak: f64) -> f64 {
+        let b = self.floor;
+        let s = (kappa * (cos_theta.clamp(-1.0, 1.0) - 1.0)).exp();
         peak * ((1.0 - b) * s + b)
     }
 
     /// Real amplitude gain towards the unit direction `d` (ear frame) at `f_hz`: √(lobe power) × notches.
     pub fn amplitude(&self, d: [f64; 3], f_hz: f64) -> f64 {
-        let elevation_deg = d[2].clamp(-1.0, 1.0).asin().to_degrees();
-        let mut a = self.lobe_power(d, f_hz).sqrt();
-        for n in &self.config.notches {
+        let (kappa, peak) = self.lobe_parameters(f_hz);
+        self.amplitude_with(d, f_hz, kappa, peak, d[2].clamp(-1.0, 1.0).asin().to_degrees())
+    }
+
+    /// [`Pinna::amplitude`] with the frequency's lobe parameters and the direction's elevation given.
+    #[inline]
+    pub(crate) fn amplitude_with(&self, d: [f64; 3], f_hz: f64, kappa: f64, peak: f64, elevation_deg: f64) -> f64 {
+        let mut a = self.lobe_power_with(d[0], kappa, peak).sqrt();
+        for (n, dip) in self.config.notches.iter().zip(&self.dips) {
             let centre = n.notch_hz + n.notch_slope_hz_per_deg * elevation_deg;
             let u = (f_hz - centre) / n.width_hz;
-            let dip = 1.0 - 10f64.powf(-n.depth_db / 20.0);
-            a *= 1.0 - dip * (-0.5 * u * u).exp();
+            // Beyond 8 σ the dip is below 1e−14.
+            if u.abs() < 8.0 {
+                a *= 1.0 - dip * (-0.5 * u * u).exp();
+            }
         }
         a
     }

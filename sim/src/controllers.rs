@@ -394,6 +394,7 @@ pub fn route_start(route: &Route) -> Pose2 {
 }
 
 /// Pure pursuit along a route: forward laps, then reverse laps.
+#[derive(Debug)]
 pub struct RouteFollower {
     legs: Vec<Leg>,
     leg: usize,
@@ -591,7 +592,11 @@ fn mount_yaws(robot: &RobotModel, names: &[String], field: &str) -> Result<Vec<f
             robot.mounts.get(n).map(|m| m.rpy_rad[2]).ok_or_else(|| {
                 config_error(
                     &format!("{field}[{i}]"),
-                    format!("robot {} has no mount {n:?} (known: {})", robot.name, robot.mounts.keys().cloned().collect::<Vec<_>>().join(", ")),
+                    format!(
+                        "robot {} has no mount {n:?} (known: {})",
+                        robot.name,
+                        robot.mounts.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
                 )
             })
         })
@@ -600,6 +605,7 @@ fn mount_yaws(robot: &RobotModel, names: &[String], field: &str) -> Result<Vec<f
 
 /// Follows a wall on one side with the range sonars: a PD law on the side distance and wall angle,
 /// turning away in place from walls ahead.
+#[derive(Debug)]
 pub struct WallFollower {
     config: WallFollowerConfig,
     yaws_rad: Vec<f64>,
@@ -607,7 +613,11 @@ pub struct WallFollower {
 }
 
 impl WallFollower {
-    pub fn new(config: &WallFollowerConfig, limits: &MotionLimits, robot: &RobotModel) -> Result<Self, ControllerError> {
+    pub fn new(
+        config: &WallFollowerConfig,
+        limits: &MotionLimits,
+        robot: &RobotModel,
+    ) -> Result<Self, ControllerError> {
         let p = "controller.wall_follower";
         positive(p, "distance_m", config.distance_m)?;
         positive(p, "speed_m_s", config.speed_m_s)?;
@@ -617,7 +627,11 @@ impl WallFollower {
         }
         positive(p, "front_stop_m", config.front_stop_m)?;
         let yaws_rad = mount_yaws(robot, &config.range_mounts, &format!("{p}.range_mounts"))?;
-        Ok(WallFollower { config: config.clone(), yaws_rad, max_yaw_rate_rad_s: limits.max_yaw_rate_deg_s.to_radians() })
+        Ok(WallFollower {
+            config: config.clone(),
+            yaws_rad,
+            max_yaw_rate_rad_s: limits.max_yaw_rate_deg_s.to_radians(),
+        })
     }
 }
 
@@ -749,6 +763,7 @@ impl RouteGraph {
 
 /// Drives a random walk over the route graph: at each node a uniformly random edge other than the one it
 /// came from (turning back only at dead ends, or with `turn_back_probability`).
+#[derive(Debug)]
 pub struct Explorer {
     graph: RouteGraph,
     path: Polyline,
@@ -761,7 +776,13 @@ pub struct Explorer {
 }
 
 impl Explorer {
-    pub fn new(config: &ExplorerConfig, limits: &MotionLimits, world: &World, start: Pose2, seed: u64) -> Result<Self, ControllerError> {
+    pub fn new(
+        config: &ExplorerConfig,
+        limits: &MotionLimits,
+        world: &World,
+        start: Pose2,
+        seed: u64,
+    ) -> Result<Self, ControllerError> {
         let p = "controller.explorer";
         positive(p, "speed_m_s", config.speed_m_s)?;
         positive(p, "look_ahead_m", config.look_ahead_m)?;
@@ -772,7 +793,10 @@ impl Explorer {
         }
         let graph = RouteGraph::from_routes(&world.routes, config.merge_distance_m);
         if graph.nodes.len() < 2 {
-            return Err(config_error("controller.kind", format!("explorer: world {} has no route graph (no routes)", world.name)));
+            return Err(config_error(
+                "controller.kind",
+                format!("explorer: world {} has no route graph (no routes)", world.name),
+            ));
         }
         let here = [start.x_m, start.y_m];
         let nearest = (0..graph.nodes.len())
@@ -815,7 +839,8 @@ impl Explorer {
         let (prev, cur) = self.tail;
         let options: Vec<usize> = self.graph.neighbours[cur].iter().copied().filter(|&n| n != prev).collect();
         let turn_back = self.turn_back_probability > 0.0 && self.rng.random::<f64>() < self.turn_back_probability;
-        let next = if options.is_empty() || turn_back { prev } else { options[self.rng.random_range(0..options.len())] };
+        let next =
+            if options.is_empty() || turn_back { prev } else { options[self.rng.random_range(0..options.len())] };
         self.path.push(self.graph.nodes[next]);
         self.tail = (cur, next);
     }
@@ -894,6 +919,7 @@ impl Default for MeanderConfig {
 /// Meandering: the yaw rate is an Ornstein–Uhlenbeck process (dω = −ω/τ·dt + σ·√(2/τ)·dW, stationary
 /// standard deviation σ), bent away from obstacles the sonars see and replaced by a turn in place towards
 /// the more open side when something is right ahead.
+#[derive(Debug)]
 pub struct Meander {
     config: MeanderConfig,
     yaws_rad: Vec<f64>,
@@ -905,7 +931,12 @@ pub struct Meander {
 }
 
 impl Meander {
-    pub fn new(config: &MeanderConfig, limits: &MotionLimits, robot: &RobotModel, seed: u64) -> Result<Self, ControllerError> {
+    pub fn new(
+        config: &MeanderConfig,
+        limits: &MotionLimits,
+        robot: &RobotModel,
+        seed: u64,
+    ) -> Result<Self, ControllerError> {
         let p = "controller.meander";
         positive(p, "speed_m_s", config.speed_m_s)?;
         if !(config.yaw_rate_sigma_deg_s >= 0.0 && config.yaw_rate_sigma_deg_s.is_finite()) {
@@ -1021,7 +1052,10 @@ pub fn parse_command_csv(text: &str, path: &str) -> Result<Vec<TimedCommand>, Co
             return Err(err(line_no, format!("expected the header `t_s,v_m_s,omega_rad_s` or a number, got {line:?}")));
         }
         if fields.len() != 3 {
-            return Err(err(line_no, format!("expected 3 comma-separated fields (t_s,v_m_s,omega_rad_s), got {}", fields.len())));
+            return Err(err(
+                line_no,
+                format!("expected 3 comma-separated fields (t_s,v_m_s,omega_rad_s), got {}", fields.len()),
+            ));
         }
         let mut values = [0.0; 3];
         for (k, (name, field)) in ["t_s", "v_m_s", "omega_rad_s"].iter().zip(&fields).enumerate() {
@@ -1051,6 +1085,7 @@ pub fn parse_command_csv(text: &str, path: &str) -> Result<Vec<TimedCommand>, Co
 /// Replays timed commands: each row's command holds from its time until the next row's; the replay ends
 /// at the last row's time (so end a file with a row such as `60.0,0,0`). Before the first row the robot
 /// stands still.
+#[derive(Debug)]
 pub struct Replay {
     rows: Vec<TimedCommand>,
     cursor: usize,
@@ -1111,7 +1146,9 @@ mod tests {
             limiter.wheel_speeds(VelocityCommand { v_m_s: 100.0, omega_rad_s: 100.0 }, dt);
         }
         let c = limiter.current();
-        assert!(c.v_m_s <= limits.max_speed_m_s + 1e-12 && c.omega_rad_s <= limits.max_yaw_rate_deg_s.to_radians() + 1e-12);
+        assert!(
+            c.v_m_s <= limits.max_speed_m_s + 1e-12 && c.omega_rad_s <= limits.max_yaw_rate_deg_s.to_radians() + 1e-12
+        );
         let (l, r) = limiter.wheel_speeds(VelocityCommand { v_m_s: 100.0, omega_rad_s: 100.0 }, dt);
         assert!(l.abs().max(r.abs()) <= robot.max_wheel_speed_rad_s + 1e-9);
     }
@@ -1154,7 +1191,7 @@ mod tests {
         let f = RouteFollower::new(&config, &MotionLimits::default(), &open).expect("follower");
         let laps: Vec<f64> = f.legs.iter().map(|l| l.laps).collect();
         assert_eq!(laps, vec![1.0, 0.0, 1.0], "a transit leg separates two forward traversals");
-        let world_err = find_route(&world, "nope", "controller.route.route").err().expect("unknown route");
+        let world_err = find_route(&world, "nope", "controller.route.route").expect_err("unknown route");
         assert!(world_err.to_string().contains("controller.route.route") && world_err.to_string().contains("loop20"));
     }
 
@@ -1178,7 +1215,8 @@ mod tests {
         let world = spec.build().expect("valid world");
         let start = Pose2 { x_m: 1.0, y_m: 1.0, yaw_rad: 0.0 };
         let plan = |seed| {
-            let mut e = Explorer::new(&ExplorerConfig::default(), &MotionLimits::default(), &world, start, seed).expect("explorer");
+            let mut e = Explorer::new(&ExplorerConfig::default(), &MotionLimits::default(), &world, start, seed)
+                .expect("explorer");
             for _ in 0..30 {
                 e.extend();
             }
@@ -1217,7 +1255,7 @@ mod tests {
             ("", "cmd.csv:0: no commands"),
         ];
         for (text, expected) in cases {
-            let err = parse_command_csv(text, "cmd.csv").err().expect("rejected");
+            let err = parse_command_csv(text, "cmd.csv").expect_err("rejected");
             assert!(err.to_string().starts_with(expected), "{text:?}: {err}");
         }
     }
@@ -1241,7 +1279,7 @@ mod tests {
         assert_eq!(stop.v_m_s, 0.0);
         assert!(stop.omega_rad_s < 0.0, "turns away from the left wall side");
         let bad = WallFollowerConfig { range_mounts: vec!["sonar_x".into()], ..Default::default() };
-        let err = WallFollower::new(&bad, &MotionLimits::default(), &robot).err().expect("bad mount");
+        let err = WallFollower::new(&bad, &MotionLimits::default(), &robot).expect_err("bad mount");
         assert!(err.to_string().starts_with("controller.wall_follower.range_mounts[0]:"), "{err}");
     }
 
@@ -1252,7 +1290,9 @@ mod tests {
         let run = |seed| {
             let mut m = Meander::new(&config, &MotionLimits::default(), &robot, seed).expect("meander");
             let open = vec![5.0; 8];
-            (0..20_000).map(|k| m.command(&obs(Pose2::default(), k as f64 * 0.04, &open)).omega_rad_s).collect::<Vec<_>>()
+            (0..20_000)
+                .map(|k| m.command(&obs(Pose2::default(), k as f64 * 0.04, &open)).omega_rad_s)
+                .collect::<Vec<_>>()
         };
         let a = run(1);
         assert_eq!(a, run(1));

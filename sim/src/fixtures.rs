@@ -15,7 +15,7 @@ pub fn add_box(spec: &mut WorldSpec, min_m: [f64; 3], max_m: [f64; 3], kind: Sur
     b.base_m = min_m[2];
     b.kind = kind;
     if kind == SurfaceKind::Wall {
-        b.material = "plaster".to_string();
+        b.material = "plasterboard".to_string();
     }
     spec.add_box(b);
 }

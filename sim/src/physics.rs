@@ -58,7 +58,7 @@ impl Default for PhysicsConfig {
             wheel_floor_friction: 0.8,
             wall_friction: 0.3,
             motor_gain_nm_s_per_rad: 200.0,
-            solver_iterations: 4,
+            solver_iterations: 8,
             gravity_m_s2: 9.81,
             range_max_m: 5.0,
             range_cone_half_angle_deg: 7.5,
@@ -163,6 +163,9 @@ impl RobotPhysics {
         // Recycled contacts keep their points fixed on a rolling wheel, which then torques it: off.
         pw.integration_parameters.contact_recycling = false;
         pw.integration_parameters.warmstart_joints = true;
+        // One Coulomb cone per contact point; the default simplified model adds a "twist" constraint that
+        // resists a wheel's spin about the contact normal, which a turning robot's wheels must do.
+        pw.integration_parameters.friction_model = FrictionModel::Coulomb;
 
         // World solids.
         let (vertices, indices) = solid_triangles(world);
@@ -195,14 +198,9 @@ impl RobotPhysics {
         let hull_offset = vec3(robot.chassis_offset_m);
         let com = hull_offset;
         let chassis = pw.bodies.insert(
-            RigidBodyBuilder::dynamic()
-                .pose(chassis_pose)
-                .can_sleep(false)
-                .additional_mass_properties(MassProperties::new(
-                    com,
-                    robot.chassis.mass_kg as f32,
-                    vec3(robot.chassis.inertia_diag_kg_m2),
-                )),
+            RigidBodyBuilder::dynamic().pose(chassis_pose).can_sleep(false).additional_mass_properties(
+                MassProperties::new(com, robot.chassis.mass_kg as f32, vec3(robot.chassis.inertia_diag_kg_m2)),
+            ),
         );
         let he = robot.chassis_half_extents_m;
         let hull_shape = Cuboid::new(vec3(he));
@@ -323,11 +321,8 @@ impl RobotPhysics {
         self.wheel_targets_rad_s = targets;
         let gain = self.config.motor_gain_nm_s_per_rad as f32;
         for (joint, target) in self.joints.iter().zip(targets) {
-            if let Some(link) = self
-                .world
-                .multibody_joints
-                .get_mut(*joint)
-                .and_then(|(multibody, link)| multibody.link_mut(link))
+            if let Some(link) =
+                self.world.multibody_joints.get_mut(*joint).and_then(|(multibody, link)| multibody.link_mut(link))
             {
                 link.joint.data.set_motor_velocity(JointAxis::AngX, target as f32, gain);
             }
@@ -340,8 +335,8 @@ impl RobotPhysics {
         self.steps += 1;
         self.time_s = self.steps as f64 * self.dt_s;
         let twists = self.wheel_twists();
-        for i in 0..2 {
-            self.wheel_angles_rad[i] += wrap_pi(twists[i] - self.last_twist_rad[i]);
+        for ((angle, twist), last) in self.wheel_angles_rad.iter_mut().zip(twists).zip(self.last_twist_rad) {
+            *angle += wrap_pi(twist - last);
         }
         self.last_twist_rad = twists;
     }
@@ -656,7 +651,10 @@ mod tests {
         let path = std::f64::consts::TAU;
         let error = distance(end, model);
         let heading_error = wrap_pi(end.yaw_rad - model.yaw_rad);
-        println!("circle: end error {error:.4} m over a {path:.3} m circle ({:.3} %), heading error {heading_error:.4} rad", 100.0 * error / path);
+        println!(
+            "circle: end error {error:.4} m over a {path:.3} m circle ({:.3} %), heading error {heading_error:.4} rad",
+            100.0 * error / path
+        );
         assert!(error < 0.02 * path, "end {end:?} vs model {model:?}");
         assert!(heading_error.abs() < 0.02 * std::f64::consts::TAU);
     }

@@ -7,9 +7,7 @@ use std::path::{Path, PathBuf};
 use echoslam_slam::Pose2;
 use serde::{Deserialize, Serialize};
 
-use crate::controllers::{
-    ExplorerConfig, MeanderConfig, MotionLimits, RouteFollowerConfig, WallFollowerConfig,
-};
+use crate::controllers::{ExplorerConfig, MeanderConfig, MotionLimits, RouteFollowerConfig, WallFollowerConfig};
 use crate::drift::DriftConfig;
 use crate::odometry::EncoderConfig;
 use crate::physics::PhysicsConfig;
@@ -286,11 +284,8 @@ impl Scenario {
         })?;
         scenario.source = source.to_string();
         scenario.text = text.to_string();
-        scenario.base_dir = if source.starts_with("bundled:") {
-            None
-        } else {
-            Path::new(source).parent().map(Path::to_path_buf)
-        };
+        scenario.base_dir =
+            if source.starts_with("bundled:") { None } else { Path::new(source).parent().map(Path::to_path_buf) };
         scenario.validate()?;
         Ok(scenario)
     }
@@ -305,10 +300,10 @@ impl Scenario {
 
     /// A bundled scenario by name (see [`bundled_names`]).
     pub fn bundled(name: &str) -> Result<Scenario, ScenarioError> {
-        let (_, text) = BUNDLED.iter().find(|(n, _)| *n == name).ok_or_else(|| ScenarioError::UnknownBundled {
-            name: name.to_string(),
-            known: BUNDLED_NAMES.join(", "),
-        })?;
+        let (_, text) = BUNDLED
+            .iter()
+            .find(|(n, _)| *n == name)
+            .ok_or_else(|| ScenarioError::UnknownBundled { name: name.to_string(), known: BUNDLED_NAMES.join(", ") })?;
         Scenario::from_toml_str(text, &format!("bundled:{name}"))
     }
 
@@ -349,7 +344,9 @@ impl Scenario {
         };
         controller_result.map_err(|e| self.controller_error(e))?;
         if c.kind == ControllerKind::Replay && c.replay.file.trim().is_empty() {
-            return Err(self.invalid("controller.replay.file", "must name a velocity-command CSV for kind = \"replay\""));
+            return Err(
+                self.invalid("controller.replay.file", "must name a velocity-command CSV for kind = \"replay\"")
+            );
         }
         self.motion.validate("motion").map_err(|e| self.controller_error(e))?;
 
@@ -364,7 +361,8 @@ impl Scenario {
         if s.laps.is_some() && c.kind != ControllerKind::Route {
             return Err(self.invalid("stop.laps", "needs controller.kind = \"route\""));
         }
-        let finite_controller = matches!(c.kind, ControllerKind::Route | ControllerKind::Replay) && s.when_controller_done;
+        let finite_controller =
+            matches!(c.kind, ControllerKind::Route | ControllerKind::Replay) && s.when_controller_done;
         if s.duration_s.is_none() && s.distance_m.is_none() && s.laps.is_none() && !finite_controller {
             return Err(self.invalid("stop", "no stop condition: set stop.duration_s or stop.distance_m"));
         }
@@ -511,7 +509,10 @@ const DOCS: &[(&str, &str)] = &[
     ("physics.step_hz", "Fixed physics step rate, Hz (≥ 200)."),
     ("physics.wheel_floor_friction", "Tyre–floor Coulomb friction coefficient."),
     ("physics.wall_friction", "Hull–wall Coulomb friction coefficient."),
-    ("physics.motor_gain_nm_s_per_rad", "Wheel motor velocity gain, N·m per rad/s (capped at the robot's torque limit)."),
+    (
+        "physics.motor_gain_nm_s_per_rad",
+        "Wheel motor velocity gain, N·m per rad/s (capped at the robot's torque limit).",
+    ),
     ("physics.solver_iterations", "Velocity-solver iterations per step."),
     ("physics.gravity_m_s2", "Gravitational acceleration, m/s²."),
     ("physics.range_max_m", "Maximum range of the range sonars, m."),
@@ -635,12 +636,16 @@ mod tests {
     fn doc_table_matches_the_serialised_defaults() {
         // Every key the defaults serialise has a doc line, and every doc line names a real key (keys that
         // are unset by default are checked by setting them).
-        let mut s = Scenario::default();
-        s.start = Some(PoseConfig::default());
+        let mut s = Scenario { start: Some(PoseConfig::default()), ..Scenario::default() };
         s.stop.distance_m = Some(1.0);
         s.stop.laps = Some(1.0);
         s.sampling.every_s = Some(1.0);
-        s.kidnaps.push(KidnapConfig { at_time_s: Some(1.0), at_distance_m: Some(1.0), to: Some(PoseConfig::default()), by: Some(PoseConfig::default()) });
+        s.kidnaps.push(KidnapConfig {
+            at_time_s: Some(1.0),
+            at_distance_m: Some(1.0),
+            to: Some(PoseConfig::default()),
+            by: Some(PoseConfig::default()),
+        });
         let table = toml::Table::try_from(&s).expect("serialises");
         let mut paths = Vec::new();
         leaf_paths(&table, "", &mut paths);
@@ -694,7 +699,7 @@ mod tests {
     }
 
     fn err(text: &str) -> String {
-        Scenario::from_toml_str(text, "test.toml").err().expect("rejected").to_string()
+        Scenario::from_toml_str(text, "test.toml").expect_err("rejected").to_string()
     }
 
     #[test]
@@ -713,10 +718,19 @@ mod tests {
             ("[controller]\nkind = \"replay\"\n", "test.toml: controller.replay.file:"),
             ("[motion]\nmax_accel_m_s2 = 0.0\n", "test.toml: motion.max_accel_m_s2:"),
             ("[stop]\nduration_s = nan\n", "test.toml: stop.duration_s: must be > 0"),
-            ("[controller]\nkind = \"meander\"\n[stop]\nwhen_controller_done = true\nduration_s = 1.0\nlaps = 2.0\n", "test.toml: stop.laps:"),
+            (
+                "[controller]\nkind = \"meander\"\n[stop]\nwhen_controller_done = true\nduration_s = 1.0\nlaps = 2.0\n",
+                "test.toml: stop.laps:",
+            ),
             ("[[kidnaps]]\nat_time_s = 5.0\n", "test.toml: kidnaps[0]: set exactly one of to and by"),
-            ("[[kidnaps]]\nat_time_s = 5.0\nat_distance_m = 3.0\nby = { yaw_deg = 90.0 }\n", "test.toml: kidnaps[0]: set exactly one of at_time_s"),
-            ("[[sensors]]\npreset = \"x2-radar\"\n[[sensors]]\npreset = \"x2-radar\"\n", "test.toml: sensors[1].name: sensor name \"x2-radar\" is used twice"),
+            (
+                "[[kidnaps]]\nat_time_s = 5.0\nat_distance_m = 3.0\nby = { yaw_deg = 90.0 }\n",
+                "test.toml: kidnaps[0]: set exactly one of at_time_s",
+            ),
+            (
+                "[[sensors]]\npreset = \"x2-radar\"\n[[sensors]]\npreset = \"x2-radar\"\n",
+                "test.toml: sensors[1].name: sensor name \"x2-radar\" is used twice",
+            ),
             ("world = \"\"\n", "test.toml: world:"),
         ];
         for (text, expected) in cases {

@@ -7,6 +7,8 @@ use echoslam_slam::frontend::Template;
 use echoslam_slam::pipeline::{Slam, SlamConfig};
 use echoslam_slam::pose_cells::{PacketCentre, PoseCellConfig, PoseCellNetwork, ViewInput};
 use echoslam_slam::{Frame, Odometry};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 fn pose_cell_step(c: &mut Criterion) {
     let mut network = PoseCellNetwork::new(&PoseCellConfig::default()).expect("default config");
@@ -48,9 +50,9 @@ fn relaxation(c: &mut Criterion) {
 }
 
 fn template(i: usize) -> Template {
-    // 128 values, a different smooth pattern for every place index.
-    let values = (0..128).map(|j| ((i as f32 * 0.37 + j as f32 * 0.11).sin() * (j as f32 * 0.05 + i as f32).cos())).collect();
-    Template { values }
+    // 128 independent values per place index: every index is a distinct place.
+    let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+    Template { values: (0..128).map(|_| rng.random_range(-1.0f32..1.0)).collect() }
 }
 
 fn frame(i: usize) -> Frame {
@@ -77,11 +79,14 @@ fn whole_step(c: &mut Criterion) {
         slam.views().len(),
         slam.experience_map().len()
     );
-    let t = template(i);
+    // Revisit the stored places in order: every step recognises a template and injects energy.
+    let templates: Vec<Template> = (0..5000).map(template).collect();
+    let mut k = 0;
     c.bench_function("pipeline/step_with_template_5k_templates", |b| {
         b.iter(|| {
             i += 1;
-            slam.step_with_template(&frame(i), &t).unwrap()
+            k = (k + 1) % templates.len();
+            slam.step_with_template(&frame(i), &templates[k]).unwrap()
         })
     });
 }

@@ -212,7 +212,6 @@ struct Workspace {
     inhibition_kernel: Vec<f32>,
     buffer_a: Vec<f32>,
     buffer_b: Vec<f32>,
-    line: Vec<f32>,
     box_sums_x: Vec<f64>,
     box_sums_y: Vec<f64>,
     box_sums_theta: Vec<f64>,
@@ -450,7 +449,6 @@ impl PoseCellNetwork {
             inhibition_kernel: gaussian_kernel(c.inhibition_kernel_cells, c.inhibition_variance_cells2),
             buffer_a: vec![0.0; n],
             buffer_b: vec![0.0; n],
-            line: vec![0.0; c.dim_xy.max(c.dim_theta)],
             box_sums_x: vec![0.0; c.dim_xy],
             box_sums_y: vec![0.0; c.dim_xy],
             box_sums_theta: vec![0.0; c.dim_theta],
@@ -615,11 +613,11 @@ impl PoseCellNetwork {
     fn attractor_dynamics(&mut self) {
         self.ensure_workspace();
         let dims = [self.config.dim_xy, self.config.dim_xy, self.config.dim_theta];
-        let Workspace { excitation_kernel, inhibition_kernel, buffer_a, buffer_b, line, .. } = &mut self.work;
+        let Workspace { excitation_kernel, inhibition_kernel, buffer_a, buffer_b, .. } = &mut self.work;
         // A = W_E ∗ P into buffer_a (buffer_b is the middle-pass scratch), then W_I ∗ A into buffer_b
         // (the activity, no longer needed, is the scratch).
-        separable_convolve(&self.activity, buffer_a, buffer_b, line, excitation_kernel, dims);
-        separable_convolve(buffer_a, buffer_b, &mut self.activity, line, inhibition_kernel, dims);
+        separable_convolve(&self.activity, buffer_a, buffer_b, excitation_kernel, dims);
+        separable_convolve(buffer_a, buffer_b, &mut self.activity, inhibition_kernel, dims);
         let phi = self.config.global_inhibition as f32;
         let mut total = 0.0f64;
         for ((p, &a), &b) in self.activity.iter_mut().zip(buffer_a.iter()).zip(buffer_b.iter()) {
@@ -680,59 +678,78 @@ impl PoseCellNetwork {
 }
 
 /// Convolves `src` (dims x, y, θ; x fastest) with the cube of the 1-D `kernel`, wrap-around on every
-/// axis, into `out`; `scratch` (same size) holds the middle pass. Lines without activity are skipped.
+/// axis, into `out`; `scratch` (same size) holds the middle pass. The y and θ passes add whole rows /
+/// layers scaled by each tap (contiguous, vectorisable), and rows and layers without activity are
+/// skipped, so the cost follows the size of the packet rather than of the network.
 fn separable_convolve(
     src: &[f32],
     out: &mut [f32],
     scratch: &mut [f32],
-    line: &mut [f32],
     kernel: &[f32],
     dims: [usize; 3],
 ) {
     let [nx, ny, nt] = dims;
-    convolve_axis(src, out, line, kernel, nx, 1, [ny, nt], [nx, nx * ny]);
-    convolve_axis(out, scratch, line, kernel, ny, nx, [nx, nt], [1, nx * ny]);
-    convolve_axis(scratch, out, line, kernel, nt, nx * ny, [nx, ny], [1, nx]);
-}
-
-/// 1-D wrap-around convolution along an axis of stride `step` and length `len`; the lines are indexed
-/// by two outer counters `counts` with strides `strides`.
-#[allow(clippy::too_many_arguments)]
-fn convolve_axis(
-    src: &[f32],
-    dst: &mut [f32],
-    line: &mut [f32],
-    kernel: &[f32],
-    len: usize,
-    step: usize,
-    counts: [usize; 2],
-    strides: [usize; 2],
-) {
-    let half = (kernel.len() / 2) as isize;
-    for b in 0..counts[1] {
-        for a in 0..counts[0] {
-            let base = a * strides[0] + b * strides[1];
-            let mut any = false;
-            for i in 0..len {
-                let v = src[base + i * step];
-                line[i] = v;
-                any |= v != 0.0;
-                dst[base + i * step] = 0.0;
-            }
-            if !any {
+    let layer = nx * ny;
+    let half = kernel.len() / 2;
+    // Pass along x: src → out, row by row.
+    out.fill(0.0);
+    for (src_layer, out_layer) in src.chunks_exact(layer).zip(out.chunks_exact_mut(layer)) {
+        if is_zero(src_layer) {
+            continue;
+        }
+        for (row, out_row) in src_layer.chunks_exact(nx).zip(out_layer.chunks_exact_mut(nx)) {
+            if is_zero(row) {
                 continue;
             }
-            for i in 0..len {
-                let v = line[i];
+            for (i, &v) in row.iter().enumerate() {
                 if v == 0.0 {
                     continue;
                 }
                 for (k, &w) in kernel.iter().enumerate() {
-                    let j = wrap_index(i as isize + k as isize - half, len);
-                    dst[base + j * step] += v * w;
+                    out_row[(i + k + nx - half) % nx] += v * w;
                 }
             }
         }
+    }
+    // Pass along y: out → scratch, whole rows per tap.
+    scratch.fill(0.0);
+    for (in_layer, scratch_layer) in out.chunks_exact(layer).zip(scratch.chunks_exact_mut(layer)) {
+        if is_zero(in_layer) {
+            continue;
+        }
+        for (y, row) in in_layer.chunks_exact(nx).enumerate() {
+            if is_zero(row) {
+                continue;
+            }
+            for (k, &w) in kernel.iter().enumerate() {
+                let target = (y + k + ny - half) % ny;
+                axpy(&mut scratch_layer[target * nx..(target + 1) * nx], row, w);
+            }
+        }
+    }
+    // Pass along θ: scratch → out, whole layers per tap.
+    out.fill(0.0);
+    for t in 0..nt {
+        let source = &scratch[t * layer..(t + 1) * layer];
+        if is_zero(source) {
+            continue;
+        }
+        for (k, &w) in kernel.iter().enumerate() {
+            let target = (t + k + nt - half) % nt;
+            axpy(&mut out[target * layer..(target + 1) * layer], source, w);
+        }
+    }
+}
+
+/// True when every value is 0.
+fn is_zero(values: &[f32]) -> bool {
+    values.iter().all(|&v| v == 0.0)
+}
+
+/// dst += w · src.
+fn axpy(dst: &mut [f32], src: &[f32], w: f32) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d += w * s;
     }
 }
 

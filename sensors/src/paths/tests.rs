@@ -3,7 +3,7 @@
 use super::*;
 use crate::medium::{Medium, SPEED_OF_LIGHT_M_S};
 use crate::surface::{acoustic_reflection, radio_reflection, radio_slab_transmission};
-use echoslam_worlds::{AcousticProperties, FloorPlan, Material, RadioProperties};
+use echoslam_worlds::{AcousticProperties, Material, RadioProperties};
 use parry3d::math::Vector;
 use parry3d::shape::TriMesh;
 use rustfft::num_complex::Complex64;

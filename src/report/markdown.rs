@@ -86,7 +86,7 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
          exactly one experience uses (RadarSLAM reports 80 %).\n\n## Plots\n\n",
     );
 
-    let mut add = |md: &mut String, file: &str, caption: &str| {
+    let add = |md: &mut String, file: &str, caption: &str| {
         let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}*\n");
     };
     for run in runs {

@@ -120,7 +120,7 @@ impl Default for LocalViewConfig {
     fn default() -> Self {
         LocalViewConfig {
             matcher: MatcherConfig::default(),
-            coarse_dims: 16,
+            coarse_dims: 32,
             coarse_train_templates: 512,
             parallel_min_templates: 8192,
             max_candidates: 16,
@@ -664,7 +664,17 @@ fn search(
             best = (i, v);
         }
     }
-    if std::env::var_os("VIEWS_DEBUG").is_some() { eprintln!("DEBUG order {} evaluated {} of {} proj {:?} scan {:?} total {:?}", s.order.len(), dbg, s.bounds.len(), t1, t2, t0.elapsed()); }
+    if std::env::var_os("VIEWS_DEBUG").is_some() {
+        eprintln!(
+            "DEBUG order {} evaluated {} of {} proj {:?} scan {:?} total {:?}",
+            s.order.len(),
+            dbg,
+            s.bounds.len(),
+            t1,
+            t2,
+            t0.elapsed()
+        );
+    }
     best
 }
 

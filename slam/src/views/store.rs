@@ -34,7 +34,9 @@ pub(crate) struct TemplateStore {
     pub coarse_dim: usize,
     pub coarse_stride: usize,
     pub values: Vec<f32>,
-    pub coarse: Vec<f32>,
+    /// Coarse coordinates, column-major: `coarse[j][i]` is coordinate j of template i, so the scan
+    /// vectorises over templates without horizontal sums.
+    pub coarse: Vec<Vec<f32>>,
     pub norm_sq: Vec<f64>,
     /// Σ of all templates, for the sum of squared distances to all of them in O(dim).
     sum: Vec<f64>,
@@ -102,7 +104,9 @@ impl TemplateStore {
         if self.has_coarse() {
             let mut coarse = Vec::with_capacity(self.coarse_stride);
             self.project_into(values, &mut coarse);
-            self.coarse.extend_from_slice(&coarse);
+            for (column, &c) in self.coarse.iter_mut().zip(&coarse) {
+                column.push(c);
+            }
         } else if self.coarse_target > 0 && self.len == self.train_templates {
             self.learn_basis();
         }
@@ -166,12 +170,14 @@ impl TemplateStore {
             .iter()
             .flat_map(|u| u.iter().map(|&x| x as f32))
             .collect();
-        self.coarse.clear();
+        self.coarse = vec![Vec::with_capacity(2 * n); self.coarse_dim];
         let mut coarse = Vec::with_capacity(self.coarse_stride);
         for i in 0..n {
             let row = self.values[i * self.stride..i * self.stride + dim].to_vec();
             self.project_into(&row, &mut coarse);
-            self.coarse.extend_from_slice(&coarse);
+            for (column, &c) in self.coarse.iter_mut().zip(&coarse) {
+                column.push(c);
+            }
         }
     }
 
@@ -186,21 +192,28 @@ impl TemplateStore {
         (self.len as f64 * query_norm_sq + self.sum_norm_sq - 2.0 * dot).max(0.0)
     }
 
-    /// `out[i] = |query − coarse row i|²` for every template.
+    /// `out[i] = |query − coarse row i|²` for every template (parallel in blocks when `len ≥ parallel_min`;
+    /// each output sums its coordinates in the same order either way).
     pub fn coarse_sq_distances(
         &self,
         query_coarse: &[f32],
         out: &mut Vec<f32>,
         parallel_min: usize,
     ) {
-        sq_distances(
-            query_coarse,
-            &self.coarse,
-            self.coarse_stride,
-            self.len,
-            out,
-            parallel_min,
-        );
+        out.clear();
+        out.resize(self.len, 0.0);
+        let q = &query_coarse[..self.coarse_dim];
+        if self.len >= parallel_min && rayon::current_num_threads() > 1 {
+            out.par_chunks_mut(4 * PARALLEL_CHUNK)
+                .enumerate()
+                .for_each(|(c, chunk)| {
+                    coarse_block(q, &self.coarse, c * 4 * PARALLEL_CHUNK, chunk)
+                });
+        } else {
+            for (c, chunk) in out.chunks_mut(4 * PARALLEL_CHUNK).enumerate() {
+                coarse_block(q, &self.coarse, c * 4 * PARALLEL_CHUNK, chunk)
+            }
+        }
     }
 
     /// `out[i] = |query − row i|²` for every template (`query` padded to `stride`).
@@ -243,6 +256,45 @@ fn sq_distances(
             });
     } else {
         sq_distances_serial(query, &rows[..n * stride], stride, out);
+    }
+}
+
+/// Adds (q_j − coarse[j][first + k])² over j into `out[k]` (one block, L1-resident).
+fn coarse_block(q: &[f32], coarse: &[Vec<f32>], first: usize, out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            return unsafe { coarse_block_avx512(q, coarse, first, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { coarse_block_avx2(q, coarse, first, out) };
+        }
+    }
+    coarse_block_inline(q, coarse, first, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn coarse_block_avx512(q: &[f32], coarse: &[Vec<f32>], first: usize, out: &mut [f32]) {
+    coarse_block_inline(q, coarse, first, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn coarse_block_avx2(q: &[f32], coarse: &[Vec<f32>], first: usize, out: &mut [f32]) {
+    coarse_block_inline(q, coarse, first, out)
+}
+
+#[inline(always)]
+fn coarse_block_inline(q: &[f32], coarse: &[Vec<f32>], first: usize, out: &mut [f32]) {
+    let len = out.len();
+    for (&qj, column) in q.iter().zip(coarse) {
+        for (o, &c) in out.iter_mut().zip(&column[first..first + len]) {
+            let d = qj - c;
+            *o += d * d;
+        }
     }
 }
 

@@ -79,18 +79,27 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
     let mut runs = Vec::new();
     for (i, spec) in scenario.sensors.iter().enumerate() {
         let sensor = scenario.sensor_name(i);
-        let kind = SensorConfig::preset(&spec.preset)
-            .with_context(|| format!("sensors[{i}].preset: unknown preset {}", spec.preset))?
-            .kind;
-        let frontends = match kind {
-            SensorKind::Radar => vec![
-                ("spectrogram", FrontEndConfig::RadarSpectrogram(RadarSpectrogramConfig { sensor: sensor.clone(), ..Default::default() })),
-                ("waveform", FrontEndConfig::RawWaveform(RawWaveformConfig { sensor: sensor.clone(), ..Default::default() })),
-            ],
-            SensorKind::Sonar => vec![(
-                "cochleogram",
-                FrontEndConfig::SonarCochleogram(SonarCochleogramConfig { sensor: sensor.clone(), ..Default::default() }),
-            )],
+        let preset = SensorConfig::preset(&spec.preset)
+            .with_context(|| format!("sensors[{i}].preset: unknown preset {}", spec.preset))?;
+        // The front-end reads inside the recorded range window (1 mm margin for the last sample).
+        let window = &preset.range_window;
+        let clip = |min_m: f64, max_m: f64| (min_m.max(window.min_m), max_m.min(window.max_m - 1e-3));
+        let frontends = match preset.kind {
+            SensorKind::Radar => {
+                let mut spectrogram = RadarSpectrogramConfig { sensor: sensor.clone(), ..Default::default() };
+                (spectrogram.range_min_m, spectrogram.range_max_m) = clip(spectrogram.range_min_m, spectrogram.range_max_m);
+                let mut waveform = RawWaveformConfig { sensor: sensor.clone(), ..Default::default() };
+                (waveform.range_min_m, waveform.range_max_m) = clip(waveform.range_min_m, waveform.range_max_m);
+                vec![
+                    ("spectrogram", FrontEndConfig::RadarSpectrogram(spectrogram)),
+                    ("waveform", FrontEndConfig::RawWaveform(waveform)),
+                ]
+            }
+            SensorKind::Sonar => {
+                let mut cochleogram = SonarCochleogramConfig { sensor: sensor.clone(), ..Default::default() };
+                (cochleogram.range_min_m, cochleogram.range_max_m) = clip(cochleogram.range_min_m, cochleogram.range_max_m);
+                vec![("cochleogram", FrontEndConfig::SonarCochleogram(cochleogram))]
+            }
         };
         for (label, frontend) in frontends {
             runs.push((format!("{sensor}-{label}"), SlamConfig { frontend, ..Default::default() }));

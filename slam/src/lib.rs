@@ -21,3 +21,4 @@ pub use dataset::{
     Pose2, Pose3, SensorInfo,
 };
 pub use error::SlamError;
+pub use pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};

@@ -619,11 +619,8 @@ fn search(
         );
         return argmin_pairs(&s.evaluated);
     }
-    let t0 = std::time::Instant::now();
     store.project_into(&query[..store.dim], &mut s.query_coarse);
-    let t1 = t0.elapsed();
     store.coarse_sq_distances(&s.query_coarse, &mut s.bounds, parallel_min);
-    let t2 = t0.elapsed();
     let lower = |i: usize, b: f32| value(i, (b as f64) * (1.0 - BOUND_SLACK));
     // Seed with the template of smallest bound, then visit every bound ≤ radius(best), nearest first.
     let mut seed = 0;
@@ -652,28 +649,15 @@ fn search(
     );
     s.order
         .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut dbg = 0;
     for &(bound, i) in &s.order {
         if bound > radius(best.1) {
             break;
         }
-        dbg += 1;
         let v = value(i, store::sq_dist(query, store.padded_row(i)) as f64);
         s.evaluated.push((i, v));
         if v < best.1 || (v == best.1 && i < best.0) {
             best = (i, v);
         }
-    }
-    if std::env::var_os("VIEWS_DEBUG").is_some() {
-        eprintln!(
-            "DEBUG order {} evaluated {} of {} proj {:?} scan {:?} total {:?}",
-            s.order.len(),
-            dbg,
-            s.bounds.len(),
-            t1,
-            t2,
-            t0.elapsed()
-        );
     }
     best
 }

@@ -1,0 +1,135 @@
+//! End-to-end tests of the application binary: a short run writes every result file, bad input gives a
+//! clear error and no panic, an interrupted run leaves a readable prefix and a message on rerun.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn echoslam(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_echoslam")).args(args).current_dir(dir).output().expect("the binary starts")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A short arena run (sonar only, a few metres) so the whole pipeline runs in seconds.
+const SHORT_RUN: &str = r#"
+world = "arena"
+robot = "pioneer-p3dx"
+seed = 3
+
+[controller]
+kind = "meander"
+
+[stop]
+distance_m = 8.0
+duration_s = 120.0
+
+[sampling]
+every_m = 0.15
+
+[[sensors]]
+name = "sonar"
+preset = "batslam-sonar"
+"#;
+
+fn assert_clean_failure(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected a failure, got success; stderr: {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
+    assert!(err.contains(needle), "stderr should mention {needle:?}: {err}");
+}
+
+#[test]
+fn short_run_writes_every_result_and_a_readable_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN).unwrap();
+    let o = echoslam(&["run", "short.toml", "--out", "out"], dir.path());
+    assert!(o.status.success(), "run failed: {}", stderr(&o));
+    let out = dir.path().join("out");
+    for file in ["metrics.json", "report.md", "ground_truth.tum", "odometry.tum", "run-status.json", "dataset/header.json", "dataset/frames.bin"] {
+        assert!(out.join(file).is_file(), "missing {file}");
+    }
+    let metrics: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let slam = metrics["metrics"]["slam"].as_array().expect("slam runs");
+    assert_eq!(slam.len(), 1, "one front-end for one sonar");
+    let frames = metrics["metrics"]["frames"].as_u64().unwrap();
+    assert!(frames >= 40, "8 m at a frame every 15 cm gives about 53 frames, got {frames}");
+    // Every image the report links to exists.
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let images: Vec<&str> = report.split("](").skip(1).filter_map(|s| s.split(')').next()).filter(|s| s.ends_with(".png")).collect();
+    assert!(images.len() >= 5, "report links {} plots", images.len());
+    for image in images {
+        let bytes = std::fs::read(out.join(image)).unwrap_or_else(|_| panic!("report links missing {image}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{image} is not a PNG");
+    }
+    // The TUM files have one pose per frame.
+    let tum = std::fs::read_to_string(out.join("ground_truth.tum")).unwrap();
+    assert_eq!(tum.lines().filter(|l| !l.starts_with('#')).count() as u64, frames);
+    #[cfg(feature = "rerun")]
+    {
+        let file = std::fs::File::open(out.join("recording.rrd")).expect("recording.rrd");
+        let messages = re_log_encoding::DecoderApp::decode_lazy(std::io::BufReader::new(file))
+            .collect::<Result<Vec<_>, _>>()
+            .expect("the recording decodes");
+        assert!(messages.len() > 10, "only {} messages in the recording", messages.len());
+    }
+}
+
+#[test]
+fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN).unwrap();
+    let o = echoslam(&["simulate", "short.toml", "--out", "out/dataset"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    // Cut the last record in half, as a kill during a write would, and mark the run as interrupted.
+    let frames = dir.path().join("out/dataset/frames.bin");
+    let len = std::fs::metadata(&frames).unwrap().len();
+    let file = std::fs::OpenOptions::new().write(true).open(&frames).unwrap();
+    file.set_len(len - 1000).unwrap();
+    std::fs::write(dir.path().join("out/run-status.json"), r#"{"state":"simulating"}"#).unwrap();
+    // SLAM runs on the prefix and says a partial frame was ignored.
+    let o = echoslam(&["slam", "out/dataset", "--out", "slam"], dir.path());
+    assert!(o.status.success(), "slam on the prefix failed: {}", stderr(&o));
+    assert!(stderr(&o).contains("partial"), "no notice of the partial frame: {}", stderr(&o));
+    assert!(dir.path().join("slam/metrics.json").is_file());
+    // A rerun moves the interrupted files aside (nothing lost) and says where.
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
+    assert!(o.status.success(), "rerun failed: {}", stderr(&o));
+    assert!(stderr(&o).contains("interrupted"), "no message about the interrupted run: {}", stderr(&o));
+    assert!(dir.path().join("out/interrupted-1/dataset/frames.bin").is_file());
+}
+
+#[test]
+fn bad_input_gives_clear_errors_without_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path();
+    std::fs::write(p.join("typo.toml"), SHORT_RUN.replace("[stop]", "[stop]\ndistanse_m = 3.0")).unwrap();
+    assert_clean_failure(&echoslam(&["run", "typo.toml"], p), "distanse_m");
+    std::fs::write(p.join("neg.toml"), SHORT_RUN.replace("every_m = 0.15", "every_m = -1.0")).unwrap();
+    assert_clean_failure(&echoslam(&["run", "neg.toml"], p), "every_m");
+    assert_clean_failure(&echoslam(&["run", "no-such-scenario"], p), "no-such-scenario");
+    assert_clean_failure(&echoslam(&["echo", "--world", "nowhere"], p), "nowhere");
+    assert_clean_failure(&echoslam(&["echo", "--sensor", "sonar9000"], p), "sonar9000");
+    assert_clean_failure(&echoslam(&["echo", "--pose", "1,x,0"], p), "--pose");
+    assert_clean_failure(&echoslam(&["echo", "--world", "office", "--pose", "-50,0,0"], p), "inside a solid");
+    assert_clean_failure(&echoslam(&["slam", "missing-dataset"], p), "missing-dataset");
+    std::fs::create_dir_all(p.join("bad-dataset")).unwrap();
+    std::fs::write(p.join("bad-dataset/header.json"), "{ not json").unwrap();
+    std::fs::write(p.join("bad-dataset/frames.bin"), b"").unwrap();
+    assert_clean_failure(&echoslam(&["slam", "bad-dataset"], p), "header.json");
+    std::fs::write(p.join("world.toml"), "name = \"w\"\nheight_m = 3.0\n[[walls]]\npoints = [[0.0, 0.0], [4.0, 0.0]]\nthickness_m = -0.1\nheight_m = 2.5\nmaterial = \"concrete\"\n").unwrap();
+    assert_clean_failure(&echoslam(&["worlds", "show", "world.toml"], p), "thickness_m");
+}
+
+#[test]
+fn config_defaults_lists_every_section_with_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = echoslam(&["config", "--defaults"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for section in ["[controller", "[stop]", "[sampling]", "[drift]", "[physics]", "[[sensors]]", "frontend"] {
+        assert!(text.contains(section), "config --defaults lacks {section}");
+    }
+    assert!(text.contains("bias_factor"));
+}

@@ -20,5 +20,6 @@ pub use dataset::{
     Dataset, DatasetError, DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, Odometry,
     Pose2, Pose3, SensorInfo,
 };
+pub use dataset::{FrameDecoder, FrameEncoder};
 pub use error::SlamError;
 pub use pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};

@@ -18,6 +18,36 @@ pub struct SlamArgs {
     /// Output directory for trajectories, map, events and metrics.
     #[arg(long, default_value = "results/slam")]
     pub out: PathBuf,
+    /// Treat DATASET as a live frame stream (our stream format: magic, header JSON, records; `-` for
+    /// standard input, or a FIFO / file) and print one JSON estimate per frame on standard output as it
+    /// arrives. This is how a ROS node, MATLAB or Python script feeds the SLAM core live.
+    #[arg(long)]
+    pub stream: bool,
+}
+
+/// Online SLAM on a frame stream: one JSON line per frame, flushed, so a caller can read estimates live.
+fn run_stream(args: &SlamArgs) -> Result<()> {
+    use std::io::Write as _;
+    let reader: Box<dyn std::io::Read> = if args.dataset.as_os_str() == "-" {
+        Box::new(std::io::stdin().lock())
+    } else {
+        Box::new(std::fs::File::open(&args.dataset).with_context(|| format!("opening stream {}", args.dataset.display()))?)
+    };
+    let mut decoder = echoslam_slam::FrameDecoder::new(std::io::BufReader::new(reader)).context("reading the stream header")?;
+    let config = match args.configs.first() {
+        Some(path) => load_slam_config(path)?,
+        None => SlamConfig::default(),
+    };
+    let mut slam = echoslam_slam::Slam::new(&config, decoder.header())?;
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    while let Some(frame) = decoder.next_frame()? {
+        let estimate = slam.step(&frame)?;
+        serde_json::to_writer(&mut out, &estimate)?;
+        out.write_all(b"\n")?;
+        out.flush()?;
+    }
+    Ok(())
 }
 
 /// Reads a SLAM configuration file; errors name the file and the field.
@@ -38,6 +68,9 @@ pub fn open_dataset(path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
 }
 
 pub fn run(args: SlamArgs) -> Result<()> {
+    if args.stream {
+        return run_stream(&args);
+    }
     let dataset = open_dataset(&args.dataset)?;
     let configs: Vec<(String, SlamConfig)> = if args.configs.is_empty() {
         vec![("slam".to_string(), SlamConfig::default())]

@@ -81,9 +81,9 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
         let sensor = scenario.sensor_name(i);
         let preset = SensorConfig::preset(&spec.preset)
             .with_context(|| format!("sensors[{i}].preset: unknown preset {}", spec.preset))?;
-        // The front-end reads inside the recorded range window (1 mm margin for the last sample).
+        // The front-end reads inside the recorded range window (1 cm margin: the last sample lies up to one sample spacing short of the window end).
         let window = &preset.range_window;
-        let clip = |min_m: f64, max_m: f64| (min_m.max(window.min_m), max_m.min(window.max_m - 1e-3));
+        let clip = |min_m: f64, max_m: f64| (min_m.max(window.min_m), max_m.min(window.max_m - 0.01));
         let frontends = match preset.kind {
             SensorKind::Radar => {
                 let mut spectrogram = RadarSpectrogramConfig { sensor: sensor.clone(), ..Default::default() };

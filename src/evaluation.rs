@@ -225,3 +225,59 @@ fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, usize, usize) {
     }
     (links, rejected, replaced)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use echoslam_slam::pipeline::Estimate;
+
+    fn estimate(k: usize, view: usize, new_view: bool, experience: usize, events: Vec<SlamEvent>) -> Estimate {
+        Estimate {
+            frame_index: k as u64,
+            time_s: k as f64,
+            pose: Pose2::default(),
+            experience_id: experience,
+            view_id: view,
+            new_view,
+            view_distance: 0.0,
+            events,
+        }
+    }
+
+    fn run(estimates: Vec<Estimate>) -> SlamRun {
+        SlamRun {
+            name: "t".into(),
+            estimates,
+            map: MapSnapshot::default(),
+            sharing: vec![],
+            templates: 0,
+            template_shape: (0, 0),
+            example_template: vec![],
+            ms_per_frame: 0.0,
+            frontend: Default::default(),
+        }
+    }
+
+    #[test]
+    fn recognitions_point_at_the_frame_that_created_the_view() {
+        let r = run(vec![estimate(0, 0, true, 0, vec![]), estimate(1, 1, true, 1, vec![]), estimate(2, 0, false, 0, vec![]), estimate(3, 1, false, 1, vec![])]);
+        assert_eq!(recognitions(&r), vec![None, None, Some(0), Some(1)]);
+    }
+
+    #[test]
+    fn accepted_closures_link_the_current_frame_to_the_old_experience_frame() {
+        let closure = SlamEvent::LoopClosureAccepted { map: 0, from_exp: 2, to_exp: 0, sequence_length: 5 };
+        let rejected = SlamEvent::LoopClosureRejected {
+            map: 0,
+            from_exp: 2,
+            to_exp: 1,
+            sequence_length: 2,
+            reason: echoslam_slam::loop_closure::RejectionReason::Interrupted,
+        };
+        let r = run(vec![estimate(0, 0, true, 0, vec![]), estimate(1, 1, true, 1, vec![]), estimate(2, 0, false, 2, vec![closure, rejected])]);
+        let (links, rejected, replaced) = loop_links(&r);
+        assert_eq!(links.len(), 1);
+        assert_eq!((links[0].from_frame, links[0].to_frame), (2, 0));
+        assert_eq!((rejected, replaced), (1, 0));
+    }
+}

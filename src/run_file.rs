@@ -7,7 +7,9 @@ use anyhow::{bail, Context, Result};
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sim::scenario::Scenario;
 use echoslam_slam::frontend::{FrontEndConfig, RadarSpectrogramConfig, RawWaveformConfig, SonarCochleogramConfig};
+use echoslam_slam::loop_closure::LoopClosureConfig;
 use echoslam_slam::pipeline::SlamConfig;
+use echoslam_slam::views::{LocalViewConfig, MatcherConfig};
 use std::path::Path;
 
 /// A scenario and the SLAM runs to make on its dataset.
@@ -102,8 +104,57 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
             }
         };
         for (label, frontend) in frontends {
-            runs.push((format!("{sensor}-{label}"), SlamConfig { frontend, ..Default::default() }));
+            let (adaptive_threshold, sequence_length) = tuned_matching(&frontend);
+            runs.push((
+                format!("{sensor}-{label}"),
+                SlamConfig {
+                    frontend,
+                    views: LocalViewConfig { matcher: MatcherConfig::Euclidean { adaptive_threshold }, ..Default::default() },
+                    loop_closure: LoopClosureConfig { sequence_length, ..Default::default() },
+                    ..Default::default()
+                },
+            ));
         }
     }
     Ok(runs)
+}
+
+/// BatSLAM's adaptive threshold a_t and the loop-closure sequence length L per front-end, chosen on the
+/// bundled office run (2137 frames, 300 m, b = 0.25; mean error ÷ odometry's for a_t / L):
+/// spectrogram 0.5/5 → 0.94, 0.6/10 → 0.38, 0.7/10 → 0.50; raw waveform 0.35/5 → 0.91, 0.4/10 → 0.90;
+/// cochleogram 0.5/5 → 2.10, 0.2/5 → 0.62, 0.25/10 → 0.65. Spectrogram templates are distinctive but
+/// vary from pass to pass, so they need a looser threshold and a longer verified sequence; the sonar and
+/// raw-waveform templates alias more and need a tighter one.
+fn tuned_matching(frontend: &FrontEndConfig) -> (f64, usize) {
+    match frontend {
+        FrontEndConfig::RadarSpectrogram(_) => (0.6, 10),
+        FrontEndConfig::RawWaveform(_) => (0.4, 10),
+        FrontEndConfig::SonarCochleogram(_) => (0.2, 5),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bundled_default_gets_one_run_per_seed_front_end() {
+        let run = RunFile::load("office").unwrap();
+        let names: Vec<&str> = run.slam.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["radar-spectrogram", "radar-waveform", "sonar-cochleogram"]);
+    }
+
+    #[test]
+    fn slam_tables_are_taken_out_and_validated() {
+        let text = "world = \"arena\"\n[[sensors]]\nname = \"sonar\"\npreset = \"batslam-sonar\"\n[[slam]]\nname = \"mine\"\n[slam.frontend]\nkind = \"SonarCochleogram\"\nsensor = \"sonar\"\n";
+        let run = RunFile::from_toml_str(text, "test.toml", "test", None).unwrap();
+        assert_eq!(run.slam.len(), 1);
+        assert_eq!(run.slam[0].0, "mine");
+        let unnamed = text.replace("name = \"mine\"\n", "");
+        let err = RunFile::from_toml_str(&unnamed, "test.toml", "test", None).err().unwrap().to_string();
+        assert!(err.contains("slam[0].name"), "{err}");
+        let typo = text.replace("kind = \"SonarCochleogram\"", "kind = \"SonarCochleogram\"\nchanels = 3");
+        let err = format!("{:#}", RunFile::from_toml_str(&typo, "test.toml", "test", None).err().unwrap());
+        assert!(err.contains("chanels"), "{err}");
+    }
 }

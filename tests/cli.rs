@@ -112,7 +112,8 @@ fn bad_input_gives_clear_errors_without_panics() {
     assert_clean_failure(&echoslam(&["echo", "--world", "nowhere"], p), "nowhere");
     assert_clean_failure(&echoslam(&["echo", "--sensor", "sonar9000"], p), "sonar9000");
     assert_clean_failure(&echoslam(&["echo", "--pose", "1,x,0"], p), "--pose");
-    assert_clean_failure(&echoslam(&["echo", "--world", "office", "--pose", "-50,0,0"], p), "inside a solid");
+    assert_clean_failure(&echoslam(&["echo", "--world", "office", "--pose=-50,0,0"], p), "outside world");
+    assert_clean_failure(&echoslam(&["echo", "--world", "office", "--pose=0.05,0.05,0"], p), "inside a solid");
     assert_clean_failure(&echoslam(&["slam", "missing-dataset"], p), "missing-dataset");
     std::fs::create_dir_all(p.join("bad-dataset")).unwrap();
     std::fs::write(p.join("bad-dataset/header.json"), "{ not json").unwrap();

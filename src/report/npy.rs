@@ -45,3 +45,34 @@ pub fn write_wav_f32(path: &Path, values: &[f32], fs_hz: f64) -> Result<()> {
     }
     crate::output::write_atomic(path, &b)
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn npy_header_is_aligned_and_data_follows_little_endian() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.npy");
+        super::write_f32(&path, &[1.0, -2.5, 3.25]).unwrap();
+        let b = std::fs::read(&path).unwrap();
+        assert_eq!(&b[..8], b"\x93NUMPY\x01\x00");
+        let header_len = u16::from_le_bytes([b[8], b[9]]) as usize;
+        assert_eq!((10 + header_len) % 64, 0, "numpy requires 64-byte alignment");
+        let header = std::str::from_utf8(&b[10..10 + header_len]).unwrap();
+        assert!(header.contains("'descr': '<f4'") && header.contains("'shape': (3,)") && header.ends_with('\n'));
+        let data: Vec<f32> = b[10 + header_len..].chunks(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        assert_eq!(data, vec![1.0, -2.5, 3.25]);
+    }
+
+    #[test]
+    fn wav_header_describes_float_mono_at_the_sample_rate() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.wav");
+        super::write_wav_f32(&path, &[0.5; 10], 500_000.0).unwrap();
+        let b = std::fs::read(&path).unwrap();
+        assert_eq!(&b[..4], b"RIFF");
+        assert_eq!(u16::from_le_bytes([b[20], b[21]]), 3, "IEEE float");
+        assert_eq!(u32::from_le_bytes([b[24], b[25], b[26], b[27]]), 500_000);
+        assert_eq!(b.len(), 44 + 40);
+        assert!(super::write_wav_f32(&path, &[0.0], f64::NAN).is_err());
+    }
+}

@@ -309,3 +309,41 @@ pub fn heat_color(t: f64) -> RGBColor {
     };
     RGBColor(r as u8, g as u8, b as u8)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn is_png(path: &Path) -> bool {
+        std::fs::read(path).map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n")).unwrap_or(false)
+    }
+
+    #[test]
+    fn every_plot_kind_writes_a_png_and_leaves_no_partial_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let footprints = vec![vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]];
+        let floor = Floor { footprints: &footprints, bounds: [0.0, 0.0, 10.0, 5.0] };
+        let points = vec![[2.0, 2.0], [5.0, 3.0], [8.0, 2.5]];
+        let series = [Series { name: "a", points: &points }];
+        let p = |name: &str| dir.path().join(name);
+        trajectories(&p("t.png"), "t", &floor, &series).unwrap();
+        graph(&p("g.png"), "g", &floor, &points, &[(0, 1), (1, 2), (2, 9)], Some(&[1.0, 2.0, 3.0])).unwrap();
+        bars(&p("b.png"), "b", "x", "y", &["a".into(), "b".into()], &[1.0, f64::NAN]).unwrap();
+        lines(&p("l.png"), "l", "x", "y", &series, false).unwrap();
+        lines(&p("ll.png"), "l", "x", "y", &series, true).unwrap();
+        heatmap(&p("h.png"), "h", 2, 3, &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+        for name in ["t.png", "g.png", "b.png", "l.png", "ll.png", "h.png"] {
+            assert!(is_png(&p(name)), "{name}");
+        }
+        let leftovers = std::fs::read_dir(dir.path()).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("partial")).count();
+        assert_eq!(leftovers, 0);
+        assert!(heatmap(&p("bad.png"), "bad", 2, 2, &[0.0; 3]).is_err(), "a shape mismatch is an error");
+    }
+
+    #[test]
+    fn heat_colour_runs_from_blue_to_red() {
+        assert!(heat_color(0.0).2 > heat_color(0.0).0);
+        assert_eq!(heat_color(1.0).0, 255);
+        assert!(heat_color(1.0).2 < 50);
+    }
+}

@@ -54,3 +54,21 @@ impl Spectrogram {
         super::plots::heatmap(path, &title, self.rows, self.cols, &self.db)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tone_peaks_in_its_frequency_row() {
+        let fs = 500_000.0;
+        let f = 62_500.0; // bin 32 of a 256-point FFT at 500 kHz
+        let signal: Vec<f32> = (0..4096).map(|n| (2.0 * std::f64::consts::PI * f * n as f64 / fs).sin() as f32).collect();
+        let s = Spectrogram::compute(&signal, fs, 0.0, false).unwrap();
+        let column = 3;
+        let peak_row = (0..s.rows).max_by(|&a, &b| s.db[a * s.cols + column].total_cmp(&s.db[b * s.cols + column])).unwrap();
+        let bin = s.rows - 1 - peak_row;
+        assert_eq!(bin, 32, "the tone's bin");
+        assert!(Spectrogram::compute(&signal[..4], fs, 0.0, false).is_err());
+    }
+}

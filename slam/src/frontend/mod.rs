@@ -367,7 +367,10 @@ pub(crate) fn range_window(
             ),
         ));
     }
-    if last > (info.samples - 1) as f64 + 1e-6 {
+    // A window ending at most 1 % past the last sample is the recorded window itself, seen with a
+    // slightly different propagation speed (the sensor's from its air temperature, the front-end's
+    // configured one) or with the last sample just short of the window end: it is clamped, not refused.
+    if last > 1.01 * info.samples as f64 + 1.0 {
         return Err(config_error(
             &format!("{field_prefix}.range_max_m"),
             &format!(

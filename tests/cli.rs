@@ -72,7 +72,10 @@ fn short_run_writes_every_result_and_a_readable_recording() {
         let messages = re_log_encoding::DecoderApp::decode_lazy(std::io::BufReader::new(file))
             .collect::<Result<Vec<_>, _>>()
             .expect("the recording decodes");
-        assert!(messages.len() > 10, "only {} messages in the recording", messages.len());
+        // Store info first, then data chunks (the SDK batches many log calls into one chunk message).
+        assert!(format!("{:?}", messages[0]).starts_with("SetStoreInfo"), "the recording starts with its store info");
+        let data = messages.iter().filter(|m| format!("{m:?}").starts_with("ArrowMsg")).count();
+        assert!(data >= 3, "only {data} data messages in the recording");
     }
 }
 

@@ -45,6 +45,14 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // A closed pipe (`echoslam worlds list | head`) should end the process like any Unix tool, not
+    // panic inside println!.
+    #[cfg(unix)]
+    // SAFETY: setting a signal disposition to its default before any thread starts has no
+    // preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         None => commands::run::run(commands::run::RunArgs::default()),

@@ -116,31 +116,8 @@ pub struct Link {
     pub loop_closure: bool,
 }
 
-/// Wraps an angle into (−π, π].
-pub fn wrap_angle_rad(a: f64) -> f64 {
-    let mut a = a.rem_euclid(std::f64::consts::TAU);
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    }
-    a
-}
-
-/// `base ⊕ delta`: the pose reached by moving `delta` (in `base`'s frame) from `base`.
-pub fn compose(base: &Pose2, delta: &Pose2) -> Pose2 {
-    let (s, c) = base.yaw_rad.sin_cos();
-    Pose2 {
-        x_m: base.x_m + c * delta.x_m - s * delta.y_m,
-        y_m: base.y_m + s * delta.x_m + c * delta.y_m,
-        yaw_rad: wrap_angle_rad(base.yaw_rad + delta.yaw_rad),
-    }
-}
-
-/// `a⁻¹ ⊕ b`: `b` expressed in `a`'s frame.
-pub fn relative(a: &Pose2, b: &Pose2) -> Pose2 {
-    let (s, c) = a.yaw_rad.sin_cos();
-    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    Pose2 { x_m: c * dx + s * dy, y_m: -s * dx + c * dy, yaw_rad: wrap_angle_rad(b.yaw_rad - a.yaw_rad) }
-}
+/// Pose algebra shared with evaluation: `compose` = a ⊕ b, `relative` = a⁻¹ ⊕ b, angles in (−π, π].
+pub use crate::eval::{compose, relative_pose as relative, wrap_angle_rad};
 
 /// The experience map (see the module documentation).
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -9,7 +9,7 @@
 //! Cost: ~40 flops per sample and channel, 8 channels per vector block, no FFT, no allocation.
 
 use super::image::GaussianSmoother;
-use super::{
+use super::{range_limits, 
     at_least, config_error, positive, range_window, Normalisation, RangeGain,
     SPEED_OF_SOUND_M_PER_S,
 };
@@ -131,18 +131,7 @@ impl SonarCochleogramConfig {
             self.speed_of_sound_m_per_s,
             "frontend.speed_of_sound_m_per_s",
         )?;
-        if !(self.range_min_m.is_finite() && self.range_min_m >= 0.0) {
-            return Err(config_error(
-                "frontend.range_min_m",
-                "must be finite and ≥ 0",
-            ));
-        }
-        if !(self.range_max_m.is_finite() && self.range_max_m > self.range_min_m) {
-            return Err(config_error(
-                "frontend.range_max_m",
-                "must be finite and > range_min_m",
-            ));
-        }
+        range_limits(self.range_min_m, self.range_max_m)?;
         positive(self.low_hz, "frontend.low_hz")?;
         if !(self.high_hz.is_finite() && self.high_hz > self.low_hz) {
             return Err(config_error(

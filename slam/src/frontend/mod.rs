@@ -292,6 +292,17 @@ pub(crate) fn config_error(field: &str, message: &str) -> SlamError {
     }
 }
 
+/// Checks a front-end's range window: `0 ≤ range_min_m < range_max_m`, both finite (metres).
+pub(crate) fn range_limits(range_min_m: f64, range_max_m: f64) -> Result<(), SlamError> {
+    if !(range_min_m.is_finite() && range_min_m >= 0.0) {
+        return Err(config_error("frontend.range_min_m", "must be finite and ≥ 0"));
+    }
+    if !(range_max_m.is_finite() && range_max_m > range_min_m) {
+        return Err(config_error("frontend.range_max_m", "must be finite and > range_min_m"));
+    }
+    Ok(())
+}
+
 pub(crate) fn positive(value: f64, field: &str) -> Result<(), SlamError> {
     if value.is_finite() && value > 0.0 {
         Ok(())

@@ -3,7 +3,7 @@
 //! into one image, resized by area averaging and normalised.
 
 use super::image::AreaResampler;
-use super::{
+use super::{range_limits, 
     at_least, config_error, positive, range_window, Normalisation, RangeGain,
     SPEED_OF_LIGHT_M_PER_S,
 };
@@ -71,18 +71,7 @@ impl RadarSpectrogramConfig {
             self.propagation_speed_m_per_s,
             "frontend.propagation_speed_m_per_s",
         )?;
-        if !(self.range_min_m.is_finite() && self.range_min_m >= 0.0) {
-            return Err(config_error(
-                "frontend.range_min_m",
-                "must be finite and ≥ 0",
-            ));
-        }
-        if !(self.range_max_m.is_finite() && self.range_max_m > self.range_min_m) {
-            return Err(config_error(
-                "frontend.range_max_m",
-                "must be finite and > range_min_m",
-            ));
-        }
+        range_limits(self.range_min_m, self.range_max_m)?;
         at_least(self.window_samples, 4, "frontend.window_samples")?;
         at_least(self.hop_samples, 1, "frontend.hop_samples")?;
         positive(self.half_bandwidth_hz, "frontend.half_bandwidth_hz")?;

@@ -3,7 +3,7 @@
 //! distant echoes. Here t is written as range, w = k·r with r = c·t/2, so k is per metre.
 
 use super::image::AreaResampler;
-use super::{
+use super::{range_limits, 
     config_error, finite, positive, range_window, sample_range_m, Normalisation, RangeGain,
     SPEED_OF_LIGHT_M_PER_S,
 };
@@ -83,18 +83,7 @@ impl RawWaveformConfig {
             self.propagation_speed_m_per_s,
             "frontend.propagation_speed_m_per_s",
         )?;
-        if !(self.range_min_m.is_finite() && self.range_min_m >= 0.0) {
-            return Err(config_error(
-                "frontend.range_min_m",
-                "must be finite and ≥ 0",
-            ));
-        }
-        if !(self.range_max_m.is_finite() && self.range_max_m > self.range_min_m) {
-            return Err(config_error(
-                "frontend.range_max_m",
-                "must be finite and > range_min_m",
-            ));
-        }
+        range_limits(self.range_min_m, self.range_max_m)?;
         if let RawSignal::RectifiedLowpass { cutoff_hz } = self.signal {
             positive(cutoff_hz, "frontend.signal.cutoff_hz")?;
         }

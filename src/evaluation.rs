@@ -17,6 +17,9 @@ pub struct SlamRun {
     /// Name of the run (the front-end configuration), used in file names and tables.
     pub name: String,
     pub estimates: Vec<Estimate>,
+    /// Every frame's pose in the final map (its experience's relaxed pose ⊕ odometry since), in frame
+    /// order: the trajectory RadarSLAM's Table I scores.
+    pub map_poses: Vec<Pose2>,
     pub map: MapSnapshot,
     /// Experiences per template (index = view id).
     pub sharing: Vec<usize>,
@@ -29,15 +32,21 @@ pub struct SlamRun {
     pub ms_per_frame: f64,
     /// The front-end the run used (for similarity plots).
     pub frontend: echoslam_slam::frontend::FrontEndConfig,
+    /// Pose-cell activity, current template and experience graph sampled during the run (recording).
+    #[cfg_attr(not(feature = "rerun"), allow(dead_code))]
+    pub timeline: Vec<crate::timeline::TimelineSample>,
 }
 
 /// Runs `config` over every frame of `dataset`, calling `progress(frames done)` as it goes.
 pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &mut dyn FnMut(usize)) -> Result<SlamRun> {
     let mut slam = Slam::new(config, &dataset.header).with_context(|| format!("SLAM run '{name}'"))?;
     let mut estimates = Vec::with_capacity(dataset.frames.len());
+    let mut timeline = crate::timeline::TimelineRecorder::new(dataset.frames.len());
     let start = Instant::now();
     for (k, frame) in dataset.frames.iter().enumerate() {
-        estimates.push(slam.step(frame).with_context(|| format!("SLAM run '{name}'"))?);
+        let estimate = slam.step(frame).with_context(|| format!("SLAM run '{name}'"))?;
+        timeline.observe(k, &slam, &estimate);
+        estimates.push(estimate);
         if k % 16 == 0 {
             progress(k + 1);
         }
@@ -51,11 +60,13 @@ pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &m
         template_shape: template_shape(config, dataset, example_template.len()),
         example_template,
         map: slam.map(),
+        map_poses: slam.map_trajectory(),
         sharing: slam.template_sharing(),
         templates,
         estimates,
         ms_per_frame: 1e3 * elapsed_s / dataset.frames.len().max(1) as f64,
         frontend: config.frontend.clone(),
+        timeline: timeline.finish(),
     })
 }
 
@@ -69,10 +80,17 @@ fn template_shape(config: &SlamConfig, dataset: &Dataset, len: usize) -> (usize,
 /// Scores of one trajectory (odometry or a SLAM run).
 #[derive(Clone, Debug, Serialize)]
 pub struct RunScores {
-    /// Position and heading errors after rigid SE(2) alignment (Umeyama) on time-matched poses.
+    /// Position and heading errors after rigid SE(2) alignment (Umeyama) on time-matched poses. For a
+    /// SLAM run: of the final map's trajectory (every frame placed by its experience in the finished,
+    /// relaxed map), RadarSLAM's Table I convention; odometry: dead reckoning.
     pub trajectory: TrajectoryErrors,
-    /// Mean position error of this run divided by odometry's (below 1/3 = three times better).
+    /// Mean position error of `trajectory` divided by odometry's (below 1/3 = three times better).
     pub error_ratio_to_odometry: Option<f64>,
+    /// SLAM runs: the same errors of the online estimate (each frame's pose as the SLAM reported it at
+    /// that frame, before later loop closures corrected the map); none for odometry.
+    pub online_trajectory: Option<TrajectoryErrors>,
+    /// Mean position error of `online_trajectory` divided by odometry's.
+    pub online_error_ratio_to_odometry: Option<f64>,
     /// Place recognition: a recognition is true when the two ground-truth positions are within the radius.
     pub place_recognition: Option<PlaceRecognitionStats>,
     /// Accepted loop closures checked against ground truth (correct within 0.6 m and 26°).
@@ -118,9 +136,14 @@ pub fn odometry_trajectory(dataset: &Dataset) -> Vec<StampedPose2> {
     eval::dead_reckoning(&dataset.frames, Pose2::default())
 }
 
-/// A SLAM run's estimated trajectory.
+/// A SLAM run's online trajectory: each frame's pose as estimated at that frame.
 pub fn slam_trajectory(run: &SlamRun) -> Vec<StampedPose2> {
     run.estimates.iter().map(|e| StampedPose2 { time_s: e.time_s, pose: e.pose }).collect()
+}
+
+/// A SLAM run's trajectory in its final map: each frame placed by its experience in the finished map.
+pub fn map_trajectory(run: &SlamRun) -> Vec<StampedPose2> {
+    run.estimates.iter().zip(&run.map_poses).map(|(e, &pose)| StampedPose2 { time_s: e.time_s, pose }).collect()
 }
 
 fn trajectory_scores(estimate: &[StampedPose2], truth: &[StampedPose2]) -> Result<TrajectoryErrors> {
@@ -140,6 +163,8 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
     let odometry = RunScores {
         trajectory: odometry_errors,
         error_ratio_to_odometry: Some(1.0),
+        online_trajectory: None,
+        online_error_ratio_to_odometry: None,
         place_recognition: None,
         loop_closures: None,
         loop_closures_rejected: 0,
@@ -151,8 +176,14 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
     };
     let mut slam = Vec::new();
     for run in runs {
-        let errors = trajectory_scores(&slam_trajectory(run), &truth)?;
-        let ratio = (odometry_mean > 0.0).then(|| errors.mean_position_error_m / odometry_mean);
+        if run.map_poses.len() != run.estimates.len() {
+            bail!("SLAM run '{}': {} map poses for {} estimates", run.name, run.map_poses.len(), run.estimates.len());
+        }
+        let ratio_of = |e: &TrajectoryErrors| (odometry_mean > 0.0).then(|| e.mean_position_error_m / odometry_mean);
+        let errors = trajectory_scores(&map_trajectory(run), &truth)?;
+        let ratio = ratio_of(&errors);
+        let online = trajectory_scores(&slam_trajectory(run), &truth)?;
+        let online_ratio = ratio_of(&online);
         let recognitions = recognitions(run);
         let place = eval::place_recognition(&recognitions, &truth_poses, &times, &PlaceRecognitionConfig::default())?;
         let (links, rejected, replaced) = loop_links(run);
@@ -164,6 +195,8 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
             RunScores {
                 trajectory: errors,
                 error_ratio_to_odometry: ratio,
+                online_trajectory: Some(online),
+                online_error_ratio_to_odometry: online_ratio,
                 place_recognition: Some(place),
                 loop_closures: Some(loops),
                 loop_closures_rejected: rejected,
@@ -247,6 +280,7 @@ mod tests {
     fn run(estimates: Vec<Estimate>) -> SlamRun {
         SlamRun {
             name: "t".into(),
+            map_poses: vec![Pose2::default(); estimates.len()],
             estimates,
             map: MapSnapshot::default(),
             sharing: vec![],
@@ -255,6 +289,7 @@ mod tests {
             example_template: vec![],
             ms_per_frame: 0.0,
             frontend: Default::default(),
+            timeline: vec![],
         }
     }
 

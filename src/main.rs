@@ -5,6 +5,7 @@ mod commands;
 mod evaluation;
 mod output;
 mod run_file;
+mod timeline;
 #[cfg(feature = "rerun")]
 mod viz;
 mod report;

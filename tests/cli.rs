@@ -76,6 +76,10 @@ fn short_run_writes_every_result_and_a_readable_recording() {
         assert!(format!("{:?}", messages[0]).starts_with("SetStoreInfo"), "the recording starts with its store info");
         let data = messages.iter().filter(|m| format!("{m:?}").starts_with("ArrowMsg")).count();
         assert!(data >= 3, "only {data} data messages in the recording");
+        let text = format!("{messages:?}");
+        for entity in ["world/mesh", "trajectory/ground_truth", "pose_cells_xy", "experience_map/nodes", "template", "waveforms/sonar"] {
+            assert!(text.contains(entity), "the recording has no entity {entity}");
+        }
     }
 }
 

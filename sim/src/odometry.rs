@@ -219,36 +219,20 @@ pub fn sinc(u: f64) -> f64 {
     }
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle_rad(angle_rad: f64) -> f64 {
-    let wrapped = (angle_rad + PI).rem_euclid(TAU) - PI;
-    if wrapped == -PI {
-        PI
-    } else {
-        wrapped
-    }
-}
+/// Wraps an angle to (−π, π] radians (the evaluation's convention, so both crates agree bit for bit).
+pub use echoslam_slam::eval::wrap_angle_rad;
 
 /// The pose after moving by `increment` (given in `pose`'s body frame); heading wrapped to (−π, π].
 pub fn compose(pose: Pose2, increment: Odometry) -> Pose2 {
-    let (sin, cos) = pose.yaw_rad.sin_cos();
-    Pose2 {
-        x_m: pose.x_m + increment.dx_m * cos - increment.dy_m * sin,
-        y_m: pose.y_m + increment.dx_m * sin + increment.dy_m * cos,
-        yaw_rad: wrap_angle_rad(pose.yaw_rad + increment.dyaw_rad),
-    }
+    let step = Pose2 { x_m: increment.dx_m, y_m: increment.dy_m, yaw_rad: increment.dyaw_rad };
+    echoslam_slam::eval::compose(&pose, &step)
 }
 
 /// The increment from `from` to `to`, in `from`'s body frame; heading change wrapped to (−π, π].
 /// `compose(from, relative(from, to))` is `to`.
 pub fn relative(from: Pose2, to: Pose2) -> Odometry {
-    let (sin, cos) = from.yaw_rad.sin_cos();
-    let (ex, ey) = (to.x_m - from.x_m, to.y_m - from.y_m);
-    Odometry {
-        dx_m: cos * ex + sin * ey,
-        dy_m: -sin * ex + cos * ey,
-        dyaw_rad: wrap_angle_rad(to.yaw_rad - from.yaw_rad),
-    }
+    let step = echoslam_slam::eval::relative_pose(&from, &to);
+    Odometry { dx_m: step.x_m, dy_m: step.y_m, dyaw_rad: step.yaw_rad }
 }
 
 #[cfg(test)]

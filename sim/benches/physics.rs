@@ -1,5 +1,6 @@
 //! Physics real-time factor: one simulated second (250 steps at the default 250 Hz) of the Pioneer
-//! driving in the bundled office, on one core. Real-time factor = 1 s / measured time.
+//! driving in the bundled office, on one core. Real-time factor = 1 s / measured time. The `runner`
+//! group times whole runs: without sensors, and with the office scenario's radar and sonar.
 //!
 //! Besides wall-clock benchmarks, the `cpu_time` group reports this thread's CPU time (from
 //! /proc/thread-self/stat, 10 ms ticks; samples of ≥ 0.5 s), which stays meaningful on a loaded machine.
@@ -43,7 +44,8 @@ fn physics_step(c: &mut Criterion) {
     let robot = RobotModel::bundled("pioneer-p3dx").expect("bundled robot");
     let start = Pose2 { x_m: 1.5, y_m: 6.5, yaw_rad: 0.0 };
     let mut group = c.benchmark_group("physics");
-    for (label, iterations) in [("office_1_simulated_second", 8), ("office_1_simulated_second_4_iterations", 4)] {
+    let defaults = PhysicsConfig::default().solver_iterations;
+    for (label, iterations) in [("office_1_simulated_second", defaults), ("office_1_simulated_second_2_substeps", 2)] {
         let config = PhysicsConfig { solver_iterations: iterations, ..PhysicsConfig::default() };
         group.bench_function(label, |b| {
             let mut sim = RobotPhysics::new(&world, &robot, &config, start).expect("physics");
@@ -86,6 +88,15 @@ fn physics_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("runner");
     group.sample_size(10);
     group.bench_function("office_20_simulated_seconds_no_sensors", |b| {
+        b.iter(|| echoslam_sim::runner::run_scenario_in(&scenario, &world, &robot, None, &mut |_| {}).expect("run"))
+    });
+
+    // A whole run's real-time factor: 20 simulated seconds of the office scenario with its radar and
+    // binaural sonar (≈ 57 frames), physics overlapping the echo rendering on the global rayon pool.
+    // Real-time factor = 20 s / measured time.
+    let mut scenario = Scenario::bundled("office").expect("office scenario");
+    scenario.stop.duration_s = Some(20.0);
+    group.bench_function("office_20_simulated_seconds_radar_and_sonar", |b| {
         b.iter(|| echoslam_sim::runner::run_scenario_in(&scenario, &world, &robot, None, &mut |_| {}).expect("run"))
     });
     group.finish();

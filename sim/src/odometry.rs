@@ -7,7 +7,7 @@
 //!
 //! Units: angles in radians, distances in metres, ticks as signed integers (forward rotation counts up).
 
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::TAU;
 
 use echoslam_slam::{Odometry, Pose2};
 use serde::{Deserialize, Serialize};
@@ -238,6 +238,7 @@ pub fn relative(from: Pose2, to: Pose2) -> Odometry {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     const TRACK_M: f64 = 0.33;
     const RADIUS_M: f64 = 0.0975;

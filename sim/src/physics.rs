@@ -12,6 +12,11 @@
 //!
 //! Wheel slip is real: the tyre–floor contact is Coulomb friction solved by rapier, so accelerations and
 //! turns slip by what the solver's friction model lets through.
+//!
+//! Cost: a step is dominated by the multibody's dynamics (mass matrix `Jᵀ M J`, its LU factorisation,
+//! accelerations), recomputed at every solver substep; constraint-solver passes, collision detection and
+//! the static trimesh cost little. So a step takes few substeps with several solver passes each, and the
+//! clearance query is skipped wherever it cannot lower a running minimum.
 
 use echoslam_robots::RobotModel;
 use echoslam_sensors::Pose;
@@ -37,7 +42,8 @@ pub struct PhysicsConfig {
     /// Velocity gain of each wheel motor in N·m per rad/s (torque = gain × speed error, capped at the
     /// robot's maximum wheel torque).
     pub motor_gain_nm_s_per_rad: f64,
-    /// Velocity-solver iterations per step (rapier's `num_solver_iterations`).
+    /// Solver substeps per step (rapier's `num_solver_iterations`), each with eight constraint-solver
+    /// passes. Every substep refactors the robot's multibody mass matrix, the bulk of a step's cost.
     pub solver_iterations: u32,
     /// Gravitational acceleration in m/s².
     pub gravity_m_s2: f64,
@@ -58,7 +64,7 @@ impl Default for PhysicsConfig {
             wheel_floor_friction: 0.8,
             wall_friction: 0.3,
             motor_gain_nm_s_per_rad: 200.0,
-            solver_iterations: 8,
+            solver_iterations: 1,
             gravity_m_s2: 9.81,
             range_max_m: 5.0,
             range_cone_half_angle_deg: 7.5,
@@ -149,7 +155,25 @@ pub struct RobotPhysics {
     hull_shape: Cuboid,
     hull_offset: Vector,
     wheel_shape: Cylinder,
+    /// Radius in metres of a sphere about the chassis origin holding the hull and both wheels.
+    reach_m: f64,
+    /// The last clearance evaluated by [`RobotPhysics::clearance_if_below_m`] and the chassis pose then.
+    last_clearance: Option<(f64, DVec3, DQuat)>,
 }
+
+/// Constraint-solver passes per substep (rapier's `num_internal_pgs_iterations`). Passes are cheap next to
+/// a substep (which refactors the multibody mass matrix): 1 substep × 8 passes costs about a fifth of
+/// 8 substeps × 1 pass with the same kinematics (straight line and circle within 0.06 % of the unicycle
+/// model) and less yaw slip (0.03 % instead of 0.33 % on a 20 m loop).
+const SOLVER_PASSES_PER_SUBSTEP: usize = 8;
+
+/// Natural frequency in Hz of contacts against fixed bodies (floor, walls); rapier's default is 60 Hz.
+/// The tyre's soft-contact deflection under the robot's weight shortens the rolling radius: 0.08 mm
+/// (0.08 % of the radius) at 60 Hz, 0.02 mm at 120 Hz.
+const STATIC_CONTACT_HZ: f32 = 120.0;
+
+/// Slack in metres added to the clearance bound for rounding in the f32 geometry queries.
+const CLEARANCE_BOUND_SLACK_M: f64 = 1e-4;
 
 impl RobotPhysics {
     /// Builds the physics world with the robot standing level at `start` (ground-truth frame).
@@ -160,6 +184,8 @@ impl RobotPhysics {
         pw.gravity = Vector::new(0.0, 0.0, -config.gravity_m_s2 as f32);
         pw.integration_parameters.dt = (1.0 / config.step_hz) as f32;
         pw.integration_parameters.num_solver_iterations = config.solver_iterations as usize;
+        pw.integration_parameters.num_internal_pgs_iterations = SOLVER_PASSES_PER_SUBSTEP;
+        pw.integration_parameters.static_contact_softness.natural_frequency = STATIC_CONTACT_HZ;
         // Recycled contacts keep their points fixed on a rolling wheel, which then torques it: off.
         pw.integration_parameters.contact_recycling = false;
         pw.integration_parameters.warmstart_joints = true;
@@ -274,6 +300,9 @@ impl RobotPhysics {
             wheels[i] = wheel;
         }
 
+        let hull_reach = (hull_offset.as_dvec3().abs() + vec3(he).as_dvec3()).length();
+        let wheel_reach = DVec3::new(0.0, 0.5 * robot.track_m + half_width as f64, robot.axle_height_m).length()
+            + robot.wheel_radius_m;
         Ok(RobotPhysics {
             world: pw,
             chassis,
@@ -291,6 +320,8 @@ impl RobotPhysics {
             hull_shape,
             hull_offset,
             wheel_shape: Cylinder::new(half_width, radius),
+            reach_m: hull_reach.max(wheel_reach),
+            last_clearance: None,
         })
     }
 
@@ -415,6 +446,7 @@ impl RobotPhysics {
                 (Vector::new(0.0, side * 0.5 * self.robot.track_m as f32, self.robot.axle_height_m as f32), rel)
             })
             .collect();
+        self.last_clearance = None;
         let chassis = &mut self.world.bodies[self.chassis];
         chassis.set_position(chassis_pose, true);
         chassis.set_linvel(Vector::ZERO, true);
@@ -436,6 +468,29 @@ impl RobotPhysics {
         let chassis = IsoPose::from_parts(t.as_vec3(), q.as_quat());
         let wheel_poses: Vec<IsoPose> = self.wheels.iter().map(|w| *self.world.bodies[*w].position()).collect();
         self.clearance_at(chassis, &wheel_poses)
+    }
+
+    /// [`RobotPhysics::clearance_m`] where it could be below `floor_m`, else `None`, without a query.
+    ///
+    /// Signed distance moves by at most the largest displacement of any point of the robot. Hull and
+    /// wheel cylinders are rigid with the chassis (a wheel's spin about its own axis leaves its cylinder
+    /// in place), so from the chassis pose at the last evaluated clearance `c₀` to now, with translation
+    /// `Δt` and rotation angle `Δθ`, the clearance is at least `c₀ − |Δt| − reach · Δθ`. When that bound
+    /// exceeds `floor_m` the query is skipped: a running minimum kept with this call equals one kept by
+    /// querying every step.
+    pub fn clearance_if_below_m(&mut self, floor_m: f64) -> Option<f64> {
+        let (t, q) = self.chassis_pose3();
+        if let Some((c0, t0, q0)) = self.last_clearance {
+            let turn = q0.inverse() * q;
+            let angle_rad = 2.0 * turn.w.abs().min(1.0).acos();
+            let bound = c0 - (t - t0).length() - self.reach_m * angle_rad - CLEARANCE_BOUND_SLACK_M;
+            if bound > floor_m {
+                return None;
+            }
+        }
+        let c = self.clearance_m();
+        self.last_clearance = Some((c, t, q));
+        Some(c)
     }
 
     /// Clearance of the robot if it stood level at `pose` (used to check kidnap targets).
@@ -637,7 +692,7 @@ mod tests {
         let end = sim.chassis_pose();
         let error = distance(end, model);
         println!("straight: model {travelled:.4} m, physics error {error:.4} m ({:.3} %)", 100.0 * error / travelled);
-        assert!(error < 0.02 * travelled, "end {end:?} vs model {model:?}");
+        assert!(error < 1e-3 * travelled, "end {end:?} vs model {model:?}");
         assert!(end.yaw_rad.abs() < 0.01, "heading drifted: {}", end.yaw_rad);
     }
 
@@ -655,8 +710,8 @@ mod tests {
             "circle: end error {error:.4} m over a {path:.3} m circle ({:.3} %), heading error {heading_error:.4} rad",
             100.0 * error / path
         );
-        assert!(error < 0.02 * path, "end {end:?} vs model {model:?}");
-        assert!(heading_error.abs() < 0.02 * std::f64::consts::TAU);
+        assert!(error < 1e-3 * path, "end {end:?} vs model {model:?}");
+        assert!(heading_error.abs() < 1e-3 * std::f64::consts::TAU);
     }
 
     #[test]
@@ -671,6 +726,43 @@ mod tests {
         assert!(moved < 1e-3, "moved {moved} m at rest");
         assert!(l.abs() < 1e-3 && r.abs() < 1e-3, "wheels crept: {l} {r} rad");
         assert!(sim.chassis_height_m().abs() < 1e-3, "sank {} m", sim.chassis_height_m());
+    }
+
+    #[test]
+    fn tyres_barely_sink_into_the_floor() {
+        // The soft floor contact's deflection is the rolling-radius error of every metre driven.
+        let mut sim = new_sim(Pose2 { x_m: 2.0, y_m: 5.0, yaw_rad: 0.0 });
+        for _ in 0..1000 {
+            sim.step();
+        }
+        let sink_m = -sim.chassis_height_m();
+        println!("tyre deflection at rest: {:.4} mm", sink_m * 1e3);
+        assert!(sink_m.abs() < 5e-5, "sank {sink_m} m");
+    }
+
+    #[test]
+    fn skipped_clearance_queries_keep_the_running_minimum() {
+        // From ≈ 0.25 m off the +x wall (x = 12), driving away from it around a 1.25 m circle: the minimum
+        // over steps with skipping equals the minimum of a query at every step, and the steps far from the
+        // wall need no query.
+        let start = Pose2 { x_m: 11.5, y_m: 5.0, yaw_rad: std::f64::consts::PI + 0.2 };
+        let mut sim = new_sim(start);
+        let robot = sim.robot().clone();
+        let (l, r) = wheel_speeds(&robot, 0.5, 0.4);
+        let (mut every_step, mut skipping, mut queries) = (f64::MAX, sim.config.clearance_search_m, 0);
+        for _ in 0..1500 {
+            sim.set_wheel_speeds(l, r);
+            sim.step();
+            every_step = every_step.min(sim.clearance_m());
+            if let Some(c) = sim.clearance_if_below_m(skipping) {
+                skipping = skipping.min(c);
+                queries += 1;
+            }
+        }
+        println!("running minimum {skipping:.5} m with {queries} of 1500 queries");
+        assert_eq!(skipping, every_step);
+        assert!(every_step < 0.3, "the robot never came near the wall: {every_step}");
+        assert!(queries < 150, "{queries} queries");
     }
 
     #[test]

@@ -2,11 +2,13 @@
 //! it, and at every sampling event records a frame (time, ground truth, odometry increment since the last
 //! frame, cumulative wheel ticks, mount poses, echoes) into a dataset, frame by frame.
 //!
-//! Echoes are rendered in batches of frames in parallel (rayon, one engine clone per worker); every
-//! render depends only on the frame's poses and index, and frames are written in index order, so the
-//! dataset is byte-identical whatever the thread count.
+//! Physics runs on a thread of its own, sending recorded frames through a bounded channel; the calling
+//! thread renders their echoes in batches of frames in parallel (rayon, one engine clone per worker) while
+//! physics drives on. Every render depends only on the frame's poses and index, and frames are written in
+//! index order, so the dataset is byte-identical whatever the thread count.
 
 use std::path::Path;
+use std::sync::mpsc::{Receiver, SyncSender};
 
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
@@ -343,8 +345,9 @@ enum Sink {
 }
 
 /// Runs `scenario`, writing the dataset to `out_dir` (a new folder; `None` keeps it in memory, in the
-/// summary). `progress` is called after every frame. Physics, controller and odometry run on the calling
-/// thread; echoes render on the current rayon pool (wrap the call in `ThreadPool::install` to choose it).
+/// summary). `progress` is called (on the calling thread) as every frame reaches rendering. Physics,
+/// controller and odometry run on a thread of their own; echoes render on the calling thread's rayon pool
+/// (wrap the call in `ThreadPool::install` to choose it).
 pub fn run_scenario(
     scenario: &Scenario,
     out_dir: Option<&Path>,
@@ -367,7 +370,7 @@ pub fn run_scenario_in(
 ) -> Result<RunSummary, SimError> {
     scenario.validate()?;
     let start = start_pose(scenario, world)?;
-    let mut physics = RobotPhysics::new(world, robot, &scenario.physics, start)?;
+    let physics = RobotPhysics::new(world, robot, &scenario.physics, start)?;
     let start_clearance = physics.clearance_at_pose_m(start);
     if start_clearance < 0.0 {
         return Err(field_error(
@@ -376,7 +379,7 @@ pub fn run_scenario_in(
             format!("the robot at ({:.3}, {:.3}) overlaps a solid by {:.3} m", start.x_m, start.y_m, -start_clearance),
         ));
     }
-    let mut controller = build_controller(scenario, world, robot, start)?;
+    let controller = build_controller(scenario, world, robot, start)?;
     let range_mounts: Vec<String> = controller.range_mounts().to_vec();
     for (i, m) in range_mounts.iter().enumerate() {
         if !robot.mounts.contains_key(m) {
@@ -387,14 +390,14 @@ pub fn run_scenario_in(
             ));
         }
     }
-    let mut limiter = DriveLimiter::new(&scenario.motion, robot);
+    let limiter = DriveLimiter::new(&scenario.motion, robot);
     let encoder = Encoder::new(&scenario.encoder)?;
     let geometry = DiffDriveGeometry::new(
         scenario.encoder.ticks_per_revolution,
         [robot.wheel_radius_m, robot.wheel_radius_m],
         robot.track_m,
     )?;
-    let mut drift = DriftModel::new(&scenario.drift, scenario.seed)?;
+    let drift = DriftModel::new(&scenario.drift, scenario.seed)?;
 
     let sensors: Vec<SensorRuntime> =
         (0..scenario.sensors.len()).map(|i| build_sensor(scenario, i, robot)).collect::<Result<_, _>>()?;
@@ -427,12 +430,79 @@ pub fn run_scenario_in(
         "physics_step_hz": scenario.physics.step_hz,
         "drift": serde_json::to_value(&scenario.drift).unwrap_or(serde_json::Value::Null),
     });
-    let mut sink = match out_dir {
+    let sink = match out_dir {
         Some(dir) => Sink::Disk(Box::new(DatasetWriter::create(dir, &header)?)),
         None => Sink::Memory(Vec::new()),
     };
+    let state = DriveState { physics, controller, limiter, drift, start, start_clearance };
+    let drive = |out: SyncSender<Recorded>| drive_and_record(scenario, state, &encoder, &geometry, &mounts, out);
+    let render = |rx: Receiver<Recorded>| -> Result<Sink, SimError> {
+        let mut sink = sink;
+        let mut batch: Vec<Pending> = Vec::with_capacity(RENDER_BATCH);
+        for recorded in rx {
+            batch.push(recorded.pending);
+            if let Some(p) = recorded.progress {
+                progress(p);
+            }
+            if batch.len() >= RENDER_BATCH {
+                render_and_write(&mut batch, &mut sink, world, &sensors, &sensor_mounts)?;
+            }
+        }
+        render_and_write(&mut batch, &mut sink, world, &sensors, &sensor_mounts)?;
+        Ok(sink)
+    };
 
-    // Run state.
+    // Physics runs on its own thread while the current rayon pool renders the frames it has already
+    // recorded: the channel holds at most two batches, so memory stays bounded.
+    let (sink, driven) = std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Recorded>(2 * RENDER_BATCH);
+        let producer = scope.spawn(move || drive(tx));
+        // Dropping the receiver (when rendering fails) makes the physics thread stop at its next frame.
+        let sink = render(rx);
+        let driven = producer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (sink, driven)
+    });
+    let sink = sink?;
+    let mut summary = driven?;
+    summary.dataset = match sink {
+        Sink::Disk(w) => {
+            w.finish()?;
+            None
+        }
+        Sink::Memory(frames) => Some(Dataset { header, frames }),
+    };
+    Ok(summary)
+}
+
+/// What the physics thread owns for the run.
+struct DriveState {
+    physics: RobotPhysics,
+    controller: Box<dyn Controller>,
+    limiter: DriveLimiter,
+    drift: DriftModel,
+    start: Pose2,
+    start_clearance: f64,
+}
+
+/// A recorded frame on its way to rendering, with the progress report to give when it arrives.
+struct Recorded {
+    pending: Pending,
+    progress: Option<Progress>,
+}
+
+/// Steps physics, controller and odometry until a stop condition holds, sending every recorded frame (in
+/// index order) to `out`. Returns the summary without the dataset; stops early, without error, when the
+/// receiving side has hung up (its own error is then the run's).
+fn drive_and_record(
+    scenario: &Scenario,
+    state: DriveState,
+    encoder: &Encoder,
+    geometry: &DiffDriveGeometry,
+    mounts: &[String],
+    out: SyncSender<Recorded>,
+) -> Result<RunSummary, SimError> {
+    let DriveState { mut physics, mut controller, mut limiter, mut drift, start, start_clearance } = state;
+    let range_mounts: Vec<String> = controller.range_mounts().to_vec();
     let dt = physics.dt_s();
     let control_every = ((scenario.physics.step_hz / scenario.motion.control_hz).round() as u64).max(1);
     let mut command = Default::default();
@@ -441,7 +511,6 @@ pub fn run_scenario_in(
     let mut min_clearance = start_clearance.min(scenario.physics.clearance_search_m);
     let mut last_ticks = [0i64; 2];
     let mut since_frame = (0.0f64, 0.0f64, 0.0f64); // (distance, time, |turn|)
-    let mut pending: Vec<Pending> = Vec::new();
     let mut kidnaps: Vec<(usize, bool)> = (0..scenario.kidnaps.len()).map(|i| (i, false)).collect();
     let mut kidnaps_done = 0;
     let mut summary = RunSummary {
@@ -475,17 +544,18 @@ pub fn run_scenario_in(
         f.min(1.0)
     };
 
+    // Records a frame; false when the receiving side has hung up.
     let record = |physics: &RobotPhysics,
                   drift: &mut DriftModel,
                   last_ticks: &mut [i64; 2],
-                  pending: &mut Vec<Pending>,
                   summary: &mut RunSummary,
-                  dead_reckoned: &mut Pose2|
-     -> Result<(), SimError> {
+                  dead_reckoned: &mut Pose2,
+                  progress: Option<Progress>|
+     -> Result<bool, SimError> {
         let ticks = encoder.ticks_pair(physics.wheel_angles())?;
         let delta = [ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]];
         *last_ticks = ticks;
-        let odometry: Odometry = drift.odometry_from_ticks(delta, &geometry);
+        let odometry: Odometry = drift.odometry_from_ticks(delta, geometry);
         *dead_reckoned = compose(*dead_reckoned, odometry);
         let gt = physics.chassis_pose();
         let mount_poses: Vec<Pose> = mounts.iter().map(|m| physics.mount_pose(m)).collect::<Result<_, _>>()?;
@@ -494,7 +564,7 @@ pub fn run_scenario_in(
         summary.ground_truth.push(gt);
         summary.odometry_poses.push(*dead_reckoned);
         summary.frame_times_s.push(physics.time_s());
-        pending.push(Pending {
+        let pending = Pending {
             frame: Frame {
                 index,
                 time_s: physics.time_s(),
@@ -505,68 +575,14 @@ pub fn run_scenario_in(
                 echoes: Vec::new(),
             },
             mounts: mount_poses,
-        });
-        Ok(())
-    };
-    let flush = |pending: &mut Vec<Pending>, sink: &mut Sink| -> Result<(), SimError> {
-        if pending.is_empty() {
-            return Ok(());
-        }
-        let rendered: Vec<Result<Vec<EchoBlock>, SimError>> = if sensors.is_empty() {
-            pending.iter().map(|_| Ok(Vec::new())).collect()
-        } else {
-            pending
-                .par_iter()
-                .map_init(
-                    || sensors.iter().map(|s| s.engine.clone()).collect::<Vec<_>>(),
-                    |engines, p| {
-                        let mut blocks = Vec::with_capacity(engines.len());
-                        for ((engine, s), (emitter, receivers)) in engines.iter_mut().zip(&sensors).zip(&sensor_mounts)
-                        {
-                            let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
-                            let echo = engine.render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(|e| {
-                                SimError::Render {
-                                    frame: p.frame.index,
-                                    sensor: s.name.clone(),
-                                    message: e.to_string(),
-                                }
-                            })?;
-                            let (channels, samples) = (s.info.channels, s.info.samples);
-                            let mut data = Vec::with_capacity(channels * samples);
-                            for ch in &echo.channels {
-                                data.extend_from_slice(ch);
-                            }
-                            if echo.channels.len() != channels || data.len() != channels * samples {
-                                return Err(SimError::Render {
-                                    frame: p.frame.index,
-                                    sensor: s.name.clone(),
-                                    message: format!(
-                                        "echo shape {}×{} differs from the configured {channels}×{samples}",
-                                        echo.channels.len(),
-                                        echo.channels.first().map_or(0, Vec::len)
-                                    ),
-                                });
-                            }
-                            blocks.push(EchoBlock { channels, samples, data });
-                        }
-                        Ok(blocks)
-                    },
-                )
-                .collect()
         };
-        for (p, echoes) in pending.drain(..).zip(rendered) {
-            let mut frame = p.frame;
-            frame.echoes = echoes?;
-            match sink {
-                Sink::Disk(w) => w.append(&frame)?,
-                Sink::Memory(frames) => frames.push(frame),
-            }
-        }
-        Ok(())
+        Ok(out.send(Recorded { pending, progress }).is_ok())
     };
 
     // Frame 0 at rest at the start.
-    record(&physics, &mut drift, &mut last_ticks, &mut pending, &mut summary, &mut dead_reckoned)?;
+    if !record(&physics, &mut drift, &mut last_ticks, &mut summary, &mut dead_reckoned, None)? {
+        return Ok(summary);
+    }
     let mut step: u64 = 0;
     let stop_reason = loop {
         let t = physics.time_s();
@@ -637,7 +653,11 @@ pub fn run_scenario_in(
         last_pose = pose;
         distance_m += moved;
         since_frame = (since_frame.0 + moved, since_frame.1 + dt, since_frame.2 + turned);
-        min_clearance = min_clearance.min(physics.clearance_m());
+        // The clearance query runs only where it could lower the running minimum: the same minimum as a
+        // query every step.
+        if let Some(c) = physics.clearance_if_below_m(min_clearance) {
+            min_clearance = min_clearance.min(c);
+        }
 
         let s = &scenario.sampling;
         let due = s.every_m.is_some_and(|x| since_frame.0 >= x)
@@ -645,27 +665,18 @@ pub fn run_scenario_in(
             || s.every_turn_deg.is_some_and(|x| since_frame.2 >= x.to_radians());
         if due {
             since_frame = (0.0, 0.0, 0.0);
-            record(&physics, &mut drift, &mut last_ticks, &mut pending, &mut summary, &mut dead_reckoned)?;
-            if pending.len() >= RENDER_BATCH {
-                flush(&mut pending, &mut sink)?;
-            }
             let laps = controller.laps_done();
-            progress(Progress {
+            let report = Progress {
                 time_s: physics.time_s(),
                 distance_m,
-                frames: summary.frames,
+                frames: summary.frames + 1,
                 laps_done: laps,
                 fraction: fraction(physics.time_s(), distance_m, laps),
-            });
+            };
+            if !record(&physics, &mut drift, &mut last_ticks, &mut summary, &mut dead_reckoned, Some(report))? {
+                return Ok(summary);
+            }
         }
-    };
-    flush(&mut pending, &mut sink)?;
-    summary.dataset = match sink {
-        Sink::Disk(w) => {
-            w.finish()?;
-            None
-        }
-        Sink::Memory(frames) => Some(Dataset { header, frames }),
     };
     summary.physics_steps = step;
     summary.duration_s = physics.time_s();
@@ -676,6 +687,66 @@ pub fn run_scenario_in(
     summary.stop_reason = stop_reason;
     summary.kidnaps_done = kidnaps_done;
     Ok(summary)
+}
+
+/// Renders the echoes of `pending` in parallel on the current rayon pool (one engine clone per worker)
+/// and writes the frames in index order; empties `pending`.
+fn render_and_write(
+    pending: &mut Vec<Pending>,
+    sink: &mut Sink,
+    world: &World,
+    sensors: &[SensorRuntime],
+    sensor_mounts: &[(usize, Vec<usize>)],
+) -> Result<(), SimError> {
+    if pending.is_empty() {
+        return Ok(());
+    }
+    let rendered: Vec<Result<Vec<EchoBlock>, SimError>> = if sensors.is_empty() {
+        pending.iter().map(|_| Ok(Vec::new())).collect()
+    } else {
+        pending
+            .par_iter()
+            .map_init(
+                || sensors.iter().map(|s| s.engine.clone()).collect::<Vec<_>>(),
+                |engines, p| {
+                    let mut blocks = Vec::with_capacity(engines.len());
+                    for ((engine, s), (emitter, receivers)) in engines.iter_mut().zip(sensors).zip(sensor_mounts) {
+                        let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
+                        let echo = engine.render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(|e| {
+                            SimError::Render { frame: p.frame.index, sensor: s.name.clone(), message: e.to_string() }
+                        })?;
+                        let (channels, samples) = (s.info.channels, s.info.samples);
+                        let mut data = Vec::with_capacity(channels * samples);
+                        for ch in &echo.channels {
+                            data.extend_from_slice(ch);
+                        }
+                        if echo.channels.len() != channels || data.len() != channels * samples {
+                            return Err(SimError::Render {
+                                frame: p.frame.index,
+                                sensor: s.name.clone(),
+                                message: format!(
+                                    "echo shape {}×{} differs from the configured {channels}×{samples}",
+                                    echo.channels.len(),
+                                    echo.channels.first().map_or(0, Vec::len)
+                                ),
+                            });
+                        }
+                        blocks.push(EchoBlock { channels, samples, data });
+                    }
+                    Ok(blocks)
+                },
+            )
+            .collect()
+    };
+    for (p, echoes) in pending.drain(..).zip(rendered) {
+        let mut frame = p.frame;
+        frame.echoes = echoes?;
+        match sink {
+            Sink::Disk(w) => w.append(&frame)?,
+            Sink::Memory(frames) => frames.push(frame),
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -1015,6 +1086,7 @@ mod office_tests {
         s.controller.route.route = "open_plan_loop".into();
         s.controller.route.laps = 1;
         s.controller.route.reverse_laps = 1;
+        s.controller.route.closing_laps = 0;
         s.stop = StopConfig { duration_s: Some(180.0), ..StopConfig::default() };
         let summary = check_office_run(&s, 180.0);
         assert!((summary.laps_done - 2.0).abs() < 1e-9);
@@ -1029,6 +1101,7 @@ mod office_tests {
         s.sensors.clear();
         s.controller.route.laps = 3;
         s.controller.route.reverse_laps = 1;
+        s.controller.route.closing_laps = 0;
         s.stop = StopConfig { duration_s: Some(1200.0), ..StopConfig::default() };
         let summary = check_office_run(&s, 1200.0);
         assert!((summary.laps_done - 4.0).abs() < 1e-9);

@@ -17,6 +17,7 @@
 //! The result is sorted by (receiver, delay, order, triangles), identical for any rayon thread count.
 //! [`path_transfer`] / [`PathResponse`] give each path's complex transfer at a frequency.
 
+mod bvh;
 mod prepared;
 mod transfer;
 mod vec3;
@@ -25,16 +26,15 @@ mod vec3;
 mod tests;
 
 pub use crate::medium::{ParameterError, WaveKind};
+pub use bvh::RayCastCounts;
 pub use prepared::{PrepareError, PreparedWorld};
-pub use transfer::{fresnel_e, path_transfer, FresnelAperture, PathResponse};
+pub use transfer::{fresnel_e, path_transfer, BandTransfer, FresnelAperture, PathResponse};
 
 use crate::pose::Pose;
 use crate::surface::{radio_crossing, Polarization};
 use echoslam_worlds::World;
-use parry3d::query::{Ray, RayCast};
 use prepared::{NO_ELEMENT, SPHERE_BASE};
 use rayon::prelude::*;
-use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use vec3::{fibonacci_sphere, V3};
 
@@ -447,7 +447,7 @@ impl PathTracer {
             let built: Vec<Path> = candidates
                 .par_iter()
                 .flat_map_iter(|seq| {
-                    (0..receivers.len()).filter_map(move |r| ctx.specular_path(seq, r))
+                    (0..receivers.len()).filter_map(move |r| ctx.specular_path(seq.as_slice(), r))
                 })
                 .collect();
             paths.extend(built);
@@ -515,15 +515,11 @@ impl Context<'_> {
     /// SURFACE_EPSILON_M.
     fn cast(&self, origin: V3, dir: V3, max_m: f64) -> Option<Hit> {
         let start = origin + dir * SURFACE_EPSILON_M;
-        let ray = Ray::new(start.to_f32(), dir.to_f32());
         let max = (max_m - SURFACE_EPSILON_M).max(0.0);
-        self.world
-            .mesh
-            .cast_local_ray_and_get_normal(&ray, max as f32, false)
-            .map(|hit| Hit {
-                distance_m: hit.time_of_impact as f64 + SURFACE_EPSILON_M,
-                triangle: hit.subshape,
-            })
+        self.prepared.bvh.closest(start, dir, max).map(|(t, triangle)| Hit {
+            distance_m: t + SURFACE_EPSILON_M,
+            triangle,
+        })
     }
 
     /// Checks the segment a → b. None: blocked. Some(crossings): passable, with the transmissions on the way
@@ -540,14 +536,8 @@ impl Context<'_> {
         if !tcfg.enabled {
             // Occlusion only: no normal or triangle needed.
             let start = a + dir * SURFACE_EPSILON_M;
-            let ray = Ray::new(start.to_f32(), dir.to_f32());
-            let max = (end - SURFACE_EPSILON_M).max(0.0) as f32;
-            return self
-                .world
-                .mesh
-                .cast_local_ray(&ray, max, false)
-                .is_none()
-                .then(Vec::new);
+            let max = (end - SURFACE_EPSILON_M).max(0.0);
+            return (!self.prepared.bvh.any(start, dir, max)).then(Vec::new);
         }
         let mut crossings: Vec<(f64, u32)> = Vec::new();
         let mut travelled = 0.0;
@@ -696,11 +686,12 @@ impl Context<'_> {
     }
 
     /// All candidate element sequences (plane / sphere ids, emitter first), deduplicated and sorted.
-    fn candidate_sequences(&self) -> Vec<Vec<u32>> {
+    fn candidate_sequences(&self) -> Vec<Sequence> {
         let planes = self.prepared.planes.len();
         let spheres = self.prepared.spheres.len();
         let max_order = self.cfg.max_order as usize;
-        let mut set: BTreeSet<Vec<u32>> = BTreeSet::new();
+        // Collected, then sorted and deduplicated: the order a BTreeSet would give, at a fraction of the cost.
+        let mut set: Vec<Sequence> = Vec::new();
         let mut exhaustive = vec![false; max_order + 1];
         // Exhaustive enumeration per order where affordable.
         for order in 1..=max_order {
@@ -714,8 +705,8 @@ impl Context<'_> {
             if count.is_some_and(|c| c <= self.cfg.exhaustive_sequence_limit) {
                 exhaustive[order] = true;
                 if order == 1 {
-                    set.extend((0..planes as u32).map(|p| vec![p]));
-                    set.extend((0..spheres as u32).map(|s| vec![SPHERE_BASE + s]));
+                    set.extend((0..planes as u32).map(|p| Sequence::from_slice(&[p])));
+                    set.extend((0..spheres as u32).map(|s| Sequence::from_slice(&[SPHERE_BASE + s])));
                 } else {
                     let mut seq = vec![0u32; order];
                     enumerate_sequences(planes as u32, 0, &mut seq, &mut set);
@@ -723,7 +714,9 @@ impl Context<'_> {
             }
         }
         if exhaustive[1..].iter().all(|&e| e) || self.cfg.discovery_rays == 0 {
-            return set.into_iter().collect();
+            set.sort_unstable();
+            set.dedup();
+            return set;
         }
         // Discovery by ray launching from the emitter and (reversed) from distant receivers.
         let mut seeds: Vec<(V3, bool)> = vec![(self.emitter_position(), false)];
@@ -736,14 +729,14 @@ impl Context<'_> {
             }
         }
         let rays = fibonacci_sphere(self.cfg.discovery_rays);
-        let found: Vec<Vec<Vec<u32>>> = seeds
+        let found: Vec<Vec<Sequence>> = seeds
             .iter()
             .flat_map(|&(origin, reversed)| rays.iter().map(move |&d| (origin, d, reversed)))
             .collect::<Vec<_>>()
             .par_iter()
             .map(|&(origin, dir, reversed)| {
                 let mut out = Vec::new();
-                let mut prefix = Vec::with_capacity(max_order);
+                let mut prefix = Sequence::default();
                 self.discover(
                     origin,
                     dir,
@@ -761,10 +754,16 @@ impl Context<'_> {
                 out
             })
             .collect();
+        // Rays find the same sequences over and over: deduplicate through a hash set first, so that only
+        // the distinct ones are sorted (the sort fixes the order; the set's iteration order is irrelevant).
+        let mut distinct: std::collections::HashSet<Sequence, std::hash::BuildHasherDefault<SequenceHasher>> =
+            set.drain(..).collect();
         for seqs in found {
-            set.extend(seqs);
+            distinct.extend(seqs);
         }
-        set.into_iter().collect()
+        let mut set: Vec<Sequence> = distinct.into_iter().collect();
+        set.sort_unstable();
+        set
     }
 
     /// Follows one discovery ray, recording every element-sequence prefix of non-exhaustive orders.
@@ -775,9 +774,9 @@ impl Context<'_> {
         dir: V3,
         budget_m: f64,
         crossings_left: u32,
-        prefix: &mut Vec<u32>,
+        prefix: &mut Sequence,
         exhaustive: &[bool],
-        out: &mut Vec<Vec<u32>>,
+        out: &mut Vec<Sequence>,
     ) {
         if prefix.len() >= self.cfg.max_order as usize || budget_m <= 0.0 {
             return;
@@ -808,7 +807,7 @@ impl Context<'_> {
         }
         prefix.push(element);
         if !exhaustive[prefix.len()] {
-            out.push(prefix.clone());
+            out.push(*prefix);
         }
         let n = self.surface_normal(hit.triangle, point);
         let reflected = dir - n * (2.0 * dir.dot(n));
@@ -1035,15 +1034,79 @@ impl Context<'_> {
     }
 }
 
+/// A multiply-rotate hash of a [`Sequence`]'s bytes (FxHash's step), far cheaper than SipHash for these
+/// short keys; used only to deduplicate, never for an order.
+#[derive(Default)]
+struct SequenceHasher(u64);
+
+impl std::hash::Hasher for SequenceHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.0 = (self.0.rotate_left(5) ^ u64::from_le_bytes(word)).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+        }
+    }
+}
+
+/// Longest element sequence (the validated bound of `max_order`).
+const MAX_SEQUENCE: usize = 12;
+
+/// An element sequence (plane / sphere ids, emitter side first) stored inline: sorting and deduplicating
+/// tens of thousands of discovered sequences needs no allocation and no pointer chasing. Ordered like
+/// the `Vec<u32>` of its elements (lexicographic, a prefix first): unused slots are 0, below any element,
+/// and the length breaks ties.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+struct Sequence {
+    elements: [u32; MAX_SEQUENCE],
+    len: u8,
+}
+
+impl Sequence {
+    fn from_slice(elements: &[u32]) -> Sequence {
+        let mut s = Sequence::default();
+        for &e in elements {
+            s.push(e);
+        }
+        s
+    }
+
+    fn as_slice(&self) -> &[u32] {
+        &self.elements[..self.len as usize]
+    }
+
+    fn len(&self) -> usize {
+        self.len as usize
+    }
+
+    fn push(&mut self, e: u32) {
+        self.elements[self.len as usize] = e;
+        self.len += 1;
+    }
+
+    fn pop(&mut self) {
+        self.len -= 1;
+        self.elements[self.len as usize] = 0;
+    }
+
+    fn reverse(&mut self) {
+        self.elements[..self.len as usize].reverse();
+    }
+}
+
 /// All plane sequences of `seq.len()` without immediate repeats, written into `set`.
 fn enumerate_sequences(
     planes: u32,
     depth: usize,
     seq: &mut Vec<u32>,
-    set: &mut BTreeSet<Vec<u32>>,
+    set: &mut Vec<Sequence>,
 ) {
     if depth == seq.len() {
-        set.insert(seq.clone());
+        set.push(Sequence::from_slice(seq));
         return;
     }
     for p in 0..planes {

@@ -489,7 +489,7 @@ pub fn bessel_j1(x: f64) -> f64 {
 /// around the boresight, h(ψ) = 1/√((cos ψ/h_az)² + (sin ψ/h_el)²) the elliptical half-width. c makes
 /// P = G/2 at θ = h(ψ) (so the −3 dB widths in both principal planes are exact) and b makes the sphere
 /// mean of P equal to 1 at the configured peak G.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 struct BeamShape {
     peak_gain: f64,
     floor: f64,
@@ -499,7 +499,27 @@ struct BeamShape {
 }
 
 impl BeamShape {
+    /// The shape for these widths and gain. The floor's fixed-point iteration takes up to 30 sphere means
+    /// of 64 800 points (tens of ms), and configs are validated and built several times per run, so solved
+    /// shapes are kept for the life of the process (keyed by the exact bits of the three parameters; the
+    /// result is a pure function of them).
     fn new(az_bw_deg: f64, el_bw_deg: f64, gain_dbi: f64, field: &str) -> Result<BeamShape, ConfigError> {
+        use std::collections::HashMap;
+        use std::sync::{Mutex, OnceLock};
+        static SOLVED: OnceLock<Mutex<HashMap<[u64; 3], BeamShape>>> = OnceLock::new();
+        let key = [az_bw_deg.to_bits(), el_bw_deg.to_bits(), gain_dbi.to_bits()];
+        let solved = SOLVED.get_or_init(|| Mutex::new(HashMap::new()));
+        if let Some(shape) = solved.lock().ok().and_then(|m| m.get(&key).copied()) {
+            return Ok(shape);
+        }
+        let shape = Self::solve(az_bw_deg, el_bw_deg, gain_dbi, field)?;
+        if let Ok(mut m) = solved.lock() {
+            m.insert(key, shape);
+        }
+        Ok(shape)
+    }
+
+    fn solve(az_bw_deg: f64, el_bw_deg: f64, gain_dbi: f64, field: &str) -> Result<BeamShape, ConfigError> {
         let peak_gain = 10f64.powf(gain_dbi / 10.0);
         let ha = 0.5 * az_bw_deg.to_radians();
         let he = 0.5 * el_bw_deg.to_radians();

@@ -91,7 +91,12 @@ pub enum Polarization {
 /// r_TE = (cos θ − √(ε − sin²θ)) / (cos θ + √(ε − sin²θ)), r_TM = (√(ε − sin²θ) − ε cos θ) / (√(ε − sin²θ) + ε cos θ)
 /// (ITU-R P.2040 eq. 31, with the TM sign chosen so that the two agree at normal incidence).
 pub fn fresnel_reflection(eps: Complex64, incidence_rad: f64) -> (Complex64, Complex64) {
-    let cos_i = incidence_rad.cos().abs();
+    fresnel_reflection_cos(eps, incidence_rad.cos().abs())
+}
+
+/// [`fresnel_reflection`] from |cos θ| (callers that evaluate many frequencies compute it once).
+#[inline]
+pub(crate) fn fresnel_reflection_cos(eps: Complex64, cos_i: f64) -> (Complex64, Complex64) {
     let sin2 = 1.0 - cos_i * cos_i;
     let root = principal_sqrt(eps - sin2);
     let te = (cos_i - root) / (cos_i + root);
@@ -118,7 +123,13 @@ pub fn radio_roughness_specular_factor(
     incidence_rad: f64,
 ) -> f64 {
     let k = 2.0 * std::f64::consts::PI * f_hz / SPEED_OF_LIGHT_M_S;
-    let g = 2.0 * k * radio.roughness_m.max(0.0) * incidence_rad.cos().abs();
+    roughness_factor_cos(radio.roughness_m, k, incidence_rad.cos().abs())
+}
+
+/// [`radio_roughness_specular_factor`] from the wavenumber and |cos θ|.
+#[inline]
+pub(crate) fn roughness_factor_cos(roughness_m: f64, k_rad_per_m: f64, cos_i: f64) -> f64 {
+    let g = 2.0 * k_rad_per_m * roughness_m.max(0.0) * cos_i;
     (-0.5 * g * g).exp()
 }
 
@@ -137,13 +148,27 @@ pub fn radio_crossing(
     polarization: Polarization,
 ) -> Complex64 {
     let eps = complex_permittivity(radio, f_hz);
-    let (te, tm) = fresnel_reflection(eps, incidence_rad);
+    let k0 = 2.0 * std::f64::consts::PI * f_hz / SPEED_OF_LIGHT_M_S;
+    crossing_from_permittivity(eps, k0, incidence_rad.cos().abs(), inside_m, polarization)
+}
+
+/// [`radio_crossing`] from the complex permittivity `eps`, the free-space wavenumber `k0_rad_per_m` and
+/// |cos θ| (callers that evaluate many paths at fixed frequencies precompute the first two).
+#[inline]
+pub(crate) fn crossing_from_permittivity(
+    eps: Complex64,
+    k0_rad_per_m: f64,
+    cos_i: f64,
+    inside_m: f64,
+    polarization: Polarization,
+) -> Complex64 {
+    let (te, tm) = fresnel_reflection_cos(eps, cos_i);
     let r = select(te, tm, polarization);
     let interface = principal_sqrt(Complex64::new(1.0, 0.0) - r * r);
     if inside_m <= 0.0 {
         return interface;
     }
-    let k0 = 2.0 * std::f64::consts::PI * f_hz / SPEED_OF_LIGHT_M_S;
+    let k0 = k0_rad_per_m;
     let n = principal_sqrt(eps);
     let n = if n.im > 0.0 { n.conj() } else { n };
     let minus_j = Complex64::new(0.0, -1.0);
@@ -163,7 +188,8 @@ pub fn radio_slab_transmission(
         * radio_crossing(radio, f_hz, incidence_rad, 0.0, polarization)
 }
 
-fn select(te: Complex64, tm: Complex64, polarization: Polarization) -> Complex64 {
+#[inline]
+pub(crate) fn select(te: Complex64, tm: Complex64, polarization: Polarization) -> Complex64 {
     match polarization {
         Polarization::Te => te,
         Polarization::Tm => tm,
@@ -171,13 +197,30 @@ fn select(te: Complex64, tm: Complex64, polarization: Polarization) -> Complex64
     }
 }
 
-/// Principal square root with a non-negative real part.
-fn principal_sqrt(z: Complex64) -> Complex64 {
-    let s = z.sqrt();
-    if s.re < 0.0 {
-        -s
+/// Principal square root with a non-negative real part, in closed form:
+/// √(a + jb) = (t, b/(2t)) with t = √((|z| + a)/2) for a ≥ 0, and (|b|/(2t), sgn(b)·t) with
+/// t = √((|z| − a)/2) for a < 0 (no cancellation in either branch; a few ulp, like the polar form, but
+/// without its atan2, hypot and sin/cos).
+#[inline]
+pub(crate) fn principal_sqrt(z: Complex64) -> Complex64 {
+    let (a, b) = (z.re, z.im);
+    if b == 0.0 {
+        // Real argument: keep the sign of the zero imaginary part (the branch cut's side).
+        return if a >= 0.0 {
+            Complex64::new(a.sqrt(), b)
+        } else {
+            Complex64::new(0.0, (-a).sqrt().copysign(b))
+        };
+    }
+    let m2 = a * a + b * b;
+    // |z| without hypot where squaring neither overflows nor loses precision to underflow.
+    let modulus = if (1e-280..1e280).contains(&m2) { m2.sqrt() } else { a.hypot(b) };
+    if a >= 0.0 {
+        let t = (0.5 * (modulus + a)).sqrt();
+        Complex64::new(t, b / (2.0 * t))
     } else {
-        s
+        let t = (0.5 * (modulus - a)).sqrt();
+        Complex64::new(b.abs() / (2.0 * t), t.copysign(b))
     }
 }
 
@@ -249,6 +292,28 @@ mod tests {
         let drywall = radio(2.9, 0.03);
         let t = radio_slab_transmission(&drywall, 7e9, 0.0, 0.0125, Polarization::Mean);
         assert!(t.norm() > 0.7 && t.norm() < 0.99, "{}", t.norm());
+    }
+
+    #[test]
+    fn closed_form_square_root_matches_the_polar_form() {
+        // Grid over every quadrant, the axes and a wide range of magnitudes (permittivities of metals
+        // reach 1e9): agreement with num-complex's polar form to a few ulp.
+        let values = [0.0, 1e-200, 1e-9, 0.3, 1.0, 2.9, 7.0, 3e4, 2.6e7, 1e250];
+        for &a in &values {
+            for &b in &values {
+                for (sa, sb) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                    let z = Complex64::new(sa * a, sb * b);
+                    let got = principal_sqrt(z);
+                    let mut want = z.sqrt();
+                    if want.re < 0.0 {
+                        want = -want;
+                    }
+                    assert!(got.re >= 0.0, "√{z} = {got}");
+                    assert!((got - want).norm() <= 4.0 * f64::EPSILON * want.norm(), "√{z}: {got} vs {want}");
+                    assert!((got * got - z).norm() <= 8.0 * f64::EPSILON * z.norm(), "√{z}² = {}", got * got);
+                }
+            }
+        }
     }
 
     #[test]

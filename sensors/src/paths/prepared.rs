@@ -1,6 +1,7 @@
 //! Per-world data the tracer computes once: f64 triangles, coplanar-merged face planes with 2-D polygons,
 //! analytic spheres fitted to tessellated balls, and per-material flags.
 
+use super::bvh::{RayCastCounts, TriangleBvh};
 use super::vec3::V3;
 use crate::surface::{acoustic_max_scattering, radio_slab_transmission, Polarization};
 use echoslam_worlds::World;
@@ -81,6 +82,8 @@ pub struct PreparedWorld {
     pub(crate) material_scatter_bound: Vec<f64>,
     /// Whether radio waves can pass each material (1 cm slab at the reference frequency passes ≥ 1e-3).
     pub(crate) material_transmits: Vec<bool>,
+    /// Ray-casting hierarchy over `tri_vertices`.
+    pub(crate) bvh: TriangleBvh,
 }
 
 impl PreparedWorld {
@@ -212,6 +215,7 @@ impl PreparedWorld {
             .collect();
 
         Ok(PreparedWorld {
+            bvh: TriangleBvh::new(&tri_vertices),
             fingerprint: fingerprint(world),
             tri_vertices,
             tri_normal,
@@ -231,6 +235,17 @@ impl PreparedWorld {
     /// Number of tessellated spheres recognised and reflected analytically.
     pub fn sphere_count(&self) -> usize {
         self.spheres.len()
+    }
+
+    /// First hit of the ray from `origin_m` along `direction` (unit) within `max_m`: distance (m) and
+    /// triangle index — the tracer's ray cast (f64, two-sided triangles, edges inclusive).
+    pub fn cast_ray(&self, origin_m: [f64; 3], direction: [f64; 3], max_m: f64) -> Option<(f64, u32)> {
+        self.bvh.closest(V3(origin_m), V3(direction), max_m)
+    }
+
+    /// [`PreparedWorld::cast_ray`] with the count of box and triangle tests it took.
+    pub fn cast_ray_counted(&self, origin_m: [f64; 3], direction: [f64; 3], max_m: f64) -> (Option<(f64, u32)>, RayCastCounts) {
+        self.bvh.closest_counted(V3(origin_m), V3(direction), max_m)
     }
 
     /// Whether this preparation was made from (an identical copy of) `world`.

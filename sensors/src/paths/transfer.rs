@@ -8,9 +8,11 @@
 
 use super::{InteractionKind, Path};
 use crate::medium::{AirAbsorption, Medium, WaveKind};
+use crate::medium::SPEED_OF_LIGHT_M_S;
 use crate::surface::{
-    acoustic_reflection, radio_crossing, radio_reflection, radio_roughness_specular_factor,
-    Polarization,
+    acoustic_reflection, complex_permittivity, crossing_from_permittivity, fresnel_reflection_cos,
+    radio_crossing, radio_reflection, radio_roughness_specular_factor, roughness_factor_cos, select,
+    AcousticReflection, Polarization,
 };
 use echoslam_worlds::{AcousticProperties, RadioProperties, World};
 use rustfft::num_complex::Complex64;
@@ -37,55 +39,140 @@ impl FresnelAperture {
     /// The complex aperture factor F at `f_hz` for propagation speed `speed_m_s`.
     #[inline]
     pub fn factor(&self, f_hz: f64, speed_m_s: f64) -> Complex64 {
-        let s = (f_hz / speed_m_s).sqrt();
+        self.factor_at_scale((f_hz / speed_m_s).sqrt())
+    }
+
+    /// [`FresnelAperture::factor`] for the scale s = √(f / speed), 1/√m.
+    #[inline]
+    pub fn factor_at_scale(&self, s: f64) -> Complex64 {
         let one_d = |e: [f64; 2]| fresnel_e(e[1] * s) - fresnel_e(e[0] * s);
         // 1/(1 − j)² = j/2.
         one_d(self.u_edges_sqrt_m) * one_d(self.v_edges_sqrt_m) * Complex64::new(0.0, 0.5)
     }
 }
 
-/// E(x) = C(x) − jS(x) = ∫₀ˣ e^{−jπt²/2} dt: power series for |x| ≤ 3.3, asymptotic expansion of the
-/// auxiliary functions above, each summed to its smallest term (absolute error below 1e-8).
+/// E(x) = C(x) − jS(x) = ∫₀ˣ e^{−jπt²/2} dt by Cephes' `fresnl` (S. L. Moshier, Cephes Math Library 2.8):
+/// rational approximations in x⁴ for x² < 2.5625, otherwise C = ½ + (f sin(πx²/2) − g cos(πx²/2))/(πx) and
+/// S = ½ − (f cos(πx²/2) + g sin(πx²/2))/(πx) with the auxiliary functions f, g as rational functions of
+/// 1/(πx²)² (A&S 7.3.9–10). Relative error below 2e-15 on [0, 10] (Cephes' figures); a fixed cost of a few
+/// dozen multiply-adds and one sin/cos, where a power series needs up to ~40 complex terms near |x| = 3.
+#[allow(clippy::excessive_precision)] // Cephes' coefficients as published
 pub fn fresnel_e(x: f64) -> Complex64 {
+    // S(x) for small x: x³ · SN(x⁴) / SD(x⁴).
+    const SN: [f64; 6] = [
+        -2.991_819_194_010_198_537_26e3,
+        7.088_400_452_577_385_768_63e5,
+        -6.297_414_862_058_625_065_37e7,
+        2.548_908_805_733_763_591_04e9,
+        -4.429_795_180_596_977_791_03e10,
+        3.180_162_978_765_678_179_86e11,
+    ];
+    const SD: [f64; 6] = [
+        2.813_762_688_899_943_156_96e2,
+        4.558_478_108_065_325_816_75e4,
+        5.173_438_887_700_964_007_30e6,
+        4.193_202_458_981_112_311_29e8,
+        2.244_117_956_453_409_209_40e10,
+        6.073_663_894_900_846_390_49e11,
+    ];
+    // C(x) for small x: x · CN(x⁴) / CD(x⁴).
+    const CN: [f64; 6] = [
+        -4.988_431_145_735_735_486_51e-8,
+        9.504_280_628_298_596_051_34e-6,
+        -6.451_914_356_839_650_509_62e-4,
+        1.888_433_193_967_038_500_64e-2,
+        -2.055_259_009_550_138_917_93e-1,
+        9.999_999_999_999_999_988_22e-1,
+    ];
+    const CD: [f64; 7] = [
+        3.999_829_689_724_959_803_67e-12,
+        9.154_392_157_746_574_787_99e-10,
+        1.250_018_624_795_988_214_74e-7,
+        1.222_627_890_241_790_309_97e-5,
+        8.680_295_429_417_843_006_06e-4,
+        4.121_420_907_221_997_929_36e-2,
+        1.000_000_000_000_000_001_18e0,
+    ];
+    // Auxiliary f: 1 − u · FN(u) / FD(u), u = 1/(πx²)².
+    const FN: [f64; 10] = [
+        4.215_435_550_436_775_465_06e-1,
+        1.434_079_197_807_588_852_61e-1,
+        1.152_209_550_735_857_588_35e-2,
+        3.450_179_397_825_740_279_00e-4,
+        4.636_137_492_878_673_220_88e-6,
+        3.055_689_837_902_576_058_27e-8,
+        1.023_045_141_649_072_334_65e-10,
+        1.720_107_432_681_618_288_79e-13,
+        1.342_832_762_330_627_589_25e-16,
+        3.763_297_112_699_878_890_06e-20,
+    ];
+    const FD: [f64; 10] = [
+        7.515_863_983_533_789_471_75e-1,
+        1.168_889_258_591_913_821_42e-1,
+        6.440_515_265_088_586_110_05e-3,
+        1.559_344_091_641_530_208_73e-4,
+        1.846_275_673_489_305_458_70e-6,
+        1.126_992_247_639_990_352_61e-8,
+        3.601_400_295_893_713_704_04e-11,
+        5.887_545_336_215_784_100_10e-14,
+        4.520_014_340_741_297_014_96e-17,
+        1.254_432_370_900_112_643_84e-20,
+    ];
+    // Auxiliary g: (1/(πx²)) · GN(u) / GD(u).
+    const GN: [f64; 11] = [
+        5.044_420_736_433_832_658_87e-1,
+        1.971_028_335_255_234_117_09e-1,
+        1.876_485_840_925_752_492_93e-2,
+        6.840_793_809_153_930_901_72e-4,
+        1.151_388_261_118_842_809_31e-5,
+        9.828_524_436_884_222_238_54e-8,
+        4.453_444_158_617_501_447_38e-10,
+        1.082_680_411_390_208_703_18e-12,
+        1.375_554_606_332_617_998_68e-15,
+        8.363_544_356_306_774_215_31e-19,
+        1.869_587_101_627_832_351_06e-22,
+    ];
+    const GD: [f64; 11] = [
+        1.474_957_599_251_283_245_29e0,
+        3.377_489_891_200_199_704_51e-1,
+        2.536_037_414_203_387_951_22e-2,
+        8.146_791_071_843_061_790_49e-4,
+        1.275_450_756_677_291_187_02e-5,
+        1.043_145_896_575_719_905_85e-7,
+        4.606_807_281_465_204_282_11e-10,
+        1.102_732_150_662_402_707_57e-12,
+        1.387_965_312_595_788_712_58e-15,
+        8.391_588_162_831_187_073_63e-19,
+        1.869_587_101_627_832_363_42e-22,
+    ];
+    /// Σ c_i t^{n−i} (Horner, leading coefficient first).
+    #[inline]
+    fn polynomial(t: f64, c: &[f64]) -> f64 {
+        c.iter().fold(0.0, |acc, &ci| acc * t + ci)
+    }
+    /// t^n + Σ c_i t^{n−1−i} (leading coefficient 1, not stored).
+    #[inline]
+    fn monic(t: f64, c: &[f64]) -> f64 {
+        c.iter().fold(1.0, |acc, &ci| acc * t + ci)
+    }
+    use std::f64::consts::PI;
     let ax = x.abs();
-    let value = if ax <= 3.3 {
-        // E(x) = Σ (−jπ/2)ⁿ x^{2n+1} / (n! (2n+1)).
-        let z = Complex64::new(0.0, -std::f64::consts::FRAC_PI_2 * ax * ax);
-        let mut term = Complex64::new(ax, 0.0); // x · zⁿ / n!
-        let mut sum = term;
-        for n in 1..90 {
-            term = term * z / n as f64;
-            let contribution = term / (2 * n + 1) as f64;
-            sum += contribution;
-            if contribution.norm() < 1e-17 {
-                break;
-            }
-        }
-        sum
+    let x2 = ax * ax;
+    let (c, s) = if x2 < 2.5625 {
+        let t = x2 * x2;
+        (ax * polynomial(t, &CN) / polynomial(t, &CD), ax * x2 * polynomial(t, &SN) / monic(t, &SD))
+    } else if ax > 36974.0 {
+        (0.5, 0.5)
     } else {
-        // C = ½ + f sin(πx²/2) − g cos(πx²/2), S = ½ − f cos(πx²/2) − g sin(πx²/2) (A&S 7.3.9–10), with
-        // f ~ (1/πx) Σ (−1)ⁿ (4n−1)!!/w²ⁿ and g ~ (1/π²x³) Σ (−1)ⁿ (4n+1)!!/w²ⁿ, w = πx² (A&S 7.3.27–28).
-        let w = std::f64::consts::PI * ax * ax;
-        let inv_w2 = 1.0 / (w * w);
-        let asymptotic = |first_odd: f64| {
-            // Terms t_n = (−1)ⁿ Π_{k<2n} (first_odd + 2k) / w²ⁿ, summed while they shrink.
-            let (mut term, mut sum, mut previous) = (1.0f64, 1.0f64, f64::INFINITY);
-            for n in 1..40 {
-                let a = first_odd + 4.0 * (n - 1) as f64;
-                term *= -(a * (a + 2.0)) * inv_w2;
-                if term.abs() >= previous || term.abs() < 1e-18 {
-                    break;
-                }
-                previous = term.abs();
-                sum += term;
-            }
-            sum
-        };
-        let f = asymptotic(1.0) / (std::f64::consts::PI * ax);
-        let g = asymptotic(3.0) / (std::f64::consts::PI * std::f64::consts::PI * ax * ax * ax);
-        let (sn, cs) = (0.5 * w).sin_cos();
-        Complex64::new(0.5 + f * sn - g * cs, -(0.5 - f * cs - g * sn))
+        let t = PI * x2;
+        let u = 1.0 / (t * t);
+        let f = 1.0 - u * polynomial(u, &FN) / monic(u, &FD);
+        let g = polynomial(u, &GN) / (t * monic(u, &GD));
+        let (sn, cs) = (0.5 * PI * x2).sin_cos();
+        let px = PI * ax;
+        (0.5 + (f * sn - g * cs) / px, 0.5 - (f * cs + g * sn) / px)
     };
+    let value = Complex64::new(c, -s);
     if x < 0.0 {
         -value
     } else {
@@ -211,6 +298,142 @@ impl<'a> PathResponse<'a> {
     }
 }
 
+/// Path transfers at a fixed list of frequencies (the synthesis band centres) over one world's materials.
+/// Everything that depends on frequency and material only — acoustic reflection shares, complex
+/// permittivities, wavenumbers, air absorption per metre, the Fresnel-zone scale √(f/c) — is computed once
+/// here; [`BandTransfer::fill`] then costs per path and frequency only the angle- and length-dependent
+/// terms. Term by term and frequency by frequency it multiplies the same values in the same order as
+/// [`PathResponse::at`], so both give identical results.
+#[derive(Clone, Debug)]
+pub struct BandTransfer {
+    f_hz: Vec<f64>,
+    wave: WaveKind,
+    polarization: Polarization,
+    /// Air absorption in dB/m per frequency (sound only).
+    air_db_per_m: Option<Vec<f64>>,
+    /// Per material, per frequency: acoustic reflection shares.
+    acoustic: Vec<AcousticReflection>,
+    /// Per material, per frequency: complex relative permittivity.
+    permittivity: Vec<Complex64>,
+    /// Per material: RMS roughness, m.
+    roughness_m: Vec<f64>,
+    /// Per frequency: free-space wavenumber 2πf/c0, rad/m.
+    k0_rad_per_m: Vec<f64>,
+    /// Per frequency: √(f / speed), the scale of the Fresnel aperture arguments, 1/√m.
+    fresnel_scale: Vec<f64>,
+    /// The materials the tables were made from (for [`BandTransfer::matches`]).
+    materials: Vec<echoslam_worlds::Material>,
+    medium: Medium,
+}
+
+impl BandTransfer {
+    /// Tables for `world`'s materials in `medium` for `wave` at the frequencies `f_hz`, radio coefficients
+    /// with the mean polarisation.
+    pub fn new(world: &World, medium: &Medium, wave: WaveKind, f_hz: &[f64]) -> Self {
+        let speed_m_s = medium.speed_m_s(wave);
+        let per_material = |g: &dyn Fn(&echoslam_worlds::Material, f64) -> Complex64| -> Vec<Complex64> {
+            world.materials.iter().flat_map(|m| f_hz.iter().map(move |&f| g(m, f))).collect()
+        };
+        let air = medium.air();
+        BandTransfer {
+            f_hz: f_hz.to_vec(),
+            wave,
+            polarization: Polarization::Mean,
+            air_db_per_m: (wave == WaveKind::Acoustic).then(|| f_hz.iter().map(|&f| air.db_per_m(f)).collect()),
+            acoustic: world
+                .materials
+                .iter()
+                .flat_map(|m| f_hz.iter().map(move |&f| acoustic_reflection(&m.acoustic, f)))
+                .collect(),
+            permittivity: per_material(&|m, f| complex_permittivity(&m.radio, f)),
+            roughness_m: world.materials.iter().map(|m| m.radio.roughness_m).collect(),
+            k0_rad_per_m: f_hz.iter().map(|&f| 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S).collect(),
+            fresnel_scale: f_hz.iter().map(|&f| (f / speed_m_s).sqrt()).collect(),
+            materials: world.materials.clone(),
+            medium: medium.clone(),
+        }
+    }
+
+    /// Whether these tables hold for `world`, `medium`, `wave` and `f_hz`.
+    pub fn matches(&self, world: &World, medium: &Medium, wave: WaveKind, f_hz: &[f64]) -> bool {
+        self.wave == wave && self.f_hz == f_hz && self.medium == *medium && self.materials == world.materials
+    }
+
+    /// The frequencies, Hz.
+    pub fn frequencies_hz(&self) -> &[f64] {
+        &self.f_hz
+    }
+
+    /// Writes the transfer of `path` at every frequency into `out` (at most `out.len()` of them); equal to
+    /// [`PathResponse::at`] at each frequency.
+    pub fn fill(&self, path: &Path, out: &mut [Complex64]) {
+        let nf = self.f_hz.len().min(out.len());
+        let out = &mut out[..nf];
+        let length_m = path.length_m.max(1e-9);
+        let geometric = path.diffuse_weight * path.divergence / length_m;
+        match &self.air_db_per_m {
+            // As AirAbsorption::amplitude_factor (disabled absorption tabulates 0 dB/m: a factor of 1).
+            Some(db) => {
+                for (o, a) in out.iter_mut().zip(db) {
+                    *o = Complex64::new(geometric, 0.0) * (-a * length_m * (std::f64::consts::LN_10 / 20.0)).exp();
+                }
+            }
+            None => out.iter_mut().for_each(|o| *o = Complex64::new(geometric, 0.0)),
+        }
+        let materials = self.roughness_m.len();
+        for interaction in &path.interactions {
+            let m = interaction.material as usize;
+            if m >= materials {
+                out.iter_mut().for_each(|o| *o = Complex64::new(0.0, 0.0));
+                return;
+            }
+            let row = m * self.f_hz.len()..m * self.f_hz.len() + nf;
+            let theta = interaction.incidence_rad;
+            match (self.wave, interaction.kind) {
+                (WaveKind::Acoustic, InteractionKind::Specular) => {
+                    out.iter_mut().zip(&self.acoustic[row]).for_each(|(o, r)| *o *= r.specular)
+                }
+                (WaveKind::Acoustic, InteractionKind::Diffuse) => {
+                    out.iter_mut().zip(&self.acoustic[row]).for_each(|(o, r)| *o *= r.diffuse)
+                }
+                (WaveKind::Acoustic, InteractionKind::Transmission) => {
+                    out.iter_mut().for_each(|o| *o = Complex64::new(0.0, 0.0));
+                    return;
+                }
+                (WaveKind::Radio, InteractionKind::Specular) => {
+                    let cos_i = theta.cos().abs();
+                    let sigma = self.roughness_m[m];
+                    for ((o, eps), k) in out.iter_mut().zip(&self.permittivity[row]).zip(&self.k0_rad_per_m) {
+                        let (te, tm) = fresnel_reflection_cos(*eps, cos_i);
+                        *o *= select(te, tm, self.polarization) * roughness_factor_cos(sigma, *k, cos_i);
+                    }
+                }
+                (WaveKind::Radio, InteractionKind::Diffuse) => {
+                    let cos_i = theta.cos().abs();
+                    let sigma = self.roughness_m[m];
+                    for ((o, eps), k) in out.iter_mut().zip(&self.permittivity[row]).zip(&self.k0_rad_per_m) {
+                        let rho = roughness_factor_cos(sigma, *k, cos_i);
+                        let (te, tm) = fresnel_reflection_cos(*eps, cos_i);
+                        *o *= select(te, tm, self.polarization) * (1.0 - rho * rho).max(0.0).sqrt();
+                    }
+                }
+                (WaveKind::Radio, InteractionKind::Transmission) => {
+                    let cos_i = theta.cos().abs();
+                    let inside = interaction.inside_material_m;
+                    for ((o, eps), k) in out.iter_mut().zip(&self.permittivity[row]).zip(&self.k0_rad_per_m) {
+                        *o *= crossing_from_permittivity(*eps, *k, cos_i, inside, self.polarization);
+                    }
+                }
+            }
+            if let Some(a) = interaction.aperture {
+                for (o, s) in out.iter_mut().zip(&self.fresnel_scale) {
+                    *o *= a.factor_at_scale(*s);
+                }
+            }
+        }
+    }
+}
+
 /// The complex transfer of `path` at `f_hz`: spherical spreading (1/length re 1 m) × surface coefficients
 /// (acoustic band model or radio Fresnel, mean polarisation) × finite-face aperture and curved-surface
 /// divergence × air absorption (sound only) × diffuse weight. Excludes the delay phase and the antenna /
@@ -239,6 +462,84 @@ mod tests {
             s += f(i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
         }
         s * (h / 3.0)
+    }
+
+    #[test]
+    fn band_transfer_equals_the_path_response_bit_for_bit() {
+        use crate::paths::{Interaction, InteractionKind};
+        let mut world = World::shoebox([5.0, 4.0, 3.0], echoslam_worlds::Material::library("concrete").unwrap());
+        world.materials = echoslam_worlds::Material::library_all();
+        // A rough surface so the roughness terms are not 1.
+        world.materials[1].radio.roughness_m = 2e-3;
+        let n_materials = world.materials.len() as u16;
+        let aperture = FresnelAperture { u_edges_sqrt_m: [-0.7, 2.1], v_edges_sqrt_m: [-3.5, 0.4] };
+        let interaction = |kind, material: u16, incidence_rad: f64, inside_material_m: f64, aperture| Interaction {
+            kind,
+            triangle: 0,
+            material,
+            incidence_rad,
+            point_m: [1.0, 1.0, 1.0],
+            inside_material_m,
+            aperture,
+        };
+        let path = |interactions: Vec<Interaction>| Path {
+            receiver: 0,
+            length_m: 7.3,
+            delay_s: 7.3 / 343.0,
+            order: interactions.len() as u32,
+            departure_local: [1.0, 0.0, 0.0],
+            arrival_local: [1.0, 0.0, 0.0],
+            interactions,
+            diffuse_weight: 0.37,
+            divergence: 0.9,
+        };
+        let paths = vec![
+            path(Vec::new()),
+            path(vec![
+                interaction(InteractionKind::Specular, 0, 0.3, 0.0, Some(aperture)),
+                interaction(InteractionKind::Transmission, 2, 0.9, 0.012, None),
+                interaction(InteractionKind::Transmission, 2, 0.9, 0.0, None),
+                interaction(InteractionKind::Diffuse, 1, 1.2, 0.0, None),
+            ]),
+            path(vec![interaction(InteractionKind::Specular, 1, 0.1, 0.0, None), interaction(InteractionKind::Specular, 5, 1.4, 0.0, Some(aperture))]),
+            path(vec![interaction(InteractionKind::Specular, n_materials, 0.1, 0.0, None)]),
+        ];
+        for (wave, f_hz) in [
+            (WaveKind::Acoustic, (0..16).map(|k| 20e3 + 5.3e3 * k as f64).collect::<Vec<_>>()),
+            (WaveKind::Radio, (0..30).map(|k| 4.5e9 + 0.17e9 * k as f64).collect()),
+        ] {
+            for medium in [Medium::default(), Medium { air_absorption: false, ..Medium::default() }] {
+                let table = BandTransfer::new(&world, &medium, wave, &f_hz);
+                assert!(table.matches(&world, &medium, wave, &f_hz));
+                let mut out = vec![Complex64::new(9.0, 9.0); f_hz.len()];
+                for p in &paths {
+                    table.fill(p, &mut out);
+                    let response = PathResponse::new(p, &world, &medium, wave);
+                    for (f, o) in f_hz.iter().zip(&out) {
+                        let want = response.at(*f);
+                        assert_eq!((o.re.to_bits(), o.im.to_bits()), (want.re.to_bits(), want.im.to_bits()), "{wave:?} {f} Hz: {o} vs {want}");
+                    }
+                }
+            }
+        }
+        let other = BandTransfer::new(&world, &Medium::default(), WaveKind::Radio, &[7e9]);
+        assert!(!other.matches(&world, &Medium::default(), WaveKind::Acoustic, &[7e9]));
+        world.materials[0].radio.relative_permittivity += 1.0;
+        assert!(!other.matches(&world, &Medium::default(), WaveKind::Radio, &[7e9]));
+    }
+
+    #[test]
+    fn fresnel_integral_on_a_dense_grid_matches_quadrature() {
+        // Both branches of the rational approximations and the switch at x² = 2.5625.
+        for i in 0..60 {
+            let x = -1.3 + 0.21 * i as f64;
+            let (e, r) = (fresnel_e(x), simpson(x));
+            assert!((e - r).norm() < 1e-9, "E({x}) = {e}, quadrature {r}");
+        }
+        let edge = 2.5625f64.sqrt();
+        // |E′| = 1: the two sides differ by 2e-12 plus the approximations' own errors (~1e-15).
+        let jump = (fresnel_e(edge - 1e-12) - fresnel_e(edge + 1e-12)).norm();
+        assert!(jump < 3e-12, "continuous at the switch: {jump:.1e}");
     }
 
     #[test]

@@ -17,6 +17,7 @@ impl V3 {
         V3([v.x as f64, v.y as f64, v.z as f64])
     }
     #[inline]
+    #[cfg(test)]
     pub fn to_f32(self) -> parry3d::math::Vector {
         parry3d::math::Vector::new(self.0[0] as f32, self.0[1] as f32, self.0[2] as f32)
     }

@@ -12,7 +12,7 @@ use rustfft::num_complex::Complex64;
 
 use crate::config::{ConfigError, SensorConfig};
 use crate::medium::WaveKind;
-use crate::paths::{PathResponse, PathTracer, Paths, TraceError};
+use crate::paths::{BandTransfer, PathTracer, Paths, TraceError};
 use crate::pattern::{BandPattern, Pattern, PatternError};
 use crate::pose::Pose;
 use crate::receiver::{add_noise, Butterworth};
@@ -79,6 +79,8 @@ pub struct EchoEngine {
     delays: Vec<Vec<f64>>,
     gains: Vec<Vec<Complex64>>,
     samples: Vec<f64>,
+    /// Path transfers tabulated at every pulse's band centres for the last world's materials.
+    band_transfer: Option<std::sync::Arc<BandTransfer>>,
 }
 
 impl EchoEngine {
@@ -158,6 +160,7 @@ impl EchoEngine {
             delays: vec![Vec::new(); n_channels],
             gains: vec![Vec::new(); n_channels],
             samples: vec![0.0; n_out],
+            band_transfer: None,
         })
     }
 
@@ -205,13 +208,26 @@ impl EchoEngine {
     }
 
     /// Renders one pulse from given paths (traced or hand-made); `world` supplies the materials of their
-    /// interactions, the transfer is [`PathResponse`] (spreading, surfaces, air, diffuse weight).
+    /// interactions, the transfer is [`crate::paths::PathResponse`] (spreading, surfaces, air, diffuse weight).
     pub fn render_paths(&mut self, paths: &Paths, world: &World, pulse_index: u64) -> Result<Echo, SensorError> {
-        let medium = self.config.medium.clone();
-        let wave = self.wave;
-        self.render_paths_with_transfer(paths, pulse_index, |path, f_hz, out| {
-            PathResponse::new(path, world, &medium, wave).fill(f_hz, out)
-        })
+        let table = self.band_transfer(world);
+        // Identical to PathResponse::new(path, world, medium, wave).fill(f_hz, out), with the
+        // frequency-only factors tabulated once per world.
+        self.render_paths_with_transfer(paths, pulse_index, |path, _f_hz, out| table.fill(path, out))
+    }
+
+    /// The path-transfer tables of `world` at all pulses' band centres (in [`EchoEngine::gather`]'s
+    /// order), rebuilt when the world's materials change.
+    fn band_transfer(&mut self, world: &World) -> std::sync::Arc<BandTransfer> {
+        let centres: Vec<f64> = self.synthesizers.iter().flat_map(|s| s.band_centres_hz().iter().copied()).collect();
+        match &self.band_transfer {
+            Some(t) if t.matches(world, &self.config.medium, self.wave, &centres) => t.clone(),
+            _ => {
+                let t = std::sync::Arc::new(BandTransfer::new(world, &self.config.medium, self.wave, &centres));
+                self.band_transfer = Some(t.clone());
+                t
+            }
+        }
     }
 
     /// Renders one pulse from `paths` with a caller-supplied transfer: `transfer(path, f_hz, out)` writes
@@ -316,6 +332,109 @@ impl EchoEngine {
             }
         }
         Ok(())
+    }
+}
+
+/// The synthesis inputs of one pulse, stage (a) of a render: per channel the delay (s) of every path that
+/// reaches the output window and its B complex band gains (emitter × receiver pattern × transfer × band
+/// factor, path-major: `gains[ch][p·B + b]`, B = bands of the channel's pulse), coupling included.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SynthesisInputs {
+    /// Per channel: path delays, s.
+    pub delays_s: Vec<Vec<f64>>,
+    /// Per channel: B gains per path at the band centres [`EchoEngine::band_centres_hz`].
+    pub gains: Vec<Vec<Complex64>>,
+}
+
+/// Render split in two stages so other synthesis backends reuse the path gathering and the receiver
+/// chain: (a) [`EchoEngine::trace_inputs`] / [`EchoEngine::synthesis_inputs`], (b) a synthesis of each
+/// channel followed by [`EchoEngine::receiver_chain_with`].
+impl EchoEngine {
+    /// Stage (a): traces the paths from `emitter` to `receivers` in `world` and gathers their synthesis
+    /// inputs.
+    pub fn trace_inputs(&mut self, world: &World, emitter: &Pose, receivers: &[Pose]) -> Result<SynthesisInputs, SensorError> {
+        self.check_receiver_count(receivers.len())?;
+        let paths = self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?;
+        self.synthesis_inputs(&paths, world)
+    }
+
+    /// Stage (a) for given paths, with the transfer of [`EchoEngine::render_paths`].
+    pub fn synthesis_inputs(&mut self, paths: &Paths, world: &World) -> Result<SynthesisInputs, SensorError> {
+        let table = self.band_transfer(world);
+        self.synthesis_inputs_with_transfer(paths, |path, _f_hz, out| table.fill(path, out))
+    }
+
+    /// Stage (a) with a caller-supplied transfer (see [`EchoEngine::render_paths_with_transfer`]).
+    pub fn synthesis_inputs_with_transfer(
+        &mut self,
+        paths: &Paths,
+        transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
+    ) -> Result<SynthesisInputs, SensorError> {
+        self.gather(paths, transfer)?;
+        Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
+    }
+
+    /// Number of output channels (pulses × receivers).
+    pub fn channel_count(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Index of the pulse (into the config's `pulses`) that channel `channel` records.
+    pub fn channel_pulse(&self, channel: usize) -> usize {
+        self.channels[channel].pulse
+    }
+
+    /// The CPU synthesiser of pulse `pulse` (plan: grid, bands, delay range).
+    pub fn synthesizer(&self, pulse: usize) -> &Synthesizer {
+        &self.synthesizers[pulse]
+    }
+
+    /// Analog response of the receiver filters (cascade of the configured Butterworths) at `f_hz`.
+    pub fn receiver_response(&self) -> Result<impl Fn(f64) -> Complex64, SensorError> {
+        let filters = self
+            .config
+            .filters
+            .iter()
+            .enumerate()
+            .map(|(i, f)| Butterworth::new(f, &format!("filters[{i}]")))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(move |f_hz: f64| filters.iter().fold(Complex64::new(1.0, 0.0), |h, flt| h * flt.analog_response(f_hz)))
+    }
+
+    /// Stage (b) on the CPU reference: synthesises every channel of `inputs` and runs the receiver chain;
+    /// equals [`EchoEngine::render_paths_with_transfer`] for the same paths, bit for bit.
+    pub fn render_inputs(&mut self, inputs: &SynthesisInputs, pulse_index: u64) -> Echo {
+        let mut synthesizers = std::mem::take(&mut self.synthesizers);
+        let pulses: Vec<usize> = self.channels.iter().map(|c| c.pulse).collect();
+        let echo = self.receiver_chain_with(pulse_index, |ch, out| {
+            synthesizers[pulses[ch]].synthesise(&inputs.delays_s[ch], &inputs.gains[ch], out)
+        });
+        self.synthesizers = synthesizers;
+        echo
+    }
+
+    /// Stage (b)'s receiver chain: `synthesise(channel, out)` writes the clean signal of each channel (in
+    /// channel order, `out` holds [`SensorConfig::samples_per_channel`] samples); noise (pulse
+    /// `pulse_index`'s realisation), ADC and blanking follow exactly as in [`EchoEngine::render`].
+    pub fn receiver_chain_with(&mut self, pulse_index: u64, mut synthesise: impl FnMut(usize, &mut [f64])) -> Echo {
+        let cfg = &self.config;
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        rng.set_stream(pulse_index);
+        let noise_rms = cfg.noise.rms() / (cfg.pulses_integrated as f64).sqrt();
+        let fs = cfg.fs_hz;
+        let t0 = cfg.window_start_s();
+        let blank_until = ((cfg.blanking_s - t0) * fs).ceil().clamp(0.0, self.samples.len() as f64) as usize;
+        let mut out = Vec::with_capacity(self.channels.len());
+        for ch in 0..self.channels.len() {
+            synthesise(ch, &mut self.samples);
+            add_noise(&mut self.samples, noise_rms, &mut rng);
+            if cfg.adc.enabled {
+                cfg.adc.quantise(&mut self.samples);
+            }
+            self.samples[..blank_until].iter_mut().for_each(|v| *v = 0.0);
+            out.push(self.samples.iter().map(|v| *v as f32).collect());
+        }
+        Echo { fs_hz: fs, t0_s: t0, channels: out, channel_labels: self.labels.clone(), channel_centre_hz: self.centres_hz.clone() }
     }
 }
 
@@ -485,6 +604,21 @@ mod tests {
         // A fresh engine gives the same bytes again.
         let w = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&paths, 7, free_field).unwrap();
         assert_eq!(bytes(&x), bytes(&w));
+    }
+
+    #[test]
+    fn two_stage_render_equals_render_bit_for_bit() {
+        let cfg = SensorConfig::preset("batslam-sonar").unwrap();
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let c = cfg.wave_speed_m_s();
+        let (e, rx) = cfg.placement(&Pose::default());
+        let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [1.5, 0.2, 0.0], c), point_path(&e, &rx[1], 1, [2.5, -0.4, 0.1], c)] };
+        let whole = engine.render_paths_with_transfer(&paths, 3, free_field).unwrap();
+        let inputs = engine.synthesis_inputs_with_transfer(&paths, free_field).unwrap();
+        assert_eq!(inputs.delays_s.len(), engine.channel_count());
+        assert_eq!(inputs.gains[0].len(), inputs.delays_s[0].len() * engine.synthesizer(0).bands());
+        let staged = engine.render_inputs(&inputs, 3);
+        assert_eq!(whole, staged);
     }
 
     #[test]

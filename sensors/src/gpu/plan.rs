@@ -1,0 +1,253 @@
+//! The direct (kernel-free) synthesis plan of one pulse, the formulation the GPU evaluates.
+//!
+//! With the band interpolation of [`crate::synthesis`] (hat weights w_b(f) between band centres, Σ_b w_b = 1)
+//! the spectrum of a channel on bin k of the CPU synthesiser's N-point grid (f_k = k·fs/N) is
+//! Y[k] = X[k] H[k] Σ_b w_b[k] Σ_p a_{p,b} e^{−j2π k d_p}, d_p = δ_p·fs/N cycles per bin,
+//! δ_p = τ_p − t_grid. At most two bands have a non-zero weight at a bin (b_lo and b_lo + 1), so
+//! Y[k] = c_lo[k] S_{b_lo}[k] + c_hi[k] S_{b_lo+1}[k] with c = X·H·w and S_b[k] = Σ_p a_{p,b} e^{−j2π k d_p}:
+//! the exact sum over paths, no fractional-delay kernel. The band layout, supports and weights are those of
+//! the CPU synthesiser (the same signal band at the same spectrum floor), so both backends synthesise the
+//! same model and differ only by the CPU's kernel approximation (below −60 dB) and f32 rounding.
+//!
+//! Phase accuracy in f32: d_p is reduced modulo 1 in f64 and stored as a 32-bit fixed-point fraction
+//! D_p = round(frac(d_p)·2³²); the phase of bin k is then k·D_p mod 2³² in wrapping integer arithmetic,
+//! exact apart from the rounding of D_p (at most k/2 units of 2⁻³² cycle: < 4·10⁻⁶ cycle for k < 32 768).
+
+use std::sync::Arc;
+
+use realfft::{ComplexToReal, RealFftPlanner};
+use rustfft::num_complex::{Complex32, Complex64};
+
+use crate::engine::EchoEngine;
+
+/// Direct-synthesis plan of one pulse (one per configured pulse of a sensor).
+#[derive(Clone)]
+pub struct DirectPlan {
+    fs_hz: f64,
+    fft_len: usize,
+    output_len: usize,
+    /// Output sample 0 sits at this index of the inverse FFT.
+    output_offset: usize,
+    /// Time of grid sample 0 after the emission reference, s.
+    grid_start_s: f64,
+    delay_range_s: (f64, f64),
+    bands: usize,
+    /// First bin of the signal band; the plan covers bins k_first .. k_first + coef.len().
+    k_first: usize,
+    /// Per bin: lower band index b_lo.
+    band_lo: Vec<u32>,
+    /// Per bin: c_lo = X·H·w_{b_lo}, c_hi = X·H·w_{b_lo+1} (zero where b_lo is the last band).
+    coef: Vec<[Complex64; 2]>,
+    inverse: Arc<dyn ComplexToReal<f64>>,
+}
+
+/// Why a plan could not be made (the CPU synthesiser's layout is not the one this plan reproduces).
+#[derive(Debug, thiserror::Error)]
+#[error("direct synthesis plan of pulses[{pulse}]: {message}")]
+pub struct PlanError {
+    /// Index of the pulse in the sensor config.
+    pub pulse: usize,
+    /// What differs.
+    pub message: String,
+}
+
+impl DirectPlan {
+    /// Plans pulse `pulse` of `engine` on the grid of its CPU synthesiser.
+    pub fn new(engine: &EchoEngine, pulse: usize) -> Result<DirectPlan, PlanError> {
+        let err = |message: String| PlanError { pulse, message };
+        let synth = engine.synthesizer(pulse);
+        let config = engine.config();
+        let fs = synth.fs_hz();
+        let n = synth.fft_len();
+        let df = fs / n as f64;
+        let output_len = synth.output_len();
+        if n < output_len + 2 {
+            return Err(err(format!("FFT length {n} shorter than the window of {output_len} samples")));
+        }
+        let response = engine.receiver_response().map_err(|e| err(e.to_string()))?;
+        let x = waveform_spectrum(&config.pulses[pulse].sample(fs), n);
+        let floor_db = config.synthesis.spectrum_floor_db;
+        let (k_lo, k_hi) = band_edges(&x, floor_db, |k| response(k as f64 * df)).ok_or_else(|| err("empty signal band".into()))?;
+        let nyquist = n / 2;
+        let bins: Vec<usize> = synth.band_centres_hz().iter().map(|f| (f / df).round() as usize).collect();
+        let bands = bins.len();
+        // Hat-weight spacing as in the CPU synthesiser (its band centres must follow from it).
+        let spacing = if bands == 1 {
+            1
+        } else {
+            let s = (k_hi - k_lo).div_ceil(bands - 1).max(1);
+            let first = (((k_lo + k_hi) as i64 - (s * (bands - 1)) as i64) / 2).max(1) as usize;
+            let expected: Vec<usize> = (0..bands).map(|b| (first + b * s).min(nyquist)).collect();
+            if expected != bins {
+                return Err(err(format!("band centre bins {bins:?} differ from the layout {expected:?}")));
+            }
+            s
+        };
+        // Band supports and hat weights exactly as the CPU synthesiser lays them.
+        let start = k_lo.min(bins[0]);
+        let end = k_hi.max(bins[bands - 1]).min(nyquist);
+        let mut entries: Vec<Vec<(usize, f64)>> = vec![Vec::new(); end + 1 - start];
+        for b in 0..bands {
+            let kb = bins[b];
+            let s_b = if b == 0 { k_lo.min(kb) } else { bins[b - 1].max(k_lo) };
+            let e_b = if b + 1 == bands { k_hi.max(kb) } else { bins[b + 1].min(k_hi) };
+            for k in s_b..=e_b.min(nyquist) {
+                let w = if bands == 1 {
+                    1.0
+                } else if k < kb {
+                    if b == 0 { 1.0 } else { (k - bins[b - 1]) as f64 / spacing as f64 }
+                } else if b + 1 == bands {
+                    1.0
+                } else {
+                    (bins[b + 1] - k) as f64 / spacing as f64
+                };
+                if w != 0.0 && k >= start {
+                    entries[k - start].push((b, w));
+                }
+            }
+        }
+        let mut band_lo = Vec::with_capacity(entries.len());
+        let mut coef = Vec::with_capacity(entries.len());
+        for (i, e) in entries.iter_mut().enumerate() {
+            let k = start + i;
+            e.sort_by_key(|(b, _)| *b);
+            let xh = x[k] * response(k as f64 * df);
+            let (lo, pair) = match e.as_slice() {
+                [] => (0, [Complex64::new(0.0, 0.0); 2]),
+                [(b, w)] => (*b, [xh * *w, Complex64::new(0.0, 0.0)]),
+                [(b0, w0), (b1, w1)] if *b1 == b0 + 1 => (*b0, [xh * *w0, xh * *w1]),
+                other => return Err(err(format!("bin {k} has weights in bands {other:?}, not two adjacent ones"))),
+            };
+            band_lo.push(lo as u32);
+            coef.push(pair);
+        }
+        let offset = (n - output_len) / 2;
+        let inverse = RealFftPlanner::<f64>::new().plan_fft_inverse(n);
+        Ok(DirectPlan {
+            fs_hz: fs,
+            fft_len: n,
+            output_len,
+            output_offset: offset,
+            grid_start_s: synth.window_start_s() - offset as f64 / fs,
+            delay_range_s: synth.delay_range_s(),
+            bands,
+            k_first: start,
+            band_lo,
+            coef,
+            inverse,
+        })
+    }
+
+    /// Number B of bands (gains per path).
+    pub fn bands(&self) -> usize {
+        self.bands
+    }
+
+    /// First bin of the signal band.
+    pub fn k_first(&self) -> usize {
+        self.k_first
+    }
+
+    /// Number of bins of the signal band (one GPU invocation each per channel).
+    pub fn bin_count(&self) -> usize {
+        self.coef.len()
+    }
+
+    /// FFT length N of the grid.
+    pub fn fft_len(&self) -> usize {
+        self.fft_len
+    }
+
+    /// Per bin: lower band index.
+    pub fn band_lo(&self) -> &[u32] {
+        &self.band_lo
+    }
+
+    /// Per bin: the two band coefficients c_lo, c_hi.
+    pub fn coefficients(&self) -> &[[Complex64; 2]] {
+        &self.coef
+    }
+
+    /// True when a path at `delay_s` reaches the output window (others are skipped, as on the CPU).
+    pub fn contributes(&self, delay_s: f64) -> bool {
+        let (lo, hi) = self.delay_range_s;
+        delay_s >= lo && delay_s <= hi
+    }
+
+    /// Phase step D_p of a path at `delay_s`: cycles per bin as a 32-bit fixed-point fraction.
+    pub fn phase_step(&self, delay_s: f64) -> u32 {
+        let cycles = (delay_s - self.grid_start_s) * self.fs_hz / self.fft_len as f64;
+        let frac = cycles - cycles.floor();
+        // frac·2³² rounds to at most 2³², which wraps to 0 (a whole cycle).
+        ((frac * 4_294_967_296.0).round() as u64 & 0xFFFF_FFFF) as u32
+    }
+
+    /// Reference evaluation of the plan's spectrum in f64 (what the GPU computes in f32), for tests.
+    pub fn spectrum_f64(&self, delays_s: &[f64], gains: &[Complex64]) -> Vec<Complex64> {
+        let b_n = self.bands;
+        let mut out = vec![Complex64::new(0.0, 0.0); self.bin_count()];
+        for (p, &tau) in delays_s.iter().enumerate() {
+            if !self.contributes(tau) {
+                continue;
+            }
+            let step = self.phase_step(tau);
+            let g = &gains[p * b_n..(p + 1) * b_n];
+            for (i, o) in out.iter_mut().enumerate() {
+                let k = (self.k_first + i) as u32;
+                let phase = k.wrapping_mul(step) as f64 / 4_294_967_296.0;
+                let e = Complex64::from_polar(1.0, -2.0 * std::f64::consts::PI * phase);
+                let lo = self.band_lo[i] as usize;
+                let hi = (lo + 1).min(b_n - 1);
+                *o += (self.coef[i][0] * g[lo] + self.coef[i][1] * g[hi]) * e;
+            }
+        }
+        out
+    }
+
+    /// Inverse real FFT of the signal-band spectrum `band` (bins k_first ..) into the output window
+    /// `out` (`output_len` samples). `spectrum` and `time` are scratch of N/2 + 1 and N values.
+    pub fn to_time(&self, band: &[Complex32], spectrum: &mut Vec<Complex64>, time: &mut Vec<f64>, out: &mut [f64]) {
+        debug_assert_eq!(band.len(), self.bin_count(), "one value per bin of the signal band");
+        debug_assert_eq!(out.len(), self.output_len, "output window length");
+        spectrum.clear();
+        spectrum.resize(self.fft_len / 2 + 1, Complex64::new(0.0, 0.0));
+        time.resize(self.fft_len, 0.0);
+        for (s, v) in spectrum[self.k_first..].iter_mut().zip(band) {
+            *s = Complex64::new(v.re as f64, v.im as f64);
+        }
+        let last = spectrum.len() - 1;
+        spectrum[0].im = 0.0;
+        spectrum[last].im = 0.0;
+        self.inverse.process(spectrum, time).expect("buffers sized by the plan; DC and Nyquist imaginary parts cleared");
+        let scale = 1.0 / self.fft_len as f64;
+        for (o, y) in out.iter_mut().zip(&time[self.output_offset..self.output_offset + self.output_len]) {
+            *o = y * scale;
+        }
+    }
+}
+
+/// Spectrum of `waveform` (time origin at index 0, negative times wrapped) on an `n`-point grid.
+fn waveform_spectrum(waveform: &crate::waveform::SampledWaveform, n: usize) -> Vec<Complex64> {
+    let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n);
+    let mut input = vec![0.0; n];
+    for (i, v) in waveform.samples.iter().enumerate() {
+        let idx = (waveform.first_index + i as i64).rem_euclid(n as i64) as usize;
+        input[idx] += v;
+    }
+    let mut out = fft.make_output_vec();
+    fft.process(&mut input, &mut out).expect("buffers made by the plan");
+    out
+}
+
+/// First and last bin where |X·H|² is within `floor_db` of its peak (the CPU synthesiser's signal band).
+fn band_edges(spectrum: &[Complex64], floor_db: f64, response: impl Fn(usize) -> Complex64) -> Option<(usize, usize)> {
+    let power: Vec<f64> = spectrum.iter().enumerate().map(|(k, x)| (x * response(k)).norm_sqr()).collect();
+    let peak = power.iter().cloned().fold(0.0, f64::max);
+    if peak.is_nan() || peak <= 0.0 {
+        return None;
+    }
+    let threshold = peak * 10f64.powf(floor_db / 10.0);
+    let lo = power.iter().position(|p| *p >= threshold)?;
+    let hi = power.iter().rposition(|p| *p >= threshold)?;
+    Some((lo.max(1), hi.max(lo.max(1))))
+}

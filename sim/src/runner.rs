@@ -13,6 +13,7 @@ use std::sync::mpsc::{Receiver, SyncSender};
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_sensors::Pose;
 use echoslam_slam::{Dataset, DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, SensorInfo};
 use echoslam_worlds::World;
@@ -95,6 +96,8 @@ pub struct RunSummary {
     pub frame_times_s: Vec<f64>,
     /// The whole dataset, kept in memory when no output folder was given.
     pub dataset: Option<Dataset>,
+    /// The echo-rendering backend that ran.
+    pub render_backend: RenderBackendUsed,
 }
 
 fn field_error(scenario: &Scenario, field: &str, message: impl Into<String>) -> SimError {
@@ -368,6 +371,21 @@ pub fn run_scenario_in(
     out_dir: Option<&Path>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunSummary, SimError> {
+    run_scenario_on(scenario, world, robot, out_dir, Backend::Cpu, progress)
+}
+
+/// [`run_scenario_in`] with echoes rendered on `backend`: the CPU engine (the reference), the GPU batch
+/// synthesis (feature `gpu` of echoslam-sensors; GPU and CPU agree to 1e-3 relative RMS), or `Auto`, which
+/// falls back to the CPU when no GPU adapter exists. [`RunSummary::render_backend`] says which rendered
+/// and why; the dataset's provenance records it.
+pub fn run_scenario_on(
+    scenario: &Scenario,
+    world: &World,
+    robot: &RobotModel,
+    out_dir: Option<&Path>,
+    backend: Backend,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, SimError> {
     scenario.validate()?;
     let start = start_pose(scenario, world)?;
     let physics = RobotPhysics::new(world, robot, &scenario.physics, start)?;
@@ -401,6 +419,7 @@ pub fn run_scenario_in(
 
     let sensors: Vec<SensorRuntime> =
         (0..scenario.sensors.len()).map(|i| build_sensor(scenario, i, robot)).collect::<Result<_, _>>()?;
+    let (gpu, render_backend) = gpu_renderers(&sensors, backend)?;
     let mut mounts: Vec<String> = Vec::new();
     for s in &sensors {
         for m in std::iter::once(&s.emitter_mount).chain(&s.receiver_mounts) {
@@ -429,6 +448,7 @@ pub fn run_scenario_in(
         "robot": robot.name,
         "physics_step_hz": scenario.physics.step_hz,
         "drift": serde_json::to_value(&scenario.drift).unwrap_or(serde_json::Value::Null),
+        "render_backend": render_backend.backend.to_string(),
     });
     let sink = match out_dir {
         Some(dir) => Sink::Disk(Box::new(DatasetWriter::create(dir, &header)?)),
@@ -445,10 +465,10 @@ pub fn run_scenario_in(
                 progress(p);
             }
             if batch.len() >= RENDER_BATCH {
-                render_and_write(&mut batch, &mut sink, world, &sensors, &sensor_mounts)?;
+                render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts)?;
             }
         }
-        render_and_write(&mut batch, &mut sink, world, &sensors, &sensor_mounts)?;
+        render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts)?;
         Ok(sink)
     };
 
@@ -464,6 +484,7 @@ pub fn run_scenario_in(
     });
     let sink = sink?;
     let mut summary = driven?;
+    summary.render_backend = render_backend;
     summary.dataset = match sink {
         Sink::Disk(w) => {
             w.finish()?;
@@ -527,6 +548,7 @@ fn drive_and_record(
         odometry_poses: Vec::new(),
         frame_times_s: Vec::new(),
         dataset: None,
+        render_backend: RenderBackendUsed::default(),
     };
     let mut dead_reckoned = start;
     let stop = &scenario.stop;
@@ -696,6 +718,7 @@ fn render_and_write(
     sink: &mut Sink,
     world: &World,
     sensors: &[SensorRuntime],
+    gpu: Option<&[BatchRenderer]>,
     sensor_mounts: &[(usize, Vec<usize>)],
 ) -> Result<(), SimError> {
     if pending.is_empty() {
@@ -703,6 +726,8 @@ fn render_and_write(
     }
     let rendered: Vec<Result<Vec<EchoBlock>, SimError>> = if sensors.is_empty() {
         pending.iter().map(|_| Ok(Vec::new())).collect()
+    } else if let Some(renderers) = gpu {
+        render_batch_on_gpu(pending, world, sensors, renderers, sensor_mounts)?.into_iter().map(Ok).collect()
     } else {
         pending
             .par_iter()
@@ -715,23 +740,7 @@ fn render_and_write(
                         let echo = engine.render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(|e| {
                             SimError::Render { frame: p.frame.index, sensor: s.name.clone(), message: e.to_string() }
                         })?;
-                        let (channels, samples) = (s.info.channels, s.info.samples);
-                        let mut data = Vec::with_capacity(channels * samples);
-                        for ch in &echo.channels {
-                            data.extend_from_slice(ch);
-                        }
-                        if echo.channels.len() != channels || data.len() != channels * samples {
-                            return Err(SimError::Render {
-                                frame: p.frame.index,
-                                sensor: s.name.clone(),
-                                message: format!(
-                                    "echo shape {}×{} differs from the configured {channels}×{samples}",
-                                    echo.channels.len(),
-                                    echo.channels.first().map_or(0, Vec::len)
-                                ),
-                            });
-                        }
-                        blocks.push(EchoBlock { channels, samples, data });
+                        blocks.push(echo_block(&echo, s, p.frame.index)?);
                     }
                     Ok(blocks)
                 },
@@ -747,6 +756,88 @@ fn render_and_write(
         }
     }
     Ok(())
+}
+
+/// The echo as a dataset block, checked against the sensor's configured shape.
+fn echo_block(echo: &echoslam_sensors::engine::Echo, s: &SensorRuntime, frame: u64) -> Result<EchoBlock, SimError> {
+    let (channels, samples) = (s.info.channels, s.info.samples);
+    let mut data = Vec::with_capacity(channels * samples);
+    for ch in &echo.channels {
+        data.extend_from_slice(ch);
+    }
+    if echo.channels.len() != channels || data.len() != channels * samples {
+        return Err(SimError::Render {
+            frame,
+            sensor: s.name.clone(),
+            message: format!(
+                "echo shape {}×{} differs from the configured {channels}×{samples}",
+                echo.channels.len(),
+                echo.channels.first().map_or(0, Vec::len)
+            ),
+        });
+    }
+    Ok(EchoBlock { channels, samples, data })
+}
+
+/// Which backend renders a run, and why when it is not the one asked for.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct RenderBackendUsed {
+    pub backend: Backend,
+    /// The adapter in use, or why `Auto` fell back to the CPU.
+    pub note: Option<String>,
+}
+
+/// One GPU batch renderer per sensor when `backend` asks for the GPU and one is available (`None`: the
+/// CPU engines render).
+fn gpu_renderers(
+    sensors: &[SensorRuntime],
+    backend: Backend,
+) -> Result<(Option<Vec<BatchRenderer>>, RenderBackendUsed), SimError> {
+    if backend == Backend::Cpu || sensors.is_empty() {
+        return Ok((None, RenderBackendUsed { backend: Backend::Cpu, note: None }));
+    }
+    let mut renderers = Vec::with_capacity(sensors.len());
+    for s in sensors {
+        let renderer = BatchRenderer::new(s.engine.clone(), backend)
+            .map_err(|e| SimError::Sensor { sensor: s.name.clone(), message: format!("render backend {backend}: {e}") })?;
+        renderers.push(renderer);
+    }
+    let used = RenderBackendUsed { backend: renderers[0].backend(), note: renderers[0].note().map(str::to_string) };
+    if used.backend == Backend::Cpu {
+        return Ok((None, used));
+    }
+    Ok((Some(renderers), used))
+}
+
+/// Every pending frame's echoes, one GPU batch per sensor; blocks in frame order.
+fn render_batch_on_gpu(
+    pending: &[Pending],
+    world: &World,
+    sensors: &[SensorRuntime],
+    renderers: &[BatchRenderer],
+    sensor_mounts: &[(usize, Vec<usize>)],
+) -> Result<Vec<Vec<EchoBlock>>, SimError> {
+    let mut blocks: Vec<Vec<EchoBlock>> = pending.iter().map(|_| Vec::with_capacity(sensors.len())).collect();
+    for ((s, renderer), (emitter, receivers)) in sensors.iter().zip(renderers).zip(sensor_mounts) {
+        let requests: Vec<PulseRequest> = pending
+            .iter()
+            .map(|p| PulseRequest {
+                emitter: p.mounts[*emitter],
+                receivers: receivers.iter().map(|&k| p.mounts[k]).collect(),
+                pulse_index: p.frame.index,
+            })
+            .collect();
+        let echoes = renderer.render(world, &requests).map_err(|e| match e {
+            BatchError::Sensor { request, source } => {
+                SimError::Render { frame: pending[request].frame.index, sensor: s.name.clone(), message: source.to_string() }
+            }
+            other => SimError::Render { frame: pending[0].frame.index, sensor: s.name.clone(), message: other.to_string() },
+        })?;
+        for ((frame_blocks, echo), p) in blocks.iter_mut().zip(&echoes).zip(pending) {
+            frame_blocks.push(echo_block(echo, s, p.frame.index)?);
+        }
+    }
+    Ok(blocks)
 }
 
 #[cfg(test)]
@@ -1127,6 +1218,57 @@ mod office_tests {
             );
             assert!(r.distance_m > 2.0, "{name}: the robot barely moved ({} m)", r.distance_m);
             assert!(r.min_clearance_m >= 0.0, "{name}: touched a wall");
+        }
+    }
+
+    /// The GPU backend records the same run as the CPU reference: identical poses and odometry, echoes
+    /// within 1e-3 relative RMS per channel (the batch synthesis' stated agreement). Where no GPU can be had
+    /// `Auto` renders on the CPU, bit for bit, and says why; `Gpu` is then an error naming the backend.
+    #[test]
+    fn gpu_backend_matches_the_cpu_reference_or_falls_back_with_a_reason() {
+        let mut s = Scenario::bundled("office").expect("office");
+        s.stop = StopConfig { duration_s: Some(4.0), ..StopConfig::default() };
+        for sensor in &mut s.sensors {
+            sensor.overrides = toml::from_str("paths = { max_order = 2 }\nrange_window = { max_m = 5.0 }").expect("toml");
+        }
+        let world = load_world(&s).expect("world");
+        let robot = load_robot(&s).expect("robot");
+        let run = |backend| run_scenario_on(&s, &world, &robot, None, backend, &mut |_| {});
+        let cpu = run(Backend::Cpu).expect("cpu run");
+        assert_eq!(cpu.render_backend, RenderBackendUsed { backend: Backend::Cpu, note: None });
+        let auto = run(Backend::Auto).expect("auto never fails for want of a GPU");
+        let (a, b) = (cpu.dataset.expect("in memory"), auto.dataset.expect("in memory"));
+        assert!(a.frames.len() > 8, "{} frames", a.frames.len());
+        let note = auto.render_backend.note.clone().unwrap_or_default();
+        match auto.render_backend.backend {
+            Backend::Cpu => {
+                println!("SKIPPED GPU comparison: {note}");
+                assert!(note.contains("CPU"), "the fallback says where it renders: {note:?}");
+                assert!(a.frames == b.frames, "the CPU fallback is the CPU reference");
+                if std::env::var("ECHOSLAM_REQUIRE_GPU").as_deref() == Ok("1") {
+                    panic!("ECHOSLAM_REQUIRE_GPU=1 but no GPU rendered: {note}");
+                }
+                let err = run(Backend::Gpu).expect_err("no GPU: the gpu backend must fail");
+                assert!(err.to_string().contains("gpu"), "{err}");
+            }
+            used => {
+                assert_eq!(used, Backend::Gpu);
+                let mut worst = 0.0f64;
+                for (fa, fb) in a.frames.iter().zip(&b.frames) {
+                    assert_eq!((fa.ground_truth, fa.odometry), (fb.ground_truth, fb.odometry), "frame {}", fa.index);
+                    for (ea, eb) in fa.echoes.iter().zip(&fb.echoes) {
+                        for (ca, cb) in ea.data.chunks(ea.samples).zip(eb.data.chunks(eb.samples)) {
+                            let energy: f64 = ca.iter().map(|&v| f64::from(v).powi(2)).sum();
+                            let error: f64 = ca.iter().zip(cb).map(|(&x, &y)| f64::from(x - y).powi(2)).sum();
+                            if energy > 0.0 {
+                                worst = worst.max((error / energy).sqrt());
+                            }
+                        }
+                    }
+                }
+                println!("GPU ({note}) against CPU: worst channel relative RMS {worst:.2e}");
+                assert!(worst <= 1e-3, "GPU echoes differ from the CPU reference by {worst:.2e} relative RMS");
+            }
         }
     }
 

@@ -13,11 +13,15 @@ pub struct SimulateArgs {
     /// Dataset directory to create (must not exist yet).
     #[arg(long)]
     pub out: PathBuf,
+    /// Echo rendering: `cpu` (the reference engine), `gpu` (wgpu batch synthesis; a build with
+    /// `--features gpu`), or `auto` (the GPU when there is one, else the CPU).
+    #[arg(long, default_value = "cpu")]
+    pub backend: echoslam_sensors::gpu::Backend,
 }
 
 pub fn run(args: SimulateArgs) -> Result<()> {
     let run_file = RunFile::load(&args.scenario)?;
-    let summary = crate::commands::run::simulate(&run_file, &args.out)?;
+    let summary = crate::commands::run::simulate(&run_file, &args.out, args.backend)?;
     println!(
         "{} frames, {:.1} m in {:.0} s simulated ({} physics steps), laps {:.2}, route completed: {}, minimum clearance {:.3} m",
         summary.frames,

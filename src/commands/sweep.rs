@@ -63,6 +63,9 @@ pub struct AntennaSweepArgs {
     /// Also write one scenario file per run into this folder.
     #[arg(long)]
     pub jobs: Option<PathBuf>,
+    /// Echo rendering for the re-rendered runs: `cpu`, `gpu` (a build with `--features gpu`) or `auto`.
+    #[arg(long, default_value = "cpu")]
+    pub backend: echoslam_sensors::gpu::Backend,
 }
 
 pub fn run(command: SweepCommand) -> Result<()> {
@@ -124,7 +127,7 @@ fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
     output::create_dir(&out)?;
     let dataset_dir = out.join("dataset");
     if !dataset_dir.exists() {
-        crate::commands::run::simulate(&run_file, &dataset_dir)?;
+        crate::commands::run::simulate(&run_file, &dataset_dir, echoslam_sensors::gpu::Backend::Cpu)?;
     } else {
         eprintln!("note: reusing the simulated dataset in {}", dataset_dir.display());
     }
@@ -234,7 +237,10 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
             let mut scenario = base.scenario.clone();
             scenario.sensors = vec![echoslam_sim::scenario::SensorSpec { preset: pattern.clone(), ..Default::default() }];
             let slam = default_slam_runs(&scenario)?;
-            let summary = echoslam_sim::runner::run_scenario(&scenario, None, &mut |_| {}).with_context(|| format!("pattern {pattern}"))?;
+            let world = echoslam_sim::runner::load_world(&scenario)?;
+            let robot = echoslam_sim::runner::load_robot(&scenario)?;
+            let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |_| {})
+                .with_context(|| format!("pattern {pattern}"))?;
             let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
             let runs = slam.iter().map(|(name, config)| evaluation::run_slam(name, config, &dataset, &mut |_| {})).collect::<Result<Vec<_>>>()?;
             let metrics = evaluation::evaluate(&dataset, &runs)?;

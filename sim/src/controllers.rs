@@ -2,7 +2,8 @@
 //! distance driven, range sonar readings) into a [`VelocityCommand`] (v, ω); a [`DriveLimiter`] then
 //! applies acceleration and speed limits and converts (v, ω) into wheel speeds.
 //!
-//! - [`RouteFollower`]: pure pursuit along one of the world's routes, forward laps then reverse laps.
+//! - [`RouteFollower`]: pure pursuit along one of the world's routes: forward laps, reverse laps, then
+//!   closing forward laps.
 //! - [`WallFollower`]: keeps a wall at a set distance on one side with the range sonar ring (the
 //!   autonomous behaviour of RatSLAM's corridor-loop experiment).
 //! - [`Explorer`]: random walk over the route graph, a random branch at every junction (RatSLAM's
@@ -310,6 +311,11 @@ pub struct RouteFollowerConfig {
     pub laps: u32,
     /// Laps driven in the opposite direction after the forward laps, count.
     pub reverse_laps: u32,
+    /// Laps driven in the route's own direction again after the reverse laps, count (e.g. laps 2,
+    /// reverse_laps 2, closing_laps 2: the second reverse lap revisits the first and the closing laps
+    /// close the map of the reverse laps onto that of the first ones). On an open route they are more
+    /// forward traversals, in the alternating order.
+    pub closing_laps: u32,
     /// Cruise speed, m/s.
     pub speed_m_s: f64,
     /// Pure-pursuit look-ahead distance along the route, metres.
@@ -326,6 +332,7 @@ impl Default for RouteFollowerConfig {
             route: String::new(),
             laps: 2,
             reverse_laps: 1,
+            closing_laps: 0,
             speed_m_s: 0.4,
             look_ahead_m: 0.6,
             goal_tolerance_m: 0.15,
@@ -340,8 +347,11 @@ impl RouteFollowerConfig {
         positive(prefix, "look_ahead_m", self.look_ahead_m)?;
         positive(prefix, "goal_tolerance_m", self.goal_tolerance_m)?;
         angle_0_180(prefix, "turn_in_place_deg", self.turn_in_place_deg)?;
-        if self.laps == 0 && self.reverse_laps == 0 {
-            return Err(config_error(&format!("{prefix}.laps"), "laps and reverse_laps are both 0: nothing to drive"));
+        if self.laps == 0 && self.reverse_laps == 0 && self.closing_laps == 0 {
+            return Err(config_error(
+                &format!("{prefix}.laps"),
+                "laps, reverse_laps and closing_laps are all 0: nothing to drive",
+            ));
         }
         Ok(())
     }
@@ -393,7 +403,7 @@ pub fn route_start(route: &Route) -> Pose2 {
     Pose2 { x_m: a[0], y_m: a[1], yaw_rad: (b[1] - a[1]).atan2(b[0] - a[0]) }
 }
 
-/// Pure pursuit along a route: forward laps, then reverse laps.
+/// Pure pursuit along a route: forward laps, then reverse laps, then closing (forward) laps.
 #[derive(Debug)]
 pub struct RouteFollower {
     legs: Vec<Leg>,
@@ -431,10 +441,13 @@ impl RouteFollower {
             if config.reverse_laps > 0 {
                 legs.push(Leg { line: unroll(&reversed_loop, config.reverse_laps), laps: config.reverse_laps as f64 });
             }
+            if config.closing_laps > 0 {
+                legs.push(Leg { line: unroll(&forward, config.closing_laps), laps: config.closing_laps as f64 });
+            }
         } else {
             // Open routes: traversals alternate direction, forward first; a traversal counts as a lap
             // while laps of its direction remain, otherwise it is an uncounted transit.
-            let (mut f, mut r) = (config.laps, config.reverse_laps);
+            let (mut f, mut r) = (config.laps + config.closing_laps, config.reverse_laps);
             let mut forward_next = true;
             while f > 0 || r > 0 {
                 let (points, remaining) = if forward_next { (&forward, &mut f) } else { (&backward, &mut r) };
@@ -1191,6 +1204,17 @@ mod tests {
         let f = RouteFollower::new(&config, &MotionLimits::default(), &open).expect("follower");
         let laps: Vec<f64> = f.legs.iter().map(|l| l.laps).collect();
         assert_eq!(laps, vec![1.0, 0.0, 1.0], "a transit leg separates two forward traversals");
+        // Forward, reverse, then closing laps: three legs, the last one in the route's direction again.
+        let config = RouteFollowerConfig { laps: 2, reverse_laps: 2, closing_laps: 2, ..Default::default() };
+        let f = RouteFollower::new(&config, &MotionLimits::default(), route).expect("follower");
+        assert_eq!(f.planned_laps(), 6.0);
+        assert_eq!(f.legs.len(), 3);
+        assert_eq!(f.legs[2].line.points[..route.points.len()], route.points[..]);
+        assert!((f.legs[2].line.length_m() - 40.0).abs() < 1e-9);
+        let only_closing = RouteFollowerConfig { laps: 0, reverse_laps: 0, closing_laps: 1, ..Default::default() };
+        assert!(RouteFollower::new(&only_closing, &MotionLimits::default(), route).is_ok());
+        let none = RouteFollowerConfig { laps: 0, reverse_laps: 0, closing_laps: 0, ..Default::default() };
+        assert!(RouteFollower::new(&none, &MotionLimits::default(), route).is_err());
         let world_err = find_route(&world, "nope", "controller.route.route").expect_err("unknown route");
         assert!(world_err.to_string().contains("controller.route.route") && world_err.to_string().contains("loop20"));
     }

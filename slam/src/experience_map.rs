@@ -116,6 +116,18 @@ pub struct Link {
     pub loop_closure: bool,
 }
 
+/// Where one frame lies in the map: the experience the robot was at and the odometry since it arrived
+/// there, in that experience's frame. As relaxation moves the experience, the frame moves with it, so
+/// the frames of the final map are the whole trajectory as the finished map places it (RadarSLAM
+/// Fig. 5 and Table I compare the experience map, not the online estimate).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameAnchor {
+    /// The current experience at the frame (none before the first one).
+    pub experience: Option<usize>,
+    /// Odometry since that experience (before the first experience: since the start), metres/radians.
+    pub offset: Pose2,
+}
+
 /// Pose algebra shared with evaluation: `compose` = a ⊕ b, `relative` = a⁻¹ ⊕ b, angles in (−π, π].
 pub use crate::eval::{compose, relative_pose as relative, wrap_angle_rad};
 
@@ -135,6 +147,9 @@ pub struct ExperienceMap {
     current_time_s: f64,
     /// True while some link may be inconsistent (relaxation has work to do).
     needs_relaxation: bool,
+    /// Where each recorded frame lies in the map: the experience it was at and the odometry since.
+    #[serde(default)]
+    frame_anchors: Vec<FrameAnchor>,
     #[serde(skip)]
     scratch: SearchScratch,
 }
@@ -173,6 +188,7 @@ impl ExperienceMap {
             odometry_since: Pose2::default(),
             current_time_s: 0.0,
             needs_relaxation: false,
+            frame_anchors: Vec::new(),
             scratch: SearchScratch::default(),
         })
     }
@@ -192,6 +208,9 @@ impl ExperienceMap {
         }
         if self.links.iter().any(|l| l.from >= n || l.to >= n) {
             return Err("a link refers to a missing experience".into());
+        }
+        if self.frame_anchors.iter().any(|a| a.experience.is_some_and(|e| e >= n)) {
+            return Err("a frame anchor refers to a missing experience".into());
         }
         for (id, e) in self.experiences.iter().enumerate() {
             let p = e.pose;
@@ -255,6 +274,29 @@ impl ExperienceMap {
             Some(c) => compose(&self.experiences[c].pose, &self.odometry_since),
             None => self.odometry_since,
         }
+    }
+
+    /// Records where the robot is now (current experience and odometry since) as the next frame's
+    /// anchor; call once per frame, after the map was updated.
+    pub fn record_frame(&mut self) {
+        self.frame_anchors.push(FrameAnchor { experience: self.current, offset: self.odometry_since });
+    }
+
+    /// The anchor of every recorded frame, in order.
+    pub fn frame_anchors(&self) -> &[FrameAnchor] {
+        &self.frame_anchors
+    }
+
+    /// Every recorded frame's pose as the map places it now: its experience's (relaxed) pose ⊕ the
+    /// odometry since (the odometry alone before the first experience), in the map frame.
+    pub fn frame_poses(&self) -> Vec<Pose2> {
+        self.frame_anchors
+            .iter()
+            .map(|a| match a.experience {
+                Some(e) => compose(&self.experiences[e].pose, &a.offset),
+                None => a.offset,
+            })
+            .collect()
     }
 
     /// Adds an odometry increment (body frame of the previous frame).
@@ -561,6 +603,28 @@ mod tests {
         assert!(before_links > 1.0);
         assert!(after_links < 0.05 * before_links, "link error {before_links} → {after_links}");
         assert!(after_rms < 0.5 * before_rms, "rms {before_rms} → {after_rms}");
+    }
+
+    #[test]
+    fn frame_poses_follow_their_experiences_through_relaxation() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        m.integrate_odometry(0.5, 0.0, 0.0);
+        m.record_frame(); // before any experience: the odometry itself
+        m.create_experience(0, &packet(0.0, 0.0, 0.0), 0.0);
+        m.integrate_odometry(1.0, 0.0, std::f64::consts::FRAC_PI_2);
+        m.record_frame();
+        let online = m.pose();
+        let poses = m.frame_poses();
+        assert_eq!(poses[0], Pose2 { x_m: 0.5, y_m: 0.0, yaw_rad: 0.0 });
+        assert!((poses[1].x_m - online.x_m).abs() < 1e-12 && (poses[1].y_m - online.y_m).abs() < 1e-12);
+        // Moving the experience (as relaxation does) moves the frame by the same rigid motion.
+        m.experiences[0].pose = Pose2 { x_m: 2.0, y_m: 1.0, yaw_rad: std::f64::consts::FRAC_PI_2 };
+        let moved = m.frame_poses()[1];
+        // 1 m along the moved experience's heading (+y), then turned by a further 90°: (2, 2), facing −x.
+        assert!((moved.x_m - 2.0).abs() < 1e-12 && (moved.y_m - 2.0).abs() < 1e-12, "{moved:?}");
+        assert!((moved.yaw_rad - std::f64::consts::PI).abs() < 1e-12);
+        assert_eq!(m.frame_anchors().len(), 2);
+        assert!(m.check_state(1).is_ok());
     }
 
     #[test]

@@ -224,6 +224,7 @@ impl MapHypothesis {
             }
         }
         self.map.relax();
+        self.map.record_frame();
     }
 
     fn report_rejection(

@@ -230,7 +230,14 @@ impl Slam {
                 message: format!("template value {i} is not finite ({})", template.values[i]),
             });
         }
-        let view = self.views.observe(template, None)?;
+        // Where the map puts the robot now (before this frame's map step): stored with new views and
+        // used by the Takeuchi matcher's check that the candidates' stored positions are not spread out.
+        let odometry = frame.odometry;
+        let hint = crate::eval::compose(
+            &self.maps.best().pose(),
+            &Pose2 { x_m: odometry.dx_m, y_m: odometry.dy_m, yaw_rad: odometry.dyaw_rad },
+        );
+        let view = self.views.observe(template, Some([hint.x_m, hint.y_m]))?;
         let view_count = self.views.len();
         if view.view_id >= view_count {
             return Err(SlamError::BadFrame {
@@ -238,7 +245,6 @@ impl Slam {
                 message: format!("view matcher returned id {} of {view_count} views", view.view_id),
             });
         }
-        let odometry = frame.odometry;
         let packet = self
             .pose_cells
             .step(
@@ -298,6 +304,13 @@ impl Slam {
             edges: map.links().iter().map(|l| (l.from, l.to)).collect(),
             loop_closures: map.links().iter().filter(|l| l.loop_closure).map(|l| (l.from, l.to)).collect(),
         }
+    }
+
+    /// Every frame stepped so far as the reported map places it now (its experience's relaxed pose ⊕
+    /// the odometry since), map frame: the trajectory of the finished map, which RadarSLAM evaluates
+    /// (Fig. 5, Table I), next to the online [`Estimate::pose`] of each step.
+    pub fn map_trajectory(&self) -> Vec<Pose2> {
+        self.maps.best().frame_poses()
     }
 
     /// Number of experiences of every view template, index = view id (RadarSLAM Fig. 7B: how many
@@ -526,6 +539,19 @@ mod tests {
         let mut bad = SlamConfig::default();
         bad.loop_closure.sequence_length = 0;
         assert!(Slam::for_templates(&bad).unwrap_err().to_string().starts_with("loop_closure.sequence_length:"));
+    }
+
+    #[test]
+    fn map_trajectory_has_every_frame_and_ends_at_the_online_pose() {
+        let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();
+        let estimates = run(&mut slam, 0..300);
+        let trajectory = slam.map_trajectory();
+        assert_eq!(trajectory.len(), estimates.len());
+        let (last, online) = (trajectory[trajectory.len() - 1], estimates[estimates.len() - 1].pose);
+        assert!((last.x_m - online.x_m).abs() < 1e-9 && (last.y_m - online.y_m).abs() < 1e-9, "{last:?} {online:?}");
+        // The first frames, before any loop closure, have since moved with their relaxed experiences.
+        let moved = trajectory.iter().zip(&estimates).any(|(m, e)| (m.x_m - e.pose.x_m).hypot(m.y_m - e.pose.y_m) > 1e-6);
+        assert!(moved, "relaxation moved no frame");
     }
 
     #[test]

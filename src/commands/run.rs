@@ -6,6 +6,7 @@ use crate::evaluation::{self, SlamRun};
 use crate::output;
 use crate::report;
 use crate::run_file::RunFile;
+use echoslam_sensors::gpu::Backend;
 use anyhow::{Context, Result};
 use clap::Args;
 use rayon::prelude::*;
@@ -29,6 +30,10 @@ pub struct RunArgs {
     /// Do not write a rerun recording.
     #[arg(long)]
     pub no_rrd: bool,
+    /// Echo rendering: `cpu` (the reference engine), `gpu` (wgpu batch synthesis; needs a build with
+    /// `--features gpu` and a GPU or Mesa's software Vulkan), or `auto` (the GPU when there is one).
+    #[arg(long, default_value = "cpu")]
+    pub backend: Backend,
 }
 
 /// `run-status.json`: lets a rerun tell a finished results folder from an interrupted one.
@@ -100,7 +105,7 @@ pub fn run(args: RunArgs) -> Result<()> {
 
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
-    let summary = simulate(&run_file, &dataset_dir)?;
+    let summary = simulate(&run_file, &dataset_dir, args.backend)?;
     timings.simulate_s = started.elapsed().as_secs_f64();
     write_status(&out, "slam")?;
 
@@ -116,6 +121,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     output::write_tum(&out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
     for run in &runs {
         output::write_slam_run(&out, run)?;
+        output::write_tum(&out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;
     }
     let provenance = serde_json::json!({
         "scenario": run_file.name,
@@ -160,14 +166,23 @@ pub fn run(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// Simulates the scenario into `dataset_dir` with a progress bar.
-pub fn simulate(run_file: &RunFile, dataset_dir: &Path) -> Result<echoslam_sim::runner::RunSummary> {
+/// Simulates the scenario into `dataset_dir` with a progress bar, rendering echoes on `backend`.
+pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Result<echoslam_sim::runner::RunSummary> {
+    use echoslam_sim::runner;
+    let context = || format!("simulating {}", run_file.name);
+    let scenario = &run_file.scenario;
+    scenario.validate().with_context(context)?;
+    let world = runner::load_world(scenario).with_context(context)?;
+    let robot = runner::load_robot(scenario).with_context(context)?;
     let bar = output::progress_bar(1000, "simulate");
-    let summary = echoslam_sim::runner::run_scenario(&run_file.scenario, Some(dataset_dir), &mut |p| {
+    let summary = runner::run_scenario_on(scenario, &world, &robot, Some(dataset_dir), backend, &mut |p| {
         bar.set_position((p.fraction * 1000.0) as u64);
     })
-    .with_context(|| format!("simulating {}", run_file.name))?;
+    .with_context(context)?;
     bar.finish_and_clear();
+    if let Some(note) = &summary.render_backend.note {
+        eprintln!("echo rendering: {note}");
+    }
     Ok(summary)
 }
 

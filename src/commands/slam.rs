@@ -87,6 +87,7 @@ pub fn run(args: SlamArgs) -> Result<()> {
         let run = evaluation::run_slam(name, config, &dataset, &mut |k| bar.set_position(k as u64))?;
         bar.finish();
         output::write_slam_run(&args.out, &run)?;
+        output::write_tum(&args.out.join(format!("slam_{name}_map.tum")), &evaluation::map_trajectory(&run))?;
         runs.push(run);
     }
     output::write_tum(&args.out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;

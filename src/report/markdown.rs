@@ -33,17 +33,19 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
     let _ = writeln!(
         md,
         "World `{}`, {} frames, {:.1} m driven in {:.0} s. Errors are after rigid SE(2) alignment (Umeyama) of each \
-         trajectory onto ground truth on time-matched poses.\n",
+         trajectory onto ground truth on time-matched poses. A SLAM run is scored on its final map (every frame \
+         placed by its experience in the finished, relaxed experience map: RadarSLAM's Table I and Fig. 5 \
+         convention); the online columns score the pose each frame reported when it was processed.\n",
         world.name, metrics.frames, metrics.distance_m, metrics.duration_s
     );
     md.push_str("## Trajectory errors (RadarSLAM Table I layout)\n\n");
-    md.push_str("| trajectory | cumulative (m) | mean (m) | median (m) | max (m) | RMSE (m) | mean heading (°) | × odometry | Pearson r (x‖y) |\n");
-    md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    md.push_str("| trajectory | cumulative (m) | mean (m) | median (m) | max (m) | RMSE (m) | mean heading (°) | × odometry | Pearson r (x‖y) | online mean (m) | online × odometry |\n");
+    md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     let mut row = |label: &str, s: &RunScores| {
         let t = &s.trajectory;
         let _ = writeln!(
             md,
-            "| {label} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {} | {} |",
+            "| {label} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {} | {} | {} | {} |",
             t.cumulative_position_error_m,
             t.mean_position_error_m,
             t.median_position_error_m,
@@ -52,6 +54,8 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
             t.mean_heading_error_rad.to_degrees(),
             s.error_ratio_to_odometry.map_or("—".into(), |r| format!("{r:.3}")),
             t.pearson_r_xy.map_or("—".into(), |r| format!("{r:.4}")),
+            s.online_trajectory.as_ref().map_or("—".into(), |o| format!("{:.3}", o.mean_position_error_m)),
+            s.online_error_ratio_to_odometry.map_or("—".into(), |r| format!("{r:.3}")),
         );
     };
     row("odometry", &metrics.odometry);
@@ -90,7 +94,7 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
         let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}*\n");
     };
     for run in runs {
-        let slam_xy = aligned(&evaluation::slam_trajectory(run))?;
+        let slam_xy = aligned(&evaluation::map_trajectory(run))?;
         let file = format!("trajectories_{}.png", run.name);
         plots::trajectories(
             &out.join(&file),
@@ -102,7 +106,7 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
                 Series { name: &run.name, points: &slam_xy },
             ],
         )?;
-        add(&mut md, &file, &format!("{}: trajectories over the floor plan (aligned), cf. RadarSLAM Fig. 5", run.name));
+        add(&mut md, &file, &format!("{}: trajectories over the floor plan (aligned; SLAM: the final map), cf. RadarSLAM Fig. 5", run.name));
 
         let nodes = xy(&run.map.nodes.iter().map(|n| n.1).collect::<Vec<_>>());
         let file = format!("experience_map_{}.png", run.name);

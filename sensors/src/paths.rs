@@ -420,6 +420,20 @@ impl PathTracer {
         receivers: &[Pose],
         speed_m_s: f64,
     ) -> Result<Paths, TraceError> {
+        self.trace_with(prepared, world, emitter, receivers, speed_m_s, true)
+    }
+
+    /// [`PathTracer::trace_prepared`]; `one_traversal_per_chain` false casts every crossing on its own (the
+    /// straightforward reference the chained traversal is tested against).
+    fn trace_with(
+        &self,
+        prepared: &PreparedWorld,
+        world: &World,
+        emitter: &Pose,
+        receivers: &[Pose],
+        speed_m_s: f64,
+        one_traversal_per_chain: bool,
+    ) -> Result<Paths, TraceError> {
         if !emitter.is_valid() {
             return Err(TraceError::Emitter(*emitter));
         }
@@ -439,6 +453,7 @@ impl PathTracer {
             emitter,
             receivers,
             speed_m_s,
+            one_traversal_per_chain,
         };
         let mut paths: Vec<Path> = Vec::new();
         paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)));
@@ -489,6 +504,17 @@ struct Context<'a> {
     emitter: &'a Pose,
     receivers: &'a [Pose],
     speed_m_s: f64,
+    /// Serve a chain of wall crossings from one BVH traversal (false: one cast per crossing).
+    one_traversal_per_chain: bool,
+}
+
+/// Where the next cast of a chain of wall crossings starts (the arithmetic its caller has always used).
+#[derive(Clone, Copy)]
+enum Restart {
+    /// From the hit point, within what is left: origin += dir·distance, max −= distance.
+    FromHit,
+    /// From the chain's start at the summed distance: origin = start + dir·travelled, max = total − travelled.
+    FromStart,
 }
 
 /// A ray-cast hit: distance, triangle.
@@ -539,18 +565,25 @@ impl Context<'_> {
             let max = (end - SURFACE_EPSILON_M).max(0.0);
             return (!self.prepared.bvh.any(start, dir, max)).then(Vec::new);
         }
+        // Blocked by a hit beyond max_crossings or on a material that does not transmit.
         let mut crossings: Vec<(f64, u32)> = Vec::new();
+        let mut blocked = false;
         let mut travelled = 0.0;
-        while let Some(hit) = self.cast(a + dir * travelled, dir, end - travelled) {
-            if !tcfg.enabled || crossings.len() as u32 >= tcfg.max_crossings {
-                return None;
+        let steps = tcfg.max_crossings as usize + 1;
+        self.crossing_chain(a, dir, end, steps, Restart::FromStart, |_, _, _, hit| {
+            if crossings.len() as u32 >= tcfg.max_crossings
+                || !self.prepared.material_transmits[self.material(hit.triangle) as usize]
+            {
+                blocked = true;
+                return false;
             }
             let at = travelled + hit.distance_m;
-            if !self.prepared.material_transmits[self.material(hit.triangle) as usize] {
-                return None;
-            }
             crossings.push((at, hit.triangle));
             travelled = at;
+            true
+        });
+        if blocked {
+            return None;
         }
         if crossings.is_empty() {
             return Some(Vec::new());
@@ -766,7 +799,9 @@ impl Context<'_> {
         set
     }
 
-    /// Follows one discovery ray, recording every element-sequence prefix of non-exhaustive orders.
+    /// Follows one discovery ray, recording every element-sequence prefix of non-exhaustive orders. At a
+    /// passable wall the ray both reflects and goes on through it; the hits straight on come from one
+    /// traversal ([`Context::crossing_chain`]).
     #[allow(clippy::too_many_arguments)]
     fn discover(
         &self,
@@ -781,49 +816,129 @@ impl Context<'_> {
         if prefix.len() >= self.cfg.max_order as usize || budget_m <= 0.0 {
             return;
         }
-        let Some(hit) = self.cast(origin, dir, budget_m) else {
-            return;
+        let steps = if self.cfg.transmission.enabled {
+            crossings_left as usize + 1
+        } else {
+            1
         };
-        let point = origin + dir * hit.distance_m;
-        let element = self.element(hit.triangle);
-        let remaining = budget_m - hit.distance_m;
-        let t = &self.cfg.transmission;
-        if t.enabled
-            && crossings_left > 0
-            && self.prepared.material_transmits[self.material(hit.triangle) as usize]
-        {
-            self.discover(
-                point,
-                dir,
-                remaining,
-                crossings_left - 1,
-                prefix,
-                exhaustive,
-                out,
-            );
+        self.crossing_chain(origin, dir, budget_m, steps, Restart::FromHit, |i, origin, budget_m, hit| {
+            let point = origin + dir * hit.distance_m;
+            let element = self.element(hit.triangle);
+            let remaining = budget_m - hit.distance_m;
+            if element != NO_ELEMENT {
+                prefix.push(element);
+                if !exhaustive[prefix.len()] {
+                    out.push(*prefix);
+                }
+                let n = self.surface_normal(hit.triangle, point);
+                let reflected = dir - n * (2.0 * dir.dot(n));
+                // Curved elements only reflect at first order: stop there.
+                if element < SPHERE_BASE {
+                    self.discover(
+                        point,
+                        reflected,
+                        remaining,
+                        crossings_left - i as u32,
+                        prefix,
+                        exhaustive,
+                        out,
+                    );
+                }
+                prefix.pop();
+            }
+            // Going on through the wall needs budget left (the straight branch of the recursion).
+            remaining > 0.0
+        });
+    }
+
+    /// The chain of casts along unit `dir` that a ray crossing walls makes: cast `i` from `origin_i` within
+    /// `max_i` (see [`Context::cast`]), then the next from the hit on, as `restart` says; at most `steps`
+    /// casts, ending after the first hit on a material that does not transmit. `visit(i, origin_i, max_i,
+    /// hit)` is called in order (the hit as that cast returns it); returning false stops the chain.
+    ///
+    /// One BVH traversal collects the chain's candidate triangles; each cast is then replayed on them with
+    /// the same ray origin and arithmetic as the cast itself (so the same hit distance to the bit). Where
+    /// the replay could disagree with a real cast (two hits within a nanometre, or the nearest candidate at
+    /// the edge of the collected ones) that cast is made for real.
+    #[allow(clippy::too_many_arguments)]
+    fn crossing_chain(
+        &self,
+        origin: V3,
+        dir: V3,
+        max_m: f64,
+        steps: usize,
+        restart: Restart,
+        mut visit: impl FnMut(usize, V3, f64, Hit) -> bool,
+    ) {
+        const BUFFER: usize = 8;
+        /// Hits closer than this are ties whose order only a real cast settles, m.
+        const TIE_M: f64 = 1e-9;
+        let passes = |tri: u32| self.prepared.material_transmits[self.material(tri) as usize];
+        let bvh = &self.prepared.bvh;
+        let mut buffer = [(0.0f64, 0u32); BUFFER];
+        let k = steps.min(BUFFER);
+        let start = origin + dir * SURFACE_EPSILON_M;
+        // Beyond the chain's reach by a margin, so that hits at its very end are collected too.
+        let reach_t = (max_m - SURFACE_EPSILON_M).max(0.0) + 1e-6;
+        let (found, horizon_t) = if self.one_traversal_per_chain && k > 1 {
+            bvh.nearest(start, dir, reach_t, &mut buffer[..k], |t| !passes(t), 10.0 * TIE_M)
+        } else {
+            (0, 0.0)
+        };
+        let replay = found > 0;
+        // Every hit nearer than the horizon is collected; the chain's whole reach when it was not cut.
+        let complete = horizon_t >= reach_t;
+        let (mut ray_origin, mut ray_max, mut travelled) = (origin, max_m, 0.0);
+        for i in 0..steps {
+            let hit = if replay {
+                let start = ray_origin + dir * SURFACE_EPSILON_M;
+                let max = (ray_max - SURFACE_EPSILON_M).max(0.0);
+                let mut best: Option<(f64, usize)> = None;
+                let mut tie = false;
+                for (j, &(_, slot)) in buffer[..found].iter().enumerate() {
+                    let Some(t) = bvh.slot_hit(slot, start, dir) else { continue };
+                    match best {
+                        Some((bt, _)) if (t - bt).abs() < TIE_M => tie = true,
+                        Some((bt, _)) if t >= bt => {}
+                        _ if t <= max => {
+                            tie = best.is_some_and(|(bt, _)| bt - t < TIE_M);
+                            best = Some((t, j));
+                        }
+                        _ => {}
+                    }
+                }
+                let uncertain = tie
+                    || match best {
+                        Some((_, j)) => buffer[j].0 >= horizon_t - TIE_M,
+                        None => !complete,
+                    };
+                if uncertain {
+                    self.cast(ray_origin, dir, ray_max)
+                } else {
+                    best.map(|(t, j)| Hit {
+                        distance_m: t + SURFACE_EPSILON_M,
+                        triangle: bvh.slot_triangle(buffer[j].1),
+                    })
+                }
+            } else {
+                self.cast(ray_origin, dir, ray_max)
+            };
+            let Some(hit) = hit else { return };
+            if !visit(i, ray_origin, ray_max, hit) || !passes(hit.triangle) {
+                return;
+            }
+            match restart {
+                Restart::FromHit => {
+                    ray_origin = ray_origin + dir * hit.distance_m;
+                    ray_max -= hit.distance_m;
+                }
+                Restart::FromStart => {
+                    travelled += hit.distance_m;
+                    ray_origin = origin + dir * travelled;
+                    ray_max = max_m - travelled;
+                }
+            }
         }
-        if element == NO_ELEMENT {
-            return;
-        }
-        prefix.push(element);
-        if !exhaustive[prefix.len()] {
-            out.push(*prefix);
-        }
-        let n = self.surface_normal(hit.triangle, point);
-        let reflected = dir - n * (2.0 * dir.dot(n));
-        // Curved elements only reflect at first order: stop there.
-        if element < SPHERE_BASE {
-            self.discover(
-                point,
-                reflected,
-                remaining,
-                crossings_left,
-                prefix,
-                exhaustive,
-                out,
-            );
-        }
-        prefix.pop();
     }
 
     /// Builds and validates the specular path of `seq` to receiver `r` by image sources.

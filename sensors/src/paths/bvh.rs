@@ -126,6 +126,95 @@ impl TriangleBvh {
         self.traverse::<true>(origin, dir, max_t, &mut RayCastCounts::default()).is_some()
     }
 
+    /// The `hits.len()` nearest hits of the ray within 0 ≤ t ≤ `max_t` as (t, slot), sorted by t, that lie
+    /// no farther than `stop_margin` beyond the first hit on a triangle for which `stops(triangle)` holds
+    /// (hits behind a blocker are not needed). Returns how many were found and the horizon: every hit
+    /// with t below it is among them. A slot names a triangle for [`TriangleBvh::slot_hit`] /
+    /// [`TriangleBvh::slot_triangle`]. One traversal instead of one per hit for a chain of crossings.
+    pub fn nearest(
+        &self,
+        origin: V3,
+        dir: V3,
+        max_t: f64,
+        hits: &mut [(f64, u32)],
+        stops: impl Fn(u32) -> bool,
+        stop_margin: f64,
+    ) -> (usize, f64) {
+        let k = hits.len();
+        if self.nodes.is_empty() || max_t.is_nan() || max_t < 0.0 || k == 0 {
+            return (0, max_t);
+        }
+        let o = origin.0;
+        let inv = dir.0.map(|d| 1.0 / if d.abs() < 1e-300 { 1e-300f64.copysign(d) } else { d });
+        let negative = [inv[0] < 0.0, inv[1] < 0.0, inv[2] < 0.0];
+        let mut count = 0usize;
+        // Boxes beyond the k-th hit so far (or max_t) cannot contribute.
+        let mut cut_t = max_t;
+        let mut stack = [0u32; STACK];
+        let mut top = 0usize;
+        let mut node = 0usize;
+        loop {
+            let n = &self.nodes[node];
+            let mut t_in = 0.0f64;
+            let mut t_out = cut_t;
+            for k in 0..3 {
+                let (lo, hi) = if negative[k] { (n.max[k], n.min[k]) } else { (n.min[k], n.max[k]) };
+                t_in = t_in.max((lo - o[k]) * inv[k]);
+                t_out = t_out.min((hi - o[k]) * inv[k]);
+            }
+            if t_in <= t_out {
+                if n.count > 0 {
+                    let first = n.index as usize;
+                    for (slot, tri) in (first as u32..).zip(&self.tris[first..first + n.count as usize]) {
+                        let Some(t) = ray_triangle(tri, origin, dir) else { continue };
+                        if t > cut_t || (count == k && t >= hits[k - 1].0) {
+                            continue;
+                        }
+                        // Insert after the hits of equal t (traversal order breaks ties, as in `closest`).
+                        let mut at = count.min(k - 1);
+                        while at > 0 && hits[at - 1].0 > t {
+                            if at < k {
+                                hits[at] = hits[at - 1];
+                            }
+                            at -= 1;
+                        }
+                        hits[at] = (t, slot);
+                        count = (count + 1).min(k);
+                        if count == k {
+                            cut_t = cut_t.min(hits[k - 1].0);
+                        }
+                        if stops(tri.id) {
+                            cut_t = cut_t.min(t + stop_margin);
+                        }
+                    }
+                } else {
+                    let (near, far) = if negative[n.axis as usize] { (n.index as usize, node + 1) } else { (node + 1, n.index as usize) };
+                    stack[top] = far as u32;
+                    top += 1;
+                    node = near;
+                    continue;
+                }
+            }
+            if top == 0 {
+                return (count, cut_t);
+            }
+            top -= 1;
+            node = stack[top] as usize;
+        }
+    }
+
+    /// t of the ray's hit on the triangle in `slot` (as [`TriangleBvh::closest`] computes it), if any.
+    #[inline]
+    pub fn slot_hit(&self, slot: u32, origin: V3, dir: V3) -> Option<f64> {
+        ray_triangle(&self.tris[slot as usize], origin, dir)
+    }
+
+    /// The mesh triangle index of `slot`.
+    #[inline]
+    pub fn slot_triangle(&self, slot: u32) -> u32 {
+        self.tris[slot as usize].id
+    }
+
     /// [`TriangleBvh::closest`] counting the work done.
     pub fn closest_counted(&self, origin: V3, dir: V3, max_t: f64) -> (Option<(f64, u32)>, RayCastCounts) {
         let mut counts = RayCastCounts::default();

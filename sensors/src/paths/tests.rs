@@ -661,3 +661,38 @@ fn config_validates_and_round_trips() {
         Err(TraceError::Speed(_))
     ));
 }
+
+#[test]
+fn one_traversal_per_crossing_chain_gives_the_paths_of_one_cast_per_crossing() {
+    // Radar in the bundled office: transmission branches at every drywall, the case the chained
+    // traversal serves. The same paths, to the bit, as casting each crossing on its own.
+    let world = World::bundled("office").expect("bundled office");
+    let cfg = crate::config::SensorConfig::preset("x2-radar").expect("preset");
+    assert!(cfg.paths.transmission.enabled);
+    let tracer = tracer(cfg.paths.clone());
+    let prepared = tracer.prepare(&world).expect("prepare");
+    let speed = cfg.wave_speed_m_s();
+    let route = world.routes.first().expect("route");
+    let mut transmitted = 0;
+    for (a, b) in route.segments().iter().take(4) {
+        let (x, y) = (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]));
+        let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
+        let emitter = Pose::from_position_yaw([x, y, 0.45], yaw);
+        let receivers = [Pose::from_position_yaw([x + 0.1 * yaw.cos(), y + 0.1 * yaw.sin(), 0.45], yaw)];
+        let chained = tracer
+            .trace_with(&prepared, &world, &emitter, &receivers, speed, true)
+            .expect("trace");
+        let single = tracer
+            .trace_with(&prepared, &world, &emitter, &receivers, speed, false)
+            .expect("trace");
+        assert!(single.paths.len() > 50, "{} paths", single.paths.len());
+        // The replayed casts use the same origins and arithmetic: identical to the bit.
+        assert_eq!(chained, single, "paths at ({x}, {y})");
+        transmitted += single
+            .paths
+            .iter()
+            .filter(|p| p.interactions.iter().any(|i| i.kind == InteractionKind::Transmission))
+            .count();
+    }
+    assert!(transmitted > 20, "{transmitted} transmitted paths");
+}

@@ -12,7 +12,11 @@
 //! * **odometry** — the displacement the robot's odometry measured between the two recognitions
 //!   agrees with the displacement between the two matched experiences in the map (both in the earlier
 //!   experience's frame) to within `odometry_tolerance_m` + `odometry_tolerance_fraction` × distance;
-//! * **continuity** — at most `max_gap_frames` frames without a candidate between two recognitions.
+//! * **continuity** — at most `max_gap_frames` frames without a candidate between two recognitions;
+//! * **heading** — the matched experience's heading in the map lies within `max_heading_difference_deg`
+//!   of the robot's current heading estimate. A closure joins poses, headings included, so one that
+//!   would turn the robot round is aliasing: mirror-symmetric places (the two ends of a symmetric
+//!   corridor) give self-consistent sequences at 180°, which the checks above cannot see.
 //!
 //! While a sequence is pending the map is left alone: no link, no snap. A sequence that breaks is
 //! reported as rejected; the recognition that broke it starts a new sequence.
@@ -21,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::Pose2;
 use crate::error::SlamError;
-use crate::experience_map::{compose, relative, Direction, ExperienceMap};
+use crate::experience_map::{compose, relative, wrap_angle_rad, Direction, ExperienceMap};
 
 /// Parameters of the loop closure safeguard.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,6 +47,10 @@ pub struct LoopClosureConfig {
     pub odometry_tolerance_fraction: f64,
     /// Frames without a candidate that a pending sequence survives.
     pub max_gap_frames: usize,
+    /// Largest difference, in degrees, between a matched experience's heading in the map and the
+    /// robot's current heading estimate (180 = no heading check). It must exceed the heading drift
+    /// accumulated between closures.
+    pub max_heading_difference_deg: f64,
 }
 
 impl Default for LoopClosureConfig {
@@ -54,6 +62,7 @@ impl Default for LoopClosureConfig {
             odometry_tolerance_m: 0.5,
             odometry_tolerance_fraction: 0.2,
             max_gap_frames: 2,
+            max_heading_difference_deg: 90.0,
         }
     }
 }
@@ -82,6 +91,9 @@ impl LoopClosureConfig {
         if self.max_gap_frames > 1000 {
             return e("max_gap_frames", "must be ≤ 1000 frames");
         }
+        if !(self.max_heading_difference_deg > 0.0 && self.max_heading_difference_deg <= 180.0) {
+            return e("max_heading_difference_deg", "must be in (0, 180] degrees");
+        }
         Ok(())
     }
 }
@@ -95,6 +107,8 @@ pub enum RejectionReason {
     OdometryMismatch,
     /// Too many frames passed without a recognition.
     Interrupted,
+    /// The matched experience faces another way than the robot's heading estimate.
+    HeadingMismatch,
     /// The sequence was complete but this map's acceptance policy declined it (multi-hypothesis maps).
     Declined,
 }
@@ -183,6 +197,13 @@ impl LoopClosureVerifier {
             }
             return verdict;
         };
+        if !self.heading_agrees(map, m) {
+            // The candidate can neither extend the pending sequence nor start one.
+            verdict.rejected = self
+                .reject(RejectionReason::HeadingMismatch)
+                .or(Some((m, 1, RejectionReason::HeadingMismatch)));
+            return verdict;
+        }
         if let Some(&last) = self.pending.last() {
             if last == m {
                 // Still at the same old experience (slow motion): neither progress nor a break.
@@ -219,6 +240,12 @@ impl LoopClosureVerifier {
         let out = self.pending.last().map(|&last| (last, self.pending.len(), reason));
         self.clear();
         out
+    }
+
+    /// True when experience `m` faces the robot's current heading estimate to within the limit.
+    fn heading_agrees(&self, map: &ExperienceMap, m: usize) -> bool {
+        let difference = wrap_angle_rad(map.experiences()[m].pose.yaw_rad - map.pose().yaw_rad);
+        difference.abs().to_degrees() <= self.config.max_heading_difference_deg
     }
 
     /// Checks that `next` follows `last` along the old trajectory in the sequence's direction, and that
@@ -340,5 +367,38 @@ mod tests {
         // The current experience is 39: 35 is local, 20 is not.
         assert!(v.is_local(&mut map, 35));
         assert!(!v.is_local(&mut map, 20));
+    }
+
+    #[test]
+    fn a_recognition_facing_the_other_way_is_rejected() {
+        // The robot drives along +x (map heading 0); an old corridor traversed along −x, 40 m away,
+        // aliases it in mirror image: each step is consistent, but the headings are 180° apart.
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        let mut map = ExperienceMap::new(&ExperienceMapConfig::default(), grid).unwrap();
+        map.create_experience(0, &PacketCentre::default(), 0.0);
+        map.integrate_odometry(0.0, 0.0, std::f64::consts::PI);
+        for k in 1..20 {
+            map.create_experience(k, &PacketCentre { x_cells: k as f64, ..Default::default() }, k as f64);
+            map.integrate_odometry(0.25, 0.0, 0.0);
+        }
+        // Turn round and drive back 40 m through new experiences; now heading ≈ 0 in the map.
+        map.integrate_odometry(0.0, 0.0, std::f64::consts::PI);
+        for k in 20..60 {
+            map.create_experience(k, &PacketCentre::default(), k as f64);
+            map.integrate_odometry(1.0, 0.0, 0.0);
+        }
+        let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
+        let verdict = v.observe(&mut map, Some(5));
+        assert_eq!(verdict.rejected, Some((5, 1, RejectionReason::HeadingMismatch)));
+        assert_eq!(v.pending_len(), 0);
+        // With the check off (180°) the same recognitions form a sequence.
+        let mut off = LoopClosureVerifier::new(&LoopClosureConfig { max_heading_difference_deg: 180.0, ..config(3) }).unwrap();
+        assert_eq!(off.observe(&mut map, Some(5)).rejected, None);
+        assert_eq!(off.pending_len(), 1);
+        // A heading within the limit (the old corridor's own direction) is accepted.
+        map.integrate_odometry(0.0, 0.0, std::f64::consts::PI - 0.5);
+        assert_eq!(v.observe(&mut map, Some(5)).rejected, None);
+        let bad = LoopClosureConfig { max_heading_difference_deg: 0.0, ..Default::default() };
+        assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("max_heading_difference_deg"));
     }
 }

@@ -92,7 +92,10 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
                 let mut spectrogram = RadarSpectrogramConfig { sensor: sensor.clone(), ..Default::default() };
                 (spectrogram.range_min_m, spectrogram.range_max_m) = clip(spectrogram.range_min_m, spectrogram.range_max_m);
                 let mut waveform = RawWaveformConfig { sensor: sensor.clone(), ..Default::default() };
-                (waveform.range_min_m, waveform.range_max_m) = clip(waveform.range_min_m, waveform.range_max_m);
+                // The raw waveform reads to the end of the recorded window: the far echoes (9–10 m) make its
+                // templates more distinctive (final map ÷ odometry at a_t 0.45, L 10, seeds 1 / 2: 0.23 / 0.35
+                // to 10 m against 0.33 / 0.47 to 9 m).
+                (waveform.range_min_m, waveform.range_max_m) = clip(waveform.range_min_m, window.max_m);
                 vec![
                     ("spectrogram", FrontEndConfig::RadarSpectrogram(spectrogram)),
                     ("waveform", FrontEndConfig::RawWaveform(waveform)),
@@ -140,11 +143,14 @@ const RELAXATION_PASSES_PER_STEP: usize = 100;
 /// closing, seed 1, final map, 100 relaxation passes) these give 0.12 (spectrogram), 0.47 (raw waveform)
 /// and 0.35 (cochleogram); cochleogram 0.25/10 → 0.35, raw waveform with 64 unit-energy samples 0.4 →
 /// 0.96, Takeuchi's E_ij matcher with position hints (ε 0.05, 0.3 m²) on the raw waveform → 1.32.
+/// With the loop closure heading check (90°), seeds 1 / 2: cochleogram 0.2/5 → 0.39 / 0.65, 0.2/10 →
+/// 0.42 / —, 0.25/5 → 0.97 / —, 0.25/10 → 0.34 / 0.60; raw waveform to 10 m 0.4/5 → 0.34 / —, 0.4/10 →
+/// 0.34 / 0.56, 0.45/5 → 0.72 / —, 0.45/10 → 0.23 / 0.35, 0.5/10 → 2.38 / —.
 fn tuned_matching(frontend: &FrontEndConfig) -> (f64, usize) {
     match frontend {
         FrontEndConfig::RadarSpectrogram(_) => (0.6, 10),
-        FrontEndConfig::RawWaveform(_) => (0.4, 10),
-        FrontEndConfig::SonarCochleogram(_) => (0.2, 5),
+        FrontEndConfig::RawWaveform(_) => (0.45, 10),
+        FrontEndConfig::SonarCochleogram(_) => (0.25, 10),
     }
 }
 

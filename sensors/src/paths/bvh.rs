@@ -28,6 +28,45 @@ struct Node {
     axis: u32,
 }
 
+/// A ray prepared for slab tests against node boxes.
+struct SlabRay {
+    origin: [f64; 3],
+    inverse: [f64; 3],
+    negative: [bool; 3],
+}
+
+impl SlabRay {
+    fn new(origin: V3, dir: V3) -> Self {
+        // Zero direction components: a huge finite inverse keeps the slab products finite (no 0·∞).
+        let inverse = dir.0.map(|d| 1.0 / if d.abs() < 1e-300 { 1e-300f64.copysign(d) } else { d });
+        Self { origin: origin.0, inverse, negative: [inverse[0] < 0.0, inverse[1] < 0.0, inverse[2] < 0.0] }
+    }
+
+    /// Slab test: true when the ray's segment 0 ≤ t ≤ `t_max` overlaps the node's box.
+    #[inline(always)]
+    fn enters(&self, n: &Node, t_max: f64) -> bool {
+        let mut t_in = 0.0f64;
+        let mut t_out = t_max;
+        for k in 0..3 {
+            let (lo, hi) = if self.negative[k] { (n.max[k], n.min[k]) } else { (n.min[k], n.max[k]) };
+            t_in = t_in.max((lo - self.origin[k]) * self.inverse[k]);
+            t_out = t_out.min((hi - self.origin[k]) * self.inverse[k]);
+        }
+        t_in <= t_out
+    }
+
+    /// The children of inner node `n` (at index `node`), nearer first: the left child, the next node,
+    /// holds the lower half along the split axis.
+    #[inline(always)]
+    fn near_far(&self, n: &Node, node: usize) -> (usize, usize) {
+        if self.negative[n.axis as usize] {
+            (n.index as usize, node + 1)
+        } else {
+            (node + 1, n.index as usize)
+        }
+    }
+}
+
 /// One triangle as vertex a and edges ab, ac, with its index in the world mesh.
 #[derive(Clone, Copy, Debug)]
 struct Tri {
@@ -144,9 +183,7 @@ impl TriangleBvh {
         if self.nodes.is_empty() || max_t.is_nan() || max_t < 0.0 || k == 0 {
             return (0, max_t);
         }
-        let o = origin.0;
-        let inv = dir.0.map(|d| 1.0 / if d.abs() < 1e-300 { 1e-300f64.copysign(d) } else { d });
-        let negative = [inv[0] < 0.0, inv[1] < 0.0, inv[2] < 0.0];
+        let ray = SlabRay::new(origin, dir);
         let mut count = 0usize;
         // Boxes beyond the k-th hit so far (or max_t) cannot contribute.
         let mut cut_t = max_t;
@@ -155,14 +192,7 @@ impl TriangleBvh {
         let mut node = 0usize;
         loop {
             let n = &self.nodes[node];
-            let mut t_in = 0.0f64;
-            let mut t_out = cut_t;
-            for k in 0..3 {
-                let (lo, hi) = if negative[k] { (n.max[k], n.min[k]) } else { (n.min[k], n.max[k]) };
-                t_in = t_in.max((lo - o[k]) * inv[k]);
-                t_out = t_out.min((hi - o[k]) * inv[k]);
-            }
-            if t_in <= t_out {
+            if ray.enters(n, cut_t) {
                 if n.count > 0 {
                     let first = n.index as usize;
                     for (slot, tri) in (first as u32..).zip(&self.tris[first..first + n.count as usize]) {
@@ -188,7 +218,7 @@ impl TriangleBvh {
                         }
                     }
                 } else {
-                    let (near, far) = if negative[n.axis as usize] { (n.index as usize, node + 1) } else { (node + 1, n.index as usize) };
+                    let (near, far) = ray.near_far(n, node);
                     stack[top] = far as u32;
                     top += 1;
                     node = near;
@@ -227,10 +257,7 @@ impl TriangleBvh {
         if self.nodes.is_empty() || max_t.is_nan() || max_t < 0.0 {
             return None;
         }
-        let o = origin.0;
-        // Zero direction components: a huge finite inverse keeps the slab products finite (no 0·∞).
-        let inv = dir.0.map(|d| 1.0 / if d.abs() < 1e-300 { 1e-300f64.copysign(d) } else { d });
-        let negative = [inv[0] < 0.0, inv[1] < 0.0, inv[2] < 0.0];
+        let ray = SlabRay::new(origin, dir);
         let mut best_t = max_t;
         let mut best: Option<(f64, u32)> = None;
         let mut stack = [0u32; STACK];
@@ -239,15 +266,7 @@ impl TriangleBvh {
         loop {
             let n = &self.nodes[node];
             counts.nodes += 1;
-            // Slab test: entry ≤ exit and the box overlaps [0, best_t].
-            let mut t_in = 0.0f64;
-            let mut t_out = best_t;
-            for k in 0..3 {
-                let (lo, hi) = if negative[k] { (n.max[k], n.min[k]) } else { (n.min[k], n.max[k]) };
-                t_in = t_in.max((lo - o[k]) * inv[k]);
-                t_out = t_out.min((hi - o[k]) * inv[k]);
-            }
-            if t_in <= t_out {
+            if ray.enters(n, best_t) {
                 if n.count > 0 {
                     let first = n.index as usize;
                     for tri in &self.tris[first..first + n.count as usize] {
@@ -263,8 +282,7 @@ impl TriangleBvh {
                         }
                     }
                 } else {
-                    // Near child first: the left child holds the lower half along the split axis.
-                    let (near, far) = if negative[n.axis as usize] { (n.index as usize, node + 1) } else { (node + 1, n.index as usize) };
+                    let (near, far) = ray.near_far(n, node);
                     stack[top] = far as u32;
                     top += 1;
                     node = near;

@@ -146,9 +146,9 @@ const RELAXATION_PASSES_PER_STEP: usize = 100;
 /// With the loop closure heading check (90°), seeds 1 / 2: cochleogram 0.2/5 → 0.39 / 0.65, 0.2/10 →
 /// 0.42 / —, 0.25/5 → 0.97 / —, 0.25/10 → 0.34 / 0.60; raw waveform to 10 m 0.4/5 → 0.34 / —, 0.4/10 →
 /// 0.34 / 0.56, 0.45/5 → 0.72 / —, 0.45/10 → 0.23 / 0.35, 0.5/10 → 2.38 / —; cochleogram 0.25/8 →
-/// 0.36 / 0.62, 0.25/15 → 0.29 / 0.58, 0.3/10 → 0.37 / 0.66, 0.3/15 → 0.42 / 0.79. Every front-end's
-/// remaining wrong closures lie in the open-plan area (y 9.5 m, x 37–40 m), 3 m along the route from
-/// the right place; the sonar's templates alias most, so it needs the longest verified sequence.
+/// 0.36 / 0.62, 0.25/15 → 0.29 / 0.58, 0.3/10 → 0.37 / 0.66, 0.3/15 → 0.42 / 0.79. At L 5 and 10 the
+/// sonar made wrong closures in the open-plan area (y 9.5 m, x 37–40 m), 3 m along the route from the
+/// right place; at L 15 its 8 closures of seed 1 are all correct.
 fn tuned_matching(frontend: &FrontEndConfig) -> (f64, usize) {
     match frontend {
         FrontEndConfig::RadarSpectrogram(_) => (0.6, 10),

@@ -9,39 +9,13 @@ use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::{EchoEngine, SynthesisInputs};
 use echoslam_sensors::gpu::plan::DirectPlan;
 use echoslam_sensors::gpu::{Backend, BatchRenderer};
-use echoslam_sensors::paths::{Path, Paths};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use echoslam_sensors::paths::Path;
 use rustfft::num_complex::Complex64;
 use std::hint::black_box;
 
 const BATCH: usize = 64;
 const PATHS: usize = 1000;
 
-/// `n` paths spread over the receivers, delays uniform over the range window, random directions.
-fn hand_made_paths(config: &SensorConfig, n: usize, seed: u64) -> Paths {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let c = config.wave_speed_m_s();
-    let (lo, hi) = (2.0 * config.range_window.min_m.max(0.2), 2.0 * config.range_window.max_m);
-    let paths = (0..n)
-        .map(|i| {
-            let length_m = rng.random_range(lo..hi);
-            let a: f64 = rng.random_range(-1.5..1.5);
-            Path {
-                receiver: i % config.receivers.len(),
-                length_m,
-                delay_s: length_m / c,
-                order: 1,
-                departure_local: [a.cos(), a.sin(), 0.0],
-                arrival_local: [a.cos(), -a.sin(), 0.0],
-                interactions: Vec::new(),
-                diffuse_weight: 1.0,
-                divergence: 1.0,
-            }
-        })
-        .collect();
-    Paths { paths }
-}
 
 fn free_field(path: &Path, _f: &[f64], out: &mut [Complex64]) {
     out.iter_mut().for_each(|o| *o = Complex64::new(1.0 / path.length_m, 0.0));
@@ -55,7 +29,7 @@ fn bench_batch(c: &mut Criterion) {
         let config = SensorConfig::preset(preset).expect("preset");
         let mut engine = EchoEngine::new(&config).expect("engine");
         let inputs: Vec<SynthesisInputs> = (0..BATCH as u64)
-            .map(|s| engine.synthesis_inputs_with_transfer(&hand_made_paths(&config, PATHS, s), free_field).expect("inputs"))
+            .map(|s| engine.synthesis_inputs_with_transfer(&config.synthetic_paths(PATHS, s), free_field).expect("inputs"))
             .collect();
         let indices: Vec<u64> = (0..BATCH as u64).collect();
         let id = format!("{preset}/{BATCH}x{PATHS}");

@@ -5,42 +5,11 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
-use echoslam_sensors::paths::{Path, Paths};
+use echoslam_sensors::paths::Path;
 use echoslam_sensors::synthesis::Synthesizer;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rustfft::num_complex::Complex64;
 use std::hint::black_box;
 
-/// `n` paths spread over the receivers, delays uniform over the range window, random directions.
-fn hand_made_paths(config: &SensorConfig, n: usize, seed: u64) -> Paths {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let c = config.wave_speed_m_s();
-    let (lo, hi) = (2.0 * config.range_window.min_m.max(0.2), 2.0 * config.range_window.max_m);
-    let dir = |rng: &mut ChaCha8Rng| {
-        let z: f64 = rng.random_range(-0.5..0.5);
-        let a: f64 = rng.random_range(-1.5..1.5);
-        let r = (1.0 - z * z).sqrt();
-        [r * a.cos(), r * a.sin(), z]
-    };
-    let paths = (0..n)
-        .map(|i| {
-            let length_m = rng.random_range(lo..hi);
-            Path {
-                receiver: i % config.receivers.len(),
-                length_m,
-                delay_s: length_m / c,
-                order: 1,
-                departure_local: dir(&mut rng),
-                arrival_local: dir(&mut rng),
-                interactions: Vec::new(),
-                diffuse_weight: 1.0,
-                divergence: 1.0,
-            }
-        })
-        .collect();
-    Paths { paths }
-}
 
 fn free_field(path: &Path, _f: &[f64], out: &mut [Complex64]) {
     out.iter_mut().for_each(|o| *o = Complex64::new(1.0 / path.length_m, 0.0));
@@ -52,7 +21,7 @@ fn bench_render(c: &mut Criterion) {
         let config = SensorConfig::preset(preset).expect("preset");
         let mut engine = EchoEngine::new(&config).expect("engine");
         for n in [1000usize, 5000] {
-            let paths = hand_made_paths(&config, n, 1);
+            let paths = config.synthetic_paths(n, 1);
             group.bench_with_input(BenchmarkId::new(preset, n), &paths, |b, paths| {
                 let mut pulse = 0u64;
                 b.iter(|| {
@@ -72,7 +41,7 @@ fn bench_synthesis_only(c: &mut Criterion) {
         let mut synth = first_pulse_synthesizer(&config);
         let bands = synth.bands();
         for n in [1000usize, 5000] {
-            let paths = hand_made_paths(&config, n, 2);
+            let paths = config.synthetic_paths(n, 2);
             let delays: Vec<f64> = paths.paths.iter().map(|p| p.delay_s).collect();
             let gains: Vec<Complex64> = (0..n * bands).map(|i| Complex64::from_polar(1e-2, i as f64 * 0.7)).collect();
             let mut out = vec![0.0; synth.output_len()];

@@ -316,6 +316,39 @@ impl SensorConfig {
         self.medium.speed_m_s(self.kind.wave())
     }
 
+    /// `n` synthetic first-order paths for this sensor, reproducible from `seed`: spread over the
+    /// receivers, lengths uniform over twice the range window (from 0.4 m), directions within ±86° of
+    /// boresight and ±30° of the horizontal. Input for synthesis benchmarks and backend comparisons.
+    pub fn synthetic_paths(&self, n: usize, seed: u64) -> crate::paths::Paths {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let c = self.wave_speed_m_s();
+        let (lo, hi) = (2.0 * self.range_window.min_m.max(0.2), 2.0 * self.range_window.max_m);
+        let direction = |rng: &mut rand_chacha::ChaCha8Rng| {
+            let z: f64 = rng.random_range(-0.5..0.5);
+            let a: f64 = rng.random_range(-1.5..1.5);
+            let r = (1.0 - z * z).sqrt();
+            [r * a.cos(), r * a.sin(), z]
+        };
+        let paths = (0..n)
+            .map(|i| {
+                let length_m = rng.random_range(lo..hi);
+                crate::paths::Path {
+                    receiver: i % self.receivers.len().max(1),
+                    length_m,
+                    delay_s: length_m / c,
+                    order: 1,
+                    departure_local: direction(&mut rng),
+                    arrival_local: direction(&mut rng),
+                    interactions: Vec::new(),
+                    diffuse_weight: 1.0,
+                    divergence: 1.0,
+                }
+            })
+            .collect();
+        crate::paths::Paths { paths }
+    }
+
     /// Time of the first sample after the emission reference, s.
     pub fn window_start_s(&self) -> f64 {
         2.0 * self.range_window.min_m / self.wave_speed_m_s()

@@ -16,8 +16,6 @@ use echoslam_sensors::receiver::NoiseConfig;
 use echoslam_sensors::waveform::{WaveformConfig, Window};
 use echoslam_sensors::Pose;
 use echoslam_worlds::{Material, World};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rustfft::num_complex::{Complex32, Complex64};
 use std::io::Write;
 
@@ -52,35 +50,6 @@ fn quiet(mut c: SensorConfig) -> SensorConfig {
     c
 }
 
-/// `n` paths over the receivers, delays uniform over the range window, random directions.
-fn random_paths(config: &SensorConfig, n: usize, seed: u64) -> Paths {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let c = config.wave_speed_m_s();
-    let (lo, hi) = (2.0 * config.range_window.min_m.max(0.2), 2.0 * config.range_window.max_m);
-    let dir = |rng: &mut ChaCha8Rng| {
-        let z: f64 = rng.random_range(-0.5..0.5);
-        let a: f64 = rng.random_range(-1.5..1.5);
-        let r = (1.0 - z * z).sqrt();
-        [r * a.cos(), r * a.sin(), z]
-    };
-    let paths = (0..n)
-        .map(|i| {
-            let length_m = rng.random_range(lo..hi);
-            Path {
-                receiver: i % config.receivers.len(),
-                length_m,
-                delay_s: length_m / c,
-                order: 1,
-                departure_local: dir(&mut rng),
-                arrival_local: dir(&mut rng),
-                interactions: Vec::new(),
-                diffuse_weight: 1.0,
-                divergence: 1.0,
-            }
-        })
-        .collect();
-    Paths { paths }
-}
 
 /// 1/r spreading with a frequency-dependent phase and tilt (exercises the band interpolation).
 fn dispersive(path: &Path, f_hz: &[f64], out: &mut [Complex64]) {
@@ -117,7 +86,7 @@ fn compare_hand_made(preset: &str, paths_per_pulse: usize, full_chain: bool) {
     let mut engine = EchoEngine::new(&cfg).unwrap();
     let Some(gpu) = gpu_renderer(&engine) else { return };
     let inputs: Vec<SynthesisInputs> =
-        (0..4).map(|s| engine.synthesis_inputs_with_transfer(&random_paths(&cfg, paths_per_pulse, s), dispersive).unwrap()).collect();
+        (0..4).map(|s| engine.synthesis_inputs_with_transfer(&cfg.synthetic_paths(paths_per_pulse, s), dispersive).unwrap()).collect();
     let indices = [0, 1, 7, 30];
     let on_gpu = gpu.render_inputs(&inputs, &indices).unwrap();
     let on_cpu = BatchRenderer::new(engine.clone(), Backend::Cpu).unwrap().render_inputs(&inputs, &indices).unwrap();

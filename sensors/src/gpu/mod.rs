@@ -237,9 +237,7 @@ fn render_on_gpu(engine: &EchoEngine, gpu: &GpuSynthesis, inputs: &[SynthesisInp
 mod tests {
     use super::*;
     use crate::config::SensorConfig;
-    use crate::paths::{Path, Paths};
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
+    use crate::paths::Path;
     use rustfft::num_complex::{Complex32, Complex64};
 
     #[test]
@@ -290,30 +288,6 @@ mod tests {
         }
     }
 
-    fn random_paths(config: &SensorConfig, n: usize, seed: u64) -> Paths {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let c = config.wave_speed_m_s();
-        let (lo, hi) = (2.0 * config.range_window.min_m.max(0.2), 2.0 * config.range_window.max_m);
-        let paths = (0..n)
-            .map(|i| {
-                let length_m = rng.random_range(lo..hi);
-                let a: f64 = rng.random_range(-1.2..1.2);
-                Path {
-                    receiver: i % config.receivers.len(),
-                    length_m,
-                    delay_s: length_m / c,
-                    order: 1,
-                    departure_local: [a.cos(), a.sin(), 0.0],
-                    arrival_local: [a.cos(), -a.sin(), 0.0],
-                    interactions: Vec::new(),
-                    diffuse_weight: 1.0,
-                    divergence: 1.0,
-                }
-            })
-            .collect();
-        Paths { paths }
-    }
-
     fn free_field(path: &Path, _f: &[f64], out: &mut [Complex64]) {
         out.iter_mut().for_each(|o| *o = Complex64::new(1.0 / path.length_m, 0.0));
     }
@@ -333,7 +307,7 @@ mod tests {
             cfg.noise = crate::receiver::NoiseConfig::None;
             cfg.adc.enabled = false;
             let mut engine = EchoEngine::new(&cfg).unwrap();
-            let paths = random_paths(&cfg, 40, 5);
+            let paths = cfg.synthetic_paths(40, 5);
             let inputs = engine.synthesis_inputs_with_transfer(&paths, free_field).unwrap();
             for ch in 0..engine.channel_count() {
                 let q = engine.channel_pulse(ch);
@@ -370,14 +344,14 @@ mod tests {
         let cfg = SensorConfig::preset("batslam-sonar").unwrap();
         let mut engine = EchoEngine::new(&cfg).unwrap();
         let inputs: Vec<SynthesisInputs> =
-            (0..3).map(|s| engine.synthesis_inputs_with_transfer(&random_paths(&cfg, 30, s), free_field).unwrap()).collect();
+            (0..3).map(|s| engine.synthesis_inputs_with_transfer(&cfg.synthetic_paths(30, s), free_field).unwrap()).collect();
         let indices = [4, 9, 2];
         let batch = BatchRenderer::new(engine.clone(), Backend::Cpu).unwrap();
         assert_eq!(batch.backend(), Backend::Cpu);
         assert!(batch.note().is_none());
         let echoes = batch.render_inputs(&inputs, &indices).unwrap();
         for (s, echo) in echoes.iter().enumerate() {
-            let single = engine.render_paths_with_transfer(&random_paths(&cfg, 30, s as u64), indices[s], free_field).unwrap();
+            let single = engine.render_paths_with_transfer(&cfg.synthetic_paths(30, s as u64), indices[s], free_field).unwrap();
             assert_eq!(echo, &single, "request {s}");
         }
         assert!(matches!(batch.render_inputs(&inputs, &indices[..2]), Err(BatchError::Inputs(_))));

@@ -393,7 +393,7 @@ impl Synthesizer {
 }
 
 /// Spectrum of `waveform` (time origin at index 0, negative times wrapped) on an `n`-point grid.
-fn waveform_spectrum(waveform: &SampledWaveform, n: usize, planner: &mut RealFftPlanner<f64>) -> Vec<Complex64> {
+pub(crate) fn waveform_spectrum(waveform: &SampledWaveform, n: usize, planner: &mut RealFftPlanner<f64>) -> Vec<Complex64> {
     let fft = planner.plan_fft_forward(n);
     let mut input = vec![0.0; n];
     for (i, v) in waveform.samples.iter().enumerate() {
@@ -405,8 +405,9 @@ fn waveform_spectrum(waveform: &SampledWaveform, n: usize, planner: &mut RealFft
     out
 }
 
-/// First and last bin where |X·H|² is within `floor_db` of its peak.
-fn band_edges(spectrum: &[Complex64], floor_db: f64, response: impl Fn(usize) -> Complex64) -> Option<(usize, usize)> {
+/// First and last bin where |X·H|² is within `floor_db` of its peak (the signal band; the GPU plan uses
+/// the same one).
+pub(crate) fn band_edges(spectrum: &[Complex64], floor_db: f64, response: impl Fn(usize) -> Complex64) -> Option<(usize, usize)> {
     let power: Vec<f64> = spectrum.iter().enumerate().map(|(k, x)| (x * response(k)).norm_sqr()).collect();
     let peak = power.iter().cloned().fold(0.0, f64::max);
     if !(peak > 0.0) {

@@ -19,6 +19,7 @@ use realfft::{ComplexToReal, RealFftPlanner};
 use rustfft::num_complex::{Complex32, Complex64};
 
 use crate::engine::EchoEngine;
+use crate::synthesis::{band_edges, waveform_spectrum};
 
 /// Direct-synthesis plan of one pulse (one per configured pulse of a sensor).
 #[derive(Clone)]
@@ -65,7 +66,7 @@ impl DirectPlan {
             return Err(err(format!("FFT length {n} shorter than the window of {output_len} samples")));
         }
         let response = engine.receiver_response().map_err(|e| err(e.to_string()))?;
-        let x = waveform_spectrum(&config.pulses[pulse].sample(fs), n);
+        let x = waveform_spectrum(&config.pulses[pulse].sample(fs), n, &mut RealFftPlanner::new());
         let floor_db = config.synthesis.spectrum_floor_db;
         let (k_lo, k_hi) = band_edges(&x, floor_db, |k| response(k as f64 * df)).ok_or_else(|| err("empty signal band".into()))?;
         let nyquist = n / 2;
@@ -226,28 +227,3 @@ impl DirectPlan {
     }
 }
 
-/// Spectrum of `waveform` (time origin at index 0, negative times wrapped) on an `n`-point grid.
-fn waveform_spectrum(waveform: &crate::waveform::SampledWaveform, n: usize) -> Vec<Complex64> {
-    let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n);
-    let mut input = vec![0.0; n];
-    for (i, v) in waveform.samples.iter().enumerate() {
-        let idx = (waveform.first_index + i as i64).rem_euclid(n as i64) as usize;
-        input[idx] += v;
-    }
-    let mut out = fft.make_output_vec();
-    fft.process(&mut input, &mut out).expect("buffers made by the plan");
-    out
-}
-
-/// First and last bin where |X·H|² is within `floor_db` of its peak (the CPU synthesiser's signal band).
-fn band_edges(spectrum: &[Complex64], floor_db: f64, response: impl Fn(usize) -> Complex64) -> Option<(usize, usize)> {
-    let power: Vec<f64> = spectrum.iter().enumerate().map(|(k, x)| (x * response(k)).norm_sqr()).collect();
-    let peak = power.iter().cloned().fold(0.0, f64::max);
-    if peak.is_nan() || peak <= 0.0 {
-        return None;
-    }
-    let threshold = peak * 10f64.powf(floor_db / 10.0);
-    let lo = power.iter().position(|p| *p >= threshold)?;
-    let hi = power.iter().rposition(|p| *p >= threshold)?;
-    Some((lo.max(1), hi.max(lo.max(1))))
-}

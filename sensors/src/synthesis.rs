@@ -220,34 +220,16 @@ impl Synthesizer {
         let (k_lo, k_hi) = band_edges(&x_spectrum, config.spectrum_floor_db, |k| receiver_response(k as f64 * df))
             .ok_or_else(|| ConfigError::new(format!("{field}.pulses"), "empty signal band"))?;
         let nyquist_bin = fft_len / 2;
-        let (band_bins, spacing_bins) = if bands == 1 {
-            let centre = (k_lo + k_hi) / 2;
-            (vec![centre], (centre - k_lo).max(k_hi - centre).max(1))
-        } else {
-            let s = (k_hi - k_lo).div_ceil(bands - 1).max(1);
-            let first = ((k_lo + k_hi) as i64 - (s * (bands - 1)) as i64) / 2;
-            let first = first.max(1) as usize;
-            ((0..bands).map(|b| (first + b * s).min(nyquist_bin)).collect(), s)
-        };
+        let (band_bins, spacing_bins) = band_layout(k_lo, k_hi, bands, nyquist_bin);
         let baseband_len = (4 * spacing_bins + 4).next_power_of_two().max(16);
         let baseband_rate_hz = baseband_len as f64 * df;
         // Band spectra X·H·w_b over each band's support.
         let mut band_spectra = Vec::with_capacity(bands);
         for b in 0..bands {
-            let kb = band_bins[b];
-            let start = if b == 0 { k_lo.min(kb) } else { band_bins[b - 1].max(k_lo) };
-            let end = if b + 1 == bands { k_hi.max(kb) } else { band_bins[b + 1].min(k_hi) };
+            let (start, end) = band_support(b, &band_bins, k_lo, k_hi);
             let mut values = Vec::with_capacity(end + 1 - start.min(end + 1));
             for k in start..=end.min(nyquist_bin) {
-                let w = if bands == 1 {
-                    1.0
-                } else if k < kb {
-                    if b == 0 { 1.0 } else { (k - band_bins[b - 1]) as f64 / spacing_bins as f64 }
-                } else if b + 1 == bands {
-                    1.0
-                } else {
-                    (band_bins[b + 1] - k) as f64 / spacing_bins as f64
-                };
+                let w = band_weight(k, b, &band_bins, spacing_bins);
                 values.push(x_spectrum[k] * receiver_response(k as f64 * df) * w);
             }
             band_spectra.push((start, values));
@@ -389,6 +371,42 @@ impl Synthesizer {
         for (o, y) in out.iter_mut().zip(&self.time[self.output_offset..self.output_offset + self.output_len]) {
             *o = y * scale;
         }
+    }
+}
+
+/// Centre bins of `bands` bands over the signal band `k_lo..=k_hi` and their spacing in bins (for one
+/// band: the half-width that covers the signal band). The GPU plan lays its bands out with the same one.
+pub(crate) fn band_layout(k_lo: usize, k_hi: usize, bands: usize, nyquist_bin: usize) -> (Vec<usize>, usize) {
+    if bands == 1 {
+        let centre = (k_lo + k_hi) / 2;
+        return (vec![centre], (centre - k_lo).max(k_hi - centre).max(1));
+    }
+    let s = (k_hi - k_lo).div_ceil(bands - 1).max(1);
+    let first = (((k_lo + k_hi) as i64 - (s * (bands - 1)) as i64) / 2).max(1) as usize;
+    ((0..bands).map(|b| (first + b * s).min(nyquist_bin)).collect(), s)
+}
+
+/// First and last bin of band `b`'s support: from the previous centre to the next one, the outer bands
+/// reaching to the signal band's edges.
+pub(crate) fn band_support(b: usize, bins: &[usize], k_lo: usize, k_hi: usize) -> (usize, usize) {
+    let kb = bins[b];
+    let start = if b == 0 { k_lo.min(kb) } else { bins[b - 1].max(k_lo) };
+    let end = if b + 1 == bins.len() { k_hi.max(kb) } else { bins[b + 1].min(k_hi) };
+    (start, end)
+}
+
+/// Hat weight of band `b` at bin `k` (the bands' weights sum to 1 at every bin); flat beyond the outer
+/// centres.
+pub(crate) fn band_weight(k: usize, b: usize, bins: &[usize], spacing: usize) -> f64 {
+    let bands = bins.len();
+    if bands == 1 {
+        1.0
+    } else if k < bins[b] {
+        if b == 0 { 1.0 } else { (k - bins[b - 1]) as f64 / spacing as f64 }
+    } else if b + 1 == bands {
+        1.0
+    } else {
+        (bins[b + 1] - k) as f64 / spacing as f64
     }
 }
 

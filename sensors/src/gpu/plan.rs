@@ -19,7 +19,7 @@ use realfft::{ComplexToReal, RealFftPlanner};
 use rustfft::num_complex::{Complex32, Complex64};
 
 use crate::engine::EchoEngine;
-use crate::synthesis::{band_edges, waveform_spectrum};
+use crate::synthesis::{band_edges, band_layout, band_support, band_weight, waveform_spectrum};
 
 /// Direct-synthesis plan of one pulse (one per configured pulse of a sensor).
 #[derive(Clone)]
@@ -73,35 +73,18 @@ impl DirectPlan {
         let bins: Vec<usize> = synth.band_centres_hz().iter().map(|f| (f / df).round() as usize).collect();
         let bands = bins.len();
         // Hat-weight spacing as in the CPU synthesiser (its band centres must follow from it).
-        let spacing = if bands == 1 {
-            1
-        } else {
-            let s = (k_hi - k_lo).div_ceil(bands - 1).max(1);
-            let first = (((k_lo + k_hi) as i64 - (s * (bands - 1)) as i64) / 2).max(1) as usize;
-            let expected: Vec<usize> = (0..bands).map(|b| (first + b * s).min(nyquist)).collect();
-            if expected != bins {
-                return Err(err(format!("band centre bins {bins:?} differ from the layout {expected:?}")));
-            }
-            s
-        };
+        let (expected, spacing) = band_layout(k_lo, k_hi, bands, nyquist);
+        if bands > 1 && expected != bins {
+            return Err(err(format!("band centre bins {bins:?} differ from the layout {expected:?}")));
+        }
         // Band supports and hat weights exactly as the CPU synthesiser lays them.
         let start = k_lo.min(bins[0]);
         let end = k_hi.max(bins[bands - 1]).min(nyquist);
         let mut entries: Vec<Vec<(usize, f64)>> = vec![Vec::new(); end + 1 - start];
         for b in 0..bands {
-            let kb = bins[b];
-            let s_b = if b == 0 { k_lo.min(kb) } else { bins[b - 1].max(k_lo) };
-            let e_b = if b + 1 == bands { k_hi.max(kb) } else { bins[b + 1].min(k_hi) };
+            let (s_b, e_b) = band_support(b, &bins, k_lo, k_hi);
             for k in s_b..=e_b.min(nyquist) {
-                let w = if bands == 1 {
-                    1.0
-                } else if k < kb {
-                    if b == 0 { 1.0 } else { (k - bins[b - 1]) as f64 / spacing as f64 }
-                } else if b + 1 == bands {
-                    1.0
-                } else {
-                    (bins[b + 1] - k) as f64 / spacing as f64
-                };
+                let w = band_weight(k, b, &bins, spacing);
                 if w != 0.0 && k >= start {
                     entries[k - start].push((b, w));
                 }

@@ -14,6 +14,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Pose2;
+use crate::eval::trig;
 use crate::error::SlamError;
 use crate::pose_cells::{wrapped_difference_cells, PacketCentre};
 
@@ -29,14 +30,16 @@ pub struct ExperienceMapConfig {
     pub correction: f64,
     /// Relaxation passes over all links per step (OpenRatSLAM exp_loops 10; 20–100 in its datasets).
     pub relaxation_iterations: usize,
-    /// Relaxation stops, until the next inconsistent link, once the largest correction of a pass is
-    /// below this, in metres (and the same number in radians for headings).
+    /// Relaxation stops, until the next loop is closed, once no experience moves by this much over a
+    /// whole pass, in metres (and the same number in radians for headings). On the bundled office this
+    /// skips a third of the passes and changes no reported figure by more than 1.5 %; at 1e-4 the raw
+    /// waveform's map stops too early (final map ÷ odometry 0.23 → 0.38).
     pub relaxation_tolerance_m: f64,
 }
 
 impl Default for ExperienceMapConfig {
     fn default() -> Self {
-        Self { match_threshold_cells: 2.0, correction: 0.5, relaxation_iterations: 10, relaxation_tolerance_m: 1e-4 }
+        Self { match_threshold_cells: 2.0, correction: 0.5, relaxation_iterations: 10, relaxation_tolerance_m: 1e-5 }
     }
 }
 
@@ -152,6 +155,28 @@ pub struct ExperienceMap {
     frame_anchors: Vec<FrameAnchor>,
     #[serde(skip)]
     scratch: SearchScratch,
+    #[serde(skip)]
+    relax_scratch: RelaxScratch,
+}
+
+/// Dense copies of the poses and links that relaxation works on.
+#[derive(Clone, Debug, Default)]
+struct RelaxScratch {
+    /// (x, y, yaw) of every experience, in metres and radians.
+    poses: Vec<[f64; 3]>,
+    /// The poses at the start of the current pass.
+    start: Vec<[f64; 3]>,
+    links: Vec<RelaxLink>,
+}
+
+/// A link's end points and displacement, as relaxation reads it.
+#[derive(Clone, Copy, Debug)]
+struct RelaxLink {
+    from: u32,
+    to: u32,
+    dx_m: f64,
+    dy_m: f64,
+    dyaw_rad: f64,
 }
 
 /// Reusable buffers for the bounded graph searches.
@@ -190,6 +215,7 @@ impl ExperienceMap {
             needs_relaxation: false,
             frame_anchors: Vec::new(),
             scratch: SearchScratch::default(),
+            relax_scratch: RelaxScratch::default(),
         })
     }
 
@@ -436,8 +462,9 @@ impl ExperienceMap {
     /// Graph relaxation (OpenRatSLAM's experience map correction): for every link, the position and
     /// heading the link predicts for its to-experience are compared with where it is, and both ends
     /// move by `correction` × the error in opposite directions. Runs up to `relaxation_iterations`
-    /// passes, stopping early once a pass corrects less than `relaxation_tolerance_m`. Returns the
-    /// largest correction of the last pass (metres; 0 when nothing needed relaxing).
+    /// passes, stopping early once a pass moves no experience by `relaxation_tolerance_m`. Returns the
+    /// largest move of an experience in the last pass (metres or radians; 0 when nothing needed
+    /// relaxing).
     pub fn relax(&mut self) -> f64 {
         self.relax_passes(self.config.relaxation_iterations)
     }
@@ -448,34 +475,57 @@ impl ExperienceMap {
             return 0.0;
         }
         let c = self.config.correction;
-        let mut largest = 0.0;
+        let tolerance = self.config.relaxation_tolerance_m;
+        // The passes run on dense copies (poses 24 B and links 32 B each, against 120 B and 56 B in the
+        // map's own records): a pass is one dependent chain of link updates, and the copies keep it in
+        // cache. Links are only ever appended, so the compact list grows with the map.
+        let RelaxScratch { poses, start, links } = &mut self.relax_scratch;
+        links.extend(self.links[links.len()..].iter().map(|l| RelaxLink {
+            from: l.from as u32,
+            to: l.to as u32,
+            dx_m: l.dx_m,
+            dy_m: l.dy_m,
+            dyaw_rad: l.dyaw_rad,
+        }));
+        poses.clear();
+        poses.extend(self.experiences.iter().map(|e| [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad]));
+        let mut moved = 0.0;
         for _ in 0..passes {
-            largest = 0.0f64;
-            for link in &self.links {
-                let from = self.experiences[link.from].pose;
-                let to = self.experiences[link.to].pose;
-                let (s, co) = from.yaw_rad.sin_cos();
-                let predicted_x = from.x_m + co * link.dx_m - s * link.dy_m;
-                let predicted_y = from.y_m + s * link.dx_m + co * link.dy_m;
-                let ex = (to.x_m - predicted_x) * c;
-                let ey = (to.y_m - predicted_y) * c;
-                let eyaw = wrap_angle_rad(to.yaw_rad - (from.yaw_rad + link.dyaw_rad)) * c;
-                largest = largest.max(ex.abs()).max(ey.abs()).max(eyaw.abs());
-                let f = &mut self.experiences[link.from].pose;
-                f.x_m += ex;
-                f.y_m += ey;
-                f.yaw_rad = wrap_angle_rad(f.yaw_rad + eyaw);
-                let t = &mut self.experiences[link.to].pose;
-                t.x_m -= ex;
-                t.y_m -= ey;
-                t.yaw_rad = wrap_angle_rad(t.yaw_rad - eyaw);
+            start.clone_from(poses);
+            for link in links.iter() {
+                let from = poses[link.from as usize];
+                let to = poses[link.to as usize];
+                let (s, co) = trig::sin_cos(from[2]);
+                let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
+                let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
+                let ex = (to[0] - predicted_x) * c;
+                let ey = (to[1] - predicted_y) * c;
+                let eyaw = wrap_angle_rad(to[2] - (from[2] + link.dyaw_rad)) * c;
+                let f = &mut poses[link.from as usize];
+                f[0] += ex;
+                f[1] += ey;
+                f[2] = wrap_angle_rad(f[2] + eyaw);
+                let t = &mut poses[link.to as usize];
+                t[0] -= ex;
+                t[1] -= ey;
+                t[2] = wrap_angle_rad(t[2] - eyaw);
             }
-            if largest < self.config.relaxation_tolerance_m {
+            // Converged when no experience moved by the tolerance over the whole pass. (A link's own
+            // error is no test: on a loop with inconsistent odometry it never vanishes, the corrections
+            // of an experience's links balance instead.)
+            moved = start.iter().zip(poses.iter()).fold(0.0f64, |m, (a, b)| {
+                let d = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).max(wrap_angle_rad(b[2] - a[2]).abs());
+                if d > m { d } else { m }
+            });
+            if moved < tolerance {
                 self.needs_relaxation = false;
                 break;
             }
         }
-        largest
+        for (e, p) in self.experiences.iter_mut().zip(poses.iter()) {
+            e.pose = Pose2 { x_m: p[0], y_m: p[1], yaw_rad: p[2] };
+        }
+        moved
     }
 
     /// Sum over all links of the squared position error the link sees (m²): zero on a consistent graph.
@@ -603,6 +653,68 @@ mod tests {
         assert!(before_links > 1.0);
         assert!(after_links < 0.05 * before_links, "link error {before_links} → {after_links}");
         assert!(after_rms < 0.5 * before_rms, "rms {before_rms} → {after_rms}");
+    }
+
+    /// OpenRatSLAM's pass written directly on the map's records: what the dense copies must reproduce.
+    fn reference_pass(m: &mut ExperienceMap) {
+        let c = m.config.correction;
+        for link in m.links.clone() {
+            let from = m.experiences[link.from].pose;
+            let to = m.experiences[link.to].pose;
+            let (s, co) = trig::sin_cos(from.yaw_rad);
+            let ex = (to.x_m - (from.x_m + co * link.dx_m - s * link.dy_m)) * c;
+            let ey = (to.y_m - (from.y_m + s * link.dx_m + co * link.dy_m)) * c;
+            let eyaw = wrap_angle_rad(to.yaw_rad - (from.yaw_rad + link.dyaw_rad)) * c;
+            let f = &mut m.experiences[link.from].pose;
+            (f.x_m, f.y_m, f.yaw_rad) = (f.x_m + ex, f.y_m + ey, wrap_angle_rad(f.yaw_rad + eyaw));
+            let t = &mut m.experiences[link.to].pose;
+            (t.x_m, t.y_m, t.yaw_rad) = (t.x_m - ex, t.y_m - ey, wrap_angle_rad(t.yaw_rad - eyaw));
+        }
+    }
+
+    #[test]
+    fn passes_on_dense_copies_equal_the_reference_pass_bit_for_bit() {
+        let (mut m, _) = drifting_square();
+        m.config.relaxation_tolerance_m = 0.0; // every pass runs, as in the reference
+        let mut reference = m.clone();
+        let poses = |m: &ExperienceMap| m.experiences().iter().map(|e| e.pose).collect::<Vec<_>>();
+        for round in 0..3 {
+            m.relax_passes(7);
+            for _ in 0..7 {
+                reference_pass(&mut reference);
+            }
+            assert_eq!(poses(&m), poses(&reference), "round {round}");
+            // A loop closed between calls: the dense link list must pick up the new link.
+            let last = m.experiences().len() - 1;
+            for map in [&mut m, &mut reference] {
+                map.integrate_odometry(0.3, 0.1, 0.05);
+                map.travel_to(last - 3 * (round + 1), 1e3 + round as f64, true);
+            }
+        }
+    }
+
+    #[test]
+    fn relaxation_stops_at_the_fixed_point_of_an_inconsistent_loop() {
+        let (mut m, _) = drifting_square();
+        let passes = 10_000;
+        let mut done = 0;
+        while m.needs_relaxation && done < passes {
+            m.relax_passes(1);
+            done += 1;
+        }
+        assert!(done < passes, "did not converge in {passes} passes");
+        // Converged although the links still disagree (the loop's odometry is inconsistent) ...
+        assert!(m.link_error_m2() > 1e-4, "{}", m.link_error_m2());
+        // ... and further passes barely move it: it is the fixed point.
+        let before: Vec<Pose2> = m.experiences().iter().map(|e| e.pose).collect();
+        m.needs_relaxation = true;
+        m.relax_passes(100);
+        let drift = before
+            .iter()
+            .zip(m.experiences())
+            .map(|(a, e)| (a.x_m - e.pose.x_m).hypot(a.y_m - e.pose.y_m))
+            .fold(0.0, f64::max);
+        assert!(drift < 20.0 * m.config.relaxation_tolerance_m, "moved {drift} m after convergence ({done} passes)");
     }
 
     #[test]

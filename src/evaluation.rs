@@ -28,7 +28,7 @@ pub struct SlamRun {
     /// Template image shape (rows, cols) and the first frame's template, for the report.
     pub template_shape: (usize, usize),
     pub example_template: Vec<f32>,
-    /// Wall time of the SLAM steps per frame, milliseconds.
+    /// CPU time of the SLAM steps per frame (the run's own thread), milliseconds.
     pub ms_per_frame: f64,
     /// The front-end the run used (for similarity plots).
     pub frontend: echoslam_slam::frontend::FrontEndConfig,
@@ -42,7 +42,7 @@ pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &m
     let mut slam = Slam::new(config, &dataset.header).with_context(|| format!("SLAM run '{name}'"))?;
     let mut estimates = Vec::with_capacity(dataset.frames.len());
     let mut timeline = crate::timeline::TimelineRecorder::new(dataset.frames.len());
-    let start = Instant::now();
+    let start = ThreadClock::now();
     for (k, frame) in dataset.frames.iter().enumerate() {
         let estimate = slam.step(frame).with_context(|| format!("SLAM run '{name}'"))?;
         timeline.observe(k, &slam, &estimate);
@@ -52,7 +52,7 @@ pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &m
         }
     }
     progress(dataset.frames.len());
-    let elapsed_s = start.elapsed().as_secs_f64();
+    let elapsed_s = start.elapsed_s();
     let templates = slam.views().len();
     let example_template = if templates > 0 { slam.views().template(0).to_vec() } else { Vec::new() };
     Ok(SlamRun {
@@ -68,6 +68,39 @@ pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &m
         frontend: config.frontend.clone(),
         timeline: timeline.finish(),
     })
+}
+
+/// CPU time of the calling thread (wall time where there is no per-thread clock): runs that share the
+/// cores report their own cost, not the time they waited for a core.
+struct ThreadClock {
+    start_s: f64,
+    wall: Instant,
+}
+
+impl ThreadClock {
+    fn now() -> Self {
+        Self { start_s: thread_cpu_s().unwrap_or(0.0), wall: Instant::now() }
+    }
+
+    fn elapsed_s(&self) -> f64 {
+        match thread_cpu_s() {
+            Some(now_s) => now_s - self.start_s,
+            None => self.wall.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+#[cfg(unix)]
+fn thread_cpu_s() -> Option<f64> {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) } == 0;
+    ok.then(|| t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64)
+}
+
+#[cfg(not(unix))]
+fn thread_cpu_s() -> Option<f64> {
+    None
 }
 
 fn template_shape(config: &SlamConfig, dataset: &Dataset, len: usize) -> (usize, usize) {
@@ -103,7 +136,7 @@ pub struct RunScores {
     pub templates: usize,
     /// Template sharing statistics (RadarSLAM Fig. 7B).
     pub template_sharing: Option<TemplateSharing>,
-    /// SLAM cost per frame, milliseconds (front-end + matching + pose cells + map).
+    /// SLAM cost per frame, CPU milliseconds (front-end + matching + pose cells + map).
     pub ms_per_frame: Option<f64>,
 }
 

@@ -9,7 +9,6 @@ use crate::run_file::RunFile;
 use echoslam_sensors::gpu::Backend;
 use anyhow::{Context, Result};
 use clap::Args;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -187,17 +186,25 @@ pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Res
 }
 
 /// Every SLAM run on the same dataset, in parallel (each run is itself deterministic), in input order.
+/// One thread per run rather than a pool of one per core: the operating system then shares the cores
+/// between all runs to the end, where a pool would leave a core idle while its last run finishes
+/// (three runs on two cores: 19.5 s instead of 24.5 s for the default job).
 pub fn run_all_slam(configs: &[(String, echoslam_slam::pipeline::SlamConfig)], dataset: &echoslam_slam::Dataset) -> Result<Vec<SlamRun>> {
     let bars = indicatif::MultiProgress::new();
-    configs
-        .par_iter()
-        .map(|(name, config)| {
-            let bar = bars.add(output::progress_bar(dataset.frames.len() as u64, name));
-            let run = evaluation::run_slam(name, config, dataset, &mut |k| bar.set_position(k as u64));
-            bar.finish_and_clear();
-            run
-        })
-        .collect()
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = configs
+            .iter()
+            .map(|(name, config)| {
+                let bar = bars.add(output::progress_bar(dataset.frames.len() as u64, name));
+                scope.spawn(move || {
+                    let run = evaluation::run_slam(name, config, dataset, &mut |k| bar.set_position(k as u64));
+                    bar.finish_and_clear();
+                    run
+                })
+            })
+            .collect();
+        workers.into_iter().map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect()
+    })
 }
 
 #[cfg(feature = "rerun")]

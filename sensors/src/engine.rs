@@ -216,6 +216,14 @@ impl EchoEngine {
         self.render_paths_with_transfer(paths, pulse_index, |path, _f_hz, out| table.fill(path, out))
     }
 
+    /// Builds what rendering in `world` needs once (the tracer's preparation of the world, the
+    /// band-transfer tables), so that the clones of this engine made afterwards share it.
+    pub fn prepare_for(&mut self, world: &World) -> Result<(), SensorError> {
+        self.tracer.warm(world)?;
+        self.band_transfer(world);
+        Ok(())
+    }
+
     /// The path-transfer tables of `world` at all pulses' band centres (in [`EchoEngine::gather`]'s
     /// order), rebuilt when the world's materials change.
     fn band_transfer(&mut self, world: &World) -> std::sync::Arc<BandTransfer> {

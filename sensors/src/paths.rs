@@ -398,17 +398,28 @@ impl PathTracer {
         receivers: &[Pose],
         speed_m_s: f64,
     ) -> Result<Paths, TraceError> {
-        let prepared = match self.cached() {
-            Some(p) if p.matches(world) => p,
+        let prepared = self.prepared_for(world)?;
+        self.trace_prepared(&prepared, world, emitter, receivers, speed_m_s)
+    }
+
+    /// Prepares `world` now and keeps it, so that the clones of this tracer made afterwards (one per
+    /// rendering thread) share the preparation instead of each building its own.
+    pub fn warm(&self, world: &World) -> Result<(), TraceError> {
+        self.prepared_for(world).map(|_| ())
+    }
+
+    /// The cached preparation of `world`, made (and cached) when there is none for it.
+    fn prepared_for(&self, world: &World) -> Result<Arc<PreparedWorld>, TraceError> {
+        match self.cached() {
+            Some(p) if p.matches(world) => Ok(p),
             _ => {
                 let p = Arc::new(self.prepare(world)?);
                 if let Ok(mut c) = self.cache.lock() {
                     *c = Some(p.clone());
                 }
-                p
+                Ok(p)
             }
-        };
-        self.trace_prepared(&prepared, world, emitter, receivers, speed_m_s)
+        }
     }
 
     /// Traces with an explicit preparation of `world` (made by [`PathTracer::prepare`]).

@@ -417,8 +417,14 @@ pub fn run_scenario_on(
     )?;
     let drift = DriftModel::new(&scenario.drift, scenario.seed)?;
 
-    let sensors: Vec<SensorRuntime> =
+    let mut sensors: Vec<SensorRuntime> =
         (0..scenario.sensors.len()).map(|i| build_sensor(scenario, i, robot)).collect::<Result<_, _>>()?;
+    // Prepared once here, the world's BVH and transfer tables are shared by every worker's engine clone.
+    for s in &mut sensors {
+        s.engine
+            .prepare_for(world)
+            .map_err(|e| SimError::Render { frame: 0, sensor: s.name.clone(), message: e.to_string() })?;
+    }
     let (gpu, render_backend) = gpu_renderers(&sensors, backend)?;
     let mut mounts: Vec<String> = Vec::new();
     for s in &sensors {

@@ -128,7 +128,7 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
 }
 
 /// Relaxation passes per step of the default runs (OpenRatSLAM's dataset configs use 20–100; passes stop
-/// early once the map is consistent). An office lap is ~700 experiences long, and each pass moves a
+/// early once a pass no longer moves the map, which skips a third of them on the default run). An office lap is ~700 experiences long, and each pass moves a
 /// loop's correction only part of the way round it: with 10 passes the map of a 600 m run is still far
 /// from relaxed when it is evaluated (mean error ÷ odometry's, final map, seed 1: spectrogram 0.14 → 0.12,
 /// raw waveform 0.85 → 0.47, cochleogram 0.56 → 0.35 with 100 passes).

@@ -81,14 +81,11 @@ pub fn run(args: SlamArgs) -> Result<()> {
             .collect::<Result<_>>()?
     };
     output::create_dir(&args.out)?;
-    let mut runs: Vec<SlamRun> = Vec::new();
-    for (name, config) in &configs {
-        let bar = output::progress_bar(dataset.frames.len() as u64, &format!("slam {name}"));
-        let run = evaluation::run_slam(name, config, &dataset, &mut |k| bar.set_position(k as u64))?;
-        bar.finish();
-        output::write_slam_run(&args.out, &run)?;
-        output::write_tum(&args.out.join(format!("slam_{name}_map.tum")), &evaluation::map_trajectory(&run))?;
-        runs.push(run);
+    // Several configurations run side by side, as in `echoslam run`; each run is deterministic alone.
+    let runs: Vec<SlamRun> = crate::commands::run::run_all_slam(&configs, &dataset)?;
+    for run in &runs {
+        output::write_slam_run(&args.out, run)?;
+        output::write_tum(&args.out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;
     }
     output::write_tum(&args.out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
     if dataset.frames.iter().all(|f| f.ground_truth.is_some()) && dataset.frames.len() >= 2 {

@@ -663,6 +663,23 @@ fn config_validates_and_round_trips() {
 }
 
 #[test]
+fn clones_of_a_warmed_tracer_share_its_preparation() {
+    // The runner warms each sensor's tracer once and then clones one engine per rendering worker: the
+    // clones must reuse that preparation, not build the world's hierarchy again.
+    let world = World::bundled("office").expect("bundled office");
+    let cold = tracer(PathTracerConfig::default());
+    assert!(cold.clone().cached().is_none());
+    cold.warm(&world).expect("warm");
+    let prepared = cold.cached().expect("prepared after warm");
+    let copy = cold.clone();
+    assert!(Arc::ptr_eq(&prepared, &copy.cached().expect("shared")));
+    // Tracing with the clone keeps using it.
+    let pose = Pose::from_position_yaw([5.0, 6.5, 0.45], 0.0);
+    copy.try_trace(&world, &pose, &[pose], C_SOUND).expect("trace");
+    assert!(Arc::ptr_eq(&prepared, &copy.cached().expect("still shared")));
+}
+
+#[test]
 fn one_traversal_per_crossing_chain_gives_the_paths_of_one_cast_per_crossing() {
     // Radar in the bundled office: transmission branches at every drywall, the case the chained
     // traversal serves. The same paths, to the bit, as casting each crossing on its own.

@@ -63,7 +63,7 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
         row(run_name, scores);
     }
     md.push_str("\n## Place recognition, loop closures and templates\n\n");
-    md.push_str("| run | templates | experiences | single-experience templates | precision | recall | closures accepted | correct | wrong | rejected | ms / frame |\n");
+    md.push_str("| run | templates | experiences | single-experience templates | precision | recall | closures accepted | correct | wrong | rejected | CPU ms / frame |\n");
     md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (run_name, s) in &metrics.slam {
         let pr = s.place_recognition.as_ref();

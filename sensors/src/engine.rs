@@ -72,6 +72,10 @@ pub struct EchoEngine {
     band_factors: Vec<Vec<f64>>,
     /// One per pulse.
     synthesizers: Vec<Synthesizer>,
+    /// Every pulse's band centres in one list (Hz), so that each path's transfer is evaluated once, and
+    /// where each pulse's part of it starts.
+    all_band_centres_hz: Vec<f64>,
+    band_offsets: Vec<usize>,
     channels: Vec<Channel>,
     labels: Vec<String>,
     centres_hz: Vec<f64>,
@@ -145,6 +149,15 @@ impl EchoEngine {
                     .collect()
             })
             .collect();
+        let band_offsets = synthesizers
+            .iter()
+            .scan(0, |start, s| {
+                let offset = *start;
+                *start += s.band_centres_hz().len();
+                Some(offset)
+            })
+            .collect();
+        let all_band_centres_hz = synthesizers.iter().flat_map(|s| s.band_centres_hz().iter().copied()).collect();
         Ok(EchoEngine {
             config: config.clone(),
             tracer,
@@ -154,6 +167,8 @@ impl EchoEngine {
             receivers: receiver_bands,
             band_factors,
             synthesizers,
+            all_band_centres_hz,
+            band_offsets,
             channels,
             labels,
             centres_hz,
@@ -227,11 +242,11 @@ impl EchoEngine {
     /// The path-transfer tables of `world` at all pulses' band centres (in [`EchoEngine::gather`]'s
     /// order), rebuilt when the world's materials change.
     fn band_transfer(&mut self, world: &World) -> std::sync::Arc<BandTransfer> {
-        let centres: Vec<f64> = self.synthesizers.iter().flat_map(|s| s.band_centres_hz().iter().copied()).collect();
+        let centres = &self.all_band_centres_hz;
         match &self.band_transfer {
-            Some(t) if t.matches(world, &self.config.medium, self.wave, &centres) => t.clone(),
+            Some(t) if t.matches(world, &self.config.medium, self.wave, centres) => t.clone(),
             _ => {
-                let t = std::sync::Arc::new(BandTransfer::new(world, &self.config.medium, self.wave, &centres));
+                let t = std::sync::Arc::new(BandTransfer::new(world, &self.config.medium, self.wave, centres));
                 self.band_transfer = Some(t.clone());
                 t
             }
@@ -287,13 +302,7 @@ impl EchoEngine {
             g.clear();
         }
         let n_receivers = self.config.receivers.len();
-        // All pulses' band centres in one list so each path's transfer is prepared once.
-        let mut all_centres = Vec::new();
-        let mut offsets = Vec::with_capacity(self.synthesizers.len());
-        for s in &self.synthesizers {
-            offsets.push(all_centres.len());
-            all_centres.extend_from_slice(s.band_centres_hz());
-        }
+        let (all_centres, offsets) = (&self.all_band_centres_hz, &self.band_offsets);
         let mut band_transfer = vec![Complex64::new(0.0, 0.0); all_centres.len()];
         let max_bands = self.synthesizers.iter().map(|s| s.bands()).max().unwrap_or(0);
         let mut tx = vec![Complex64::new(0.0, 0.0); max_bands];
@@ -315,7 +324,7 @@ impl EchoEngine {
             if !in_any {
                 continue;
             }
-            transfer(path, &all_centres, &mut band_transfer);
+            transfer(path, all_centres, &mut band_transfer);
             for (pulse, synth) in self.synthesizers.iter().enumerate() {
                 let (lo, hi) = synth.delay_range_s();
                 if path.delay_s < lo || path.delay_s > hi {

@@ -423,7 +423,7 @@ pub fn run_scenario_on(
     for s in &mut sensors {
         s.engine
             .prepare_for(world)
-            .map_err(|e| SimError::Render { frame: 0, sensor: s.name.clone(), message: e.to_string() })?;
+            .map_err(|e| SimError::Sensor { sensor: s.name.clone(), message: e.to_string() })?;
     }
     let (gpu, render_backend) = gpu_renderers(&sensors, backend)?;
     let mut mounts: Vec<String> = Vec::new();

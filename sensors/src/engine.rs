@@ -208,10 +208,25 @@ impl EchoEngine {
         receivers: &[Pose],
         pulse_index: u64,
     ) -> Result<(Echo, Paths), SensorError> {
-        self.check_receiver_count(receivers.len())?;
-        let paths = self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?;
+        let paths = self.trace(world, emitter, receivers)?;
         let echo = self.render_paths(&paths, world, pulse_index)?;
         Ok((echo, paths))
+    }
+
+    /// The paths from `emitter` to `receivers` (one pose per configured receiver) in `world`: the first
+    /// half of [`EchoEngine::render`], for renders that share one trace ([`EchoEngine::traces_like`]).
+    pub fn trace(&self, world: &World, emitter: &Pose, receivers: &[Pose]) -> Result<Paths, SensorError> {
+        self.check_receiver_count(receivers.len())?;
+        Ok(self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?)
+    }
+
+    /// Whether `other` traces the same paths as this engine from the same poses (same tracer settings,
+    /// wave speed and receiver count): the trace does not depend on patterns, pinnae, pulses or noise, so
+    /// sensors that differ only in those can render from one trace.
+    pub fn traces_like(&self, other: &EchoEngine) -> bool {
+        self.config.paths == other.config.paths
+            && self.speed_m_s.to_bits() == other.speed_m_s.to_bits()
+            && self.config.receivers.len() == other.config.receivers.len()
     }
 
     fn check_receiver_count(&self, got: usize) -> Result<(), SensorError> {

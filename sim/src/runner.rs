@@ -12,7 +12,8 @@ use std::sync::mpsc::{Receiver, SyncSender};
 
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, SensorError};
+use echoslam_sensors::paths::Paths;
 use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_sensors::Pose;
 use echoslam_slam::{Dataset, DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, SensorInfo};
@@ -168,6 +169,12 @@ struct SensorRuntime {
     info: SensorInfo,
 }
 
+/// The noise seed of sensor `index` of a scenario seeded with `scenario_seed`, unless its overrides set one:
+/// every sensor's noise follows the scenario seed, distinct per sensor.
+pub fn sensor_noise_seed(scenario_seed: u64, index: usize) -> u64 {
+    scenario_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index as u64 + 1)
+}
+
 /// Builds sensor `i` of the scenario: preset, overrides, mounts (checked against the robot), seed.
 fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<SensorRuntime, SimError> {
     let spec = &scenario.sensors[i];
@@ -192,8 +199,7 @@ fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<Sen
     };
     config.name = name.clone();
     if !spec.overrides.contains_key("seed") {
-        // Every sensor's noise follows the scenario seed, distinct per sensor.
-        config.seed = scenario.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64 + 1);
+        config.seed = sensor_noise_seed(scenario.seed, i);
     }
     if !spec.emitter_mount.is_empty() {
         config.emitter.mount = spec.emitter_mount.clone();
@@ -439,6 +445,15 @@ pub fn run_scenario_on(
         .iter()
         .map(|s| (mount_index(&s.emitter_mount), s.receiver_mounts.iter().map(|m| mount_index(m)).collect()))
         .collect();
+    // Sensors that trace alike from the same mounts (e.g. one radar with several antennas) share one trace
+    // per frame: each renders from the paths of the first of them.
+    let trace_from: Vec<usize> = (0..sensors.len())
+        .map(|i| {
+            (0..i)
+                .find(|&j| sensor_mounts[j] == sensor_mounts[i] && sensors[j].engine.traces_like(&sensors[i].engine))
+                .unwrap_or(i)
+        })
+        .collect();
 
     let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
     header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
@@ -471,10 +486,10 @@ pub fn run_scenario_on(
                 progress(p);
             }
             if batch.len() >= RENDER_BATCH {
-                render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts)?;
+                render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &trace_from)?;
             }
         }
-        render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts)?;
+        render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &trace_from)?;
         Ok(sink)
     };
 
@@ -726,6 +741,7 @@ fn render_and_write(
     sensors: &[SensorRuntime],
     gpu: Option<&[BatchRenderer]>,
     sensor_mounts: &[(usize, Vec<usize>)],
+    trace_from: &[usize],
 ) -> Result<(), SimError> {
     if pending.is_empty() {
         return Ok(());
@@ -741,11 +757,20 @@ fn render_and_write(
                 || sensors.iter().map(|s| s.engine.clone()).collect::<Vec<_>>(),
                 |engines, p| {
                     let mut blocks = Vec::with_capacity(engines.len());
-                    for ((engine, s), (emitter, receivers)) in engines.iter_mut().zip(sensors).zip(sensor_mounts) {
-                        let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
-                        let echo = engine.render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(|e| {
-                            SimError::Render { frame: p.frame.index, sensor: s.name.clone(), message: e.to_string() }
-                        })?;
+                    let mut traced: Vec<Option<Paths>> = vec![None; engines.len()];
+                    for (i, (s, (emitter, receivers))) in sensors.iter().zip(sensor_mounts).enumerate() {
+                        let failed = |e: SensorError| SimError::Render {
+                            frame: p.frame.index,
+                            sensor: s.name.clone(),
+                            message: e.to_string(),
+                        };
+                        let from = trace_from[i];
+                        if traced[from].is_none() {
+                            let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
+                            traced[from] = Some(engines[i].trace(world, &p.mounts[*emitter], &rx).map_err(failed)?);
+                        }
+                        let paths = traced[from].as_ref().expect("traced above");
+                        let echo = engines[i].render_paths(paths, world, p.frame.index).map_err(failed)?;
                         blocks.push(echo_block(&echo, s, p.frame.index)?);
                     }
                     Ok(blocks)
@@ -1224,6 +1249,41 @@ mod office_tests {
             );
             assert!(r.distance_m > 2.0, "{name}: the robot barely moved ({} m)", r.distance_m);
             assert!(r.min_clearance_m >= 0.0, "{name}: touched a wall");
+        }
+    }
+
+    /// Sensors that differ only in their antennas share each frame's trace, and each renders exactly what
+    /// it renders alone; a sensor with other receivers (the monaural sonar) traces for itself.
+    #[test]
+    fn sensors_sharing_a_trace_render_what_they_render_alone() {
+        let mut s = Scenario::bundled("office").expect("office");
+        s.stop = StopConfig { duration_s: Some(3.0), ..StopConfig::default() };
+        let presets = ["x2-radar", "x2-radar-doughnut", "batslam-sonar", "batslam-sonar-monaural", "batslam-sonar-isotropic-ears"];
+        // A lower order keeps the test quick; the seed is stated, as the sensors' indices differ below.
+        let spec = |preset: &str| crate::scenario::SensorSpec {
+            preset: preset.into(),
+            overrides: toml::from_str("seed = 5\npaths = { max_order = 2 }\nrange_window = { max_m = 5.0 }").expect("toml"),
+            ..Default::default()
+        };
+        s.sensors = presets.iter().map(|p| spec(p)).collect();
+        let world = load_world(&s).expect("world");
+        let robot = load_robot(&s).expect("robot");
+        let sensors: Vec<SensorRuntime> = (0..s.sensors.len()).map(|i| build_sensor(&s, i, &robot).expect("sensor")).collect();
+        let (radar, doughnut, sonar, monaural) = (&sensors[0].engine, &sensors[1].engine, &sensors[2].engine, &sensors[3].engine);
+        assert!(radar.traces_like(doughnut) && sonar.traces_like(&sensors[4].engine));
+        assert!(!radar.traces_like(sonar) && !sonar.traces_like(monaural));
+        let together = run_scenario_in(&s, &world, &robot, None, &mut |_| {}).expect("run").dataset.expect("dataset");
+        assert!(together.frames.len() >= 5, "{} frames", together.frames.len());
+        for (i, preset) in presets.iter().enumerate() {
+            let mut alone_scenario = s.clone();
+            alone_scenario.sensors = vec![spec(preset)];
+            let alone = run_scenario_in(&alone_scenario, &world, &robot, None, &mut |_| {}).expect("run").dataset.expect("dataset");
+            assert_eq!(alone.frames.len(), together.frames.len());
+            for (a, t) in alone.frames.iter().zip(&together.frames) {
+                assert!(a.echoes[0].data.iter().any(|v| *v != 0.0), "{preset}: frame {} silent", a.index);
+                let bits = |b: &EchoBlock| b.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert!(bits(&a.echoes[0]) == bits(&t.echoes[i]), "{preset}: frame {} differs", a.index);
+            }
         }
     }
 

@@ -83,6 +83,38 @@ fn short_run_writes_every_result_and_a_readable_recording() {
     }
 }
 
+/// The antenna sweep renders every pattern in one simulation, yet each row is what a run of that pattern
+/// alone gives: its job file, run on its own, reproduces the row's SLAM errors exactly.
+#[test]
+fn antenna_sweep_rows_equal_runs_of_their_job_files() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 3.0")).unwrap();
+    let patterns = "x2-radar-isotropic,x2-radar-doughnut,batslam-sonar-monaural";
+    let o = echoslam(&["sweep", "antenna", "short.toml", "--patterns", patterns, "--out", "sweep", "--jobs", "jobs"], dir.path());
+    assert!(o.status.success(), "sweep failed: {}", stderr(&o));
+    let sweep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("sweep/sweep.json")).unwrap()).unwrap();
+    let rows = sweep["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 3);
+    for (row, pattern) in rows.iter().zip(["x2-radar-isotropic", "x2-radar-doughnut", "batslam-sonar-monaural"]) {
+        assert_eq!(row["setting"], pattern);
+        let job = format!("jobs/antenna-{pattern}.toml");
+        let out = format!("run-{pattern}");
+        let o = echoslam(&["run", &job, "--out", &out, "--no-rrd"], dir.path());
+        assert!(o.status.success(), "run of {job} failed: {}", stderr(&o));
+        let metrics: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join(&out).join("metrics.json")).unwrap()).unwrap();
+        let runs = metrics["metrics"]["slam"].as_array().expect("slam runs");
+        let swept = row["slam"].as_array().expect("row runs");
+        assert_eq!(runs.len(), swept.len(), "{pattern}: front-ends");
+        for (run, s) in runs.iter().zip(swept) {
+            assert_eq!(run[0], s[0], "{pattern}: run names");
+            assert_eq!(run[1]["trajectory"]["mean_position_error_m"], s[1], "{pattern} {}: SLAM error", s[0]);
+            let share = &run[1]["template_sharing"]["single_experience_share"];
+            assert!(share.is_number() && *share == s[5], "{pattern} {}: template sharing {share} against {}", s[0], s[5]);
+        }
+    }
+}
+
 #[test]
 fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     let dir = tempfile::tempdir().unwrap();

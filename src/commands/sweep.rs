@@ -2,8 +2,8 @@
 //! - `sweep drift`: one simulated dataset, drift re-applied at each bias level and seed (no
 //!   re-simulation), SLAM on each → error against drift and the level where SLAM stops beating odometry
 //!   by 2×;
-//! - `sweep antenna`: the same route re-rendered with each sensor preset (antenna / ERTF) → template
-//!   sharing, place recognition and SLAM error per pattern.
+//! - `sweep antenna`: the same route rendered with each sensor preset (antenna / ERTF) in one simulation,
+//!   the same noise seed for all → template sharing, place recognition and SLAM error per pattern.
 //! `--jobs DIR` also writes one scenario file per run, for a batch engine (`echoslam run JOBFILE`).
 
 use crate::evaluation::{self, Metrics};
@@ -213,37 +213,62 @@ fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
 
 fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
     let base = RunFile::load(&args.scenario)?;
-    for p in &args.patterns {
+    for (i, p) in args.patterns.iter().enumerate() {
         if echoslam_sensors::config::SensorConfig::preset(p).is_none() {
             bail!("--patterns: unknown preset {p} (known: {})", echoslam_sensors::config::SensorConfig::preset_names().join(", "));
+        }
+        if args.patterns[..i].contains(p) {
+            bail!("--patterns: {p} is listed twice");
         }
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("sweep-antenna-{}", base.name)));
     output::create_dir(&out)?;
+    // Every pattern gets the same noise seed (common random numbers: the rows differ by the pattern alone):
+    // the seed a one-sensor run of the scenario derives, to 63 bits so that a scenario file can state it.
+    let noise_seed = (echoslam_sim::runner::sensor_noise_seed(base.scenario.seed, 0) >> 1) as i64;
+    let sensor_table = |p: &str| {
+        let mut overrides = toml::Table::new();
+        overrides.insert("seed".into(), toml::Value::Integer(noise_seed));
+        let mut sensor = toml::Table::new();
+        sensor.insert("preset".into(), toml::Value::String(p.to_string()));
+        sensor.insert("overrides".into(), toml::Value::Table(overrides));
+        sensor
+    };
+    let spec = |p: &str| -> Result<echoslam_sim::scenario::SensorSpec> {
+        Ok(toml::Value::Table(sensor_table(p)).try_into()?)
+    };
     if let Some(dir) = &args.jobs {
         for p in &args.patterns {
             write_job(dir, &format!("antenna-{p}.toml"), &base, |t| {
-                let mut sensor = toml::Table::new();
-                sensor.insert("preset".into(), toml::Value::String(p.clone()));
-                t.insert("sensors".into(), toml::Value::Array(vec![toml::Value::Table(sensor)]));
+                t.insert("sensors".into(), toml::Value::Array(vec![toml::Value::Table(sensor_table(p))]));
             })?;
         }
     }
+    // One simulation carries every pattern as a sensor of its own: the robot drives once, and the patterns
+    // of one sensor (the same mounts and tracer settings) render each frame from one trace. Each pattern's
+    // echoes are those of a run with that sensor alone, bit for bit.
+    let mut scenario = base.scenario.clone();
+    scenario.sensors = args.patterns.iter().map(|p| spec(p)).collect::<Result<_>>()?;
+    let world = echoslam_sim::runner::load_world(&scenario)?;
+    let robot = echoslam_sim::runner::load_robot(&scenario)?;
+    let bar = output::progress_bar(1000, "simulate");
+    let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |p| {
+        bar.set_position((p.fraction * 1000.0) as u64);
+    })
+    .with_context(|| format!("simulating {} with every pattern", base.name))?;
+    bar.finish_and_clear();
+    let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
     let bar = output::progress_bar(args.patterns.len() as u64, "antenna sweep");
     let rows: Vec<SweepRow> = args
         .patterns
         .par_iter()
         .map(|pattern| -> Result<SweepRow> {
-            let mut scenario = base.scenario.clone();
-            scenario.sensors = vec![echoslam_sim::scenario::SensorSpec { preset: pattern.clone(), ..Default::default() }];
-            let slam = default_slam_runs(&scenario)?;
-            let world = echoslam_sim::runner::load_world(&scenario)?;
-            let robot = echoslam_sim::runner::load_robot(&scenario)?;
-            let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |_| {})
-                .with_context(|| format!("pattern {pattern}"))?;
-            let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
+            // The pattern's SLAM runs read its sensor alone, by name.
+            let mut alone = base.scenario.clone();
+            alone.sensors = vec![spec(pattern)?];
+            let slam = default_slam_runs(&alone)?;
             let runs = slam.iter().map(|(name, config)| evaluation::run_slam(name, config, &dataset, &mut |_| {})).collect::<Result<Vec<_>>>()?;
-            let metrics = evaluation::evaluate(&dataset, &runs)?;
+            let metrics = evaluation::evaluate(&dataset, &runs).with_context(|| format!("pattern {pattern}"))?;
             bar.inc(1);
             Ok(row(pattern.clone(), scenario.seed, &metrics))
         })

@@ -7,6 +7,7 @@ use echoslam_slam::eval::{
     self, LoopLink, LoopLinkEvalConfig, LoopLinkStats, PlaceRecognitionConfig, PlaceRecognitionStats,
     StampedPose2, TemplateSharing, TrajectoryErrors, TrajectoryEvalConfig,
 };
+use echoslam_slam::frontend::{FrontEnd, Template};
 use echoslam_slam::pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};
 use echoslam_slam::{Dataset, Pose2};
 use serde::Serialize;
@@ -39,12 +40,50 @@ pub struct SlamRun {
 
 /// Runs `config` over every frame of `dataset`, calling `progress(frames done)` as it goes.
 pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &mut dyn FnMut(usize)) -> Result<SlamRun> {
+    run_slam_with(name, config, dataset, None, progress)
+}
+
+/// The front-end's template of every frame of `dataset` under `config`, in frame order: what [`run_slam`]
+/// computes on its way. Runs on datasets that differ only in odometry (a drift sweep's) share them through
+/// [`run_slam_on_templates`] instead of each computing them again.
+pub fn frame_templates(name: &str, config: &SlamConfig, dataset: &Dataset) -> Result<Vec<Template>> {
+    let context = || format!("SLAM run '{name}'");
+    let mut frontend = FrontEnd::new(&config.frontend, &dataset.header).with_context(context)?;
+    dataset.frames.iter().map(|frame| frontend.template(frame).with_context(context)).collect()
+}
+
+/// [`run_slam`] with the templates given (from [`frame_templates`] on a dataset with the same echoes, one
+/// per frame): the same run, bit for bit, without the front-end's cost. `ms_per_frame` then excludes it.
+pub fn run_slam_on_templates(
+    name: &str,
+    config: &SlamConfig,
+    dataset: &Dataset,
+    templates: &[Template],
+    progress: &mut dyn FnMut(usize),
+) -> Result<SlamRun> {
+    if templates.len() != dataset.frames.len() {
+        bail!("SLAM run '{name}': {} templates for {} frames", templates.len(), dataset.frames.len());
+    }
+    run_slam_with(name, config, dataset, Some(templates), progress)
+}
+
+fn run_slam_with(
+    name: &str,
+    config: &SlamConfig,
+    dataset: &Dataset,
+    templates: Option<&[Template]>,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SlamRun> {
     let mut slam = Slam::new(config, &dataset.header).with_context(|| format!("SLAM run '{name}'"))?;
     let mut estimates = Vec::with_capacity(dataset.frames.len());
     let mut timeline = crate::timeline::TimelineRecorder::new(dataset.frames.len());
     let start = ThreadClock::now();
     for (k, frame) in dataset.frames.iter().enumerate() {
-        let estimate = slam.step(frame).with_context(|| format!("SLAM run '{name}'"))?;
+        let estimate = match templates {
+            Some(t) => slam.step_with_template(frame, &t[k]),
+            None => slam.step(frame),
+        };
+        let estimate = estimate.with_context(|| format!("SLAM run '{name}'"))?;
         timeline.observe(k, &slam, &estimate);
         estimates.push(estimate);
         if k % 16 == 0 {

@@ -115,6 +115,37 @@ fn antenna_sweep_rows_equal_runs_of_their_job_files() {
     }
 }
 
+/// The drift sweep's runs read templates made once, yet a row is what a run of its job file gives: the
+/// job with the scenario's own seed re-simulates with that bias, and its SLAM errors equal the row's.
+#[test]
+fn drift_sweep_rows_equal_runs_of_their_job_files() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 4.0")).unwrap();
+    let o = echoslam(&["sweep", "drift", "short.toml", "--bias", "0,2", "--seeds", "1", "--out", "sweep", "--jobs", "jobs"], dir.path());
+    assert!(o.status.success(), "sweep failed: {}", stderr(&o));
+    let sweep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("sweep/sweep.json")).unwrap()).unwrap();
+    let rows = sweep["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    for (row, b) in rows.iter().zip(["0", "2"]) {
+        assert_eq!(row["setting"], b);
+        let (job, out) = (format!("jobs/drift-b{b}-seed0.toml"), format!("run-b{b}"));
+        let o = echoslam(&["run", &job, "--out", &out, "--no-rrd"], dir.path());
+        assert!(o.status.success(), "run of {job} failed: {}", stderr(&o));
+        let metrics: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join(&out).join("metrics.json")).unwrap()).unwrap();
+        assert_eq!(metrics["metrics"]["odometry"]["trajectory"]["mean_position_error_m"], row["odometry_mean_error_m"], "b = {b}: odometry");
+        let runs = metrics["metrics"]["slam"].as_array().expect("slam runs");
+        let swept = row["slam"].as_array().expect("row runs");
+        assert_eq!(runs.len(), swept.len());
+        for (run, s) in runs.iter().zip(swept) {
+            assert_eq!(run[1]["trajectory"]["mean_position_error_m"], s[1], "b = {b} {}: SLAM error", s[0]);
+            assert_eq!(run[1]["template_sharing"]["single_experience_share"], s[5], "b = {b} {}: template sharing", s[0]);
+        }
+    }
+    // The two levels drift differently.
+    assert_ne!(rows[0]["odometry_mean_error_m"], rows[1]["odometry_mean_error_m"]);
+}
+
 #[test]
 fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     let dir = tempfile::tempdir().unwrap();

@@ -1,7 +1,7 @@
 //! Studies over independent runs, in parallel and reproducible:
 //! - `sweep drift`: one simulated dataset, drift re-applied at each bias level and seed (no
-//!   re-simulation), SLAM on each → error against drift and the level where SLAM stops beating odometry
-//!   by 2×;
+//!   re-simulation), SLAM on each from templates made once (drift leaves the echoes as they are) → error
+//!   against drift and the level where SLAM stops beating odometry by 2×;
 //! - `sweep antenna`: the same route rendered with each sensor preset (antenna / ERTF) in one simulation,
 //!   the same noise seed for all → template sharing, place recognition and SLAM error per pattern.
 //! `--jobs DIR` also writes one scenario file per run, for a batch engine (`echoslam run JOBFILE`).
@@ -144,6 +144,12 @@ fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
             })?;
         }
     }
+    // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once.
+    let templates: Vec<Vec<echoslam_slam::frontend::Template>> = run_file
+        .slam
+        .par_iter()
+        .map(|(name, config)| evaluation::frame_templates(name, config, &dataset))
+        .collect::<Result<_>>()?;
     let bar = output::progress_bar(jobs.len() as u64, "drift sweep");
     let rows: Vec<SweepRow> = jobs
         .par_iter()
@@ -154,7 +160,8 @@ fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
             let runs = run_file
                 .slam
                 .iter()
-                .map(|(name, config)| evaluation::run_slam(name, config, &drifted, &mut |_| {}))
+                .zip(&templates)
+                .map(|((name, config), t)| evaluation::run_slam_on_templates(name, config, &drifted, t, &mut |_| {}))
                 .collect::<Result<Vec<_>>>()?;
             let metrics = evaluation::evaluate(&drifted, &runs)?;
             bar.inc(1);

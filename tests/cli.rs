@@ -83,22 +83,24 @@ fn short_run_writes_every_result_and_a_readable_recording() {
     }
 }
 
-/// The antenna sweep renders every pattern in one simulation, yet each row is what a run of that pattern
-/// alone gives: its job file, run on its own, reproduces the row's SLAM errors exactly.
+/// The antenna sweep renders every pattern in one simulation per seed, yet each row is what a run of that
+/// pattern alone gives: its job file, run on its own, reproduces the row's SLAM errors exactly.
 #[test]
 fn antenna_sweep_rows_equal_runs_of_their_job_files() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 3.0")).unwrap();
-    let patterns = "x2-radar-isotropic,x2-radar-doughnut,batslam-sonar-monaural";
-    let o = echoslam(&["sweep", "antenna", "short.toml", "--patterns", patterns, "--out", "sweep", "--jobs", "jobs"], dir.path());
+    let patterns = ["x2-radar-isotropic", "x2-radar-doughnut", "batslam-sonar-monaural"];
+    let o = echoslam(&["sweep", "antenna", "short.toml", "--patterns", &patterns.join(","), "--seeds", "2", "--out", "sweep", "--jobs", "jobs"], dir.path());
     assert!(o.status.success(), "sweep failed: {}", stderr(&o));
     let sweep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("sweep/sweep.json")).unwrap()).unwrap();
     let rows = sweep["rows"].as_array().expect("rows");
-    assert_eq!(rows.len(), 3);
-    for (row, pattern) in rows.iter().zip(["x2-radar-isotropic", "x2-radar-doughnut", "batslam-sonar-monaural"]) {
+    assert_eq!(rows.len(), 6, "three patterns, two seeds");
+    for (i, row) in rows.iter().enumerate() {
+        let (seed, pattern) = (i / 3, patterns[i % 3]);
         assert_eq!(row["setting"], pattern);
-        let job = format!("jobs/antenna-{pattern}.toml");
-        let out = format!("run-{pattern}");
+        assert_eq!(row["seed"], 3 + seed as u64, "the scenario's seed, then the next");
+        let job = format!("jobs/antenna-{pattern}-seed{seed}.toml");
+        let out = format!("run-{pattern}-{seed}");
         let o = echoslam(&["run", &job, "--out", &out, "--no-rrd"], dir.path());
         assert!(o.status.success(), "run of {job} failed: {}", stderr(&o));
         let metrics: serde_json::Value =
@@ -108,11 +110,15 @@ fn antenna_sweep_rows_equal_runs_of_their_job_files() {
         assert_eq!(runs.len(), swept.len(), "{pattern}: front-ends");
         for (run, s) in runs.iter().zip(swept) {
             assert_eq!(run[0], s[0], "{pattern}: run names");
-            assert_eq!(run[1]["trajectory"]["mean_position_error_m"], s[1], "{pattern} {}: SLAM error", s[0]);
+            assert_eq!(run[1]["trajectory"]["mean_position_error_m"], s[1], "{job} {}: SLAM error", s[0]);
             let share = &run[1]["template_sharing"]["single_experience_share"];
-            assert!(share.is_number() && *share == s[5], "{pattern} {}: template sharing {share} against {}", s[0], s[5]);
+            assert!(share.is_number() && *share == s[5], "{job} {}: template sharing {share} against {}", s[0], s[5]);
         }
     }
+    // The seeds are replicates: other drift (and noise).
+    assert_ne!(rows[0]["odometry_mean_error_m"], rows[3]["odometry_mean_error_m"]);
+    let md = std::fs::read_to_string(dir.path().join("sweep/sweep.md")).unwrap();
+    assert!(md.contains("Means over 2 seeds") && md.contains("range over seeds"), "{md}");
 }
 
 /// The drift sweep's runs read templates made once, yet a row is what a run of its job file gives: the

@@ -57,6 +57,11 @@ pub struct AntennaSweepArgs {
         default_value = "x2-radar-isotropic,x2-radar,x2-radar-frequency-scanning,x2-radar-doughnut,batslam-sonar,batslam-sonar-isotropic-ears,batslam-sonar-monaural"
     )]
     pub patterns: Vec<String>,
+    /// Replicates per pattern: seed s runs the scenario with seed + s (noise, drift), every pattern with the
+    /// same noise. One run's ratio to odometry can move by 2× with the noise alone: compare patterns over
+    /// several.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
     /// Results folder (default: results/sweep-antenna-NAME).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -144,27 +149,57 @@ fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
             })?;
         }
     }
-    // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once.
+    // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once, and
+    // the jobs then need the motion alone (no copy of the echoes per job).
     let templates: Vec<Vec<echoslam_slam::frontend::Template>> = run_file
         .slam
         .par_iter()
         .map(|(name, config)| evaluation::frame_templates(name, config, &dataset))
         .collect::<Result<_>>()?;
-    let bar = output::progress_bar(jobs.len() as u64, "drift sweep");
-    let rows: Vec<SweepRow> = jobs
+    let motion = echoslam_slam::Dataset {
+        header: dataset.header.clone(),
+        frames: dataset
+            .frames
+            .iter()
+            .map(|f| echoslam_slam::Frame {
+                index: f.index,
+                time_s: f.time_s,
+                odometry: f.odometry,
+                wheel_ticks: f.wheel_ticks,
+                ground_truth: f.ground_truth,
+                mount_poses: f.mount_poses.clone(),
+                echoes: Vec::new(),
+            })
+            .collect(),
+    };
+    drop(dataset);
+    let drifted: Vec<echoslam_slam::Dataset> = jobs
         .par_iter()
-        .map(|&(b, s)| -> Result<SweepRow> {
+        .map(|&(b, s)| {
             let mut drift = run_file.scenario.drift.clone();
             drift.bias_factor = b;
-            let drifted = reapply_drift(&dataset, &drift, run_file.scenario.seed + s).with_context(|| format!("drift b = {b}"))?;
-            let runs = run_file
-                .slam
-                .iter()
-                .zip(&templates)
-                .map(|((name, config), t)| evaluation::run_slam_on_templates(name, config, &drifted, t, &mut |_| {}))
-                .collect::<Result<Vec<_>>>()?;
-            let metrics = evaluation::evaluate(&drifted, &runs)?;
+            reapply_drift(&motion, &drift, run_file.scenario.seed + s).with_context(|| format!("drift b = {b}"))
+        })
+        .collect::<Result<_>>()?;
+    // Every (job, front-end) run on its own: more, smaller units keep both cores busy to the end.
+    let runs_per_job = run_file.slam.len();
+    let bar = output::progress_bar((jobs.len() * runs_per_job) as u64, "drift sweep");
+    let mut runs = (0..jobs.len() * runs_per_job)
+        .into_par_iter()
+        .map(|u| {
+            let ((name, config), t) = (&run_file.slam[u % runs_per_job], &templates[u % runs_per_job]);
+            let run = evaluation::run_slam_on_templates(name, config, &drifted[u / runs_per_job], t, &mut |_| {});
             bar.inc(1);
+            run
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter();
+    let rows: Vec<SweepRow> = jobs
+        .iter()
+        .zip(&drifted)
+        .map(|(&(b, s), drifted)| -> Result<SweepRow> {
+            let job_runs: Vec<_> = runs.by_ref().take(runs_per_job).collect();
+            let metrics = evaluation::evaluate(drifted, &job_runs)?;
             Ok(row(format!("{b}"), s, &metrics))
         })
         .collect::<Result<_>>()?;
@@ -228,68 +263,111 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
             bail!("--patterns: {p} is listed twice");
         }
     }
+    if args.seeds == 0 {
+        bail!("--seeds: at least 1");
+    }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("sweep-antenna-{}", base.name)));
     output::create_dir(&out)?;
-    // Every pattern gets the same noise seed (common random numbers: the rows differ by the pattern alone):
-    // the seed a one-sensor run of the scenario derives, to 63 bits so that a scenario file can state it.
-    let noise_seed = (echoslam_sim::runner::sensor_noise_seed(base.scenario.seed, 0) >> 1) as i64;
-    let sensor_table = |p: &str| {
+    // Within a seed every pattern gets the same noise seed (common random numbers: the rows differ by the
+    // pattern alone): the one a one-sensor run of the scenario derives, to 63 bits so that a scenario file
+    // can state it.
+    let scenario_seed = |s: u64| base.scenario.seed.wrapping_add(s);
+    let sensor_table = |p: &str, s: u64| {
         let mut overrides = toml::Table::new();
-        overrides.insert("seed".into(), toml::Value::Integer(noise_seed));
+        let noise_seed = echoslam_sim::runner::sensor_noise_seed(scenario_seed(s), 0) >> 1;
+        overrides.insert("seed".into(), toml::Value::Integer(noise_seed as i64));
         let mut sensor = toml::Table::new();
         sensor.insert("preset".into(), toml::Value::String(p.to_string()));
         sensor.insert("overrides".into(), toml::Value::Table(overrides));
         sensor
     };
-    let spec = |p: &str| -> Result<echoslam_sim::scenario::SensorSpec> {
-        Ok(toml::Value::Table(sensor_table(p)).try_into()?)
-    };
+    let spec = |p: &str, s: u64| -> Result<echoslam_sim::scenario::SensorSpec> { Ok(toml::Value::Table(sensor_table(p, s)).try_into()?) };
     if let Some(dir) = &args.jobs {
         for p in &args.patterns {
-            write_job(dir, &format!("antenna-{p}.toml"), &base, |t| {
-                t.insert("sensors".into(), toml::Value::Array(vec![toml::Value::Table(sensor_table(p))]));
-            })?;
+            for s in 0..args.seeds {
+                let file = if args.seeds == 1 { format!("antenna-{p}.toml") } else { format!("antenna-{p}-seed{s}.toml") };
+                write_job(dir, &file, &base, |t| {
+                    t.insert("sensors".into(), toml::Value::Array(vec![toml::Value::Table(sensor_table(p, s))]));
+                    t.insert("seed".into(), toml::Value::Integer(scenario_seed(s) as i64));
+                })?;
+            }
         }
     }
-    // One simulation carries every pattern as a sensor of its own: the robot drives once, and the patterns
-    // of one sensor (the same mounts and tracer settings) render each frame from one trace. Each pattern's
-    // echoes are those of a run with that sensor alone, bit for bit.
-    let mut scenario = base.scenario.clone();
-    scenario.sensors = args.patterns.iter().map(|p| spec(p)).collect::<Result<_>>()?;
-    let world = echoslam_sim::runner::load_world(&scenario)?;
-    let robot = echoslam_sim::runner::load_robot(&scenario)?;
-    let bar = output::progress_bar(1000, "simulate");
-    let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |p| {
-        bar.set_position((p.fraction * 1000.0) as u64);
-    })
-    .with_context(|| format!("simulating {} with every pattern", base.name))?;
-    bar.finish_and_clear();
-    let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
-    let bar = output::progress_bar(args.patterns.len() as u64, "antenna sweep");
-    let rows: Vec<SweepRow> = args
-        .patterns
-        .par_iter()
-        .map(|pattern| -> Result<SweepRow> {
-            // The pattern's SLAM runs read its sensor alone, by name.
-            let mut alone = base.scenario.clone();
-            alone.sensors = vec![spec(pattern)?];
-            let slam = default_slam_runs(&alone)?;
-            let runs = slam.iter().map(|(name, config)| evaluation::run_slam(name, config, &dataset, &mut |_| {})).collect::<Result<Vec<_>>>()?;
-            let metrics = evaluation::evaluate(&dataset, &runs).with_context(|| format!("pattern {pattern}"))?;
-            bar.inc(1);
-            Ok(row(pattern.clone(), scenario.seed, &metrics))
+    let world = echoslam_sim::runner::load_world(&base.scenario)?;
+    let robot = echoslam_sim::runner::load_robot(&base.scenario)?;
+    let mut rows: Vec<SweepRow> = Vec::new();
+    for s in 0..args.seeds {
+        // One simulation carries every pattern as a sensor of its own: the robot drives once, and the
+        // patterns of one sensor (the same mounts and tracer settings) render each frame from one trace.
+        // Each pattern's echoes are those of a run with that sensor alone, bit for bit.
+        let mut scenario = base.scenario.clone();
+        scenario.seed = scenario_seed(s);
+        scenario.sensors = args.patterns.iter().map(|p| spec(p, s)).collect::<Result<_>>()?;
+        let bar = output::progress_bar(1000, &format!("simulate seed {s}"));
+        let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |p| {
+            bar.set_position((p.fraction * 1000.0) as u64);
         })
-        .collect::<Result<_>>()?;
-    bar.finish_and_clear();
-    let mut md = format!("# Antenna sweep: {}\n\nSame route, robot and seed; echoes re-rendered with each sensor preset.\n\n", base.name);
-    md.push_str("| pattern | front-end | SLAM mean error (m) | × odometry | precision | recall | single-experience templates |\n|---|---|---:|---:|---:|---:|---:|\n");
+        .with_context(|| format!("simulating {} with every pattern (seed {})", base.name, scenario.seed))?;
+        bar.finish_and_clear();
+        let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
+        let bar = output::progress_bar(args.patterns.len() as u64, &format!("SLAM seed {s}"));
+        let seed_rows: Vec<SweepRow> = args
+            .patterns
+            .par_iter()
+            .map(|pattern| -> Result<SweepRow> {
+                // The pattern's SLAM runs read its sensor alone, by name.
+                let mut alone = scenario.clone();
+                alone.sensors = vec![spec(pattern, s)?];
+                let slam = default_slam_runs(&alone)?;
+                let runs = slam.iter().map(|(name, config)| evaluation::run_slam(name, config, &dataset, &mut |_| {})).collect::<Result<Vec<_>>>()?;
+                let metrics = evaluation::evaluate(&dataset, &runs).with_context(|| format!("pattern {pattern}"))?;
+                bar.inc(1);
+                Ok(row(pattern.clone(), scenario.seed, &metrics))
+            })
+            .collect::<Result<_>>()?;
+        bar.finish_and_clear();
+        rows.extend(seed_rows);
+    }
+    let seeds = args.seeds as usize;
+    let mut md = format!(
+        "# Antenna sweep: {}\n\nSame route and robot; echoes rendered with each sensor preset, the same noise for every preset within a seed. \
+         Means over {seeds} seed{} (scenario seed {} on){}.\n\n",
+        base.name,
+        if seeds == 1 { "" } else { "s" },
+        base.scenario.seed,
+        if seeds == 1 { "; one noise realisation: a ratio to odometry can move by 2× with another, compare over several (--seeds)" } else { "" }
+    );
+    md.push_str("| pattern | front-end | SLAM mean error (m) | × odometry | × odometry, range over seeds | precision | recall | single-experience templates |\n|---|---|---:|---:|---:|---:|---:|---:|\n");
     let (mut labels, mut errors, mut shares) = (Vec::new(), Vec::new(), Vec::new());
     let fmt = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.3}"));
-    for r in &rows {
-        for (name, err, ratio, precision, recall, share) in &r.slam {
-            let _ = writeln!(md, "| {} | {name} | {err:.3} | {} | {} | {} | {} |", r.setting, fmt(*ratio), fmt(*precision), fmt(*recall), fmt(*share));
+    // Mean over the seeds where the value exists (precision is undefined without recognitions).
+    let mean = |v: Vec<Option<f64>>| {
+        let known: Vec<f64> = v.into_iter().flatten().collect();
+        (!known.is_empty()).then(|| known.iter().sum::<f64>() / known.len() as f64)
+    };
+    for (p, pattern) in args.patterns.iter().enumerate() {
+        let replicates: Vec<&SweepRow> = (0..seeds).map(|s| &rows[s * args.patterns.len() + p]).collect();
+        for (k, (name, ..)) in replicates[0].slam.iter().enumerate() {
+            let pick = |f: &dyn Fn(&(String, f64, Option<f64>, Option<f64>, Option<f64>, Option<f64>)) -> Option<f64>| {
+                replicates.iter().map(|r| f(&r.slam[k])).collect::<Vec<_>>()
+            };
+            let err = mean(pick(&|r| Some(r.1))).unwrap_or(f64::NAN);
+            let ratios: Vec<f64> = pick(&|r| r.2).into_iter().flatten().collect();
+            let range = match ratios.iter().copied().reduce(f64::min).zip(ratios.iter().copied().reduce(f64::max)) {
+                Some((lo, hi)) if seeds > 1 => format!("{lo:.3}–{hi:.3}"),
+                _ => "—".to_string(),
+            };
+            let share = mean(pick(&|r| r.5));
+            let _ = writeln!(
+                md,
+                "| {pattern} | {name} | {err:.3} | {} | {range} | {} | {} | {} |",
+                fmt(mean(pick(&|r| r.2))),
+                fmt(mean(pick(&|r| r.3))),
+                fmt(mean(pick(&|r| r.4))),
+                fmt(share)
+            );
             labels.push(name.clone());
-            errors.push(*err);
+            errors.push(err);
             shares.push(share.unwrap_or(f64::NAN));
         }
     }

@@ -274,9 +274,64 @@ impl EchoEngine {
         &mut self,
         paths: &Paths,
         pulse_index: u64,
-        transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
+        mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<Echo, SensorError> {
-        self.gather(paths, transfer)?;
+        self.gather(paths, |_, path, f_hz, out| transfer(path, f_hz, out))?;
+        self.synthesise_gathered(pulse_index)
+    }
+
+    /// The transfers of `paths` in `world` at this engine's band centres, for other engines to render the
+    /// same paths from ([`EchoEngine::render_paths_with_transfers`]): the transfer does not depend on
+    /// patterns, pinnae or noise.
+    pub fn path_transfers(&mut self, paths: &Paths, world: &World) -> PathTransfers {
+        let table = self.band_transfer(world);
+        let width = self.all_band_centres_hz.len();
+        let mut rows = vec![Complex64::new(0.0, 0.0); width * paths.paths.len()];
+        for (path, row) in paths.paths.iter().zip(rows.chunks_exact_mut(width.max(1))) {
+            // The paths that rendering evaluates (outside every window: left zero, never read).
+            if self.reaches_a_window(path) {
+                table.fill(path, row);
+            }
+        }
+        PathTransfers { tables: table, rows }
+    }
+
+    /// [`EchoEngine::render_paths`] with the paths' transfers given, bit for bit the same echo when they
+    /// were made by an engine with the same band centres, medium and wave ([`EchoEngine::path_transfers`]);
+    /// transfers made for anything else are not used but computed here.
+    pub fn render_paths_with_transfers(
+        &mut self,
+        paths: &Paths,
+        world: &World,
+        transfers: &PathTransfers,
+        pulse_index: u64,
+    ) -> Result<Echo, SensorError> {
+        let width = self.all_band_centres_hz.len();
+        let usable = transfers.rows.len() == width * paths.paths.len()
+            && transfers.tables.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz);
+        if !usable {
+            return self.render_paths(paths, world, pulse_index);
+        }
+        self.gather(paths, |index, _, _, out| out.copy_from_slice(&transfers.rows[index * width..(index + 1) * width]))?;
+        self.synthesise_gathered(pulse_index)
+    }
+
+    /// Whether `other` computes the same path transfers as this engine (same wave, medium and band
+    /// centres), so that one's [`EchoEngine::path_transfers`] serve the other's renders.
+    pub fn transfers_like(&self, other: &EchoEngine) -> bool {
+        self.wave == other.wave && self.config.medium == other.config.medium && self.all_band_centres_hz == other.all_band_centres_hz
+    }
+
+    /// Whether a path's delay falls in some pulse's synthesis range (otherwise it reaches no output).
+    fn reaches_a_window(&self, path: &crate::paths::Path) -> bool {
+        self.synthesizers.iter().any(|s| {
+            let (lo, hi) = s.delay_range_s();
+            path.delay_s >= lo && path.delay_s <= hi
+        })
+    }
+
+    /// Synthesis, noise, ADC and blanking of every channel from the gathered delays and gains.
+    fn synthesise_gathered(&mut self, pulse_index: u64) -> Result<Echo, SensorError> {
         let cfg = &self.config;
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         rng.set_stream(pulse_index);
@@ -308,7 +363,7 @@ impl EchoEngine {
     fn gather(
         &mut self,
         paths: &Paths,
-        mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
+        mut transfer: impl FnMut(usize, &crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<(), SensorError> {
         for d in &mut self.delays {
             d.clear();
@@ -332,14 +387,10 @@ impl EchoEngine {
             if !path.departure_local.iter().chain(&path.arrival_local).all(|v| v.is_finite()) {
                 return Err(SensorError::NonFinitePath { path: index, field: "departure_local/arrival_local" });
             }
-            let in_any = self.synthesizers.iter().any(|s| {
-                let (lo, hi) = s.delay_range_s();
-                path.delay_s >= lo && path.delay_s <= hi
-            });
-            if !in_any {
+            if !self.reaches_a_window(path) {
                 continue;
             }
-            transfer(path, all_centres, &mut band_transfer);
+            transfer(index, path, all_centres, &mut band_transfer);
             for (pulse, synth) in self.synthesizers.iter().enumerate() {
                 let (lo, hi) = synth.delay_range_s();
                 if path.delay_s < lo || path.delay_s > hi {
@@ -365,6 +416,15 @@ impl EchoEngine {
         }
         Ok(())
     }
+}
+
+/// The transfers of one frame's paths at an engine's band centres ([`EchoEngine::path_transfers`]).
+#[derive(Clone, Debug)]
+pub struct PathTransfers {
+    /// The tables they were computed with (world materials, medium, wave and band centres).
+    tables: std::sync::Arc<BandTransfer>,
+    /// Per path, one value per band centre.
+    rows: Vec<Complex64>,
 }
 
 /// The synthesis inputs of one pulse, stage (a) of a render: per channel the delay (s) of every path that
@@ -400,9 +460,9 @@ impl EchoEngine {
     pub fn synthesis_inputs_with_transfer(
         &mut self,
         paths: &Paths,
-        transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
+        mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<SynthesisInputs, SensorError> {
-        self.gather(paths, transfer)?;
+        self.gather(paths, |_, path, f_hz, out| transfer(path, f_hz, out))?;
         Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
     }
 
@@ -761,5 +821,28 @@ mod tests {
         assert!((wall.delay_s - expected_len / c).abs() < 1e-12);
         // Wrong receiver count is an error naming the sensor.
         assert!(matches!(engine.render(&world, &e, &rx[..1], 0), Err(SensorError::ReceiverCount { .. })));
+    }
+
+    /// Another antenna renders the same paths from one engine's transfers exactly as it would alone;
+    /// transfers made at other band centres (another radar) are not used but computed.
+    #[test]
+    fn shared_path_transfers_render_bit_for_bit() {
+        let world = World::bundled("office").unwrap();
+        let doughnut = SensorConfig::preset("x2-radar-doughnut").unwrap();
+        let mut x2 = EchoEngine::new(&SensorConfig::preset("x2-radar").unwrap()).unwrap();
+        let mut other = EchoEngine::new(&doughnut).unwrap();
+        let mut p4 = EchoEngine::new(&SensorConfig::preset("p4-radar").unwrap()).unwrap();
+        assert!(x2.traces_like(&other) && x2.transfers_like(&other) && !x2.transfers_like(&p4));
+        let (e, rx) = doughnut.placement(&Pose::from_position_yaw([13.0, 6.5, 0.45], 0.0));
+        let paths = x2.trace(&world, &e, &rx).unwrap();
+        assert!(paths.paths.len() > 100, "{} paths", paths.paths.len());
+        let transfers = x2.path_transfers(&paths, &world);
+        let bits = |echo: &Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let alone = other.render_paths(&paths, &world, 3).unwrap();
+        assert!(alone.channels.iter().flatten().any(|v| *v != 0.0));
+        assert_eq!(bits(&other.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&alone));
+        assert_eq!(bits(&x2.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&x2.render_paths(&paths, &world, 3).unwrap()));
+        let p4_alone = p4.render_paths(&paths, &world, 3).unwrap();
+        assert_eq!(bits(&p4.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&p4_alone));
     }
 }

@@ -6,14 +6,15 @@
 //! thread renders their echoes in batches of frames in parallel (rayon, one engine clone per worker) while
 //! physics drives on. Every render depends only on the frame's poses and index, and frames are written in
 //! index order, so the dataset is byte-identical whatever the thread count. Sensors that trace alike from
-//! the same mounts (one radar with several antennas) render from one trace per frame.
+//! the same mounts (one radar with several antennas) render from one trace and one set of path transfers
+//! per frame.
 
 use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender};
 
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
-use echoslam_sensors::engine::{EchoEngine, SensorError};
+use echoslam_sensors::engine::{EchoEngine, PathTransfers, SensorError};
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_sensors::Pose;
@@ -455,6 +456,16 @@ pub fn run_scenario_on(
                 .unwrap_or(i)
         })
         .collect();
+    // Within a trace group, sensors with the same band centres, medium and wave (antennas of one radar)
+    // also share the paths' transfers: the first of them computes them.
+    let transfer_from: Vec<usize> = (0..sensors.len())
+        .map(|i| {
+            (0..i)
+                .find(|&j| trace_from[j] == trace_from[i] && sensors[j].engine.transfers_like(&sensors[i].engine))
+                .unwrap_or(i)
+        })
+        .collect();
+    let sharing = Sharing { trace_from, transfer_from };
 
     let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
     header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
@@ -487,10 +498,10 @@ pub fn run_scenario_on(
                 progress(p);
             }
             if batch.len() >= RENDER_BATCH {
-                render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &trace_from)?;
+                render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &sharing)?;
             }
         }
-        render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &trace_from)?;
+        render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &sharing)?;
         Ok(sink)
     };
 
@@ -742,7 +753,7 @@ fn render_and_write(
     sensors: &[SensorRuntime],
     gpu: Option<&[BatchRenderer]>,
     sensor_mounts: &[(usize, Vec<usize>)],
-    trace_from: &[usize],
+    sharing: &Sharing,
 ) -> Result<(), SimError> {
     if pending.is_empty() {
         return Ok(());
@@ -759,20 +770,27 @@ fn render_and_write(
                 |engines, p| {
                     let mut blocks = Vec::with_capacity(engines.len());
                     let mut traced: Vec<Option<Paths>> = vec![None; engines.len()];
+                    let mut transfers: Vec<Option<PathTransfers>> = vec![None; engines.len()];
                     for (i, (s, (emitter, receivers))) in sensors.iter().zip(sensor_mounts).enumerate() {
                         let failed = |e: SensorError| SimError::Render {
                             frame: p.frame.index,
                             sensor: s.name.clone(),
                             message: e.to_string(),
                         };
-                        let from = trace_from[i];
+                        let from = sharing.trace_from[i];
                         if traced[from].is_none() {
                             let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
                             traced[from] = Some(engines[i].trace(world, &p.mounts[*emitter], &rx).map_err(failed)?);
                         }
                         let paths = traced[from].as_ref().expect("traced above");
-                        let echo = engines[i].render_paths(paths, world, p.frame.index).map_err(failed)?;
-                        blocks.push(echo_block(&echo, s, p.frame.index)?);
+                        let echo = if sharing.shares_transfers(i) {
+                            let from = sharing.transfer_from[i];
+                            let t = transfers[from].get_or_insert_with(|| engines[i].path_transfers(paths, world));
+                            engines[i].render_paths_with_transfers(paths, world, t, p.frame.index)
+                        } else {
+                            engines[i].render_paths(paths, world, p.frame.index)
+                        };
+                        blocks.push(echo_block(&echo.map_err(failed)?, s, p.frame.index)?);
                     }
                     Ok(blocks)
                 },
@@ -788,6 +806,20 @@ fn render_and_write(
         }
     }
     Ok(())
+}
+
+/// Which sensor's trace and path transfers each sensor renders from (its own index where none is shared).
+struct Sharing {
+    trace_from: Vec<usize>,
+    transfer_from: Vec<usize>,
+}
+
+impl Sharing {
+    /// Whether sensor `i` shares its path transfers with another sensor.
+    fn shares_transfers(&self, i: usize) -> bool {
+        let from = self.transfer_from[i];
+        self.transfer_from.iter().enumerate().any(|(j, &f)| f == from && j != i)
+    }
 }
 
 /// The echo as a dataset block, checked against the sensor's configured shape.

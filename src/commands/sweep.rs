@@ -310,18 +310,36 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
         .with_context(|| format!("simulating {} with every pattern (seed {})", base.name, scenario.seed))?;
         bar.finish_and_clear();
         let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
-        let bar = output::progress_bar(args.patterns.len() as u64, &format!("SLAM seed {s}"));
-        let seed_rows: Vec<SweepRow> = args
+        // The patterns' SLAM runs read their own sensor, by name; every (pattern, front-end) run is one
+        // parallel unit, which keeps both cores busy to the end.
+        let slam: Vec<Vec<(String, echoslam_slam::SlamConfig)>> = args
             .patterns
-            .par_iter()
-            .map(|pattern| -> Result<SweepRow> {
-                // The pattern's SLAM runs read its sensor alone, by name.
+            .iter()
+            .map(|pattern| {
                 let mut alone = scenario.clone();
                 alone.sensors = vec![spec(pattern, s)?];
-                let slam = default_slam_runs(&alone)?;
-                let runs = slam.iter().map(|(name, config)| evaluation::run_slam(name, config, &dataset, &mut |_| {})).collect::<Result<Vec<_>>>()?;
-                let metrics = evaluation::evaluate(&dataset, &runs).with_context(|| format!("pattern {pattern}"))?;
+                default_slam_runs(&alone)
+            })
+            .collect::<Result<_>>()?;
+        let units: Vec<(usize, usize)> = slam.iter().enumerate().flat_map(|(p, runs)| (0..runs.len()).map(move |k| (p, k))).collect();
+        let bar = output::progress_bar(units.len() as u64, &format!("SLAM seed {s}"));
+        let mut runs = units
+            .par_iter()
+            .map(|&(p, k)| {
+                let (name, config) = &slam[p][k];
+                let run = evaluation::run_slam(name, config, &dataset, &mut |_| {});
                 bar.inc(1);
+                run
+            })
+            .collect::<Result<Vec<_>>>()?
+            .into_iter();
+        let seed_rows: Vec<SweepRow> = args
+            .patterns
+            .iter()
+            .zip(&slam)
+            .map(|(pattern, configs)| -> Result<SweepRow> {
+                let pattern_runs: Vec<_> = runs.by_ref().take(configs.len()).collect();
+                let metrics = evaluation::evaluate(&dataset, &pattern_runs).with_context(|| format!("pattern {pattern}"))?;
                 Ok(row(pattern.clone(), scenario.seed, &metrics))
             })
             .collect::<Result<_>>()?;

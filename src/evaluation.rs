@@ -43,28 +43,45 @@ pub fn run_slam(name: &str, config: &SlamConfig, dataset: &Dataset, progress: &m
     run_slam_with(name, config, dataset, None, progress)
 }
 
-/// The front-end's template of every frame of `dataset` under `config`, in frame order: what [`run_slam`]
-/// computes on its way. Runs on datasets that differ only in odometry (a drift sweep's) share them through
-/// [`run_slam_on_templates`] instead of each computing them again.
-pub fn frame_templates(name: &str, config: &SlamConfig, dataset: &Dataset) -> Result<Vec<Template>> {
-    let context = || format!("SLAM run '{name}'");
-    let mut frontend = FrontEnd::new(&config.frontend, &dataset.header).with_context(context)?;
-    dataset.frames.iter().map(|frame| frontend.template(frame).with_context(context)).collect()
+/// Every frame's template under one front-end, with what making them cost.
+pub struct FrameTemplates {
+    frontend: echoslam_slam::frontend::FrontEndConfig,
+    templates: Vec<Template>,
+    /// CPU time of the front-end per frame, milliseconds.
+    ms_per_frame: f64,
 }
 
-/// [`run_slam`] with the templates given (from [`frame_templates`] on a dataset with the same echoes, one
-/// per frame): the same run, bit for bit, without the front-end's cost. `ms_per_frame` then excludes it.
+/// The front-end's template of every frame of `dataset` under `config`, in frame order: what [`run_slam`]
+/// computes on its way. Runs that share a front-end on one dataset, or on datasets that differ only in
+/// odometry (a drift sweep's), read them through [`run_slam_on_templates`] instead of each computing them.
+pub fn frame_templates(name: &str, config: &SlamConfig, dataset: &Dataset) -> Result<FrameTemplates> {
+    let context = || format!("SLAM run '{name}'");
+    let start = ThreadClock::now();
+    let mut frontend = FrontEnd::new(&config.frontend, &dataset.header).with_context(context)?;
+    let templates = dataset.frames.iter().map(|frame| frontend.template(frame).with_context(context)).collect::<Result<_>>()?;
+    let ms_per_frame = 1e3 * start.elapsed_s() / dataset.frames.len().max(1) as f64;
+    Ok(FrameTemplates { frontend: config.frontend.clone(), templates, ms_per_frame })
+}
+
+/// [`run_slam`] with the templates given (from [`frame_templates`] with the same front-end, on a dataset
+/// with the same echoes): the same run, bit for bit, without computing them again. `ms_per_frame` still
+/// counts the front-end, as measured when the templates were made.
 pub fn run_slam_on_templates(
     name: &str,
     config: &SlamConfig,
     dataset: &Dataset,
-    templates: &[Template],
+    templates: &FrameTemplates,
     progress: &mut dyn FnMut(usize),
 ) -> Result<SlamRun> {
-    if templates.len() != dataset.frames.len() {
-        bail!("SLAM run '{name}': {} templates for {} frames", templates.len(), dataset.frames.len());
+    if templates.templates.len() != dataset.frames.len() {
+        bail!("SLAM run '{name}': {} templates for {} frames", templates.templates.len(), dataset.frames.len());
     }
-    run_slam_with(name, config, dataset, Some(templates), progress)
+    if templates.frontend != config.frontend {
+        bail!("SLAM run '{name}': the templates were made by another front-end");
+    }
+    let mut run = run_slam_with(name, config, dataset, Some(&templates.templates), progress)?;
+    run.ms_per_frame += templates.ms_per_frame;
+    Ok(run)
 }
 
 fn run_slam_with(

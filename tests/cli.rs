@@ -152,6 +152,31 @@ fn drift_sweep_rows_equal_runs_of_their_job_files() {
     assert_ne!(rows[0]["odometry_mean_error_m"], rows[1]["odometry_mean_error_m"]);
 }
 
+/// Runs of `slam` that share a front-end read one set of templates, and each gives what it gives alone.
+#[test]
+fn slam_runs_sharing_a_front_end_equal_their_runs_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 4.0")).unwrap();
+    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    std::fs::write(dir.path().join("a.toml"), "").unwrap();
+    std::fs::write(dir.path().join("b.toml"), "[experience_map]\nmatch_threshold_cells = 1.0\ncorrection = 0.3\n").unwrap();
+    let o = echoslam(&["slam", "dataset", "--config", "a.toml", "--config", "b.toml", "--out", "both"], dir.path());
+    assert!(o.status.success(), "slam failed: {}", stderr(&o));
+    for name in ["a", "b"] {
+        let o = echoslam(&["slam", "dataset", "--config", &format!("{name}.toml"), "--out", name], dir.path());
+        assert!(o.status.success(), "slam {name} failed: {}", stderr(&o));
+        for file in [format!("slam_{name}_map.tum"), format!("slam_{name}.tum")] {
+            let together = std::fs::read(dir.path().join("both").join(&file)).unwrap();
+            let alone = std::fs::read(dir.path().join(name).join(&file)).unwrap();
+            assert!(together.len() > 100 && together == alone, "{file} differs");
+        }
+    }
+    let a = std::fs::read(dir.path().join("both/slam_a_map.tum")).unwrap();
+    let b = std::fs::read(dir.path().join("both/slam_b_map.tum")).unwrap();
+    assert_ne!(a, b, "the two configurations map differently");
+}
+
 #[test]
 fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     let dir = tempfile::tempdir().unwrap();

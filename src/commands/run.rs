@@ -188,16 +188,36 @@ pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Res
 /// Every SLAM run on the same dataset, in parallel (each run is itself deterministic), in input order.
 /// One thread per run rather than a pool of one per core: the operating system then shares the cores
 /// between all runs to the end, where a pool would leave a core idle while its last run finishes
-/// (three runs on two cores: 19.5 s instead of 24.5 s for the default job).
+/// (three runs on two cores: 19.5 s instead of 24.5 s for the default job). Runs with the same front-end
+/// (a study of SLAM parameters) read one set of templates, made first, bit for bit what each would make.
 pub fn run_all_slam(configs: &[(String, echoslam_slam::pipeline::SlamConfig)], dataset: &echoslam_slam::Dataset) -> Result<Vec<SlamRun>> {
+    // The first run of every front-end that more than one run uses.
+    let shared: Vec<usize> = (0..configs.len())
+        .filter(|&i| {
+            let same = |j: &usize| configs[*j].1.frontend == configs[i].1.frontend;
+            (0..i).find(same).is_none() && (i + 1..configs.len()).any(|j| same(&j))
+        })
+        .collect();
+    let templates: Vec<evaluation::FrameTemplates> = std::thread::scope(|scope| {
+        let workers: Vec<_> = shared
+            .iter()
+            .map(|&i| scope.spawn(move || evaluation::frame_templates(&configs[i].0, &configs[i].1, dataset)))
+            .collect();
+        workers.into_iter().map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect::<Result<Vec<_>>>()
+    })?;
     let bars = indicatif::MultiProgress::new();
     std::thread::scope(|scope| {
         let workers: Vec<_> = configs
             .iter()
             .map(|(name, config)| {
                 let bar = bars.add(output::progress_bar(dataset.frames.len() as u64, name));
+                let from = shared.iter().position(|&i| configs[i].1.frontend == config.frontend).map(|k| &templates[k]);
                 scope.spawn(move || {
-                    let run = evaluation::run_slam(name, config, dataset, &mut |k| bar.set_position(k as u64));
+                    let progress = &mut |k: usize| bar.set_position(k as u64);
+                    let run = match from {
+                        Some(t) => evaluation::run_slam_on_templates(name, config, dataset, t, progress),
+                        None => evaluation::run_slam(name, config, dataset, progress),
+                    };
                     bar.finish_and_clear();
                     run
                 })

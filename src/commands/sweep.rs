@@ -151,7 +151,7 @@ fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
     }
     // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once, and
     // the jobs then need the motion alone (no copy of the echoes per job).
-    let templates: Vec<Vec<echoslam_slam::frontend::Template>> = run_file
+    let templates: Vec<evaluation::FrameTemplates> = run_file
         .slam
         .par_iter()
         .map(|(name, config)| evaluation::frame_templates(name, config, &dataset))

@@ -448,23 +448,11 @@ pub fn run_scenario_on(
         .map(|s| (mount_index(&s.emitter_mount), s.receiver_mounts.iter().map(|m| mount_index(m)).collect()))
         .collect();
     // Sensors that trace alike from the same mounts (e.g. one radar with several antennas) share one trace
-    // per frame: each renders from the paths of the first of them.
-    let trace_from: Vec<usize> = (0..sensors.len())
-        .map(|i| {
-            (0..i)
-                .find(|&j| sensor_mounts[j] == sensor_mounts[i] && sensors[j].engine.traces_like(&sensors[i].engine))
-                .unwrap_or(i)
-        })
-        .collect();
-    // Within a trace group, sensors with the same band centres, medium and wave (antennas of one radar)
-    // also share the paths' transfers: the first of them computes them.
-    let transfer_from: Vec<usize> = (0..sensors.len())
-        .map(|i| {
-            (0..i)
-                .find(|&j| trace_from[j] == trace_from[i] && sensors[j].engine.transfers_like(&sensors[i].engine))
-                .unwrap_or(i)
-        })
-        .collect();
+    // per frame: each renders from the paths of the first of them. Within such a group, sensors with the
+    // same band centres, medium and wave also share the paths' transfers.
+    let engines: Vec<&EchoEngine> = sensors.iter().map(|s| &s.engine).collect();
+    let trace_from = first_alike(sensors.len(), |j, i| sensor_mounts[j] == sensor_mounts[i] && engines[j].traces_like(engines[i]));
+    let transfer_from = first_alike(sensors.len(), |j, i| trace_from[j] == trace_from[i] && engines[j].transfers_like(engines[i]));
     let sharing = Sharing { trace_from, transfer_from };
 
     let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
@@ -812,6 +800,11 @@ fn render_and_write(
 struct Sharing {
     trace_from: Vec<usize>,
     transfer_from: Vec<usize>,
+}
+
+/// For each of `n` items, the first one (itself, if no earlier one) for which `alike(earlier, item)` holds.
+fn first_alike(n: usize, alike: impl Fn(usize, usize) -> bool) -> Vec<usize> {
+    (0..n).map(|i| (0..i).find(|&j| alike(j, i)).unwrap_or(i)).collect()
 }
 
 impl Sharing {

@@ -287,13 +287,15 @@ impl EchoEngine {
         let table = self.band_transfer(world);
         let width = self.all_band_centres_hz.len();
         let mut rows = vec![Complex64::new(0.0, 0.0); width * paths.paths.len()];
-        for (path, row) in paths.paths.iter().zip(rows.chunks_exact_mut(width.max(1))) {
-            // The paths that rendering evaluates (outside every window: left zero, never read).
+        let mut filled = vec![false; paths.paths.len()];
+        for ((path, row), filled) in paths.paths.iter().zip(rows.chunks_exact_mut(width.max(1))).zip(&mut filled) {
+            // The paths this engine's rendering evaluates; another engine's windows may take more.
             if self.reaches_a_window(path) {
                 table.fill(path, row);
+                *filled = true;
             }
         }
-        PathTransfers { tables: table, rows }
+        PathTransfers { tables: table, rows, filled }
     }
 
     /// [`EchoEngine::render_paths`] with the paths' transfers given, bit for bit the same echo when they
@@ -307,12 +309,17 @@ impl EchoEngine {
         pulse_index: u64,
     ) -> Result<Echo, SensorError> {
         let width = self.all_band_centres_hz.len();
-        let usable = transfers.rows.len() == width * paths.paths.len()
+        let usable = transfers.filled.len() == paths.paths.len()
+            && transfers.rows.len() == width * paths.paths.len()
             && transfers.tables.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz);
         if !usable {
             return self.render_paths(paths, world, pulse_index);
         }
-        self.gather(paths, |index, _, _, out| out.copy_from_slice(&transfers.rows[index * width..(index + 1) * width]))?;
+        let table = self.band_transfer(world);
+        self.gather(paths, |index, path, _, out| match transfers.filled[index] {
+            true => out.copy_from_slice(&transfers.rows[index * width..(index + 1) * width]),
+            false => table.fill(path, out),
+        })?;
         self.synthesise_gathered(pulse_index)
     }
 
@@ -425,6 +432,8 @@ pub struct PathTransfers {
     tables: std::sync::Arc<BandTransfer>,
     /// Per path, one value per band centre.
     rows: Vec<Complex64>,
+    /// Per path, whether its row was computed (paths outside the maker's windows are not).
+    filled: Vec<bool>,
 }
 
 /// The synthesis inputs of one pulse, stage (a) of a render: per channel the delay (s) of every path that
@@ -842,6 +851,14 @@ mod tests {
         assert!(alone.channels.iter().flatten().any(|v| *v != 0.0));
         assert_eq!(bits(&other.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&alone));
         assert_eq!(bits(&x2.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&x2.render_paths(&paths, &world, 3).unwrap()));
+        // Rows the maker did not fill (outside its windows) are computed by the renderer, never read.
+        let mut partial = transfers.clone();
+        for (i, filled) in partial.filled.iter_mut().enumerate().filter(|(i, _)| i % 3 == 0) {
+            *filled = false;
+            let width = x2.all_band_centres_hz.len();
+            partial.rows[i * width..(i + 1) * width].fill(Complex64::new(f64::NAN, f64::NAN));
+        }
+        assert_eq!(bits(&other.render_paths_with_transfers(&paths, &world, &partial, 3).unwrap()), bits(&alone));
         let p4_alone = p4.render_paths(&paths, &world, 3).unwrap();
         assert_eq!(bits(&p4.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&p4_alone));
     }

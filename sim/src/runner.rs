@@ -453,7 +453,8 @@ pub fn run_scenario_on(
     let engines: Vec<&EchoEngine> = sensors.iter().map(|s| &s.engine).collect();
     let trace_from = first_alike(sensors.len(), |j, i| sensor_mounts[j] == sensor_mounts[i] && engines[j].traces_like(engines[i]));
     let transfer_from = first_alike(sensors.len(), |j, i| trace_from[j] == trace_from[i] && engines[j].transfers_like(engines[i]));
-    let sharing = Sharing { trace_from, transfer_from };
+    let shares_transfers = (0..sensors.len()).map(|i| transfer_from.iter().filter(|&&f| f == transfer_from[i]).count() > 1).collect();
+    let sharing = Sharing { trace_from, transfer_from, shares_transfers };
 
     let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
     header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
@@ -771,7 +772,7 @@ fn render_and_write(
                             traced[from] = Some(engines[i].trace(world, &p.mounts[*emitter], &rx).map_err(failed)?);
                         }
                         let paths = traced[from].as_ref().expect("traced above");
-                        let echo = if sharing.shares_transfers(i) {
+                        let echo = if sharing.shares_transfers[i] {
                             let from = sharing.transfer_from[i];
                             let t = transfers[from].get_or_insert_with(|| engines[i].path_transfers(paths, world));
                             engines[i].render_paths_with_transfers(paths, world, t, p.frame.index)
@@ -800,19 +801,13 @@ fn render_and_write(
 struct Sharing {
     trace_from: Vec<usize>,
     transfer_from: Vec<usize>,
+    /// Whether another sensor renders from the same transfers (only then are they kept for the frame).
+    shares_transfers: Vec<bool>,
 }
 
 /// For each of `n` items, the first one (itself, if no earlier one) for which `alike(earlier, item)` holds.
 fn first_alike(n: usize, alike: impl Fn(usize, usize) -> bool) -> Vec<usize> {
     (0..n).map(|i| (0..i).find(|&j| alike(j, i)).unwrap_or(i)).collect()
-}
-
-impl Sharing {
-    /// Whether sensor `i` shares its path transfers with another sensor.
-    fn shares_transfers(&self, i: usize) -> bool {
-        let from = self.transfer_from[i];
-        self.transfer_from.iter().enumerate().any(|(j, &f)| f == from && j != i)
-    }
 }
 
 /// The echo as a dataset block, checked against the sensor's configured shape.

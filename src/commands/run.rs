@@ -191,19 +191,17 @@ pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Res
 /// (three runs on two cores: 19.5 s instead of 24.5 s for the default job). Runs with the same front-end
 /// (a study of SLAM parameters) read one set of templates, made first, bit for bit what each would make.
 pub fn run_all_slam(configs: &[(String, echoslam_slam::pipeline::SlamConfig)], dataset: &echoslam_slam::Dataset) -> Result<Vec<SlamRun>> {
-    // The first run of every front-end that more than one run uses.
-    let shared: Vec<usize> = (0..configs.len())
+    // The first run of every front-end that more than one run uses makes its templates for all of them.
+    let makers: Vec<usize> = (0..configs.len())
         .filter(|&i| {
-            let same = |j: &usize| configs[*j].1.frontend == configs[i].1.frontend;
-            (0..i).find(same).is_none() && (i + 1..configs.len()).any(|j| same(&j))
+            let same: Vec<usize> = (0..configs.len()).filter(|&j| configs[j].1.frontend == configs[i].1.frontend).collect();
+            same.len() > 1 && same[0] == i
         })
         .collect();
     let templates: Vec<evaluation::FrameTemplates> = std::thread::scope(|scope| {
-        let workers: Vec<_> = shared
-            .iter()
-            .map(|&i| scope.spawn(move || evaluation::frame_templates(&configs[i].0, &configs[i].1, dataset)))
-            .collect();
-        workers.into_iter().map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect::<Result<Vec<_>>>()
+        let workers: Vec<_> =
+            makers.iter().map(|&i| scope.spawn(move || evaluation::frame_templates(&configs[i].0, &configs[i].1, dataset))).collect();
+        workers.into_iter().map(join).collect::<Result<Vec<_>>>()
     })?;
     let bars = indicatif::MultiProgress::new();
     std::thread::scope(|scope| {
@@ -211,7 +209,7 @@ pub fn run_all_slam(configs: &[(String, echoslam_slam::pipeline::SlamConfig)], d
             .iter()
             .map(|(name, config)| {
                 let bar = bars.add(output::progress_bar(dataset.frames.len() as u64, name));
-                let from = shared.iter().position(|&i| configs[i].1.frontend == config.frontend).map(|k| &templates[k]);
+                let from = makers.iter().position(|&i| configs[i].1.frontend == config.frontend).map(|k| &templates[k]);
                 scope.spawn(move || {
                     let progress = &mut |k: usize| bar.set_position(k as u64);
                     let run = match from {
@@ -223,8 +221,13 @@ pub fn run_all_slam(configs: &[(String, echoslam_slam::pipeline::SlamConfig)], d
                 })
             })
             .collect();
-        workers.into_iter().map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect()
+        workers.into_iter().map(join).collect()
     })
+}
+
+/// A scoped thread's result; its panic goes on in the caller.
+fn join<T>(worker: std::thread::ScopedJoinHandle<'_, T>) -> T {
+    worker.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
 }
 
 #[cfg(feature = "rerun")]

@@ -272,16 +272,17 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
     // pattern alone): the one a one-sensor run of the scenario derives, to 63 bits so that a scenario file
     // can state it.
     let scenario_seed = |s: u64| base.scenario.seed.wrapping_add(s);
-    let sensor_table = |p: &str, s: u64| {
-        let mut overrides = toml::Table::new();
+    let overrides = |s: u64| {
         let noise_seed = echoslam_sim::runner::sensor_noise_seed(scenario_seed(s), 0) >> 1;
-        overrides.insert("seed".into(), toml::Value::Integer(noise_seed as i64));
-        let mut sensor = toml::Table::new();
-        sensor.insert("preset".into(), toml::Value::String(p.to_string()));
-        sensor.insert("overrides".into(), toml::Value::Table(overrides));
-        sensor
+        toml::Table::from_iter([("seed".to_string(), toml::Value::Integer(noise_seed as i64))])
     };
-    let spec = |p: &str, s: u64| -> Result<echoslam_sim::scenario::SensorSpec> { Ok(toml::Value::Table(sensor_table(p, s)).try_into()?) };
+    let sensor_table = |p: &str, s: u64| {
+        toml::Table::from_iter([
+            ("preset".to_string(), toml::Value::String(p.to_string())),
+            ("overrides".to_string(), toml::Value::Table(overrides(s))),
+        ])
+    };
+    let spec = |p: &str, s: u64| echoslam_sim::scenario::SensorSpec { preset: p.to_string(), overrides: overrides(s), ..Default::default() };
     if let Some(dir) = &args.jobs {
         for p in &args.patterns {
             for s in 0..args.seeds {
@@ -302,7 +303,7 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
         // Each pattern's echoes are those of a run with that sensor alone, bit for bit.
         let mut scenario = base.scenario.clone();
         scenario.seed = scenario_seed(s);
-        scenario.sensors = args.patterns.iter().map(|p| spec(p, s)).collect::<Result<_>>()?;
+        scenario.sensors = args.patterns.iter().map(|p| spec(p, s)).collect();
         let bar = output::progress_bar(1000, &format!("simulate seed {s}"));
         let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |p| {
             bar.set_position((p.fraction * 1000.0) as u64);
@@ -317,7 +318,7 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
             .iter()
             .map(|pattern| {
                 let mut alone = scenario.clone();
-                alone.sensors = vec![spec(pattern, s)?];
+                alone.sensors = vec![spec(pattern, s)];
                 default_slam_runs(&alone)
             })
             .collect::<Result<_>>()?;

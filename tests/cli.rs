@@ -199,6 +199,12 @@ fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     assert!(o.status.success(), "rerun failed: {}", stderr(&o));
     assert!(stderr(&o).contains("interrupted"), "no message about the interrupted run: {}", stderr(&o));
     assert!(dir.path().join("out/interrupted-1/dataset/frames.bin").is_file());
+    // Running a finished run again replaces it.
+    let first = std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap();
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
+    assert!(o.status.success(), "a run over a finished one failed: {}", stderr(&o));
+    assert!(stderr(&o).contains("replacing the finished run"), "no message about the replaced run: {}", stderr(&o));
+    assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap(), first, "the same dataset again");
 }
 
 #[test]

@@ -201,11 +201,18 @@ impl Default for TransmissionConfig {
 pub struct PathTracerConfig {
     /// Highest number of specular reflections per path (0 = direct path only).
     pub max_order: u32,
-    /// Rays launched from the emitter and from each receiver to discover reflection sequences.
+    /// Rays launched from the emitter and from each receiver (or from their cells' centres) to discover
+    /// reflection sequences.
     pub discovery_rays: usize,
     /// Also launch discovery rays from receivers more than 5 cm from the emitter (symmetric discovery:
     /// swapping emitter and receiver finds the same paths).
     pub discover_from_receivers: bool,
+    /// Edge of the cubic cells that discovery is shared over, m (0: discover from the exact positions at
+    /// every pulse). Rays then start from the centre of the cell holding the emitter (or a receiver), and
+    /// the sequences they find serve every pulse from that cell; each candidate is still built and
+    /// validated from the exact positions. Falls back to the exact position where a surface lies between
+    /// it and the cell centre.
+    pub discovery_cell_m: f64,
     /// Enumerate all plane sequences of one order when there are at most this many (first order: planes
     /// plus spheres); otherwise only the discovered ones are built.
     pub exhaustive_sequence_limit: usize,
@@ -225,8 +232,9 @@ impl Default for PathTracerConfig {
     fn default() -> Self {
         PathTracerConfig {
             max_order: 3,
-            discovery_rays: 1024,
+            discovery_rays: 2048,
             discover_from_receivers: true,
+            discovery_cell_m: 1.0,
             exhaustive_sequence_limit: 4096,
             max_path_length_m: 60.0,
             min_relative_amplitude: 1e-5,
@@ -259,6 +267,9 @@ impl PathTracerConfig {
         }
         if self.discovery_rays > 10_000_000 {
             return err("discovery_rays", "must be at most 1e7");
+        }
+        if !(self.discovery_cell_m.is_finite() && (0.0..=100.0).contains(&self.discovery_cell_m)) {
+            return err("discovery_cell_m", "must be within 0..=100 m");
         }
         if !(self.max_path_length_m.is_finite() && self.max_path_length_m > 0.0) {
             return err("max_path_length_m", "must be finite and > 0 m");
@@ -328,6 +339,55 @@ pub enum TraceError {
 pub struct PathTracer {
     config: PathTracerConfig,
     cache: Mutex<Option<Arc<PreparedWorld>>>,
+    /// Sequences discovered per cell (see [`PathTracerConfig::discovery_cell_m`]), shared with clones.
+    cells: Arc<Mutex<DiscoveredCells>>,
+}
+
+/// The candidate sequences discovered from each cell's centre, for one prepared world. Each entry is a
+/// function of the world, the configuration and the cell alone, so which pulse filled it (and in which
+/// thread) does not change any trace.
+#[derive(Default)]
+struct DiscoveredCells {
+    /// Fingerprint of the world the entries belong to.
+    world: Option<u64>,
+    cells: std::collections::HashMap<[i64; 3], Arc<CellSequences>>,
+}
+
+/// What discovery from one cell's centre found, sorted and distinct: as found (paths leaving the cell) and
+/// reversed (paths arriving there).
+struct CellSequences {
+    forward: Vec<Sequence>,
+    reversed: Vec<Sequence>,
+}
+
+/// The sorted union of sorted, distinct lists.
+fn merge_sorted(lists: &[&[Sequence]]) -> Vec<Sequence> {
+    let mut merged: Vec<Sequence> = Vec::new();
+    for list in lists {
+        if merged.is_empty() {
+            merged = list.to_vec();
+            continue;
+        }
+        let mut out = Vec::with_capacity(merged.len() + list.len());
+        let (mut a, mut b) = (merged.iter().peekable(), list.iter().peekable());
+        loop {
+            match (a.peek(), b.peek()) {
+                (Some(x), Some(y)) => match x.cmp(y) {
+                    std::cmp::Ordering::Less => out.push(*a.next().expect("peeked")),
+                    std::cmp::Ordering::Greater => out.push(*b.next().expect("peeked")),
+                    std::cmp::Ordering::Equal => {
+                        out.push(*a.next().expect("peeked"));
+                        b.next();
+                    }
+                },
+                (Some(_), None) => out.extend(a.by_ref().copied()),
+                (None, Some(_)) => out.extend(b.by_ref().copied()),
+                (None, None) => break,
+            }
+        }
+        merged = out;
+    }
+    merged
 }
 
 impl Clone for PathTracer {
@@ -335,6 +395,7 @@ impl Clone for PathTracer {
         PathTracer {
             config: self.config.clone(),
             cache: Mutex::new(self.cached()),
+            cells: self.cells.clone(),
         }
     }
 }
@@ -359,12 +420,18 @@ impl PathTracer {
         Ok(PathTracer {
             config,
             cache: Mutex::new(None),
+            cells: Arc::default(),
         })
     }
 
     /// The configuration.
     pub fn config(&self) -> &PathTracerConfig {
         &self.config
+    }
+
+    /// Discovery cells held and the sequences they keep (forward and reversed together).
+    pub fn discovery_cells_held(&self) -> (usize, usize) {
+        self.cells.lock().map(|c| (c.cells.len(), c.cells.values().map(|v| v.forward.len() + v.reversed.len()).sum())).unwrap_or((0, 0))
     }
 
     fn cached(&self) -> Option<Arc<PreparedWorld>> {
@@ -458,6 +525,7 @@ impl PathTracer {
             return Err(TraceError::StalePreparation(world.name.clone()));
         }
         let ctx = &Context {
+            cells: &self.cells,
             cfg: &self.config,
             prepared,
             world,
@@ -509,6 +577,7 @@ impl PathTracer {
 
 /// Everything one trace needs, shared by the parallel workers.
 struct Context<'a> {
+    cells: &'a Mutex<DiscoveredCells>,
     cfg: &'a PathTracerConfig,
     prepared: &'a PreparedWorld,
     world: &'a World,
@@ -767,13 +836,44 @@ impl Context<'_> {
         if self.cfg.discover_from_receivers {
             for r in 0..self.receivers.len() {
                 let p = self.receiver_position(r);
-                if seeds.iter().all(|(s, _)| (*s - p).norm() > 0.05) {
+                let near = seeds.iter().any(|(s, _)| (*s - p).norm() <= 0.05);
+                // Shared cells cost a reversal, not rays: every receiver gets its own.
+                if !near || self.cfg.discovery_cell_m > 0.0 {
                     seeds.push((p, true));
                 }
             }
         }
         let rays = fibonacci_sphere(self.cfg.discovery_rays);
-        let found: Vec<Vec<Sequence>> = seeds
+        let mut exact: Vec<(V3, bool)> = Vec::new();
+        let mut shared: Vec<(Arc<CellSequences>, bool)> = Vec::new();
+        for &(position, reversed) in &seeds {
+            match self.discovery_cell(position) {
+                Some((key, centre)) => shared.push((self.cell_sequences(key, centre, &rays, &exhaustive), reversed)),
+                None => exact.push((position, reversed)),
+            }
+        }
+        // Rays find the same sequences over and over: deduplicate through a hash set first, so that only
+        // the distinct ones are sorted (the sort fixes the order; the set's iteration order is irrelevant).
+        let mut distinct: std::collections::HashSet<Sequence, std::hash::BuildHasherDefault<SequenceHasher>> =
+            set.drain(..).collect();
+        for seqs in self.discover_all(&exact, &rays, &exhaustive) {
+            distinct.extend(seqs);
+        }
+        let mut set: Vec<Sequence> = distinct.into_iter().collect();
+        set.sort_unstable();
+        if shared.is_empty() {
+            return set;
+        }
+        // The cells' lists are sorted already: merged, not hashed again.
+        let mut lists: Vec<&[Sequence]> = vec![&set];
+        lists.extend(shared.iter().map(|(c, reversed)| if *reversed { &c.reversed[..] } else { &c.forward[..] }));
+        merge_sorted(&lists)
+    }
+
+    /// The discovery rays from every `(origin, reversed)` seed, in parallel; each ray's sequences reversed
+    /// for reversed seeds (receivers: the path runs back to them).
+    fn discover_all(&self, seeds: &[(V3, bool)], rays: &[V3], exhaustive: &[bool]) -> Vec<Vec<Sequence>> {
+        seeds
             .iter()
             .flat_map(|&(origin, reversed)| rays.iter().map(move |&d| (origin, d, reversed)))
             .collect::<Vec<_>>()
@@ -787,7 +887,7 @@ impl Context<'_> {
                     self.cfg.max_path_length_m,
                     self.cfg.transmission.max_crossings,
                     &mut prefix,
-                    &exhaustive,
+                    exhaustive,
                     &mut out,
                 );
                 if reversed {
@@ -797,17 +897,62 @@ impl Context<'_> {
                 }
                 out
             })
-            .collect();
-        // Rays find the same sequences over and over: deduplicate through a hash set first, so that only
-        // the distinct ones are sorted (the sort fixes the order; the set's iteration order is irrelevant).
+            .collect()
+    }
+
+    /// The discovery cell holding `position` and its centre, when cells are on and nothing lies between
+    /// the two (a centre behind a wall would see another room).
+    fn discovery_cell(&self, position: V3) -> Option<([i64; 3], V3)> {
+        let edge = self.cfg.discovery_cell_m;
+        if edge <= 0.0 {
+            return None;
+        }
+        let key = position.0.map(|c| (c / edge).floor() as i64);
+        let centre = V3(key.map(|k| (k as f64 + 0.5) * edge));
+        let delta = centre - position;
+        let distance = delta.norm();
+        let clear = distance <= SURFACE_EPSILON_M
+            || !self.prepared.bvh.any(position, delta * (1.0 / distance), distance);
+        clear.then_some((key, centre))
+    }
+
+    /// The sequences discovered from the centre of cell `key` (sorted, distinct): from the shared table, or
+    /// discovered now and kept. No lock is held while discovering, so two pulses may both discover a new
+    /// cell; they find the same sequences, and the first to finish keeps them.
+    fn cell_sequences(&self, key: [i64; 3], centre: V3, rays: &[V3], exhaustive: &[bool]) -> Arc<CellSequences> {
+        let world = self.prepared.fingerprint;
+        if let Ok(cells) = self.cells.lock() {
+            if cells.world == Some(world) {
+                if let Some(found) = cells.cells.get(&key) {
+                    return found.clone();
+                }
+            }
+        }
         let mut distinct: std::collections::HashSet<Sequence, std::hash::BuildHasherDefault<SequenceHasher>> =
-            set.drain(..).collect();
-        for seqs in found {
+            Default::default();
+        for seqs in self.discover_all(&[(centre, false)], rays, exhaustive) {
             distinct.extend(seqs);
         }
-        let mut set: Vec<Sequence> = distinct.into_iter().collect();
-        set.sort_unstable();
-        set
+        let mut forward: Vec<Sequence> = distinct.into_iter().collect();
+        forward.sort_unstable();
+        let mut reversed: Vec<Sequence> = forward
+            .iter()
+            .map(|s| {
+                let mut s = *s;
+                s.reverse();
+                s
+            })
+            .collect();
+        reversed.sort_unstable();
+        let sequences = Arc::new(CellSequences { forward, reversed });
+        if let Ok(mut cells) = self.cells.lock() {
+            if cells.world != Some(world) {
+                cells.world = Some(world);
+                cells.cells.clear();
+            }
+            return cells.cells.entry(key).or_insert(sequences).clone();
+        }
+        sequences
     }
 
     /// Follows one discovery ray, recording every element-sequence prefix of non-exhaustive orders. At a

@@ -43,12 +43,18 @@ struct RunStatus {
 
 const STATUS_FILE: &str = "run-status.json";
 
-/// Moves an interrupted run's folder contents aside (never deleting them) and says so.
-fn set_aside_interrupted(out: &Path) -> Result<()> {
+/// Makes room for a run in `out`: a finished run's dataset is replaced (the scenario reproduces it bit for
+/// bit), and an interrupted run's folder contents are moved aside (never deleted); either is said.
+fn make_room(out: &Path) -> Result<()> {
     let status_path = out.join(STATUS_FILE);
     let Ok(text) = std::fs::read_to_string(&status_path) else { return Ok(()) };
     let state = serde_json::from_str::<RunStatus>(&text).map(|s| s.state).unwrap_or_else(|_| "unreadable".into());
     if state == "complete" {
+        let dataset = out.join("dataset");
+        if dataset.exists() {
+            eprintln!("note: replacing the finished run in {}", out.display());
+            std::fs::remove_dir_all(&dataset).with_context(|| format!("removing {}", dataset.display()))?;
+        }
         return Ok(());
     }
     let mut k = 1;
@@ -99,7 +105,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     let run_file = RunFile::load(&name)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&run_file.name));
     output::create_dir(&out)?;
-    set_aside_interrupted(&out)?;
+    make_room(&out)?;
     write_status(&out, "simulating")?;
 
     let mut timings = Timings::default();

@@ -1,0 +1,149 @@
+//! How far sharing discovery over cells (`paths.discovery_cell_m`) moves the rendered echoes, and what it
+//! saves: the bundled office's first route is driven once in 0.14 m steps (the default run's frame spacing)
+//! with each discovery setting, cells shared from the start of the lap; every pulse is compared with a
+//! reference discovered from the exact positions with many rays, noise off.
+//!
+//! `cargo run --release -p echoslam-sensors --example discovery_cells [-- PRESET [REFERENCE_RAYS]]`
+
+use echoslam_robots::RobotModel;
+use echoslam_sensors::config::{compose, SensorConfig};
+use echoslam_sensors::receiver::NoiseConfig;
+use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::paths::PathTracer;
+use echoslam_sensors::Pose;
+use echoslam_worlds::World;
+
+/// On-CPU time of the calling thread in ns (Linux), None elsewhere.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
+}
+
+/// The mount pose of `name` on the pioneer-p3dx for a chassis pose (as the simulator places it).
+fn mount(robot: &RobotModel, chassis: &Pose, name: &str) -> Pose {
+    let frame = robot.mount(name).expect("preset mount on the robot");
+    let [roll, pitch, yaw] = frame.rpy_rad;
+    let q = |axis: usize, a: f64| {
+        let mut q = [(0.5 * a).cos(), 0.0, 0.0, 0.0];
+        q[axis + 1] = (0.5 * a).sin();
+        q
+    };
+    let local = Pose { position_m: frame.xyz_m, rotation_wxyz: q(2, yaw) };
+    let local = compose(&local, &Pose { position_m: [0.0; 3], rotation_wxyz: q(1, pitch) });
+    let local = compose(&local, &Pose { position_m: [0.0; 3], rotation_wxyz: q(0, roll) });
+    compose(chassis, &local)
+}
+
+/// Chassis poses every `step_m` along the world's first route, heading along it.
+fn route_poses(world: &World, step_m: f64) -> Vec<Pose> {
+    let route = world.routes.first().expect("bundled world has a route");
+    let mut out = Vec::new();
+    let mut s0 = 0.0;
+    for (a, b) in route.segments() {
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
+        let mut s = s0;
+        while s < len {
+            let t = s / len;
+            out.push(Pose::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw));
+            s += step_m;
+        }
+        s0 = s - len;
+    }
+    out
+}
+
+fn rms(x: &[f32]) -> f64 {
+    (x.iter().map(|&v| (v as f64).powi(2)).sum::<f64>() / x.len().max(1) as f64).sqrt()
+}
+
+fn main() {
+    // One thread: the trace's on-CPU time is then all of its work.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("thread pool");
+    pool.install(study);
+}
+
+fn study() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let preset = args.first().map(String::as_str).unwrap_or("x2-radar");
+    let reference_rays: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(8192);
+    let world = World::bundled("office").expect("office");
+    let robot = RobotModel::bundled("pioneer-p3dx").expect("robot");
+    let mut config = SensorConfig::preset(preset).expect("preset");
+    config.noise = NoiseConfig::None;
+    let speed = config.wave_speed_m_s();
+    let chassis = route_poses(&world, 0.14);
+    let poses: Vec<(Pose, Vec<Pose>)> = chassis
+        .iter()
+        .map(|c| {
+            let e = mount(&robot, c, &config.emitter.mount);
+            (e, config.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect())
+        })
+        .collect();
+    let n_poses = poses.len();
+    let mut engine = EchoEngine::new(&config).expect("engine");
+    let render = |engine: &mut EchoEngine, tracer: &PathTracer| -> (Vec<Vec<Vec<f32>>>, usize, f64) {
+        let start = thread_cpu_ns();
+        let traced: Vec<_> = poses.iter().map(|(e, rx)| tracer.try_trace(&world, e, rx, speed).expect("trace")).collect();
+        let ms = match (start, thread_cpu_ns()) {
+            (Some(a), Some(b)) => (b - a) as f64 / 1e6,
+            _ => f64::NAN,
+        };
+        let paths = traced.iter().map(|p| p.paths.len()).sum();
+        let echoes = traced.iter().enumerate().map(|(k, p)| engine.render_paths(p, &world, k as u64).expect("render").channels).collect();
+        (echoes, paths, ms)
+    };
+    let tracer_with = |rays: usize, cell_m: f64| {
+        let mut paths = config.paths.clone();
+        paths.discovery_rays = rays;
+        paths.discovery_cell_m = cell_m;
+        let tracer = PathTracer::new(paths).expect("valid");
+        tracer.warm(&world).expect("world");
+        tracer
+    };
+    eprintln!("{preset}: {} pulses along the office's first route, reference {reference_rays} rays", poses.len());
+    if reference_rays == 1 {
+        let t = tracer_with(2048, 1.0);
+        render(&mut engine, &t);
+        eprintln!("{:?} held", t.discovery_cells_held());
+        for _ in 0..3 { let s = std::time::Instant::now(); for (e, rx) in &poses { std::hint::black_box(t.try_trace(&world, e, rx, speed).unwrap()); } eprintln!("{:.2} ms", s.elapsed().as_secs_f64()*1e3/n_poses as f64); }
+        return;
+    }
+    let (reference, reference_paths, _) = render(&mut engine, &tracer_with(reference_rays, 0.0));
+    let n = poses.len() as f64;
+    println!("| Discovery | Paths/pulse | Trace CPU ms/pulse, first lap / second | Relative RMS difference, mean / worst pulse |");
+    println!("|---|---:|---:|---:|");
+    println!("| exact positions, {reference_rays} rays (reference) | {:.0} | | |", reference_paths as f64 / n);
+    for (rays, cell) in [(1024, 0.0), (512, 0.0), (1024, 0.5), (2048, 0.5), (2048, 1.0), (4096, 1.0), (2048, 2.0)] {
+        if rays >= reference_rays {
+            continue;
+        }
+        let tracer = tracer_with(rays, cell);
+        let (echoes, paths, ms) = render(&mut engine, &tracer);
+        // A second lap: every cell already discovered (the default run drives six).
+        let (_, _, warm_ms) = if cell > 0.0 { render(&mut engine, &tracer) } else { (Vec::new(), 0, ms) };
+        let errors: Vec<f64> = echoes
+            .iter()
+            .zip(&reference)
+            .map(|(e, r)| {
+                e.iter()
+                    .zip(r)
+                    .map(|(a, b)| {
+                        let d: Vec<f32> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+                        rms(&d) / rms(b).max(1e-30)
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let mean = errors.iter().sum::<f64>() / n;
+        let worst = errors.iter().cloned().fold(0.0, f64::max);
+        let label = if cell > 0.0 { format!("{cell} m cells, {rays} rays") } else { format!("exact positions, {rays} rays") };
+        println!(
+            "| {label} | {:.0} | {:.2} / {:.2} | {:.3} % / {:.3} % |",
+            paths as f64 / n,
+            ms / n,
+            warm_ms / n,
+            100.0 * mean,
+            100.0 * worst
+        );
+    }
+}

@@ -79,7 +79,6 @@ fn study() {
             (e, config.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect())
         })
         .collect();
-    let n_poses = poses.len();
     let mut engine = EchoEngine::new(&config).expect("engine");
     let render = |engine: &mut EchoEngine, tracer: &PathTracer| -> (Vec<Vec<Vec<f32>>>, usize, f64) {
         let start = thread_cpu_ns();
@@ -101,18 +100,11 @@ fn study() {
         tracer
     };
     eprintln!("{preset}: {} pulses along the office's first route, reference {reference_rays} rays", poses.len());
-    if reference_rays == 1 {
-        let t = tracer_with(2048, 1.0);
-        render(&mut engine, &t);
-        eprintln!("{:?} held", t.discovery_cells_held());
-        for _ in 0..3 { let s = std::time::Instant::now(); for (e, rx) in &poses { std::hint::black_box(t.try_trace(&world, e, rx, speed).unwrap()); } eprintln!("{:.2} ms", s.elapsed().as_secs_f64()*1e3/n_poses as f64); }
-        return;
-    }
     let (reference, reference_paths, _) = render(&mut engine, &tracer_with(reference_rays, 0.0));
     let n = poses.len() as f64;
-    println!("| Discovery | Paths/pulse | Trace CPU ms/pulse, first lap / second | Relative RMS difference, mean / worst pulse |");
-    println!("|---|---:|---:|---:|");
-    println!("| exact positions, {reference_rays} rays (reference) | {:.0} | | |", reference_paths as f64 / n);
+    println!("| Discovery | Paths/pulse | Trace CPU ms/pulse, first lap / second | Relative RMS difference, mean / worst pulse | Cells (sequences held) |");
+    println!("|---|---:|---:|---:|---:|");
+    println!("| exact positions, {reference_rays} rays (reference) | {:.0} | | | |", reference_paths as f64 / n);
     for (rays, cell) in [(1024, 0.0), (512, 0.0), (1024, 0.5), (2048, 0.5), (2048, 1.0), (4096, 1.0), (2048, 2.0)] {
         if rays >= reference_rays {
             continue;
@@ -121,6 +113,7 @@ fn study() {
         let (echoes, paths, ms) = render(&mut engine, &tracer);
         // A second lap: every cell already discovered (the default run drives six).
         let (_, _, warm_ms) = if cell > 0.0 { render(&mut engine, &tracer) } else { (Vec::new(), 0, ms) };
+        let (cells, held) = tracer.discovery_cells_held();
         let errors: Vec<f64> = echoes
             .iter()
             .zip(&reference)
@@ -138,7 +131,7 @@ fn study() {
         let worst = errors.iter().cloned().fold(0.0, f64::max);
         let label = if cell > 0.0 { format!("{cell} m cells, {rays} rays") } else { format!("exact positions, {rays} rays") };
         println!(
-            "| {label} | {:.0} | {:.2} / {:.2} | {:.3} % / {:.3} % |",
+            "| {label} | {:.0} | {:.2} / {:.2} | {:.3} % / {:.3} % | {cells} ({held}) |",
             paths as f64 / n,
             ms / n,
             warm_ms / n,

@@ -348,7 +348,7 @@ pub struct PathTracer {
 /// thread) does not change any trace.
 #[derive(Default)]
 struct DiscoveredCells {
-    /// Fingerprint of the world the entries belong to.
+    /// The preparation (its [`PreparedWorld::id`]) the entries belong to.
     world: Option<u64>,
     cells: std::collections::HashMap<[i64; 3], Arc<CellSequences>>,
 }
@@ -920,7 +920,7 @@ impl Context<'_> {
     /// discovered now and kept. No lock is held while discovering, so two pulses may both discover a new
     /// cell; they find the same sequences, and the first to finish keeps them.
     fn cell_sequences(&self, key: [i64; 3], centre: V3, rays: &[V3], exhaustive: &[bool]) -> Arc<CellSequences> {
-        let world = self.prepared.fingerprint;
+        let world = self.prepared.id;
         if let Ok(cells) = self.cells.lock() {
             if cells.world == Some(world) {
                 if let Some(found) = cells.cells.get(&key) {

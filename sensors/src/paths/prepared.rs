@@ -70,6 +70,9 @@ pub(crate) struct Sphere {
 /// [`super::PathTracer::trace_prepared`]; [`super::PathTracer::trace`] keeps one cached automatically.
 pub struct PreparedWorld {
     pub(crate) fingerprint: u64,
+    /// Distinct for every preparation made in this process (clones share it): what is cached from a
+    /// preparation is kept under this.
+    pub(crate) id: u64,
     /// Triangle vertices in f64, metres.
     pub(crate) tri_vertices: Vec<[V3; 3]>,
     /// Unit normal of each triangle from its winding (points into free space).
@@ -217,6 +220,7 @@ impl PreparedWorld {
         Ok(PreparedWorld {
             bvh: TriangleBvh::new(&tri_vertices),
             fingerprint: fingerprint(world),
+            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             tri_vertices,
             tri_normal,
             tri_element,
@@ -253,6 +257,9 @@ impl PreparedWorld {
         self.fingerprint == fingerprint(world)
     }
 }
+
+/// The next [`PreparedWorld::id`].
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// FNV-1a over vertex bits, indices and materials: identifies a world's geometry cheaply (O(n)).
 pub(crate) fn fingerprint(world: &World) -> u64 {

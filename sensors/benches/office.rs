@@ -112,14 +112,26 @@ fn stage_table(world: &World, preset: &str, diffuse_rays: Option<usize>) {
     }
     let mut engine = EchoEngine::new(&m.config).expect("engine");
     let speed = m.config.wave_speed_m_s();
-    let tracer = engine.tracer().clone();
     let poses: Vec<_> = route_poses(world, POSES).iter().map(|c| m.poses(c)).collect();
+    // Every pass with a fresh tracer, so that each pose discovers its cell: the cost of a first visit (the
+    // poses lie metres apart, in distinct cells). `warm` traces them again with their cells discovered.
+    let fresh = || {
+        let tracer = PathTracer::new(m.config.paths.clone()).expect("valid");
+        tracer.warm(world).expect("world");
+        tracer
+    };
+    let tracers: Vec<PathTracer> = (0..PASSES).map(|_| fresh()).collect();
     let (traced, trace) = cpu_ms(|| {
         let mut traced = Vec::new();
-        for _ in 0..PASSES {
+        for tracer in &tracers {
             traced = poses.iter().map(|(e, rx)| tracer.try_trace(world, e, rx, speed).expect("trace")).collect::<Vec<_>>();
         }
         traced
+    });
+    let (_, warm) = cpu_ms(|| {
+        for tracer in &tracers {
+            black_box(poses.iter().map(|(e, rx)| tracer.try_trace(world, e, rx, speed).expect("trace")).collect::<Vec<_>>());
+        }
     });
     let (_, full) = cpu_ms(|| {
         for _ in 0..PASSES {
@@ -151,12 +163,13 @@ fn stage_table(world: &World, preset: &str, diffuse_rays: Option<usize>) {
         None => preset.to_string(),
     };
     eprintln!(
-        "{label:32} office {} triangles, {POSES} route poses: {:.0} paths/pulse, trace {:.2} ms, \
+        "{label:32} office {} triangles, {POSES} route poses: {:.0} paths/pulse, trace {:.2} ms (cell discovered: {:.2} ms), \
          render {:.2} ms (transfer {:.2} ms, patterns + synthesis + receiver {:.2} ms, of which {:.2} ms without paths), \
          total {:.2} ms per pulse",
         world.triangle_count(),
         paths_n as f64 / POSES as f64,
         trace / n,
+        warm / n,
         full / n,
         (full - synth) / n,
         synth / n,

@@ -99,7 +99,13 @@ fn study() {
         tracer.warm(&world).expect("world");
         tracer
     };
-    eprintln!("{preset}: {} pulses along the office's first route, reference {reference_rays} rays", poses.len());
+    let planes = echoslam_sensors::paths::PreparedWorld::new(&world, config.paths.transmission.reference_frequency_hz)
+        .expect("office")
+        .plane_count();
+    eprintln!(
+        "{preset}: {} pulses along the office's first route ({planes} planes), reference {reference_rays} rays",
+        poses.len()
+    );
     let (reference, reference_paths, _) = render(&mut engine, &tracer_with(reference_rays, 0.0));
     let n = poses.len() as f64;
     println!("| Discovery | Paths/pulse | Trace CPU ms/pulse, first lap / second | Relative RMS difference, mean / worst pulse | Cells (sequences held) |");

@@ -701,6 +701,13 @@ fn config_validates_and_round_trips() {
         bad.validate("radar.paths").unwrap_err().field,
         "radar.paths.max_path_length_m"
     );
+    for cell in [f64::NAN, -0.5, 1e3] {
+        let bad = PathTracerConfig {
+            discovery_cell_m: cell,
+            ..cfg.clone()
+        };
+        assert_eq!(bad.validate("radar.paths").unwrap_err().field, "radar.paths.discovery_cell_m", "{cell}");
+    }
     let bad = PathTracerConfig {
         diffuse: DiffuseConfig {
             lobe: ScatteringLobe {

@@ -492,8 +492,14 @@ impl ExperienceMap {
         let mut moved = 0.0;
         for _ in 0..passes {
             start.clone_from(poses);
+            // Most links start where the previous one ended (the odometry chain): that pose is carried
+            // in registers rather than read back from the store just made (the same values either way).
+            let mut carried: Option<(u32, [f64; 3])> = None;
             for link in links.iter() {
-                let from = poses[link.from as usize];
+                let from = match carried {
+                    Some((i, pose)) if i == link.from => pose,
+                    _ => poses[link.from as usize],
+                };
                 let to = poses[link.to as usize];
                 let (s, co) = trig::sin_cos(from[2]);
                 let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
@@ -501,14 +507,13 @@ impl ExperienceMap {
                 let ex = (to[0] - predicted_x) * c;
                 let ey = (to[1] - predicted_y) * c;
                 let eyaw = wrap_angle_rad(to[2] - (from[2] + link.dyaw_rad)) * c;
-                let f = &mut poses[link.from as usize];
-                f[0] += ex;
-                f[1] += ey;
-                f[2] = wrap_angle_rad(f[2] + eyaw);
-                let t = &mut poses[link.to as usize];
-                t[0] -= ex;
-                t[1] -= ey;
-                t[2] = wrap_angle_rad(t[2] - eyaw);
+                let f = [from[0] + ex, from[1] + ey, wrap_angle_rad(from[2] + eyaw)];
+                poses[link.from as usize] = f;
+                // A link from an experience to itself ends where the update of its start left it.
+                let to = if link.to == link.from { f } else { to };
+                let t = [to[0] - ex, to[1] - ey, wrap_angle_rad(to[2] - eyaw)];
+                poses[link.to as usize] = t;
+                carried = Some((link.to, t));
             }
             // Converged when no experience moved by the tolerance over the whole pass. (A link's own
             // error is no test: on a loop with inconsistent odometry it never vanishes, the corrections

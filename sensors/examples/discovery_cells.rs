@@ -18,19 +18,10 @@ fn thread_cpu_ns() -> Option<u64> {
     std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }
 
-/// The mount pose of `name` on the pioneer-p3dx for a chassis pose (as the simulator places it).
+/// The mount pose of `name` on the robot for a chassis pose.
 fn mount(robot: &RobotModel, chassis: &Pose, name: &str) -> Pose {
     let frame = robot.mount(name).expect("preset mount on the robot");
-    let [roll, pitch, yaw] = frame.rpy_rad;
-    let q = |axis: usize, a: f64| {
-        let mut q = [(0.5 * a).cos(), 0.0, 0.0, 0.0];
-        q[axis + 1] = (0.5 * a).sin();
-        q
-    };
-    let local = Pose { position_m: frame.xyz_m, rotation_wxyz: q(2, yaw) };
-    let local = compose(&local, &Pose { position_m: [0.0; 3], rotation_wxyz: q(1, pitch) });
-    let local = compose(&local, &Pose { position_m: [0.0; 3], rotation_wxyz: q(0, roll) });
-    compose(chassis, &local)
+    compose(chassis, &Pose { position_m: frame.xyz_m, rotation_wxyz: frame.quaternion_wxyz() })
 }
 
 /// Chassis poses every `step_m` along the world's first route, heading along it.

@@ -4,7 +4,8 @@
 //! - the direct path (when unoccluded and longer than 1 mm);
 //! - specular paths up to [`PathTracerConfig::max_order`] reflections, with exact image-source geometry over
 //!   the coplanar-merged face planes: candidate plane sequences are enumerated exhaustively when few, and
-//!   otherwise discovered by launching a fixed Fibonacci ray set from the emitter and from each receiver;
+//!   otherwise discovered by launching a fixed Fibonacci ray set from the emitter and from each receiver
+//!   (by default from the centre of the 1 m cell holding each, kept for every pulse from that cell);
 //!   each candidate is then built by image sources and validated (every reflection point inside its face,
 //!   every segment unoccluded). Delays are exact, not ray-quantised. Tessellated spheres are recognised and
 //!   reflected analytically (first order) with geometric-optics divergence;

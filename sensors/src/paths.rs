@@ -846,10 +846,14 @@ impl Context<'_> {
         }
         let rays = fibonacci_sphere(self.cfg.discovery_rays);
         let mut exact: Vec<(V3, bool)> = Vec::new();
-        let mut shared: Vec<(Arc<CellSequences>, bool)> = Vec::new();
+        let mut shared: Vec<([i64; 3], bool, Arc<CellSequences>)> = Vec::new();
         for &(position, reversed) in &seeds {
             match self.discovery_cell(position) {
-                Some((key, centre)) => shared.push((self.cell_sequences(key, centre, &rays, &exhaustive), reversed)),
+                // Two ears in one cell need its reversed list once.
+                Some((key, _)) if shared.iter().any(|(k, r, _)| *k == key && *r == reversed) => {}
+                Some((key, centre)) => {
+                    shared.push((key, reversed, self.cell_sequences(key, centre, &rays, &exhaustive)))
+                }
                 None => exact.push((position, reversed)),
             }
         }
@@ -867,7 +871,7 @@ impl Context<'_> {
         }
         // The cells' lists are sorted already: merged, not hashed again.
         let mut lists: Vec<&[Sequence]> = vec![&set];
-        lists.extend(shared.iter().map(|(c, reversed)| if *reversed { &c.reversed[..] } else { &c.forward[..] }));
+        lists.extend(shared.iter().map(|(_, reversed, c)| if *reversed { &c.reversed[..] } else { &c.forward[..] }));
         merge_sorted(&lists)
     }
 

@@ -205,6 +205,10 @@ fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     assert!(o.status.success(), "a run over a finished one failed: {}", stderr(&o));
     assert!(stderr(&o).contains("replacing the finished run"), "no message about the replaced run: {}", stderr(&o));
     assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap(), first, "the same dataset again");
+    // A run with bad input fails before it touches the finished run.
+    std::fs::write(dir.path().join("bad.toml"), SHORT_RUN.replace(r#"world = "arena""#, r#"world = "no-such-world.toml""#)).unwrap();
+    assert_clean_failure(&echoslam(&["run", "bad.toml", "--out", "out", "--no-rrd"], dir.path()), "no-such-world");
+    assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap(), first, "the finished run is kept");
 }
 
 #[test]

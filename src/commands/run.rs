@@ -104,6 +104,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     let name = args.scenario.clone().unwrap_or_else(|| echoslam_sim::scenario::bundled_names()[0].to_string());
     let run_file = RunFile::load(&name)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&run_file.name));
+    // Bad input is reported before a finished run's dataset makes room for this one.
+    let context = || format!("simulating {}", run_file.name);
+    run_file.scenario.validate().with_context(context)?;
+    let world = echoslam_sim::runner::load_world(&run_file.scenario).with_context(context)?;
+    echoslam_sim::runner::load_robot(&run_file.scenario).with_context(context)?;
     output::create_dir(&out)?;
     make_room(&out)?;
     write_status(&out, "simulating")?;
@@ -121,7 +126,6 @@ pub fn run(args: RunArgs) -> Result<()> {
 
     let t = Instant::now();
     let metrics = evaluation::evaluate(&dataset, &runs)?;
-    let world = echoslam_sim::runner::load_world(&run_file.scenario)?;
     output::write_tum(&out.join("ground_truth.tum"), &evaluation::ground_truth(&dataset)?)?;
     output::write_tum(&out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
     for run in &runs {

@@ -105,17 +105,14 @@ pub fn run(args: RunArgs) -> Result<()> {
     let run_file = RunFile::load(&name)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&run_file.name));
     // Bad input is reported before a finished run's dataset makes room for this one.
-    let context = || format!("simulating {}", run_file.name);
-    run_file.scenario.validate().with_context(context)?;
-    let world = echoslam_sim::runner::load_world(&run_file.scenario).with_context(context)?;
-    echoslam_sim::runner::load_robot(&run_file.scenario).with_context(context)?;
+    let (world, robot) = load_world_and_robot(&run_file)?;
     output::create_dir(&out)?;
     make_room(&out)?;
     write_status(&out, "simulating")?;
 
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
-    let summary = simulate(&run_file, &dataset_dir, args.backend)?;
+    let summary = simulate_loaded(&run_file, &world, &robot, &dataset_dir, args.backend)?;
     timings.simulate_s = started.elapsed().as_secs_f64();
     write_status(&out, "slam")?;
 
@@ -177,14 +174,30 @@ pub fn run(args: RunArgs) -> Result<()> {
 
 /// Simulates the scenario into `dataset_dir` with a progress bar, rendering echoes on `backend`.
 pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Result<echoslam_sim::runner::RunSummary> {
+    let (world, robot) = load_world_and_robot(run_file)?;
+    simulate_loaded(run_file, &world, &robot, dataset_dir, backend)
+}
+
+/// The scenario's world and robot, checked and loaded (errors name the run).
+fn load_world_and_robot(run_file: &RunFile) -> Result<(echoslam_worlds::World, echoslam_robots::RobotModel)> {
     use echoslam_sim::runner;
     let context = || format!("simulating {}", run_file.name);
     let scenario = &run_file.scenario;
     scenario.validate().with_context(context)?;
-    let world = runner::load_world(scenario).with_context(context)?;
-    let robot = runner::load_robot(scenario).with_context(context)?;
+    Ok((runner::load_world(scenario).with_context(context)?, runner::load_robot(scenario).with_context(context)?))
+}
+
+/// [`simulate`] with the world and robot already loaded.
+fn simulate_loaded(
+    run_file: &RunFile,
+    world: &echoslam_worlds::World,
+    robot: &echoslam_robots::RobotModel,
+    dataset_dir: &Path,
+    backend: Backend,
+) -> Result<echoslam_sim::runner::RunSummary> {
+    let context = || format!("simulating {}", run_file.name);
     let bar = output::progress_bar(1000, "simulate");
-    let summary = runner::run_scenario_on(scenario, &world, &robot, Some(dataset_dir), backend, &mut |p| {
+    let summary = echoslam_sim::runner::run_scenario_on(&run_file.scenario, world, robot, Some(dataset_dir), backend, &mut |p| {
         bar.set_position((p.fraction * 1000.0) as u64);
     })
     .with_context(context)?;

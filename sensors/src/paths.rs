@@ -857,15 +857,20 @@ impl Context<'_> {
                 None => exact.push((position, reversed)),
             }
         }
-        // Rays find the same sequences over and over: deduplicate through a hash set first, so that only
-        // the distinct ones are sorted (the sort fixes the order; the set's iteration order is irrelevant).
-        let mut distinct: std::collections::HashSet<Sequence, std::hash::BuildHasherDefault<SequenceHasher>> =
-            set.drain(..).collect();
-        for seqs in self.discover_all(&exact, &rays, &exhaustive) {
-            distinct.extend(seqs);
+        if exact.is_empty() {
+            // The enumerated sequences are distinct already.
+            set.sort_unstable();
+        } else {
+            // Rays find the same sequences over and over: deduplicate through a hash set first, so that
+            // only the distinct ones are sorted (the sort fixes the order; the set's order is irrelevant).
+            let mut distinct: std::collections::HashSet<Sequence, std::hash::BuildHasherDefault<SequenceHasher>> =
+                set.drain(..).collect();
+            for seqs in self.discover_all(&exact, &rays, &exhaustive) {
+                distinct.extend(seqs);
+            }
+            set = distinct.into_iter().collect();
+            set.sort_unstable();
         }
-        let mut set: Vec<Sequence> = distinct.into_iter().collect();
-        set.sort_unstable();
         if shared.is_empty() {
             return set;
         }

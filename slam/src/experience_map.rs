@@ -162,11 +162,23 @@ pub struct ExperienceMap {
 /// Dense copies of the poses and links that relaxation works on.
 #[derive(Clone, Debug, Default)]
 struct RelaxScratch {
-    /// (x, y, yaw) of every experience, in metres and radians.
-    poses: Vec<[f64; 3]>,
-    /// The poses at the start of the current pass.
-    start: Vec<[f64; 3]>,
+    /// (x, y) of every experience, m.
+    xy: Vec<[f64; 2]>,
+    /// Heading of every experience, rad.
+    yaw: Vec<f64>,
+    /// Positions and headings at the start of the current pass.
+    start_xy: Vec<[f64; 2]>,
+    start_yaw: Vec<f64>,
+    /// Headings at the end of the current pass (`yaw` may already hold the next pass's).
+    done_yaw: Vec<f64>,
     links: Vec<RelaxLink>,
+    /// Where each chain of links starts (a chain's links each start at the previous one's end, so the
+    /// pose a link starts from is carried in registers), then the number of links.
+    chains: Vec<u32>,
+    /// Per link, its start's heading in the pass (rad), and that heading's sin and cos.
+    headings: Vec<f64>,
+    sin: Vec<f64>,
+    cos: Vec<f64>,
 }
 
 /// A link's end points and displacement, as relaxation reads it.
@@ -476,59 +488,102 @@ impl ExperienceMap {
         }
         let c = self.config.correction;
         let tolerance = self.config.relaxation_tolerance_m;
-        // The passes run on dense copies (poses 24 B and links 32 B each, against 120 B and 56 B in the
-        // map's own records): a pass is one dependent chain of link updates, and the copies keep it in
-        // cache. Links are only ever appended, so the compact list grows with the map.
-        let RelaxScratch { poses, start, links } = &mut self.relax_scratch;
-        links.extend(self.links[links.len()..].iter().map(|l| RelaxLink {
+        // The passes run on dense copies (positions 16 B, headings 8 B and links 32 B each, against 120 B
+        // and 56 B in the map's own records), which keep a pass in cache. Links are only ever appended, so
+        // the compact list grows with the map.
+        let RelaxScratch { xy, yaw, start_xy, start_yaw, done_yaw, links, chains, headings, sin, cos } =
+            &mut self.relax_scratch;
+        let known = links.len();
+        links.extend(self.links[known..].iter().map(|l| RelaxLink {
             from: l.from as u32,
             to: l.to as u32,
             dx_m: l.dx_m,
             dy_m: l.dy_m,
             dyaw_rad: l.dyaw_rad,
         }));
-        poses.clear();
-        poses.extend(self.experiences.iter().map(|e| [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad]));
+        // A chain ends where the next link does not start at the previous one's end.
+        chains.pop();
+        for i in known..links.len() {
+            if i == 0 || links[i].from != links[i - 1].to {
+                chains.push(i as u32);
+            }
+        }
+        chains.push(links.len() as u32);
+        xy.clear();
+        xy.extend(self.experiences.iter().map(|e| [e.pose.x_m, e.pose.y_m]));
+        yaw.clear();
+        yaw.extend(self.experiences.iter().map(|e| e.pose.yaw_rad));
+        for buffer in [&mut *headings, &mut *sin, &mut *cos] {
+            buffer.resize(links.len(), 0.0);
+        }
+        for buffer in [&mut *start_yaw, &mut *done_yaw] {
+            buffer.resize(yaw.len(), 0.0);
+        }
+        start_xy.resize(xy.len(), [0.0; 2]);
+        // Slices from here on: the loops then keep their bounds in registers.
+        let (xy, yaw, start_xy, start_yaw, done_yaw) = (&mut xy[..], &mut yaw[..], &mut start_xy[..], &mut start_yaw[..], &mut done_yaw[..]);
+        let (links, headings, sin, cos) = (&links[..], &mut headings[..], &mut sin[..], &mut cos[..]);
+        // A pass updates link after link, each update reading what the ones before it wrote. A heading's
+        // update reads headings only, so the headings of a pass are updated first, each link's start
+        // heading kept; their sines and cosines are taken all at once (vectorised); the positions follow.
+        // The headings of the next pass are updated in the same loop as this pass's positions: two short
+        // independent chains side by side, in place of one long one through sin/cos. Every value is
+        // computed exactly as in one pass updating a link's position and heading together.
         let mut moved = 0.0;
-        for _ in 0..passes {
-            start.clone_from(poses);
-            // Most links start where the previous one ended (the odometry chain): that pose is carried
-            // in registers rather than read back from the store just made (the same values either way).
-            let mut carried: Option<(u32, [f64; 3])> = None;
-            for link in links.iter() {
-                let from = match carried {
-                    Some((i, pose)) if i == link.from => pose,
-                    _ => poses[link.from as usize],
-                };
-                let to = poses[link.to as usize];
-                let (s, co) = trig::sin_cos(from[2]);
-                let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
-                let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
-                let ex = (to[0] - predicted_x) * c;
-                let ey = (to[1] - predicted_y) * c;
-                let eyaw = wrap_angle_rad(to[2] - (from[2] + link.dyaw_rad)) * c;
-                let f = [from[0] + ex, from[1] + ey, wrap_angle_rad(from[2] + eyaw)];
-                poses[link.from as usize] = f;
-                // A link from an experience to itself ends where the update of its start left it.
-                let to = if link.to == link.from { f } else { to };
-                let t = [to[0] - ex, to[1] - ey, wrap_angle_rad(to[2] - eyaw)];
-                poses[link.to as usize] = t;
-                carried = Some((link.to, t));
+        if passes > 0 {
+            start_xy.copy_from_slice(xy);
+            start_yaw.copy_from_slice(yaw);
+            for run in chains.windows(2).map(|w| w[0] as usize..w[1] as usize) {
+                let (links, headings) = (&links[run.clone()], &mut headings[run]);
+                let mut from = yaw[links[0].from as usize];
+                for (link, heading) in links.iter().zip(headings) {
+                    *heading = from;
+                    from = relax_heading(link, from, yaw, c);
+                }
+            }
+        }
+        for pass in 0..passes {
+            trig::sin_cos_batch(headings, sin, cos);
+            done_yaw.copy_from_slice(yaw);
+            let speculate = pass + 1 < passes;
+            for run in chains.windows(2).map(|w| w[0] as usize..w[1] as usize) {
+                let (links, sin, cos) = (&links[run.clone()], &sin[run.clone()], &cos[run.clone()]);
+                let mut from_xy = xy[links[0].from as usize];
+                if speculate {
+                    let headings = &mut headings[run];
+                    let mut from_yaw = yaw[links[0].from as usize];
+                    for (((link, &s), &co), heading) in links.iter().zip(sin).zip(cos).zip(headings) {
+                        from_xy = relax_position(link, from_xy, xy, s, co, c);
+                        *heading = from_yaw;
+                        from_yaw = relax_heading(link, from_yaw, yaw, c);
+                    }
+                } else {
+                    for ((link, &s), &co) in links.iter().zip(sin).zip(cos) {
+                        from_xy = relax_position(link, from_xy, xy, s, co, c);
+                    }
+                }
             }
             // Converged when no experience moved by the tolerance over the whole pass. (A link's own
             // error is no test: on a loop with inconsistent odometry it never vanishes, the corrections
             // of an experience's links balance instead.)
-            moved = start.iter().zip(poses.iter()).fold(0.0f64, |m, (a, b)| {
-                let d = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).max(wrap_angle_rad(b[2] - a[2]).abs());
-                if d > m { d } else { m }
-            });
+            moved = (start_xy.iter().zip(xy.iter())).zip(start_yaw.iter().zip(done_yaw.iter())).fold(
+                0.0f64,
+                |m, ((a, b), (a_yaw, b_yaw))| {
+                    let d = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).max(wrap_angle_rad(b_yaw - a_yaw).abs());
+                    if d > m { d } else { m }
+                },
+            );
             if moved < tolerance {
+                // The next pass's headings are dropped with it.
+                yaw.copy_from_slice(done_yaw);
                 self.needs_relaxation = false;
                 break;
             }
+            start_xy.copy_from_slice(xy);
+            start_yaw.copy_from_slice(done_yaw);
         }
-        for (e, p) in self.experiences.iter_mut().zip(poses.iter()) {
-            e.pose = Pose2 { x_m: p[0], y_m: p[1], yaw_rad: p[2] };
+        for ((e, p), &yaw) in self.experiences.iter_mut().zip(xy.iter()).zip(yaw.iter()) {
+            e.pose = Pose2 { x_m: p[0], y_m: p[1], yaw_rad: yaw };
         }
         moved
     }
@@ -545,6 +600,38 @@ impl ExperienceMap {
             })
             .sum()
     }
+}
+
+/// One link's heading update in a relaxation pass: start (`from`, its heading now) and end move by `c` ×
+/// the heading error in opposite directions. Returns the end's new heading.
+#[inline(always)]
+fn relax_heading(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
+    let to = yaw[link.to as usize];
+    let e = wrap_angle_rad(to - (from + link.dyaw_rad)) * c;
+    let f = wrap_angle_rad(from + e);
+    yaw[link.from as usize] = f;
+    // A link from an experience to itself ends where the update of its start left it.
+    let to = if link.to == link.from { f } else { to };
+    let t = wrap_angle_rad(to - e);
+    yaw[link.to as usize] = t;
+    t
+}
+
+/// One link's position update in a relaxation pass, the displacement turned by the start's heading
+/// (sin `s`, cos `co`) as it was when the link's heading was updated. Returns the end's new position.
+#[inline(always)]
+fn relax_position(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64, co: f64, c: f64) -> [f64; 2] {
+    let to = xy[link.to as usize];
+    let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
+    let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
+    let ex = (to[0] - predicted_x) * c;
+    let ey = (to[1] - predicted_y) * c;
+    let f = [from[0] + ex, from[1] + ey];
+    xy[link.from as usize] = f;
+    let to = if link.to == link.from { f } else { to };
+    let t = [to[0] - ex, to[1] - ey];
+    xy[link.to as usize] = t;
+    t
 }
 
 #[cfg(test)]
@@ -779,5 +866,82 @@ mod tests {
         assert_eq!(m.hops_between(4, 1, 5, Direction::Forward), None);
         assert_eq!(m.hops_between(4, 1, 5, Direction::Backward), Some(3));
         assert_eq!(m.hops_between(0, 5, 3, Direction::Either), None);
+    }
+
+    /// Relaxation as one combined update of position and heading per link, pass after pass: the
+    /// definition that [`ExperienceMap::relax_passes`] must follow bit for bit.
+    fn relax_one_link_at_a_time(map: &ExperienceMap, passes: usize) -> (Vec<[f64; 3]>, f64) {
+        let c = map.config.correction;
+        let mut poses: Vec<[f64; 3]> = map.experiences.iter().map(|e| [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad]).collect();
+        let mut moved = 0.0;
+        for _ in 0..passes {
+            let start = poses.clone();
+            for link in &map.links {
+                let (from, to) = (poses[link.from], poses[link.to]);
+                let (s, co) = trig::sin_cos(from[2]);
+                let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
+                let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
+                let ex = (to[0] - predicted_x) * c;
+                let ey = (to[1] - predicted_y) * c;
+                let eyaw = wrap_angle_rad(to[2] - (from[2] + link.dyaw_rad)) * c;
+                poses[link.from] = [from[0] + ex, from[1] + ey, wrap_angle_rad(from[2] + eyaw)];
+                poses[link.to] = [to[0] - ex, to[1] - ey, wrap_angle_rad(to[2] - eyaw)];
+            }
+            moved = start.iter().zip(&poses).fold(0.0f64, |m, (a, b)| {
+                let d = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).max(wrap_angle_rad(b[2] - a[2]).abs());
+                if d > m { d } else { m }
+            });
+            if moved < map.config.relaxation_tolerance_m {
+                break;
+            }
+        }
+        (poses, moved)
+    }
+
+    #[test]
+    fn relaxation_gives_the_one_link_at_a_time_update_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        m.create_experience(0, &packet(0.0, 0.0, 0.0), 0.0);
+        let mut time_s = 0.0;
+        let mut compared = 0;
+        for step in 0..1500 {
+            m.integrate_odometry(rng.random_range(0.0..0.3), rng.random_range(-0.05..0.05), rng.random_range(-0.4..0.4));
+            time_s += 1.0;
+            if step % 11 == 5 && m.len() > 10 {
+                // Back to the start of the last link (no new link): the next link starts off the chain.
+                let back = m.links.last().unwrap().from;
+                assert!(!m.travel_to(back, time_s, false));
+            } else if step % 7 == 3 && m.len() > 10 {
+                // Loop closures to old experiences, some in bursts (links that start where the last ended).
+                let target = rng.random_range(0..m.len() - 5);
+                m.travel_to(target, time_s, true);
+            } else {
+                m.create_experience(step, &packet(0.0, 0.0, 0.0), time_s);
+            }
+            if step % 50 == 49 {
+                // Tolerance 0 with few passes, then the default tolerance (passes stop early), both on the
+                // graph as it grows: the link lists kept between calls must follow the appends.
+                for (passes, tolerance) in [(3, 0.0), (40, 1e-5)] {
+                    m.config.relaxation_tolerance_m = tolerance;
+                    m.needs_relaxation = true;
+                    let (expected, expected_moved) = relax_one_link_at_a_time(&m, passes);
+                    let moved = m.relax_passes(passes);
+                    assert_eq!(moved.to_bits(), expected_moved.to_bits(), "step {step}, {passes} passes");
+                    for (i, (e, want)) in m.experiences.iter().zip(&expected).enumerate() {
+                        let got = [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad];
+                        assert!(
+                            got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "step {step}, experience {i}: {got:?} against {want:?}"
+                        );
+                    }
+                    compared += 1;
+                }
+            }
+        }
+        assert_eq!(compared, 60);
+        assert!(m.links.iter().filter(|l| l.loop_closure).count() > 100);
+        assert!(m.relax_scratch.chains.len() > 100, "{} chains", m.relax_scratch.chains.len());
     }
 }

@@ -75,6 +75,61 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// [`sin_cos`] of every element of `x`, into `sin` and `cos` (the shortest of the three sets the count):
+/// bit for bit the values one call per element gives, in a loop the compiler vectorises (AVX2 where the
+/// processor has it). Relaxation takes every link's sin and cos at once this way.
+pub fn sin_cos_batch(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        unsafe { sin_cos_batch_avx2(x, sin, cos) };
+        return;
+    }
+    sin_cos_batch_portable(x, sin, cos);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sin_cos_batch_avx2(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    sin_cos_batch_portable(x, sin, cos);
+}
+
+#[inline(always)]
+fn sin_cos_batch_portable(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    let n = x.len().min(sin.len()).min(cos.len());
+    let (x, sin, cos) = (&x[..n], &mut sin[..n], &mut cos[..n]);
+    let mut outside = false;
+    for ((&x, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+        outside |= !(x.abs() <= FAST_RANGE_RAD);
+        (*s, *c) = sin_cos_reduced(x);
+    }
+    if outside {
+        for ((&x, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+            if !(x.abs() <= FAST_RANGE_RAD) {
+                (*s, *c) = x.sin_cos();
+            }
+        }
+    }
+}
+
+/// The reduction and kernels of [`sin_cos`] without its range test, the quadrant chosen without branches:
+/// the rounded sum's low mantissa bits are the quadrant count modulo 4, as `(k as i64) & 3` is.
+#[inline(always)]
+fn sin_cos_reduced(x: f64) -> (f64, f64) {
+    let rounded = x * INV_PIO2 + ROUNDING;
+    let quadrant = rounded.to_bits() & 3;
+    let k = rounded - ROUNDING;
+    let head = x - k * PIO2_HI;
+    let w = k * PIO2_LO;
+    let r = head - w;
+    let tail = (head - r) - w;
+    let (s, c) = (kernel_sin(r, tail), kernel_cos(r, tail));
+    let (s, c) = if quadrant & 1 != 0 { (c, s) } else { (s, c) };
+    let s = if quadrant & 2 != 0 { -s } else { s };
+    let c = if (quadrant + 1) & 2 != 0 { -c } else { c };
+    (s, c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -130,5 +185,28 @@ mod tests {
         }
         let (s, c) = sin_cos(f64::NAN);
         assert!(s.is_nan() && c.is_nan());
+    }
+
+    #[test]
+    fn the_batch_gives_the_single_values_bit_for_bit() {
+        let mut x: Vec<f64> = (0..=40_000).map(|i| -4.0 * std::f64::consts::PI + 2.0e-4 * std::f64::consts::PI * i as f64).collect();
+        for k in -8..=8 {
+            let mut b = k as f64 * std::f64::consts::FRAC_PI_2;
+            for _ in 0..20 {
+                x.extend([b, -b, b + std::f64::consts::FRAC_PI_4]);
+                b = b.next_up();
+            }
+        }
+        x.extend([0.0, -0.0, 1.0e-300, 99_999.9, -77_777.7, 2.0e5, -3.0e7, 1.0e300, f64::INFINITY, f64::NAN]);
+        // Every length from 0 to 9 once, for the vector loop's remainders.
+        for n in (0..10).chain([x.len()]) {
+            let (mut sin, mut cos) = (vec![7.0; n], vec![7.0; n]);
+            sin_cos_batch(&x[..n], &mut sin, &mut cos);
+            for i in 0..n {
+                let (s, c) = sin_cos(x[i]);
+                let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+                assert!(same(sin[i], s) && same(cos[i], c), "x = {}: ({}, {}) against ({s}, {c})", x[i], sin[i], cos[i]);
+            }
+        }
     }
 }

@@ -566,13 +566,7 @@ impl ExperienceMap {
             // Converged when no experience moved by the tolerance over the whole pass. (A link's own
             // error is no test: on a loop with inconsistent odometry it never vanishes, the corrections
             // of an experience's links balance instead.)
-            moved = (start_xy.iter().zip(xy.iter())).zip(start_yaw.iter().zip(done_yaw.iter())).fold(
-                0.0f64,
-                |m, ((a, b), (a_yaw, b_yaw))| {
-                    let d = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).max(wrap_angle_rad(b_yaw - a_yaw).abs());
-                    if d > m { d } else { m }
-                },
-            );
+            moved = largest_move(start_xy, xy, start_yaw, done_yaw);
             if moved < tolerance {
                 // The next pass's headings are dropped with it.
                 yaw.copy_from_slice(done_yaw);
@@ -600,6 +594,51 @@ impl ExperienceMap {
             })
             .sum()
     }
+}
+
+/// The largest change of an experience between two states of a pass: max over experiences of the
+/// largest of |Δx|, |Δy| (m) and |wrapped Δyaw| (rad), NaN differences skipped, 0 for none. Four running
+/// maxima side by side (a maximum does not depend on the order taken) and the wrap without branches,
+/// |wrap(d)| = |d| up to π and 2π − |d| up to 2π (both exact), so that the loop vectorises; a difference
+/// beyond 2π, or a NaN one, sends the whole fold through [`wrap_angle_rad`].
+fn largest_move(start_xy: &[[f64; 2]], xy: &[[f64; 2]], start_yaw: &[f64], yaw: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        return unsafe { largest_move_avx2(start_xy, xy, start_yaw, yaw) };
+    }
+    largest_move_portable(start_xy, xy, start_yaw, yaw)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn largest_move_avx2(start_xy: &[[f64; 2]], xy: &[[f64; 2]], start_yaw: &[f64], yaw: &[f64]) -> f64 {
+    largest_move_portable(start_xy, xy, start_yaw, yaw)
+}
+
+#[inline(always)]
+fn largest_move_portable(start_xy: &[[f64; 2]], xy: &[[f64; 2]], start_yaw: &[f64], yaw: &[f64]) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let n = xy.len().min(start_xy.len()).min(start_yaw.len()).min(yaw.len());
+    let (start_xy, xy, start_yaw, yaw) = (&start_xy[..n], &xy[..n], &start_yaw[..n], &yaw[..n]);
+    let larger = |m: f64, d: f64| if d > m { d } else { m };
+    let position = |i: usize| (xy[i][0] - start_xy[i][0]).abs().max((xy[i][1] - start_xy[i][1]).abs());
+    const LANES: usize = 4;
+    let mut lanes = [0.0f64; LANES];
+    let mut beyond_a_turn = false;
+    for base in (0..n / LANES * LANES).step_by(LANES) {
+        for (j, lane) in lanes.iter_mut().enumerate() {
+            let i = base + j;
+            let turn = (yaw[i] - start_yaw[i]).abs();
+            beyond_a_turn |= !(turn <= TAU);
+            *lane = larger(*lane, position(i).max(if turn <= PI { turn } else { TAU - turn }));
+        }
+    }
+    if !beyond_a_turn {
+        let tail = (n / LANES * LANES..n).map(|i| position(i).max(wrap_angle_rad(yaw[i] - start_yaw[i]).abs()));
+        return lanes.into_iter().chain(tail).fold(0.0, larger);
+    }
+    (0..n).map(|i| position(i).max(wrap_angle_rad(yaw[i] - start_yaw[i]).abs())).fold(0.0, larger)
 }
 
 /// One link's heading update in a relaxation pass: start (`from`, its heading now) and end move by `c` ×
@@ -943,5 +982,38 @@ mod tests {
         assert_eq!(compared, 60);
         assert!(m.links.iter().filter(|l| l.loop_closure).count() > 100);
         assert!(m.relax_scratch.chains.len() > 100, "{} chains", m.relax_scratch.chains.len());
+    }
+
+    #[test]
+    fn the_largest_move_is_the_plain_fold_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let plain = |a: &[[f64; 2]], b: &[[f64; 2]], ay: &[f64], by: &[f64]| {
+            (0..b.len()).fold(0.0f64, |m, i| {
+                let d = (b[i][0] - a[i][0]).abs().max((b[i][1] - a[i][1]).abs()).max(wrap_angle_rad(by[i] - ay[i]).abs());
+                if d > m { d } else { m }
+            })
+        };
+        use std::f64::consts::PI;
+        let specials = [PI, -PI, 2.0 * PI, -2.0 * PI, 3.0, -3.0, 0.0, -0.0, 7.0, f64::NAN];
+        for n in [0, 1, 3, 4, 5, 17, 1000] {
+            for round in 0..40 {
+                let small = |rng: &mut rand_chacha::ChaCha8Rng| rng.random_range(-1e-3..1e-3);
+                let a: Vec<[f64; 2]> = (0..n).map(|_| [small(&mut rng), small(&mut rng)]).collect();
+                let b: Vec<[f64; 2]> = (0..n).map(|_| [small(&mut rng), small(&mut rng)]).collect();
+                let ay: Vec<f64> = (0..n).map(|_| rng.random_range(-PI..=PI)).collect();
+                let mut by: Vec<f64> = ay.iter().map(|&y| wrap_angle_rad(y + rng.random_range(-1e-3..1e-3))).collect();
+                // Some rounds with headings that cross ±π, sit on the wrap's edges, are unwrapped or NaN.
+                if round % 2 == 1 && n > 0 {
+                    for k in 0..n.min(5) {
+                        let i = rng.random_range(0..n);
+                        by[i] = ay[i] + specials[(round / 2 + k) % specials.len()];
+                    }
+                }
+                let want = plain(&a, &b, &ay, &by);
+                let got = largest_move(&a, &b, &ay, &by);
+                assert_eq!(got.to_bits(), want.to_bits(), "n {n}, round {round}: {got} against {want}");
+            }
+        }
     }
 }

@@ -1119,18 +1119,22 @@ impl Context<'_> {
         }
         let planes = &self.prepared.planes;
         let k = seq.len();
+        if k > MAX_SEQUENCE {
+            return None;
+        }
+        // On the stack: most candidates fail the face test below, and a pulse tries thousands.
         // Images I_0 = E, I_j = mirror of I_{j−1} in plane j.
-        let mut images = Vec::with_capacity(k + 1);
-        images.push(e);
-        for &p in seq {
-            let last = *images.last().expect("images start with the emitter");
-            images.push(planes[p as usize].mirror(last));
+        let mut images = [V3::ZERO; MAX_SEQUENCE + 1];
+        images[0] = e;
+        for (j, &p) in seq.iter().enumerate() {
+            images[j + 1] = planes[p as usize].mirror(images[j]);
         }
         // Back-trace from the receiver.
-        let mut points = vec![V3::ZERO; k + 2];
+        let mut points = [V3::ZERO; MAX_SEQUENCE + 2];
+        let points = &mut points[..k + 2];
         points[0] = e;
         points[k + 1] = rx;
-        let mut triangles = vec![0u32; k];
+        let mut triangles = [0u32; MAX_SEQUENCE];
         let mut target = rx;
         for j in (0..k).rev() {
             let plane = &planes[seq[j] as usize];
@@ -1187,7 +1191,7 @@ impl Context<'_> {
                 aperture,
             });
         }
-        Some(self.make_path(r, &points, interactions, k as u32, 1.0, 1.0))
+        Some(self.make_path(r, points, interactions, k as u32, 1.0, 1.0))
     }
 
     /// First-order specular reflection off an analytic sphere, with geometric-optics divergence.

@@ -162,17 +162,43 @@ pub(crate) fn crossing_from_permittivity(
     inside_m: f64,
     polarization: Polarization,
 ) -> Complex64 {
+    if inside_m <= 0.0 {
+        return crossing_interface(eps, cos_i, polarization);
+    }
+    crossing_with_slab_exponent(eps, slab_exponent_per_m(eps, k0_rad_per_m), cos_i, inside_m, polarization)
+}
+
+/// √(1 − r²) of one interface crossing.
+#[inline]
+fn crossing_interface(eps: Complex64, cos_i: f64, polarization: Polarization) -> Complex64 {
     let (te, tm) = fresnel_reflection_cos(eps, cos_i);
     let r = select(te, tm, polarization);
-    let interface = principal_sqrt(Complex64::new(1.0, 0.0) - r * r);
-    if inside_m <= 0.0 {
-        return interface;
-    }
-    let k0 = k0_rad_per_m;
+    principal_sqrt(Complex64::new(1.0, 0.0) - r * r)
+}
+
+/// −j k0 (n − 1), n = √ε with Im n ≤ 0: the in-slab exponent per metre, which depends on material and
+/// frequency only (tabulated by [`crate::paths::BandTransfer`]).
+pub(crate) fn slab_exponent_per_m(eps: Complex64, k0_rad_per_m: f64) -> Complex64 {
     let n = principal_sqrt(eps);
     let n = if n.im > 0.0 { n.conj() } else { n };
     let minus_j = Complex64::new(0.0, -1.0);
-    interface * (minus_j * k0 * (n - 1.0) * inside_m).exp()
+    minus_j * k0_rad_per_m * (n - 1.0)
+}
+
+/// [`crossing_from_permittivity`] with the exponent of [`slab_exponent_per_m`] given: the same value.
+#[inline]
+pub(crate) fn crossing_with_slab_exponent(
+    eps: Complex64,
+    exponent_per_m: Complex64,
+    cos_i: f64,
+    inside_m: f64,
+    polarization: Polarization,
+) -> Complex64 {
+    let interface = crossing_interface(eps, cos_i, polarization);
+    if inside_m <= 0.0 {
+        return interface;
+    }
+    interface * (exponent_per_m * inside_m).exp()
 }
 
 /// Field transmission of a whole slab of `thickness_m` at normal or oblique incidence (both crossings and the

@@ -10,8 +10,9 @@ use super::{InteractionKind, Path};
 use crate::medium::{AirAbsorption, Medium, WaveKind};
 use crate::medium::SPEED_OF_LIGHT_M_S;
 use crate::surface::{
-    acoustic_reflection, complex_permittivity, crossing_from_permittivity, fresnel_reflection_cos,
+    acoustic_reflection, complex_permittivity, crossing_with_slab_exponent, fresnel_reflection_cos,
     radio_crossing, radio_reflection, radio_roughness_specular_factor, roughness_factor_cos, select,
+    slab_exponent_per_m,
     AcousticReflection, Polarization,
 };
 use echoslam_worlds::{AcousticProperties, RadioProperties, World};
@@ -434,6 +435,8 @@ pub struct BandTransfer {
     acoustic: Vec<AcousticReflection>,
     /// Per material, per frequency: complex relative permittivity.
     permittivity: Vec<Complex64>,
+    /// Per material, per frequency: the in-slab exponent −j k0 (n − 1), 1/m.
+    slab_exponent_per_m: Vec<Complex64>,
     /// Per material: RMS roughness, m.
     roughness_m: Vec<f64>,
     /// Per frequency: free-space wavenumber 2πf/c0, rad/m.
@@ -465,6 +468,9 @@ impl BandTransfer {
                 .flat_map(|m| f_hz.iter().map(move |&f| acoustic_reflection(&m.acoustic, f)))
                 .collect(),
             permittivity: per_material(&|m, f| complex_permittivity(&m.radio, f)),
+            slab_exponent_per_m: per_material(&|m, f| {
+                slab_exponent_per_m(complex_permittivity(&m.radio, f), 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S)
+            }),
             roughness_m: world.materials.iter().map(|m| m.radio.roughness_m).collect(),
             k0_rad_per_m: f_hz.iter().map(|&f| 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S).collect(),
             fresnel_scale: f_hz.iter().map(|&f| (f / speed_m_s).sqrt()).collect(),
@@ -539,8 +545,9 @@ impl BandTransfer {
                 (WaveKind::Radio, InteractionKind::Transmission) => {
                     let cos_i = theta.cos().abs();
                     let inside = interaction.inside_material_m;
-                    for ((o, eps), k) in out.iter_mut().zip(&self.permittivity[row]).zip(&self.k0_rad_per_m) {
-                        *o *= crossing_from_permittivity(*eps, *k, cos_i, inside, self.polarization);
+                    let exponents = &self.slab_exponent_per_m[row.clone()];
+                    for ((o, eps), exponent) in out.iter_mut().zip(&self.permittivity[row]).zip(exponents) {
+                        *o *= crossing_with_slab_exponent(*eps, *exponent, cos_i, inside, self.polarization);
                     }
                 }
             }

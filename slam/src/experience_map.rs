@@ -521,7 +521,8 @@ impl ExperienceMap {
         }
         start_xy.resize(xy.len(), [0.0; 2]);
         // Slices from here on: the loops then keep their bounds in registers.
-        let (xy, yaw, start_xy, start_yaw, done_yaw) = (&mut xy[..], &mut yaw[..], &mut start_xy[..], &mut start_yaw[..], &mut done_yaw[..]);
+        let (xy, yaw, start_xy) = (&mut xy[..], &mut yaw[..], &mut start_xy[..]);
+        let (start_yaw, done_yaw) = (&mut start_yaw[..], &mut done_yaw[..]);
         let (links, headings, sin, cos) = (&links[..], &mut headings[..], &mut sin[..], &mut cos[..]);
         // A pass updates link after link, each update reading what the ones before it wrote. A heading's
         // update reads headings only, so the headings of a pass are updated first, each link's start
@@ -911,7 +912,8 @@ mod tests {
     /// definition that [`ExperienceMap::relax_passes`] must follow bit for bit.
     fn relax_one_link_at_a_time(map: &ExperienceMap, passes: usize) -> (Vec<[f64; 3]>, f64) {
         let c = map.config.correction;
-        let mut poses: Vec<[f64; 3]> = map.experiences.iter().map(|e| [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad]).collect();
+        let mut poses: Vec<[f64; 3]> =
+            map.experiences.iter().map(|e| [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad]).collect();
         let mut moved = 0.0;
         for _ in 0..passes {
             let start = poses.clone();
@@ -990,7 +992,8 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let plain = |a: &[[f64; 2]], b: &[[f64; 2]], ay: &[f64], by: &[f64]| {
             (0..b.len()).fold(0.0f64, |m, i| {
-                let d = (b[i][0] - a[i][0]).abs().max((b[i][1] - a[i][1]).abs()).max(wrap_angle_rad(by[i] - ay[i]).abs());
+                let turn = wrap_angle_rad(by[i] - ay[i]).abs();
+                let d = (b[i][0] - a[i][0]).abs().max((b[i][1] - a[i][1]).abs()).max(turn);
                 if d > m { d } else { m }
             })
         };

@@ -469,7 +469,8 @@ impl BandTransfer {
                 .collect(),
             permittivity: per_material(&|m, f| complex_permittivity(&m.radio, f)),
             slab_exponent_per_m: per_material(&|m, f| {
-                slab_exponent_per_m(complex_permittivity(&m.radio, f), 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S)
+                let k0_rad_per_m = 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S;
+                slab_exponent_per_m(complex_permittivity(&m.radio, f), k0_rad_per_m)
             }),
             roughness_m: world.materials.iter().map(|m| m.radio.roughness_m).collect(),
             k0_rad_per_m: f_hz.iter().map(|&f| 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S).collect(),

@@ -189,7 +189,8 @@ mod tests {
 
     #[test]
     fn the_batch_gives_the_single_values_bit_for_bit() {
-        let mut x: Vec<f64> = (0..=40_000).map(|i| -4.0 * std::f64::consts::PI + 2.0e-4 * std::f64::consts::PI * i as f64).collect();
+        use std::f64::consts::PI;
+        let mut x: Vec<f64> = (0..=40_000).map(|i| -4.0 * PI + 2.0e-4 * PI * i as f64).collect();
         for k in -8..=8 {
             let mut b = k as f64 * std::f64::consts::FRAC_PI_2;
             for _ in 0..20 {

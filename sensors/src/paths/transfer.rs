@@ -92,9 +92,10 @@ pub fn fresnel_e(x: f64) -> Complex64 {
     fresnel_signed(x, c, s)
 }
 
-/// [`fresnel_e`] of every element of `x` into `out` (the shorter sets the count), bit for bit: the
-/// rational functions of both branches for a block of arguments side by side in a loop the compiler
-/// vectorises (AVX2 where the processor has it), then per argument the branch's own sin/cos and sum.
+/// [`fresnel_e`] of every element of `x` into `out` (the shorter sets the count), bit for bit: for a block
+/// of arguments, the rational functions of each branch that some argument needs, side by side in a loop
+/// the compiler vectorises (AVX2 where the processor has it), then per argument its branch's sin/cos and
+/// sum.
 pub fn fresnel_e_batch(x: &[f64], out: &mut [Complex64]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -148,7 +149,7 @@ fn fresnel_e_batch_portable(x: &[f64], out: &mut [Complex64]) {
     }
 }
 
-/// Below this x² the power-series branch of [`fresnel_e`] holds.
+/// Below this x² [`fresnel_e`] takes its small-argument rational approximations.
 const FRESNEL_SMALL_X2: f64 = 2.5625;
 /// Beyond this |x|, C = S = ½ to double precision.
 const FRESNEL_LARGE_X: f64 = 36974.0;

@@ -6,6 +6,7 @@
 //! convention e^{+jωt}: a delay τ is e^{−jωτ}, lossy permittivity is ε = ε' − jσ/(ωε0).
 
 use crate::medium::{SPEED_OF_LIGHT_M_S, VACUUM_PERMITTIVITY_F_PER_M};
+use echoslam_numerics::trig;
 use echoslam_worlds::{AcousticProperties, RadioProperties};
 use rustfft::num_complex::Complex64;
 
@@ -97,8 +98,18 @@ pub fn fresnel_reflection(eps: Complex64, incidence_rad: f64) -> (Complex64, Com
 /// [`fresnel_reflection`] from |cos θ| (callers that evaluate many frequencies compute it once).
 #[inline]
 pub(crate) fn fresnel_reflection_cos(eps: Complex64, cos_i: f64) -> (Complex64, Complex64) {
+    fresnel_reflection_with(eps, cos_i, principal_sqrt)
+}
+
+/// [`fresnel_reflection_cos`] with the principal square root taken by `sqrt`.
+#[inline(always)]
+fn fresnel_reflection_with(
+    eps: Complex64,
+    cos_i: f64,
+    mut sqrt: impl FnMut(Complex64) -> Complex64,
+) -> (Complex64, Complex64) {
     let sin2 = 1.0 - cos_i * cos_i;
-    let root = principal_sqrt(eps - sin2);
+    let root = sqrt(eps - sin2);
     let te = (cos_i - root) / (cos_i + root);
     let tm = (root - eps * cos_i) / (root + eps * cos_i);
     (te, tm)
@@ -198,7 +209,15 @@ pub(crate) fn crossing_with_slab_exponent(
     if inside_m <= 0.0 {
         return interface;
     }
-    interface * (exponent_per_m * inside_m).exp()
+    interface * exp_complex(exponent_per_m * inside_m)
+}
+
+/// e^z for finite z: e^re (cos im + j sin im), the sine and cosine inlined ([`trig::sin_cos`]).
+#[inline(always)]
+fn exp_complex(z: Complex64) -> Complex64 {
+    let (sin, cos) = trig::sin_cos(z.im);
+    let magnitude = z.re.exp();
+    Complex64::new(magnitude * cos, magnitude * sin)
 }
 
 /// Field transmission of a whole slab of `thickness_m` at normal or oblique incidence (both crossings and the
@@ -226,27 +245,227 @@ pub(crate) fn select(te: Complex64, tm: Complex64, polarization: Polarization) -
 /// Principal square root with a non-negative real part, in closed form:
 /// √(a + jb) = (t, b/(2t)) with t = √((|z| + a)/2) for a ≥ 0, and (|b|/(2t), sgn(b)·t) with
 /// t = √((|z| − a)/2) for a < 0 (no cancellation in either branch; a few ulp, like the polar form, but
-/// without its atan2, hypot and sin/cos).
+/// without its atan2, hypot and sin/cos). A real argument keeps the sign of its zero imaginary part (the
+/// branch cut's side).
 #[inline]
 pub(crate) fn principal_sqrt(z: Complex64) -> Complex64 {
-    let (a, b) = (z.re, z.im);
-    if b == 0.0 {
-        // Real argument: keep the sign of the zero imaginary part (the branch cut's side).
-        return if a >= 0.0 {
-            Complex64::new(a.sqrt(), b)
-        } else {
-            Complex64::new(0.0, (-a).sqrt().copysign(b))
-        };
-    }
-    let m2 = a * a + b * b;
+    let m2 = z.re * z.re + z.im * z.im;
     // |z| without hypot where squaring neither overflows nor loses precision to underflow.
-    let modulus = if (1e-280..1e280).contains(&m2) { m2.sqrt() } else { a.hypot(b) };
+    let modulus = if MODULUS_BY_SQUARES.contains(&m2) { m2.sqrt() } else { z.re.hypot(z.im) };
+    principal_sqrt_from_modulus(z, modulus)
+}
+
+/// Where |z|² may be taken as a² + b²: neither overflow nor loss of precision to underflow.
+const MODULUS_BY_SQUARES: std::ops::Range<f64> = 1e-280..1e280;
+
+/// [`principal_sqrt`] with |z| taken as √(a² + b²), and `outside` set where that is not its value
+/// (the caller then takes [`principal_sqrt`]): no call and no branch, so that loops of it vectorise.
+#[inline(always)]
+fn principal_sqrt_by_squares(z: Complex64, outside: &mut bool) -> Complex64 {
+    let m2 = z.re * z.re + z.im * z.im;
+    *outside |= !MODULUS_BY_SQUARES.contains(&m2);
+    principal_sqrt_from_modulus(z, m2.sqrt())
+}
+
+/// The closed form of [`principal_sqrt`] given |z|, both branches by selection.
+#[inline(always)]
+fn principal_sqrt_from_modulus(z: Complex64, modulus: f64) -> Complex64 {
+    let (a, b) = (z.re, z.im);
+    let t = (0.5 * (modulus + a.abs())).sqrt();
+    // b/(2t), and b itself (a signed zero) at z = 0.
+    let u = b / if t > 0.0 { 2.0 * t } else { 1.0 };
     if a >= 0.0 {
-        let t = (0.5 * (modulus + a)).sqrt();
-        Complex64::new(t, b / (2.0 * t))
+        Complex64::new(t, u)
     } else {
-        let t = (0.5 * (modulus - a)).sqrt();
-        Complex64::new(b.abs() / (2.0 * t), t.copysign(b))
+        Complex64::new(u.abs(), t.copysign(b))
+    }
+}
+
+/// Multiplies every `out[i]` by the reflection coefficient of permittivity `eps[i]` at |cos θ| `cos_i`
+/// with `polarization`, times `factors[i]` where given (the shortest slice sets the count): bit for bit
+/// `select(fresnel_reflection_cos(eps[i], cos_i), polarization) * factors[i]` (a missing factor is 1), in
+/// a loop the compiler vectorises (AVX2 where the processor has it).
+pub(crate) fn multiply_reflections(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    cos_i: f64,
+    factors: Option<&[f64]>,
+    polarization: Polarization,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        unsafe { multiply_reflections_avx2(out, eps, cos_i, factors, polarization) };
+        return;
+    }
+    multiply_reflections_portable(out, eps, cos_i, factors, polarization);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn multiply_reflections_avx2(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    cos_i: f64,
+    factors: Option<&[f64]>,
+    polarization: Polarization,
+) {
+    multiply_reflections_portable(out, eps, cos_i, factors, polarization);
+}
+
+#[inline(always)]
+fn multiply_reflections_portable(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    cos_i: f64,
+    factors: Option<&[f64]>,
+    polarization: Polarization,
+) {
+    let n = out.len().min(eps.len()).min(factors.map_or(usize::MAX, <[f64]>::len));
+    let (out, eps) = (&mut out[..n], &eps[..n]);
+    // The polarisation chosen outside the loops, so that each loop is straight-line code.
+    match (polarization, factors) {
+        (Polarization::Te, None) => reflections_by(out, eps, cos_i, |_| 1.0, |te, _| te),
+        (Polarization::Tm, None) => reflections_by(out, eps, cos_i, |_| 1.0, |_, tm| tm),
+        (Polarization::Mean, None) => reflections_by(out, eps, cos_i, |_| 1.0, |te, tm| 0.5 * (te + tm)),
+        (Polarization::Te, Some(f)) => reflections_by(out, eps, cos_i, |i| f[i], |te, _| te),
+        (Polarization::Tm, Some(f)) => reflections_by(out, eps, cos_i, |i| f[i], |_, tm| tm),
+        (Polarization::Mean, Some(f)) => reflections_by(out, eps, cos_i, |i| f[i], |te, tm| 0.5 * (te + tm)),
+    }
+}
+
+/// Coefficients are made a block at a time, then multiplied in.
+const BLOCK: usize = 32;
+
+/// The loop of [`multiply_reflections`] for one factor source and polarisation (`pick`, as [`select`]
+/// does). A block in which some modulus falls outside [`MODULUS_BY_SQUARES`] is made again by the scalar
+/// form.
+#[inline(always)]
+fn reflections_by(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    cos_i: f64,
+    factor: impl Fn(usize) -> f64,
+    pick: impl Fn(Complex64, Complex64) -> Complex64,
+) {
+    for (block, (out, eps)) in out.chunks_mut(BLOCK).zip(eps.chunks(BLOCK)).enumerate() {
+        let base = block * BLOCK;
+        let mut coefficient = [Complex64::new(0.0, 0.0); BLOCK];
+        let coefficient = &mut coefficient[..eps.len()];
+        let mut outside = false;
+        for (i, (c, &e)) in coefficient.iter_mut().zip(eps).enumerate() {
+            let (te, tm) = fresnel_reflection_with(e, cos_i, |z| principal_sqrt_by_squares(z, &mut outside));
+            *c = pick(te, tm) * factor(base + i);
+        }
+        if outside {
+            for (i, (c, &e)) in coefficient.iter_mut().zip(eps).enumerate() {
+                let (te, tm) = fresnel_reflection_cos(e, cos_i);
+                *c = pick(te, tm) * factor(base + i);
+            }
+        }
+        for (o, c) in out.iter_mut().zip(coefficient.iter()) {
+            *o *= *c;
+        }
+    }
+}
+
+/// Multiplies every `out[i]` by the crossing of an interface of permittivity `eps[i]` at |cos θ|
+/// `cos_i` with `polarization`, and, for `inside_m` > 0, by the in-slab factor exp(`exponents[i]` ·
+/// `inside_m`) (the shortest slice sets the count): bit for bit
+/// `crossing_with_slab_exponent(eps[i], exponents[i], cos_i, inside_m, polarization)` per element, the
+/// slab factors' sines and cosines in one batch and the interfaces in a loop the compiler vectorises.
+pub(crate) fn multiply_crossings(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    exponents: &[Complex64],
+    cos_i: f64,
+    inside_m: f64,
+    polarization: Polarization,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        unsafe { multiply_crossings_avx2(out, eps, exponents, cos_i, inside_m, polarization) };
+        return;
+    }
+    multiply_crossings_portable(out, eps, exponents, cos_i, inside_m, polarization);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn multiply_crossings_avx2(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    exponents: &[Complex64],
+    cos_i: f64,
+    inside_m: f64,
+    polarization: Polarization,
+) {
+    multiply_crossings_portable(out, eps, exponents, cos_i, inside_m, polarization);
+}
+
+#[inline(always)]
+fn multiply_crossings_portable(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    exponents: &[Complex64],
+    cos_i: f64,
+    inside_m: f64,
+    polarization: Polarization,
+) {
+    match polarization {
+        Polarization::Te => crossings_by(out, eps, exponents, cos_i, inside_m, polarization, |te, _| te),
+        Polarization::Tm => crossings_by(out, eps, exponents, cos_i, inside_m, polarization, |_, tm| tm),
+        Polarization::Mean => {
+            crossings_by(out, eps, exponents, cos_i, inside_m, polarization, |te, tm| 0.5 * (te + tm))
+        }
+    }
+}
+
+/// The loop of [`multiply_crossings`] for one polarisation (`pick`, as [`select`] does).
+#[inline(always)]
+fn crossings_by(
+    out: &mut [Complex64],
+    eps: &[Complex64],
+    exponents: &[Complex64],
+    cos_i: f64,
+    inside_m: f64,
+    polarization: Polarization,
+    pick: impl Fn(Complex64, Complex64) -> Complex64,
+) {
+    let n = out.len().min(eps.len()).min(exponents.len());
+    let (out, eps, exponents) = (&mut out[..n], &eps[..n], &exponents[..n]);
+    for ((out, eps), exponents) in out.chunks_mut(BLOCK).zip(eps.chunks(BLOCK)).zip(exponents.chunks(BLOCK)) {
+        let mut factor = [Complex64::new(0.0, 0.0); BLOCK];
+        let factor = &mut factor[..eps.len()];
+        let mut outside = false;
+        for (c, &e) in factor.iter_mut().zip(eps) {
+            let (te, tm) = fresnel_reflection_with(e, cos_i, |z| principal_sqrt_by_squares(z, &mut outside));
+            let r = pick(te, tm);
+            *c = principal_sqrt_by_squares(Complex64::new(1.0, 0.0) - r * r, &mut outside);
+        }
+        if outside {
+            for (c, &e) in factor.iter_mut().zip(eps) {
+                *c = crossing_interface(e, cos_i, polarization);
+            }
+        }
+        if inside_m > 0.0 {
+            // exp_complex of each exponent, its sines and cosines taken together.
+            let (mut phase, mut magnitude) = ([0.0; BLOCK], [0.0; BLOCK]);
+            let (mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK]);
+            let m = exponents.len();
+            for ((p, g), &x) in phase.iter_mut().zip(magnitude.iter_mut()).zip(exponents) {
+                let z = x * inside_m;
+                (*p, *g) = (z.im, z.re.exp());
+            }
+            trig::sin_cos_batch(&phase[..m], &mut sin[..m], &mut cos[..m]);
+            for (i, c) in factor.iter_mut().enumerate() {
+                *c *= Complex64::new(magnitude[i] * cos[i], magnitude[i] * sin[i]);
+            }
+        }
+        for (o, c) in out.iter_mut().zip(factor.iter()) {
+            *o *= *c;
+        }
     }
 }
 
@@ -318,6 +537,57 @@ mod tests {
         let drywall = radio(2.9, 0.03);
         let t = radio_slab_transmission(&drywall, 7e9, 0.0, 0.0125, Polarization::Mean);
         assert!(t.norm() > 0.7 && t.norm() < 0.99, "{}", t.norm());
+    }
+
+    #[test]
+    fn batched_reflections_and_crossings_are_the_single_values_bit_for_bit() {
+        // Permittivities of every kind (lossless, lossy, metal-like) and some whose moduli leave the range
+        // where |z|² is exact (the block is then made again by the scalar form), over lengths that end
+        // inside and on block boundaries.
+        let eps: Vec<Complex64> = (0..70)
+            .map(|i| {
+                let x = i as f64;
+                match i % 7 {
+                    5 => Complex64::new(1e150 * (1.0 + x), -1e150),
+                    6 => Complex64::new(1.0 + 1e-150 * x, -1e-150),
+                    _ => Complex64::new(1.0 + 0.37 * x, -0.05 * x * x),
+                }
+            })
+            .collect();
+        let exponents: Vec<Complex64> = (0..70).map(|i| Complex64::new(-0.3 * i as f64, -(7.0 + 11.0 * i as f64))).collect();
+        let factors: Vec<f64> = (0..70).map(|i| 1.0 - 0.01 * i as f64).collect();
+        let start = |n: usize| -> Vec<Complex64> { (0..n).map(|i| Complex64::new(0.5 + i as f64, -0.25 * i as f64)).collect() };
+        let same = |a: &[Complex64], b: &[Complex64]| {
+            a.iter().zip(b).all(|(a, b)| a.re.to_bits() == b.re.to_bits() && a.im.to_bits() == b.im.to_bits())
+        };
+        for polarization in [Polarization::Te, Polarization::Tm, Polarization::Mean] {
+            for cos_i in [1.0, 0.61, 0.02] {
+                for n in [0, 1, 5, 31, 32, 33, 64, 70] {
+                    for with_factors in [false, true] {
+                        let mut got = start(n);
+                        let f = with_factors.then_some(&factors[..n]);
+                        multiply_reflections(&mut got, &eps[..n], cos_i, f, polarization);
+                        let want: Vec<Complex64> = (0..n)
+                            .map(|i| {
+                                let (te, tm) = fresnel_reflection_cos(eps[i], cos_i);
+                                start(n)[i] * (select(te, tm, polarization) * if with_factors { factors[i] } else { 1.0 })
+                            })
+                            .collect();
+                        assert!(same(&got, &want), "reflections {polarization:?}, cos {cos_i}, n {n}");
+                    }
+                    for inside_m in [0.0, 0.0125] {
+                        let mut got = start(n);
+                        multiply_crossings(&mut got, &eps[..n], &exponents[..n], cos_i, inside_m, polarization);
+                        let want: Vec<Complex64> = (0..n)
+                            .map(|i| {
+                                start(n)[i] * crossing_with_slab_exponent(eps[i], exponents[i], cos_i, inside_m, polarization)
+                            })
+                            .collect();
+                        assert!(same(&got, &want), "crossings {polarization:?}, cos {cos_i}, n {n}, inside {inside_m}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -10,11 +10,11 @@ use super::{InteractionKind, Path};
 use crate::medium::{AirAbsorption, Medium, WaveKind};
 use crate::medium::SPEED_OF_LIGHT_M_S;
 use crate::surface::{
-    acoustic_reflection, complex_permittivity, crossing_with_slab_exponent, fresnel_reflection_cos,
-    radio_crossing, radio_reflection, radio_roughness_specular_factor, roughness_factor_cos, select,
-    slab_exponent_per_m,
+    acoustic_reflection, complex_permittivity, multiply_crossings, multiply_reflections, radio_crossing,
+    radio_reflection, radio_roughness_specular_factor, roughness_factor_cos, slab_exponent_per_m,
     AcousticReflection, Polarization,
 };
+use echoslam_numerics::trig;
 use echoslam_worlds::{AcousticProperties, RadioProperties, World};
 use rustfft::num_complex::Complex64;
 
@@ -87,15 +87,15 @@ pub fn fresnel_e(x: f64) -> Complex64 {
         (0.5, 0.5)
     } else {
         let (f, g) = fresnel_auxiliary(x2);
-        fresnel_asymptotic(ax, x2, f, g)
+        fresnel_asymptotic(ax, f, g, trig::sin_cos(fresnel_phase(x2)))
     };
     fresnel_signed(x, c, s)
 }
 
 /// [`fresnel_e`] of every element of `x` into `out` (the shorter sets the count), bit for bit: for a block
-/// of arguments, the rational functions of each branch that some argument needs, side by side in a loop
-/// the compiler vectorises (AVX2 where the processor has it), then per argument its branch's sin/cos and
-/// sum.
+/// of arguments, the rational functions of each branch that some argument needs and the sines and
+/// cosines of the asymptotic branch's phases, side by side in loops the compiler vectorises (AVX2 where
+/// the processor has it), then per argument its branch's values.
 pub fn fresnel_e_batch(x: &[f64], out: &mut [Complex64]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -117,24 +117,30 @@ fn fresnel_e_batch_portable(x: &[f64], out: &mut [Complex64]) {
     const BLOCK: usize = 64;
     for (x, out) in x.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
         let n = x.len().min(out.len());
-        let (mut small, mut auxiliary) = ([(0.0, 0.0); BLOCK], [(0.0, 0.0); BLOCK]);
+        let x = &x[..n];
+        let mut small = [(0.0, 0.0); BLOCK];
+        let mut asymptotic = [(0.0, 0.0); BLOCK];
         // Each branch's rational functions only for blocks that have an argument in it (a radar aperture's
         // arguments are mostly all large).
-        let any_small = x[..n].iter().any(|&x| x * x < FRESNEL_SMALL_X2);
-        let any_large = x[..n].iter().any(|&x| !(x * x < FRESNEL_SMALL_X2));
-        if any_small {
-            for (&x, small) in x[..n].iter().zip(&mut small[..n]) {
+        if x.iter().any(|&x| x * x < FRESNEL_SMALL_X2) {
+            for (&x, small) in x.iter().zip(&mut small[..n]) {
                 let ax = x.abs();
                 *small = fresnel_small(ax, ax * ax);
             }
         }
-        if any_large {
-            for (&x, auxiliary) in x[..n].iter().zip(&mut auxiliary[..n]) {
+        if x.iter().any(|&x| !(x * x < FRESNEL_SMALL_X2)) {
+            let (mut phase, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
+            for (&x, phase) in x.iter().zip(&mut phase[..n]) {
+                *phase = fresnel_phase(x * x);
+            }
+            trig::sin_cos_batch(&phase[..n], &mut sin[..n], &mut cos[..n]);
+            for (i, (&x, asymptotic)) in x.iter().zip(&mut asymptotic[..n]).enumerate() {
                 let ax = x.abs();
-                *auxiliary = fresnel_auxiliary(ax * ax);
+                let (f, g) = fresnel_auxiliary(ax * ax);
+                *asymptotic = fresnel_asymptotic(ax, f, g, (sin[i], cos[i]));
             }
         }
-        for (i, (&x, out)) in x[..n].iter().zip(&mut out[..n]).enumerate() {
+        for (i, (&x, out)) in x.iter().zip(&mut out[..n]).enumerate() {
             let ax = x.abs();
             let x2 = ax * ax;
             let (c, s) = if x2 < FRESNEL_SMALL_X2 {
@@ -142,7 +148,7 @@ fn fresnel_e_batch_portable(x: &[f64], out: &mut [Complex64]) {
             } else if ax > FRESNEL_LARGE_X {
                 (0.5, 0.5)
             } else {
-                fresnel_asymptotic(ax, x2, auxiliary[i].0, auxiliary[i].1)
+                asymptotic[i]
             };
             *out = fresnel_signed(x, c, s);
         }
@@ -172,12 +178,17 @@ fn fresnel_auxiliary(x2: f64) -> (f64, f64) {
     (f, g)
 }
 
-/// (C, S) from the auxiliary functions: ½ + (f sin − g cos)/(πx), ½ − (f cos + g sin)/(πx) at πx²/2.
+/// The asymptotic branch's phase πx²/2 at x², rad.
 #[inline(always)]
-fn fresnel_asymptotic(ax: f64, x2: f64, f: f64, g: f64) -> (f64, f64) {
-    use std::f64::consts::PI;
-    let (sn, cs) = (0.5 * PI * x2).sin_cos();
-    let px = PI * ax;
+fn fresnel_phase(x2: f64) -> f64 {
+    0.5 * std::f64::consts::PI * x2
+}
+
+/// (C, S) from the auxiliary functions and (sin, cos) of the phase πx²/2:
+/// ½ + (f sin − g cos)/(πx), ½ − (f cos + g sin)/(πx).
+#[inline(always)]
+fn fresnel_asymptotic(ax: f64, f: f64, g: f64, (sn, cs): (f64, f64)) -> (f64, f64) {
+    let px = std::f64::consts::PI * ax;
     (0.5 + (f * sn - g * cs) / px, 0.5 - (f * cs + g * sn) / px)
 }
 
@@ -491,6 +502,12 @@ impl BandTransfer {
         &self.f_hz
     }
 
+    /// The Rayleigh roughness factor ρ at every frequency (σ = `roughness_m`, |cos θ| = `cos_i`), as
+    /// [`roughness_factor_cos`] gives it.
+    fn roughness_factors(&self, roughness_m: f64, cos_i: f64) -> Vec<f64> {
+        self.k0_rad_per_m.iter().map(|&k| roughness_factor_cos(roughness_m, k, cos_i)).collect()
+    }
+
     /// Writes the transfer of `path` at every frequency into `out` (at most `out.len()` of them); equal to
     /// [`PathResponse::at`] at each frequency.
     pub fn fill(&self, path: &Path, out: &mut [Complex64]) {
@@ -530,27 +547,26 @@ impl BandTransfer {
                 (WaveKind::Radio, InteractionKind::Specular) => {
                     let cos_i = theta.cos().abs();
                     let sigma = self.roughness_m[m];
-                    for ((o, eps), k) in out.iter_mut().zip(&self.permittivity[row]).zip(&self.k0_rad_per_m) {
-                        let (te, tm) = fresnel_reflection_cos(*eps, cos_i);
-                        *o *= select(te, tm, self.polarization) * roughness_factor_cos(sigma, *k, cos_i);
+                    let eps = &self.permittivity[row];
+                    if sigma > 0.0 {
+                        let rho = self.roughness_factors(sigma, cos_i);
+                        multiply_reflections(out, eps, cos_i, Some(&rho[..nf]), self.polarization);
+                    } else {
+                        // exp(−0) = 1: a smooth face's factor is exactly 1.
+                        multiply_reflections(out, eps, cos_i, None, self.polarization);
                     }
                 }
                 (WaveKind::Radio, InteractionKind::Diffuse) => {
                     let cos_i = theta.cos().abs();
-                    let sigma = self.roughness_m[m];
-                    for ((o, eps), k) in out.iter_mut().zip(&self.permittivity[row]).zip(&self.k0_rad_per_m) {
-                        let rho = roughness_factor_cos(sigma, *k, cos_i);
-                        let (te, tm) = fresnel_reflection_cos(*eps, cos_i);
-                        *o *= select(te, tm, self.polarization) * (1.0 - rho * rho).max(0.0).sqrt();
-                    }
+                    let mut share = self.roughness_factors(self.roughness_m[m], cos_i);
+                    share.iter_mut().for_each(|rho| *rho = (1.0 - *rho * *rho).max(0.0).sqrt());
+                    multiply_reflections(out, &self.permittivity[row], cos_i, Some(&share[..nf]), self.polarization);
                 }
                 (WaveKind::Radio, InteractionKind::Transmission) => {
                     let cos_i = theta.cos().abs();
-                    let inside = interaction.inside_material_m;
                     let exponents = &self.slab_exponent_per_m[row.clone()];
-                    for ((o, eps), exponent) in out.iter_mut().zip(&self.permittivity[row]).zip(exponents) {
-                        *o *= crossing_with_slab_exponent(*eps, *exponent, cos_i, inside, self.polarization);
-                    }
+                    let inside = interaction.inside_material_m;
+                    multiply_crossings(out, &self.permittivity[row], exponents, cos_i, inside, self.polarization);
                 }
             }
             if let Some(a) = interaction.aperture {

@@ -5,7 +5,8 @@
 //! - [`place_recognition`](mod@place_recognition): precision / recall of per-frame recognitions against ground-truth positions;
 //! - [`loop_links`]: correctness of accepted loop-closure links (0.6 m and 26° by default);
 //! - [`template_sharing`](mod@template_sharing): how many experiences share each template (RadarSLAM Fig. 7B);
-//! - [`trig`]: sin and cos of a heading together, inlined (the relaxation's hot path);
+//! - [`trig`]: sin and cos of a heading together, inlined (the relaxation's hot path; from
+//!   `echoslam-numerics`, which the echo engine shares);
 //! - [`tum`]: TUM trajectory files `timestamp tx ty tz qx qy qz qw`.
 //!
 //! Angles are radians, counter-clockwise; positions metres; times seconds.
@@ -15,7 +16,7 @@ pub mod loop_links;
 pub mod place_recognition;
 pub mod template_sharing;
 pub mod trajectory;
-pub mod trig;
+pub use echoslam_numerics::trig;
 pub mod tum;
 
 use serde::{Deserialize, Serialize};

@@ -1,11 +1,12 @@
-//! sin and cos together for headings, inlined: experience-map relaxation needs both for every link on
-//! every pass, and the libm call was most of a link update.
+//! sin and cos together, inlined and in batches: experience-map relaxation needs both for every link
+//! on every pass, and the echo engine for the phase πx²/2 of every Fresnel integral of every aperture
+//! and frequency; the libm call was most of a relaxation link update and a third of a radar transfer.
 //!
 //! Reduction by π/2 in Cody–Waite form (π/2 split into a 33-bit head, whose product with the quadrant
 //! count is exact, and a tail), then the minimax kernels of fdlibm's `k_sin.c` / `k_cos.c` on
-//! |r| ≤ π/4 with the reduction's tail carried in. Within 1 ulp of the library's values for
-//! |x| ≤ [`FAST_RANGE_RAD`] (tested; headings are wrapped to (−π, π]); beyond it, or for non-finite
-//! input, it returns what `f64::sin_cos` does.
+//! |r| ≤ π/4 with the reduction's tail carried in. Within 1 ulp of the library's values (of the value,
+//! or of 1 near a zero) for |x| ≤ [`FAST_RANGE_RAD`] (tested over the whole range); beyond it, or for
+//! non-finite input, it returns what `f64::sin_cos` does.
 
 /// Largest |x| (rad) reduced here: the quadrant count then stays below 2²⁰, so `k · PIO2_HI` is exact.
 pub const FAST_RANGE_RAD: f64 = 1.0e5;
@@ -168,8 +169,16 @@ mod tests {
             }
             check(b + std::f64::consts::FRAC_PI_4);
         }
-        for x in [1.0e-300, 1.0e-8, 0.1, 3.0, 1234.5, 99_999.9, -77_777.7] {
+        for x in [1.0e-300, 1.0e-8, 0.1, 3.0, 1234.5, 99_999.9, -77_777.7, FAST_RANGE_RAD, -FAST_RANGE_RAD] {
             check(x);
+        }
+        // The whole reduced range (Fresnel phases reach it): 1 million points, spaced by an irrational
+        // step so that they fall everywhere in their quadrants.
+        let step = 2.0 * FAST_RANGE_RAD / 1_000_003.0 * std::f64::consts::SQRT_2.fract();
+        let mut x = -FAST_RANGE_RAD;
+        while x <= FAST_RANGE_RAD {
+            check(x);
+            x += step * (1.0 + 0.5 * (x * 0.37).sin().abs());
         }
         assert!(worst.0 <= 1.0, "worst {} ulp at x = {}", worst.0, worst.1);
     }

@@ -1,0 +1,7 @@
+//! Numerical kernels that both the echo engine (`echoslam-sensors`) and the SLAM core (`echoslam-slam`)
+//! run in their hot loops. No dependencies, so the SLAM core still builds alone.
+//!
+//! - [`trig`]: sin and cos together, inlined and in vectorised batches that give the scalar values bit
+//!   for bit (relaxation headings, Fresnel-integral phases).
+
+pub mod trig;

@@ -4,4 +4,7 @@
 //! - [`trig`]: sin and cos together, inlined and in vectorised batches that give the scalar values bit
 //!   for bit (relaxation headings, Fresnel-integral phases).
 
+// The kernels' coefficients are written as their sources print them.
+#![allow(clippy::excessive_precision)]
+
 pub mod trig;

@@ -13,7 +13,7 @@ pub const FAST_RANGE_RAD: f64 = 1.0e5;
 
 /// 1.5·2⁵²: adding and subtracting it rounds to the nearest integer (ties to even).
 const ROUNDING: f64 = 6_755_399_441_055_744.0;
-const INV_PIO2: f64 = 6.366_197_723_675_813_824_33e-1;
+const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
 /// First 33 bits of π/2.
 const PIO2_HI: f64 = 1.570_796_326_734_125_614_17;
 /// π/2 − `PIO2_HI`.

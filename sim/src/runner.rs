@@ -97,7 +97,7 @@ pub struct RunSummary {
     pub odometry_poses: Vec<Pose2>,
     /// Frame times, seconds.
     pub frame_times_s: Vec<f64>,
-    /// The whole dataset, kept in memory when no output folder was given.
+    /// The whole dataset, kept in memory when no output folder was given (or by [`run_scenario_kept`]).
     pub dataset: Option<Dataset>,
     /// The echo-rendering backend that ran.
     pub render_backend: RenderBackendUsed,
@@ -349,10 +349,10 @@ struct Pending {
     mounts: Vec<Pose>,
 }
 
-/// Where frames go: a dataset folder, or memory.
-enum Sink {
-    Disk(Box<DatasetWriter>),
-    Memory(Vec<Frame>),
+/// Where frames go: a dataset folder, memory, or both.
+struct Sink {
+    disk: Option<Box<DatasetWriter>>,
+    memory: Option<Vec<Frame>>,
 }
 
 /// Runs `scenario`, writing the dataset to `out_dir` (a new folder; `None` keeps it in memory, in the
@@ -391,6 +391,34 @@ pub fn run_scenario_on(
     world: &World,
     robot: &RobotModel,
     out_dir: Option<&Path>,
+    backend: Backend,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, SimError> {
+    run_scenario_to(scenario, world, robot, out_dir, out_dir.is_none(), backend, progress)
+}
+
+/// [`run_scenario_on`] writing the dataset to `out_dir` and also keeping it in memory, in the summary:
+/// bit for bit what reading the folder back gives, without the reading (a whole run then goes on to SLAM
+/// at once).
+pub fn run_scenario_kept(
+    scenario: &Scenario,
+    world: &World,
+    robot: &RobotModel,
+    out_dir: &Path,
+    backend: Backend,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, SimError> {
+    run_scenario_to(scenario, world, robot, Some(out_dir), true, backend, progress)
+}
+
+/// The run behind [`run_scenario_on`] and [`run_scenario_kept`]: the dataset to `out_dir` where given,
+/// and in the summary when `keep` is set.
+fn run_scenario_to(
+    scenario: &Scenario,
+    world: &World,
+    robot: &RobotModel,
+    out_dir: Option<&Path>,
+    keep: bool,
     backend: Backend,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunSummary, SimError> {
@@ -472,9 +500,12 @@ pub fn run_scenario_on(
         "drift": serde_json::to_value(&scenario.drift).unwrap_or(serde_json::Value::Null),
         "render_backend": render_backend.backend.to_string(),
     });
-    let sink = match out_dir {
-        Some(dir) => Sink::Disk(Box::new(DatasetWriter::create(dir, &header)?)),
-        None => Sink::Memory(Vec::new()),
+    let sink = Sink {
+        disk: match out_dir {
+            Some(dir) => Some(Box::new(DatasetWriter::create(dir, &header)?)),
+            None => None,
+        },
+        memory: keep.then(Vec::new),
     };
     let state = DriveState { physics, controller, limiter, drift, start, start_clearance };
     let drive = |out: SyncSender<Recorded>| drive_and_record(scenario, state, &encoder, &geometry, &mounts, out);
@@ -507,13 +538,10 @@ pub fn run_scenario_on(
     let sink = sink?;
     let mut summary = driven?;
     summary.render_backend = render_backend;
-    summary.dataset = match sink {
-        Sink::Disk(w) => {
-            w.finish()?;
-            None
-        }
-        Sink::Memory(frames) => Some(Dataset { header, frames }),
-    };
+    if let Some(w) = sink.disk {
+        w.finish()?;
+    }
+    summary.dataset = sink.memory.map(|frames| Dataset { header, frames });
     Ok(summary)
 }
 
@@ -789,9 +817,11 @@ fn render_and_write(
     for (p, echoes) in pending.drain(..).zip(rendered) {
         let mut frame = p.frame;
         frame.echoes = echoes?;
-        match sink {
-            Sink::Disk(w) => w.append(&frame)?,
-            Sink::Memory(frames) => frames.push(frame),
+        if let Some(w) = &mut sink.disk {
+            w.append(&frame)?;
+        }
+        if let Some(frames) = &mut sink.memory {
+            frames.push(frame);
         }
     }
     Ok(())
@@ -1390,5 +1420,12 @@ mod office_tests {
         assert_eq!(dataset.header.provenance["seed"], serde_json::json!(s.seed - 1));
         let radar = &dataset.frames[5].echoes[0];
         assert!(radar.data.iter().any(|&x| x != 0.0), "radar echoes are empty");
+        // Kept in memory as it is written: the same bytes on disk, and in memory what reading them gives.
+        s.seed -= 1;
+        let kept_out = dir.path().join("kept");
+        let (world, robot) = (load_world(&s).expect("world"), load_robot(&s).expect("robot"));
+        let kept = run_scenario_kept(&s, &world, &robot, &kept_out, Backend::Cpu, &mut |_| {}).expect("run");
+        assert_eq!(std::fs::read(kept_out.join(echoslam_slam::dataset::FRAMES_FILE)).expect("frames"), frames_a);
+        assert!(kept.dataset.expect("kept in memory") == dataset, "the kept dataset differs from the one read back");
     }
 }

@@ -112,11 +112,15 @@ pub fn run(args: RunArgs) -> Result<()> {
 
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
-    let summary = simulate_loaded(&run_file, &world, &robot, &dataset_dir, args.backend)?;
+    // The frames stay in memory as they are written: SLAM starts without reading the folder back.
+    let mut summary = simulate_loaded(&run_file, &world, &robot, &dataset_dir, true, args.backend)?;
     timings.simulate_s = started.elapsed().as_secs_f64();
     write_status(&out, "slam")?;
 
-    let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
+    let dataset = match summary.dataset.take() {
+        Some(dataset) => dataset,
+        None => crate::commands::slam::open_dataset(&dataset_dir)?,
+    };
     let t = Instant::now();
     let runs = run_all_slam(&run_file.slam, &dataset)?;
     timings.slam_s = t.elapsed().as_secs_f64();
@@ -175,7 +179,7 @@ pub fn run(args: RunArgs) -> Result<()> {
 /// Simulates the scenario into `dataset_dir` with a progress bar, rendering echoes on `backend`.
 pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Result<echoslam_sim::runner::RunSummary> {
     let (world, robot) = load_world_and_robot(run_file)?;
-    simulate_loaded(run_file, &world, &robot, dataset_dir, backend)
+    simulate_loaded(run_file, &world, &robot, dataset_dir, false, backend)
 }
 
 /// The scenario's world and robot, checked and loaded (errors name the run).
@@ -187,19 +191,25 @@ fn load_world_and_robot(run_file: &RunFile) -> Result<(echoslam_worlds::World, e
     Ok((runner::load_world(scenario).with_context(context)?, runner::load_robot(scenario).with_context(context)?))
 }
 
-/// [`simulate`] with the world and robot already loaded.
+/// [`simulate`] with the world and robot already loaded; with `keep`, the dataset also stays in memory
+/// (in the summary).
 fn simulate_loaded(
     run_file: &RunFile,
     world: &echoslam_worlds::World,
     robot: &echoslam_robots::RobotModel,
     dataset_dir: &Path,
+    keep: bool,
     backend: Backend,
 ) -> Result<echoslam_sim::runner::RunSummary> {
+    use echoslam_sim::runner;
     let context = || format!("simulating {}", run_file.name);
     let bar = output::progress_bar(1000, "simulate");
-    let summary = echoslam_sim::runner::run_scenario_on(&run_file.scenario, world, robot, Some(dataset_dir), backend, &mut |p| {
-        bar.set_position((p.fraction * 1000.0) as u64);
-    })
+    let progress = &mut |p: runner::Progress| bar.set_position((p.fraction * 1000.0) as u64);
+    let summary = if keep {
+        runner::run_scenario_kept(&run_file.scenario, world, robot, dataset_dir, backend, progress)
+    } else {
+        runner::run_scenario_on(&run_file.scenario, world, robot, Some(dataset_dir), backend, progress)
+    }
     .with_context(context)?;
     bar.finish_and_clear();
     if let Some(note) = &summary.render_backend.note {

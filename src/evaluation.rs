@@ -9,8 +9,9 @@ use echoslam_slam::eval::{
 };
 use echoslam_slam::frontend::{FrontEnd, Template};
 use echoslam_slam::pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};
-use echoslam_slam::{Dataset, Pose2};
+use echoslam_slam::{Dataset, DatasetHeader, Frame, Pose2};
 use serde::Serialize;
+use std::ops::Deref;
 use std::time::Instant;
 
 /// Everything one SLAM run over a dataset produced.
@@ -91,38 +92,73 @@ fn run_slam_with(
     templates: Option<&[Template]>,
     progress: &mut dyn FnMut(usize),
 ) -> Result<SlamRun> {
-    let mut slam = Slam::new(config, &dataset.header).with_context(|| format!("SLAM run '{name}'"))?;
-    let mut estimates = Vec::with_capacity(dataset.frames.len());
-    let mut timeline = crate::timeline::TimelineRecorder::new(dataset.frames.len());
+    let timeline = crate::timeline::TimelineRecorder::new(dataset.frames.len());
+    run_slam_over(name, config, &dataset.header, dataset.frames.iter(), timeline, templates, progress)
+}
+
+/// [`run_slam`] on frames as they arrive (the simulation still running): `frames` yields each frame in
+/// order and ends after the last. The same run, bit for bit; only the recording's state samples, taken at
+/// rates that adapt to the length, differ.
+pub fn run_slam_streamed<F: Deref<Target = Frame>>(
+    name: &str,
+    config: &SlamConfig,
+    header: &DatasetHeader,
+    frames: impl Iterator<Item = F>,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SlamRun> {
+    let timeline = crate::timeline::TimelineRecorder::streaming();
+    run_slam_over(name, config, header, frames, timeline, None, progress)
+}
+
+/// The SLAM run over `frames`, in order, with their templates where given.
+fn run_slam_over<F: Deref<Target = Frame>>(
+    name: &str,
+    config: &SlamConfig,
+    header: &DatasetHeader,
+    frames: impl Iterator<Item = F>,
+    mut timeline: crate::timeline::TimelineRecorder,
+    templates: Option<&[Template]>,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SlamRun> {
+    let context = || format!("SLAM run '{name}'");
+    let mut slam = Slam::new(config, header).with_context(context)?;
+    let mut estimates: Vec<Estimate> = Vec::with_capacity(templates.map_or(0, <[Template]>::len));
     let start = ThreadClock::now();
-    for (k, frame) in dataset.frames.iter().enumerate() {
+    for (k, frame) in frames.enumerate() {
         let estimate = match templates {
-            Some(t) => slam.step_with_template(frame, &t[k]),
-            None => slam.step(frame),
+            Some(t) => {
+                let template = t.get(k).with_context(|| format!("SLAM run '{name}': no template for frame {k}"))?;
+                slam.step_with_template(&frame, template)
+            }
+            None => slam.step(&frame),
         };
-        let estimate = estimate.with_context(|| format!("SLAM run '{name}'"))?;
+        let estimate = estimate.with_context(context)?;
         timeline.observe(k, &slam, &estimate);
         estimates.push(estimate);
         if k % 16 == 0 {
             progress(k + 1);
         }
     }
-    progress(dataset.frames.len());
+    progress(estimates.len());
     let elapsed_s = start.elapsed_s();
+    let timeline = match estimates.last() {
+        Some(last) => timeline.finish_at(estimates.len() - 1, &slam, last),
+        None => timeline.finish(),
+    };
     let templates = slam.views().len();
     let example_template = if templates > 0 { slam.views().template(0).to_vec() } else { Vec::new() };
     Ok(SlamRun {
         name: name.to_string(),
-        template_shape: template_shape(config, dataset, example_template.len()),
+        template_shape: template_shape(config, header, example_template.len()),
         example_template,
         map: slam.map(),
         map_poses: slam.map_trajectory(),
         sharing: slam.template_sharing(),
         templates,
+        ms_per_frame: 1e3 * elapsed_s / estimates.len().max(1) as f64,
         estimates,
-        ms_per_frame: 1e3 * elapsed_s / dataset.frames.len().max(1) as f64,
         frontend: config.frontend.clone(),
-        timeline: timeline.finish(),
+        timeline,
     })
 }
 
@@ -159,8 +195,8 @@ fn thread_cpu_s() -> Option<f64> {
     None
 }
 
-fn template_shape(config: &SlamConfig, dataset: &Dataset, len: usize) -> (usize, usize) {
-    match echoslam_slam::frontend::FrontEnd::new(&config.frontend, &dataset.header) {
+fn template_shape(config: &SlamConfig, header: &DatasetHeader, len: usize) -> (usize, usize) {
+    match echoslam_slam::frontend::FrontEnd::new(&config.frontend, header) {
         Ok(frontend) => frontend.template_shape(),
         Err(_) => (1, len),
     }

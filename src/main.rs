@@ -3,6 +3,7 @@
 
 mod commands;
 mod evaluation;
+mod frame_feed;
 mod output;
 mod run_file;
 mod timeline;

@@ -57,6 +57,17 @@ pub fn progress_bar(len: u64, label: &str) -> ProgressBar {
     bar
 }
 
+/// A progress counter for a task of unknown length (SLAM alongside the simulation: frames stepped).
+pub fn frame_counter(label: &str) -> ProgressBar {
+    let bar = ProgressBar::no_length();
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>18} {pos} frames {per_sec}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(label.to_string());
+    bar
+}
+
 /// The one-screen summary: RadarSLAM Table I style errors of odometry and every SLAM run.
 pub fn summary_table(m: &Metrics) -> String {
     let mut s = format!(

@@ -42,6 +42,8 @@ pub struct TimelineRecorder {
     state_every: usize,
     graph_every: usize,
     last_frame: usize,
+    /// Whether the run's length is unknown (the rates then halve as the run grows).
+    streaming: bool,
     samples: Vec<TimelineSample>,
 }
 
@@ -52,6 +54,21 @@ impl TimelineRecorder {
             state_every: (frames / STATE_SAMPLES).max(1),
             graph_every: (frames / GRAPH_SAMPLES).max(1),
             last_frame: frames.saturating_sub(1),
+            streaming: false,
+            samples: Vec::new(),
+        }
+    }
+
+    /// A recorder for a run whose length is not known yet (SLAM alongside the simulation): it samples
+    /// every frame at first and, whenever it holds twice [`STATE_SAMPLES`], halves both rates and drops
+    /// the samples off the new ones, so that a run of any length ends with 1–2 × the target. The last
+    /// frame is sampled by [`finish_at`](Self::finish_at).
+    pub fn streaming() -> Self {
+        TimelineRecorder {
+            state_every: 1,
+            graph_every: STATE_SAMPLES / GRAPH_SAMPLES,
+            last_frame: usize::MAX,
+            streaming: true,
             samples: Vec::new(),
         }
     }
@@ -66,9 +83,38 @@ impl TimelineRecorder {
         let template = if estimate.view_id < views.len() { views.template(estimate.view_id).to_vec() } else { Vec::new() };
         let graph = (k % self.graph_every == 0 || last).then(|| graph_sample(slam));
         self.samples.push(TimelineSample { frame: k, activity: activity_image(slam), template, graph });
+        if self.streaming && self.samples.len() >= 2 * STATE_SAMPLES {
+            self.state_every *= 2;
+            self.graph_every *= 2;
+            let (state_every, graph_every) = (self.state_every, self.graph_every);
+            self.samples.retain(|sample| sample.frame % state_every == 0);
+            for sample in &mut self.samples {
+                if sample.frame % graph_every != 0 {
+                    sample.graph = None;
+                }
+            }
+        }
     }
 
     pub fn finish(self) -> Vec<TimelineSample> {
+        self.samples
+    }
+
+    /// [`finish`](Self::finish) for a run that ended at frame `k` (with `estimate`): that frame is
+    /// sampled, graph included, if it was not.
+    pub fn finish_at(mut self, k: usize, slam: &Slam, estimate: &Estimate) -> Vec<TimelineSample> {
+        match self.samples.last_mut() {
+            Some(sample) if sample.frame == k => {
+                if sample.graph.is_none() {
+                    sample.graph = Some(graph_sample(slam));
+                }
+            }
+            _ => {
+                self.last_frame = k;
+                self.streaming = false;
+                self.observe(k, slam, estimate);
+            }
+        }
         self.samples
     }
 }
@@ -113,6 +159,40 @@ mod tests {
         assert_eq!((rec.state_every, rec.graph_every), (10, 40));
         let short = TimelineRecorder::new(3);
         assert_eq!((short.state_every, short.graph_every, short.last_frame), (1, 1, 2));
+    }
+
+    #[test]
+    fn a_streaming_recorder_thins_to_the_target_whatever_the_length() {
+        let mut slam = Slam::for_templates(&SlamConfig::default()).expect("default config");
+        let frame = Frame {
+            index: 0,
+            time_s: 0.0,
+            odometry: Odometry::default(),
+            wheel_ticks: None,
+            ground_truth: None,
+            mount_poses: vec![],
+            echoes: vec![],
+        };
+        let estimate = slam.step_with_template(&frame, &Template { values: vec![0.5; 16] }).expect("step");
+        for frames in [1, 799, 800, 4281, 10_000] {
+            let mut rec = TimelineRecorder::streaming();
+            for k in 0..frames {
+                rec.observe(k, &slam, &estimate);
+            }
+            let samples = rec.finish_at(frames - 1, &slam, &estimate);
+            let n = samples.len();
+            assert!(n <= 2 * STATE_SAMPLES && (n >= STATE_SAMPLES || n == frames), "{frames} frames: {n} samples");
+            assert_eq!(samples[0].frame, 0);
+            assert_eq!(samples[n - 1].frame, frames - 1, "the last frame is sampled");
+            assert!(samples[n - 1].graph.is_some() && samples[0].graph.is_some());
+            // Evenly spaced (but for the last), graphs on every fourth.
+            let step = if n > 1 { samples[1].frame } else { 1 };
+            let graphs = samples.iter().filter(|s| s.graph.is_some()).count();
+            for (i, s) in samples[..n - 1].iter().enumerate() {
+                assert_eq!(s.frame, i * step, "{frames} frames");
+            }
+            assert!(graphs * STATE_SAMPLES / GRAPH_SAMPLES <= n + 2 * STATE_SAMPLES / GRAPH_SAMPLES, "{graphs} graphs of {n}");
+        }
     }
 
     /// A straight drive with a new template every frame: the graph grows by one experience per new place,

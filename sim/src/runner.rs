@@ -97,7 +97,7 @@ pub struct RunSummary {
     pub odometry_poses: Vec<Pose2>,
     /// Frame times, seconds.
     pub frame_times_s: Vec<f64>,
-    /// The whole dataset, kept in memory when no output folder was given (or by [`run_scenario_kept`]).
+    /// The whole dataset, kept in memory when no output folder was given.
     pub dataset: Option<Dataset>,
     /// The echo-rendering backend that ran.
     pub render_backend: RenderBackendUsed,
@@ -349,10 +349,24 @@ struct Pending {
     mounts: Vec<Pose>,
 }
 
-/// Where frames go: a dataset folder, memory, or both.
-struct Sink {
+/// Where frames go: a dataset folder, and as well memory or the caller's feed.
+struct Sink<'f> {
     disk: Option<Box<DatasetWriter>>,
-    memory: Option<Vec<Frame>>,
+    kept: Kept<'f>,
+}
+
+/// What becomes of a frame once it is written.
+enum Kept<'f> {
+    Dropped,
+    Memory(Vec<Frame>),
+    Fed(&'f mut dyn FnMut(Feed)),
+}
+
+/// What [`run_scenario_fed`] hands over as the run is recorded: the dataset header first, then every
+/// frame in order, as soon as it is rendered and written.
+pub enum Feed<'a> {
+    Header(&'a DatasetHeader),
+    Frame(Frame),
 }
 
 /// Runs `scenario`, writing the dataset to `out_dir` (a new folder; `None` keeps it in memory, in the
@@ -394,31 +408,33 @@ pub fn run_scenario_on(
     backend: Backend,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunSummary, SimError> {
-    run_scenario_to(scenario, world, robot, out_dir, out_dir.is_none(), backend, progress)
+    let kept = if out_dir.is_none() { Kept::Memory(Vec::new()) } else { Kept::Dropped };
+    run_scenario_to(scenario, world, robot, out_dir, kept, backend, progress)
 }
 
-/// [`run_scenario_on`] writing the dataset to `out_dir` and also keeping it in memory, in the summary:
-/// bit for bit what reading the folder back gives, without the reading (a whole run then goes on to SLAM
-/// at once).
-pub fn run_scenario_kept(
+/// [`run_scenario_on`] writing the dataset to `out_dir` and handing the header, then every frame as soon
+/// as it is written, to `feed` (on the calling thread): bit for bit what reading the folder back gives,
+/// while the run goes on (a whole run does SLAM alongside the simulation this way).
+pub fn run_scenario_fed(
     scenario: &Scenario,
     world: &World,
     robot: &RobotModel,
     out_dir: &Path,
     backend: Backend,
     progress: &mut dyn FnMut(Progress),
+    feed: &mut dyn FnMut(Feed),
 ) -> Result<RunSummary, SimError> {
-    run_scenario_to(scenario, world, robot, Some(out_dir), true, backend, progress)
+    run_scenario_to(scenario, world, robot, Some(out_dir), Kept::Fed(feed), backend, progress)
 }
 
-/// The run behind [`run_scenario_on`] and [`run_scenario_kept`]: the dataset to `out_dir` where given,
-/// and in the summary when `keep` is set.
+/// The run behind [`run_scenario_on`] and [`run_scenario_fed`]: the dataset to `out_dir` where given,
+/// each frame then `kept`.
 fn run_scenario_to(
     scenario: &Scenario,
     world: &World,
     robot: &RobotModel,
     out_dir: Option<&Path>,
-    keep: bool,
+    kept: Kept,
     backend: Backend,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunSummary, SimError> {
@@ -500,13 +516,16 @@ fn run_scenario_to(
         "drift": serde_json::to_value(&scenario.drift).unwrap_or(serde_json::Value::Null),
         "render_backend": render_backend.backend.to_string(),
     });
-    let sink = Sink {
+    let mut sink = Sink {
         disk: match out_dir {
             Some(dir) => Some(Box::new(DatasetWriter::create(dir, &header)?)),
             None => None,
         },
-        memory: keep.then(Vec::new),
+        kept,
     };
+    if let Kept::Fed(feed) = &mut sink.kept {
+        feed(Feed::Header(&header));
+    }
     let state = DriveState { physics, controller, limiter, drift, start, start_clearance };
     let drive = |out: SyncSender<Recorded>| drive_and_record(scenario, state, &encoder, &geometry, &mounts, out);
     let render = |rx: Receiver<Recorded>| -> Result<Sink, SimError> {
@@ -541,7 +560,10 @@ fn run_scenario_to(
     if let Some(w) = sink.disk {
         w.finish()?;
     }
-    summary.dataset = sink.memory.map(|frames| Dataset { header, frames });
+    summary.dataset = match sink.kept {
+        Kept::Memory(frames) => Some(Dataset { header, frames }),
+        Kept::Dropped | Kept::Fed(_) => None,
+    };
     Ok(summary)
 }
 
@@ -765,7 +787,7 @@ fn drive_and_record(
 /// and writes the frames in index order; empties `pending`.
 fn render_and_write(
     pending: &mut Vec<Pending>,
-    sink: &mut Sink,
+    sink: &mut Sink<'_>,
     world: &World,
     sensors: &[SensorRuntime],
     gpu: Option<&[BatchRenderer]>,
@@ -820,8 +842,10 @@ fn render_and_write(
         if let Some(w) = &mut sink.disk {
             w.append(&frame)?;
         }
-        if let Some(frames) = &mut sink.memory {
-            frames.push(frame);
+        match &mut sink.kept {
+            Kept::Dropped => {}
+            Kept::Memory(frames) => frames.push(frame),
+            Kept::Fed(feed) => feed(Feed::Frame(frame)),
         }
     }
     Ok(())
@@ -1420,12 +1444,18 @@ mod office_tests {
         assert_eq!(dataset.header.provenance["seed"], serde_json::json!(s.seed - 1));
         let radar = &dataset.frames[5].echoes[0];
         assert!(radar.data.iter().any(|&x| x != 0.0), "radar echoes are empty");
-        // Kept in memory as it is written: the same bytes on disk, and in memory what reading them gives.
+        // Handed over as it is written: the same bytes on disk, and in memory what reading them gives.
         s.seed -= 1;
         let kept_out = dir.path().join("kept");
         let (world, robot) = (load_world(&s).expect("world"), load_robot(&s).expect("robot"));
-        let kept = run_scenario_kept(&s, &world, &robot, &kept_out, Backend::Cpu, &mut |_| {}).expect("run");
+        let (mut header, mut frames) = (None, Vec::new());
+        let mut feed = |fed: Feed| match fed {
+            Feed::Header(h) => header = Some(h.clone()),
+            Feed::Frame(f) => frames.push(f),
+        };
+        run_scenario_fed(&s, &world, &robot, &kept_out, Backend::Cpu, &mut |_| {}, &mut feed).expect("run");
         assert_eq!(std::fs::read(kept_out.join(echoslam_slam::dataset::FRAMES_FILE)).expect("frames"), frames_a);
-        assert!(kept.dataset.expect("kept in memory") == dataset, "the kept dataset differs from the one read back");
+        let fed = Dataset { header: header.expect("header handed over"), frames };
+        assert!(fed == dataset, "the dataset handed over differs from the one read back");
     }
 }

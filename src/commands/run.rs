@@ -1,8 +1,10 @@
 //! `echoslam run [SCENARIO]` (and `cargo run --release` without arguments): simulate → SLAM with every
-//! configured front-end on the same dataset → evaluate against ground truth → results folder with the
-//! dataset, TUM trajectories, `metrics.json`, `report.md` with PNG plots and `recording.rrd`.
+//! configured front-end on the same dataset (alongside the simulation, reading its frames as they are
+//! written) → evaluate against ground truth → results folder with the dataset, TUM trajectories,
+//! `metrics.json`, `report.md` with PNG plots and `recording.rrd`.
 
 use crate::evaluation::{self, SlamRun};
+use crate::frame_feed::FrameFeed;
 use crate::output;
 use crate::report;
 use crate::run_file::RunFile;
@@ -90,11 +92,15 @@ fn write_status(out: &Path, state: &str) -> Result<()> {
     output::write_json(&out.join(STATUS_FILE), &RunStatus { state: state.into() })
 }
 
-/// Timings of the stages, seconds.
+/// Timings of the stages, seconds (wall clock).
 #[derive(Serialize, Default, Clone)]
 pub struct Timings {
+    /// The simulation, from the start of the run.
     pub simulate_s: f64,
+    /// SLAM after the simulation ended (all of it, unless it ran alongside).
     pub slam_s: f64,
+    /// Whether the SLAM runs read the frames as the simulation wrote them.
+    pub slam_alongside: bool,
     pub evaluate_and_report_s: f64,
     pub total_s: f64,
 }
@@ -112,18 +118,21 @@ pub fn run(args: RunArgs) -> Result<()> {
 
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
-    // The frames stay in memory as they are written: SLAM starts without reading the folder back.
-    let mut summary = simulate_loaded(&run_file, &world, &robot, &dataset_dir, true, args.backend)?;
-    timings.simulate_s = started.elapsed().as_secs_f64();
-    write_status(&out, "slam")?;
-
-    let dataset = match summary.dataset.take() {
-        Some(dataset) => dataset,
-        None => crate::commands::slam::open_dataset(&dataset_dir)?,
+    let (summary, dataset, runs) = if shares_a_front_end(&run_file.slam) {
+        // Runs that share a front-end read one set of templates, made over the whole dataset: SLAM
+        // follows the simulation.
+        let summary = simulate_loaded(&run_file, &world, &robot, &dataset_dir, args.backend)?;
+        timings.simulate_s = started.elapsed().as_secs_f64();
+        write_status(&out, "slam")?;
+        let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
+        let t = Instant::now();
+        let runs = run_all_slam(&run_file.slam, &dataset)?;
+        timings.slam_s = t.elapsed().as_secs_f64();
+        (summary, dataset, runs)
+    } else {
+        timings.slam_alongside = true;
+        simulate_with_slam(&run_file, &world, &robot, &dataset_dir, args.backend, &out, started, &mut timings)?
     };
-    let t = Instant::now();
-    let runs = run_all_slam(&run_file.slam, &dataset)?;
-    timings.slam_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     let metrics = evaluation::evaluate(&dataset, &runs)?;
@@ -164,8 +173,9 @@ pub fn run(args: RunArgs) -> Result<()> {
     )?;
     write_status(&out, "complete")?;
     println!("{}", output::summary_table(&metrics));
+    let slam = if timings.slam_alongside { "SLAM alongside, done" } else { "SLAM" };
     println!(
-        "simulated {:.0} s ({:.1} m) in {:.1} s; SLAM {:.1} s; total {:.1} s. Results in {}",
+        "simulated {:.0} s ({:.1} m) in {:.1} s; {slam} {:.1} s after; total {:.1} s. Results in {}",
         summary.duration_s,
         summary.distance_m,
         timings.simulate_s,
@@ -179,7 +189,7 @@ pub fn run(args: RunArgs) -> Result<()> {
 /// Simulates the scenario into `dataset_dir` with a progress bar, rendering echoes on `backend`.
 pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Result<echoslam_sim::runner::RunSummary> {
     let (world, robot) = load_world_and_robot(run_file)?;
-    simulate_loaded(run_file, &world, &robot, dataset_dir, false, backend)
+    simulate_loaded(run_file, &world, &robot, dataset_dir, backend)
 }
 
 /// The scenario's world and robot, checked and loaded (errors name the run).
@@ -191,31 +201,96 @@ fn load_world_and_robot(run_file: &RunFile) -> Result<(echoslam_worlds::World, e
     Ok((runner::load_world(scenario).with_context(context)?, runner::load_robot(scenario).with_context(context)?))
 }
 
-/// [`simulate`] with the world and robot already loaded; with `keep`, the dataset also stays in memory
-/// (in the summary).
+/// [`simulate`] with the world and robot already loaded.
 fn simulate_loaded(
     run_file: &RunFile,
     world: &echoslam_worlds::World,
     robot: &echoslam_robots::RobotModel,
     dataset_dir: &Path,
-    keep: bool,
     backend: Backend,
 ) -> Result<echoslam_sim::runner::RunSummary> {
-    use echoslam_sim::runner;
     let context = || format!("simulating {}", run_file.name);
     let bar = output::progress_bar(1000, "simulate");
-    let progress = &mut |p: runner::Progress| bar.set_position((p.fraction * 1000.0) as u64);
-    let summary = if keep {
-        runner::run_scenario_kept(&run_file.scenario, world, robot, dataset_dir, backend, progress)
-    } else {
-        runner::run_scenario_on(&run_file.scenario, world, robot, Some(dataset_dir), backend, progress)
-    }
+    let summary = echoslam_sim::runner::run_scenario_on(&run_file.scenario, world, robot, Some(dataset_dir), backend, &mut |p| {
+        bar.set_position((p.fraction * 1000.0) as u64);
+    })
     .with_context(context)?;
     bar.finish_and_clear();
     if let Some(note) = &summary.render_backend.note {
         eprintln!("echo rendering: {note}");
     }
     Ok(summary)
+}
+
+/// Whether two runs use the same front-end (they then share its templates; see [`run_all_slam`]).
+fn shares_a_front_end(configs: &[(String, echoslam_slam::pipeline::SlamConfig)]) -> bool {
+    configs.iter().enumerate().any(|(i, (_, a))| configs[..i].iter().any(|(_, b)| a.frontend == b.frontend))
+}
+
+/// Simulates `run_file` into `dataset_dir` with every SLAM run alongside, one thread each, reading the
+/// frames as they are written (from memory: [`FrameFeed`]). The cores the rendering leaves idle between
+/// its batches go to SLAM, and SLAM is nearly done when the simulation ends. Each run is bit for bit the
+/// run on the finished dataset. Returns the simulation's summary, the dataset and the runs in input order.
+#[allow(clippy::too_many_arguments)]
+fn simulate_with_slam(
+    run_file: &RunFile,
+    world: &echoslam_worlds::World,
+    robot: &echoslam_robots::RobotModel,
+    dataset_dir: &Path,
+    backend: Backend,
+    out: &Path,
+    started: Instant,
+    timings: &mut Timings,
+) -> Result<(echoslam_sim::runner::RunSummary, echoslam_slam::Dataset, Vec<SlamRun>)> {
+    use echoslam_sim::runner::{self, Feed};
+    let feed = FrameFeed::default();
+    let bars = indicatif::MultiProgress::new();
+    let sim_bar = bars.add(output::progress_bar(1000, "simulate"));
+    let (simulated, runs) = std::thread::scope(|scope| {
+        let workers: Vec<_> = run_file
+            .slam
+            .iter()
+            .map(|(name, config)| {
+                let bar = bars.add(output::frame_counter(name));
+                let feed = &feed;
+                scope.spawn(move || -> Result<SlamRun> {
+                    let header = feed.header().context("the simulation ended before its dataset header")?;
+                    let progress = &mut |k: usize| bar.set_position(k as u64);
+                    let run = evaluation::run_slam_streamed(name, config, &header, feed.frames(), progress);
+                    bar.finish_and_clear();
+                    run
+                })
+            })
+            .collect();
+        let simulated = runner::run_scenario_fed(
+            &run_file.scenario,
+            world,
+            robot,
+            dataset_dir,
+            backend,
+            &mut |p| sim_bar.set_position((p.fraction * 1000.0) as u64),
+            &mut |fed| match fed {
+                Feed::Header(header) => feed.set_header(header),
+                Feed::Frame(frame) => feed.push(frame),
+            },
+        );
+        // Also on failure: the runs then end after the frames there are.
+        feed.close();
+        sim_bar.finish_and_clear();
+        timings.simulate_s = started.elapsed().as_secs_f64();
+        let status = write_status(out, "slam");
+        let slam_started = Instant::now();
+        let runs: Vec<Result<SlamRun>> = workers.into_iter().map(join).collect();
+        timings.slam_s = slam_started.elapsed().as_secs_f64();
+        (simulated.map_err(anyhow::Error::from).and_then(|s| status.map(|()| s)), runs)
+    });
+    let summary = simulated.with_context(|| format!("simulating {}", run_file.name))?;
+    if let Some(note) = &summary.render_backend.note {
+        eprintln!("echo rendering: {note}");
+    }
+    let runs = runs.into_iter().collect::<Result<Vec<_>>>()?;
+    let dataset = feed.into_dataset().context("the simulation handed over no dataset header")?;
+    Ok((summary, dataset, runs))
 }
 
 /// Every SLAM run on the same dataset, in parallel (each run is itself deterministic), in input order.

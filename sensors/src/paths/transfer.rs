@@ -502,10 +502,26 @@ impl BandTransfer {
         &self.f_hz
     }
 
-    /// The Rayleigh roughness factor ρ at every frequency (σ = `roughness_m`, |cos θ| = `cos_i`), as
-    /// [`roughness_factor_cos`] gives it.
-    fn roughness_factors(&self, roughness_m: f64, cos_i: f64) -> Vec<f64> {
-        self.k0_rad_per_m.iter().map(|&k| roughness_factor_cos(roughness_m, k, cos_i)).collect()
+    /// Multiplies `out` by the reflection coefficients of the permittivities `eps` (one per frequency) at
+    /// |cos θ| `cos_i`, each times `share(ρ)` of the Rayleigh roughness factor ρ at its frequency (σ =
+    /// `roughness_m`, as [`roughness_factor_cos`] gives it). The factors are made on the stack, a block
+    /// of frequencies at a time.
+    fn multiply_rough_reflections(
+        &self,
+        out: &mut [Complex64],
+        eps: &[Complex64],
+        cos_i: f64,
+        roughness_m: f64,
+        share: impl Fn(f64) -> f64,
+    ) {
+        const BLOCK: usize = 64;
+        for ((out, eps), k) in out.chunks_mut(BLOCK).zip(eps.chunks(BLOCK)).zip(self.k0_rad_per_m.chunks(BLOCK)) {
+            let mut factors = [0.0; BLOCK];
+            for (factor, &k) in factors.iter_mut().zip(k) {
+                *factor = share(roughness_factor_cos(roughness_m, k, cos_i));
+            }
+            multiply_reflections(out, eps, cos_i, Some(&factors[..out.len()]), self.polarization);
+        }
     }
 
     /// Writes the transfer of `path` at every frequency into `out` (at most `out.len()` of them); equal to
@@ -549,8 +565,7 @@ impl BandTransfer {
                     let sigma = self.roughness_m[m];
                     let eps = &self.permittivity[row];
                     if sigma > 0.0 {
-                        let rho = self.roughness_factors(sigma, cos_i);
-                        multiply_reflections(out, eps, cos_i, Some(&rho[..nf]), self.polarization);
+                        self.multiply_rough_reflections(out, eps, cos_i, sigma, |rho| rho);
                     } else {
                         // exp(−0) = 1: a smooth face's factor is exactly 1.
                         multiply_reflections(out, eps, cos_i, None, self.polarization);
@@ -558,9 +573,8 @@ impl BandTransfer {
                 }
                 (WaveKind::Radio, InteractionKind::Diffuse) => {
                     let cos_i = theta.cos().abs();
-                    let mut share = self.roughness_factors(self.roughness_m[m], cos_i);
-                    share.iter_mut().for_each(|rho| *rho = (1.0 - *rho * *rho).max(0.0).sqrt());
-                    multiply_reflections(out, &self.permittivity[row], cos_i, Some(&share[..nf]), self.polarization);
+                    let diffuse_share = |rho: f64| (1.0 - rho * rho).max(0.0).sqrt();
+                    self.multiply_rough_reflections(out, &self.permittivity[row], cos_i, self.roughness_m[m], diffuse_share);
                 }
                 (WaveKind::Radio, InteractionKind::Transmission) => {
                     let cos_i = theta.cos().abs();

@@ -1,9 +1,11 @@
-//! Local view matching cost against 1 k, 10 k, 36 858 (Takeuchi's database) and 40 k stored templates of
+//! Local view matching cost against 1 k, 10 k, 36 858 (Takeuchi's database) and 50 k stored templates of
 //! the default cochleogram size (16 × 64 = 1024 values), synthetic smooth images (Gaussian blobs):
 //! a revisit (noisy copy of a stored template, matches), a new place (matches nothing; `recognise`, so
-//! the store does not grow), the exhaustive scan for comparison, and the MAD matcher.
+//! the store does not grow), the exhaustive scan for comparison, and the MAD matcher. The exhaustive
+//! scans report bytes scanned per second; `memory/copy` gives the machine's copy bandwidth over a buffer
+//! as large as the 36 858-template store, the limit a scan is compared with.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use echoslam_slam::frontend::{Normalisation, Template};
 use echoslam_slam::views::{LocalViewConfig, LocalViews, MatcherConfig};
 use rand::{Rng, SeedableRng};
@@ -48,13 +50,15 @@ fn noisy(rng: &mut ChaCha8Rng, t: &Template) -> Template {
 
 fn bench(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let sizes = [1_000usize, 10_000, 36_858, 40_000];
+    let sizes = [1_000usize, 10_000, 36_858, 50_000];
     let all: Vec<Template> = (0..*sizes.last().unwrap())
         .map(|_| blobs(&mut rng))
         .collect();
     let revisit = noisy(&mut rng, &all[all.len() / 3]);
     let new_places: Vec<Template> = (0..16).map(|_| blobs(&mut rng)).collect();
     let mut group = c.benchmark_group("views");
+    // Queries per second, except for the exhaustive scans (bytes scanned per second).
+    group.throughput(Throughput::Elements(1));
     for &n in &sizes {
         for (name, config) in [
             ("euclidean", LocalViewConfig::default()),
@@ -83,6 +87,10 @@ fn bench(c: &mut Criterion) {
             for t in &all[..n] {
                 views.insert(t, None).unwrap();
             }
+            if name == "euclidean_exhaustive" {
+                // Every stored value is read once per query (rows padded to 16 values: none here).
+                group.throughput(Throughput::Bytes((n * ROWS * COLS * std::mem::size_of::<f32>()) as u64));
+            }
             let hit = views.recognise(&revisit).unwrap();
             if n > all.len() / 3 {
                 assert!(
@@ -106,6 +114,7 @@ fn bench(c: &mut Criterion) {
                     })
                 },
             );
+            group.throughput(Throughput::Elements(1));
         }
         if n <= 10_000 {
             let config = LocalViewConfig {
@@ -128,5 +137,18 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// Copy bandwidth of this machine over a buffer the size of a 36 858-template store (151 MB), in bytes
+/// copied per second (each byte read once and written once): what a scan that reads every template once
+/// is bound by.
+fn copy_bandwidth(c: &mut Criterion) {
+    let len = 36_858 * ROWS * COLS;
+    let src: Vec<f32> = (0..len).map(|i| i as f32).collect();
+    let mut dst = vec![0.0f32; len];
+    let mut group = c.benchmark_group("memory");
+    group.throughput(Throughput::Bytes((len * std::mem::size_of::<f32>()) as u64));
+    group.bench_function("copy_151MB", |b| b.iter(|| dst.copy_from_slice(std::hint::black_box(&src))));
+    group.finish();
+}
+
+criterion_group!(benches, bench, copy_bandwidth);
 criterion_main!(benches);

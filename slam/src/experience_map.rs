@@ -567,15 +567,14 @@ impl ExperienceMap {
             // Converged when no experience moved by the tolerance over the whole pass. (A link's own
             // error is no test: on a loop with inconsistent odometry it never vanishes, the corrections
             // of an experience's links balance instead.)
-            moved = largest_move(start_xy, xy, start_yaw, done_yaw);
+            // The same sweep leaves this pass's end as the next one's start.
+            moved = largest_move_and_restart(start_xy, xy, start_yaw, done_yaw);
             if moved < tolerance {
                 // The next pass's headings are dropped with it.
                 yaw.copy_from_slice(done_yaw);
                 self.needs_relaxation = false;
                 break;
             }
-            start_xy.copy_from_slice(xy);
-            start_yaw.copy_from_slice(done_yaw);
         }
         for ((e, p), &yaw) in self.experiences.iter_mut().zip(xy.iter()).zip(yaw.iter()) {
             e.pose = Pose2 { x_m: p[0], y_m: p[1], yaw_rad: yaw };
@@ -597,49 +596,71 @@ impl ExperienceMap {
     }
 }
 
-/// The largest change of an experience between two states of a pass: max over experiences of the
-/// largest of |Δx|, |Δy| (m) and |wrapped Δyaw| (rad), NaN differences skipped, 0 for none. Four running
+/// The largest change of an experience over a pass, from `start_*` to the pass's end (`xy`, `yaw`): max
+/// over experiences of the largest of |Δx|, |Δy| (m) and |wrapped Δyaw| (rad), NaN differences skipped, 0
+/// for none. The same sweep then copies the end into `start_*`, the next pass's start. Four running
 /// maxima side by side (a maximum does not depend on the order taken) and the wrap without branches,
-/// |wrap(d)| = |d| up to π and 2π − |d| up to 2π (both exact), so that the loop vectorises; a difference
-/// beyond 2π, or a NaN one, sends the whole fold through [`wrap_angle_rad`].
-fn largest_move(start_xy: &[[f64; 2]], xy: &[[f64; 2]], start_yaw: &[f64], yaw: &[f64]) -> f64 {
+/// |wrap(d)| = |d| up to π and 2π − |d| up to 2π (both exact), so that the loop vectorises; a block of
+/// four with a difference beyond 2π, or a NaN one, is made again through [`wrap_angle_rad`].
+fn largest_move_and_restart(start_xy: &mut [[f64; 2]], xy: &[[f64; 2]], start_yaw: &mut [f64], yaw: &[f64]) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2 (checked just above).
-        return unsafe { largest_move_avx2(start_xy, xy, start_yaw, yaw) };
+        return unsafe { largest_move_and_restart_avx2(start_xy, xy, start_yaw, yaw) };
     }
-    largest_move_portable(start_xy, xy, start_yaw, yaw)
+    largest_move_and_restart_portable(start_xy, xy, start_yaw, yaw)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn largest_move_avx2(start_xy: &[[f64; 2]], xy: &[[f64; 2]], start_yaw: &[f64], yaw: &[f64]) -> f64 {
-    largest_move_portable(start_xy, xy, start_yaw, yaw)
+unsafe fn largest_move_and_restart_avx2(start_xy: &mut [[f64; 2]], xy: &[[f64; 2]], start_yaw: &mut [f64], yaw: &[f64]) -> f64 {
+    largest_move_and_restart_portable(start_xy, xy, start_yaw, yaw)
 }
 
 #[inline(always)]
-fn largest_move_portable(start_xy: &[[f64; 2]], xy: &[[f64; 2]], start_yaw: &[f64], yaw: &[f64]) -> f64 {
+fn largest_move_and_restart_portable(
+    start_xy: &mut [[f64; 2]],
+    xy: &[[f64; 2]],
+    start_yaw: &mut [f64],
+    yaw: &[f64],
+) -> f64 {
     use std::f64::consts::{PI, TAU};
     let n = xy.len().min(start_xy.len()).min(start_yaw.len()).min(yaw.len());
-    let (start_xy, xy, start_yaw, yaw) = (&start_xy[..n], &xy[..n], &start_yaw[..n], &yaw[..n]);
+    let (start_xy, xy, start_yaw, yaw) = (&mut start_xy[..n], &xy[..n], &mut start_yaw[..n], &yaw[..n]);
     let larger = |m: f64, d: f64| if d > m { d } else { m };
-    let position = |i: usize| (xy[i][0] - start_xy[i][0]).abs().max((xy[i][1] - start_xy[i][1]).abs());
+    let position = |s: [f64; 2], p: [f64; 2]| (p[0] - s[0]).abs().max((p[1] - s[1]).abs());
+    let exact = |s: [f64; 2], p: [f64; 2], sy: f64, y: f64| position(s, p).max(wrap_angle_rad(y - sy).abs());
     const LANES: usize = 4;
+    let blocks = n / LANES * LANES;
     let mut lanes = [0.0f64; LANES];
-    let mut beyond_a_turn = false;
-    for base in (0..n / LANES * LANES).step_by(LANES) {
-        for (j, lane) in lanes.iter_mut().enumerate() {
+    for base in (0..blocks).step_by(LANES) {
+        let mut moves = [0.0f64; LANES];
+        let mut beyond_a_turn = false;
+        for (j, m) in moves.iter_mut().enumerate() {
             let i = base + j;
             let turn = (yaw[i] - start_yaw[i]).abs();
             beyond_a_turn |= !(turn <= TAU);
-            *lane = larger(*lane, position(i).max(if turn <= PI { turn } else { TAU - turn }));
+            *m = position(start_xy[i], xy[i]).max(if turn <= PI { turn } else { TAU - turn });
+        }
+        if beyond_a_turn {
+            for (j, m) in moves.iter_mut().enumerate() {
+                let i = base + j;
+                *m = exact(start_xy[i], xy[i], start_yaw[i], yaw[i]);
+            }
+        }
+        for (j, (lane, &m)) in lanes.iter_mut().zip(&moves).enumerate() {
+            *lane = larger(*lane, m);
+            start_xy[base + j] = xy[base + j];
+            start_yaw[base + j] = yaw[base + j];
         }
     }
-    if !beyond_a_turn {
-        let tail = (n / LANES * LANES..n).map(|i| position(i).max(wrap_angle_rad(yaw[i] - start_yaw[i]).abs()));
-        return lanes.into_iter().chain(tail).fold(0.0, larger);
+    let mut moved = lanes.into_iter().fold(0.0, larger);
+    for i in blocks..n {
+        moved = larger(moved, exact(start_xy[i], xy[i], start_yaw[i], yaw[i]));
+        start_xy[i] = xy[i];
+        start_yaw[i] = yaw[i];
     }
-    (0..n).map(|i| position(i).max(wrap_angle_rad(yaw[i] - start_yaw[i]).abs())).fold(0.0, larger)
+    moved
 }
 
 /// One link's heading update in a relaxation pass: start (`from`, its heading now) and end move by `c` ×
@@ -987,7 +1008,7 @@ mod tests {
     }
 
     #[test]
-    fn the_largest_move_is_the_plain_fold_bit_for_bit() {
+    fn the_largest_move_is_the_plain_fold_bit_for_bit_and_restarts_the_pass() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let plain = |a: &[[f64; 2]], b: &[[f64; 2]], ay: &[f64], by: &[f64]| {
@@ -1014,8 +1035,12 @@ mod tests {
                     }
                 }
                 let want = plain(&a, &b, &ay, &by);
-                let got = largest_move(&a, &b, &ay, &by);
+                let (mut start, mut start_yaw) = (a.clone(), ay.clone());
+                let got = largest_move_and_restart(&mut start, &b, &mut start_yaw, &by);
                 assert_eq!(got.to_bits(), want.to_bits(), "n {n}, round {round}: {got} against {want}");
+                // The end of the pass is the next pass's start.
+                assert!(start.iter().flatten().zip(b.iter().flatten()).all(|(s, e)| s.to_bits() == e.to_bits()));
+                assert!(start_yaw.iter().zip(&by).all(|(s, e)| s.to_bits() == e.to_bits()));
             }
         }
     }

@@ -631,31 +631,36 @@ fn largest_move_and_restart_portable(
     let position = |s: [f64; 2], p: [f64; 2]| (p[0] - s[0]).abs().max((p[1] - s[1]).abs());
     let exact = |s: [f64; 2], p: [f64; 2], sy: f64, y: f64| position(s, p).max(wrap_angle_rad(y - sy).abs());
     const LANES: usize = 4;
-    let blocks = n / LANES * LANES;
     let mut lanes = [0.0f64; LANES];
-    for base in (0..blocks).step_by(LANES) {
+    let blocks = start_xy
+        .chunks_exact_mut(LANES)
+        .zip(xy.chunks_exact(LANES))
+        .zip(start_yaw.chunks_exact_mut(LANES).zip(yaw.chunks_exact(LANES)));
+    for ((start_xy, xy), (start_yaw, yaw)) in blocks {
+        let (start_xy, xy): (&mut [[f64; 2]; LANES], &[[f64; 2]; LANES]) =
+            (start_xy.try_into().expect("a block"), xy.try_into().expect("a block"));
+        let (start_yaw, yaw): (&mut [f64; LANES], &[f64; LANES]) =
+            (start_yaw.try_into().expect("a block"), yaw.try_into().expect("a block"));
         let mut moves = [0.0f64; LANES];
         let mut beyond_a_turn = false;
-        for (j, m) in moves.iter_mut().enumerate() {
-            let i = base + j;
-            let turn = (yaw[i] - start_yaw[i]).abs();
+        for j in 0..LANES {
+            let turn = (yaw[j] - start_yaw[j]).abs();
             beyond_a_turn |= !(turn <= TAU);
-            *m = position(start_xy[i], xy[i]).max(if turn <= PI { turn } else { TAU - turn });
+            moves[j] = position(start_xy[j], xy[j]).max(if turn <= PI { turn } else { TAU - turn });
         }
         if beyond_a_turn {
-            for (j, m) in moves.iter_mut().enumerate() {
-                let i = base + j;
-                *m = exact(start_xy[i], xy[i], start_yaw[i], yaw[i]);
+            for j in 0..LANES {
+                moves[j] = exact(start_xy[j], xy[j], start_yaw[j], yaw[j]);
             }
         }
-        for (j, (lane, &m)) in lanes.iter_mut().zip(&moves).enumerate() {
-            *lane = larger(*lane, m);
-            start_xy[base + j] = xy[base + j];
-            start_yaw[base + j] = yaw[base + j];
+        for j in 0..LANES {
+            lanes[j] = larger(lanes[j], moves[j]);
         }
+        *start_xy = *xy;
+        *start_yaw = *yaw;
     }
     let mut moved = lanes.into_iter().fold(0.0, larger);
-    for i in blocks..n {
+    for i in n / LANES * LANES..n {
         moved = larger(moved, exact(start_xy[i], xy[i], start_yaw[i], yaw[i]));
         start_xy[i] = xy[i];
         start_yaw[i] = yaw[i];

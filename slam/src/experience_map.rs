@@ -669,16 +669,28 @@ fn largest_move_and_restart_portable(
 }
 
 /// One link's heading update in a relaxation pass: start (`from`, its heading now) and end move by `c` ×
-/// the heading error in opposite directions. Returns the end's new heading.
+/// the heading error in opposite directions. Returns the end's new heading. (A link from an experience
+/// to itself takes a branch of its own, so that no select sits on the chain of updates.)
 #[inline(always)]
 fn relax_heading(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
+    if link.to == link.from {
+        return relax_heading_of_a_loop(link, from, yaw, c);
+    }
     let to = yaw[link.to as usize];
     let e = wrap_angle_rad(to - (from + link.dyaw_rad)) * c;
-    let f = wrap_angle_rad(from + e);
-    yaw[link.from as usize] = f;
-    // A link from an experience to itself ends where the update of its start left it.
-    let to = if link.to == link.from { f } else { to };
+    yaw[link.from as usize] = wrap_angle_rad(from + e);
     let t = wrap_angle_rad(to - e);
+    yaw[link.to as usize] = t;
+    t
+}
+
+/// [`relax_heading`] of a link from an experience to itself: its end is where the update of its start
+/// left it, moved back by the same correction.
+#[cold]
+#[inline(never)]
+fn relax_heading_of_a_loop(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
+    let e = wrap_angle_rad(yaw[link.to as usize] - (from + link.dyaw_rad)) * c;
+    let t = wrap_angle_rad(wrap_angle_rad(from + e) - e);
     yaw[link.to as usize] = t;
     t
 }
@@ -687,17 +699,34 @@ fn relax_heading(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
 /// (sin `s`, cos `co`) as it was when the link's heading was updated. Returns the end's new position.
 #[inline(always)]
 fn relax_position(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64, co: f64, c: f64) -> [f64; 2] {
+    if link.to == link.from {
+        return relax_position_of_a_loop(link, from, xy, s, co, c);
+    }
     let to = xy[link.to as usize];
-    let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
-    let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
-    let ex = (to[0] - predicted_x) * c;
-    let ey = (to[1] - predicted_y) * c;
-    let f = [from[0] + ex, from[1] + ey];
-    xy[link.from as usize] = f;
-    let to = if link.to == link.from { f } else { to };
+    let (ex, ey) = position_correction(link, from, to, s, co, c);
+    xy[link.from as usize] = [from[0] + ex, from[1] + ey];
     let t = [to[0] - ex, to[1] - ey];
     xy[link.to as usize] = t;
     t
+}
+
+/// [`relax_position`] of a link from an experience to itself: its end is where the update of its start
+/// left it, moved back by the same correction.
+#[cold]
+#[inline(never)]
+fn relax_position_of_a_loop(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64, co: f64, c: f64) -> [f64; 2] {
+    let (ex, ey) = position_correction(link, from, xy[link.to as usize], s, co, c);
+    let t = [(from[0] + ex) - ex, (from[1] + ey) - ey];
+    xy[link.to as usize] = t;
+    t
+}
+
+/// `c` × the difference between a link's end (`to`) and where the link puts it from `from` (m).
+#[inline(always)]
+fn position_correction(link: &RelaxLink, from: [f64; 2], to: [f64; 2], s: f64, co: f64, c: f64) -> (f64, f64) {
+    let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
+    let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
+    ((to[0] - predicted_x) * c, (to[1] - predicted_y) * c)
 }
 
 #[cfg(test)]
@@ -952,6 +981,8 @@ mod tests {
                 let ey = (to[1] - predicted_y) * c;
                 let eyaw = wrap_angle_rad(to[2] - (from[2] + link.dyaw_rad)) * c;
                 poses[link.from] = [from[0] + ex, from[1] + ey, wrap_angle_rad(from[2] + eyaw)];
+                // A link from an experience to itself ends where the update of its start left it.
+                let to = poses[link.to];
                 poses[link.to] = [to[0] - ex, to[1] - ey, wrap_angle_rad(to[2] - eyaw)];
             }
             moved = start.iter().zip(&poses).fold(0.0f64, |m, (a, b)| {
@@ -976,6 +1007,12 @@ mod tests {
         for step in 0..1500 {
             m.integrate_odometry(rng.random_range(0.0..0.3), rng.random_range(-0.05..0.05), rng.random_range(-0.4..0.4));
             time_s += 1.0;
+            if step % 97 == 13 {
+                // Now and then a link from an experience to itself (no map step makes one, a map read
+                // from a file may hold one), in the middle of a chain.
+                let here = m.current.unwrap();
+                m.push_link(here, here, time_s, false);
+            }
             if step % 11 == 5 && m.len() > 10 {
                 // Back to the start of the last link (no new link): the next link starts off the chain.
                 let back = m.links.last().unwrap().from;
@@ -1010,6 +1047,7 @@ mod tests {
         assert_eq!(compared, 60);
         assert!(m.links.iter().filter(|l| l.loop_closure).count() > 100);
         assert!(m.relax_scratch.chains.len() > 100, "{} chains", m.relax_scratch.chains.len());
+        assert!(m.links.iter().filter(|l| l.from == l.to).count() > 10);
     }
 
     #[test]

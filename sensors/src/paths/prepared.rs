@@ -479,45 +479,79 @@ impl Plane {
     }
 
     /// The connected interval [t_min, t_max] (containing 0) of the line p + t·u inside the triangles of
-    /// this plane, m. Used for the finite-face aperture.
+    /// this plane, m. Used for the finite-face aperture. A plane's few triangles fit a buffer on the
+    /// stack: a radar frame asks for thousands of chords, and two vectors each cost more than the tests.
     pub fn chord(&self, p: [f64; 2], u: [f64; 2]) -> (f64, f64) {
-        let mut intervals: Vec<(f64, f64)> = self
-            .tri2d
-            .iter()
-            .filter_map(|t| {
-                let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-                for i in 0..3 {
-                    let (a, b) = (t[i], t[(i + 1) % 3]);
-                    // Inside: cross(b − a, x − a) ≥ 0 for a counter-clockwise triangle.
-                    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-                    let c0 = ex * (p[1] - a[1]) - ey * (p[0] - a[0]);
-                    let c1 = ex * u[1] - ey * u[0];
-                    if c1.abs() < 1e-15 {
-                        if c0 < -1e-9 {
-                            return None;
-                        }
-                    } else if c1 > 0.0 {
-                        lo = lo.max(-c0 / c1);
-                    } else {
-                        hi = hi.min(-c0 / c1);
+        const ON_STACK: usize = 32;
+        if self.tri2d.len() <= ON_STACK {
+            let mut intervals = [(0.0, 0.0); ON_STACK];
+            let n = self.intervals_along(p, u, &mut intervals);
+            closest_merged_interval(&mut intervals[..n])
+        } else {
+            let mut intervals = vec![(0.0, 0.0); self.tri2d.len()];
+            let n = self.intervals_along(p, u, &mut intervals);
+            closest_merged_interval(&mut intervals[..n])
+        }
+    }
+
+    /// Writes the interval of the line p + t·u inside each triangle that it crosses to `out` (one slot
+    /// per triangle at most); returns how many.
+    fn intervals_along(&self, p: [f64; 2], u: [f64; 2], out: &mut [(f64, f64)]) -> usize {
+        let crossed = self.tri2d.iter().filter_map(|t| {
+            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+            for i in 0..3 {
+                let (a, b) = (t[i], t[(i + 1) % 3]);
+                // Inside: cross(b − a, x − a) ≥ 0 for a counter-clockwise triangle.
+                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                let c0 = ex * (p[1] - a[1]) - ey * (p[0] - a[0]);
+                let c1 = ex * u[1] - ey * u[0];
+                if c1.abs() < 1e-15 {
+                    if c0 < -1e-9 {
+                        return None;
                     }
+                } else if c1 > 0.0 {
+                    lo = lo.max(-c0 / c1);
+                } else {
+                    hi = hi.min(-c0 / c1);
                 }
-                (hi > lo).then_some((lo, hi))
-            })
-            .collect();
-        intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut merged: Vec<(f64, f64)> = Vec::new();
-        for (lo, hi) in intervals {
-            match merged.last_mut() {
-                Some(last) if lo <= last.1 + 1e-6 => last.1 = last.1.max(hi),
-                _ => merged.push((lo, hi)),
+            }
+            (hi > lo).then_some((lo, hi))
+        });
+        let mut n = 0;
+        for (slot, interval) in out.iter_mut().zip(crossed) {
+            *slot = interval;
+            n += 1;
+        }
+        n
+    }
+}
+
+/// Of the unions of overlapping `intervals` (gaps up to 1 µm closed), the one nearest 0, the first of
+/// equals in ascending order; (0, 0) for none. Sorts `intervals` in place.
+fn closest_merged_interval(intervals: &mut [(f64, f64)]) -> (f64, f64) {
+    // Intervals that start together merge whatever their order, so an unstable sort gives the same.
+    intervals.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let mut closest: Option<(f64, f64)> = None;
+    let mut keep = |merged: (f64, f64)| match closest {
+        Some(best) if interval_distance(merged).total_cmp(&interval_distance(best)).is_ge() => {}
+        _ => closest = Some(merged),
+    };
+    let mut current: Option<(f64, f64)> = None;
+    for &(lo, hi) in intervals.iter() {
+        match current.as_mut() {
+            Some(last) if lo <= last.1 + 1e-6 => last.1 = last.1.max(hi),
+            _ => {
+                if let Some(done) = current {
+                    keep(done);
+                }
+                current = Some((lo, hi));
             }
         }
-        merged
-            .into_iter()
-            .min_by(|a, b| interval_distance(*a).total_cmp(&interval_distance(*b)))
-            .unwrap_or((0.0, 0.0))
     }
+    if let Some(done) = current {
+        keep(done);
+    }
+    closest.unwrap_or((0.0, 0.0))
 }
 
 fn interval_distance((lo, hi): (f64, f64)) -> f64 {
@@ -573,4 +607,49 @@ fn find_spheres(
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The chord's merge as first written: the intervals sorted (stably) into a new vector, merged into
+    /// another, the nearest taken with `min_by`.
+    fn merged_the_plain_way(intervals: &[(f64, f64)]) -> (f64, f64) {
+        let mut intervals = intervals.to_vec();
+        intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut merged: Vec<(f64, f64)> = Vec::new();
+        for (lo, hi) in intervals {
+            match merged.last_mut() {
+                Some(last) if lo <= last.1 + 1e-6 => last.1 = last.1.max(hi),
+                _ => merged.push((lo, hi)),
+            }
+        }
+        merged.into_iter().min_by(|a, b| interval_distance(*a).total_cmp(&interval_distance(*b))).unwrap_or((0.0, 0.0))
+    }
+
+    #[test]
+    fn merging_in_place_gives_the_plain_merge_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for round in 0..20_000 {
+            let n = rng.random_range(0..12);
+            // Coarse values in some rounds, so that starts coincide, intervals touch within the 1 µm
+            // closing and lie at equal distances on both sides of 0.
+            let value = |rng: &mut rand_chacha::ChaCha8Rng| match round % 3 {
+                0 => rng.random_range(-4..=4) as f64 * 0.5,
+                1 => rng.random_range(-4..=4) as f64 * 0.5 + rng.random_range(0..3) as f64 * 4e-7,
+                _ => rng.random_range(-3.0..3.0),
+            };
+            let intervals: Vec<(f64, f64)> = (0..n)
+                .map(|_| {
+                    let lo = value(&mut rng);
+                    (lo, lo + 0.25 + value(&mut rng).abs())
+                })
+                .collect();
+            let want = merged_the_plain_way(&intervals);
+            let got = closest_merged_interval(&mut intervals.clone());
+            assert_eq!((got.0.to_bits(), got.1.to_bits()), (want.0.to_bits(), want.1.to_bits()), "{intervals:?}");
+        }
+    }
 }

@@ -1155,11 +1155,16 @@ impl Context<'_> {
         if length > self.cfg.max_path_length_m {
             return None;
         }
-        // Validate segments and assemble the interactions.
-        let mut interactions = Vec::with_capacity(k);
+        // Every segment must be passable before any aperture is worked out (a candidate blocked on a
+        // later segment wasted the earlier ones' chords); then the interactions in path order.
+        let mut crossings: [Vec<Interaction>; MAX_SEQUENCE + 1] = std::array::from_fn(|_| Vec::new());
+        for (j, crossings) in crossings[..=k].iter_mut().enumerate() {
+            *crossings = self.transit(points[j], points[j + 1])?;
+        }
+        let mut interactions = Vec::with_capacity(k + crossings.iter().map(Vec::len).sum::<usize>());
         let mut travelled = 0.0;
         for j in 0..=k {
-            interactions.extend(self.transit(points[j], points[j + 1])?);
+            interactions.append(&mut crossings[j]);
             if j == k {
                 break;
             }

@@ -674,7 +674,7 @@ fn largest_move_and_restart_portable(
 #[inline(always)]
 fn relax_heading(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
     if link.to == link.from {
-        return relax_heading_of_a_loop(link, from, yaw, c);
+        return relax_heading_of_a_self_link(link, from, yaw, c);
     }
     let to = yaw[link.to as usize];
     let e = wrap_angle_rad(to - (from + link.dyaw_rad)) * c;
@@ -688,7 +688,7 @@ fn relax_heading(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
 /// left it, moved back by the same correction.
 #[cold]
 #[inline(never)]
-fn relax_heading_of_a_loop(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
+fn relax_heading_of_a_self_link(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64) -> f64 {
     let e = wrap_angle_rad(yaw[link.to as usize] - (from + link.dyaw_rad)) * c;
     let t = wrap_angle_rad(wrap_angle_rad(from + e) - e);
     yaw[link.to as usize] = t;
@@ -700,7 +700,7 @@ fn relax_heading_of_a_loop(link: &RelaxLink, from: f64, yaw: &mut [f64], c: f64)
 #[inline(always)]
 fn relax_position(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64, co: f64, c: f64) -> [f64; 2] {
     if link.to == link.from {
-        return relax_position_of_a_loop(link, from, xy, s, co, c);
+        return relax_position_of_a_self_link(link, from, xy, s, co, c);
     }
     let to = xy[link.to as usize];
     let (ex, ey) = position_correction(link, from, to, s, co, c);
@@ -714,7 +714,7 @@ fn relax_position(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64,
 /// left it, moved back by the same correction.
 #[cold]
 #[inline(never)]
-fn relax_position_of_a_loop(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64, co: f64, c: f64) -> [f64; 2] {
+fn relax_position_of_a_self_link(link: &RelaxLink, from: [f64; 2], xy: &mut [[f64; 2]], s: f64, co: f64, c: f64) -> [f64; 2] {
     let (ex, ey) = position_correction(link, from, xy[link.to as usize], s, co, c);
     let t = [(from[0] + ex) - ex, (from[1] + ey) - ey];
     xy[link.to as usize] = t;

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::Pose2;
 use crate::eval::trig;
+use crate::map_solver::TreeSolver;
 use crate::error::SlamError;
 use crate::pose_cells::{wrapped_difference_cells, PacketCentre};
 
@@ -28,7 +29,10 @@ pub struct ExperienceMapConfig {
     /// Fraction of a link's error corrected at each end per relaxation pass (OpenRatSLAM
     /// exp_correction 0.5; above 0.5 the relaxation overshoots and is unstable).
     pub correction: f64,
-    /// Relaxation passes over all links per step (OpenRatSLAM exp_loops 10; 20–100 in its datasets).
+    /// How the map is relaxed after a loop closure (see [`Relaxation`]).
+    pub relaxation: Relaxation,
+    /// Relaxation passes over all links per step, with `relaxation = "passes"` (OpenRatSLAM exp_loops 10;
+    /// 20–100 in its datasets).
     pub relaxation_iterations: usize,
     /// Relaxation stops, until the next loop is closed, once no experience moves by this much over a
     /// whole pass, in metres (and the same number in radians for headings). On the bundled office this
@@ -39,8 +43,29 @@ pub struct ExperienceMapConfig {
 
 impl Default for ExperienceMapConfig {
     fn default() -> Self {
-        Self { match_threshold_cells: 2.0, correction: 0.5, relaxation_iterations: 10, relaxation_tolerance_m: 1e-5 }
+        Self {
+            match_threshold_cells: 2.0,
+            correction: 0.5,
+            relaxation: Relaxation::default(),
+            relaxation_iterations: 10,
+            relaxation_tolerance_m: 1e-5,
+        }
     }
+}
+
+/// How the experience map is relaxed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Relaxation {
+    /// OpenRatSLAM's correction: passes over the links, each moving both ends of a link by `correction` ×
+    /// its error, `relaxation_iterations` per step (stopping once a pass moves no experience by
+    /// `relaxation_tolerance_m`).
+    Passes,
+    /// The poses where RatSLAM's correction comes to rest (every experience's link errors summing to
+    /// zero: least squares over the links), solved exactly at each step that adds a loop link
+    /// ([`crate::map_solver`]). The first experience stays where it is.
+    #[default]
+    LeastSquares,
 }
 
 impl ExperienceMapConfig {
@@ -157,6 +182,8 @@ pub struct ExperienceMap {
     scratch: SearchScratch,
     #[serde(skip)]
     relax_scratch: RelaxScratch,
+    #[serde(skip)]
+    tree_solver: TreeSolver,
 }
 
 /// Dense copies of the poses and links that relaxation works on.
@@ -228,6 +255,7 @@ impl ExperienceMap {
             frame_anchors: Vec::new(),
             scratch: SearchScratch::default(),
             relax_scratch: RelaxScratch::default(),
+            tree_solver: TreeSolver::default(),
         })
     }
 
@@ -478,7 +506,21 @@ impl ExperienceMap {
     /// largest move of an experience in the last pass (metres or radians; 0 when nothing needed
     /// relaxing).
     pub fn relax(&mut self) -> f64 {
-        self.relax_passes(self.config.relaxation_iterations)
+        match self.config.relaxation {
+            Relaxation::Passes => self.relax_passes(self.config.relaxation_iterations),
+            Relaxation::LeastSquares => self.relax_exactly(),
+        }
+    }
+
+    /// Moves the map to the least-squares poses ([`Relaxation::LeastSquares`]) if a loop link came since
+    /// the last solve. Returns the largest move of an experience (metres or radians; 0 when nothing
+    /// needed relaxing).
+    pub fn relax_exactly(&mut self) -> f64 {
+        if !self.needs_relaxation {
+            return 0.0;
+        }
+        self.needs_relaxation = false;
+        self.tree_solver.solve(&mut self.experiences, &self.links)
     }
 
     /// Like [`relax`](Self::relax) with an explicit number of passes.

@@ -11,6 +11,7 @@ pub mod eval;
 pub mod experience_map;
 pub mod frontend;
 pub mod loop_closure;
+pub mod map_solver;
 pub mod multi_em;
 pub mod pipeline;
 pub mod pose_cells;

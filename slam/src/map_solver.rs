@@ -1,0 +1,596 @@
+//! Exact relaxation of the experience map: the poses at which RatSLAM's map correction comes to rest,
+//! found by one solve per loop closure instead of passes that creep towards them.
+//!
+//! RatSLAM's correction moves every experience by α × the sum of its links' errors (Milford & Wyeth;
+//! OpenRatSLAM's `exp_correction`). It is at rest where each experience's link errors sum to zero: the
+//! minimum of Σ wrap(θ_to − θ_from − Δθ)² over the links for the headings, then of
+//! Σ |p_to − p_from − R(θ_from) Δp|² for the positions with the displacements turned by those headings.
+//! Passes reach it slowly, since a loop's correction diffuses round the loop: after a closure, a lap of
+//! 700 experiences needs thousands of them.
+//!
+//! The graph an online map builds is a tree (each new experience hangs off the current one by its
+//! odometry) plus the k links that closed loops. Let v_e be how far tree link e departs from its own
+//! odometry. A loop link sees its residual ρ (with every tree link exact) plus the sum of v along the
+//! tree path between its ends, P v. The minimum of |v|² + |ρ + P v|² is v = −Pᵀ (I + P Pᵀ)⁻¹ ρ, where
+//! (P Pᵀ)_ij counts the tree links the paths of loop links i and j share, signed by direction. That
+//! k × k matrix grows by one row per closure, and so does its Cholesky factor (O(k²)); the rest is a
+//! few sweeps over the tree (O(N)). The least-squares poses are fixed up to a turn and a shift of the
+//! whole map; the passes keep the map's mean heading and mean position (each moves a link's two ends by
+//! opposite amounts), and so does the solve.
+
+use crate::dataset::Pose2;
+use crate::eval::{trig, wrap_angle_rad};
+use crate::experience_map::{Experience, Link};
+
+const NONE: u32 = u32::MAX;
+
+/// The spanning tree, the loop links and the factor of I + P Pᵀ, kept between solves: links are only
+/// ever appended, so each solve adds what is new.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct TreeSolver {
+    /// Links taken in so far.
+    known_links: usize,
+    /// Per experience: its parent in the tree (`NONE` for a root or a lone experience).
+    parent: Vec<u32>,
+    /// Per experience: the link to its parent, and whether that link runs parent → child.
+    parent_link: Vec<u32>,
+    forward: Vec<bool>,
+    /// Per experience: the root of its tree.
+    root: Vec<u32>,
+    /// Per experience: true once it has a parent or a child.
+    in_tree: Vec<bool>,
+    /// Experiences in a tree, parents before children.
+    order: Vec<u32>,
+    /// Per experience: the heading integrated along the tree from its root (heading 0), not wrapped (rad).
+    tree_yaw: Vec<f64>,
+    /// Links that are not in the tree (loop links), in link order.
+    loops: Vec<LoopLink>,
+    /// Cholesky factor L of I + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries.
+    factor: Vec<f64>,
+    /// Scratch, one entry per experience: subtree sums, then values integrated down the tree.
+    along: Vec<f64>,
+    along_y: Vec<f64>,
+    /// Scratch: solved headings and positions, and the headings' sines and cosines.
+    yaw: Vec<f64>,
+    xy: Vec<[f64; 2]>,
+    sin: Vec<f64>,
+    cos: Vec<f64>,
+    /// Scratch, per tree (at its root's index): sums for the mean heading or position, and the count.
+    gauge: Vec<[f64; 3]>,
+    /// Scratch, one entry per loop link.
+    rhs: Vec<f64>,
+    rhs_y: Vec<f64>,
+}
+
+/// A link that closes a loop of the tree.
+#[derive(Clone, Copy, Debug)]
+struct LoopLink {
+    link: u32,
+    from: u32,
+    to: u32,
+    /// Its heading residual with every tree link exact (rad, wrapped).
+    yaw_residual_rad: f64,
+}
+
+impl TreeSolver {
+    /// Moves every experience that is linked to others to the least-squares poses, each tree keeping its
+    /// mean heading and mean position. Returns the largest change of an experience (the largest of
+    /// |Δx|, |Δy| in m and |Δyaw| in rad).
+    ///
+    /// The solution depends on the graph and on those means only: it is worked out in each tree's own
+    /// frame (root at the origin, heading 0) and then turned and shifted onto the means. A map saved
+    /// and read back therefore goes on bit for bit as it would have.
+    pub(crate) fn solve(&mut self, experiences: &mut [Experience], links: &[Link]) -> f64 {
+        self.take_in(experiences, links);
+        let n = experiences.len();
+        // Headings: the loop links' residuals are fixed once the tree is, so only λ changes with k.
+        self.rhs.clear();
+        self.rhs.extend(self.loops.iter().map(|l| l.yaw_residual_rad));
+        solve_packed(&self.factor, &mut self.rhs);
+        self.along.clear();
+        self.along.resize(n, 0.0);
+        for (l, &lambda) in self.loops.iter().zip(&self.rhs) {
+            self.along[l.to as usize] += lambda;
+            self.along[l.from as usize] -= lambda;
+        }
+        self.subtree_sums(false);
+        self.yaw.clear();
+        self.yaw.extend(experiences.iter().map(|e| e.pose.yaw_rad));
+        // δ(child) = δ(parent) − S(child); heading = tree heading + δ (`along` holds δ after this loop).
+        for &c in &self.order {
+            let (c, p) = (c as usize, self.parent[c as usize]);
+            let delta = if p == NONE { 0.0 } else { self.along[p as usize] - self.along[c] };
+            self.along[c] = delta;
+            self.yaw[c] = self.tree_yaw[c] + delta;
+        }
+        // The turn that keeps each tree's mean heading: the root's turn, plus the mean of what is left
+        // (small, so that the wrapped differences average properly).
+        self.gauge.clear();
+        self.gauge.resize(n, [0.0; 3]);
+        for &c in &self.order {
+            let (c, r) = (c as usize, self.root[c as usize] as usize);
+            if c == r {
+                self.gauge[r][2] = wrap_angle_rad(experiences[r].pose.yaw_rad - self.yaw[r]);
+            }
+            let rest = wrap_angle_rad(experiences[c].pose.yaw_rad - self.yaw[c] - self.gauge[r][2]);
+            self.gauge[r][0] += rest;
+            self.gauge[r][1] += 1.0;
+        }
+        for &c in &self.order {
+            let g = self.gauge[self.root[c as usize] as usize];
+            self.yaw[c as usize] += g[2] + g[0] / g[1];
+        }
+        self.sin.resize(n, 0.0);
+        self.cos.resize(n, 0.0);
+        trig::sin_cos_batch(&self.yaw, &mut self.sin, &mut self.cos);
+        let turned = |sin: &[f64], cos: &[f64], link: &Link| {
+            let (s, c) = (sin[link.from], cos[link.from]);
+            [c * link.dx_m - s * link.dy_m, s * link.dx_m + c * link.dy_m]
+        };
+        // Positions with every tree link exact, each root at the origin.
+        self.xy.clear();
+        self.xy.resize(n, [0.0; 2]);
+        for &c in &self.order {
+            let (c, p) = (c as usize, self.parent[c as usize]);
+            if p == NONE {
+                continue;
+            }
+            let d = turned(&self.sin, &self.cos, &links[self.parent_link[c] as usize]);
+            let from = self.xy[p as usize];
+            self.xy[c] = if self.forward[c] { [from[0] + d[0], from[1] + d[1]] } else { [from[0] - d[0], from[1] - d[1]] };
+        }
+        self.rhs.clear();
+        self.rhs_y.clear();
+        for l in &self.loops {
+            let d = turned(&self.sin, &self.cos, &links[l.link as usize]);
+            let (a, b) = (self.xy[l.from as usize], self.xy[l.to as usize]);
+            self.rhs.push(b[0] - a[0] - d[0]);
+            self.rhs_y.push(b[1] - a[1] - d[1]);
+        }
+        solve_packed(&self.factor, &mut self.rhs);
+        solve_packed(&self.factor, &mut self.rhs_y);
+        self.along.iter_mut().for_each(|v| *v = 0.0);
+        self.along_y.clear();
+        self.along_y.resize(n, 0.0);
+        for ((l, &lx), &ly) in self.loops.iter().zip(&self.rhs).zip(&self.rhs_y) {
+            self.along[l.to as usize] += lx;
+            self.along[l.from as usize] -= lx;
+            self.along_y[l.to as usize] += ly;
+            self.along_y[l.from as usize] -= ly;
+        }
+        self.subtree_sums(true);
+        // δ down the tree: the positions with the loop links' corrections; then the shift that keeps
+        // each tree's mean position.
+        self.gauge.iter_mut().for_each(|g| *g = [0.0; 3]);
+        for &c in &self.order {
+            let (c, p) = (c as usize, self.parent[c as usize]);
+            let delta = if p == NONE {
+                [0.0, 0.0]
+            } else {
+                [self.along[p as usize] - self.along[c], self.along_y[p as usize] - self.along_y[c]]
+            };
+            self.along[c] = delta[0];
+            self.along_y[c] = delta[1];
+            self.xy[c] = [self.xy[c][0] + delta[0], self.xy[c][1] + delta[1]];
+            let g = &mut self.gauge[self.root[c] as usize];
+            g[0] += experiences[c].pose.x_m - self.xy[c][0];
+            g[1] += experiences[c].pose.y_m - self.xy[c][1];
+            g[2] += 1.0;
+        }
+        let mut moved = 0.0f64;
+        for &c in &self.order {
+            let (c, g) = (c as usize, self.gauge[self.root[c as usize] as usize]);
+            let new = Pose2 { x_m: self.xy[c][0] + g[0] / g[2], y_m: self.xy[c][1] + g[1] / g[2], yaw_rad: wrap_angle_rad(self.yaw[c]) };
+            let old = experiences[c].pose;
+            let change = (new.x_m - old.x_m).abs().max((new.y_m - old.y_m).abs()).max(wrap_angle_rad(new.yaw_rad - old.yaw_rad).abs());
+            moved = moved.max(change);
+            experiences[c].pose = new;
+        }
+        moved
+    }
+
+    /// Number of links that close loops of the tree (the size of I + P Pᵀ).
+    #[cfg(test)]
+    pub(crate) fn loop_count(&self) -> usize {
+        self.loops.len()
+    }
+
+    /// Takes in the links added since the last call. A new experience hangs off the tree, a link within
+    /// a tree becomes a loop link (one new row of the factor); a link that joins two trees (only a map
+    /// read from a file can hold one) makes the whole structure again.
+    fn take_in(&mut self, experiences: &[Experience], links: &[Link]) {
+        let n = experiences.len();
+        let known = self.parent.len();
+        self.parent.resize(n, NONE);
+        self.parent_link.resize(n, NONE);
+        self.forward.resize(n, true);
+        self.root.extend(known as u32..n as u32);
+        self.in_tree.resize(n, false);
+        self.tree_yaw.resize(n, 0.0);
+        for index in self.known_links..links.len() {
+            let link = &links[index];
+            let (a, b) = (link.from, link.to);
+            if a == b {
+                continue; // a link from an experience to itself constrains nothing
+            }
+            if self.root[a] == self.root[b] {
+                self.push_loop(index, link);
+            } else if !self.in_tree[b] {
+                self.attach(b, a, index, true, link);
+            } else if !self.in_tree[a] {
+                self.attach(a, b, index, false, link);
+            } else {
+                self.rebuild(experiences, links);
+                return;
+            }
+        }
+        self.known_links = links.len();
+    }
+
+    /// Hangs the lone experience `child` off `parent` by `link` (which runs parent → child when `forward`).
+    fn attach(&mut self, child: usize, parent: usize, index: usize, forward: bool, link: &Link) {
+        if !self.in_tree[parent] {
+            // A lone experience becomes a root, the origin of its tree's own frame.
+            self.in_tree[parent] = true;
+            self.tree_yaw[parent] = 0.0;
+            self.order.push(parent as u32);
+        }
+        self.parent[child] = parent as u32;
+        self.parent_link[child] = index as u32;
+        self.forward[child] = forward;
+        self.root[child] = self.root[parent];
+        self.in_tree[child] = true;
+        self.tree_yaw[child] =
+            if forward { self.tree_yaw[parent] + link.dyaw_rad } else { self.tree_yaw[parent] - link.dyaw_rad };
+        self.order.push(child as u32);
+    }
+
+    /// Adds a loop link: its row of I + P Pᵀ from its tree path, then the factor's new row.
+    fn push_loop(&mut self, index: usize, link: &Link) {
+        let (a, b) = (link.from, link.to);
+        // P's row for this link: +1 on the tree links from the common ancestor down to `b`, −1 down to
+        // `a`; a tree link's entry is the subtree sum of +1 at b and −1 at a below it. Integrated down
+        // the tree, the difference between another loop link's ends is the signed overlap of the paths.
+        self.along.clear();
+        self.along.resize(self.parent.len(), 0.0);
+        self.along[b] += 1.0;
+        self.along[a] -= 1.0;
+        self.subtree_sums(false);
+        for &c in &self.order {
+            let p = self.parent[c as usize];
+            self.along[c as usize] = if p == NONE { 0.0 } else { self.along[p as usize] + self.along[c as usize] };
+        }
+        let phi = &self.along;
+        let overlap = |from: u32, to: u32| phi[to as usize] - phi[from as usize];
+        let mut row: Vec<f64> = self.loops.iter().map(|l| overlap(l.from, l.to)).collect();
+        let diagonal = 1.0 + overlap(a as u32, b as u32);
+        let yaw_residual_rad = wrap_angle_rad(self.tree_yaw[b] - self.tree_yaw[a] - link.dyaw_rad);
+        self.loops.push(LoopLink { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad });
+        // Forward substitution L y = row; then the diagonal entry √(m_kk − |y|²) (≥ 1: I + P Pᵀ ≥ I).
+        let k = row.len();
+        for i in 0..k {
+            let start = i * (i + 1) / 2;
+            let li = &self.factor[start..start + i + 1];
+            let s: f64 = li[..i].iter().zip(&row[..i]).map(|(l, y)| l * y).sum();
+            row[i] = (row[i] - s) / li[i];
+        }
+        let squares: f64 = row.iter().map(|y| y * y).sum();
+        self.factor.extend_from_slice(&row);
+        self.factor.push((diagonal - squares).max(1.0).sqrt());
+    }
+
+    /// Replaces `along` (and `along_y` with `both`) on every experience by the sum over its subtree
+    /// (children before parents).
+    fn subtree_sums(&mut self, both: bool) {
+        for &c in self.order.iter().rev() {
+            let (c, p) = (c as usize, self.parent[c as usize]);
+            if p != NONE {
+                self.along[p as usize] += self.along[c];
+                if both {
+                    self.along_y[p as usize] += self.along_y[c];
+                }
+            }
+        }
+    }
+
+    /// Makes the tree again from all links: breadth first from each tree's lowest experience, links
+    /// taken in their order; every other link closes a loop.
+    fn rebuild(&mut self, experiences: &[Experience], links: &[Link]) {
+        *self = TreeSolver { along: std::mem::take(&mut self.along), ..Default::default() };
+        let n = experiences.len();
+        self.parent = vec![NONE; n];
+        self.parent_link = vec![NONE; n];
+        self.forward = vec![true; n];
+        self.root = (0..n as u32).collect();
+        self.in_tree = vec![false; n];
+        self.tree_yaw = vec![0.0; n];
+        let mut in_tree_link = vec![false; links.len()];
+        let mut queue = std::collections::VecDeque::new();
+        for start in 0..n {
+            if self.in_tree[start] {
+                continue;
+            }
+            queue.push_back(start);
+            while let Some(u) = queue.pop_front() {
+                let e = &experiences[u];
+                let mut adjacent: Vec<usize> = e.links_out.iter().chain(&e.links_in).copied().collect();
+                adjacent.sort_unstable();
+                for index in adjacent {
+                    let link = &links[index];
+                    let (other, forward) = if link.from == u { (link.to, true) } else { (link.from, false) };
+                    if other == u || self.in_tree[other] {
+                        continue;
+                    }
+                    in_tree_link[index] = true;
+                    self.attach(other, u, index, forward, link);
+                    queue.push_back(other);
+                }
+            }
+        }
+        for (index, link) in links.iter().enumerate() {
+            if !in_tree_link[index] && link.from != link.to {
+                self.push_loop(index, link);
+            }
+        }
+        self.known_links = links.len();
+    }
+}
+
+/// Solves L Lᵀ x = b in place, L packed by rows (see [`TreeSolver::factor`]).
+fn solve_packed(factor: &[f64], x: &mut [f64]) {
+    let k = x.len();
+    let row = |i: usize| &factor[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
+    for i in 0..k {
+        let li = row(i);
+        let s: f64 = li[..i].iter().zip(&x[..i]).map(|(l, y)| l * y).sum();
+        x[i] = (x[i] - s) / li[i];
+    }
+    for i in (0..k).rev() {
+        let li = row(i);
+        x[i] /= li[i];
+        let xi = x[i];
+        for (xj, l) in x[..i].iter_mut().zip(&li[..i]) {
+            *xj -= l * xi;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid, Relaxation};
+    use crate::pose_cells::PacketCentre;
+    use rand::{Rng, SeedableRng};
+
+    fn least_squares_map() -> ExperienceMap {
+        let config = ExperienceMapConfig { relaxation: Relaxation::LeastSquares, ..Default::default() };
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        ExperienceMap::new(&config, grid).unwrap()
+    }
+
+    fn packet() -> PacketCentre {
+        PacketCentre { x_cells: 0.0, y_cells: 0.0, theta_cells: 0.0, peak_activity: 0.05 }
+    }
+
+    /// A link's errors: heading wrap(θ_to − θ_from − Δθ) (rad) and position p_to − p_from − R(θ_from) Δp (m).
+    fn link_errors(experiences: &[Experience], link: &Link) -> (f64, [f64; 2]) {
+        let (from, to) = (experiences[link.from].pose, experiences[link.to].pose);
+        let (s, c) = from.yaw_rad.sin_cos();
+        let heading = wrap_angle_rad(to.yaw_rad - from.yaw_rad - link.dyaw_rad);
+        let x = to.x_m - from.x_m - (c * link.dx_m - s * link.dy_m);
+        let y = to.y_m - from.y_m - (s * link.dx_m + c * link.dy_m);
+        (heading, [x, y])
+    }
+
+    /// The largest imbalance of an experience: Σ of the errors of the links into it minus those out of it,
+    /// for headings (rad) and positions (m). This is RatSLAM's correction of the experience; zero at rest
+    /// (the gradient of the least-squares cost).
+    fn largest_imbalance(experiences: &[Experience], links: &[Link]) -> (f64, f64) {
+        let mut heading = vec![0.0; experiences.len()];
+        let mut position = vec![[0.0; 2]; experiences.len()];
+        for link in links.iter().filter(|l| l.from != l.to) {
+            let (h, p) = link_errors(experiences, link);
+            heading[link.to] += h;
+            heading[link.from] -= h;
+            for k in 0..2 {
+                position[link.to][k] += p[k];
+                position[link.from][k] -= p[k];
+            }
+        }
+        let h = heading.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let p = position.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        (h, p)
+    }
+
+    /// Drives laps of a 60-step circle with drifting, noisy odometry, closing a loop now and then on the
+    /// previous lap's experience at the same place (sometimes in bursts of consecutive closures), and
+    /// relaxes at every step as the SLAM does.
+    fn random_map(seed: u64, laps: usize) -> ExperienceMap {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut m = least_squares_map();
+        let per_lap = 60;
+        let mut at_phase = vec![0; per_lap];
+        m.create_experience(0, &packet(), 0.0);
+        for step in 1..laps * per_lap {
+            let turn = std::f64::consts::TAU / per_lap as f64;
+            m.integrate_odometry(0.5 * rng.random_range(1.0..1.04), rng.random_range(-0.01..0.01), turn * rng.random_range(1.0..1.06));
+            let (time_s, phase) = (step as f64, step % per_lap);
+            if step > per_lap && (rng.random_range(0.0..1.0) < 0.15 || (step % 13 < 3)) {
+                m.travel_to(at_phase[phase], time_s, true);
+            } else {
+                at_phase[phase] = m.create_experience(step, &packet(), time_s);
+            }
+            m.relax();
+        }
+        m
+    }
+
+    #[test]
+    fn the_solution_balances_every_experiences_link_errors() {
+        let m = random_map(11, 20);
+        let loops = m.links().len() - (m.len() - 1);
+        assert!(loops > 100, "{loops} loop links");
+        let (heading, position) = largest_imbalance(m.experiences(), m.links());
+        assert!(heading < 1e-9, "heading imbalance {heading} rad");
+        assert!(position < 1e-8, "position imbalance {position} m");
+    }
+
+    /// Every experience where the odometry links of a map's creation put it (no loop link followed).
+    fn dead_reckoned(m: &ExperienceMap) -> Vec<Experience> {
+        let mut experiences = m.experiences().to_vec();
+        let mut placed = vec![false; experiences.len()];
+        placed[0] = true;
+        for link in m.links() {
+            if !placed[link.to] {
+                let from = experiences[link.from].pose;
+                let d = Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad };
+                experiences[link.to].pose = crate::experience_map::compose(&from, &d);
+                placed[link.to] = true;
+            }
+        }
+        experiences
+    }
+
+    #[test]
+    fn solves_as_the_map_grows_equal_one_solve_of_the_finished_graph() {
+        let m = random_map(5, 12);
+        // One solve from scratch, from the dead-reckoned poses, through the breadth-first rebuild.
+        let mut experiences = dead_reckoned(&m);
+        let mut solver = TreeSolver::default();
+        solver.rebuild(&experiences, m.links());
+        solver.solve(&mut experiences, m.links());
+        assert_eq!(solver.loop_count(), m.links().len() - (m.len() - 1));
+        // The same poses up to the gauge: compare after removing each map's mean.
+        let mean = |e: &[Experience]| {
+            let n = e.len() as f64;
+            let (x, y) = e.iter().fold((0.0, 0.0), |(x, y), e| (x + e.pose.x_m, y + e.pose.y_m));
+            (x / n, y / n)
+        };
+        let (a, b) = (mean(m.experiences()), mean(&experiences));
+        let turn = wrap_angle_rad(m.experiences()[0].pose.yaw_rad - experiences[0].pose.yaw_rad);
+        let (s, c) = turn.sin_cos();
+        let mut worst = 0.0f64;
+        for (grown, once) in m.experiences().iter().zip(&experiences) {
+            let (x, y) = (once.pose.x_m - b.0, once.pose.y_m - b.1);
+            let (x, y) = (c * x - s * y + a.0, s * x + c * y + a.1);
+            worst = worst.max((grown.pose.x_m - x).abs()).max((grown.pose.y_m - y).abs());
+            worst = worst.max(wrap_angle_rad(grown.pose.yaw_rad - once.pose.yaw_rad - turn).abs());
+        }
+        assert!(worst < 1e-9, "grown and one-shot solutions differ by {worst}");
+    }
+
+    #[test]
+    fn a_loops_misclosure_is_spread_evenly_over_its_links() {
+        // One loop of m links (closed form: every link's error is the misclosure ÷ m): a square of
+        // 4 × 10 one-metre links with odometry that turns 3 % too much and runs 10 % long on one side.
+        let mut m = least_squares_map();
+        m.create_experience(0, &packet(), 0.0);
+        let side = 10;
+        for k in 0..4 * side {
+            m.integrate_odometry(if k < side { 1.1 } else { 1.0 }, 0.0, 0.0);
+            if (k + 1) % side == 0 {
+                m.integrate_odometry(0.0, 0.0, std::f64::consts::FRAC_PI_2 * 1.03);
+            }
+            if k + 1 < 4 * side {
+                m.create_experience(k + 1, &packet(), k as f64 + 1.0);
+            }
+        }
+        assert!(m.travel_to(0, 40.0, true));
+        let before: Vec<(f64, f64)> = m.experiences().iter().map(|e| (e.pose.x_m, e.pose.y_m)).collect();
+        let mean_yaw_before: f64 = m.experiences().iter().map(|e| e.pose.yaw_rad).sum::<f64>();
+        m.relax();
+        let links = m.links();
+        assert_eq!(links.len(), 4 * side);
+        let errors: Vec<(f64, [f64; 2])> = links.iter().map(|l| link_errors(m.experiences(), l)).collect();
+        // Headings: the loop turns 4 × 90° × 1.03 by odometry, 0.06π too much, so each link's heading
+        // error is −0.06π ÷ 40.
+        let expected = -0.06 * std::f64::consts::PI / 40.0;
+        for (i, (h, _)) in errors.iter().enumerate() {
+            assert!((h - expected).abs() < 1e-12, "link {i}: heading error {h} rad, expected {expected}");
+        }
+        // Positions: the same error vector on every link, in the map frame.
+        for (i, (_, p)) in errors.iter().enumerate() {
+            let d = (p[0] - errors[0].1[0]).abs().max((p[1] - errors[0].1[1]).abs());
+            assert!(d < 1e-12, "link {i}: position error {p:?} against {:?}", errors[0].1);
+        }
+        // The misclosure was spread, not hidden: the error vectors sum to what the loop leaves open.
+        assert!(errors[0].1[0].hypot(errors[0].1[1]) > 1e-3);
+        // The mean position and heading stay (the gauge of the passes).
+        let n = before.len() as f64;
+        let mean = |v: Vec<(f64, f64)>| v.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+        let (b0, b1) = mean(before);
+        let (a0, a1) = mean(m.experiences().iter().map(|e| (e.pose.x_m, e.pose.y_m)).collect());
+        assert!((a0 - b0).abs() < 1e-12 && (a1 - b1).abs() < 1e-12, "mean moved from ({b0}, {b1}) to ({a0}, {a1})");
+        let mean_yaw_after: f64 = m.experiences().iter().map(|e| e.pose.yaw_rad).sum::<f64>();
+        assert!(((mean_yaw_after - mean_yaw_before) / n).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_consistent_map_is_left_where_it_is() {
+        let mut m = least_squares_map();
+        m.create_experience(0, &packet(), 0.0);
+        for k in 0..30 {
+            m.integrate_odometry(0.5, 0.01, 0.2);
+            m.create_experience(k + 1, &packet(), k as f64);
+        }
+        // Back to experience 3 by odometry that agrees with the map: the loop link closes no error.
+        let here = m.experiences()[m.current().unwrap()].pose;
+        let exact = crate::experience_map::relative(&here, &m.experiences()[3].pose);
+        m.integrate_odometry(exact.x_m, exact.y_m, exact.yaw_rad);
+        assert!(m.travel_to(3, 31.0, true));
+        let before = m.experiences().to_vec();
+        let moved = m.relax();
+        assert!(moved < 1e-12, "moved {moved}");
+        for (a, b) in before.iter().zip(m.experiences()) {
+            let d = (a.pose.x_m - b.pose.x_m).abs().max((a.pose.y_m - b.pose.y_m).abs());
+            assert!(d < 1e-12 && wrap_angle_rad(a.pose.yaw_rad - b.pose.yaw_rad).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn separate_trees_joined_later_and_links_to_themselves_are_solved() {
+        // Built by hand as a map file may hold it: two chains, each with a loop, then a link between
+        // them (the tree must be made again), and links from an experience to itself.
+        let experience = |x: f64, y: f64, yaw: f64| Experience {
+            pose: Pose2 { x_m: x, y_m: y, yaw_rad: yaw },
+            view_id: 0,
+            pose_cell: packet(),
+            time_s: 0.0,
+            links_out: Vec::new(),
+            links_in: Vec::new(),
+        };
+        let mut experiences: Vec<Experience> =
+            (0..20).map(|i| experience(i as f64 * 0.9, if i < 10 { 0.0 } else { 5.0 }, 0.01 * i as f64)).collect();
+        let mut links = Vec::new();
+        fn link(from: usize, to: usize, dx: f64, dyaw: f64, experiences: &mut [Experience], links: &mut Vec<Link>) {
+            experiences[from].links_out.push(links.len());
+            experiences[to].links_in.push(links.len());
+            links.push(Link { from, to, dx_m: dx, dy_m: 0.05, dyaw_rad: dyaw, dt_s: 1.0, loop_closure: false });
+        }
+        for i in 0..9 {
+            link(i, i + 1, 1.0, 0.02, &mut experiences, &mut links);
+            link(i + 10, i + 11, 1.0, -0.02, &mut experiences, &mut links);
+        }
+        link(8, 2, -6.5, 0.1, &mut experiences, &mut links);
+        link(17, 11, -6.2, -0.1, &mut experiences, &mut links);
+        link(4, 4, 0.3, 0.2, &mut experiences, &mut links);
+        let mut solver = TreeSolver::default();
+        let mut first = experiences.clone();
+        solver.solve(&mut first, &links);
+        assert_eq!(solver.loop_count(), 2);
+        let (h, p) = largest_imbalance(&first, &links);
+        assert!(h < 1e-12 && p < 1e-12, "imbalance {h} rad, {p} m");
+        // Now the link that joins the two trees, and one more loop through it.
+        link(9, 10, 0.5, 0.0, &mut experiences, &mut links);
+        link(15, 5, 0.2, 3.0, &mut experiences, &mut links);
+        link(19, 19, 1.0, 1.0, &mut experiences, &mut links);
+        let mut second = experiences.clone();
+        for (e, solved) in second.iter_mut().zip(&first) {
+            e.pose = solved.pose;
+        }
+        solver.solve(&mut second, &links);
+        assert_eq!(solver.loop_count(), 3);
+        let (h, p) = largest_imbalance(&second, &links);
+        assert!(h < 1e-12 && p < 1e-12, "imbalance {h} rad, {p} m");
+    }
+}

@@ -6,7 +6,6 @@
 use anyhow::{bail, Context, Result};
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sim::scenario::Scenario;
-use echoslam_slam::experience_map::ExperienceMapConfig;
 use echoslam_slam::frontend::{FrontEndConfig, RadarSpectrogramConfig, RawWaveformConfig, SonarCochleogramConfig};
 use echoslam_slam::loop_closure::LoopClosureConfig;
 use echoslam_slam::pipeline::SlamConfig;
@@ -115,10 +114,6 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
                     frontend,
                     views: LocalViewConfig { matcher: MatcherConfig::Euclidean { adaptive_threshold }, ..Default::default() },
                     loop_closure: LoopClosureConfig { sequence_length, ..Default::default() },
-                    experience_map: ExperienceMapConfig {
-                        relaxation_iterations: RELAXATION_PASSES_PER_STEP,
-                        ..Default::default()
-                    },
                     ..Default::default()
                 },
             ));
@@ -127,20 +122,13 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
     Ok(runs)
 }
 
-/// Relaxation passes per step of the default runs (OpenRatSLAM's dataset configs use 20–100; passes stop
-/// early once a pass no longer moves the map, which skips a third of them on the default run). An office lap is ~700 experiences long, and each pass moves a
-/// loop's correction only part of the way round it: with 10 passes the map of a 600 m run is still far
-/// from relaxed when it is evaluated (mean error ÷ odometry's, final map, seed 1: spectrogram 0.14 → 0.12,
-/// raw waveform 0.85 → 0.47, cochleogram 0.56 → 0.35 with 100 passes).
-const RELAXATION_PASSES_PER_STEP: usize = 100;
-
 /// BatSLAM's adaptive threshold a_t and the loop-closure sequence length L per front-end, chosen on the
 /// bundled office run (2137 frames, 300 m, b = 0.25; mean error ÷ odometry's for a_t / L):
 /// spectrogram 0.5/5 → 0.94, 0.6/10 → 0.38, 0.7/10 → 0.50; raw waveform 0.35/5 → 0.91, 0.4/10 → 0.90;
 /// cochleogram 0.5/5 → 2.10, 0.2/5 → 0.62, 0.25/10 → 0.65. Spectrogram templates are distinctive but
 /// vary from pass to pass, so they need a looser threshold and a longer verified sequence; the sonar and
 /// raw-waveform templates alias more and need a tighter one. On the 600 m default (laps 2 + 2 reverse + 2
-/// closing, seed 1, final map, 100 relaxation passes) these give 0.12 (spectrogram), 0.47 (raw waveform)
+/// closing, seed 1, final map, 100 relaxation passes per step of OpenRatSLAM's relaxation) these give 0.12 (spectrogram), 0.47 (raw waveform)
 /// and 0.35 (cochleogram); cochleogram 0.25/10 → 0.35, raw waveform with 64 unit-energy samples 0.4 →
 /// 0.96, Takeuchi's E_ij matcher with position hints (ε 0.05, 0.3 m²) on the raw waveform → 1.32.
 /// With the loop closure heading check (90°), seeds 1 / 2: cochleogram 0.2/5 → 0.39 / 0.65, 0.2/10 →
@@ -180,5 +168,19 @@ mod tests {
         let typo = text.replace("kind = \"SonarCochleogram\"", "kind = \"SonarCochleogram\"\nchanels = 3");
         let err = format!("{:#}", RunFile::from_toml_str(&typo, "test.toml", "test", None).err().unwrap());
         assert!(err.contains("chanels"), "{err}");
+    }
+
+    #[test]
+    fn the_readme_scenario_example_is_a_valid_run_file() {
+        use echoslam_slam::experience_map::Relaxation;
+        let readme = include_str!("../README.md");
+        let start = readme.find("```toml\n").expect("README has a toml block") + "```toml\n".len();
+        let text = &readme[start..start + readme[start..].find("```").expect("the block ends")];
+        let run = RunFile::from_toml_str(text, "README.md", "readme", None).unwrap();
+        let names: Vec<&str> = run.slam.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["radar-spectrogram", "radar-spectrogram-openratslam"]);
+        assert_eq!(run.slam[0].1.experience_map.relaxation, Relaxation::LeastSquares);
+        assert_eq!(run.slam[1].1.experience_map.relaxation, Relaxation::Passes);
+        assert_eq!(run.slam[1].1.experience_map.relaxation_iterations, 100);
     }
 }

@@ -1,4 +1,5 @@
-//! Benchmarks of the RatSLAM core: one pose cell step, experience map relaxation at 5 000 experiences,
+//! Benchmarks of the RatSLAM core: one pose cell step, experience map relaxation at 5 000 experiences
+//! (OpenRatSLAM's passes; one least-squares solve after a closure),
 //! and one whole pipeline step with 5 000 stored templates.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
@@ -42,11 +43,50 @@ fn closed_loop(experiences: usize) -> ExperienceMap {
     map
 }
 
+/// Laps of a 1 250-experience loop with drifting odometry; from the second lap on, every 8th step
+/// closes a loop on the previous lap's experience at the same place. Relaxed after every step.
+fn lapped_loop(laps: usize) -> ExperienceMap {
+    let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+    let mut map = ExperienceMap::new(&ExperienceMapConfig::default(), grid).expect("default config");
+    let per_lap = 1250;
+    let turn = std::f64::consts::TAU / per_lap as f64 * 1.01;
+    let mut at_phase = vec![0; per_lap];
+    for k in 0..laps * per_lap {
+        map.integrate_odometry(0.25, 0.0, turn);
+        if k >= per_lap && k % 8 == 0 {
+            map.travel_to(at_phase[k % per_lap], k as f64 * 0.1, true);
+        } else {
+            at_phase[k % per_lap] = map.create_experience(k, &PacketCentre::default(), k as f64 * 0.1);
+        }
+        map.relax();
+    }
+    map
+}
+
 fn relaxation(c: &mut Criterion) {
     let map = closed_loop(5000);
     c.bench_function("experience_map/relax_10_passes_5k_experiences", |b| {
         b.iter_batched_ref(|| map.clone(), |m| m.relax_passes(10), BatchSize::LargeInput)
     });
+    // The least-squares relaxation of one more loop closure: its row of the factor and the solve.
+    for laps in [2, 4] {
+        let map = lapped_loop(laps);
+        let loops = map.links().len() + 1 - map.len();
+        eprintln!("least-squares bench: {} experiences, {loops} loop links", map.len());
+        let name = format!("experience_map/least_squares_closure_{}_experiences_{loops}_loops", map.len());
+        c.bench_function(&name, |b| {
+            b.iter_batched_ref(
+                || {
+                    let mut m = map.clone();
+                    m.integrate_odometry(0.25, 0.0, 0.0);
+                    m.travel_to(10, 1e6, true);
+                    m
+                },
+                |m| m.relax(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
 }
 
 fn template(i: usize) -> Template {

@@ -5,8 +5,10 @@
 //! An experience is created when the combination of the current view and the pose cell packet is new
 //! (no experience of that view lies within `match_threshold_cells` of the packet). Travelling to an
 //! existing experience adds a link if there is none; a link that closes a loop leaves the graph
-//! inconsistent, and graph relaxation spreads the inconsistency over the loop. The robot's pose is the
-//! current experience's pose composed with the odometry since the robot arrived there.
+//! inconsistent, and graph relaxation spreads the inconsistency over the loop: by default exactly, to
+//! the poses where RatSLAM's correction comes to rest ([`crate::map_solver`]), or by OpenRatSLAM's
+//! passes ([`Relaxation::Passes`]). The robot's pose is the current experience's pose composed with the
+//! odometry since the robot arrived there.
 //!
 //! This module is the graph and its primitives; which match counts as a loop closure, and when one is
 //! accepted, is decided by [`crate::loop_closure`] and [`crate::multi_em`].
@@ -26,15 +28,16 @@ pub struct ExperienceMapConfig {
     /// An experience matches when its view is the current one and its pose cell centre lies within
     /// this distance of the packet, in cells (√(Δx² + Δy² + Δθ²); OpenRatSLAM exp_delta_pc_threshold 2).
     pub match_threshold_cells: f64,
-    /// Fraction of a link's error corrected at each end per relaxation pass (OpenRatSLAM
-    /// exp_correction 0.5; above 0.5 the relaxation overshoots and is unstable).
+    /// Fraction of a link's error corrected at each end per relaxation pass, with `relaxation =
+    /// "passes"` (OpenRatSLAM exp_correction 0.5; above 0.5 the relaxation overshoots and is unstable).
     pub correction: f64,
-    /// How the map is relaxed after a loop closure (see [`Relaxation`]).
+    /// How the map is relaxed after a loop closure: `"least-squares"` (exact, at each closure) or
+    /// `"passes"` (OpenRatSLAM's; see [`Relaxation`]).
     pub relaxation: Relaxation,
     /// Relaxation passes over all links per step, with `relaxation = "passes"` (OpenRatSLAM exp_loops 10;
     /// 20–100 in its datasets).
     pub relaxation_iterations: usize,
-    /// Relaxation stops, until the next loop is closed, once no experience moves by this much over a
+    /// With `relaxation = "passes"`: relaxation stops, until the next loop is closed, once no experience moves by this much over a
     /// whole pass, in metres (and the same number in radians for headings). On the bundled office this
     /// skips a third of the passes and changes no reported figure by more than 1.5 %; at 1e-4 the raw
     /// waveform's map stops too early (final map ÷ odometry 0.23 → 0.38).
@@ -59,7 +62,10 @@ impl Default for ExperienceMapConfig {
 pub enum Relaxation {
     /// OpenRatSLAM's correction: passes over the links, each moving both ends of a link by `correction` ×
     /// its error, `relaxation_iterations` per step (stopping once a pass moves no experience by
-    /// `relaxation_tolerance_m`).
+    /// `relaxation_tolerance_m`). Each pass moves a loop's correction only part of the way round it: on
+    /// the 600 m office default (an office lap is ~700 experiences), 10 passes per step left the final
+    /// map far from relaxed (mean error ÷ odometry's, seed 1: spectrogram 0.14, raw waveform 0.85,
+    /// cochleogram 0.56; with 100 passes 0.12, 0.47, 0.35).
     Passes,
     /// The poses where RatSLAM's correction comes to rest (every experience's link errors summing to
     /// zero: least squares over the links), solved exactly at each step that adds a loop link

@@ -271,7 +271,7 @@ impl TreeSolver {
         for i in 0..k {
             let start = i * (i + 1) / 2;
             let li = &self.factor[start..start + i + 1];
-            let s: f64 = li[..i].iter().zip(&row[..i]).map(|(l, y)| l * y).sum();
+            let s = dot(&li[..i], &row[..i]);
             row[i] = (row[i] - s) / li[i];
         }
         let squares: f64 = row.iter().map(|y| y * y).sum();
@@ -342,7 +342,7 @@ fn solve_packed(factor: &[f64], x: &mut [f64]) {
     let row = |i: usize| &factor[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
     for i in 0..k {
         let li = row(i);
-        let s: f64 = li[..i].iter().zip(&x[..i]).map(|(l, y)| l * y).sum();
+        let s = dot(&li[..i], &x[..i]);
         x[i] = (x[i] - s) / li[i];
     }
     for i in (0..k).rev() {
@@ -353,6 +353,19 @@ fn solve_packed(factor: &[f64], x: &mut [f64]) {
             *xj -= l * xi;
         }
     }
+}
+
+/// Σ aᵢ bᵢ in four running sums side by side (one sum is a chain of dependent adds, four times slower).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut sums = [0.0f64; 4];
+    let (blocks_a, blocks_b) = (a.chunks_exact(4), b.chunks_exact(4));
+    let rest: f64 = blocks_a.remainder().iter().zip(blocks_b.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in blocks_a.zip(blocks_b) {
+        for k in 0..4 {
+            sums[k] += x[k] * y[k];
+        }
+    }
+    (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest
 }
 
 #[cfg(test)]

@@ -876,18 +876,25 @@ mod tests {
 
     #[test]
     fn relaxation_reduces_the_loop_error_of_a_drifting_square() {
-        let (mut m, truth) = drifting_square();
-        let before_links = m.link_error_m2();
-        let before_rms = rms_error_after_alignment(&m, &truth);
-        for _ in 0..200 {
-            m.relax();
+        let mut link_errors = Vec::new();
+        for relaxation in [Relaxation::Passes, Relaxation::LeastSquares] {
+            let (mut m, truth) = drifting_square();
+            m.config.relaxation = relaxation;
+            let before_links = m.link_error_m2();
+            let before_rms = rms_error_after_alignment(&m, &truth);
+            for _ in 0..200 {
+                m.relax();
+            }
+            let after_links = m.link_error_m2();
+            let after_rms = rms_error_after_alignment(&m, &truth);
+            eprintln!("{relaxation:?}: link error {before_links:.3} → {after_links:.5} m²; rms {before_rms:.3} → {after_rms:.3} m");
+            assert!(before_links > 1.0);
+            assert!(after_links < 0.05 * before_links, "{relaxation:?}: link error {before_links} → {after_links}");
+            assert!(after_rms < 0.5 * before_rms, "{relaxation:?}: rms {before_rms} → {after_rms}");
+            link_errors.push(after_links);
         }
-        let after_links = m.link_error_m2();
-        let after_rms = rms_error_after_alignment(&m, &truth);
-        eprintln!("link error {before_links:.3} → {after_links:.5} m²; rms {before_rms:.3} → {after_rms:.3} m");
-        assert!(before_links > 1.0);
-        assert!(after_links < 0.05 * before_links, "link error {before_links} → {after_links}");
-        assert!(after_rms < 0.5 * before_rms, "rms {before_rms} → {after_rms}");
+        // The least-squares poses have the least squared link error there is; the passes come close.
+        assert!(link_errors[1] <= link_errors[0] * (1.0 + 1e-9), "{link_errors:?}");
     }
 
     /// OpenRatSLAM's pass written directly on the map's records: what the dense copies must reproduce.

@@ -762,25 +762,30 @@ impl Context<'_> {
     fn amplitude_bound(&self, p: &Path) -> f64 {
         let mut a = p.diffuse_weight * p.divergence / p.length_m.max(1e-9);
         for i in &p.interactions {
-            match i.kind {
-                InteractionKind::Specular => {}
-                InteractionKind::Diffuse => {
-                    a *= self.prepared.material_scatter_bound[i.material as usize]
-                }
-                InteractionKind::Transmission => {
-                    let radio = &self.world.materials[i.material as usize].radio;
-                    a *= radio_crossing(
-                        radio,
-                        self.cfg.transmission.reference_frequency_hz,
-                        i.incidence_rad,
-                        i.inside_material_m,
-                        Polarization::Mean,
-                    )
-                    .norm();
-                }
+            if i.kind != InteractionKind::Specular {
+                a *= self.interaction_bound(i);
             }
         }
         a
+    }
+
+    /// One scattering or crossing's factor in [`Self::amplitude_bound`] (a specular one's is 1).
+    fn interaction_bound(&self, i: &Interaction) -> f64 {
+        match i.kind {
+            InteractionKind::Specular => 1.0,
+            InteractionKind::Diffuse => self.prepared.material_scatter_bound[i.material as usize],
+            InteractionKind::Transmission => {
+                let radio = &self.world.materials[i.material as usize].radio;
+                radio_crossing(
+                    radio,
+                    self.cfg.transmission.reference_frequency_hz,
+                    i.incidence_rad,
+                    i.inside_material_m,
+                    Polarization::Mean,
+                )
+                .norm()
+            }
+        }
     }
 
     /// Element (plane or sphere id) hit by a triangle.
@@ -1160,6 +1165,16 @@ impl Context<'_> {
         let mut crossings: [Vec<Interaction>; MAX_SEQUENCE + 1] = std::array::from_fn(|_| Vec::new());
         for (j, crossings) in crossings[..=k].iter_mut().enumerate() {
             *crossings = self.transit(points[j], points[j + 1])?;
+        }
+        // The trace's amplitude check ([`Self::amplitude_bound`]: 1 / length times the crossings' bounds,
+        // in path order) needs no aperture, so a path it would drop is not built. Same arithmetic, same
+        // value: the paths kept are the same.
+        let mut bound = 1.0 * 1.0 / length.max(1e-9);
+        for crossing in crossings[..=k].iter().flatten() {
+            bound *= self.interaction_bound(crossing);
+        }
+        if !(bound >= self.cfg.min_relative_amplitude) {
+            return None;
         }
         let mut interactions = Vec::with_capacity(k + crossings.iter().map(Vec::len).sum::<usize>());
         let mut travelled = 0.0;

@@ -69,7 +69,8 @@ pub enum Relaxation {
     Passes,
     /// The poses where RatSLAM's correction comes to rest (every experience's link errors summing to
     /// zero: least squares over the links), solved exactly at each step that adds a loop link
-    /// ([`crate::map_solver`]). The first experience stays where it is.
+    /// ([`crate::map_solver`]). The map's mean position and mean heading stay where they were, as under
+    /// the passes.
     #[default]
     LeastSquares,
 }

@@ -5,8 +5,8 @@
 //! OpenRatSLAM's `exp_correction`). It is at rest where each experience's link errors sum to zero: the
 //! minimum of Σ wrap(θ_to − θ_from − Δθ)² over the links for the headings, then of
 //! Σ |p_to − p_from − R(θ_from) Δp|² for the positions with the displacements turned by those headings.
-//! Passes reach it slowly, since a loop's correction diffuses round the loop: after a closure, a lap of
-//! 700 experiences needs thousands of them.
+//! Passes reach it slowly, since each moves a loop's correction only part of the way round the loop
+//! (see [`crate::experience_map::Relaxation::Passes`]).
 //!
 //! The graph an online map builds is a tree (each new experience hangs off the current one by its
 //! odometry) plus the k links that closed loops. Let v_e be how far tree link e departs from its own

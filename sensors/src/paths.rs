@@ -1169,7 +1169,7 @@ impl Context<'_> {
         // The trace's amplitude check ([`Self::amplitude_bound`]: 1 / length times the crossings' bounds,
         // in path order) needs no aperture, so a path it would drop is not built. Same arithmetic, same
         // value: the paths kept are the same.
-        let mut bound = 1.0 * 1.0 / length.max(1e-9);
+        let mut bound = 1.0 / length.max(1e-9); // diffuse weight and divergence are 1
         for crossing in crossings[..=k].iter().flatten() {
             bound *= self.interaction_bound(crossing);
         }

@@ -13,6 +13,11 @@ mod report;
 
 use clap::{Parser, Subcommand};
 
+/// mimalloc instead of the system allocator: a run allocates and frees many short-lived buffers (paths,
+/// interactions, echoes); the default job takes ≈ 2 % less wall time with it, with byte-identical output.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Echo-based SLAM without hardware.
 #[derive(Parser)]
 #[command(name = "echoslam", version, about)]

@@ -457,12 +457,19 @@ impl PoseCellNetwork {
 
     /// The index of the most active cell (the first in memory order on ties).
     fn peak_index(&self) -> usize {
+        // Activity is ≥ 0 and not all zero, so θ layers of zeros cannot hold the first maximum.
+        let layer = self.config.dim_xy * self.config.dim_xy;
         let mut best = 0;
         let mut best_value = f32::NEG_INFINITY;
-        for (i, &a) in self.activity.iter().enumerate() {
-            if a > best_value {
-                best_value = a;
-                best = i;
+        for (t, values) in self.activity.chunks_exact(layer).enumerate() {
+            if best_value >= 0.0 && is_zero(values) {
+                continue;
+            }
+            for (k, &a) in values.iter().enumerate() {
+                if a > best_value {
+                    best_value = a;
+                    best = t * layer + k;
+                }
             }
         }
         best
@@ -554,7 +561,7 @@ impl PoseCellNetwork {
         if forward_m != 0.0 || left_m != 0.0 {
             for t in 0..nt {
                 let src = &self.activity[t * layer..(t + 1) * layer];
-                if src.iter().all(|&v| v == 0.0) {
+                if is_zero(src) {
                     continue;
                 }
                 // The layer's preferred heading, rotated half the turn (midpoint of the arc).
@@ -568,7 +575,7 @@ impl PoseCellNetwork {
                 let dst = &mut out[t * layer..(t + 1) * layer];
                 for y in 0..nxy {
                     let row = &src[y * nxy..(y + 1) * nxy];
-                    if row.iter().all(|&v| v == 0.0) {
+                    if is_zero(row) {
                         continue;
                     }
                     let y0 = wrap_index(y as isize + iy, nxy);
@@ -596,7 +603,7 @@ impl PoseCellNetwork {
         self.activity.iter_mut().for_each(|v| *v = 0.0);
         for t in 0..nt {
             let src = &out[t * layer..(t + 1) * layer];
-            if src.iter().all(|&v| v == 0.0) {
+            if is_zero(src) {
                 continue;
             }
             let t0 = wrap_index(t as isize + it, nt);
@@ -619,11 +626,25 @@ impl PoseCellNetwork {
         separable_convolve(&self.activity, buffer_a, buffer_b, excitation_kernel, dims);
         separable_convolve(buffer_a, buffer_b, &mut self.activity, inhibition_kernel, dims);
         let phi = self.config.global_inhibition as f32;
+        let layer = dims[0] * dims[1];
         let mut total = 0.0f64;
-        for ((p, &a), &b) in self.activity.iter_mut().zip(buffer_a.iter()).zip(buffer_b.iter()) {
-            let v = a - b - phi;
-            *p = if v > 0.0 { v } else { 0.0 };
-            total += *p as f64;
+        for ((p, a), b) in self.activity.chunks_exact_mut(layer).zip(buffer_a.chunks_exact(layer)).zip(buffer_b.chunks_exact(layer)) {
+            // A cell without excitation ends at max(−b − φ, 0) = 0 (activity, kernels and φ are ≥ 0), so a
+            // θ layer without any is zero; and only the cells that stay add to the total (adding 0 to it
+            // changes nothing), which takes the rest out of the sum's chain of additions.
+            if is_zero(a) {
+                p.fill(0.0);
+                continue;
+            }
+            for ((p, &a), &b) in p.iter_mut().zip(a).zip(b) {
+                let v = a - b - phi;
+                if v > 0.0 {
+                    *p = v;
+                    total += v as f64;
+                } else {
+                    *p = 0.0;
+                }
+            }
         }
         if !(total > 0.0 && total.is_finite()) {
             // Everything was inhibited away (only possible with extreme parameters): keep the strongest
@@ -680,8 +701,26 @@ impl PoseCellNetwork {
 /// Convolves `src` (dims x, y, θ; x fastest) with the cube of the 1-D `kernel`, wrap-around on every
 /// axis, into `out`; `scratch` (same size) holds the middle pass. The y and θ passes add whole rows /
 /// layers scaled by each tap (contiguous, vectorisable), and rows and layers without activity are
-/// skipped, so the cost follows the size of the packet rather than of the network.
-fn separable_convolve(
+/// skipped, so the cost follows the size of the packet rather than of the network. AVX2 where the
+/// processor has it (wider vectors; separate multiplies and adds, so the same bits).
+fn separable_convolve(src: &[f32], out: &mut [f32], scratch: &mut [f32], kernel: &[f32], dims: [usize; 3]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        unsafe { separable_convolve_avx2(src, out, scratch, kernel, dims) };
+        return;
+    }
+    separable_convolve_portable(src, out, scratch, kernel, dims);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn separable_convolve_avx2(src: &[f32], out: &mut [f32], scratch: &mut [f32], kernel: &[f32], dims: [usize; 3]) {
+    separable_convolve_portable(src, out, scratch, kernel, dims);
+}
+
+#[inline(always)]
+fn separable_convolve_portable(
     src: &[f32],
     out: &mut [f32],
     scratch: &mut [f32],
@@ -705,8 +744,15 @@ fn separable_convolve(
                 if v == 0.0 {
                     continue;
                 }
-                for (k, &w) in kernel.iter().enumerate() {
-                    out_row[(i + k + nx - half) % nx] += v * w;
+                if i >= half && i - half + kernel.len() <= nx {
+                    // Away from the row's ends the taps land in order without wrapping: no modulo.
+                    for (o, &w) in out_row[i - half..i - half + kernel.len()].iter_mut().zip(kernel) {
+                        *o += v * w;
+                    }
+                } else {
+                    for (k, &w) in kernel.iter().enumerate() {
+                        out_row[(i + k + nx - half) % nx] += v * w;
+                    }
                 }
             }
         }
@@ -741,12 +787,24 @@ fn separable_convolve(
     }
 }
 
-/// True when every value is 0.
+/// True when every value is 0 (either sign). Most of the network is zero, so these scans were half of a
+/// step as an element-by-element early exit; the bits of a block of values are OR'd together (a loop the
+/// compiler vectorises), stopping at the first block with a non-zero.
+#[inline(always)]
 fn is_zero(values: &[f32]) -> bool {
-    values.iter().all(|&v| v == 0.0)
+    const BLOCK: usize = 8;
+    let mut blocks = values.chunks_exact(BLOCK);
+    for block in &mut blocks {
+        // v == ±0 exactly when no bit but the sign is set (a NaN has exponent bits, so it is not zero).
+        if block.iter().fold(0u32, |acc, v| acc | (v.to_bits() << 1)) != 0 {
+            return false;
+        }
+    }
+    blocks.remainder().iter().all(|&v| v == 0.0)
 }
 
 /// dst += w · src.
+#[inline(always)]
 fn axpy(dst: &mut [f32], src: &[f32], w: f32) {
     for (d, &s) in dst.iter_mut().zip(src) {
         *d += w * s;
@@ -951,5 +1009,19 @@ mod tests {
         let mut n = network();
         assert!(n.step(f64::NAN, 0.0, 0.0, None).is_err());
         assert!(n.step(0.0, 0.0, f64::INFINITY, None).is_err());
+    }
+
+    #[test]
+    fn zero_scan_agrees_with_comparing_each_value() {
+        for len in [0, 1, 7, 8, 9, 30, 64, 900] {
+            for at in 0..len {
+                for v in [-0.0f32, 1e-45, -1e-45, 1e-30, f32::NAN, f32::INFINITY, 1.0] {
+                    let mut values = vec![0.0f32; len];
+                    values[at] = v;
+                    assert_eq!(is_zero(&values), values.iter().all(|&x| x == 0.0), "len {len}, {v} at {at}");
+                }
+            }
+            assert!(is_zero(&vec![0.0; len]));
+        }
     }
 }

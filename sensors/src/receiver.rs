@@ -238,9 +238,28 @@ impl AdcConfig {
         let step = self.step();
         let max_code = 2f64.powi(self.bits as i32 - 1) - 1.0;
         let min_code = -(max_code + 1.0);
-        for v in x {
-            *v = (*v / step).round().clamp(min_code, max_code) * step;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked just above).
+            unsafe { quantise_avx2(x, step, min_code, max_code) };
+            return;
         }
+        quantise_portable(x, step, min_code, max_code);
+    }
+}
+
+/// [`AdcConfig::quantise`]'s loop with AVX2: `round` becomes a vector instruction sequence instead of a
+/// library call per sample (the same rounding, half away from zero, so the same codes).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn quantise_avx2(x: &mut [f64], step: f64, min_code: f64, max_code: f64) {
+    quantise_portable(x, step, min_code, max_code);
+}
+
+#[inline(always)]
+fn quantise_portable(x: &mut [f64], step: f64, min_code: f64, max_code: f64) {
+    for v in x {
+        *v = (*v / step).round().clamp(min_code, max_code) * step;
     }
 }
 
@@ -406,6 +425,26 @@ mod tests {
         adc.quantise(&mut ramp);
         ramp.dedup();
         assert_eq!(ramp.len(), 4096);
+    }
+
+    #[test]
+    fn vectorised_quantiser_gives_the_scalar_codes_bit_for_bit() {
+        let adc = AdcConfig { enabled: true, bits: 12, full_scale: 2.0 };
+        let step = adc.step();
+        // Exact half codes (rounded away from zero), their neighbours, both signs, clipping, odd lengths.
+        let mut x: Vec<f64> = (-2100..2100)
+            .flat_map(|k| {
+                let half = (k as f64 + 0.5) * step;
+                [half, f64::from_bits(half.to_bits() + 1), f64::from_bits(half.to_bits() - 1), k as f64 * step, -0.0]
+            })
+            .collect();
+        x.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300, -1e-300]);
+        let max_code = 2047.0;
+        let expected: Vec<f64> = x.iter().map(|v| (v / step).round().clamp(-max_code - 1.0, max_code) * step).collect();
+        adc.quantise(&mut x);
+        for (i, (a, b)) in x.iter().zip(&expected).enumerate() {
+            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "sample {i}: {a} against {b}");
+        }
     }
 
     #[test]

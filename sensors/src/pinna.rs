@@ -22,6 +22,7 @@
 //! notches of 4 and 5 kHz).
 
 use crate::config::ConfigError;
+use echoslam_numerics::exp::exp_batch;
 
 /// One elevation-dependent spectral notch.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -181,6 +182,45 @@ impl Pinna {
         self.amplitude_with(d, f_hz, kappa, peak, d[2].clamp(-1.0, 1.0).asin().to_degrees())
     }
 
+    /// [`Pinna::amplitude_with`] at every frequency of `f_hz` with its lobe parameters `params` (κ, peak)
+    /// into `out` (the shortest sets the count). The exponentials of a block of frequencies are taken
+    /// at once ([`exp_batch`], within 1 ulp of the library's), so the values may differ from
+    /// [`Pinna::amplitude_with`]'s in the last bits.
+    pub(crate) fn amplitudes_with(&self, d: [f64; 3], f_hz: &[f64], params: &[(f64, f64)], elevation_deg: f64, out: &mut [f64]) {
+        const BLOCK: usize = 32;
+        let b = self.floor;
+        let cos_theta_minus_one = d[0].clamp(-1.0, 1.0) - 1.0;
+        let n = f_hz.len().min(params.len()).min(out.len());
+        let (f_hz, params, out) = (&f_hz[..n], &params[..n], &mut out[..n]);
+        let mut arg = [0.0; BLOCK];
+        let mut e = [0.0; BLOCK];
+        let mut us = [0.0; BLOCK];
+        for ((f_hz, params), out) in f_hz.chunks(BLOCK).zip(params.chunks(BLOCK)).zip(out.chunks_mut(BLOCK)) {
+            let m = out.len();
+            for (a, (kappa, _)) in arg.iter_mut().zip(params) {
+                *a = kappa * cos_theta_minus_one;
+            }
+            exp_batch(&arg[..m], &mut e[..m]);
+            for ((o, s), (_, peak)) in out.iter_mut().zip(&e).zip(params) {
+                *o = (peak * ((1.0 - b) * s + b)).sqrt();
+            }
+            for (notch, dip) in self.config.notches.iter().zip(&self.dips) {
+                let centre = notch.notch_hz + notch.notch_slope_hz_per_deg * elevation_deg;
+                for ((a, u), f) in arg.iter_mut().zip(&mut us).zip(f_hz) {
+                    *u = (f - centre) / notch.width_hz;
+                    *a = -0.5 * *u * *u;
+                }
+                exp_batch(&arg[..m], &mut e[..m]);
+                for ((o, g), u) in out.iter_mut().zip(&e).zip(&us) {
+                    // Beyond 8 σ the dip is below 1e−14.
+                    if u.abs() < 8.0 {
+                        *o *= 1.0 - dip * g;
+                    }
+                }
+            }
+        }
+    }
+
     /// [`Pinna::amplitude`] with the frequency's lobe parameters and the direction's elevation given.
     #[inline]
     pub(crate) fn amplitude_with(&self, d: [f64; 3], f_hz: f64, kappa: f64, peak: f64, elevation_deg: f64) -> f64 {
@@ -205,6 +245,25 @@ mod tests {
     fn dir(az_deg: f64, el_deg: f64) -> [f64; 3] {
         let (a, e) = (az_deg.to_radians(), el_deg.to_radians());
         [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]
+    }
+
+    #[test]
+    fn batched_amplitudes_agree_with_one_frequency_at_a_time() {
+        let p = Pinna::new(&PinnaConfig::default(), "ear").unwrap();
+        // 100 frequencies: several blocks, a partial last one, both notches and their 8 σ edges.
+        let f_hz: Vec<f64> = (0..100).map(|i| 15e3 + 900.0 * i as f64).collect();
+        let params: Vec<(f64, f64)> = f_hz.iter().map(|&f| p.lobe_parameters(f)).collect();
+        let mut out = vec![0.0; f_hz.len()];
+        for (az, el) in [(0.0, 0.0), (12.0, 3.0), (-35.0, 20.0), (80.0, -40.0), (175.0, 10.0)] {
+            let d = dir(az, el);
+            let elevation = d[2].clamp(-1.0, 1.0).asin().to_degrees();
+            p.amplitudes_with(d, &f_hz, &params, elevation, &mut out);
+            for ((&f, &(kappa, peak)), &a) in f_hz.iter().zip(&params).zip(&out) {
+                let one = p.amplitude_with(d, f, kappa, peak, elevation);
+                // exp within 1 ulp, carried through the square root and the notch factors (1 − dip·g).
+                assert!((a - one).abs() <= 2e-15 * one.abs(), "({az}, {el}) at {f} Hz: {a} against {one}");
+            }
+        }
     }
 
     #[test]

@@ -7,11 +7,11 @@
 //! the library's value for |x| ≤ [`FAST_RANGE`] (tested over the whole range); beyond it, or for
 //! non-finite input, it returns what `f64::exp` does.
 
+use crate::ROUNDING;
+
 /// Largest |x| taken here: 2^k then stays a normal number, so the scaling is one exact multiply.
 pub const FAST_RANGE: f64 = 708.0;
 
-/// 1.5·2⁵²: adding it rounds to the nearest integer and leaves that integer in the low mantissa bits.
-const ROUNDING: f64 = 6_755_399_441_055_744.0;
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 /// ln 2 to 32 bits (its product with |k| ≤ 1022 is exact).
 const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;

@@ -10,3 +10,7 @@
 
 pub mod exp;
 pub mod trig;
+
+/// 1.5·2⁵²: adding it rounds to the nearest integer (ties to even) and leaves that integer in the low
+/// mantissa bits; subtracting it again gives the integer as a float (exact below 2⁵¹).
+const ROUNDING: f64 = 6_755_399_441_055_744.0;

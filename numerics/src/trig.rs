@@ -8,11 +8,11 @@
 //! or of 1 near a zero) for |x| ≤ [`FAST_RANGE_RAD`] (tested over the whole range); beyond it, or for
 //! non-finite input, it returns what `f64::sin_cos` does.
 
+use crate::ROUNDING;
+
 /// Largest |x| (rad) reduced here: the quadrant count then stays below 2²⁰, so `k · PIO2_HI` is exact.
 pub const FAST_RANGE_RAD: f64 = 1.0e5;
 
-/// 1.5·2⁵²: adding and subtracting it rounds to the nearest integer (ties to even).
-const ROUNDING: f64 = 6_755_399_441_055_744.0;
 const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
 /// First 33 bits of π/2.
 const PIO2_HI: f64 = 1.570_796_326_734_125_614_17;

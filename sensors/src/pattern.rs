@@ -325,14 +325,7 @@ impl BandPattern {
             BandKind::Pinna(params) => {
                 let PatternKind::Pinna(p) = &self.pattern.kind else { unreachable!("band kind follows the pattern kind") };
                 let elevation_deg = d[2].clamp(-1.0, 1.0).asin().to_degrees();
-                let mut amplitudes = [0.0; 64];
-                for ((out, f_hz), params) in out.chunks_mut(64).zip(self.f_hz.chunks(64)).zip(params.chunks(64)) {
-                    let n = out.len();
-                    p.amplitudes_with(d, f_hz, params, elevation_deg, &mut amplitudes[..n]);
-                    for (o, a) in out.iter_mut().zip(&amplitudes) {
-                        *o = Complex64::new(*a, 0.0);
-                    }
-                }
+                p.amplitudes_with(d, &self.f_hz, params, elevation_deg, out);
             }
             BandKind::PerBand => {
                 for (o, f) in out.iter_mut().zip(&self.f_hz) {

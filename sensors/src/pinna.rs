@@ -23,6 +23,7 @@
 
 use crate::config::ConfigError;
 use echoslam_numerics::exp::exp_batch;
+use rustfft::num_complex::Complex64;
 
 /// One elevation-dependent spectral notch.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -36,6 +37,13 @@ pub struct NotchConfig {
     pub depth_db: f64,
     /// Standard deviation of the Gaussian notch shape in frequency, Hz.
     pub width_hz: f64,
+}
+
+impl NotchConfig {
+    /// Centre of the notch for elevation `elevation_deg` (ear frame), Hz.
+    pub fn centre_hz(&self, elevation_deg: f64) -> f64 {
+        self.notch_hz + self.notch_slope_hz_per_deg * elevation_deg
+    }
 }
 
 impl Default for NotchConfig {
@@ -148,7 +156,7 @@ impl Pinna {
 
     /// Centre frequencies of the notches for elevation `elevation_deg` (ear frame), Hz.
     pub fn notch_frequencies_hz(&self, elevation_deg: f64) -> Vec<f64> {
-        self.config.notches.iter().map(|n| n.notch_hz + n.notch_slope_hz_per_deg * elevation_deg).collect()
+        self.config.notches.iter().map(|n| n.centre_hz(elevation_deg)).collect()
     }
 
     /// Lobe parameters (κ, peak power gain) at `f_hz`: the lobe s = exp(κ(cosθ − 1)) on the floor b,
@@ -171,8 +179,13 @@ impl Pinna {
 
     #[inline]
     fn lobe_power_with(&self, cos_theta: f64, kappa: f64, peak: f64) -> f64 {
+        self.lobe_power_of((kappa * (cos_theta.clamp(-1.0, 1.0) - 1.0)).exp(), peak)
+    }
+
+    /// Lobe power from the lobe's value s = exp(κ(cos θ − 1)): peak·((1 − b)s + b).
+    #[inline]
+    fn lobe_power_of(&self, s: f64, peak: f64) -> f64 {
         let b = self.floor;
-        let s = (kappa * (cos_theta.clamp(-1.0, 1.0) - 1.0)).exp();
         peak * ((1.0 - b) * s + b)
     }
 
@@ -183,12 +196,11 @@ impl Pinna {
     }
 
     /// [`Pinna::amplitude_with`] at every frequency of `f_hz` with its lobe parameters `params` (κ, peak)
-    /// into `out` (the shortest sets the count). The exponentials of a block of frequencies are taken
+    /// into `out` as real gains (the pinna has no phase; the shortest sets the count). The exponentials of a block of frequencies are taken
     /// at once ([`exp_batch`], within 1 ulp of the library's), so the values may differ from
     /// [`Pinna::amplitude_with`]'s in the last bits.
-    pub(crate) fn amplitudes_with(&self, d: [f64; 3], f_hz: &[f64], params: &[(f64, f64)], elevation_deg: f64, out: &mut [f64]) {
+    pub(crate) fn amplitudes_with(&self, d: [f64; 3], f_hz: &[f64], params: &[(f64, f64)], elevation_deg: f64, out: &mut [Complex64]) {
         const BLOCK: usize = 32;
-        let b = self.floor;
         let cos_theta_minus_one = d[0].clamp(-1.0, 1.0) - 1.0;
         let n = f_hz.len().min(params.len()).min(out.len());
         let (f_hz, params, out) = (&f_hz[..n], &params[..n], &mut out[..n]);
@@ -201,11 +213,11 @@ impl Pinna {
                 *a = kappa * cos_theta_minus_one;
             }
             exp_batch(&arg[..m], &mut e[..m]);
-            for ((o, s), (_, peak)) in out.iter_mut().zip(&e).zip(params) {
-                *o = (peak * ((1.0 - b) * s + b)).sqrt();
+            for ((o, &s), &(_, peak)) in out.iter_mut().zip(&e).zip(params) {
+                *o = Complex64::new(self.lobe_power_of(s, peak).sqrt(), 0.0);
             }
             for (notch, dip) in self.config.notches.iter().zip(&self.dips) {
-                let centre = notch.notch_hz + notch.notch_slope_hz_per_deg * elevation_deg;
+                let centre = notch.centre_hz(elevation_deg);
                 for ((a, u), f) in arg.iter_mut().zip(&mut us).zip(f_hz) {
                     *u = (f - centre) / notch.width_hz;
                     *a = -0.5 * *u * *u;
@@ -214,7 +226,7 @@ impl Pinna {
                 for ((o, g), u) in out.iter_mut().zip(&e).zip(&us) {
                     // Beyond 8 σ the dip is below 1e−14.
                     if u.abs() < 8.0 {
-                        *o *= 1.0 - dip * g;
+                        o.re *= 1.0 - dip * g;
                     }
                 }
             }
@@ -226,7 +238,7 @@ impl Pinna {
     pub(crate) fn amplitude_with(&self, d: [f64; 3], f_hz: f64, kappa: f64, peak: f64, elevation_deg: f64) -> f64 {
         let mut a = self.lobe_power_with(d[0], kappa, peak).sqrt();
         for (n, dip) in self.config.notches.iter().zip(&self.dips) {
-            let centre = n.notch_hz + n.notch_slope_hz_per_deg * elevation_deg;
+            let centre = n.centre_hz(elevation_deg);
             let u = (f_hz - centre) / n.width_hz;
             // Beyond 8 σ the dip is below 1e−14.
             if u.abs() < 8.0 {
@@ -253,13 +265,14 @@ mod tests {
         // 100 frequencies: several blocks, a partial last one, both notches and their 8 σ edges.
         let f_hz: Vec<f64> = (0..100).map(|i| 15e3 + 900.0 * i as f64).collect();
         let params: Vec<(f64, f64)> = f_hz.iter().map(|&f| p.lobe_parameters(f)).collect();
-        let mut out = vec![0.0; f_hz.len()];
+        let mut out = vec![Complex64::new(0.0, 0.0); f_hz.len()];
         for (az, el) in [(0.0, 0.0), (12.0, 3.0), (-35.0, 20.0), (80.0, -40.0), (175.0, 10.0)] {
             let d = dir(az, el);
             let elevation = d[2].clamp(-1.0, 1.0).asin().to_degrees();
             p.amplitudes_with(d, &f_hz, &params, elevation, &mut out);
-            for ((&f, &(kappa, peak)), &a) in f_hz.iter().zip(&params).zip(&out) {
-                let one = p.amplitude_with(d, f, kappa, peak, elevation);
+            for ((&f, &(kappa, peak)), a) in f_hz.iter().zip(&params).zip(&out) {
+                assert_eq!(a.im, 0.0);
+                let (a, one) = (a.re, p.amplitude_with(d, f, kappa, peak, elevation));
                 // exp within 1 ulp, carried through the square root and the notch factors (1 − dip·g).
                 assert!((a - one).abs() <= 2e-15 * one.abs(), "({az}, {el}) at {f} Hz: {a} against {one}");
             }

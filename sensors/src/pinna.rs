@@ -196,9 +196,9 @@ impl Pinna {
     }
 
     /// [`Pinna::amplitude_with`] at every frequency of `f_hz` with its lobe parameters `params` (κ, peak)
-    /// into `out` as real gains (the pinna has no phase; the shortest sets the count). The exponentials of a block of frequencies are taken
-    /// at once ([`exp_batch`], within 1 ulp of the library's), so the values may differ from
-    /// [`Pinna::amplitude_with`]'s in the last bits.
+    /// into `out` as real gains (the pinna has no phase; the shortest sets the count). The exponentials
+    /// of a block of frequencies are taken at once ([`exp_batch`], within 1 ulp of the library's), so the
+    /// values may differ from [`Pinna::amplitude_with`]'s in the last bits.
     pub(crate) fn amplitudes_with(&self, d: [f64; 3], f_hz: &[f64], params: &[(f64, f64)], elevation_deg: f64, out: &mut [Complex64]) {
         const BLOCK: usize = 32;
         let cos_theta_minus_one = d[0].clamp(-1.0, 1.0) - 1.0;

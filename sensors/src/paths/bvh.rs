@@ -1,9 +1,12 @@
 //! A bounding-volume hierarchy over the world's triangles in f64, for the tracer's ray casts.
 //!
-//! Built once per world ([`super::PreparedWorld`]) by binned surface-area heuristic; nodes are stored depth
-//! first (left child right after its parent) with the split axis, and traversed nearest child first with a
-//! small fixed stack. Two queries: the closest hit within a distance (discovery, diffuse rain, crossings),
-//! and any hit within a distance (occlusion: stops at the first). The triangle test is parry's
+//! Built once per world ([`super::PreparedWorld`]) as a binary tree by binned surface-area heuristic, then
+//! collapsed into a four-wide tree: each node holds the boxes of up to four children side by side, so
+//! that one node's four slab tests run together (one AVX2 register per coordinate) and a ray visits
+//! about half as many nodes. Traversal takes the entered children nearest first from a fixed stack.
+//! Three queries: the closest hit within a distance (discovery, diffuse rain, crossings), any hit within a
+//! distance (occlusion: stops at the first), and the k nearest hits (chains of crossings). Hits at equal
+//! distance are ordered by triangle, so no result depends on the traversal order. The triangle test is parry's
 //! (`local_ray_intersection_with_triangle`: two-sided, edges inclusive, hits from t = 0) in f64, so the
 //! tracer's hits are exact to f64 rounding instead of f32.
 
@@ -13,8 +16,12 @@ use super::vec3::V3;
 const LEAF_SIZE: usize = 4;
 /// SAH bins per split.
 const BINS: usize = 16;
-/// Traversal stack depth (the tree depth is bounded by it at build: deeper subtrees become leaves).
-const STACK: usize = 64;
+/// Depth bound of the binary tree (deeper subtrees become leaves).
+const MAX_DEPTH: usize = 64;
+/// Children per node of the traversed tree.
+const WIDTH: usize = 4;
+/// Traversal stack: each node visited below the root adds at most `WIDTH − 1` entries.
+const STACK: usize = (WIDTH - 1) * MAX_DEPTH + 1;
 
 #[derive(Clone, Copy, Debug)]
 struct Node {
@@ -24,8 +31,76 @@ struct Node {
     index: u32,
     /// Leaf: number of triangles (> 0). Inner: 0.
     count: u32,
-    /// Inner: split axis (0, 1, 2).
-    axis: u32,
+}
+
+/// How far along the ray boxes are entered when hits up to `t` count: a little beyond t. A triangle in a
+/// box's face (walls, floors, ceilings are axis-aligned) is hit at the box's entry distance, but the slab
+/// test and the triangle test round differently, so the box can seem to start an ulp beyond the hit;
+/// culling it at exactly t would then make the result depend on which box the traversal opened first.
+#[inline(always)]
+fn box_reach(t: f64) -> f64 {
+    t + t * 1e-12
+}
+
+/// A node of the traversed tree: up to four children, their boxes by axis and lane.
+#[derive(Clone, Copy, Debug)]
+struct Node4 {
+    /// Per axis, the children's box minima (an unused lane: +∞, never entered).
+    min: [[f64; WIDTH]; 3],
+    /// Per axis, the children's box maxima (an unused lane: −∞).
+    max: [[f64; WIDTH]; 3],
+    /// Per child: inner, the index of its node; leaf, its first triangle.
+    index: [u32; WIDTH],
+    /// Per child: leaf, its number of triangles (> 0); inner or unused, 0.
+    count: [u32; WIDTH],
+}
+
+impl Node4 {
+    const EMPTY: Node4 = Node4 {
+        min: [[f64::INFINITY; WIDTH]; 3],
+        max: [[f64::NEG_INFINITY; WIDTH]; 3],
+        index: [u32::MAX; WIDTH],
+        count: [0; WIDTH],
+    };
+}
+
+/// A child waiting on the traversal stack: its node or triangles and the distance at which the ray
+/// enters its box.
+#[derive(Clone, Copy)]
+struct Pending {
+    index: u32,
+    count: u32,
+    t_in: f64,
+}
+
+/// The traversal stack, on the thread's stack and never initialised as a whole (a cast is a few hundred
+/// nanoseconds; clearing 4 KiB would cost a tenth of it).
+struct Stack {
+    entries: [std::mem::MaybeUninit<Pending>; STACK],
+    top: usize,
+}
+
+impl Stack {
+    #[inline(always)]
+    fn new() -> Stack {
+        Stack { entries: [const { std::mem::MaybeUninit::uninit() }; STACK], top: 0 }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, p: Pending) {
+        self.entries[self.top].write(p);
+        self.top += 1;
+    }
+
+    #[inline(always)]
+    fn pop(&mut self) -> Option<Pending> {
+        if self.top == 0 {
+            return None;
+        }
+        self.top -= 1;
+        // SAFETY: every entry below `top` was written by `push` (tops only grow by writing).
+        Some(unsafe { self.entries[self.top].assume_init() })
+    }
 }
 
 /// A ray prepared for slab tests against node boxes.
@@ -42,28 +117,52 @@ impl SlabRay {
         Self { origin: origin.0, inverse, negative: [inverse[0] < 0.0, inverse[1] < 0.0, inverse[2] < 0.0] }
     }
 
-    /// Slab test: true when the ray's segment 0 ≤ t ≤ `t_max` overlaps the node's box.
+    /// Slab tests of a node's four child boxes: per lane, the entry distance and whether the segment
+    /// 0 ≤ t ≤ `t_max` overlaps the box.
     #[inline(always)]
-    fn enters(&self, n: &Node, t_max: f64) -> bool {
-        let mut t_in = 0.0f64;
-        let mut t_out = t_max;
+    fn enters4(&self, n: &Node4, t_max: f64) -> ([f64; WIDTH], [bool; WIDTH]) {
+        let mut t_in = [0.0f64; WIDTH];
+        let mut t_out = [t_max; WIDTH];
         for k in 0..3 {
-            let (lo, hi) = if self.negative[k] { (n.max[k], n.min[k]) } else { (n.min[k], n.max[k]) };
-            t_in = t_in.max((lo - self.origin[k]) * self.inverse[k]);
-            t_out = t_out.min((hi - self.origin[k]) * self.inverse[k]);
+            let (lo, hi) = if self.negative[k] { (&n.max[k], &n.min[k]) } else { (&n.min[k], &n.max[k]) };
+            for lane in 0..WIDTH {
+                t_in[lane] = t_in[lane].max((lo[lane] - self.origin[k]) * self.inverse[k]);
+                t_out[lane] = t_out[lane].min((hi[lane] - self.origin[k]) * self.inverse[k]);
+            }
         }
-        t_in <= t_out
+        let mut hit = [false; WIDTH];
+        for lane in 0..WIDTH {
+            hit[lane] = t_in[lane] <= t_out[lane];
+        }
+        (t_in, hit)
     }
 
-    /// The children of inner node `n` (at index `node`), nearer first: the left child, the next node,
-    /// holds the lower half along the split axis.
+    /// Pushes the children of `n` that the ray enters within `t_max`, the nearest last (popped first);
+    /// returns how many boxes were tested.
     #[inline(always)]
-    fn near_far(&self, n: &Node, node: usize) -> (usize, usize) {
-        if self.negative[n.axis as usize] {
-            (n.index as usize, node + 1)
-        } else {
-            (node + 1, n.index as usize)
+    fn push_entered(&self, n: &Node4, t_max: f64, stack: &mut Stack) -> u32 {
+        let (t_in, hit) = self.enters4(n, t_max);
+        // The entered lanes by decreasing entry distance (insertion sort of at most four; at equal
+        // distance the lower lane comes later, so it is popped first). Unused lanes are never entered,
+        // whatever the ray (a NaN origin passes every slab test).
+        let mut order = [0usize; WIDTH];
+        let mut entered = 0;
+        for lane in 0..WIDTH {
+            if !hit[lane] || n.index[lane] == u32::MAX {
+                continue;
+            }
+            let mut at = entered;
+            while at > 0 && t_in[order[at - 1]] <= t_in[lane] {
+                order[at] = order[at - 1];
+                at -= 1;
+            }
+            order[at] = lane;
+            entered += 1;
         }
+        for &lane in &order[..entered] {
+            stack.push(Pending { index: n.index[lane], count: n.count[lane], t_in: t_in[lane] });
+        }
+        WIDTH as u32
     }
 }
 
@@ -80,7 +179,7 @@ struct Tri {
 /// Counts of one query's work (for benchmarks: triangle tests per second).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RayCastCounts {
-    /// Nodes whose box was tested.
+    /// Node boxes tested (four per node visited, side by side).
     pub nodes: u32,
     /// Ray-triangle tests.
     pub triangles: u32,
@@ -89,7 +188,8 @@ pub struct RayCastCounts {
 /// The triangle BVH of one world.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct TriangleBvh {
-    nodes: Vec<Node>,
+    /// The four-wide tree, root first.
+    nodes: Vec<Node4>,
     tris: Vec<Tri>,
 }
 
@@ -137,9 +237,11 @@ impl TriangleBvh {
             .collect();
         let centroids: Vec<[f64; 3]> = bounds.iter().map(|b| [0, 1, 2].map(|k| 0.5 * (b.min[k] + b.max[k]))).collect();
         let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
-        let mut nodes = Vec::with_capacity(2 * triangles.len().max(1));
+        let mut binary = Vec::with_capacity(2 * triangles.len().max(1));
+        let mut nodes = Vec::new();
         if !triangles.is_empty() {
-            build(&mut nodes, &mut order, 0, &bounds, &centroids, 0);
+            build(&mut binary, &mut order, 0, &bounds, &centroids, 0);
+            collapse(&binary, 0, &mut nodes);
         }
         let tris = order
             .iter()
@@ -165,12 +267,45 @@ impl TriangleBvh {
         self.traverse::<true>(origin, dir, max_t, &mut RayCastCounts::default()).is_some()
     }
 
-    /// The `hits.len()` nearest hits of the ray within 0 ≤ t ≤ `max_t` as (t, slot), sorted by t, that lie
+    /// The `hits.len()` nearest hits of the ray within 0 ≤ t ≤ `max_t` as (t, slot), sorted by (t, slot), that lie
     /// no farther than `stop_margin` beyond the first hit on a triangle for which `stops(triangle)` holds
     /// (hits behind a blocker are not needed). Returns how many were found and the horizon: every hit
     /// with t below it is among them. A slot names a triangle for [`TriangleBvh::slot_hit`] /
     /// [`TriangleBvh::slot_triangle`]. One traversal instead of one per hit for a chain of crossings.
     pub fn nearest(
+        &self,
+        origin: V3,
+        dir: V3,
+        max_t: f64,
+        hits: &mut [(f64, u32)],
+        stops: impl Fn(u32) -> bool,
+        stop_margin: f64,
+    ) -> (usize, f64) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked just above).
+            return unsafe { self.nearest_avx2(origin, dir, max_t, hits, stops, stop_margin) };
+        }
+        self.nearest_portable(origin, dir, max_t, hits, stops, stop_margin)
+    }
+
+    /// [`TriangleBvh::nearest`] compiled for AVX2 (the same arithmetic: no fused multiply-adds).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn nearest_avx2(
+        &self,
+        origin: V3,
+        dir: V3,
+        max_t: f64,
+        hits: &mut [(f64, u32)],
+        stops: impl Fn(u32) -> bool,
+        stop_margin: f64,
+    ) -> (usize, f64) {
+        self.nearest_portable(origin, dir, max_t, hits, stops, stop_margin)
+    }
+
+    #[inline(always)]
+    fn nearest_portable(
         &self,
         origin: V3,
         dir: V3,
@@ -187,50 +322,41 @@ impl TriangleBvh {
         let mut count = 0usize;
         // Boxes beyond the k-th hit so far (or max_t) cannot contribute.
         let mut cut_t = max_t;
-        let mut stack = [0u32; STACK];
-        let mut top = 0usize;
-        let mut node = 0usize;
-        loop {
-            let n = &self.nodes[node];
-            if ray.enters(n, cut_t) {
-                if n.count > 0 {
-                    let first = n.index as usize;
-                    for (slot, tri) in (first as u32..).zip(&self.tris[first..first + n.count as usize]) {
-                        let Some(t) = ray_triangle(tri, origin, dir) else { continue };
-                        if t > cut_t || (count == k && t >= hits[k - 1].0) {
-                            continue;
-                        }
-                        // Insert after the hits of equal t (traversal order breaks ties, as in `closest`).
-                        let mut at = count.min(k - 1);
-                        while at > 0 && hits[at - 1].0 > t {
-                            if at < k {
-                                hits[at] = hits[at - 1];
-                            }
-                            at -= 1;
-                        }
-                        hits[at] = (t, slot);
-                        count = (count + 1).min(k);
-                        if count == k {
-                            cut_t = cut_t.min(hits[k - 1].0);
-                        }
-                        if stops(tri.id) {
-                            cut_t = cut_t.min(t + stop_margin);
-                        }
-                    }
-                } else {
-                    let (near, far) = ray.near_far(n, node);
-                    stack[top] = far as u32;
-                    top += 1;
-                    node = near;
+        let mut stack = Stack::new();
+        ray.push_entered(&self.nodes[0], box_reach(cut_t), &mut stack);
+        while let Some(p) = stack.pop() {
+            if p.t_in > box_reach(cut_t) {
+                continue;
+            }
+            if p.count == 0 {
+                ray.push_entered(&self.nodes[p.index as usize], box_reach(cut_t), &mut stack);
+                continue;
+            }
+            let first = p.index as usize;
+            for (slot, tri) in (first as u32..).zip(&self.tris[first..first + p.count as usize]) {
+                let Some(t) = ray_triangle(tri, origin, dir) else { continue };
+                // Kept in (t, slot) order, so that equal distances do not depend on the traversal.
+                if t > cut_t || (count == k && (t, slot) >= hits[k - 1]) {
                     continue;
                 }
+                let mut at = count.min(k - 1);
+                while at > 0 && hits[at - 1] > (t, slot) {
+                    if at < k {
+                        hits[at] = hits[at - 1];
+                    }
+                    at -= 1;
+                }
+                hits[at] = (t, slot);
+                count = (count + 1).min(k);
+                if count == k {
+                    cut_t = cut_t.min(hits[k - 1].0);
+                }
+                if stops(tri.id) {
+                    cut_t = cut_t.min(t + stop_margin);
+                }
             }
-            if top == 0 {
-                return (count, cut_t);
-            }
-            top -= 1;
-            node = stack[top] as usize;
         }
+        (count, cut_t)
     }
 
     /// t of the ray's hit on the triangle in `slot` (as [`TriangleBvh::closest`] computes it), if any.
@@ -252,50 +378,97 @@ impl TriangleBvh {
         (hit, counts)
     }
 
+    /// The closest (or, with `ANY`, the first found) hit; compiled for AVX2 where the processor has it, the
+    /// four slab tests of a node then in one register per coordinate (the same arithmetic: no fused
+    /// multiply-adds).
     #[inline]
     fn traverse<const ANY: bool>(&self, origin: V3, dir: V3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked just above).
+            return unsafe { self.traverse_avx2::<ANY>(origin, dir, max_t, counts) };
+        }
+        self.traverse_portable::<ANY>(origin, dir, max_t, counts)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn traverse_avx2<const ANY: bool>(&self, origin: V3, dir: V3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
+        self.traverse_portable::<ANY>(origin, dir, max_t, counts)
+    }
+
+    #[inline(always)]
+    fn traverse_portable<const ANY: bool>(&self, origin: V3, dir: V3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
         if self.nodes.is_empty() || max_t.is_nan() || max_t < 0.0 {
             return None;
         }
         let ray = SlabRay::new(origin, dir);
         let mut best_t = max_t;
         let mut best: Option<(f64, u32)> = None;
-        let mut stack = [0u32; STACK];
-        let mut top = 0usize;
-        let mut node = 0usize;
-        loop {
-            let n = &self.nodes[node];
-            counts.nodes += 1;
-            if ray.enters(n, best_t) {
-                if n.count > 0 {
-                    let first = n.index as usize;
-                    for tri in &self.tris[first..first + n.count as usize] {
-                        counts.triangles += 1;
-                        if let Some(t) = ray_triangle(tri, origin, dir) {
-                            if t <= best_t && best.is_none_or(|(bt, _)| t < bt) {
-                                if ANY {
-                                    return Some((t, tri.id));
-                                }
-                                best_t = t;
-                                best = Some((t, tri.id));
-                            }
+        let mut stack = Stack::new();
+        counts.nodes += ray.push_entered(&self.nodes[0], box_reach(best_t), &mut stack);
+        while let Some(p) = stack.pop() {
+            if p.t_in > box_reach(best_t) {
+                continue;
+            }
+            if p.count == 0 {
+                counts.nodes += ray.push_entered(&self.nodes[p.index as usize], box_reach(best_t), &mut stack);
+                continue;
+            }
+            let first = p.index as usize;
+            for tri in &self.tris[first..first + p.count as usize] {
+                counts.triangles += 1;
+                if let Some(t) = ray_triangle(tri, origin, dir) {
+                    // At equal distance the lower triangle index, whatever the traversal order.
+                    if t <= best_t && best.is_none_or(|(bt, bid)| t < bt || (t == bt && tri.id < bid)) {
+                        if ANY {
+                            return Some((t, tri.id));
                         }
+                        best_t = t;
+                        best = Some((t, tri.id));
                     }
-                } else {
-                    let (near, far) = ray.near_far(n, node);
-                    stack[top] = far as u32;
-                    top += 1;
-                    node = near;
-                    continue;
                 }
             }
-            if top == 0 {
-                return best;
-            }
-            top -= 1;
-            node = stack[top] as usize;
+        }
+        best
+    }
+}
+
+/// Collapses the binary subtree at `node` into four-wide nodes appended to `out` (each node's children:
+/// the binary children, the inner one with the largest box opened until there are four); returns the
+/// index of its node. A binary leaf at the root becomes a node with one child.
+fn collapse(binary: &[Node], node: usize, out: &mut Vec<Node4>) -> u32 {
+    let inner = |k: usize| binary[k].count == 0;
+    let area = |k: usize| Aabb { min: binary[k].min, max: binary[k].max }.half_area();
+    let mut children = if inner(node) { vec![node + 1, binary[node].index as usize] } else { vec![node] };
+    while children.len() < WIDTH {
+        // The inner child with the largest box (the first of equal ones), replaced by its two children.
+        let Some(at) = (0..children.len()).filter(|&i| inner(children[i])).fold(None, |best: Option<usize>, i| match best {
+            Some(b) if area(children[b]) >= area(children[i]) => Some(b),
+            _ => Some(i),
+        }) else {
+            break;
+        };
+        let k = children[at];
+        children.splice(at..=at, [k + 1, binary[k].index as usize]);
+    }
+    let index = out.len();
+    out.push(Node4::EMPTY);
+    let mut n = Node4::EMPTY;
+    for (lane, &k) in children.iter().enumerate() {
+        for axis in 0..3 {
+            n.min[axis][lane] = binary[k].min[axis];
+            n.max[axis][lane] = binary[k].max[axis];
+        }
+        if inner(k) {
+            n.index[lane] = collapse(binary, k, out);
+        } else {
+            n.index[lane] = binary[k].index;
+            n.count[lane] = binary[k].count;
         }
     }
+    out[index] = n;
+    index as u32
 }
 
 /// Builds the subtree over `order` (the triangle ids at positions `offset..` of the final order) at
@@ -308,8 +481,8 @@ fn build(nodes: &mut Vec<Node>, order: &mut [u32], offset: usize, bounds: &[Aabb
         cb.grow(centroids[t as usize]);
     }
     let index = nodes.len();
-    nodes.push(Node { min: b.min, max: b.max, index: offset as u32, count: order.len() as u32, axis: 0 });
-    if order.len() <= LEAF_SIZE || depth + 2 >= STACK {
+    nodes.push(Node { min: b.min, max: b.max, index: offset as u32, count: order.len() as u32 });
+    if order.len() <= LEAF_SIZE || depth + 2 >= MAX_DEPTH {
         return index;
     }
     // Binned SAH along the axis of largest centroid extent.
@@ -375,7 +548,6 @@ fn build(nodes: &mut Vec<Node>, order: &mut [u32], offset: usize, bounds: &[Aabb
     let right_index = build(nodes, right, offset + split_at, bounds, centroids, depth + 1);
     nodes[index].index = right_index as u32;
     nodes[index].count = 0;
-    nodes[index].axis = axis as u32;
     index
 }
 
@@ -474,6 +646,50 @@ mod tests {
         assert!(parry_agree >= n - 3, "parry agrees on {parry_agree} of {n} rays");
     }
 
+    /// Rays from the centres of a 1 m grid at three heights in Fibonacci directions, as discovery casts
+    /// them: axis-aligned walls, floors and ceilings lie in box faces, and coincident triangles (objects
+    /// standing on the floor, touching furniture) are hit at equal distances.
+    #[test]
+    fn closest_and_nearest_do_not_depend_on_the_traversal_order() {
+        for name in ["office", "corridor-loop"] {
+            let world = World::bundled(name).unwrap();
+            let bvh = TriangleBvh::new(&triangles(&world));
+            let slots = bvh.tris.len() as u32;
+            let dirs = super::super::vec3::fibonacci_sphere(96);
+            let aabb = world.mesh.local_aabb();
+            let (mut rays, mut ties) = (0, 0);
+            for i in 0..(aabb.maxs.x - aabb.mins.x) as usize {
+                for j in 0..(aabb.maxs.y - aabb.mins.y) as usize {
+                    // Heights off every surface (an origin in a triangle's plane is a degenerate case of
+                    // the triangle test).
+                    for z in [0.27, 1.13] {
+                        let o = V3::new(aabb.mins.x as f64 + 0.35 + i as f64, aabb.mins.y as f64 + 0.35 + j as f64, z);
+                        for d in &dirs {
+                            // Every hit within reach, in (t, slot) order: the reference.
+                            let mut all: Vec<(f64, u32)> =
+                                (0..slots).filter_map(|s| bvh.slot_hit(s, o, *d).map(|t| (t, s))).filter(|h| h.0 <= 60.0).collect();
+                            all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                            rays += 1;
+                            ties += all.windows(2).any(|w| w[0].0 == w[1].0) as usize;
+                            // The closest: the smallest t, at equal t the lowest mesh index.
+                            let want = all.first().map(|&(t, _)| {
+                                let id = all.iter().take_while(|h| h.0 == t).map(|h| bvh.slot_triangle(h.1)).min().unwrap();
+                                (t, id)
+                            });
+                            assert_eq!(bvh.closest(o, *d, 60.0), want, "{name}: closest hit from {o:?} along {d:?}");
+                            // The four nearest (nothing stops the ray), in (t, slot) order.
+                            let mut hits = [(0.0, 0u32); 4];
+                            let (n, _) = bvh.nearest(o, *d, 60.0, &mut hits, |_| false, 0.0);
+                            assert_eq!(&hits[..n], &all[..all.len().min(4)], "{name}: nearest hits from {o:?} along {d:?}");
+                        }
+                    }
+                }
+            }
+            // The case is there: many rays meet coincident triangles.
+            assert!(ties > rays / 100, "{name}: {ties} of {rays} rays with equal-distance hits");
+        }
+    }
+
     #[test]
     fn counts_show_logarithmic_work() {
         let world = World::bundled("office").unwrap();
@@ -492,3 +708,4 @@ mod tests {
         assert!(total.nodes as f64 / (rays.len() as f64) < 200.0);
     }
 }
+

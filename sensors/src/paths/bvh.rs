@@ -74,7 +74,7 @@ struct Pending {
 }
 
 /// The traversal stack, on the thread's stack and never initialised as a whole (a cast is a few hundred
-/// nanoseconds; clearing 4 KiB would cost a tenth of it).
+/// nanoseconds; clearing its 3 KiB would cost a tenth of it).
 struct Stack {
     entries: [std::mem::MaybeUninit<Pending>; STACK],
     top: usize,

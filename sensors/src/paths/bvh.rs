@@ -646,9 +646,10 @@ mod tests {
         assert!(parry_agree >= n - 3, "parry agrees on {parry_agree} of {n} rays");
     }
 
-    /// Rays from the centres of a 1 m grid at three heights in Fibonacci directions, as discovery casts
-    /// them: axis-aligned walls, floors and ceilings lie in box faces, and coincident triangles (objects
-    /// standing on the floor, touching furniture) are hit at equal distances.
+    /// Rays from the points of a 1 m grid at two heights in Fibonacci directions, as discovery casts
+    /// them, against a scan of every triangle: axis-aligned walls, floors and ceilings lie in box faces,
+    /// and coincident triangles (objects standing on the floor, touching furniture) are hit at equal
+    /// distances.
     #[test]
     fn closest_and_nearest_do_not_depend_on_the_traversal_order() {
         for name in ["office", "corridor-loop"] {

@@ -342,6 +342,16 @@ pub struct PathTracer {
     cache: Mutex<Option<Arc<PreparedWorld>>>,
     /// Sequences discovered per cell (see [`PathTracerConfig::discovery_cell_m`]), shared with clones.
     cells: Arc<Mutex<DiscoveredCells>>,
+    /// The ray directions of discovery and of diffuse scattering, computed once: every trace launches
+    /// the same ones, and their sines and cosines cost a tenth of a trace whose cells are known.
+    directions: Arc<RayDirections>,
+}
+
+/// The Fibonacci-sphere directions a tracer launches ([`fibonacci_sphere`] of the configured counts).
+#[derive(Debug)]
+struct RayDirections {
+    discovery: Vec<V3>,
+    diffuse: Vec<V3>,
 }
 
 /// The candidate sequences discovered from each cell's centre, for one prepared world. Each entry is a
@@ -397,6 +407,7 @@ impl Clone for PathTracer {
             config: self.config.clone(),
             cache: Mutex::new(self.cached()),
             cells: self.cells.clone(),
+            directions: self.directions.clone(),
         }
     }
 }
@@ -418,11 +429,11 @@ impl PathTracer {
     /// A tracer with `config` (checked with [`PathTracerConfig::validate`]).
     pub fn new(config: PathTracerConfig) -> Result<Self, ParameterError> {
         config.validate("paths")?;
-        Ok(PathTracer {
-            config,
-            cache: Mutex::new(None),
-            cells: Arc::default(),
-        })
+        let directions = Arc::new(RayDirections {
+            discovery: fibonacci_sphere(config.discovery_rays),
+            diffuse: fibonacci_sphere(config.diffuse.rays),
+        });
+        Ok(PathTracer { config, cache: Mutex::new(None), cells: Arc::default(), directions })
     }
 
     /// The configuration.
@@ -528,6 +539,7 @@ impl PathTracer {
         let ctx = &Context {
             cells: &self.cells,
             cfg: &self.config,
+            discovery_directions: &self.directions.discovery,
             prepared,
             world,
             emitter,
@@ -548,7 +560,7 @@ impl PathTracer {
             paths.extend(built);
         }
         if self.config.diffuse.enabled && self.config.diffuse.max_order > 0 {
-            let rays = fibonacci_sphere(self.config.diffuse.rays);
+            let rays = &self.directions.diffuse;
             let solid_angle = 4.0 * std::f64::consts::PI / rays.len() as f64;
             let diffuse: Vec<Path> = rays
                 .par_iter()
@@ -560,19 +572,47 @@ impl PathTracer {
             p.length_m <= self.config.max_path_length_m
                 && ctx.amplitude_bound(p) >= self.config.min_relative_amplitude
         });
-        paths.sort_by(|a, b| {
-            a.receiver
-                .cmp(&b.receiver)
-                .then(a.length_m.total_cmp(&b.length_m))
-                .then(a.order.cmp(&b.order))
+        sort_paths(&mut paths);
+        Ok(Paths { paths })
+    }
+}
+
+/// Orders a trace's paths by (receiver, length, order, interactions, diffuse weight), as a stable sort
+/// would: equal paths keep the order they were built in. The sort runs on small keys (receiver, length,
+/// index) and the paths are then moved once into place; sorting the paths themselves (≈ 130 bytes
+/// each) moved them about log n times and cost a tenth of a sonar trace.
+fn sort_paths(paths: &mut [Path]) {
+    let mut keys: Vec<(usize, f64, usize)> = paths.iter().enumerate().map(|(i, p)| (p.receiver, p.length_m, i)).collect();
+    keys.sort_unstable_by(|a, b| {
+        a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then_with(|| {
+            let (pa, pb) = (&paths[a.2], &paths[b.2]);
+            pa.order
+                .cmp(&pb.order)
                 .then_with(|| {
-                    let ka = a.interactions.iter().map(|i| (i.triangle, i.kind as u8));
-                    let kb = b.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                    let ka = pa.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                    let kb = pb.interactions.iter().map(|i| (i.triangle, i.kind as u8));
                     ka.cmp(kb)
                 })
-                .then(a.diffuse_weight.total_cmp(&b.diffuse_weight))
-        });
-        Ok(Paths { paths })
+                .then(pa.diffuse_weight.total_cmp(&pb.diffuse_weight))
+                .then(a.2.cmp(&b.2))
+        })
+    });
+    // Position i takes the path at keys[i].2: each cycle of that permutation by swaps along it.
+    let mut placed = vec![false; paths.len()];
+    for start in 0..paths.len() {
+        if placed[start] {
+            continue;
+        }
+        let mut at = start;
+        loop {
+            placed[at] = true;
+            let from = keys[at].2;
+            if from == start {
+                break;
+            }
+            paths.swap(at, from);
+            at = from;
+        }
     }
 }
 
@@ -580,6 +620,8 @@ impl PathTracer {
 struct Context<'a> {
     cells: &'a Mutex<DiscoveredCells>,
     cfg: &'a PathTracerConfig,
+    /// [`fibonacci_sphere`] of `cfg.discovery_rays`.
+    discovery_directions: &'a [V3],
     prepared: &'a PreparedWorld,
     world: &'a World,
     emitter: &'a Pose,
@@ -849,7 +891,7 @@ impl Context<'_> {
                 }
             }
         }
-        let rays = fibonacci_sphere(self.cfg.discovery_rays);
+        let rays = self.discovery_directions;
         let mut exact: Vec<(V3, bool)> = Vec::new();
         let mut shared: Vec<([i64; 3], bool, Arc<CellSequences>)> = Vec::new();
         for &(position, reversed) in &seeds {
@@ -857,7 +899,7 @@ impl Context<'_> {
                 // Two ears in one cell need its reversed list once.
                 Some((key, _)) if shared.iter().any(|(k, r, _)| *k == key && *r == reversed) => {}
                 Some((key, centre)) => {
-                    shared.push((key, reversed, self.cell_sequences(key, centre, &rays, &exhaustive)))
+                    shared.push((key, reversed, self.cell_sequences(key, centre, rays, &exhaustive)))
                 }
                 None => exact.push((position, reversed)),
             }
@@ -870,7 +912,7 @@ impl Context<'_> {
             // only the distinct ones are sorted (the sort fixes the order; the set's order is irrelevant).
             let mut distinct: std::collections::HashSet<Sequence, std::hash::BuildHasherDefault<SequenceHasher>> =
                 set.drain(..).collect();
-            for seqs in self.discover_all(&exact, &rays, &exhaustive) {
+            for seqs in self.discover_all(&exact, rays, &exhaustive) {
                 distinct.extend(seqs);
             }
             set = distinct.into_iter().collect();

@@ -560,6 +560,48 @@ fn identical_paths_with_one_and_two_threads() {
 }
 
 #[test]
+fn paths_are_sorted_as_a_stable_sort_of_the_paths_would_sort_them() {
+    let world = furnished_room();
+    let emitter = Pose::from_position_yaw([1.1, 1.3, 1.2], 0.4);
+    let ears = [
+        Pose::from_position_yaw([1.12, 1.31, 1.2], 0.9),
+        Pose::from_position_yaw([1.12, 1.29, 1.2], -0.1),
+    ];
+    let traced = tracer(PathTracerConfig::default()).trace(&world, &emitter, &ears, C_SOUND);
+    // Out of order, with exact duplicates told apart by a field the order ignores (so that a sort that
+    // is not stable would show): the second copy of every third path has another departure.
+    let mut paths: Vec<Path> = traced.paths.iter().rev().cloned().collect();
+    for (k, p) in traced.paths.iter().enumerate().step_by(3) {
+        let mut copy = p.clone();
+        copy.departure_local[0] += 1.0 + k as f64;
+        paths.insert((7 * k) % paths.len(), copy);
+    }
+    let mut expected = paths.clone();
+    expected.sort_by(|a, b| {
+        a.receiver
+            .cmp(&b.receiver)
+            .then(a.length_m.total_cmp(&b.length_m))
+            .then(a.order.cmp(&b.order))
+            .then_with(|| {
+                let ka = a.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                let kb = b.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                ka.cmp(kb)
+            })
+            .then(a.diffuse_weight.total_cmp(&b.diffuse_weight))
+    });
+    sort_paths(&mut paths);
+    assert!(paths.len() > 100, "{} paths", paths.len());
+    assert_eq!(paths, expected);
+    assert_eq!(sort_paths_of(&traced.paths), traced.paths, "a trace's paths are sorted already");
+}
+
+fn sort_paths_of(paths: &[Path]) -> Vec<Path> {
+    let mut out = paths.to_vec();
+    sort_paths(&mut out);
+    out
+}
+
+#[test]
 fn discovery_cells_give_the_same_paths_in_any_order_and_thread_count() {
     let world = furnished_room();
     let cfg = PathTracerConfig {

@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod engine;
+pub mod gaussian;
 pub mod gpu;
 pub mod medium;
 pub mod paths;

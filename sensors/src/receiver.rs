@@ -10,7 +10,6 @@
 use std::f64::consts::PI;
 
 use rand::Rng;
-use rand_distr::StandardNormal;
 use rustfft::num_complex::Complex64;
 
 use crate::config::ConfigError;
@@ -330,15 +329,13 @@ impl NoiseConfig {
     }
 }
 
-/// Adds white Gaussian noise of standard deviation `rms` from `rng`.
+/// Adds white Gaussian noise of standard deviation `rms` from `rng` (the samples of
+/// `rand_distr::StandardNormal`, drawn in blocks: [`crate::gaussian`]).
 pub fn add_noise(x: &mut [f64], rms: f64, rng: &mut impl Rng) {
     if rms <= 0.0 {
         return;
     }
-    for v in x {
-        let n: f64 = rng.sample(StandardNormal);
-        *v += rms * n;
-    }
+    crate::gaussian::add_scaled_standard_normal(x, rms, rng);
 }
 
 #[cfg(test)]

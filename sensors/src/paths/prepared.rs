@@ -497,26 +497,11 @@ impl Plane {
     /// Writes the interval of the line p + t·u inside each triangle that it crosses to `out` (one slot
     /// per triangle at most); returns how many.
     fn intervals_along(&self, p: [f64; 2], u: [f64; 2], out: &mut [(f64, f64)]) -> usize {
-        let crossed = self.tri2d.iter().filter_map(|t| {
-            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-            for i in 0..3 {
-                let (a, b) = (t[i], t[(i + 1) % 3]);
-                // Inside: cross(b − a, x − a) ≥ 0 for a counter-clockwise triangle.
-                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-                let c0 = ex * (p[1] - a[1]) - ey * (p[0] - a[0]);
-                let c1 = ex * u[1] - ey * u[0];
-                if c1.abs() < 1e-15 {
-                    if c0 < -1e-9 {
-                        return None;
-                    }
-                } else if c1 > 0.0 {
-                    lo = lo.max(-c0 / c1);
-                } else {
-                    hi = hi.min(-c0 / c1);
-                }
-            }
-            (hi > lo).then_some((lo, hi))
-        });
+        let crossed = self
+            .tri2d
+            .iter()
+            .filter(|t| !clear_of_line(t, p, u))
+            .filter_map(|t| interval_in_triangle(t, p, u));
         let mut n = 0;
         for (slot, interval) in out.iter_mut().zip(crossed) {
             *slot = interval;
@@ -525,6 +510,43 @@ impl Plane {
         n
     }
 }
+
+/// Whether the three vertices of `t` lie [`CHORD_REJECT_MARGIN`] or more to one side of the line
+/// p + t·u: such a triangle is not crossed, and is rejected before the edges' divisions (most of a
+/// plane's triangles are far from any one line).
+#[inline(always)]
+fn clear_of_line(t: &[[f64; 2]; 3], p: [f64; 2], u: [f64; 2]) -> bool {
+    let side = t.map(|v| u[0] * (v[1] - p[1]) - u[1] * (v[0] - p[0]));
+    side.iter().all(|&s| s > CHORD_REJECT_MARGIN) || side.iter().all(|&s| s < -CHORD_REJECT_MARGIN)
+}
+
+/// The interval of the line p + t·u inside the counter-clockwise triangle `t`, if it crosses it.
+#[inline(always)]
+fn interval_in_triangle(t: &[[f64; 2]; 3], p: [f64; 2], u: [f64; 2]) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for i in 0..3 {
+        let (a, b) = (t[i], t[(i + 1) % 3]);
+        // Inside: cross(b − a, x − a) ≥ 0 for a counter-clockwise triangle.
+        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+        let c0 = ex * (p[1] - a[1]) - ey * (p[0] - a[0]);
+        let c1 = ex * u[1] - ey * u[0];
+        if c1.abs() < 1e-15 {
+            if c0 < -1e-9 {
+                return None;
+            }
+        } else if c1 > 0.0 {
+            lo = lo.max(-c0 / c1);
+        } else {
+            hi = hi.min(-c0 / c1);
+        }
+    }
+    (hi > lo).then_some((lo, hi))
+}
+
+/// How far (m, for a unit direction) all three vertices of a triangle must lie on one side of a line for
+/// [`Plane::chord`] to skip it: far above the edge tests' rounding and tolerances, so the chords are
+/// those of testing every triangle (test).
+const CHORD_REJECT_MARGIN: f64 = 1e-3;
 
 /// Of the unions of overlapping `intervals` (gaps up to 1 µm closed), the one nearest 0, the first of
 /// equals in ascending order; (0, 0) for none. Sorts `intervals` in place.
@@ -651,5 +673,40 @@ mod tests {
             let got = closest_merged_interval(&mut intervals.clone());
             assert_eq!((got.0.to_bits(), got.1.to_bits()), (want.0.to_bits(), want.1.to_bits()), "{intervals:?}");
         }
+    }
+
+    #[test]
+    fn chords_skipping_triangles_clear_of_the_line_are_those_of_testing_every_triangle() {
+        let prepared = PreparedWorld::new(&World::bundled("office").expect("office"), 4e9).expect("prepared");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (mut lines, mut skipped, mut crossing) = (0usize, 0usize, 0usize);
+        for plane in prepared.planes.iter().filter(|p| p.tri2d.len() > 1) {
+            let vertices: Vec<[f64; 2]> = plane.tri2d.iter().flatten().copied().collect();
+            for k in 0..60 {
+                // Through a vertex, along an edge, or anywhere in the plane's bounds.
+                let v = vertices[rng.random_range(0..vertices.len())];
+                let w = vertices[rng.random_range(0..vertices.len())];
+                let p = match k % 3 {
+                    0 => v,
+                    _ => {
+                        let b = plane.bounds;
+                        [rng.random_range(b[0]..=b[2]), rng.random_range(b[1]..=b[3])]
+                    }
+                };
+                let angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let along = [w[0] - v[0], w[1] - v[1]];
+                let norm = along[0].hypot(along[1]);
+                let u = if k % 3 == 1 && norm > 0.0 { [along[0] / norm, along[1] / norm] } else { [angle.cos(), angle.sin()] };
+                let mut every: Vec<(f64, f64)> = plane.tri2d.iter().filter_map(|t| interval_in_triangle(t, p, u)).collect();
+                let want = closest_merged_interval(&mut every);
+                let got = plane.chord(p, u);
+                assert_eq!((got.0.to_bits(), got.1.to_bits()), (want.0.to_bits(), want.1.to_bits()), "line {p:?} + t {u:?}");
+                lines += 1;
+                skipped += plane.tri2d.iter().filter(|t| clear_of_line(t, p, u)).count();
+                crossing += (want != (0.0, 0.0)) as usize;
+            }
+        }
+        assert!(lines > 1000 && crossing > lines / 2, "{lines} lines, {crossing} crossing a triangle");
+        assert!(skipped > lines, "{skipped} triangles skipped on {lines} lines");
     }
 }

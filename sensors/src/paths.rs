@@ -578,26 +578,37 @@ impl PathTracer {
 }
 
 /// Orders a trace's paths by (receiver, length, order, interactions, diffuse weight), as a stable sort
-/// would: equal paths keep the order they were built in. The sort runs on small keys (receiver, length,
-/// index) and the paths are then moved once into place; sorting the paths themselves (≈ 130 bytes
-/// each) moved them about log n times and cost a tenth of a sonar trace.
+/// would: equal paths keep the order they were built in. The sort runs on small keys (receiver and
+/// length in one integer, then the index) and the paths are then moved once into place; sorting the
+/// paths themselves (≈ 130 bytes each) moved them about log n times and cost a tenth of a sonar trace.
+/// Paths of equal receiver and length (rare) are then ordered by the rest.
 fn sort_paths(paths: &mut [Path]) {
-    let mut keys: Vec<(usize, f64, usize)> = paths.iter().enumerate().map(|(i, p)| (p.receiver, p.length_m, i)).collect();
-    keys.sort_unstable_by(|a, b| {
-        a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then_with(|| {
-            let (pa, pb) = (&paths[a.2], &paths[b.2]);
-            pa.order
-                .cmp(&pb.order)
-                .then_with(|| {
-                    let ka = pa.interactions.iter().map(|i| (i.triangle, i.kind as u8));
-                    let kb = pb.interactions.iter().map(|i| (i.triangle, i.kind as u8));
-                    ka.cmp(kb)
-                })
-                .then(pa.diffuse_weight.total_cmp(&pb.diffuse_weight))
-                .then(a.2.cmp(&b.2))
-        })
-    });
-    // Position i takes the path at keys[i].2: each cycle of that permutation by swaps along it.
+    let mut keys: Vec<(u128, usize)> = paths
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (((p.receiver as u128) << 64) | total_order_bits(p.length_m) as u128, i))
+        .collect();
+    keys.sort_unstable();
+    let mut start = 0;
+    while start < keys.len() {
+        let end = start + keys[start..].iter().take_while(|k| k.0 == keys[start].0).count();
+        if end - start > 1 {
+            // In index order already: a stable sort by the rest keeps it for equals.
+            keys[start..end].sort_by(|a, b| {
+                let (pa, pb) = (&paths[a.1], &paths[b.1]);
+                pa.order
+                    .cmp(&pb.order)
+                    .then_with(|| {
+                        let ka = pa.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                        let kb = pb.interactions.iter().map(|i| (i.triangle, i.kind as u8));
+                        ka.cmp(kb)
+                    })
+                    .then(pa.diffuse_weight.total_cmp(&pb.diffuse_weight))
+            });
+        }
+        start = end;
+    }
+    // Position i takes the path at keys[i].1: each cycle of that permutation by swaps along it.
     let mut placed = vec![false; paths.len()];
     for start in 0..paths.len() {
         if placed[start] {
@@ -606,13 +617,23 @@ fn sort_paths(paths: &mut [Path]) {
         let mut at = start;
         loop {
             placed[at] = true;
-            let from = keys[at].2;
+            let from = keys[at].1;
             if from == start {
                 break;
             }
             paths.swap(at, from);
             at = from;
         }
+    }
+}
+
+/// An unsigned integer in the order of `f64::total_cmp` (its sign-magnitude bits made monotonic).
+fn total_order_bits(x: f64) -> u64 {
+    let bits = x.to_bits();
+    if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
     }
 }
 
@@ -1311,9 +1332,13 @@ impl Context<'_> {
 
     /// Diffuse rain of one ray of solid angle `solid_angle_sr` along world direction `dir`.
     fn diffuse_paths(&self, dir: V3, solid_angle_sr: f64) -> Vec<Path> {
-        let mut out = Vec::new();
-        let mut points = vec![self.emitter_position()];
-        let mut interactions: Vec<Interaction> = Vec::new();
+        // Sized up front: each path below copies the ray's prefix and adds to it, and growing a copy
+        // made to its length reallocates it (a third of a sonar trace's allocations).
+        let max_order = self.cfg.diffuse.max_order as usize;
+        let mut out = Vec::with_capacity(max_order * self.receivers.len());
+        let mut points = Vec::with_capacity(max_order + 1);
+        points.push(self.emitter_position());
+        let mut interactions: Vec<Interaction> = Vec::with_capacity(max_order);
         let mut dir = dir;
         let mut travelled = 0.0;
         for bounce in 1..=self.cfg.diffuse.max_order {
@@ -1351,7 +1376,8 @@ impl Context<'_> {
                     // Energy: the tube carries ΔΩ (re 1 m); the lobe sends density·ΔΩ per sr; at r2 the
                     // intensity is density·ΔΩ / r2². Amplitude = weight / total length.
                     let weight = (solid_angle_sr * density).sqrt() * total / r2;
-                    let mut all = interactions.clone();
+                    let mut all = Vec::with_capacity(interactions.len() + 1 + tail.len());
+                    all.extend_from_slice(&interactions);
                     all.push(Interaction {
                         kind: InteractionKind::Diffuse,
                         triangle: hit.triangle,
@@ -1362,7 +1388,8 @@ impl Context<'_> {
                         aperture: None,
                     });
                     all.extend(tail);
-                    let mut pts = points.clone();
+                    let mut pts = Vec::with_capacity(points.len() + 1);
+                    pts.extend_from_slice(&points);
                     pts.push(rx);
                     out.push(self.make_path(r, &pts, all, bounce, weight, 1.0));
                 }

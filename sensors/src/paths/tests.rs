@@ -595,6 +595,19 @@ fn paths_are_sorted_as_a_stable_sort_of_the_paths_would_sort_them() {
     assert_eq!(sort_paths_of(&traced.paths), traced.paths, "a trace's paths are sorted already");
 }
 
+#[test]
+fn total_order_bits_order_as_total_cmp() {
+    let values = [
+        f64::NEG_INFINITY, -1e300, -2.5, -1.0, -f64::MIN_POSITIVE, -5e-324, -0.0, 0.0, 5e-324,
+        f64::MIN_POSITIVE, 0.1, 1.0, 1.0 + f64::EPSILON, 3.7, 1e300, f64::INFINITY, f64::NAN, -f64::NAN,
+    ];
+    for a in values {
+        for b in values {
+            assert_eq!(total_order_bits(a).cmp(&total_order_bits(b)), a.total_cmp(&b), "{a} against {b}");
+        }
+    }
+}
+
 fn sort_paths_of(paths: &[Path]) -> Vec<Path> {
     let mut out = paths.to_vec();
     sort_paths(&mut out);

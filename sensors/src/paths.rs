@@ -547,8 +547,10 @@ impl PathTracer {
             speed_m_s,
             one_traversal_per_chain,
         };
+        // Every path must be at most `max_path_length_m` long and pass the amplitude check
+        // ([`Context::keeps`]); specular paths take it as they are built, the others here.
         let mut paths: Vec<Path> = Vec::new();
-        paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)));
+        paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)).filter(|p| ctx.keeps(p)));
         if self.config.max_order > 0 {
             let candidates = ctx.candidate_sequences();
             let built: Vec<Path> = candidates
@@ -564,14 +566,10 @@ impl PathTracer {
             let solid_angle = 4.0 * std::f64::consts::PI / rays.len() as f64;
             let diffuse: Vec<Path> = rays
                 .par_iter()
-                .flat_map_iter(|&dir| ctx.diffuse_paths(dir, solid_angle))
+                .flat_map_iter(|&dir| ctx.diffuse_paths(dir, solid_angle).into_iter().filter(|p| ctx.keeps(p)))
                 .collect();
             paths.extend(diffuse);
         }
-        paths.retain(|p| {
-            p.length_m <= self.config.max_path_length_m
-                && ctx.amplitude_bound(p) >= self.config.min_relative_amplitude
-        });
         sort_paths(&mut paths);
         Ok(Paths { paths })
     }
@@ -695,6 +693,13 @@ impl Context<'_> {
     /// Checks the segment a → b. None: blocked. Some(crossings): passable, with the transmissions on the way
     /// (empty when free). Hits within SURFACE_EPSILON_M of either end are ignored (reflection points).
     fn transit(&self, a: V3, b: V3) -> Option<Vec<Interaction>> {
+        self.transit_with_bounds(a, b, |_| {})
+    }
+
+    /// [`Self::transit`], handing each crossing's amplitude bound ([`Self::interaction_bound`], the same
+    /// value) to `bound` in path order: the specular candidates' amplitude check needs them, and working
+    /// them out again cost as much as the crossings' coefficients here.
+    fn transit_with_bounds(&self, a: V3, b: V3, mut bound: impl FnMut(f64)) -> Option<Vec<Interaction>> {
         let delta = b - a;
         let length = delta.norm();
         if length <= 2.0 * SURFACE_EPSILON_M {
@@ -756,14 +761,10 @@ impl Context<'_> {
                     .min(1.0)
                     .acos();
                 let radio = &self.world.materials[material as usize].radio;
-                amplitude *= radio_crossing(
-                    radio,
-                    tcfg.reference_frequency_hz,
-                    incidence,
-                    inside,
-                    Polarization::Mean,
-                )
-                .norm();
+                let crossing_bound =
+                    radio_crossing(radio, tcfg.reference_frequency_hz, incidence, inside, Polarization::Mean).norm();
+                bound(crossing_bound);
+                amplitude *= crossing_bound;
                 out.push(Interaction {
                     kind: InteractionKind::Transmission,
                     triangle: tri,
@@ -818,6 +819,12 @@ impl Context<'_> {
             diffuse_weight,
             divergence,
         }
+    }
+
+    /// Whether a trace keeps `p`: at most `max_path_length_m` long, and its amplitude bound at least
+    /// `min_relative_amplitude`.
+    fn keeps(&self, p: &Path) -> bool {
+        p.length_m <= self.cfg.max_path_length_m && self.amplitude_bound(p) >= self.cfg.min_relative_amplitude
     }
 
     /// Upper bound of the path's amplitude over frequency (surface coefficients ≤ 1, scattering and
@@ -1225,16 +1232,13 @@ impl Context<'_> {
         }
         // Every segment must be passable before any aperture is worked out (a candidate blocked on a
         // later segment wasted the earlier ones' chords); then the interactions in path order.
-        let mut crossings: [Vec<Interaction>; MAX_SEQUENCE + 1] = std::array::from_fn(|_| Vec::new());
-        for (j, crossings) in crossings[..=k].iter_mut().enumerate() {
-            *crossings = self.transit(points[j], points[j + 1])?;
-        }
         // The trace's amplitude check ([`Self::amplitude_bound`]: 1 / length times the crossings' bounds,
         // in path order) needs no aperture, so a path it would drop is not built. Same arithmetic, same
         // value: the paths kept are the same.
         let mut bound = 1.0 / length.max(1e-9); // diffuse weight and divergence are 1
-        for crossing in crossings[..=k].iter().flatten() {
-            bound *= self.interaction_bound(crossing);
+        let mut crossings: [Vec<Interaction>; MAX_SEQUENCE + 1] = std::array::from_fn(|_| Vec::new());
+        for (j, crossings) in crossings[..=k].iter_mut().enumerate() {
+            *crossings = self.transit_with_bounds(points[j], points[j + 1], |b| bound *= b)?;
         }
         if !(bound >= self.cfg.min_relative_amplitude) {
             return None;
@@ -1327,7 +1331,7 @@ impl Context<'_> {
             aperture: None,
         });
         interactions.extend(self.transit(q, rx)?);
-        Some(self.make_path(r, &[e, q, rx], interactions, 1, 1.0, divergence))
+        Some(self.make_path(r, &[e, q, rx], interactions, 1, 1.0, divergence)).filter(|p| self.keeps(p))
     }
 
     /// Diffuse rain of one ray of solid angle `solid_angle_sr` along world direction `dir`.

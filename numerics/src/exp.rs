@@ -40,6 +40,17 @@ fn exp_in_range(x: f64) -> f64 {
     y * two_to_k
 }
 
+/// e^x, the value [`exp_batch`] gives for the same argument (for scalar code that must agree with a
+/// batch bit for bit).
+#[inline]
+pub fn exp(x: f64) -> f64 {
+    // Negated test so that NaN takes the library path too.
+    if !(x.abs() <= FAST_RANGE) {
+        return x.exp();
+    }
+    exp_in_range(x)
+}
+
 /// e^x of every element of `x` into `out` (the shorter sets the count), in a loop the compiler
 /// vectorises (AVX2 where the processor has it); elements beyond [`FAST_RANGE`] or not finite take
 /// `f64::exp`.
@@ -100,6 +111,16 @@ mod tests {
             worst = worst.max(d);
         }
         assert!(worst <= 1);
+    }
+
+    #[test]
+    fn the_scalar_gives_the_batch_values_bit_for_bit() {
+        let x: Vec<f64> = (0..20_001).map(|i| -800.0 + 0.08 * i as f64).chain([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0]).collect();
+        let mut out = vec![0.0; x.len()];
+        exp_batch(&x, &mut out);
+        for (&v, &e) in x.iter().zip(&out) {
+            assert_eq!(exp(v).to_bits(), e.to_bits(), "exp({v})");
+        }
     }
 
     #[test]

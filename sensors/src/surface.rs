@@ -140,8 +140,14 @@ pub fn radio_roughness_specular_factor(
 /// [`radio_roughness_specular_factor`] from the wavenumber and |cos θ|.
 #[inline]
 pub(crate) fn roughness_factor_cos(roughness_m: f64, k_rad_per_m: f64, cos_i: f64) -> f64 {
+    echoslam_numerics::exp::exp(roughness_exponent(roughness_m, k_rad_per_m, cos_i))
+}
+
+/// −g²/2 with g = 2 k σ_h cos θ: the exponent of [`roughness_factor_cos`].
+#[inline(always)]
+pub(crate) fn roughness_exponent(roughness_m: f64, k_rad_per_m: f64, cos_i: f64) -> f64 {
     let g = 2.0 * k_rad_per_m * roughness_m.max(0.0) * cos_i;
-    (-0.5 * g * g).exp()
+    -0.5 * g * g
 }
 
 /// Transmission through one surface crossing of a slab, as a field amplitude factor.
@@ -216,7 +222,7 @@ pub(crate) fn crossing_with_slab_exponent(
 #[inline(always)]
 fn exp_complex(z: Complex64) -> Complex64 {
     let (sin, cos) = trig::sin_cos(z.im);
-    let magnitude = z.re.exp();
+    let magnitude = echoslam_numerics::exp::exp(z.re);
     Complex64::new(magnitude * cos, magnitude * sin)
 }
 
@@ -454,10 +460,12 @@ fn crossings_by(
             let (mut phase, mut magnitude) = ([0.0; BLOCK], [0.0; BLOCK]);
             let (mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK]);
             let m = exponents.len();
-            for ((p, g), &x) in phase.iter_mut().zip(magnitude.iter_mut()).zip(exponents) {
+            let mut real = [0.0; BLOCK];
+            for ((p, r), &x) in phase.iter_mut().zip(real.iter_mut()).zip(exponents) {
                 let z = x * inside_m;
-                (*p, *g) = (z.im, z.re.exp());
+                (*p, *r) = (z.im, z.re);
             }
+            echoslam_numerics::exp::exp_batch(&real[..m], &mut magnitude[..m]);
             trig::sin_cos_batch(&phase[..m], &mut sin[..m], &mut cos[..m]);
             for (i, c) in factor.iter_mut().enumerate() {
                 *c *= Complex64::new(magnitude[i] * cos[i], magnitude[i] * sin[i]);

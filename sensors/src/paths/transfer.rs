@@ -11,9 +11,10 @@ use crate::medium::{AirAbsorption, Medium, WaveKind};
 use crate::medium::SPEED_OF_LIGHT_M_S;
 use crate::surface::{
     acoustic_reflection, complex_permittivity, multiply_crossings, multiply_reflections, radio_crossing,
-    radio_reflection, radio_roughness_specular_factor, roughness_factor_cos, slab_exponent_per_m,
+    radio_reflection, radio_roughness_specular_factor, roughness_exponent, slab_exponent_per_m,
     AcousticReflection, Polarization,
 };
+use echoslam_numerics::exp::exp_batch;
 use echoslam_numerics::trig;
 use echoslam_worlds::{AcousticProperties, RadioProperties, World};
 use rustfft::num_complex::Complex64;
@@ -504,7 +505,7 @@ impl BandTransfer {
 
     /// Multiplies `out` by the reflection coefficients of the permittivities `eps` (one per frequency) at
     /// |cos θ| `cos_i`, each times `share(ρ)` of the Rayleigh roughness factor ρ at its frequency (σ =
-    /// `roughness_m`, as [`roughness_factor_cos`] gives it). The factors are made on the stack, a block
+    /// `roughness_m`, as `roughness_factor_cos` gives it). The factors are made on the stack, a block
     /// of frequencies at a time.
     fn multiply_rough_reflections(
         &self,
@@ -516,9 +517,14 @@ impl BandTransfer {
     ) {
         const BLOCK: usize = 64;
         for ((out, eps), k) in out.chunks_mut(BLOCK).zip(eps.chunks(BLOCK)).zip(self.k0_rad_per_m.chunks(BLOCK)) {
-            let mut factors = [0.0; BLOCK];
-            for (factor, &k) in factors.iter_mut().zip(k) {
-                *factor = share(roughness_factor_cos(roughness_m, k, cos_i));
+            let (mut exponents, mut factors) = ([0.0; BLOCK], [0.0; BLOCK]);
+            for (e, &k) in exponents.iter_mut().zip(k) {
+                *e = roughness_exponent(roughness_m, k, cos_i);
+            }
+            // The exponentials together: `roughness_factor_cos`'s values, bit for bit.
+            exp_batch(&exponents[..k.len()], &mut factors[..k.len()]);
+            for factor in &mut factors[..k.len()] {
+                *factor = share(*factor);
             }
             multiply_reflections(out, eps, cos_i, Some(&factors[..out.len()]), self.polarization);
         }

@@ -384,6 +384,10 @@ impl EchoEngine {
         let max_bands = self.synthesizers.iter().map(|s| s.bands()).max().unwrap_or(0);
         let mut tx = vec![Complex64::new(0.0, 0.0); max_bands];
         let mut rx = vec![Complex64::new(0.0, 0.0); max_bands];
+        // A pattern that is the same at every frequency is the same for every pulse (one emitter and one
+        // set of receivers serve them all): evaluated once per path, not once per pulse.
+        let emitter_constant = self.emitter.iter().all(BandPattern::is_constant);
+        let receivers_constant = self.receivers.iter().flatten().all(BandPattern::is_constant);
         for (index, path) in paths.paths.iter().enumerate() {
             if path.receiver >= n_receivers {
                 return Err(SensorError::PathReceiver { path: index, receiver: path.receiver, receivers: n_receivers });
@@ -398,6 +402,8 @@ impl EchoEngine {
                 continue;
             }
             transfer(index, path, all_centres, &mut band_transfer);
+            let tx_gain = emitter_constant.then(|| self.emitter[0].constant_gain(path.departure_local)).flatten();
+            let rx_gain = receivers_constant.then(|| self.receivers[0][path.receiver].constant_gain(path.arrival_local)).flatten();
             for (pulse, synth) in self.synthesizers.iter().enumerate() {
                 let (lo, hi) = synth.delay_range_s();
                 if path.delay_s < lo || path.delay_s > hi {
@@ -405,8 +411,14 @@ impl EchoEngine {
                 }
                 let bands = synth.bands();
                 let h = &band_transfer[offsets[pulse]..offsets[pulse] + bands];
-                self.emitter[pulse].gains(path.departure_local, &mut tx[..bands]);
-                self.receivers[pulse][path.receiver].gains(path.arrival_local, &mut rx[..bands]);
+                match tx_gain {
+                    Some(g) => tx[..bands].fill(g),
+                    None => self.emitter[pulse].gains(path.departure_local, &mut tx[..bands]),
+                }
+                match rx_gain {
+                    Some(g) => rx[..bands].fill(g),
+                    None => self.receivers[pulse][path.receiver].gains(path.arrival_local, &mut rx[..bands]),
+                }
                 let channel = pulse * n_receivers + path.receiver;
                 let factors = &self.band_factors[pulse];
                 self.gains[channel].extend((0..bands).map(|b| tx[b] * rx[b] * h[b] * factors[b]));

@@ -299,6 +299,17 @@ impl Pattern {
 }
 
 impl BandPattern {
+    /// Whether the gain is the same at every frequency (isotropic, beam and doughnut patterns).
+    pub fn is_constant(&self) -> bool {
+        matches!(self.kind, BandKind::Constant)
+    }
+
+    /// The gain towards `direction_local` when it is the same at every frequency: what
+    /// [`BandPattern::gains`] writes to every band. None for the other patterns.
+    pub fn constant_gain(&self, direction_local: [f64; 3]) -> Option<Complex64> {
+        self.is_constant().then(|| self.pattern.gain(normalised(direction_local), self.f_hz.first().copied().unwrap_or(1.0)))
+    }
+
     /// The frequencies, Hz.
     pub fn frequencies_hz(&self) -> &[f64] {
         &self.f_hz

@@ -1,0 +1,104 @@
+//! What one pulse costs along the bundled office's first route, stage by stage: the trace with every
+//! discovery cell known, or the render of traced paths (transfer, patterns, synthesis, noise, ADC), on
+//! one thread. Prints the mean on-CPU time per pulse. On this project's shared machine timings spread by
+//! ±30 % from one minute to the next; under valgrind the same run gives instruction counts, which do not:
+//! the difference of two runs with different repetition counts is the cost of the repeated passes alone.
+//!
+//! ```sh
+//! cargo run --release -p echoslam-sensors --example pulse_cost -- [trace|render] [PRESET] [REPS] [DIFFUSE_RAYS]
+//! valgrind --tool=callgrind target/release/examples/pulse_cost trace x2-radar 3   # then with 1, subtract
+//! ```
+//! `ECHOSLAM_PULSE_DUMP=FILE` writes the traced paths and rendered echoes (Rust debug format, every value
+//! to the bit) to compare two builds with `cmp`.
+
+use echoslam_robots::RobotModel;
+use echoslam_sensors::config::{compose, SensorConfig};
+use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::Pose;
+use echoslam_worlds::World;
+use std::hint::black_box;
+
+/// On-CPU time of the calling thread in ns (Linux), None elsewhere.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
+}
+
+/// The mount pose of `name` on the robot for a chassis pose.
+fn mount(robot: &RobotModel, chassis: &Pose, name: &str) -> Pose {
+    let frame = robot.mount(name).expect("preset mount on the robot");
+    compose(chassis, &Pose { position_m: frame.xyz_m, rotation_wxyz: frame.quaternion_wxyz() })
+}
+
+/// Chassis poses every `step_m` along the world's first route, heading along it.
+fn route_poses(world: &World, step_m: f64) -> Vec<Pose> {
+    let route = world.routes.first().expect("bundled world has a route");
+    let mut out = Vec::new();
+    let mut s0 = 0.0;
+    for (a, b) in route.segments() {
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
+        let mut s = s0;
+        while s < len {
+            let t = s / len;
+            out.push(Pose::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw));
+            s += step_m;
+        }
+        s0 = s - len;
+    }
+    out
+}
+
+fn main() {
+    // One thread: the on-CPU time is then all of the work.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("thread pool");
+    pool.install(measure);
+}
+
+fn measure() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let stage = args.first().map(String::as_str).unwrap_or("trace");
+    let preset = args.get(1).map(String::as_str).unwrap_or("batslam-sonar");
+    let reps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
+    if !matches!(stage, "trace" | "render") {
+        eprintln!("stage must be trace or render, got {stage:?}");
+        std::process::exit(2);
+    }
+    let world = World::bundled("office").expect("office");
+    let robot = RobotModel::bundled("pioneer-p3dx").expect("robot");
+    let Some(mut config) = SensorConfig::preset(preset) else {
+        eprintln!("no sensor preset named {preset:?}");
+        std::process::exit(2)
+    };
+    if let Some(rays) = args.get(3).and_then(|s| s.parse().ok()) {
+        config.paths.diffuse.rays = rays;
+    }
+    let mut engine = EchoEngine::new(&config).expect("engine");
+    // Poses 2 m apart: each in a discovery cell of its own, discovered by the first trace below.
+    let poses: Vec<(Pose, Vec<Pose>)> = route_poses(&world, 2.0)
+        .iter()
+        .map(|c| (mount(&robot, c, &config.emitter.mount), config.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect()))
+        .collect();
+    let traced: Vec<_> = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace")).collect();
+    if let Some(file) = std::env::var_os("ECHOSLAM_PULSE_DUMP") {
+        let echoes: Vec<_> =
+            traced.iter().enumerate().map(|(k, p)| engine.render_paths(p, &world, k as u64).expect("render")).collect();
+        std::fs::write(file, format!("{traced:?}\n{echoes:?}\n")).expect("dump written");
+    }
+    let start = thread_cpu_ns();
+    for _ in 0..reps {
+        for (k, ((e, rx), paths)) in poses.iter().zip(&traced).enumerate() {
+            if stage == "trace" {
+                black_box(engine.trace(&world, e, rx).expect("trace"));
+            } else {
+                black_box(engine.render_paths(paths, &world, k as u64).expect("render"));
+            }
+        }
+    }
+    let paths: usize = traced.iter().map(|p| p.paths.len()).sum();
+    let per_pulse = match (start, thread_cpu_ns()) {
+        _ if reps == 0 => "no passes timed".into(),
+        (Some(a), Some(b)) => format!("{:.3} ms on-CPU per pulse", (b - a) as f64 / 1e6 / (reps * poses.len()) as f64),
+        _ => "no on-CPU clock here".into(),
+    };
+    println!("{preset} {stage}: {} poses × {reps}, {:.0} paths per pulse, {per_pulse}", poses.len(), paths as f64 / poses.len() as f64);
+}

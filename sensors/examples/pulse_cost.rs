@@ -12,41 +12,14 @@
 //! to the bit) to compare two builds with `cmp`.
 
 use echoslam_robots::RobotModel;
-use echoslam_sensors::config::{compose, SensorConfig};
+use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
 use echoslam_sensors::Pose;
 use echoslam_worlds::World;
 use std::hint::black_box;
 
-/// On-CPU time of the calling thread in ns (Linux), None elsewhere.
-fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
-}
-
-/// The mount pose of `name` on the robot for a chassis pose.
-fn mount(robot: &RobotModel, chassis: &Pose, name: &str) -> Pose {
-    let frame = robot.mount(name).expect("preset mount on the robot");
-    compose(chassis, &Pose { position_m: frame.xyz_m, rotation_wxyz: frame.quaternion_wxyz() })
-}
-
-/// Chassis poses every `step_m` along the world's first route, heading along it.
-fn route_poses(world: &World, step_m: f64) -> Vec<Pose> {
-    let route = world.routes.first().expect("bundled world has a route");
-    let mut out = Vec::new();
-    let mut s0 = 0.0;
-    for (a, b) in route.segments() {
-        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
-        let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
-        let mut s = s0;
-        while s < len {
-            let t = s / len;
-            out.push(Pose::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw));
-            s += step_m;
-        }
-        s0 = s - len;
-    }
-    out
-}
+mod route;
+use route::{mount, route_poses, thread_cpu_ns};
 
 fn main() {
     // One thread: the on-CPU time is then all of the work.

@@ -1343,6 +1343,8 @@ impl Context<'_> {
         let mut points = Vec::with_capacity(max_order + 1);
         points.push(self.emitter_position());
         let mut interactions: Vec<Interaction> = Vec::with_capacity(max_order);
+        // One path's points (the ray's, then a receiver): reused, make_path only reads them.
+        let mut path_points = Vec::with_capacity(max_order + 2);
         let mut dir = dir;
         let mut travelled = 0.0;
         for bounce in 1..=self.cfg.diffuse.max_order {
@@ -1392,10 +1394,10 @@ impl Context<'_> {
                         aperture: None,
                     });
                     all.extend(tail);
-                    let mut pts = Vec::with_capacity(points.len() + 1);
-                    pts.extend_from_slice(&points);
-                    pts.push(rx);
-                    out.push(self.make_path(r, &pts, all, bounce, weight, 1.0));
+                    path_points.clear();
+                    path_points.extend_from_slice(&points);
+                    path_points.push(rx);
+                    out.push(self.make_path(r, &path_points, all, bounce, weight, 1.0));
                 }
             }
             interactions.push(Interaction {

@@ -307,7 +307,12 @@ impl BandPattern {
     /// The gain towards `direction_local` when it is the same at every frequency: what
     /// [`BandPattern::gains`] writes to every band. None for the other patterns.
     pub fn constant_gain(&self, direction_local: [f64; 3]) -> Option<Complex64> {
-        self.is_constant().then(|| self.pattern.gain(normalised(direction_local), self.f_hz.first().copied().unwrap_or(1.0)))
+        self.is_constant().then(|| self.constant_value(normalised(direction_local)))
+    }
+
+    /// A frequency-independent pattern's gain towards the unit direction `d`.
+    fn constant_value(&self, d: [f64; 3]) -> Complex64 {
+        self.pattern.gain(d, self.f_hz.first().copied().unwrap_or(1.0))
     }
 
     /// The frequencies, Hz.
@@ -320,7 +325,7 @@ impl BandPattern {
         let d = normalised(direction_local);
         match &self.kind {
             BandKind::Constant => {
-                let g = self.pattern.gain(d, self.f_hz.first().copied().unwrap_or(1.0));
+                let g = self.constant_value(d);
                 out.iter_mut().for_each(|o| *o = g);
             }
             BandKind::Piston { sqrt_directivity, ka, jinc } => {

@@ -17,13 +17,13 @@ use echoslam_worlds::World;
 use rustfft::num_complex::Complex64;
 use std::hint::black_box;
 
-/// On-CPU time of the calling thread in ns (Linux `/proc/thread-self/schedstat`), independent of how
-/// loaded the machine is; None elsewhere.
-fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
-}
+// The examples' helpers; the on-CPU clock (independent of how loaded the machine is) is the one used here.
+#[allow(dead_code)]
+#[path = "../examples/route/mod.rs"]
+mod route;
+use route::thread_cpu_ns;
 
-/// On-CPU time of `f` on the calling thread, ms (wall time where schedstat is missing).
+/// On-CPU time of `f` on the calling thread, ms (wall time where the clock is missing).
 fn cpu_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let wall = std::time::Instant::now();
     let start = thread_cpu_ns();
@@ -99,8 +99,8 @@ fn free_field(path: &Path, _f: &[f64], out: &mut [Complex64]) {
 
 const POSES: usize = 24;
 
-/// Passes over the route poses per measured block: the kernel updates a thread's run time only at
-/// scheduler ticks, so each block must last many ticks.
+/// Passes over the route poses per measured block, so that a block averages over the machine's
+/// minute-to-minute spread.
 const PASSES: usize = 5;
 
 /// Mean on-CPU time per pulse of each stage over the route poses, and the paths per pulse. `diffuse_rays`

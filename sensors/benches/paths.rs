@@ -159,16 +159,11 @@ fn furnished_room() -> World {
     )
 }
 
-/// On-CPU time of the calling thread in ns (Linux `/proc/thread-self/schedstat`), independent of how
-/// loaded the machine is; None elsewhere.
-fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
-}
+// The examples' helpers; the on-CPU clock (independent of how loaded the machine is) is the one used here.
+#[allow(dead_code)]
+#[path = "../examples/route/mod.rs"]
+mod route;
+use route::thread_cpu_ns;
 
 /// Mean on-CPU time of `f` over `n` runs on the calling thread, ms.
 fn cpu_ms(n: u32, mut f: impl FnMut()) -> Option<f64> {

@@ -6,9 +6,20 @@ use echoslam_sensors::config::compose;
 use echoslam_sensors::Pose;
 use echoslam_worlds::World;
 
-/// On-CPU time of the calling thread in ns (Linux), None elsewhere.
+/// On-CPU time of the calling thread in ns (POSIX thread CPU clock), None where it cannot be read. Not
+/// `/proc/thread-self/schedstat`, which some kernels advance only at scheduler ticks (4 ms here).
 pub fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
+    #[cfg(unix)]
+    {
+        let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: `t` is a valid timespec for the call to write into.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+        (rc == 0).then(|| t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
 }
 
 /// The mount pose of `name` on the robot for a chassis pose.

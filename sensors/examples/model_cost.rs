@@ -1,0 +1,264 @@
+//! What a coarser echo model would save and what it would cost in accuracy: for a preset and a list of
+//! variants (fewer synthesis bands, a shorter delay kernel, no finite-face apertures, a lower reflection
+//! order), the on-CPU time of a whole pulse (trace and render, cells known, one thread) along the office
+//! route, and the variant's echoes compared with the preset's, both without noise and ADC.
+//!
+//! ```sh
+//! cargo run --release -p echoslam-sensors --example model_cost -- [PRESET] [REPS] [DIFFUSE_RAYS]
+//! ```
+//! Errors are energy ratios over every sample of the route's pulses: `error` is Σ(y − y_ref)² / Σ y_ref²,
+//! `re noise` is Σ(y − y_ref)² / Σ n² with n the preset's own receiver noise on the same pulses (below
+//! 0 dB the approximation is smaller than the noise every recording carries).
+
+use echoslam_robots::RobotModel;
+use echoslam_sensors::config::{SensorConfig, SensorKind};
+use echoslam_sensors::engine::{Echo, EchoEngine};
+use echoslam_sensors::pattern::PatternConfig;
+use echoslam_sensors::receiver::NoiseConfig;
+use echoslam_sensors::Pose;
+use echoslam_worlds::World;
+use std::hint::black_box;
+
+mod route;
+use route::{mount, route_poses, thread_cpu_ns};
+
+type Change = fn(&mut SensorConfig);
+
+fn main() {
+    // One thread: the on-CPU time is then all of the work.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("thread pool");
+    pool.install(measure);
+}
+
+/// The converged model every variant is compared with: many more bands, a long kernel and the signal
+/// band down to −80 dB.
+fn converged(kind: SensorKind) -> Change {
+    match kind {
+        SensorKind::Sonar => |c| {
+            c.synthesis.bands = 128;
+            c.synthesis.kernel_taps = 16;
+            c.synthesis.spectrum_floor_db = -80.0;
+        },
+        SensorKind::Radar => |c| {
+            c.synthesis.bands = 40;
+            c.synthesis.kernel_taps = 16;
+            c.synthesis.spectrum_floor_db = -80.0;
+        },
+    }
+}
+
+/// The variants tried for a sensor kind, the preset first: a label and the change to the preset.
+fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
+    let s = &preset.synthesis;
+    let mut out: Vec<(String, Change)> =
+        vec![(format!("preset ({} bands, {} taps, floor {} dB)", s.bands, s.kernel_taps, s.spectrum_floor_db), |_| {})];
+    match kind {
+        SensorKind::Sonar => {
+            out.push(("floor −60 dB".into(), |c| c.synthesis.spectrum_floor_db = -60.0));
+            out.push(("32 bands".into(), |c| c.synthesis.bands = 32));
+            out.push(("32 bands, floor −60 dB".into(), |c| {
+                c.synthesis.bands = 32;
+                c.synthesis.spectrum_floor_db = -60.0;
+            }));
+            out.push(("8 bands".into(), |c| c.synthesis.bands = 8));
+            out.push(("kernel 8 taps".into(), |c| c.synthesis.kernel_taps = 8));
+            out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
+            out.push(("order 2".into(), |c| c.paths.max_order = 2));
+        }
+        SensorKind::Radar => {
+            out.push(("6 bands".into(), |c| c.synthesis.bands = 6));
+            out.push(("4 bands".into(), |c| c.synthesis.bands = 4));
+            out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
+            out.push(("order 2".into(), |c| c.paths.max_order = 2));
+            out.push(("order 2, 6 bands".into(), |c| {
+                c.paths.max_order = 2;
+                c.synthesis.bands = 6;
+            }));
+            out.push(("order 2, 6 bands, no apertures".into(), |c| {
+                c.paths.max_order = 2;
+                c.synthesis.bands = 6;
+                c.paths.finite_aperture = false;
+            }));
+        }
+    }
+    out
+}
+
+/// A variant ready to run: its engine (noise as configured), a noise-free engine of the same model, and
+/// the route's pulses.
+struct Variant {
+    label: String,
+    engine: EchoEngine,
+    clean: Vec<Echo>,
+    paths_per_pulse: f64,
+    ms_per_pulse: Vec<f64>,
+}
+
+fn quiet(config: &SensorConfig) -> SensorConfig {
+    let mut c = config.clone();
+    c.noise = NoiseConfig::None;
+    c.adc.enabled = false;
+    c
+}
+
+fn sum_sq_diff(a: &[Echo], b: &[Echo]) -> f64 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.channels.iter().zip(&y.channels))
+        .flat_map(|(x, y)| x.iter().zip(y))
+        .map(|(&x, &y)| (x as f64 - y as f64).powi(2))
+        .sum()
+}
+
+fn sum_sq(a: &[Echo]) -> f64 {
+    a.iter().flat_map(|x| &x.channels).flatten().map(|&x| (x as f64).powi(2)).sum()
+}
+
+fn db(ratio: f64) -> String {
+    if ratio > 0.0 {
+        format!("{:.1} dB", 10.0 * ratio.log10())
+    } else {
+        "identical".into()
+    }
+}
+
+fn measure() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let preset = args.first().map(String::as_str).unwrap_or("batslam-sonar");
+    let reps: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(3).max(1);
+    let world = World::bundled("office").expect("office");
+    let robot = RobotModel::bundled("pioneer-p3dx").expect("robot");
+    let Some(mut base) = SensorConfig::preset(preset) else {
+        eprintln!("no sensor preset named {preset:?}");
+        std::process::exit(2)
+    };
+    if let Some(rays) = args.get(2).and_then(|s| s.parse().ok()) {
+        base.paths.diffuse.rays = rays;
+    }
+    // Poses 2 m apart: each in a discovery cell of its own, discovered by the first trace of each engine.
+    let poses: Vec<(Pose, Vec<Pose>)> = route_poses(&world, 2.0)
+        .iter()
+        .map(|c| (mount(&robot, c, &base.emitter.mount), base.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect()))
+        .collect();
+    let render_all = |engine: &mut EchoEngine| -> Vec<Echo> {
+        poses.iter().enumerate().map(|(k, (e, rx))| engine.render(&world, e, rx, k as u64).expect("render")).collect()
+    };
+    let mut variants: Vec<Variant> = variants(base.kind, &base)
+        .into_iter()
+        .map(|(label, change)| {
+            let mut config = base.clone();
+            change(&mut config);
+            let mut clean_engine = EchoEngine::new(&quiet(&config)).expect("variant engine");
+            let clean = render_all(&mut clean_engine);
+            let engine = EchoEngine::new(&config).expect("variant engine");
+            let paths: usize = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace").paths.len()).sum();
+            Variant { label, engine, clean, paths_per_pulse: paths as f64 / poses.len() as f64, ms_per_pulse: Vec::new() }
+        })
+        .collect();
+    let mut converged_config = quiet(&base);
+    converged(base.kind)(&mut converged_config);
+    let reference = render_all(&mut EchoEngine::new(&converged_config).expect("converged engine"));
+    // The preset's own receiver noise on the same pulses: its noisy render less its clean one, same paths.
+    let noise_sq = {
+        let mut noisy = EchoEngine::new(&SensorConfig { adc: quiet(&base).adc, ..base.clone() }).expect("engine");
+        sum_sq_diff(&render_all(&mut noisy), &variants[0].clean)
+    };
+    // Timed passes, the variants taking turns so that the machine's drift spreads over all of them.
+    for _ in 0..reps {
+        for v in &mut variants {
+            let start = thread_cpu_ns();
+            for (k, (e, rx)) in poses.iter().enumerate() {
+                black_box(v.engine.render(&world, e, rx, k as u64).expect("render"));
+            }
+            if let (Some(a), Some(b)) = (start, thread_cpu_ns()) {
+                v.ms_per_pulse.push((b - a) as f64 / 1e6 / poses.len() as f64);
+            }
+        }
+    }
+    let (signal_sq, preset_ms) = (sum_sq(&reference), median(&variants[0].ms_per_pulse));
+    let s = &converged_config.synthesis;
+    println!(
+        "{preset}, {} poses, {} diffuse rays, median of {reps} passes; receiver noise {} re signal",
+        poses.len(),
+        base.paths.diffuse.rays,
+        db(noise_sq / signal_sq)
+    );
+    println!("Errors against the same paths synthesised with {} bands, {} taps, floor {} dB", s.bands, s.kernel_taps, s.spectrum_floor_db);
+    println!("| Variant | Paths per pulse | ms per pulse (trace + render) | Speed-up | Error re signal | Error re noise |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for v in &variants {
+        let ms = median(&v.ms_per_pulse);
+        let err = sum_sq_diff(&v.clean, &reference);
+        println!(
+            "| {} | {:.0} | {} | {:.2}× | {} | {} |",
+            v.label,
+            v.paths_per_pulse,
+            if ms.is_nan() { "no on-CPU clock".into() } else { format!("{ms:.3}") },
+            preset_ms / ms,
+            db(err / signal_sq),
+            db(err / noise_sq)
+        );
+    }
+    convergence(&converged_config, &render_all, noise_sq);
+}
+
+/// How the synthesis converges with the band count, model component by component: each row renders the
+/// same paths at 16, 32 and 64 bands and compares them with 128 bands (floor and kernel of the converged
+/// model). A path's response is interpolated linearly between band centres, so a component whose
+/// response has structure finer than the band spacing converges slowly.
+fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&mut EchoEngine) -> Vec<Echo>, noise_sq: f64) {
+    let rows: [(&str, Change); 5] = [
+        ("every component", |_| {}),
+        ("isotropic receivers", isotropic_receivers),
+        ("isotropic emitter", isotropic_emitter),
+        ("isotropic emitter and receivers", |c| {
+            isotropic_emitter(c);
+            isotropic_receivers(c);
+        }),
+        ("isotropic, no finite apertures", |c| {
+            isotropic_emitter(c);
+            isotropic_receivers(c);
+            c.paths.finite_aperture = false;
+        }),
+    ];
+    println!();
+    println!("Convergence with the band count: change against 128 bands (same paths, floor {} dB, {} taps)", converged.synthesis.spectrum_floor_db, converged.synthesis.kernel_taps);
+    println!("| Model | 16 bands | 32 bands | 64 bands |");
+    println!("|---|---:|---:|---:|");
+    for (label, change) in rows {
+        let mut config = converged.clone();
+        change(&mut config);
+        let at = |bands: usize| {
+            let mut c = config.clone();
+            c.synthesis.bands = bands;
+            render_all(&mut EchoEngine::new(&c).expect("engine"))
+        };
+        let reference = at(128);
+        let cells: Vec<String> = [16, 32, 64]
+            .iter()
+            .map(|&b| {
+                let err = sum_sq_diff(&at(b), &reference);
+                format!("{} ({} re noise)", db(err / sum_sq(&reference)), db(err / noise_sq))
+            })
+            .collect();
+        println!("| {label} | {} |", cells.join(" | "));
+    }
+}
+
+fn isotropic_emitter(c: &mut SensorConfig) {
+    c.emitter.pattern = PatternConfig::Isotropic;
+}
+
+fn isotropic_receivers(c: &mut SensorConfig) {
+    c.receivers.iter_mut().for_each(|r| r.pattern = PatternConfig::Isotropic);
+}
+
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}

@@ -110,6 +110,29 @@ fn sum_sq_diff(a: &[Echo], b: &[Echo]) -> f64 {
         .sum()
 }
 
+/// Σ(a − b)² in each tenth of the range window, over every pulse and channel.
+fn sum_sq_diff_by_range(a: &[Echo], b: &[Echo]) -> [f64; RANGE_PARTS] {
+    let mut out = [0.0; RANGE_PARTS];
+    for (x, y) in a.iter().zip(b) {
+        for (cx, cy) in x.channels.iter().zip(&y.channels) {
+            let n = cx.len().min(cy.len());
+            for (part, sum) in out.iter_mut().enumerate() {
+                let (lo, hi) = (part * n / RANGE_PARTS, (part + 1) * n / RANGE_PARTS);
+                *sum += cx[lo..hi].iter().zip(&cy[lo..hi]).map(|(&u, &v)| (u as f64 - v as f64).powi(2)).sum::<f64>();
+            }
+        }
+    }
+    out
+}
+
+/// The largest error-to-noise ratio over the tenths of the range window: a range-gained front-end
+/// sees the late, weak echoes as well as the early ones.
+fn worst_by_range(err: &[f64; RANGE_PARTS], noise: &[f64; RANGE_PARTS]) -> f64 {
+    err.iter().zip(noise).map(|(e, n)| e / n).fold(0.0, f64::max)
+}
+
+const RANGE_PARTS: usize = 10;
+
 fn sum_sq(a: &[Echo]) -> f64 {
     a.iter().flat_map(|x| &x.channels).flatten().map(|&x| (x as f64).powi(2)).sum()
 }
@@ -159,9 +182,10 @@ fn measure() {
     converged(base.kind)(&mut converged_config);
     let reference = render_all(&mut EchoEngine::new(&converged_config).expect("converged engine"));
     // The preset's own receiver noise on the same pulses: its noisy render less its clean one, same paths.
-    let noise_sq = {
+    let (noise_sq, noise_by_range) = {
         let mut noisy = EchoEngine::new(&SensorConfig { adc: quiet(&base).adc, ..base.clone() }).expect("engine");
-        sum_sq_diff(&render_all(&mut noisy), &variants[0].clean)
+        let noisy = render_all(&mut noisy);
+        (sum_sq_diff(&noisy, &variants[0].clean), sum_sq_diff_by_range(&noisy, &variants[0].clean))
     };
     // Timed passes, the variants taking turns so that the machine's drift spreads over all of them.
     for _ in 0..reps {
@@ -184,19 +208,21 @@ fn measure() {
         db(noise_sq / signal_sq)
     );
     println!("Errors against the same paths synthesised with {} bands, {} taps, floor {} dB", s.bands, s.kernel_taps, s.spectrum_floor_db);
-    println!("| Variant | Paths per pulse | ms per pulse (trace + render) | Speed-up | Error re signal | Error re noise |");
-    println!("|---|---:|---:|---:|---:|---:|");
+    println!("| Variant | Paths per pulse | ms per pulse (trace + render) | Speed-up | Error re signal | Error re noise | Worst range tenth re noise |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
     for v in &variants {
         let ms = median(&v.ms_per_pulse);
         let err = sum_sq_diff(&v.clean, &reference);
+        let worst = worst_by_range(&sum_sq_diff_by_range(&v.clean, &reference), &noise_by_range);
         println!(
-            "| {} | {:.0} | {} | {:.2}× | {} | {} |",
+            "| {} | {:.0} | {} | {:.2}× | {} | {} | {} |",
             v.label,
             v.paths_per_pulse,
             if ms.is_nan() { "no on-CPU clock".into() } else { format!("{ms:.3}") },
             preset_ms / ms,
             db(err / signal_sq),
-            db(err / noise_sq)
+            db(err / noise_sq),
+            db(worst)
         );
     }
     convergence(&converged_config, &render_all, noise_sq);

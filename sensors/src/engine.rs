@@ -119,7 +119,12 @@ impl EchoEngine {
                 Synthesizer::new(&p.sample(config.fs_hz), window_start_s, n_out, &config.synthesis, &response, tail_s, &format!("pulses[{i}]"))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let tracer = PathTracer::new(config.paths.clone()).map_err(|e| ConfigError::new(format!("paths.{}", e.field.trim_start_matches("paths.")), e.message))?;
+        // A path arriving after every pulse's synthesis range reaches no sample: it is not built. The
+        // margin keeps every path whose delay (length / speed) lies in the range.
+        let recorded_s = synthesizers.iter().map(|s| s.delay_range_s().1).fold(f64::NEG_INFINITY, f64::max);
+        let tracer = PathTracer::new(config.paths.clone())
+            .map_err(|e| ConfigError::new(format!("paths.{}", e.field.trim_start_matches("paths.")), e.message))?
+            .recording_up_to(recorded_s * speed_m_s * (1.0 + 1e-9));
         let mut channels = Vec::new();
         let mut labels = Vec::new();
         let mut centres_hz = Vec::new();
@@ -220,13 +225,15 @@ impl EchoEngine {
         Ok(self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?)
     }
 
-    /// Whether `other` traces the same paths as this engine from the same poses (same tracer settings,
-    /// wave speed and receiver count): the trace does not depend on patterns, pinnae, pulses or noise, so
-    /// sensors that differ only in those can render from one trace.
+    /// Whether `other` can render from this engine's trace of the same poses (same tracer settings, wave
+    /// speed and receiver count, and this trace builds every path `other` can record): the trace does not
+    /// depend on patterns, pinnae or noise, so sensors that differ only in those can render from one
+    /// trace. The pulses and window only bound the length of the paths built ([`PathTracer::recording_up_to`]).
     pub fn traces_like(&self, other: &EchoEngine) -> bool {
         self.config.paths == other.config.paths
             && self.speed_m_s.to_bits() == other.speed_m_s.to_bits()
             && self.config.receivers.len() == other.config.receivers.len()
+            && self.tracer.max_built_length_m() >= other.tracer.max_built_length_m()
     }
 
     fn check_receiver_count(&self, got: usize) -> Result<(), SensorError> {
@@ -842,6 +849,33 @@ mod tests {
         assert!((wall.delay_s - expected_len / c).abs() < 1e-12);
         // Wrong receiver count is an error naming the sensor.
         assert!(matches!(engine.render(&world, &e, &rx[..1], 0), Err(SensorError::ReceiverCount { .. })));
+    }
+
+    /// A path arriving after every pulse's synthesis range reaches no sample, so the engine does not
+    /// build it: its trace is the unlimited tracer's less the longer paths, in the same order, and the
+    /// echoes are the same bit for bit.
+    #[test]
+    fn paths_beyond_the_window_are_not_built_and_change_no_sample() {
+        let world = World::bundled("office").unwrap();
+        let mut cfg = SensorConfig::preset("x2-radar").unwrap();
+        cfg.range_window.max_m = 4.0;
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let limit = engine.tracer().max_built_length_m();
+        // Two-way 8 m plus the synthesis margin (kernel and band-weight tails, a few ns).
+        assert!(limit > 8.0 && limit < 0.5 * cfg.paths.max_path_length_m, "{limit} m");
+        let (e, rx) = cfg.placement(&Pose::from_position_yaw([13.0, 6.5, 0.45], 0.0));
+        let limited = engine.trace(&world, &e, &rx).unwrap();
+        let unlimited = PathTracer::new(cfg.paths.clone()).unwrap().try_trace(&world, &e, &rx, cfg.wave_speed_m_s()).unwrap();
+        let kept: Vec<_> = unlimited.paths.iter().filter(|p| p.length_m <= limit).cloned().collect();
+        assert!(kept.len() > 50 && kept.len() < unlimited.paths.len(), "{} of {} paths", kept.len(), unlimited.paths.len());
+        assert_eq!(limited.paths, kept);
+        let bits = |echo: &Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let from_all = engine.render_paths(&unlimited, &world, 2).unwrap();
+        assert!(from_all.channels.iter().flatten().any(|v| *v != 0.0));
+        assert_eq!(bits(&engine.render_paths(&limited, &world, 2).unwrap()), bits(&from_all));
+        // A trace serves another sensor only where it reaches as far as that sensor records.
+        let longer = EchoEngine::new(&SensorConfig::preset("x2-radar").unwrap()).unwrap();
+        assert!(longer.traces_like(&engine) && !engine.traces_like(&longer));
     }
 
     /// Another antenna renders the same paths from one engine's transfers exactly as it would alone;

@@ -345,6 +345,8 @@ pub struct PathTracer {
     /// The ray directions of discovery and of diffuse scattering, computed once: every trace launches
     /// the same ones, and their sines and cosines cost a tenth of a trace whose cells are known.
     directions: Arc<RayDirections>,
+    /// Longest path a receiver can record, m ([`PathTracer::recording_up_to`]; infinite by default).
+    recorded_length_m: f64,
 }
 
 /// The Fibonacci-sphere directions a tracer launches ([`fibonacci_sphere`] of the configured counts).
@@ -408,6 +410,7 @@ impl Clone for PathTracer {
             cache: Mutex::new(self.cached()),
             cells: self.cells.clone(),
             directions: self.directions.clone(),
+            recorded_length_m: self.recorded_length_m,
         }
     }
 }
@@ -433,7 +436,20 @@ impl PathTracer {
             discovery: fibonacci_sphere(config.discovery_rays),
             diffuse: fibonacci_sphere(config.diffuse.rays),
         });
-        Ok(PathTracer { config, cache: Mutex::new(None), cells: Arc::default(), directions })
+        Ok(PathTracer { config, cache: Mutex::new(None), cells: Arc::default(), directions, recorded_length_m: f64::INFINITY })
+    }
+
+    /// The same tracer building no path longer than `length_m`: a sensor whose window ends at that
+    /// length records nothing of longer paths. Discovery still runs to `max_path_length_m`, so a trace
+    /// gives exactly the paths of the unlimited trace that are at most `length_m` long, in their order.
+    pub fn recording_up_to(mut self, length_m: f64) -> Self {
+        self.recorded_length_m = length_m;
+        self
+    }
+
+    /// Longest path built, m: `max_path_length_m` or the recorded length if shorter.
+    pub fn max_built_length_m(&self) -> f64 {
+        self.config.max_path_length_m.min(self.recorded_length_m)
     }
 
     /// The configuration.
@@ -539,6 +555,7 @@ impl PathTracer {
         let ctx = &Context {
             cells: &self.cells,
             cfg: &self.config,
+            max_length_m: self.max_built_length_m(),
             discovery_directions: &self.directions.discovery,
             prepared,
             world,
@@ -547,7 +564,7 @@ impl PathTracer {
             speed_m_s,
             one_traversal_per_chain,
         };
-        // Every path must be at most `max_path_length_m` long and pass the amplitude check
+        // Every path must be at most `max_length_m` long and pass the amplitude check
         // ([`Context::keeps`]); specular paths take it as they are built, the others here.
         let mut paths: Vec<Path> = Vec::new();
         paths.extend((0..receivers.len()).filter_map(|r| ctx.direct_path(r)).filter(|p| ctx.keeps(p)));
@@ -648,6 +665,8 @@ struct Context<'a> {
     speed_m_s: f64,
     /// Serve a chain of wall crossings from one BVH traversal (false: one cast per crossing).
     one_traversal_per_chain: bool,
+    /// Longest path built ([`PathTracer::max_built_length_m`]); discovery rays run to the configured one.
+    max_length_m: f64,
 }
 
 /// Where the next cast of a chain of wall crossings starts (the arithmetic its caller has always used).
@@ -821,10 +840,10 @@ impl Context<'_> {
         }
     }
 
-    /// Whether a trace keeps `p`: at most `max_path_length_m` long, and its amplitude bound at least
+    /// Whether a trace keeps `p`: at most `max_length_m` long, and its amplitude bound at least
     /// `min_relative_amplitude`.
     fn keeps(&self, p: &Path) -> bool {
-        p.length_m <= self.cfg.max_path_length_m && self.amplitude_bound(p) >= self.cfg.min_relative_amplitude
+        p.length_m <= self.max_length_m && self.amplitude_bound(p) >= self.cfg.min_relative_amplitude
     }
 
     /// Upper bound of the path's amplitude over frequency (surface coefficients ≤ 1, scattering and
@@ -1227,7 +1246,7 @@ impl Context<'_> {
             target = q;
         }
         let length: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
-        if length > self.cfg.max_path_length_m {
+        if length > self.max_length_m {
             return None;
         }
         // Every segment must be passable before any aperture is worked out (a candidate blocked on a
@@ -1349,7 +1368,7 @@ impl Context<'_> {
         let mut travelled = 0.0;
         for bounce in 1..=self.cfg.diffuse.max_order {
             let origin = *points.last().expect("points start at the emitter");
-            let Some(hit) = self.cast(origin, dir, self.cfg.max_path_length_m - travelled) else {
+            let Some(hit) = self.cast(origin, dir, self.max_length_m - travelled) else {
                 break;
             };
             let q = origin + dir * hit.distance_m;

@@ -1224,6 +1224,13 @@ impl Context<'_> {
         for (j, &p) in seq.iter().enumerate() {
             images[j + 1] = planes[p as usize].mirror(images[j]);
         }
+        // A valid path unfolds into the straight line from the last image to the receiver: one whose
+        // image lies beyond the longest path built would be dropped below (by its length, the same
+        // distance summed segment by segment, within rounding far below the margin), so it is dropped
+        // before the back-trace. Nearly a quarter of a radar frame's candidates end here.
+        if (rx - images[k]).norm() > self.max_length_m * (1.0 + 1e-9) {
+            return None;
+        }
         // Back-trace from the receiver.
         let mut points = [V3::ZERO; MAX_SEQUENCE + 2];
         let points = &mut points[..k + 2];

@@ -5,6 +5,7 @@ use super::bvh::{RayCastCounts, TriangleBvh};
 use super::vec3::V3;
 use crate::surface::{acoustic_max_scattering, radio_slab_transmission, Polarization};
 use echoslam_worlds::World;
+use smallvec::SmallVec;
 use std::collections::HashMap;
 
 /// Why a world cannot be traced.
@@ -479,35 +480,16 @@ impl Plane {
     }
 
     /// The connected interval [t_min, t_max] (containing 0) of the line p + t·u inside the triangles of
-    /// this plane, m. Used for the finite-face aperture. A plane's few triangles fit a buffer on the
-    /// stack: a radar frame asks for thousands of chords, and two vectors each cost more than the tests.
+    /// this plane, m. Used for the finite-face aperture. The crossed triangles' intervals go to a buffer on
+    /// the stack (not zeroed; a line crosses few triangles): a radar frame asks for thousands of chords.
     pub fn chord(&self, p: [f64; 2], u: [f64; 2]) -> (f64, f64) {
-        const ON_STACK: usize = 32;
-        if self.tri2d.len() <= ON_STACK {
-            let mut intervals = [(0.0, 0.0); ON_STACK];
-            let n = self.intervals_along(p, u, &mut intervals);
-            closest_merged_interval(&mut intervals[..n])
-        } else {
-            let mut intervals = vec![(0.0, 0.0); self.tri2d.len()];
-            let n = self.intervals_along(p, u, &mut intervals);
-            closest_merged_interval(&mut intervals[..n])
-        }
-    }
-
-    /// Writes the interval of the line p + t·u inside each triangle that it crosses to `out` (one slot
-    /// per triangle at most); returns how many.
-    fn intervals_along(&self, p: [f64; 2], u: [f64; 2], out: &mut [(f64, f64)]) -> usize {
-        let crossed = self
+        let mut intervals: SmallVec<[(f64, f64); 32]> = self
             .tri2d
             .iter()
             .filter(|t| !clear_of_line(t, p, u))
-            .filter_map(|t| interval_in_triangle(t, p, u));
-        let mut n = 0;
-        for (slot, interval) in out.iter_mut().zip(crossed) {
-            *slot = interval;
-            n += 1;
-        }
-        n
+            .filter_map(|t| interval_in_triangle(t, p, u))
+            .collect();
+        closest_merged_interval(&mut intervals)
     }
 }
 

@@ -217,7 +217,7 @@ pub struct PathTracerConfig {
     /// Enumerate all plane sequences of one order when there are at most this many (first order: planes
     /// plus spheres); otherwise only the discovered ones are built.
     pub exhaustive_sequence_limit: usize,
-    /// Paths longer than this are dropped, m.
+    /// Paths longer than this are dropped, m (an echo engine also drops those arriving after its window).
     pub max_path_length_m: f64,
     /// Paths whose amplitude bound (re the free field at 1 m) is below this are dropped (dimensionless).
     pub min_relative_amplitude: f64,

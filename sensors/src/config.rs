@@ -591,7 +591,9 @@ fn batslam_sonar() -> SensorConfig {
         filters: vec![FilterConfig { kind: FilterKind::Lowpass, order: 6, cutoff_hz: 150e3 }],
         blanking_s: 3.2e-3,
         coupling: CouplingConfig { enabled: false, ..CouplingConfig::default() },
-        // The Hamming pedestal spreads the chirp spectrum far below −40 dB; that skirt is dropped.
+        // The Hamming pedestal spreads the chirp spectrum far below −40 dB; that skirt is dropped. 16 bands
+        // (5.8 kHz apart) under-resolve the piston's side lobes off axis: these echoes differ from a
+        // 128-band synthesis by −21 dB of their energy (BENCHMARKS.md, "Coarser models").
         synthesis: SynthesisConfig { bands: 16, spectrum_floor_db: -40.0, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,

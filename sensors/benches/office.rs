@@ -18,7 +18,6 @@ use rustfft::num_complex::Complex64;
 use std::hint::black_box;
 
 // The examples' helpers; the on-CPU clock (independent of how loaded the machine is) is the one used here.
-#[allow(dead_code)]
 #[path = "../examples/route/mod.rs"]
 mod route;
 use route::thread_cpu_ns;

@@ -160,7 +160,6 @@ fn furnished_room() -> World {
 }
 
 // The examples' helpers; the on-CPU clock (independent of how loaded the machine is) is the one used here.
-#[allow(dead_code)]
 #[path = "../examples/route/mod.rs"]
 mod route;
 use route::thread_cpu_ns;

@@ -10,17 +10,14 @@
 //! `re noise` is Σ(y − y_ref)² / Σ n² with n the preset's own receiver noise on the same pulses (below
 //! 0 dB the approximation is smaller than the noise every recording carries).
 
-use echoslam_robots::RobotModel;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::{Echo, EchoEngine};
 use echoslam_sensors::pattern::PatternConfig;
 use echoslam_sensors::receiver::NoiseConfig;
-use echoslam_sensors::Pose;
-use echoslam_worlds::World;
 use std::hint::black_box;
 
 mod route;
-use route::{mount, route_poses, thread_cpu_ns};
+use route::{office_route, thread_cpu_ns};
 
 type Change = fn(&mut SensorConfig);
 
@@ -149,20 +146,7 @@ fn measure() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let preset = args.first().map(String::as_str).unwrap_or("batslam-sonar");
     let reps: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(3).max(1);
-    let world = World::bundled("office").expect("office");
-    let robot = RobotModel::bundled("pioneer-p3dx").expect("robot");
-    let Some(mut base) = SensorConfig::preset(preset) else {
-        eprintln!("no sensor preset named {preset:?}");
-        std::process::exit(2)
-    };
-    if let Some(rays) = args.get(2).and_then(|s| s.parse().ok()) {
-        base.paths.diffuse.rays = rays;
-    }
-    // Poses 2 m apart: each in a discovery cell of its own, discovered by the first trace of each engine.
-    let poses: Vec<(Pose, Vec<Pose>)> = route_poses(&world, 2.0)
-        .iter()
-        .map(|c| (mount(&robot, c, &base.emitter.mount), base.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect()))
-        .collect();
+    let route::OfficeRoute { world, config: base, poses } = office_route(preset, args.get(2).and_then(|s| s.parse().ok()));
     let render_all = |engine: &mut EchoEngine| -> Vec<Echo> {
         poses.iter().enumerate().map(|(k, (e, rx))| engine.render(&world, e, rx, k as u64).expect("render")).collect()
     };

@@ -11,15 +11,11 @@
 //! `ECHOSLAM_PULSE_DUMP=FILE` writes the traced paths and rendered echoes (Rust debug format, every value
 //! to the bit) to compare two builds with `cmp`.
 
-use echoslam_robots::RobotModel;
-use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
-use echoslam_sensors::Pose;
-use echoslam_worlds::World;
 use std::hint::black_box;
 
 mod route;
-use route::{mount, route_poses, thread_cpu_ns};
+use route::{office_route, thread_cpu_ns};
 
 fn main() {
     // One thread: the on-CPU time is then all of the work.
@@ -36,21 +32,8 @@ fn measure() {
         eprintln!("stage must be trace or render, got {stage:?}");
         std::process::exit(2);
     }
-    let world = World::bundled("office").expect("office");
-    let robot = RobotModel::bundled("pioneer-p3dx").expect("robot");
-    let Some(mut config) = SensorConfig::preset(preset) else {
-        eprintln!("no sensor preset named {preset:?}");
-        std::process::exit(2)
-    };
-    if let Some(rays) = args.get(3).and_then(|s| s.parse().ok()) {
-        config.paths.diffuse.rays = rays;
-    }
+    let route::OfficeRoute { world, config, poses } = office_route(preset, args.get(3).and_then(|s| s.parse().ok()));
     let mut engine = EchoEngine::new(&config).expect("engine");
-    // Poses 2 m apart: each in a discovery cell of its own, discovered by the first trace below.
-    let poses: Vec<(Pose, Vec<Pose>)> = route_poses(&world, 2.0)
-        .iter()
-        .map(|c| (mount(&robot, c, &config.emitter.mount), config.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect()))
-        .collect();
     let traced: Vec<_> = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace")).collect();
     if let Some(file) = std::env::var_os("ECHOSLAM_PULSE_DUMP") {
         let echoes: Vec<_> =

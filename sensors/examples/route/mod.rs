@@ -1,10 +1,40 @@
 //! What the examples share: the office route's chassis poses, the sensors' mount poses on the robot, and
 //! the calling thread's on-CPU clock.
+// Each example and bench that includes this module uses a part of it.
+#![allow(dead_code)]
 
 use echoslam_robots::RobotModel;
-use echoslam_sensors::config::compose;
+use echoslam_sensors::config::{compose, SensorConfig};
 use echoslam_sensors::Pose;
 use echoslam_worlds::World;
+
+/// What the pulse examples run: the bundled office, a sensor preset on the pioneer-p3dx, and the
+/// sensor's emitter and receiver poses every 2 m along the office route (each pose in a discovery
+/// cell of its own).
+pub struct OfficeRoute {
+    pub world: World,
+    pub config: SensorConfig,
+    pub poses: Vec<(Pose, Vec<Pose>)>,
+}
+
+/// The [`OfficeRoute`] of `preset`, with `diffuse_rays` diffuse rays where given; exits with a message
+/// for an unknown preset.
+pub fn office_route(preset: &str, diffuse_rays: Option<usize>) -> OfficeRoute {
+    let world = World::bundled("office").expect("office");
+    let robot = RobotModel::bundled("pioneer-p3dx").expect("robot");
+    let Some(mut config) = SensorConfig::preset(preset) else {
+        eprintln!("no sensor preset named {preset:?}");
+        std::process::exit(2)
+    };
+    if let Some(rays) = diffuse_rays {
+        config.paths.diffuse.rays = rays;
+    }
+    let poses = route_poses(&world, 2.0)
+        .iter()
+        .map(|c| (mount(&robot, c, &config.emitter.mount), config.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect()))
+        .collect();
+    OfficeRoute { world, config, poses }
+}
 
 /// On-CPU time of the calling thread in ns (POSIX thread CPU clock), None where it cannot be read. Not
 /// `/proc/thread-self/schedstat`, which some kernels advance only at scheduler ticks (4 ms here).

@@ -1,11 +1,14 @@
 //! What a coarser echo model would save and what it would cost in accuracy: for a preset and a list of
 //! variants (fewer synthesis bands, a shorter delay kernel, no finite-face apertures, a lower reflection
 //! order), the on-CPU time of a whole pulse (trace and render, cells known, one thread) along the office
-//! route, and the variant's echoes compared with the preset's, both without noise and ADC.
+//! route, and the variant's echoes compared with a converged synthesis of the preset's model (far more
+//! bands, a longer kernel, the signal band to −80 dB), all without noise and ADC. A second table shows
+//! how the synthesis converges with the band count, one model component at a time.
 //!
 //! ```sh
 //! cargo run --release -p echoslam-sensors --example model_cost -- [PRESET] [REPS] [DIFFUSE_RAYS]
 //! ```
+//! `DIFFUSE_RAYS` overrides the preset's diffuse ray count (512 gives the sonar ≥ 1000 paths a pulse).
 //! Errors are energy ratios over every sample of the route's pulses: `error` is Σ(y − y_ref)² / Σ y_ref²,
 //! `re noise` is Σ(y − y_ref)² / Σ n² with n the preset's own receiver noise on the same pulses (below
 //! 0 dB the approximation is smaller than the noise every recording carries).
@@ -98,13 +101,9 @@ fn quiet(config: &SensorConfig) -> SensorConfig {
     c
 }
 
+/// Σ(a − b)² over every pulse, channel and sample.
 fn sum_sq_diff(a: &[Echo], b: &[Echo]) -> f64 {
-    a.iter()
-        .zip(b)
-        .flat_map(|(x, y)| x.channels.iter().zip(&y.channels))
-        .flat_map(|(x, y)| x.iter().zip(y))
-        .map(|(&x, &y)| (x as f64 - y as f64).powi(2))
-        .sum()
+    sum_sq_diff_by_range(a, b).iter().sum()
 }
 
 /// Σ(a − b)² in each tenth of the range window, over every pulse and channel.

@@ -222,6 +222,9 @@ pub struct RunScores {
     pub loop_closures: Option<LoopLinkStats>,
     /// Loop closures the safeguard rejected.
     pub loop_closures_rejected: usize,
+    /// The same, by reason (`OutOfOrder`, `OdometryMismatch`, `Interrupted`, `HeadingMismatch`,
+    /// `Declined`, `BeyondDrift`).
+    pub loop_closures_rejected_by_reason: std::collections::BTreeMap<String, usize>,
     /// Multi-hypothesis map replacements.
     pub map_replacements: usize,
     pub experiences: usize,
@@ -293,6 +296,7 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
         place_recognition: None,
         loop_closures: None,
         loop_closures_rejected: 0,
+        loop_closures_rejected_by_reason: Default::default(),
         map_replacements: 0,
         experiences: 0,
         templates: 0,
@@ -325,6 +329,7 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
                 place_recognition: Some(place),
                 loop_closures: Some(loops),
                 loop_closures_rejected: rejected,
+                loop_closures_rejected_by_reason: rejection_reasons(run),
                 map_replacements: replaced,
                 experiences: run.map.nodes.len(),
                 templates: run.templates,
@@ -363,6 +368,17 @@ pub fn recognitions(run: &SlamRun) -> Vec<Option<usize>> {
 
 /// Accepted loop closures as frame-to-frame links (current frame → the frame that created the old
 /// experience; the claim is "same place"), plus the counts of rejected closures and map replacements.
+/// Rejected loop closure candidates of a run, counted by reason.
+fn rejection_reasons(run: &SlamRun) -> std::collections::BTreeMap<String, usize> {
+    let mut counts = std::collections::BTreeMap::new();
+    for event in run.estimates.iter().flat_map(|e| &e.events) {
+        if let SlamEvent::LoopClosureRejected { reason, .. } = event {
+            *counts.entry(format!("{reason:?}")).or_insert(0) += 1;
+        }
+    }
+    counts
+}
+
 fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, usize, usize) {
     let mut frame_of_experience: std::collections::HashMap<(usize, usize), usize> = Default::default();
     let (mut links, mut rejected, mut replaced) = (Vec::new(), 0, 0);

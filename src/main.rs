@@ -41,6 +41,9 @@ enum Command {
     /// Studies: SLAM error against odometry drift, or against antenna pattern.
     #[command(subcommand)]
     Sweep(commands::sweep::SweepCommand),
+    /// Benchmarks: SLAM over many worlds, seeds and front-ends, with a train / test split.
+    #[command(subcommand)]
+    Bench(commands::bench::BenchCommand),
     /// The bundled worlds.
     #[command(subcommand)]
     Worlds(commands::worlds::WorldsCommand),
@@ -69,6 +72,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Echo(args)) => commands::echo::run(args),
         Some(Command::Drift(args)) => commands::drift::run(args),
         Some(Command::Sweep(cmd)) => commands::sweep::run(cmd),
+        Some(Command::Bench(cmd)) => commands::bench::run(cmd),
         Some(Command::Worlds(cmd)) => commands::worlds::run(cmd),
         Some(Command::Robots(cmd)) => commands::robots::run(cmd),
         Some(Command::Config(args)) => commands::config::run(args),

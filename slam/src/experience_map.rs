@@ -42,6 +42,14 @@ pub struct ExperienceMapConfig {
     /// skips a third of the passes and changes no reported figure by more than 1.5 %; at 1e-4 the raw
     /// waveform's map stops too early (final map ÷ odometry 0.23 → 0.38).
     pub relaxation_tolerance_m: f64,
+    /// A recognised experience near the robot (within `loop_closure.local_hops` links) is travelled to,
+    /// and linked, only if the map places the robot within this distance of it, in metres; otherwise the
+    /// place becomes a new experience. Pose cells match within `match_threshold_cells` (0.5 m and 20°
+    /// together), and every such link writes that slop into the map as if it were odometry: on generated
+    /// floors unchecked links alone left maps 2–5× worse than odometry. `inf` gives OpenRatSLAM's rule.
+    pub local_match_tolerance_m: f64,
+    /// The same limit for the heading, in degrees.
+    pub local_match_tolerance_deg: f64,
 }
 
 impl Default for ExperienceMapConfig {
@@ -52,6 +60,8 @@ impl Default for ExperienceMapConfig {
             relaxation: Relaxation::default(),
             relaxation_iterations: 10,
             relaxation_tolerance_m: 1e-5,
+            local_match_tolerance_m: 0.3,
+            local_match_tolerance_deg: 10.0,
         }
     }
 }
@@ -92,6 +102,12 @@ impl ExperienceMapConfig {
         }
         if !(self.relaxation_tolerance_m.is_finite() && self.relaxation_tolerance_m >= 0.0) {
             return e("relaxation_tolerance_m", "must be a number ≥ 0 of metres");
+        }
+        if !(self.local_match_tolerance_m > 0.0) {
+            return e("local_match_tolerance_m", "must be a number > 0 of metres (inf: no check)");
+        }
+        if !(self.local_match_tolerance_deg > 0.0) {
+            return e("local_match_tolerance_deg", "must be a number > 0 of degrees (inf: no check)");
         }
         Ok(())
     }
@@ -504,6 +520,56 @@ impl ExperienceMap {
             }
         }
         None
+    }
+
+    /// Length in metres of the shortest path along links (either direction; each link as long as its
+    /// odometric displacement) from `from` to `to`, if at most `max_m`: how far odometry alone carries the
+    /// robot between two experiences, hence how much drift can separate them in the map. Dijkstra, bounded.
+    pub fn path_length_between(&self, from: usize, to: usize, max_m: f64) -> Option<f64> {
+        use std::cmp::Reverse;
+        use std::collections::{BinaryHeap, HashMap};
+        let n = self.experiences.len();
+        if from >= n || to >= n {
+            return None;
+        }
+        // Distances as integer micrometres keep the heap's order total and deterministic.
+        let mut best: HashMap<usize, u64> = HashMap::new();
+        let mut heap = BinaryHeap::new();
+        let limit = (max_m.max(0.0) * 1e6).min(u64::MAX as f64 / 2.0) as u64;
+        best.insert(from, 0);
+        heap.push(Reverse((0u64, from)));
+        while let Some(Reverse((d, node))) = heap.pop() {
+            if node == to {
+                return Some(d as f64 * 1e-6);
+            }
+            if best.get(&node).is_some_and(|&b| d > b) {
+                continue;
+            }
+            let e = &self.experiences[node];
+            for &l in e.links_out.iter().chain(&e.links_in) {
+                let link = &self.links[l];
+                let other = if link.from == node { link.to } else { link.from };
+                let next = d + (link.dx_m.hypot(link.dy_m) * 1e6).round() as u64;
+                if next <= limit && best.get(&other).is_none_or(|&b| next < b) {
+                    best.insert(other, next);
+                    heap.push(Reverse((next, other)));
+                }
+            }
+        }
+        None
+    }
+
+    /// True when the map places the robot within the local match tolerances of experience `id`.
+    pub fn near(&self, id: usize) -> bool {
+        let offset = self.offset_to(id);
+        offset.x_m.hypot(offset.y_m) <= self.config.local_match_tolerance_m
+            && offset.yaw_rad.abs().to_degrees() <= self.config.local_match_tolerance_deg
+    }
+
+    /// Where experience `id` lies seen from the robot's pose in the map (its frame): the correction a
+    /// link from here to `id` would ask of the map, metres and radians.
+    pub fn offset_to(&self, id: usize) -> Pose2 {
+        relative(&self.pose(), &self.experiences[id].pose)
     }
 
     /// Graph relaxation (OpenRatSLAM's experience map correction): for every link, the position and

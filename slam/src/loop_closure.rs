@@ -51,6 +51,19 @@ pub struct LoopClosureConfig {
     /// robot's current heading estimate (180 = no heading check). It must exceed the heading drift
     /// accumulated between closures.
     pub max_heading_difference_deg: f64,
+    /// A complete sequence closes the loop only if the correction it asks of the map (how far the map
+    /// places the robot from the matched experience) is no more than odometry can have drifted between
+    /// the two: `drift_tolerance_m` + `drift_tolerance_fraction` × the length of the shortest path along
+    /// the map's links from the robot to that experience, in metres. An alias in another corridor asks
+    /// a correction far beyond the drift of the path that joins them.
+    pub drift_tolerance_m: f64,
+    /// Part of the drift bound proportional to that path length (dimensionless).
+    pub drift_tolerance_fraction: f64,
+    /// The heading correction bound: `drift_heading_tolerance_deg` + `drift_heading_deg_per_m` × the
+    /// path length, in degrees (never above `max_heading_difference_deg`).
+    pub drift_heading_tolerance_deg: f64,
+    /// Part of the heading bound per metre of that path, degrees per metre.
+    pub drift_heading_deg_per_m: f64,
 }
 
 impl Default for LoopClosureConfig {
@@ -63,6 +76,10 @@ impl Default for LoopClosureConfig {
             odometry_tolerance_fraction: 0.2,
             max_gap_frames: 2,
             max_heading_difference_deg: 90.0,
+            drift_tolerance_m: 1.0,
+            drift_tolerance_fraction: 0.1,
+            drift_heading_tolerance_deg: 20.0,
+            drift_heading_deg_per_m: 0.2,
         }
     }
 }
@@ -94,6 +111,16 @@ impl LoopClosureConfig {
         if !(self.max_heading_difference_deg > 0.0 && self.max_heading_difference_deg <= 180.0) {
             return e("max_heading_difference_deg", "must be in (0, 180] degrees");
         }
+        for (field, v) in [
+            ("drift_tolerance_m", self.drift_tolerance_m),
+            ("drift_tolerance_fraction", self.drift_tolerance_fraction),
+            ("drift_heading_tolerance_deg", self.drift_heading_tolerance_deg),
+            ("drift_heading_deg_per_m", self.drift_heading_deg_per_m),
+        ] {
+            if !(v >= 0.0) {
+                return e(field, "must be a number ≥ 0 (inf: no drift bound)");
+            }
+        }
         Ok(())
     }
 }
@@ -111,6 +138,9 @@ pub enum RejectionReason {
     HeadingMismatch,
     /// The sequence was complete but this map's acceptance policy declined it (multi-hypothesis maps).
     Declined,
+    /// The sequence was complete but the correction it asks of the map exceeds the drift odometry can
+    /// have accumulated between the robot and the matched experience.
+    BeyondDrift,
 }
 
 /// The outcome of one frame for the safeguard.
@@ -242,6 +272,35 @@ impl LoopClosureVerifier {
         out
     }
 
+    /// True when closing the loop at experience `m` asks a correction within the drift bound: position
+    /// and heading offsets of `m` from the robot's map pose against the shortest path joining them.
+    pub fn within_drift(&self, map: &ExperienceMap, m: usize) -> bool {
+        let c = &self.config;
+        let offset = map.offset_to(m);
+        let position_m = offset.x_m.hypot(offset.y_m);
+        let heading_deg = offset.yaw_rad.abs().to_degrees();
+        if heading_deg > c.max_heading_difference_deg {
+            return false;
+        }
+        // The path length that would allow this correction, then whether the map joins the two sooner.
+        let needed = |excess: f64, per_m: f64| if excess <= 0.0 { 0.0 } else if per_m > 0.0 { excess / per_m } else { f64::INFINITY };
+        let needed_m = needed(position_m - c.drift_tolerance_m, c.drift_tolerance_fraction)
+            .max(needed(heading_deg - c.drift_heading_tolerance_deg, c.drift_heading_deg_per_m));
+        if needed_m == 0.0 {
+            return true;
+        }
+        let Some(current) = map.current() else { return true };
+        let since = map.odometry_since_current();
+        let since_m = since.x_m.hypot(since.y_m);
+        if !needed_m.is_finite() {
+            return false;
+        }
+        match map.path_length_between(current, m, (needed_m - since_m).max(0.0)) {
+            Some(path_m) => path_m + since_m >= needed_m,
+            None => true,
+        }
+    }
+
     /// True when experience `m` faces the robot's current heading estimate to within the limit.
     fn heading_agrees(&self, map: &ExperienceMap, m: usize) -> bool {
         let difference = wrap_angle_rad(map.experiences()[m].pose.yaw_rad - map.pose().yaw_rad);
@@ -367,6 +426,23 @@ mod tests {
         // The current experience is 39: 35 is local, 20 is not.
         assert!(v.is_local(&mut map, 35));
         assert!(!v.is_local(&mut map, 20));
+    }
+
+    #[test]
+    fn the_drift_bound_grows_with_the_path_that_joins_robot_and_experience() {
+        // The robot is at x = 10 m, at the end of the corridor it has just driven: 37 is 0.75 m behind it,
+        // 2 is 9.5 m behind it, and 9.5 m of links join them.
+        let map = old_corridor();
+        let bound = LoopClosureConfig { drift_tolerance_m: 1.0, drift_tolerance_fraction: 0.1, ..config(3) };
+        let v = LoopClosureVerifier::new(&bound).unwrap();
+        assert!(v.within_drift(&map, 37), "a correction within the absolute tolerance");
+        assert!(!v.within_drift(&map, 2), "9.5 m asked after 9.5 m of odometry: 1 m + 10 % allows 1.95 m");
+        let loose = LoopClosureConfig { drift_tolerance_fraction: 0.95, ..bound.clone() };
+        assert!(LoopClosureVerifier::new(&loose).unwrap().within_drift(&map, 2), "1 m + 95 % of 9.5 m ≥ 9.5 m");
+        let off = LoopClosureConfig { drift_tolerance_m: f64::INFINITY, ..config(3) };
+        assert!(LoopClosureVerifier::new(&off).unwrap().within_drift(&map, 2));
+        let bad = LoopClosureConfig { drift_tolerance_fraction: f64::NAN, ..config(3) };
+        assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("loop_closure.drift_tolerance_fraction"));
     }
 
     #[test]

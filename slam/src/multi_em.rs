@@ -188,9 +188,14 @@ impl MapHypothesis {
             Some(m) if self.verifier.is_local(&mut self.map, m) => {
                 let verdict = self.verifier.observe(&mut self.map, None);
                 self.report_rejection(index, verdict.rejected, events);
-                self.map.travel_to(m, input.time_s, false);
-                if report_motion {
-                    events.push(SlamEvent::Recognition { view: input.view_id, experience: m });
+                if self.map.near(m) {
+                    self.map.travel_to(m, input.time_s, false);
+                    if report_motion {
+                        events.push(SlamEvent::Recognition { view: input.view_id, experience: m });
+                    }
+                } else {
+                    // The view and the packet match, but the map puts the robot elsewhere: a new place.
+                    create(self, events);
                 }
             }
             Some(m) => {
@@ -198,7 +203,16 @@ impl MapHypothesis {
                 self.report_rejection(index, verdict.rejected, events);
                 if let Some(sequence) = verdict.accepted {
                     let from = current.unwrap_or(m);
-                    if self.accepts() {
+                    if !self.verifier.within_drift(&self.map, m) {
+                        events.push(SlamEvent::LoopClosureRejected {
+                            map: index,
+                            from_exp: from,
+                            to_exp: m,
+                            sequence_length: sequence.len(),
+                            reason: RejectionReason::BeyondDrift,
+                        });
+                        create(self, events);
+                    } else if self.accepts() {
                         self.map.travel_to(m, input.time_s, true);
                         events.push(SlamEvent::LoopClosureAccepted {
                             map: index,
@@ -396,7 +410,13 @@ mod tests {
             ..Default::default()
         };
         let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
-        ExperienceMaps::new(&ExperienceMapConfig::default(), &LoopClosureConfig::default(), &config, grid).unwrap()
+        ExperienceMaps::new(&ExperienceMapConfig::default(), &without_drift_bound(), &config, grid).unwrap()
+    }
+
+    /// The safeguard without its drift bound: the aliased corridor's false closure then completes, so
+    /// that the tests can follow what the maps make of it.
+    fn without_drift_bound() -> LoopClosureConfig {
+        LoopClosureConfig { drift_tolerance_m: f64::INFINITY, ..Default::default() }
     }
 
     /// A straight corridor at 0.1 m per 0.1 s frame; frames 60..70 see views 5..15 again with the
@@ -440,13 +460,9 @@ mod tests {
     #[test]
     fn single_map_accepts_verified_closures_and_reports_motion() {
         let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
-        let mut m = ExperienceMaps::new(
-            &ExperienceMapConfig::default(),
-            &LoopClosureConfig::default(),
-            &MultiEmConfig::default(),
-            grid,
-        )
-        .unwrap();
+        let mut m =
+            ExperienceMaps::new(&ExperienceMapConfig::default(), &without_drift_bound(), &MultiEmConfig::default(), grid)
+                .unwrap();
         let events = run_aliased_corridor(&mut m, 100);
         assert_eq!(m.hypotheses().len(), 1);
         let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { map: 0, .. })).count();
@@ -456,6 +472,23 @@ mod tests {
         let first = events.iter().position(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).unwrap();
         let new_before = events[..first].iter().filter(|e| matches!(e, SlamEvent::NewExperience { .. })).count();
         assert_eq!(new_before, 60);
+    }
+
+    #[test]
+    fn the_drift_bound_rejects_the_corridor_alias() {
+        // The alias asks the map to move the robot 5.5 m back, after 6 m of odometry that drifted not at all.
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        let mut m = ExperienceMaps::new(
+            &ExperienceMapConfig::default(),
+            &LoopClosureConfig::default(),
+            &MultiEmConfig::default(),
+            grid,
+        )
+        .unwrap();
+        let events = run_aliased_corridor(&mut m, 100);
+        assert!(!events.iter().any(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })), "{events:?}");
+        assert!(events.iter().any(|e| matches!(e, SlamEvent::LoopClosureRejected { reason: RejectionReason::BeyondDrift, .. })));
+        assert!(m.best().links().iter().all(|l| !l.loop_closure));
     }
 
     #[test]

@@ -554,6 +554,96 @@ mod tests {
         assert!(moved, "relaxation moved no frame");
     }
 
+    /// A 16 m × 4 m rectangle driven anticlockwise at 0.1 m per frame, odometry turning 0.2 % too far.
+    /// Templates are a smooth function of the arc position s, except that the stretch s ∈ [10, 13) m of
+    /// the first leg looks exactly like s − 8 m: an alias along the same corridor, same heading, 8 m from
+    /// the true place. Returns (frame, template, true pose).
+    fn aliased_rectangle(i: usize) -> (Frame, Template, Pose2) {
+        let perimeter = 40.0;
+        let s = (0.1 * i as f64) % perimeter;
+        let (legs, turns) = ([16.0, 4.0, 16.0, 4.0], [0.0, 0.5, 1.0, 1.5]);
+        let (mut start, mut origin) = (0.0, [0.0f64, 0.0]);
+        let mut truth = Pose2::default();
+        for k in 0..4 {
+            let yaw = turns[k] * std::f64::consts::PI;
+            if s < start + legs[k] || k == 3 {
+                let along = s - start;
+                truth = Pose2 { x_m: origin[0] + along * yaw.cos(), y_m: origin[1] + along * yaw.sin(), yaw_rad: wrap_angle(yaw) };
+                break;
+            }
+            origin = [origin[0] + legs[k] * yaw.cos(), origin[1] + legs[k] * yaw.sin()];
+            start += legs[k];
+        }
+        let seen = if (10.0..13.0).contains(&s) { s - 8.0 } else { s };
+        let values = (0..32).map(|j| ((0.9 + 0.07 * j as f64) * seen + 0.4 * j as f64).sin() as f32).collect();
+        // Each frame's true turn: a quarter turn spread over the 0.1 m before each corner.
+        let next = (0.1 * (i + 1) as f64) % perimeter;
+        let corner = [16.0, 20.0, 36.0, 40.0].iter().any(|&c| s < c && (next >= c || next < s));
+        let turn = if corner { std::f64::consts::FRAC_PI_2 } else { 0.0 };
+        let odometry = Odometry { dx_m: 0.1, dy_m: 0.0, dyaw_rad: turn * 1.002 + 0.0002 };
+        let frame = Frame {
+            index: i as u64,
+            time_s: 0.1 * i as f64,
+            odometry,
+            wheel_ticks: None,
+            ground_truth: None,
+            mount_poses: vec![],
+            echoes: vec![],
+        };
+        (frame, Template { values }, truth)
+    }
+
+    fn wrap_angle(a: f64) -> f64 {
+        crate::eval::wrap_angle_rad(a)
+    }
+
+    /// Runs 2.5 laps of the aliased rectangle; returns the closures' true position errors (m), the final
+    /// map's mean position error and odometry's, both after rigid alignment (m).
+    fn run_aliased(config: &SlamConfig) -> (Vec<f64>, f64, f64) {
+        use crate::eval::{evaluate_trajectory, StampedPose2, TrajectoryEvalConfig};
+        let mut slam = Slam::for_templates(config).unwrap();
+        let (mut truth, mut odometry, mut closures) = (Vec::new(), Vec::new(), Vec::new());
+        let mut dead_reckoned = Pose2::default();
+        let mut experience_truth: Vec<Pose2> = Vec::new();
+        for i in 0..1000 {
+            let (frame, template, true_pose) = aliased_rectangle(i);
+            let o = frame.odometry;
+            dead_reckoned = crate::eval::compose(&dead_reckoned, &Pose2 { x_m: o.dx_m, y_m: o.dy_m, yaw_rad: o.dyaw_rad });
+            let estimate = slam.step_with_template(&frame, &template).unwrap();
+            if estimate.experience_id >= experience_truth.len() {
+                experience_truth.resize(estimate.experience_id + 1, true_pose);
+            }
+            for event in &estimate.events {
+                if let SlamEvent::LoopClosureAccepted { to_exp, .. } = *event {
+                    let old = experience_truth[to_exp];
+                    closures.push((old.x_m - true_pose.x_m).hypot(old.y_m - true_pose.y_m));
+                }
+            }
+            truth.push(StampedPose2 { time_s: frame.time_s, pose: true_pose });
+            odometry.push(StampedPose2 { time_s: frame.time_s, pose: dead_reckoned });
+        }
+        let map: Vec<StampedPose2> =
+            slam.map_trajectory().into_iter().zip(&truth).map(|(pose, t)| StampedPose2 { time_s: t.time_s, pose }).collect();
+        let error = |estimate: &[StampedPose2]| {
+            evaluate_trajectory(estimate, &truth, &TrajectoryEvalConfig::default()).unwrap().errors.mean_position_error_m
+        };
+        (closures, error(&map), error(&odometry))
+    }
+
+    #[test]
+    fn an_aliased_closure_beyond_the_drift_is_rejected_and_the_map_stays_within_odometry_error() {
+        // Without the drift bound the alias 8 m along the corridor closes a loop: the test's premise.
+        let mut unbounded = SlamConfig::default();
+        unbounded.loop_closure.drift_tolerance_m = f64::INFINITY;
+        let (closures, _, _) = run_aliased(&unbounded);
+        assert!(closures.iter().any(|&e| e > 5.0), "the alias never closed a loop without the bound: {closures:?}");
+        // With it, every accepted closure joins the true place and the map is no worse than odometry.
+        let (closures, map_error, odometry_error) = run_aliased(&SlamConfig::default());
+        assert!(closures.iter().all(|&e| e < 0.6), "wrong closures accepted: {closures:?}");
+        assert!(!closures.is_empty(), "the true revisits closed no loop");
+        assert!(map_error <= odometry_error, "map {map_error:.3} m, odometry {odometry_error:.3} m");
+    }
+
     #[test]
     fn snapshot_sharing_and_activity_are_consistent() {
         let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();

@@ -382,13 +382,22 @@ fn rejection_reasons(run: &SlamRun) -> std::collections::BTreeMap<String, usize>
 fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, usize, usize) {
     let mut frame_of_experience: std::collections::HashMap<(usize, usize), usize> = Default::default();
     let (mut links, mut rejected, mut replaced) = (Vec::new(), 0, 0);
+    // The experiences each link joins, to drop the links undone later.
+    let mut joins: Vec<(usize, usize)> = Vec::new();
     for (k, e) in run.estimates.iter().enumerate() {
         frame_of_experience.entry((0, e.experience_id)).or_insert(k);
         for event in &e.events {
             match *event {
-                SlamEvent::LoopClosureAccepted { to_exp, .. } => {
+                SlamEvent::LoopClosureAccepted { from_exp, to_exp, .. } => {
                     if let Some(&to_frame) = frame_of_experience.get(&(0, to_exp)) {
                         links.push(LoopLink { from_frame: k, to_frame, relative: Pose2::default() });
+                        joins.push((from_exp, to_exp));
+                    }
+                }
+                SlamEvent::LoopClosureUndone { from_exp, to_exp, .. } => {
+                    if let Some(i) = joins.iter().rposition(|&j| j == (from_exp, to_exp)) {
+                        links.remove(i);
+                        joins.remove(i);
                     }
                 }
                 SlamEvent::LoopClosureRejected { .. } => rejected += 1,

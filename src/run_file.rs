@@ -7,9 +7,7 @@ use anyhow::{bail, Context, Result};
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sim::scenario::Scenario;
 use echoslam_slam::frontend::{FrontEndConfig, RadarSpectrogramConfig, RawWaveformConfig, SonarCochleogramConfig};
-use echoslam_slam::loop_closure::LoopClosureConfig;
 use echoslam_slam::pipeline::SlamConfig;
-use echoslam_slam::views::{LocalViewConfig, MatcherConfig};
 use std::path::Path;
 
 /// A scenario and the SLAM runs to make on its dataset.
@@ -107,42 +105,10 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
             }
         };
         for (label, frontend) in frontends {
-            let (adaptive_threshold, sequence_length) = tuned_matching(&frontend);
-            runs.push((
-                format!("{sensor}-{label}"),
-                SlamConfig {
-                    frontend,
-                    views: LocalViewConfig { matcher: MatcherConfig::Euclidean { adaptive_threshold }, ..Default::default() },
-                    loop_closure: LoopClosureConfig { sequence_length, ..Default::default() },
-                    ..Default::default()
-                },
-            ));
+            runs.push((format!("{sensor}-{label}"), SlamConfig::for_frontend(frontend)));
         }
     }
     Ok(runs)
-}
-
-/// BatSLAM's adaptive threshold a_t and the loop-closure sequence length L per front-end, chosen on the
-/// bundled office run (2137 frames, 300 m, b = 0.25; mean error ÷ odometry's for a_t / L):
-/// spectrogram 0.5/5 → 0.94, 0.6/10 → 0.38, 0.7/10 → 0.50; raw waveform 0.35/5 → 0.91, 0.4/10 → 0.90;
-/// cochleogram 0.5/5 → 2.10, 0.2/5 → 0.62, 0.25/10 → 0.65. Spectrogram templates are distinctive but
-/// vary from pass to pass, so they need a looser threshold and a longer verified sequence; the sonar and
-/// raw-waveform templates alias more and need a tighter one. On the 600 m default (laps 2 + 2 reverse + 2
-/// closing, seed 1, final map, 100 relaxation passes per step of OpenRatSLAM's relaxation) these give 0.12 (spectrogram), 0.47 (raw waveform)
-/// and 0.35 (cochleogram); cochleogram 0.25/10 → 0.35, raw waveform with 64 unit-energy samples 0.4 →
-/// 0.96, Takeuchi's E_ij matcher with position hints (ε 0.05, 0.3 m²) on the raw waveform → 1.32.
-/// With the loop closure heading check (90°), seeds 1 / 2: cochleogram 0.2/5 → 0.39 / 0.65, 0.2/10 →
-/// 0.42 / —, 0.25/5 → 0.97 / —, 0.25/10 → 0.34 / 0.60; raw waveform to 10 m 0.4/5 → 0.34 / —, 0.4/10 →
-/// 0.34 / 0.56, 0.45/5 → 0.72 / —, 0.45/10 → 0.23 / 0.35, 0.5/10 → 2.38 / —; cochleogram 0.25/8 →
-/// 0.36 / 0.62, 0.25/15 → 0.29 / 0.58, 0.3/10 → 0.37 / 0.66, 0.3/15 → 0.42 / 0.79. At L 5 and 10 the
-/// sonar made wrong closures in the open-plan area (y 9.5 m, x 37–40 m), 3 m along the route from the
-/// right place; at L 15 its 8 closures of seed 1 are all correct.
-fn tuned_matching(frontend: &FrontEndConfig) -> (f64, usize) {
-    match frontend {
-        FrontEndConfig::RadarSpectrogram(_) => (0.6, 10),
-        FrontEndConfig::RawWaveform(_) => (0.45, 10),
-        FrontEndConfig::SonarCochleogram(_) => (0.25, 15),
-    }
 }
 
 #[cfg(test)]

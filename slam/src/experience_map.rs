@@ -165,6 +165,14 @@ pub struct Link {
     pub dt_s: f64,
     /// True for a loop closure link (it joins the current trajectory to an old one).
     pub loop_closure: bool,
+    /// False once the link was undone (later evidence contradicted it): it stays in the list, so link
+    /// indices keep their meaning, but constrains nothing and joins nothing.
+    #[serde(default = "link_is_active")]
+    pub active: bool,
+}
+
+fn link_is_active() -> bool {
+    true
 }
 
 /// Where one frame lies in the map: the experience the robot was at and the odometry since it arrived
@@ -229,6 +237,8 @@ struct RelaxScratch {
     headings: Vec<f64>,
     sin: Vec<f64>,
     cos: Vec<f64>,
+    /// Map links taken into `links` so far (undone ones are skipped).
+    taken: usize,
 }
 
 /// A link's end points and displacement, as relaxation reads it.
@@ -463,9 +473,33 @@ impl ExperienceMap {
             dyaw_rad: d.yaw_rad,
             dt_s: time_s - self.current_time_s,
             loop_closure,
+            active: true,
         });
         self.experiences[from].links_out.push(index);
         self.experiences[to].links_in.push(index);
+    }
+
+    /// Undoes link `index`: it no longer constrains the map nor joins its experiences (searches, the
+    /// solve and the passes skip it), and the map is relaxed again without it at the next step.
+    pub fn undo_link(&mut self, index: usize) {
+        let Some(link) = self.links.get_mut(index) else { return };
+        if !link.active {
+            return;
+        }
+        link.active = false;
+        let (from, to) = (link.from, link.to);
+        self.experiences[from].links_out.retain(|&l| l != index);
+        self.experiences[to].links_in.retain(|&l| l != index);
+        // Both relaxations take their links in again from the start.
+        self.tree_solver = TreeSolver::default();
+        self.relax_scratch = RelaxScratch::default();
+        self.needs_relaxation = true;
+    }
+
+    /// The loop closure links on the shortest path along links from `from` to `to` (see
+    /// [`path_length_between`](Self::path_length_between)), if one is at most `max_m` long.
+    pub fn loop_closures_between(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<usize>> {
+        self.shortest_path(from, to, max_m).map(|(_, path)| path.into_iter().filter(|&l| self.links[l].loop_closure).collect())
     }
 
     /// True when a link joins `a` and `b` in either direction.
@@ -526,6 +560,12 @@ impl ExperienceMap {
     /// odometric displacement) from `from` to `to`, if at most `max_m`: how far odometry alone carries the
     /// robot between two experiences, hence how much drift can separate them in the map. Dijkstra, bounded.
     pub fn path_length_between(&self, from: usize, to: usize, max_m: f64) -> Option<f64> {
+        self.shortest_path(from, to, max_m).map(|(length, _)| length)
+    }
+
+    /// Dijkstra from `from` to `to` over the links, each as long as its displacement, bounded by `max_m`:
+    /// the path's length in metres and its links (indices, from `to` back to `from`).
+    fn shortest_path(&self, from: usize, to: usize, max_m: f64) -> Option<(f64, Vec<usize>)> {
         use std::cmp::Reverse;
         use std::collections::{BinaryHeap, HashMap};
         let n = self.experiences.len();
@@ -533,16 +573,23 @@ impl ExperienceMap {
             return None;
         }
         // Distances as integer micrometres keep the heap's order total and deterministic.
-        let mut best: HashMap<usize, u64> = HashMap::new();
+        let mut best: HashMap<usize, (u64, Option<usize>)> = HashMap::new();
         let mut heap = BinaryHeap::new();
         let limit = (max_m.max(0.0) * 1e6).min(u64::MAX as f64 / 2.0) as u64;
-        best.insert(from, 0);
+        best.insert(from, (0, None));
         heap.push(Reverse((0u64, from)));
         while let Some(Reverse((d, node))) = heap.pop() {
             if node == to {
-                return Some(d as f64 * 1e-6);
+                let mut path = Vec::new();
+                let mut at = to;
+                while let Some(&(_, Some(l))) = best.get(&at) {
+                    path.push(l);
+                    let link = &self.links[l];
+                    at = if link.from == at { link.to } else { link.from };
+                }
+                return Some((d as f64 * 1e-6, path));
             }
-            if best.get(&node).is_some_and(|&b| d > b) {
+            if best.get(&node).is_some_and(|&(b, _)| d > b) {
                 continue;
             }
             let e = &self.experiences[node];
@@ -550,8 +597,8 @@ impl ExperienceMap {
                 let link = &self.links[l];
                 let other = if link.from == node { link.to } else { link.from };
                 let next = d + (link.dx_m.hypot(link.dy_m) * 1e6).round() as u64;
-                if next <= limit && best.get(&other).is_none_or(|&b| next < b) {
-                    best.insert(other, next);
+                if next <= limit && best.get(&other).is_none_or(|&(b, _)| next < b) {
+                    best.insert(other, (next, Some(l)));
                     heap.push(Reverse((next, other)));
                 }
             }
@@ -606,10 +653,12 @@ impl ExperienceMap {
         // The passes run on dense copies (positions 16 B, headings 8 B and links 32 B each, against 120 B
         // and 56 B in the map's own records), which keep a pass in cache. Links are only ever appended, so
         // the compact list grows with the map.
-        let RelaxScratch { xy, yaw, start_xy, start_yaw, done_yaw, links, chains, headings, sin, cos } =
+        let RelaxScratch { xy, yaw, start_xy, start_yaw, done_yaw, links, chains, headings, sin, cos, taken } =
             &mut self.relax_scratch;
         let known = links.len();
-        links.extend(self.links[known..].iter().map(|l| RelaxLink {
+        let map_links = &self.links[*taken..];
+        *taken = self.links.len();
+        links.extend(map_links.iter().filter(|l| l.active).map(|l| RelaxLink {
             from: l.from as u32,
             to: l.to as u32,
             dx_m: l.dx_m,
@@ -874,6 +923,38 @@ mod tests {
         assert_eq!(m.find_match(3, &packet(0.5, 1.5, 0.5)), Some(a));
         assert_eq!(m.find_match(3, &packet(3.0, 0.5, 35.5)), None);
         assert_eq!(m.find_match(4, &packet(29.5, 0.5, 35.5)), None);
+    }
+
+    #[test]
+    fn an_undone_loop_link_leaves_the_odometric_map_and_joins_nothing() {
+        for relaxation in [Relaxation::LeastSquares, Relaxation::Passes] {
+            let config = ExperienceMapConfig { relaxation, relaxation_iterations: 10_000, ..Default::default() };
+            let mut m = ExperienceMap::new(&config, grid()).unwrap();
+            // A 30 m corridor, then a wrong closure back onto its start from its far end.
+            for k in 0..31 {
+                m.create_experience(k, &packet(0.0, 0.0, 0.0), k as f64);
+                m.integrate_odometry(1.0, 0.0, 0.0);
+            }
+            let odometric: Vec<Pose2> = m.experiences().iter().map(|e| e.pose).collect();
+            assert!(m.travel_to(0, 31.0, true));
+            m.relax();
+            assert!(m.experiences()[30].pose.x_m < 29.0, "the closure pulled the far end in");
+            assert_eq!(m.path_length_between(30, 0, 100.0).map(|d| d.round()), Some(1.0));
+            let closure = m.links().iter().position(|l| l.loop_closure).unwrap();
+            assert_eq!(m.loop_closures_between(30, 0, 100.0), Some(vec![closure]));
+            m.undo_link(closure);
+            m.relax();
+            // The corridor is straight and 30 m long again, wherever the relaxation left it as a whole.
+            let first = m.experiences()[0].pose;
+            for (e, o) in m.experiences().iter().zip(&odometric) {
+                let r = relative(&first, &e.pose);
+                assert!((r.x_m - o.x_m).abs() < 1e-3 && r.y_m.abs() < 1e-3, "{relaxation:?}: {r:?} against {o:?}");
+            }
+            assert_eq!(m.path_length_between(30, 0, 100.0).map(|d| d.round()), Some(30.0));
+            assert_eq!(m.hops_between(30, 0, 5, Direction::Either), None);
+            assert!(!m.linked(30, 0));
+            assert!(!m.links()[closure].active);
+        }
     }
 
     /// Drives a square loop with odometry that turns 3 % too much; returns the map after closing the

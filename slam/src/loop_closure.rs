@@ -64,6 +64,10 @@ pub struct LoopClosureConfig {
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre.
     pub drift_heading_deg_per_m: f64,
+    /// A loop closure is undone once this many verified sequences, rejected by the drift bound, would
+    /// have been within it had that closure not been made (it lies on the shortest path that made the
+    /// bound tight); the sequence that tips the count then closes its loop. 0: never undo.
+    pub undo_after_contradictions: usize,
 }
 
 impl Default for LoopClosureConfig {
@@ -77,9 +81,10 @@ impl Default for LoopClosureConfig {
             max_gap_frames: 2,
             max_heading_difference_deg: 90.0,
             drift_tolerance_m: 1.0,
-            drift_tolerance_fraction: 0.1,
+            drift_tolerance_fraction: 0.03,
             drift_heading_tolerance_deg: 20.0,
             drift_heading_deg_per_m: 0.2,
+            undo_after_contradictions: 2,
         }
     }
 }
@@ -104,6 +109,9 @@ impl LoopClosureConfig {
         }
         if !(self.odometry_tolerance_fraction.is_finite() && self.odometry_tolerance_fraction >= 0.0) {
             return e("odometry_tolerance_fraction", "must be a number ≥ 0");
+        }
+        if self.undo_after_contradictions > 1000 {
+            return e("undo_after_contradictions", "must be ≤ 1000 sequences (0: never undo)");
         }
         if self.max_gap_frames > 1000 {
             return e("max_gap_frames", "must be ≤ 1000 frames");

@@ -210,8 +210,8 @@ impl TreeSolver {
         for index in self.known_links..links.len() {
             let link = &links[index];
             let (a, b) = (link.from, link.to);
-            if a == b {
-                continue; // a link from an experience to itself constrains nothing
+            if a == b || !link.active {
+                continue; // a link from an experience to itself, or an undone one, constrains nothing
             }
             if self.root[a] == self.root[b] {
                 self.push_loop(index, link);
@@ -328,7 +328,7 @@ impl TreeSolver {
             }
         }
         for (index, link) in links.iter().enumerate() {
-            if !in_tree_link[index] && link.from != link.to {
+            if !in_tree_link[index] && link.from != link.to && link.active {
                 self.push_loop(index, link);
             }
         }
@@ -578,7 +578,7 @@ mod tests {
         fn link(from: usize, to: usize, dx: f64, dyaw: f64, experiences: &mut [Experience], links: &mut Vec<Link>) {
             experiences[from].links_out.push(links.len());
             experiences[to].links_in.push(links.len());
-            links.push(Link { from, to, dx_m: dx, dy_m: 0.05, dyaw_rad: dyaw, dt_s: 1.0, loop_closure: false });
+            links.push(Link { from, to, dx_m: dx, dy_m: 0.05, dyaw_rad: dyaw, dt_s: 1.0, loop_closure: false, active: true });
         }
         for i in 0..9 {
             link(i, i + 1, 1.0, 0.02, &mut experiences, &mut links);

@@ -126,6 +126,9 @@ pub struct MapHypothesis {
     pub worst_ratings: u32,
     /// Aberration Δ (eq. 3) at the last ranking, metres.
     pub aberration_m: f64,
+    /// Per loop closure link: how many rejected sequences it has contradicted so far.
+    #[serde(default)]
+    contradictions: std::collections::BTreeMap<usize, usize>,
 }
 
 impl MapHypothesis {
@@ -144,6 +147,7 @@ impl MapHypothesis {
             draws: 0,
             worst_ratings: 0,
             aberration_m: 0.0,
+            contradictions: Default::default(),
         })
     }
 
@@ -203,7 +207,8 @@ impl MapHypothesis {
                 self.report_rejection(index, verdict.rejected, events);
                 if let Some(sequence) = verdict.accepted {
                     let from = current.unwrap_or(m);
-                    if !self.verifier.within_drift(&self.map, m) {
+                    let within = self.verifier.within_drift(&self.map, m) || self.undo_contradicted(index, m, events);
+                    if !within {
                         events.push(SlamEvent::LoopClosureRejected {
                             map: index,
                             from_exp: from,
@@ -239,6 +244,41 @@ impl MapHypothesis {
         }
         self.map.relax();
         self.map.record_frame();
+    }
+
+    /// A verified sequence towards `m` asks more than the drift bound allows. If the loop closures
+    /// that shorten the path from the robot to `m` are to blame, one of them is wrong: the newest one
+    /// whose removal would bring the sequence within the bound gains a contradiction, and once it has
+    /// `undo_after_contradictions` it is undone. Returns true when the sequence is now within the bound.
+    fn undo_contradicted(&mut self, index: usize, m: usize, events: &mut Vec<SlamEvent>) -> bool {
+        let needed = self.verifier.config().undo_after_contradictions;
+        let Some(current) = self.map.current() else { return false };
+        if needed == 0 {
+            return false;
+        }
+        let mut suspects = self.map.loop_closures_between(current, m, f64::INFINITY).unwrap_or_default();
+        suspects.sort_unstable_by(|a, b| b.cmp(a));
+        for link in suspects {
+            let mut without = self.map.clone();
+            without.undo_link(link);
+            without.relax();
+            if !self.verifier.within_drift(&without, m) {
+                continue;
+            }
+            let count = self.contradictions.entry(link).or_insert(0);
+            *count += 1;
+            if *count < needed {
+                return false;
+            }
+            let contradictions = *count;
+            self.contradictions.remove(&link);
+            let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
+            self.map.undo_link(link);
+            self.map.relax();
+            events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions });
+            return self.verifier.within_drift(&self.map, m);
+        }
+        false
     }
 
     fn report_rejection(

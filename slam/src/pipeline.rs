@@ -38,6 +38,21 @@ pub struct SlamConfig {
 }
 
 impl SlamConfig {
+    /// The defaults for `frontend`.
+    pub fn for_frontend(frontend: FrontEndConfig) -> SlamConfig {
+        SlamConfig { frontend, ..Default::default() }
+    }
+
+    /// The local view parameters with every unset value taken from the front-end (the Euclidean
+    /// matcher's a_t).
+    pub fn resolved_views(&self) -> LocalViewConfig {
+        let mut views = self.views.clone();
+        if let crate::views::MatcherConfig::Euclidean { adaptive_threshold: a @ None } = &mut views.matcher {
+            *a = Some(self.frontend.default_adaptive_threshold());
+        }
+        views
+    }
+
     /// Checks the parameters that do not depend on the dataset; errors name the field path, e.g.
     /// `pose_cells.dim_xy`. The local view parameters are checked when the matcher is built.
     pub fn validate(&self) -> Result<(), SlamError> {
@@ -63,6 +78,9 @@ pub enum SlamEvent {
     /// Map `map` dropped a candidate loop closure towards `to_exp` after `sequence_length`
     /// recognitions, for `reason`.
     LoopClosureRejected { map: usize, from_exp: usize, to_exp: usize, sequence_length: usize, reason: RejectionReason },
+    /// Map `map` undid its loop closure link from `from_exp` to `to_exp`: verified sequences that the
+    /// drift bound rejected became consistent without it, `contradictions` times.
+    LoopClosureUndone { map: usize, from_exp: usize, to_exp: usize, contradictions: usize },
     /// Multi-hypothesis maps: map `replaced` was rated worst often enough and became a copy of `by`.
     MapReplaced { replaced: usize, by: usize },
 }
@@ -177,7 +195,7 @@ impl Slam {
     }
 
     fn build(config: &SlamConfig, header: Option<DatasetHeader>) -> Result<Slam, SlamError> {
-        let views = LocalViews::new(&config.views)?;
+        let views = LocalViews::new(&config.resolved_views())?;
         let pose_cells = PoseCellNetwork::new(&config.pose_cells)?;
         let grid = PoseCellGrid { dim_xy: config.pose_cells.dim_xy, dim_theta: config.pose_cells.dim_theta };
         let maps = ExperienceMaps::new(&config.experience_map, &config.loop_closure, &config.multi_em, grid)?;
@@ -301,8 +319,8 @@ impl Slam {
         let map = self.maps.best();
         MapSnapshot {
             nodes: map.experiences().iter().enumerate().map(|(id, e)| (id, e.pose, e.view_id, e.time_s)).collect(),
-            edges: map.links().iter().map(|l| (l.from, l.to)).collect(),
-            loop_closures: map.links().iter().filter(|l| l.loop_closure).map(|l| (l.from, l.to)).collect(),
+            edges: map.links().iter().filter(|l| l.active).map(|l| (l.from, l.to)).collect(),
+            loop_closures: map.links().iter().filter(|l| l.active && l.loop_closure).map(|l| (l.from, l.to)).collect(),
         }
     }
 

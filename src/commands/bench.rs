@@ -362,7 +362,7 @@ pub fn markdown(split: Split, seeds: &[u64], runs: &[BenchRun], summary: &[Bench
             100.0 * r.success_rate
         );
     }
-    let _ = writeln!(s, "\n![final map ÷ odometry](ratio.png)\n\nEvery run: `runs.json`; per world and seed: `runs/*/metrics.json`.");
+    let _ = writeln!(s, "\n![final map ÷ odometry](ratio.png)\n\nEvery run: `runs.json`; per world and seed: `runs/*/` (metrics.json, TUM trajectories, maps, events).");
     s
 }
 
@@ -400,13 +400,16 @@ fn bench_one(out: &Path, world: &BenchWorld, seed: u64, overrides: Option<&toml:
         .collect::<Result<_>>()?;
     let runs = crate::commands::run::run_all_slam(&configs, &dataset).with_context(|| format!("bench run {id}"))?;
     let metrics = evaluation::evaluate(&dataset, &runs).with_context(|| format!("bench run {id}"))?;
-    drop(dataset);
     let run_dir = out.join("runs").join(&id);
     output::create_dir(&run_dir)?;
     output::write_json(&run_dir.join("metrics.json"), &metrics)?;
+    output::write_tum(&run_dir.join("ground_truth.tum"), &evaluation::ground_truth(&dataset)?)?;
+    output::write_tum(&run_dir.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
     for run in &runs {
+        output::write_slam_run(&run_dir, run)?;
         output::write_tum(&run_dir.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;
     }
+    drop(dataset);
     if drop_dataset {
         std::fs::remove_dir_all(&dataset_dir).with_context(|| format!("removing {}", dataset_dir.display()))?;
         let _ = std::fs::remove_file(&marker);

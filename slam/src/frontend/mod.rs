@@ -64,6 +64,18 @@ impl FrontEndConfig {
         }
     }
 
+    /// BatSLAM's adaptive threshold a_t (`views.matcher.adaptive_threshold`) for this front-end's
+    /// templates, when a config leaves it unset. Chosen on the training floors of `echoslam bench slam
+    /// --split train` (BENCHMARKS.md, "SLAM benchmark"): spectrograms vary from pass to pass and need a
+    /// looser threshold than the cochleogram, whose templates alias more.
+    pub fn default_adaptive_threshold(&self) -> f64 {
+        match self {
+            FrontEndConfig::RadarSpectrogram(_) => 0.6,
+            FrontEndConfig::RawWaveform(_) => 0.45,
+            FrontEndConfig::SonarCochleogram(_) => 0.25,
+        }
+    }
+
     /// Name of the sensor (in the dataset header) this front-end reads.
     pub fn sensor(&self) -> &str {
         match self {

@@ -27,9 +27,11 @@ pub enum MatcherConfig {
     /// the second view matches only if it is identical to the first; in general a view matches when it
     /// is markedly closer (factor a_t) to its nearest template than the RMS distance to all of them.
     Euclidean {
-        /// Scale a_t of the adaptive threshold τ = a_t · RMS of all distances (BatSLAM: 0.5).
-        #[serde(default = "default_adaptive_threshold")]
-        adaptive_threshold: f64,
+        /// Scale a_t of the adaptive threshold τ = a_t · RMS of all distances (BatSLAM: 0.5). Unset: the
+        /// front-end's own ([`crate::frontend::FrontEndConfig::default_adaptive_threshold`]; BatSLAM's 0.5
+        /// where no front-end is known).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        adaptive_threshold: Option<f64>,
     },
     /// Takeuchi et al. `distance` is E_ij (dimensionless; 0 for identical templates, ≈ 2 for unrelated
     /// ones of equal energy).
@@ -69,9 +71,8 @@ pub enum MatcherConfig {
     },
 }
 
-fn default_adaptive_threshold() -> f64 {
-    0.5
-}
+/// BatSLAM's a_t, for templates of no known front-end.
+pub const BATSLAM_ADAPTIVE_THRESHOLD: f64 = 0.5;
 fn default_epsilon() -> f64 {
     0.05
 }
@@ -90,9 +91,7 @@ fn default_max_shift() -> usize {
 
 impl Default for MatcherConfig {
     fn default() -> Self {
-        MatcherConfig::Euclidean {
-            adaptive_threshold: default_adaptive_threshold(),
-        }
+        MatcherConfig::Euclidean { adaptive_threshold: None }
     }
 }
 
@@ -141,7 +140,7 @@ impl LocalViewConfig {
         let positive = |v: f64| v.is_finite() && v > 0.0;
         match self.matcher {
             MatcherConfig::Euclidean { adaptive_threshold } => {
-                if !positive(adaptive_threshold) {
+                if adaptive_threshold.is_some_and(|a| !positive(a)) {
                     return bad("adaptive_threshold", "must be a finite number > 0");
                 }
             }
@@ -336,7 +335,7 @@ impl LocalViews {
             MatcherConfig::Euclidean { adaptive_threshold } => {
                 // BatSLAM eq. 13: τ = a_t · √(Σ d_i² / n_VT).
                 let n = self.store.len() as f64;
-                let tau = adaptive_threshold
+                let tau = adaptive_threshold.unwrap_or(BATSLAM_ADAPTIVE_THRESHOLD)
                     * (self.store.sum_sq_distances(&query[..dim], query_norm_sq) / n).sqrt();
                 let tau_sq = tau * tau;
                 let ratio_sq = self.config.candidate_ratio.powi(2);

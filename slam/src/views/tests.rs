@@ -215,7 +215,7 @@ fn bad_templates_are_errors() {
     assert!(err.to_string().starts_with("views.template"), "{err}");
     let bad = LocalViewConfig {
         matcher: MatcherConfig::Euclidean {
-            adaptive_threshold: -1.0,
+            adaptive_threshold: Some(-1.0),
         },
         ..Default::default()
     };

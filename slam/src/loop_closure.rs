@@ -32,7 +32,10 @@ use crate::experience_map::{compose, relative, wrap_angle_rad, Direction, Experi
 #[serde(deny_unknown_fields, default)]
 pub struct LoopClosureConfig {
     /// Consistent recognitions L needed before a loop closure is accepted (1 = accept at once, as plain
-    /// RatSLAM does).
+    /// RatSLAM does). On the training floors L 5 and 10 left as many runs worse than odometry (8 of 36)
+    /// and with a wrong link (5 / 6), L 5 the lower median ratio (0.69 / 0.91); on the office's 102 m
+    /// loops L 5 let wrong closures through (final map ÷ odometry 0.53 / 0.61 / 0.37 against 0.12 / 0.24 /
+    /// 0.18 at L 10), hence 10.
     pub sequence_length: usize,
     /// Experiences reachable from the current one within this many links (either direction) are
     /// local: travelling to them is ordinary motion, not a loop closure.
@@ -57,7 +60,9 @@ pub struct LoopClosureConfig {
     /// the map's links from the robot to that experience, in metres. An alias in another corridor asks
     /// a correction far beyond the drift of the path that joins them.
     pub drift_tolerance_m: f64,
-    /// Part of the drift bound proportional to that path length (dimensionless).
+    /// Part of the drift bound proportional to that path length (dimensionless). On the training floors
+    /// (BatSLAM 2.0's drift at b = 0.25): 0.03 left 7 of 36 runs worse than odometry and 3 with a wrong
+    /// link, 0.05 9 and 4, 0.1 16 and 14. Raise it for odometry that drifts more.
     pub drift_tolerance_fraction: f64,
     /// The heading correction bound: `drift_heading_tolerance_deg` + `drift_heading_deg_per_m` × the
     /// path length, in degrees (never above `max_heading_difference_deg`).
@@ -73,7 +78,7 @@ pub struct LoopClosureConfig {
 impl Default for LoopClosureConfig {
     fn default() -> Self {
         Self {
-            sequence_length: 5,
+            sequence_length: 10,
             local_hops: 10,
             max_hops_between_matches: 4,
             odometry_tolerance_m: 0.5,

@@ -160,7 +160,7 @@ fn slam_runs_sharing_a_front_end_equal_their_runs_alone() {
     let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
     assert!(o.status.success(), "simulate failed: {}", stderr(&o));
     std::fs::write(dir.path().join("a.toml"), "").unwrap();
-    std::fs::write(dir.path().join("b.toml"), "[experience_map]\nmatch_threshold_cells = 1.0\ncorrection = 0.3\n").unwrap();
+    std::fs::write(dir.path().join("b.toml"), "[experience_map]\nlocal_match_tolerance_m = inf\nlocal_match_tolerance_deg = inf\n[views.matcher]\nkind = \"Euclidean\"\nadaptive_threshold = 2.0\n").unwrap();
     let o = echoslam(&["slam", "dataset", "--config", "a.toml", "--config", "b.toml", "--out", "both"], dir.path());
     assert!(o.status.success(), "slam failed: {}", stderr(&o));
     for name in ["a", "b"] {

@@ -69,6 +69,10 @@ pub struct LoopClosureConfig {
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre.
     pub drift_heading_deg_per_m: f64,
+    /// The bound learns the odometry's drift: each accepted closure measures a drift rate (its correction
+    /// beyond the absolute tolerances over the path), and the rates in use are the larger of the
+    /// configured ones and this factor × the median over the latest nine closures. 0: fixed rates.
+    pub drift_learning_factor: f64,
     /// A loop closure is undone once this many verified sequences, rejected by the drift bound, would
     /// have been within it had that closure not been made (it lies on the shortest path that made the
     /// bound tight); the sequence that tips the count then closes its loop. 0: never undo.
@@ -89,6 +93,7 @@ impl Default for LoopClosureConfig {
             drift_tolerance_fraction: 0.03,
             drift_heading_tolerance_deg: 20.0,
             drift_heading_deg_per_m: 0.2,
+            drift_learning_factor: 2.0,
             undo_after_contradictions: 2,
         }
     }
@@ -129,6 +134,7 @@ impl LoopClosureConfig {
             ("drift_tolerance_fraction", self.drift_tolerance_fraction),
             ("drift_heading_tolerance_deg", self.drift_heading_tolerance_deg),
             ("drift_heading_deg_per_m", self.drift_heading_deg_per_m),
+            ("drift_learning_factor", self.drift_learning_factor),
         ] {
             if !(v >= 0.0) {
                 return e(field, "must be a number ≥ 0 (inf: no drift bound)");
@@ -177,7 +183,14 @@ pub struct LoopClosureVerifier {
     odometry_since_last: Pose2,
     /// Frames since the last recognition.
     gap_frames: usize,
+    /// Drift rates that the accepted closures measured: position (m per m of path beyond the absolute
+    /// tolerance) and heading (degrees per m), oldest first.
+    #[serde(default)]
+    measured_drift: Vec<[f64; 2]>,
 }
+
+/// How many of the latest accepted closures the learnt drift rate takes its median over.
+const DRIFT_SAMPLES: usize = 9;
 
 impl LoopClosureVerifier {
     /// A safeguard with nothing pending.
@@ -189,6 +202,7 @@ impl LoopClosureVerifier {
             direction: None,
             odometry_since_last: Pose2::default(),
             gap_frames: 0,
+            measured_drift: Vec::new(),
         })
     }
 
@@ -295,10 +309,11 @@ impl LoopClosureVerifier {
         if heading_deg > c.max_heading_difference_deg {
             return false;
         }
+        let [fraction, heading_per_m] = self.drift_rates();
         // The path length that would allow this correction, then whether the map joins the two sooner.
         let needed = |excess: f64, per_m: f64| if excess <= 0.0 { 0.0 } else if per_m > 0.0 { excess / per_m } else { f64::INFINITY };
-        let needed_m = needed(position_m - c.drift_tolerance_m, c.drift_tolerance_fraction)
-            .max(needed(heading_deg - c.drift_heading_tolerance_deg, c.drift_heading_deg_per_m));
+        let needed_m = needed(position_m - c.drift_tolerance_m, fraction)
+            .max(needed(heading_deg - c.drift_heading_tolerance_deg, heading_per_m));
         if needed_m == 0.0 {
             return true;
         }
@@ -311,6 +326,43 @@ impl LoopClosureVerifier {
         match map.path_length_between(current, m, (needed_m - since_m).max(0.0)) {
             Some(path_m) => path_m + since_m >= needed_m,
             None => true,
+        }
+    }
+
+    /// The drift bound's rates in use: the configured ones, or `drift_learning_factor` × the median of
+    /// what the latest accepted closures measured where that is larger (position fraction, degrees per m).
+    pub fn drift_rates(&self) -> [f64; 2] {
+        let c = &self.config;
+        let configured = [c.drift_tolerance_fraction, c.drift_heading_deg_per_m];
+        if c.drift_learning_factor <= 0.0 || self.measured_drift.is_empty() {
+            return configured;
+        }
+        let mut out = configured;
+        for (k, rate) in out.iter_mut().enumerate() {
+            let mut samples: Vec<f64> = self.measured_drift.iter().map(|d| d[k]).collect();
+            samples.sort_by(f64::total_cmp);
+            let median = samples[samples.len() / 2];
+            *rate = rate.max(c.drift_learning_factor * median);
+        }
+        out
+    }
+
+    /// Records the drift that closing the loop at `m` measures (call before the map takes the closure):
+    /// its correction beyond the absolute tolerances over the path that joins robot and `m`.
+    pub fn learn_drift(&mut self, map: &ExperienceMap, m: usize) {
+        let c = &self.config;
+        let Some(current) = map.current() else { return };
+        let offset = map.offset_to(m);
+        let since = map.odometry_since_current();
+        let Some(path_m) = map.path_length_between(current, m, 1e5).map(|p| p + since.x_m.hypot(since.y_m)) else { return };
+        if !(path_m > 0.0) {
+            return;
+        }
+        let position = (offset.x_m.hypot(offset.y_m) - c.drift_tolerance_m).max(0.0) / path_m;
+        let heading = (offset.yaw_rad.abs().to_degrees() - c.drift_heading_tolerance_deg).max(0.0) / path_m;
+        self.measured_drift.push([position, heading]);
+        if self.measured_drift.len() > DRIFT_SAMPLES {
+            self.measured_drift.remove(0);
         }
     }
 
@@ -456,6 +508,29 @@ mod tests {
         assert!(LoopClosureVerifier::new(&off).unwrap().within_drift(&map, 2));
         let bad = LoopClosureConfig { drift_tolerance_fraction: f64::NAN, ..config(3) };
         assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("loop_closure.drift_tolerance_fraction"));
+    }
+
+    #[test]
+    fn the_drift_bound_learns_the_drift_that_accepted_closures_measure() {
+        // As above: 2 asks 9.5 m after 9.5 m of path, beyond 1 m + 10 %.
+        let map = old_corridor();
+        let bound = LoopClosureConfig { drift_tolerance_m: 1.0, drift_tolerance_fraction: 0.1, ..config(3) };
+        let mut v = LoopClosureVerifier::new(&bound).unwrap();
+        assert_eq!(v.drift_rates(), [0.1, bound.drift_heading_deg_per_m]);
+        assert!(!v.within_drift(&map, 2));
+        // A closure at 20 measures (5 m − 1 m) / 5 m = 0.8 m of drift per metre; twice that allows 2.
+        v.learn_drift(&map, 20);
+        assert!((v.drift_rates()[0] - 1.6).abs() < 1e-6, "{:?}", v.drift_rates());
+        assert!(v.within_drift(&map, 2));
+        // A closure within the absolute tolerance measures no drift: the median of (0, 0.8, 0) is 0.
+        v.learn_drift(&map, 37);
+        v.learn_drift(&map, 38);
+        assert_eq!(v.drift_rates()[0], 0.1);
+        // With learning off the configured rates hold whatever the closures measured.
+        let mut fixed = LoopClosureVerifier::new(&LoopClosureConfig { drift_learning_factor: 0.0, ..bound }).unwrap();
+        fixed.learn_drift(&map, 20);
+        assert_eq!(fixed.drift_rates()[0], 0.1);
+        assert!(!fixed.within_drift(&map, 2));
     }
 
     #[test]

@@ -169,10 +169,19 @@ pub struct Link {
     /// indices keep their meaning, but constrains nothing and joins nothing.
     #[serde(default = "link_is_active")]
     pub active: bool,
+    /// Uncertainty of the link in the least-squares solve, as a variance relative to one odometry link
+    /// between successive experiences (1; dimensionless): a loop closure whose relative pose is well
+    /// known takes less, so the map bends to it. OpenRatSLAM's passes weigh every link alike.
+    #[serde(default = "unit_variance")]
+    pub variance: f64,
 }
 
 fn link_is_active() -> bool {
     true
+}
+
+fn unit_variance() -> f64 {
+    1.0
 }
 
 /// Where one frame lies in the map: the experience the robot was at and the odometry since it arrived
@@ -456,6 +465,24 @@ impl ExperienceMap {
         added
     }
 
+    /// Closes a loop at experience `id` with a measured relative pose: the robot stands at `offset` in
+    /// `id`'s frame (metres, radians), known to within `variance` (relative to one odometry link; > 0).
+    /// The link from the current experience carries the odometry since composed with the inverse of
+    /// `offset`, and the robot stays at `offset` from `id`. Returns false (and changes nothing) when the
+    /// two are already linked, or there is no current experience, or `variance` is not positive.
+    pub fn close_loop(&mut self, id: usize, time_s: f64, offset: Pose2, variance: f64) -> bool {
+        let Some(from) = self.current else { return false };
+        if from == id || self.linked(from, id) || !(variance > 0.0 && variance.is_finite()) {
+            return false;
+        }
+        let displacement = compose(&self.odometry_since, &relative(&offset, &Pose2::default()));
+        self.push_link_with(from, id, time_s, true, displacement, variance);
+        self.needs_relaxation = true;
+        self.arrive(id, time_s);
+        self.odometry_since = offset;
+        true
+    }
+
     fn arrive(&mut self, id: usize, time_s: f64) {
         self.current = Some(id);
         self.odometry_since = Pose2::default();
@@ -463,7 +490,10 @@ impl ExperienceMap {
     }
 
     fn push_link(&mut self, from: usize, to: usize, time_s: f64, loop_closure: bool) {
-        let d = self.odometry_since;
+        self.push_link_with(from, to, time_s, loop_closure, self.odometry_since, 1.0);
+    }
+
+    fn push_link_with(&mut self, from: usize, to: usize, time_s: f64, loop_closure: bool, d: Pose2, variance: f64) {
         let index = self.links.len();
         self.links.push(Link {
             from,
@@ -474,6 +504,7 @@ impl ExperienceMap {
             dt_s: time_s - self.current_time_s,
             loop_closure,
             active: true,
+            variance,
         });
         self.experiences[from].links_out.push(index);
         self.experiences[to].links_in.push(index);
@@ -923,6 +954,31 @@ mod tests {
         assert_eq!(m.find_match(3, &packet(0.5, 1.5, 0.5)), Some(a));
         assert_eq!(m.find_match(3, &packet(3.0, 0.5, 35.5)), None);
         assert_eq!(m.find_match(4, &packet(29.5, 0.5, 35.5)), None);
+    }
+
+    #[test]
+    fn a_closure_with_a_known_offset_is_solved_to_that_offset() {
+        // A 10 × 10 m square at 0.5 m per experience, odometry turning 2 % too far; the robot ends
+        // 0.4 m ahead, 0.3 m to the left of the first experience and turned 0.2 rad, as measured.
+        let offset = Pose2 { x_m: 0.4, y_m: 0.3, yaw_rad: 0.2 };
+        for (variance, tolerance) in [(1e-6, 1e-3), (1.0, 0.05)] {
+            let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+            for k in 0..80 {
+                m.create_experience(k, &packet(0.0, 0.0, 0.0), k as f64);
+                let turn = if k % 20 == 19 { std::f64::consts::FRAC_PI_2 * 1.02 } else { 0.0 };
+                m.integrate_odometry(0.5, 0.0, turn);
+            }
+            m.integrate_odometry(offset.x_m, offset.y_m, offset.yaw_rad);
+            assert!(!m.close_loop(0, 80.0, offset, 0.0), "a variance must be positive");
+            assert!(m.close_loop(0, 80.0, offset, variance));
+            m.relax();
+            let solved = relative(&m.experiences()[0].pose, &m.pose());
+            let error = (solved.x_m - offset.x_m).hypot(solved.y_m - offset.y_m).max((solved.yaw_rad - offset.yaw_rad).abs());
+            assert!(error < tolerance, "variance {variance}: solved {solved:?}, measured {offset:?}");
+            // The link itself carries the odometry and the offset: the map is consistent there.
+            let link = m.links().iter().find(|l| l.loop_closure).unwrap();
+            assert_eq!(link.variance, variance);
+        }
     }
 
     #[test]

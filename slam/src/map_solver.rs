@@ -11,7 +11,9 @@
 //! The graph an online map builds is a tree (each new experience hangs off the current one by its
 //! odometry) plus the k links that closed loops. Let v_e be how far tree link e departs from its own
 //! odometry. A loop link sees its residual ρ (with every tree link exact) plus the sum of v along the
-//! tree path between its ends, P v. The minimum of |v|² + |ρ + P v|² is v = −Pᵀ (I + P Pᵀ)⁻¹ ρ, where
+//! tree path between its ends, P v. The minimum of |v|² + (ρ + P v)ᵀ Σ⁻¹ (ρ + P v), Σ the loop links' variances
+//! relative to a tree link's (1 unless a closure was measured better, [`Link::variance`]), is
+//! v = −Pᵀ (Σ + P Pᵀ)⁻¹ ρ, where
 //! (P Pᵀ)_ij counts the tree links the paths of loop links i and j share, signed by direction. That
 //! k × k matrix grows by one row per closure, and so does its Cholesky factor (O(k²)); the rest is a
 //! few sweeps over the tree (O(N)). The least-squares poses are fixed up to a turn and a shift of the
@@ -24,7 +26,7 @@ use crate::experience_map::{Experience, Link};
 
 const NONE: u32 = u32::MAX;
 
-/// The spanning tree, the loop links and the factor of I + P Pᵀ, kept between solves: links are only
+/// The spanning tree, the loop links and the factor of Σ + P Pᵀ, kept between solves: links are only
 /// ever appended, so each solve adds what is new.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct TreeSolver {
@@ -45,7 +47,7 @@ pub(crate) struct TreeSolver {
     tree_yaw: Vec<f64>,
     /// Links that are not in the tree (loop links), in link order.
     loops: Vec<LoopLink>,
-    /// Cholesky factor L of I + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries.
+    /// Cholesky factor L of Σ + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries.
     factor: Vec<f64>,
     /// Scratch, one entry per experience: subtree sums, then values integrated down the tree.
     along: Vec<f64>,
@@ -189,7 +191,7 @@ impl TreeSolver {
         moved
     }
 
-    /// Number of links that close loops of the tree (the size of I + P Pᵀ).
+    /// Number of links that close loops of the tree (the size of Σ + P Pᵀ).
     #[cfg(test)]
     pub(crate) fn loop_count(&self) -> usize {
         self.loops.len()
@@ -245,7 +247,7 @@ impl TreeSolver {
         self.order.push(child as u32);
     }
 
-    /// Adds a loop link: its row of I + P Pᵀ from its tree path, then the factor's new row.
+    /// Adds a loop link: its row of Σ + P Pᵀ from its tree path, then the factor's new row.
     fn push_loop(&mut self, index: usize, link: &Link) {
         let (a, b) = (link.from, link.to);
         // P's row for this link: +1 on the tree links from the common ancestor down to `b`, −1 down to
@@ -263,10 +265,11 @@ impl TreeSolver {
         let phi = &self.along;
         let overlap = |from: u32, to: u32| phi[to as usize] - phi[from as usize];
         let mut row: Vec<f64> = self.loops.iter().map(|l| overlap(l.from, l.to)).collect();
-        let diagonal = 1.0 + overlap(a as u32, b as u32);
+        let variance = if link.variance > 0.0 { link.variance } else { 1.0 };
+        let diagonal = variance + overlap(a as u32, b as u32);
         let yaw_residual_rad = wrap_angle_rad(self.tree_yaw[b] - self.tree_yaw[a] - link.dyaw_rad);
         self.loops.push(LoopLink { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad });
-        // Forward substitution L y = row; then the diagonal entry √(m_kk − |y|²) (≥ 1: I + P Pᵀ ≥ I).
+        // Forward substitution L y = row; then the diagonal entry √(m_kk − |y|²) (≥ √σ²: Σ + P Pᵀ ≥ Σ).
         let k = row.len();
         for i in 0..k {
             let start = i * (i + 1) / 2;
@@ -276,7 +279,7 @@ impl TreeSolver {
         }
         let squares: f64 = row.iter().map(|y| y * y).sum();
         self.factor.extend_from_slice(&row);
-        self.factor.push((diagonal - squares).max(1.0).sqrt());
+        self.factor.push((diagonal - squares).max(variance).sqrt());
     }
 
     /// Replaces `along` (and `along_y` with `both`) on every experience by the sum over its subtree
@@ -578,7 +581,7 @@ mod tests {
         fn link(from: usize, to: usize, dx: f64, dyaw: f64, experiences: &mut [Experience], links: &mut Vec<Link>) {
             experiences[from].links_out.push(links.len());
             experiences[to].links_in.push(links.len());
-            links.push(Link { from, to, dx_m: dx, dy_m: 0.05, dyaw_rad: dyaw, dt_s: 1.0, loop_closure: false, active: true });
+            links.push(Link { from, to, dx_m: dx, dy_m: 0.05, dyaw_rad: dyaw, dt_s: 1.0, loop_closure: false, active: true, variance: 1.0 });
         }
         for i in 0..9 {
             link(i, i + 1, 1.0, 0.02, &mut experiences, &mut links);

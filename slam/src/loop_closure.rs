@@ -65,9 +65,7 @@ pub struct LoopClosureConfig {
     /// link, 0.05 9 and 4, 0.1 16 and 14. Raise it for odometry that drifts more.
     pub drift_tolerance_fraction: f64,
     /// The heading correction bound: `drift_heading_tolerance_deg` + `drift_heading_deg_per_m` × the
-    /// path length, in degrees (never above `max_heading_difference_deg`). On the training floors, runs
-    /// that succeed (no worse than odometry, no wrong link) of 36: 20° + 0.2°/m 24, 15° + 0.1°/m 27,
-    /// 15° + 0.05°/m 26, 10° + 0.1°/m 25.
+    /// path length, in degrees (never above `max_heading_difference_deg`).
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre.
     pub drift_heading_deg_per_m: f64,
@@ -93,8 +91,8 @@ impl Default for LoopClosureConfig {
             max_heading_difference_deg: 90.0,
             drift_tolerance_m: 1.0,
             drift_tolerance_fraction: 0.03,
-            drift_heading_tolerance_deg: 15.0,
-            drift_heading_deg_per_m: 0.1,
+            drift_heading_tolerance_deg: 20.0,
+            drift_heading_deg_per_m: 0.2,
             drift_learning_factor: 2.0,
             undo_after_contradictions: 2,
         }

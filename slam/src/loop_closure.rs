@@ -65,7 +65,10 @@ pub struct LoopClosureConfig {
     /// link, 0.05 9 and 4, 0.1 16 and 14. Raise it for odometry that drifts more.
     pub drift_tolerance_fraction: f64,
     /// The heading correction bound: `drift_heading_tolerance_deg` + `drift_heading_deg_per_m` × the
-    /// path length, in degrees (never above `max_heading_difference_deg`).
+    /// path length, in degrees (never above `max_heading_difference_deg`). On the training floors a
+    /// tighter 15° + 0.1°/m let more runs succeed (27 of 36 against 24), but on the office's 102 m
+    /// loops, whose heading drifts 20–40° per lap, it rejected the default run's closures (final map ÷
+    /// odometry 0.78 / 0.35 / 0.48 against 0.12 / 0.23 / 0.18).
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre.
     pub drift_heading_deg_per_m: f64,

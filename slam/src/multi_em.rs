@@ -457,7 +457,7 @@ mod tests {
     /// The safeguard without its drift bound: the aliased corridor's false closure then completes, so
     /// that the tests can follow what the maps make of it.
     fn without_drift_bound() -> LoopClosureConfig {
-        LoopClosureConfig { drift_tolerance_m: f64::INFINITY, ..Default::default() }
+        LoopClosureConfig { drift_tolerance_m: f64::INFINITY, drift_heading_tolerance_deg: f64::INFINITY, ..Default::default() }
     }
 
     /// A straight corridor at 0.1 m per 0.1 s frame; frames 60..70 see views 5..15 again with the

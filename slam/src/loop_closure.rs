@@ -52,8 +52,9 @@ pub struct LoopClosureConfig {
     pub max_gap_frames: usize,
     /// Largest difference, in degrees, between a matched experience's heading in the map and the
     /// robot's current heading estimate (180 = no heading check). It must exceed the heading drift
-    /// accumulated between closures. On the training floors 60 against 90: 25 of 36 runs succeed
-    /// against 24, median final map ÷ odometry 0.91 against 0.94 (perpendicular corridors alias at 90°).
+    /// accumulated between closures. On the training floors 60 against 90 let one run more of 36
+    /// succeed, but on the office, whose heading drifts further, it rejected true closures (antenna sweep
+    /// over three seeds: x2-radar spectrogram 0.54 against 0.28 of odometry's error).
     pub max_heading_difference_deg: f64,
     /// A complete sequence closes the loop only if the correction it asks of the map (how far the map
     /// places the robot from the matched experience) is no more than odometry can have drifted between
@@ -92,7 +93,7 @@ impl Default for LoopClosureConfig {
             odometry_tolerance_m: 0.5,
             odometry_tolerance_fraction: 0.2,
             max_gap_frames: 2,
-            max_heading_difference_deg: 60.0,
+            max_heading_difference_deg: 90.0,
             drift_tolerance_m: 1.0,
             drift_tolerance_fraction: 0.03,
             drift_heading_tolerance_deg: 20.0,

@@ -315,7 +315,7 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
         let online_ratio = ratio_of(&online);
         let recognitions = recognitions(run);
         let place = eval::place_recognition(&recognitions, &truth_poses, &times, &PlaceRecognitionConfig::default())?;
-        let (links, rejected, replaced) = loop_links(run);
+        let (links, rejected_by_reason, replaced) = loop_links(run);
         let loops = eval::loop_link_correctness(&links, &truth_poses, &LoopLinkEvalConfig::default())?;
         let experience_views: Vec<usize> = run.map.nodes.iter().map(|n| n.2).collect();
         let sharing = eval::template_sharing(&experience_views, run.templates)?;
@@ -328,8 +328,8 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
                 online_error_ratio_to_odometry: online_ratio,
                 place_recognition: Some(place),
                 loop_closures: Some(loops),
-                loop_closures_rejected: rejected,
-                loop_closures_rejected_by_reason: rejection_reasons(run),
+                loop_closures_rejected: rejected_by_reason.values().sum(),
+                loop_closures_rejected_by_reason: rejected_by_reason,
                 map_replacements: replaced,
                 experiences: run.map.nodes.len(),
                 templates: run.templates,
@@ -366,22 +366,12 @@ pub fn recognitions(run: &SlamRun) -> Vec<Option<usize>> {
         .collect()
 }
 
-/// Accepted loop closures as frame-to-frame links (current frame → the frame that created the old
-/// experience; the claim is "same place"), plus the counts of rejected closures and map replacements.
-/// Rejected loop closure candidates of a run, counted by reason.
-fn rejection_reasons(run: &SlamRun) -> std::collections::BTreeMap<String, usize> {
-    let mut counts = std::collections::BTreeMap::new();
-    for event in run.estimates.iter().flat_map(|e| &e.events) {
-        if let SlamEvent::LoopClosureRejected { reason, .. } = event {
-            *counts.entry(format!("{reason:?}")).or_insert(0) += 1;
-        }
-    }
-    counts
-}
-
-fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, usize, usize) {
+/// The loop closures left in the final map (accepted and not undone) as frame-to-frame links (current
+/// frame → the frame that created the old experience; the claim is "same place"), the rejected
+/// candidates counted by reason, and the number of map replacements.
+fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, std::collections::BTreeMap<String, usize>, usize) {
     let mut frame_of_experience: std::collections::HashMap<(usize, usize), usize> = Default::default();
-    let (mut links, mut rejected, mut replaced) = (Vec::new(), 0, 0);
+    let (mut links, mut rejected, mut replaced) = (Vec::new(), std::collections::BTreeMap::new(), 0);
     // The experiences each link joins, to drop the links undone later.
     let mut joins: Vec<(usize, usize)> = Vec::new();
     for (k, e) in run.estimates.iter().enumerate() {
@@ -400,7 +390,7 @@ fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, usize, usize) {
                         joins.remove(i);
                     }
                 }
-                SlamEvent::LoopClosureRejected { .. } => rejected += 1,
+                SlamEvent::LoopClosureRejected { reason, .. } => *rejected.entry(format!("{reason:?}")).or_insert(0) += 1,
                 SlamEvent::MapReplaced { .. } => replaced += 1,
                 _ => {}
             }
@@ -460,9 +450,11 @@ mod tests {
             reason: echoslam_slam::loop_closure::RejectionReason::Interrupted,
         };
         let r = run(vec![estimate(0, 0, true, 0, vec![]), estimate(1, 1, true, 1, vec![]), estimate(2, 0, false, 2, vec![closure, rejected])]);
-        let (links, rejected, replaced) = loop_links(&r);
+        let (links, rejected_by_reason, replaced) = loop_links(&r);
+        let rejected: usize = rejected_by_reason.values().sum();
         assert_eq!(links.len(), 1);
         assert_eq!((links[0].from_frame, links[0].to_frame), (2, 0));
         assert_eq!((rejected, replaced), (1, 0));
+        assert_eq!(rejected_by_reason.get("Interrupted"), Some(&1));
     }
 }

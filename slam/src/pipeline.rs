@@ -436,7 +436,12 @@ mod tests {
             })
             .collect();
         let odometry = Odometry { dx_m: 0.102, dy_m: 0.0, dyaw_rad: 0.1 / radius + 0.002 };
-        let frame = Frame {
+        (frame_at(i, odometry), Template { values })
+    }
+
+    /// Frame `i` of a synthetic run at 10 frames a second, with its odometry and no echoes.
+    fn frame_at(i: usize, odometry: Odometry) -> Frame {
+        Frame {
             index: i as u64,
             time_s: 0.1 * i as f64,
             odometry,
@@ -444,8 +449,7 @@ mod tests {
             ground_truth: None,
             mount_poses: vec![],
             echoes: vec![],
-        };
-        (frame, Template { values })
+        }
     }
 
     fn run(slam: &mut Slam, frames: std::ops::Range<usize>) -> Vec<Estimate> {
@@ -586,7 +590,7 @@ mod tests {
             let yaw = turns[k] * std::f64::consts::PI;
             if s < start + legs[k] || k == 3 {
                 let along = s - start;
-                truth = Pose2 { x_m: origin[0] + along * yaw.cos(), y_m: origin[1] + along * yaw.sin(), yaw_rad: wrap_angle(yaw) };
+                truth = Pose2 { x_m: origin[0] + along * yaw.cos(), y_m: origin[1] + along * yaw.sin(), yaw_rad: crate::eval::wrap_angle_rad(yaw) };
                 break;
             }
             origin = [origin[0] + legs[k] * yaw.cos(), origin[1] + legs[k] * yaw.sin()];
@@ -599,20 +603,7 @@ mod tests {
         let corner = [16.0, 20.0, 36.0, 40.0].iter().any(|&c| s < c && (next >= c || next < s));
         let turn = if corner { std::f64::consts::FRAC_PI_2 } else { 0.0 };
         let odometry = Odometry { dx_m: 0.1, dy_m: 0.0, dyaw_rad: turn * 1.002 + 0.0002 };
-        let frame = Frame {
-            index: i as u64,
-            time_s: 0.1 * i as f64,
-            odometry,
-            wheel_ticks: None,
-            ground_truth: None,
-            mount_poses: vec![],
-            echoes: vec![],
-        };
-        (frame, Template { values }, truth)
-    }
-
-    fn wrap_angle(a: f64) -> f64 {
-        crate::eval::wrap_angle_rad(a)
+        (frame_at(i, odometry), Template { values }, truth)
     }
 
     /// Runs 2.5 laps of the aliased rectangle; returns the closures' true position errors (m), the final

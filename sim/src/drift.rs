@@ -1,15 +1,19 @@
-//! Odometry drift: the BatSLAM 2.0 odometry model plus wheel-level errors.
+//! Odometry drift on two axes: systematic errors scaled by a bias factor b, random errors scaled by a
+//! noise factor.
 //!
-//! BatSLAM 2.0 (Cosys-Lab, 2026) corrupts each odometry increment with
-//! - a random walk: independent Gaussian noise of σ·√s on the forward and lateral displacement and on the
-//!   heading change, s being the distance travelled in the increment (σ_forward 0.03 m/√m,
-//!   σ_lateral 0.01 m/√m, σ_heading 1.0°/√m), so the error variance grows linearly with distance;
-//! - systematic errors scaled by a bias factor b: a heading bias of b · 0.6°/m and a forward scale error
-//!   of b · 2 % (b = 0 "calibrated", 0.25 "residual", 1 "uncalibrated").
+//! The model is BatSLAM 2.0's (Cosys-Lab, 2026) plus wheel-level errors:
+//! - **systematic**, all × b (b = 0 a calibrated robot, 0.25 "residual", 1 "uncalibrated"): BatSLAM 2.0's
+//!   heading bias (0.6°/m at b = 1) and forward scale error (2 %), and at the wheels
+//!   ([`DriftModel::odometry_from_ticks`]) odometry that assumes wrong wheel radii (left and right
+//!   separately) or a wrong track;
+//! - **random**, all × the noise factor: BatSLAM 2.0's random walk, independent Gaussian noise of σ·√s on
+//!   the forward and lateral displacement and on the heading change, s being the distance travelled in the
+//!   increment (σ_forward 0.03 m/√m, σ_lateral 0.01 m/√m, σ_heading 1.0°/√m), so the error variance grows
+//!   linearly with distance; and slip bursts during which one wheel spins without moving the robot as far
+//!   as its encoder says.
 //!
-//! On top of that, [`DriftModel::odometry_from_ticks`] models what goes wrong at the wheels: odometry that
-//! assumes wrong wheel radii (left and right separately) or a wrong track, and slip bursts during which
-//! one wheel spins without moving the robot as far as its encoder says.
+//! So the odometry error grows with b from what the noise alone leaves, and b = 0 with noise factor 0 is
+//! the clean odometry of the encoders.
 //!
 //! Every draw comes from ChaCha8 generators seeded from the seed: stream 0 for the random walk (exactly
 //! three standard normals per increment, whatever the configuration, so two configurations run with the
@@ -23,7 +27,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::odometry::{arc_increment, arc_length_m, DiffDriveGeometry};
 
-/// Drift model settings. Defaults are BatSLAM 2.0's values with b = 0.25 and no wheel-level errors.
+/// Drift model settings. Defaults are BatSLAM 2.0's values with b = 0.25, noise factor 1 and no
+/// wheel-level errors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriftConfig {
@@ -39,20 +44,31 @@ pub struct DriftConfig {
     /// Systematic scale error of the translation at b = 1, as a fraction (BatSLAM 2.0: 0.02, i.e. the
     /// odometry reports 2 % more distance than driven).
     pub forward_scale_error: f64,
-    /// Bias factor b (dimensionless) multiplying both systematic terms: 0 calibrated, 0.25 residual (the
-    /// default: a robot after a routine calibration), 1 uncalibrated, 2 badly uncalibrated.
+    /// Bias factor b (dimensionless) multiplying every systematic term (heading bias, scale error, wheel
+    /// radius and track errors): 0 calibrated, 0.25 residual (the default: a robot after a routine
+    /// calibration), 1 uncalibrated, 2 badly uncalibrated.
     pub bias_factor: f64,
+    /// Noise factor (dimensionless) multiplying every random term (the random walk's σ and the slip
+    /// rate): 1 the configured noise, 0 none.
+    pub noise_factor: f64,
     /// Metres of travel that one radian of heading change counts as for the random walk, so that turning
     /// in place still accumulates noise: s = |arc length| + this × |Δθ|. Default 0.165 m, half the
     /// P3-DX track: the distance each wheel rolls per radian of turn on the spot.
     pub turn_equivalent_radius_m: f64,
-    /// Relative error of the left wheel radius that odometry assumes (0.01: 1 % too large), dimensionless.
+    /// Relative error of the left wheel radius that odometry assumes at b = 1 (0.01: 1 % too large),
+    /// dimensionless.
     pub left_wheel_radius_error: f64,
-    /// Relative error of the right wheel radius that odometry assumes, dimensionless.
+    /// Relative error of the right wheel radius that odometry assumes at b = 1, dimensionless.
     pub right_wheel_radius_error: f64,
-    /// Relative error of the track width that odometry assumes (0.01: 1 % too wide), dimensionless.
+    /// Relative error of the track width that odometry assumes at b = 1 (0.01: 1 % too wide),
+    /// dimensionless.
     pub track_error: f64,
-    /// Rate of slip bursts, per metre travelled (Poisson; bursts never overlap); 0 disables slip.
+    /// Negate every random-walk draw: the mirror image of the seed's noise. A seed and its mirror are
+    /// antithetic replicates: in their mean the noise's odd part cancels, so averaged over such pairs the
+    /// error grows with b from b = 0 even where the noise dwarfs the bias (drift sweeps pair their seeds).
+    pub mirror_noise: bool,
+    /// Rate of slip bursts at noise factor 1, per metre travelled (Poisson; bursts never overlap); 0
+    /// disables slip.
     pub slip_rate_per_m: f64,
     /// Length of one slip burst, metres travelled.
     pub slip_duration_m: f64,
@@ -70,6 +86,8 @@ impl Default for DriftConfig {
             heading_bias_deg_per_m: 0.6,
             forward_scale_error: 0.02,
             bias_factor: 0.25,
+            noise_factor: 1.0,
+            mirror_noise: false,
             turn_equivalent_radius_m: 0.165,
             left_wheel_radius_error: 0.0,
             right_wheel_radius_error: 0.0,
@@ -93,12 +111,50 @@ impl DriftConfig {
         }
     }
 
-    /// BatSLAM 2.0's model at bias factor `b`.
+    /// BatSLAM 2.0's model at bias factor `b`: its random walk and its two systematic terms, nothing at
+    /// the wheels.
     pub fn batslam(bias_factor: f64) -> Self {
         DriftConfig {
             bias_factor,
             ..DriftConfig::default()
         }
+    }
+
+    /// This model with BatSLAM 2.0's convention: the same random walk and noise factor, BatSLAM 2.0's
+    /// systematic terms only (no wheel radius, track or slip errors), at bias factor `b`.
+    pub fn batslam_convention(&self, bias_factor: f64) -> Self {
+        DriftConfig {
+            bias_factor,
+            noise_factor: self.noise_factor,
+            mirror_noise: self.mirror_noise,
+            forward_sigma_m_per_sqrt_m: self.forward_sigma_m_per_sqrt_m,
+            lateral_sigma_m_per_sqrt_m: self.lateral_sigma_m_per_sqrt_m,
+            heading_sigma_deg_per_sqrt_m: self.heading_sigma_deg_per_sqrt_m,
+            turn_equivalent_radius_m: self.turn_equivalent_radius_m,
+            ..DriftConfig::default()
+        }
+    }
+
+    /// True where the model acts at the wheels (radius, track or slip errors at this b and noise), so
+    /// that drifting recorded increments needs the track.
+    pub fn acts_at_the_wheels(&self) -> bool {
+        let systematic = self.bias_factor
+            * (self.left_wheel_radius_error.abs()
+                + self.right_wheel_radius_error.abs()
+                + self.track_error.abs());
+        systematic > 0.0 || self.noise_factor * self.slip_rate_per_m > 0.0
+    }
+
+    /// The relative wheel radius errors (left, right) and track error at this b.
+    fn wheel_errors(&self) -> ([f64; 2], f64) {
+        let b = self.bias_factor;
+        (
+            [
+                b * self.left_wheel_radius_error,
+                b * self.right_wheel_radius_error,
+            ],
+            b * self.track_error,
+        )
     }
 
     /// Checks every field; the error path starts with `drift.`.
@@ -147,6 +203,7 @@ impl DriftConfig {
         }
         above_minus_one("forward_scale_error", self.forward_scale_error)?;
         non_negative("bias_factor", self.bias_factor)?;
+        non_negative("noise_factor", self.noise_factor)?;
         if self.bias_factor * self.forward_scale_error <= -1.0 {
             return Err(invalid(
                 "forward_scale_error",
@@ -157,9 +214,21 @@ impl DriftConfig {
             ));
         }
         non_negative("turn_equivalent_radius_m", self.turn_equivalent_radius_m)?;
-        above_minus_one("left_wheel_radius_error", self.left_wheel_radius_error)?;
-        above_minus_one("right_wheel_radius_error", self.right_wheel_radius_error)?;
-        above_minus_one("track_error", self.track_error)?;
+        let (radius_errors, track_error) = self.wheel_errors();
+        for (field, scaled) in [
+            ("left_wheel_radius_error", radius_errors[0]),
+            ("right_wheel_radius_error", radius_errors[1]),
+            ("track_error", track_error),
+        ] {
+            if !(scaled.is_finite() && scaled > -1.0) {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "bias_factor × {field} = {scaled} must be finite and > −1 (a relative error)"
+                    ),
+                ));
+            }
+        }
         non_negative("slip_rate_per_m", self.slip_rate_per_m)?;
         non_negative("slip_duration_m", self.slip_duration_m)?;
         if self.slip_rate_per_m > 0.0 && self.slip_duration_m <= 0.0 {
@@ -178,6 +247,17 @@ impl DriftConfig {
     }
 }
 
+/// Replicate `r` of a study seeded at `seed`: replicates come in antithetic pairs, 2k drawing the noise
+/// of seed + k and 2k + 1 its mirror image ([`DriftConfig::mirror_noise`]). Returns the replicate's
+/// configuration and seed.
+pub fn antithetic_replicate(config: &DriftConfig, seed: u64, r: u64) -> (DriftConfig, u64) {
+    let mirrored = DriftConfig {
+        mirror_noise: config.mirror_noise ^ (r % 2 == 1),
+        ..config.clone()
+    };
+    (mirrored, seed.wrapping_add(r / 2))
+}
+
 /// Errors of drift settings and of datasets whose odometry is recomputed.
 #[derive(Debug, thiserror::Error)]
 pub enum DriftError {
@@ -190,6 +270,9 @@ pub enum DriftError {
     /// A frame has no wheel ticks to recompute its odometry from.
     #[error("frame {index}: no wheel ticks (recomputing odometry needs the raw encoder counts)")]
     MissingTicks { index: u64 },
+    /// A frame's recorded odometry increment is not finite.
+    #[error("frame {index}: odometry increment is not finite")]
+    BadOdometry { index: u64 },
     /// A frame's ticks cannot be differenced with the previous frame's.
     #[error("frame {index}: {message}")]
     BadTicks { index: u64, message: String },
@@ -229,7 +312,7 @@ impl DriftModel {
             burst_left_m: 0.0,
             wheel: 0,
         };
-        slip.gap_left_m = next_gap_m(&mut slip.rng, config.slip_rate_per_m);
+        slip.gap_left_m = next_gap_m(&mut slip.rng, config.noise_factor * config.slip_rate_per_m);
         Ok(DriftModel {
             config: config.clone(),
             noise_rng,
@@ -242,9 +325,9 @@ impl DriftModel {
     }
 
     /// BatSLAM 2.0's corruption of one clean increment (previous body frame):
-    /// with d the signed arc length of the increment ([`arc_length_m`]), s = |d| + r_turn·|Δθ| and
-    /// n₁, n₂, n₃ ~ N(0, 1),
-    /// dx' = dx·(1 + b·k) + σ_f·√s·n₁, dy' = dy·(1 + b·k) + σ_l·√s·n₂, Δθ' = Δθ + b·β·d + σ_θ·√s·n₃,
+    /// with d the signed arc length of the increment ([`arc_length_m`]), s = |d| + r_turn·|Δθ|, a the
+    /// noise factor (negated with [`DriftConfig::mirror_noise`]) and n₁, n₂, n₃ ~ N(0, 1),
+    /// dx' = dx·(1 + b·k) + a·σ_f·√s·n₁, dy' = dy·(1 + b·k) + a·σ_l·√s·n₂, Δθ' = Δθ + b·β·d + a·σ_θ·√s·n₃,
     /// k the forward scale error and β the heading bias per metre. Non-finite input stays non-finite.
     pub fn apply(&mut self, clean: Odometry) -> Odometry {
         let c = &self.config;
@@ -253,31 +336,45 @@ impl DriftModel {
         let root_m = travelled_m.sqrt();
         let noise: [f64; 3] = std::array::from_fn(|_| self.noise_rng.sample(StandardNormal));
         let scale = 1.0 + c.bias_factor * c.forward_scale_error;
+        let a = if c.mirror_noise {
+            -c.noise_factor
+        } else {
+            c.noise_factor
+        };
         Odometry {
-            dx_m: clean.dx_m * scale + c.forward_sigma_m_per_sqrt_m * root_m * noise[0],
-            dy_m: clean.dy_m * scale + c.lateral_sigma_m_per_sqrt_m * root_m * noise[1],
+            dx_m: clean.dx_m * scale + a * c.forward_sigma_m_per_sqrt_m * root_m * noise[0],
+            dy_m: clean.dy_m * scale + a * c.lateral_sigma_m_per_sqrt_m * root_m * noise[1],
             dyaw_rad: clean.dyaw_rad
                 + c.bias_factor * c.heading_bias_deg_per_m.to_radians() * signed_length_m
-                + c.heading_sigma_deg_per_sqrt_m.to_radians() * root_m * noise[2],
+                + a * c.heading_sigma_deg_per_sqrt_m.to_radians() * root_m * noise[2],
         }
     }
 
     /// The drifted odometry of tick increments (left, right) on a robot of `geometry` (the true wheel
-    /// radii and track): the wheel travels are recomputed with the radii and track that odometry assumes
-    /// (`geometry` × (1 + relative error)), the slipping wheel's travel is inflated by
-    /// 1 + φ·f/(1 − f) (φ the fraction of this increment inside a burst, f the slip fraction), the arc is
-    /// integrated exactly ([`arc_increment`]), and [`DriftModel::apply`] adds the random walk and bias.
-    /// Slip distance is counted as the mean absolute wheel travel, so turning in place can slip too.
+    /// radii and track): [`DriftModel::odometry_from_wheel_travel`] of the wheels' true travel.
     pub fn odometry_from_ticks(
         &mut self,
         delta_ticks: [i64; 2],
         geometry: &DiffDriveGeometry,
     ) -> Odometry {
-        let c = &self.config;
         let true_travel_m = geometry.wheel_travel_m(delta_ticks);
-        let errors = [c.left_wheel_radius_error, c.right_wheel_radius_error];
-        let mut reported_m = [0, 1].map(|k| true_travel_m[k] * (1.0 + errors[k]));
-        let slip_fraction = c.slip_fraction;
+        self.odometry_from_wheel_travel(true_travel_m, geometry.track_m)
+    }
+
+    /// The drifted odometry of the wheels' true travel (left, right, metres) on a robot of true track
+    /// `track_m`: the travels are recomputed with the radii and track that odometry assumes
+    /// (× (1 + b·relative error)), the slipping wheel's travel is inflated by 1 + φ·f/(1 − f) (φ the
+    /// fraction of this increment inside a burst, f the slip fraction), the arc is integrated exactly
+    /// ([`arc_increment`]), and [`DriftModel::apply`] adds the random walk and bias. Slip distance is
+    /// counted as the mean absolute wheel travel, so turning in place can slip too.
+    pub fn odometry_from_wheel_travel(
+        &mut self,
+        true_travel_m: [f64; 2],
+        track_m: f64,
+    ) -> Odometry {
+        let (radius_errors, track_error) = self.config.wheel_errors();
+        let mut reported_m = [0, 1].map(|k| true_travel_m[k] * (1.0 + radius_errors[k]));
+        let slip_fraction = self.config.slip_fraction;
         let step_m = 0.5 * (true_travel_m[0].abs() + true_travel_m[1].abs());
         let slipping_m = self.advance_slip(step_m);
         for k in 0..2 {
@@ -286,15 +383,37 @@ impl DriftModel {
                     1.0 + slipping_m[k] / step_m * slip_fraction / (1.0 - slip_fraction);
             }
         }
-        let track_m = geometry.track_m * (1.0 + self.config.track_error);
-        self.apply(arc_increment(reported_m[0], reported_m[1], track_m))
+        let assumed_track_m = track_m * (1.0 + track_error);
+        self.apply(arc_increment(reported_m[0], reported_m[1], assumed_track_m))
+    }
+
+    /// The drifted odometry of a recorded increment (no wheel ticks) on a robot of track `track_m`: the
+    /// increment's arc is split into wheel travels (d ∓ Δθ·T/2), drifted as
+    /// [`DriftModel::odometry_from_wheel_travel`] would, and whatever of the increment is not an arc
+    /// (a lateral slide) is kept. Without wheel-level errors this is [`DriftModel::apply`] of the
+    /// increment itself, and the track is not used.
+    pub fn odometry_from_increment(&mut self, recorded: Odometry, track_m: f64) -> Odometry {
+        if !self.config.acts_at_the_wheels() {
+            // The slip process is idle without slip: the draws stay those of the tick path.
+            return self.apply(recorded);
+        }
+        let length_m = arc_length_m(&recorded);
+        let half_turn_m = 0.5 * recorded.dyaw_rad * track_m;
+        let travel_m = [length_m - half_turn_m, length_m + half_turn_m];
+        let arc = arc_increment(travel_m[0], travel_m[1], track_m);
+        let drifted = self.odometry_from_wheel_travel(travel_m, track_m);
+        Odometry {
+            dx_m: drifted.dx_m + (recorded.dx_m - arc.dx_m),
+            dy_m: drifted.dy_m + (recorded.dy_m - arc.dy_m),
+            dyaw_rad: drifted.dyaw_rad + (recorded.dyaw_rad - arc.dyaw_rad),
+        }
     }
 
     /// Moves the slip process `step_m` metres on; returns the distance each wheel (left, right) spent
     /// slipping within the step.
     fn advance_slip(&mut self, step_m: f64) -> [f64; 2] {
         let mut slipping_m = [0.0; 2];
-        let rate = self.config.slip_rate_per_m;
+        let rate = self.config.noise_factor * self.config.slip_rate_per_m;
         if rate <= 0.0 || !(step_m > 0.0 && step_m.is_finite()) {
             return slipping_m;
         }
@@ -334,55 +453,90 @@ fn next_gap_m(rng: &mut ChaCha8Rng, rate_per_m: f64) -> f64 {
     }
 }
 
-/// A copy of `dataset` whose odometry is recomputed from each frame's raw wheel ticks (clean, with the
-/// header's ticks per revolution, wheel radius and track) and then drifted by a fresh
-/// [`DriftModel`]`(config, seed)` through [`DriftModel::odometry_from_ticks`]. Ticks are cumulative from
-/// zero at the start of the run, so frame 0's increment is its ticks minus (0, 0). Echoes, poses and
-/// ground truth are untouched; the header's provenance gains a `drift` entry with the config and seed.
+/// A copy of `dataset` with drifted odometry from a fresh [`DriftModel`]`(config, seed)`:
+/// - where every frame has raw wheel ticks, odometry is recomputed from them (clean, with the header's
+///   ticks per revolution, wheel radius and track) and drifted through
+///   [`DriftModel::odometry_from_ticks`]; ticks are cumulative from zero at the start of the run, so
+///   frame 0's increment is its ticks minus (0, 0);
+/// - where no frame has them (a recording with odometry increments only), each recorded increment is
+///   drifted through [`DriftModel::odometry_from_increment`]: the same two axes on top of whatever drift
+///   the recording already carries; wheel-level errors then need the header's track.
+///
+/// Echoes, poses and ground truth are untouched; the header's provenance gains a `drift` entry with the
+/// config, the seed and which odometry was drifted.
 pub fn reapply_drift(
     dataset: &Dataset,
     config: &DriftConfig,
     seed: u64,
 ) -> Result<Dataset, DriftError> {
     let header = &dataset.header;
-    let radius = header.wheel_radius_m;
-    let geometry = DiffDriveGeometry::new(
-        header.ticks_per_revolution,
-        [radius, radius],
-        header.track_m,
-    )
-    .map_err(|e| {
+    let mut model = DriftModel::new(config, seed)?;
+    let header_error = |e: crate::odometry::OdometryError| {
         let (field, message) = match e {
             crate::odometry::OdometryError::Invalid { path, message } => (path, message),
             other => ("wheel geometry".to_string(), other.to_string()),
         };
         let field = field.replace("[left]", "").replace("[right]", "");
         DriftError::Header { field, message }
-    })?;
-    let mut model = DriftModel::new(config, seed)?;
-
+    };
+    let with_ticks = dataset
+        .frames
+        .iter()
+        .filter(|f| f.wheel_ticks.is_some())
+        .count();
+    let from_ticks = with_ticks > 0;
     let mut odometry = Vec::with_capacity(dataset.frames.len());
-    let mut previous = [0i64; 2];
-    for frame in &dataset.frames {
-        let ticks = frame
-            .wheel_ticks
-            .ok_or(DriftError::MissingTicks { index: frame.index })?;
-        let delta = match (
-            ticks[0].checked_sub(previous[0]),
-            ticks[1].checked_sub(previous[1]),
-        ) {
-            (Some(left), Some(right)) => [left, right],
-            _ => {
-                return Err(DriftError::BadTicks {
-                    index: frame.index,
-                    message: format!(
-                        "ticks {ticks:?} minus the previous frame's {previous:?} overflow"
-                    ),
-                })
+    if from_ticks {
+        let radius = header.wheel_radius_m;
+        let geometry = DiffDriveGeometry::new(
+            header.ticks_per_revolution,
+            [radius, radius],
+            header.track_m,
+        )
+        .map_err(header_error)?;
+        let mut previous = [0i64; 2];
+        for frame in &dataset.frames {
+            let ticks = frame
+                .wheel_ticks
+                .ok_or(DriftError::MissingTicks { index: frame.index })?;
+            let delta = match (
+                ticks[0].checked_sub(previous[0]),
+                ticks[1].checked_sub(previous[1]),
+            ) {
+                (Some(left), Some(right)) => [left, right],
+                _ => {
+                    return Err(DriftError::BadTicks {
+                        index: frame.index,
+                        message: format!(
+                            "ticks {ticks:?} minus the previous frame's {previous:?} overflow"
+                        ),
+                    })
+                }
+            };
+            odometry.push(model.odometry_from_ticks(delta, &geometry));
+            previous = ticks;
+        }
+    } else {
+        let track_m = header.track_m;
+        if config.acts_at_the_wheels() && !(track_m.is_finite() && track_m > 0.0) {
+            return Err(DriftError::Header {
+                field: "track_m".to_string(),
+                message: format!(
+                    "must be finite and > 0 to drift recorded increments at the wheels (radius, \
+                     track or slip errors), got {track_m}; set the track or drift without those terms"
+                ),
+            });
+        }
+        for frame in &dataset.frames {
+            let recorded = frame.odometry;
+            if ![recorded.dx_m, recorded.dy_m, recorded.dyaw_rad]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                return Err(DriftError::BadOdometry { index: frame.index });
             }
-        };
-        odometry.push(model.odometry_from_ticks(delta, &geometry));
-        previous = ticks;
+            odometry.push(model.odometry_from_increment(recorded, track_m));
+        }
     }
 
     let mut out = dataset.clone();
@@ -392,7 +546,7 @@ pub fn reapply_drift(
     let entry = serde_json::json!({
         "config": serde_json::to_value(config).unwrap_or(serde_json::Value::Null),
         "seed": seed,
-        "odometry": "recomputed from wheel ticks",
+        "odometry": if from_ticks { "recomputed from wheel ticks" } else { "recorded increments drifted" },
     });
     match &mut out.header.provenance {
         serde_json::Value::Object(map) => {
@@ -485,7 +639,7 @@ mod tests {
     #[test]
     fn invalid_fields_are_named() {
         type Corruption = fn(&mut DriftConfig);
-        let cases: [(Corruption, &str); 9] = [
+        let cases: [(Corruption, &str); 10] = [
             (
                 |c| c.forward_sigma_m_per_sqrt_m = -0.1,
                 "drift.forward_sigma_m_per_sqrt_m",
@@ -504,9 +658,10 @@ mod tests {
             ),
             (|c| c.bias_factor = -1.0, "drift.bias_factor"),
             (
-                |c| c.left_wheel_radius_error = -1.0,
+                |c| c.left_wheel_radius_error = -4.0,
                 "drift.left_wheel_radius_error",
             ),
+            (|c| c.noise_factor = f64::NAN, "drift.noise_factor"),
             (|c| c.track_error = f64::NAN, "drift.track_error"),
             (|c| c.slip_fraction = 1.0, "drift.slip_fraction"),
             (
@@ -741,9 +896,15 @@ mod tests {
         let g = geometry();
         // Odometry assumes a 1 % larger left wheel: it reports a clockwise turn of 0.01·D/T over D metres
         // and a 0.5 % longer path.
+        let wheels_only = DriftConfig {
+            bias_factor: 1.0,
+            heading_bias_deg_per_m: 0.0,
+            forward_scale_error: 0.0,
+            ..DriftConfig::none()
+        };
         let config = DriftConfig {
             left_wheel_radius_error: 0.01,
-            ..DriftConfig::none()
+            ..wheels_only.clone()
         };
         let mut model = DriftModel::new(&config, 1).expect("valid");
         let (mut heading, mut length) = (0.0, 0.0);
@@ -762,12 +923,207 @@ mod tests {
         // Odometry assumes a 10 % wider track: turns in place read 1/1.1 of the truth.
         let config = DriftConfig {
             track_error: 0.1,
-            ..DriftConfig::none()
+            ..wheels_only
         };
         let mut model = DriftModel::new(&config, 1).expect("valid");
         let inc = model.odometry_from_ticks([-1000, 1000], &g);
         let clean = diff_drive_increment([-1000, 1000], TICKS, [RADIUS_M; 2], TRACK_M);
         assert!((inc.dyaw_rad - clean.dyaw_rad / 1.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_bias_factor_scales_the_wheel_errors_and_b_zero_is_calibrated() {
+        let g = geometry();
+        let wheel_config = |b: f64| DriftConfig {
+            bias_factor: b,
+            heading_bias_deg_per_m: 0.0,
+            forward_scale_error: 0.0,
+            left_wheel_radius_error: 0.01,
+            track_error: 0.1,
+            ..DriftConfig::none()
+        };
+        // b = 0: the clean odometry of the ticks, bit for bit.
+        let mut model = DriftModel::new(&wheel_config(0.0), 1).expect("valid");
+        for ticks in [[1000, 1000], [-1000, 1000], [1500, 1200]] {
+            assert_eq!(model.odometry_from_ticks(ticks, &g), g.increment(ticks));
+        }
+        // b = 0.5: half the left-wheel error, a clockwise turn of 0.005·D/T over D metres.
+        let mut model = DriftModel::new(&wheel_config(0.5), 1).expect("valid");
+        let heading: f64 = (0..100)
+            .map(|_| {
+                let inc = model.odometry_from_ticks([1000, 1000], &g);
+                inc.dyaw_rad
+            })
+            .sum();
+        let distance_m = 100.0 * g.wheel_travel_m([1000, 1000])[0];
+        // Both errors at half size: left travel × 1.005, track × 1.05, so Δθ = −0.005·D/(1.05·T).
+        let expected = -0.005 * distance_m / (TRACK_M * 1.05);
+        assert!(
+            (heading - expected).abs() < 1e-12,
+            "{heading} vs {expected}"
+        );
+        // Spinning on the spot: (d + 1.005·d)/(1.05·T).
+        let mut model = DriftModel::new(&wheel_config(0.5), 1).expect("valid");
+        let inc = model.odometry_from_ticks([-1000, 1000], &g);
+        let wheel_m = g.wheel_travel_m([1000, 1000])[0];
+        let turn = wheel_m * (1.0 + 1.005) / (TRACK_M * 1.05);
+        assert!(
+            (inc.dyaw_rad - turn).abs() < 1e-12,
+            "{} vs {turn}",
+            inc.dyaw_rad
+        );
+    }
+
+    #[test]
+    fn the_noise_factor_scales_the_random_walk_and_the_slip_rate() {
+        let base = DriftConfig::batslam(0.0);
+        let twice = DriftConfig {
+            noise_factor: 2.0,
+            ..base.clone()
+        };
+        let (mut one, mut two) = (
+            DriftModel::new(&base, 4).expect("valid"),
+            DriftModel::new(&twice, 4).expect("valid"),
+        );
+        for _ in 0..200 {
+            let clean = straight(0.15);
+            let (a, b) = (one.apply(clean), two.apply(clean));
+            assert!(((b.dx_m - clean.dx_m) - 2.0 * (a.dx_m - clean.dx_m)).abs() < 1e-15);
+            assert!((b.dy_m - 2.0 * a.dy_m).abs() < 1e-15);
+            assert!((b.dyaw_rad - 2.0 * a.dyaw_rad).abs() < 1e-15);
+        }
+        // Noise factor 0: no noise and no slip, whatever the slip rate.
+        let quiet = DriftConfig {
+            noise_factor: 0.0,
+            slip_rate_per_m: 5.0,
+            ..DriftConfig::batslam(0.0)
+        };
+        let mut model = DriftModel::new(&quiet, 4).expect("valid");
+        let g = geometry();
+        for _ in 0..100 {
+            assert_eq!(
+                model.odometry_from_ticks([1500, 1500], &g),
+                g.increment([1500, 1500])
+            );
+        }
+        assert!(!quiet.acts_at_the_wheels());
+        let err = DriftModel::new(
+            &DriftConfig {
+                noise_factor: -1.0,
+                ..DriftConfig::default()
+            },
+            0,
+        )
+        .expect_err("negative noise factor");
+        assert!(err.to_string().starts_with("drift.noise_factor:"), "{err}");
+    }
+
+    #[test]
+    fn a_mirrored_replicate_negates_the_noise_and_keeps_the_bias() {
+        let config = DriftConfig::batslam(1.0);
+        let (first, seed_a) = antithetic_replicate(&config, 7, 4);
+        let (mirror, seed_b) = antithetic_replicate(&config, 7, 5);
+        assert_eq!(
+            (seed_a, seed_b, first.mirror_noise, mirror.mirror_noise),
+            (9, 9, false, true)
+        );
+        let clean = straight(0.15);
+        let bias = DriftModel::new(
+            &DriftConfig {
+                noise_factor: 0.0,
+                ..config.clone()
+            },
+            0,
+        )
+        .expect("valid")
+        .apply(clean);
+        let (mut a, mut b) = (
+            DriftModel::new(&first, seed_a).expect("valid"),
+            DriftModel::new(&mirror, seed_b).expect("valid"),
+        );
+        for _ in 0..100 {
+            let (x, y) = (a.apply(clean), b.apply(clean));
+            // The pair's mean is the noise-free drift.
+            assert!((0.5 * (x.dx_m + y.dx_m) - bias.dx_m).abs() < 1e-15);
+            assert!((0.5 * (x.dy_m + y.dy_m) - bias.dy_m).abs() < 1e-15);
+            assert!((0.5 * (x.dyaw_rad + y.dyaw_rad) - bias.dyaw_rad).abs() < 1e-15);
+            assert_ne!(x, y);
+        }
+    }
+
+    #[test]
+    fn recorded_increments_drift_like_the_ticks_they_came_from() {
+        // With wheel errors and slip, drifting the increments of ticks equals drifting the ticks, with the
+        // same seed; without wheel terms it is apply() of the increment.
+        let g = geometry();
+        let config = DriftConfig {
+            left_wheel_radius_error: 0.01,
+            right_wheel_radius_error: -0.004,
+            track_error: 0.03,
+            slip_rate_per_m: 0.3,
+            bias_factor: 1.0,
+            ..DriftConfig::default()
+        };
+        let ticks = |k: i64| [1500 + 37 * (k % 5), 1600 - 53 * (k % 3)];
+        let (mut from_ticks, mut from_increments) = (
+            DriftModel::new(&config, 8).expect("valid"),
+            DriftModel::new(&config, 8).expect("valid"),
+        );
+        for k in 0..500 {
+            let a = from_ticks.odometry_from_ticks(ticks(k), &g);
+            let b = from_increments.odometry_from_increment(g.increment(ticks(k)), TRACK_M);
+            assert!((a.dx_m - b.dx_m).abs() < 1e-12, "step {k}: {a:?} vs {b:?}");
+            assert!((a.dy_m - b.dy_m).abs() < 1e-12, "step {k}: {a:?} vs {b:?}");
+            assert!(
+                (a.dyaw_rad - b.dyaw_rad).abs() < 1e-12,
+                "step {k}: {a:?} vs {b:?}"
+            );
+        }
+        // Without wheel terms the track is not needed: apply() of the increment itself.
+        let plain = DriftConfig::batslam(1.0);
+        let (mut a, mut b) = (
+            DriftModel::new(&plain, 3).expect("valid"),
+            DriftModel::new(&plain, 3).expect("valid"),
+        );
+        assert_eq!(
+            a.odometry_from_increment(straight(0.2), f64::NAN),
+            b.apply(straight(0.2))
+        );
+    }
+
+    #[test]
+    fn datasets_without_ticks_drift_their_recorded_increments() {
+        let mut dataset = small_dataset();
+        for (k, frame) in dataset.frames.iter_mut().enumerate() {
+            frame.wheel_ticks = None;
+            frame.odometry = straight(0.1 + 0.01 * k as f64);
+        }
+        let config = DriftConfig::batslam(1.0);
+        let drifted = reapply_drift(&dataset, &config, 5).expect("no ticks needed");
+        let mut model = DriftModel::new(&config, 5).expect("valid");
+        for (frame, original) in drifted.frames.iter().zip(&dataset.frames) {
+            assert_eq!(frame.odometry, model.apply(original.odometry));
+        }
+        assert_eq!(
+            drifted.header.provenance["drift"]["odometry"],
+            "recorded increments drifted"
+        );
+        // Wheel-level errors need the track; a non-finite increment is named.
+        dataset.header.track_m = 0.0;
+        let at_the_wheels = DriftConfig {
+            bias_factor: 1.0,
+            track_error: 0.01,
+            ..DriftConfig::none()
+        };
+        let err = reapply_drift(&dataset, &at_the_wheels, 0).expect_err("no track");
+        assert!(
+            matches!(&err, DriftError::Header { field, .. } if field == "track_m"),
+            "{err}"
+        );
+        assert!(reapply_drift(&dataset, &config, 0).is_ok());
+        dataset.frames[3].odometry.dyaw_rad = f64::NAN;
+        let err = reapply_drift(&dataset, &config, 0).expect_err("NaN increment");
+        assert!(matches!(err, DriftError::BadOdometry { index: 3 }), "{err}");
     }
 
     #[test]

@@ -167,7 +167,7 @@ fn scenario_text(world: &BenchWorld, seed: u64) -> Result<(String, Option<String
                  reverse_laps = {reverse_laps}\nclosing_laps = {closing_laps}\nspeed_m_s = 0.4\n\n\
                  [stop]\nduration_s = 3600.0\nwhen_controller_done = true\n\n\
                  [sampling]\nevery_m = 0.15\nevery_turn_deg = 10.0\n\n\
-                 [drift]\nbias_factor = 0.25\nleft_wheel_radius_error = 0.002\ntrack_error = 0.005\nslip_rate_per_m = 0.01\n\n\
+                 [drift]\nbias_factor = 0.25\nnoise_factor = 1.0\nleft_wheel_radius_error = 0.008\ntrack_error = 0.02\nslip_rate_per_m = 0.01\n\n\
                  [[sensors]]\nname = \"radar\"\npreset = \"x2-radar\"\n\n[[sensors]]\nname = \"sonar\"\npreset = \"batslam-sonar\"\n",
                 name = floor.name,
                 rows = floor.rows,

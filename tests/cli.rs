@@ -121,35 +121,58 @@ fn antenna_sweep_rows_equal_runs_of_their_job_files() {
     assert!(md.contains("Means over 2 seeds") && md.contains("range over seeds"), "{md}");
 }
 
-/// The drift sweep's runs read templates made once, yet a row is what a run of its job file gives: the
-/// job with the scenario's own seed re-simulates with that bias, and its SLAM errors equal the row's.
+/// The drift sweep's runs read templates made once, yet a run is what a run of its job file gives: the
+/// job re-simulates with that drift (the mirrored replicate too), and its errors equal the sweep's.
 #[test]
-fn drift_sweep_rows_equal_runs_of_their_job_files() {
+fn drift_sweep_runs_equal_runs_of_their_job_files() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 4.0")).unwrap();
-    let o = echoslam(&["sweep", "drift", "short.toml", "--bias", "0,2", "--seeds", "1", "--out", "sweep", "--jobs", "jobs"], dir.path());
+    let o = echoslam(&["sweep", "drift", "short.toml", "--bias", "0,2", "--seeds", "2", "--out", "sweep", "--jobs", "jobs"], dir.path());
     assert!(o.status.success(), "sweep failed: {}", stderr(&o));
     let sweep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("sweep/sweep.json")).unwrap()).unwrap();
-    let rows = sweep["rows"].as_array().expect("rows");
-    assert_eq!(rows.len(), 2);
-    for (row, b) in rows.iter().zip(["0", "2"]) {
-        assert_eq!(row["setting"], b);
-        let (job, out) = (format!("jobs/drift-b{b}-seed0.toml"), format!("run-b{b}"));
+    let runs = sweep["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 4, "2 levels × 2 replicates");
+    for run in runs {
+        let (b, r) = (run["bias_factor"].as_f64().unwrap(), run["replicate"].as_u64().unwrap());
+        assert_eq!(run["mirror_noise"], r == 1, "replicate {r} of a pair");
+        let (job, out) = (format!("jobs/drift-b{b}-a1-r{r}.toml"), format!("run-b{b}-r{r}"));
         let o = echoslam(&["run", &job, "--out", &out, "--no-rrd"], dir.path());
         assert!(o.status.success(), "run of {job} failed: {}", stderr(&o));
         let metrics: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.path().join(&out).join("metrics.json")).unwrap()).unwrap();
-        assert_eq!(metrics["metrics"]["odometry"]["trajectory"]["mean_position_error_m"], row["odometry_mean_error_m"], "b = {b}: odometry");
-        let runs = metrics["metrics"]["slam"].as_array().expect("slam runs");
-        let swept = row["slam"].as_array().expect("row runs");
-        assert_eq!(runs.len(), swept.len());
-        for (run, s) in runs.iter().zip(swept) {
-            assert_eq!(run[1]["trajectory"]["mean_position_error_m"], s[1], "b = {b} {}: SLAM error", s[0]);
-            assert_eq!(run[1]["template_sharing"]["single_experience_share"], s[5], "b = {b} {}: template sharing", s[0]);
+        assert_eq!(metrics["metrics"]["odometry"]["trajectory"]["mean_position_error_m"], run["odometry_mean_error_m"], "{job}: odometry");
+        let slam = metrics["metrics"]["slam"].as_array().expect("slam runs");
+        let swept = run["slam"].as_array().expect("swept runs");
+        assert_eq!(slam.len(), swept.len());
+        for (alone, s) in slam.iter().zip(swept) {
+            assert_eq!(alone[1]["trajectory"]["mean_position_error_m"], s["mean_error_m"], "{job} {}: SLAM error", s["name"]);
+            assert_eq!(alone[1]["trajectory"]["rmse_position_error_m"], s["ate_m"], "{job} {}: ATE", s["name"]);
         }
     }
-    // The two levels drift differently.
-    assert_ne!(rows[0]["odometry_mean_error_m"], rows[1]["odometry_mean_error_m"]);
+    // The two levels drift differently, and so do the two replicates of a pair.
+    assert_ne!(runs[0]["odometry_mean_error_m"], runs[2]["odometry_mean_error_m"]);
+    assert_ne!(runs[0]["odometry_mean_error_m"], runs[1]["odometry_mean_error_m"]);
+    let md = std::fs::read_to_string(dir.path().join("sweep/sweep.md")).unwrap();
+    assert!(md.contains("Breakdown") && md.contains("10–90 %"), "{md}");
+    assert_eq!(&std::fs::read(dir.path().join("sweep/drift_sweep.png")).unwrap()[1..4], b"PNG");
+}
+
+/// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
+#[test]
+fn bad_drift_sweep_arguments_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (&["--bias", "0,-1"][..], "--bias"),
+        (&["--bias", "1,0.5"][..], "increasing"),
+        (&["--noise", "nan"][..], "--noise"),
+        (&["--seeds", "0"][..], "--seeds"),
+        (&["--fail-above-m", "0"][..], "--fail-above-m"),
+    ] {
+        let mut all = vec!["sweep", "drift", "office", "--out", "never"];
+        all.extend_from_slice(args);
+        assert_clean_failure(&echoslam(&all, dir.path()), needle);
+        assert!(!dir.path().join("never").exists(), "{args:?} made a results folder");
+    }
 }
 
 /// Runs of `slam` that share a front-end read one set of templates, and each gives what it gives alone.

@@ -1,5 +1,6 @@
-//! `echoslam drift DATASET --bias B --out DIR`: re-applies an odometry drift model to a recorded dataset
-//! (odometry recomputed from the raw wheel ticks, then drifted), without re-simulating.
+//! `echoslam drift DATASET --bias B --noise A --out DIR`: re-applies an odometry drift model to a
+//! recorded dataset without re-simulating: odometry recomputed from the raw wheel ticks and drifted, or,
+//! for a recording with odometry increments only, the recorded increments drifted on the same two axes.
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -8,18 +9,22 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct DriftArgs {
-    /// Dataset directory with wheel ticks.
+    /// Dataset directory (wheel ticks or odometry increments).
     pub dataset: PathBuf,
     /// Output dataset directory (must not exist yet).
     #[arg(long)]
     pub out: PathBuf,
-    /// Bias factor b scaling the systematic heading bias and scale error (0 calibrated, 0.25, 1, 2).
+    /// Bias factor b × every systematic term: heading bias, scale error, wheel radius and track errors
+    /// (0 calibrated, 0.25 residual, 1 uncalibrated, 2).
     #[arg(long, default_value_t = 0.25)]
     pub bias: f64,
+    /// Noise factor × every random term: random walk σ and slip rate (0 none, 1 as configured).
+    #[arg(long, default_value_t = 1.0)]
+    pub noise: f64,
     /// Seed of the random part.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Drift configuration TOML (all DriftConfig fields); `--bias` overrides its bias factor.
+    /// Drift configuration TOML (all DriftConfig fields); `--bias` and `--noise` override its factors.
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
@@ -33,9 +38,18 @@ pub fn run(args: DriftArgs) -> Result<()> {
         None => DriftConfig::default(),
     };
     config.bias_factor = args.bias;
+    config.noise_factor = args.noise;
     let dataset = crate::commands::slam::open_dataset(&args.dataset)?;
     let drifted = reapply_drift(&dataset, &config, args.seed)?;
     drifted.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
-    println!("{} frames with drift b = {} (seed {}) written to {}", drifted.frames.len(), args.bias, args.seed, args.out.display());
+    let from = if dataset.frames.iter().any(|f| f.wheel_ticks.is_some()) { "wheel ticks" } else { "recorded increments" };
+    println!(
+        "{} frames drifted from their {from} at b = {}, noise × {} (seed {}) written to {}",
+        drifted.frames.len(),
+        args.bias,
+        args.noise,
+        args.seed,
+        args.out.display()
+    );
     Ok(())
 }

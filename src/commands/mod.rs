@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod config;
 pub mod drift;
+pub mod drift_sweep;
 pub mod echo;
 pub mod robots;
 pub mod run;

@@ -1,18 +1,16 @@
 //! Studies over independent runs, in parallel and reproducible:
-//! - `sweep drift`: one simulated dataset, drift re-applied at each bias level and seed (no
-//!   re-simulation), SLAM on each from templates made once (drift leaves the echoes as they are) → error
-//!   against drift and the level where SLAM stops beating odometry by 2×;
+//! - `sweep drift` ([`crate::commands::drift_sweep`]): one simulated dataset, drift re-applied at each
+//!   level and replicate → error against drift with intervals, and breakdown levels;
 //! - `sweep antenna`: the same route rendered with each sensor preset (antenna / ERTF) in one simulation,
 //!   the same noise seed for all → template sharing, place recognition and SLAM error per pattern.
 //! `--jobs DIR` also writes one scenario file per run, for a batch engine (`echoslam run JOBFILE`).
 
 use crate::evaluation::{self, Metrics};
 use crate::output;
-use crate::report::plots::{self, Series};
+use crate::report::plots;
 use crate::run_file::{default_slam_runs, RunFile};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use echoslam_sim::drift::reapply_drift;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -21,28 +19,9 @@ use std::path::{Path, PathBuf};
 #[derive(Subcommand)]
 pub enum SweepCommand {
     /// SLAM and odometry error against the odometry bias factor b.
-    Drift(DriftSweepArgs),
+    Drift(crate::commands::drift_sweep::DriftSweepArgs),
     /// Template sharing, recognition and SLAM error against the sensor's antenna / pinna configuration.
     Antenna(AntennaSweepArgs),
-}
-
-#[derive(Args)]
-pub struct DriftSweepArgs {
-    /// Bundled scenario name or scenario TOML file.
-    #[arg(default_value = "office")]
-    pub scenario: String,
-    /// Bias factors b, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,1,2")]
-    pub bias: Vec<f64>,
-    /// Drift seeds per level.
-    #[arg(long, default_value_t = 2)]
-    pub seeds: u64,
-    /// Results folder (default: results/sweep-drift-NAME).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Also write one scenario file per run into this folder.
-    #[arg(long)]
-    pub jobs: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -75,7 +54,7 @@ pub struct AntennaSweepArgs {
 
 pub fn run(command: SweepCommand) -> Result<()> {
     match command {
-        SweepCommand::Drift(args) => drift_sweep(args),
+        SweepCommand::Drift(args) => crate::commands::drift_sweep::drift_sweep(args),
         SweepCommand::Antenna(args) => antenna_sweep(args),
     }
 }
@@ -113,144 +92,11 @@ fn row(setting: String, seed: u64, metrics: &Metrics) -> SweepRow {
     }
 }
 
-fn write_job(dir: &Path, file: &str, run_file: &RunFile, edit: impl FnOnce(&mut toml::Table)) -> Result<()> {
+pub(crate) fn write_job(dir: &Path, file: &str, run_file: &RunFile, edit: impl FnOnce(&mut toml::Table)) -> Result<()> {
     let mut table: toml::Table = toml::from_str(&run_file.scenario.text).unwrap_or_default();
     edit(&mut table);
     output::create_dir(dir)?;
     output::write_atomic(&dir.join(file), toml::to_string(&table)?.as_bytes())
-}
-
-fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
-    if args.bias.is_empty() || args.bias.iter().any(|b| !(b.is_finite() && *b >= 0.0)) {
-        bail!("--bias: give finite, non-negative bias factors, e.g. 0,0.25,0.5,1,2");
-    }
-    if args.seeds == 0 {
-        bail!("--seeds: at least 1");
-    }
-    let run_file = RunFile::load(&args.scenario)?;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("sweep-drift-{}", run_file.name)));
-    output::create_dir(&out)?;
-    let dataset_dir = out.join("dataset");
-    if !dataset_dir.exists() {
-        crate::commands::run::simulate(&run_file, &dataset_dir, echoslam_sensors::gpu::Backend::Cpu)?;
-    } else {
-        eprintln!("note: reusing the simulated dataset in {}", dataset_dir.display());
-    }
-    let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
-    let jobs: Vec<(f64, u64)> = args.bias.iter().flat_map(|&b| (0..args.seeds).map(move |s| (b, s))).collect();
-    if let Some(dir) = &args.jobs {
-        for &(b, s) in &jobs {
-            write_job(dir, &format!("drift-b{b}-seed{s}.toml"), &run_file, |t| {
-                let drift = t.entry("drift").or_insert(toml::Value::Table(Default::default()));
-                if let toml::Value::Table(d) = drift {
-                    d.insert("bias_factor".into(), toml::Value::Float(b));
-                }
-                t.insert("seed".into(), toml::Value::Integer((run_file.scenario.seed + s) as i64));
-            })?;
-        }
-    }
-    // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once, and
-    // the jobs then need the motion alone (no copy of the echoes per job).
-    let templates: Vec<evaluation::FrameTemplates> = run_file
-        .slam
-        .par_iter()
-        .map(|(name, config)| evaluation::frame_templates(name, config, &dataset))
-        .collect::<Result<_>>()?;
-    let motion = echoslam_slam::Dataset {
-        header: dataset.header.clone(),
-        frames: dataset
-            .frames
-            .iter()
-            .map(|f| echoslam_slam::Frame {
-                index: f.index,
-                time_s: f.time_s,
-                odometry: f.odometry,
-                wheel_ticks: f.wheel_ticks,
-                ground_truth: f.ground_truth,
-                mount_poses: f.mount_poses.clone(),
-                echoes: Vec::new(),
-            })
-            .collect(),
-    };
-    drop(dataset);
-    let drifted: Vec<echoslam_slam::Dataset> = jobs
-        .par_iter()
-        .map(|&(b, s)| {
-            let mut drift = run_file.scenario.drift.clone();
-            drift.bias_factor = b;
-            reapply_drift(&motion, &drift, run_file.scenario.seed + s).with_context(|| format!("drift b = {b}"))
-        })
-        .collect::<Result<_>>()?;
-    // Every (job, front-end) run on its own: more, smaller units keep both cores busy to the end.
-    let runs_per_job = run_file.slam.len();
-    let bar = output::progress_bar((jobs.len() * runs_per_job) as u64, "drift sweep");
-    let mut runs = (0..jobs.len() * runs_per_job)
-        .into_par_iter()
-        .map(|u| {
-            let ((name, config), t) = (&run_file.slam[u % runs_per_job], &templates[u % runs_per_job]);
-            let run = evaluation::run_slam_on_templates(name, config, &drifted[u / runs_per_job], t, &mut |_| {});
-            bar.inc(1);
-            run
-        })
-        .collect::<Result<Vec<_>>>()?
-        .into_iter();
-    let rows: Vec<SweepRow> = jobs
-        .iter()
-        .zip(&drifted)
-        .map(|(&(b, s), drifted)| -> Result<SweepRow> {
-            let job_runs: Vec<_> = runs.by_ref().take(runs_per_job).collect();
-            let metrics = evaluation::evaluate(drifted, &job_runs)?;
-            Ok(row(format!("{b}"), s, &metrics))
-        })
-        .collect::<Result<_>>()?;
-    bar.finish_and_clear();
-
-    // Mean over seeds per level, per run.
-    let names: Vec<String> = rows[0].slam.iter().map(|r| r.0.clone()).collect();
-    let mean_at = |b: f64, pick: &dyn Fn(&SweepRow) -> f64| {
-        let v: Vec<f64> = rows.iter().filter(|r| r.setting == format!("{b}")).map(pick).collect();
-        v.iter().sum::<f64>() / v.len().max(1) as f64
-    };
-    let mut md = format!("# Drift sweep: {}\n\nMean position error after rigid alignment, averaged over {} seeds per level.\n\n| b | odometry (m) |", run_file.name, args.seeds);
-    for n in &names {
-        let _ = write!(md, " {n} (m) | {n} × odom |");
-    }
-    md.push_str("\n|---:|---:|");
-    md.push_str(&"---:|---:|".repeat(names.len()));
-    md.push('\n');
-    let mut odometry_series = Vec::new();
-    let mut slam_series: Vec<Vec<[f64; 2]>> = vec![Vec::new(); names.len()];
-    let mut breakdown: Vec<Option<f64>> = vec![None; names.len()];
-    for &b in &args.bias {
-        let odo = mean_at(b, &|r| r.odometry_mean_error_m);
-        odometry_series.push([b, odo]);
-        let _ = write!(md, "| {b} | {odo:.3} |");
-        for (k, _) in names.iter().enumerate() {
-            let e = mean_at(b, &|r| r.slam[k].1);
-            slam_series[k].push([b, e]);
-            let ratio = e / odo.max(1e-12);
-            if ratio > 0.5 && breakdown[k].is_none() {
-                breakdown[k] = Some(b);
-            }
-            let _ = write!(md, " {e:.3} | {ratio:.3} |");
-        }
-        md.push('\n');
-    }
-    md.push_str("\nBreakdown level (the smallest b at which SLAM's mean error exceeds half of odometry's):\n\n");
-    for (k, n) in names.iter().enumerate() {
-        let _ = writeln!(md, "- {n}: {}", breakdown[k].map_or(format!("not reached up to b = {}", args.bias.iter().cloned().fold(0.0, f64::max)), |b| format!("b = {b}")));
-    }
-    let mut series = vec![Series { name: "odometry", points: &odometry_series }];
-    for (k, n) in names.iter().enumerate() {
-        series.push(Series { name: n, points: &slam_series[k] });
-    }
-    plots::lines(&out.join("drift_sweep.png"), "Mean position error against odometry bias factor b", "bias factor b", "mean position error (m)", &series, false)?;
-    md.push_str("\n![error against drift](drift_sweep.png)\n");
-    output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
-    output::write_json(&out.join("sweep.json"), &serde_json::json!({ "rows": rows, "breakdown_bias": names.iter().zip(&breakdown).collect::<Vec<_>>() }))?;
-    println!("{md}");
-    println!("results in {}", out.display());
-    Ok(())
 }
 
 fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {

@@ -232,6 +232,57 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
     })
 }
 
+/// A named series of points with an interval: (x, central value, low, high), e.g. a mean over seeds with
+/// its 10–90 % range.
+pub struct BandSeries<'a> {
+    pub name: &'a str,
+    pub points: &'a [[f64; 4]],
+}
+
+/// Lines through the central values with vertical error bars from low to high, each series shifted a
+/// little along x so that bars at the same x stay apart.
+pub fn lines_with_error_bars(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[BandSeries]) -> Result<()> {
+    let finite = |p: &&[f64; 4]| p.iter().all(|v| v.is_finite());
+    let (mut x0, mut x1, mut y1) = (f64::MAX, f64::MIN, f64::MIN);
+    for p in series.iter().flat_map(|s| s.points.iter()).filter(finite) {
+        x0 = x0.min(p[0]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[3]).max(p[1]);
+    }
+    if x0 > x1 {
+        (x0, x1, y1) = (0.0, 1.0, 1.0);
+    }
+    let span = (x1 - x0).max(1e-9);
+    let pad = 0.04 * span;
+    let (x0, x1) = (x0 - pad, x1 + pad);
+    let y1 = if y1 > 0.0 { y1 * 1.1 } else { 1.0 };
+    let offset = |i: usize| (i as f64 - 0.5 * (series.len() as f64 - 1.0)) * 0.008 * span;
+    draw_png(path, (WIDTH_PX, 700), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 26))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1, 0.0..y1)
+            .map_err(|e| anyhow!("{e}"))?;
+        chart.configure_mesh().x_desc(x_label).y_desc(y_label).label_style((FONT, 15)).draw().map_err(|e| anyhow!("{e}"))?;
+        for (i, s) in series.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let dx = offset(i);
+            let points: Vec<[f64; 4]> = s.points.iter().filter(finite).copied().collect();
+            chart
+                .draw_series(LineSeries::new(points.iter().map(|p| (p[0] + dx, p[1])), color.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+                .label(s.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            chart
+                .draw_series(points.iter().map(|p| ErrorBar::new_vertical(p[0] + dx, p[2], p[1], p[3], color.filled(), 8)))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        legend(&mut chart)
+    })
+}
+
 /// A row-major image (`rows × cols` values) as a heat map, row 0 at the top (templates, cochleograms).
 pub fn heatmap(path: &Path, title: &str, rows: usize, cols: usize, values: &[f32]) -> Result<()> {
     if rows == 0 || cols == 0 || values.len() != rows * cols {

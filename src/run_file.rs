@@ -39,14 +39,7 @@ impl RunFile {
 
     /// Parses a run file; the `[[slam]]` tables are taken out and the rest is the scenario.
     pub fn from_toml_str(text: &str, source: &str, name: &str, base_dir: Option<&Path>) -> Result<RunFile> {
-        let mut table: toml::Table = toml::from_str(text).with_context(|| source.to_string())?;
-        let slam_tables = table.remove("slam");
-        let scenario_text = toml::to_string(&table)?;
-        let mut scenario = Scenario::from_toml_str(&scenario_text, source)?;
-        scenario.text = text.to_string();
-        if let Some(dir) = base_dir {
-            scenario.base_dir = Some(dir.to_path_buf());
-        }
+        let (scenario, slam_tables) = Scenario::from_run_file_str(text, source, base_dir)?;
         let slam = match slam_tables {
             None => default_slam_runs(&scenario)?,
             Some(toml::Value::Array(runs)) => {

@@ -494,6 +494,11 @@ impl EchoEngine {
         Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
     }
 
+    /// One label per output channel, as in [`Echo::channel_labels`].
+    pub fn channel_labels(&self) -> &[String] {
+        &self.labels
+    }
+
     /// Number of output channels (pulses × receivers).
     pub fn channel_count(&self) -> usize {
         self.channels.len()

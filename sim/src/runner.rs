@@ -9,6 +9,7 @@
 //! the same mounts (one radar with several antennas) render from one trace and one set of path transfers
 //! per frame.
 
+use std::ops::ControlFlow;
 use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender};
 
@@ -53,6 +54,9 @@ pub enum SimError {
     Drift(#[from] DriftError),
     #[error(transparent)]
     Dataset(#[from] echoslam_slam::DatasetError),
+    /// The consumer of the frames handed over asked the run to stop.
+    #[error("frame {frame}: the run was stopped by the consumer of its frames")]
+    Stopped { frame: u64 },
 }
 
 /// Progress reported once per frame.
@@ -359,7 +363,7 @@ struct Sink<'f> {
 enum Kept<'f> {
     Dropped,
     Memory(Vec<Frame>),
-    Fed(&'f mut dyn FnMut(Feed)),
+    Fed(&'f mut dyn FnMut(Feed) -> ControlFlow<()>),
 }
 
 /// What [`run_scenario_fed`] hands over as the run is recorded: the dataset header first, then every
@@ -412,19 +416,20 @@ pub fn run_scenario_on(
     run_scenario_to(scenario, world, robot, out_dir, kept, backend, progress)
 }
 
-/// [`run_scenario_on`] writing the dataset to `out_dir` and handing the header, then every frame as soon
-/// as it is written, to `feed` (on the calling thread): bit for bit what reading the folder back gives,
-/// while the run goes on (a whole run does SLAM alongside the simulation this way).
+/// [`run_scenario_on`] handing the header, then every frame as soon as it is made (and written to
+/// `out_dir` where given), to `feed` (on the calling thread): bit for bit what reading the folder back
+/// gives, while the run goes on (a whole run does SLAM alongside the simulation this way). `feed`
+/// returning `Break` stops the run with [`SimError::Stopped`].
 pub fn run_scenario_fed(
     scenario: &Scenario,
     world: &World,
     robot: &RobotModel,
-    out_dir: &Path,
+    out_dir: Option<&Path>,
     backend: Backend,
     progress: &mut dyn FnMut(Progress),
-    feed: &mut dyn FnMut(Feed),
+    feed: &mut dyn FnMut(Feed) -> ControlFlow<()>,
 ) -> Result<RunSummary, SimError> {
-    run_scenario_to(scenario, world, robot, Some(out_dir), Kept::Fed(feed), backend, progress)
+    run_scenario_to(scenario, world, robot, out_dir, Kept::Fed(feed), backend, progress)
 }
 
 /// The run behind [`run_scenario_on`] and [`run_scenario_fed`]: the dataset to `out_dir` where given,
@@ -524,7 +529,9 @@ fn run_scenario_to(
         kept,
     };
     if let Kept::Fed(feed) = &mut sink.kept {
-        feed(Feed::Header(&header));
+        if feed(Feed::Header(&header)).is_break() {
+            return Err(SimError::Stopped { frame: 0 });
+        }
     }
     let state = DriveState { physics, controller, limiter, drift, start, start_clearance };
     let drive = |out: SyncSender<Recorded>| drive_and_record(scenario, state, &encoder, &geometry, &mounts, out);
@@ -845,7 +852,12 @@ fn render_and_write(
         match &mut sink.kept {
             Kept::Dropped => {}
             Kept::Memory(frames) => frames.push(frame),
-            Kept::Fed(feed) => feed(Feed::Frame(frame)),
+            Kept::Fed(feed) => {
+                let index = frame.index;
+                if feed(Feed::Frame(frame)).is_break() {
+                    return Err(SimError::Stopped { frame: index });
+                }
+            }
         }
     }
     Ok(())
@@ -1449,11 +1461,14 @@ mod office_tests {
         let kept_out = dir.path().join("kept");
         let (world, robot) = (load_world(&s).expect("world"), load_robot(&s).expect("robot"));
         let (mut header, mut frames) = (None, Vec::new());
-        let mut feed = |fed: Feed| match fed {
-            Feed::Header(h) => header = Some(h.clone()),
-            Feed::Frame(f) => frames.push(f),
+        let mut feed = |fed: Feed| {
+            match fed {
+                Feed::Header(h) => header = Some(h.clone()),
+                Feed::Frame(f) => frames.push(f),
+            }
+            ControlFlow::Continue(())
         };
-        run_scenario_fed(&s, &world, &robot, &kept_out, Backend::Cpu, &mut |_| {}, &mut feed).expect("run");
+        run_scenario_fed(&s, &world, &robot, Some(&kept_out), Backend::Cpu, &mut |_| {}, &mut feed).expect("run");
         assert_eq!(std::fs::read(kept_out.join(echoslam_slam::dataset::FRAMES_FILE)).expect("frames"), frames_a);
         let fed = Dataset { header: header.expect("header handed over"), frames };
         assert!(fed == dataset, "the dataset handed over differs from the one read back");

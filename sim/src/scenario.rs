@@ -290,6 +290,29 @@ impl Scenario {
         Ok(scenario)
     }
 
+    /// Parses a run file: a scenario plus optional `[[slam]]` tables, which are taken out and returned
+    /// as they are. The scenario keeps the whole text as its provenance; relative paths resolve against
+    /// `base_dir` (the run file's folder) where given.
+    pub fn from_run_file_str(
+        text: &str,
+        source: &str,
+        base_dir: Option<&Path>,
+    ) -> Result<(Scenario, Option<toml::Value>), ScenarioError> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e: toml::de::Error| ScenarioError::Parse {
+            source_name: source.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let slam_tables = table.remove("slam");
+        let scenario_text = toml::to_string(&table)
+            .map_err(|e| ScenarioError::Parse { source_name: source.to_string(), message: e.to_string() })?;
+        let mut scenario = Scenario::from_toml_str(&scenario_text, source)?;
+        scenario.text = text.to_string();
+        if let Some(dir) = base_dir {
+            scenario.base_dir = Some(dir.to_path_buf());
+        }
+        Ok((scenario, slam_tables))
+    }
+
     /// Reads a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
         let path = path.as_ref();

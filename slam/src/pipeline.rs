@@ -207,6 +207,11 @@ impl Slam {
         &self.config
     }
 
+    /// The dataset header the pipeline reads frames of (none for [`Slam::for_templates`]).
+    pub fn header(&self) -> Option<&DatasetHeader> {
+        self.header.as_ref()
+    }
+
     /// The local view cells.
     pub fn views(&self) -> &LocalViews {
         &self.views

@@ -266,12 +266,15 @@ fn simulate_with_slam(
             &run_file.scenario,
             world,
             robot,
-            dataset_dir,
+            Some(dataset_dir),
             backend,
             &mut |p| sim_bar.set_position((p.fraction * 1000.0) as u64),
-            &mut |fed| match fed {
-                Feed::Header(header) => feed.set_header(header),
-                Feed::Frame(frame) => feed.push(frame),
+            &mut |fed| {
+                match fed {
+                    Feed::Header(header) => feed.set_header(header),
+                    Feed::Frame(frame) => feed.push(frame),
+                }
+                std::ops::ControlFlow::Continue(())
             },
         );
         // Also on failure: the runs then end after the frames there are.

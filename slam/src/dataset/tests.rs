@@ -437,7 +437,7 @@ fn stream_round_trip_and_truncated_stream() {
     assert!(msg.contains("magic"), "{msg}");
 }
 
-/// Runs `slam/python/load_dataset.py` (numpy + json only) on a written dataset and compares values.
+/// Runs `python/echoslam/dataset.py` (numpy + json only) on a written dataset and compares values.
 /// Skips with a message when python3 or numpy is missing, unless `ECHOSLAM_REQUIRE_PYTHON=1`.
 #[test]
 fn python_loader_reads_the_written_dataset() {
@@ -469,12 +469,12 @@ fn python_loader_reads_the_written_dataset() {
     let mut enc = FrameEncoder::new(Vec::new(), &h).expect("encoder");
     frames.iter().for_each(|f| enc.encode(f).expect("encode"));
     fs::write(dir.path().join("stream.bin"), enc.into_inner()).expect("write stream");
-    let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/python");
+    let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../python/echoslam");
     let script = r#"
 import json, sys
 sys.path.insert(0, sys.argv[1])
 import numpy as np
-from load_dataset import load_dataset, echoes, ground_truth, read_stream
+from dataset import load_dataset, echoes, ground_truth, read_stream
 header, frames, partial = load_dataset(sys.argv[2])
 with open(sys.argv[2] + "/stream.bin", "rb") as f:
     stream_header, stream_frames, stream_partial = read_stream(f)

@@ -10,7 +10,12 @@ so the numpy dtype is built from the header and nothing else::
     xy_yaw = ground_truth(frames)            # [frames, 3], NaN where a frame has no ground truth
     t = frames["time_s"]
 
-Run as a script to print a summary: ``python3 load_dataset.py DATASET_DIR``.
+    dataset = Dataset.open("run/dataset")    # the same, memory-mapped, with frames as dicts
+    for frame in dataset.frames():
+        ...
+
+This module needs numpy and nothing else (no compiled extension): copy it next to a script to read
+datasets without installing the package. Run it to print a summary: ``python3 dataset.py DATASET_DIR``.
 """
 
 import json
@@ -119,9 +124,81 @@ def mount_pose(frames, mount):
     return frames["mount_pose." + mount]
 
 
+class Dataset:
+    """A dataset folder as memory-mapped arrays: ``header`` (dict), ``records`` (structured array, one
+    element per whole frame; a trailing partial frame of an interrupted write is left out and counted in
+    ``partial_bytes``), and views of its fields."""
+
+    def __init__(self, header, records, partial_bytes, path=None):
+        self.header = header
+        self.records = records
+        self.partial_bytes = partial_bytes
+        self.path = path
+
+    @classmethod
+    def open(cls, path):
+        """Opens ``path`` (``header.json`` + ``frames.bin``) memory-mapped, read-only."""
+        header, records, partial = load_dataset(path, mmap=True)
+        return cls(header, records, partial, path)
+
+    def __len__(self):
+        return len(self.records)
+
+    @property
+    def sensors(self):
+        """Sensor names in header order."""
+        return [s["name"] for s in self.header["sensors"]]
+
+    @property
+    def time_s(self):
+        return self.records["time_s"]
+
+    @property
+    def odometry(self):
+        """Odometry increments ``[frames, 3]`` (dx m, dy m, dyaw rad)."""
+        return odometry(self.records)
+
+    @property
+    def ground_truth(self):
+        """Ground-truth poses ``[frames, 3]``; NaN rows where absent."""
+        return ground_truth(self.records)
+
+    @property
+    def wheel_ticks(self):
+        """Cumulative wheel ticks ``[frames, 2]``, or None where the frames carry none."""
+        if len(self.records) == 0 or np.any(self.records["flags"] & FLAG_WHEEL_TICKS == 0):
+            return None
+        return self.records["wheel_ticks"]
+
+    def echoes(self, sensor):
+        """One sensor's echoes, float32 ``[frames, channels, samples]`` (a view of the mapped file)."""
+        return echoes(self.records, sensor)
+
+    def frame(self, i):
+        """Frame ``i`` as a dict, the form ``Slam.step_frame`` and ``write_dataset`` take."""
+        r = self.records[i]
+        flags = int(r["flags"])
+        return {
+            "index": int(r["index"]),
+            "time_s": float(r["time_s"]),
+            "odometry": np.array([r["odometry_dx_m"], r["odometry_dy_m"], r["odometry_dyaw_rad"]]),
+            "wheel_ticks": np.array(r["wheel_ticks"]) if flags & FLAG_WHEEL_TICKS else None,
+            "ground_truth": np.array([r["ground_truth_x_m"], r["ground_truth_y_m"], r["ground_truth_yaw_rad"]])
+            if flags & FLAG_GROUND_TRUTH else None,
+            "mount_poses": np.array([r["mount_pose." + m] for m in self.header["mounts"]]).reshape(-1, 7)
+            if flags & FLAG_MOUNT_POSES else np.zeros((0, 7)),
+            "echoes": [np.asarray(r["echo." + s]) for s in self.sensors],
+        }
+
+    def frames(self):
+        """Every frame as a dict, in order."""
+        for i in range(len(self.records)):
+            yield self.frame(i)
+
+
 def main(argv):
     if len(argv) != 2:
-        print("usage: load_dataset.py DATASET_DIR", file=sys.stderr)
+        print("usage: dataset.py DATASET_DIR", file=sys.stderr)
         return 2
     header, frames, partial = load_dataset(argv[1])
     print("format %s version %d, %d frames of %d bytes"

@@ -1,0 +1,46 @@
+"""Datasets as memory-mapped arrays, written back byte for byte, and re-drifted as the command does."""
+
+import numpy as np
+import pytest
+
+import echoslam
+
+
+@pytest.fixture()
+def dataset_dir(cli, tmp_path, scenario_file):
+    cli("simulate", scenario_file, "--out", "dataset", cwd=tmp_path)
+    return tmp_path / "dataset"
+
+
+def test_dataset_opens_memory_mapped(dataset_dir):
+    dataset = echoslam.Dataset.open(dataset_dir)
+    assert isinstance(dataset.records, np.memmap) and dataset.partial_bytes == 0
+    assert dataset.sensors == ["sonar"]
+    sonar = dataset.echoes("sonar")
+    assert sonar.dtype == np.float32 and sonar.shape[0] == len(dataset)
+    assert dataset.odometry.shape == (len(dataset), 3) and not np.isnan(dataset.ground_truth).any()
+    assert dataset.wheel_ticks is not None
+
+
+def test_written_datasets_equal_the_original(dataset_dir, tmp_path):
+    dataset = echoslam.Dataset.open(dataset_dir)
+    count = echoslam.write_dataset(tmp_path / "copy", dataset.header, dataset.frames())
+    assert count == len(dataset)
+    assert (tmp_path / "copy" / "frames.bin").read_bytes() == (dataset_dir / "frames.bin").read_bytes()
+    # A frame that does not fit the header is refused with its index.
+    frames = list(dataset.frames())[:3]
+    frames[2]["echoes"] = [np.zeros((1, 3), dtype=np.float32)]
+    with pytest.raises(echoslam.EchoslamError, match="frame 2"):
+        echoslam.write_dataset(tmp_path / "bad", dataset.header, frames)
+
+
+def test_drift_odometry_equals_the_drift_command(cli, dataset_dir, tmp_path):
+    cli("drift", dataset_dir, "--bias", "1", "--noise", "0.5", "--seed", "4", "--out", "drifted", cwd=tmp_path)
+    expected = echoslam.Dataset.open(tmp_path / "drifted").odometry
+    dataset = echoslam.Dataset.open(dataset_dir)
+    drift = {"bias_factor": 1.0, "noise_factor": 0.5}
+    got = echoslam.drift_odometry(dataset.odometry, drift, 4, dataset.header, wheel_ticks=np.asarray(dataset.wheel_ticks))
+    assert np.array_equal(got, expected)
+    # Without ticks the recorded increments are drifted; b = 0 with no noise leaves them as they are.
+    same = echoslam.drift_odometry(dataset.odometry, "bias_factor = 0.0\nnoise_factor = 0.0\n", 1, dataset.header)
+    assert np.array_equal(same, dataset.odometry)

@@ -79,24 +79,23 @@ impl PyEchoEngine {
                 .enumerate()
                 .map(|(i, row)| sensor_pose(world, config, row, &format!("poses[{i}]")).map(|p| config.placement(&p)))
                 .collect::<Result<Vec<_>, String>>()?;
-            let echoes = placed
-                .par_iter()
+            // Each worker renders into its poses' part of the output: one copy, made in parallel.
+            let mut flat = vec![0f32; placed.len() * channels * samples];
+            flat.par_chunks_mut((channels * samples).max(1))
+                .zip(placed.par_iter())
                 .enumerate()
-                .map_init(
+                .try_for_each_init(
                     || engine.clone(),
-                    |engine, (i, (emitter, receivers))| {
-                        engine
+                    |engine, (i, (out, (emitter, receivers)))| {
+                        let echo = engine
                             .render(world, emitter, receivers, first_pulse + i as u64)
-                            .map_err(|e| format!("poses[{i}]: {e}"))
+                            .map_err(|e| format!("poses[{i}]: {e}"))?;
+                        for (k, channel) in echo.channels.iter().enumerate() {
+                            out[k * samples..(k + 1) * samples].copy_from_slice(channel);
+                        }
+                        Ok::<(), String>(())
                     },
-                )
-                .collect::<Result<Vec<_>, String>>()?;
-            let mut flat = Vec::with_capacity(echoes.len() * channels * samples);
-            for echo in &echoes {
-                for channel in &echo.channels {
-                    flat.extend_from_slice(channel);
-                }
-            }
+                )?;
             Ok(flat)
         });
         let flat = rendered.map_err(error)?;

@@ -52,6 +52,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulation::drift_odometry, m)?)?;
     m.add_class::<slam::PySlam>()?;
     m.add_function(wrap_pyfunction!(slam::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(slam::dead_reckoning, m)?)?;
     m.add_function(wrap_pyfunction!(slam::write_dataset, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

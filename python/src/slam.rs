@@ -253,6 +253,39 @@ pub fn evaluate<'py>(
     from_json(py, &serde_json::to_value(&evaluation.errors).map_err(error)?)
 }
 
+/// Odometry dead reckoning: the increments (n, 3) dx_m, dy_m, dyaw_rad, each in the previous body
+/// frame, composed from `start` (x_m, y_m, yaw_rad; default the origin) into (n, 3) poses, exactly as
+/// the odometry trajectory of `metrics.json` and `odometry.tum` is made.
+#[pyfunction]
+#[pyo3(signature = (odometry, start = (0.0, 0.0, 0.0)))]
+pub fn dead_reckoning<'py>(
+    py: Python<'py>,
+    odometry: PyReadonlyArray2<'py, f64>,
+    start: (f64, f64, f64),
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let o = odometry.as_array();
+    if o.ncols() != 3 {
+        return Err(error(format!("odometry: expected (n, 3) dx_m, dy_m, dyaw_rad, got {:?}", o.shape())));
+    }
+    let frames: Vec<Frame> = o
+        .rows()
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| Frame {
+            index: i as u64,
+            time_s: i as f64,
+            odometry: Odometry { dx_m: r[0], dy_m: r[1], dyaw_rad: r[2] },
+            wheel_ticks: None,
+            ground_truth: None,
+            mount_poses: Vec::new(),
+            echoes: Vec::new(),
+        })
+        .collect();
+    let poses = echoslam_slam::eval::dead_reckoning(&frames, Pose2 { x_m: start.0, y_m: start.1, yaw_rad: start.2 });
+    let flat: Vec<f64> = poses.iter().flat_map(|p| [p.pose.x_m, p.pose.y_m, p.pose.yaw_rad]).collect();
+    Ok(Array2::from_shape_vec((poses.len(), 3), flat).map_err(error)?.into_pyarray(py))
+}
+
 /// Writes a dataset (`header.json` + `frames.bin`) to the new folder `path` from a header (dict or
 /// JSON text) and an iterable of frame dicts, each validated against the header; returns the count.
 #[pyfunction]

@@ -66,6 +66,12 @@ def test_evaluate_gives_the_metrics_of_the_command(cli, tmp_path, scenario_file)
         # The TUM files round poses to their printed digits.
         assert abs(errors[key] - reference[key]) < 1e-6, key
     assert errors["matched_poses"] == reference["matched_poses"]
+    # Dead reckoning of the dataset's odometry gives the command's odometry errors exactly.
+    dataset = echoslam.Dataset.open(tmp_path / "run" / "dataset")
+    stamps = np.asarray(dataset.time_s)
+    odometry = np.column_stack([stamps, echoslam.dead_reckoning(dataset.odometry)])
+    truth = np.column_stack([stamps, dataset.ground_truth])
+    assert echoslam.evaluate(odometry, truth) == reference
 
 
 def test_evaluate_against_closed_forms():

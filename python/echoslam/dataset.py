@@ -141,6 +141,14 @@ class Dataset:
         header, records, partial = load_dataset(path, mmap=True)
         return cls(header, records, partial, path)
 
+    @staticmethod
+    def write(path, header, frames):
+        """Writes the new dataset folder ``path`` from a header and frame dicts, each checked against the
+        header; returns the frame count. Needs the compiled package (``echoslam.write_dataset``)."""
+        from echoslam._native import write_dataset
+
+        return write_dataset(path, header, frames)
+
     def __len__(self):
         return len(self.records)
 

@@ -24,7 +24,7 @@ def test_dataset_opens_memory_mapped(dataset_dir):
 
 def test_written_datasets_equal_the_original(dataset_dir, tmp_path):
     dataset = echoslam.Dataset.open(dataset_dir)
-    count = echoslam.write_dataset(tmp_path / "copy", dataset.header, dataset.frames())
+    count = echoslam.Dataset.write(tmp_path / "copy", dataset.header, dataset.frames())
     assert count == len(dataset)
     assert (tmp_path / "copy" / "frames.bin").read_bytes() == (dataset_dir / "frames.bin").read_bytes()
     # A frame that does not fit the header is refused with its index.

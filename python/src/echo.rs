@@ -25,9 +25,16 @@ pub struct PyEchoEngine {
 }
 
 /// Checks a sensor pose as `echoslam echo` does: finite, inside the world's bounds, not in a solid.
-fn sensor_pose(world: &World, config: &SensorConfig, row: &[f64], what: &str) -> Result<Pose, String> {
+fn sensor_pose(
+    world: &World,
+    config: &SensorConfig,
+    row: &[f64],
+    what: &str,
+) -> Result<Pose, String> {
     if !(3..=4).contains(&row.len()) || row.iter().any(|v| !v.is_finite()) {
-        return Err(format!("{what}: expected finite x_m, y_m, yaw_rad[, z_m], got {row:?}"));
+        return Err(format!(
+            "{what}: expected finite x_m, y_m, yaw_rad[, z_m], got {row:?}"
+        ));
     }
     let (x, y) = (row[0], row[1]);
     let b = world.floor_plan.bounds;
@@ -39,9 +46,15 @@ fn sensor_pose(world: &World, config: &SensorConfig, row: &[f64], what: &str) ->
     }
     let clearance = world.clearance_at(x, y);
     if clearance <= 0.0 {
-        return Err(format!("{what}: ({x}, {y}) is inside a solid of world {} (clearance {clearance:.3} m)", world.name));
+        return Err(format!(
+            "{what}: ({x}, {y}) is inside a solid of world {} (clearance {clearance:.3} m)",
+            world.name
+        ));
     }
-    let z = row.get(3).copied().unwrap_or_else(|| default_height_m(config));
+    let z = row
+        .get(3)
+        .copied()
+        .unwrap_or_else(|| default_height_m(config));
     Ok(Pose::from_position_yaw([x, y, z], row[2]))
 }
 
@@ -49,11 +62,15 @@ fn sensor_pose(world: &World, config: &SensorConfig, row: &[f64], what: &str) ->
 impl PyEchoEngine {
     #[new]
     fn new(world: &PyWorld, sensor: &PySensor) -> PyResult<PyEchoEngine> {
-        let mut engine =
-            EchoEngine::new(&sensor.config).map_err(|e| error(format!("sensor {}: {e}", sensor.config.name)))?;
+        let mut engine = EchoEngine::new(&sensor.config)
+            .map_err(|e| error(format!("sensor {}: {e}", sensor.config.name)))?;
         // Tabulate the world's material transfers once, so the per-thread clones share them.
         engine.prepare_for(&world.inner).map_err(error)?;
-        Ok(PyEchoEngine { world: world.inner.clone(), config: sensor.config.clone(), engine })
+        Ok(PyEchoEngine {
+            world: world.inner.clone(),
+            config: sensor.config.clone(),
+            engine,
+        })
     }
 
     /// Echoes at each pose: float32 array (poses, channels, samples), sonar in Pa, radar in V.
@@ -77,7 +94,10 @@ impl PyEchoEngine {
             let placed = rows
                 .iter()
                 .enumerate()
-                .map(|(i, row)| sensor_pose(world, config, row, &format!("poses[{i}]")).map(|p| config.placement(&p)))
+                .map(|(i, row)| {
+                    sensor_pose(world, config, row, &format!("poses[{i}]"))
+                        .map(|p| config.placement(&p))
+                })
                 .collect::<Result<Vec<_>, String>>()?;
             // Each worker renders into its poses' part of the output: one copy, made in parallel.
             let mut flat = vec![0f32; placed.len() * channels * samples];
@@ -106,26 +126,50 @@ impl PyEchoEngine {
     /// The propagation paths at one pose (x_m, y_m, yaw_rad[, z_m]), one entry per path in a dict of
     /// arrays: receiver, length_m, delay_s, order, departure (n, 3) and arrival (n, 3) unit directions
     /// in the emitter's / receiver's frame, diffuse_weight, divergence, interactions (count).
-    fn paths<'py>(&self, py: Python<'py>, pose: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyDict>> {
+    fn paths<'py>(
+        &self,
+        py: Python<'py>,
+        pose: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let row = pose.as_array().to_vec();
         let pose = sensor_pose(&self.world, &self.config, &row, "pose").map_err(error)?;
         let (emitter, receivers) = self.config.placement(&pose);
-        let paths = py.detach(|| self.engine.trace(&self.world, &emitter, &receivers)).map_err(error)?;
+        let paths = py
+            .detach(|| self.engine.trace(&self.world, &emitter, &receivers))
+            .map_err(error)?;
         let paths = &paths.paths;
         let out = PyDict::new(py);
-        let column = |f: &dyn Fn(&echoslam_sensors::paths::Path) -> f64| Array1::from_iter(paths.iter().map(f));
-        let directions = |f: &dyn Fn(&echoslam_sensors::paths::Path) -> [f64; 3]| {
-            Array2::from_shape_vec((paths.len(), 3), paths.iter().flat_map(f).collect()).expect("n × 3")
+        let column = |f: &dyn Fn(&echoslam_sensors::paths::Path) -> f64| {
+            Array1::from_iter(paths.iter().map(f))
         };
-        out.set_item("receiver", Array1::from_iter(paths.iter().map(|p| p.receiver as u64)).into_pyarray(py))?;
+        let directions = |f: &dyn Fn(&echoslam_sensors::paths::Path) -> [f64; 3]| {
+            Array2::from_shape_vec((paths.len(), 3), paths.iter().flat_map(f).collect())
+                .expect("n × 3")
+        };
+        out.set_item(
+            "receiver",
+            Array1::from_iter(paths.iter().map(|p| p.receiver as u64)).into_pyarray(py),
+        )?;
         out.set_item("length_m", column(&|p| p.length_m).into_pyarray(py))?;
         out.set_item("delay_s", column(&|p| p.delay_s).into_pyarray(py))?;
-        out.set_item("order", Array1::from_iter(paths.iter().map(|p| p.order)).into_pyarray(py))?;
-        out.set_item("departure", directions(&|p| p.departure_local).into_pyarray(py))?;
+        out.set_item(
+            "order",
+            Array1::from_iter(paths.iter().map(|p| p.order)).into_pyarray(py),
+        )?;
+        out.set_item(
+            "departure",
+            directions(&|p| p.departure_local).into_pyarray(py),
+        )?;
         out.set_item("arrival", directions(&|p| p.arrival_local).into_pyarray(py))?;
-        out.set_item("diffuse_weight", column(&|p| p.diffuse_weight).into_pyarray(py))?;
+        out.set_item(
+            "diffuse_weight",
+            column(&|p| p.diffuse_weight).into_pyarray(py),
+        )?;
         out.set_item("divergence", column(&|p| p.divergence).into_pyarray(py))?;
-        out.set_item("interactions", Array1::from_iter(paths.iter().map(|p| p.interactions.len() as u64)).into_pyarray(py))?;
+        out.set_item(
+            "interactions",
+            Array1::from_iter(paths.iter().map(|p| p.interactions.len() as u64)).into_pyarray(py),
+        )?;
         Ok(out)
     }
 

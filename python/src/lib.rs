@@ -25,7 +25,10 @@ pub(crate) fn error(e: impl std::fmt::Display) -> PyErr {
 }
 
 /// Parses JSON text into Python objects with the standard library, so numbers keep every bit.
-pub(crate) fn from_json<'py>(py: Python<'py>, value: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn from_json<'py>(
+    py: Python<'py>,
+    value: &serde_json::Value,
+) -> PyResult<Bound<'py, PyAny>> {
     let text = serde_json::to_string(value).map_err(error)?;
     py.import("json")?.call_method1("loads", (text,))
 }
@@ -35,7 +38,11 @@ pub(crate) fn to_json(value: &Bound<'_, PyAny>) -> PyResult<serde_json::Value> {
     let text: String = if let Ok(text) = value.extract::<String>() {
         text
     } else {
-        value.py().import("json")?.call_method1("dumps", (value,))?.extract()?
+        value
+            .py()
+            .import("json")?
+            .call_method1("dumps", (value,))?
+            .extract()?
     };
     serde_json::from_str(&text).map_err(|e| error(format!("not valid JSON: {e}")))
 }

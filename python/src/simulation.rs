@@ -34,15 +34,18 @@ impl PyScenario {
     fn load(name_or_path: &str) -> PyResult<PyScenario> {
         let path = Path::new(name_or_path);
         if path.exists() {
-            let text = std::fs::read_to_string(path).map_err(|e| error(format!("reading {name_or_path}: {e}")))?;
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| error(format!("reading {name_or_path}: {e}")))?;
             return Scenario::from_run_file_str(&text, name_or_path, path.parent())
                 .map(|(inner, _)| PyScenario { inner })
                 .map_err(error);
         }
         match Scenario::bundled_text(name_or_path) {
-            Some(text) => Scenario::from_run_file_str(text, &format!("bundled:{name_or_path}"), None)
-                .map(|(inner, _)| PyScenario { inner })
-                .map_err(error),
+            Some(text) => {
+                Scenario::from_run_file_str(text, &format!("bundled:{name_or_path}"), None)
+                    .map(|(inner, _)| PyScenario { inner })
+                    .map_err(error)
+            }
             None => Err(error(format!(
                 "'{name_or_path}' is neither a file nor a bundled scenario ({})",
                 bundled_names().join(", ")
@@ -54,7 +57,9 @@ impl PyScenario {
     #[staticmethod]
     #[pyo3(signature = (text, base_dir = None))]
     fn from_toml(text: &str, base_dir: Option<PathBuf>) -> PyResult<PyScenario> {
-        Scenario::from_run_file_str(text, "<string>", base_dir.as_deref()).map(|(inner, _)| PyScenario { inner }).map_err(error)
+        Scenario::from_run_file_str(text, "<string>", base_dir.as_deref())
+            .map(|(inner, _)| PyScenario { inner })
+            .map_err(error)
     }
 
     /// Names of the bundled scenarios.
@@ -81,7 +86,10 @@ impl PyScenario {
     }
 
     fn __repr__(&self) -> String {
-        format!("Scenario({:?}, world {:?}, seed {})", self.inner.source, self.inner.world, self.inner.seed)
+        format!(
+            "Scenario({:?}, world {:?}, seed {})",
+            self.inner.source, self.inner.world, self.inner.seed
+        )
     }
 }
 
@@ -110,7 +118,11 @@ const AHEAD_FRAMES: usize = 64;
 /// Dropping the iterator stops the run.
 #[pyfunction]
 #[pyo3(signature = (scenario, out = None))]
-pub fn simulate(py: Python<'_>, scenario: &PyScenario, out: Option<PathBuf>) -> PyResult<PySimulation> {
+pub fn simulate(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    out: Option<PathBuf>,
+) -> PyResult<PySimulation> {
     let scenario = scenario.inner.clone();
     let (tx, rx) = sync_channel::<Fed>(AHEAD_FRAMES);
     let run = std::thread::spawn(move || -> Result<RunSummary, String> {
@@ -145,11 +157,20 @@ pub fn simulate(py: Python<'_>, scenario: &PyScenario, out: Option<PathBuf>) -> 
         (rx, first)
     });
     match first {
-        Ok(Fed::Header(header)) => Ok(PySimulation { header, frames: Mutex::new(Some(rx)), run: Some(run), summary: None }),
+        Ok(Fed::Header(header)) => Ok(PySimulation {
+            header,
+            frames: Mutex::new(Some(rx)),
+            run: Some(run),
+            summary: None,
+        }),
         _ => {
             drop(rx);
-            let result = run.join().map_err(|_| error("the simulation thread panicked"))?;
-            Err(error(result.err().unwrap_or_else(|| "the simulation ended before its header".to_string())))
+            let result = run
+                .join()
+                .map_err(|_| error("the simulation thread panicked"))?;
+            Err(error(result.err().unwrap_or_else(|| {
+                "the simulation ended before its header".to_string()
+            })))
         }
     }
 }
@@ -166,7 +187,9 @@ impl PySimulation {
     fn finish(&mut self, py: Python<'_>) -> PyResult<()> {
         self.close();
         if let Some(run) = self.run.take() {
-            let result = py.detach(|| run.join()).map_err(|_| error("the simulation thread panicked"))?;
+            let result = py
+                .detach(|| run.join())
+                .map_err(|_| error("the simulation thread panicked"))?;
             let summary = result.map_err(error)?;
             self.summary = Some(serde_json::json!({
                 "frames": summary.frames,
@@ -202,14 +225,21 @@ impl PySimulation {
     }
 
     fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let receiver = self.frames.lock().map_err(|_| error("the frame channel is poisoned"))?.take();
+        let receiver = self
+            .frames
+            .lock()
+            .map_err(|_| error("the frame channel is poisoned"))?
+            .take();
         let next = match receiver {
             Some(rx) => {
                 let (rx, next) = py.detach(move || {
                     let next = rx.recv().ok();
                     (rx, next)
                 });
-                *self.frames.lock().map_err(|_| error("the frame channel is poisoned"))? = Some(rx);
+                *self
+                    .frames
+                    .lock()
+                    .map_err(|_| error("the frame channel is poisoned"))? = Some(rx);
                 next
             }
             None => None,
@@ -254,7 +284,10 @@ pub fn drift_odometry<'py>(
     let header = crate::slam::header_from(header)?;
     let odometry = odometry.as_array();
     if odometry.ncols() != 3 {
-        return Err(error(format!("odometry: expected (n, 3) dx_m, dy_m, dyaw_rad, got {:?}", odometry.shape())));
+        return Err(error(format!(
+            "odometry: expected (n, 3) dx_m, dy_m, dyaw_rad, got {:?}",
+            odometry.shape()
+        )));
     }
     let ticks = wheel_ticks.as_ref().map(|t| t.as_array());
     if let Some(t) = &ticks {
@@ -270,16 +303,34 @@ pub fn drift_odometry<'py>(
         .map(|i| Frame {
             index: i as u64,
             time_s: i as f64,
-            odometry: Odometry { dx_m: odometry[[i, 0]], dy_m: odometry[[i, 1]], dyaw_rad: odometry[[i, 2]] },
+            odometry: Odometry {
+                dx_m: odometry[[i, 0]],
+                dy_m: odometry[[i, 1]],
+                dyaw_rad: odometry[[i, 2]],
+            },
             wheel_ticks: ticks.as_ref().map(|t| [t[[i, 0]], t[[i, 1]]]),
             ground_truth: None::<Pose2>,
             mount_poses: Vec::new(),
             echoes: Vec::new(),
         })
         .collect();
-    let motion = Dataset { header: DatasetHeader { sensors: Vec::new(), mounts: Vec::new(), ..header }, frames };
-    let drifted = py.detach(|| reapply_drift(&motion, &config, seed)).map_err(error)?;
-    let flat: Vec<f64> =
-        drifted.frames.iter().flat_map(|f| [f.odometry.dx_m, f.odometry.dy_m, f.odometry.dyaw_rad]).collect();
-    Ok(Array2::from_shape_vec((drifted.frames.len(), 3), flat).map_err(error)?.into_pyarray(py))
+    let motion = Dataset {
+        header: DatasetHeader {
+            sensors: Vec::new(),
+            mounts: Vec::new(),
+            ..header
+        },
+        frames,
+    };
+    let drifted = py
+        .detach(|| reapply_drift(&motion, &config, seed))
+        .map_err(error)?;
+    let flat: Vec<f64> = drifted
+        .frames
+        .iter()
+        .flat_map(|f| [f.odometry.dx_m, f.odometry.dy_m, f.odometry.dyaw_rad])
+        .collect();
+    Ok(Array2::from_shape_vec((drifted.frames.len(), 3), flat)
+        .map_err(error)?
+        .into_pyarray(py))
 }

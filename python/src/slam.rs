@@ -4,7 +4,9 @@
 use std::path::PathBuf;
 
 use echoslam_slam::eval::{evaluate_trajectory, StampedPose2, TrajectoryEvalConfig};
-use echoslam_slam::{DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, Slam, SlamConfig};
+use echoslam_slam::{
+    DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, Slam, SlamConfig,
+};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -20,8 +22,11 @@ pub(crate) fn header_from(value: &Bound<'_, PyAny>) -> PyResult<DatasetHeader> {
         map.remove("format");
         map.remove("record_layout");
     }
-    let header: DatasetHeader = serde_json::from_value(json).map_err(|e| error(format!("header: {e}")))?;
-    header.validate().map_err(|e| error(format!("header: {e}")))?;
+    let header: DatasetHeader =
+        serde_json::from_value(json).map_err(|e| error(format!("header: {e}")))?;
+    header
+        .validate()
+        .map_err(|e| error(format!("header: {e}")))?;
     Ok(header)
 }
 
@@ -32,18 +37,40 @@ pub(crate) fn frame_dict<'py>(py: Python<'py>, frame: &Frame) -> PyResult<Bound<
     d.set_item("index", frame.index)?;
     d.set_item("time_s", frame.time_s)?;
     let o = frame.odometry;
-    d.set_item("odometry", Array1::from_vec(vec![o.dx_m, o.dy_m, o.dyaw_rad]).into_pyarray(py))?;
-    d.set_item("wheel_ticks", frame.wheel_ticks.map(|t| Array1::from_vec(t.to_vec()).into_pyarray(py)))?;
+    d.set_item(
+        "odometry",
+        Array1::from_vec(vec![o.dx_m, o.dy_m, o.dyaw_rad]).into_pyarray(py),
+    )?;
+    d.set_item(
+        "wheel_ticks",
+        frame
+            .wheel_ticks
+            .map(|t| Array1::from_vec(t.to_vec()).into_pyarray(py)),
+    )?;
     d.set_item(
         "ground_truth",
-        frame.ground_truth.map(|g| Array1::from_vec(vec![g.x_m, g.y_m, g.yaw_rad]).into_pyarray(py)),
+        frame
+            .ground_truth
+            .map(|g| Array1::from_vec(vec![g.x_m, g.y_m, g.yaw_rad]).into_pyarray(py)),
     )?;
-    let mounts: Vec<f64> =
-        frame.mount_poses.iter().flat_map(|m| m.position_m.into_iter().chain(m.rotation_wxyz)).collect();
-    d.set_item("mount_poses", Array2::from_shape_vec((frame.mount_poses.len(), 7), mounts).map_err(error)?.into_pyarray(py))?;
+    let mounts: Vec<f64> = frame
+        .mount_poses
+        .iter()
+        .flat_map(|m| m.position_m.into_iter().chain(m.rotation_wxyz))
+        .collect();
+    d.set_item(
+        "mount_poses",
+        Array2::from_shape_vec((frame.mount_poses.len(), 7), mounts)
+            .map_err(error)?
+            .into_pyarray(py),
+    )?;
     let echoes = PyList::empty(py);
     for block in &frame.echoes {
-        echoes.append(Array2::from_shape_vec((block.channels, block.samples), block.data.clone()).map_err(error)?.into_pyarray(py))?;
+        echoes.append(
+            Array2::from_shape_vec((block.channels, block.samples), block.data.clone())
+                .map_err(error)?
+                .into_pyarray(py),
+        )?;
     }
     d.set_item("echoes", echoes)?;
     Ok(d)
@@ -51,10 +78,15 @@ pub(crate) fn frame_dict<'py>(py: Python<'py>, frame: &Frame) -> PyResult<Bound<
 
 /// Three finite numbers from a sequence or array.
 fn triple(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; 3]> {
-    let v: Vec<f64> = value.extract().map_err(|_| error(format!("{what}: expected 3 numbers")))?;
+    let v: Vec<f64> = value
+        .extract()
+        .map_err(|_| error(format!("{what}: expected 3 numbers")))?;
     match v.as_slice() {
         [a, b, c] => Ok([*a, *b, *c]),
-        _ => Err(error(format!("{what}: expected 3 numbers, got {}", v.len()))),
+        _ => Err(error(format!(
+            "{what}: expected 3 numbers, got {}",
+            v.len()
+        ))),
     }
 }
 
@@ -66,16 +98,26 @@ fn echo_blocks(echoes: &Bound<'_, PyAny>) -> PyResult<Vec<EchoBlock>> {
         let array: PyReadonlyArray2<f32> = match item.extract() {
             Ok(a) => a,
             Err(_) => {
-                let one: PyReadonlyArray1<f32> = item
-                    .extract()
-                    .map_err(|_| error(format!("echoes[{k}]: expected a float32 array (channels, samples)")))?;
+                let one: PyReadonlyArray1<f32> = item.extract().map_err(|_| {
+                    error(format!(
+                        "echoes[{k}]: expected a float32 array (channels, samples)"
+                    ))
+                })?;
                 let data = one.as_array().to_vec();
-                blocks.push(EchoBlock { channels: 1, samples: data.len(), data });
+                blocks.push(EchoBlock {
+                    channels: 1,
+                    samples: data.len(),
+                    data,
+                });
                 continue;
             }
         };
         let a = array.as_array();
-        blocks.push(EchoBlock { channels: a.nrows(), samples: a.ncols(), data: a.iter().copied().collect() });
+        blocks.push(EchoBlock {
+            channels: a.nrows(),
+            samples: a.ncols(),
+            data: a.iter().copied().collect(),
+        });
     }
     Ok(blocks)
 }
@@ -91,14 +133,23 @@ pub(crate) fn frame_from(d: &Bound<'_, PyAny>) -> PyResult<Frame> {
         }
     };
     let required = |key: &str| get(key)?.ok_or_else(|| error(format!("frame: no {key:?}")));
-    let index: u64 = required("index")?.extract().map_err(|_| error("frame: index: expected an integer ≥ 0"))?;
+    let index: u64 = required("index")?
+        .extract()
+        .map_err(|_| error("frame: index: expected an integer ≥ 0"))?;
     let what = |key: &str| format!("frame {index}: {key}");
-    let time_s: f64 = required("time_s")?.extract().map_err(|_| error(what("time_s")))?;
+    let time_s: f64 = required("time_s")?
+        .extract()
+        .map_err(|_| error(what("time_s")))?;
     let [dx_m, dy_m, dyaw_rad] = triple(&required("odometry")?, &what("odometry"))?;
     let wheel_ticks = match get("wheel_ticks")? {
         Some(t) => {
-            let v: Vec<i64> = t.extract().map_err(|_| error(what("wheel_ticks: expected 2 integers")))?;
-            Some(<[i64; 2]>::try_from(v).map_err(|_| error(what("wheel_ticks: expected 2 integers")))?)
+            let v: Vec<i64> = t
+                .extract()
+                .map_err(|_| error(what("wheel_ticks: expected 2 integers")))?;
+            Some(
+                <[i64; 2]>::try_from(v)
+                    .map_err(|_| error(what("wheel_ticks: expected 2 integers")))?,
+            )
         }
         None => None,
     };
@@ -111,14 +162,21 @@ pub(crate) fn frame_from(d: &Bound<'_, PyAny>) -> PyResult<Frame> {
     };
     let mount_poses = match get("mount_poses")? {
         Some(m) => {
-            let m: PyReadonlyArray2<f64> = m.extract().map_err(|_| error(what("mount_poses: expected (mounts, 7)")))?;
+            let m: PyReadonlyArray2<f64> = m
+                .extract()
+                .map_err(|_| error(what("mount_poses: expected (mounts, 7)")))?;
             let m = m.as_array();
             if m.nrows() > 0 && m.ncols() != 7 {
-                return Err(error(what("mount_poses: expected (mounts, 7) x, y, z, qw, qx, qy, qz")));
+                return Err(error(what(
+                    "mount_poses: expected (mounts, 7) x, y, z, qw, qx, qy, qz",
+                )));
             }
             m.rows()
                 .into_iter()
-                .map(|r| Pose3 { position_m: [r[0], r[1], r[2]], rotation_wxyz: [r[3], r[4], r[5], r[6]] })
+                .map(|r| Pose3 {
+                    position_m: [r[0], r[1], r[2]],
+                    rotation_wxyz: [r[3], r[4], r[5], r[6]],
+                })
                 .collect()
         }
         None => Vec::new(),
@@ -127,7 +185,19 @@ pub(crate) fn frame_from(d: &Bound<'_, PyAny>) -> PyResult<Frame> {
         Some(e) => echo_blocks(&e).map_err(|e| error(format!("frame {index}: {e}")))?,
         None => Vec::new(),
     };
-    Ok(Frame { index, time_s, odometry: Odometry { dx_m, dy_m, dyaw_rad }, wheel_ticks, ground_truth, mount_poses, echoes })
+    Ok(Frame {
+        index,
+        time_s,
+        odometry: Odometry {
+            dx_m,
+            dy_m,
+            dyaw_rad,
+        },
+        wheel_ticks,
+        ground_truth,
+        mount_poses,
+        echoes,
+    })
 }
 
 /// The SLAM core (front-end, local views, pose cells, experience maps), stepped one frame at a time.
@@ -147,18 +217,34 @@ impl PySlam {
     #[pyo3(signature = (header, config = ""))]
     fn new(header: &Bound<'_, PyAny>, config: &str) -> PyResult<PySlam> {
         let header = header_from(header)?;
-        let config: SlamConfig = toml::from_str(config).map_err(|e| error(format!("config: {e}")))?;
-        config.validate().map_err(|e| error(format!("config: {e}")))?;
+        let config: SlamConfig =
+            toml::from_str(config).map_err(|e| error(format!("config: {e}")))?;
+        config
+            .validate()
+            .map_err(|e| error(format!("config: {e}")))?;
         let inner = Slam::new(&config, &header).map_err(error)?;
-        Ok(PySlam { inner, header, next_index: 0 })
+        Ok(PySlam {
+            inner,
+            header,
+            next_index: 0,
+        })
     }
 
     /// Restores a pipeline saved with `save`.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<PySlam> {
         let inner = Slam::load(&path).map_err(error)?;
-        let header = inner.header().cloned().ok_or_else(|| error(format!("{}: the state has no dataset header", path.display())))?;
-        Ok(PySlam { inner, header, next_index: 0 })
+        let header = inner.header().cloned().ok_or_else(|| {
+            error(format!(
+                "{}: the state has no dataset header",
+                path.display()
+            ))
+        })?;
+        Ok(PySlam {
+            inner,
+            header,
+            next_index: 0,
+        })
     }
 
     /// Writes the whole state to `path` (versioned JSON, written atomically).
@@ -184,7 +270,11 @@ impl PySlam {
         let frame = Frame {
             index,
             time_s: time_s.unwrap_or(index as f64),
-            odometry: Odometry { dx_m, dy_m, dyaw_rad },
+            odometry: Odometry {
+                dx_m,
+                dy_m,
+                dyaw_rad,
+            },
             wheel_ticks: None,
             ground_truth: None,
             mount_poses: Vec::new(),
@@ -194,7 +284,11 @@ impl PySlam {
     }
 
     /// One frame given as a dict (a frame of `simulate` or `Dataset.frames`).
-    fn step_frame<'py>(&mut self, py: Python<'py>, frame: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn step_frame<'py>(
+        &mut self,
+        py: Python<'py>,
+        frame: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let frame = frame_from(frame)?;
         self.step_one(py, &frame)
     }
@@ -202,8 +296,13 @@ impl PySlam {
     /// Each frame's pose in the final map (its experience's relaxed pose ⊕ odometry since): (frames, 3).
     fn map_trajectory<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let poses = self.inner.map_trajectory();
-        let flat: Vec<f64> = poses.iter().flat_map(|p| [p.x_m, p.y_m, p.yaw_rad]).collect();
-        Ok(Array2::from_shape_vec((poses.len(), 3), flat).map_err(error)?.into_pyarray(py))
+        let flat: Vec<f64> = poses
+            .iter()
+            .flat_map(|p| [p.x_m, p.y_m, p.yaw_rad])
+            .collect();
+        Ok(Array2::from_shape_vec((poses.len(), 3), flat)
+            .map_err(error)?
+            .into_pyarray(py))
     }
 
     /// The experience map: nodes (id, pose, view, time), edges and loop closures, as a dict.
@@ -231,11 +330,21 @@ impl PySlam {
 fn stamped(array: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Vec<StampedPose2>> {
     let a = array.as_array();
     if a.ncols() != 4 {
-        return Err(error(format!("{what}: expected (n, 4) time_s, x_m, y_m, yaw_rad, got {:?}", a.shape())));
+        return Err(error(format!(
+            "{what}: expected (n, 4) time_s, x_m, y_m, yaw_rad, got {:?}",
+            a.shape()
+        )));
     }
     Ok(a.rows()
         .into_iter()
-        .map(|r| StampedPose2 { time_s: r[0], pose: Pose2 { x_m: r[1], y_m: r[2], yaw_rad: r[3] } })
+        .map(|r| StampedPose2 {
+            time_s: r[0],
+            pose: Pose2 {
+                x_m: r[1],
+                y_m: r[2],
+                yaw_rad: r[3],
+            },
+        })
         .collect())
 }
 
@@ -248,9 +357,16 @@ pub fn evaluate<'py>(
     estimate: PyReadonlyArray2<'py, f64>,
     reference: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (estimate, reference) = (stamped(&estimate, "estimate")?, stamped(&reference, "reference")?);
-    let evaluation = evaluate_trajectory(&estimate, &reference, &TrajectoryEvalConfig::default()).map_err(error)?;
-    from_json(py, &serde_json::to_value(&evaluation.errors).map_err(error)?)
+    let (estimate, reference) = (
+        stamped(&estimate, "estimate")?,
+        stamped(&reference, "reference")?,
+    );
+    let evaluation = evaluate_trajectory(&estimate, &reference, &TrajectoryEvalConfig::default())
+        .map_err(error)?;
+    from_json(
+        py,
+        &serde_json::to_value(&evaluation.errors).map_err(error)?,
+    )
 }
 
 /// Odometry dead reckoning: the increments (n, 3) dx_m, dy_m, dyaw_rad, each in the previous body
@@ -265,7 +381,10 @@ pub fn dead_reckoning<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let o = odometry.as_array();
     if o.ncols() != 3 {
-        return Err(error(format!("odometry: expected (n, 3) dx_m, dy_m, dyaw_rad, got {:?}", o.shape())));
+        return Err(error(format!(
+            "odometry: expected (n, 3) dx_m, dy_m, dyaw_rad, got {:?}",
+            o.shape()
+        )));
     }
     let frames: Vec<Frame> = o
         .rows()
@@ -274,22 +393,42 @@ pub fn dead_reckoning<'py>(
         .map(|(i, r)| Frame {
             index: i as u64,
             time_s: i as f64,
-            odometry: Odometry { dx_m: r[0], dy_m: r[1], dyaw_rad: r[2] },
+            odometry: Odometry {
+                dx_m: r[0],
+                dy_m: r[1],
+                dyaw_rad: r[2],
+            },
             wheel_ticks: None,
             ground_truth: None,
             mount_poses: Vec::new(),
             echoes: Vec::new(),
         })
         .collect();
-    let poses = echoslam_slam::eval::dead_reckoning(&frames, Pose2 { x_m: start.0, y_m: start.1, yaw_rad: start.2 });
-    let flat: Vec<f64> = poses.iter().flat_map(|p| [p.pose.x_m, p.pose.y_m, p.pose.yaw_rad]).collect();
-    Ok(Array2::from_shape_vec((poses.len(), 3), flat).map_err(error)?.into_pyarray(py))
+    let poses = echoslam_slam::eval::dead_reckoning(
+        &frames,
+        Pose2 {
+            x_m: start.0,
+            y_m: start.1,
+            yaw_rad: start.2,
+        },
+    );
+    let flat: Vec<f64> = poses
+        .iter()
+        .flat_map(|p| [p.pose.x_m, p.pose.y_m, p.pose.yaw_rad])
+        .collect();
+    Ok(Array2::from_shape_vec((poses.len(), 3), flat)
+        .map_err(error)?
+        .into_pyarray(py))
 }
 
 /// Writes a dataset (`header.json` + `frames.bin`) to the new folder `path` from a header (dict or
 /// JSON text) and an iterable of frame dicts, each validated against the header; returns the count.
 #[pyfunction]
-pub fn write_dataset(path: PathBuf, header: &Bound<'_, PyAny>, frames: &Bound<'_, PyAny>) -> PyResult<u64> {
+pub fn write_dataset(
+    path: PathBuf,
+    header: &Bound<'_, PyAny>,
+    frames: &Bound<'_, PyAny>,
+) -> PyResult<u64> {
     let header = header_from(header)?;
     let mut writer = DatasetWriter::create(&path, &header).map_err(error)?;
     for frame in frames.try_iter()? {

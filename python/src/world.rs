@@ -20,7 +20,9 @@ pub struct PyWorld {
 /// (k, 2) float64 array of planar points.
 fn points<'py>(py: Python<'py>, points: &[[f64; 2]]) -> Bound<'py, PyArray2<f64>> {
     let flat: Vec<f64> = points.iter().flatten().copied().collect();
-    numpy::ndarray::Array2::from_shape_vec((points.len(), 2), flat).expect("k × 2").into_pyarray(py)
+    numpy::ndarray::Array2::from_shape_vec((points.len(), 2), flat)
+        .expect("k × 2")
+        .into_pyarray(py)
 }
 
 #[pymethods]
@@ -42,13 +44,18 @@ impl PyWorld {
                 })
             }
         });
-        Ok(PyWorld { inner: Arc::new(world.map_err(error)?) })
+        Ok(PyWorld {
+            inner: Arc::new(world.map_err(error)?),
+        })
     }
 
     /// Names of the bundled worlds.
     #[staticmethod]
     fn bundled_names() -> Vec<String> {
-        echoslam_worlds::bundled_names().iter().map(|s| s.to_string()).collect()
+        echoslam_worlds::bundled_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     }
 
     #[getter]
@@ -100,7 +107,12 @@ impl PyWorld {
 
     fn __repr__(&self) -> String {
         let b = self.inner.floor_plan.bounds;
-        format!("World({:?}, {:.1} × {:.1} m)", self.inner.name, b[2] - b[0], b[3] - b[1])
+        format!(
+            "World({:?}, {:.1} × {:.1} m)",
+            self.inner.name,
+            b[2] - b[0],
+            b[3] - b[1]
+        )
     }
 }
 
@@ -115,15 +127,22 @@ impl PySensor {
     /// A preset by name (see `Sensor.presets()`).
     #[staticmethod]
     fn preset(name: &str) -> PyResult<PySensor> {
-        SensorConfig::preset(name).map(|config| PySensor { config }).ok_or_else(|| {
-            error(format!("'{name}' is neither a file nor a sensor preset ({})", SensorConfig::preset_names().join(", ")))
-        })
+        SensorConfig::preset(name)
+            .map(|config| PySensor { config })
+            .ok_or_else(|| {
+                error(format!(
+                    "'{name}' is neither a file nor a sensor preset ({})",
+                    SensorConfig::preset_names().join(", ")
+                ))
+            })
     }
 
     /// A sensor from TOML text (a preset plus overrides, or every field; see `echoslam config --defaults`).
     #[staticmethod]
     fn from_toml(text: &str) -> PyResult<PySensor> {
-        SensorConfig::from_toml_str(text).map(|config| PySensor { config }).map_err(error)
+        SensorConfig::from_toml_str(text)
+            .map(|config| PySensor { config })
+            .map_err(error)
     }
 
     /// A sensor file, or a preset name where no such file exists (as `echoslam echo --sensor`).
@@ -131,7 +150,8 @@ impl PySensor {
     fn load(name_or_path: &str) -> PyResult<PySensor> {
         let path = Path::new(name_or_path);
         if path.exists() {
-            let text = std::fs::read_to_string(path).map_err(|e| error(format!("reading {name_or_path}: {e}")))?;
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| error(format!("reading {name_or_path}: {e}")))?;
             return SensorConfig::from_toml_str(&text)
                 .map(|config| PySensor { config })
                 .map_err(|e| error(format!("sensor file {name_or_path}: {e}")));
@@ -142,7 +162,10 @@ impl PySensor {
     /// Names of the sensor presets.
     #[staticmethod]
     fn presets() -> Vec<String> {
-        SensorConfig::preset_names().iter().map(|s| s.to_string()).collect()
+        SensorConfig::preset_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     }
 
     #[getter]

@@ -1,6 +1,7 @@
 //! The echoslam application: simulate a robot in a meshed world, render radar and sonar echoes, run the
 //! SLAM core, evaluate against ground truth and write reports. Each subcommand lives in `commands/`.
 
+mod batslam_mat;
 mod commands;
 mod evaluation;
 mod frame_feed;
@@ -38,6 +39,8 @@ enum Command {
     Echo(commands::echo::EchoArgs),
     /// Re-apply an odometry drift model to a recorded dataset without re-simulating.
     Drift(commands::drift::DriftArgs),
+    /// Converts datasets to and from other tools' formats (BatSLAM 2.0 .mat).
+    Convert(commands::convert::ConvertArgs),
     /// Studies: SLAM error against odometry drift, or against antenna pattern.
     #[command(subcommand)]
     Sweep(commands::sweep::SweepCommand),
@@ -71,6 +74,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Slam(args)) => commands::slam::run(args),
         Some(Command::Echo(args)) => commands::echo::run(args),
         Some(Command::Drift(args)) => commands::drift::run(args),
+        Some(Command::Convert(args)) => commands::convert::run(args),
         Some(Command::Sweep(cmd)) => commands::sweep::run(cmd),
         Some(Command::Bench(cmd)) => commands::bench::run(cmd),
         Some(Command::Worlds(cmd)) => commands::worlds::run(cmd),

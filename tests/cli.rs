@@ -157,6 +157,31 @@ fn drift_sweep_runs_equal_runs_of_their_job_files() {
     assert_eq!(&std::fs::read(dir.path().join("sweep/drift_sweep.png")).unwrap()[1..4], b"PNG");
 }
 
+/// A dataset → BatSLAM 2.0 .mat → dataset gives back the sonar's frames and header byte for byte; bad
+/// inputs are clear errors that leave nothing behind.
+#[test]
+fn batslam_mat_round_trip_is_exact_and_bad_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 3.0")).unwrap();
+    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    let o = echoslam(&["convert", "dataset", "run.mat"], dir.path());
+    assert!(o.status.success(), "export failed: {}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("echoes stored exactly"));
+    let o = echoslam(&["convert", "run.mat", "back"], dir.path());
+    assert!(o.status.success(), "import failed: {}", stderr(&o));
+    for file in ["frames.bin", "header.json"] {
+        assert!(std::fs::read(dir.path().join("dataset").join(file)).unwrap() == std::fs::read(dir.path().join("back").join(file)).unwrap(), "{file} differs");
+    }
+    std::fs::write(dir.path().join("garbage.mat"), b"MATLAB 5.0 MAT-file, not really").unwrap();
+    assert_clean_failure(&echoslam(&["convert", "garbage.mat", "out"], dir.path()), "garbage.mat: not a readable MAT-file");
+    assert!(!dir.path().join("out").exists());
+    assert_clean_failure(&echoslam(&["convert", "dataset", "other"], dir.path()), "one side must be a BatSLAM 2.0 .mat file");
+    assert_clean_failure(&echoslam(&["convert", "dataset", "x.mat", "--sensor", "radar"], dir.path()), "--sensor radar");
+    assert!(!dir.path().join("x.mat").exists());
+    assert_clean_failure(&echoslam(&["convert", "run.mat", "back"], dir.path()), "back");
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

@@ -182,7 +182,9 @@ pub fn sensor_noise_seed(scenario_seed: u64, index: usize) -> u64 {
 }
 
 /// Builds sensor `i` of the scenario: preset, overrides, mounts (checked against the robot), seed.
-fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<SensorRuntime, SimError> {
+/// The configuration of the scenario's sensor `i`: its preset with the overrides merged, its name and
+/// noise seed (the emitter and receiver mounts as the preset or the scenario names them).
+pub fn sensor_config(scenario: &Scenario, i: usize) -> Result<SensorConfig, SimError> {
     let spec = &scenario.sensors[i];
     let field = format!("sensors[{i}]");
     let name = scenario.sensor_name(i);
@@ -203,13 +205,21 @@ fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<Sen
             .try_into::<SensorConfig>()
             .map_err(|e| field_error(scenario, &format!("{field}.overrides"), e.to_string().trim_end().to_string()))?
     };
-    config.name = name.clone();
+    config.name = name;
     if !spec.overrides.contains_key("seed") {
         config.seed = sensor_noise_seed(scenario.seed, i);
     }
     if !spec.emitter_mount.is_empty() {
         config.emitter.mount = spec.emitter_mount.clone();
     }
+    Ok(config)
+}
+
+fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<SensorRuntime, SimError> {
+    let spec = &scenario.sensors[i];
+    let field = format!("sensors[{i}]");
+    let name = scenario.sensor_name(i);
+    let mut config = sensor_config(scenario, i)?;
     if !spec.receiver_mounts.is_empty() {
         if spec.receiver_mounts.len() != config.receivers.len() {
             return Err(field_error(

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod config;
+pub mod convert;
 pub mod drift;
 pub mod drift_sweep;
 pub mod echo;

@@ -332,8 +332,9 @@ pub fn export(dataset: &Dataset, sensor: Option<&str>, path: &Path) -> Result<Ex
     let file_name = path.file_name().ok_or_else(|| anyhow!("{}: not a file path", path.display()))?;
     let tmp = path.with_file_name(format!(".{}.tmp-{}", file_name.to_string_lossy(), std::process::id()));
     let tmp_text = tmp.to_str().ok_or_else(|| anyhow!("{}: not a UTF-8 path", tmp.display()))?;
-    let written = matrw::save_matfile_v7(tmp_text, mat, true)
+    let written = matrw::save_matfile_v7(tmp_text, mat, false)
         .map_err(|e| anyhow!("{e:?}"))
+        .and_then(|()| compress_variables(&tmp))
         .and_then(|()| import(&tmp).map(|_| ()))
         .and_then(|()| std::fs::File::open(&tmp)?.sync_all().map_err(Into::into))
         .and_then(|()| std::fs::rename(&tmp, path).map_err(Into::into));
@@ -342,6 +343,49 @@ pub fn export(dataset: &Dataset, sensor: Option<&str>, path: &Path) -> Result<Ex
         return Err(e.context(format!("writing {}", path.display())));
     }
     Ok(ExportReport { frames: n, sensor: info.name.clone(), max_abs_error })
+}
+
+/// Rewrites an uncompressed MAT-file with every top-level variable zlib-compressed, as MATLAB's `-v7`
+/// does (an miCOMPRESSED element around each miMATRIX element), the variables in parallel at zlib's
+/// default level (the MAT-file writer's own compression is level 9, ten times slower for 1 % less).
+fn compress_variables(path: &Path) -> Result<()> {
+    use flate2::write::ZlibEncoder;
+    use rayon::prelude::*;
+    use std::io::Write as _;
+    const MI_COMPRESSED: u32 = 15;
+    let bytes = std::fs::read(path)?;
+    if bytes.len() < 128 {
+        bail!("{}: shorter than a MAT-file header", path.display());
+    }
+    let mut elements = Vec::new();
+    let mut at = 128;
+    while at + 8 <= bytes.len() {
+        let size = u32::from_le_bytes(bytes[at + 4..at + 8].try_into().expect("4 bytes")) as usize;
+        let end = at + 8 + size.div_ceil(8) * 8;
+        if end > bytes.len() {
+            bail!("{}: element at byte {at} runs past the end", path.display());
+        }
+        elements.push(&bytes[at..end.min(at + 8 + size)]);
+        at = end;
+    }
+    let compressed: Vec<Vec<u8>> = elements
+        .par_iter()
+        .map(|element| -> std::io::Result<Vec<u8>> {
+            let mut zlib = ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+            zlib.write_all(element)?;
+            zlib.finish()
+        })
+        .collect::<std::io::Result<_>>()?;
+    let mut out = Vec::with_capacity(128 + compressed.iter().map(|c| c.len() + 8).sum::<usize>());
+    out.extend_from_slice(&bytes[..128]);
+    for data in &compressed {
+        let size = u32::try_from(data.len()).map_err(|_| anyhow!("a compressed variable exceeds 4 GB"))?;
+        out.extend_from_slice(&MI_COMPRESSED.to_le_bytes());
+        out.extend_from_slice(&size.to_le_bytes());
+        out.extend_from_slice(data);
+    }
+    std::fs::write(path, out)?;
+    Ok(())
 }
 
 // --- Import -----------------------------------------------------------------------------------------

@@ -243,8 +243,25 @@ pub struct Metrics {
     pub distance_m: f64,
     pub duration_s: f64,
     pub odometry: RunScores,
-    /// One entry per SLAM run, in run order: (name, scores).
+    /// One entry per SLAM run, in run order: (name, scores); in JSON an object per run, its `name`
+    /// beside the scores.
+    #[serde(serialize_with = "named_runs")]
     pub slam: Vec<(String, RunScores)>,
+}
+
+/// `[{"name": ..., "trajectory": ..., ...}, ...]` for (name, scores) pairs.
+fn named_runs<S: serde::Serializer>(runs: &[(String, RunScores)], serializer: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::{Error, SerializeSeq};
+    let mut seq = serializer.serialize_seq(Some(runs.len()))?;
+    for (name, scores) in runs {
+        let mut object = match serde_json::to_value(scores).map_err(S::Error::custom)? {
+            serde_json::Value::Object(map) => map,
+            _ => return Err(S::Error::custom("run scores serialise to an object")),
+        };
+        object.insert("name".to_string(), serde_json::Value::String(name.clone()));
+        seq.serialize_element(&object)?;
+    }
+    seq.end()
 }
 
 /// Ground truth of every frame; an error names the first frame without one.

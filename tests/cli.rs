@@ -109,10 +109,10 @@ fn antenna_sweep_rows_equal_runs_of_their_job_files() {
         let swept = row["slam"].as_array().expect("row runs");
         assert_eq!(runs.len(), swept.len(), "{pattern}: front-ends");
         for (run, s) in runs.iter().zip(swept) {
-            assert_eq!(run[0], s[0], "{pattern}: run names");
-            assert_eq!(run[1]["trajectory"]["mean_position_error_m"], s[1], "{job} {}: SLAM error", s[0]);
-            let share = &run[1]["template_sharing"]["single_experience_share"];
-            assert!(share.is_number() && *share == s[5], "{job} {}: template sharing {share} against {}", s[0], s[5]);
+            assert_eq!(run["name"], s["name"], "{pattern}: run names");
+            assert_eq!(run["trajectory"]["mean_position_error_m"], s["mean_error_m"], "{job} {}: SLAM error", s["name"]);
+            let share = &run["template_sharing"]["single_experience_share"];
+            assert!(share.is_number() && *share == s["single_experience_share"], "{job} {}: template sharing {share} against {}", s["name"], s["single_experience_share"]);
         }
     }
     // The seeds are replicates: other drift (and noise).
@@ -145,8 +145,9 @@ fn drift_sweep_runs_equal_runs_of_their_job_files() {
         let swept = run["slam"].as_array().expect("swept runs");
         assert_eq!(slam.len(), swept.len());
         for (alone, s) in slam.iter().zip(swept) {
-            assert_eq!(alone[1]["trajectory"]["mean_position_error_m"], s["mean_error_m"], "{job} {}: SLAM error", s["name"]);
-            assert_eq!(alone[1]["trajectory"]["rmse_position_error_m"], s["ate_m"], "{job} {}: ATE", s["name"]);
+            assert_eq!(alone["name"], s["name"]);
+            assert_eq!(alone["trajectory"]["mean_position_error_m"], s["mean_error_m"], "{job} {}: SLAM error", s["name"]);
+            assert_eq!(alone["trajectory"]["rmse_position_error_m"], s["ate_m"], "{job} {}: ATE", s["name"]);
         }
     }
     // The two levels drift differently, and so do the two replicates of a pair.

@@ -66,8 +66,22 @@ struct SweepRow {
     setting: String,
     seed: u64,
     odometry_mean_error_m: f64,
-    /// (run name, mean error m, ratio to odometry, precision, recall, single-experience template share).
-    slam: Vec<(String, f64, Option<f64>, Option<f64>, Option<f64>, Option<f64>)>,
+    slam: Vec<RunRow>,
+}
+
+/// One SLAM run of a sweep row.
+#[derive(Serialize)]
+struct RunRow {
+    name: String,
+    /// Final map's mean position error after alignment, metres.
+    mean_error_m: f64,
+    /// mean_error_m ÷ odometry's.
+    ratio_to_odometry: Option<f64>,
+    /// Place-recognition precision and recall against ground truth.
+    precision: Option<f64>,
+    recall: Option<f64>,
+    /// Share of templates that belong to one experience only.
+    single_experience_share: Option<f64>,
 }
 
 fn row(setting: String, seed: u64, metrics: &Metrics) -> SweepRow {
@@ -78,15 +92,13 @@ fn row(setting: String, seed: u64, metrics: &Metrics) -> SweepRow {
         slam: metrics
             .slam
             .iter()
-            .map(|(name, s)| {
-                (
-                    name.clone(),
-                    s.trajectory.mean_position_error_m,
-                    s.error_ratio_to_odometry,
-                    s.place_recognition.as_ref().and_then(|p| p.precision),
-                    s.place_recognition.as_ref().and_then(|p| p.recall),
-                    s.template_sharing.as_ref().and_then(|t| t.single_experience_share),
-                )
+            .map(|(name, s)| RunRow {
+                name: name.clone(),
+                mean_error_m: s.trajectory.mean_position_error_m,
+                ratio_to_odometry: s.error_ratio_to_odometry,
+                precision: s.place_recognition.as_ref().and_then(|p| p.precision),
+                recall: s.place_recognition.as_ref().and_then(|p| p.recall),
+                single_experience_share: s.template_sharing.as_ref().and_then(|t| t.single_experience_share),
             })
             .collect(),
     }
@@ -212,23 +224,21 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
     };
     for (p, pattern) in args.patterns.iter().enumerate() {
         let replicates: Vec<&SweepRow> = (0..seeds).map(|s| &rows[s * args.patterns.len() + p]).collect();
-        for (k, (name, ..)) in replicates[0].slam.iter().enumerate() {
-            let pick = |f: &dyn Fn(&(String, f64, Option<f64>, Option<f64>, Option<f64>, Option<f64>)) -> Option<f64>| {
-                replicates.iter().map(|r| f(&r.slam[k])).collect::<Vec<_>>()
-            };
-            let err = mean(pick(&|r| Some(r.1))).unwrap_or(f64::NAN);
-            let ratios: Vec<f64> = pick(&|r| r.2).into_iter().flatten().collect();
+        for (k, RunRow { name, .. }) in replicates[0].slam.iter().enumerate() {
+            let pick = |f: &dyn Fn(&RunRow) -> Option<f64>| replicates.iter().map(|r| f(&r.slam[k])).collect::<Vec<_>>();
+            let err = mean(pick(&|r| Some(r.mean_error_m))).unwrap_or(f64::NAN);
+            let ratios: Vec<f64> = pick(&|r| r.ratio_to_odometry).into_iter().flatten().collect();
             let range = match ratios.iter().copied().reduce(f64::min).zip(ratios.iter().copied().reduce(f64::max)) {
                 Some((lo, hi)) if seeds > 1 => format!("{lo:.3}–{hi:.3}"),
                 _ => "—".to_string(),
             };
-            let share = mean(pick(&|r| r.5));
+            let share = mean(pick(&|r| r.single_experience_share));
             let _ = writeln!(
                 md,
                 "| {pattern} | {name} | {err:.3} | {} | {range} | {} | {} | {} |",
-                fmt(mean(pick(&|r| r.2))),
-                fmt(mean(pick(&|r| r.3))),
-                fmt(mean(pick(&|r| r.4))),
+                fmt(mean(pick(&|r| r.ratio_to_odometry))),
+                fmt(mean(pick(&|r| r.precision))),
+                fmt(mean(pick(&|r| r.recall))),
                 fmt(share)
             );
             labels.push(name.clone());

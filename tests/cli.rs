@@ -183,6 +183,52 @@ fn batslam_mat_round_trip_is_exact_and_bad_files_are_refused() {
     assert_clean_failure(&echoslam(&["convert", "run.mat", "back"], dir.path()), "back");
 }
 
+/// A run that fails says so in its status, and a rerun keeps its files aside as a failed run, not an
+/// interrupted one.
+#[test]
+fn a_failed_run_is_not_taken_for_an_interrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 2.0")).unwrap();
+    std::fs::write(dir.path().join("not-a-folder"), b"").unwrap();
+    // The recording cannot be written: the run fails after its dataset is complete.
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--rrd", "not-a-folder/x.rrd"], dir.path());
+    assert!(!o.status.success());
+    let status: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/run-status.json")).unwrap()).unwrap();
+    assert_eq!(status["state"], "failed");
+    assert!(status["error"].as_str().unwrap().contains("rerun recording"), "{status}");
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
+    assert!(o.status.success(), "rerun failed: {}", stderr(&o));
+    assert!(stderr(&o).contains("failed (opening the rerun recording"), "{}", stderr(&o));
+    assert!(dir.path().join("out/failed-1/dataset/frames.bin").is_file());
+}
+
+/// Job files of a scenario that names its world by a relative path run from any folder.
+#[test]
+fn job_files_resolve_relative_paths() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let world = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/worlds/data/arena.toml")).unwrap();
+    std::fs::write(sub.join("my-arena.toml"), world).unwrap();
+    let scenario = SHORT_RUN.replace("distance_m = 8.0", "distance_m = 2.0").replace("world = \"arena\"", "world = \"my-arena.toml\"");
+    std::fs::write(sub.join("short.toml"), scenario).unwrap();
+    let o = echoslam(&["sweep", "drift", "sub/short.toml", "--bias", "0", "--seeds", "1", "--out", "sweep", "--jobs", "jobs"], dir.path());
+    assert!(o.status.success(), "sweep failed: {}", stderr(&o));
+    let job = std::fs::read_to_string(dir.path().join("jobs/drift-b0-a1-r0.toml")).unwrap();
+    assert!(job.contains(&std::fs::canonicalize(sub.join("my-arena.toml")).unwrap().display().to_string()), "{job}");
+    let o = echoslam(&["run", "drift-b0-a1-r0.toml", "--out", "run", "--no-rrd"], &dir.path().join("jobs"));
+    assert!(o.status.success(), "the job does not run from its folder: {}", stderr(&o));
+}
+
+/// `slam --stream` refuses the options it would ignore.
+#[test]
+fn slam_stream_refuses_options_it_ignores() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_clean_failure(&echoslam(&["slam", "-", "--stream", "--out", "x"], dir.path()), "--out x: with --stream");
+    std::fs::write(dir.path().join("a.toml"), "").unwrap();
+    assert_clean_failure(&echoslam(&["slam", "-", "--stream", "--config", "a.toml", "--config", "a.toml"], dir.path()), "--stream runs one configuration");
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

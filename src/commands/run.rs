@@ -37,20 +37,26 @@ pub struct RunArgs {
     pub backend: Backend,
 }
 
-/// `run-status.json`: lets a rerun tell a finished results folder from an interrupted one.
+/// `run-status.json`: lets a rerun tell a finished results folder from an interrupted or failed one.
 #[derive(Serialize, Deserialize)]
 struct RunStatus {
+    /// "simulating", "slam", "complete" or "failed".
     state: String,
+    /// Why a failed run failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
 }
 
 const STATUS_FILE: &str = "run-status.json";
 
 /// Makes room for a run in `out`: a finished run's dataset is replaced (the scenario reproduces it bit for
-/// bit), and an interrupted run's folder contents are moved aside (never deleted); either is said.
+/// bit), and an interrupted or failed run's folder contents are moved aside (never deleted), to
+/// `interrupted-K` or `failed-K`; either is said.
 fn make_room(out: &Path) -> Result<()> {
     let status_path = out.join(STATUS_FILE);
     let Ok(text) = std::fs::read_to_string(&status_path) else { return Ok(()) };
-    let state = serde_json::from_str::<RunStatus>(&text).map(|s| s.state).unwrap_or_else(|_| "unreadable".into());
+    let status = serde_json::from_str::<RunStatus>(&text).ok();
+    let state = status.as_ref().map_or_else(|| "unreadable".to_string(), |s| s.state.clone());
     if state == "complete" {
         let dataset = out.join("dataset");
         if dataset.exists() {
@@ -59,9 +65,11 @@ fn make_room(out: &Path) -> Result<()> {
         }
         return Ok(());
     }
+    let failed = state == "failed";
+    let kind = if failed { "failed" } else { "interrupted" };
     let mut k = 1;
     let aside = loop {
-        let candidate = out.join(format!("interrupted-{k}"));
+        let candidate = out.join(format!("{kind}-{k}"));
         if !candidate.exists() {
             break candidate;
         }
@@ -71,15 +79,20 @@ fn make_room(out: &Path) -> Result<()> {
     for entry in std::fs::read_dir(out)? {
         let entry = entry?;
         let name = entry.file_name();
-        if name.to_string_lossy().starts_with("interrupted-") {
+        let name_text = name.to_string_lossy();
+        if name_text.starts_with("interrupted-") || name_text.starts_with("failed-") {
             continue;
         }
         std::fs::rename(entry.path(), aside.join(&name))?;
     }
     let frames = echoslam_slam::DatasetReader::open(aside.join("dataset")).map(|r| r.len()).ok();
+    let (what, dataset) = match status.and_then(|s| s.error) {
+        Some(error) if failed => (format!("failed ({error})"), "dataset"),
+        _ => (format!("was interrupted ({state})"), "dataset prefix"),
+    };
     eprintln!(
-        "note: the previous run in {} was interrupted ({state}); its files, including a readable dataset prefix{}, \
-         were moved to {}. `echoslam slam {}` runs SLAM on that prefix.",
+        "note: the previous run in {} {what}; its files, including a readable {dataset}{}, \
+         were moved to {}. `echoslam slam {}` runs SLAM on it.",
         out.display(),
         frames.map_or(String::new(), |n| format!(" of {n} whole frames")),
         aside.display(),
@@ -89,7 +102,7 @@ fn make_room(out: &Path) -> Result<()> {
 }
 
 fn write_status(out: &Path, state: &str) -> Result<()> {
-    output::write_json(&out.join(STATUS_FILE), &RunStatus { state: state.into() })
+    output::write_json(&out.join(STATUS_FILE), &RunStatus { state: state.into(), error: None })
 }
 
 /// Timings of the stages, seconds (wall clock).
@@ -115,6 +128,25 @@ pub fn run(args: RunArgs) -> Result<()> {
     output::create_dir(&out)?;
     make_room(&out)?;
     write_status(&out, "simulating")?;
+    let result = run_in(&args, &run_file, &world, &robot, &out, started);
+    if let Err(e) = &result {
+        // A failed run says so, so that a rerun does not take it for an interrupted one.
+        let status = RunStatus { state: "failed".into(), error: Some(format!("{e:#}")) };
+        let _ = output::write_json(&out.join(STATUS_FILE), &status);
+    }
+    result
+}
+
+/// The run behind [`run`], once its results folder is ready.
+fn run_in(
+    args: &RunArgs,
+    run_file: &RunFile,
+    world: &echoslam_worlds::World,
+    robot: &echoslam_robots::RobotModel,
+    out: &Path,
+    started: Instant,
+) -> Result<()> {
+    let (world, robot, out) = (world, robot, out.to_path_buf());
 
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");

@@ -15,9 +15,10 @@ pub struct SlamArgs {
     /// SLAM configuration TOML (see `echoslam config --defaults`); several files give several runs.
     #[arg(long = "config")]
     pub configs: Vec<PathBuf>,
-    /// Output directory for trajectories, map, events and metrics.
-    #[arg(long, default_value = "results/slam")]
-    pub out: PathBuf,
+    /// Output directory for trajectories, map, events and metrics (default results/slam; not with
+    /// `--stream`, which prints its estimates).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Treat DATASET as a live frame stream (our stream format: magic, header JSON, records; `-` for
     /// standard input, or a FIFO / file) and print one JSON estimate per frame on standard output as it
     /// arrives. This is how a ROS node, MATLAB or Python script feeds the SLAM core live.
@@ -28,6 +29,12 @@ pub struct SlamArgs {
 /// Online SLAM on a frame stream: one JSON line per frame, flushed, so a caller can read estimates live.
 fn run_stream(args: &SlamArgs) -> Result<()> {
     use std::io::Write as _;
+    if let Some(out) = &args.out {
+        anyhow::bail!("--out {}: with --stream the estimates go to standard output, nothing is written", out.display());
+    }
+    if args.configs.len() > 1 {
+        anyhow::bail!("--config: --stream runs one configuration, {} were given", args.configs.len());
+    }
     let reader: Box<dyn std::io::Read> = if args.dataset.as_os_str() == "-" {
         Box::new(std::io::stdin().lock())
     } else {
@@ -80,22 +87,23 @@ pub fn run(args: SlamArgs) -> Result<()> {
             .map(|p| Ok((p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "slam".into()), load_slam_config(p)?)))
             .collect::<Result<_>>()?
     };
-    output::create_dir(&args.out)?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results/slam"));
+    output::create_dir(&out)?;
     // Several configurations run side by side, as in `echoslam run`; each run is deterministic alone.
     let runs: Vec<SlamRun> = crate::commands::run::run_all_slam(&configs, &dataset)?;
     for run in &runs {
-        output::write_slam_run(&args.out, run)?;
-        output::write_tum(&args.out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;
+        output::write_slam_run(&out, run)?;
+        output::write_tum(&out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;
     }
-    output::write_tum(&args.out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
+    output::write_tum(&out.join("odometry.tum"), &evaluation::odometry_trajectory(&dataset))?;
     if dataset.frames.iter().all(|f| f.ground_truth.is_some()) && dataset.frames.len() >= 2 {
-        output::write_tum(&args.out.join("ground_truth.tum"), &evaluation::ground_truth(&dataset)?)?;
+        output::write_tum(&out.join("ground_truth.tum"), &evaluation::ground_truth(&dataset)?)?;
         let metrics = evaluation::evaluate(&dataset, &runs)?;
-        output::write_json(&args.out.join("metrics.json"), &metrics)?;
+        output::write_json(&out.join("metrics.json"), &metrics)?;
         println!("{}", output::summary_table(&metrics));
     } else {
         println!("the dataset has no ground truth in every frame: trajectories written, no metrics");
     }
-    println!("results in {}", args.out.display());
+    println!("results in {}", out.display());
     Ok(())
 }

@@ -104,8 +104,29 @@ fn row(setting: String, seed: u64, metrics: &Metrics) -> SweepRow {
     }
 }
 
+/// Writes a job file: the run file's text with `edit` applied and its relative world, robot and replay
+/// paths made absolute, so that the job runs from any folder.
 pub(crate) fn write_job(dir: &Path, file: &str, run_file: &RunFile, edit: impl FnOnce(&mut toml::Table)) -> Result<()> {
     let mut table: toml::Table = toml::from_str(&run_file.scenario.text).unwrap_or_default();
+    let scenario = &run_file.scenario;
+    let absolute = |value: &mut toml::Value, bundled: &[&str]| {
+        if let toml::Value::String(name) = value {
+            if !bundled.contains(&name.trim()) && Path::new(name.as_str()).is_relative() {
+                if let Ok(path) = std::fs::canonicalize(scenario.resolve_path(name)) {
+                    *name = path.display().to_string();
+                }
+            }
+        }
+    };
+    if let Some(world) = table.get_mut("world") {
+        absolute(world, echoslam_worlds::bundled_names());
+    }
+    if let Some(robot) = table.get_mut("robot") {
+        absolute(robot, echoslam_robots::bundled_names());
+    }
+    if let Some(replay) = table.get_mut("controller").and_then(|c| c.get_mut("replay")).and_then(|r| r.get_mut("file")) {
+        absolute(replay, &[]);
+    }
     edit(&mut table);
     output::create_dir(dir)?;
     output::write_atomic(&dir.join(file), toml::to_string(&table)?.as_bytes())

@@ -229,6 +229,34 @@ fn slam_stream_refuses_options_it_ignores() {
     assert_clean_failure(&echoslam(&["slam", "-", "--stream", "--config", "a.toml", "--config", "a.toml"], dir.path()), "--stream runs one configuration");
 }
 
+/// Sizes that a setting multiplies into an allocation are checked against the memory budget first: an
+/// error naming the field and the size, no out-of-memory abort.
+#[test]
+fn absurd_sizes_are_refused_before_they_are_allocated() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| std::fs::write(dir.path().join(name), text).unwrap();
+    write("laps.toml", "world = \"office\"\n[controller]\nkind = \"route\"\n[controller.route]\nroute = \"main_loop\"\nlaps = 1000000000\n");
+    assert_clean_failure(&echoslam(&["simulate", "laps.toml", "--out", "x"], dir.path()), "controller.route.laps: 1000000001 laps");
+    write("window.toml", "preset = \"batslam-sonar\"\nrange_window = { max_m = 1e6 }\n");
+    assert_clean_failure(&echoslam(&["echo", "--sensor", "window.toml", "--out", "x"], dir.path()), "range_window.max_m");
+    write("fs.toml", "preset = \"batslam-sonar\"\nfs_hz = 1e15\n");
+    assert_clean_failure(&echoslam(&["echo", "--sensor", "fs.toml", "--out", "x"], dir.path()), "memory budget");
+    write("short.toml", &SHORT_RUN.replace("distance_m = 8.0", "distance_m = 1.0"));
+    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    write("coch.toml", "[frontend]\nkind = \"SonarCochleogram\"\nsensor = \"sonar\"\nchannels = 1000000\ntime_bins = 20000\n");
+    assert_clean_failure(&echoslam(&["slam", "dataset", "--config", "coch.toml", "--out", "x"], dir.path()), "frontend.channels: 1024 templates");
+    // The budget is configurable: a tiny one refuses the default sonar too.
+    let o = Command::new(env!("CARGO_BIN_EXE_echoslam"))
+        .args(["echo", "--sensor", "batslam-sonar", "--out", "x"])
+        .env("ECHOSLAM_MAX_MEMORY", "1M")
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert_clean_failure(&o, "memory budget 1.0 MiB");
+    assert!(!dir.path().join("x").exists());
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

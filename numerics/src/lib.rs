@@ -4,10 +4,14 @@
 //! - [`trig`]: sin and cos together, inlined and in vectorised batches that give the scalar values bit
 //!   for bit (relaxation headings, Fresnel-integral phases).
 //! - [`exp`]: e^x in vectorised batches within 1 ulp of the library (pinna lobes and notches).
+//!
+//! And [`budget`]: the memory budget that configuration-sized allocations of every crate are checked
+//! against.
 
 // The kernels' coefficients are written as their sources print them.
 #![allow(clippy::excessive_precision)]
 
+pub mod budget;
 pub mod exp;
 pub mod trig;
 

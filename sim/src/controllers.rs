@@ -419,6 +419,13 @@ pub struct RouteFollower {
 impl RouteFollower {
     pub fn new(config: &RouteFollowerConfig, limits: &MotionLimits, route: &Route) -> Result<Self, ControllerError> {
         config.validate("controller.route")?;
+        // A loop's laps are unrolled into one polyline per direction: bounded before it is built.
+        let laps = f64::from(config.laps) + f64::from(config.reverse_laps) + f64::from(config.closing_laps);
+        echoslam_numerics::budget::check(
+            &format!("{laps} laps of route {:?} ({} points each), which", route.name, route.points.len()),
+            laps * route.points.len() as f64 * 48.0,
+        )
+        .map_err(|message| config_error("controller.route.laps", message))?;
         let forward: Vec<[f64; 2]> = route.points.clone();
         let mut backward = forward.clone();
         backward.reverse();

@@ -143,6 +143,13 @@ impl SonarCochleogramConfig {
         positive(self.erb_scale, "frontend.erb_scale")?;
         positive(self.lowpass_cutoff_hz, "frontend.lowpass_cutoff_hz")?;
         at_least(self.time_bins, 1, "frontend.time_bins")?;
+        // A template is channels × time bins f32 per ear, kept for every place: one must fit the budget
+        // many times over (the filter bank's per-sample state is bounded by the sensor's window).
+        echoslam_numerics::budget::check(
+            &format!("1024 templates of {} channels × {} time bins (two ears), which", self.channels, self.time_bins),
+            1024.0 * 8.0 * self.channels as f64 * self.time_bins as f64,
+        )
+        .map_err(|message| config_error("frontend.channels", &message))?;
         positive(self.dynamic_range_db, "frontend.dynamic_range_db")?;
         for (v, f) in [
             (

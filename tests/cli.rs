@@ -257,6 +257,20 @@ fn absurd_sizes_are_refused_before_they_are_allocated() {
     assert!(!dir.path().join("x").exists());
 }
 
+/// A robot that makes no progress stops the run with an error naming where it is, instead of running
+/// on with a stop rule it can never meet.
+#[test]
+fn a_stuck_robot_stops_the_run_with_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("still.csv"), "t_s,v_m_s,omega_rad_s\n0,0,0\n1000,0,0\n").unwrap();
+    let scenario = "world = \"arena\"\n[controller]\nkind = \"replay\"\n[controller.replay]\nfile = \"still.csv\"\n\
+                    [stop]\ndistance_m = 5.0\n[watchdog]\nstuck_after_s = 5.0\n[[sensors]]\npreset = \"batslam-sonar\"\n";
+    std::fs::write(dir.path().join("still.toml"), scenario).unwrap();
+    let o = echoslam(&["simulate", "still.toml", "--out", "dataset"], dir.path());
+    assert_clean_failure(&o, "watchdog.stuck_after_s: the robot drove 0.000 m in the last 5 s");
+    assert!(stderr(&o).contains("is stuck at ("), "{}", stderr(&o));
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

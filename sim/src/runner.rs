@@ -695,8 +695,28 @@ fn drive_and_record(
         return Ok(summary);
     }
     let mut step: u64 = 0;
+    // The watchdog's last progress: (time, distance driven).
+    let mut progressed = (0.0f64, 0.0f64);
     let stop_reason = loop {
         let t = physics.time_s();
+        if distance_m - progressed.1 >= scenario.watchdog.min_progress_m {
+            progressed = (t, distance_m);
+        } else if t - progressed.0 > scenario.watchdog.stuck_after_s {
+            let here = physics.chassis_pose();
+            return Err(field_error(
+                scenario,
+                "watchdog.stuck_after_s",
+                format!(
+                    "the robot drove {:.3} m in the last {:.0} s of simulated time (t = {t:.1} s) and is stuck at ({:.2}, {:.2}), \
+                     {:.3} m from the nearest solid",
+                    distance_m - progressed.1,
+                    t - progressed.0,
+                    here.x_m,
+                    here.y_m,
+                    physics.clearance_at_pose_m(here)
+                ),
+            ));
+        }
         // Stop conditions, checked between steps.
         if let Some(x) = stop.duration_s {
             if t >= x - 0.5 * dt {

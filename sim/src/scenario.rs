@@ -120,6 +120,23 @@ fn default_stop() -> StopConfig {
     StopConfig { duration_s: Some(3600.0), ..StopConfig::default() }
 }
 
+/// The stall watchdog: a run whose robot makes no progress stops with an error instead of running on
+/// (a robot stuck on a wall with a distance-only stop rule would never end).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchdogConfig {
+    /// Simulated time without progress after which the run stops with an error, seconds (inf: never).
+    pub stuck_after_s: f64,
+    /// Distance driven that counts as progress, metres.
+    pub min_progress_m: f64,
+}
+
+impl Default for WatchdogConfig {
+    fn default() -> Self {
+        WatchdogConfig { stuck_after_s: 120.0, min_progress_m: 0.1 }
+    }
+}
+
 /// When a frame is recorded: after any of these since the last frame (a `[sampling]` table in a file
 /// replaces this default rule as a whole, so unset keys there are off).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -212,6 +229,8 @@ pub struct Scenario {
     #[serde(default = "default_sensors")]
     pub sensors: Vec<SensorSpec>,
     pub kidnaps: Vec<KidnapConfig>,
+    /// The stall watchdog.
+    pub watchdog: WatchdogConfig,
     /// Where the scenario came from (file path or `bundled:NAME`), for messages and provenance.
     #[serde(skip)]
     pub source: String,
@@ -239,6 +258,7 @@ impl Default for Scenario {
             physics: PhysicsConfig::default(),
             sensors: default_sensors(),
             kidnaps: Vec::new(),
+            watchdog: WatchdogConfig::default(),
             source: "defaults".to_string(),
             base_dir: None,
             text: String::new(),
@@ -373,6 +393,13 @@ impl Scenario {
         }
         self.motion.validate("motion").map_err(|e| self.controller_error(e))?;
 
+        let w = &self.watchdog;
+        if !(w.stuck_after_s > 0.0) {
+            return Err(self.invalid("watchdog.stuck_after_s", format!("must be > 0 (inf: never), got {}", w.stuck_after_s)));
+        }
+        if !(w.min_progress_m.is_finite() && w.min_progress_m >= 0.0) {
+            return Err(self.invalid("watchdog.min_progress_m", format!("must be finite and ≥ 0, got {}", w.min_progress_m)));
+        }
         let s = &self.stop;
         let positive = |field: &str, v: Option<f64>| match v {
             Some(v) if !(v > 0.0 && v.is_finite()) => Err(self.invalid(field, format!("must be > 0, got {v}"))),
@@ -513,6 +540,8 @@ const DOCS: &[(&str, &str)] = &[
     ("stop.distance_m", "Stop after driving this far, m (unset: no limit)."),
     ("stop.laps", "Stop after this many route laps (unset: no limit)."),
     ("stop.when_controller_done", "Stop when the controller is done (route plan completed, command file ended)."),
+    ("watchdog.stuck_after_s", "Simulated time without progress after which the run stops with an error, s (inf: never)."),
+    ("watchdog.min_progress_m", "Distance driven that counts as progress for the watchdog, m."),
     ("sampling.every_m", "A frame every this many metres driven (a [sampling] table replaces the whole rule)."),
     ("sampling.every_s", "A frame every this many seconds (unset: off)."),
     ("sampling.every_turn_deg", "A frame after the heading turned this many degrees (unset: off)."),

@@ -271,6 +271,32 @@ fn a_stuck_robot_stops_the_run_with_a_clear_error() {
     assert!(stderr(&o).contains("is stuck at ("), "{}", stderr(&o));
 }
 
+/// `run --out DIR` writes only into its own folders: a folder of someone else's files is refused unless
+/// forced, and a rerun replaces exactly what the finished run wrote, nothing beside it.
+#[test]
+fn run_never_replaces_files_it_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 1.0")).unwrap();
+    std::fs::create_dir(dir.path().join("mine")).unwrap();
+    std::fs::write(dir.path().join("mine/report.md"), "my notes").unwrap();
+    assert_clean_failure(&echoslam(&["run", "short.toml", "--out", "mine", "--no-rrd"], dir.path()), "not an echoslam run's results (e.g. report.md)");
+    assert_eq!(std::fs::read_to_string(dir.path().join("mine/report.md")).unwrap(), "my notes");
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
+    assert!(o.status.success(), "run failed: {}", stderr(&o));
+    std::fs::write(dir.path().join("out/notes.txt"), "keep").unwrap();
+    std::fs::write(dir.path().join("out/dataset/notes.txt"), "keep").unwrap();
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
+    assert!(o.status.success(), "rerun failed: {}", stderr(&o));
+    for kept in ["out/notes.txt", "out/dataset/notes.txt"] {
+        assert_eq!(std::fs::read_to_string(dir.path().join(kept)).unwrap(), "keep", "{kept}");
+    }
+    let status: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/run-status.json")).unwrap()).unwrap();
+    let files: Vec<&str> = status["files"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+    assert!(files.contains(&"dataset/frames.bin") && files.contains(&"metrics.json") && !files.contains(&"notes.txt"), "{files:?}");
+    let o = echoslam(&["run", "short.toml", "--out", "mine", "--no-rrd", "--force"], dir.path());
+    assert!(o.status.success(), "forced run failed: {}", stderr(&o));
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

@@ -9,7 +9,7 @@ use crate::output;
 use crate::report;
 use crate::run_file::RunFile;
 use echoslam_sensors::gpu::Backend;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -31,6 +31,10 @@ pub struct RunArgs {
     /// Do not write a rerun recording.
     #[arg(long)]
     pub no_rrd: bool,
+    /// Write into OUT even when it holds files that are not an earlier run's results (they are kept,
+    /// unless a result of the same name replaces them).
+    #[arg(long)]
+    pub force: bool,
     /// Echo rendering: `cpu` (the reference engine), `gpu` (wgpu batch synthesis; needs a build with
     /// `--features gpu` and a GPU or Mesa's software Vulkan), or `auto` (the GPU when there is one).
     #[arg(long, default_value = "cpu")]
@@ -45,6 +49,51 @@ struct RunStatus {
     /// Why a failed run failed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     error: Option<String>,
+    /// The files the finished run wrote, relative to the folder: what a rerun replaces, and nothing else.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    files: Vec<String>,
+}
+
+/// Every file under `dir` (relative paths), the aside folders of earlier runs left out.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(dir.join(&rel)) else { continue };
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let text = name.to_string_lossy();
+            if rel.as_os_str().is_empty() && (text.starts_with("interrupted-") || text.starts_with("failed-")) {
+                continue;
+            }
+            let path = rel.join(&name);
+            match entry.file_type() {
+                Ok(t) if t.is_dir() => stack.push(path),
+                Ok(_) => files.push(path),
+                Err(_) => {}
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+/// Refuses a results folder that holds files but no run status (someone else's files), unless forced.
+fn check_folder_is_ours(out: &Path, force: bool) -> Result<()> {
+    if force || out.join(STATUS_FILE).exists() {
+        return Ok(());
+    }
+    let foreign = files_under(out);
+    if let Some(first) = foreign.first() {
+        bail!(
+            "--out {}: the folder holds {} file(s) that are not an echoslam run's results (e.g. {}); choose another \
+             folder, or pass --force to write beside them",
+            out.display(),
+            foreign.len(),
+            first.display()
+        );
+    }
+    Ok(())
 }
 
 const STATUS_FILE: &str = "run-status.json";
@@ -58,11 +107,25 @@ fn make_room(out: &Path) -> Result<()> {
     let status = serde_json::from_str::<RunStatus>(&text).ok();
     let state = status.as_ref().map_or_else(|| "unreadable".to_string(), |s| s.state.clone());
     if state == "complete" {
-        let dataset = out.join("dataset");
-        if dataset.exists() {
-            eprintln!("note: replacing the finished run in {}", out.display());
-            std::fs::remove_dir_all(&dataset).with_context(|| format!("removing {}", dataset.display()))?;
+        // Only what the finished run wrote goes (its dataset is reproduced bit for bit by the scenario).
+        let mut written = status.map(|s| s.files).unwrap_or_default();
+        if written.is_empty() {
+            // A status without its file list: the dataset's two files are the run's for sure.
+            written = vec!["dataset/header.json".to_string(), "dataset/frames.bin".to_string()];
         }
+        eprintln!("note: replacing the finished run in {}", out.display());
+        for file in &written {
+            let path = out.join(file);
+            if Path::new(file).components().any(|c| !matches!(c, std::path::Component::Normal(_))) {
+                continue;
+            }
+            if let Err(e) = std::fs::remove_file(&path) {
+                if e.kind() != std::io::ErrorKind::NotFound {
+                    return Err(anyhow::Error::new(e).context(format!("removing {}", path.display())));
+                }
+            }
+        }
+        let _ = std::fs::remove_dir(out.join("dataset"));
         return Ok(());
     }
     let failed = state == "failed";
@@ -102,7 +165,7 @@ fn make_room(out: &Path) -> Result<()> {
 }
 
 fn write_status(out: &Path, state: &str) -> Result<()> {
-    output::write_json(&out.join(STATUS_FILE), &RunStatus { state: state.into(), error: None })
+    output::write_json(&out.join(STATUS_FILE), &RunStatus { state: state.into(), error: None, files: Vec::new() })
 }
 
 /// Timings of the stages, seconds (wall clock).
@@ -126,12 +189,23 @@ pub fn run(args: RunArgs) -> Result<()> {
     // Bad input is reported before a finished run's dataset makes room for this one.
     let (world, robot) = load_world_and_robot(&run_file)?;
     output::create_dir(&out)?;
+    check_folder_is_ours(&out, args.force)?;
     make_room(&out)?;
+    let before = files_under(&out);
     write_status(&out, "simulating")?;
     let result = run_in(&args, &run_file, &world, &robot, &out, started);
+    if result.is_ok() {
+        // The finished run's own files, for a rerun to replace (files that were there before are not).
+        let files: Vec<String> = files_under(&out)
+            .into_iter()
+            .filter(|f| !before.contains(f) && f.as_os_str() != STATUS_FILE)
+            .map(|f| f.display().to_string())
+            .collect();
+        output::write_json(&out.join(STATUS_FILE), &RunStatus { state: "complete".into(), error: None, files })?;
+    }
     if let Err(e) = &result {
         // A failed run says so, so that a rerun does not take it for an interrupted one.
-        let status = RunStatus { state: "failed".into(), error: Some(format!("{e:#}")) };
+        let status = RunStatus { state: "failed".into(), error: Some(format!("{e:#}")), files: Vec::new() };
         let _ = output::write_json(&out.join(STATUS_FILE), &status);
     }
     result

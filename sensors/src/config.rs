@@ -421,16 +421,6 @@ impl SensorConfig {
                 format!("must be finite and > range_window.min_m ({}), got {}", w.min_m, w.max_m),
             ));
         }
-        // Each channel's samples are held as f64 in the synthesis and receiver, f32 in the echo, with
-        // FFT work buffers of up to twice that: 32 bytes a sample, bounded before anything is allocated.
-        let span_s = 2.0 * (w.max_m - w.min_m) / self.wave_speed_m_s();
-        let samples = (span_s * self.fs_hz).ceil();
-        let channels = (self.pulses.len() * self.receivers.len()) as f64;
-        echoslam_numerics::budget::check(
-            &format!("range_window ({} – {} m) at fs_hz {:e}: {channels} channels × {samples:e} samples, which", w.min_m, w.max_m, self.fs_hz),
-            32.0 * channels * samples,
-        )
-        .map_err(|message| ConfigError::new(f("range_window.max_m"), message))?;
         self.noise.validate(&f("noise"))?;
         if self.pulses_integrated == 0 {
             return Err(ConfigError::new(f("pulses_integrated"), "must be ≥ 1"));
@@ -456,6 +446,17 @@ impl SensorConfig {
         self.synthesis.validate(&f("synthesis"))?;
         self.medium.validate(&f("medium"))?;
         self.paths.validate(&f("paths"))?;
+        // Each channel's samples are held as f64 in the synthesis and receiver, f32 in the echo, with
+        // FFT work buffers of up to twice that: 32 bytes a sample, bounded before anything is allocated.
+        let w = &self.range_window;
+        let span_s = 2.0 * (w.max_m - w.min_m) / self.wave_speed_m_s();
+        let samples = (span_s * self.fs_hz).ceil();
+        let channels = (self.pulses.len() * self.receivers.len()) as f64;
+        echoslam_numerics::budget::check(
+            &format!("range_window ({} – {} m) at fs_hz {:e}: {channels} channels × {samples:e} samples, which", w.min_m, w.max_m, self.fs_hz),
+            32.0 * channels * samples,
+        )
+        .map_err(|message| ConfigError::new(f("range_window.max_m"), message))?;
         Ok(())
     }
 

@@ -656,7 +656,7 @@ pub fn defaults_documented() -> String {
     for key in ["x_m", "y_m", "yaw_deg"] {
         unset(&mut out, &format!("start.{key}"), doc_of(&format!("start.{key}")));
     }
-    for name in ["controller", "motion", "stop", "sampling", "encoder", "drift", "physics"] {
+    for name in ["controller", "motion", "stop", "sampling", "encoder", "drift", "physics", "watchdog"] {
         let t = table.get(name).and_then(toml::Value::as_table).cloned().unwrap_or_default();
         emit(&mut out, name, &t, &doc_of);
         // Keys left unset by default.

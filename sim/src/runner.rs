@@ -548,12 +548,18 @@ fn run_scenario_to(
     let render = |rx: Receiver<Recorded>| -> Result<Sink, SimError> {
         let mut sink = sink;
         let mut batch: Vec<Pending> = Vec::with_capacity(RENDER_BATCH);
+        // A batch is also rendered once its first frame has waited a second, so that frames reach the
+        // file at least every second however slowly they come (each frame renders alike in any batch).
+        let mut waiting_since = std::time::Instant::now();
         for recorded in rx {
+            if batch.is_empty() {
+                waiting_since = std::time::Instant::now();
+            }
             batch.push(recorded.pending);
             if let Some(p) = recorded.progress {
                 progress(p);
             }
-            if batch.len() >= RENDER_BATCH {
+            if batch.len() >= RENDER_BATCH || waiting_since.elapsed() >= std::time::Duration::from_secs(1) {
                 render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &sharing)?;
             }
         }

@@ -48,6 +48,7 @@ pub fn write_slam_run(dir: &Path, run: &SlamRun) -> Result<()> {
 /// A progress bar on stderr, hidden when stderr is not a terminal.
 pub fn progress_bar(len: u64, label: &str) -> ProgressBar {
     let bar = ProgressBar::new(len);
+    log_when_not_a_terminal(&bar, label);
     bar.set_style(
         ProgressStyle::with_template("{prefix:>18} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -57,9 +58,36 @@ pub fn progress_bar(len: u64, label: &str) -> ProgressBar {
     bar
 }
 
+/// Seconds between progress lines when standard error is not a terminal (a log file, CI, a pipe), where
+/// the bar is not drawn.
+const PROGRESS_LINE_EVERY_S: u64 = 5;
+
+/// Where standard error is not a terminal, prints `label: position/length` every few seconds while the bar
+/// lives and is not finished, so that a long run in a log says it is alive.
+fn log_when_not_a_terminal(bar: &ProgressBar, label: &str) {
+    use std::io::IsTerminal as _;
+    if std::io::stderr().is_terminal() {
+        return;
+    }
+    let (weak, label) = (bar.downgrade(), label.to_string());
+    std::thread::spawn(move || loop {
+        std::thread::sleep(std::time::Duration::from_secs(PROGRESS_LINE_EVERY_S));
+        let Some(bar) = weak.upgrade() else { break };
+        if bar.is_finished() {
+            break;
+        }
+        let done = match bar.length() {
+            Some(len) if len > 0 => format!("{}/{len} ({:.0} %)", bar.position(), 100.0 * bar.position() as f64 / len as f64),
+            _ => format!("{}", bar.position()),
+        };
+        eprintln!("{label}: {done}, {:.0} s", bar.elapsed().as_secs_f64());
+    });
+}
+
 /// A progress counter for a task of unknown length (SLAM alongside the simulation: frames stepped).
 pub fn frame_counter(label: &str) -> ProgressBar {
     let bar = ProgressBar::no_length();
+    log_when_not_a_terminal(&bar, label);
     bar.set_style(
         ProgressStyle::with_template("{prefix:>18} {pos} frames {per_sec}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),

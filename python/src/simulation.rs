@@ -191,16 +191,7 @@ impl PySimulation {
                 .detach(|| run.join())
                 .map_err(|_| error("the simulation thread panicked"))?;
             let summary = result.map_err(error)?;
-            self.summary = Some(serde_json::json!({
-                "frames": summary.frames,
-                "physics_steps": summary.physics_steps,
-                "duration_s": summary.duration_s,
-                "distance_m": summary.distance_m,
-                "min_clearance_m": summary.min_clearance_m,
-                "laps_done": summary.laps_done,
-                "controller_done": summary.controller_done,
-                "stop_reason": format!("{:?}", summary.stop_reason),
-            }));
+            self.summary = Some(summary.figures());
         }
         Ok(())
     }

@@ -70,6 +70,23 @@ pub struct Progress {
     pub fraction: f64,
 }
 
+impl RunSummary {
+    /// The run's figures as JSON, as `metrics.json` gives them under `provenance.simulation`.
+    pub fn figures(&self) -> serde_json::Value {
+        serde_json::json!({
+            "frames": self.frames,
+            "physics_steps": self.physics_steps,
+            "duration_s": self.duration_s,
+            "distance_m": self.distance_m,
+            "min_clearance_m": self.min_clearance_m,
+            "laps_done": self.laps_done,
+            "route_completed": self.controller_done,
+            "stop_reason": format!("{:?}", self.stop_reason),
+            "kidnaps": self.kidnaps_done,
+        })
+    }
+}
+
 /// Why a run stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]

@@ -255,16 +255,7 @@ fn run_in(
         "world": run_file.scenario.world,
         "robot": run_file.scenario.robot,
         "software_version": env!("CARGO_PKG_VERSION"),
-        "simulation": {
-            "frames": summary.frames,
-            "physics_steps": summary.physics_steps,
-            "duration_s": summary.duration_s,
-            "distance_m": summary.distance_m,
-            "min_clearance_m": summary.min_clearance_m,
-            "laps_done": summary.laps_done,
-            "route_completed": summary.controller_done,
-            "kidnaps": summary.kidnaps_done,
-        },
+        "simulation": summary.figures(),
     });
     report::write_run_report(&out, &run_file.name, &world, &dataset, &runs, &metrics)?;
     timings.evaluate_and_report_s = t.elapsed().as_secs_f64();

@@ -297,6 +297,30 @@ fn run_never_replaces_files_it_did_not_write() {
     assert!(o.status.success(), "forced run failed: {}", stderr(&o));
 }
 
+/// Datasets too short to evaluate say so; absurd drift factors are refused.
+#[test]
+fn short_datasets_and_absurd_drift_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 1.0")).unwrap();
+    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    let header: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dataset/header.json")).unwrap()).unwrap();
+    let record = header["record_layout"]["record_bytes"].as_u64().unwrap() as usize;
+    let frames = std::fs::read(dir.path().join("dataset/frames.bin")).unwrap();
+    for n in [0usize, 1] {
+        let d = dir.path().join(format!("d{n}"));
+        std::fs::create_dir(&d).unwrap();
+        std::fs::copy(dir.path().join("dataset/header.json"), d.join("header.json")).unwrap();
+        std::fs::write(d.join("frames.bin"), &frames[..n * record]).unwrap();
+    }
+    assert_clean_failure(&echoslam(&["slam", "d0", "--out", "s0"], dir.path()), "no frames");
+    let o = echoslam(&["slam", "d1", "--out", "s1"], dir.path());
+    assert!(o.status.success(), "slam on 1 frame failed: {}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("the dataset has 1 frame"));
+    assert_clean_failure(&echoslam(&["drift", "dataset", "--bias", "1e300", "--out", "x"], dir.path()), "drift.bias_factor: must be ≤ 100, got 1e300");
+    assert!(!dir.path().join("x").exists());
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

@@ -204,6 +204,13 @@ impl DriftConfig {
         above_minus_one("forward_scale_error", self.forward_scale_error)?;
         non_negative("bias_factor", self.bias_factor)?;
         non_negative("noise_factor", self.noise_factor)?;
+        // Beyond 100 × BatSLAM 2.0's "uncalibrated" the odometry is no longer odometry (at b = 100 the
+        // heading bias alone is 60°/m): a factor that large is a typo, not a study.
+        for (field, value) in [("bias_factor", self.bias_factor), ("noise_factor", self.noise_factor)] {
+            if value > MAX_FACTOR {
+                return Err(invalid(field, format!("must be ≤ {MAX_FACTOR}, got {value:e}")));
+            }
+        }
         if self.bias_factor * self.forward_scale_error <= -1.0 {
             return Err(invalid(
                 "forward_scale_error",
@@ -257,6 +264,9 @@ pub fn antithetic_replicate(config: &DriftConfig, seed: u64, r: u64) -> (DriftCo
     };
     (mirrored, seed.wrapping_add(r / 2))
 }
+
+/// Largest bias or noise factor accepted.
+pub const MAX_FACTOR: f64 = 100.0;
 
 /// Errors of drift settings and of datasets whose odometry is recomputed.
 #[derive(Debug, thiserror::Error)]

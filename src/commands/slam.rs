@@ -79,6 +79,9 @@ pub fn run(args: SlamArgs) -> Result<()> {
         return run_stream(&args);
     }
     let dataset = open_dataset(&args.dataset)?;
+    if dataset.frames.is_empty() {
+        anyhow::bail!("dataset {}: no frames (a header only): nothing to run SLAM on", args.dataset.display());
+    }
     let configs: Vec<(String, SlamConfig)> = if args.configs.is_empty() {
         vec![("slam".to_string(), SlamConfig::default())]
     } else {
@@ -101,8 +104,11 @@ pub fn run(args: SlamArgs) -> Result<()> {
         let metrics = evaluation::evaluate(&dataset, &runs)?;
         output::write_json(&out.join("metrics.json"), &metrics)?;
         println!("{}", output::summary_table(&metrics));
+    } else if dataset.frames.len() < 2 {
+        println!("the dataset has 1 frame: trajectories written, no metrics (evaluation needs at least 2)");
     } else {
-        println!("the dataset has no ground truth in every frame: trajectories written, no metrics");
+        let missing = dataset.frames.iter().filter(|f| f.ground_truth.is_none()).count();
+        println!("{missing} of {} frames have no ground truth: trajectories written, no metrics", dataset.frames.len());
     }
     println!("results in {}", out.display());
     Ok(())

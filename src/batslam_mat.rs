@@ -108,12 +108,12 @@ fn numbers(var: &MatVariable, what: &str) -> Result<(Vec<usize>, Vec<f64>)> {
     Ok((array.dim.clone(), values))
 }
 
-/// A rows × `cols` matrix as row-major f64 (a vector of `cols` values counts as one row).
-fn rows_of(var: &MatVariable, cols: usize, what: &str) -> Result<Vec<[f64; 3]>> {
+/// An n × 3 matrix as rows (a vector of 3 values counts as one row).
+fn triples(var: &MatVariable, what: &str) -> Result<Vec<[f64; 3]>> {
     let (dim, values) = numbers(var, what)?;
-    let rows = values.len() / cols.max(1);
-    if dim.len() != 2 || values.len() != rows * cols || !(dim[1] == cols || (dim[0] == cols && dim[1] == 1)) {
-        bail!("{what}: expected [n × {cols}], got {dim:?}");
+    let rows = values.len() / 3;
+    if dim.len() != 2 || values.len() != rows * 3 || !(dim[1] == 3 || (dim[0] == 3 && dim[1] == 1)) {
+        bail!("{what}: expected [n × 3], got {dim:?}");
     }
     Ok((0..rows).map(|r| std::array::from_fn(|c| values[c * rows + r])).collect())
 }
@@ -423,9 +423,9 @@ pub fn import(path: &Path) -> Result<Dataset> {
         v.map(uncompressed).ok_or_else(|| anyhow!("{}: no variable {name:?} (BatSLAM 2.0's layout)", path.display()))
     };
     let at = |what: &str| format!("{}: {what}", path.display());
-    let gt = rows_of(var("gt_pose")?, 3, &at("gt_pose"))?;
+    let gt = triples(var("gt_pose")?, &at("gt_pose"))?;
     let n = gt.len();
-    let odom = rows_of(var("odom_delta")?, 3, &at("odom_delta"))?;
+    let odom = triples(var("odom_delta")?, &at("odom_delta"))?;
     if odom.len() + 1 != n {
         bail!("{}: odom_delta has {} rows, gt_pose {n}: expected N − 1", path.display(), odom.len());
     }
@@ -484,7 +484,7 @@ pub fn import(path: &Path) -> Result<Dataset> {
     }
     let extra = |key: &str| extras.and_then(|e| e.get(key)).map(uncompressed);
     let first_odometry = match extra("first_odometry") {
-        Some(v) => rows_of(v, 3, "echoslam.first_odometry")?.first().copied().unwrap_or([0.0; 3]),
+        Some(v) => triples(v, "echoslam.first_odometry")?.first().copied().unwrap_or([0.0; 3]),
         None => [0.0; 3],
     };
     let first_index = extra("first_index").and_then(|v| vector(v, "first_index").ok()).and_then(|v| v.first().copied()).unwrap_or(0.0) as u64;

@@ -220,8 +220,6 @@ fn run_in(
     out: &Path,
     started: Instant,
 ) -> Result<()> {
-    let (world, robot, out) = (world, robot, out.to_path_buf());
-
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
     let (summary, dataset, runs) = if shares_a_front_end(&run_file.slam) {

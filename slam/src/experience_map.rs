@@ -50,6 +50,12 @@ pub struct ExperienceMapConfig {
     pub local_match_tolerance_m: f64,
     /// The same limit for the heading, in degrees.
     pub local_match_tolerance_deg: f64,
+    /// A recognised local experience among the last this many the robot was at lies on its own trail:
+    /// odometry alone placed it, so travelling there keeps the robot's pose (now held in that
+    /// experience's frame) and the link carries the relative pose the map already has, bending nothing.
+    /// An older one (reached through a loop closure) is a recognition: the robot's pose moves onto it,
+    /// as in OpenRatSLAM, whose rule 0 gives for every local experience.
+    pub own_trail_experiences: usize,
 }
 
 impl Default for ExperienceMapConfig {
@@ -62,6 +68,7 @@ impl Default for ExperienceMapConfig {
             relaxation_tolerance_m: 1e-5,
             local_match_tolerance_m: 0.3,
             local_match_tolerance_deg: 10.0,
+            own_trail_experiences: 10,
         }
     }
 }
@@ -218,6 +225,9 @@ pub struct ExperienceMap {
     /// Where each recorded frame lies in the map: the experience it was at and the odometry since.
     #[serde(default)]
     frame_anchors: Vec<FrameAnchor>,
+    /// The experiences the robot was at most recently, oldest first (at most `own_trail_experiences`).
+    #[serde(default)]
+    recent_arrivals: std::collections::VecDeque<usize>,
     #[serde(skip)]
     scratch: SearchScratch,
     #[serde(skip)]
@@ -295,6 +305,7 @@ impl ExperienceMap {
             current_time_s: 0.0,
             needs_relaxation: false,
             frame_anchors: Vec::new(),
+            recent_arrivals: Default::default(),
             scratch: SearchScratch::default(),
             relax_scratch: RelaxScratch::default(),
             tree_solver: TreeSolver::default(),
@@ -465,6 +476,27 @@ impl ExperienceMap {
         added
     }
 
+    /// Travels to `id`, an experience near the robot, as ordinary motion (see
+    /// [`ExperienceMapConfig::local_links_keep_pose`]). Returns true when a link was added.
+    pub fn travel_locally(&mut self, id: usize, time_s: f64) -> bool {
+        if !self.recent_arrivals.contains(&id) {
+            return self.travel_to(id, time_s, false);
+        }
+        let Some(from) = self.current else {
+            self.arrive(id, time_s);
+            return false;
+        };
+        let offset = relative(&self.experiences[id].pose, &self.pose());
+        let added = from != id && !self.linked(from, id);
+        if added {
+            let displacement = relative(&self.experiences[from].pose, &self.experiences[id].pose);
+            self.push_link_with(from, id, time_s, false, displacement, 1.0);
+        }
+        self.arrive(id, time_s);
+        self.odometry_since = offset;
+        added
+    }
+
     /// Closes a loop at experience `id` with a measured relative pose: the robot stands at `offset` in
     /// `id`'s frame (metres, radians), known to within `variance` (relative to one odometry link; > 0).
     /// The link from the current experience carries the odometry since composed with the inverse of
@@ -484,6 +516,12 @@ impl ExperienceMap {
     }
 
     fn arrive(&mut self, id: usize, time_s: f64) {
+        if self.current != Some(id) && self.config.own_trail_experiences > 0 {
+            if self.recent_arrivals.len() >= self.config.own_trail_experiences {
+                self.recent_arrivals.pop_front();
+            }
+            self.recent_arrivals.push_back(id);
+        }
         self.current = Some(id);
         self.odometry_since = Pose2::default();
         self.current_time_s = time_s;
@@ -635,6 +673,29 @@ impl ExperienceMap {
             }
         }
         None
+    }
+
+    /// The link displacements met along the shortest path from `from` to `to` (see
+    /// [`path_length_between`](Self::path_length_between)), each turned to the direction of travel, if
+    /// the path is at most `max_m` long: composed in order they carry `from`'s pose to `to`'s as the
+    /// links measured it.
+    pub fn path_steps(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<Pose2>> {
+        let (_, path) = self.shortest_path(from, to, max_m)?;
+        let mut at = to;
+        let mut steps = Vec::with_capacity(path.len());
+        for &l in &path {
+            let link = &self.links[l];
+            let d = Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad };
+            if link.to == at {
+                steps.push(d);
+                at = link.from;
+            } else {
+                steps.push(relative(&d, &Pose2::default()));
+                at = link.to;
+            }
+        }
+        steps.reverse();
+        Some(steps)
     }
 
     /// True when the map places the robot within the local match tolerances of experience `id`.
@@ -1197,6 +1258,35 @@ mod tests {
         assert_eq!(m.relax(), 0.0);
         assert!(m.link_error_m2() < 1e-20);
         assert_eq!(poses, m.experiences().iter().map(|e| e.pose).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn travelling_back_along_the_own_trail_keeps_the_pose_and_bends_nothing() {
+        // Five experiences 0.25 m apart along x; the robot 0.1 m past the last one recognises the third.
+        let trail = |config: ExperienceMapConfig| {
+            let mut m = ExperienceMap::new(&config, grid()).unwrap();
+            for k in 0..5 {
+                m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+                m.integrate_odometry(0.25, 0.0, 0.02);
+            }
+            m.integrate_odometry(0.1, 0.0, 0.0);
+            m
+        };
+        let mut m = trail(ExperienceMapConfig::default());
+        let (before, poses) = (m.pose(), m.experiences().iter().map(|e| e.pose).collect::<Vec<_>>());
+        assert!(m.travel_locally(2, 5.0));
+        assert_eq!(m.current(), Some(2));
+        let after = m.pose();
+        assert!((after.x_m - before.x_m).abs() < 1e-12 && (after.y_m - before.y_m).abs() < 1e-12);
+        assert!(wrap_angle_rad(after.yaw_rad - before.yaw_rad).abs() < 1e-12);
+        m.relax();
+        for (e, p) in m.experiences().iter().zip(&poses) {
+            assert!((e.pose.x_m - p.x_m).abs() < 1e-9 && (e.pose.y_m - p.y_m).abs() < 1e-9, "{:?} moved from {p:?}", e.pose);
+        }
+        // OpenRatSLAM's rule: the robot stands on the recognised experience.
+        let mut open = trail(ExperienceMapConfig { own_trail_experiences: 0, ..Default::default() });
+        open.travel_locally(2, 5.0);
+        assert_eq!(open.odometry_since_current(), Pose2::default());
     }
 
     #[test]

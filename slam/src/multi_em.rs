@@ -193,7 +193,7 @@ impl MapHypothesis {
                 let verdict = self.verifier.observe(&mut self.map, None);
                 self.report_rejection(index, verdict.rejected, events);
                 if self.map.near(m) {
-                    self.map.travel_to(m, input.time_s, false);
+                    self.map.travel_locally(m, input.time_s);
                     if report_motion {
                         events.push(SlamEvent::Recognition { view: input.view_id, experience: m });
                     }

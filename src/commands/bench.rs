@@ -236,9 +236,14 @@ pub struct BenchRun {
     pub success: bool,
 }
 
-/// A ratio above 1 (or none: no odometry error to compare with) is a run worse than odometry.
+/// Ratios within this of 1 are a map equal to odometry: a map without a closure is the odometry, but
+/// its error is summed along another path of floating-point operations (differences of 1e-15 are seen).
+const SAME_AS_ODOMETRY: f64 = 1e-9;
+
+/// A ratio above 1 (beyond rounding; or none: no odometry error to compare with) is a run worse than
+/// odometry.
 fn worse_than_odometry(ratio: f64) -> bool {
-    !(ratio <= 1.0)
+    !(ratio <= 1.0 + SAME_AS_ODOMETRY)
 }
 
 fn bench_runs(world: &str, seed: u64, metrics: &Metrics) -> Vec<BenchRun> {

@@ -56,6 +56,15 @@ pub struct ExperienceMapConfig {
     /// An older one (reached through a loop closure) is a recognition: the robot's pose moves onto it,
     /// as in OpenRatSLAM, whose rule 0 gives for every local experience.
     pub own_trail_experiences: usize,
+    /// Variance, relative to one odometry link, of the link by which a recognised local experience off
+    /// the robot's own trail (an old pass, reached through a loop closure) pulls the map: the
+    /// recognition says the robot stands on it, to within the pose cells' slop (`match_threshold_cells`
+    /// and the local tolerances). The map bends to it by least-squares weight and the robot stays where
+    /// the bent map's odometry puts it. 0: OpenRatSLAM's rule, a link of full weight and the robot's pose
+    /// moved onto the experience. On the training floors (seeds 11–14, 72 runs) 0, 1, 30 and 1000 left 5,
+    /// 4, 5 and 5 runs worse than odometry, 4, 3, 3 and 3 with a wrong link, median final map ÷ odometry
+    /// 0.67, 0.69, 0.72 and 0.73.
+    pub recognition_variance: f64,
 }
 
 impl Default for ExperienceMapConfig {
@@ -69,6 +78,7 @@ impl Default for ExperienceMapConfig {
             local_match_tolerance_m: 0.3,
             local_match_tolerance_deg: 10.0,
             own_trail_experiences: 10,
+            recognition_variance: 1.0,
         }
     }
 }
@@ -112,6 +122,9 @@ impl ExperienceMapConfig {
         }
         if !(self.local_match_tolerance_m > 0.0) {
             return e("local_match_tolerance_m", "must be a number > 0 of metres (inf: no check)");
+        }
+        if !(self.recognition_variance.is_finite() && (0.0..=1e12).contains(&self.recognition_variance)) {
+            return e("recognition_variance", "must be a number in [0, 1e12] (0: OpenRatSLAM's snap)");
         }
         if !(self.local_match_tolerance_deg > 0.0) {
             return e("local_match_tolerance_deg", "must be a number > 0 of degrees (inf: no check)");
@@ -228,6 +241,10 @@ pub struct ExperienceMap {
     /// The experiences the robot was at most recently, oldest first (at most `own_trail_experiences`).
     #[serde(default)]
     recent_arrivals: std::collections::VecDeque<usize>,
+    /// After a soft recognition, until the next relaxation: the experience the robot came from and the
+    /// odometry since it, which place the robot once the map has moved.
+    #[serde(skip)]
+    reanchor: Option<(usize, Pose2)>,
     #[serde(skip)]
     scratch: SearchScratch,
     #[serde(skip)]
@@ -306,6 +323,7 @@ impl ExperienceMap {
             needs_relaxation: false,
             frame_anchors: Vec::new(),
             recent_arrivals: Default::default(),
+            reanchor: None,
             scratch: SearchScratch::default(),
             relax_scratch: RelaxScratch::default(),
             tree_solver: TreeSolver::default(),
@@ -480,7 +498,17 @@ impl ExperienceMap {
     /// [`ExperienceMapConfig::local_links_keep_pose`]). Returns true when a link was added.
     pub fn travel_locally(&mut self, id: usize, time_s: f64) -> bool {
         if !self.recent_arrivals.contains(&id) {
-            return self.travel_to(id, time_s, false);
+            let variance = self.config.recognition_variance;
+            let Some(from) = self.current else { return self.travel_to(id, time_s, false) };
+            if variance == 0.0 || from == id || self.linked(from, id) {
+                return self.travel_to(id, time_s, false);
+            }
+            let odometry = self.odometry_since;
+            self.push_link_with(from, id, time_s, false, odometry, variance);
+            self.needs_relaxation = true;
+            self.arrive(id, time_s);
+            self.reanchor = Some((from, odometry));
+            return true;
         }
         let Some(from) = self.current else {
             self.arrive(id, time_s);
@@ -718,10 +746,16 @@ impl ExperienceMap {
     /// largest move of an experience in the last pass (metres or radians; 0 when nothing needed
     /// relaxing).
     pub fn relax(&mut self) -> f64 {
-        match self.config.relaxation {
+        let moved = match self.config.relaxation {
             Relaxation::Passes => self.relax_passes(self.config.relaxation_iterations),
             Relaxation::LeastSquares => self.relax_exactly(),
+        };
+        if let (Some((from, odometry)), Some(current)) = (self.reanchor.take(), self.current) {
+            // A soft recognition: the robot is where the relaxed map's odometry puts it.
+            let robot = compose(&self.experiences[from].pose, &odometry);
+            self.odometry_since = relative(&self.experiences[current].pose, &robot);
         }
+        moved
     }
 
     /// Moves the map to the least-squares poses ([`Relaxation::LeastSquares`]) if a loop link came since
@@ -1284,9 +1318,44 @@ mod tests {
             assert!((e.pose.x_m - p.x_m).abs() < 1e-9 && (e.pose.y_m - p.y_m).abs() < 1e-9, "{:?} moved from {p:?}", e.pose);
         }
         // OpenRatSLAM's rule: the robot stands on the recognised experience.
-        let mut open = trail(ExperienceMapConfig { own_trail_experiences: 0, ..Default::default() });
+        let mut open = trail(ExperienceMapConfig { own_trail_experiences: 0, recognition_variance: 0.0, ..Default::default() });
         open.travel_locally(2, 5.0);
         assert_eq!(open.odometry_since_current(), Pose2::default());
+    }
+
+    #[test]
+    fn a_soft_recognition_bends_the_map_by_its_weight_and_the_robot_follows_the_bent_odometry() {
+        // A square of 40 experiences 0.25 m apart, left turns at the corners, whose odometry ends 0.2 m to
+        // the left of the start; the robot then recognises experience 0.
+        let square = |config: ExperienceMapConfig| {
+            let mut m = ExperienceMap::new(&config, grid()).unwrap();
+            for k in 0..40 {
+                m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+                let turn = if k % 10 == 9 { std::f64::consts::FRAC_PI_2 } else { 0.0 };
+                m.integrate_odometry(0.25, 0.0, turn);
+            }
+            m.integrate_odometry(0.0, 0.2, 0.0);
+            m
+        };
+        let config = ExperienceMapConfig { own_trail_experiences: 3, recognition_variance: 1.0, ..Default::default() };
+        let mut m = square(config.clone());
+        assert!(m.travel_locally(0, 100.0));
+        m.relax();
+        // The link weighs as one odometry link against the loop's 39: it keeps 1/40 of the 0.2 m, and the
+        // robot stands where the bent map's odometry puts it, 5 mm from experience 0.
+        let gap = m.offset_to(0);
+        assert!((gap.x_m.hypot(gap.y_m) - 0.2 / 40.0).abs() < 2e-4 && gap.yaw_rad.abs() < 1e-9, "{gap:?}");
+        // Ten times the variance: the link keeps 10/49 of it.
+        let mut weak = square(ExperienceMapConfig { recognition_variance: 10.0, ..config.clone() });
+        weak.travel_locally(0, 100.0);
+        weak.relax();
+        let gap = weak.offset_to(0);
+        assert!((gap.x_m.hypot(gap.y_m) - 0.2 * 10.0 / 49.0).abs() < 2e-3, "{gap:?}");
+        // OpenRatSLAM's snap: the robot stands on experience 0.
+        let mut snap = square(ExperienceMapConfig { recognition_variance: 0.0, ..config });
+        snap.travel_locally(0, 100.0);
+        snap.relax();
+        assert_eq!(snap.odometry_since_current(), Pose2::default());
     }
 
     #[test]

@@ -63,23 +63,28 @@ pub struct LoopClosureConfig {
     /// a correction far beyond the drift of the path that joins them.
     pub drift_tolerance_m: f64,
     /// Part of the drift bound proportional to that path length (dimensionless). Raise it for odometry
-    /// whose distance (not heading) drifts more.
+    /// whose distance (not heading) drifts more. On the training floors (seeds 11–14, 72 runs, with the
+    /// heading rate 0.4°/m) 0.02 left 4 runs worse than odometry and 3 with a wrong link, median final map
+    /// ÷ odometry 0.67; 0.03 left 4 and 4, median 0.64; 0.05 9 and 9.
     pub drift_tolerance_fraction: f64,
     /// The position bound applies to what is left of the correction once the heading correction has been
-    /// spread along that path, in proportion to each link's length (true), instead of to the whole
-    /// position correction (false). Odometry drifts mostly in heading, and a heading error swings the
+    /// spread along that path, in proportion to each link's length or to each link's turn, whichever
+    /// leaves less ([`residual_after_spreading_heading`]; true), instead of to the whole position
+    /// correction (false). Odometry drifts mostly in heading, and a heading error swings the
     /// rest of the path round: a true closure's position correction is what its heading correction
     /// explains, an alias (a parallel corridor, a repeated room) leaves its offset unexplained. On the
-    /// training floors' candidate closures (163 true, 283 aliases within 90°) the bound kept 68 true and
-    /// 12 aliases on the whole correction, 139 and 6 on what is left.
+    /// training floors' complete sequences (seeds 11–14: 137 true closures, 298 aliases within 90°) the
+    /// bound 1 m + 3 % on the whole correction (with 20° + 0.2°/m) kept 88 true and 11 aliases; 1 m + 2 %
+    /// on what is left (with 20° + 0.4°/m) 116 and 3 spread by length alone, 112 and 3 by turn alone, 119
+    /// and 3 by the better of the two.
     pub drift_spread_heading: bool,
     /// The heading correction bound: `drift_heading_tolerance_deg` + `drift_heading_deg_per_m` × the
-    /// path length, in degrees (never above `max_heading_difference_deg`). On the training floors a
-    /// tighter 15° + 0.1°/m let more runs succeed (27 of 36 against 24), but on the office's 102 m
-    /// loops, whose heading drifts 20–40° per lap, it rejected the default run's closures (final map ÷
-    /// odometry 0.78 / 0.35 / 0.48 against 0.12 / 0.23 / 0.18).
+    /// path length, in degrees (never above `max_heading_difference_deg`).
     pub drift_heading_tolerance_deg: f64,
-    /// Part of the heading bound per metre of that path, degrees per metre.
+    /// Part of the heading bound per metre of that path, degrees per metre. The training floors' true
+    /// closures asked up to 0.6°/m over 60–80 m loops; on them (seeds 11–14, 72 runs, drift fraction 0.03)
+    /// 0.2, 0.3, 0.4 and 0.6°/m gave median final map ÷ odometry 0.80, 0.68, 0.64 and 0.64 with 3, 4, 4 and
+    /// 4 runs carrying a wrong link; 0.4 with the fraction 0.02, 0.67 and 3.
     pub drift_heading_deg_per_m: f64,
     /// The bound learns the odometry's drift: each accepted closure measures a drift rate (its correction
     /// beyond the absolute tolerances over the path), and the rates in use are the larger of the
@@ -102,10 +107,10 @@ impl Default for LoopClosureConfig {
             max_gap_frames: 2,
             max_heading_difference_deg: 90.0,
             drift_tolerance_m: 1.0,
-            drift_tolerance_fraction: 0.03,
+            drift_tolerance_fraction: 0.02,
             drift_spread_heading: true,
             drift_heading_tolerance_deg: 20.0,
-            drift_heading_deg_per_m: 0.2,
+            drift_heading_deg_per_m: 0.4,
             drift_learning_factor: 2.0,
             undo_after_contradictions: 2,
         }
@@ -215,19 +220,30 @@ pub struct ClosureDrift {
 }
 
 /// The position misclosure of a chain of displacements that should return to its start (`steps` composed
-/// in order), once its heading misclosure is taken out of the steps' turns in proportion to their
-/// lengths: the part of a loop's misclosure that a heading drift along the loop does not explain.
+/// in order), once its heading misclosure is taken out of the steps' turns: the part of a loop's
+/// misclosure that a heading drift along the loop does not explain. Odometry's heading drifts with
+/// distance (unequal wheel radii) and with turning (a wrong track width), so the misclosure is spread
+/// both ways, in proportion to each step's length and to each step's turn, and the smaller residual is
+/// the one returned.
 pub fn residual_after_spreading_heading(steps: &[Pose2]) -> Pose2 {
     let chain = steps.iter().fold(Pose2::default(), |a, s| compose(&a, s));
-    let length: f64 = steps.iter().map(|s| s.x_m.hypot(s.y_m)).sum();
-    if !(length > 0.0) {
-        return chain;
+    let spread = |share: &dyn Fn(&Pose2) -> f64| {
+        let total: f64 = steps.iter().map(share).sum();
+        if !(total > 0.0) {
+            return chain;
+        }
+        steps.iter().fold(Pose2::default(), |a, s| {
+            let turn = s.yaw_rad - chain.yaw_rad * share(s) / total;
+            compose(&a, &Pose2 { yaw_rad: turn, ..*s })
+        })
+    };
+    let by_length = spread(&|s| s.x_m.hypot(s.y_m));
+    let by_turn = spread(&|s| s.yaw_rad.abs());
+    if by_turn.x_m.hypot(by_turn.y_m) < by_length.x_m.hypot(by_length.y_m) {
+        by_turn
+    } else {
+        by_length
     }
-    let per_m = chain.yaw_rad / length;
-    steps.iter().fold(Pose2::default(), |a, s| {
-        let turn = s.yaw_rad - per_m * s.x_m.hypot(s.y_m);
-        compose(&a, &Pose2 { yaw_rad: turn, ..*s })
-    })
 }
 
 /// How many of the latest accepted closures the learnt drift rate takes its median over.
@@ -568,6 +584,15 @@ mod tests {
         assert!(chain.x_m.hypot(chain.y_m) > 5.0, "18° of drift opens the 100 m loop by {chain:?}");
         let left = residual_after_spreading_heading(&steps);
         assert!(left.x_m.hypot(left.y_m) < 1e-9 && left.yaw_rad.abs() < 1e-12, "{left:?}");
+        // A wrong track width: every corner turns 3 % too far, the straights are exact.
+        let corners: Vec<Pose2> = drifting_square(25, 0.0)
+            .into_iter()
+            .map(|s| Pose2 { yaw_rad: s.yaw_rad * 1.03, ..s })
+            .collect();
+        let chain = corners.iter().fold(Pose2::default(), |a, s| compose(&a, s));
+        assert!(chain.x_m.hypot(chain.y_m) > 2.0, "{chain:?}");
+        let left = residual_after_spreading_heading(&corners);
+        assert!(left.x_m.hypot(left.y_m) < 1e-9, "{left:?}");
         // The same loop ending 6 m to the side (a parallel corridor): the offset is what is left, to within
         // the swing of that 6 m step itself, which takes 6/106 of the spread turn (±0.4 m).
         let mut alias = steps.clone();
@@ -588,7 +613,7 @@ mod tests {
             m
         };
         // Round the drifting 100 m square and back at experience 0: 18° and over 5 m asked; 1 m + 3 % of the
-        // 100 m path allows 4 m, 20° + 0.2°/m allows 40°.
+        // 100 m path allows 3 m, 20° + 0.4°/m allows 60°.
         let steps = drifting_square(25, 0.18);
         let map = map_of(&steps);
         let spread = LoopClosureVerifier::new(&config(3)).unwrap();
@@ -598,7 +623,7 @@ mod tests {
         assert!(spread.within_drift(&map, 0));
         let whole = LoopClosureVerifier::new(&LoopClosureConfig { drift_spread_heading: false, ..config(3) }).unwrap();
         assert!(whole.closure_drift(&map, 0).unwrap().position_m > 5.0);
-        assert!(!whole.within_drift(&map, 0), "the whole correction is beyond 1 m + 3 %");
+        assert!(!whole.within_drift(&map, 0), "the whole correction is beyond 1 m + 2 %");
         // In a parallel corridor 6 m over, the same loop asks 6 m that no heading drift explains.
         let mut alias = steps.clone();
         alias.last_mut().unwrap().y_m = 6.0;

@@ -31,7 +31,7 @@ pub struct SlamBenchArgs {
     /// and other generated floors, for reporting), `ci` (two short generated floors).
     #[arg(long, default_value = "test")]
     pub split: Split,
-    /// Run seeds, comma-separated (default: 11,12 for train, 1,2,3 for test, 1 for ci). The seed drives
+    /// Run seeds, comma-separated (default: 11,12,13,14 for train, 1,2,3 for test, 1 for ci). The seed drives
     /// drift, sensor noise and controllers; a generated floor's layout has its own seed.
     #[arg(long, value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
@@ -70,7 +70,7 @@ impl Split {
 
     fn default_seeds(self) -> Vec<u64> {
         match self {
-            Split::Train => vec![11, 12],
+            Split::Train => vec![11, 12, 13, 14],
             Split::Test => vec![1, 2, 3],
             Split::Ci => vec![1],
         }

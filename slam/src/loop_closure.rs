@@ -32,10 +32,9 @@ use crate::experience_map::{compose, relative, wrap_angle_rad, Direction, Experi
 #[serde(deny_unknown_fields, default)]
 pub struct LoopClosureConfig {
     /// Consistent recognitions L needed before a loop closure is accepted (1 = accept at once, as plain
-    /// RatSLAM does). On the training floors L 5 and 10 left as many runs worse than odometry (8 of 36)
-    /// and with a wrong link (5 / 6), L 5 the lower median ratio (0.69 / 0.91); on the office's 102 m
-    /// loops L 5 let wrong closures through (final map ÷ odometry 0.53 / 0.61 / 0.37 against 0.12 / 0.24 /
-    /// 0.18 at L 10), hence 10.
+    /// RatSLAM does). On the training floors (seeds 11–14, 72 runs) L 5, 7 and 10 left 7, 5 and 3 runs
+    /// with a wrong link (4, 5 and 4 worse than odometry), at median final map ÷ odometry 0.37, 0.48 and
+    /// 0.69 (drift bound 1 m); no wrong link comes first, hence 10.
     pub sequence_length: usize,
     /// Experiences reachable from the current one within this many links (either direction) are
     /// local: travelling to them is ordinary motion, not a loop closure.
@@ -57,14 +56,16 @@ pub struct LoopClosureConfig {
     /// over three seeds: x2-radar spectrogram 0.54 against 0.28 of odometry's error).
     pub max_heading_difference_deg: f64,
     /// A complete sequence closes the loop only if the correction it asks of the map (how far the map
-    /// places the robot from the matched experience) is no more than odometry can have drifted between
-    /// the two: `drift_tolerance_m` + `drift_tolerance_fraction` × the length of the shortest path along
-    /// the map's links from the robot to that experience, in metres. An alias in another corridor asks
-    /// a correction far beyond the drift of the path that joins them.
+    /// places the robot from the matched experience; see `drift_spread_heading`) is no more than odometry
+    /// can have drifted between the two: `drift_tolerance_m` + `drift_tolerance_fraction` × the length of
+    /// the shortest path along the map's links from the robot to that experience, in metres. An alias in
+    /// another corridor asks a correction far beyond the drift of the path that joins them. On the
+    /// training floors (seeds 11–14, 72 runs) 1, 1.5 and 2 m left 4, 4 and 5 runs worse than odometry, 3,
+    /// 3 and 5 with a wrong link, median final map ÷ odometry 0.69, 0.65 and 0.64.
     pub drift_tolerance_m: f64,
     /// Part of the drift bound proportional to that path length (dimensionless). Raise it for odometry
     /// whose distance (not heading) drifts more. On the training floors (seeds 11–14, 72 runs, with the
-    /// heading rate 0.4°/m) 0.02 left 4 runs worse than odometry and 3 with a wrong link, median final map
+    /// heading rate 0.4°/m, 1 m and the spread by length alone) 0.02 left 4 runs worse than odometry and 3 with a wrong link, median final map
     /// ÷ odometry 0.67; 0.03 left 4 and 4, median 0.64; 0.05 9 and 9.
     pub drift_tolerance_fraction: f64,
     /// The position bound applies to what is left of the correction once the heading correction has been
@@ -82,7 +83,7 @@ pub struct LoopClosureConfig {
     /// path length, in degrees (never above `max_heading_difference_deg`).
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre. The training floors' true
-    /// closures asked up to 0.6°/m over 60–80 m loops; on them (seeds 11–14, 72 runs, drift fraction 0.03)
+    /// closures asked up to 0.6°/m over 60–80 m loops; on them (seeds 11–14, 72 runs, 1 m + 3 % on the residual spread by length)
     /// 0.2, 0.3, 0.4 and 0.6°/m gave median final map ÷ odometry 0.80, 0.68, 0.64 and 0.64 with 3, 4, 4 and
     /// 4 runs carrying a wrong link; 0.4 with the fraction 0.02, 0.67 and 3.
     pub drift_heading_deg_per_m: f64,
@@ -106,7 +107,7 @@ impl Default for LoopClosureConfig {
             odometry_tolerance_fraction: 0.2,
             max_gap_frames: 2,
             max_heading_difference_deg: 90.0,
-            drift_tolerance_m: 1.0,
+            drift_tolerance_m: 1.5,
             drift_tolerance_fraction: 0.02,
             drift_spread_heading: true,
             drift_heading_tolerance_deg: 20.0,

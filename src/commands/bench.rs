@@ -477,6 +477,16 @@ mod tests {
     use super::*;
 
     #[test]
+    fn rounding_is_not_worse_than_odometry_but_any_real_excess_or_no_ratio_is() {
+        assert!(!worse_than_odometry(1.0 + 5e-15), "a map without a closure, summed another way");
+        assert!(!worse_than_odometry(0.5));
+        assert!(worse_than_odometry(1.0 + 1e-6));
+        assert!(worse_than_odometry(f64::NAN), "no odometry error to compare with");
+        let split_seeds = Split::Train.default_seeds();
+        assert!(split_seeds.iter().all(|s| !Split::Test.default_seeds().contains(s)), "{split_seeds:?}");
+    }
+
+    #[test]
     fn splits_are_disjoint_and_floors_deterministic() {
         let train: Vec<String> = split_worlds(Split::Train).into_iter().map(|w| w.name).collect();
         let test: Vec<String> = split_worlds(Split::Test).into_iter().map(|w| w.name).collect();

@@ -65,6 +65,18 @@ pub struct ExperienceMapConfig {
     /// 4, 5 and 5 runs worse than odometry, 4, 3, 3 and 3 with a wrong link, median final map ÷ odometry
     /// 0.67, 0.69, 0.72 and 0.73.
     pub recognition_variance: f64,
+    /// With `relaxation = "least-squares"`: the variance of each odometry link between successive
+    /// experiences is `link_variance` + `link_variance_per_m` × its length (m) + `link_variance_per_rad` ×
+    /// its turn (rad), the unit of every other link's variance. 1, 0, 0 weighs every link alike, as
+    /// RatSLAM's correction does; odometry's errors grow with distance and turning. On the training
+    /// floors (seeds 11–14, 72 runs) 4/m alone, 4/m + 1/rad and 4/m + 4/rad each left the same runs
+    /// worse than odometry (4) and with a wrong link (3) as 1 per link, at median final map ÷ odometry
+    /// 0.66 against 0.65.
+    pub link_variance: f64,
+    /// Per metre of the link's displacement (1/m).
+    pub link_variance_per_m: f64,
+    /// Per radian of the link's turn (1/rad).
+    pub link_variance_per_rad: f64,
 }
 
 impl Default for ExperienceMapConfig {
@@ -79,6 +91,9 @@ impl Default for ExperienceMapConfig {
             local_match_tolerance_deg: 10.0,
             own_trail_experiences: 10,
             recognition_variance: 1.0,
+            link_variance: 1.0,
+            link_variance_per_m: 0.0,
+            link_variance_per_rad: 0.0,
         }
     }
 }
@@ -125,6 +140,18 @@ impl ExperienceMapConfig {
         }
         if !(self.recognition_variance.is_finite() && (0.0..=1e12).contains(&self.recognition_variance)) {
             return e("recognition_variance", "must be a number in [0, 1e12] (0: OpenRatSLAM's snap)");
+        }
+        for (field, v) in [
+            ("link_variance", self.link_variance),
+            ("link_variance_per_m", self.link_variance_per_m),
+            ("link_variance_per_rad", self.link_variance_per_rad),
+        ] {
+            if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
+                return e(field, "must be a number in [0, 1e6]");
+            }
+        }
+        if self.link_variance + self.link_variance_per_m + self.link_variance_per_rad <= 0.0 {
+            return e("link_variance", "link_variance, link_variance_per_m and link_variance_per_rad cannot all be 0");
         }
         if !(self.local_match_tolerance_deg > 0.0) {
             return e("local_match_tolerance_deg", "must be a number > 0 of degrees (inf: no check)");
@@ -766,6 +793,8 @@ impl ExperienceMap {
             return 0.0;
         }
         self.needs_relaxation = false;
+        let c = &self.config;
+        self.tree_solver.link_variance = [c.link_variance, c.link_variance_per_m, c.link_variance_per_rad];
         self.tree_solver.solve(&mut self.experiences, &self.links)
     }
 

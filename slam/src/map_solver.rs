@@ -28,8 +28,13 @@ const NONE: u32 = u32::MAX;
 
 /// The spanning tree, the loop links and the factor of Σ + P Pᵀ, kept between solves: links are only
 /// ever appended, so each solve adds what is new.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(crate) struct TreeSolver {
+    /// Variance of a tree link: per link, per metre of its displacement, per radian of its turn
+    /// (relative to one odometry link; [`crate::experience_map::ExperienceMapConfig`]).
+    pub(crate) link_variance: [f64; 3],
+    /// Per experience: the variance of the tree link to its parent.
+    weight: Vec<f64>,
     /// Links taken in so far.
     known_links: usize,
     /// Per experience: its parent in the tree (`NONE` for a root or a lone experience).
@@ -62,6 +67,34 @@ pub(crate) struct TreeSolver {
     /// Scratch, one entry per loop link.
     rhs: Vec<f64>,
     rhs_y: Vec<f64>,
+}
+
+impl Default for TreeSolver {
+    fn default() -> Self {
+        Self {
+            link_variance: [1.0, 0.0, 0.0],
+            weight: Vec::new(),
+            known_links: 0,
+            parent: Vec::new(),
+            parent_link: Vec::new(),
+            forward: Vec::new(),
+            root: Vec::new(),
+            in_tree: Vec::new(),
+            order: Vec::new(),
+            tree_yaw: Vec::new(),
+            loops: Vec::new(),
+            factor: Vec::new(),
+            along: Vec::new(),
+            along_y: Vec::new(),
+            yaw: Vec::new(),
+            xy: Vec::new(),
+            sin: Vec::new(),
+            cos: Vec::new(),
+            gauge: Vec::new(),
+            rhs: Vec::new(),
+            rhs_y: Vec::new(),
+        }
+    }
 }
 
 /// A link that closes a loop of the tree.
@@ -101,7 +134,7 @@ impl TreeSolver {
         // δ(child) = δ(parent) − S(child); heading = tree heading + δ (`along` holds δ after this loop).
         for &c in &self.order {
             let (c, p) = (c as usize, self.parent[c as usize]);
-            let delta = if p == NONE { 0.0 } else { self.along[p as usize] - self.along[c] };
+            let delta = if p == NONE { 0.0 } else { self.along[p as usize] - self.weight[c] * self.along[c] };
             self.along[c] = delta;
             self.yaw[c] = self.tree_yaw[c] + delta;
         }
@@ -169,7 +202,8 @@ impl TreeSolver {
             let delta = if p == NONE {
                 [0.0, 0.0]
             } else {
-                [self.along[p as usize] - self.along[c], self.along_y[p as usize] - self.along_y[c]]
+                let w = self.weight[c];
+                [self.along[p as usize] - w * self.along[c], self.along_y[p as usize] - w * self.along_y[c]]
             };
             self.along[c] = delta[0];
             self.along_y[c] = delta[1];
@@ -209,6 +243,7 @@ impl TreeSolver {
         self.root.extend(known as u32..n as u32);
         self.in_tree.resize(n, false);
         self.tree_yaw.resize(n, 0.0);
+        self.weight.resize(n, 0.0);
         for index in self.known_links..links.len() {
             let link = &links[index];
             let (a, b) = (link.from, link.to);
@@ -237,6 +272,9 @@ impl TreeSolver {
             self.tree_yaw[parent] = 0.0;
             self.order.push(parent as u32);
         }
+        let [per_link, per_m, per_rad] = self.link_variance;
+        let variance = per_link + per_m * link.dx_m.hypot(link.dy_m) + per_rad * link.dyaw_rad.abs();
+        self.weight[child] = variance.max(1e-9);
         self.parent[child] = parent as u32;
         self.parent_link[child] = index as u32;
         self.forward[child] = forward;
@@ -260,7 +298,8 @@ impl TreeSolver {
         self.subtree_sums(false);
         for &c in &self.order {
             let p = self.parent[c as usize];
-            self.along[c as usize] = if p == NONE { 0.0 } else { self.along[p as usize] + self.along[c as usize] };
+            let c = c as usize;
+            self.along[c] = if p == NONE { 0.0 } else { self.along[p as usize] + self.weight[c] * self.along[c] };
         }
         let phi = &self.along;
         let overlap = |from: u32, to: u32| phi[to as usize] - phi[from as usize];
@@ -299,7 +338,7 @@ impl TreeSolver {
     /// Makes the tree again from all links: breadth first from each tree's lowest experience, links
     /// taken in their order; every other link closes a loop.
     fn rebuild(&mut self, experiences: &[Experience], links: &[Link]) {
-        *self = TreeSolver { along: std::mem::take(&mut self.along), ..Default::default() };
+        *self = TreeSolver { along: std::mem::take(&mut self.along), link_variance: self.link_variance, ..Default::default() };
         let n = experiences.len();
         self.parent = vec![NONE; n];
         self.parent_link = vec![NONE; n];
@@ -307,6 +346,7 @@ impl TreeSolver {
         self.root = (0..n as u32).collect();
         self.in_tree = vec![false; n];
         self.tree_yaw = vec![0.0; n];
+        self.weight = vec![0.0; n];
         let mut in_tree_link = vec![false; links.len()];
         let mut queue = std::collections::VecDeque::new();
         for start in 0..n {
@@ -539,6 +579,51 @@ mod tests {
         assert!((a0 - b0).abs() < 1e-12 && (a1 - b1).abs() < 1e-12, "mean moved from ({b0}, {b1}) to ({a0}, {a1})");
         let mean_yaw_after: f64 = m.experiences().iter().map(|e| e.pose.yaw_rad).sum::<f64>();
         assert!(((mean_yaw_after - mean_yaw_before) / n).abs() < 1e-12);
+    }
+
+    #[test]
+    fn with_variance_per_metre_a_misclosure_is_spread_in_proportion_to_link_length() {
+        // The square above (10 links of 1.1 m, 30 of 1 m, corners turning 3 % too far), each link's
+        // variance its length: a link takes length ÷ 41 m of the heading misclosure, and its position
+        // error is the same vector per metre on every link.
+        let config = ExperienceMapConfig {
+            relaxation: Relaxation::LeastSquares,
+            link_variance: 0.0,
+            link_variance_per_m: 1.0,
+            ..Default::default()
+        };
+        let mut m = ExperienceMap::new(&config, PoseCellGrid { dim_xy: 30, dim_theta: 36 }).unwrap();
+        m.create_experience(0, &packet(), 0.0);
+        let side = 10;
+        for k in 0..4 * side {
+            m.integrate_odometry(if k < side { 1.1 } else { 1.0 }, 0.0, 0.0);
+            if (k + 1) % side == 0 {
+                m.integrate_odometry(0.0, 0.0, std::f64::consts::FRAC_PI_2 * 1.03);
+            }
+            if k + 1 < 4 * side {
+                m.create_experience(k + 1, &packet(), k as f64 + 1.0);
+            }
+        }
+        assert!(m.travel_to(0, 40.0, true));
+        m.relax();
+        let per_m: Vec<(f64, [f64; 2])> = m
+            .links()
+            .iter()
+            .map(|l| {
+                let (h, p) = link_errors(m.experiences(), l);
+                let length = l.dx_m.hypot(l.dy_m);
+                (h / length, [p[0] / length, p[1] / length])
+            })
+            .collect();
+        // The closing link (variance 1, as a 1 m odometry link here) is one of the 40: every link's error
+        // per metre is the same.
+        let expected = -0.06 * std::f64::consts::PI / 41.0;
+        for (i, (h, p)) in per_m.iter().enumerate() {
+            assert!((h - expected).abs() < 1e-12, "link {i}: {h} rad/m, expected {expected}");
+            let d = (p[0] - per_m[0].1[0]).abs().max((p[1] - per_m[0].1[1]).abs());
+            assert!(d < 1e-12, "link {i}: {p:?} per m against {:?}", per_m[0].1);
+        }
+        assert!(per_m[0].1[0].hypot(per_m[0].1[1]) > 1e-4);
     }
 
     #[test]

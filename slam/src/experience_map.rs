@@ -1366,24 +1366,21 @@ mod tests {
             m.integrate_odometry(0.0, 0.2, 0.0);
             m
         };
-        let config = ExperienceMapConfig { own_trail_experiences: 3, recognition_variance: 1.0, ..Default::default() };
-        let mut m = square(config.clone());
-        assert!(m.travel_locally(0, 100.0));
-        m.relax();
+        let recognised = |recognition_variance: f64| {
+            let mut m = square(ExperienceMapConfig { own_trail_experiences: 3, recognition_variance, ..Default::default() });
+            assert!(m.travel_locally(0, 100.0));
+            m.relax();
+            m
+        };
         // The link weighs as one odometry link against the loop's 39: it keeps 1/40 of the 0.2 m, and the
         // robot stands where the bent map's odometry puts it, 5 mm from experience 0.
-        let gap = m.offset_to(0);
+        let gap = recognised(1.0).offset_to(0);
         assert!((gap.x_m.hypot(gap.y_m) - 0.2 / 40.0).abs() < 2e-4 && gap.yaw_rad.abs() < 1e-9, "{gap:?}");
         // Ten times the variance: the link keeps 10/49 of it.
-        let mut weak = square(ExperienceMapConfig { recognition_variance: 10.0, ..config.clone() });
-        weak.travel_locally(0, 100.0);
-        weak.relax();
-        let gap = weak.offset_to(0);
+        let gap = recognised(10.0).offset_to(0);
         assert!((gap.x_m.hypot(gap.y_m) - 0.2 * 10.0 / 49.0).abs() < 2e-3, "{gap:?}");
         // OpenRatSLAM's snap: the robot stands on experience 0.
-        let mut snap = square(ExperienceMapConfig { recognition_variance: 0.0, ..config });
-        snap.travel_locally(0, 100.0);
-        snap.relax();
+        let snap = recognised(0.0);
         assert_eq!(snap.odometry_since_current(), Pose2::default());
     }
 

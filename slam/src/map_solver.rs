@@ -535,11 +535,9 @@ mod tests {
         assert!(worst < 1e-9, "grown and one-shot solutions differ by {worst}");
     }
 
-    #[test]
-    fn a_loops_misclosure_is_spread_evenly_over_its_links() {
-        // One loop of m links (closed form: every link's error is the misclosure ÷ m): a square of
-        // 4 × 10 one-metre links with odometry that turns 3 % too much and runs 10 % long on one side.
-        let mut m = least_squares_map();
+    /// Drives `m` round a square of 4 × 10 links (1.1 m on the first side, 1 m on the others, each corner
+    /// turning 3 % too far) and closes the loop at the first experience. Returns the side's link count.
+    fn misclose_a_square(m: &mut ExperienceMap) -> usize {
         m.create_experience(0, &packet(), 0.0);
         let side = 10;
         for k in 0..4 * side {
@@ -552,6 +550,15 @@ mod tests {
             }
         }
         assert!(m.travel_to(0, 40.0, true));
+        side
+    }
+
+    #[test]
+    fn a_loops_misclosure_is_spread_evenly_over_its_links() {
+        // One loop of m links (closed form: every link's error is the misclosure ÷ m): a square of
+        // 4 × 10 one-metre links with odometry that turns 3 % too much and runs 10 % long on one side.
+        let mut m = least_squares_map();
+        let side = misclose_a_square(&mut m);
         let before: Vec<(f64, f64)> = m.experiences().iter().map(|e| (e.pose.x_m, e.pose.y_m)).collect();
         let mean_yaw_before: f64 = m.experiences().iter().map(|e| e.pose.yaw_rad).sum::<f64>();
         m.relax();
@@ -593,18 +600,7 @@ mod tests {
             ..Default::default()
         };
         let mut m = ExperienceMap::new(&config, PoseCellGrid { dim_xy: 30, dim_theta: 36 }).unwrap();
-        m.create_experience(0, &packet(), 0.0);
-        let side = 10;
-        for k in 0..4 * side {
-            m.integrate_odometry(if k < side { 1.1 } else { 1.0 }, 0.0, 0.0);
-            if (k + 1) % side == 0 {
-                m.integrate_odometry(0.0, 0.0, std::f64::consts::FRAC_PI_2 * 1.03);
-            }
-            if k + 1 < 4 * side {
-                m.create_experience(k + 1, &packet(), k as f64 + 1.0);
-            }
-        }
-        assert!(m.travel_to(0, 40.0, true));
+        misclose_a_square(&mut m);
         m.relax();
         let per_m: Vec<(f64, [f64; 2])> = m
             .links()

@@ -1323,15 +1323,21 @@ mod tests {
         assert_eq!(poses, m.experiences().iter().map(|e| e.pose).collect::<Vec<_>>());
     }
 
+    /// A map that creates experience k (view k) and then drives step k (forward metres, turn radians).
+    fn driven(config: ExperienceMapConfig, steps: impl Iterator<Item = (f64, f64)>) -> ExperienceMap {
+        let mut m = ExperienceMap::new(&config, grid()).unwrap();
+        for (k, (forward_m, turn_rad)) in steps.enumerate() {
+            m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+            m.integrate_odometry(forward_m, 0.0, turn_rad);
+        }
+        m
+    }
+
     #[test]
     fn travelling_back_along_the_own_trail_keeps_the_pose_and_bends_nothing() {
         // Five experiences 0.25 m apart along x; the robot 0.1 m past the last one recognises the third.
         let trail = |config: ExperienceMapConfig| {
-            let mut m = ExperienceMap::new(&config, grid()).unwrap();
-            for k in 0..5 {
-                m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
-                m.integrate_odometry(0.25, 0.0, 0.02);
-            }
+            let mut m = driven(config, (0..5).map(|_| (0.25, 0.02)));
             m.integrate_odometry(0.1, 0.0, 0.0);
             m
         };
@@ -1357,12 +1363,8 @@ mod tests {
         // A square of 40 experiences 0.25 m apart, left turns at the corners, whose odometry ends 0.2 m to
         // the left of the start; the robot then recognises experience 0.
         let square = |config: ExperienceMapConfig| {
-            let mut m = ExperienceMap::new(&config, grid()).unwrap();
-            for k in 0..40 {
-                m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
-                let turn = if k % 10 == 9 { std::f64::consts::FRAC_PI_2 } else { 0.0 };
-                m.integrate_odometry(0.25, 0.0, turn);
-            }
+            let corner = |k: usize| if k % 10 == 9 { std::f64::consts::FRAC_PI_2 } else { 0.0 };
+            let mut m = driven(config, (0..40).map(|k| (0.25, corner(k))));
             m.integrate_odometry(0.0, 0.2, 0.0);
             m
         };

@@ -53,17 +53,18 @@ pub struct ExperienceMapConfig {
     /// A recognised local experience among the last this many the robot was at lies on its own trail:
     /// odometry alone placed it, so travelling there keeps the robot's pose (now held in that
     /// experience's frame) and the link carries the relative pose the map already has, bending nothing.
-    /// An older one (reached through a loop closure) is a recognition: the robot's pose moves onto it,
-    /// as in OpenRatSLAM, whose rule 0 gives for every local experience.
+    /// An older one (reached through a loop closure) is a recognition (`recognition_variance`); 0 makes
+    /// every local experience one, as in OpenRatSLAM. On the training floors 3, 10, 30 and 100 gave the
+    /// same figures (6 runs of 72 worse than odometry, against 10 with 0).
     pub own_trail_experiences: usize,
     /// Variance, relative to one odometry link, of the link by which a recognised local experience off
     /// the robot's own trail (an old pass, reached through a loop closure) pulls the map: the
     /// recognition says the robot stands on it, to within the pose cells' slop (`match_threshold_cells`
     /// and the local tolerances). The map bends to it by least-squares weight and the robot stays where
     /// the bent map's odometry puts it. 0: OpenRatSLAM's rule, a link of full weight and the robot's pose
-    /// moved onto the experience. On the training floors (seeds 11–14, 72 runs) 0, 1, 30 and 1000 left 5,
-    /// 4, 5 and 5 runs worse than odometry, 4, 3, 3 and 3 with a wrong link, median final map ÷ odometry
-    /// 0.67, 0.69, 0.72 and 0.73.
+    /// moved onto the experience. On the training floors (seeds 11–14, 72 runs; drift bound 1 m) 0, 1, 30
+    /// and 1000 left 5, 4, 5 and 5 runs worse than odometry, 4, 3, 3 and 3 with a wrong link, median final
+    /// map ÷ odometry 0.67, 0.69, 0.72 and 0.73.
     pub recognition_variance: f64,
     /// With `relaxation = "least-squares"`: the variance of each odometry link between successive
     /// experiences is `link_variance` + `link_variance_per_m` × its length (m) + `link_variance_per_rad` ×
@@ -521,8 +522,9 @@ impl ExperienceMap {
         added
     }
 
-    /// Travels to `id`, an experience near the robot, as ordinary motion (see
-    /// [`ExperienceMapConfig::local_links_keep_pose`]). Returns true when a link was added.
+    /// Travels to `id`, an experience near the robot: on the robot's own trail keeping its pose, otherwise
+    /// as a recognition (see [`ExperienceMapConfig::own_trail_experiences`] and
+    /// [`ExperienceMapConfig::recognition_variance`]). Returns true when a link was added.
     pub fn travel_locally(&mut self, id: usize, time_s: f64) -> bool {
         if !self.recent_arrivals.contains(&id) {
             let variance = self.config.recognition_variance;

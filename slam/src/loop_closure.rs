@@ -65,15 +65,15 @@ pub struct LoopClosureConfig {
     pub drift_tolerance_m: f64,
     /// Part of the drift bound proportional to that path length (dimensionless). Raise it for odometry
     /// whose distance (not heading) drifts more. On the training floors (seeds 11–14, 72 runs, with the
-    /// heading rate 0.4°/m, 1 m and the spread by length alone) 0.02 left 4 runs worse than odometry and 3 with a wrong link, median final map
-    /// ÷ odometry 0.67; 0.03 left 4 and 4, median 0.64; 0.05 9 and 9.
+    /// heading rate 0.4°/m, 1 m and the spread by length alone) 0.02 left 4 runs worse than odometry and
+    /// 3 with a wrong link, median final map ÷ odometry 0.67; 0.03 left 4 and 4, median 0.64; 0.05 9 and 9.
     pub drift_tolerance_fraction: f64,
     /// The position bound applies to what is left of the correction once the heading correction has been
     /// spread along that path, in proportion to each link's length or to each link's turn, whichever
     /// leaves less ([`residual_after_spreading_heading`]; true), instead of to the whole position
-    /// correction (false). Odometry drifts mostly in heading, and a heading error swings the
-    /// rest of the path round: a true closure's position correction is what its heading correction
-    /// explains, an alias (a parallel corridor, a repeated room) leaves its offset unexplained. On the
+    /// correction (false). Odometry drifts mostly in heading, and a heading error swings the rest of the
+    /// path round: a true closure's position correction is what its heading correction explains, an alias
+    /// (a parallel corridor, a repeated room) leaves its offset unexplained. On the
     /// training floors' complete sequences (seeds 11–14: 137 true closures, 298 aliases within 90°) the
     /// bound 1 m + 3 % on the whole correction (with 20° + 0.2°/m) kept 88 true and 11 aliases; 1 m + 2 %
     /// on what is left (with 20° + 0.4°/m) 116 and 3 spread by length alone, 112 and 3 by turn alone, 119
@@ -83,9 +83,9 @@ pub struct LoopClosureConfig {
     /// path length, in degrees (never above `max_heading_difference_deg`).
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre. The training floors' true
-    /// closures asked up to 0.6°/m over 60–80 m loops; on them (seeds 11–14, 72 runs, 1 m + 3 % on the residual spread by length)
-    /// 0.2, 0.3, 0.4 and 0.6°/m gave median final map ÷ odometry 0.80, 0.68, 0.64 and 0.64 with 3, 4, 4 and
-    /// 4 runs carrying a wrong link; 0.4 with the fraction 0.02, 0.67 and 3.
+    /// closures asked up to 0.6°/m over 60–80 m loops; on them (seeds 11–14, 72 runs, 1 m + 3 % on the
+    /// residual spread by length) 0.2, 0.3, 0.4 and 0.6°/m gave median final map ÷ odometry 0.80, 0.68,
+    /// 0.64 and 0.64 with 3, 4, 4 and 4 runs carrying a wrong link; 0.4 with the fraction 0.02, 0.67 and 3.
     pub drift_heading_deg_per_m: f64,
     /// The bound learns the odometry's drift: each accepted closure measures a drift rate (its correction
     /// beyond the absolute tolerances over the path), and the rates in use are the larger of the

@@ -11,14 +11,14 @@
 //! The graph an online map builds is a tree (each new experience hangs off the current one by its
 //! odometry) plus the k links that closed loops. Let v_e be how far tree link e departs from its own
 //! odometry. A loop link sees its residual ρ (with every tree link exact) plus the sum of v along the
-//! tree path between its ends, P v. The minimum of |v|² + (ρ + P v)ᵀ Σ⁻¹ (ρ + P v), Σ the loop links' variances
-//! relative to a tree link's (1 unless a closure was measured better, [`Link::variance`]), is
-//! v = −Pᵀ (Σ + P Pᵀ)⁻¹ ρ, where
-//! (P Pᵀ)_ij counts the tree links the paths of loop links i and j share, signed by direction. That
-//! k × k matrix grows by one row per closure, and so does its Cholesky factor (O(k²)); the rest is a
-//! few sweeps over the tree (O(N)). The least-squares poses are fixed up to a turn and a shift of the
-//! whole map; the passes keep the map's mean heading and mean position (each moves a link's two ends by
-//! opposite amounts), and so does the solve.
+//! tree path between its ends, P v. The minimum of vᵀ W⁻¹ v + (ρ + P v)ᵀ Σ⁻¹ (ρ + P v), W the tree links'
+//! variances (1 each unless `experience_map.link_variance_per_m` / `_per_rad` weigh them by length and
+//! turn) and Σ the loop links' ([`Link::variance`]), is v = −W Pᵀ (Σ + P W Pᵀ)⁻¹ ρ, where
+//! (P W Pᵀ)_ij sums the variances of the tree links the paths of loop links i and j share, signed by
+//! direction. That k × k matrix grows by one row per closure, and so does its Cholesky factor (O(k²));
+//! the rest is a few sweeps over the tree (O(N)). The least-squares poses are fixed up to a turn and a
+//! shift of the whole map; the passes keep the map's mean heading and mean position (each moves a link's
+//! two ends by opposite amounts), and so does the solve.
 
 use crate::dataset::Pose2;
 use crate::eval::{trig, wrap_angle_rad};

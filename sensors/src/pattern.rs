@@ -12,6 +12,10 @@ pub use rustfft::num_complex::Complex64;
 use crate::config::ConfigError;
 use crate::pinna::{Pinna, PinnaConfig};
 
+/// The largest gain or loss a pattern may state, dB (power): the largest dish antennas reach about
+/// 70 dBi, and beyond ±100 dB an echo's amplitude leaves the range its sums stay exact in (NaN echoes).
+pub const MAX_GAIN_DB: f64 = 100.0;
+
 /// Configuration of one emitter or receiver pattern (TOML: `type = "beam"`, ...).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
@@ -102,6 +106,13 @@ impl PatternConfig {
                 Err(ConfigError::new(format!("{field}.{name}"), format!("must be finite, got {v}")))
             }
         };
+        let gain = |name: &str, v: f64| -> Result<(), ConfigError> {
+            if v.is_finite() && v.abs() <= MAX_GAIN_DB {
+                Ok(())
+            } else {
+                Err(ConfigError::new(format!("{field}.{name}"), format!("must be within ±{MAX_GAIN_DB} dB, got {v}")))
+            }
+        };
         let width = |name: &str, v: f64| -> Result<(), ConfigError> {
             if v.is_finite() && v > 0.0 && v < 360.0 {
                 Ok(())
@@ -115,7 +126,7 @@ impl PatternConfig {
             PatternConfig::Beam { azimuth_beamwidth_deg, elevation_beamwidth_deg, gain_dbi } => {
                 width("azimuth_beamwidth_deg", *azimuth_beamwidth_deg)?;
                 width("elevation_beamwidth_deg", *elevation_beamwidth_deg)?;
-                finite("gain_dbi", *gain_dbi)?;
+                gain("gain_dbi", *gain_dbi)?;
                 BeamShape::new(*azimuth_beamwidth_deg, *elevation_beamwidth_deg, *gain_dbi, field).map(|_| ())
             }
             PatternConfig::Doughnut { elevation_exponent } => positive("elevation_exponent", *elevation_exponent),
@@ -130,11 +141,11 @@ impl PatternConfig {
                 finite("scan_rate_deg_per_ghz", *scan_rate_deg_per_ghz)?;
                 width("azimuth_beamwidth_deg", *azimuth_beamwidth_deg)?;
                 width("elevation_beamwidth_deg", *elevation_beamwidth_deg)?;
-                finite("gain_dbi", *gain_dbi)?;
+                gain("gain_dbi", *gain_dbi)?;
                 BeamShape::new(*azimuth_beamwidth_deg, *elevation_beamwidth_deg, *gain_dbi, field).map(|_| ())
             }
             PatternConfig::Measured { file, outside_gain_db } => {
-                finite("outside_gain_db", *outside_gain_db)?;
+                gain("outside_gain_db", *outside_gain_db)?;
                 if file.as_os_str().is_empty() {
                     return Err(ConfigError::new(format!("{field}.file"), "must name a grid file"));
                 }
@@ -669,8 +680,16 @@ impl MeasuredPattern {
                 return Err(grid_err(row, line, "frequency_hz", format!("must be > 0, got {}", numbers[2])));
             }
             let value = if complex {
-                Complex64::new(numbers[3], numbers[4])
+                let value = Complex64::new(numbers[3], numbers[4]);
+                let limit = 10f64.powf(MAX_GAIN_DB / 20.0);
+                if value.norm() > limit {
+                    return Err(grid_err(row, line, "re", format!("amplitude {} exceeds {limit} (±{MAX_GAIN_DB} dB)", value.norm())));
+                }
+                value
             } else {
+                if numbers[3].abs() > MAX_GAIN_DB {
+                    return Err(grid_err(row, line, "gain_db", format!("{} dB is beyond ±{MAX_GAIN_DB} dB", numbers[3])));
+                }
                 let amplitude = 10f64.powf(numbers[3] / 20.0);
                 let phase = numbers.get(4).copied().unwrap_or(0.0).to_radians();
                 Complex64::from_polar(amplitude, phase)
@@ -1006,6 +1025,20 @@ mod tests {
         assert!(e.contains("row 1") && e.contains("strictly increasing"), "{e}");
         let bad = GRID.replace("gain_db", "gain");
         assert!(MeasuredPattern::from_csv_str(&bad, f, -40.0).unwrap_err().to_string().contains("header"));
+        let absurd = GRID.replace("10,10,1000,-8", "10,10,1000,1e300");
+        let e = MeasuredPattern::from_csv_str(&absurd, f, -40.0).unwrap_err().to_string();
+        assert!(e.contains("row 4") && e.contains("gain_db") && e.contains("100"), "{e}");
+    }
+
+    #[test]
+    fn absurd_but_finite_gains_are_refused_naming_the_field() {
+        let measured = PatternConfig::Measured { file: PathBuf::from("ant.csv"), outside_gain_db: 1e300 };
+        let e = measured.validate("sensor.pattern").unwrap_err().to_string();
+        assert!(e.contains("sensor.pattern.outside_gain_db") && e.contains("±100"), "{e}");
+        let beam = PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: -1e300 };
+        let e = beam.validate("sensor.pattern").unwrap_err().to_string();
+        assert!(e.contains("sensor.pattern.gain_dbi"), "{e}");
+        assert!(PatternConfig::Measured { file: PathBuf::from("ant.csv"), outside_gain_db: -100.0 }.validate("p").is_ok());
     }
 
     #[test]

@@ -8,6 +8,13 @@ fn echoslam(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_echoslam")).args(args).current_dir(dir).output().expect("the binary starts")
 }
 
+/// Writes `short.toml` (the short run over `distance_m`) in `dir` and simulates it into `dir/dataset`.
+fn simulate_short(dir: &Path, distance_m: f64) {
+    std::fs::write(dir.join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", &format!("distance_m = {distance_m:?}"))).unwrap();
+    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir);
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -163,9 +170,7 @@ fn drift_sweep_runs_equal_runs_of_their_job_files() {
 #[test]
 fn batslam_mat_round_trip_is_exact_and_bad_files_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 3.0")).unwrap();
-    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
-    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    simulate_short(dir.path(), 3.0);
     let o = echoslam(&["convert", "dataset", "run.mat"], dir.path());
     assert!(o.status.success(), "export failed: {}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("echoes stored exactly"));
@@ -241,9 +246,7 @@ fn absurd_sizes_are_refused_before_they_are_allocated() {
     assert_clean_failure(&echoslam(&["echo", "--sensor", "window.toml", "--out", "x"], dir.path()), "range_window.max_m");
     write("fs.toml", "preset = \"batslam-sonar\"\nfs_hz = 1e15\n");
     assert_clean_failure(&echoslam(&["echo", "--sensor", "fs.toml", "--out", "x"], dir.path()), "memory budget");
-    write("short.toml", &SHORT_RUN.replace("distance_m = 8.0", "distance_m = 1.0"));
-    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
-    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    simulate_short(dir.path(), 1.0);
     write("coch.toml", "[frontend]\nkind = \"SonarCochleogram\"\nsensor = \"sonar\"\nchannels = 1000000\ntime_bins = 20000\n");
     assert_clean_failure(&echoslam(&["slam", "dataset", "--config", "coch.toml", "--out", "x"], dir.path()), "frontend.channels: 1024 templates");
     // The budget is configurable: a tiny one refuses the default sonar too.
@@ -301,9 +304,7 @@ fn run_never_replaces_files_it_did_not_write() {
 #[test]
 fn short_datasets_and_absurd_drift_are_named() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 1.0")).unwrap();
-    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
-    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    simulate_short(dir.path(), 1.0);
     let header: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dataset/header.json")).unwrap()).unwrap();
     let record = header["record_layout"]["record_bytes"].as_u64().unwrap() as usize;
     let frames = std::fs::read(dir.path().join("dataset/frames.bin")).unwrap();
@@ -343,9 +344,7 @@ fn bad_drift_sweep_arguments_are_clear_errors() {
 #[test]
 fn slam_runs_sharing_a_front_end_equal_their_runs_alone() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 4.0")).unwrap();
-    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir.path());
-    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    simulate_short(dir.path(), 4.0);
     std::fs::write(dir.path().join("a.toml"), "").unwrap();
     std::fs::write(dir.path().join("b.toml"), "[experience_map]\nlocal_match_tolerance_m = inf\nlocal_match_tolerance_deg = inf\n[views.matcher]\nkind = \"Euclidean\"\nadaptive_threshold = 2.0\n").unwrap();
     let o = echoslam(&["slam", "dataset", "--config", "a.toml", "--config", "b.toml", "--out", "both"], dir.path());

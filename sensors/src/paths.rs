@@ -427,6 +427,12 @@ impl std::fmt::Debug for PathTracer {
 const SURFACE_EPSILON_M: f64 = 1e-4;
 /// Tolerance of "reflection point inside its face", m.
 const FACE_TOLERANCE_M: f64 = 1e-6;
+/// Distance from a plane within which a reflection point counts as lying on it (on an edge it shares), m:
+/// far above the rounding of points tens of metres out, far below any face.
+const EDGE_TOLERANCE_M: f64 = 1e-9;
+/// Offset of the receiver for the trace that confirms a reflection on an edge, m: a hundred face
+/// tolerances, so that trace is off the edge, in a direction no bundled mesh is aligned with.
+const EDGE_PROBE_M: V3 = V3([3.1e-5, 5.3e-5, 7.9e-5]);
 
 impl PathTracer {
     /// A tracer with `config` (checked with [`PathTracerConfig::validate`]).
@@ -1231,26 +1237,18 @@ impl Context<'_> {
         if (rx - images[k]).norm() > self.max_length_m * (1.0 + 1e-9) {
             return None;
         }
-        // Back-trace from the receiver.
+        // Back-trace from the receiver. A reflection point on an edge or vertex that the next reflection's
+        // plane shares (a dihedral or trihedral corner return at a square pose) is the limit of the paths
+        // beside it: valid in exactly the plane order that stays valid when the receiver moves off the
+        // edge, so that order is kept and the others, then equal to it, are not (no path is lost or doubled).
         let mut points = [V3::ZERO; MAX_SEQUENCE + 2];
         let points = &mut points[..k + 2];
         points[0] = e;
         points[k + 1] = rx;
         let mut triangles = [0u32; MAX_SEQUENCE];
-        let mut target = rx;
-        for j in (0..k).rev() {
-            let plane = &planes[seq[j] as usize];
-            let image = images[j + 1];
-            let (sa, sb) = (plane.signed_distance(target), plane.signed_distance(image));
-            if !(sa * sb < 0.0) {
-                return None;
-            }
-            let t = sa / (sa - sb);
-            let q = target + (image - target) * t;
-            let local = plane.locate(plane.to_2d(q), FACE_TOLERANCE_M)?;
-            triangles[j] = plane.triangles[local];
-            points[j + 1] = q;
-            target = q;
+        let degenerate = self.back_trace(seq, &images[..=k], rx, Some((&mut points[1..=k], &mut triangles[..k])))?;
+        if degenerate && self.back_trace(seq, &images[..=k], rx + EDGE_PROBE_M, None) != Some(false) {
+            return None;
         }
         let length: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
         if length > self.max_length_m {
@@ -1279,7 +1277,9 @@ impl Context<'_> {
             let (prev, q, next) = (points[j], points[j + 1], points[j + 2]);
             travelled += (q - prev).norm();
             let plane = &planes[seq[j] as usize];
-            let incoming = (q - prev).unit();
+            // Coincident reflection points (a corner return on its edge) leave no segment between them;
+            // the ray then arrives along the line from the previous image, which holds in every case.
+            let incoming = if q == prev { (q - images[j]).unit() } else { (q - prev).unit() };
             let cos_i = incoming.dot(plane.normal).abs().min(1.0);
             let aperture = self.cfg.finite_aperture.then(|| {
                 aperture(
@@ -1306,6 +1306,43 @@ impl Context<'_> {
             });
         }
         Some(self.make_path(r, points, interactions, k as u32, 1.0, 1.0))
+    }
+
+    /// The reflection points of `seq` traced back from `rx` along its `images` (emitter first), written to
+    /// `out` (points and triangles, in path order) when given. None when a point falls outside its face or
+    /// on the wrong side of its plane; else whether a point lies on the next reflection's plane as well
+    /// (within [`EDGE_TOLERANCE_M`]: an edge or vertex the planes share), which is allowed only in the
+    /// exact trace (`out` given) and must be confirmed by a trace from beside the edge.
+    fn back_trace(&self, seq: &[u32], images: &[V3], rx: V3, mut out: Option<(&mut [V3], &mut [u32])>) -> Option<bool> {
+        let planes = &self.prepared.planes;
+        let k = seq.len();
+        let mut degenerate = false;
+        let mut target = rx;
+        for j in (0..k).rev() {
+            let plane = &planes[seq[j] as usize];
+            let image = images[j + 1];
+            let (sa, sb) = (plane.signed_distance(target), plane.signed_distance(image));
+            // On the edge, the sign of `sa` is rounding: whichever it is, the trace from beside decides.
+            let q = if j + 1 < k && sa.abs() <= EDGE_TOLERANCE_M {
+                if out.is_none() || sb.abs() <= EDGE_TOLERANCE_M {
+                    return None;
+                }
+                degenerate = true;
+                target
+            } else if sa * sb < 0.0 {
+                let t = sa / (sa - sb);
+                target + (image - target) * t
+            } else {
+                return None;
+            };
+            let local = plane.locate(plane.to_2d(q), FACE_TOLERANCE_M)?;
+            if let Some((points, triangles)) = out.as_mut() {
+                triangles[j] = plane.triangles[local];
+                points[j] = q;
+            }
+            target = q;
+        }
+        Some(degenerate)
     }
 
     /// First-order specular reflection off an analytic sphere, with geometric-optics divergence.

@@ -8,6 +8,7 @@ mod frame_feed;
 mod output;
 mod run_file;
 mod timeline;
+mod validation;
 #[cfg(feature = "rerun")]
 mod viz;
 mod report;
@@ -55,6 +56,8 @@ enum Command {
     Robots(commands::robots::RobotsCommand),
     /// Scenario parameters.
     Config(commands::config::ConfigArgs),
+    /// Physics checks against closed forms and pyroomacoustics, as one table.
+    Validate(commands::validate::ValidateArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -80,6 +83,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Worlds(cmd)) => commands::worlds::run(cmd),
         Some(Command::Robots(cmd)) => commands::robots::run(cmd),
         Some(Command::Config(args)) => commands::config::run(args),
+        Some(Command::Validate(args)) => commands::validate::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -11,4 +11,5 @@ pub mod run;
 pub mod simulate;
 pub mod slam;
 pub mod sweep;
+pub mod validate;
 pub mod worlds;

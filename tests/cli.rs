@@ -322,6 +322,31 @@ fn short_datasets_and_absurd_drift_are_named() {
     assert!(!dir.path().join("x").exists());
 }
 
+#[test]
+fn an_unclosed_dataset_is_scored_with_a_warning_and_a_changed_one_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate_short(dir.path(), 3.0);
+    let unclosed = dir.path().join("unclosed");
+    std::fs::create_dir(&unclosed).unwrap();
+    for file in ["header.json", "frames.bin"] {
+        std::fs::copy(dir.path().join("dataset").join(file), unclosed.join(file)).unwrap();
+    }
+    let o = echoslam(&["slam", "unclosed", "--out", "s1"], dir.path());
+    assert!(o.status.success(), "slam on an unclosed dataset failed: {}", stderr(&o));
+    assert!(stderr(&o).contains("warning: unclosed: dataset was not closed"), "{}", stderr(&o));
+    // One bit of the first sonar sample of frame 0: the record stays valid, its checksum does not.
+    let header: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dataset/header.json")).unwrap()).unwrap();
+    let fields = header["record_layout"]["fields"].as_array().unwrap();
+    let echo = fields.iter().find(|f| f["name"].as_str().unwrap().contains("sonar")).expect("a sonar field");
+    let offset = echo["offset"].as_u64().unwrap() as usize;
+    let path = dir.path().join("dataset/frames.bin");
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes[offset] ^= 1;
+    std::fs::write(&path, &bytes).unwrap();
+    assert_clean_failure(&echoslam(&["slam", "dataset", "--out", "s2"], dir.path()), "frames 0–");
+    assert_clean_failure(&echoslam(&["slam", "dataset", "--out", "s3"], dir.path()), "checksum");
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {
@@ -369,7 +394,9 @@ fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     std::fs::write(dir.path().join("short.toml"), SHORT_RUN).unwrap();
     let o = echoslam(&["simulate", "short.toml", "--out", "out/dataset"], dir.path());
     assert!(o.status.success(), "simulate failed: {}", stderr(&o));
-    // Cut the last record in half, as a kill during a write would, and mark the run as interrupted.
+    // Cut the last record in half, as a kill during a write would (before the dataset is closed), and
+    // mark the run as interrupted.
+    std::fs::remove_file(dir.path().join("out/dataset/closed.json")).unwrap();
     let frames = dir.path().join("out/dataset/frames.bin");
     let len = std::fs::metadata(&frames).unwrap().len();
     let file = std::fs::OpenOptions::new().write(true).open(&frames).unwrap();

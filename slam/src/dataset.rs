@@ -6,7 +6,10 @@
 //! - `header.json`: the [`DatasetHeader`] as JSON plus `"format": "echoslam-dataset"` and
 //!   `record_layout` (every record field's name, numpy dtype, shape and byte offset), written atomically;
 //! - `frames.bin`: one fixed-size little-endian record per frame, appended and flushed frame by frame,
-//!   so an interrupted run leaves whole records plus at most one partial record, which readers ignore.
+//!   so an interrupted run leaves whole records plus at most one partial record, which readers ignore;
+//! - `closed.json`, written atomically when the writer finishes: the frame count and a CRC-32 of every
+//!   [`CHECKSUM_CHUNK_FRAMES`] frames' records. A dataset without it was not closed (the writer was
+//!   interrupted, or is still writing); one whose records disagree with it was changed after it was closed.
 //!
 //! A live process sends the same records over a pipe or socket with [`FrameEncoder`] /
 //! [`FrameDecoder`]: magic, length-prefixed header JSON, then records.
@@ -39,6 +42,22 @@ pub const FORMAT_NAME: &str = "echoslam-dataset";
 pub const HEADER_FILE: &str = "header.json";
 /// File name of the frame records inside a dataset directory.
 pub const FRAMES_FILE: &str = "frames.bin";
+/// File name of the record a finished writer leaves: frame count and checksums ([`ClosedDataset`]).
+pub const CLOSED_FILE: &str = "closed.json";
+/// Frames per CRC-32 in `closed.json`: a mismatch names a range this long (about 60 MB of the default run).
+pub const CHECKSUM_CHUNK_FRAMES: u64 = 256;
+
+/// What `closed.json` holds: written when a dataset is finished, checked by every reader.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClosedDataset {
+    /// Whole frames written.
+    pub frames: u64,
+    /// Frames covered by each checksum (the last may cover fewer).
+    pub chunk_frames: u64,
+    /// CRC-32 (IEEE) of each chunk's records, in order.
+    pub crc32: Vec<u32>,
+}
 
 /// A planar pose: position in metres, heading in radians (counter-clockwise from +x).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -529,6 +548,9 @@ pub struct DatasetWriter {
     record: Vec<u8>,
     /// Set when a write failed part-way: later records would be misaligned, so appends are refused.
     poisoned: bool,
+    /// CRC-32 of the current chunk's records and of the chunks before it.
+    chunk_crc: crc32fast::Hasher,
+    crc32: Vec<u32>,
 }
 
 impl DatasetWriter {
@@ -553,6 +575,7 @@ impl DatasetWriter {
     ) -> Result<Self, DatasetError> {
         let header_path = dir.join(HEADER_FILE);
         let frames_path = dir.join(FRAMES_FILE);
+        let closed_path = dir.join(CLOSED_FILE);
         header.check().map_err(|(field, message)| {
             DatasetError::invalid(&header_path, format!("field `{field}`: {message}"))
         })?;
@@ -564,7 +587,7 @@ impl DatasetWriter {
         })?;
         fs::create_dir_all(dir).map_err(|e| DatasetError::io(dir, e))?;
         if !overwrite {
-            for p in [&header_path, &frames_path] {
+            for p in [&header_path, &frames_path, &closed_path] {
                 if p.exists() {
                     return Err(DatasetError::invalid(
                         p,
@@ -572,9 +595,14 @@ impl DatasetWriter {
                     ));
                 }
             }
-        } else if frames_path.exists() {
-            // Remove the old records first so a crash never pairs the new header with old records.
-            fs::remove_file(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
+        } else {
+            // Remove the old closing record and records first so a crash never pairs the new header with
+            // old records, or new records with the old closing record.
+            for p in [&closed_path, &frames_path] {
+                if p.exists() {
+                    fs::remove_file(p).map_err(|e| DatasetError::io(p, e))?;
+                }
+            }
         }
         write_atomic(&header_path, text.as_bytes())
             .map_err(|e| DatasetError::io(&header_path, e))?;
@@ -590,6 +618,8 @@ impl DatasetWriter {
             sequence: Sequence::default(),
             record: Vec::new(),
             poisoned: false,
+            chunk_crc: crc32fast::Hasher::new(),
+            crc32: Vec::new(),
         })
     }
 
@@ -633,6 +663,11 @@ impl DatasetWriter {
             return Err(DatasetError::io(&self.frames_path, e));
         }
         self.sequence.advance(frame);
+        self.chunk_crc.update(&self.record);
+        if self.len() % CHECKSUM_CHUNK_FRAMES == 0 {
+            let full = std::mem::replace(&mut self.chunk_crc, crc32fast::Hasher::new());
+            self.crc32.push(full.finalize());
+        }
         Ok(())
     }
 
@@ -643,10 +678,24 @@ impl DatasetWriter {
             .map_err(|e| DatasetError::io(&self.frames_path, e))
     }
 
-    /// Syncs and closes the dataset; returns the number of frames written.
+    /// Syncs the records, then writes `closed.json` (frame count and checksums) atomically; returns the
+    /// number of frames written. A writer dropped without it leaves a dataset that readers call unfinished.
     pub fn finish(mut self) -> Result<u64, DatasetError> {
+        if self.poisoned {
+            return Err(DatasetError::invalid(&self.frames_path, "an earlier write failed part-way; the dataset is left unfinished"));
+        }
         self.sync()?;
-        Ok(self.len())
+        let mut crc32 = std::mem::take(&mut self.crc32);
+        if self.len() % CHECKSUM_CHUNK_FRAMES != 0 {
+            crc32.push(std::mem::replace(&mut self.chunk_crc, crc32fast::Hasher::new()).finalize());
+        }
+        let closed = ClosedDataset { frames: self.len(), chunk_frames: CHECKSUM_CHUNK_FRAMES, crc32 };
+        let path = self.frames_path.with_file_name(CLOSED_FILE);
+        let mut text = serde_json::to_string(&closed)
+            .map_err(|e| DatasetError::invalid(&path, format!("cannot serialise: {e}")))?;
+        text.push('\n');
+        write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))?;
+        Ok(closed.frames)
     }
 }
 
@@ -659,6 +708,8 @@ pub struct DatasetReader {
     file: Mutex<File>,
     len: u64,
     truncated_bytes: u64,
+    /// `closed.json`, when the writer finished (checked against the records at `open`).
+    closed: Option<ClosedDataset>,
 }
 
 impl DatasetReader {
@@ -672,15 +723,65 @@ impl DatasetReader {
             fs::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
         let codec = header_from_json(&text, &header_path.display().to_string())?;
         let file = File::open(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
+        let closed_path = dir.join(CLOSED_FILE);
+        let closed = match fs::read_to_string(&closed_path) {
+            Ok(text) => Some(
+                serde_json::from_str::<ClosedDataset>(&text)
+                    .map_err(|e| DatasetError::invalid(&closed_path, format!("not a closing record: {e}")))?,
+            ),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(DatasetError::io(&closed_path, e)),
+        };
         let mut reader = Self {
             frames_path,
             codec,
             file: Mutex::new(file),
             len: 0,
             truncated_bytes: 0,
+            closed,
         };
         reader.refresh()?;
+        if let Some(closed) = &reader.closed {
+            let expected_chunks = closed.frames.div_ceil(closed.chunk_frames.max(1));
+            if closed.chunk_frames == 0 || closed.crc32.len() as u64 != expected_chunks {
+                return Err(DatasetError::invalid(
+                    &closed_path,
+                    format!(
+                        "{} checksums of {} frames each for {} frames: the closing record is damaged",
+                        closed.crc32.len(),
+                        closed.chunk_frames,
+                        closed.frames
+                    ),
+                ));
+            }
+            if closed.frames != reader.len || reader.truncated_bytes != 0 {
+                return Err(DatasetError::invalid(
+                    &reader.frames_path,
+                    format!(
+                        "holds {} whole frames and {} bytes more, but {CLOSED_FILE} says {} frames were written: \
+                         the records changed after the dataset was closed",
+                        reader.len, reader.truncated_bytes, closed.frames
+                    ),
+                ));
+            }
+        }
         Ok(reader)
+    }
+
+    /// The closing record, when the writer finished.
+    pub fn closed(&self) -> Option<&ClosedDataset> {
+        self.closed.as_ref()
+    }
+
+    /// The user-facing note about a dataset its writer never closed (interrupted, or still writing).
+    pub fn unfinished_notice(&self) -> Option<String> {
+        self.closed.is_none().then(|| {
+            format!(
+                "dataset was not closed (no {CLOSED_FILE}: its writer was interrupted or is still writing); \
+                 its {} whole frames are read unchecked",
+                self.len
+            )
+        })
     }
 
     /// Re-reads the size of `frames.bin` (a writer may have appended) and returns the number of whole
@@ -764,6 +865,7 @@ impl DatasetReader {
             file: Some(file),
             next: 0,
             record: vec![0u8; self.codec.record_bytes()],
+            chunk_crc: crc32fast::Hasher::new(),
         }
     }
 
@@ -783,6 +885,8 @@ pub struct Frames<'a> {
     file: Option<Result<BufReader<File>, DatasetError>>,
     next: u64,
     record: Vec<u8>,
+    /// CRC-32 of the current chunk's records so far (checked against `closed.json` at its end).
+    chunk_crc: crc32fast::Hasher,
 }
 
 impl Iterator for Frames<'_> {
@@ -799,6 +903,25 @@ impl Iterator for Frames<'_> {
         let mut file = file;
         if let Err(e) = file.read_exact(&mut self.record) {
             return Some(Err(DatasetError::io(&self.reader.frames_path, e)));
+        }
+        if let Some(closed) = &self.reader.closed {
+            self.chunk_crc.update(&self.record);
+            let read = self.next + 1;
+            if read % closed.chunk_frames == 0 || read == closed.frames {
+                let chunk = (self.next / closed.chunk_frames) as usize;
+                let found = std::mem::replace(&mut self.chunk_crc, crc32fast::Hasher::new()).finalize();
+                if found != closed.crc32[chunk] {
+                    let first = chunk as u64 * closed.chunk_frames;
+                    return Some(Err(DatasetError::invalid(
+                        &self.reader.frames_path,
+                        format!(
+                            "frames {first}–{}: checksum {found:08x}, {CLOSED_FILE} says {:08x}: the records changed \
+                             after they were written",
+                            self.next, closed.crc32[chunk]
+                        ),
+                    )));
+                }
+            }
         }
         let result = self.reader.codec.decode(&self.record, self.next);
         if result.is_ok() {

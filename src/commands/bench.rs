@@ -383,7 +383,9 @@ fn bench_one(out: &Path, world: &BenchWorld, seed: u64, overrides: Option<&toml:
     let scenario_path = dir.join("scenario.toml");
     let dataset_dir = dir.join("dataset");
     let marker = dir.join("simulated.toml");
-    let reusable = std::fs::read_to_string(&marker).is_ok_and(|t| t == text) && dataset_dir.exists();
+    // A dataset without its closing record (from an interrupted run, or older than checksums) is made again.
+    let reusable = std::fs::read_to_string(&marker).is_ok_and(|t| t == text)
+        && dataset_dir.join(echoslam_slam::dataset::CLOSED_FILE).exists();
     output::write_atomic(&scenario_path, text.as_bytes())?;
     let run_file = RunFile::load(&scenario_path.to_string_lossy()).with_context(|| format!("bench run {id}"))?;
     let run_file = RunFile { name: id.clone(), ..run_file };

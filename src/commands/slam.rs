@@ -65,13 +65,17 @@ pub fn load_slam_config(path: &std::path::Path) -> Result<SlamConfig> {
     Ok(config)
 }
 
-/// Opens a dataset, saying so when its last frame was cut short by an interrupted write.
+/// Opens a dataset, warning when its writer never closed it and saying so when its last frame was cut
+/// short by an interrupted write; the records are checked against the closing record's checksums.
 pub fn open_dataset(path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
     let reader = DatasetReader::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
+    if let Some(notice) = reader.unfinished_notice() {
+        eprintln!("warning: {}: {notice}", path.display());
+    }
     if let Some(notice) = reader.truncation_notice() {
         eprintln!("note: {notice}");
     }
-    Ok(reader.read_all()?)
+    reader.read_all().with_context(|| format!("reading dataset {}", path.display()))
 }
 
 pub fn run(args: SlamArgs) -> Result<()> {

@@ -155,6 +155,8 @@ fn truncated_file_reads_the_whole_prefix_and_reports_the_partial_record() {
     let dir = tempfile::tempdir().expect("tempdir");
     let h = header();
     let frames = write(dir.path(), &h, 5);
+    // An interrupted writer: no closing record, a partial last record.
+    fs::remove_file(dir.path().join(CLOSED_FILE)).expect("remove closed.json");
     let path = dir.path().join(FRAMES_FILE);
     let f = OpenOptions::new().write(true).open(&path).expect("open");
     f.set_len(3 * 248 + 17).expect("truncate");
@@ -557,4 +559,75 @@ fn readme_example_header_is_valid() {
     let codec = header_from_json(&readme[start..end], "README.md").expect("README example header");
     assert_eq!(codec.layout.record_bytes, 8336);
     assert_eq!(codec.header.sensors[0].channels, 2);
+}
+
+#[test]
+fn a_finished_dataset_is_closed_with_its_frame_count_and_checksums() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let h = header();
+    let frames = write(dir.path(), &h, 600);
+    let r = DatasetReader::open(dir.path()).expect("open");
+    let closed = r.closed().expect("closed.json");
+    assert_eq!(closed.frames, 600);
+    assert_eq!(closed.chunk_frames, CHECKSUM_CHUNK_FRAMES);
+    // 256 + 256 + 88 frames: the CRC-32 of each chunk's records.
+    let bytes = fs::read(dir.path().join(FRAMES_FILE)).expect("read");
+    let expected: Vec<u32> = bytes.chunks(256 * 248).map(crc32fast::hash).collect();
+    assert_eq!(closed.crc32, expected);
+    assert_eq!(r.unfinished_notice(), None);
+    assert_eq!(r.read_all().expect("read").frames, frames);
+}
+
+#[test]
+fn a_dataset_its_writer_never_closed_reads_with_a_notice() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let h = header();
+    let mut w = DatasetWriter::create(dir.path(), &h).expect("create");
+    for i in 0..3 {
+        w.append(&frame(&h, i)).expect("append");
+    }
+    drop(w);
+    let r = DatasetReader::open(dir.path()).expect("open");
+    assert!(r.closed().is_none());
+    let notice = r.unfinished_notice().expect("a notice");
+    assert!(notice.contains("was not closed") && notice.contains("its 3 whole frames"), "{notice}");
+    assert_eq!(r.read_all().expect("read").frames.len(), 3);
+}
+
+#[test]
+fn records_changed_after_closing_fail_naming_the_frames() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let h = header();
+    write(dir.path(), &h, 600);
+    let path = dir.path().join(FRAMES_FILE);
+    let clean = fs::read(&path).expect("read");
+    // One bit of a radar sample of frame 300: still a valid record, so only the checksum can tell.
+    let mut bytes = clean.clone();
+    bytes[300 * 248 + 200] ^= 1;
+    fs::write(&path, &bytes).expect("write");
+    let r = DatasetReader::open(dir.path()).expect("open");
+    assert!(r.frame(300).is_ok(), "the record itself is valid");
+    let err = r.read_all().expect_err("checksum").to_string();
+    assert!(err.contains("frames 256–511: checksum") && err.contains("changed after they were written"), "{err}");
+    // Frames cut off or added after closing: refused at open, naming both counts.
+    fs::write(&path, &clean[..599 * 248]).expect("write");
+    let err = DatasetReader::open(dir.path()).expect_err("count").to_string();
+    assert!(err.contains("holds 599 whole frames") && err.contains("says 600 frames"), "{err}");
+    // A damaged closing record is named as such.
+    fs::write(&path, &clean).expect("write");
+    fs::write(dir.path().join(CLOSED_FILE), "{\"frames\": 600}").expect("write");
+    let err = DatasetReader::open(dir.path()).expect_err("closed.json").to_string();
+    assert!(err.contains("closed.json: not a closing record"), "{err}");
+}
+
+#[test]
+fn overwriting_a_dataset_removes_its_old_closing_record_first() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let h = header();
+    write(dir.path(), &h, 4);
+    let mut w = DatasetWriter::create_overwrite(dir.path(), &h).expect("overwrite");
+    assert!(!dir.path().join(CLOSED_FILE).exists(), "the old closing record must go before new records come");
+    w.append(&frame(&h, 0)).expect("append");
+    assert_eq!(w.finish().expect("finish"), 1);
+    assert_eq!(DatasetReader::open(dir.path()).expect("open").closed().map(|c| c.frames), Some(1));
 }

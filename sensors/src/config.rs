@@ -295,6 +295,13 @@ impl SensorConfig {
     /// Reads a config from TOML. With a top-level `preset = "NAME"` the file overrides that preset (tables
     /// merge key by key, other values replace); without it, missing fields take the default config.
     pub fn from_toml_str(text: &str) -> Result<SensorConfig, ConfigError> {
+        Self::from_toml_str_in(text, None)
+    }
+
+    /// [`SensorConfig::from_toml_str`] for the text of a file in `base_dir`: relative pattern files
+    /// (measured grids) are found there, as world, robot and mesh files are found beside the file that
+    /// names them.
+    pub fn from_toml_str_in(text: &str, base_dir: Option<&std::path::Path>) -> Result<SensorConfig, ConfigError> {
         let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::new("<toml>", e.to_string()))?;
         let base = match table.remove("preset") {
             Some(toml::Value::String(name)) => SensorConfig::preset(&name).ok_or_else(|| {
@@ -305,10 +312,26 @@ impl SensorConfig {
         };
         let mut merged = toml::Table::try_from(&base).map_err(|e| ConfigError::new("<preset>", e.to_string()))?;
         merge_tables(&mut merged, table);
-        let config: SensorConfig =
+        let mut config: SensorConfig =
             toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| ConfigError::new("<toml>", e.to_string()))?;
+        if let Some(dir) = base_dir {
+            config.resolve_pattern_files(|file| dir.join(file));
+        }
         config.validate()?;
         Ok(config)
+    }
+
+    /// Replaces every relative pattern file (emitter and receivers) by `resolve(file)`: the path as seen
+    /// from the file that names it.
+    pub fn resolve_pattern_files(&mut self, resolve: impl Fn(&std::path::Path) -> std::path::PathBuf) {
+        let patterns = std::iter::once(&mut self.emitter.pattern).chain(self.receivers.iter_mut().map(|r| &mut r.pattern));
+        for pattern in patterns {
+            if let PatternConfig::Measured { file, .. } = pattern {
+                if file.is_relative() {
+                    *file = resolve(file);
+                }
+            }
+        }
     }
 
     /// Wave speed of this sensor in its medium, m/s.
@@ -495,6 +518,12 @@ fn pulse_band_hz(p: &WaveformConfig) -> (f64, f64) {
     }
 }
 
+/// Merges `over` onto `base` key by key, as a sensor file or a scenario's overrides change a preset: a
+/// table that names its variant (`type = ...`) replaces the base's table whole.
+pub fn merge_overrides(base: &mut toml::Table, over: &toml::Table) {
+    merge_tables(base, over.clone());
+}
+
 fn merge_tables(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
@@ -677,6 +706,29 @@ mod tests {
         // A narrow pulse inside the grid's band is fine.
         c.pulses = vec![WaveformConfig::GaussianPulse { centre_hz: 7.3e9, bandwidth_minus10db_hz: 1.0e9, peak_amplitude: 1.0 }];
         c.validate().unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_measured_pattern_file_is_found_beside_the_sensor_file() {
+        let dir = std::env::temp_dir().join(format!("echoslam-sensors-beside-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut text = String::from("azimuth_deg,elevation_deg,frequency_hz,gain_db\n");
+        for f in [4.0e9, 10.0e9] {
+            for el in [-45.0, 45.0] {
+                for az in [-90.0, 0.0, 90.0] {
+                    text.push_str(&format!("{az},{el},{f},{}\n", if az == 0.0 { 6.0 } else { -4.0 }));
+                }
+            }
+        }
+        std::fs::write(dir.join("grid.csv"), text).unwrap();
+        // The preset's beam is replaced whole by a measured grid (no beam fields left to refuse it).
+        let sensor = "preset = \"x2-radar\"\n[emitter.pattern]\ntype = \"measured\"\nfile = \"grid.csv\"\noutside_gain_db = -30.0\n";
+        let c = SensorConfig::from_toml_str_in(sensor, Some(&dir)).unwrap();
+        assert_eq!(c.emitter.pattern, PatternConfig::Measured { file: dir.join("grid.csv"), outside_gain_db: -30.0 });
+        // Read as if from the working directory, the same text cannot find the grid and says where it looked.
+        let e = SensorConfig::from_toml_str(sensor).unwrap_err().to_string();
+        assert!(e.starts_with("emitter.pattern.file") && e.contains("grid.csv"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 

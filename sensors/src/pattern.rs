@@ -61,7 +61,8 @@ pub enum PatternConfig {
     },
     /// A measured grid loaded from a CSV file (format: see [`MeasuredPattern::from_csv_str`]).
     Measured {
-        /// Path of the CSV grid file (relative paths resolve against the working directory).
+        /// Path of the CSV grid file (relative paths resolve against the folder of the sensor file or
+        /// scenario that names it; against the working directory where the config comes from no file).
         file: PathBuf,
         /// Gain used for directions outside the grid's azimuth/elevation range, dB.
         outside_gain_db: f64,

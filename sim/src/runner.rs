@@ -171,17 +171,6 @@ pub fn load_robot(scenario: &Scenario) -> Result<RobotModel, SimError> {
 }
 
 /// Merges `overrides` into `base` key by key (tables recursively, other values replaced).
-fn merge_tables(base: &mut toml::Table, overrides: &toml::Table) {
-    for (key, value) in overrides {
-        match (base.get_mut(key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
-            _ => {
-                base.insert(key.clone(), value.clone());
-            }
-        }
-    }
-}
-
 /// One configured sensor, ready to render.
 #[derive(Clone)]
 struct SensorRuntime {
@@ -217,11 +206,13 @@ pub fn sensor_config(scenario: &Scenario, i: usize) -> Result<SensorConfig, SimE
     } else {
         let mut table = toml::Table::try_from(&preset)
             .map_err(|e| field_error(scenario, &format!("{field}.preset"), e.to_string()))?;
-        merge_tables(&mut table, &spec.overrides);
+        echoslam_sensors::config::merge_overrides(&mut table, &spec.overrides);
         toml::Value::Table(table)
             .try_into::<SensorConfig>()
             .map_err(|e| field_error(scenario, &format!("{field}.overrides"), e.to_string().trim_end().to_string()))?
     };
+    // Pattern files named in the scenario are found beside it, like its world and robot files.
+    config.resolve_pattern_files(|file| scenario.resolve_path(&file.to_string_lossy()));
     config.name = name;
     if !spec.overrides.contains_key("seed") {
         config.seed = sensor_noise_seed(scenario.seed, i);
@@ -1304,6 +1295,33 @@ mod tests {
             ..Default::default()
         });
         assert!(run(&s).contains("sensors[0].emitter_mount: robot pioneer-like has no mount \"nose\""), "{}", run(&s));
+    }
+
+    #[test]
+    fn scenario_overrides_can_swap_a_pattern_for_a_measured_grid_beside_the_scenario() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut grid = String::from("azimuth_deg,elevation_deg,frequency_hz,gain_db\n");
+        for f in [4.0e9, 10.0e9] {
+            for el in [-45.0, 45.0] {
+                for az in [-90.0, 0.0, 90.0] {
+                    grid.push_str(&format!("{az},{el},{f},{}\n", if az == 0.0 { 6.0 } else { -4.0 }));
+                }
+            }
+        }
+        std::fs::write(dir.path().join("grid.csv"), grid).unwrap();
+        let mut s = loop_scenario();
+        s.base_dir = Some(dir.path().to_path_buf());
+        let overrides: toml::Table =
+            toml::from_str("emitter = { pattern = { type = \"measured\", file = \"grid.csv\", outside_gain_db = -30.0 } }")
+                .unwrap();
+        s.sensors.push(crate::scenario::SensorSpec { preset: "x2-radar".into(), overrides, ..Default::default() });
+        // The preset's beam table is replaced whole (its fields would not fit a measured pattern) and the
+        // grid is found beside the scenario, not in the working directory.
+        let config = sensor_config(&s, 0).expect("a measured emitter pattern");
+        let expected =
+            echoslam_sensors::pattern::PatternConfig::Measured { file: dir.path().join("grid.csv"), outside_gain_db: -30.0 };
+        assert_eq!(config.emitter.pattern, expected);
+        config.validate().expect("the grid covers the pulses");
     }
 }
 

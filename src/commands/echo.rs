@@ -35,7 +35,8 @@ pub fn load_sensor(name: &str) -> Result<SensorConfig> {
     let path = Path::new(name);
     if path.exists() {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {name}"))?;
-        let config = SensorConfig::from_toml_str(&text).with_context(|| format!("sensor file {name}"))?;
+        let config =
+            SensorConfig::from_toml_str_in(&text, path.parent()).with_context(|| format!("sensor file {name}"))?;
         return Ok(config);
     }
     SensorConfig::preset(name).with_context(|| {

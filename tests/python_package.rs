@@ -2,30 +2,24 @@
 //! PyPI), then its pytest suite, which checks the package's results against this binary's bit for bit.
 //! Skips with a message when python3, venv or PyPI are unavailable, unless `ECHOSLAM_REQUIRE_PYTHON=1`.
 
+mod common;
+
+use common::{require_python as require, venv_python};
 use std::path::Path;
 use std::process::Command;
 
-fn require() -> bool {
-    std::env::var("ECHOSLAM_REQUIRE_PYTHON").is_ok_and(|v| v == "1")
-}
-
 fn skip_or_fail(why: &str) {
-    assert!(!require(), "ECHOSLAM_REQUIRE_PYTHON=1 but {why}");
-    println!("SKIPPED python_package_installs_and_passes_its_tests: {why}");
+    common::skip_or_fail("python_package_installs_and_passes_its_tests", why);
 }
 
 #[test]
 fn python_package_installs_and_passes_its_tests() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scratch = Path::new(env!("CARGO_TARGET_TMPDIR"));
-    let venv = scratch.join("python-venv");
-    let python = venv.join("bin").join("python");
-    if !python.exists() {
-        let made = Command::new("python3").args(["-m", "venv"]).arg(&venv).output();
-        if !made.as_ref().is_ok_and(|o| o.status.success()) {
-            return skip_or_fail(&format!("python3 -m venv failed: {made:?}"));
-        }
-    }
+    let python = match venv_python("python-venv") {
+        Ok(p) => p,
+        Err(why) => return skip_or_fail(&why),
+    };
     // Installs the package (a release build of the extension) with its test and example dependencies.
     let install = Command::new(&python)
         .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])

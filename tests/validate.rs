@@ -2,29 +2,23 @@
 //! command must pass every check with the peer's rows run. Skips with a message when python3, venv or PyPI
 //! are unavailable, unless `ECHOSLAM_REQUIRE_PYTHON=1`.
 
+mod common;
+
+use common::venv_python;
 use std::path::Path;
 use std::process::Command;
 
-fn require() -> bool {
-    std::env::var("ECHOSLAM_REQUIRE_PYTHON").is_ok_and(|v| v == "1")
-}
-
 fn skip_or_fail(why: &str) {
-    assert!(!require(), "ECHOSLAM_REQUIRE_PYTHON=1 but {why}");
-    println!("SKIPPED validate_passes_against_pyroomacoustics: {why}");
+    common::skip_or_fail("validate_passes_against_pyroomacoustics", why);
 }
 
 #[test]
 fn validate_passes_against_pyroomacoustics() {
     let scratch = Path::new(env!("CARGO_TARGET_TMPDIR"));
-    let venv = scratch.join("validate-venv");
-    let python = venv.join("bin").join("python");
-    if !python.exists() {
-        let made = Command::new("python3").args(["-m", "venv"]).arg(&venv).output();
-        if !made.as_ref().is_ok_and(|o| o.status.success()) {
-            return skip_or_fail(&format!("python3 -m venv failed: {made:?}"));
-        }
-    }
+    let python = match venv_python("validate-venv") {
+        Ok(p) => p,
+        Err(why) => return skip_or_fail(&why),
+    };
     let install = Command::new(&python)
         .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "pyroomacoustics"])
         .output()

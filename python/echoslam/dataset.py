@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Read an echoslam dataset (format version 1) with numpy alone.
 
-A dataset is a directory holding ``header.json`` and ``frames.bin``. The header's ``record_layout``
+A dataset is a directory holding ``header.json`` and ``frames.bin``, and ``closed.json`` (frame count and
+a CRC-32 per 256 records) once its writer has finished. The header's ``record_layout``
 lists every field of the fixed-size little-endian frame record (name, numpy dtype, shape, byte offset),
 so the numpy dtype is built from the header and nothing else::
 
@@ -21,6 +22,8 @@ datasets without installing the package. Run it to print a summary: ``python3 da
 import json
 import os
 import sys
+import warnings
+import zlib
 
 import numpy as np
 
@@ -58,18 +61,49 @@ def check_header(header, source):
                          % (source, header.get("format_version"), FORMAT_VERSION))
 
 
-def load_dataset(path, mmap=False):
+def check_closed(path, record_bytes):
+    """Checks ``frames.bin`` against ``closed.json``: raises ``ValueError`` naming the frames when the records
+    changed after the dataset was closed; warns (and returns None) when the dataset was never closed (its
+    writer was interrupted or is still writing); else returns the closing record."""
+    closed_path = os.path.join(path, "closed.json")
+    frames_path = os.path.join(path, "frames.bin")
+    if not os.path.exists(closed_path):
+        warnings.warn("%s: dataset was not closed (no closed.json: its writer was interrupted or is still "
+                      "writing); its frames are read unchecked" % path)
+        return None
+    with open(closed_path, "r", encoding="utf-8") as f:
+        closed = json.load(f)
+    size = os.path.getsize(frames_path)
+    if closed["frames"] * record_bytes != size:
+        raise ValueError("%s holds %d whole frames and %d bytes more, but closed.json says %d frames were "
+                         "written: the records changed after the dataset was closed"
+                         % (frames_path, size // record_bytes, size % record_bytes, closed["frames"]))
+    chunk = closed["chunk_frames"]
+    with open(frames_path, "rb") as f:
+        for i, expected in enumerate(closed["crc32"]):
+            found = zlib.crc32(f.read(chunk * record_bytes))
+            if found != expected:
+                last = min((i + 1) * chunk, closed["frames"]) - 1
+                raise ValueError("%s: frames %d\u2013%d: checksum %08x, closed.json says %08x: the records "
+                                 "changed after they were written" % (frames_path, i * chunk, last, found, expected))
+    return closed
+
+
+def load_dataset(path, mmap=False, verify=True):
     """Returns ``(header, frames, partial_bytes)``.
 
     ``header`` is the parsed ``header.json`` (a dict), ``frames`` a structured array with one element per
     whole record, and ``partial_bytes`` the size of a trailing partial record (an interrupted write),
-    which is ignored. With ``mmap=True`` the frames are memory-mapped instead of read.
+    which is ignored. With ``mmap=True`` the frames are memory-mapped instead of read. With ``verify``
+    the records are checked against ``closed.json`` first (:func:`check_closed`), which reads them once.
     """
     header_path = os.path.join(path, "header.json")
     with open(header_path, "r", encoding="utf-8") as f:
         header = json.load(f)
     check_header(header, header_path)
     dtype = record_dtype(header)
+    if verify:
+        check_closed(path, dtype.itemsize)
     frames_path = os.path.join(path, "frames.bin")
     size = os.path.getsize(frames_path)
     count, partial = divmod(size, dtype.itemsize)

@@ -1,5 +1,7 @@
 """Datasets as memory-mapped arrays, written back byte for byte, and re-drifted as the command does."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,25 @@ def test_dataset_opens_memory_mapped(dataset_dir):
     assert sonar.dtype == np.float32 and sonar.shape[0] == len(dataset)
     assert dataset.odometry.shape == (len(dataset), 3) and not np.isnan(dataset.ground_truth).any()
     assert dataset.wheel_ticks is not None
+
+
+def test_closed_datasets_are_checked_and_unclosed_ones_warned_of(dataset_dir, tmp_path):
+    import shutil
+
+    # The same checksums in Python (zlib.crc32) as the writer's: a clean dataset reads silently.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        echoslam.Dataset.open(dataset_dir)
+    unclosed = tmp_path / "unclosed"
+    shutil.copytree(dataset_dir, unclosed)
+    (unclosed / "closed.json").unlink()
+    with pytest.warns(UserWarning, match="was not closed"):
+        echoslam.Dataset.open(unclosed)
+    frames = bytearray((dataset_dir / "frames.bin").read_bytes())
+    frames[-1] ^= 1
+    (dataset_dir / "frames.bin").write_bytes(bytes(frames))
+    with pytest.raises(ValueError, match="checksum"):
+        echoslam.Dataset.open(dataset_dir)
 
 
 def test_written_datasets_equal_the_original(dataset_dir, tmp_path):

@@ -19,10 +19,11 @@ pub struct RunFile {
 }
 
 impl RunFile {
-    /// A bundled scenario by name, or a scenario file when `name` is a path that exists.
+    /// A scenario file when `name` is a file, else a bundled scenario by name (a results folder named
+    /// like a bundled scenario, as `run office --out office` makes, does not hide it).
     pub fn load(name: &str) -> Result<RunFile> {
         let path = Path::new(name);
-        let (text, source, stem) = if path.exists() {
+        let (text, source, stem) = if path.is_file() {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {name}"))?;
             let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
             (text, name.to_string(), stem)
@@ -34,7 +35,7 @@ impl RunFile {
                 echoslam_sim::scenario::bundled_names().join(", ")
             );
         };
-        Self::from_toml_str(&text, &source, &stem, path.parent().filter(|_| path.exists()))
+        Self::from_toml_str(&text, &source, &stem, path.parent().filter(|_| path.is_file()))
     }
 
     /// Parses a run file; the `[[slam]]` tables are taken out and the rest is the scenario.

@@ -347,6 +347,19 @@ fn an_unclosed_dataset_is_scored_with_a_warning_and_a_changed_one_is_refused() {
     assert_clean_failure(&echoslam(&["slam", "dataset", "--out", "s3"], dir.path()), "checksum");
 }
 
+#[test]
+fn folders_named_like_bundled_worlds_presets_and_scenarios_do_not_hide_them() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["arena", "batslam-sonar-monaural", "office"] {
+        std::fs::create_dir(dir.path().join(name)).unwrap();
+    }
+    let o = echoslam(&["echo", "--world", "arena", "--pose", "2,2,0", "--sensor", "batslam-sonar-monaural", "--out", "e"], dir.path());
+    assert!(o.status.success(), "echo with shadowing folders failed: {}", stderr(&o));
+    assert!(dir.path().join("e/paths.csv").is_file());
+    // A folder that names no bundled scenario is refused as neither, not read as a file.
+    assert_clean_failure(&echoslam(&["simulate", "arena/", "--out", "d"], dir.path()), "is neither a file nor a bundled scenario");
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

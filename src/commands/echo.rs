@@ -33,7 +33,8 @@ pub struct EchoArgs {
 /// A sensor by preset name or TOML file; errors list the presets.
 pub fn load_sensor(name: &str) -> Result<SensorConfig> {
     let path = Path::new(name);
-    if path.exists() {
+    // A folder of that name does not hide the preset.
+    if path.is_file() {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {name}"))?;
         let config =
             SensorConfig::from_toml_str_in(&text, path.parent()).with_context(|| format!("sensor file {name}"))?;

@@ -23,7 +23,8 @@ pub enum WorldsCommand {
 /// Loads a world by bundled name, or from a file when `name` is a path that exists.
 pub fn load_world(name: &str) -> Result<World> {
     let path = std::path::Path::new(name);
-    if path.exists() {
+    // A folder of that name (a results folder, say) does not hide the bundled world.
+    if path.is_file() {
         World::load(path).with_context(|| format!("loading world file {name}"))
     } else {
         World::bundled(name).with_context(|| {

@@ -360,6 +360,15 @@ fn folders_named_like_bundled_worlds_presets_and_scenarios_do_not_hide_them() {
     assert_clean_failure(&echoslam(&["simulate", "arena/", "--out", "d"], dir.path()), "is neither a file nor a bundled scenario");
 }
 
+#[test]
+fn echo_refuses_sensor_heights_under_the_floor_or_over_the_ceiling() {
+    let dir = tempfile::tempdir().unwrap();
+    let under = echoslam(&["echo", "--world", "arena", "--pose", "2,2,0,-0.5", "--out", "e"], dir.path());
+    assert_clean_failure(&under, "the emitter is at z = -0.5 m, outside world arena's free height (floor 0 m, ceiling 2.5 m)");
+    assert_clean_failure(&echoslam(&["echo", "--world", "arena", "--pose", "2,2,0,9", "--out", "e"], dir.path()), "ceiling 2.5 m");
+    assert!(!dir.path().join("e").exists(), "nothing is written for a refused pose");
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

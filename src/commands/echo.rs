@@ -74,6 +74,20 @@ pub fn run(args: EchoArgs) -> Result<()> {
     }
     let mut engine = EchoEngine::new(&config).with_context(|| format!("sensor {}", config.name))?;
     let (emitter, receivers) = config.placement(&pose);
+    // Emitter and receivers between floor (z = 0) and ceiling, where the world's free space is.
+    let placed = std::iter::once(("emitter".to_string(), &emitter))
+        .chain(receivers.iter().enumerate().map(|(i, r)| (format!("receiver {i}"), r)));
+    for (what, p) in placed {
+        let z = p.position_m[2];
+        if !(z > 0.0 && z < world.height_m) {
+            bail!(
+                "--pose {}: the {what} is at z = {z} m, outside world {}'s free height (floor 0 m, ceiling {} m)",
+                args.pose,
+                world.name,
+                world.height_m
+            );
+        }
+    }
     let (echo, paths) = engine.render_with_paths(&world, &emitter, &receivers, 0)?;
     output::create_dir(&args.out)?;
     output::write_atomic(&args.out.join("paths.csv"), paths_csv(&paths, &world).as_bytes())?;

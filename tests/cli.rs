@@ -369,6 +369,31 @@ fn echo_refuses_sensor_heights_under_the_floor_or_over_the_ceiling() {
     assert!(!dir.path().join("e").exists(), "nothing is written for a refused pose");
 }
 
+#[test]
+fn a_sensor_mount_over_the_ceiling_is_refused_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let low = r#"
+name = "crawlspace"
+height_m = 0.12
+floor_material = "concrete"
+bounds_m = [-0.5, -0.5, 4.5, 4.5]
+
+[[walls]]
+name = "room"
+points = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]
+closed = true
+height_m = 0.12
+thickness_m = 0.1
+material = "concrete"
+"#;
+    std::fs::write(dir.path().join("crawlspace.toml"), low).unwrap();
+    let scenario = SHORT_RUN.replace(r#"world = "arena""#, r#"world = "crawlspace.toml""#).replace("[controller]", "[start]\nx_m = 2.0\ny_m = 2.0\n\n[controller]");
+    std::fs::write(dir.path().join("low.toml"), scenario).unwrap();
+    let o = echoslam(&["simulate", "low.toml", "--out", "d"], dir.path());
+    assert_clean_failure(&o, "outside world crawlspace's free height (floor 0 m, ceiling 0.12 m)");
+    assert!(stderr(&o).contains("sensors[0]"), "{}", stderr(&o));
+}
+
 /// Bad drift-sweep arguments are refused before anything is simulated, naming the flag.
 #[test]
 fn bad_drift_sweep_arguments_are_clear_errors() {

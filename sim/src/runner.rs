@@ -509,6 +509,23 @@ fn run_scenario_to(
             }
         }
     }
+    // Every sensor starts between floor and ceiling: a mast taller than the room, or a mount under the
+    // floor, would trace from outside the world's free space.
+    for (i, s) in sensors.iter().enumerate() {
+        for m in std::iter::once(&s.emitter_mount).chain(&s.receiver_mounts) {
+            let z = physics.mount_pose(m)?.position_m[2];
+            if !(z > 0.0 && z < world.height_m) {
+                return Err(field_error(
+                    scenario,
+                    &format!("sensors[{i}]"),
+                    format!(
+                        "mount {m:?} of robot {} starts at z = {z:.3} m, outside world {}'s free height (floor 0 m, ceiling {} m)",
+                        robot.name, world.name, world.height_m
+                    ),
+                ));
+            }
+        }
+    }
     let mount_index = |name: &str| mounts.iter().position(|m| m == name).expect("mount listed in the header");
     let sensor_mounts: Vec<(usize, Vec<usize>)> = sensors
         .iter()

@@ -463,6 +463,9 @@ fn run_scenario_to(
 ) -> Result<RunSummary, SimError> {
     scenario.validate()?;
     let start = start_pose(scenario, world)?;
+    if let Some(problem) = world.position_problem(start.x_m, start.y_m) {
+        return Err(field_error(scenario, "start", format!("the robot's start {problem}")));
+    }
     let physics = RobotPhysics::new(world, robot, &scenario.physics, start)?;
     let start_clearance = physics.clearance_at_pose_m(start);
     if start_clearance < 0.0 {
@@ -568,7 +571,7 @@ fn run_scenario_to(
             return Err(SimError::Stopped { frame: 0 });
         }
     }
-    let state = DriveState { physics, controller, limiter, drift, start, start_clearance };
+    let state = DriveState { world, physics, controller, limiter, drift, start, start_clearance };
     let drive = |out: SyncSender<Recorded>| drive_and_record(scenario, state, &encoder, &geometry, &mounts, out);
     let render = |rx: Receiver<Recorded>| -> Result<Sink, SimError> {
         let mut sink = sink;
@@ -616,7 +619,9 @@ fn run_scenario_to(
 }
 
 /// What the physics thread owns for the run.
-struct DriveState {
+struct DriveState<'w> {
+    /// The world, for checking kidnap targets against its bounds.
+    world: &'w World,
     physics: RobotPhysics,
     controller: Box<dyn Controller>,
     limiter: DriveLimiter,
@@ -636,13 +641,13 @@ struct Recorded {
 /// receiving side has hung up (its own error is then the run's).
 fn drive_and_record(
     scenario: &Scenario,
-    state: DriveState,
+    state: DriveState<'_>,
     encoder: &Encoder,
     geometry: &DiffDriveGeometry,
     mounts: &[String],
     out: SyncSender<Recorded>,
 ) -> Result<RunSummary, SimError> {
-    let DriveState { mut physics, mut controller, mut limiter, mut drift, start, start_clearance } = state;
+    let DriveState { world, mut physics, mut controller, mut limiter, mut drift, start, start_clearance } = state;
     let range_mounts: Vec<String> = controller.range_mounts().to_vec();
     let dt = physics.dt_s();
     let control_every = ((scenario.physics.step_hz / scenario.motion.control_hz).round() as u64).max(1);
@@ -784,6 +789,12 @@ fn drive_and_record(
                 }
                 (None, None) => here,
             };
+            let b = world.floor_plan.bounds;
+            if !(target.x_m >= b[0] && target.x_m <= b[2] && target.y_m >= b[1] && target.y_m <= b[3]) {
+                // Outside the bounds; overlap with a solid is the physics' own check below.
+                let problem = world.position_problem(target.x_m, target.y_m).unwrap_or_default();
+                return Err(field_error(scenario, &format!("kidnaps[{i}]"), format!("target {problem}")));
+            }
             let clearance = physics.clearance_at_pose_m(target);
             if clearance < 0.0 {
                 return Err(field_error(
@@ -1262,6 +1273,20 @@ mod tests {
         let robot = fixtures::pioneer_like();
         let run =
             |s: &Scenario| run_scenario_in(s, &world, &robot, None, &mut |_| {}).expect_err("rejected").to_string();
+        // Start and kidnap targets outside the world's bounds are refused, naming the field.
+        let mut s = loop_scenario();
+        s.start = Some(crate::scenario::PoseConfig { x_m: 500.0, y_m: 2.0, yaw_deg: 0.0 });
+        let e = run(&s);
+        assert!(e.contains("start: the robot's start (500, 2) is outside world"), "{e}");
+        let mut s = loop_scenario();
+        s.kidnaps.push(crate::scenario::KidnapConfig {
+            at_time_s: Some(0.5),
+            at_distance_m: None,
+            to: Some(crate::scenario::PoseConfig { x_m: -40.0, y_m: 2.0, yaw_deg: 0.0 }),
+            by: None,
+        });
+        let e = run(&s);
+        assert!(e.contains("kidnaps[0]: target (-40, 2) is outside world"), "{e}");
         let mut s = loop_scenario();
         s.world = "atlantis".into();
         let e = run_scenario(&s, None, &mut |_| {}).expect_err("unknown world").to_string();

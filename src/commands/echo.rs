@@ -64,13 +64,8 @@ pub fn run(args: EchoArgs) -> Result<()> {
     let default_z = if config.kind == SensorKind::Sonar { 0.5 } else { 0.4 };
     let pose = parse_pose(&args.pose, default_z)?;
     let [x, y, z] = pose.position_m;
-    let b = world.floor_plan.bounds;
-    if !(b[0]..=b[2]).contains(&x) || !(b[1]..=b[3]).contains(&y) {
-        bail!("--pose {}: ({x}, {y}) is outside world {} ({:.1}..{:.1} × {:.1}..{:.1} m)", args.pose, world.name, b[0], b[2], b[1], b[3]);
-    }
-    let clearance = world.clearance_at(x, y);
-    if clearance <= 0.0 {
-        bail!("--pose {}: ({x}, {y}) is inside a solid of world {} (clearance {clearance:.3} m)", args.pose, world.name);
+    if let Some(problem) = world.position_problem(x, y) {
+        bail!("--pose {}: {problem}", args.pose);
     }
     let mut engine = EchoEngine::new(&config).with_context(|| format!("sensor {}", config.name))?;
     let (emitter, receivers) = config.placement(&pose);

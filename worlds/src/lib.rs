@@ -224,6 +224,21 @@ impl World {
         }
     }
 
+    /// Why the floor point (x, y) is no place for the robot or a sensor, if it is not: outside the
+    /// world's bounds, or inside one of its solids. One rule for every command that takes a position.
+    pub fn position_problem(&self, x: f64, y: f64) -> Option<String> {
+        let b = self.floor_plan.bounds;
+        if !(x >= b[0] && x <= b[2] && y >= b[1] && y <= b[3]) {
+            return Some(format!(
+                "({x}, {y}) is outside world {} ({:.1}..{:.1} × {:.1}..{:.1} m)",
+                self.name, b[0], b[2], b[1], b[3]
+            ));
+        }
+        let clearance = self.clearance_at(x, y);
+        (clearance <= 0.0)
+            .then(|| format!("({x}, {y}) is inside a solid of world {} (clearance {clearance:.3} m)", self.name))
+    }
+
     /// Signed horizontal distance in metres from (x, y) to the nearest solid footprint of the floor plan:
     /// negative inside a solid, +∞ in a world without solids. Door lintels do not count (they are above
     /// a ground robot).

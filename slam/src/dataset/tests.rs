@@ -460,7 +460,9 @@ fn python_loader_reads_the_written_dataset() {
     let dir = tempfile::tempdir().expect("tempdir");
     let h = header();
     let frames = write(dir.path(), &h, 6);
-    // Append a partial record to check that the loader ignores it too.
+    // Append a partial record, as an interrupted writer leaves one (without a closing record), to check
+    // that the loader ignores it too.
+    fs::remove_file(dir.path().join(CLOSED_FILE)).expect("remove closed.json");
     let mut f = OpenOptions::new()
         .append(true)
         .open(dir.path().join(FRAMES_FILE))

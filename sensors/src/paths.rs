@@ -1313,6 +1313,7 @@ impl Context<'_> {
     /// on the wrong side of its plane; else whether a point lies on the next reflection's plane as well
     /// (within [`EDGE_TOLERANCE_M`]: an edge or vertex the planes share), which is allowed only in the
     /// exact trace (`out` given) and must be confirmed by a trace from beside the edge.
+    #[inline(always)]
     fn back_trace(&self, seq: &[u32], images: &[V3], rx: V3, mut out: Option<(&mut [V3], &mut [u32])>) -> Option<bool> {
         let planes = &self.prepared.planes;
         let k = seq.len();

@@ -7,7 +7,8 @@
 //!   otherwise discovered by launching a fixed Fibonacci ray set from the emitter and from each receiver
 //!   (by default from the centre of the 1 m cell holding each, kept for every pulse from that cell);
 //!   each candidate is then built by image sources and validated (every reflection point inside its face,
-//!   every segment unoccluded). Delays are exact, not ray-quantised. Tessellated spheres are recognised and
+//!   every segment unoccluded; a point on an edge or vertex that faces share, as in a corner return at a
+//!   square pose, counts once, in the plane order that holds beside the edge). Delays are exact, not ray-quantised. Tessellated spheres are recognised and
 //!   reflected analytically (first order) with geometric-optics divergence;
 //! - diffuse paths by "diffuse rain": a second Fibonacci ray set follows specular bounces; every hit on a
 //!   scattering surface sends a path straight to each visible receiver, weighted by the scattering lobe and

@@ -110,8 +110,11 @@ fn make_room(out: &Path) -> Result<()> {
         // Only what the finished run wrote goes (its dataset is reproduced bit for bit by the scenario).
         let mut written = status.map(|s| s.files).unwrap_or_default();
         if written.is_empty() {
-            // A status without its file list: the dataset's two files are the run's for sure.
-            written = vec!["dataset/header.json".to_string(), "dataset/frames.bin".to_string()];
+            // A status without its file list: the dataset's files are the run's for sure.
+            written = ["header.json", "frames.bin", echoslam_slam::dataset::CLOSED_FILE]
+                .iter()
+                .map(|f| format!("dataset/{f}"))
+                .collect();
         }
         eprintln!("note: replacing the finished run in {}", out.display());
         for file in &written {

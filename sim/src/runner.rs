@@ -516,16 +516,9 @@ fn run_scenario_to(
     // floor, would trace from outside the world's free space.
     for (i, s) in sensors.iter().enumerate() {
         for m in std::iter::once(&s.emitter_mount).chain(&s.receiver_mounts) {
-            let z = physics.mount_pose(m)?.position_m[2];
-            if !(z > 0.0 && z < world.height_m) {
-                return Err(field_error(
-                    scenario,
-                    &format!("sensors[{i}]"),
-                    format!(
-                        "mount {m:?} of robot {} starts at z = {z:.3} m, outside world {}'s free height (floor 0 m, ceiling {} m)",
-                        robot.name, world.name, world.height_m
-                    ),
-                ));
+            if let Some(problem) = world.height_problem(physics.mount_pose(m)?.position_m[2]) {
+                let message = format!("mount {m:?} of robot {} starts at {problem}", robot.name);
+                return Err(field_error(scenario, &format!("sensors[{i}]"), message));
             }
         }
     }
@@ -789,10 +782,8 @@ fn drive_and_record(
                 }
                 (None, None) => here,
             };
-            let b = world.floor_plan.bounds;
-            if !(target.x_m >= b[0] && target.x_m <= b[2] && target.y_m >= b[1] && target.y_m <= b[3]) {
-                // Outside the bounds; overlap with a solid is the physics' own check below.
-                let problem = world.position_problem(target.x_m, target.y_m).unwrap_or_default();
+            // Overlap with a solid is the physics' own check, below: it knows the robot's footprint.
+            if let Some(problem) = world.outside_bounds(target.x_m, target.y_m) {
                 return Err(field_error(scenario, &format!("kidnaps[{i}]"), format!("target {problem}")));
             }
             let clearance = physics.clearance_at_pose_m(target);

@@ -831,7 +831,8 @@ impl DatasetReader {
         })
     }
 
-    /// Frame `i` (0-based), validated.
+    /// Frame `i` (0-based), validated. A single frame is not checked against `closed.json` (its checksum
+    /// covers 256 records); [`frames`](Self::frames) and [`read_all`](Self::read_all) check every chunk.
     pub fn frame(&self, i: u64) -> Result<Frame, DatasetError> {
         if i >= self.len {
             return Err(DatasetError::invalid(

@@ -73,14 +73,8 @@ pub fn run(args: EchoArgs) -> Result<()> {
     let placed = std::iter::once(("emitter".to_string(), &emitter))
         .chain(receivers.iter().enumerate().map(|(i, r)| (format!("receiver {i}"), r)));
     for (what, p) in placed {
-        let z = p.position_m[2];
-        if !(z > 0.0 && z < world.height_m) {
-            bail!(
-                "--pose {}: the {what} is at z = {z} m, outside world {}'s free height (floor 0 m, ceiling {} m)",
-                args.pose,
-                world.name,
-                world.height_m
-            );
+        if let Some(problem) = world.height_problem(p.position_m[2]) {
+            bail!("--pose {}: the {what} is at {problem}", args.pose);
         }
     }
     let (echo, paths) = engine.render_with_paths(&world, &emitter, &receivers, 0)?;

@@ -225,18 +225,32 @@ impl World {
     }
 
     /// Why the floor point (x, y) is no place for the robot or a sensor, if it is not: outside the
-    /// world's bounds, or inside one of its solids. One rule for every command that takes a position.
+    /// world's bounds ([`World::outside_bounds`]), or inside one of its solids. One rule for every command
+    /// that takes a position.
     pub fn position_problem(&self, x: f64, y: f64) -> Option<String> {
+        self.outside_bounds(x, y).or_else(|| {
+            let clearance = self.clearance_at(x, y);
+            (clearance <= 0.0)
+                .then(|| format!("({x}, {y}) is inside a solid of world {} (clearance {clearance:.3} m)", self.name))
+        })
+    }
+
+    /// Why (x, y) is outside the world's floor-plan bounds, if it is.
+    pub fn outside_bounds(&self, x: f64, y: f64) -> Option<String> {
         let b = self.floor_plan.bounds;
-        if !(x >= b[0] && x <= b[2] && y >= b[1] && y <= b[3]) {
-            return Some(format!(
-                "({x}, {y}) is outside world {} ({:.1}..{:.1} × {:.1}..{:.1} m)",
-                self.name, b[0], b[2], b[1], b[3]
-            ));
-        }
-        let clearance = self.clearance_at(x, y);
-        (clearance <= 0.0)
-            .then(|| format!("({x}, {y}) is inside a solid of world {} (clearance {clearance:.3} m)", self.name))
+        (!(x >= b[0] && x <= b[2] && y >= b[1] && y <= b[3])).then(|| {
+            format!("({x}, {y}) is outside world {} ({:.1}..{:.1} × {:.1}..{:.1} m)", self.name, b[0], b[2], b[1], b[3])
+        })
+    }
+
+    /// Why the height `z_m` is no place for a sensor, if it is not: under the floor or over the ceiling.
+    pub fn height_problem(&self, z_m: f64) -> Option<String> {
+        (!(z_m > 0.0 && z_m < self.height_m)).then(|| {
+            format!(
+                "z = {z_m} m, outside world {}'s free height (floor 0 m, ceiling {} m)",
+                self.name, self.height_m
+            )
+        })
     }
 
     /// Signed horizontal distance in metres from (x, y) to the nearest solid footprint of the floor plan:

@@ -66,6 +66,20 @@ pub struct ExperienceMapConfig {
     /// and 1000 left 5, 4, 5 and 5 runs worse than odometry, 4, 3, 3 and 3 with a wrong link, median final
     /// map ÷ odometry 0.67, 0.69, 0.72 and 0.73.
     pub recognition_variance: f64,
+    /// After the robot follows an existing link to a recognised experience off its own trail (an old
+    /// pass it drives again), this fraction of the map's offset between the robot and the experience's
+    /// position is removed: 1 puts it on the experience (OpenRatSLAM), 0 leaves it where the map's
+    /// odometry puts it (dimensionless, in [0, 1]).
+    pub arrival_position_gain: f64,
+    /// The same fraction for the heading (OpenRatSLAM: 1). A place match fixes where the robot is to
+    /// within a pose cell (0.25 m) but which way it faces only to within the match's 20°, and a heading
+    /// taken whole from an experience made in a turn swings every pose after it: on the lab (seed 2, raw
+    /// waveform) one such arrival turned the rest of the run by 8°, and maps whose closures were all
+    /// right ended up to 2.9× odometry's error. On the training floors (seeds 11–18, 144 runs) the gains
+    /// (position, heading) (1, 1), (1, 0.5), (1, 0) and (0, 0) left 9, 10, 7 and 6 runs worse than
+    /// odometry, 7, 7, 6 and 7 with a wrong link, median final map ÷ odometry 0.68, 0.68, 0.71 and 0.75;
+    /// (1, 0) also for the soft recognitions' links (`recognition_variance`) 7, 6 and 0.72.
+    pub arrival_heading_gain: f64,
     /// With `relaxation = "least-squares"`: the variance of each odometry link between successive
     /// experiences is `link_variance` + `link_variance_per_m` × its length (m) + `link_variance_per_rad` ×
     /// its turn (rad), the unit of every other link's variance. 1, 0, 0 weighs every link alike, as
@@ -92,6 +106,8 @@ impl Default for ExperienceMapConfig {
             local_match_tolerance_deg: 10.0,
             own_trail_experiences: 10,
             recognition_variance: 1.0,
+            arrival_position_gain: 1.0,
+            arrival_heading_gain: 0.0,
             link_variance: 1.0,
             link_variance_per_m: 0.0,
             link_variance_per_rad: 0.0,
@@ -153,6 +169,11 @@ impl ExperienceMapConfig {
         }
         if self.link_variance + self.link_variance_per_m + self.link_variance_per_rad <= 0.0 {
             return e("link_variance", "link_variance, link_variance_per_m and link_variance_per_rad cannot all be 0");
+        }
+        for (field, gain) in [("arrival_position_gain", self.arrival_position_gain), ("arrival_heading_gain", self.arrival_heading_gain)] {
+            if !(0.0..=1.0).contains(&gain) {
+                return e(field, "must be a fraction in [0, 1]");
+            }
         }
         if !(self.local_match_tolerance_deg > 0.0) {
             return e("local_match_tolerance_deg", "must be a number > 0 of degrees (inf: no check)");
@@ -529,8 +550,14 @@ impl ExperienceMap {
         if !self.recent_arrivals.contains(&id) {
             let variance = self.config.recognition_variance;
             let Some(from) = self.current else { return self.travel_to(id, time_s, false) };
-            if variance == 0.0 || from == id || self.linked(from, id) {
+            if variance == 0.0 || from == id {
                 return self.travel_to(id, time_s, false);
+            }
+            if self.linked(from, id) {
+                let kept = self.offset_kept_on_arrival(id);
+                self.arrive(id, time_s);
+                self.odometry_since = kept;
+                return false;
             }
             let odometry = self.odometry_since;
             self.push_link_with(from, id, time_s, false, odometry, variance);
@@ -552,6 +579,14 @@ impl ExperienceMap {
         self.arrive(id, time_s);
         self.odometry_since = offset;
         added
+    }
+
+    /// The robot's pose in `id`'s frame after a recognition of `id`: the part of the map's offset that
+    /// the arrival gains leave ([`ExperienceMapConfig::arrival_position_gain`]).
+    fn offset_kept_on_arrival(&self, id: usize) -> Pose2 {
+        let offset = relative(&self.experiences[id].pose, &self.pose());
+        let (keep_xy, keep_yaw) = (1.0 - self.config.arrival_position_gain, 1.0 - self.config.arrival_heading_gain);
+        Pose2 { x_m: keep_xy * offset.x_m, y_m: keep_xy * offset.y_m, yaw_rad: keep_yaw * offset.yaw_rad }
     }
 
     /// Closes a loop at experience `id` with a measured relative pose: the robot stands at `offset` in
@@ -1358,6 +1393,35 @@ mod tests {
         let mut open = trail(ExperienceMapConfig { own_trail_experiences: 0, recognition_variance: 0.0, ..Default::default() });
         open.travel_locally(2, 5.0);
         assert_eq!(open.odometry_since_current(), Pose2::default());
+    }
+
+    #[test]
+    fn arriving_along_an_old_link_moves_the_robot_by_the_arrival_gains() {
+        // An old pass of five experiences, the fourth made in a turn; the robot, 0.1 m and 0.2 rad off
+        // the last one, recognises the fourth (linked to the last, off the one-experience own trail).
+        let pass = |arrival_position_gain: f64, arrival_heading_gain: f64| {
+            let config = ExperienceMapConfig { own_trail_experiences: 1, arrival_position_gain, arrival_heading_gain, ..Default::default() };
+            let mut m = driven(config, [(0.25, 0.0), (0.25, 0.0), (0.25, 0.0), (0.25, 0.3), (0.1, 0.2)].into_iter());
+            let before = m.pose();
+            let links = m.links().len();
+            assert!(!m.travel_locally(3, 5.0), "the link exists: none is added");
+            assert_eq!((m.current(), m.links().len()), (Some(3), links));
+            (before, relative(&m.experiences()[3].pose, &before), m.pose(), m.odometry_since_current())
+        };
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        // OpenRatSLAM: on the experience, heading included.
+        let (_, _, _, since) = pass(1.0, 1.0);
+        assert_eq!(since, Pose2::default());
+        // Position only: on its position, with the robot's own heading.
+        let (before, _, after, since) = pass(1.0, 0.0);
+        assert!(close(since.x_m, 0.0) && close(since.y_m, 0.0) && close(after.yaw_rad, before.yaw_rad), "{since:?}");
+        // Nothing: the pose stays, held in the experience's frame.
+        let (before, _, after, _) = pass(0.0, 0.0);
+        assert!(close(after.x_m, before.x_m) && close(after.y_m, before.y_m) && close(after.yaw_rad, before.yaw_rad));
+        // Halfway: half of the offset is left, on each axis of the experience's frame.
+        let (_, offset, _, since) = pass(0.5, 0.5);
+        assert!(close(since.x_m, 0.5 * offset.x_m) && close(since.y_m, 0.5 * offset.y_m) && close(since.yaw_rad, 0.5 * offset.yaw_rad));
+        assert!(offset.yaw_rad.abs() > 0.1, "the turn gives a heading offset to halve: {offset:?}");
     }
 
     #[test]

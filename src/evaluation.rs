@@ -458,7 +458,7 @@ mod tests {
 
     #[test]
     fn accepted_closures_link_the_current_frame_to_the_old_experience_frame() {
-        let closure = SlamEvent::LoopClosureAccepted { map: 0, from_exp: 2, to_exp: 0, sequence_length: 5 };
+        let closure = SlamEvent::LoopClosureAccepted { map: 0, from_exp: 2, to_exp: 0, sequence_length: 5, drift: None };
         let rejected = SlamEvent::LoopClosureRejected {
             map: 0,
             from_exp: 2,

@@ -209,7 +209,7 @@ pub struct LoopClosureVerifier {
 }
 
 /// What a loop closure asks of the map, against the path that joins its two ends.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClosureDrift {
     /// The position correction the drift bound applies to, in metres.
     pub position_m: f64,

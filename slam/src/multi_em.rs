@@ -219,12 +219,14 @@ impl MapHypothesis {
                         create(self, events);
                     } else if self.accepts() {
                         self.verifier.learn_drift(&self.map, m);
+                        let drift = self.verifier.closure_drift(&self.map, m);
                         self.map.travel_to(m, input.time_s, true);
                         events.push(SlamEvent::LoopClosureAccepted {
                             map: index,
                             from_exp: from,
                             to_exp: m,
                             sequence_length: sequence.len(),
+                            drift,
                         });
                         if report_motion {
                             events.push(SlamEvent::Recognition { view: input.view_id, experience: m });
@@ -506,8 +508,11 @@ mod tests {
                 .unwrap();
         let events = run_aliased_corridor(&mut m, 100);
         assert_eq!(m.hypotheses().len(), 1);
-        let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { map: 0, .. })).count();
-        assert_eq!(accepted, 1);
+        let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { map: 0, .. })).collect();
+        assert_eq!(accepted.len(), 1);
+        // The event says what the closure asked of the map, against the path that joined its ends.
+        let SlamEvent::LoopClosureAccepted { drift: Some(drift), .. } = accepted[0] else { panic!("no drift: {accepted:?}") };
+        assert!(drift.path_m > 0.0 && drift.position_m.is_finite() && drift.heading_deg.is_finite(), "{drift:?}");
         assert!(events.iter().any(|e| matches!(e, SlamEvent::NewExperience { .. })));
         // The closure came after the 5th consistent recognition (frames 60..64), not before.
         let first = events.iter().position(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).unwrap();

@@ -73,8 +73,16 @@ pub enum SlamEvent {
     /// The robot travelled to an existing experience (in the reported map).
     Recognition { view: usize, experience: usize },
     /// Map `map` accepted a loop closure after `sequence_length` consistent recognitions: a link from
-    /// `from_exp` to the old experience `to_exp`.
-    LoopClosureAccepted { map: usize, from_exp: usize, to_exp: usize, sequence_length: usize },
+    /// `from_exp` to the old experience `to_exp`, asking the map for the correction `drift` (none where
+    /// no path joined the two).
+    LoopClosureAccepted {
+        map: usize,
+        from_exp: usize,
+        to_exp: usize,
+        sequence_length: usize,
+        #[serde(default)]
+        drift: Option<crate::loop_closure::ClosureDrift>,
+    },
     /// Map `map` dropped a candidate loop closure towards `to_exp` after `sequence_length`
     /// recognitions, for `reason`.
     LoopClosureRejected { map: usize, from_exp: usize, to_exp: usize, sequence_length: usize, reason: RejectionReason },

@@ -6,12 +6,13 @@
 //! - [`exp`]: e^x in vectorised batches within 1 ulp of the library (pinna lobes and notches).
 //!
 //! And [`budget`]: the memory budget that configuration-sized allocations of every crate are checked
-//! against.
+//! against; [`input`]: reading a user's file within it.
 
 // The kernels' coefficients are written as their sources print them.
 #![allow(clippy::excessive_precision)]
 
 pub mod budget;
+pub mod input;
 pub mod exp;
 pub mod trig;
 

@@ -171,7 +171,7 @@ impl RobotModel {
     /// Reads and validates a URDF file.
     pub fn load(path: impl AsRef<Path>) -> Result<RobotModel, RobotError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+        let text = echoslam_numerics::input::read_to_string(path.as_ref()).map_err(|source| RobotError::Io {
             path: path.display().to_string(),
             source,
         })?;

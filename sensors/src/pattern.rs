@@ -608,7 +608,7 @@ pub struct MeasuredPattern {
 impl MeasuredPattern {
     /// Reads a grid file (see [`MeasuredPattern::from_csv_str`]).
     pub fn from_csv_file(file: &FsPath, outside_gain_db: f64) -> Result<MeasuredPattern, PatternError> {
-        let text = std::fs::read_to_string(file).map_err(|source| PatternError::Io { file: file.to_path_buf(), source })?;
+        let text = echoslam_numerics::input::read_to_string(file).map_err(|source| PatternError::Io { file: file.to_path_buf(), source })?;
         MeasuredPattern::from_csv_str(&text, file, outside_gain_db)
     }
 

@@ -332,7 +332,7 @@ fn build_controller(
         ControllerKind::Replay => {
             let path = scenario.resolve_path(&c.replay.file);
             let shown = path.display().to_string();
-            let text = std::fs::read_to_string(&path)
+            let text = echoslam_numerics::input::read_to_string(&path)
                 .map_err(|e| field_error(scenario, "controller.replay.file", format!("cannot read {shown}: {e}")))?;
             Box::new(Replay::new(parse_command_csv(&text, &shown).map_err(err)?))
         }

@@ -336,7 +336,7 @@ impl Scenario {
     /// Reads a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
+        let text = echoslam_numerics::input::read_to_string(path.as_ref())
             .map_err(|e| ScenarioError::Io { path: path.display().to_string(), message: e.to_string() })?;
         Scenario::from_toml_str(&text, &path.display().to_string())
     }

@@ -720,7 +720,7 @@ impl DatasetReader {
         let header_path = dir.join(HEADER_FILE);
         let frames_path = dir.join(FRAMES_FILE);
         let text =
-            fs::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
+            echoslam_numerics::input::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
         let codec = header_from_json(&text, &header_path.display().to_string())?;
         let file = File::open(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
         let closed_path = dir.join(CLOSED_FILE);

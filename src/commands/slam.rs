@@ -59,7 +59,7 @@ fn run_stream(args: &SlamArgs) -> Result<()> {
 
 /// Reads a SLAM configuration file; errors name the file and the field.
 pub fn load_slam_config(path: &std::path::Path) -> Result<SlamConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = echoslam_numerics::input::read_to_string(path.as_ref()).with_context(|| format!("reading {}", path.display()))?;
     let config: SlamConfig = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     config.validate().with_context(|| format!("{}", path.display()))?;
     Ok(config)

@@ -22,7 +22,7 @@ pub(crate) fn file_loader(base_dir: Option<&std::path::Path>) -> impl Fn(&str) -
             None => std::path::PathBuf::from(path),
         };
         let shown = full.display().to_string();
-        std::fs::read(&full).map(|b| (shown.clone(), b)).map_err(|e| (shown, e.to_string()))
+        echoslam_numerics::input::read(&full).map(|b| (shown.clone(), b)).map_err(|e| (shown, e.to_string()))
     }
 }
 

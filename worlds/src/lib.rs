@@ -105,7 +105,7 @@ impl World {
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<World, WorldError> {
         let path = path.as_ref();
         let source = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| WorldError::Io { file: source.clone(), source: e })?;
+        let text = echoslam_numerics::input::read_to_string(path).map_err(|e| WorldError::Io { file: source.clone(), source: e })?;
         World::from_toml_str(&text, &source, path.parent())
     }
 

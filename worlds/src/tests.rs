@@ -350,6 +350,17 @@ fn mesh_file_errors_name_the_entry() {
     let (f, m) = field_of(World::from_toml_str(&text, "t.toml", Some(dir.path())));
     assert_eq!(f, "meshes[0].path");
     assert!(m.contains(".obj or .stl"));
+    // A mesh name that leads to a device that never ends is an error, not a read for ever.
+    #[cfg(unix)]
+    if std::path::Path::new("/dev/zero").exists() {
+        std::os::unix::fs::symlink("/dev/zero", dir.path().join("endless.obj")).expect("symlink");
+        let text = format!("{BASE}{wall}[[meshes]]\npath = \"endless.obj\"\n");
+        let (f, m) = field_of(World::from_toml_str(&text, "t.toml", Some(dir.path())));
+        assert_eq!(f, "meshes[0].path");
+        assert!(m.contains("not a regular file"), "{m}");
+    } else {
+        eprintln!("SKIPPED: the endless-mesh case needs /dev/zero");
+    }
 }
 
 #[test]

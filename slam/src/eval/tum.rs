@@ -49,7 +49,7 @@ pub fn write_tum(path: impl AsRef<Path>, poses: &[StampedPose2]) -> Result<(), E
 /// Reads a TUM file; errors name the file and line.
 pub fn read_tum(path: impl AsRef<Path>) -> Result<Vec<StampedPose2>, EvalError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| EvalError::Io {
+    let text = echoslam_numerics::input::read_to_string(path.as_ref()).map_err(|source| EvalError::Io {
         path: path.display().to_string(),
         source,
     })?;

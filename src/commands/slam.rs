@@ -68,6 +68,12 @@ pub fn load_slam_config(path: &std::path::Path) -> Result<SlamConfig> {
 /// Opens a dataset, warning when its writer never closed it and saying so when its last frame was cut
 /// short by an interrupted write; the records are checked against the closing record's checksums.
 pub fn open_dataset(path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
+    let reader = open_reader(path)?;
+    reader.read_all().with_context(|| format!("reading dataset {}", path.display()))
+}
+
+/// [`open_dataset`]'s checks and notices, leaving the frames unread.
+fn open_reader(path: &std::path::Path) -> Result<DatasetReader> {
     let reader = DatasetReader::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
     if let Some(notice) = reader.unfinished_notice() {
         eprintln!("warning: {}: {notice}", path.display());
@@ -75,15 +81,49 @@ pub fn open_dataset(path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
     if let Some(notice) = reader.truncation_notice() {
         eprintln!("note: {notice}");
     }
-    reader.read_all().with_context(|| format!("reading dataset {}", path.display()))
+    Ok(reader)
+}
+
+/// Every frame of `reader` without its echoes: what scoring the runs needs (time, odometry, ground truth).
+fn motion_only(reader: &DatasetReader, path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
+    let frames = reader
+        .frames()
+        .map(|frame| frame.map(|f| echoslam_slam::Frame { echoes: Vec::new(), ..f }))
+        .collect::<Result<Vec<_>, _>>()
+        .with_context(|| format!("reading dataset {}", path.display()))?;
+    Ok(echoslam_slam::Dataset { header: reader.header().clone(), frames })
+}
+
+/// One SLAM run over the frames of the dataset at `path` as they are read: memory holds the run's
+/// templates and map, not the dataset's echoes. A thread of its own reads and checks the frames, so the
+/// run's CPU time per frame is the SLAM's alone.
+fn run_streamed(name: &str, config: &SlamConfig, path: &std::path::Path) -> Result<SlamRun> {
+    let reader = DatasetReader::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
+    let header = reader.header().clone();
+    std::thread::scope(|scope| {
+        let (send, frames) = std::sync::mpsc::sync_channel::<Box<echoslam_slam::Frame>>(64);
+        let reading = scope.spawn(move || -> Result<()> {
+            for frame in reader.frames() {
+                let frame = frame.with_context(|| format!("reading dataset {}", path.display()))?;
+                if send.send(Box::new(frame)).is_err() {
+                    break; // the run stopped on an error of its own
+                }
+            }
+            Ok(())
+        });
+        let run = evaluation::run_slam_streamed(name, config, &header, frames.iter(), &mut |_| {});
+        drop(frames);
+        reading.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        run
+    })
 }
 
 pub fn run(args: SlamArgs) -> Result<()> {
     if args.stream {
         return run_stream(&args);
     }
-    let dataset = open_dataset(&args.dataset)?;
-    if dataset.frames.is_empty() {
+    let reader = open_reader(&args.dataset)?;
+    if reader.is_empty() {
         anyhow::bail!("dataset {}: no frames (a header only): nothing to run SLAM on", args.dataset.display());
     }
     let configs: Vec<(String, SlamConfig)> = if args.configs.is_empty() {
@@ -96,8 +136,22 @@ pub fn run(args: SlamArgs) -> Result<()> {
     };
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results/slam"));
     output::create_dir(&out)?;
-    // Several configurations run side by side, as in `echoslam run`; each run is deterministic alone.
-    let runs: Vec<SlamRun> = crate::commands::run::run_all_slam(&configs, &dataset)?;
+    // The configurations are checked against the header before any frame is read.
+    for (name, config) in &configs {
+        echoslam_slam::Slam::new(config, reader.header()).with_context(|| format!("SLAM run '{name}'"))?;
+    }
+    let dataset = motion_only(&reader, &args.dataset)?;
+    drop(reader);
+    // Several configurations run side by side, each reading the frames as it goes; each run is
+    // deterministic alone.
+    let runs: Vec<SlamRun> = std::thread::scope(|scope| {
+        let path = args.dataset.as_path();
+        let workers: Vec<_> = configs.iter().map(|(name, config)| scope.spawn(move || run_streamed(name, config, path))).collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+            .collect::<Result<Vec<_>>>()
+    })?;
     for run in &runs {
         output::write_slam_run(&out, run)?;
         output::write_tum(&out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;

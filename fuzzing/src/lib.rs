@@ -6,7 +6,10 @@
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use echoslam_slam::dataset::{DatasetHeader, EchoBlock, Frame, FrameDecoder, FrameEncoder, Odometry, SensorInfo};
+use echoslam_slam::dataset::{
+    DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, FrameDecoder, FrameEncoder, Odometry, SensorInfo, CLOSED_FILE,
+    FRAMES_FILE, HEADER_FILE,
+};
 
 /// A fuzz target: one parser fed raw bytes; true when it accepted them.
 pub type Target = fn(&[u8]) -> bool;
@@ -21,6 +24,7 @@ pub const TARGETS: &[(&str, Target, fn() -> Vec<Vec<u8>>)] = &[
     ("obj", obj, seeds::obj),
     ("stl", stl, seeds::stl),
     ("frame_stream", frame_stream, seeds::frame_stream),
+    ("dataset_dir", dataset_dir, seeds::dataset_dir),
     ("tum", tum, seeds::tum),
     ("command_csv", command_csv, seeds::command_csv),
 ];
@@ -93,6 +97,54 @@ pub fn frame_stream(data: &[u8]) -> bool {
         }
     }
     true
+}
+
+/// A dataset folder (`header.json`, `frames.bin`, `closed.json`), packed as three length-prefixed parts
+/// ([`pack`]): written to a scratch folder, opened (header, record count, closing record) and read frame
+/// by frame (layout and checksums).
+pub fn dataset_dir(data: &[u8]) -> bool {
+    let parts = unpack(data);
+    let dir = scratch_dir("target");
+    let _ = std::fs::create_dir_all(&dir);
+    for (name, part) in [HEADER_FILE, FRAMES_FILE, CLOSED_FILE].iter().zip(&parts) {
+        let path = dir.join(name);
+        // An empty closing record stands for none (a dataset whose writer never finished).
+        let written = if part.is_empty() && *name == CLOSED_FILE { std::fs::remove_file(&path).or(Ok(())) } else { std::fs::write(&path, part) };
+        if written.is_err() {
+            return false;
+        }
+    }
+    let Ok(reader) = DatasetReader::open(&dir) else { return false };
+    reader.frames().take(MAX_FRAMES).all(|frame| frame.is_ok())
+}
+
+/// Parts as `u32` little-endian length, then the bytes, each in turn.
+pub fn pack(parts: &[Vec<u8>]) -> Vec<u8> {
+    let mut out = Vec::new();
+    for part in parts {
+        out.extend_from_slice(&(part.len() as u32).to_le_bytes());
+        out.extend_from_slice(part);
+    }
+    out
+}
+
+/// [`pack`]'s three parts back, each cut short where the input ends (missing ones empty).
+fn unpack(mut data: &[u8]) -> [Vec<u8>; 3] {
+    let mut parts: [Vec<u8>; 3] = Default::default();
+    for part in &mut parts {
+        if data.len() < 4 {
+            break;
+        }
+        let len = (u32::from_le_bytes([data[0], data[1], data[2], data[3]]) as usize).min(data.len() - 4);
+        *part = data[4..4 + len].to_vec();
+        data = &data[4 + len..];
+    }
+    parts
+}
+
+/// A scratch folder of this process and thread for `purpose`.
+fn scratch_dir(purpose: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("echoslam-fuzzing-{purpose}-{}-{:?}", std::process::id(), std::thread::current().id()))
 }
 
 /// A TUM trajectory file (ground truth or an estimate to score).
@@ -225,26 +277,23 @@ pub mod seeds {
         vec![ascii.to_vec(), binary]
     }
 
-    pub fn frame_stream() -> Vec<Vec<u8>> {
-        let sensor = |name: &str, channels: usize, samples: usize| SensorInfo {
-            name: name.into(),
+    /// A header of one radar of 2 × 3 samples on mount `tx`, and three frames for it.
+    fn example() -> (DatasetHeader, Vec<Frame>) {
+        let sensor = SensorInfo {
+            name: "radar".into(),
             kind: "radar".into(),
             fs_hz: 1e6,
             t0_s: 0.0,
-            channels,
-            samples,
-            channel_labels: (0..channels).map(|c| format!("c{c}")).collect(),
-            channel_centre_hz: vec![0.0; channels],
+            channels: 2,
+            samples: 3,
+            channel_labels: vec!["c0".into(), "c1".into()],
+            channel_centre_hz: vec![0.0; 2],
             mount: "tx".into(),
             unit: "V".into(),
         };
-        let header = DatasetHeader::new(vec![sensor("radar", 2, 3)], vec!["tx".into()]);
-        let mut encoder = match FrameEncoder::new(Vec::new(), &header) {
-            Ok(e) => e,
-            Err(_) => return Vec::new(),
-        };
-        for index in 0..3u64 {
-            let frame = Frame {
+        let header = DatasetHeader::new(vec![sensor], vec!["tx".into()]);
+        let frames = (0..3u64)
+            .map(|index| Frame {
                 index,
                 time_s: index as f64,
                 odometry: Odometry { dx_m: 0.1, dy_m: 0.0, dyaw_rad: 0.01 },
@@ -252,10 +301,34 @@ pub mod seeds {
                 ground_truth: None,
                 mount_poses: vec![echoslam_slam::dataset::Pose3 { position_m: [0.0; 3], rotation_wxyz: [1.0, 0.0, 0.0, 0.0] }],
                 echoes: vec![EchoBlock { channels: 2, samples: 3, data: vec![0.5; 6] }],
-            };
-            let _ = encoder.encode(&frame);
+            })
+            .collect();
+        (header, frames)
+    }
+
+    pub fn frame_stream() -> Vec<Vec<u8>> {
+        let (header, frames) = example();
+        let Ok(mut encoder) = FrameEncoder::new(Vec::new(), &header) else { return Vec::new() };
+        for frame in &frames {
+            let _ = encoder.encode(frame);
         }
         vec![encoder.into_inner()]
+    }
+
+    /// The example written by the dataset writer and closed, packed as [`super::dataset_dir`] reads it.
+    pub fn dataset_dir() -> Vec<Vec<u8>> {
+        let dir = scratch_dir("seed");
+        let _ = std::fs::remove_dir_all(&dir);
+        let (header, frames) = example();
+        let written = DatasetWriter::create(&dir, &header)
+            .and_then(|mut w| frames.iter().try_for_each(|f| w.append(f)).and_then(|_| w.finish()));
+        if written.is_err() {
+            return Vec::new();
+        }
+        let read = |name: &str| std::fs::read(dir.join(name)).unwrap_or_default();
+        let packed = pack(&[read(HEADER_FILE), read(FRAMES_FILE), read(CLOSED_FILE)]);
+        let _ = std::fs::remove_dir_all(&dir);
+        vec![packed]
     }
 
     pub fn tum() -> Vec<Vec<u8>> {

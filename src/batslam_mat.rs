@@ -409,7 +409,7 @@ fn normalise_header(bytes: &mut [u8]) {
 pub fn import(path: &Path) -> Result<Dataset> {
     // The reader can panic on malformed input: that is an error about the file, not a crash (and its
     // panic message is not printed).
-    let mut bytes = echoslam_numerics::input::read(path.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+    let mut bytes = echoslam_numerics::input::read(path).with_context(|| format!("reading {}", path.display()))?;
     normalise_header(&mut bytes);
     let quiet = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));

@@ -24,7 +24,7 @@ impl RunFile {
     pub fn load(name: &str) -> Result<RunFile> {
         let path = Path::new(name);
         let (text, source, stem) = if path.is_file() {
-            let text = echoslam_numerics::input::read_to_string(path.as_ref()).with_context(|| format!("reading {name}"))?;
+            let text = echoslam_numerics::input::read_to_string(path).with_context(|| format!("reading {name}"))?;
             let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
             (text, name.to_string(), stem)
         } else if let Some(text) = Scenario::bundled_text(name) {

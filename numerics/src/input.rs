@@ -17,8 +17,9 @@ pub fn read(path: &Path) -> io::Result<Vec<u8>> {
     if meta.is_dir() {
         return Err(io::Error::new(io::ErrorKind::InvalidInput, "a folder, not a file"));
     }
-    let limit = if meta.is_file() { budget::limit_bytes() } else { STREAM_LIMIT_BYTES.min(budget::limit_bytes()) };
-    if meta.is_file() && meta.len() > limit {
+    let budget = budget::limit_bytes();
+    let limit = if meta.is_file() { budget } else { STREAM_LIMIT_BYTES.min(budget) };
+    if meta.len() > limit {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,
             format!(

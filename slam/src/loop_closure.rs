@@ -408,12 +408,13 @@ impl LoopClosureVerifier {
     }
 
     /// Records the drift that closing the loop at `m` measures (call before the map takes the closure):
-    /// its correction beyond the absolute tolerances over the path that joins robot and `m`.
-    pub fn learn_drift(&mut self, map: &ExperienceMap, m: usize) {
+    /// its correction beyond the absolute tolerances over the path that joins robot and `m`. Returns
+    /// what the closure asks ([`Self::closure_drift`]).
+    pub fn learn_drift(&mut self, map: &ExperienceMap, m: usize) -> Option<ClosureDrift> {
         let c = &self.config;
-        let Some(drift) = self.closure_drift(map, m) else { return };
+        let drift = self.closure_drift(map, m)?;
         if !(drift.path_m > 0.0) {
-            return;
+            return Some(drift);
         }
         let position = (drift.position_m - c.drift_tolerance_m).max(0.0) / drift.path_m;
         let heading = (drift.heading_deg - c.drift_heading_tolerance_deg).max(0.0) / drift.path_m;
@@ -421,6 +422,7 @@ impl LoopClosureVerifier {
         if self.measured_drift.len() > DRIFT_SAMPLES {
             self.measured_drift.remove(0);
         }
+        Some(drift)
     }
 
     /// True when experience `m` faces the robot's current heading estimate to within the limit.

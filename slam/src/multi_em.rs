@@ -218,8 +218,7 @@ impl MapHypothesis {
                         });
                         create(self, events);
                     } else if self.accepts() {
-                        self.verifier.learn_drift(&self.map, m);
-                        let drift = self.verifier.closure_drift(&self.map, m);
+                        let drift = self.verifier.learn_drift(&self.map, m);
                         self.map.travel_to(m, input.time_s, true);
                         events.push(SlamEvent::LoopClosureAccepted {
                             map: index,

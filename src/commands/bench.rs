@@ -195,7 +195,7 @@ fn merge(base: &mut toml::Table, overrides: &toml::Table) {
 
 /// Reads a `--slam` file: a table of SLAM parameters without a front-end.
 fn read_overrides(path: &Path) -> Result<toml::Table> {
-    let text = echoslam_numerics::input::read_to_string(path.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+    let text = echoslam_numerics::input::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     if table.contains_key("frontend") {
         bail!("{}: frontend: the bench runs every default front-end; leave `frontend` out", path.display());

@@ -32,7 +32,7 @@ pub struct DriftArgs {
 pub fn run(args: DriftArgs) -> Result<()> {
     let mut config = match &args.config {
         Some(path) => {
-            let text = echoslam_numerics::input::read_to_string(path.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+            let text = echoslam_numerics::input::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
             toml::from_str::<DriftConfig>(&text).with_context(|| format!("{}", path.display()))?
         }
         None => DriftConfig::default(),

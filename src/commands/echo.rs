@@ -35,7 +35,7 @@ pub fn load_sensor(name: &str) -> Result<SensorConfig> {
     let path = Path::new(name);
     // A folder of that name does not hide the preset.
     if path.is_file() {
-        let text = echoslam_numerics::input::read_to_string(path.as_ref()).with_context(|| format!("reading {name}"))?;
+        let text = echoslam_numerics::input::read_to_string(path).with_context(|| format!("reading {name}"))?;
         let config =
             SensorConfig::from_toml_str_in(&text, path.parent()).with_context(|| format!("sensor file {name}"))?;
         return Ok(config);

@@ -5,7 +5,7 @@ use crate::output;
 use anyhow::{Context, Result};
 use clap::Args;
 use echoslam_slam::pipeline::SlamConfig;
-use echoslam_slam::DatasetReader;
+use echoslam_slam::{DatasetReader, Frame};
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -59,7 +59,7 @@ fn run_stream(args: &SlamArgs) -> Result<()> {
 
 /// Reads a SLAM configuration file; errors name the file and the field.
 pub fn load_slam_config(path: &std::path::Path) -> Result<SlamConfig> {
-    let text = echoslam_numerics::input::read_to_string(path.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+    let text = echoslam_numerics::input::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let config: SlamConfig = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     config.validate().with_context(|| format!("{}", path.display()))?;
     Ok(config)
@@ -84,37 +84,40 @@ fn open_reader(path: &std::path::Path) -> Result<DatasetReader> {
     Ok(reader)
 }
 
-/// Every frame of `reader` without its echoes: what scoring the runs needs (time, odometry, ground truth).
-fn motion_only(reader: &DatasetReader, path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
-    let frames = reader
-        .frames()
-        .map(|frame| frame.map(|f| echoslam_slam::Frame { echoes: Vec::new(), ..f }))
-        .collect::<Result<Vec<_>, _>>()
-        .with_context(|| format!("reading dataset {}", path.display()))?;
-    Ok(echoslam_slam::Dataset { header: reader.header().clone(), frames })
-}
-
 /// One SLAM run over the frames of the dataset at `path` as they are read: memory holds the run's
 /// templates and map, not the dataset's echoes. A thread of its own reads and checks the frames, so the
-/// run's CPU time per frame is the SLAM's alone.
-fn run_streamed(name: &str, config: &SlamConfig, path: &std::path::Path) -> Result<SlamRun> {
+/// run's CPU time per frame is the SLAM's alone; with `keep_motion` it also returns every frame without
+/// its echoes, what scoring the runs needs (time, odometry, ground truth).
+fn run_streamed(name: &str, config: &SlamConfig, path: &std::path::Path, keep_motion: bool) -> Result<(SlamRun, Vec<Frame>)> {
     let reader = DatasetReader::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
     let header = reader.header().clone();
     std::thread::scope(|scope| {
-        let (send, frames) = std::sync::mpsc::sync_channel::<Box<echoslam_slam::Frame>>(64);
-        let reading = scope.spawn(move || -> Result<()> {
+        let (send, frames) = std::sync::mpsc::sync_channel::<Box<Frame>>(64);
+        let reading = scope.spawn(move || -> Result<Vec<Frame>> {
+            let mut motion = Vec::new();
             for frame in reader.frames() {
                 let frame = frame.with_context(|| format!("reading dataset {}", path.display()))?;
+                if keep_motion {
+                    motion.push(Frame {
+                        index: frame.index,
+                        time_s: frame.time_s,
+                        odometry: frame.odometry,
+                        wheel_ticks: frame.wheel_ticks,
+                        ground_truth: frame.ground_truth,
+                        mount_poses: frame.mount_poses.clone(),
+                        echoes: Vec::new(),
+                    });
+                }
                 if send.send(Box::new(frame)).is_err() {
                     break; // the run stopped on an error of its own
                 }
             }
-            Ok(())
+            Ok(motion)
         });
         let run = evaluation::run_slam_streamed(name, config, &header, frames.iter(), &mut |_| {});
         drop(frames);
-        reading.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
-        run
+        let motion = reading.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        Ok((run?, motion))
     })
 }
 
@@ -140,18 +143,22 @@ pub fn run(args: SlamArgs) -> Result<()> {
     for (name, config) in &configs {
         echoslam_slam::Slam::new(config, reader.header()).with_context(|| format!("SLAM run '{name}'"))?;
     }
-    let dataset = motion_only(&reader, &args.dataset)?;
-    drop(reader);
     // Several configurations run side by side, each reading the frames as it goes; each run is
-    // deterministic alone.
-    let runs: Vec<SlamRun> = std::thread::scope(|scope| {
+    // deterministic alone. The first also keeps the frames' motion for scoring.
+    let finished: Vec<(SlamRun, Vec<Frame>)> = std::thread::scope(|scope| {
         let path = args.dataset.as_path();
-        let workers: Vec<_> = configs.iter().map(|(name, config)| scope.spawn(move || run_streamed(name, config, path))).collect();
+        let workers: Vec<_> = configs
+            .iter()
+            .enumerate()
+            .map(|(k, (name, config))| scope.spawn(move || run_streamed(name, config, path, k == 0)))
+            .collect();
         workers
             .into_iter()
             .map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
             .collect::<Result<Vec<_>>>()
     })?;
+    let (runs, mut motion): (Vec<SlamRun>, Vec<Vec<Frame>>) = finished.into_iter().unzip();
+    let dataset = echoslam_slam::Dataset { header: reader.header().clone(), frames: std::mem::take(&mut motion[0]) };
     for run in &runs {
         output::write_slam_run(&out, run)?;
         output::write_tum(&out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;

@@ -466,6 +466,7 @@ pub fn import(path: &Path) -> Result<Dataset> {
                     channel_centre_hz: vec![0.0, 0.0],
                     mount: String::new(),
                     unit: "relative (BatSLAM 2.0 echo units)".to_string(),
+                    adc_step: 0.0,
                 }],
                 Vec::new(),
             );

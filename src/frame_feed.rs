@@ -88,6 +88,7 @@ mod tests {
             wheel_radius_m: 0.0,
             track_m: 0.0,
             provenance: serde_json::Value::Null,
+            storage: Default::default(),
         };
         let seen: Vec<Vec<u64>> = std::thread::scope(|scope| {
             let readers: Vec<_> = (0..3)

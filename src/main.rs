@@ -12,6 +12,7 @@ mod validation;
 #[cfg(feature = "rerun")]
 mod viz;
 mod report;
+mod ros_bag;
 
 use clap::{Parser, Subcommand};
 

@@ -11,7 +11,8 @@ fn echoslam(args: &[&str], dir: &Path) -> Output {
 /// Writes `short.toml` (the short run over `distance_m`) in `dir` and simulates it into `dir/dataset`.
 fn simulate_short(dir: &Path, distance_m: f64) {
     std::fs::write(dir.join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", &format!("distance_m = {distance_m:?}"))).unwrap();
-    let o = echoslam(&["simulate", "short.toml", "--out", "dataset"], dir);
+    // Full storage: the tests that use it edit frames.bin's records.
+    let o = echoslam(&["simulate", "short.toml", "--out", "dataset", "--dataset", "full"], dir);
     assert!(o.status.success(), "simulate failed: {}", stderr(&o));
 }
 
@@ -54,7 +55,7 @@ fn short_run_writes_every_result_and_a_readable_recording() {
     let o = echoslam(&["run", "short.toml", "--out", "out"], dir.path());
     assert!(o.status.success(), "run failed: {}", stderr(&o));
     let out = dir.path().join("out");
-    for file in ["metrics.json", "report.md", "ground_truth.tum", "odometry.tum", "run-status.json", "dataset/header.json", "dataset/frames.bin"] {
+    for file in ["metrics.json", "report.md", "ground_truth.tum", "odometry.tum", "run-status.json", "dataset/header.json", "dataset/frames.zst"] {
         assert!(out.join(file).is_file(), "missing {file}");
     }
     let metrics: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
@@ -204,7 +205,7 @@ fn a_failed_run_is_not_taken_for_an_interrupted_one() {
     let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
     assert!(o.status.success(), "rerun failed: {}", stderr(&o));
     assert!(stderr(&o).contains("failed (opening the rerun recording"), "{}", stderr(&o));
-    assert!(dir.path().join("out/failed-1/dataset/frames.bin").is_file());
+    assert!(dir.path().join("out/failed-1/dataset/frames.zst").is_file());
 }
 
 /// Job files of a scenario that names its world by a relative path run from any folder.
@@ -295,7 +296,7 @@ fn run_never_replaces_files_it_did_not_write() {
     }
     let status: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/run-status.json")).unwrap()).unwrap();
     let files: Vec<&str> = status["files"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
-    assert!(files.contains(&"dataset/frames.bin") && files.contains(&"metrics.json") && !files.contains(&"notes.txt"), "{files:?}");
+    assert!(files.contains(&"dataset/frames.zst") && files.contains(&"metrics.json") && !files.contains(&"notes.txt"), "{files:?}");
     let o = echoslam(&["run", "short.toml", "--out", "mine", "--no-rrd", "--force"], dir.path());
     assert!(o.status.success(), "forced run failed: {}", stderr(&o));
 }
@@ -439,7 +440,7 @@ fn slam_runs_sharing_a_front_end_equal_their_runs_alone() {
 fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short.toml"), SHORT_RUN).unwrap();
-    let o = echoslam(&["simulate", "short.toml", "--out", "out/dataset"], dir.path());
+    let o = echoslam(&["simulate", "short.toml", "--out", "out/dataset", "--dataset", "full"], dir.path());
     assert!(o.status.success(), "simulate failed: {}", stderr(&o));
     // Cut the last record in half, as a kill during a write would (before the dataset is closed), and
     // mark the run as interrupted.
@@ -460,15 +461,15 @@ fn interrupted_run_keeps_a_readable_prefix_and_says_so_on_rerun() {
     assert!(stderr(&o).contains("interrupted"), "no message about the interrupted run: {}", stderr(&o));
     assert!(dir.path().join("out/interrupted-1/dataset/frames.bin").is_file());
     // Running a finished run again replaces it.
-    let first = std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap();
+    let first = std::fs::read(dir.path().join("out/dataset/frames.zst")).unwrap();
     let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
     assert!(o.status.success(), "a run over a finished one failed: {}", stderr(&o));
     assert!(stderr(&o).contains("replacing the finished run"), "no message about the replaced run: {}", stderr(&o));
-    assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap(), first, "the same dataset again");
+    assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.zst")).unwrap(), first, "the same dataset again");
     // A run with bad input fails before it touches the finished run.
     std::fs::write(dir.path().join("bad.toml"), SHORT_RUN.replace(r#"world = "arena""#, r#"world = "no-such-world.toml""#)).unwrap();
     assert_clean_failure(&echoslam(&["run", "bad.toml", "--out", "out", "--no-rrd"], dir.path()), "no-such-world");
-    assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.bin")).unwrap(), first, "the finished run is kept");
+    assert_eq!(std::fs::read(dir.path().join("out/dataset/frames.zst")).unwrap(), first, "the finished run is kept");
 }
 
 #[test]
@@ -504,4 +505,63 @@ fn config_defaults_lists_every_section_with_units() {
         assert!(text.contains(section), "config --defaults lacks {section}");
     }
     assert!(text.contains("bias_factor"));
+}
+
+/// `--dataset`: compact and full datasets give the same SLAM bit for bit, compact in under half the bytes;
+/// `none` keeps the results without a dataset; `simulate --dataset none` is refused.
+#[test]
+fn dataset_storage_choices_give_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT_RUN.replace("distance_m = 8.0", "distance_m = 3.0")).unwrap();
+    for choice in ["full", "compact", "none"] {
+        let o = echoslam(&["run", "short.toml", "--out", choice, "--no-rrd", "--dataset", choice], dir.path());
+        assert!(o.status.success(), "run --dataset {choice} failed: {}", stderr(&o));
+    }
+    let size = |p: &str| std::fs::metadata(dir.path().join(p)).unwrap().len();
+    let (full, compact) = (size("full/dataset/frames.bin"), size("compact/dataset/frames.zst"));
+    assert!(2 * compact < full, "compact {compact} bytes against full {full}");
+    assert!(!dir.path().join("none/dataset").exists());
+    for file in ["slam_sonar-cochleogram.tum", "slam_sonar-cochleogram_map.tum", "ground_truth.tum", "events_sonar-cochleogram.jsonl"] {
+        let read = |run: &str| std::fs::read(dir.path().join(run).join(file)).unwrap();
+        assert_eq!(read("full"), read("compact"), "{file}: full and compact differ");
+        assert_eq!(read("full"), read("none"), "{file}: full and none differ");
+    }
+    // SLAM on the compact dataset afterwards is the SLAM that ran alongside.
+    let o = echoslam(&["slam", "compact/dataset", "--out", "again"], dir.path());
+    assert!(o.status.success(), "slam on the compact dataset failed: {}", stderr(&o));
+    assert_clean_failure(&echoslam(&["simulate", "short.toml", "--out", "x", "--dataset", "none"], dir.path()), "--dataset none");
+    assert!(!dir.path().join("x").exists());
+}
+
+/// A dataset → ROS 2 bag (MCAP) → dataset gives back every frame bit for bit (compact and full alike);
+/// a bag that is not ours needs a topic map; bad inputs are clear errors that leave nothing behind.
+#[test]
+fn ros2_bag_round_trip_is_exact_and_foreign_bags_need_a_topic_map() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate_short(dir.path(), 3.0);
+    let o = echoslam(&["simulate", "short.toml", "--out", "compact", "--dataset", "compact"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    for dataset in ["dataset", "compact"] {
+        let bag = format!("{dataset}.mcap");
+        let back = format!("{dataset}-back");
+        let o = echoslam(&["convert", dataset, &bag], dir.path());
+        assert!(o.status.success(), "export failed: {}", stderr(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("/odom"), "{}", String::from_utf8_lossy(&o.stdout));
+        let o = echoslam(&["convert", &bag, &back], dir.path());
+        assert!(o.status.success(), "import failed: {}", stderr(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("exactly"));
+        let names: &[&str] = if dataset == "dataset" { &["header.json", "frames.bin", "closed.json"] } else { &["header.json", "frames.zst", "closed.json"] };
+        for file in names {
+            let read = |d: &str| std::fs::read(dir.path().join(d).join(file)).unwrap();
+            assert!(read(dataset) == read(&back), "{dataset}: {file} differs after the round trip");
+        }
+        assert_clean_failure(&echoslam(&["convert", dataset, &bag], dir.path()), "already exists");
+    }
+    std::fs::write(dir.path().join("garbage.mcap"), b"\x89MCAP0\r\nnot really").unwrap();
+    assert_clean_failure(&echoslam(&["convert", "garbage.mcap", "out"], dir.path()), "garbage.mcap");
+    assert!(!dir.path().join("out").exists());
+    assert_clean_failure(&echoslam(&["convert", "dataset.mcap", "x.mat"], dir.path()), "one side must be a dataset folder");
+    assert_clean_failure(&echoslam(&["convert", "dataset", "y.mcap", "--topics", "t.toml"], dir.path()), "--topics");
+    std::fs::write(dir.path().join("bad.toml"), "[[sensors]]\nname = \"s\"\ntopic = \"/s\"\nkind = \"sonar\"\nfs_hz = -1.0\n").unwrap();
+    assert_clean_failure(&echoslam(&["convert", "dataset.mcap", "z", "--topics", "bad.toml"], dir.path()), "sensors[0].fs_hz");
 }

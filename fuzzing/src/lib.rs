@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use echoslam_slam::dataset::{
     DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, FrameDecoder, FrameEncoder, Odometry, SensorInfo, CLOSED_FILE,
-    FRAMES_FILE, HEADER_FILE,
+    COMPRESSED_FRAMES_FILE, FRAMES_FILE, HEADER_FILE,
 };
 
 /// A fuzz target: one parser fed raw bytes; true when it accepted them.
@@ -99,13 +99,18 @@ pub fn frame_stream(data: &[u8]) -> bool {
     true
 }
 
-/// A dataset folder (`header.json`, `frames.bin`, `closed.json`), packed as three length-prefixed parts
-/// ([`pack`]): written to a scratch folder, opened (header, record count, closing record) and read frame
-/// by frame (layout and checksums).
+/// A dataset folder (`header.json`, `frames.bin` or `frames.zst`, `closed.json`), packed as three
+/// length-prefixed parts ([`pack`]): written to a scratch folder (the records under both names, so that
+/// a compressed header finds them too), opened (header, record count or zstd chunks, closing record) and
+/// read frame by frame (layout, decompression and checksums).
 pub fn dataset_dir(data: &[u8]) -> bool {
     let parts = unpack(data);
     let dir = scratch_dir("target");
     let _ = std::fs::create_dir_all(&dir);
+    let records = parts[1].clone();
+    if std::fs::write(dir.join(COMPRESSED_FRAMES_FILE), &records).is_err() {
+        return false;
+    }
     for (name, part) in [HEADER_FILE, FRAMES_FILE, CLOSED_FILE].iter().zip(&parts) {
         let path = dir.join(name);
         // An empty closing record stands for none (a dataset whose writer never finished).
@@ -290,6 +295,7 @@ pub mod seeds {
             channel_centre_hz: vec![0.0; 2],
             mount: "tx".into(),
             unit: "V".into(),
+            adc_step: 0.0,
         };
         let header = DatasetHeader::new(vec![sensor], vec!["tx".into()]);
         let frames = (0..3u64)
@@ -315,20 +321,28 @@ pub mod seeds {
         vec![encoder.into_inner()]
     }
 
-    /// The example written by the dataset writer and closed, packed as [`super::dataset_dir`] reads it.
+    /// The example written by the dataset writer and closed, packed as [`super::dataset_dir`] reads it:
+    /// once in full storage, once compact (int16 codes of 0.5 V, zstd chunks of 2 frames).
     pub fn dataset_dir() -> Vec<Vec<u8>> {
-        let dir = scratch_dir("seed");
-        let _ = std::fs::remove_dir_all(&dir);
-        let (header, frames) = example();
-        let written = DatasetWriter::create(&dir, &header)
-            .and_then(|mut w| frames.iter().try_for_each(|f| w.append(f)).and_then(|_| w.finish()));
-        if written.is_err() {
-            return Vec::new();
+        let (full, frames) = example();
+        let mut compact = full.clone();
+        compact.sensors[0].adc_step = 0.5;
+        compact.storage = echoslam_slam::Storage { adc_codes: true, zstd_chunk_frames: 2 };
+        let mut seeds = Vec::new();
+        for header in [full, compact] {
+            let dir = scratch_dir("seed");
+            let _ = std::fs::remove_dir_all(&dir);
+            let written = DatasetWriter::create(&dir, &header)
+                .and_then(|mut w| frames.iter().try_for_each(|f| w.append(f)).and_then(|_| w.finish()));
+            if written.is_err() {
+                return Vec::new();
+            }
+            let read = |name: &str| std::fs::read(dir.join(name)).unwrap_or_default();
+            let records = if header.storage.compressed() { read(COMPRESSED_FRAMES_FILE) } else { read(FRAMES_FILE) };
+            seeds.push(pack(&[read(HEADER_FILE), records, read(CLOSED_FILE)]));
+            let _ = std::fs::remove_dir_all(&dir);
         }
-        let read = |name: &str| std::fs::read(dir.join(name)).unwrap_or_default();
-        let packed = pack(&[read(HEADER_FILE), read(FRAMES_FILE), read(CLOSED_FILE)]);
-        let _ = std::fs::remove_dir_all(&dir);
-        vec![packed]
+        seeds
     }
 
     pub fn tum() -> Vec<Vec<u8>> {

@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
-"""Read an echoslam dataset (format version 1) with numpy alone.
+"""Read an echoslam dataset (format versions 1 and 2) with numpy alone.
 
 A dataset is a directory holding ``header.json`` and ``frames.bin``, and ``closed.json`` (frame count and
 a CRC-32 per 256 records) once its writer has finished. The header's ``record_layout``
 lists every field of the fixed-size little-endian frame record (name, numpy dtype, shape, byte offset),
-so the numpy dtype is built from the header and nothing else::
+so the numpy dtype is built from the header and nothing else. A compact dataset (version 2, ``storage``
+in the header) keeps ADC'd sensors as int16 codes (value = code x ``adc_step``; :func:`echoes` scales
+them) and its records as zstd frames in ``frames.zst``, which needs the ``zstandard`` package::
 
     header, frames, partial_bytes = load_dataset("run/dataset")
-    radar = echoes(frames, "radar")          # float32 array [frames, channels, samples]
+    radar = echoes(frames, "radar", header)  # float32 array [frames, channels, samples]
     xy_yaw = ground_truth(frames)            # [frames, 3], NaN where a frame has no ground truth
     t = frames["time_s"]
 
@@ -15,10 +17,11 @@ so the numpy dtype is built from the header and nothing else::
     for frame in dataset.frames():
         ...
 
-This module needs numpy and nothing else (no compiled extension): copy it next to a script to read
-datasets without installing the package. Run it to print a summary: ``python3 dataset.py DATASET_DIR``.
+This module needs numpy and nothing else for uncompressed datasets, and ``zstandard`` for ``frames.zst``
+(no compiled extension of ours): copy it next to a script to read datasets without installing the package. Run it to print a summary: ``python3 dataset.py DATASET_DIR``.
 """
 
+import io
 import json
 import os
 import sys
@@ -28,7 +31,8 @@ import zlib
 import numpy as np
 
 FORMAT_NAME = "echoslam-dataset"
-FORMAT_VERSION = 1
+FORMAT_VERSIONS = (1, 2)
+ZSTD_MAGIC = 0xFD2FB528
 FLAG_GROUND_TRUTH = 1 << 0
 FLAG_WHEEL_TICKS = 1 << 1
 FLAG_MOUNT_POSES = 1 << 2
@@ -56,30 +60,85 @@ def check_header(header, source):
     """Refuses headers of another format or version."""
     if header.get("format") != FORMAT_NAME:
         raise ValueError("%s: field 'format': expected %r, got %r" % (source, FORMAT_NAME, header.get("format")))
-    if header.get("format_version") != FORMAT_VERSION:
-        raise ValueError("%s: field 'format_version': version %r is not supported (this reader knows %d)"
-                         % (source, header.get("format_version"), FORMAT_VERSION))
+    if header.get("format_version") not in FORMAT_VERSIONS:
+        raise ValueError("%s: field 'format_version': version %r is not supported (this reader knows %s)"
+                         % (source, header.get("format_version"), FORMAT_VERSIONS))
 
 
-def check_closed(path, record_bytes):
-    """Checks ``frames.bin`` against ``closed.json``: raises ``ValueError`` naming the frames when the records
-    changed after the dataset was closed; warns (and returns None) when the dataset was never closed (its
-    writer was interrupted or is still writing); else returns the closing record."""
+def compressed(header):
+    """True when the records are zstd chunks in ``frames.zst``."""
+    return header.get("storage", {}).get("zstd_chunk_frames", 0) > 0
+
+
+def zstd_frames(data, path):
+    """Splits ``data`` into its whole zstd frames (RFC 8878 frame and block headers); returns the list of
+    frames and the count of trailing bytes of an incomplete frame (an interrupted write)."""
+    frames, pos, n = [], 0, len(data)
+    while pos < n:
+        start = pos
+        if n - pos < 5:
+            return frames, n - start
+        if int.from_bytes(data[pos:pos + 4], "little") != ZSTD_MAGIC:
+            raise ValueError("%s: byte %d: not the start of a zstd frame" % (path, start))
+        descriptor = data[pos + 4]
+        pos += 5
+        single_segment = descriptor & 0x20
+        size_bytes = [1 if single_segment else 0, 2, 4, 8][descriptor >> 6]
+        pos += (0 if single_segment else 1) + [0, 1, 2, 4][descriptor & 3] + size_bytes
+        while True:
+            if pos + 3 > n:
+                return frames, n - start
+            block = int.from_bytes(data[pos:pos + 3], "little")
+            pos += 3 + (1 if (block >> 1) & 3 == 1 else block >> 3)
+            if block & 1:
+                break
+        pos += 4 if descriptor & 0x04 else 0
+        if pos > n:
+            return frames, n - start
+        frames.append(data[start:pos])
+    return frames, 0
+
+
+def read_compressed_records(path, record_bytes):
+    """The records of ``frames.zst`` decompressed (bytes), and the size of a trailing partial chunk."""
+    try:
+        import zstandard
+    except ImportError as e:
+        raise ImportError("%s is zstd-compressed: reading it needs the zstandard package "
+                          "(pip install zstandard)" % path) from e
+    with open(path, "rb") as f:
+        data = f.read()
+    chunks, partial = zstd_frames(data, path)
+    decompressor = zstandard.ZstdDecompressor()
+    records = b"".join(decompressor.decompress(c) for c in chunks)
+    if len(records) % record_bytes:
+        raise ValueError("%s: chunks hold %d bytes, not whole records of %d" % (path, len(records), record_bytes))
+    return records, partial
+
+
+def check_closed(path, record_bytes, records=None, partial=0):
+    """Checks the records (``frames.bin``, or ``records``: the decompressed bytes of ``frames.zst`` with
+    ``partial`` trailing bytes) against ``closed.json``: raises ``ValueError`` naming the frames when the
+    records changed after the dataset was closed; warns (and returns None) when the dataset was never closed
+    (its writer was interrupted or is still writing); else returns the closing record."""
     closed_path = os.path.join(path, "closed.json")
-    frames_path = os.path.join(path, "frames.bin")
+    frames_path = os.path.join(path, "frames.bin" if records is None else "frames.zst")
     if not os.path.exists(closed_path):
         warnings.warn("%s: dataset was not closed (no closed.json: its writer was interrupted or is still "
                       "writing); its frames are read unchecked" % path)
         return None
     with open(closed_path, "r", encoding="utf-8") as f:
         closed = json.load(f)
-    size = os.path.getsize(frames_path)
-    if closed["frames"] * record_bytes != size:
+    if records is None:
+        whole, extra = divmod(os.path.getsize(frames_path), record_bytes)
+    else:
+        whole, extra = len(records) // record_bytes, partial
+    if whole != closed["frames"] or extra:
         raise ValueError("%s holds %d whole frames and %d bytes more, but closed.json says %d frames were "
                          "written: the records changed after the dataset was closed"
-                         % (frames_path, size // record_bytes, size % record_bytes, closed["frames"]))
+                         % (frames_path, whole, extra, closed["frames"]))
     chunk = closed["chunk_frames"]
-    with open(frames_path, "rb") as f:
+    with (open(frames_path, "rb") if records is None else io.BytesIO(records)) as f:
         for i, expected in enumerate(closed["crc32"]):
             found = zlib.crc32(f.read(chunk * record_bytes))
             if found != expected:
@@ -94,14 +153,24 @@ def load_dataset(path, mmap=False, verify=True):
 
     ``header`` is the parsed ``header.json`` (a dict), ``frames`` a structured array with one element per
     whole record, and ``partial_bytes`` the size of a trailing partial record (an interrupted write),
-    which is ignored. With ``mmap=True`` the frames are memory-mapped instead of read. With ``verify``
-    the records are checked against ``closed.json`` first (:func:`check_closed`), which reads them once.
+    which is ignored. With ``mmap=True`` the frames are memory-mapped instead of read (a compressed
+    dataset is always decompressed into memory). With ``verify`` the records are checked against
+    ``closed.json`` first (:func:`check_closed`), which reads them once.
     """
     header_path = os.path.join(path, "header.json")
     with open(header_path, "r", encoding="utf-8") as f:
         header = json.load(f)
     check_header(header, header_path)
     dtype = record_dtype(header)
+    if compressed(header):
+        frames_path = os.path.join(path, "frames.zst")
+        records, partial = read_compressed_records(frames_path, dtype.itemsize)
+        if verify:
+            check_closed(path, dtype.itemsize, records, partial)
+        frames = np.frombuffer(records, dtype=dtype)
+        if np.any(frames["index"] != np.arange(len(frames), dtype=np.uint64)):
+            raise ValueError("%s: frame indices are not 0, 1, 2, ... (file corrupt)" % frames_path)
+        return header, frames, partial
     if verify:
         check_closed(path, dtype.itemsize)
     frames_path = os.path.join(path, "frames.bin")
@@ -136,9 +205,17 @@ def read_stream(stream):
     return header, frames, partial
 
 
-def echoes(frames, sensor):
-    """The echoes of one sensor: float32 array ``[frames, channels, samples]``."""
-    return frames["echo." + sensor]
+def echoes(frames, sensor, header=None):
+    """The echoes of one sensor: float32 array ``[frames, channels, samples]``. A sensor stored as int16
+    ADC codes (compact datasets) needs ``header`` for its ``adc_step``; its values are computed exactly as
+    the writer checked them, ``float32(float64(code) * adc_step)``."""
+    data = frames["echo." + sensor]
+    if data.dtype.kind == "f":
+        return data
+    if header is None:
+        raise ValueError("echo.%s holds int16 ADC codes: pass the header to scale them" % sensor)
+    step = next(s["adc_step"] for s in header["sensors"] if s["name"] == sensor)
+    return (data.astype(np.float64) * step).astype(np.float32)
 
 
 def ground_truth(frames):
@@ -171,7 +248,8 @@ class Dataset:
 
     @classmethod
     def open(cls, path):
-        """Opens ``path`` (``header.json`` + ``frames.bin``) memory-mapped, read-only."""
+        """Opens ``path`` (``header.json`` + ``frames.bin``) memory-mapped, read-only (``frames.zst``:
+        decompressed into memory)."""
         header, records, partial = load_dataset(path, mmap=True)
         return cls(header, records, partial, path)
 
@@ -213,8 +291,9 @@ class Dataset:
         return self.records["wheel_ticks"]
 
     def echoes(self, sensor):
-        """One sensor's echoes, float32 ``[frames, channels, samples]`` (a view of the mapped file)."""
-        return echoes(self.records, sensor)
+        """One sensor's echoes, float32 ``[frames, channels, samples]`` (a view of the mapped file, or
+        the scaled int16 codes of a compact dataset)."""
+        return echoes(self.records, sensor, self.header)
 
     def frame(self, i):
         """Frame ``i`` as a dict, the form ``Slam.step_frame`` and ``write_dataset`` take."""
@@ -229,7 +308,7 @@ class Dataset:
             if flags & FLAG_GROUND_TRUTH else None,
             "mount_poses": np.array([r["mount_pose." + m] for m in self.header["mounts"]]).reshape(-1, 7)
             if flags & FLAG_MOUNT_POSES else np.zeros((0, 7)),
-            "echoes": [np.asarray(r["echo." + s]) for s in self.sensors],
+            "echoes": [np.asarray(echoes(self.records[i:i + 1], s, self.header)[0]) for s in self.sensors],
         }
 
     def frames(self):

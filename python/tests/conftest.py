@@ -9,7 +9,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-# A short arena run (sonar only, a few metres), as the command-line tests use.
+# A short arena run (sonar only, a few metres), as the command-line tests use; full storage, so that its
+# frames.bin memory-maps and its bytes can be compared and edited (test_dataset.py reads a compact one too).
 SHORT_SCENARIO = """
 world = "arena"
 robot = "pioneer-p3dx"
@@ -28,6 +29,9 @@ every_m = 0.15
 [[sensors]]
 name = "sonar"
 preset = "batslam-sonar"
+
+[dataset]
+storage = "full"
 """
 
 

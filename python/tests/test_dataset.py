@@ -65,3 +65,16 @@ def test_drift_odometry_equals_the_drift_command(cli, dataset_dir, tmp_path):
     # Without ticks the recorded increments are drifted; b = 0 with no noise leaves them as they are.
     same = echoslam.drift_odometry(dataset.odometry, "bias_factor = 0.0\nnoise_factor = 0.0\n", 1, dataset.header)
     assert np.array_equal(same, dataset.odometry)
+
+
+def test_a_compact_dataset_reads_as_the_full_one(cli, dataset_dir, tmp_path, scenario_file):
+    cli("simulate", scenario_file, "--out", "compact", "--dataset", "compact", cwd=tmp_path)
+    assert not (tmp_path / "compact" / "frames.bin").exists()
+    compact, full = echoslam.Dataset.open(tmp_path / "compact"), echoslam.Dataset.open(dataset_dir)
+    assert compact.header["storage"] == {"adc_codes": True, "zstd_chunk_frames": 16}
+    assert compact.records["echo.sonar"].dtype == np.int16
+    # Lossless: every sample, bit for bit, and every pose.
+    assert np.array_equal(compact.echoes("sonar").view(np.uint32), full.echoes("sonar").view(np.uint32))
+    assert np.array_equal(compact.odometry, full.odometry) and np.array_equal(compact.ground_truth, full.ground_truth)
+    size = (tmp_path / "compact" / "frames.zst").stat().st_size
+    assert 2 * size < (dataset_dir / "frames.bin").stat().st_size

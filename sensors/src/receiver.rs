@@ -232,7 +232,7 @@ impl AdcConfig {
     }
 
     /// Quantises `x` in place: code = round(x / step) clipped to [−2^(bits−1), 2^(bits−1) − 1]; the value
-    /// kept is code · step (in the input unit).
+    /// kept is code · step (in the input unit; code 0 is +0).
     pub fn quantise(&self, x: &mut [f64]) {
         let step = self.step();
         let max_code = 2f64.powi(self.bits as i32 - 1) - 1.0;
@@ -258,7 +258,8 @@ unsafe fn quantise_avx2(x: &mut [f64], step: f64, min_code: f64, max_code: f64) 
 #[inline(always)]
 fn quantise_portable(x: &mut [f64], step: f64, min_code: f64, max_code: f64) {
     for v in x {
-        *v = (*v / step).round().clamp(min_code, max_code) * step;
+        // `+ 0.0` turns code −0 into 0: an ADC has no negative zero, and int16 storage keeps none.
+        *v = (*v / step).round().clamp(min_code, max_code) * step + 0.0;
     }
 }
 
@@ -437,11 +438,13 @@ mod tests {
             .collect();
         x.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300, -1e-300]);
         let max_code = 2047.0;
-        let expected: Vec<f64> = x.iter().map(|v| (v / step).round().clamp(-max_code - 1.0, max_code) * step).collect();
+        let expected: Vec<f64> = x.iter().map(|v| (v / step).round().clamp(-max_code - 1.0, max_code) * step + 0.0).collect();
         adc.quantise(&mut x);
         for (i, (a, b)) in x.iter().zip(&expected).enumerate() {
             assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "sample {i}: {a} against {b}");
         }
+        // Code 0 is +0, never −0 (int16 storage has no negative zero to give back).
+        assert!(x.iter().all(|v| v.to_bits() != (-0.0f64).to_bits()));
     }
 
     #[test]

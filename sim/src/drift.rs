@@ -1190,6 +1190,7 @@ mod tests {
             wheel_radius_m: RADIUS_M,
             track_m: TRACK_M,
             provenance: serde_json::json!({ "world": "hall" }),
+            storage: Default::default(),
         };
         let ticks: [[i64; 2]; 6] = [
             [100, 120],

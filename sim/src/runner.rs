@@ -293,6 +293,8 @@ fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<Sen
             SensorKind::Radar => "V".to_string(),
             SensorKind::Sonar => "Pa".to_string(),
         },
+        // Codes of up to 16 bits fit the int16 storage of compact datasets.
+        adc_step: if config.adc.enabled && config.adc.bits <= 16 { config.adc.step() } else { 0.0 },
     };
     Ok(SensorRuntime {
         name,
@@ -540,6 +542,7 @@ fn run_scenario_to(
     header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
     header.wheel_radius_m = robot.wheel_radius_m;
     header.track_m = robot.track_m;
+    header.storage = scenario.dataset.storage.storage();
     header.provenance = serde_json::json!({
         "generator": "echoslam-sim",
         "version": env!("CARGO_PKG_VERSION"),

@@ -205,6 +205,35 @@ pub struct KidnapConfig {
     pub by: Option<PoseConfig>,
 }
 
+/// How a run's dataset is stored.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DatasetStorage {
+    /// Float32 samples, uncompressed in `frames.bin` (memory-mappable).
+    Full,
+    /// ADC'd channels as int16 codes, records in zstd chunks in `frames.zst` (lossless).
+    #[default]
+    Compact,
+}
+
+impl DatasetStorage {
+    /// The dataset header's storage.
+    pub fn storage(self) -> echoslam_slam::Storage {
+        match self {
+            DatasetStorage::Full => echoslam_slam::Storage::FULL,
+            DatasetStorage::Compact => echoslam_slam::Storage::COMPACT,
+        }
+    }
+}
+
+/// The dataset a run writes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DatasetConfig {
+    /// `full` or `compact`.
+    pub storage: DatasetStorage,
+}
+
 /// A simulated run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -231,6 +260,8 @@ pub struct Scenario {
     pub kidnaps: Vec<KidnapConfig>,
     /// The stall watchdog.
     pub watchdog: WatchdogConfig,
+    /// How the dataset is stored.
+    pub dataset: DatasetConfig,
     /// Where the scenario came from (file path or `bundled:NAME`), for messages and provenance.
     #[serde(skip)]
     pub source: String,
@@ -259,6 +290,7 @@ impl Default for Scenario {
             sensors: default_sensors(),
             kidnaps: Vec::new(),
             watchdog: WatchdogConfig::default(),
+            dataset: DatasetConfig::default(),
             source: "defaults".to_string(),
             base_dir: None,
             text: String::new(),
@@ -542,6 +574,7 @@ const DOCS: &[(&str, &str)] = &[
     ("stop.when_controller_done", "Stop when the controller is done (route plan completed, command file ended)."),
     ("watchdog.stuck_after_s", "Simulated time without progress after which the run stops with an error, s (inf: never)."),
     ("watchdog.min_progress_m", "Distance driven that counts as progress for the watchdog, m."),
+    ("dataset.storage", "`compact` (int16 ADC codes, zstd chunks in frames.zst; lossless) or `full` (float32 frames.bin)."),
     ("sampling.every_m", "A frame every this many metres driven (a [sampling] table replaces the whole rule)."),
     ("sampling.every_s", "A frame every this many seconds (unset: off)."),
     ("sampling.every_turn_deg", "A frame after the heading turned this many degrees (unset: off)."),
@@ -656,7 +689,7 @@ pub fn defaults_documented() -> String {
     for key in ["x_m", "y_m", "yaw_deg"] {
         unset(&mut out, &format!("start.{key}"), doc_of(&format!("start.{key}")));
     }
-    for name in ["controller", "motion", "stop", "sampling", "encoder", "drift", "physics", "watchdog"] {
+    for name in ["controller", "motion", "stop", "sampling", "encoder", "drift", "physics", "watchdog", "dataset"] {
         let t = table.get(name).and_then(toml::Value::as_table).cloned().unwrap_or_default();
         emit(&mut out, name, &t, &doc_of);
         // Keys left unset by default.

@@ -29,6 +29,7 @@ fn sensor(
         channel_centre_hz: centres_hz,
         mount: name.into(),
         unit: "V".into(),
+        adc_step: 0.0,
     }
 }
 
@@ -41,6 +42,7 @@ fn header(sensors: Vec<SensorInfo>) -> DatasetHeader {
         wheel_radius_m: 0.0,
         track_m: 0.0,
         provenance: serde_json::Value::Null,
+        storage: Default::default(),
     }
 }
 

@@ -1,12 +1,15 @@
 //! The dataset: a header (sensors, units, provenance) and frames (time, odometry, ground truth, sensor
 //! poses, echoes), in memory and on disk.
 //!
-//! On disk a dataset is a directory with two files (format version 1, documented field by field in
-//! `slam/README.md`):
+//! On disk a dataset is a directory with these files (format versions 1 and 2, documented field by field
+//! in `slam/README.md`):
 //! - `header.json`: the [`DatasetHeader`] as JSON plus `"format": "echoslam-dataset"` and
 //!   `record_layout` (every record field's name, numpy dtype, shape and byte offset), written atomically;
 //! - `frames.bin`: one fixed-size little-endian record per frame, appended and flushed frame by frame,
 //!   so an interrupted run leaves whole records plus at most one partial record, which readers ignore;
+//! - or, for a compressed dataset ([`Storage::zstd_chunk_frames`], version 2), `frames.zst`: the same
+//!   records, a standard zstd frame per chunk of records (`zstd -d` gives `frames.bin`), each appended
+//!   and flushed whole, so an interrupted run leaves whole chunks plus at most one partial chunk;
 //! - `closed.json`, written atomically when the writer finishes: the frame count and a CRC-32 of every
 //!   [`CHECKSUM_CHUNK_FRAMES`] frames' records. A dataset without it was not closed (the writer was
 //!   interrupted, or is still writing); one whose records disagree with it was changed after it was closed.
@@ -14,6 +17,7 @@
 //! A live process sends the same records over a pipe or socket with [`FrameEncoder`] /
 //! [`FrameDecoder`]: magic, length-prefixed header JSON, then records.
 
+mod chunks;
 mod header_file;
 mod layout;
 mod stream;
@@ -31,17 +35,23 @@ pub use layout::{
 };
 pub use stream::{FrameDecoder, FrameEncoder, STREAM_MAGIC};
 
+use chunks::{Chunk, ChunkBuffer};
 use header_file::{header_from_json, header_to_json};
 use layout::RecordCodec;
 
-/// The on-disk format version this code writes and the only one it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The on-disk format version [`DatasetHeader::new`] makes. Version 1 (float32 samples, no compression,
+/// no [`Storage`] or ADC steps) is read and written as well.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest format version this code reads and writes.
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 /// The `format` tag of `header.json` and of the stream header.
 pub const FORMAT_NAME: &str = "echoslam-dataset";
 /// File name of the header inside a dataset directory.
 pub const HEADER_FILE: &str = "header.json";
 /// File name of the frame records inside a dataset directory.
 pub const FRAMES_FILE: &str = "frames.bin";
+/// File name of the zstd-compressed frame records of a compressed dataset.
+pub const COMPRESSED_FRAMES_FILE: &str = "frames.zst";
 /// File name of the record a finished writer leaves: frame count and checksums ([`ClosedDataset`]).
 pub const CLOSED_FILE: &str = "closed.json";
 /// Frames per CRC-32 in `closed.json`: a mismatch names a range this long (about 60 MB of the default run).
@@ -116,6 +126,45 @@ pub struct SensorInfo {
     pub mount: String,
     /// Sample unit, e.g. "V" or "Pa" (relative units are fine; say so).
     pub unit: String,
+    /// ADC step (one code) in the sample unit when every sample is an ADC code × this step, else 0.
+    /// Format version 2: with [`Storage::adc_codes`] such samples are stored as int16 codes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub adc_step: f64,
+}
+
+fn is_zero(value: &f64) -> bool {
+    *value == 0.0
+}
+
+/// How the records are stored (format version 2; version 1 is always the default: float32 samples in
+/// `frames.bin`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Storage {
+    /// Sensors with an [`SensorInfo::adc_step`] keep their samples as int16 codes (lossless: the writer
+    /// refuses a sample off the grid); the others stay float32.
+    pub adc_codes: bool,
+    /// Records in `frames.zst`, one zstd frame per this many records (the last may hold fewer); 0 keeps
+    /// them uncompressed in `frames.bin`.
+    pub zstd_chunk_frames: u64,
+}
+
+impl Storage {
+    /// Float32 samples, uncompressed (what format version 1 stores).
+    pub const FULL: Storage = Storage { adc_codes: false, zstd_chunk_frames: 0 };
+    /// ADC codes as int16, zstd chunks of 16 records (about a second and a half of the default run).
+    pub const COMPACT: Storage = Storage { adc_codes: true, zstd_chunk_frames: 16 };
+    /// Largest chunk a reader accepts, in records.
+    pub const MAX_CHUNK_FRAMES: u64 = 4096;
+
+    fn is_full(&self) -> bool {
+        *self == Storage::FULL
+    }
+
+    /// True when the records are zstd chunks in `frames.zst`.
+    pub fn compressed(&self) -> bool {
+        self.zstd_chunk_frames > 0
+    }
 }
 
 /// Metadata that precedes the frames.
@@ -134,6 +183,9 @@ pub struct DatasetHeader {
     pub track_m: f64,
     /// Free-form provenance: scenario text, seed, software version, world, robot.
     pub provenance: serde_json::Value,
+    /// How the records are stored (format version 2).
+    #[serde(default, skip_serializing_if = "Storage::is_full")]
+    pub storage: Storage,
 }
 
 /// One frame: what the robot knew at one sensor pulse.
@@ -240,6 +292,7 @@ impl DatasetHeader {
             wheel_radius_m: 0.0,
             track_m: 0.0,
             provenance: serde_json::Value::Null,
+            storage: Storage::FULL,
         }
     }
 
@@ -273,13 +326,22 @@ impl DatasetHeader {
 
     /// Consistency checks; the error is (field path, message).
     pub(crate) fn check(&self) -> Result<(), (String, String)> {
-        if self.format_version != FORMAT_VERSION {
+        if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&self.format_version) {
             return Err((
                 "format_version".into(),
                 format!(
-                    "version {} is not supported (this code knows version {FORMAT_VERSION})",
+                    "version {} is not supported (this code knows versions {OLDEST_FORMAT_VERSION}–{FORMAT_VERSION})",
                     self.format_version
                 ),
+            ));
+        }
+        if self.format_version < 2 && !self.storage.is_full() {
+            return Err(("storage".into(), "needs format_version 2 (version 1 stores float32 samples uncompressed)".into()));
+        }
+        if self.storage.zstd_chunk_frames > Storage::MAX_CHUNK_FRAMES {
+            return Err((
+                "storage.zstd_chunk_frames".into(),
+                format!("must be at most {}, got {}", Storage::MAX_CHUNK_FRAMES, self.storage.zstd_chunk_frames),
             ));
         }
         for (i, mount) in self.mounts.iter().enumerate() {
@@ -335,6 +397,13 @@ impl DatasetHeader {
                 if *hz < 0.0 {
                     return Err((field, format!("must be >= 0 Hz, got {hz}")));
                 }
+            }
+            check_finite(&f("adc_step"), s.adc_step)?;
+            if s.adc_step < 0.0 {
+                return Err((f("adc_step"), format!("must be >= 0 (0 = not an ADC grid), got {}", s.adc_step)));
+            }
+            if s.adc_step > 0.0 && self.format_version < 2 {
+                return Err((f("adc_step"), "needs format_version 2".into()));
             }
             if !s.mount.is_empty() && !self.mounts.contains(&s.mount) {
                 return Err((
@@ -534,16 +603,29 @@ pub(crate) fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), std::io::
     Ok(())
 }
 
+/// The file in a dataset directory that holds the records of `header`'s dataset.
+fn frames_file(header: &DatasetHeader) -> &'static str {
+    if header.storage.compressed() {
+        COMPRESSED_FRAMES_FILE
+    } else {
+        FRAMES_FILE
+    }
+}
+
 /// Writes a dataset directory frame by frame.
 ///
 /// `create` writes `header.json` atomically and an empty `frames.bin`; each [`append`](Self::append)
 /// validates the frame, writes its whole record with one `write_all` and flushes it to the OS, so a
-/// crash leaves whole records plus at most one partial record. [`finish`](Self::finish) fsyncs.
+/// crash leaves whole records plus at most one partial record. A compressed dataset (`frames.zst`) is
+/// written a whole chunk at a time instead, so a crash loses at most the chunk being filled.
+/// [`finish`](Self::finish) writes the last chunk and fsyncs.
 #[derive(Debug)]
 pub struct DatasetWriter {
     frames_path: PathBuf,
     file: File,
     codec: RecordCodec,
+    /// The records of the chunk being filled, for a compressed dataset.
+    chunk: Option<ChunkBuffer>,
     sequence: Sequence,
     record: Vec<u8>,
     /// Set when a write failed part-way: later records would be misaligned, so appends are refused.
@@ -574,8 +656,9 @@ impl DatasetWriter {
         overwrite: bool,
     ) -> Result<Self, DatasetError> {
         let header_path = dir.join(HEADER_FILE);
-        let frames_path = dir.join(FRAMES_FILE);
+        let frames_path = dir.join(frames_file(header));
         let closed_path = dir.join(CLOSED_FILE);
+        let other_frames_path = dir.join(if header.storage.compressed() { FRAMES_FILE } else { COMPRESSED_FRAMES_FILE });
         header.check().map_err(|(field, message)| {
             DatasetError::invalid(&header_path, format!("field `{field}`: {message}"))
         })?;
@@ -587,7 +670,7 @@ impl DatasetWriter {
         })?;
         fs::create_dir_all(dir).map_err(|e| DatasetError::io(dir, e))?;
         if !overwrite {
-            for p in [&header_path, &frames_path, &closed_path] {
+            for p in [&header_path, &frames_path, &closed_path, &other_frames_path] {
                 if p.exists() {
                     return Err(DatasetError::invalid(
                         p,
@@ -598,7 +681,7 @@ impl DatasetWriter {
         } else {
             // Remove the old closing record and records first so a crash never pairs the new header with
             // old records, or new records with the old closing record.
-            for p in [&closed_path, &frames_path] {
+            for p in [&closed_path, &frames_path, &other_frames_path] {
                 if p.exists() {
                     fs::remove_file(p).map_err(|e| DatasetError::io(p, e))?;
                 }
@@ -611,10 +694,12 @@ impl DatasetWriter {
             .create_new(true)
             .open(&frames_path)
             .map_err(|e| DatasetError::io(&frames_path, e))?;
+        let chunk = header.storage.compressed().then(|| ChunkBuffer::new(header.storage.zstd_chunk_frames));
         Ok(Self {
             frames_path,
             file,
             codec,
+            chunk,
             sequence: Sequence::default(),
             record: Vec::new(),
             poisoned: false,
@@ -654,11 +739,15 @@ impl DatasetWriter {
         }
         self.sequence.check(frame)?;
         self.codec.encode(frame, &mut self.record)?;
-        if let Err(e) = self
-            .file
-            .write_all(&self.record)
-            .and_then(|_| self.file.flush())
-        {
+        let written = match &mut self.chunk {
+            None => self.file.write_all(&self.record).and_then(|_| self.file.flush()),
+            Some(chunk) => match chunk.push(&self.record) {
+                Ok(Some(compressed)) => self.file.write_all(&compressed).and_then(|_| self.file.flush()),
+                Ok(None) => Ok(()),
+                Err(e) => Err(e),
+            },
+        };
+        if let Err(e) = written {
             self.poisoned = true;
             return Err(DatasetError::io(&self.frames_path, e));
         }
@@ -684,6 +773,13 @@ impl DatasetWriter {
         if self.poisoned {
             return Err(DatasetError::invalid(&self.frames_path, "an earlier write failed part-way; the dataset is left unfinished"));
         }
+        if let Some(chunk) = &mut self.chunk {
+            let last = chunk.flush().and_then(|compressed| match compressed {
+                Some(bytes) => self.file.write_all(&bytes).and_then(|_| self.file.flush()),
+                None => Ok(()),
+            });
+            last.map_err(|e| DatasetError::io(&self.frames_path, e))?;
+        }
         self.sync()?;
         let mut crc32 = std::mem::take(&mut self.crc32);
         if self.len() % CHECKSUM_CHUNK_FRAMES != 0 {
@@ -708,20 +804,23 @@ pub struct DatasetReader {
     file: Mutex<File>,
     len: u64,
     truncated_bytes: u64,
+    /// The zstd chunks of a compressed dataset, in order (empty for `frames.bin`).
+    chunks: Vec<Chunk>,
     /// `closed.json`, when the writer finished (checked against the records at `open`).
     closed: Option<ClosedDataset>,
 }
 
 impl DatasetReader {
     /// Opens the dataset in `dir`: parses and validates `header.json` (format, version, every field, and
-    /// that `record_layout` matches the sensors and mounts) and counts the whole records of `frames.bin`.
+    /// that `record_layout` matches the sensors and mounts) and counts the whole records of `frames.bin`
+    /// (or the whole chunks of `frames.zst`).
     pub fn open(dir: impl AsRef<Path>) -> Result<Self, DatasetError> {
         let dir = dir.as_ref();
         let header_path = dir.join(HEADER_FILE);
-        let frames_path = dir.join(FRAMES_FILE);
         let text =
             echoslam_numerics::input::read_to_string(&header_path).map_err(|e| DatasetError::io(&header_path, e))?;
         let codec = header_from_json(&text, &header_path.display().to_string())?;
+        let frames_path = dir.join(frames_file(&codec.header));
         let file = File::open(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
         let closed_path = dir.join(CLOSED_FILE);
         let closed = match fs::read_to_string(&closed_path) {
@@ -738,6 +837,7 @@ impl DatasetReader {
             file: Mutex::new(file),
             len: 0,
             truncated_bytes: 0,
+            chunks: Vec::new(),
             closed,
         };
         reader.refresh()?;
@@ -784,9 +884,25 @@ impl DatasetReader {
         })
     }
 
-    /// Re-reads the size of `frames.bin` (a writer may have appended) and returns the number of whole
-    /// records.
+    /// Re-reads the size of `frames.bin` (a writer may have appended; for `frames.zst`, the chunks after
+    /// the last one known) and returns the number of whole records.
     pub fn refresh(&mut self) -> Result<u64, DatasetError> {
+        if self.codec.header.storage.compressed() {
+            let (offset, first) = self.chunks.last().map_or((0, 0), |c| (c.end(), c.first_record + c.records));
+            let file = self.file.get_mut().map_err(|_| DatasetError::invalid(&self.frames_path, "file handle lock poisoned"))?;
+            let scan = chunks::scan(
+                file,
+                &self.frames_path,
+                offset,
+                first,
+                self.codec.record_bytes() as u64,
+                self.codec.header.storage.zstd_chunk_frames,
+            )?;
+            self.chunks.extend(scan.chunks);
+            self.len = self.chunks.last().map_or(0, |c| c.first_record + c.records);
+            self.truncated_bytes = scan.trailing_bytes;
+            return Ok(self.len);
+        }
         let size = fs::metadata(&self.frames_path)
             .map_err(|e| DatasetError::io(&self.frames_path, e))?
             .len();
@@ -816,7 +932,7 @@ impl DatasetReader {
         self.len == 0
     }
 
-    /// Bytes of a trailing partial record (an interrupted write), which readers ignore.
+    /// Bytes of a trailing partial record or chunk (an interrupted write), which readers ignore.
     pub fn truncated_bytes(&self) -> u64 {
         self.truncated_bytes
     }
@@ -825,8 +941,10 @@ impl DatasetReader {
     pub fn truncation_notice(&self) -> Option<String> {
         (self.truncated_bytes > 0).then(|| {
             format!(
-                "dataset has {} whole frames; a trailing partial frame of {} bytes (interrupted write) is ignored",
-                self.len, self.truncated_bytes
+                "dataset has {} whole frames; a trailing partial {} of {} bytes (interrupted write) is ignored",
+                self.len,
+                if self.chunks.is_empty() && !self.codec.header.storage.compressed() { "frame" } else { "chunk" },
+                self.truncated_bytes
             )
         })
     }
@@ -844,22 +962,33 @@ impl DatasetReader {
             ));
         }
         let record = self.codec.record_bytes();
-        let mut bytes = vec![0u8; record];
-        {
-            let mut file = self.file.lock().map_err(|_| {
-                DatasetError::invalid(&self.frames_path, "file handle lock poisoned")
-            })?;
-            file.seek(SeekFrom::Start(i * record as u64))
-                .and_then(|_| file.read_exact(&mut bytes))
-                .map_err(|e| DatasetError::io(&self.frames_path, e))?;
+        let mut file = self
+            .file
+            .lock()
+            .map_err(|_| DatasetError::invalid(&self.frames_path, "file handle lock poisoned"))?;
+        if !self.chunks.is_empty() {
+            let c = self.chunks.partition_point(|c| c.first_record + c.records <= i);
+            let chunk = &self.chunks[c];
+            let records = chunks::read_chunk(&mut file, &self.frames_path, chunk, record as u64)?;
+            let start = (i - chunk.first_record) as usize * record;
+            return self.codec.decode(&records[start..start + record], i);
         }
+        let mut bytes = vec![0u8; record];
+        file.seek(SeekFrom::Start(i * record as u64))
+            .and_then(|_| file.read_exact(&mut bytes))
+            .map_err(|e| DatasetError::io(&self.frames_path, e))?;
+        drop(file);
         self.codec.decode(&bytes, i)
     }
 
     /// All whole frames in order, read sequentially through a buffer of their own.
     pub fn frames(&self) -> Frames<'_> {
+        let compressed = self.codec.header.storage.compressed();
         let file = File::open(&self.frames_path)
-            .map(|f| BufReader::with_capacity(1 << 20, f))
+            .map(|f| match compressed {
+                false => RecordSource::Plain(BufReader::with_capacity(1 << 20, f)),
+                true => RecordSource::Chunks { file: f, chunk: 0, records: Vec::new(), position: 0 },
+            })
             .map_err(|e| DatasetError::io(&self.frames_path, e));
         Frames {
             reader: self,
@@ -883,7 +1012,7 @@ impl DatasetReader {
 /// Iterator over the frames of a [`DatasetReader`]; stops after the first error.
 pub struct Frames<'a> {
     reader: &'a DatasetReader,
-    file: Option<Result<BufReader<File>, DatasetError>>,
+    file: Option<Result<RecordSource, DatasetError>>,
     next: u64,
     record: Vec<u8>,
     /// CRC-32 of the current chunk's records so far (checked against `closed.json` at its end).
@@ -902,8 +1031,8 @@ impl Iterator for Frames<'_> {
             Err(e) => return Some(Err(e)),
         };
         let mut file = file;
-        if let Err(e) = file.read_exact(&mut self.record) {
-            return Some(Err(DatasetError::io(&self.reader.frames_path, e)));
+        if let Err(e) = file.read_record(self.reader, &mut self.record) {
+            return Some(Err(e));
         }
         if let Some(closed) = &self.reader.closed {
             self.chunk_crc.update(&self.record);
@@ -935,6 +1064,36 @@ impl Iterator for Frames<'_> {
     fn size_hint(&self) -> (usize, Option<usize>) {
         let left = usize::try_from(self.reader.len.saturating_sub(self.next)).unwrap_or(usize::MAX);
         (0, Some(left))
+    }
+}
+
+/// Where [`Frames`] reads its records from.
+enum RecordSource {
+    Plain(BufReader<File>),
+    /// The chunks of `frames.zst`: the index of the next chunk, and the current one's records with the
+    /// byte position of the next record in them.
+    Chunks { file: File, chunk: usize, records: Vec<u8>, position: usize },
+}
+
+impl RecordSource {
+    /// Reads the next record into `out` (one record long).
+    fn read_record(&mut self, reader: &DatasetReader, out: &mut [u8]) -> Result<(), DatasetError> {
+        match self {
+            RecordSource::Plain(file) => file.read_exact(out).map_err(|e| DatasetError::io(&reader.frames_path, e)),
+            RecordSource::Chunks { file, chunk, records, position } => {
+                if *position >= records.len() {
+                    let next = reader.chunks.get(*chunk).ok_or_else(|| {
+                        DatasetError::invalid(&reader.frames_path, "fewer chunks than frames (file changed while reading)")
+                    })?;
+                    *records = chunks::read_chunk(file, &reader.frames_path, next, out.len() as u64)?;
+                    *chunk += 1;
+                    *position = 0;
+                }
+                out.copy_from_slice(&records[*position..*position + out.len()]);
+                *position += out.len();
+                Ok(())
+            }
+        }
     }
 }
 

@@ -19,7 +19,7 @@ pub mod views;
 
 pub use dataset::{
     Dataset, DatasetError, DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, Odometry,
-    Pose2, Pose3, SensorInfo,
+    Pose2, Pose3, SensorInfo, Storage,
 };
 pub use dataset::{FrameDecoder, FrameEncoder};
 pub use error::SlamError;

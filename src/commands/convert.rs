@@ -1,5 +1,6 @@
-//! `echoslam convert IN OUT`: datasets to and from other tools' formats. Today: BatSLAM 2.0's `.mat`
-//! layout (MATLAB v7), both ways, for the binaural sonar (see [`crate::batslam_mat`]).
+//! `echoslam convert IN OUT`: datasets to and from other tools' formats: BatSLAM 2.0's `.mat` layout
+//! (MATLAB v7) for the binaural sonar ([`crate::batslam_mat`]), and ROS 2 bags in MCAP
+//! ([`crate::ros_bag`]), both ways.
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -7,20 +8,56 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct ConvertArgs {
-    /// Input: a dataset folder (header.json + frames.bin) or a BatSLAM 2.0 `.mat` file.
+    /// Input: a dataset folder (header.json + frames.bin or frames.zst), a BatSLAM 2.0 `.mat` file or a
+    /// ROS 2 bag (`.mcap`).
     pub input: PathBuf,
-    /// Output: a `.mat` file (from a dataset), or a new dataset folder (from a `.mat` file).
+    /// Output: a `.mat` or `.mcap` file (from a dataset), or a new dataset folder (from either).
     pub output: PathBuf,
     /// The sonar to export to `.mat` (default: the first sonar with two channels).
     #[arg(long)]
     pub sensor: Option<String>,
+    /// For a bag not written by echoslam: a TOML file naming its odometry, ground-truth and echo topics
+    /// (`odometry`, `ground_truth`, `max_skew_s`, `[[sensors]]` with name, topic, kind, fs_hz, t0_s, unit,
+    /// channels, code_scale).
+    #[arg(long)]
+    pub topics: Option<PathBuf>,
+}
+
+fn has_extension(path: &Path, extension: &str) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case(extension))
 }
 
 fn is_mat(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mat"))
+    has_extension(path, "mat")
 }
 
 pub fn run(args: ConvertArgs) -> Result<()> {
+    let (bag_in, bag_out) = (has_extension(&args.input, "mcap"), has_extension(&args.output, "mcap"));
+    if args.topics.is_some() && !bag_in {
+        bail!("--topics: only for reading a ROS 2 bag (.mcap)");
+    }
+    if bag_in || bag_out {
+        if args.sensor.is_some() {
+            bail!("--sensor: only for export to .mat (a bag holds every sensor)");
+        }
+        if bag_in && bag_out || (bag_in && is_mat(&args.output)) || (bag_out && is_mat(&args.input)) {
+            bail!("{} → {}: one side must be a dataset folder", args.input.display(), args.output.display());
+        }
+        if bag_out {
+            let reader = crate::commands::slam::open_reader(&args.input)?;
+            if args.output.exists() {
+                bail!("{}: already exists (choose a new file)", args.output.display());
+            }
+            let report = crate::ros_bag::export(&reader, &args.output)?;
+            println!("{} frames written to {} (topics {})", report.frames, args.output.display(), report.topics.join(", "));
+        } else {
+            let map = args.topics.as_deref().map(crate::ros_bag::TopicMap::load).transpose()?;
+            let report = crate::ros_bag::import(&args.input, map.as_ref(), &args.output)?;
+            let how = if report.exact { "exactly (a bag of ours)".to_string() } else { format!("{} messages of the first sensor made no frame", report.skipped) };
+            println!("{} frames of {} written to {}; {how}", report.frames, args.input.display(), args.output.display());
+        }
+        return Ok(());
+    }
     match (is_mat(&args.input), is_mat(&args.output)) {
         (false, true) => {
             let dataset = crate::commands::slam::open_dataset(&args.input)?;
@@ -42,7 +79,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         }
         (true, true) => bail!("{} → {}: one side must be a dataset folder", args.input.display(), args.output.display()),
         (false, false) => bail!(
-            "{} → {}: one side must be a BatSLAM 2.0 .mat file (the formats known: dataset folder ↔ .mat)",
+            "{} → {}: one side must be a BatSLAM 2.0 .mat file or a ROS 2 bag .mcap (the formats known: dataset folder ↔ .mat, dataset folder ↔ .mcap)",
             args.input.display(),
             args.output.display()
         ),

@@ -39,6 +39,32 @@ pub struct RunArgs {
     /// `--features gpu` and a GPU or Mesa's software Vulkan), or `auto` (the GPU when there is one).
     #[arg(long, default_value = "cpu")]
     pub backend: Backend,
+    /// The dataset: `compact` (int16 ADC codes, zstd chunks; lossless), `full` (float32, memory-mappable)
+    /// or `none` (trajectories, templates and metrics only). Default: the scenario's `dataset.storage`.
+    #[arg(long)]
+    pub dataset: Option<DatasetChoice>,
+}
+
+/// What `--dataset` asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DatasetChoice {
+    Full,
+    Compact,
+    None,
+}
+
+impl DatasetChoice {
+    /// Applies the choice to `run_file`; returns whether a dataset is written.
+    pub fn apply(choice: Option<DatasetChoice>, run_file: &mut RunFile) -> bool {
+        use echoslam_sim::scenario::DatasetStorage;
+        match choice {
+            Some(DatasetChoice::Full) => run_file.scenario.dataset.storage = DatasetStorage::Full,
+            Some(DatasetChoice::Compact) => run_file.scenario.dataset.storage = DatasetStorage::Compact,
+            Some(DatasetChoice::None) => return false,
+            None => {}
+        }
+        true
+    }
 }
 
 /// `run-status.json`: lets a rerun tell a finished results folder from an interrupted or failed one.
@@ -111,7 +137,8 @@ fn make_room(out: &Path) -> Result<()> {
         let mut written = status.map(|s| s.files).unwrap_or_default();
         if written.is_empty() {
             // A status without its file list: the dataset's files are the run's for sure.
-            written = ["header.json", "frames.bin", echoslam_slam::dataset::CLOSED_FILE]
+            use echoslam_slam::dataset::{CLOSED_FILE, COMPRESSED_FRAMES_FILE, FRAMES_FILE, HEADER_FILE};
+            written = [HEADER_FILE, FRAMES_FILE, COMPRESSED_FRAMES_FILE, CLOSED_FILE]
                 .iter()
                 .map(|f| format!("dataset/{f}"))
                 .collect();
@@ -187,7 +214,8 @@ pub struct Timings {
 pub fn run(args: RunArgs) -> Result<()> {
     let started = Instant::now();
     let name = args.scenario.clone().unwrap_or_else(|| echoslam_sim::scenario::bundled_names()[0].to_string());
-    let run_file = RunFile::load(&name)?;
+    let mut run_file = RunFile::load(&name)?;
+    let keep_dataset = DatasetChoice::apply(args.dataset, &mut run_file);
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&run_file.name));
     // Bad input is reported before a finished run's dataset makes room for this one.
     let (world, robot) = load_world_and_robot(&run_file)?;
@@ -196,7 +224,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     make_room(&out)?;
     let before = files_under(&out);
     write_status(&out, "simulating")?;
-    let result = run_in(&args, &run_file, &world, &robot, &out, started);
+    let result = run_in(&args, &run_file, &world, &robot, &out, keep_dataset, started);
     if result.is_ok() {
         // The finished run's own files, for a rerun to replace (files that were there before are not).
         let files: Vec<String> = files_under(&out)
@@ -221,24 +249,29 @@ fn run_in(
     world: &echoslam_worlds::World,
     robot: &echoslam_robots::RobotModel,
     out: &Path,
+    keep_dataset: bool,
     started: Instant,
 ) -> Result<()> {
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
+    let dataset_dir = keep_dataset.then_some(dataset_dir.as_path());
     let (summary, dataset, runs) = if shares_a_front_end(&run_file.slam) {
         // Runs that share a front-end read one set of templates, made over the whole dataset: SLAM
         // follows the simulation.
-        let summary = simulate_loaded(&run_file, &world, &robot, &dataset_dir, args.backend)?;
+        let mut summary = simulate_loaded(&run_file, &world, &robot, dataset_dir, args.backend)?;
         timings.simulate_s = started.elapsed().as_secs_f64();
         write_status(&out, "slam")?;
-        let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
+        let dataset = match dataset_dir {
+            Some(dir) => crate::commands::slam::open_dataset(dir)?,
+            None => summary.dataset.take().context("the simulation kept no dataset in memory")?,
+        };
         let t = Instant::now();
         let runs = run_all_slam(&run_file.slam, &dataset)?;
         timings.slam_s = t.elapsed().as_secs_f64();
         (summary, dataset, runs)
     } else {
         timings.slam_alongside = true;
-        simulate_with_slam(&run_file, &world, &robot, &dataset_dir, args.backend, &out, started, &mut timings)?
+        simulate_with_slam(&run_file, &world, &robot, dataset_dir, args.backend, &out, started, &mut timings)?
     };
 
     let t = Instant::now();
@@ -287,7 +320,7 @@ fn run_in(
 /// Simulates the scenario into `dataset_dir` with a progress bar, rendering echoes on `backend`.
 pub fn simulate(run_file: &RunFile, dataset_dir: &Path, backend: Backend) -> Result<echoslam_sim::runner::RunSummary> {
     let (world, robot) = load_world_and_robot(run_file)?;
-    simulate_loaded(run_file, &world, &robot, dataset_dir, backend)
+    simulate_loaded(run_file, &world, &robot, Some(dataset_dir), backend)
 }
 
 /// The scenario's world and robot, checked and loaded (errors name the run).
@@ -299,17 +332,18 @@ fn load_world_and_robot(run_file: &RunFile) -> Result<(echoslam_worlds::World, e
     Ok((runner::load_world(scenario).with_context(context)?, runner::load_robot(scenario).with_context(context)?))
 }
 
-/// [`simulate`] with the world and robot already loaded.
+/// [`simulate`] with the world and robot already loaded (no `dataset_dir`: the dataset stays in memory,
+/// in the summary).
 fn simulate_loaded(
     run_file: &RunFile,
     world: &echoslam_worlds::World,
     robot: &echoslam_robots::RobotModel,
-    dataset_dir: &Path,
+    dataset_dir: Option<&Path>,
     backend: Backend,
 ) -> Result<echoslam_sim::runner::RunSummary> {
     let context = || format!("simulating {}", run_file.name);
     let bar = output::progress_bar(1000, "simulate");
-    let summary = echoslam_sim::runner::run_scenario_on(&run_file.scenario, world, robot, Some(dataset_dir), backend, &mut |p| {
+    let summary = echoslam_sim::runner::run_scenario_on(&run_file.scenario, world, robot, dataset_dir, backend, &mut |p| {
         bar.set_position((p.fraction * 1000.0) as u64);
     })
     .with_context(context)?;
@@ -334,7 +368,7 @@ fn simulate_with_slam(
     run_file: &RunFile,
     world: &echoslam_worlds::World,
     robot: &echoslam_robots::RobotModel,
-    dataset_dir: &Path,
+    dataset_dir: Option<&Path>,
     backend: Backend,
     out: &Path,
     started: Instant,
@@ -364,7 +398,7 @@ fn simulate_with_slam(
             &run_file.scenario,
             world,
             robot,
-            Some(dataset_dir),
+            dataset_dir,
             backend,
             &mut |p| sim_bar.set_position((p.fraction * 1000.0) as u64),
             &mut |fed| {

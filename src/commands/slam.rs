@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct SlamArgs {
-    /// Dataset directory (header.json + frames.bin).
+    /// Dataset directory (header.json + frames.bin, or frames.zst for a compact one).
     pub dataset: PathBuf,
     /// SLAM configuration TOML (see `echoslam config --defaults`); several files give several runs.
     #[arg(long = "config")]
@@ -73,7 +73,7 @@ pub fn open_dataset(path: &std::path::Path) -> Result<echoslam_slam::Dataset> {
 }
 
 /// [`open_dataset`]'s checks and notices, leaving the frames unread.
-fn open_reader(path: &std::path::Path) -> Result<DatasetReader> {
+pub(crate) fn open_reader(path: &std::path::Path) -> Result<DatasetReader> {
     let reader = DatasetReader::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
     if let Some(notice) = reader.unfinished_notice() {
         eprintln!("warning: {}: {notice}", path.display());

@@ -6,7 +6,7 @@ use serde::Serialize;
 use serde_json::{Map, Value};
 
 use super::layout::{RecordCodec, RecordLayout};
-use super::{DatasetError, DatasetHeader, SensorInfo, FORMAT_NAME, FORMAT_VERSION};
+use super::{DatasetError, DatasetHeader, SensorInfo, Storage, FORMAT_NAME, FORMAT_VERSION, OLDEST_FORMAT_VERSION};
 
 #[derive(Serialize)]
 struct HeaderFileOut<'a> {
@@ -69,11 +69,13 @@ pub(crate) fn header_from_json(text: &str, path: &str) -> Result<RecordCodec, Da
         ));
     }
     let format_version: u32 = take(&mut obj, "format_version", path)?;
-    if format_version != FORMAT_VERSION {
+    if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&format_version) {
         return Err(invalid(
             path,
             "format_version",
-            format!("version {format_version} is not supported (this reader knows version {FORMAT_VERSION})"),
+            format!(
+                "version {format_version} is not supported (this reader knows versions {OLDEST_FORMAT_VERSION}–{FORMAT_VERSION})"
+            ),
         ));
     }
     let sensor_values: Vec<Value> = take(&mut obj, "sensors", path)?;
@@ -91,13 +93,17 @@ pub(crate) fn header_from_json(text: &str, path: &str) -> Result<RecordCodec, Da
         wheel_radius_m: take(&mut obj, "wheel_radius_m", path)?,
         track_m: take(&mut obj, "track_m", path)?,
         provenance: take(&mut obj, "provenance", path)?,
+        storage: match obj.contains_key("storage") {
+            true => take(&mut obj, "storage", path)?,
+            false => Storage::FULL,
+        },
     };
     let layout: RecordLayout = take(&mut obj, "record_layout", path)?;
     if let Some(unknown) = obj.keys().next() {
         return Err(invalid(
             path,
             unknown,
-            "unknown field (not part of format version 1)",
+            format!("unknown field (not part of format version {format_version})"),
         ));
     }
     header

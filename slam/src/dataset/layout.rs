@@ -31,7 +31,7 @@ pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-4;
 pub struct RecordField {
     /// Field name, e.g. `time_s`, `mount_pose.radar_tx`, `echo.radar`.
     pub name: String,
-    /// numpy dtype string: `<u8`, `<u4`, `<i8`, `<f8`, `<f4` or `|u1` (padding).
+    /// numpy dtype string: `<u8`, `<u4`, `<i8`, `<f8`, `<f4`, `<i2` (ADC codes) or `|u1` (padding).
     pub dtype: String,
     /// numpy shape; empty for a scalar.
     pub shape: Vec<usize>,
@@ -54,6 +54,7 @@ impl RecordField {
         let element = match self.dtype.as_str() {
             "<u8" | "<i8" | "<f8" => 8,
             "<u4" | "<f4" => 4,
+            "<i2" => 2,
             _ => 1,
         };
         element * self.shape.iter().product::<usize>()
@@ -73,8 +74,8 @@ pub struct RecordLayout {
 }
 
 impl RecordLayout {
-    /// The layout that a header implies (format version 1). Errors name the header field whose shape
-    /// makes the record too large.
+    /// The layout that a header implies. Errors name the header field whose shape makes the record too
+    /// large.
     pub(crate) fn for_header(header: &DatasetHeader) -> Result<Self, (String, String)> {
         let mut fields = vec![
             RecordField::new("index", "<u8", vec![], 0),
@@ -100,10 +101,11 @@ impl RecordLayout {
             offset += MOUNT_POSE_BYTES;
         }
         for (i, sensor) in header.sensors.iter().enumerate() {
+            let (dtype, sample_bytes) = if stores_codes(header, i) { ("<i2", 2) } else { ("<f4", 4) };
             let bytes = sensor
                 .channels
                 .checked_mul(sensor.samples)
-                .and_then(|n| n.checked_mul(4))
+                .and_then(|n| n.checked_mul(sample_bytes))
                 .filter(|&b| b <= MAX_RECORD_BYTES)
                 .ok_or_else(|| {
                     (
@@ -116,7 +118,7 @@ impl RecordLayout {
                 })?;
             fields.push(RecordField::new(
                 format!("echo.{}", sensor.name),
-                "<f4",
+                dtype,
                 vec![sensor.channels, sensor.samples],
                 offset,
             ));
@@ -149,6 +151,27 @@ impl RecordLayout {
     pub fn field(&self, name: &str) -> Option<&RecordField> {
         self.fields.iter().find(|f| f.name == name)
     }
+}
+
+/// True when sensor `i`'s samples are stored as int16 ADC codes.
+pub(crate) fn stores_codes(header: &DatasetHeader, i: usize) -> bool {
+    header.storage.adc_codes && header.sensors[i].adc_step > 0.0
+}
+
+/// The int16 code of `value` on the grid of `step`, when `value` is exactly a code × step (−0 counts as
+/// 0), read back as `(code as f64 * step) as f32`.
+fn adc_code(value: f32, step: f64) -> Option<i16> {
+    let code = (value as f64 / step).round();
+    if !(f64::from(i16::MIN)..=f64::from(i16::MAX)).contains(&code) {
+        return None;
+    }
+    let code = code as i16;
+    (code_value(code, step) == value).then_some(code)
+}
+
+/// The sample an int16 code stands for.
+fn code_value(code: i16, step: f64) -> f32 {
+    (f64::from(code) * step) as f32
 }
 
 /// Encodes and decodes records of one header; shared by the file writer/reader and the streams.
@@ -237,11 +260,30 @@ impl RecordCodec {
             }
             offset += MOUNT_POSE_BYTES;
         }
-        for block in &frame.echoes {
-            for (k, v) in block.data.iter().enumerate() {
-                out[offset + 4 * k..offset + 4 * k + 4].copy_from_slice(&v.to_le_bytes());
+        for (i, block) in frame.echoes.iter().enumerate() {
+            if stores_codes(&self.header, i) {
+                let sensor = &self.header.sensors[i];
+                for (k, v) in block.data.iter().enumerate() {
+                    let code = adc_code(*v, sensor.adc_step).ok_or_else(|| DatasetError::BadFrame {
+                        index: frame.index,
+                        message: format!(
+                            "sensor `{}` channel {} sample {}: value {v} is not an int16 code × adc_step {} \
+                             (store this sensor as float32: storage.adc_codes = false or adc_step = 0)",
+                            sensor.name,
+                            k / block.samples,
+                            k % block.samples,
+                            sensor.adc_step
+                        ),
+                    })?;
+                    out[offset + 2 * k..offset + 2 * k + 2].copy_from_slice(&code.to_le_bytes());
+                }
+                offset += 2 * block.data.len();
+            } else {
+                for (k, v) in block.data.iter().enumerate() {
+                    out[offset + 4 * k..offset + 4 * k + 4].copy_from_slice(&v.to_le_bytes());
+                }
+                offset += 4 * block.data.len();
             }
-            offset += 4 * block.data.len();
         }
         Ok(())
     }
@@ -289,13 +331,23 @@ impl RecordCodec {
             offset += MOUNT_POSE_BYTES;
         }
         let mut echoes = Vec::with_capacity(self.header.sensors.len());
-        for sensor in &self.header.sensors {
+        for (i, sensor) in self.header.sensors.iter().enumerate() {
             let n = sensor.channels * sensor.samples;
-            let data = bytes[offset..offset + 4 * n]
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            offset += 4 * n;
+            let data = if stores_codes(&self.header, i) {
+                let data = bytes[offset..offset + 2 * n]
+                    .chunks_exact(2)
+                    .map(|c| code_value(i16::from_le_bytes([c[0], c[1]]), sensor.adc_step))
+                    .collect();
+                offset += 2 * n;
+                data
+            } else {
+                let data = bytes[offset..offset + 4 * n]
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect();
+                offset += 4 * n;
+                data
+            };
             echoes.push(EchoBlock {
                 channels: sensor.channels,
                 samples: sensor.samples,

@@ -41,10 +41,13 @@ pub struct FrameEncoder<W: Write> {
 }
 
 impl<W: Write> FrameEncoder<W> {
-    /// Writes the stream header (magic, length, header JSON) and flushes.
+    /// Writes the stream header (magic, length, header JSON) and flushes. A stream carries its records
+    /// uncompressed: a compressed header's `storage.zstd_chunk_frames` becomes 0 in the stream header.
     pub fn new(mut writer: W, header: &DatasetHeader) -> Result<Self, DatasetError> {
         header.validate()?;
-        let codec = RecordCodec::new(header.clone())
+        let mut header = header.clone();
+        header.storage.zstd_chunk_frames = 0;
+        let codec = RecordCodec::new(header)
             .map_err(|(field, message)| stream_invalid(format!("field `{field}`: {message}")))?;
         let json = header_to_json(&codec)
             .map_err(|e| stream_invalid(format!("cannot serialise header: {e}")))?;
@@ -143,6 +146,11 @@ impl<R: Read> FrameDecoder<R> {
         let text = String::from_utf8(json)
             .map_err(|e| stream_invalid(format!("header is not UTF-8: {e}")))?;
         let codec = header_from_json(&text, STREAM)?;
+        if codec.header.storage.compressed() {
+            return Err(stream_invalid(
+                "field `storage.zstd_chunk_frames`: a stream carries its records uncompressed (must be 0)",
+            ));
+        }
         let record = vec![0u8; codec.record_bytes()];
         Ok(Self {
             reader,

@@ -474,6 +474,7 @@ pub(crate) mod test_support {
             channel_centre_hz: centres_hz,
             mount: name.to_string(),
             unit: "V".to_string(),
+            adc_step: 0.0,
         }
     }
 
@@ -486,6 +487,7 @@ pub(crate) mod test_support {
             wheel_radius_m: 0.0,
             track_m: 0.0,
             provenance: serde_json::Value::Null,
+            storage: Default::default(),
         }
     }
 

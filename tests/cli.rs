@@ -526,7 +526,7 @@ fn dataset_storage_choices_give_the_same_results() {
         assert_eq!(read("full"), read("compact"), "{file}: full and compact differ");
         assert_eq!(read("full"), read("none"), "{file}: full and none differ");
     }
-    // SLAM on the compact dataset afterwards is the SLAM that ran alongside.
+    // The compact dataset reads back for SLAM afterwards.
     let o = echoslam(&["slam", "compact/dataset", "--out", "again"], dir.path());
     assert!(o.status.success(), "slam on the compact dataset failed: {}", stderr(&o));
     assert_clean_failure(&echoslam(&["simulate", "short.toml", "--out", "x", "--dataset", "none"], dir.path()), "--dataset none");
@@ -564,4 +564,42 @@ fn ros2_bag_round_trip_is_exact_and_foreign_bags_need_a_topic_map() {
     assert_clean_failure(&echoslam(&["convert", "dataset", "y.mcap", "--topics", "t.toml"], dir.path()), "--topics");
     std::fs::write(dir.path().join("bad.toml"), "[[sensors]]\nname = \"s\"\ntopic = \"/s\"\nkind = \"sonar\"\nfs_hz = -1.0\n").unwrap();
     assert_clean_failure(&echoslam(&["convert", "dataset.mcap", "z", "--topics", "bad.toml"], dir.path()), "sensors[0].fs_hz");
+}
+
+/// Damaged bags (bytes flipped, cut short) convert or fail with a message: never a panic, never a
+/// partial dataset left where the conversion failed.
+#[test]
+fn damaged_ros2_bags_fail_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate_short(dir.path(), 1.0);
+    let o = echoslam(&["convert", "dataset", "run.mcap"], dir.path());
+    assert!(o.status.success(), "export failed: {}", stderr(&o));
+    let bag = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for k in 0..40 {
+        let mut damaged = bag.clone();
+        if k % 4 == 3 {
+            damaged.truncate((next() % bag.len() as u64) as usize);
+        } else {
+            for _ in 0..1 + k % 3 {
+                let at = (next() % bag.len() as u64) as usize;
+                damaged[at] ^= 1 << (next() % 8);
+            }
+        }
+        std::fs::write(dir.path().join("damaged.mcap"), &damaged).unwrap();
+        let out = format!("out{k}");
+        let o = echoslam(&["convert", "damaged.mcap", &out], dir.path());
+        let err = stderr(&o);
+        assert!(!err.contains("panicked") && o.status.code().is_some_and(|c| c == 0 || c == 1), "mutation {k}: {err}");
+        if !o.status.success() {
+            assert!(!err.is_empty(), "mutation {k} failed without a message");
+            assert!(!dir.path().join(&out).exists(), "mutation {k} left {out} behind");
+        }
+    }
 }

@@ -52,7 +52,13 @@ pub fn run(args: ConvertArgs) -> Result<()> {
             println!("{} frames written to {} (topics {})", report.frames, args.output.display(), report.topics.join(", "));
         } else {
             let map = args.topics.as_deref().map(crate::ros_bag::TopicMap::load).transpose()?;
-            let report = crate::ros_bag::import(&args.input, map.as_ref(), &args.output)?;
+            if args.output.exists() {
+                bail!("{}: already exists (choose a new folder)", args.output.display());
+            }
+            // A bag that fails part-way leaves nothing behind: the folder was this conversion's own.
+            let report = crate::ros_bag::import(&args.input, map.as_ref(), &args.output).inspect_err(|_| {
+                let _ = std::fs::remove_dir_all(&args.output);
+            })?;
             let how = if report.exact { "exactly (a bag of ours)".to_string() } else { format!("{} messages of the first sensor made no frame", report.skipped) };
             println!("{} frames of {} written to {}; {how}", report.frames, args.input.display(), args.output.display());
         }

@@ -447,6 +447,17 @@ fn stream_round_trip_and_truncated_stream() {
 
 /// Runs `python/echoslam/dataset.py` (numpy + json only) on a written dataset and compares values.
 /// Skips with a message when python3 or numpy is missing, unless `ECHOSLAM_REQUIRE_PYTHON=1`.
+/// Runs `script` with python3 (argv: the loader's folder, `dir`) and parses what it prints as JSON.
+fn python_json(script: &str, dir: &Path) -> serde_json::Value {
+    let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../python/echoslam");
+    let out = std::process::Command::new("python3")
+        .args(["-c", script, loader_dir, &dir.display().to_string()])
+        .output()
+        .expect("run python3");
+    assert!(out.status.success(), "python failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("python output is JSON")
+}
+
 #[test]
 fn python_loader_reads_the_written_dataset() {
     let require = std::env::var("ECHOSLAM_REQUIRE_PYTHON").is_ok_and(|v| v == "1");
@@ -479,7 +490,6 @@ fn python_loader_reads_the_written_dataset() {
     let mut enc = FrameEncoder::new(Vec::new(), &h).expect("encoder");
     frames.iter().for_each(|f| enc.encode(f).expect("encode"));
     fs::write(dir.path().join("stream.bin"), enc.into_inner()).expect("write stream");
-    let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../python/echoslam");
     let script = r#"
 import json, sys
 sys.path.insert(0, sys.argv[1])
@@ -503,16 +513,7 @@ out = {
 }
 print(json.dumps(out))
 "#;
-    let out = std::process::Command::new("python3")
-        .args(["-c", script, loader_dir, &dir.path().display().to_string()])
-        .output()
-        .expect("run python3");
-    assert!(
-        out.status.success(),
-        "python failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("python output is JSON");
+    let v = python_json(script, dir.path());
     assert_eq!(v["n"], 6);
     assert_eq!(v["partial"], 30);
     assert_eq!(v["itemsize"], 248);
@@ -806,7 +807,6 @@ fn python_loader_reads_a_compact_dataset_bit_for_bit() {
     let dir = tempfile::tempdir().expect("tempdir");
     let h = compact_header(16);
     let frames = write(dir.path(), &h, 40);
-    let loader_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../python/echoslam");
     let script = r#"
 import json, sys, os
 sys.path.insert(0, sys.argv[1])
@@ -837,12 +837,7 @@ out["cut_n"] = len(cut)
 out["cut_partial_positive"] = cut_partial > 0
 print(json.dumps(out))
 "#;
-    let out = std::process::Command::new("python3")
-        .args(["-c", script, loader_dir, &dir.path().display().to_string()])
-        .output()
-        .expect("run python3");
-    assert!(out.status.success(), "python failed: {}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("python output is JSON");
+    let v = python_json(script, dir.path());
     assert_eq!((v["n"].as_u64(), v["partial"].as_u64(), v["dtype"].as_str()), (Some(40), Some(0), Some("int16")));
     for (i, f) in frames.iter().enumerate() {
         assert_eq!(v["time_s"][i].as_f64(), Some(f.time_s));

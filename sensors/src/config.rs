@@ -326,7 +326,7 @@ impl SensorConfig {
     pub fn resolve_pattern_files(&mut self, resolve: impl Fn(&std::path::Path) -> std::path::PathBuf) {
         let patterns = std::iter::once(&mut self.emitter.pattern).chain(self.receivers.iter_mut().map(|r| &mut r.pattern));
         for pattern in patterns {
-            if let PatternConfig::Measured { file, .. } = pattern {
+            if let PatternConfig::Measured { file, .. } | PatternConfig::Sofa { file, .. } = pattern {
                 if file.is_relative() {
                     *file = resolve(file);
                 }
@@ -485,11 +485,12 @@ impl SensorConfig {
 
     /// A measured pattern's grid must cover every pulse's band (spectrum within 20 dB of its peak).
     fn check_measured_coverage(&self, pattern: &PatternConfig, field: &str) -> Result<(), ConfigError> {
-        let PatternConfig::Measured { file, outside_gain_db } = pattern else {
-            return Ok(());
-        };
-        let grid = MeasuredPattern::from_csv_file(file, *outside_gain_db)
-            .map_err(|e| ConfigError::new(format!("{field}.file"), e.to_string()))?;
+        let grid = match pattern {
+            PatternConfig::Measured { file, outside_gain_db } => MeasuredPattern::from_csv_file(file, *outside_gain_db),
+            PatternConfig::Sofa { file, receiver, outside_gain_db } => crate::pattern::sofa::read(file, *receiver, *outside_gain_db),
+            _ => return Ok(()),
+        }
+        .map_err(|e| ConfigError::new(format!("{field}.file"), e.to_string()))?;
         let freqs = grid.frequencies_hz();
         let (lo, hi) = (freqs[0], freqs[freqs.len() - 1]);
         for (i, p) in self.pulses.iter().enumerate() {

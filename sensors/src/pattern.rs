@@ -12,6 +12,8 @@ pub use rustfft::num_complex::Complex64;
 use crate::config::ConfigError;
 use crate::pinna::{Pinna, PinnaConfig};
 
+pub mod sofa;
+
 /// The largest gain or loss a pattern may state, dB (power): the largest dish antennas reach about
 /// 70 dBi, and beyond ±100 dB an echo's amplitude leaves the range its sums stay exact in (NaN echoes).
 pub const MAX_GAIN_DB: f64 = 100.0;
@@ -69,6 +71,23 @@ pub enum PatternConfig {
     },
     /// Parametric bat-like pinna (see [`crate::pinna`]).
     Pinna(PinnaConfig),
+    /// A measured ear (HRIR / ERTF) or antenna read from a SOFA file (AES69; see [`sofa`]), interpolated
+    /// between its measured directions and frequencies.
+    Sofa {
+        /// Path of the `.sofa` file (relative paths resolve as for `measured`).
+        file: PathBuf,
+        /// Which receiver of the file (0: the left ear of a binaural file, 1: the right).
+        #[serde(default)]
+        receiver: usize,
+        /// Gain used for directions outside the measured elevations, dB.
+        #[serde(default = "default_sofa_outside_gain_db")]
+        outside_gain_db: f64,
+    },
+}
+
+/// Default gain outside a SOFA file's elevations, dB (far below any measured lobe).
+fn default_sofa_outside_gain_db() -> f64 {
+    -60.0
 }
 
 impl Default for PatternConfig {
@@ -153,6 +172,13 @@ impl PatternConfig {
                 Ok(())
             }
             PatternConfig::Pinna(p) => p.validate(field),
+            PatternConfig::Sofa { file, outside_gain_db, .. } => {
+                gain("outside_gain_db", *outside_gain_db)?;
+                if file.as_os_str().is_empty() {
+                    return Err(ConfigError::new(format!("{field}.file"), "must name a SOFA file"));
+                }
+                Ok(())
+            }
         }
     }
 
@@ -166,6 +192,7 @@ impl PatternConfig {
             PatternConfig::FrequencyScanning { .. } => "frequency_scanning",
             PatternConfig::Measured { .. } => "measured",
             PatternConfig::Pinna(_) => "pinna",
+            PatternConfig::Sofa { .. } => "sofa",
         }
     }
 }
@@ -221,6 +248,9 @@ impl Pattern {
                 PatternKind::Measured(MeasuredPattern::from_csv_file(file, *outside_gain_db)?)
             }
             PatternConfig::Pinna(p) => PatternKind::Pinna(Pinna::new(p, field)?),
+            PatternConfig::Sofa { file, receiver, outside_gain_db } => {
+                PatternKind::Measured(sofa::read(file, *receiver, *outside_gain_db)?)
+            }
         };
         Ok(Pattern { kind })
     }
@@ -743,13 +773,19 @@ impl MeasuredPattern {
                 ),
             });
         }
-        Ok(MeasuredPattern {
-            azimuth_deg,
-            elevation_deg,
-            frequency_hz,
-            values: rows.into_iter().map(|r| r.value).collect(),
-            outside_gain: 10f64.powf(outside_gain_db / 20.0),
-        })
+        Ok(MeasuredPattern::from_grid(azimuth_deg, elevation_deg, frequency_hz, rows.into_iter().map(|r| r.value).collect(), outside_gain_db))
+    }
+
+    /// A grid from its axes (each strictly increasing) and complex gains, index ((f · n_el) + e) · n_az + a.
+    pub(crate) fn from_grid(
+        azimuth_deg: Vec<f64>,
+        elevation_deg: Vec<f64>,
+        frequency_hz: Vec<f64>,
+        values: Vec<Complex64>,
+        outside_gain_db: f64,
+    ) -> MeasuredPattern {
+        debug_assert_eq!(values.len(), azimuth_deg.len() * elevation_deg.len() * frequency_hz.len());
+        MeasuredPattern { azimuth_deg, elevation_deg, frequency_hz, values, outside_gain: 10f64.powf(outside_gain_db / 20.0) }
     }
 
     /// Grid frequencies, Hz (increasing).

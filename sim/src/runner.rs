@@ -194,13 +194,27 @@ pub fn sensor_config(scenario: &Scenario, i: usize) -> Result<SensorConfig, SimE
     let spec = &scenario.sensors[i];
     let field = format!("sensors[{i}]");
     let name = scenario.sensor_name(i);
-    let preset = SensorConfig::preset(&spec.preset).ok_or_else(|| {
-        field_error(
-            scenario,
-            &format!("{field}.preset"),
-            format!("unknown sensor preset {:?} (known: {})", spec.preset, SensorConfig::preset_names().join(", ")),
-        )
-    })?;
+    let preset = match SensorConfig::preset(&spec.preset) {
+        Some(preset) => preset,
+        // A sensor file (as `echoslam echo --sensor` reads): its own pattern files are found beside it.
+        None if spec.preset.ends_with(".toml") => {
+            let path = scenario.resolve_path(&spec.preset);
+            let at = |message: String| field_error(scenario, &format!("{field}.preset"), format!("{}: {message}", path.display()));
+            let text = echoslam_numerics::input::read_to_string(&path).map_err(|e| at(e.to_string()))?;
+            SensorConfig::from_toml_str_in(&text, path.parent()).map_err(|e| at(e.to_string()))?
+        }
+        None => {
+            return Err(field_error(
+                scenario,
+                &format!("{field}.preset"),
+                format!(
+                    "unknown sensor preset {:?} (known: {}; or a sensor TOML file, *.toml)",
+                    spec.preset,
+                    SensorConfig::preset_names().join(", ")
+                ),
+            ))
+        }
+    };
     let mut config = if spec.overrides.is_empty() {
         preset
     } else {
@@ -1374,8 +1388,13 @@ mod office_tests {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
         let summary = pool.install(|| run_scenario(scenario, Some(&out), &mut |_| {})).expect("run");
         let header = std::fs::read(out.join(echoslam_slam::dataset::HEADER_FILE)).expect("header");
-        let frames = std::fs::read(out.join(echoslam_slam::dataset::FRAMES_FILE)).expect("frames");
-        (summary, header, frames)
+        (summary, header, records(&out))
+    }
+
+    /// The bytes of a dataset's records file (`frames.bin`, or `frames.zst` of a compact one).
+    fn records(dir: &Path) -> Vec<u8> {
+        use echoslam_slam::dataset::{COMPRESSED_FRAMES_FILE, FRAMES_FILE};
+        std::fs::read(dir.join(FRAMES_FILE)).or_else(|_| std::fs::read(dir.join(COMPRESSED_FRAMES_FILE))).expect("records")
     }
 
     fn check_office_run(scenario: &Scenario, max_s: f64) -> RunSummary {
@@ -1557,7 +1576,7 @@ mod office_tests {
         s.seed -= 1;
         run_scenario(&s, Some(&out), &mut |_| {}).expect("run");
         let dataset = echoslam_slam::Dataset::load(&out).expect("readable dataset");
-        assert_eq!(std::fs::read(out.join(echoslam_slam::dataset::FRAMES_FILE)).expect("frames"), frames_a);
+        assert_eq!(records(&out), frames_a);
         s.seed += 1;
         assert_eq!(dataset.header.sensors.len(), 2);
         assert_eq!(dataset.header.provenance["seed"], serde_json::json!(s.seed - 1));
@@ -1576,7 +1595,7 @@ mod office_tests {
             ControlFlow::Continue(())
         };
         run_scenario_fed(&s, &world, &robot, Some(&kept_out), Backend::Cpu, &mut |_| {}, &mut feed).expect("run");
-        assert_eq!(std::fs::read(kept_out.join(echoslam_slam::dataset::FRAMES_FILE)).expect("frames"), frames_a);
+        assert_eq!(records(&kept_out), frames_a);
         let fed = Dataset { header: header.expect("header handed over"), frames };
         assert!(fed == dataset, "the dataset handed over differs from the one read back");
     }

@@ -158,9 +158,12 @@ fn default_sampling() -> SamplingConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorSpec {
-    /// Sensor name in the dataset (empty: the preset's name); unique within the scenario.
+    /// Sensor name in the dataset (empty: the preset's name, or a sensor file's stem); unique within the
+    /// scenario.
     pub name: String,
-    /// Preset the sensor starts from (see `echoslam echo --presets`), e.g. "x2-radar", "batslam-sonar".
+    /// Preset the sensor starts from (see `echoslam echo --presets`), e.g. "x2-radar", "batslam-sonar";
+    /// or a sensor TOML file (`*.toml`, relative to the scenario's folder), as `echoslam echo --sensor`
+    /// takes.
     pub preset: String,
     /// Robot mount carrying the emitter (empty: the preset's, e.g. "radar_tx" or "sonar_emitter").
     pub emitter_mount: String,
@@ -499,7 +502,10 @@ impl Scenario {
     pub fn sensor_name(&self, i: usize) -> String {
         let s = &self.sensors[i];
         if s.name.trim().is_empty() {
-            s.preset.clone()
+            match s.preset.strip_suffix(".toml") {
+                Some(file) => Path::new(file).file_name().map_or_else(|| s.preset.clone(), |n| n.to_string_lossy().into_owned()),
+                None => s.preset.clone(),
+            }
         } else {
             s.name.clone()
         }
@@ -608,7 +614,7 @@ const DOCS: &[(&str, &str)] = &[
     ("physics.range_rays", "Rays cast across each range sonar's cone."),
     ("physics.clearance_search_m", "Search distance of the clearance query, m."),
     ("sensors[].name", "Sensor name in the dataset (empty: the preset's name)."),
-    ("sensors[].preset", "Sensor preset (x2-radar, p4-radar, batslam-sonar, ...)."),
+    ("sensors[].preset", "Sensor preset (x2-radar, p4-radar, batslam-sonar, ...) or a sensor TOML file."),
     ("sensors[].emitter_mount", "Robot mount of the emitter (empty: the preset's)."),
     ("sensors[].receiver_mounts", "Robot mounts of the receivers in order (empty: the preset's)."),
     ("sensors[].overrides", "Sensor configuration fields to change, merged key by key onto the preset."),

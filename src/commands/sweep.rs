@@ -29,7 +29,8 @@ pub struct AntennaSweepArgs {
     /// Bundled scenario name or scenario TOML file (its route, robot and seed are kept).
     #[arg(default_value = "office")]
     pub scenario: String,
-    /// Sensor presets, comma-separated (see `echoslam config --presets`).
+    /// Sensor presets or sensor TOML files (`*.toml`, e.g. with a SOFA ear), comma-separated (see
+    /// `echoslam config --presets`).
     #[arg(
         long,
         value_delimiter = ',',
@@ -135,8 +136,11 @@ pub(crate) fn write_job(dir: &Path, file: &str, run_file: &RunFile, edit: impl F
 fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
     let base = RunFile::load(&args.scenario)?;
     for (i, p) in args.patterns.iter().enumerate() {
-        if echoslam_sensors::config::SensorConfig::preset(p).is_none() {
-            bail!("--patterns: unknown preset {p} (known: {})", echoslam_sensors::config::SensorConfig::preset_names().join(", "));
+        if echoslam_sensors::config::SensorConfig::preset(p).is_none() && !p.ends_with(".toml") {
+            bail!(
+                "--patterns: unknown preset {p} (known: {}; or a sensor TOML file, *.toml)",
+                echoslam_sensors::config::SensorConfig::preset_names().join(", ")
+            );
         }
         if args.patterns[..i].contains(p) {
             bail!("--patterns: {p} is listed twice");
@@ -155,17 +159,23 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
         let noise_seed = echoslam_sim::runner::sensor_noise_seed(scenario_seed(s), 0) >> 1;
         toml::Table::from_iter([("seed".to_string(), toml::Value::Integer(noise_seed as i64))])
     };
+    // A sensor file named on the command line is found from the working folder, wherever the scenario is.
+    let preset_of = |p: &str| match p.ends_with(".toml") {
+        true => std::path::absolute(p).map_or_else(|_| p.to_string(), |a| a.display().to_string()),
+        false => p.to_string(),
+    };
     let sensor_table = |p: &str, s: u64| {
         toml::Table::from_iter([
-            ("preset".to_string(), toml::Value::String(p.to_string())),
+            ("preset".to_string(), toml::Value::String(preset_of(p))),
             ("overrides".to_string(), toml::Value::Table(overrides(s))),
         ])
     };
-    let spec = |p: &str, s: u64| echoslam_sim::scenario::SensorSpec { preset: p.to_string(), overrides: overrides(s), ..Default::default() };
+    let spec = |p: &str, s: u64| echoslam_sim::scenario::SensorSpec { preset: preset_of(p), overrides: overrides(s), ..Default::default() };
     if let Some(dir) = &args.jobs {
         for p in &args.patterns {
             for s in 0..args.seeds {
-                let file = if args.seeds == 1 { format!("antenna-{p}.toml") } else { format!("antenna-{p}-seed{s}.toml") };
+                let label = std::path::Path::new(p.trim_end_matches(".toml")).file_name().map_or_else(|| p.clone(), |n| n.to_string_lossy().into_owned());
+                let file = if args.seeds == 1 { format!("antenna-{label}.toml") } else { format!("antenna-{label}-seed{s}.toml") };
                 write_job(dir, &file, &base, |t| {
                     t.insert("sensors".into(), toml::Value::Array(vec![toml::Value::Table(sensor_table(p, s))]));
                     t.insert("seed".into(), toml::Value::Integer(scenario_seed(s) as i64));

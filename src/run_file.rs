@@ -73,8 +73,11 @@ pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)
     let mut runs = Vec::new();
     for (i, spec) in scenario.sensors.iter().enumerate() {
         let sensor = scenario.sensor_name(i);
-        let preset = SensorConfig::preset(&spec.preset)
-            .with_context(|| format!("sensors[{i}].preset: unknown preset {}", spec.preset))?;
+        let preset = match SensorConfig::preset(&spec.preset) {
+            Some(preset) => preset,
+            // A sensor file: as the simulator reads it.
+            None => echoslam_sim::runner::sensor_config(scenario, i)?,
+        };
         // The front-end reads inside the recorded range window (1 cm margin: the last sample lies up to one sample spacing short of the window end).
         let window = &preset.range_window;
         let clip = |min_m: f64, max_m: f64| (min_m.max(window.min_m), max_m.min(window.max_m - 0.01));

@@ -603,3 +603,23 @@ fn damaged_ros2_bags_fail_cleanly() {
         }
     }
 }
+
+/// A scenario's sensor can be a sensor file (named by its stem in the dataset), and `sweep antenna`
+/// takes sensor files beside presets; a missing one is named.
+#[test]
+fn sensor_files_stand_in_for_presets() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("ears")).unwrap();
+    std::fs::write(dir.path().join("ears/wide-ear.toml"), "preset = \"batslam-sonar\"\nfs_hz = 300000.0\n").unwrap();
+    let scenario = SHORT_RUN.replace("distance_m = 8.0", "distance_m = 1.0").replace("name = \"sonar\"\npreset = \"batslam-sonar\"", "preset = \"ears/wide-ear.toml\"");
+    std::fs::write(dir.path().join("file.toml"), scenario).unwrap();
+    let o = echoslam(&["simulate", "file.toml", "--out", "d"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    let header: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("d/header.json")).unwrap()).unwrap();
+    assert_eq!(header["sensors"][0]["name"], "wide-ear");
+    assert_eq!(header["sensors"][0]["fs_hz"], 300000.0);
+    assert_clean_failure(
+        &echoslam(&["sweep", "antenna", "file.toml", "--patterns", "batslam-sonar,nosuch.toml", "--out", "s"], dir.path()),
+        "nosuch.toml",
+    );
+}

@@ -207,3 +207,43 @@ fn a_sofa_export_of_the_parametric_pinna_renders_the_pinna_echoes() {
         }
     }
 }
+
+#[test]
+fn damaged_sofa_files_are_errors_never_panics() {
+    if !sofar_available("damaged_sofa_files_are_errors_never_panics") {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let positions: Vec<[f64; 3]> = (0..12).map(|k| [30.0 * k as f64, 0.0, 1.0]).collect();
+    let ir: Vec<f64> = (0..12 * 2 * 8).map(|k| (k % 7) as f64 * 0.1).collect();
+    let file = write_hrir(dir.path(), "small", &positions, &ir, 2, 8, 400e3);
+    let bytes = std::fs::read(&file).unwrap();
+    assert!(Pattern::new(&sofa(&file, 0), 343.0, "rx").is_ok());
+    let damaged = dir.path().join("damaged.sofa");
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut refused = 0;
+    for k in 0..300 {
+        let mut b = bytes.clone();
+        if k % 5 == 4 {
+            b.truncate((next() % b.len() as u64) as usize);
+        } else {
+            for _ in 0..1 + k % 4 {
+                let at = (next() % b.len() as u64) as usize;
+                b[at] ^= 1 << (next() % 8);
+            }
+        }
+        std::fs::write(&damaged, &b).unwrap();
+        // Returning at all is the test (a panic fails it); an error names the file.
+        if let Err(e) = Pattern::new(&sofa(&damaged, 0), 343.0, "rx") {
+            assert!(e.to_string().contains("damaged.sofa"), "{e}");
+            refused += 1;
+        }
+    }
+    eprintln!("damaged SOFA files: {refused} of 300 refused, the others read");
+}

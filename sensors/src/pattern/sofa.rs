@@ -20,8 +20,16 @@ const GRID_TOLERANCE_DEG: f64 = 1e-6;
 
 /// Reads receiver `receiver` of the SOFA file `file` as a measured pattern.
 pub fn read(file: &FsPath, receiver: usize, outside_gain_db: f64) -> Result<MeasuredPattern, PatternError> {
-    let shape_error = |message: String| PatternError::GridShape { file: file.to_path_buf(), message };
     let bytes = echoslam_numerics::input::read(file).map_err(|source| PatternError::Io { file: file.to_path_buf(), source })?;
+    // The HDF5 reader is another crate's parser of user bytes: should it panic on a damaged file, that is
+    // this file's error, not the program's end.
+    std::panic::catch_unwind(|| read_bytes(file, bytes, receiver, outside_gain_db)).unwrap_or_else(|_| {
+        Err(PatternError::GridShape { file: file.to_path_buf(), message: "not a readable SOFA (HDF5) file (malformed)".into() })
+    })
+}
+
+fn read_bytes(file: &FsPath, bytes: Vec<u8>, receiver: usize, outside_gain_db: f64) -> Result<MeasuredPattern, PatternError> {
+    let shape_error = |message: String| PatternError::GridShape { file: file.to_path_buf(), message };
     let h5 = hdf5_reader::Hdf5File::from_vec(bytes).map_err(|e| shape_error(format!("not a SOFA (HDF5) file: {e}")))?;
     let array = |name: &str| -> Result<(Vec<usize>, Vec<f64>), PatternError> {
         let dataset = h5.dataset(name).map_err(|e| shape_error(format!("no variable `{name}`: {e}")))?;

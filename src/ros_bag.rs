@@ -8,11 +8,12 @@
 //! place for, so that our dataset → MCAP → our dataset is bit for bit.
 //!
 //! **Import** reads those bags back exactly, and other bags through a topic mapping ([`TopicMap`], a
-//! TOML file): frames are made at each message of the first sensor's topic; each other sensor adds its
-//! latest message if it is at most `max_skew_s` older; odometry and ground truth are interpolated at the
-//! frame's time between their messages (linear in position, shortest arc in heading), so sensors and
-//! odometry may run at any rates. Times are the messages' log times. The bag is read as a stream (a
-//! frame waits only for the odometry message after it).
+//! TOML file): frames are made at each message of the first echo topic; every other echo topic (another
+//! sensor, or another channel group of the same one) adds its message within `max_skew_s` of it, the
+//! latest before or the first after; odometry and ground truth are interpolated at the frame's time
+//! between their messages (linear in position, shortest arc in heading), so sensors and odometry may run
+//! at any rates. Times are the messages' log times. The bag is read as a stream (a frame waits only for
+//! its partners within the skew and the odometry message after it).
 
 mod cdr;
 
@@ -257,14 +258,21 @@ fn default_skew() -> f64 {
     0.05
 }
 
-/// One sensor's topic (`std_msgs/msg/Float32MultiArray`, `Int16MultiArray` or `Float64MultiArray`; a
-/// message is one pulse, `channels × samples` from its layout or flat).
+/// One sensor's topic, or one topic per channel group (`std_msgs/msg/Float32MultiArray`,
+/// `Int16MultiArray` or `Float64MultiArray`, `channels × samples` from the layout or flat; or
+/// `audio_common_msgs/msg/AudioData`, S16LE samples interleaved over `channels`). A message is one pulse.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorTopic {
     /// Sensor name in the dataset.
     pub name: String,
+    /// The sensor's topic (or give `topics`).
+    #[serde(default)]
     pub topic: String,
+    /// One topic per channel group, in channel order (e.g. `["/sonar/left", "/sonar/right"]`), paired
+    /// like different sensors' messages.
+    #[serde(default)]
+    pub topics: Vec<String>,
     /// `radar`, `sonar` or another kind.
     pub kind: String,
     /// Sample rate, Hz.
@@ -275,10 +283,11 @@ pub struct SensorTopic {
     /// Sample unit.
     #[serde(default = "default_unit")]
     pub unit: String,
-    /// Channels of a flat message (a layout's first dimension wins); default 1.
+    /// Channels of a flat message or of interleaved audio, per topic (a layout's first dimension wins);
+    /// default 1.
     #[serde(default)]
     pub channels: Option<usize>,
-    /// Value of one Int16 code in `unit` (required for Int16MultiArray; the sample is code × scale).
+    /// Value of one int16 code in `unit` (required for Int16MultiArray and AudioData; sample = code × scale).
     #[serde(default)]
     pub code_scale: Option<f64>,
 }
@@ -288,6 +297,12 @@ fn default_unit() -> String {
 }
 
 impl TopicMap {
+    /// Every echo topic with its sensor's index, in sensor then channel order.
+    fn streams(&self) -> Vec<(usize, String)> {
+        let topics = |s: &SensorTopic| if s.topics.is_empty() { vec![s.topic.clone()] } else { s.topics.clone() };
+        self.sensors.iter().enumerate().flat_map(|(i, s)| topics(s).into_iter().map(move |t| (i, t))).collect()
+    }
+
     pub fn load(path: &Path) -> Result<Self> {
         let text = echoslam_numerics::input::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let map: TopicMap = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
@@ -305,8 +320,17 @@ impl TopicMap {
             if s.code_scale.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
                 return Err(at(format!("sensors[{i}].code_scale"), "must be > 0".into()));
             }
-            if map.sensors[..i].iter().any(|o| o.topic == s.topic || o.name == s.name) {
-                return Err(at(format!("sensors[{i}]"), format!("name `{}` or topic `{}` given twice", s.name, s.topic)));
+            if s.topic.is_empty() == s.topics.is_empty() {
+                return Err(at(format!("sensors[{i}]"), "give `topic` or `topics` (one per channel group), not both".into()));
+            }
+            if map.sensors[..i].iter().any(|o| o.name == s.name) {
+                return Err(at(format!("sensors[{i}].name"), format!("`{}` given twice", s.name)));
+            }
+        }
+        let streams = map.streams();
+        for (k, (_, topic)) in streams.iter().enumerate() {
+            if streams[..k].iter().any(|(_, t)| t == topic) || [&map.odometry, &map.ground_truth].contains(&topic) {
+                return Err(at("sensors".into(), format!("topic `{topic}` is named twice")));
             }
         }
         Ok(map)
@@ -495,10 +519,68 @@ fn interpolate(track: &VecDeque<Timed>, t: u64) -> Option<[f64; 3]> {
     Some([a.pose[0] + f * (b.pose[0] - a.pose[0]), a.pose[1] + f * (b.pose[1] - a.pose[1]), a.pose[2] + f * turn])
 }
 
+/// One message of an echo topic as a block of channels × samples.
+fn echo_block(schema: &str, data: &[u8], sensor: &SensorTopic) -> Result<EchoBlock> {
+    let scale = || sensor.code_scale.ok_or_else(|| anyhow!("int16 samples need code_scale in the topic map"));
+    let mut channels = sensor.channels.unwrap_or(1);
+    let values: Vec<f32> = if schema.ends_with("AudioData") {
+        // Interleaved S16LE frames of `channels` samples, made channel-major.
+        let bytes = cdr::read_u8_sequence(data)?;
+        let scale = scale()?;
+        if channels == 0 || bytes.len() % (2 * channels) != 0 {
+            bail!("{} bytes of audio are not whole S16LE frames of {channels} channels", bytes.len());
+        }
+        let per_channel = bytes.len() / (2 * channels);
+        let code = |i: usize| i16::from_le_bytes([bytes[2 * i], bytes[2 * i + 1]]);
+        (0..channels).flat_map(|c| (0..per_channel).map(move |n| (f64::from(code(n * channels + c)) * scale) as f32)).collect()
+    } else {
+        let (dims, values) = cdr::read_array(schema, data)?;
+        if dims.len() == 2 {
+            channels = dims[0];
+        }
+        match values {
+            cdr::ArrayValues::F32(v) => v,
+            cdr::ArrayValues::F64(v) => v.iter().map(|&x| x as f32).collect(),
+            cdr::ArrayValues::I16(v) => {
+                let scale = scale()?;
+                v.iter().map(|&c| (f64::from(c) * scale) as f32).collect()
+            }
+        }
+    };
+    if channels == 0 || values.is_empty() || values.len() % channels != 0 {
+        bail!("{} values are not {channels} channels", values.len());
+    }
+    if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
+        bail!("a sample is not finite ({bad})");
+    }
+    Ok(EchoBlock { channels, samples: values.len() / channels, data: values })
+}
+
+/// Each sensor's block from the blocks of its topics (channel groups side by side).
+fn join_channels(streams: &[(usize, String)], blocks: &[&EchoBlock]) -> Result<Vec<EchoBlock>> {
+    let mut joined: Vec<EchoBlock> = Vec::new();
+    for ((sensor, topic), block) in streams.iter().zip(blocks) {
+        match joined.get_mut(*sensor) {
+            Some(j) => {
+                if j.samples != block.samples {
+                    bail!("{topic}: {} samples, the sensor's other topics {}", block.samples, j.samples);
+                }
+                j.channels += block.channels;
+                j.data.extend_from_slice(&block.data);
+            }
+            None => joined.push((*block).clone()),
+        }
+    }
+    Ok(joined)
+}
+
 /// A frame waiting for the odometry (and ground truth) after its time.
 struct PendingFrame {
     time_ns: u64,
-    echoes: Vec<EchoBlock>,
+    /// Each echo topic's message, once one within the skew has come.
+    blocks: Vec<Option<EchoBlock>>,
+    /// A topic's message came later than the skew allows while its block was missing: no frame.
+    dead: bool,
 }
 
 /// A bag that is not ours, through `map`.
@@ -507,19 +589,26 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
     let mut channel_of: HashMap<u16, (String, String)> = HashMap::new();
     let mut odometry: VecDeque<Timed> = VecDeque::new();
     let mut truth: VecDeque<Timed> = VecDeque::new();
-    let mut latest: Vec<Option<(u64, EchoBlock)>> = vec![None; map.sensors.len()];
-    let mut shapes: Vec<Option<(usize, usize)>> = vec![None; map.sensors.len()];
+    let streams = map.streams();
+    let mut latest: Vec<Option<(u64, EchoBlock)>> = vec![None; streams.len()];
+    let mut shapes: Vec<Option<(usize, usize)>> = vec![None; streams.len()];
     let mut pending: VecDeque<PendingFrame> = VecDeque::new();
     let mut writer: Option<DatasetWriter> = None;
     let mut previous: Option<[f64; 3]> = None;
     let (mut start_ns, mut frames, mut without_odometry, mut unpaired) = (None::<u64>, 0u64, 0u64, 0u64);
     let use_truth = !map.ground_truth.is_empty();
 
-    let mut emit = |pending: &mut VecDeque<PendingFrame>, odometry: &VecDeque<Timed>, truth: &VecDeque<Timed>, shapes: &[Option<(usize, usize)>], done: bool| -> Result<()> {
+    let mut emit = |pending: &mut VecDeque<PendingFrame>, odometry: &VecDeque<Timed>, truth: &VecDeque<Timed>, done: bool| -> Result<()> {
         while let Some(front) = pending.front() {
+            let whole = front.blocks.iter().all(Option::is_some);
+            if front.dead || (done && !whole) {
+                pending.pop_front();
+                unpaired += 1;
+                continue;
+            }
             let odometry_past = odometry.back().is_some_and(|p| p.time_ns >= front.time_ns);
             let truth_past = !use_truth || truth.back().is_some_and(|p| p.time_ns >= front.time_ns);
-            if !(odometry_past && truth_past) && !done {
+            if !(whole && odometry_past && truth_past) && !done {
                 return Ok(());
             }
             let frame = pending.pop_front().expect("front exists");
@@ -527,13 +616,15 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                 without_odometry += 1;
                 continue;
             };
+            let blocks: Vec<&EchoBlock> = frame.blocks.iter().flatten().collect();
+            let echoes = join_channels(&streams, &blocks).with_context(|| format!("the frame at {:.9} s", frame.time_ns as f64 * 1e-9))?;
             if writer.is_none() {
                 let sensors = map
                     .sensors
                     .iter()
-                    .zip(shapes)
-                    .map(|(s, shape)| {
-                        let (channels, samples) = shape.expect("a frame has every sensor's block");
+                    .zip(&echoes)
+                    .map(|(s, block)| {
+                        let (channels, samples) = (block.channels, block.samples);
                         SensorInfo {
                             name: s.name.clone(),
                             kind: s.kind.clone(),
@@ -574,7 +665,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                 wheel_ticks: None,
                 ground_truth,
                 mount_poses: Vec::new(),
-                echoes: frame.echoes,
+                echoes,
             };
             writer.as_mut().expect("created above").append(&out_frame)?;
             frames += 1;
@@ -613,54 +704,41 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                     while track.len() > 2 && track[1].time_ns <= oldest {
                         track.pop_front();
                     }
-                } else if let Some(s) = map.sensors.iter().position(|s| s.topic == *topic) {
-                    let sensor = &map.sensors[s];
-                    let (dims, values) = cdr::read_array(schema, &data).with_context(at)?;
-                    let data: Vec<f32> = match values {
-                        cdr::ArrayValues::F32(v) => v,
-                        cdr::ArrayValues::F64(v) => v.iter().map(|&x| x as f32).collect(),
-                        cdr::ArrayValues::I16(v) => {
-                            let scale = sensor.code_scale.ok_or_else(|| anyhow!("{topic}: Int16MultiArray needs code_scale in the topic map"))?;
-                            v.iter().map(|&c| (f64::from(c) * scale) as f32).collect()
-                        }
-                    };
-                    let channels = dims.first().copied().filter(|_| dims.len() == 2).or(sensor.channels).unwrap_or(1);
-                    if channels == 0 || data.is_empty() || data.len() % channels != 0 {
-                        bail!("{}: {} values are not {channels} channels", at(), data.len());
+                } else if let Some(k) = streams.iter().position(|(_, t)| t == topic) {
+                    let sensor = &map.sensors[streams[k].0];
+                    let block = echo_block(schema, &data, sensor).with_context(at)?;
+                    let shape = (block.channels, block.samples);
+                    if shapes[k].is_some_and(|known| known != shape) {
+                        bail!("{}: {} × {} samples, earlier messages had {:?}", at(), shape.0, shape.1, shapes[k]);
                     }
-                    let shape = (channels, data.len() / channels);
-                    if shapes[s].is_some_and(|known| known != shape) {
-                        bail!("{}: {} × {} samples, earlier messages had {:?}", at(), shape.0, shape.1, shapes[s]);
-                    }
-                    shapes[s] = Some(shape);
-                    let block = EchoBlock { channels: shape.0, samples: shape.1, data };
-                    if s == 0 {
-                        let skew = (map.max_skew_s * 1e9) as u64;
-                        let others: Option<Vec<EchoBlock>> = latest[1..]
-                            .iter()
-                            .map(|m| m.as_ref().filter(|(t, _)| log_time.saturating_sub(*t) <= skew).map(|(_, b)| b.clone()))
-                            .collect();
-                        match others {
-                            Some(others) => {
-                                let mut echoes = vec![block];
-                                echoes.extend(others);
-                                pending.push_back(PendingFrame { time_ns: log_time, echoes });
-                            }
-                            None => unpaired += 1,
-                        }
+                    shapes[k] = Some(shape);
+                    let skew = (map.max_skew_s * 1e9) as u64;
+                    if k == 0 {
+                        // A frame: every other topic's latest message within the skew, or its next one.
+                        let mut blocks: Vec<Option<EchoBlock>> =
+                            latest.iter().map(|m| m.as_ref().filter(|(t, _)| log_time.saturating_sub(*t) <= skew).map(|(_, b)| b.clone())).collect();
+                        blocks[0] = Some(block.clone());
+                        pending.push_back(PendingFrame { time_ns: log_time, blocks, dead: false });
                     } else {
-                        latest[s] = Some((log_time, block));
+                        for frame in pending.iter_mut().filter(|f| f.blocks[k].is_none()) {
+                            if log_time.abs_diff(frame.time_ns) <= skew {
+                                frame.blocks[k] = Some(block.clone());
+                            } else if log_time > frame.time_ns {
+                                frame.dead = true;
+                            }
+                        }
                     }
+                    latest[k] = Some((log_time, block));
                 }
-                emit(&mut pending, &odometry, &truth, &shapes, false)?;
+                emit(&mut pending, &odometry, &truth, false)?;
             }
             _ => {}
         }
         Ok(())
     })?;
-    emit(&mut pending, &odometry, &truth, &shapes, true)?;
+    emit(&mut pending, &odometry, &truth, true)?;
     let Some(writer) = writer else {
-        bail!("{}: no frame could be made (no message of {} with odometry around it)", path.display(), map.sensors[0].topic);
+        bail!("{}: no frame could be made (no message of {} with odometry around it)", path.display(), streams[0].1);
     };
     let frames = writer.finish()?;
     Ok(ImportReport { frames, skipped: without_odometry + unpaired, exact: false })

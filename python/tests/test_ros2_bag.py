@@ -87,6 +87,10 @@ def _pose(x, y, yaw):
             "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}}
 
 
+def _ear_code(ear, k, j):
+    return int(round(10000 * math.sin(0.01 * j * (1 + k % 5) + (0.5 if ear == "right" else 0.0))))
+
+
 def test_a_bag_from_ros2_tools_converts_through_a_topic_map_and_runs(cli, tmp_path):
     t0 = 1_700_000_000 * 1_000_000_000  # an epoch time, as rosbag2 records
     with open(tmp_path / "robot.mcap", "wb") as f:
@@ -95,6 +99,7 @@ def test_a_bag_from_ros2_tools_converts_through_a_topic_map_and_runs(cli, tmp_pa
         pose = w.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_STAMPED)
         f32 = w.register_msgdef("std_msgs/msg/Float32MultiArray", "MultiArrayLayout layout\nfloat32[] data\n" + SEP + LAYOUT)
         i16 = w.register_msgdef("std_msgs/msg/Int16MultiArray", "MultiArrayLayout layout\nint16[] data\n" + SEP + LAYOUT)
+        audio = w.register_msgdef("audio_common_msgs/msg/AudioData", "uint8[] data\n")
         events = []
         # A sonar pulse before any odometry: no frame.
         events.append((0, "sonar", None))
@@ -104,8 +109,9 @@ def test_a_bag_from_ros2_tools_converts_through_a_topic_map_and_runs(cli, tmp_pa
             events.append((k * 100_000_000, "truth", None))
         for k in range(1, 600):  # radar at 20 Hz, 30 ms before the odometry instants
             events.append((k * 50_000_000 + 20_000_000, "radar", k))
-        for k in range(1, 120):  # sonar at 4 Hz, on odometry instants
+        for k in range(1, 120):  # sonar at 4 Hz, on odometry instants: the left ear, then the right
             events.append((k * 250_000_000, "sonar", k))
+            events.append((k * 250_000_000, "right", k))
         events.sort(key=lambda e: (e[0], e[1] != "odom"))
         for t, kind, k in events:
             x, y, yaw = _circle(t * 1e-9)
@@ -123,21 +129,29 @@ def test_a_bag_from_ros2_tools_converts_through_a_topic_map_and_runs(cli, tmp_pa
                 codes = [(k * 7 + j) % 200 - 100 for j in range(300)]
                 w.write_message("/radar/scan", i16, {"layout": {"dim": [], "data_offset": 0}, "data": codes}, log_time=log, publish_time=log)
             else:
-                echo = [math.sin(0.01 * j * (1 + (k or 0) % 5)) for j in range(2 * 400)]
-                dims = [{"label": "ear", "size": 2, "stride": 800}, {"label": "sample", "size": 400, "stride": 400}]
-                w.write_message("/sonar/echo", f32, {"layout": {"dim": dims, "data_offset": 0}, "data": echo}, log_time=log, publish_time=log)
+                # Each ear's pulse as audio: 400 S16LE samples.
+                codes = np.array([_ear_code(kind, k or 0, j) for j in range(400)], dtype="<i2")
+                topic = "/sonar/right" if kind == "right" else "/sonar/left"
+                w.write_message(topic, audio, {"data": list(codes.tobytes())}, log_time=log, publish_time=log)
         w.finish()
     (tmp_path / "topics.toml").write_text(
         'odometry = "/wheel/odom"\nground_truth = "/mocap/pose"\nmax_skew_s = 0.05\n'
-        '[[sensors]]\nname = "sonar"\ntopic = "/sonar/echo"\nkind = "sonar"\nfs_hz = 400000.0\nunit = "Pa"\n'
+        '[[sensors]]\nname = "sonar"\ntopics = ["/sonar/left", "/sonar/right"]\nkind = "sonar"\nfs_hz = 400000.0\nunit = "Pa"\n'
+        'code_scale = 3.0517578125e-05\n'
         '[[sensors]]\nname = "radar"\ntopic = "/radar/scan"\nkind = "radar"\nfs_hz = 39e9\ncode_scale = 0.001\n')
     out = cli("convert", "robot.mcap", "dataset", "--topics", "topics.toml", cwd=tmp_path).decode()
-    # 119 sonar pulses with odometry around them, each with a radar scan 30 ms older; the first had neither.
+    # 119 sonar pulses with odometry around them, each with both ears (the right one comes after the left)
+    # and a radar scan 30 ms older; the first had no odometry before it.
     assert "119 frames" in out and "1 messages of the first sensor made no frame" in out, out
     dataset = echoslam.Dataset.open(tmp_path / "dataset")
     assert len(dataset) == 119 and dataset.sensors == ["sonar", "radar"]
     assert dataset.echoes("sonar").shape == (119, 2, 400) and dataset.echoes("radar").shape == (119, 1, 300)
-    # Radar codes x code_scale: frame f (the sonar pulse at 0.25 (f + 1) s) holds scan 5 f + 4, 30 ms older.
+    # The ears' audio codes x code_scale, left then right; radar codes x code_scale: frame f (the sonar
+    # pulse at 0.25 (f + 1) s) holds scan 5 f + 4, 30 ms older.
+    for f in (0, 57):
+        for c, ear in enumerate(("left", "right")):
+            codes = np.array([_ear_code(ear, f + 1, j) for j in range(400)], dtype=np.float64)
+            assert np.array_equal(dataset.echoes("sonar")[f, c], (codes * 2.0 ** -15).astype(np.float32))
     for f in (0, 2, 118):
         expected = np.array([((5 * f + 4) * 7 + j) % 200 - 100 for j in range(300)], dtype=np.float64)
         assert np.array_equal(dataset.echoes("radar")[f, 0], (expected * 0.001).astype(np.float32))

@@ -17,8 +17,9 @@ pub struct ConvertArgs {
     #[arg(long)]
     pub sensor: Option<String>,
     /// For a bag not written by echoslam: a TOML file naming its odometry, ground-truth and echo topics
-    /// (`odometry`, `ground_truth`, `max_skew_s`, `[[sensors]]` with name, topic, kind, fs_hz, t0_s, unit,
-    /// channels, code_scale).
+    /// (`odometry`, `ground_truth`, `max_skew_s`, `[[sensors]]` with name, topic or topics (one per channel
+    /// group), kind, fs_hz, t0_s, unit, channels, code_scale). Echo topics: std_msgs Float32/Int16/Float64
+    /// MultiArray or audio_common_msgs AudioData (S16LE).
     #[arg(long)]
     pub topics: Option<PathBuf>,
 }

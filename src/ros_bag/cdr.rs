@@ -276,6 +276,13 @@ pub fn f64_array(data: &[f64]) -> Vec<u8> {
     w.finish()
 }
 
+/// Reads a message that is one `uint8[]` (`audio_common_msgs/msg/AudioData`).
+pub fn read_u8_sequence(data: &[u8]) -> Result<Vec<u8>> {
+    let mut r = Reader::new(data)?;
+    let n = r.count("data", 1)?;
+    Ok(r.take(n, "data")?.to_vec())
+}
+
 /// An array message's dimensions and values as float32 (Int16 codes × `scale`).
 pub enum ArrayValues {
     F32(Vec<f32>),

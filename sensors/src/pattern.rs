@@ -76,7 +76,8 @@ pub enum PatternConfig {
     Sofa {
         /// Path of the `.sofa` file (relative paths resolve as for `measured`).
         file: PathBuf,
-        /// Which receiver of the file (0: the left ear of a binaural file, 1: the right).
+        /// Which receiver of the file (0: the left ear of a binaural file, 1: the right); for
+        /// `FreeFieldDirectivityTF`, which measurement.
         #[serde(default)]
         receiver: usize,
         /// Gain used for directions outside the measured elevations, dB.

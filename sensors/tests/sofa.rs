@@ -1,7 +1,8 @@
 //! SOFA (AES69) ears against files written by the Python `sofar` package, the format's reference tools:
 //! impulse responses read back exactly (to 1e-12) at the DFT bins and interpolated between measured
 //! directions, and a SOFA export of the parametric pinna (5° grid, 256-point responses) renders the
-//! pinna's own echoes to within −40 dB of their energy.
+//! pinna's own echoes to within −40 dB of their energy; an antenna's FreeFieldDirectivityTF file (written
+//! with netCDF4, as sofar writes) reads as its measured responses.
 //!
 //! Needs python3 with numpy and sofar (`.ci/run` installs them); without them the tests say so and pass,
 //! unless `ECHOSLAM_REQUIRE_PYTHON=1`, where they fail.
@@ -246,4 +247,74 @@ fn damaged_sofa_files_are_errors_never_panics() {
         }
     }
     eprintln!("damaged SOFA files: {refused} of 300 refused, the others read");
+}
+
+/// Writes a FreeFieldDirectivityTF file: receiver (microphone) directions [R, 3], the frequencies [N] and
+/// complex responses [M, R, N] as real and imaginary parts. Written with netCDF4 (the library sofar writes
+/// through): sofar itself cannot write this convention's string variables with this netCDF4 release.
+const WRITE_DIRECTIVITY: &str = r#"
+import sys, numpy as np, netCDF4
+out, pos, re, im, f, m, r, n = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5], *map(int, sys.argv[6:9])
+d = netCDF4.Dataset(out, "w", format="NETCDF4")
+d.Conventions, d.Version, d.SOFAConventions, d.SOFAConventionsVersion, d.DataType = "SOFA", "2.1", "FreeFieldDirectivityTF", "1.1", "TF"
+for name, size in (("M", m), ("R", r), ("N", n), ("C", 3), ("I", 1)):
+    d.createDimension(name, size)
+p = d.createVariable("ReceiverPosition", "f8", ("R", "C"), zlib=True)
+p[:] = np.fromfile(pos, dtype="<f8").reshape(r, 3)
+p.Type, p.Units = "spherical", "degree, degree, metre"
+d.createVariable("N", "f8", ("N",))[:] = np.fromfile(f, dtype="<f8")
+d.createVariable("Data.Real", "f8", ("M", "R", "N"), zlib=True)[:] = np.fromfile(re, dtype="<f8").reshape(m, r, n)
+d.createVariable("Data.Imag", "f8", ("M", "R", "N"), zlib=True)[:] = np.fromfile(im, dtype="<f8").reshape(m, r, n)
+d.close()
+"#;
+
+#[test]
+fn a_directivity_file_reads_as_an_antenna_pattern() {
+    if !sofar_available("a_directivity_file_reads_as_an_antenna_pattern") {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    // An antenna measured on a 10° × 15° grid at 3 frequencies, 2 measurements (e.g. two polarisations).
+    let mut positions = Vec::new();
+    for el in [-30.0, -15.0, 0.0, 15.0, 30.0] {
+        for k in 0..36 {
+            positions.push([10.0 * k as f64, el, 3.0]);
+        }
+    }
+    let frequencies = [6e9, 7e9, 8e9];
+    let response = |m: usize, r: usize, k: usize| Complex64::new(1.0 + 0.1 * m as f64 + 0.01 * r as f64, 0.2 * k as f64 - 0.001 * r as f64);
+    let (mut re, mut im) = (Vec::new(), Vec::new());
+    for m in 0..2 {
+        for r in 0..positions.len() {
+            for k in 0..3 {
+                re.push(response(m, r, k).re);
+                im.push(response(m, r, k).im);
+            }
+        }
+    }
+    let files = ["pos", "re", "im", "f"].map(|n| dir.path().join(n));
+    write_f64(&files[0], &positions.iter().flatten().copied().collect::<Vec<_>>());
+    write_f64(&files[1], &re);
+    write_f64(&files[2], &im);
+    write_f64(&files[3], &frequencies);
+    let out = dir.path().join("antenna.sofa");
+    let args: Vec<String> = std::iter::once(out.display().to_string())
+        .chain(files.iter().map(|f| f.display().to_string()))
+        .chain(["2".into(), positions.len().to_string(), "3".into()])
+        .collect();
+    python(WRITE_DIRECTIVITY, &args.iter().map(String::as_str).collect::<Vec<_>>());
+    let pattern = Pattern::new(&sofa(&out, 1), 3e8, "antenna").expect("reads the directivity file");
+    let close = |a: Complex64, b: Complex64| (a - b).norm() <= 1e-12;
+    for (r, p) in positions.iter().enumerate() {
+        let g = pattern.gain(direction(p[0], p[1]), 7e9);
+        assert!(close(g, response(1, r, 1)), "direction {p:?}: {g} against {}", response(1, r, 1));
+    }
+    // Between directions and between frequencies: the means of the neighbours.
+    let g = pattern.gain(direction(5.0, 0.0), 7.5e9);
+    let expected = (response(1, 72, 1) + response(1, 73, 1) + response(1, 72, 2) + response(1, 73, 2)) * 0.25;
+    assert!(close(g, expected), "{g} against {expected}");
+    // Beyond the measured elevations: the outside gain (−60 dB).
+    assert!((pattern.gain(direction(0.0, 60.0), 7e9).norm() - 1e-3).abs() < 1e-12);
+    let err = Pattern::new(&sofa(&out, 2), 3e8, "antenna").expect_err("no measurement 2").to_string();
+    assert!(err.contains("measurement 2 asked for, the file has 2"), "{err}");
 }

@@ -5,7 +5,9 @@
 //! response becomes its DFT at the bins k·fs/N, with `Data.Delay` samples as a linear phase) and
 //! `SimpleFreeFieldHRTF` (`Data.Real`, `Data.Imag` at the frequencies `N`, Hz). The directions are
 //! `SourcePosition` (spherical: azimuth, elevation in degrees; or cartesian), one receiver's column of the
-//! data (`receiver`: 0 the left ear of a binaural file). They must form an azimuth × elevation grid; the
+//! data (`receiver`: 0 the left ear of a binaural file). An antenna or loudspeaker in
+//! `FreeFieldDirectivityTF` has its directions in `ReceiverPosition` (the microphones around it) and
+//! `receiver` picks the measurement (M) instead. The directions must form an azimuth × elevation grid; the
 //! poles may hold one direction each (it then stands for every azimuth there), and a grid that goes round
 //! in azimuth is closed across ±180°. The file is read through the input budget (`numerics::input`).
 
@@ -37,12 +39,15 @@ fn read_bytes(file: &FsPath, bytes: Vec<u8>, receiver: usize, outside_gain_db: f
         let values = dataset.read_array::<f64>().map_err(|e| shape_error(format!("`{name}`: {e}")))?;
         Ok((shape, values.iter().copied().collect()))
     };
-    let (position_shape, positions) = array("SourcePosition")?;
-    if position_shape.len() != 2 || position_shape[1] != 3 {
-        return Err(shape_error(format!("`SourcePosition` is {position_shape:?}, expected [M, 3]")));
+    let convention = h5.root_group().ok().and_then(|g| g.attribute("SOFAConventions").ok()).and_then(|a| a.read_string().ok());
+    let directivity = convention.as_deref() == Some("FreeFieldDirectivityTF");
+    let position_name = if directivity { "ReceiverPosition" } else { "SourcePosition" };
+    let (position_shape, positions) = array(position_name)?;
+    if position_shape.len() < 2 || position_shape[1] != 3 || position_shape[2..].iter().any(|&n| n != 1) {
+        return Err(shape_error(format!("`{position_name}` is {position_shape:?}, expected [directions, 3]")));
     }
     let cartesian = h5
-        .dataset("SourcePosition")
+        .dataset(position_name)
         .ok()
         .and_then(|d| d.attribute("Type").ok())
         .and_then(|a| a.read_string().ok())
@@ -96,12 +101,25 @@ fn read_bytes(file: &FsPath, bytes: Vec<u8>, receiver: usize, outside_gain_db: f
         let (shape, re) = array("Data.Real")?;
         let (_, im) = array("Data.Imag")?;
         let (_, frequencies) = array("N")?;
-        let (r, n) = data_shape(&shape, m, receiver, "Data.Real").map_err(shape_error)?;
+        let n = *shape.last().unwrap_or(&0);
         if im.len() != re.len() || frequencies.len() != n {
             return Err(shape_error(format!("`Data.Imag` or `N` does not match `Data.Real` {shape:?}")));
         }
-        let responses =
-            (0..m).map(|i| (0..n).map(|k| Complex64::new(re[(i * r + receiver) * n + k], im[(i * r + receiver) * n + k])).collect()).collect();
+        let at = |k: usize, index: usize| Complex64::new(re[index * n + k], im[index * n + k]);
+        let responses = if directivity {
+            // [M, R, N]: measurement `receiver`, one direction per receiver.
+            let [measurements, r, _] = shape[..] else { return Err(shape_error(format!("`Data.Real` is {shape:?}, expected [M, R, N]"))) };
+            if r != m {
+                return Err(shape_error(format!("`Data.Real` is {shape:?}, for {m} receiver positions")));
+            }
+            if receiver >= measurements {
+                return Err(shape_error(format!("measurement {receiver} asked for, the file has {measurements}")));
+            }
+            (0..m).map(|i| (0..n).map(|k| at(k, receiver * r + i)).collect()).collect()
+        } else {
+            let (r, _) = data_shape(&shape, m, receiver, "Data.Real").map_err(shape_error)?;
+            (0..m).map(|i| (0..n).map(|k| at(k, i * r + receiver)).collect()).collect()
+        };
         (frequencies, responses)
     } else {
         return Err(shape_error("neither `Data.IR` (impulse responses) nor `Data.Real`/`Data.Imag` (transfer functions)".into()));

@@ -592,13 +592,15 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
     let streams = map.streams();
     let mut latest: Vec<Option<(u64, EchoBlock)>> = vec![None; streams.len()];
     let mut shapes: Vec<Option<(usize, usize)>> = vec![None; streams.len()];
+    // Whether each echo topic carries int16 codes (then its sensor's samples lie on code_scale's grid).
+    let mut integer: Vec<bool> = vec![true; streams.len()];
     let mut pending: VecDeque<PendingFrame> = VecDeque::new();
     let mut writer: Option<DatasetWriter> = None;
     let mut previous: Option<[f64; 3]> = None;
     let (mut start_ns, mut frames, mut without_odometry, mut unpaired) = (None::<u64>, 0u64, 0u64, 0u64);
     let use_truth = !map.ground_truth.is_empty();
 
-    let mut emit = |pending: &mut VecDeque<PendingFrame>, odometry: &VecDeque<Timed>, truth: &VecDeque<Timed>, done: bool| -> Result<()> {
+    let mut emit = |pending: &mut VecDeque<PendingFrame>, odometry: &VecDeque<Timed>, truth: &VecDeque<Timed>, integer: &[bool], done: bool| -> Result<()> {
         while let Some(front) = pending.front() {
             let whole = front.blocks.iter().all(Option::is_some);
             if front.dead || (done && !whole) {
@@ -623,8 +625,10 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                     .sensors
                     .iter()
                     .zip(&echoes)
-                    .map(|(s, block)| {
+                    .enumerate()
+                    .map(|(i, (s, block))| {
                         let (channels, samples) = (block.channels, block.samples);
+                        let codes = streams.iter().zip(integer).filter(|((sensor, _), _)| *sensor == i).all(|(_, &int)| int);
                         SensorInfo {
                             name: s.name.clone(),
                             kind: s.kind.clone(),
@@ -636,7 +640,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                             channel_centre_hz: vec![0.0; channels],
                             mount: String::new(),
                             unit: s.unit.clone(),
-                            adc_step: s.code_scale.unwrap_or(0.0),
+                            adc_step: if codes { s.code_scale.unwrap_or(0.0) } else { 0.0 },
                         }
                     })
                     .collect();
@@ -712,6 +716,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                         bail!("{}: {} × {} samples, earlier messages had {:?}", at(), shape.0, shape.1, shapes[k]);
                     }
                     shapes[k] = Some(shape);
+                    integer[k] &= schema.ends_with("Int16MultiArray") || schema.ends_with("AudioData");
                     let skew = (map.max_skew_s * 1e9) as u64;
                     if k == 0 {
                         // A frame: every other topic's latest message within the skew, or its next one.
@@ -730,13 +735,13 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                     }
                     latest[k] = Some((log_time, block));
                 }
-                emit(&mut pending, &odometry, &truth, false)?;
+                emit(&mut pending, &odometry, &truth, &integer, false)?;
             }
             _ => {}
         }
         Ok(())
     })?;
-    emit(&mut pending, &odometry, &truth, true)?;
+    emit(&mut pending, &odometry, &truth, &integer, true)?;
     let Some(writer) = writer else {
         bail!("{}: no frame could be made (no message of {} with odometry around it)", path.display(), streams[0].1);
     };

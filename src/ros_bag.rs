@@ -18,12 +18,14 @@
 mod cdr;
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::ops::ControlFlow;
 use std::fs::File;
 use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
-use echoslam_slam::dataset::Pose3;
+use echoslam_slam::dataset::{adc_code, code_value, Pose3};
+use echoslam_slam::eval;
 use echoslam_slam::{DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, SensorInfo, Storage};
 use serde::Deserialize;
 
@@ -137,16 +139,6 @@ fn frame_from_record(v: &[f64], echoes: Vec<EchoBlock>) -> Result<Frame> {
     })
 }
 
-/// The int16 codes of `data` on the grid of `step`, when every sample is exactly one.
-fn codes(data: &[f32], step: f64) -> Option<Vec<i16>> {
-    data.iter()
-        .map(|&v| {
-            let code = (f64::from(v) / step).round();
-            (code.abs() <= 32767.0 && (code * step) as f32 == v).then_some(code as i16)
-        })
-        .collect()
-}
-
 /// Writes `reader`'s dataset to the MCAP file `path` (through a temporary file, renamed when complete).
 pub fn export(reader: &DatasetReader, path: &Path) -> Result<ExportReport> {
     let header = reader.header();
@@ -188,22 +180,23 @@ pub fn export(reader: &DatasetReader, path: &Path) -> Result<ExportReport> {
             .collect::<Result<_>>()?;
         let mut topics = vec![ODOMETRY_TOPIC.to_string(), GROUND_TRUTH_TOPIC.to_string(), FRAME_TOPIC.to_string()];
         topics.extend(header.sensors.iter().map(|s| format!("/echoslam/{}", s.name)));
-        let mut pose = [0.0f64; 3];
+        let mut pose = Pose2::default();
         let mut frames = 0u64;
         for frame in reader.frames() {
             let frame = frame?;
             let o = &frame.odometry;
-            let (s, c) = pose[2].sin_cos();
-            pose = [pose[0] + c * o.dx_m - s * o.dy_m, pose[1] + s * o.dx_m + c * o.dy_m, pose[2] + o.dyaw_rad];
+            // Dead reckoning as the evaluation does it (`eval::dead_reckoning`).
+            pose = eval::compose(&pose, &Pose2 { x_m: o.dx_m, y_m: o.dy_m, yaw_rad: o.dyaw_rad });
             let t = nanoseconds(frame.time_s);
             let message = |channel_id: u16| mcap::records::MessageHeader { channel_id, sequence: frame.index as u32, log_time: t, publish_time: t };
             w.write_to_known_channel(&message(frame_channel), &cdr::f64_array(&frame_record(&frame)))?;
-            w.write_to_known_channel(&message(odometry), &cdr::odometry(frame.time_s, pose))?;
+            w.write_to_known_channel(&message(odometry), &cdr::odometry(frame.time_s, [pose.x_m, pose.y_m, pose.yaw_rad]))?;
             if let Some(gt) = frame.ground_truth {
                 w.write_to_known_channel(&message(ground_truth), &cdr::pose_stamped(frame.time_s, [gt.x_m, gt.y_m, gt.yaw_rad]))?;
             }
             for ((id, step), block) in sensors.iter().zip(&frame.echoes) {
-                let data = match step.and_then(|step| codes(&block.data, step)) {
+                let codes = step.and_then(|step| block.data.iter().map(|&v| adc_code(v, step)).collect::<Option<Vec<i16>>>());
+                let data = match codes {
                     Some(codes) => cdr::i16_array(block.channels, block.samples, &codes),
                     None if step.is_some() => bail!("frame {}: a sample is off its sensor's ADC grid", frame.index),
                     None => cdr::f32_array(block.channels, block.samples, &block.data),
@@ -354,8 +347,8 @@ enum BagRecord {
     Message { channel_id: u16, sequence: u32, log_time: u64, data: Vec<u8> },
 }
 
-/// Reads `path`'s records in file order (chunks decompressed), a buffer at a time.
-fn read_bag(path: &Path, mut each: impl FnMut(BagRecord) -> Result<()>) -> Result<()> {
+/// Reads `path`'s records in file order (chunks decompressed), a buffer at a time, until `each` breaks.
+fn read_bag(path: &Path, mut each: impl FnMut(BagRecord) -> Result<ControlFlow<()>>) -> Result<()> {
     let mut file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut reader = mcap::sans_io::LinearReader::new();
     while let Some(event) = reader.next_event() {
@@ -381,7 +374,9 @@ fn read_bag(path: &Path, mut each: impl FnMut(BagRecord) -> Result<()>) -> Resul
                     },
                     _ => continue,
                 };
-                each(record)?;
+                if each(record)?.is_break() {
+                    return Ok(());
+                }
             }
         }
     }
@@ -391,57 +386,37 @@ fn read_bag(path: &Path, mut each: impl FnMut(BagRecord) -> Result<()>) -> Resul
 /// Reads the MCAP bag `path` into the new dataset folder `out`: exactly when it is one of ours, else
 /// through `topics` (required then).
 pub fn import(path: &Path, topics: Option<&TopicMap>, out: &Path) -> Result<ImportReport> {
-    // The header of one of our bags comes first (a metadata record before any message).
+    // What comes before the first message: the header of one of our bags (a metadata record), and the
+    // topics, `topic (schema)`, for the message about a bag that is not ours.
     let mut ours: Option<DatasetHeader> = None;
-    let mut first_message = false;
-    let probe = read_bag(path, |record| {
+    let mut schemas = HashMap::new();
+    let mut listed = Vec::new();
+    read_bag(path, |record| {
         match record {
-            BagRecord::Metadata { name, metadata } if name == METADATA_NAME && !first_message => {
+            BagRecord::Metadata { name, metadata } if name == METADATA_NAME => {
                 let json = metadata.get("header_json").ok_or_else(|| anyhow!("metadata `echoslam` has no header_json"))?;
                 ours = Some(serde_json::from_str(json).context("metadata `echoslam`: header_json")?);
             }
-            BagRecord::Message { .. } => {
-                first_message = true;
-                bail!("stop")
-            }
-            _ => {}
-        }
-        Ok(())
-    });
-    if let Err(e) = probe {
-        if !first_message {
-            return Err(e);
-        }
-    }
-    match (ours, topics) {
-        (Some(header), None) => import_ours(path, header, out),
-        (_, Some(map)) => import_mapped(path, map, out),
-        (None, None) => bail!(
-            "{}: not a bag written by echoslam: give --topics FILE to say which topics are odometry and echoes ({})",
-            path.display(),
-            list_topics(path).unwrap_or_default()
-        ),
-    }
-}
-
-/// `topic (schema), …` of a bag, for messages.
-fn list_topics(path: &Path) -> Result<String> {
-    let mut schemas = HashMap::new();
-    let mut topics = Vec::new();
-    let _ = read_bag(path, |record| {
-        match record {
             BagRecord::Schema { id, name } => {
                 schemas.insert(id, name);
             }
             BagRecord::Channel { schema_id, topic, .. } => {
-                topics.push(format!("{topic} ({})", schemas.get(&schema_id).cloned().unwrap_or_default()));
+                listed.push(format!("{topic} ({})", schemas.get(&schema_id).cloned().unwrap_or_default()));
             }
-            BagRecord::Message { .. } => bail!("stop"),
+            BagRecord::Message { .. } => return Ok(ControlFlow::Break(())),
             _ => {}
         }
-        Ok(())
-    });
-    Ok(format!("its topics: {}", topics.join(", ")))
+        Ok(ControlFlow::Continue(()))
+    })?;
+    match (ours, topics) {
+        (Some(header), None) => import_ours(path, header, out),
+        (_, Some(map)) => import_mapped(path, map, out),
+        (None, None) => bail!(
+            "{}: not a bag written by echoslam: give --topics FILE to say which topics are odometry and echoes (its topics: {})",
+            path.display(),
+            listed.join(", ")
+        ),
+    }
 }
 
 /// Our own bag: frames from `/echoslam/frame` and the sensors' topics, matched by sequence number.
@@ -458,7 +433,7 @@ fn import_ours(path: &Path, header: DatasetHeader, out: &Path) -> Result<ImportR
                 topic_of.insert(id, topic);
             }
             BagRecord::Message { channel_id, sequence, data, .. } => {
-                let Some(topic) = topic_of.get(&channel_id) else { return Ok(()) };
+                let Some(topic) = topic_of.get(&channel_id) else { return Ok(ControlFlow::Continue(())) };
                 let index = u64::from(sequence);
                 if index < next {
                     bail!("{topic}: message for frame {index} after that frame was complete");
@@ -474,7 +449,7 @@ fn import_ours(path: &Path, header: DatasetHeader, out: &Path) -> Result<ImportR
                     let (_, values) = cdr::read_array(schema, &data).with_context(|| format!("{topic}, frame {index}"))?;
                     let data = match values {
                         cdr::ArrayValues::F32(v) => v,
-                        cdr::ArrayValues::I16(v) => v.iter().map(|&c| (f64::from(c) * info.adc_step) as f32).collect(),
+                        cdr::ArrayValues::I16(v) => v.iter().map(|&c| code_value(c, info.adc_step)).collect(),
                         cdr::ArrayValues::F64(_) => unreachable!("read as float32 or int16"),
                     };
                     entry.1[s] = Some(EchoBlock { channels: info.channels, samples: info.samples, data });
@@ -490,7 +465,7 @@ fn import_ours(path: &Path, header: DatasetHeader, out: &Path) -> Result<ImportR
             }
             _ => {}
         }
-        Ok(())
+        Ok(ControlFlow::Continue(()))
     })?;
     if let Some((&index, _)) = pending.first_key_value() {
         bail!("{}: frame {index} lacks a sensor's message or its {FRAME_TOPIC} record", path.display());
@@ -503,11 +478,11 @@ fn import_ours(path: &Path, header: DatasetHeader, out: &Path) -> Result<ImportR
 #[derive(Clone, Copy)]
 struct Timed {
     time_ns: u64,
-    pose: [f64; 3],
+    pose: Pose2,
 }
 
 /// The pose at `t` between the two of `track` around it (none when `t` is outside them).
-fn interpolate(track: &VecDeque<Timed>, t: u64) -> Option<[f64; 3]> {
+fn interpolate(track: &VecDeque<Timed>, t: u64) -> Option<Pose2> {
     let after = track.iter().position(|p| p.time_ns >= t)?;
     let b = track[after];
     if b.time_ns == t {
@@ -515,8 +490,9 @@ fn interpolate(track: &VecDeque<Timed>, t: u64) -> Option<[f64; 3]> {
     }
     let a = track.get(after.checked_sub(1)?)?;
     let f = (t - a.time_ns) as f64 / (b.time_ns - a.time_ns) as f64;
-    let turn = (b.pose[2] - a.pose[2] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    Some([a.pose[0] + f * (b.pose[0] - a.pose[0]), a.pose[1] + f * (b.pose[1] - a.pose[1]), a.pose[2] + f * turn])
+    let (p, q) = (a.pose, b.pose);
+    let turn = eval::wrap_angle_rad(q.yaw_rad - p.yaw_rad);
+    Some(Pose2 { x_m: p.x_m + f * (q.x_m - p.x_m), y_m: p.y_m + f * (q.y_m - p.y_m), yaw_rad: eval::wrap_angle_rad(p.yaw_rad + f * turn) })
 }
 
 /// One message of an echo topic as a block of channels × samples.
@@ -532,7 +508,7 @@ fn echo_block(schema: &str, data: &[u8], sensor: &SensorTopic) -> Result<EchoBlo
         }
         let per_channel = bytes.len() / (2 * channels);
         let code = |i: usize| i16::from_le_bytes([bytes[2 * i], bytes[2 * i + 1]]);
-        (0..channels).flat_map(|c| (0..per_channel).map(move |n| (f64::from(code(n * channels + c)) * scale) as f32)).collect()
+        (0..channels).flat_map(|c| (0..per_channel).map(move |n| code_value(code(n * channels + c), scale))).collect()
     } else {
         let (dims, values) = cdr::read_array(schema, data)?;
         if dims.len() == 2 {
@@ -543,7 +519,7 @@ fn echo_block(schema: &str, data: &[u8], sensor: &SensorTopic) -> Result<EchoBlo
             cdr::ArrayValues::F64(v) => v.iter().map(|&x| x as f32).collect(),
             cdr::ArrayValues::I16(v) => {
                 let scale = scale()?;
-                v.iter().map(|&c| (f64::from(c) * scale) as f32).collect()
+                v.iter().map(|&c| code_value(c, scale)).collect()
             }
         }
     };
@@ -596,7 +572,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
     let mut integer: Vec<bool> = vec![true; streams.len()];
     let mut pending: VecDeque<PendingFrame> = VecDeque::new();
     let mut writer: Option<DatasetWriter> = None;
-    let mut previous: Option<[f64; 3]> = None;
+    let mut previous: Option<Pose2> = None;
     let (mut start_ns, mut frames, mut without_odometry, mut unpaired) = (None::<u64>, 0u64, 0u64, 0u64);
     let use_truth = !map.ground_truth.is_empty();
 
@@ -650,17 +626,12 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                 writer = Some(DatasetWriter::create(out, &header).with_context(|| format!("creating {}", out.display()))?);
                 start_ns = Some(frame.time_ns);
             }
-            let odometry = match previous {
-                None => Odometry::default(),
-                Some(p) => {
-                    let (s, c) = p[2].sin_cos();
-                    let (dx, dy) = (pose[0] - p[0], pose[1] - p[1]);
-                    let turn = (pose[2] - p[2] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-                    Odometry { dx_m: c * dx + s * dy, dy_m: -s * dx + c * dy, dyaw_rad: turn }
-                }
-            };
+            let odometry = previous.map_or_else(Odometry::default, |p| {
+                let step = eval::relative_pose(&p, &pose);
+                Odometry { dx_m: step.x_m, dy_m: step.y_m, dyaw_rad: step.yaw_rad }
+            });
             previous = Some(pose);
-            let ground_truth = if use_truth { interpolate(truth, frame.time_ns).map(|[x, y, yaw]| Pose2 { x_m: x, y_m: y, yaw_rad: yaw }) } else { None };
+            let ground_truth = if use_truth { interpolate(truth, frame.time_ns) } else { None };
             let t0 = start_ns.unwrap_or(frame.time_ns);
             let out_frame = Frame {
                 index: frames,
@@ -686,7 +657,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                 channel_of.insert(id, (topic, schema_of.get(&schema_id).cloned().unwrap_or_default()));
             }
             BagRecord::Message { channel_id, log_time, data, .. } => {
-                let Some((topic, schema)) = channel_of.get(&channel_id) else { return Ok(()) };
+                let Some((topic, schema)) = channel_of.get(&channel_id) else { return Ok(ControlFlow::Continue(())) };
                 let at = || format!("{topic} at {:.9} s", log_time as f64 * 1e-9);
                 if *topic == map.odometry || (use_truth && *topic == map.ground_truth) {
                     let (_, pose) = match schema.as_str() {
@@ -698,6 +669,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                     if pose.iter().any(|v| !v.is_finite()) {
                         bail!("{}: a pose is not finite: {pose:?}", at());
                     }
+                    let pose = Pose2 { x_m: pose[0], y_m: pose[1], yaw_rad: pose[2] };
                     let track = if *topic == map.odometry { &mut odometry } else { &mut truth };
                     if track.back().is_some_and(|p| p.time_ns > log_time) {
                         bail!("{}: before the topic's previous message (messages out of time order)", at());
@@ -739,7 +711,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
             }
             _ => {}
         }
-        Ok(())
+        Ok(ControlFlow::Continue(()))
     })?;
     emit(&mut pending, &odometry, &truth, &integer, true)?;
     let Some(writer) = writer else {

@@ -566,8 +566,9 @@ fn ros2_bag_round_trip_is_exact_and_foreign_bags_need_a_topic_map() {
     assert_clean_failure(&echoslam(&["convert", "dataset.mcap", "z", "--topics", "bad.toml"], dir.path()), "sensors[0].fs_hz");
 }
 
-/// Damaged bags (bytes flipped, cut short) convert or fail with a message: never a panic, never a
-/// partial dataset left where the conversion failed.
+/// Damaged bags (mutated as the fuzz targets mutate their seeds: bits flipped, spans cut or repeated,
+/// tokens inserted) convert or fail with a message: never a panic, never a partial dataset left where
+/// the conversion failed.
 #[test]
 fn damaged_ros2_bags_fail_cleanly() {
     let dir = tempfile::tempdir().unwrap();
@@ -575,23 +576,7 @@ fn damaged_ros2_bags_fail_cleanly() {
     let o = echoslam(&["convert", "dataset", "run.mcap"], dir.path());
     assert!(o.status.success(), "export failed: {}", stderr(&o));
     let bag = std::fs::read(dir.path().join("run.mcap")).unwrap();
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
-    for k in 0..40 {
-        let mut damaged = bag.clone();
-        if k % 4 == 3 {
-            damaged.truncate((next() % bag.len() as u64) as usize);
-        } else {
-            for _ in 0..1 + k % 3 {
-                let at = (next() % bag.len() as u64) as usize;
-                damaged[at] ^= 1 << (next() % 8);
-            }
-        }
+    for (k, damaged) in echoslam_fuzzing::mutations(&bag, 40, 7).enumerate() {
         std::fs::write(dir.path().join("damaged.mcap"), &damaged).unwrap();
         let out = format!("out{k}");
         let o = echoslam(&["convert", "damaged.mcap", &out], dir.path());

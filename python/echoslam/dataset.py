@@ -73,7 +73,7 @@ def compressed(header):
 def zstd_frames(data, path):
     """Splits ``data`` into its whole zstd frames (RFC 8878 frame and block headers); returns the list of
     frames and the count of trailing bytes of an incomplete frame (an interrupted write)."""
-    frames, pos, n = [], 0, len(data)
+    frames, pos, n, view = [], 0, len(data), memoryview(data)
     while pos < n:
         start = pos
         if n - pos < 5:
@@ -95,7 +95,7 @@ def zstd_frames(data, path):
         pos += 4 if descriptor & 0x04 else 0
         if pos > n:
             return frames, n - start
-        frames.append(data[start:pos])
+        frames.append(view[start:pos])
     return frames, 0
 
 

@@ -16,6 +16,8 @@ use echoslam_sensors::pattern::{Pattern, PatternConfig};
 use echoslam_sensors::receiver::NoiseConfig;
 use echoslam_sensors::Pose;
 use echoslam_worlds::{Material, World};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rustfft::num_complex::Complex64;
 
 /// Whether python3 can import numpy and sofar (or why not, which fails where Python is required).
@@ -221,29 +223,29 @@ fn damaged_sofa_files_are_errors_never_panics() {
     let bytes = std::fs::read(&file).unwrap();
     assert!(Pattern::new(&sofa(&file, 0), 343.0, "rx").is_ok());
     let damaged = dir.path().join("damaged.sofa");
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut refused = 0;
     for k in 0..300 {
         let mut b = bytes.clone();
         if k % 5 == 4 {
-            b.truncate((next() % b.len() as u64) as usize);
+            b.truncate(rng.random_range(0..b.len()));
         } else {
             for _ in 0..1 + k % 4 {
-                let at = (next() % b.len() as u64) as usize;
-                b[at] ^= 1 << (next() % 8);
+                let at = rng.random_range(0..b.len());
+                b[at] ^= 1 << rng.random_range(0..8);
             }
         }
         std::fs::write(&damaged, &b).unwrap();
-        // Returning at all is the test (a panic fails it); an error names the file.
-        if let Err(e) = Pattern::new(&sofa(&damaged, 0), 343.0, "rx") {
-            assert!(e.to_string().contains("damaged.sofa"), "{e}");
-            refused += 1;
+        // A panic fails the test; an error names the file; what is accepted gives finite gains.
+        match Pattern::new(&sofa(&damaged, 0), 343.0, "rx") {
+            Err(e) => {
+                assert!(e.to_string().contains("damaged.sofa"), "{e}");
+                refused += 1;
+            }
+            Ok(p) => {
+                let g = p.gain(direction(45.0, 10.0), 60e3);
+                assert!(g.re.is_finite() && g.im.is_finite(), "mutation {k}: gain {g}");
+            }
         }
     }
     eprintln!("damaged SOFA files: {refused} of 300 refused, the others read");

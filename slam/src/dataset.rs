@@ -30,7 +30,7 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 pub use layout::{
-    RecordField, RecordLayout, FIXED_RECORD_BYTES, FLAG_GROUND_TRUTH, FLAG_MOUNT_POSES,
+    adc_code, code_value, RecordField, RecordLayout, FIXED_RECORD_BYTES, FLAG_GROUND_TRUTH, FLAG_MOUNT_POSES,
     FLAG_WHEEL_TICKS, KNOWN_FLAGS, MOUNT_POSE_BYTES, QUATERNION_NORM_TOLERANCE, RECORD_ALIGN_BYTES,
 };
 pub use stream::{FrameDecoder, FrameEncoder, STREAM_MAGIC};

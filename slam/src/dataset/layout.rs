@@ -160,7 +160,7 @@ pub(crate) fn stores_codes(header: &DatasetHeader, i: usize) -> bool {
 
 /// The int16 code of `value` on the grid of `step`, when `value` is exactly a code × step (−0 counts as
 /// 0), read back as `(code as f64 * step) as f32`.
-fn adc_code(value: f32, step: f64) -> Option<i16> {
+pub fn adc_code(value: f32, step: f64) -> Option<i16> {
     let code = (value as f64 / step).round();
     if !(f64::from(i16::MIN)..=f64::from(i16::MAX)).contains(&code) {
         return None;
@@ -170,7 +170,7 @@ fn adc_code(value: f32, step: f64) -> Option<i16> {
 }
 
 /// The sample an int16 code stands for.
-fn code_value(code: i16, step: f64) -> f32 {
+pub fn code_value(code: i16, step: f64) -> f32 {
     (f64::from(code) * step) as f32
 }
 

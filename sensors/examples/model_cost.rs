@@ -15,6 +15,9 @@
 
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::{Echo, EchoEngine};
+use echoslam_sensors::paths::Paths;
+use echoslam_sensors::Pose;
+use echoslam_worlds::World;
 use echoslam_sensors::pattern::PatternConfig;
 use echoslam_sensors::receiver::NoiseConfig;
 use std::hint::black_box;
@@ -54,18 +57,30 @@ fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
         vec![(format!("preset ({} bands, {} taps, floor {} dB)", s.bands, s.kernel_taps, s.spectrum_floor_db), |_| {})];
     match kind {
         SensorKind::Sonar => {
-            out.push(("floor −60 dB".into(), |c| c.synthesis.spectrum_floor_db = -60.0));
-            out.push(("32 bands".into(), |c| c.synthesis.bands = 32));
+            out.push(("one arrival per path".into(), |c| c.synthesis.split_arrivals = false));
+            out.push(("no noise floor".into(), |c| c.synthesis.noise_floor_db = f64::NEG_INFINITY));
+            out.push(("24 bands, floor −50 dB".into(), |c| {
+                c.synthesis.bands = 24;
+                c.synthesis.spectrum_floor_db = -50.0;
+            }));
+            out.push(("32 bands, floor −50 dB".into(), |c| {
+                c.synthesis.bands = 32;
+                c.synthesis.spectrum_floor_db = -50.0;
+            }));
             out.push(("32 bands, floor −60 dB".into(), |c| {
                 c.synthesis.bands = 32;
                 c.synthesis.spectrum_floor_db = -60.0;
             }));
-            out.push(("8 bands".into(), |c| c.synthesis.bands = 8));
+            out.push(("48 bands, floor −60 dB".into(), |c| {
+                c.synthesis.bands = 48;
+                c.synthesis.spectrum_floor_db = -60.0;
+            }));
             out.push(("kernel 8 taps".into(), |c| c.synthesis.kernel_taps = 8));
             out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
             out.push(("order 2".into(), |c| c.paths.max_order = 2));
         }
         SensorKind::Radar => {
+            out.push(("one arrival per path".into(), |c| c.synthesis.split_arrivals = false));
             out.push(("6 bands".into(), |c| c.synthesis.bands = 6));
             out.push(("4 bands".into(), |c| c.synthesis.bands = 4));
             out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
@@ -92,6 +107,28 @@ struct Variant {
     clean: Vec<Echo>,
     paths_per_pulse: f64,
     ms_per_pulse: Vec<f64>,
+}
+
+/// A variant's echoes without noise and ADC but with the arrivals its noise floor leaves out: the render
+/// with noise less the same noise alone (same seed and pulse, no paths, no coupling).
+fn clean_renders(config: &SensorConfig, world: &World, poses: &[(Pose, Vec<Pose>)]) -> Vec<Echo> {
+    let mut noisy = EchoEngine::new(&SensorConfig { adc: quiet(config).adc, ..config.clone() }).expect("variant engine");
+    let mut noise_only = SensorConfig { adc: quiet(config).adc, ..config.clone() };
+    noise_only.coupling.enabled = false;
+    let mut noise_only = EchoEngine::new(&noise_only).expect("variant engine");
+    let none = Paths { paths: Vec::new() };
+    poses
+        .iter()
+        .enumerate()
+        .map(|(k, (e, rx))| {
+            let mut echo = noisy.render(world, e, rx, k as u64).expect("render");
+            let noise = noise_only.render_paths(&none, world, k as u64).expect("render");
+            for (c, n) in echo.channels.iter_mut().zip(&noise.channels) {
+                c.iter_mut().zip(n).for_each(|(v, n)| *v = (*v as f64 - *n as f64) as f32);
+            }
+            echo
+        })
+        .collect()
 }
 
 fn quiet(config: &SensorConfig) -> SensorConfig {
@@ -154,8 +191,7 @@ fn measure() {
         .map(|(label, change)| {
             let mut config = base.clone();
             change(&mut config);
-            let mut clean_engine = EchoEngine::new(&quiet(&config)).expect("variant engine");
-            let clean = render_all(&mut clean_engine);
+            let clean = clean_renders(&config, &world, &poses);
             let engine = EchoEngine::new(&config).expect("variant engine");
             let paths: usize = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace").paths.len()).sum();
             Variant { label, engine, clean, paths_per_pulse: paths as f64 / poses.len() as f64, ms_per_pulse: Vec::new() }

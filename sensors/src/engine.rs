@@ -12,7 +12,8 @@ use rustfft::num_complex::Complex64;
 
 use crate::config::{ConfigError, SensorConfig};
 use crate::medium::WaveKind;
-use crate::paths::{BandTransfer, PathTracer, Paths, TraceError};
+use crate::arrivals::Arrivals;
+use crate::paths::{ApertureScratch, BandTransfer, PathTracer, Paths, TraceError};
 use crate::pattern::{BandPattern, Pattern, PatternError};
 use crate::pose::Pose;
 use crate::receiver::{add_noise, Butterworth};
@@ -70,6 +71,9 @@ pub struct EchoEngine {
     receivers: Vec<Vec<BandPattern>>,
     /// Per pulse and band: the factor applied on top of the patterns and transfer (radar: Friis λ/(4π)).
     band_factors: Vec<Vec<f64>>,
+    /// Per pulse: the largest |gain|² an arrival may have and still be left out (`synthesis.noise_floor_db`
+    /// below the receiver noise power; 0 without noise).
+    arrival_floor: Vec<f64>,
     /// One per pulse.
     synthesizers: Vec<Synthesizer>,
     /// Every pulse's band centres in one list (Hz), so that each path's transfer is evaluated once, and
@@ -154,6 +158,9 @@ impl EchoEngine {
                     .collect()
             })
             .collect();
+        let noise_power = (config.noise.rms() / (config.pulses_integrated as f64).sqrt()).powi(2);
+        let floor = 10f64.powf(config.synthesis.noise_floor_db / 10.0);
+        let arrival_floor = synthesizers.iter().map(|s| floor * noise_power / s.pulse_power()).collect();
         let band_offsets = synthesizers
             .iter()
             .scan(0, |start, s| {
@@ -171,6 +178,7 @@ impl EchoEngine {
             emitter: emitter_bands,
             receivers: receiver_bands,
             band_factors,
+            arrival_floor,
             synthesizers,
             all_band_centres_hz,
             band_offsets,
@@ -248,9 +256,8 @@ impl EchoEngine {
     /// interactions, the transfer is [`crate::paths::PathResponse`] (spreading, surfaces, air, diffuse weight).
     pub fn render_paths(&mut self, paths: &Paths, world: &World, pulse_index: u64) -> Result<Echo, SensorError> {
         let table = self.band_transfer(world);
-        // Identical to PathResponse::new(path, world, medium, wave).fill(f_hz, out), with the
-        // frequency-only factors tabulated once per world.
-        self.render_paths_with_transfer(paths, pulse_index, |path, _f_hz, out| table.fill(path, out))
+        self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
+        self.synthesise_gathered(pulse_index)
     }
 
     /// Builds what rendering in `world` needs once (the tracer's preparation of the world, the
@@ -283,7 +290,10 @@ impl EchoEngine {
         pulse_index: u64,
         mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<Echo, SensorError> {
-        self.gather(paths, |_, path, f_hz, out| transfer(path, f_hz, out))?;
+        self.gather(paths, |_, path, f_hz, out| {
+            out.reset(f_hz.len());
+            transfer(path, f_hz, out.single())
+        })?;
         self.synthesise_gathered(pulse_index)
     }
 
@@ -292,17 +302,23 @@ impl EchoEngine {
     /// patterns, pinnae or noise.
     pub fn path_transfers(&mut self, paths: &Paths, world: &World) -> PathTransfers {
         let table = self.band_transfer(world);
-        let width = self.all_band_centres_hz.len();
-        let mut rows = vec![Complex64::new(0.0, 0.0); width * paths.paths.len()];
-        let mut filled = vec![false; paths.paths.len()];
-        for ((path, row), filled) in paths.paths.iter().zip(rows.chunks_exact_mut(width.max(1))).zip(&mut filled) {
-            // The paths this engine's rendering evaluates; another engine's windows may take more.
-            if self.reaches_a_window(path) {
-                table.fill(path, row);
-                *filled = true;
-            }
-        }
-        PathTransfers { tables: table, rows, filled }
+        let split = self.config.synthesis.split_arrivals;
+        let mut fill = table_transfer(&table, split);
+        let arrivals: Vec<Option<Arrivals>> = paths
+            .paths
+            .iter()
+            .enumerate()
+            .map(|(index, path)| {
+                // The paths this engine's rendering evaluates; another engine's windows may take more.
+                self.reaches_a_window(path).then(|| {
+                    let mut a = Arrivals::default();
+                    fill(index, path, &self.all_band_centres_hz, &mut a);
+                    a
+                })
+            })
+            .collect();
+        drop(fill);
+        PathTransfers { tables: table, split, arrivals }
     }
 
     /// [`EchoEngine::render_paths`] with the paths' transfers given, bit for bit the same echo when they
@@ -315,17 +331,17 @@ impl EchoEngine {
         transfers: &PathTransfers,
         pulse_index: u64,
     ) -> Result<Echo, SensorError> {
-        let width = self.all_band_centres_hz.len();
-        let usable = transfers.filled.len() == paths.paths.len()
-            && transfers.rows.len() == width * paths.paths.len()
+        let usable = transfers.arrivals.len() == paths.paths.len()
+            && transfers.split == self.config.synthesis.split_arrivals
             && transfers.tables.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz);
         if !usable {
             return self.render_paths(paths, world, pulse_index);
         }
         let table = self.band_transfer(world);
-        self.gather(paths, |index, path, _, out| match transfers.filled[index] {
-            true => out.copy_from_slice(&transfers.rows[index * width..(index + 1) * width]),
-            false => table.fill(path, out),
+        let mut fill = table_transfer(&table, self.config.synthesis.split_arrivals);
+        self.gather(paths, |index, path, f_hz, out| match &transfers.arrivals[index] {
+            Some(a) => out.clone_from(a),
+            None => fill(index, path, f_hz, out),
         })?;
         self.synthesise_gathered(pulse_index)
     }
@@ -333,7 +349,10 @@ impl EchoEngine {
     /// Whether `other` computes the same path transfers as this engine (same wave, medium and band
     /// centres), so that one's [`EchoEngine::path_transfers`] serve the other's renders.
     pub fn transfers_like(&self, other: &EchoEngine) -> bool {
-        self.wave == other.wave && self.config.medium == other.config.medium && self.all_band_centres_hz == other.all_band_centres_hz
+        self.wave == other.wave
+            && self.config.medium == other.config.medium
+            && self.all_band_centres_hz == other.all_band_centres_hz
+            && self.config.synthesis.split_arrivals == other.config.synthesis.split_arrivals
     }
 
     /// Whether a path's delay falls in some pulse's synthesis range (otherwise it reaches no output).
@@ -377,7 +396,7 @@ impl EchoEngine {
     fn gather(
         &mut self,
         paths: &Paths,
-        mut transfer: impl FnMut(usize, &crate::paths::Path, &[f64], &mut [Complex64]),
+        mut transfer: impl FnMut(usize, &crate::paths::Path, &[f64], &mut Arrivals),
     ) -> Result<(), SensorError> {
         for d in &mut self.delays {
             d.clear();
@@ -387,10 +406,9 @@ impl EchoEngine {
         }
         let n_receivers = self.config.receivers.len();
         let (all_centres, offsets) = (&self.all_band_centres_hz, &self.band_offsets);
-        let mut band_transfer = vec![Complex64::new(0.0, 0.0); all_centres.len()];
-        let max_bands = self.synthesizers.iter().map(|s| s.bands()).max().unwrap_or(0);
-        let mut tx = vec![Complex64::new(0.0, 0.0); max_bands];
-        let mut rx = vec![Complex64::new(0.0, 0.0); max_bands];
+        let mut band_transfer = Arrivals::new(all_centres.len());
+        let (mut tx, mut rx, mut patterns) = (Arrivals::default(), Arrivals::default(), Arrivals::default());
+        let split = self.config.synthesis.split_arrivals;
         // A pattern that is the same at every frequency is the same for every pulse (one emitter and one
         // set of receivers serve them all): evaluated once per path, not once per pulse.
         let emitter_constant = self.emitter.iter().all(BandPattern::is_constant);
@@ -417,19 +435,35 @@ impl EchoEngine {
                     continue;
                 }
                 let bands = synth.bands();
-                let h = &band_transfer[offsets[pulse]..offsets[pulse] + bands];
-                match tx_gain {
-                    Some(g) => tx[..bands].fill(g),
-                    None => self.emitter[pulse].gains(path.departure_local, &mut tx[..bands]),
-                }
-                match rx_gain {
-                    Some(g) => rx[..bands].fill(g),
-                    None => self.receivers[pulse][path.receiver].gains(path.arrival_local, &mut rx[..bands]),
-                }
+                pattern_arrivals(&self.emitter[pulse], tx_gain, path.departure_local, bands, split, &mut tx);
+                pattern_arrivals(&self.receivers[pulse][path.receiver], rx_gain, path.arrival_local, bands, split, &mut rx);
                 let channel = pulse * n_receivers + path.receiver;
                 let factors = &self.band_factors[pulse];
-                self.gains[channel].extend((0..bands).map(|b| tx[b] * rx[b] * h[b] * factors[b]));
-                self.delays[channel].push(path.delay_s);
+                // Emitter × receiver × band factor per pair of pattern arrivals, then × each transfer arrival.
+                patterns.reset(bands);
+                for e in 0..tx.len() {
+                    for r in 0..rx.len() {
+                        let (t, g) = (tx.gains(e), rx.gains(r));
+                        let row = patterns.push(tx.offset_s(e) + rx.offset_s(r));
+                        row.iter_mut().enumerate().for_each(|(b, o)| *o = t[b] * g[b] * factors[b]);
+                    }
+                }
+                let floor = self.arrival_floor[pulse];
+                for k in 0..band_transfer.len() {
+                    let h = &band_transfer.gains(k)[offsets[pulse]..offsets[pulse] + bands];
+                    for q in 0..patterns.len() {
+                        let p = patterns.gains(q);
+                        let gains = &mut self.gains[channel];
+                        let start = gains.len();
+                        gains.extend(p.iter().zip(h).map(|(p, h)| p * h));
+                        // An arrival this far below the noise is left out (see `synthesis.noise_floor_db`).
+                        if gains[start..].iter().all(|g| g.norm_sqr() < floor) {
+                            gains.truncate(start);
+                            continue;
+                        }
+                        self.delays[channel].push(path.delay_s + band_transfer.offset_s(k) + patterns.offset_s(q));
+                    }
+                }
             }
         }
         if self.config.coupling.enabled {
@@ -449,10 +483,40 @@ impl EchoEngine {
 pub struct PathTransfers {
     /// The tables they were computed with (world materials, medium, wave and band centres).
     tables: std::sync::Arc<BandTransfer>,
-    /// Per path, one value per band centre.
-    rows: Vec<Complex64>,
-    /// Per path, whether its row was computed (paths outside the maker's windows are not).
-    filled: Vec<bool>,
+    /// Whether the transfers were split into arrivals (`synthesis.split_arrivals`).
+    split: bool,
+    /// Per path, its arrivals at every band centre; None where the maker did not compute them (paths
+    /// outside its windows).
+    arrivals: Vec<Option<Arrivals>>,
+}
+
+/// The transfer of a path from `table`: split into arrivals, or one arrival.
+fn table_transfer(table: &BandTransfer, split: bool) -> impl FnMut(usize, &crate::paths::Path, &[f64], &mut Arrivals) + '_ {
+    let mut scratch = ApertureScratch::default();
+    move |_, path, f_hz, out| {
+        if split {
+            table.fill_arrivals(path, out, &mut scratch);
+        } else {
+            out.reset(f_hz.len());
+            table.fill(path, out.single());
+        }
+    }
+}
+
+/// A pattern's gains towards `direction` over `bands` band centres as arrivals: `constant` when the
+/// pattern is the same at every frequency, its rim arrivals when `split` (see [`BandPattern::arrivals`]).
+fn pattern_arrivals(pattern: &BandPattern, constant: Option<Complex64>, direction: [f64; 3], bands: usize, split: bool, out: &mut Arrivals) {
+    match constant {
+        Some(g) => {
+            out.reset(bands);
+            out.single().fill(g);
+        }
+        None if split => pattern.arrivals(direction, out),
+        None => {
+            out.reset(bands);
+            pattern.gains(direction, out.single());
+        }
+    }
 }
 
 /// The synthesis inputs of one pulse, stage (a) of a render: per channel the delay (s) of every path that
@@ -481,7 +545,8 @@ impl EchoEngine {
     /// Stage (a) for given paths, with the transfer of [`EchoEngine::render_paths`].
     pub fn synthesis_inputs(&mut self, paths: &Paths, world: &World) -> Result<SynthesisInputs, SensorError> {
         let table = self.band_transfer(world);
-        self.synthesis_inputs_with_transfer(paths, |path, _f_hz, out| table.fill(path, out))
+        self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
+        Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
     }
 
     /// Stage (a) with a caller-supplied transfer (see [`EchoEngine::render_paths_with_transfer`]).
@@ -490,7 +555,10 @@ impl EchoEngine {
         paths: &Paths,
         mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<SynthesisInputs, SensorError> {
-        self.gather(paths, |_, path, f_hz, out| transfer(path, f_hz, out))?;
+        self.gather(paths, |_, path, f_hz, out| {
+            out.reset(f_hz.len());
+            transfer(path, f_hz, out.single())
+        })?;
         Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
     }
 
@@ -904,10 +972,8 @@ mod tests {
         assert_eq!(bits(&x2.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&x2.render_paths(&paths, &world, 3).unwrap()));
         // Rows the maker did not fill (outside its windows) are computed by the renderer, never read.
         let mut partial = transfers.clone();
-        for (i, filled) in partial.filled.iter_mut().enumerate().filter(|(i, _)| i % 3 == 0) {
-            *filled = false;
-            let width = x2.all_band_centres_hz.len();
-            partial.rows[i * width..(i + 1) * width].fill(Complex64::new(f64::NAN, f64::NAN));
+        for arrivals in partial.arrivals.iter_mut().step_by(3) {
+            *arrivals = None;
         }
         assert_eq!(bits(&other.render_paths_with_transfers(&paths, &world, &partial, 3).unwrap()), bits(&alone));
         let p4_alone = p4.render_paths(&paths, &world, 3).unwrap();

@@ -6,6 +6,7 @@
 //! Main types: [`Pose`], [`paths::Paths`], [`paths::PathTracer`], [`config::SensorConfig`],
 //! [`engine::EchoEngine`]. Depends on worlds and parry3d only; never on physics, simulation or SLAM.
 
+pub mod arrivals;
 pub mod config;
 pub mod engine;
 pub mod gaussian;

@@ -30,7 +30,7 @@ mod tests;
 pub use crate::medium::{ParameterError, WaveKind};
 pub use bvh::RayCastCounts;
 pub use prepared::{PrepareError, PreparedWorld};
-pub use transfer::{fresnel_e, path_transfer, BandTransfer, FresnelAperture, PathResponse};
+pub use transfer::{fresnel_e, fresnel_edge_amplitude, path_transfer, ApertureScratch, BandTransfer, FresnelAperture, PathResponse};
 
 use crate::pose::Pose;
 use crate::surface::{radio_crossing, Polarization};

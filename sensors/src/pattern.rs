@@ -10,8 +10,11 @@ use std::path::{Path as FsPath, PathBuf};
 pub use rustfft::num_complex::Complex64;
 
 use crate::config::ConfigError;
+use crate::arrivals::Arrivals;
 use crate::pinna::{Pinna, PinnaConfig};
+use piston_rim::RimTable;
 
+pub mod piston_rim;
 pub mod sofa;
 
 /// The largest gain or loss a pattern may state, dB (power): the largest dish antennas reach about
@@ -311,8 +314,8 @@ pub struct BandPattern {
 enum BandKind {
     /// Frequency-independent patterns: one evaluation per direction.
     Constant,
-    /// √D per band and ka per band, jinc tabulated.
-    Piston { sqrt_directivity: Vec<f64>, ka: Vec<f64>, jinc: JincTable },
+    /// √D per band and ka per band, jinc and the rim amplitude tabulated, a/c (s) and the band spacing (Hz).
+    Piston { sqrt_directivity: Vec<f64>, ka: Vec<f64>, jinc: JincTable, rim: RimTable, radius_delay_s: f64, spacing_hz: f64 },
     /// (κ, peak) per band.
     Pinna(Vec<(f64, f64)>),
     /// Evaluate [`Pattern::gain`] per band.
@@ -328,10 +331,17 @@ impl Pattern {
                 let ka: Vec<f64> =
                     f_hz.iter().map(|f| 2.0 * std::f64::consts::PI * f.abs() * radius_m / wave_speed_m_s).collect();
                 let max_ka = ka.iter().cloned().fold(0.0, f64::max);
+                let spacing_hz = match f_hz {
+                    [first, .., last] => (last - first).abs() / (f_hz.len() - 1) as f64,
+                    _ => 0.0,
+                };
                 BandKind::Piston {
                     sqrt_directivity: ka.iter().map(|k| piston_directivity(*k).sqrt()).collect(),
                     ka,
                     jinc: JincTable::new(max_ka),
+                    rim: RimTable::new(max_ka),
+                    radius_delay_s: radius_m / wave_speed_m_s,
+                    spacing_hz,
                 }
             }
             PatternKind::Pinna(p) => BandKind::Pinna(f_hz.iter().map(|f| p.lobe_parameters(*f)).collect()),
@@ -363,6 +373,46 @@ impl BandPattern {
         &self.f_hz
     }
 
+    /// The gain towards `direction_local` as arrivals relative to the path's delay (see
+    /// [`crate::arrivals`]): a piston whose off-axis response spans more than [`RIM_SPLIT_SPREAD`] of the
+    /// inverse band spacing gives its two rim arrivals at ∓a·sinθ/c, at the frequencies where
+    /// x = ka·sinθ ≥ [`RimTable::X_MIN`] (below, where the rim terms grow and cancel, its gain stays in an
+    /// arrival at offset 0); every other pattern one arrival at offset 0 with [`BandPattern::gains`]. At
+    /// each frequency the arrivals sum to the gain.
+    pub fn arrivals(&self, direction_local: [f64; 3], out: &mut Arrivals) {
+        out.reset(self.f_hz.len());
+        if let BandKind::Piston { sqrt_directivity, ka, jinc, rim, radius_delay_s, spacing_hz } = &self.kind {
+            let d = normalised(direction_local);
+            let sin_theta = (d[1] * d[1] + d[2] * d[2]).sqrt().min(1.0);
+            let spread_s = radius_delay_s * sin_theta;
+            let x_highest = ka.iter().cloned().fold(0.0, f64::max) * sin_theta;
+            if d[0] >= 0.0 && spread_s * spacing_hz > RIM_SPLIT_SPREAD && x_highest >= RimTable::X_MIN {
+                let resolved = |k: f64| k * sin_theta >= RimTable::X_MIN;
+                if ka.iter().any(|&k| !resolved(k)) {
+                    let centre = out.push(0.0);
+                    for ((o, &k), s) in centre.iter_mut().zip(ka).zip(sqrt_directivity) {
+                        if !resolved(k) {
+                            *o = Complex64::new(s * jinc.at(k * sin_theta), 0.0);
+                        }
+                    }
+                }
+                // e^{+jx} is an arrival T early, e^{−jx} one T late.
+                for (offset_s, conjugate) in [(-spread_s, false), (spread_s, true)] {
+                    let rim_arrival = out.push(offset_s);
+                    for ((o, &k), s) in rim_arrival.iter_mut().zip(ka).zip(sqrt_directivity) {
+                        if resolved(k) {
+                            let a = rim.at(k * sin_theta) * *s;
+                            *o = if conjugate { a.conj() } else { a };
+                        }
+                    }
+                }
+                return;
+            }
+        }
+        let row = out.push(0.0);
+        self.gains(direction_local, row);
+    }
+
     /// Writes the gain at every prepared frequency towards `direction_local` into `out` (same length).
     pub fn gains(&self, direction_local: [f64; 3], out: &mut [Complex64]) {
         let d = normalised(direction_local);
@@ -371,7 +421,7 @@ impl BandPattern {
                 let g = self.constant_value(d);
                 out.iter_mut().for_each(|o| *o = g);
             }
-            BandKind::Piston { sqrt_directivity, ka, jinc } => {
+            BandKind::Piston { sqrt_directivity, ka, jinc, .. } => {
                 if d[0] < 0.0 {
                     out.iter_mut().for_each(|o| *o = Complex64::new(0.0, 0.0));
                     return;
@@ -394,6 +444,11 @@ impl BandPattern {
         }
     }
 }
+
+/// Time spread (× band spacing) of a piston's off-axis response beyond which [`BandPattern::arrivals`]
+/// splits it into rim arrivals: below it the direct gain interpolates between band centres with less
+/// error than the rim terms (their crossover under linear interpolation).
+pub const RIM_SPLIT_SPREAD: f64 = 0.08;
 
 /// 2·J1(x)/x tabulated on [0, x_max] for linear interpolation (step 0.005: error below 4e−6).
 #[derive(Clone, Debug)]
@@ -1021,6 +1076,43 @@ mod tests {
                 for (f, g) in freqs.iter().zip(&out) {
                     let direct = p.gain(d, *f);
                     assert!((g - direct).norm() < 1e-5 * direct.norm().max(1.0), "{} at ({az}, {el}), {f} Hz: {g} vs {direct}", cfg.kind_name());
+                }
+            }
+        }
+    }
+
+    /// Arrivals sum to the gain at every band centre; an off-axis piston splits into its rim arrivals
+    /// at ∓a·sinθ/c, with a centre arrival only where ka·sinθ < 1.
+    #[test]
+    fn pattern_arrivals_sum_to_the_gains() {
+        let c = 343.2;
+        for (freqs, expected) in [
+            ((0..16).map(|i| 15e3 + 6e3 * i as f64).collect::<Vec<f64>>(), 2),
+            ((0..16).map(|i| 1e3 + 7e3 * i as f64).collect::<Vec<f64>>(), 3),
+        ] {
+            for cfg in [PatternConfig::Piston { radius_m: 0.019 }, PatternConfig::Pinna(crate::pinna::PinnaConfig::default()), PatternConfig::Isotropic] {
+                let p = Pattern::new(&cfg, c, "p").unwrap();
+                let band = p.at_frequencies(&freqs);
+                let mut arrivals = Arrivals::default();
+                let mut out = vec![Complex64::new(0.0, 0.0); freqs.len()];
+                for (az, el) in [(0.0, 0.0), (3.0, 1.0), (-20.0, 10.0), (45.0, -30.0), (89.0, 0.0), (170.0, 5.0)] {
+                    let d = dir_az_el(az, el);
+                    band.gains(d, &mut out);
+                    band.arrivals(d, &mut arrivals);
+                    let sin_theta = (1.0 - d[0] * d[0]).sqrt();
+                    let split = matches!(cfg, PatternConfig::Piston { .. }) && d[0] > 0.0 && 0.019 * sin_theta / c * 6e3 > RIM_SPLIT_SPREAD;
+                    assert_eq!(arrivals.len(), if split { expected } else { 1 }, "{} at ({az}, {el})", cfg.kind_name());
+                    if split {
+                        let t = 0.019 * sin_theta / c;
+                        let last = arrivals.len() - 1;
+                        assert!((arrivals.offset_s(last - 1) + t).abs() < 1e-15 && (arrivals.offset_s(last) - t).abs() < 1e-15);
+                    }
+                    for (i, (f, g)) in freqs.iter().zip(&out).enumerate() {
+                        // Both tables interpolate to about 1e-5 of the on-axis gain.
+                        let sum = arrivals.response_at(i, *f);
+                        let on_axis = p.gain([1.0, 0.0, 0.0], *f).norm();
+                        assert!((sum - g).norm() < 2e-5 * on_axis, "{} at ({az}, {el}), {f} Hz: {sum} vs {g}", cfg.kind_name());
+                    }
                 }
             }
         }

@@ -5,12 +5,14 @@
 //! response a_p(f) (emitter gain at departure × receiver gain at arrival × path transfer, BatSLAM eq. 1–6)
 //! and delayed by its delay τ_p. In the frequency domain, Y(f) = X(f) Σ_p a_p(f) e^{−j2πfτ_p}.
 //!
-//! a_p(f) is smooth in frequency (the delay is taken out), so it is evaluated at B band centres f_b only
-//! and interpolated linearly between them with hat weights w_b(f) (Σ_b w_b = 1):
+//! a_p(f) is smooth in frequency (the delay is taken out; factors that are not, a piston's rims and a
+//! finite face's edges, are arrivals of their own: [`crate::arrivals`]), so it is evaluated at B band
+//! centres f_b only and interpolated between them with Keys' cubic convolution weights w_b(f)
+//! (Σ_b w_b = 1, third-order accurate, the outer bands by Keys' boundary condition; [`band_weights`]):
 //! Y(f) = Σ_b X(f) w_b(f) T_b(f), T_b(f) = Σ_p a_{p,b} e^{−j2πfτ_p}.
-//! Each T_b is needed only within ±Δ (the band spacing) of f_b, so it is computed at complex baseband:
+//! Each T_b is needed only within ±2Δ (Δ the band spacing) of f_b, so it is computed at complex baseband:
 //! T_b(f_b + ν) = Σ_p (a_{p,b} e^{−j2π f_b τ_p}) e^{−j2πντ_p}, the spectrum of an impulse train at a low
-//! rate r ≥ 4Δ whose impulses sit at the exact (fractional) delays, laid down with a Kaiser-windowed sinc
+//! rate r ≥ 8Δ whose impulses sit at the exact (fractional) delays, laid down with a Kaiser-windowed sinc
 //! kernel (flat to ±r/4, images suppressed beyond 3r/4). Per pulse this costs P·B·L multiply-adds (L kernel
 //! taps), B short complex FFTs, one pass over the signal band and one inverse real FFT; all plans and
 //! buffers are made once in [`Synthesizer::new`].
@@ -38,11 +40,18 @@ pub struct SynthesisConfig {
     pub kernel_taps: usize,
     /// Spectrum level below the transmit spectrum's peak (power, dB, negative) that bounds the signal band.
     pub spectrum_floor_db: f64,
+    /// Render a piston's two rim terms and a finite face's edge terms as arrivals of their own, with
+    /// smooth gains (an exact rewriting that converges at few bands; [`crate::arrivals`]); false: one
+    /// arrival per path, every factor interpolated between band centres.
+    pub split_arrivals: bool,
+    /// Arrivals whose mean power over the received pulse lies more than this far below the receiver
+    /// noise power are left out (dB, negative; `-inf` keeps every arrival; no effect without noise).
+    pub noise_floor_db: f64,
 }
 
 impl Default for SynthesisConfig {
     fn default() -> Self {
-        SynthesisConfig { bands: 12, kernel_taps: 12, spectrum_floor_db: -60.0 }
+        SynthesisConfig { bands: 12, kernel_taps: 12, spectrum_floor_db: -60.0, split_arrivals: true, noise_floor_db: -60.0 }
     }
 }
 
@@ -59,6 +68,12 @@ impl SynthesisConfig {
             return Err(ConfigError::new(
                 format!("{field}.spectrum_floor_db"),
                 format!("must be below −10 dB, got {}", self.spectrum_floor_db),
+            ));
+        }
+        if !(self.noise_floor_db <= -10.0) {
+            return Err(ConfigError::new(
+                format!("{field}.noise_floor_db"),
+                format!("must be −10 dB or lower (or -inf), got {}", self.noise_floor_db),
             ));
         }
         Ok(())
@@ -160,6 +175,9 @@ pub struct Synthesizer {
     band_spacing_bins: usize,
     /// Per band: first bin of its support and X·H_rx·w_b over the support.
     band_spectra: Vec<(usize, Vec<Complex64>)>,
+    /// Mean power over the received pulse (filtered, length of the transmitted one) of an arrival of
+    /// unit gain.
+    pulse_power: f64,
     baseband_len: usize,
     /// Baseband samples per second of grid time (r = M·df).
     baseband_rate_hz: f64,
@@ -207,9 +225,9 @@ impl Synthesizer {
         let bands = config.bands;
         let spacing_hz = if bands > 1 { (band_hi_hz - band_lo_hz) / (bands - 1) as f64 } else { 0.5 * (band_hi_hz - band_lo_hz) };
         let spacing_hz = spacing_hz.max(fs * 1e-6);
-        // Time margins: kernel half-length (L/2)/r with r ≥ 4Δ, the hat-weight sinc² tails (a few 1/Δ),
-        // the receiver filter's tail.
-        let tails_s = config.kernel_taps as f64 / (8.0 * spacing_hz) + 4.0 / spacing_hz + receiver_tail_s;
+        // Time margins: kernel half-length (L/2)/r with r ≥ 8Δ, the band weights' tails in time (a few
+        // 1/Δ), the receiver filter's tail.
+        let tails_s = config.kernel_taps as f64 / (16.0 * spacing_hz) + 4.0 / spacing_hz + receiver_tail_s;
         let pad = 2 * (tails_s * fs).ceil() as usize + 16;
         let x_first = waveform.first_index;
         let x_last = x_first + x_len as i64 - 1;
@@ -224,19 +242,33 @@ impl Synthesizer {
             .ok_or_else(|| ConfigError::new(format!("{field}.pulses"), "empty signal band"))?;
         let nyquist_bin = fft_len / 2;
         let (band_bins, spacing_bins) = band_layout(k_lo, k_hi, bands, nyquist_bin);
-        let baseband_len = (4 * spacing_bins + 4).next_power_of_two().max(16);
+        let baseband_len = fft_friendly_len(8 * spacing_bins + 4).max(16);
         let baseband_rate_hz = baseband_len as f64 * df;
-        // Band spectra X·H·w_b over each band's support.
-        let mut band_spectra = Vec::with_capacity(bands);
-        for b in 0..bands {
-            let (start, end) = band_support(b, &band_bins, k_lo, k_hi);
-            let mut values = Vec::with_capacity(end + 1 - start.min(end + 1));
-            for k in start..=end.min(nyquist_bin) {
-                let w = band_weight(k, b, &band_bins, spacing_bins);
-                values.push(x_spectrum[k] * receiver_response(k as f64 * df) * w);
+        // Band spectra X·H·w_b over each band's support (the bins where its weight is not zero).
+        let (first_bin, last_bin) = covered_bins(k_lo, k_hi, &band_bins, nyquist_bin);
+        let mut band_spectra: Vec<(usize, Vec<Complex64>)> = vec![(usize::MAX, Vec::new()); bands];
+        for k in first_bin..=last_bin {
+            let (first, weights) = band_weights(k, &band_bins, spacing_bins);
+            let xh = x_spectrum[k] * receiver_response(k as f64 * df);
+            for (j, &w) in weights.iter().enumerate().filter(|(_, w)| **w != 0.0) {
+                let (start, values) = &mut band_spectra[first + j];
+                if *start == usize::MAX {
+                    *start = k;
+                }
+                values.resize(k - *start, Complex64::new(0.0, 0.0));
+                values.push(xh * w);
             }
-            band_spectra.push((start, values));
         }
+        for (start, _) in &mut band_spectra {
+            if *start == usize::MAX {
+                *start = first_bin;
+            }
+        }
+        // Parseval over the positive-frequency bins the synthesis covers.
+        let pulse_energy: f64 = (first_bin..=last_bin).map(|k| (x_spectrum[k] * receiver_response(k as f64 * df)).norm_sqr()).sum::<f64>()
+            * 2.0
+            / fft_len as f64;
+        let pulse_power = pulse_energy / x_len as f64;
         let band_centres_hz = band_bins.iter().map(|k| *k as f64 * df).collect();
         // Paths whose delays lie outside this range contribute nothing to the output window.
         let delay_range_s = (
@@ -259,6 +291,7 @@ impl Synthesizer {
             band_centres_hz,
             band_spacing_bins: spacing_bins,
             band_spectra,
+            pulse_power,
             baseband_len,
             baseband_rate_hz,
             delay_range_s,
@@ -277,6 +310,12 @@ impl Synthesizer {
     /// Frequencies f_b at which each path's response must be given, Hz (increasing).
     pub fn band_centres_hz(&self) -> &[f64] {
         &self.band_centres_hz
+    }
+
+    /// Mean power over the received pulse of an arrival of unit gain at every band (its filtered pulse's
+    /// energy over the transmitted pulse's length in samples).
+    pub fn pulse_power(&self) -> f64 {
+        self.pulse_power
     }
 
     /// Number of bands B.
@@ -389,28 +428,53 @@ pub(crate) fn band_layout(k_lo: usize, k_hi: usize, bands: usize, nyquist_bin: u
     ((0..bands).map(|b| (first + b * s).min(nyquist_bin)).collect(), s)
 }
 
-/// First and last bin of band `b`'s support: from the previous centre to the next one, the outer bands
-/// reaching to the signal band's edges.
-pub(crate) fn band_support(b: usize, bins: &[usize], k_lo: usize, k_hi: usize) -> (usize, usize) {
-    let kb = bins[b];
-    let start = if b == 0 { k_lo.min(kb) } else { bins[b - 1].max(k_lo) };
-    let end = if b + 1 == bins.len() { k_hi.max(kb) } else { bins[b + 1].min(k_hi) };
-    (start, end)
+/// The bins a synthesis covers: the signal band `k_lo..=k_hi` and the band centres `bins`, to Nyquist.
+pub(crate) fn covered_bins(k_lo: usize, k_hi: usize, bins: &[usize], nyquist_bin: usize) -> (usize, usize) {
+    let first = k_lo.min(bins[0]);
+    let last = k_hi.max(bins[bins.len() - 1]).min(nyquist_bin);
+    (first, last.max(first))
 }
 
-/// Hat weight of band `b` at bin `k` (the bands' weights sum to 1 at every bin); flat beyond the outer
-/// centres.
-pub(crate) fn band_weight(k: usize, b: usize, bins: &[usize], spacing: usize) -> f64 {
+/// The interpolation weights of the bands at bin `k`: the first band they apply to and the weights of
+/// it and the next three (Σ = 1). Between band centres Keys' cubic convolution (a = −½), whose outermost
+/// intervals take the missing neighbour from Keys' boundary condition g₋₁ = 3g₀ − 3g₁ + g₂ (third order
+/// at the ends too); beyond the outer centres the outer band's gain; with two bands, linear
+/// interpolation. The GPU plan lays its bins out with the same weights.
+pub(crate) fn band_weights(k: usize, bins: &[usize], spacing: usize) -> (usize, [f64; 4]) {
     let bands = bins.len();
-    if bands == 1 {
-        1.0
-    } else if k < bins[b] {
-        if b == 0 { 1.0 } else { (k - bins[b - 1]) as f64 / spacing as f64 }
-    } else if b + 1 == bands {
-        1.0
-    } else {
-        (bins[b + 1] - k) as f64 / spacing as f64
+    let last = bands - 1;
+    let u = (k as f64 - bins[0] as f64) / spacing as f64;
+    if bands == 1 || u <= 0.0 {
+        return (0, [1.0, 0.0, 0.0, 0.0]);
     }
+    if u >= last as f64 {
+        return (last, [1.0, 0.0, 0.0, 0.0]);
+    }
+    let i = (u.floor() as usize).min(last - 1);
+    let t = u - i as f64;
+    if bands == 2 {
+        return (0, [1.0 - t, t, 0.0, 0.0]);
+    }
+    let (t2, t3) = (t * t, t * t * t);
+    let keys = [(-t3 + 2.0 * t2 - t) / 2.0, (3.0 * t3 - 5.0 * t2 + 2.0) / 2.0, (-3.0 * t3 + 4.0 * t2 + t) / 2.0, (t3 - t2) / 2.0];
+    // Weights of bands i − 1 ..= i + 2, the missing outer ones folded onto the three nearest.
+    let first = i.saturating_sub(1).min(bands.saturating_sub(4));
+    let mut w = [0.0; 4];
+    for (j, &kw) in keys.iter().enumerate() {
+        let band = i as i64 - 1 + j as i64;
+        if band < 0 {
+            for (b, c) in [(0, 3.0), (1, -3.0), (2, 1.0)] {
+                w[b - first] += c * kw;
+            }
+        } else if band > last as i64 {
+            for (b, c) in [(last, 3.0), (last - 1, -3.0), (last - 2, 1.0)] {
+                w[b - first] += c * kw;
+            }
+        } else {
+            w[band as usize - first] += kw;
+        }
+    }
+    (first, w)
 }
 
 /// Spectrum of `waveform` (time origin at index 0, negative times wrapped) on an `n`-point grid.

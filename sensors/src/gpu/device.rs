@@ -27,7 +27,7 @@ pub struct GpuDevice {
     info: wgpu::AdapterInfo,
     max_binding_bytes: u64,
     max_jobs_per_dispatch: u32,
-    /// Bin tables of all plans: coefficients and lower band indices, and each plan's first entry.
+    /// Bin tables of all plans: coefficients and first band indices, and each plan's first entry.
     bin_coef: wgpu::Buffer,
     bin_band: wgpu::Buffer,
     bin_base: Vec<u32>,
@@ -75,9 +75,9 @@ impl GpuDevice {
         for plan in plans {
             bin_base.push(u32::try_from(band.len()).map_err(|_| "bin tables exceed 2³² entries".to_string())?);
             for c in plan.coefficients() {
-                coef.extend_from_slice(&[c[0].re as f32, c[0].im as f32, c[1].re as f32, c[1].im as f32]);
+                coef.extend(c.iter().flat_map(|c| [c.re as f32, c.im as f32]));
             }
-            band.extend_from_slice(plan.band_lo());
+            band.extend_from_slice(plan.band_first());
         }
         let bin_coef = storage(&device, "bin_coef", bytemuck::cast_slice(&coef));
         let bin_band = storage(&device, "bin_band", bytemuck::cast_slice(&band));

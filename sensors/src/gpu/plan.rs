@@ -1,11 +1,11 @@
 //! The direct (kernel-free) synthesis plan of one pulse, the formulation the GPU evaluates.
 //!
-//! With the band interpolation of [`crate::synthesis`] (hat weights w_b(f) between band centres, Σ_b w_b = 1)
-//! the spectrum of a channel on bin k of the CPU synthesiser's N-point grid (f_k = k·fs/N) is
+//! With the band interpolation of [`crate::synthesis`] (cubic weights w_b(f) over the band centres,
+//! Σ_b w_b = 1) the spectrum of a channel on bin k of the CPU synthesiser's N-point grid (f_k = k·fs/N) is
 //! Y[k] = X[k] H[k] Σ_b w_b[k] Σ_p a_{p,b} e^{−j2π k d_p}, d_p = δ_p·fs/N cycles per bin,
-//! δ_p = τ_p − t_grid. At most two bands have a non-zero weight at a bin (b_lo and b_lo + 1), so
-//! Y[k] = c_lo[k] S_{b_lo}[k] + c_hi[k] S_{b_lo+1}[k] with c = X·H·w and S_b[k] = Σ_p a_{p,b} e^{−j2π k d_p}:
-//! the exact sum over paths, no fractional-delay kernel. The band layout, supports and weights are those of
+//! δ_p = τ_p − t_grid. At most four consecutive bands have a non-zero weight at a bin (b₀ … b₀ + 3), so
+//! Y[k] = Σ_{i<4} c_i[k] S_{b₀+i}[k] with c = X·H·w and S_b[k] = Σ_p a_{p,b} e^{−j2π k d_p}: the exact sum
+//! over paths (each path an arrival of [`crate::arrivals`]), no fractional-delay kernel. The band layout, supports and weights are those of
 //! the CPU synthesiser (the same signal band at the same spectrum floor), so both backends synthesise the
 //! same model and differ only by the CPU's kernel approximation (below −60 dB) and f32 rounding.
 //!
@@ -19,7 +19,7 @@ use realfft::{ComplexToReal, RealFftPlanner};
 use rustfft::num_complex::{Complex32, Complex64};
 
 use crate::engine::EchoEngine;
-use crate::synthesis::{band_edges, band_layout, band_support, band_weight, waveform_spectrum};
+use crate::synthesis::{band_edges, band_layout, band_weights, covered_bins, waveform_spectrum};
 
 /// Direct-synthesis plan of one pulse (one per configured pulse of a sensor).
 #[derive(Clone)]
@@ -35,10 +35,10 @@ pub struct DirectPlan {
     bands: usize,
     /// First bin of the signal band; the plan covers bins k_first .. k_first + coef.len().
     k_first: usize,
-    /// Per bin: lower band index b_lo.
-    band_lo: Vec<u32>,
-    /// Per bin: c_lo = X·H·w_{b_lo}, c_hi = X·H·w_{b_lo+1} (zero where b_lo is the last band).
-    coef: Vec<[Complex64; 2]>,
+    /// Per bin: the first band b₀ with a weight.
+    band_first: Vec<u32>,
+    /// Per bin: c_i = X·H·w_{b₀+i} (zero for bands beyond the last).
+    coef: Vec<[Complex64; 4]>,
     inverse: Arc<dyn ComplexToReal<f64>>,
 }
 
@@ -72,38 +72,20 @@ impl DirectPlan {
         let nyquist = n / 2;
         let bins: Vec<usize> = synth.band_centres_hz().iter().map(|f| (f / df).round() as usize).collect();
         let bands = bins.len();
-        // Hat-weight spacing as in the CPU synthesiser (its band centres must follow from it).
+        // Band spacing as in the CPU synthesiser (its band centres must follow from it).
         let (expected, spacing) = band_layout(k_lo, k_hi, bands, nyquist);
         if bands > 1 && expected != bins {
             return Err(err(format!("band centre bins {bins:?} differ from the layout {expected:?}")));
         }
-        // Band supports and hat weights exactly as the CPU synthesiser lays them.
-        let start = k_lo.min(bins[0]);
-        let end = k_hi.max(bins[bands - 1]).min(nyquist);
-        let mut entries: Vec<Vec<(usize, f64)>> = vec![Vec::new(); end + 1 - start];
-        for b in 0..bands {
-            let (s_b, e_b) = band_support(b, &bins, k_lo, k_hi);
-            for k in s_b..=e_b.min(nyquist) {
-                let w = band_weight(k, b, &bins, spacing);
-                if w != 0.0 && k >= start {
-                    entries[k - start].push((b, w));
-                }
-            }
-        }
-        let mut band_lo = Vec::with_capacity(entries.len());
-        let mut coef = Vec::with_capacity(entries.len());
-        for (i, e) in entries.iter_mut().enumerate() {
-            let k = start + i;
-            e.sort_by_key(|(b, _)| *b);
+        // Bins and weights exactly as the CPU synthesiser lays them.
+        let (start, end) = covered_bins(k_lo, k_hi, &bins, nyquist);
+        let mut band_first = Vec::with_capacity(end + 1 - start);
+        let mut coef = Vec::with_capacity(end + 1 - start);
+        for k in start..=end {
+            let (first, weights) = band_weights(k, &bins, spacing);
             let xh = x[k] * response(k as f64 * df);
-            let (lo, pair) = match e.as_slice() {
-                [] => (0, [Complex64::new(0.0, 0.0); 2]),
-                [(b, w)] => (*b, [xh * *w, Complex64::new(0.0, 0.0)]),
-                [(b0, w0), (b1, w1)] if *b1 == b0 + 1 => (*b0, [xh * *w0, xh * *w1]),
-                other => return Err(err(format!("bin {k} has weights in bands {other:?}, not two adjacent ones"))),
-            };
-            band_lo.push(lo as u32);
-            coef.push(pair);
+            band_first.push(first as u32);
+            coef.push(weights.map(|w| xh * w));
         }
         let offset = (n - output_len) / 2;
         let inverse = RealFftPlanner::<f64>::new().plan_fft_inverse(n);
@@ -116,7 +98,7 @@ impl DirectPlan {
             delay_range_s: synth.delay_range_s(),
             bands,
             k_first: start,
-            band_lo,
+            band_first,
             coef,
             inverse,
         })
@@ -142,13 +124,13 @@ impl DirectPlan {
         self.fft_len
     }
 
-    /// Per bin: lower band index.
-    pub fn band_lo(&self) -> &[u32] {
-        &self.band_lo
+    /// Per bin: the first band b₀ with a weight.
+    pub fn band_first(&self) -> &[u32] {
+        &self.band_first
     }
 
-    /// Per bin: the two band coefficients c_lo, c_hi.
-    pub fn coefficients(&self) -> &[[Complex64; 2]] {
+    /// Per bin: the coefficients c₀ … c₃ of bands b₀ … b₀ + 3.
+    pub fn coefficients(&self) -> &[[Complex64; 4]] {
         &self.coef
     }
 
@@ -180,9 +162,9 @@ impl DirectPlan {
                 let k = (self.k_first + i) as u32;
                 let phase = k.wrapping_mul(step) as f64 / 4_294_967_296.0;
                 let e = Complex64::from_polar(1.0, -2.0 * std::f64::consts::PI * phase);
-                let lo = self.band_lo[i] as usize;
-                let hi = (lo + 1).min(b_n - 1);
-                *o += (self.coef[i][0] * g[lo] + self.coef[i][1] * g[hi]) * e;
+                let first = self.band_first[i] as usize;
+                let sum: Complex64 = (0..4).map(|j| self.coef[i][j] * g[(first + j).min(b_n - 1)]).sum();
+                *o += sum * e;
             }
         }
         out

@@ -1,6 +1,6 @@
 // Direct synthesis of channel spectra (see plan.rs): one invocation per (channel job, block of BINS bins of
 // the signal band), an exact sum over the job's paths:
-//   Y[k] = c_lo[k] Σ_p a_{p,b_lo} e^{−j2π k d_p} + c_hi[k] Σ_p a_{p,b_lo+1} e^{−j2π k d_p}.
+//   Y[k] = Σ_{i<4} c_i[k] Σ_p a_{p,b0+i} e^{−j2π k d_p}.
 // The phase k·d_p is computed in 32-bit fixed point (wrapping u32 multiply: exact modulo one cycle), and
 // e^{−jθ} by quadrant from the top bits plus short polynomials on |θ| ≤ π/4 (error < 4·10⁻⁷), so the
 // result does not depend on the accuracy of the platform's sin/cos.
@@ -25,9 +25,9 @@ struct Job {
 }
 
 @group(0) @binding(0) var<storage, read> jobs: array<Job>;
-// Per bin: (c_lo.re, c_lo.im, c_hi.re, c_hi.im).
+// Per bin two entries: (c_0.re, c_0.im, c_1.re, c_1.im), (c_2.re, c_2.im, c_3.re, c_3.im).
 @group(0) @binding(1) var<storage, read> bin_coef: array<vec4<f32>>;
-// Per bin: b_lo.
+// Per bin: b0, the first band with a weight.
 @group(0) @binding(2) var<storage, read> bin_band: array<u32>;
 // Per path: D_p = frac(d_p)·2³².
 @group(0) @binding(3) var<storage, read> path_phase: array<u32>;
@@ -73,19 +73,18 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let last = job.bin_count - 1u;
-    var b_lo: array<u32, BINS>;
-    var b_hi: array<u32, BINS>;
+    var b0: array<u32, BINS>;
     for (var r = 0u; r < BINS; r = r + 1u) {
-        b_lo[r] = bin_band[job.bin_base + min(i0 + r, last)];
-        b_hi[r] = min(b_lo[r] + 1u, job.bands - 1u);
+        b0[r] = bin_band[job.bin_base + min(i0 + r, last)];
     }
-    // Most blocks lie between two band centres: one gain pair per path serves all their bins.
-    let one_band = b_lo[0] == b_lo[BINS - 1u];
-    var acc_lo: array<vec2<f32>, BINS>;
-    var acc_hi: array<vec2<f32>, BINS>;
+    let top = job.bands - 1u;
+    // Most blocks lie between two band centres: one set of four gains per path serves all their bins.
+    let one_band = b0[0] == b0[BINS - 1u];
+    var acc: array<array<vec2<f32>, 4>, BINS>;
     for (var r = 0u; r < BINS; r = r + 1u) {
-        acc_lo[r] = vec2<f32>(0.0, 0.0);
-        acc_hi[r] = vec2<f32>(0.0, 0.0);
+        for (var i = 0u; i < 4u; i = i + 1u) {
+            acc[r][i] = vec2<f32>(0.0, 0.0);
+        }
     }
     let k0 = job.k_first + i0;
     for (var p = 0u; p < job.path_count; p = p + 1u) {
@@ -94,17 +93,21 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         var e = phasor(k0 * d);
         let g = job.gain_base + p * job.bands;
         if (one_band) {
-            let a_lo = path_gain[g + b_lo[0]];
-            let a_hi = path_gain[g + b_hi[0]];
+            var a: array<vec2<f32>, 4>;
+            for (var i = 0u; i < 4u; i = i + 1u) {
+                a[i] = path_gain[g + min(b0[0] + i, top)];
+            }
             for (var r = 0u; r < BINS; r = r + 1u) {
-                acc_lo[r] = acc_lo[r] + cmul(a_lo, e);
-                acc_hi[r] = acc_hi[r] + cmul(a_hi, e);
+                for (var i = 0u; i < 4u; i = i + 1u) {
+                    acc[r][i] = acc[r][i] + cmul(a[i], e);
+                }
                 e = cmul(e, step);
             }
         } else {
             for (var r = 0u; r < BINS; r = r + 1u) {
-                acc_lo[r] = acc_lo[r] + cmul(path_gain[g + b_lo[r]], e);
-                acc_hi[r] = acc_hi[r] + cmul(path_gain[g + b_hi[r]], e);
+                for (var i = 0u; i < 4u; i = i + 1u) {
+                    acc[r][i] = acc[r][i] + cmul(path_gain[g + min(b0[r] + i, top)], e);
+                }
                 e = cmul(e, step);
             }
         }
@@ -112,8 +115,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (var r = 0u; r < BINS; r = r + 1u) {
         let i = i0 + r;
         if (i <= last) {
-            let c = bin_coef[job.bin_base + i];
-            spectrum[job.out_base + i] = cmul(c.xy, acc_lo[r]) + cmul(c.zw, acc_hi[r]);
+            let c01 = bin_coef[2u * (job.bin_base + i)];
+            let c23 = bin_coef[2u * (job.bin_base + i) + 1u];
+            spectrum[job.out_base + i] = cmul(c01.xy, acc[r][0]) + cmul(c01.zw, acc[r][1]) + cmul(c23.xy, acc[r][2]) + cmul(c23.zw, acc[r][3]);
         }
     }
 }

@@ -14,6 +14,7 @@ use crate::surface::{
     radio_reflection, radio_roughness_specular_factor, roughness_exponent, slab_exponent_per_m,
     AcousticReflection, Polarization,
 };
+use crate::arrivals::Arrivals;
 use echoslam_numerics::exp::exp_batch;
 use echoslam_numerics::trig;
 use echoslam_worlds::{AcousticProperties, RadioProperties, World};
@@ -72,6 +73,81 @@ impl FresnelAperture {
             }
         }
     }
+}
+
+impl FresnelAperture {
+    /// The factor as arrivals at the scales `scales` (√(f/speed) per frequency, `speed_m_s` the wave
+    /// speed). Each 1-D factor E(ν₂) − E(ν₁), ν = x·s, is written at the frequencies where an edge's
+    /// |ν| reaches [`FRESNEL_EDGE_SPLIT_X`] with E(ν) = sgn(ν)·(1 − j)/2 + R(ν)·e^{−jπν²/2}
+    /// ([`fresnel_edge_amplitude`]): the edge's term is then an arrival x²/(4·speed) after the specular one
+    /// with the smooth gain ±R(ν). At lower frequencies, where the face's first Fresnel zone still
+    /// reaches the edge, E(ν) stays in the specular term. The product of the two 1-D sums (specular, edge
+    /// and corner terms) times j/2 is [`FresnelAperture::factor`] at every frequency.
+    pub fn split(&self, scales: &[f64], speed_m_s: f64, out: &mut Arrivals, one_dimension: &mut [Arrivals; 2]) {
+        let s_max = scales.iter().cloned().fold(0.0, f64::max);
+        for (edges, arrivals) in [self.u_edges_sqrt_m, self.v_edges_sqrt_m].into_iter().zip(one_dimension.iter_mut()) {
+            arrivals.reset(scales.len());
+            let resolved = |x: f64, s: f64| x.abs() * s >= FRESNEL_EDGE_SPLIT_X;
+            let specular = arrivals.push(0.0);
+            for (&x, sign) in edges.iter().zip([-1.0, 1.0]) {
+                let step = Complex64::new(0.5, -0.5) * (sign * x.signum());
+                for (o, &s) in specular.iter_mut().zip(scales) {
+                    *o += if resolved(x, s) { step } else { fresnel_e(x * s) * sign };
+                }
+            }
+            for (&x, sign) in edges.iter().zip([-1.0, 1.0]) {
+                if resolved(x, s_max) {
+                    let edge = arrivals.push(x * x / (4.0 * speed_m_s));
+                    for (o, &s) in edge.iter_mut().zip(scales) {
+                        if resolved(x, s) {
+                            *o = edge_amplitude_tabulated(x * s) * sign;
+                        }
+                    }
+                }
+            }
+        }
+        let [u, v] = one_dimension;
+        out.product_of(u, v, Complex64::new(0.0, 0.5));
+        out.keep_above(0.0);
+    }
+}
+
+/// |ν| from which [`FresnelAperture::split`] gives an edge its own arrival: where [`fresnel_e`] takes its
+/// asymptotic branch (x² ≥ 2.5625), so that R(ν) is a ratio of the auxiliary functions.
+pub const FRESNEL_EDGE_SPLIT_X: f64 = 1.601;
+
+/// R(x) = [E(x) − sgn(x)·(1 − j)/2]·e^{jπx²/2} = (j·f − g)/(πx) for |x| ≥ [`FRESNEL_EDGE_SPLIT_X`], with f, g the auxiliary
+/// functions of [`fresnel_e`]'s asymptotic branch (A&S 7.3.9–10): the complex amplitude of an edge's
+/// arrival, ≈ j/(πx), smooth in x.
+pub fn fresnel_edge_amplitude(x: f64) -> Complex64 {
+    let (f, g) = fresnel_auxiliary(x * x);
+    Complex64::new(-g, f) / (std::f64::consts::PI * x)
+}
+
+/// [`fresnel_edge_amplitude`] with the auxiliary functions interpolated linearly in w = 1/x² (in which
+/// they are smooth: f = 1 − 3w²/π² + …, g = w/π − …) from a table of 1025 points on (0, 1/2.5625]:
+/// relative error below 1e−7, a few multiply-adds where the rational functions take two divisions.
+fn edge_amplitude_tabulated(x: f64) -> Complex64 {
+    static TABLE: std::sync::OnceLock<Vec<(f64, f64)>> = std::sync::OnceLock::new();
+    const POINTS: usize = 1024;
+    let w_max = 1.0 / (FRESNEL_EDGE_SPLIT_X * FRESNEL_EDGE_SPLIT_X);
+    let table = TABLE.get_or_init(|| {
+        (0..=POINTS)
+            .map(|i| match i {
+                0 => (1.0, 0.0),
+                _ => fresnel_auxiliary(POINTS as f64 / (i as f64 * w_max)),
+            })
+            .collect()
+    });
+    let w = 1.0 / (x * x);
+    let pos = w / w_max * POINTS as f64;
+    let i = pos as usize;
+    if i >= POINTS {
+        return fresnel_edge_amplitude(x);
+    }
+    let t = pos - i as f64;
+    let ((f0, g0), (f1, g1)) = (table[i], table[i + 1]);
+    Complex64::new(-(g0 + t * (g1 - g0)), f0 + t * (f1 - f0)) / (std::f64::consts::PI * x)
 }
 
 /// E(x) = C(x) − jS(x) = ∫₀ˣ e^{−jπt²/2} dt by Cephes' `fresnl` (S. L. Moshier, Cephes Math Library 2.8):
@@ -533,6 +609,31 @@ impl BandTransfer {
     /// Writes the transfer of `path` at every frequency into `out` (at most `out.len()` of them); equal to
     /// [`PathResponse::at`] at each frequency.
     pub fn fill(&self, path: &Path, out: &mut [Complex64]) {
+        self.fill_factors(path, out, true);
+    }
+
+    /// The transfer of `path` as arrivals (see [`crate::arrivals`]): every factor but the finite-face
+    /// apertures in each arrival's gains, each aperture split by [`FresnelAperture::split`] and the
+    /// splits multiplied out, keeping the terms within [`EDGE_TERM_FLOOR`] of the largest. Their sum is
+    /// [`BandTransfer::fill`]'s transfer, less the terms dropped.
+    pub fn fill_arrivals(&self, path: &Path, out: &mut Arrivals, scratch: &mut ApertureScratch) {
+        let nf = self.f_hz.len();
+        out.reset(nf);
+        let base = out.single();
+        if !self.fill_factors(path, base, false) {
+            return;
+        }
+        for interaction in &path.interactions {
+            if let Some(a) = interaction.aperture {
+                a.split(&self.fresnel_scale, self.medium.speed_m_s(self.wave), &mut scratch.factor, &mut scratch.one_dimension);
+                out.multiply(&scratch.factor, EDGE_TERM_FLOOR, &mut scratch.product);
+            }
+        }
+    }
+
+    /// [`BandTransfer::fill`], the aperture factors only `with_apertures`; false when the path carries
+    /// nothing (a material it names is missing, or sound through a wall).
+    fn fill_factors(&self, path: &Path, out: &mut [Complex64], with_apertures: bool) -> bool {
         let nf = self.f_hz.len().min(out.len());
         let out = &mut out[..nf];
         let length_m = path.length_m.max(1e-9);
@@ -551,7 +652,7 @@ impl BandTransfer {
             let m = interaction.material as usize;
             if m >= materials {
                 out.iter_mut().for_each(|o| *o = Complex64::new(0.0, 0.0));
-                return;
+                return false;
             }
             let row = m * self.f_hz.len()..m * self.f_hz.len() + nf;
             let theta = interaction.incidence_rad;
@@ -564,7 +665,7 @@ impl BandTransfer {
                 }
                 (WaveKind::Acoustic, InteractionKind::Transmission) => {
                     out.iter_mut().for_each(|o| *o = Complex64::new(0.0, 0.0));
-                    return;
+                    return false;
                 }
                 (WaveKind::Radio, InteractionKind::Specular) => {
                     let cos_i = theta.cos().abs();
@@ -589,11 +690,24 @@ impl BandTransfer {
                     multiply_crossings(out, &self.permittivity[row], exponents, cos_i, inside, self.polarization);
                 }
             }
-            if let Some(a) = interaction.aperture {
+            if let (Some(a), true) = (interaction.aperture, with_apertures) {
                 a.multiply_factors_at_scales(&self.fresnel_scale, out);
             }
         }
+        true
     }
+}
+
+/// Edge and corner terms of finite-face apertures below this fraction of a path's largest term (amplitude,
+/// over the band) are dropped: each is then below −80 dB of the path's echo.
+pub const EDGE_TERM_FLOOR: f64 = 1e-4;
+
+/// Buffers of [`BandTransfer::fill_arrivals`], kept between paths.
+#[derive(Clone, Debug, Default)]
+pub struct ApertureScratch {
+    factor: Arrivals,
+    one_dimension: [Arrivals; 2],
+    product: Arrivals,
 }
 
 /// The complex transfer of `path` at `f_hz`: spherical spreading (1/length re 1 m) × surface coefficients
@@ -780,5 +894,88 @@ mod tests {
             fs.re.abs() < 1e-3 * fs.im.abs(),
             "small-plate PO field is in quadrature: {fs}"
         );
+    }
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::*;
+    use crate::paths::{Interaction, InteractionKind};
+
+    /// The edge amplitude is E(x) less its geometric-optics step, its phase taken out; the table gives it.
+    #[test]
+    fn edge_amplitude_is_the_fresnel_integral_less_its_step() {
+        for i in 0..2000 {
+            let x = (FRESNEL_EDGE_SPLIT_X + i as f64 * 0.0417) * if i % 2 == 0 { 1.0 } else { -1.0 };
+            let step = Complex64::new(0.5, -0.5) * x.signum();
+            let from_e = (fresnel_e(x) - step) * Complex64::from_polar(1.0, std::f64::consts::FRAC_PI_2 * x * x);
+            let r = fresnel_edge_amplitude(x);
+            assert!((r - from_e).norm() < 1e-12 + 1e-13 * x * x, "x {x}: {r} vs {from_e}");
+            assert!((edge_amplitude_tabulated(x) - r).norm() < 1e-7 * r.norm(), "x {x}");
+        }
+    }
+
+    /// The arrivals of a path with finite-face apertures sum to its transfer at every band centre.
+    #[test]
+    fn aperture_arrivals_sum_to_the_transfer() {
+        let world = World::shoebox([5.0, 4.0, 3.0], echoslam_worlds::Material::library("concrete").unwrap());
+        let f_hz: Vec<f64> = (0..16).map(|b| 22e3 + 5.3e3 * b as f64).collect();
+        let table = BandTransfer::new(&world, &Medium::default(), WaveKind::Acoustic, &f_hz);
+        let interaction = |aperture| Interaction {
+            kind: InteractionKind::Specular,
+            triangle: 0,
+            material: 0,
+            incidence_rad: 0.3,
+            point_m: [0.0; 3],
+            inside_material_m: 0.0,
+            aperture: Some(aperture),
+        };
+        let mut scratch = ApertureScratch::default();
+        let mut arrivals = Arrivals::default();
+        let c = Medium::default().speed_m_s(WaveKind::Acoustic);
+        let edge_delay = |x: f64| x * x / (4.0 * c);
+        // (apertures, edge arrivals expected among the offsets, largest error re the peak transfer).
+        let cases = [
+            // Inside a wall, all four edges resolved: specular, four edges; corners below the floor.
+            (vec![FresnelAperture { u_edges_sqrt_m: [-3.0, 5.0], v_edges_sqrt_m: [-2.0, 4.0] }], vec![-3.0, 5.0, -2.0, 4.0], 2e-4),
+            // An edge through the specular point (a dihedral corner) stays in the specular term.
+            (vec![FresnelAperture { u_edges_sqrt_m: [0.0, 5.0], v_edges_sqrt_m: [-2.0, 4.0] }], vec![5.0, -2.0, 4.0], 2e-4),
+            // Beside a small plate along u: no specular term, two edges, nothing dropped (the edge
+            // amplitude's table alone, 1e-7).
+            (vec![FresnelAperture { u_edges_sqrt_m: [0.5, 2.0], v_edges_sqrt_m: [-0.05, 0.1] }], vec![0.5, 2.0], 1e-7),
+            // Two faces: the product of both splits.
+            (
+                vec![
+                    FresnelAperture { u_edges_sqrt_m: [-3.0, 5.0], v_edges_sqrt_m: [-0.1, 4.0] },
+                    FresnelAperture { u_edges_sqrt_m: [-1.0, 0.9], v_edges_sqrt_m: [-6.0, 6.0] },
+                ],
+                vec![-3.0, 5.0, 4.0, -1.0, 0.9],
+                1e-3,
+            ),
+        ];
+        for (apertures, edges, tolerance) in cases {
+            let path = Path {
+                receiver: 0,
+                length_m: 4.2,
+                delay_s: 4.2 / c,
+                order: apertures.len() as u32,
+                departure_local: [1.0, 0.0, 0.0],
+                arrival_local: [1.0, 0.0, 0.0],
+                interactions: apertures.iter().map(|a| interaction(*a)).collect(),
+                diffuse_weight: 1.0,
+                divergence: 1.0,
+            };
+            let mut direct = vec![Complex64::new(0.0, 0.0); f_hz.len()];
+            table.fill(&path, &mut direct);
+            table.fill_arrivals(&path, &mut arrivals, &mut scratch);
+            for x in edges {
+                assert!((0..arrivals.len()).any(|k| (arrivals.offset_s(k) - edge_delay(x)).abs() < 1e-15), "{apertures:?}: no edge arrival for {x}");
+            }
+            let peak = direct.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            for (i, &f) in f_hz.iter().enumerate() {
+                let err = (arrivals.response_at(i, f) - direct[i]).norm();
+                assert!(err <= tolerance * peak, "{apertures:?} at {f} Hz: {err:.2e} of {peak:.2e}");
+            }
+        }
     }
 }

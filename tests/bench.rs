@@ -30,7 +30,9 @@ fn ci_split_scores_every_world_and_front_end_against_odometry() {
             (r["odometry_mean_error_m"].as_f64().unwrap(), r["map_mean_error_m"].as_f64().unwrap(), r["map_ratio"].as_f64().unwrap());
         assert!(odometry > 0.0 && map > 0.0, "{r}");
         assert!((ratio - map / odometry).abs() < 1e-9, "the ratio is the map's error over odometry's: {r}");
-        assert_eq!(r["success"].as_bool().unwrap(), ratio <= 1.0 && r["wrong_links"].as_u64().unwrap() == 0, "{r}");
+        // A map without closures is the odometry, its error summed along another order of operations:
+        // "worse" means worse by more than rounding (1e-9 relative), as the benchmark scores it.
+        assert_eq!(r["success"].as_bool().unwrap(), ratio <= 1.0 + 1e-9 && r["wrong_links"].as_u64().unwrap() == 0, "{r}");
     }
     let summary = json["summary"].as_array().expect("summary");
     assert_eq!(summary.len(), 6);

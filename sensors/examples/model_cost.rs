@@ -38,7 +38,7 @@ fn main() {
 fn converged(kind: SensorKind) -> Change {
     match kind {
         SensorKind::Sonar => |c| {
-            c.synthesis.bands = 128;
+            c.synthesis.bands = 256;
             c.synthesis.kernel_taps = 16;
             c.synthesis.spectrum_floor_db = -80.0;
         },
@@ -59,18 +59,16 @@ fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
         SensorKind::Sonar => {
             out.push(("one arrival per path".into(), |c| c.synthesis.split_arrivals = false));
             out.push(("no noise floor".into(), |c| c.synthesis.noise_floor_db = f64::NEG_INFINITY));
-            out.push(("24 bands, floor −50 dB".into(), |c| {
-                c.synthesis.bands = 24;
-                c.synthesis.spectrum_floor_db = -50.0;
+            out.push(("16 bands, floor −40 dB".into(), |c| {
+                c.synthesis.bands = 16;
+                c.synthesis.spectrum_floor_db = -40.0;
             }));
-            out.push(("32 bands, floor −50 dB".into(), |c| {
-                c.synthesis.bands = 32;
-                c.synthesis.spectrum_floor_db = -50.0;
+            out.push(("16 bands, floor −40 dB, one arrival per path".into(), |c| {
+                c.synthesis.bands = 16;
+                c.synthesis.spectrum_floor_db = -40.0;
+                c.synthesis.split_arrivals = false;
             }));
-            out.push(("32 bands, floor −60 dB".into(), |c| {
-                c.synthesis.bands = 32;
-                c.synthesis.spectrum_floor_db = -60.0;
-            }));
+            out.push(("24 bands".into(), |c| c.synthesis.bands = 24));
             out.push(("48 bands, floor −60 dB".into(), |c| {
                 c.synthesis.bands = 48;
                 c.synthesis.spectrum_floor_db = -60.0;
@@ -80,7 +78,7 @@ fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
             out.push(("order 2".into(), |c| c.paths.max_order = 2));
         }
         SensorKind::Radar => {
-            out.push(("one arrival per path".into(), |c| c.synthesis.split_arrivals = false));
+            out.push(("split arrivals".into(), |c| c.synthesis.split_arrivals = true));
             out.push(("6 bands".into(), |c| c.synthesis.bands = 6));
             out.push(("4 bands".into(), |c| c.synthesis.bands = 4));
             out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
@@ -248,10 +246,12 @@ fn measure() {
 }
 
 /// How the synthesis converges with the band count, model component by component: each row renders the
-/// same paths at 16, 32 and 64 bands and compares them with 128 bands (floor and kernel of the converged
-/// model). A path's response is interpolated linearly between band centres, so a component whose
-/// response has structure finer than the band spacing converges slowly.
+/// same paths at three band counts and compares them with the converged model's (its floor and kernel).
+/// A component whose response, split into arrivals, keeps structure finer than the band spacing (the
+/// pinna's notches) converges slowly.
 fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&mut EchoEngine) -> Vec<Echo>, noise_sq: f64) {
+    let reference_bands = converged.synthesis.bands;
+    let counts = [reference_bands / 8, reference_bands / 4, reference_bands / 2];
     let rows: [(&str, Change); 5] = [
         ("every component", |_| {}),
         ("isotropic receivers", isotropic_receivers),
@@ -267,8 +267,11 @@ fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&mut EchoEngine) ->
         }),
     ];
     println!();
-    println!("Convergence with the band count: change against 128 bands (same paths, floor {} dB, {} taps)", converged.synthesis.spectrum_floor_db, converged.synthesis.kernel_taps);
-    println!("| Model | 16 bands | 32 bands | 64 bands |");
+    println!(
+        "Convergence with the band count: change against {reference_bands} bands (same paths, floor {} dB, {} taps)",
+        converged.synthesis.spectrum_floor_db, converged.synthesis.kernel_taps
+    );
+    println!("| Model | {} bands | {} bands | {} bands |", counts[0], counts[1], counts[2]);
     println!("|---|---:|---:|---:|");
     for (label, change) in rows {
         let mut config = converged.clone();
@@ -278,8 +281,8 @@ fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&mut EchoEngine) ->
             c.synthesis.bands = bands;
             render_all(&mut EchoEngine::new(&c).expect("engine"))
         };
-        let reference = at(128);
-        let cells: Vec<String> = [16, 32, 64]
+        let reference = at(reference_bands);
+        let cells: Vec<String> = counts
             .iter()
             .map(|&b| {
                 let err = sum_sq_diff(&at(b), &reference);

@@ -565,7 +565,9 @@ fn x2_radar() -> SensorConfig {
         filters: Vec::new(),
         blanking_s: 0.0,
         coupling: CouplingConfig::default(),
-        synthesis: SynthesisConfig { bands: 10, ..SynthesisConfig::default() },
+        // The radar's path responses are compact against its band spacing: split arrivals gain nothing
+        // (−53.6 against −53.9 dB re a converged synthesis) and cost half a frame more.
+        synthesis: SynthesisConfig { bands: 10, split_arrivals: false, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,
         seed: 0x5eed_0002,
@@ -596,7 +598,7 @@ fn p4_radar() -> SensorConfig {
         filters: Vec::new(),
         blanking_s: 0.0,
         coupling: CouplingConfig { enabled: true, amplitude: 0.05, delay_s: 0.3e-9 },
-        synthesis: SynthesisConfig { bands: 8, ..SynthesisConfig::default() },
+        synthesis: SynthesisConfig { bands: 8, split_arrivals: false, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,
         seed: 0x5eed_0004,
@@ -632,10 +634,10 @@ fn batslam_sonar() -> SensorConfig {
         filters: vec![FilterConfig { kind: FilterKind::Lowpass, order: 6, cutoff_hz: 150e3 }],
         blanking_s: 3.2e-3,
         coupling: CouplingConfig { enabled: false, ..CouplingConfig::default() },
-        // The Hamming pedestal spreads the chirp spectrum far below −40 dB; that skirt is dropped. 16 bands
-        // (5.8 kHz apart) under-resolve the piston's side lobes off axis: these echoes differ from a
-        // 128-band synthesis by −21 dB of their energy (BENCHMARKS.md, "Coarser models").
-        synthesis: SynthesisConfig { bands: 16, spectrum_floor_db: -40.0, ..SynthesisConfig::default() },
+        // The Hamming pedestal spreads the chirp spectrum far below −50 dB; that skirt is dropped. The
+        // piston's rims and the faces' edges are arrivals of their own; 32 bands resolve the pinna's notches
+        // to about −37 dB of the echo energy (BENCHMARKS.md, "Coarser models").
+        synthesis: SynthesisConfig { bands: 32, spectrum_floor_db: -50.0, ..SynthesisConfig::default() },
         medium: Medium::default(),
         paths,
         seed: 0x5eed_0001,

@@ -375,10 +375,10 @@ impl BandPattern {
 
     /// The gain towards `direction_local` as arrivals relative to the path's delay (see
     /// [`crate::arrivals`]): a piston whose off-axis response spans more than [`RIM_SPLIT_SPREAD`] of the
-    /// inverse band spacing gives its two rim arrivals at ∓a·sinθ/c, at the frequencies where
-    /// x = ka·sinθ ≥ [`RimTable::X_MIN`] (below, where the rim terms grow and cancel, its gain stays in an
-    /// arrival at offset 0); every other pattern one arrival at offset 0 with [`BandPattern::gains`]. At
-    /// each frequency the arrivals sum to the gain.
+    /// inverse band spacing gives its two rim arrivals at ∓a·sinθ/c where x = ka·sinθ ≥ 2·[`RimTable::X_MIN`]
+    /// (below X_MIN, where the rim terms grow and cancel, its gain stays in an arrival at offset 0, and
+    /// between the two it passes smoothly from one form to the other); every other pattern one arrival
+    /// at offset 0 with [`BandPattern::gains`]. At each frequency the arrivals sum to the gain.
     pub fn arrivals(&self, direction_local: [f64; 3], out: &mut Arrivals) {
         out.reset(self.f_hz.len());
         if let BandKind::Piston { sqrt_directivity, ka, jinc, rim, radius_delay_s, spacing_hz } = &self.kind {
@@ -386,22 +386,26 @@ impl BandPattern {
             let sin_theta = (d[1] * d[1] + d[2] * d[2]).sqrt().min(1.0);
             let spread_s = radius_delay_s * sin_theta;
             let x_highest = ka.iter().cloned().fold(0.0, f64::max) * sin_theta;
-            if d[0] >= 0.0 && spread_s * spacing_hz > RIM_SPLIT_SPREAD && x_highest >= RimTable::X_MIN {
-                let resolved = |k: f64| k * sin_theta >= RimTable::X_MIN;
-                if ka.iter().any(|&k| !resolved(k)) {
+            if d[0] >= 0.0 && spread_s * spacing_hz > RIM_SPLIT_SPREAD && x_highest >= 2.0 * RimTable::X_MIN {
+                // The share c(x) of the rim form: 0 up to X_MIN, 1 from 2·X_MIN, smooth between, so that
+                // each arrival's gains stay smooth across the bands where the form changes.
+                let rim_share = |k: f64| {
+                    let s = ((k * sin_theta - RimTable::X_MIN) / RimTable::X_MIN).clamp(0.0, 1.0);
+                    s * s * (3.0 - 2.0 * s)
+                };
+                if ka.iter().any(|&k| rim_share(k) < 1.0) {
                     let centre = out.push(0.0);
                     for ((o, &k), s) in centre.iter_mut().zip(ka).zip(sqrt_directivity) {
-                        if !resolved(k) {
-                            *o = Complex64::new(s * jinc.at(k * sin_theta), 0.0);
-                        }
+                        *o = Complex64::new((1.0 - rim_share(k)) * s * jinc.at(k * sin_theta), 0.0);
                     }
                 }
                 // e^{+jx} is an arrival T early, e^{−jx} one T late.
                 for (offset_s, conjugate) in [(-spread_s, false), (spread_s, true)] {
                     let rim_arrival = out.push(offset_s);
                     for ((o, &k), s) in rim_arrival.iter_mut().zip(ka).zip(sqrt_directivity) {
-                        if resolved(k) {
-                            let a = rim.at(k * sin_theta) * *s;
+                        let c = rim_share(k);
+                        if c > 0.0 {
+                            let a = rim.at(k * sin_theta) * (c * s);
                             *o = if conjugate { a.conj() } else { a };
                         }
                     }
@@ -1082,14 +1086,12 @@ mod tests {
     }
 
     /// Arrivals sum to the gain at every band centre; an off-axis piston splits into its rim arrivals
-    /// at ∓a·sinθ/c, with a centre arrival only where ka·sinθ < 1.
+    /// at ∓a·sinθ/c, with a centre arrival only where ka·sinθ < 2.
     #[test]
     fn pattern_arrivals_sum_to_the_gains() {
         let c = 343.2;
-        for (freqs, expected) in [
-            ((0..16).map(|i| 15e3 + 6e3 * i as f64).collect::<Vec<f64>>(), 2),
-            ((0..16).map(|i| 1e3 + 7e3 * i as f64).collect::<Vec<f64>>(), 3),
-        ] {
+        use std::f64::consts::PI;
+        for freqs in [(0..16).map(|i| 15e3 + 6e3 * i as f64).collect::<Vec<f64>>(), (0..16).map(|i| 1e3 + 7e3 * i as f64).collect::<Vec<f64>>()] {
             for cfg in [PatternConfig::Piston { radius_m: 0.019 }, PatternConfig::Pinna(crate::pinna::PinnaConfig::default()), PatternConfig::Isotropic] {
                 let p = Pattern::new(&cfg, c, "p").unwrap();
                 let band = p.at_frequencies(&freqs);
@@ -1101,7 +1103,10 @@ mod tests {
                     band.arrivals(d, &mut arrivals);
                     let sin_theta = (1.0 - d[0] * d[0]).sqrt();
                     let split = matches!(cfg, PatternConfig::Piston { .. }) && d[0] > 0.0 && 0.019 * sin_theta / c * 6e3 > RIM_SPLIT_SPREAD;
-                    assert_eq!(arrivals.len(), if split { expected } else { 1 }, "{} at ({az}, {el})", cfg.kind_name());
+                    // A centre arrival where some band's x lies below 2 (the rim form fades in from x = 1).
+                    let x_lowest = 2.0 * PI * freqs[0] * 0.019 * sin_theta / c;
+                    let expected = if !split { 1 } else if x_lowest < 2.0 { 3 } else { 2 };
+                    assert_eq!(arrivals.len(), expected, "{} at ({az}, {el})", cfg.kind_name());
                     if split {
                         let t = 0.019 * sin_theta / c;
                         let last = arrivals.len() - 1;

@@ -78,29 +78,40 @@ impl FresnelAperture {
 impl FresnelAperture {
     /// The factor as arrivals at the scales `scales` (√(f/speed) per frequency, `speed_m_s` the wave
     /// speed). Each 1-D factor E(ν₂) − E(ν₁), ν = x·s, is written at the frequencies where an edge's
-    /// |ν| reaches [`FRESNEL_EDGE_SPLIT_X`] with E(ν) = sgn(ν)·(1 − j)/2 + R(ν)·e^{−jπν²/2}
+    /// |ν| reaches 2·[`FRESNEL_EDGE_SPLIT_X`] with E(ν) = sgn(ν)·(1 − j)/2 + R(ν)·e^{−jπν²/2}
     /// ([`fresnel_edge_amplitude`]): the edge's term is then an arrival x²/(4·speed) after the specular one
-    /// with the smooth gain ±R(ν). At lower frequencies, where the face's first Fresnel zone still
-    /// reaches the edge, E(ν) stays in the specular term. The product of the two 1-D sums (specular, edge
+    /// with the smooth gain ±R(ν). Below FRESNEL_EDGE_SPLIT_X, where the face's first Fresnel zone still
+    /// reaches the edge, E(ν) stays in the specular term, and between the two it passes smoothly from one
+    /// form to the other. The product of the two 1-D sums (specular, edge
     /// and corner terms) times j/2 is [`FresnelAperture::factor`] at every frequency.
     pub fn split(&self, scales: &[f64], speed_m_s: f64, out: &mut Arrivals, one_dimension: &mut [Arrivals; 2]) {
         let s_max = scales.iter().cloned().fold(0.0, f64::max);
+        // The share of the split form: 0 below FRESNEL_EDGE_SPLIT_X, 1 from twice that, smooth between,
+        // so that each arrival's gains stay smooth across the bands where the form changes.
+        let split_share = |nu: f64| {
+            let t = ((nu.abs() - FRESNEL_EDGE_SPLIT_X) / FRESNEL_EDGE_SPLIT_X).clamp(0.0, 1.0);
+            t * t * (3.0 - 2.0 * t)
+        };
         for (edges, arrivals) in [self.u_edges_sqrt_m, self.v_edges_sqrt_m].into_iter().zip(one_dimension.iter_mut()) {
             arrivals.reset(scales.len());
-            let resolved = |x: f64, s: f64| x.abs() * s >= FRESNEL_EDGE_SPLIT_X;
             let specular = arrivals.push(0.0);
             for (&x, sign) in edges.iter().zip([-1.0, 1.0]) {
                 let step = Complex64::new(0.5, -0.5) * (sign * x.signum());
                 for (o, &s) in specular.iter_mut().zip(scales) {
-                    *o += if resolved(x, s) { step } else { fresnel_e(x * s) * sign };
+                    *o += match split_share(x * s) {
+                        1.0 => step,
+                        0.0 => fresnel_e(x * s) * sign,
+                        c => fresnel_e(x * s) * (sign * (1.0 - c)) + step * c,
+                    };
                 }
             }
             for (&x, sign) in edges.iter().zip([-1.0, 1.0]) {
-                if resolved(x, s_max) {
+                if split_share(x * s_max) > 0.0 {
                     let edge = arrivals.push(x * x / (4.0 * speed_m_s));
                     for (o, &s) in edge.iter_mut().zip(scales) {
-                        if resolved(x, s) {
-                            *o = edge_amplitude_tabulated(x * s) * sign;
+                        let c = split_share(x * s);
+                        if c > 0.0 {
+                            *o = edge_amplitude_tabulated(x * s) * (sign * c);
                         }
                     }
                 }
@@ -940,9 +951,9 @@ mod split_tests {
             (vec![FresnelAperture { u_edges_sqrt_m: [-3.0, 5.0], v_edges_sqrt_m: [-2.0, 4.0] }], vec![-3.0, 5.0, -2.0, 4.0], 2e-4),
             // An edge through the specular point (a dihedral corner) stays in the specular term.
             (vec![FresnelAperture { u_edges_sqrt_m: [0.0, 5.0], v_edges_sqrt_m: [-2.0, 4.0] }], vec![5.0, -2.0, 4.0], 2e-4),
-            // Beside a small plate along u: no specular term, two edges, nothing dropped (the edge
-            // amplitude's table alone, 1e-7).
-            (vec![FresnelAperture { u_edges_sqrt_m: [0.5, 2.0], v_edges_sqrt_m: [-0.05, 0.1] }], vec![0.5, 2.0], 1e-7),
+            // Beside a small plate along u: no specular term, two edges; along v one edge just resolved at
+            // the top bands, its faint corner terms below the floor.
+            (vec![FresnelAperture { u_edges_sqrt_m: [0.5, 2.0], v_edges_sqrt_m: [-0.05, 0.1] }], vec![0.5, 2.0], 1e-4),
             // Two faces: the product of both splits.
             (
                 vec![

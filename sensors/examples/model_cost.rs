@@ -104,6 +104,8 @@ struct Variant {
     engine: EchoEngine,
     clean: Vec<Echo>,
     paths_per_pulse: f64,
+    /// Arrivals synthesised per pulse, every channel (coupling included).
+    arrivals_per_pulse: f64,
     ms_per_pulse: Vec<f64>,
 }
 
@@ -190,9 +192,15 @@ fn measure() {
             let mut config = base.clone();
             change(&mut config);
             let clean = clean_renders(&config, &world, &poses);
-            let engine = EchoEngine::new(&config).expect("variant engine");
-            let paths: usize = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace").paths.len()).sum();
-            Variant { label, engine, clean, paths_per_pulse: paths as f64 / poses.len() as f64, ms_per_pulse: Vec::new() }
+            let mut engine = EchoEngine::new(&config).expect("variant engine");
+            let (mut paths, mut arrivals) = (0, 0);
+            for (e, rx) in &poses {
+                let traced = engine.trace(&world, e, rx).expect("trace");
+                paths += traced.paths.len();
+                arrivals += engine.synthesis_inputs(&traced, &world).expect("inputs").delays_s.iter().map(Vec::len).sum::<usize>();
+            }
+            let per_pulse = |n: usize| n as f64 / poses.len() as f64;
+            Variant { label, engine, clean, paths_per_pulse: per_pulse(paths), arrivals_per_pulse: per_pulse(arrivals), ms_per_pulse: Vec::new() }
         })
         .collect();
     let mut converged_config = quiet(&base);
@@ -218,23 +226,26 @@ fn measure() {
     }
     let (signal_sq, preset_ms) = (sum_sq(&reference), median(&variants[0].ms_per_pulse));
     let s = &converged_config.synthesis;
+    let centres = variants[0].engine.band_centres_hz(0);
+    let spacing_khz = if centres.len() > 1 { (centres[1] - centres[0]) / 1e3 } else { f64::NAN };
     println!(
-        "{preset}, {} poses, {} diffuse rays, median of {reps} passes; receiver noise {} re signal",
+        "{preset}, {} poses, {} diffuse rays, median of {reps} passes; receiver noise {} re signal; band spacing {spacing_khz:.2} kHz",
         poses.len(),
         base.paths.diffuse.rays,
         db(noise_sq / signal_sq)
     );
     println!("Errors against the same paths synthesised with {} bands, {} taps, floor {} dB", s.bands, s.kernel_taps, s.spectrum_floor_db);
-    println!("| Variant | Paths per pulse | ms per pulse (trace + render) | Speed-up | Error re signal | Error re noise | Worst range tenth re noise |");
-    println!("|---|---:|---:|---:|---:|---:|---:|");
+    println!("| Variant | Paths per pulse | Arrivals per pulse | ms per pulse (trace + render) | Speed-up | Error re signal | Error re noise | Worst range tenth re noise |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for v in &variants {
         let ms = median(&v.ms_per_pulse);
         let err = sum_sq_diff(&v.clean, &reference);
         let worst = worst_by_range(&sum_sq_diff_by_range(&v.clean, &reference), &noise_by_range);
         println!(
-            "| {} | {:.0} | {} | {:.2}× | {} | {} | {} |",
+            "| {} | {:.0} | {:.0} | {} | {:.2}× | {} | {} | {} |",
             v.label,
             v.paths_per_pulse,
+            v.arrivals_per_pulse,
             if ms.is_nan() { "no on-CPU clock".into() } else { format!("{ms:.3}") },
             preset_ms / ms,
             db(err / signal_sq),

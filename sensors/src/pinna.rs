@@ -17,9 +17,9 @@
 //! azimuth, as BatSLAM's pinnae point in opposite directions); interaural intensity differences follow
 //! from the two differently oriented lobes and the ears' positions give the interaural time differences.
 //! The gain is real (zero phase): the pinna's own group delay is not modelled. Synthesis interpolates each
-//! path's response linearly between band centres, so a notch is resolved when the band spacing
-//! (`synthesis.bands`) is at most about 1.5 × its `width_hz` (the `batslam-sonar` preset: 5.8 kHz spacing,
-//! notches of 4 and 5 kHz).
+//! path's response between band centres (cubic), so a notch of standard deviation `width_hz` needs a
+//! band spacing of about 0.7 × `width_hz` for −45 dB of the echo energy: the pinna is what sets the sonar
+//! preset's band count (BENCHMARKS.md, "Coarser models").
 
 use crate::config::ConfigError;
 use echoslam_numerics::exp::exp_batch;

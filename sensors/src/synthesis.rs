@@ -27,10 +27,11 @@ use rustfft::{Fft, FftPlanner};
 use crate::config::ConfigError;
 use crate::waveform::SampledWaveform;
 
-/// Tuning of the synthesis (band count and kernel length); the defaults keep the error below −60 dB for
-/// path responses that are smooth over a band spacing. Responses with finer structure in frequency (a
-/// large piston's side lobes, pinna notches, finite-face edge terms) converge only as the spacing resolves
-/// it; `cargo run --release -p echoslam-sensors --example model_cost` measures a preset against 128 bands.
+/// Tuning of the synthesis (band count, kernel length, signal band, arrivals); the defaults keep the error
+/// below −60 dB for path responses that are smooth over a band spacing. A piston's rims and a finite
+/// face's edges are split off as arrivals of their own (`split_arrivals`); what is left with structure
+/// finer than the spacing (pinna notches) converges only as the spacing resolves it.
+/// `cargo run --release -p echoslam-sensors --example model_cost` measures a preset against 256 bands.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthesisConfig {

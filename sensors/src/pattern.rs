@@ -450,8 +450,9 @@ impl BandPattern {
 }
 
 /// Time spread (× band spacing) of a piston's off-axis response beyond which [`BandPattern::arrivals`]
-/// splits it into rim arrivals: below it the direct gain interpolates between band centres with less
-/// error than the rim terms (their crossover under linear interpolation).
+/// splits it into rim arrivals: below it the direct gain interpolates between band centres about as well
+/// as the rim terms (`sensors/tests/piston_rim.rs` at 16 bands: −52 against −54 dB at 20°, −27 against
+/// −56 dB at 45°).
 pub const RIM_SPLIT_SPREAD: f64 = 0.08;
 
 /// 2·J1(x)/x tabulated on [0, x_max] for linear interpolation (step 0.005: error below 4e−6).

@@ -73,13 +73,6 @@ impl Arrivals {
         self.push(0.0)
     }
 
-    /// Multiplies every arrival's gains by `factor` (one value per frequency).
-    pub fn scale(&mut self, factor: &[Complex64]) {
-        for row in self.gains.chunks_exact_mut(self.width.max(1)) {
-            row.iter_mut().zip(factor).for_each(|(g, f)| *g *= f);
-        }
-    }
-
     /// The product of these arrivals and `factor`'s (offsets add, gains multiply), through `scratch`,
     /// keeping the terms whose largest gain is at least `relative_floor` × the largest of all terms.
     pub fn multiply(&mut self, factor: &Arrivals, relative_floor: f64, scratch: &mut Arrivals) {

@@ -58,6 +58,11 @@ impl Arrivals {
         &self.gains[k * self.width..(k + 1) * self.width]
     }
 
+    /// Gains of arrival `k`, to be written.
+    pub fn gains_mut(&mut self, k: usize) -> &mut [Complex64] {
+        &mut self.gains[k * self.width..(k + 1) * self.width]
+    }
+
     /// Appends an arrival at `offset_s` with zero gains and returns them to be written.
     pub fn push(&mut self, offset_s: f64) -> &mut [Complex64] {
         self.offsets_s.push(offset_s);

@@ -92,26 +92,41 @@ impl FresnelAperture {
             let t = ((nu.abs() - FRESNEL_EDGE_SPLIT_X) / FRESNEL_EDGE_SPLIT_X).clamp(0.0, 1.0);
             t * t * (3.0 - 2.0 * t)
         };
+        const BLOCK: usize = 64;
         for (edges, arrivals) in [self.u_edges_sqrt_m, self.v_edges_sqrt_m].into_iter().zip(one_dimension.iter_mut()) {
             arrivals.reset(scales.len());
-            let specular = arrivals.push(0.0);
-            for (&x, sign) in edges.iter().zip([-1.0, 1.0]) {
+            arrivals.push(0.0);
+            let resolved = edges.map(|x| split_share(x * s_max) > 0.0);
+            for (edge, (&x, sign)) in edges.iter().zip([-1.0, 1.0]).enumerate() {
                 let step = Complex64::new(0.5, -0.5) * (sign * x.signum());
-                for (o, &s) in specular.iter_mut().zip(scales) {
-                    *o += match split_share(x * s) {
-                        1.0 => step,
-                        0.0 => fresnel_e(x * s) * sign,
-                        c => fresnel_e(x * s) * (sign * (1.0 - c)) + step * c,
-                    };
+                if resolved[edge] {
+                    arrivals.push(x * x / (4.0 * speed_m_s));
                 }
-            }
-            for (&x, sign) in edges.iter().zip([-1.0, 1.0]) {
-                if split_share(x * s_max) > 0.0 {
-                    let edge = arrivals.push(x * x / (4.0 * speed_m_s));
-                    for (o, &s) in edge.iter_mut().zip(scales) {
-                        let c = split_share(x * s);
-                        if c > 0.0 {
-                            *o = edge_amplitude_tabulated(x * s) * (sign * c);
+                // A block of frequencies at a time: the shares, and E(ν) where it is still needed.
+                for (block, scales) in scales.chunks(BLOCK).enumerate() {
+                    let n = scales.len();
+                    let (mut nu, mut share, mut e) = ([0.0; BLOCK], [0.0; BLOCK], [Complex64::new(0.0, 0.0); BLOCK]);
+                    for i in 0..n {
+                        nu[i] = x * scales[i];
+                        share[i] = split_share(nu[i]);
+                    }
+                    if share[..n].iter().any(|&c| c < 1.0) {
+                        fresnel_e_batch(&nu[..n], &mut e[..n]);
+                    }
+                    let first = block * BLOCK;
+                    for (i, o) in arrivals.gains_mut(0)[first..first + n].iter_mut().enumerate() {
+                        *o += match share[i] {
+                            1.0 => step,
+                            0.0 => e[i] * sign,
+                            c => e[i] * (sign * (1.0 - c)) + step * c,
+                        };
+                    }
+                    if resolved[edge] {
+                        let k = arrivals.len() - 1;
+                        for (i, o) in arrivals.gains_mut(k)[first..first + n].iter_mut().enumerate() {
+                            if share[i] > 0.0 {
+                                *o = edge_amplitude_tabulated(nu[i]) * (sign * share[i]);
+                            }
                         }
                     }
                 }

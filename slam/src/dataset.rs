@@ -207,6 +207,22 @@ pub struct Frame {
     pub echoes: Vec<EchoBlock>,
 }
 
+impl Frame {
+    /// The frame without its echoes: what scoring a run needs (time, odometry, ground truth, mounts),
+    /// a few hundred bytes where the echoes are hundreds of kilobytes.
+    pub fn motion(&self) -> Frame {
+        Frame {
+            index: self.index,
+            time_s: self.time_s,
+            odometry: self.odometry,
+            wheel_ticks: self.wheel_ticks,
+            ground_truth: self.ground_truth,
+            mount_poses: self.mount_poses.clone(),
+            echoes: Vec::new(),
+        }
+    }
+}
+
 /// A dataset in memory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dataset {
@@ -952,6 +968,19 @@ impl DatasetReader {
     /// Frame `i` (0-based), validated. A single frame is not checked against `closed.json` (its checksum
     /// covers 256 records); [`frames`](Self::frames) and [`read_all`](Self::read_all) check every chunk.
     pub fn frame(&self, i: u64) -> Result<Frame, DatasetError> {
+        self.frame_through(i, &mut None)
+    }
+
+    /// The frames at `indices` (each below [`len`](Self::len)), one at a time and validated like
+    /// [`frame`](Self::frame): a chunk is decompressed once for the run of indices that fall in it, so
+    /// picking frames spread along a run costs no more than reading their chunks.
+    pub fn frames_at<'a>(&'a self, indices: impl IntoIterator<Item = u64> + 'a) -> impl Iterator<Item = Result<Frame, DatasetError>> + 'a {
+        let mut last_chunk = None;
+        indices.into_iter().map(move |i| self.frame_through(i, &mut last_chunk))
+    }
+
+    /// Frame `i`, with the last chunk decompressed (its index and records) kept in `last_chunk`.
+    fn frame_through(&self, i: u64, last_chunk: &mut Option<(usize, Vec<u8>)>) -> Result<Frame, DatasetError> {
         if i >= self.len {
             return Err(DatasetError::invalid(
                 &self.frames_path,
@@ -969,7 +998,11 @@ impl DatasetReader {
         if !self.chunks.is_empty() {
             let c = self.chunks.partition_point(|c| c.first_record + c.records <= i);
             let chunk = &self.chunks[c];
-            let records = chunks::read_chunk(&mut file, &self.frames_path, chunk, record as u64)?;
+            if last_chunk.as_ref().is_none_or(|(held, _)| *held != c) {
+                *last_chunk = Some((c, chunks::read_chunk(&mut file, &self.frames_path, chunk, record as u64)?));
+            }
+            drop(file);
+            let records = &last_chunk.as_ref().expect("chunk just read").1;
             let start = (i - chunk.first_record) as usize * record;
             return self.codec.decode(&records[start..start + record], i);
         }

@@ -98,15 +98,7 @@ fn run_streamed(name: &str, config: &SlamConfig, path: &std::path::Path, keep_mo
             for frame in reader.frames() {
                 let frame = frame.with_context(|| format!("reading dataset {}", path.display()))?;
                 if keep_motion {
-                    motion.push(Frame {
-                        index: frame.index,
-                        time_s: frame.time_s,
-                        odometry: frame.odometry,
-                        wheel_ticks: frame.wheel_ticks,
-                        ground_truth: frame.ground_truth,
-                        mount_poses: frame.mount_poses.clone(),
-                        echoes: Vec::new(),
-                    });
+                    motion.push(frame.motion());
                 }
                 if send.send(Box::new(frame)).is_err() {
                     break; // the run stopped on an error of its own

@@ -1,26 +1,118 @@
 //! Frames handed from the simulation to the SLAM runs that follow it while it is still running: the
-//! simulation appends each frame once it is written, every run reads them in order, waiting for the next
-//! one, and at the end the frames become the dataset the evaluation scores, without a copy.
+//! simulation appends each frame once it is written, every reader takes them in order, waiting for the
+//! next one. Once every reader has passed a frame its echoes are let go (bar a thinned sample, where
+//! asked), so memory holds the frames the slowest reader has still to take and, for scoring, every
+//! frame's motion (time, odometry, ground truth): a few hundred bytes a frame, where the echoes are
+//! hundreds of kilobytes.
 
 use echoslam_slam::{Dataset, DatasetHeader, Frame};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 /// The shared log of a run's frames (see the module documentation).
-#[derive(Default)]
 pub struct FrameFeed {
     state: Mutex<FeedState>,
     changed: Condvar,
 }
 
-#[derive(Default)]
+/// Which echoes a feed keeps once every reader has passed their frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KeptEchoes {
+    /// None: the frames' echoes are read back from the dataset on disk where wanted.
+    None,
+    /// Those of every `stride`-th frame, the stride a power of two doubled whenever more than
+    /// `max_frames` would be kept: a sample evenly spread over the whole run, of bounded size.
+    Sample { max_frames: usize },
+}
+
 struct FeedState {
     header: Option<DatasetHeader>,
+    /// Every frame published; below `released` only the kept ones still hold their echoes.
     frames: Vec<Arc<Frame>>,
+    /// Frames taken by each reader made by [`FrameFeed::reader`] (`usize::MAX` once it is dropped).
+    cursors: Vec<usize>,
+    /// Frames that every reader has passed.
+    released: usize,
+    kept: KeptEchoes,
+    /// The sample's stride ([`KeptEchoes::Sample`]).
+    stride: usize,
     /// No frame will follow (the simulation ended, or failed).
     closed: bool,
 }
 
+impl FeedState {
+    /// Lets go of the echoes of every frame all readers have passed, bar the sample's.
+    fn release(&mut self) {
+        let upto = self.cursors.iter().copied().min().unwrap_or(usize::MAX).min(self.frames.len());
+        for k in self.released..upto {
+            if !self.keeps(k) {
+                self.frames[k] = Arc::new(self.frames[k].motion());
+            }
+        }
+        self.released = self.released.max(upto);
+        if let KeptEchoes::Sample { max_frames } = self.kept {
+            while self.released.div_ceil(self.stride) > max_frames.max(1) {
+                self.stride *= 2;
+                for k in (self.stride / 2..self.released).step_by(self.stride) {
+                    self.frames[k] = Arc::new(self.frames[k].motion());
+                }
+            }
+        }
+    }
+
+    fn keeps(&self, k: usize) -> bool {
+        matches!(self.kept, KeptEchoes::Sample { .. }) && k % self.stride == 0
+    }
+}
+
+/// One reader's pass over the feed's frames (from [`FrameFeed::reader`]): every frame in order, each as
+/// soon as it is appended, ending when the feed is closed and read to the end. Frames it has passed no
+/// longer wait for it; dropping it lets go of the rest.
+pub struct FeedReader<'a> {
+    feed: &'a FrameFeed,
+    id: usize,
+    next: usize,
+}
+
+impl Iterator for FeedReader<'_> {
+    type Item = Arc<Frame>;
+
+    fn next(&mut self) -> Option<Arc<Frame>> {
+        let k = self.next;
+        {
+            let mut state = self.feed.lock();
+            state.cursors[self.id] = k;
+            state.release();
+        }
+        let state = self.feed.wait_until(|s| s.frames.len() > k || s.closed);
+        let frame = state.frames.get(k).cloned();
+        self.next += usize::from(frame.is_some());
+        frame
+    }
+}
+
+impl Drop for FeedReader<'_> {
+    fn drop(&mut self) {
+        let mut state = self.feed.lock();
+        state.cursors[self.id] = usize::MAX;
+        state.release();
+    }
+}
+
 impl FrameFeed {
+    /// An empty feed that keeps the echoes `kept` says once its readers have passed them.
+    pub fn new(kept: KeptEchoes) -> Self {
+        let state = FeedState { header: None, frames: Vec::new(), cursors: Vec::new(), released: 0, kept, stride: 1, closed: false };
+        Self { state: Mutex::new(state), changed: Condvar::new() }
+    }
+
+    /// A reader of every frame from the first. Make the readers before the first frame is pushed: frames
+    /// published while there is no reader are passed at once.
+    pub fn reader(&self) -> FeedReader<'_> {
+        let mut state = self.lock();
+        state.cursors.push(0);
+        FeedReader { feed: self, id: state.cursors.len() - 1, next: 0 }
+    }
+
     /// Publishes the dataset header (before any frame).
     pub fn set_header(&self, header: &DatasetHeader) {
         self.lock().header = Some(header.clone());
@@ -29,7 +121,10 @@ impl FrameFeed {
 
     /// Appends the next frame.
     pub fn push(&self, frame: Frame) {
-        self.lock().frames.push(Arc::new(frame));
+        let mut state = self.lock();
+        state.frames.push(Arc::new(frame));
+        state.release();
+        drop(state);
         self.changed.notify_all();
     }
 
@@ -45,17 +140,9 @@ impl FrameFeed {
         state.header.clone()
     }
 
-    /// Every frame in order, each as soon as it is appended; ends when the feed is closed and read to
-    /// the end.
-    pub fn frames(&self) -> impl Iterator<Item = Arc<Frame>> + '_ {
-        (0..).map_while(move |k| {
-            let state = self.wait_until(|s| s.frames.len() > k || s.closed);
-            state.frames.get(k).cloned()
-        })
-    }
-
-    /// The dataset of everything published. Frames still held by a reader are copied (none are, once
-    /// every reader has finished).
+    /// The dataset of everything published: every frame's motion, with the echoes the feed still holds
+    /// (the sample's, and those of frames a reader had not passed). Frames still held by a reader are
+    /// copied (none are, once every reader has finished).
     pub fn into_dataset(self) -> Option<Dataset> {
         let state = self.state.into_inner().unwrap_or_else(|poisoned| poisoned.into_inner());
         let frames = state.frames.into_iter().map(|f| Arc::try_unwrap(f).unwrap_or_else(|f| (*f).clone())).collect();
@@ -76,11 +163,10 @@ impl FrameFeed {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use echoslam_slam::EchoBlock;
 
-    #[test]
-    fn readers_get_every_frame_in_order_while_it_is_written_and_the_dataset_keeps_them() {
-        let feed = FrameFeed::default();
-        let header = DatasetHeader {
+    fn header() -> DatasetHeader {
+        DatasetHeader {
             format_version: 1,
             sensors: vec![],
             mounts: vec![],
@@ -89,27 +175,47 @@ mod tests {
             track_m: 0.0,
             provenance: serde_json::Value::Null,
             storage: Default::default(),
-        };
+        }
+    }
+
+    fn frame(index: u64) -> Frame {
+        Frame {
+            index,
+            time_s: index as f64,
+            odometry: Default::default(),
+            wheel_ticks: None,
+            ground_truth: None,
+            mount_poses: vec![],
+            echoes: vec![EchoBlock::zeros(1, 4)],
+        }
+    }
+
+    fn with_echoes(feed: &FrameFeed) -> Vec<u64> {
+        feed.lock().frames.iter().filter(|f| !f.echoes.is_empty()).map(|f| f.index).collect()
+    }
+
+    #[test]
+    fn readers_get_every_frame_in_order_while_it_is_written_and_the_dataset_keeps_their_motion() {
+        let feed = FrameFeed::new(KeptEchoes::None);
+        let readers: Vec<_> = (0..3).map(|_| feed.reader()).collect();
         let seen: Vec<Vec<u64>> = std::thread::scope(|scope| {
-            let readers: Vec<_> = (0..3)
-                .map(|_| {
-                    scope.spawn(|| {
+            let readers: Vec<_> = readers
+                .into_iter()
+                .map(|frames| {
+                    let feed = &feed;
+                    scope.spawn(move || {
                         assert!(feed.header().is_some(), "header published before the frames");
-                        feed.frames().map(|f| f.index).collect::<Vec<_>>()
+                        frames.map(|f| {
+                            assert_eq!(f.echoes.len(), 1, "frame {} reached a reader without its echoes", f.index);
+                            f.index
+                        })
+                        .collect::<Vec<_>>()
                     })
                 })
                 .collect();
-            feed.set_header(&header);
+            feed.set_header(&header());
             for index in 0..500 {
-                feed.push(Frame {
-                    index,
-                    time_s: index as f64,
-                    odometry: Default::default(),
-                    wheel_ticks: None,
-                    ground_truth: None,
-                    mount_poses: vec![],
-                    echoes: vec![],
-                });
+                feed.push(frame(index));
                 if index % 100 == 0 {
                     std::thread::yield_now();
                 }
@@ -123,14 +229,57 @@ mod tests {
         let dataset = feed.into_dataset().expect("dataset");
         assert_eq!(dataset.frames.len(), 500);
         assert_eq!(dataset.frames[499].index, 499);
+        assert_eq!(dataset.frames[499].time_s, 499.0);
+        assert!(dataset.frames.iter().all(|f| f.echoes.is_empty()), "every reader passed every frame: no echoes kept");
+    }
+
+    #[test]
+    fn echoes_wait_for_the_slowest_reader_and_go_once_it_has_passed() {
+        let feed = FrameFeed::new(KeptEchoes::None);
+        let mut fast = feed.reader();
+        let mut slow = feed.reader();
+        feed.set_header(&header());
+        for index in 0..10 {
+            feed.push(frame(index));
+        }
+        for _ in 0..10 {
+            fast.next().expect("frame");
+        }
+        assert_eq!(with_echoes(&feed).len(), 10, "the slow reader has taken none");
+        let taken: Vec<_> = slow.by_ref().take(4).collect();
+        drop(taken);
+        // The slow reader holds frame 3 until it asks for the next one.
+        slow.next().expect("frame 4");
+        assert_eq!(with_echoes(&feed), (4..10).collect::<Vec<_>>());
+        drop(slow);
+        assert_eq!(with_echoes(&feed), vec![9], "a dropped reader holds nothing back; the fast one holds its last frame");
+        drop(fast);
+        assert_eq!(with_echoes(&feed), Vec::<u64>::new());
+    }
+
+    #[test]
+    fn a_kept_sample_stays_evenly_spread_and_bounded_however_long_the_run() {
+        for (frames, max_frames) in [(10u64, 16), (1000, 16), (1023, 7), (4281, 512)] {
+            let feed = FrameFeed::new(KeptEchoes::Sample { max_frames });
+            feed.set_header(&header());
+            for index in 0..frames {
+                feed.push(frame(index));
+            }
+            feed.close();
+            let kept = with_echoes(&feed);
+            assert!(kept.len() <= max_frames, "{frames} frames: {} kept, at most {max_frames}", kept.len());
+            assert!(kept.len() > max_frames / 2 || kept.len() == frames as usize, "{frames} frames: only {} kept", kept.len());
+            let stride = kept.get(1).map_or(1, |k| k - kept[0]);
+            assert!(kept.iter().enumerate().all(|(i, &k)| k == i as u64 * stride), "{frames} frames: {kept:?} not evenly spread");
+        }
     }
 
     #[test]
     fn a_feed_closed_before_its_header_gives_none() {
-        let feed = FrameFeed::default();
+        let feed = FrameFeed::new(KeptEchoes::None);
         feed.close();
         assert!(feed.header().is_none());
-        assert_eq!(feed.frames().count(), 0);
+        assert_eq!(feed.reader().count(), 0);
         assert!(feed.into_dataset().is_none());
     }
 }

@@ -6,6 +6,7 @@ mod commands;
 mod evaluation;
 mod frame_feed;
 mod output;
+mod run_echoes;
 mod run_file;
 mod timeline;
 mod validation;
@@ -46,7 +47,7 @@ enum Command {
     /// Studies: SLAM error against odometry drift, or against antenna pattern.
     #[command(subcommand)]
     Sweep(commands::sweep::SweepCommand),
-    /// Benchmarks: SLAM over many worlds, seeds and front-ends, with a train / test split.
+    /// Benchmarks: SLAM over many worlds, seeds and front-ends, with a train / test split; long runs.
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
     /// The bundled worlds.

@@ -4,6 +4,7 @@
 //! reads their results.
 
 use crate::evaluation::{self, SlamRun};
+use crate::run_echoes::RunEchoes;
 use anyhow::{Context, Result};
 use echoslam_slam::pipeline::SlamEvent;
 use echoslam_slam::Dataset;
@@ -11,7 +12,9 @@ use echoslam_worlds::World;
 use std::path::Path;
 
 /// Writes `path` (an `.rrd` file), streaming to a spawned viewer as well when `spawn` is set.
-pub fn record_run(path: &Path, spawn: bool, world: &World, dataset: &Dataset, runs: &[SlamRun]) -> Result<()> {
+/// `dataset` is the run's frames, their echoes perhaps let go; `echoes` gives them back for the
+/// waveforms.
+pub fn record_run(path: &Path, spawn: bool, world: &World, dataset: &Dataset, echoes: &RunEchoes, runs: &[SlamRun]) -> Result<()> {
     let tmp = path.with_extension("partial.rrd");
     let rec = rerun::RecordingStreamBuilder::new("echoslam").save(&tmp).context("opening the rerun recording")?;
     if spawn {
@@ -50,7 +53,7 @@ pub fn record_run(path: &Path, spawn: bool, world: &World, dataset: &Dataset, ru
             rec.log(format!("slam/{}/view_distance", run.name), &rerun::Scalars::new([e.view_distance]))?;
         }
     }
-    log_waveforms(&rec, dataset, 2 * step)?;
+    log_waveforms(&rec, dataset, echoes, 2 * step)?;
     for run in runs {
         log_timeline(&rec, run)?;
         for e in &run.estimates {
@@ -71,11 +74,14 @@ pub fn record_run(path: &Path, spawn: bool, world: &World, dataset: &Dataset, ru
 /// Points per logged waveform: each is drawn as a min/max envelope of this many buckets.
 const WAVEFORM_BUCKETS: usize = 500;
 
-/// Every channel of every sensor at every `step`-th frame, as a line over time in milliseconds.
-fn log_waveforms(rec: &rerun::RecordingStream, dataset: &Dataset, step: usize) -> Result<()> {
-    for k in (0..dataset.frames.len()).step_by(step) {
-        let frame = &dataset.frames[k];
-        rec.set_time_sequence("frame", k as i64);
+/// Every channel of every sensor at every `step`-th frame (or, where only a sample of the echoes is at
+/// hand, the first sampled frame of each `step`), as a line over time in milliseconds.
+fn log_waveforms(rec: &rerun::RecordingStream, dataset: &Dataset, echoes: &RunEchoes, step: usize) -> Result<()> {
+    let n = dataset.frames.len();
+    let indices: Vec<usize> = (0..n).step_by(step).filter_map(|k| echoes.first_from(dataset, k, k + step)).collect();
+    for (k, frame) in indices.iter().zip(echoes.frames(dataset, indices.clone())) {
+        let frame = frame?;
+        rec.set_time_sequence("frame", *k as i64);
         for (sensor, block) in dataset.header.sensors.iter().zip(&frame.echoes) {
             for channel in 0..block.channels {
                 let samples = &block.data[channel * block.samples..(channel + 1) * block.samples];

@@ -4,7 +4,8 @@
 //! `metrics.json`, `report.md` with PNG plots and `recording.rrd`.
 
 use crate::evaluation::{self, SlamRun};
-use crate::frame_feed::FrameFeed;
+use crate::frame_feed::{FrameFeed, KeptEchoes};
+use crate::run_echoes::RunEchoes;
 use crate::output;
 use crate::report;
 use crate::run_file::RunFile;
@@ -255,7 +256,7 @@ fn run_in(
     let mut timings = Timings::default();
     let dataset_dir = out.join("dataset");
     let dataset_dir = keep_dataset.then_some(dataset_dir.as_path());
-    let (summary, dataset, runs) = if shares_a_front_end(&run_file.slam) {
+    let (summary, dataset, echoes, runs) = if shares_a_front_end(&run_file.slam) {
         // Runs that share a front-end read one set of templates, made over the whole dataset: SLAM
         // follows the simulation.
         let mut summary = simulate_loaded(&run_file, &world, &robot, dataset_dir, args.backend)?;
@@ -268,10 +269,11 @@ fn run_in(
         let t = Instant::now();
         let runs = run_all_slam(&run_file.slam, &dataset)?;
         timings.slam_s = t.elapsed().as_secs_f64();
-        (summary, dataset, runs)
+        (summary, dataset, RunEchoes::InMemory, runs)
     } else {
         timings.slam_alongside = true;
-        simulate_with_slam(&run_file, &world, &robot, dataset_dir, args.backend, &out, started, &mut timings)?
+        let (summary, dataset, runs) = simulate_with_slam(&run_file, &world, &robot, dataset_dir, args.backend, &out, started, &mut timings)?;
+        (summary, dataset, RunEchoes::open(dataset_dir)?, runs)
     };
 
     let t = Instant::now();
@@ -291,11 +293,11 @@ fn run_in(
         "software_version": env!("CARGO_PKG_VERSION"),
         "simulation": summary.figures(),
     });
-    report::write_run_report(&out, &run_file.name, &world, &dataset, &runs, &metrics)?;
+    report::write_run_report(&out, &run_file.name, &world, &dataset, &echoes, &runs, &metrics)?;
     timings.evaluate_and_report_s = t.elapsed().as_secs_f64();
     if !args.no_rrd {
         let rrd = args.rrd.clone().unwrap_or_else(|| out.join("recording.rrd"));
-        record(&rrd, args.spawn, &world, &dataset, &runs)?;
+        record(&rrd, args.spawn, &world, &dataset, &echoes, &runs)?;
     }
     timings.total_s = started.elapsed().as_secs_f64();
     output::write_json(
@@ -359,8 +361,13 @@ fn shares_a_front_end(configs: &[(String, echoslam_slam::pipeline::SlamConfig)])
     configs.iter().enumerate().any(|(i, (_, a))| configs[..i].iter().any(|(_, b)| a.frontend == b.frontend))
 }
 
+/// Frames whose echoes a run without a dataset on disk keeps for its report and recording: 512 frames
+/// (about 130 MB of the default run's sensors) spread evenly over the run, whatever its length.
+const KEPT_ECHO_FRAMES: usize = 512;
+
 /// Simulates `run_file` into `dataset_dir` with every SLAM run alongside, one thread each, reading the
-/// frames as they are written (from memory: [`FrameFeed`]). The cores the rendering leaves idle between
+/// frames as they are written (from memory: [`FrameFeed`], which lets go of a frame's echoes once every
+/// run has passed it, so memory does not grow with the echoes of the whole run). The cores the rendering leaves idle between
 /// its batches go to SLAM, and SLAM is nearly done when the simulation ends. Each run is bit for bit the
 /// run on the finished dataset. Returns the simulation's summary, the dataset and the runs in input order.
 #[allow(clippy::too_many_arguments)]
@@ -375,20 +382,25 @@ fn simulate_with_slam(
     timings: &mut Timings,
 ) -> Result<(echoslam_sim::runner::RunSummary, echoslam_slam::Dataset, Vec<SlamRun>)> {
     use echoslam_sim::runner::{self, Feed};
-    let feed = FrameFeed::default();
+    // With a dataset on disk the report and recording read the echoes back from it; without, the feed
+    // keeps a sample of them.
+    let kept = if dataset_dir.is_some() { KeptEchoes::None } else { KeptEchoes::Sample { max_frames: KEPT_ECHO_FRAMES } };
+    let feed = FrameFeed::new(kept);
+    let readers: Vec<_> = run_file.slam.iter().map(|_| feed.reader()).collect();
     let bars = indicatif::MultiProgress::new();
     let sim_bar = bars.add(output::progress_bar(1000, "simulate"));
     let (simulated, runs) = std::thread::scope(|scope| {
         let workers: Vec<_> = run_file
             .slam
             .iter()
-            .map(|(name, config)| {
+            .zip(readers)
+            .map(|((name, config), frames)| {
                 let bar = bars.add(output::frame_counter(name));
                 let feed = &feed;
                 scope.spawn(move || -> Result<SlamRun> {
                     let header = feed.header().context("the simulation ended before its dataset header")?;
                     let progress = &mut |k: usize| bar.set_position(k as u64);
-                    let run = evaluation::run_slam_streamed(name, config, &header, feed.frames(), progress);
+                    let run = evaluation::run_slam_streamed(name, config, &header, frames, progress);
                     bar.finish_and_clear();
                     run
                 })
@@ -474,12 +486,12 @@ fn join<T>(worker: std::thread::ScopedJoinHandle<'_, T>) -> T {
 }
 
 #[cfg(feature = "rerun")]
-fn record(path: &Path, spawn: bool, world: &echoslam_worlds::World, dataset: &echoslam_slam::Dataset, runs: &[SlamRun]) -> Result<()> {
-    crate::viz::record_run(path, spawn, world, dataset, runs)
+fn record(path: &Path, spawn: bool, world: &echoslam_worlds::World, dataset: &echoslam_slam::Dataset, echoes: &RunEchoes, runs: &[SlamRun]) -> Result<()> {
+    crate::viz::record_run(path, spawn, world, dataset, echoes, runs)
 }
 
 #[cfg(not(feature = "rerun"))]
-fn record(_path: &Path, _spawn: bool, _world: &echoslam_worlds::World, _dataset: &echoslam_slam::Dataset, _runs: &[SlamRun]) -> Result<()> {
+fn record(_path: &Path, _spawn: bool, _world: &echoslam_worlds::World, _dataset: &echoslam_slam::Dataset, _echoes: &RunEchoes, _runs: &[SlamRun]) -> Result<()> {
     eprintln!("note: built without the `rerun` feature: no recording written");
     Ok(())
 }

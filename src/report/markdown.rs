@@ -4,7 +4,8 @@
 
 use super::plots::{self, Floor, Series};
 use crate::evaluation::{self, Metrics, RunScores, SlamRun};
-use anyhow::Result;
+use crate::run_echoes::RunEchoes;
+use anyhow::{Context, Result};
 use echoslam_slam::frontend::FrontEnd;
 use echoslam_slam::{Dataset, Pose2};
 use echoslam_worlds::World;
@@ -16,7 +17,18 @@ fn xy(poses: &[Pose2]) -> Vec<[f64; 2]> {
 }
 
 /// Writes `report.md` and the plots into `out`.
-pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset, runs: &[SlamRun], metrics: &Metrics) -> Result<()> {
+///
+/// `dataset` is the run's frames, their echoes perhaps let go; `echoes` gives them back for the
+/// similarity figure.
+pub fn write_run_report(
+    out: &Path,
+    name: &str,
+    world: &World,
+    dataset: &Dataset,
+    echoes: &RunEchoes,
+    runs: &[SlamRun],
+    metrics: &Metrics,
+) -> Result<()> {
     let floor = Floor { footprints: &world.floor_plan.footprints, bounds: world.floor_plan.bounds };
     let truth = evaluation::ground_truth(dataset)?;
     let truth_xy = xy(&truth.iter().map(|p| p.pose).collect::<Vec<_>>());
@@ -93,7 +105,8 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
     let add = |md: &mut String, file: &str, caption: &str| {
         let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}*\n");
     };
-    for run in runs {
+    let similarity = similarity_regions(runs, dataset, echoes, &truth_xy)?;
+    for (run, similarity) in runs.iter().zip(similarity) {
         let slam_xy = aligned(&evaluation::map_trajectory(run))?;
         let file = format!("trajectories_{}.png", run.name);
         plots::trajectories(
@@ -135,7 +148,7 @@ pub fn write_run_report(out: &Path, name: &str, world: &World, dataset: &Dataset
             }
         }
 
-        if let Some(series) = similarity_region(run, dataset, &truth_xy)? {
+        if let Some(series) = similarity {
             let file = format!("similarity_{}.png", run.name);
             plots::lines(&out.join(&file), &format!("{}: template distance against displacement", run.name), "ground-truth displacement from the reference frame (m)", "template distance", &[Series { name: "distance", points: &series }], false)?;
             add(&mut md, &file, &format!("{}: similarity region around the middle frame (BatSLAM Fig. 6)", run.name));
@@ -181,26 +194,38 @@ pub fn sharing_histogram(sharing: &[usize]) -> Vec<f64> {
     h
 }
 
-/// Template distance from the middle frame to every frame within 3 m, against their ground-truth
-/// displacement (sorted by displacement).
-fn similarity_region(run: &SlamRun, dataset: &Dataset, truth_xy: &[[f64; 2]]) -> Result<Option<Vec<[f64; 2]>>> {
-    if dataset.frames.is_empty() {
-        return Ok(None);
-    }
-    let mut frontend = FrontEnd::new(&run.frontend, &dataset.header)?;
-    let reference = dataset.frames.len() / 2;
-    let reference_template = frontend.template(&dataset.frames[reference])?;
+/// For each run, the template distance from the middle frame to every frame within 3 m, against their
+/// ground-truth displacement (sorted by displacement); `None` where no frame has echoes. The frames are
+/// read once for all runs, one at a time. Where only a sample of the echoes is at hand (`echoes`), the
+/// reference is the sampled frame nearest the middle, and the region holds the sampled frames.
+fn similarity_regions(runs: &[SlamRun], dataset: &Dataset, echoes: &RunEchoes, truth_xy: &[[f64; 2]]) -> Result<Vec<Option<Vec<[f64; 2]>>>> {
+    let n = dataset.frames.len().min(truth_xy.len());
+    let middle = n / 2;
+    let reference = (0..=middle).find_map(|d| [middle + d, middle.wrapping_sub(d)].into_iter().find(|&k| k < n && echoes.has(dataset, k)));
+    let Some(reference) = reference else {
+        return Ok(vec![None; runs.len()]);
+    };
     let centre = truth_xy[reference];
-    let mut points = Vec::new();
-    for (k, frame) in dataset.frames.iter().enumerate() {
-        let d = (truth_xy[k][0] - centre[0]).hypot(truth_xy[k][1] - centre[1]);
-        if d <= 3.0 {
-            let t = frontend.template(frame)?;
-            let dist: f64 = t.values.iter().zip(&reference_template.values).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>().sqrt();
-            points.push([d, dist]);
+    let displacement = |k: usize| (truth_xy[k][0] - centre[0]).hypot(truth_xy[k][1] - centre[1]);
+    let region: Vec<usize> = (0..n).filter(|&k| displacement(k) <= 3.0 && echoes.has(dataset, k)).collect();
+    let mut frontends = runs.iter().map(|run| FrontEnd::new(&run.frontend, &dataset.header)).collect::<Result<Vec<_>, _>>()?;
+    let reference_frame = echoes.frames(dataset, vec![reference]).next().context("the reference frame")??;
+    let references = frontends.iter_mut().map(|f| f.template(&reference_frame)).collect::<Result<Vec<_>, _>>()?;
+    let mut points: Vec<Vec<[f64; 2]>> = vec![Vec::with_capacity(region.len()); runs.len()];
+    for (k, frame) in region.iter().zip(echoes.frames(dataset, region.clone())) {
+        let frame = frame?;
+        for ((frontend, reference), points) in frontends.iter_mut().zip(&references).zip(&mut points) {
+            let t = frontend.template(&frame)?;
+            let dist: f64 = t.values.iter().zip(&reference.values).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>().sqrt();
+            points.push([displacement(*k), dist]);
         }
     }
-    points.sort_by(|a, b| a[0].total_cmp(&b[0]));
-    Ok(Some(points))
+    Ok(points
+        .into_iter()
+        .map(|mut p| {
+            p.sort_by(|a, b| a[0].total_cmp(&b[0]));
+            Some(p)
+        })
+        .collect())
 }
 

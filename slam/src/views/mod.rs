@@ -346,6 +346,7 @@ impl LocalViews {
                     query,
                     |_, d_sq| d_sq,
                     |best| best.max(tau_sq.min(ratio_sq * best)),
+                    |_, radius| f32_at_least(radius),
                 );
                 let candidates = self.candidates(
                     |d_sq| (d_sq <= tau_sq && d_sq <= ratio_sq * best_sq).then(|| d_sq.sqrt()),
@@ -377,6 +378,12 @@ impl LocalViews {
                     query,
                     |i, d_sq| takeuchi_e(d_sq, query_norm_sq, norms[i]),
                     |best| best + epsilon,
+                    // E > radius wherever |q − b|² > radius · min(|q|², |b|²) (a margin for the division's
+                    // rounding); no limit where a norm is zero.
+                    |i, radius| match query_norm_sq.min(norms[i]) {
+                        eta_inv if eta_inv > 0.0 => f32_at_least(radius * eta_inv * (1.0 + 1e-9)),
+                        _ => f32::INFINITY,
+                    },
                 );
                 let within = e_min + epsilon;
                 let mut candidates = self.candidates(|e| (e <= within).then_some(e), usize::MAX);
@@ -597,8 +604,9 @@ impl LocalViews {
 }
 
 /// Exact nearest view under `value(i, |q − b_i|²)` (monotone in the squared distance for each i, and
-/// `value(i, lower bound)` a lower bound of it). Every view whose bound is ≤ `radius(best)` gets its
-/// exact value, recorded in `scratch.evaluated`. Ties go to the lower id.
+/// `value(i, lower bound)` a lower bound of it). Every view whose value is ≤ `radius(best)` gets its
+/// exact value, recorded in `scratch.evaluated`; `sq_limit(i, r)` is a squared distance beyond which
+/// view i's value exceeds r, where a visited view's distance is given up. Ties go to the lower id.
 fn search(
     store: &TemplateStore,
     s: &mut Scratch,
@@ -606,6 +614,7 @@ fn search(
     query: &[f32],
     value: impl Fn(usize, f64) -> f64,
     radius: impl Fn(f64) -> f64,
+    sq_limit: impl Fn(usize, f64) -> f32,
 ) -> (usize, f64) {
     s.evaluated.clear();
     if !store.has_coarse() {
@@ -646,19 +655,49 @@ fn search(
             .map(|(i, &b)| (lower(i, b), i))
             .filter(|&(v, _)| v <= cutoff),
     );
-    s.order
-        .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    for &(bound, i) in &s.order {
-        if bound > radius(best.1) {
-            break;
+    // The nearest bounds first, so the radius shrinks early; the rest in any order, each still checked
+    // against the radius (the order changes the work, not the result: the best's ties go to the lower
+    // id, and the candidates are sorted). Sorting every visited bound cost as much as the distances.
+    let by_bound = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    let nearest = SORTED_NEAREST_BOUNDS.min(s.order.len());
+    if nearest < s.order.len() {
+        s.order.select_nth_unstable_by(nearest, by_bound);
+    }
+    s.order[..nearest].sort_by(by_bound);
+    for (k, &(bound, i)) in s.order.iter().enumerate() {
+        let r = radius(best.1);
+        if bound > r {
+            // Past the sorted ones, every bound is at least the last sorted one's.
+            if k < nearest {
+                break;
+            }
+            continue;
         }
-        let v = value(i, store::sq_dist(query, store.padded_row(i)) as f64);
+        // A template beyond the radius can be neither the best nor a candidate (both lie within it, and it
+        // only shrinks): its distance is given up once past it.
+        let Some(d_sq) = store::sq_dist_within(query, store.padded_row(i), sq_limit(i, r)) else { continue };
+        let v = value(i, d_sq as f64);
         s.evaluated.push((i, v));
         if v < best.1 || (v == best.1 && i < best.0) {
             best = (i, v);
         }
     }
     best
+}
+
+/// Bounds visited in sorted order by [`search`] before the rest.
+const SORTED_NEAREST_BOUNDS: usize = 64;
+
+/// The least f32 that is ≥ `x` (+∞ beyond f32's range or for NaN).
+fn f32_at_least(x: f64) -> f32 {
+    let f = x as f32;
+    if x.is_nan() {
+        f32::INFINITY
+    } else if (f as f64) < x {
+        f.next_up()
+    } else {
+        f
+    }
 }
 
 /// Takeuchi et al. E_ij = |a − b|² / min(|a|², |b|²) (0 when both are zero, +∞ when only one is).

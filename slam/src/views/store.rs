@@ -339,6 +339,67 @@ pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
     out[0]
 }
 
+/// [`sq_dist`], given up as soon as the partial sum passes `limit`: `None` then, and the full distance
+/// (bit for bit [`sq_dist`]'s) otherwise. Squares only add, and rounded addition never decreases, so a
+/// partial sum above `limit` means the whole is too. Most templates a search visits lie beyond its radius
+/// and are dropped after part of their values.
+pub fn sq_dist_within(a: &[f32], b: &[f32], limit: f32) -> Option<f32> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            return unsafe { sq_dist_within_avx512(a, b, limit) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { sq_dist_within_avx2(a, b, limit) };
+        }
+    }
+    sq_dist_within_inline(a, b, limit)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn sq_dist_within_avx512(a: &[f32], b: &[f32], limit: f32) -> Option<f32> {
+    sq_dist_within_inline(a, b, limit)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sq_dist_within_avx2(a: &[f32], b: &[f32], limit: f32) -> Option<f32> {
+    sq_dist_within_inline(a, b, limit)
+}
+
+/// Chunks between two looks at the partial sum in [`sq_dist_within`].
+const CHUNKS_PER_LOOK: usize = 8;
+
+#[inline(always)]
+fn sq_dist_within_inline(a: &[f32], b: &[f32], limit: f32) -> Option<f32> {
+    let mut acc = [[0.0f32; PAD]; 2];
+    let lanes = |acc: &[[f32; PAD]; 2]| {
+        let mut lanes = [0.0f32; PAD];
+        for l in 0..PAD {
+            lanes[l] = acc[0][l] + acc[1][l];
+        }
+        lanes
+    };
+    let block = CHUNKS_PER_LOOK * PAD;
+    for (g, (ga, gb)) in a.chunks(block).zip(b.chunks(block)).enumerate() {
+        for (k, (ca, cb)) in ga.chunks_exact(PAD).zip(gb.chunks_exact(PAD)).enumerate() {
+            // The same accumulator as sq_dist_inline's for chunk g·CHUNKS_PER_LOOK + k (an even count).
+            let acc = &mut acc[k & 1];
+            for l in 0..PAD {
+                let d = ca[l] - cb[l];
+                acc[l] += d * d;
+            }
+        }
+        if (g + 1) * block < a.len() && reduce(lanes(&acc)) > limit {
+            return None;
+        }
+    }
+    Some(reduce(lanes(&acc)))
+}
+
 /// Two 16-lane accumulators over alternate chunks, reduced pairwise in a fixed order.
 #[inline(always)]
 fn sq_dist_inline(a: &[f32], b: &[f32]) -> f32 {

@@ -301,6 +301,9 @@ fn coarse_index_parallel_scans_and_saved_state_give_identical_results() {
             let want: Vec<(usize, bool)> =
                 reference.iter().map(|m| (m.view_id, m.is_new)).collect();
             assert_eq!(ids, want);
+            // The candidates too: a distance given up past the search radius never drops one.
+            let candidates = |m: &[ViewMatch]| m.iter().map(|m| m.candidates.iter().map(|c| c.0).collect::<Vec<_>>()).collect::<Vec<_>>();
+            assert_eq!(candidates(&got), candidates(&reference));
             for (g, w) in got.iter().map(|m| m.distance).zip(&exhaustive_distances) {
                 assert!(
                     g == *w || (g - w).abs() <= 1e-5 * w.abs().max(1e-3),
@@ -327,4 +330,25 @@ fn coarse_index_parallel_scans_and_saved_state_give_identical_results() {
         "{\"config\":{},\"dim\":2,\"templates\":[1.0],\"positions\":[null]}"
     )
     .is_err());
+}
+
+#[test]
+fn a_distance_given_up_past_its_limit_is_beyond_it_and_one_kept_is_bit_for_bit_the_whole() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for len in [16, 128, 144, 256, 768, 1040] {
+        for _ in 0..50 {
+            let a: Vec<f32> = (0..len).map(|_| rng.random::<f32>() - 0.5).collect();
+            let b: Vec<f32> = (0..len).map(|_| rng.random::<f32>() - 0.5).collect();
+            let whole = store::sq_dist(&a, &b);
+            for fraction in [0.0f32, 0.1, 0.5, 0.9, 0.999, 1.0, 1.001, 2.0] {
+                let limit = whole * fraction;
+                match store::sq_dist_within(&a, &b, limit) {
+                    Some(d) => assert_eq!(d.to_bits(), whole.to_bits(), "length {len}, limit {fraction} × the distance"),
+                    None => assert!(whole > limit, "length {len}: given up at limit {limit} though the distance is {whole}"),
+                }
+            }
+            assert_eq!(store::sq_dist_within(&a, &b, whole), Some(whole), "a distance equal to the limit is kept");
+            assert_eq!(store::sq_dist_within(&a, &b, f32::INFINITY), Some(whole));
+        }
+    }
 }

@@ -53,6 +53,10 @@ pub trait Controller: Send {
     fn finished(&self) -> bool {
         false
     }
+    /// Fraction of the controller's whole task done, 0..=1, where it knows its length (a route's laps).
+    fn fraction_done(&self) -> Option<f64> {
+        None
+    }
     /// The robot was moved (kidnapped) to `pose`; controllers that track progress re-localise.
     fn teleported(&mut self, _pose: Pose2) {}
     /// Range sonar mounts whose readings the controller needs.
@@ -539,6 +543,11 @@ impl Controller for RouteFollower {
 
     fn finished(&self) -> bool {
         self.done
+    }
+
+    fn fraction_done(&self) -> Option<f64> {
+        let laps: f64 = self.legs.iter().map(|leg| leg.laps).sum();
+        (laps > 0.0).then(|| (self.laps_done() / laps).min(1.0))
     }
 
     fn teleported(&mut self, pose: Pose2) {

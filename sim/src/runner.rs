@@ -687,8 +687,9 @@ fn drive_and_record(
     };
     let mut dead_reckoned = start;
     let stop = &scenario.stop;
-    let fraction = |t: f64, d: f64, laps: f64| {
-        let mut f: f64 = 0.0;
+    // A run that ends with its controller is as far as the controller's task, where that is known.
+    let fraction = |t: f64, d: f64, laps: f64, controller_done: Option<f64>| {
+        let mut f: f64 = if stop.when_controller_done { controller_done.unwrap_or(0.0) } else { 0.0 };
         if let Some(x) = stop.duration_s {
             f = f.max(t / x);
         }
@@ -852,7 +853,7 @@ fn drive_and_record(
                 distance_m,
                 frames: summary.frames + 1,
                 laps_done: laps,
-                fraction: fraction(physics.time_s(), distance_m, laps),
+                fraction: fraction(physics.time_s(), distance_m, laps, controller.fraction_done()),
             };
             if !record(&physics, &mut drift, &mut last_ticks, &mut summary, &mut dead_reckoned, Some(report))? {
                 return Ok(summary);
@@ -1175,10 +1176,15 @@ mod tests {
     #[test]
     fn runner_odometry_without_drift_follows_ground_truth() {
         let s = loop_scenario();
+        let mut fractions = Vec::new();
         let summary =
-            run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {}).expect("run");
+            run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |p| fractions.push(p.fraction))
+                .expect("run");
         assert!(summary.controller_done && summary.stop_reason == StopReason::ControllerDone);
         assert!((summary.laps_done - 1.0).abs() < 1e-9);
+        // Progress follows the route, which ends the run well before its 300 s limit.
+        let last = *fractions.last().expect("progress reported");
+        assert!(last > 0.9 && fractions.windows(2).all(|w| w[0] <= w[1]), "progress {last} at the end of the route");
         let last = summary.frames as usize - 1;
         let (e_m, e_rad) = pose_error(summary.odometry_poses[last], summary.ground_truth[last]);
         println!(

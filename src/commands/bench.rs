@@ -23,6 +23,8 @@ use std::path::{Path, PathBuf};
 pub enum BenchCommand {
     /// SLAM against odometry on many worlds, seeds and front-ends, with a train / test split.
     Slam(SlamBenchArgs),
+    /// Whole office runs of 1, 2, 5 and 10 km: wall time, peak memory and SLAM cost per frame.
+    Long(crate::commands::bench_long::LongBenchArgs),
 }
 
 #[derive(Args)]
@@ -434,6 +436,7 @@ fn bench_one(out: &Path, world: &BenchWorld, seed: u64, overrides: Option<&toml:
 pub fn run(command: BenchCommand) -> Result<()> {
     match command {
         BenchCommand::Slam(args) => slam_bench(args),
+        BenchCommand::Long(args) => crate::commands::bench_long::run(args),
     }
 }
 

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod bench_long;
 pub mod config;
 pub mod convert;
 pub mod drift;

@@ -64,6 +64,20 @@ pub fn frame_templates(name: &str, config: &SlamConfig, dataset: &Dataset) -> Re
     Ok(FrameTemplates { frontend: config.frontend.clone(), templates, ms_per_frame })
 }
 
+/// [`frame_templates`] over the frames of the dataset `reader` opens, read as they are needed: memory
+/// holds the templates, not the echoes.
+pub fn frame_templates_read(name: &str, config: &SlamConfig, reader: &echoslam_slam::DatasetReader) -> Result<FrameTemplates> {
+    let context = || format!("SLAM run '{name}'");
+    let start = ThreadClock::now();
+    let mut frontend = FrontEnd::new(&config.frontend, reader.header()).with_context(context)?;
+    let templates = reader
+        .frames()
+        .map(|frame| frontend.template(&frame.context("reading the dataset")?).with_context(context))
+        .collect::<Result<Vec<_>>>()?;
+    let ms_per_frame = 1e3 * start.elapsed_s() / templates.len().max(1) as f64;
+    Ok(FrameTemplates { frontend: config.frontend.clone(), templates, ms_per_frame })
+}
+
 /// [`run_slam`] with the templates given (from [`frame_templates`] with the same front-end, on a dataset
 /// with the same echoes): the same run, bit for bit, without computing them again. `ms_per_frame` still
 /// counts the front-end, as measured when the templates were made.

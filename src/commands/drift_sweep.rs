@@ -234,31 +234,23 @@ pub fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
     } else {
         eprintln!("note: reusing the simulated dataset in {}", dataset_dir.display());
     }
-    let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
-    // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once, and
-    // the jobs then need the motion alone (no copy of the echoes per job).
+    let reader = crate::commands::slam::open_reader(&dataset_dir)?;
+    // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once
+    // (each front-end reading the frames as it goes), and the jobs then need the motion alone.
     let templates: Vec<evaluation::FrameTemplates> = run_file
         .slam
         .par_iter()
-        .map(|(name, config)| evaluation::frame_templates(name, config, &dataset))
+        .map(|(name, config)| evaluation::frame_templates_read(name, config, &reader))
         .collect::<Result<_>>()?;
     let motion = echoslam_slam::Dataset {
-        header: dataset.header.clone(),
-        frames: dataset
-            .frames
-            .iter()
-            .map(|f| echoslam_slam::Frame {
-                index: f.index,
-                time_s: f.time_s,
-                odometry: f.odometry,
-                wheel_ticks: f.wheel_ticks,
-                ground_truth: f.ground_truth,
-                mount_poses: f.mount_poses.clone(),
-                echoes: Vec::new(),
-            })
-            .collect(),
+        header: reader.header().clone(),
+        frames: reader
+            .frames()
+            .map(|f| f.map(|f| f.motion()))
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("reading dataset {}", dataset_dir.display()))?,
     };
-    drop(dataset);
+    drop(reader);
     let drifted: Vec<echoslam_slam::Dataset> = jobs
         .par_iter()
         .map(|job| reapply_drift(&motion, &job.drift, job.seed).with_context(|| format!("drift b = {}", job.bias_factor)))

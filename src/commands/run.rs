@@ -400,7 +400,11 @@ fn simulate_with_slam(
                 scope.spawn(move || -> Result<SlamRun> {
                     let header = feed.header().context("the simulation ended before its dataset header")?;
                     let progress = &mut |k: usize| bar.set_position(k as u64);
-                    let run = evaluation::run_slam_streamed(name, config, &header, frames, progress);
+                    // Each run has a thread of its own and the rendering has the pool: a run's searches stay
+                    // on its thread (same results on any thread count), so its CPU per frame is all counted.
+                    let mut config = config.clone();
+                    config.views.parallel_min_templates = usize::MAX;
+                    let run = evaluation::run_slam_streamed(name, &config, &header, frames, progress);
                     bar.finish_and_clear();
                     run
                 })

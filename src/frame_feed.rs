@@ -32,6 +32,8 @@ struct FeedState {
     cursors: Vec<usize>,
     /// Frames that every reader has passed.
     released: usize,
+    /// Most frames published and not yet passed by every reader: [`FrameFeed::push`] waits beyond it.
+    max_backlog: usize,
     kept: KeptEchoes,
     /// The sample's stride ([`KeptEchoes::Sample`]).
     stride: usize,
@@ -83,6 +85,8 @@ impl Iterator for FeedReader<'_> {
             state.cursors[self.id] = k;
             state.release();
         }
+        // A push may be waiting for room.
+        self.feed.changed.notify_all();
         let state = self.feed.wait_until(|s| s.frames.len() > k || s.closed);
         let frame = state.frames.get(k).cloned();
         self.next += usize::from(frame.is_some());
@@ -95,13 +99,26 @@ impl Drop for FeedReader<'_> {
         let mut state = self.feed.lock();
         state.cursors[self.id] = usize::MAX;
         state.release();
+        drop(state);
+        self.feed.changed.notify_all();
     }
 }
 
 impl FrameFeed {
-    /// An empty feed that keeps the echoes `kept` says once its readers have passed them.
-    pub fn new(kept: KeptEchoes) -> Self {
-        let state = FeedState { header: None, frames: Vec::new(), cursors: Vec::new(), released: 0, kept, stride: 1, closed: false };
+    /// An empty feed that keeps the echoes `kept` says once its readers have passed them, and holds at
+    /// most `max_backlog` (≥ 1) frames that a reader has still to take: the simulation waits for the
+    /// slowest SLAM run rather than memory growing with how far that run lags.
+    pub fn new(kept: KeptEchoes, max_backlog: usize) -> Self {
+        let state = FeedState {
+            header: None,
+            frames: Vec::new(),
+            cursors: Vec::new(),
+            released: 0,
+            max_backlog: max_backlog.max(1),
+            kept,
+            stride: 1,
+            closed: false,
+        };
         Self { state: Mutex::new(state), changed: Condvar::new() }
     }
 
@@ -119,9 +136,9 @@ impl FrameFeed {
         self.changed.notify_all();
     }
 
-    /// Appends the next frame.
+    /// Appends the next frame, once fewer than the backlog's bound wait for a reader.
     pub fn push(&self, frame: Frame) {
-        let mut state = self.lock();
+        let mut state = self.wait_until(|s| s.frames.len() - s.released < s.max_backlog);
         state.frames.push(Arc::new(frame));
         state.release();
         drop(state);
@@ -196,7 +213,7 @@ mod tests {
 
     #[test]
     fn readers_get_every_frame_in_order_while_it_is_written_and_the_dataset_keeps_their_motion() {
-        let feed = FrameFeed::new(KeptEchoes::None);
+        let feed = FrameFeed::new(KeptEchoes::None, usize::MAX);
         let readers: Vec<_> = (0..3).map(|_| feed.reader()).collect();
         let seen: Vec<Vec<u64>> = std::thread::scope(|scope| {
             let readers: Vec<_> = readers
@@ -235,7 +252,7 @@ mod tests {
 
     #[test]
     fn echoes_wait_for_the_slowest_reader_and_go_once_it_has_passed() {
-        let feed = FrameFeed::new(KeptEchoes::None);
+        let feed = FrameFeed::new(KeptEchoes::None, usize::MAX);
         let mut fast = feed.reader();
         let mut slow = feed.reader();
         feed.set_header(&header());
@@ -258,9 +275,35 @@ mod tests {
     }
 
     #[test]
+    fn the_simulation_waits_for_the_slowest_reader_beyond_the_backlog() {
+        let feed = FrameFeed::new(KeptEchoes::None, 8);
+        let reader = feed.reader();
+        feed.set_header(&header());
+        let most_waiting = std::thread::scope(|scope| {
+            let slow = scope.spawn(|| {
+                let mut most = 0;
+                for frame in reader {
+                    std::thread::sleep(std::time::Duration::from_micros(200));
+                    most = most.max(with_echoes(&feed).len());
+                    assert!(frame.index < 100);
+                }
+                most
+            });
+            for index in 0..100 {
+                feed.push(frame(index));
+                let waiting = with_echoes(&feed).len();
+                assert!(waiting <= 8, "{waiting} frames wait for the reader, at most 8");
+            }
+            feed.close();
+            slow.join().expect("reader")
+        });
+        assert!(most_waiting <= 8 && most_waiting >= 1, "{most_waiting}");
+    }
+
+    #[test]
     fn a_kept_sample_stays_evenly_spread_and_bounded_however_long_the_run() {
         for (frames, max_frames) in [(10u64, 16), (1000, 16), (1023, 7), (4281, 512)] {
-            let feed = FrameFeed::new(KeptEchoes::Sample { max_frames });
+            let feed = FrameFeed::new(KeptEchoes::Sample { max_frames }, usize::MAX);
             feed.set_header(&header());
             for index in 0..frames {
                 feed.push(frame(index));
@@ -276,7 +319,7 @@ mod tests {
 
     #[test]
     fn a_feed_closed_before_its_header_gives_none() {
-        let feed = FrameFeed::new(KeptEchoes::None);
+        let feed = FrameFeed::new(KeptEchoes::None, usize::MAX);
         feed.close();
         assert!(feed.header().is_none());
         assert_eq!(feed.reader().count(), 0);

@@ -365,6 +365,10 @@ fn shares_a_front_end(configs: &[(String, echoslam_slam::pipeline::SlamConfig)])
 /// (about 130 MB of the default run's sensors) spread evenly over the run, whatever its length.
 const KEPT_ECHO_FRAMES: usize = 512;
 
+/// Frames the simulation may be ahead of the slowest SLAM run (about 130 MB of the default run's
+/// echoes); beyond, it waits.
+const MAX_FRAMES_WAITING: usize = 512;
+
 /// Simulates `run_file` into `dataset_dir` with every SLAM run alongside, one thread each, reading the
 /// frames as they are written (from memory: [`FrameFeed`], which lets go of a frame's echoes once every
 /// run has passed it, so memory does not grow with the echoes of the whole run). The cores the rendering leaves idle between
@@ -385,7 +389,7 @@ fn simulate_with_slam(
     // With a dataset on disk the report and recording read the echoes back from it; without, the feed
     // keeps a sample of them.
     let kept = if dataset_dir.is_some() { KeptEchoes::None } else { KeptEchoes::Sample { max_frames: KEPT_ECHO_FRAMES } };
-    let feed = FrameFeed::new(kept);
+    let feed = FrameFeed::new(kept, MAX_FRAMES_WAITING);
     let readers: Vec<_> = run_file.slam.iter().map(|_| feed.reader()).collect();
     let bars = indicatif::MultiProgress::new();
     let sim_bar = bars.add(output::progress_bar(1000, "simulate"));

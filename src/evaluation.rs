@@ -56,25 +56,43 @@ pub struct FrameTemplates {
 /// computes on its way. Runs that share a front-end on one dataset, or on datasets that differ only in
 /// odometry (a drift sweep's), read them through [`run_slam_on_templates`] instead of each computing them.
 pub fn frame_templates(name: &str, config: &SlamConfig, dataset: &Dataset) -> Result<FrameTemplates> {
-    let context = || format!("SLAM run '{name}'");
-    let start = ThreadClock::now();
-    let mut frontend = FrontEnd::new(&config.frontend, &dataset.header).with_context(context)?;
-    let templates = dataset.frames.iter().map(|frame| frontend.template(frame).with_context(context)).collect::<Result<_>>()?;
-    let ms_per_frame = 1e3 * start.elapsed_s() / dataset.frames.len().max(1) as f64;
-    Ok(FrameTemplates { frontend: config.frontend.clone(), templates, ms_per_frame })
+    templates_over(name, config, &dataset.header, dataset.frames.iter().map(Ok), None)
 }
 
 /// [`frame_templates`] over the frames of the dataset `reader` opens, read as they are needed: memory
-/// holds the templates, not the echoes.
-pub fn frame_templates_read(name: &str, config: &SlamConfig, reader: &echoslam_slam::DatasetReader) -> Result<FrameTemplates> {
+/// holds the templates, not the echoes. With `motion`, every frame's motion ([`Frame::motion`]) is
+/// gathered on the way, so scoring needs no second pass over the dataset.
+pub fn frame_templates_read(
+    name: &str,
+    config: &SlamConfig,
+    reader: &echoslam_slam::DatasetReader,
+    motion: Option<&mut Vec<Frame>>,
+) -> Result<FrameTemplates> {
+    templates_over(name, config, reader.header(), reader.frames().map(|f| f.context("reading the dataset")), motion)
+}
+
+/// The templates of `frames` in order; `ms_per_frame` is the front-end's CPU alone (reading excluded).
+fn templates_over<F: std::borrow::Borrow<Frame>>(
+    name: &str,
+    config: &SlamConfig,
+    header: &DatasetHeader,
+    frames: impl Iterator<Item = Result<F>>,
+    mut motion: Option<&mut Vec<Frame>>,
+) -> Result<FrameTemplates> {
     let context = || format!("SLAM run '{name}'");
-    let start = ThreadClock::now();
-    let mut frontend = FrontEnd::new(&config.frontend, reader.header()).with_context(context)?;
-    let templates = reader
-        .frames()
-        .map(|frame| frontend.template(&frame.context("reading the dataset")?).with_context(context))
-        .collect::<Result<Vec<_>>>()?;
-    let ms_per_frame = 1e3 * start.elapsed_s() / templates.len().max(1) as f64;
+    let mut frontend = FrontEnd::new(&config.frontend, header).with_context(context)?;
+    let (mut templates, mut cpu_s) = (Vec::new(), 0.0);
+    for frame in frames {
+        let frame = frame.with_context(context)?;
+        let frame = frame.borrow();
+        if let Some(motion) = motion.as_deref_mut() {
+            motion.push(frame.motion());
+        }
+        let start = ThreadClock::now();
+        templates.push(frontend.template(frame).with_context(context)?);
+        cpu_s += start.elapsed_s();
+    }
+    let ms_per_frame = 1e3 * cpu_s / templates.len().max(1) as f64;
     Ok(FrameTemplates { frontend: config.frontend.clone(), templates, ms_per_frame })
 }
 

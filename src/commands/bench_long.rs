@@ -166,7 +166,10 @@ fn plot(path: &Path, runs: &[LongRun]) -> Result<()> {
         .slam
         .iter()
         .enumerate()
-        .map(|(i, s)| (format!("{} ms/frame", s.name), runs.iter().filter_map(|r| r.slam.get(i)).zip(runs).map(|(s, r)| [r.distance_m / 1e3, s.ms_per_frame]).collect()))
+        .map(|(i, s)| {
+            let points = runs.iter().filter_map(|r| r.slam.get(i).map(|s| [r.distance_m / 1e3, s.ms_per_frame])).collect();
+            (format!("{} ms/frame", s.name), points)
+        })
         .collect();
     series.push(("peak RSS (GB)".into(), runs.iter().map(|r| [r.distance_m / 1e3, r.peak_rss_mb / 1e3]).collect()));
     series.push(("wall time (min)".into(), runs.iter().map(|r| [r.distance_m / 1e3, r.wall_s / 60.0]).collect()));

@@ -215,6 +215,9 @@ fn scores(job: &Job, metrics: &Metrics, fail_above_m: f64) -> JobScores {
 pub fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
     check(&args)?;
     let run_file = RunFile::load(&args.scenario)?;
+    if run_file.slam.is_empty() {
+        bail!("{}: no SLAM run to sweep (the scenario has no sensor and no [[slam]] table)", run_file.name);
+    }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("sweep-drift-{}", run_file.name)));
     output::create_dir(&out)?;
     let jobs = jobs(&args, &run_file)?;
@@ -237,19 +240,20 @@ pub fn drift_sweep(args: DriftSweepArgs) -> Result<()> {
     let reader = crate::commands::slam::open_reader(&dataset_dir)?;
     // Drift changes the odometry, not the echoes: every job's runs read the same templates, made once
     // (each front-end reading the frames as it goes), and the jobs then need the motion alone.
-    let templates: Vec<evaluation::FrameTemplates> = run_file
+    // The first front-end also gathers the motion.
+    let made: Vec<(evaluation::FrameTemplates, Vec<echoslam_slam::Frame>)> = run_file
         .slam
         .par_iter()
-        .map(|(name, config)| evaluation::frame_templates_read(name, config, &reader))
+        .enumerate()
+        .map(|(k, (name, config))| {
+            let mut motion = Vec::new();
+            let templates = evaluation::frame_templates_read(name, config, &reader, (k == 0).then_some(&mut motion))
+                .with_context(|| format!("dataset {}", dataset_dir.display()))?;
+            Ok((templates, motion))
+        })
         .collect::<Result<_>>()?;
-    let motion = echoslam_slam::Dataset {
-        header: reader.header().clone(),
-        frames: reader
-            .frames()
-            .map(|f| f.map(|f| f.motion()))
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("reading dataset {}", dataset_dir.display()))?,
-    };
+    let (templates, mut motions): (Vec<_>, Vec<_>) = made.into_iter().unzip();
+    let motion = echoslam_slam::Dataset { header: reader.header().clone(), frames: motions.swap_remove(0) }; // one SLAM run at least (checked above)
     drop(reader);
     let drifted: Vec<echoslam_slam::Dataset> = jobs
         .par_iter()

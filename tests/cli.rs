@@ -241,8 +241,6 @@ fn slam_stream_refuses_options_it_ignores() {
 fn absurd_sizes_are_refused_before_they_are_allocated() {
     let dir = tempfile::tempdir().unwrap();
     let write = |name: &str, text: &str| std::fs::write(dir.path().join(name), text).unwrap();
-    write("laps.toml", "world = \"office\"\n[controller]\nkind = \"route\"\n[controller.route]\nroute = \"main_loop\"\nlaps = 1000000000\n");
-    assert_clean_failure(&echoslam(&["simulate", "laps.toml", "--out", "x"], dir.path()), "controller.route.laps: 1000000001 laps");
     write("window.toml", "preset = \"batslam-sonar\"\nrange_window = { max_m = 1e6 }\n");
     assert_clean_failure(&echoslam(&["echo", "--sensor", "window.toml", "--out", "x"], dir.path()), "range_window.max_m");
     write("fs.toml", "preset = \"batslam-sonar\"\nfs_hz = 1e15\n");
@@ -259,6 +257,19 @@ fn absurd_sizes_are_refused_before_they_are_allocated() {
         .unwrap();
     assert_clean_failure(&o, "memory budget 1.0 MiB");
     assert!(!dir.path().join("x").exists());
+}
+
+/// A route plan is made as it is driven: 10⁹ laps start at once and run until the stop rule.
+#[test]
+fn a_billion_laps_run_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = "world = \"office\"\n[controller]\nkind = \"route\"\n[controller.route]\nroute = \"main_loop\"\nlaps = 1000000000\n\
+                    [stop]\nduration_s = 3.0\n[[sensors]]\npreset = \"batslam-sonar\"\n";
+    std::fs::write(dir.path().join("laps.toml"), scenario).unwrap();
+    let o = echoslam(&["simulate", "laps.toml", "--out", "dataset"], dir.path());
+    assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    let closed: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dataset/closed.json")).unwrap()).unwrap();
+    assert!(closed["frames"].as_u64().unwrap() > 0, "{closed}");
 }
 
 /// A robot that makes no progress stops the run with an error naming where it is, instead of running

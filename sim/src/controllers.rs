@@ -22,6 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::physics::wrap_pi;
 
+mod route_plan;
+use route_plan::{LegLine, RoutePlan};
+
 /// A body-frame velocity command: forward speed (m/s) and yaw rate (rad/s, counter-clockwise positive).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VelocityCommand {
@@ -231,11 +234,21 @@ impl Polyline {
         self.arc_m.last().copied().unwrap_or(0.0)
     }
 
+    /// Drops the points before the segment that holds arc length `s`, keeping at least one segment;
+    /// done once the dead points are many, so that dropping costs O(1) a point.
+    fn drop_before(&mut self, s: f64) {
+        let dead = self.arc_m[1.min(self.arc_m.len())..].partition_point(|&a| a <= s).min(self.points.len().saturating_sub(2));
+        if dead > 0 && (dead >= 64 || 2 * dead >= self.points.len()) {
+            self.points.drain(..dead);
+            self.arc_m.drain(..dead);
+        }
+    }
+
     fn point_at(&self, s: f64) -> [f64; 2] {
         if self.points.len() < 2 {
             return self.points.first().copied().unwrap_or([0.0, 0.0]);
         }
-        let s = s.clamp(0.0, self.length_m());
+        let s = s.clamp(self.arc_m[0], self.length_m());
         let i = match self.arc_m.binary_search_by(|a| a.total_cmp(&s)) {
             Ok(i) => return self.points[i],
             Err(i) => i.clamp(1, self.points.len() - 1),
@@ -377,13 +390,6 @@ fn angle_0_180(prefix: &str, field: &str, value: f64) -> Result<(), ControllerEr
     }
 }
 
-/// One leg of a route plan: a polyline driven start to end, worth `laps` laps.
-#[derive(Clone, Debug)]
-struct Leg {
-    line: Polyline,
-    laps: f64,
-}
-
 /// Finds a route by name ("" = the first route); `field` names the config field for errors.
 pub fn find_route<'a>(world: &'a World, name: &str, field: &str) -> Result<&'a Route, ControllerError> {
     let found = if name.is_empty() { world.routes.first() } else { world.routes.iter().find(|r| r.name == name) };
@@ -407,11 +413,15 @@ pub fn route_start(route: &Route) -> Pose2 {
     Pose2 { x_m: a[0], y_m: a[1], yaw_rad: (b[1] - a[1]).atan2(b[0] - a[0]) }
 }
 
-/// Pure pursuit along a route: forward laps, then reverse laps, then closing (forward) laps.
+/// Pure pursuit along a route: forward laps, then reverse laps, then closing (forward) laps. The plan
+/// is made as it is driven ([`route_plan`]), so any lap count takes the same memory.
 #[derive(Debug)]
 pub struct RouteFollower {
-    legs: Vec<Leg>,
-    leg: usize,
+    route: Route,
+    plan: RoutePlan,
+    leg: u64,
+    line: LegLine,
+    leg_laps: f64,
     s_m: f64,
     laps_before_leg: f64,
     lap_length_m: f64,
@@ -423,64 +433,21 @@ pub struct RouteFollower {
 impl RouteFollower {
     pub fn new(config: &RouteFollowerConfig, limits: &MotionLimits, route: &Route) -> Result<Self, ControllerError> {
         config.validate("controller.route")?;
-        // A loop's laps are unrolled into one polyline per direction: bounded before it is built.
-        let laps = f64::from(config.laps) + f64::from(config.reverse_laps) + f64::from(config.closing_laps);
-        echoslam_numerics::budget::check(
-            &format!("{laps} laps of route {:?} ({} points each), which", route.name, route.points.len()),
-            laps * route.points.len() as f64 * 48.0,
-        )
-        .map_err(|message| config_error("controller.route.laps", message))?;
-        let forward: Vec<[f64; 2]> = route.points.clone();
-        let mut backward = forward.clone();
-        backward.reverse();
-        let mut legs = Vec::new();
-        if route.closed {
-            // Loops start and end at the first point; laps in one direction form one leg.
-            let unroll = |points: &[[f64; 2]], laps: u32| {
-                let mut out = vec![points[0]];
-                for _ in 0..laps {
-                    out.extend_from_slice(&points[1..]);
-                    out.push(points[0]);
-                }
-                Polyline::new(out)
-            };
-            let mut reversed_loop = vec![forward[0]];
-            reversed_loop.extend(forward[1..].iter().rev());
-            if config.laps > 0 {
-                legs.push(Leg { line: unroll(&forward, config.laps), laps: config.laps as f64 });
-            }
-            if config.reverse_laps > 0 {
-                legs.push(Leg { line: unroll(&reversed_loop, config.reverse_laps), laps: config.reverse_laps as f64 });
-            }
-            if config.closing_laps > 0 {
-                legs.push(Leg { line: unroll(&forward, config.closing_laps), laps: config.closing_laps as f64 });
-            }
-        } else {
-            // Open routes: traversals alternate direction, forward first; a traversal counts as a lap
-            // while laps of its direction remain, otherwise it is an uncounted transit.
-            let (mut f, mut r) = (config.laps + config.closing_laps, config.reverse_laps);
-            let mut forward_next = true;
-            while f > 0 || r > 0 {
-                let (points, remaining) = if forward_next { (&forward, &mut f) } else { (&backward, &mut r) };
-                let counted = *remaining > 0;
-                *remaining = remaining.saturating_sub(1);
-                legs.push(Leg { line: Polyline::new(points.clone()), laps: if counted { 1.0 } else { 0.0 } });
-                forward_next = !forward_next;
-            }
+        let plan = RoutePlan::new(route.closed, config.laps, config.reverse_laps, config.closing_laps);
+        let first = plan.leg(0).expect("a validated plan has a leg");
+        let line = LegLine::new(&route.points, route.closed, first);
+        if line.traversal_m() <= 0.0 {
+            return Err(config_error("controller.route.route", format!("route {:?} has no length: its points coincide", route.name)));
         }
-        let lap_length_m = if route.closed {
-            let mut closed = forward.clone();
-            closed.push(forward[0]);
-            Polyline::new(closed).length_m()
-        } else {
-            Polyline::new(forward).length_m()
-        };
-        Ok(RouteFollower {
-            legs,
+        let mut follower = RouteFollower {
+            route: route.clone(),
+            plan,
             leg: 0,
+            leg_laps: first.laps,
+            lap_length_m: line.traversal_m(),
+            line,
             s_m: 0.0,
             laps_before_leg: 0.0,
-            lap_length_m,
             pursuit: Pursuit {
                 speed_m_s: config.speed_m_s,
                 look_ahead_m: config.look_ahead_m,
@@ -489,17 +456,27 @@ impl RouteFollower {
             },
             goal_tolerance_m: config.goal_tolerance_m,
             done: false,
-        })
+        };
+        follower.hold_line();
+        Ok(follower)
     }
 
-    /// Total laps in the plan (forward + reverse).
+    /// Total laps in the plan (forward + reverse + closing).
     pub fn planned_laps(&self) -> f64 {
-        self.legs.iter().map(|l| l.laps).sum()
+        self.plan.total_laps()
     }
 
     /// Length of one lap, metres.
     pub fn lap_length_m(&self) -> f64 {
         self.lap_length_m
+    }
+
+    /// Holds the current leg from half a lap behind the robot (where a kidnap re-localises) to beyond
+    /// what the pursuit looks at ahead, and far enough to know whether the leg's end is reached.
+    fn hold_line(&mut self) {
+        let half_lap = self.line.traversal_m() / 2.0;
+        let ahead = 2.0 * self.pursuit.look_ahead_m + 0.5 + self.goal_tolerance_m;
+        self.line.hold(self.s_m - half_lap, self.s_m + ahead.max(half_lap));
     }
 }
 
@@ -510,24 +487,25 @@ impl Controller for RouteFollower {
         }
         let p = [obs.pose.x_m, obs.pose.y_m];
         loop {
-            let leg = &self.legs[self.leg];
-            let length = leg.line.length_m();
+            self.hold_line();
+            let length = self.line.length_when_complete_m();
             let search = self.pursuit.look_ahead_m + 0.5;
-            self.s_m = self.s_m.max(leg.line.project(p, self.s_m, self.s_m + search));
-            let end = leg.line.point_at(length);
+            self.s_m = self.s_m.max(self.line.project(p, self.s_m, self.s_m + search));
+            let end = self.line.end();
             let near_end = (p[0] - end[0]).hypot(p[1] - end[1]) < self.goal_tolerance_m;
             if self.s_m >= length - self.goal_tolerance_m && near_end {
-                self.laps_before_leg += leg.laps;
-                self.leg += 1;
-                self.s_m = 0.0;
-                if self.leg == self.legs.len() {
+                self.laps_before_leg += self.leg_laps;
+                let Some(next) = self.plan.leg(self.leg + 1) else {
                     self.done = true;
-                    self.leg -= 1;
                     return VelocityCommand::default();
-                }
+                };
+                self.leg += 1;
+                self.line = LegLine::new(&self.route.points, self.route.closed, next);
+                self.leg_laps = next.laps;
+                self.s_m = 0.0;
                 continue;
             }
-            let goal = leg.line.point_at(self.s_m + self.pursuit.look_ahead_m);
+            let goal = self.line.point_at(self.s_m + self.pursuit.look_ahead_m);
             return self.pursuit.command(obs.pose, goal);
         }
     }
@@ -536,8 +514,8 @@ impl Controller for RouteFollower {
         if self.done {
             return self.laps_before_leg;
         }
-        let leg = &self.legs[self.leg];
-        let within = if leg.laps > 0.0 { (self.s_m / leg.line.length_m()).min(1.0) * leg.laps } else { 0.0 };
+        let within =
+            if self.leg_laps > 0.0 { (self.s_m / self.line.planned_length_m()).min(1.0) * self.leg_laps } else { 0.0 };
         self.laps_before_leg + within
     }
 
@@ -546,16 +524,25 @@ impl Controller for RouteFollower {
     }
 
     fn fraction_done(&self) -> Option<f64> {
-        let laps: f64 = self.legs.iter().map(|leg| leg.laps).sum();
+        let laps = self.plan.total_laps();
         (laps > 0.0).then(|| (self.laps_done() / laps).min(1.0))
     }
 
+    /// A loop's laps look alike, so the robot re-localises within half a lap of where it was (its lap
+    /// count kept); a single traversal re-localises anywhere along it.
     fn teleported(&mut self, pose: Pose2) {
         if self.done {
             return;
         }
-        let line = &self.legs[self.leg].line;
-        self.s_m = line.project([pose.x_m, pose.y_m], 0.0, line.length_m());
+        let half_lap = self.line.traversal_m() / 2.0;
+        let (from, to) = if self.line.repeats_route() {
+            ((self.s_m - half_lap).max(0.0), self.s_m + half_lap)
+        } else {
+            (0.0, f64::INFINITY)
+        };
+        self.line.hold(self.s_m - half_lap, to);
+        self.s_m = self.line.project([pose.x_m, pose.y_m], from, to.min(self.line.length_when_complete_m()));
+        self.hold_line();
     }
 }
 
@@ -1211,28 +1198,63 @@ mod tests {
         let f = RouteFollower::new(&config, &MotionLimits::default(), route).expect("follower");
         assert_eq!(f.planned_laps(), 3.0);
         assert!((f.lap_length_m() - 20.0).abs() < 1e-12);
-        assert_eq!(f.legs.len(), 2);
-        assert!((f.legs[0].line.length_m() - 40.0).abs() < 1e-9);
-        // The reverse loop leaves the start towards the last waypoint.
-        assert_eq!(f.legs[1].line.points[1], [3.0, 7.0]);
-        let open = Route { name: "line".into(), points: vec![[0.0, 0.0], [5.0, 0.0]], closed: false };
-        let config = RouteFollowerConfig { laps: 2, reverse_laps: 0, ..Default::default() };
-        let f = RouteFollower::new(&config, &MotionLimits::default(), &open).expect("follower");
-        let laps: Vec<f64> = f.legs.iter().map(|l| l.laps).collect();
-        assert_eq!(laps, vec![1.0, 0.0, 1.0], "a transit leg separates two forward traversals");
-        // Forward, reverse, then closing laps: three legs, the last one in the route's direction again.
+        assert!((f.line.planned_length_m() - 40.0).abs() < 1e-9);
         let config = RouteFollowerConfig { laps: 2, reverse_laps: 2, closing_laps: 2, ..Default::default() };
         let f = RouteFollower::new(&config, &MotionLimits::default(), route).expect("follower");
         assert_eq!(f.planned_laps(), 6.0);
-        assert_eq!(f.legs.len(), 3);
-        assert_eq!(f.legs[2].line.points[..route.points.len()], route.points[..]);
-        assert!((f.legs[2].line.length_m() - 40.0).abs() < 1e-9);
+        assert_eq!(f.plan.leg_count(), 3);
         let only_closing = RouteFollowerConfig { laps: 0, reverse_laps: 0, closing_laps: 1, ..Default::default() };
         assert!(RouteFollower::new(&only_closing, &MotionLimits::default(), route).is_ok());
         let none = RouteFollowerConfig { laps: 0, reverse_laps: 0, closing_laps: 0, ..Default::default() };
         assert!(RouteFollower::new(&none, &MotionLimits::default(), route).is_err());
         let world_err = find_route(&world, "nope", "controller.route.route").expect_err("unknown route");
         assert!(world_err.to_string().contains("controller.route.route") && world_err.to_string().contains("loop20"));
+        let dot = Route { name: "dot".into(), points: vec![[1.0, 1.0], [1.0, 1.0]], closed: true };
+        let err = RouteFollower::new(&RouteFollowerConfig::default(), &MotionLimits::default(), &dot).expect_err("no length");
+        assert!(err.to_string().contains("no length"), "{err}");
+    }
+
+    /// Drives `follower` kinematically (unicycle, 0.05 s steps) until it is done or `max_s` passes;
+    /// returns the time taken.
+    fn drive(follower: &mut RouteFollower, pose: &mut Pose2, max_s: f64) -> f64 {
+        let dt = 0.05;
+        let mut t = 0.0;
+        while !follower.finished() && t < max_s {
+            let c = follower.command(&Observation { time_s: t, pose: *pose, distance_m: 0.0, ranges_m: &[] });
+            pose.x_m += c.v_m_s * pose.yaw_rad.cos() * dt;
+            pose.y_m += c.v_m_s * pose.yaw_rad.sin() * dt;
+            pose.yaw_rad = wrap_pi(pose.yaw_rad + c.omega_rad_s * dt);
+            t += dt;
+        }
+        t
+    }
+
+    #[test]
+    fn route_follower_drives_its_laps_in_bounded_memory() {
+        let world = fixtures::open_room();
+        let route = find_route(&world, "", "controller.route.route").expect("route");
+        // Laps forward, back and forward again: done after 3 × 20 m, counted exactly.
+        let config = RouteFollowerConfig { laps: 1, reverse_laps: 1, closing_laps: 1, ..Default::default() };
+        let mut f = RouteFollower::new(&config, &MotionLimits::default(), route).expect("follower");
+        let mut pose = route_start(route);
+        let t = drive(&mut f, &mut pose, 1000.0);
+        assert!(f.finished() && f.laps_done() == 3.0, "laps {} after {t} s", f.laps_done());
+        // Pure pursuit cuts the corners a little, and turns on the spot at the reversals.
+        assert!(t > 0.9 * 60.0 / 0.4 && t < 1.3 * 60.0 / 0.4, "60 m at 0.4 m/s took {t} s");
+        // A plan of 4·10⁹ laps is built at once and holds a lap or so of points as it is driven.
+        let config = RouteFollowerConfig { laps: u32::MAX, ..Default::default() };
+        let mut f = RouteFollower::new(&config, &MotionLimits::default(), route).expect("follower");
+        let mut pose = route_start(route);
+        drive(&mut f, &mut pose, 600.0);
+        assert!(f.laps_done() > 10.0 && f.laps_done() < 12.5, "laps {}", f.laps_done());
+        assert!(f.line.held_points() < 16, "{} points held", f.line.held_points());
+        // A kidnap on the spot during lap 11 keeps the lap count (the laps look alike).
+        let before = f.laps_done();
+        f.teleported(pose);
+        assert!((f.laps_done() - before).abs() < 0.01, "laps {before} -> {}", f.laps_done());
+        // Set down half a lap's corner away, the robot goes on from the nearest point within half a lap.
+        f.teleported(Pose2 { x_m: 9.0, y_m: 7.0, yaw_rad: 0.0 });
+        assert!((f.laps_done() - before).abs() <= 0.5, "laps {before} -> {}", f.laps_done());
     }
 
     #[test]

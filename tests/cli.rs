@@ -272,6 +272,20 @@ fn a_billion_laps_run_in_bounded_memory() {
     assert!(closed["frames"].as_u64().unwrap() > 0, "{closed}");
 }
 
+/// A run that would fill the disk stops at the dataset's disk reserve, naming the setting, with its run
+/// status saying so.
+#[test]
+fn a_run_stops_before_it_fills_the_disk() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), format!("{SHORT_RUN}\n[dataset]\ndisk_reserve_gb = 1e9\n")).unwrap();
+    let o = echoslam(&["run", "short.toml", "--out", "out", "--no-rrd"], dir.path());
+    assert_clean_failure(&o, "GB reserve `dataset.disk_reserve_gb` keeps free");
+    let status = std::fs::read_to_string(dir.path().join("out/run-status.json")).unwrap();
+    assert!(status.contains("\"failed\"") && status.contains("disk_reserve_gb"), "{status}");
+    std::fs::write(dir.path().join("bad.toml"), format!("{SHORT_RUN}\n[dataset]\ndisk_reserve_gb = -1\n")).unwrap();
+    assert_clean_failure(&echoslam(&["simulate", "bad.toml", "--out", "x"], dir.path()), "dataset.disk_reserve_gb: must be finite and ≥ 0");
+}
+
 /// A robot that makes no progress stops the run with an error naming where it is, instead of running
 /// on with a stop rule it can never meet.
 #[test]

@@ -571,7 +571,11 @@ fn run_scenario_to(
     });
     let mut sink = Sink {
         disk: match out_dir {
-            Some(dir) => Some(Box::new(DatasetWriter::create(dir, &header)?)),
+            Some(dir) => {
+                let mut writer = DatasetWriter::create(dir, &header)?;
+                writer.set_disk_reserve((scenario.dataset.disk_reserve_gb * 1e9) as u64, "dataset.disk_reserve_gb");
+                Some(Box::new(writer))
+            }
             None => None,
         },
         kept,

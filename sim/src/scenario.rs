@@ -230,11 +230,20 @@ impl DatasetStorage {
 }
 
 /// The dataset a run writes.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DatasetConfig {
     /// `full` or `compact`.
     pub storage: DatasetStorage,
+    /// Free disk space the dataset must leave, GB: a run that would write into it stops with an error,
+    /// its frames so far readable (0: never checked).
+    pub disk_reserve_gb: f64,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        DatasetConfig { storage: DatasetStorage::default(), disk_reserve_gb: 1.0 }
+    }
 }
 
 /// A simulated run.
@@ -428,6 +437,10 @@ impl Scenario {
         }
         self.motion.validate("motion").map_err(|e| self.controller_error(e))?;
 
+        let reserve = self.dataset.disk_reserve_gb;
+        if !(reserve.is_finite() && reserve >= 0.0) {
+            return Err(self.invalid("dataset.disk_reserve_gb", format!("must be finite and ≥ 0, got {reserve}")));
+        }
         let w = &self.watchdog;
         if !(w.stuck_after_s > 0.0) {
             return Err(self.invalid("watchdog.stuck_after_s", format!("must be > 0 (inf: never), got {}", w.stuck_after_s)));
@@ -581,6 +594,7 @@ const DOCS: &[(&str, &str)] = &[
     ("watchdog.stuck_after_s", "Simulated time without progress after which the run stops with an error, s (inf: never)."),
     ("watchdog.min_progress_m", "Distance driven that counts as progress for the watchdog, m."),
     ("dataset.storage", "`compact` (int16 ADC codes, zstd chunks in frames.zst; lossless) or `full` (float32 frames.bin)."),
+    ("dataset.disk_reserve_gb", "Free disk space the dataset leaves, GB: writing into it stops the run with an error (0: never)."),
     ("sampling.every_m", "A frame every this many metres driven (a [sampling] table replaces the whole rule)."),
     ("sampling.every_s", "A frame every this many seconds (unset: off)."),
     ("sampling.every_turn_deg", "A frame after the heading turned this many degrees (unset: off)."),

@@ -628,6 +628,20 @@ fn frames_file(header: &DatasetHeader) -> &'static str {
     }
 }
 
+/// Bytes free to an unprivileged writer on the disk holding `path`, where the platform tells.
+fn free_disk_bytes(path: &Path) -> Option<u64> {
+    #[cfg(unix)]
+    {
+        let stat = rustix::fs::statvfs(path).ok()?;
+        Some(stat.f_bavail.saturating_mul(stat.f_frsize))
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        None
+    }
+}
+
 /// Writes a dataset directory frame by frame.
 ///
 /// `create` writes `header.json` atomically and an empty `frames.bin`; each [`append`](Self::append)
@@ -649,6 +663,8 @@ pub struct DatasetWriter {
     /// CRC-32 of the current chunk's records and of the chunks before it.
     chunk_crc: crc32fast::Hasher,
     crc32: Vec<u32>,
+    /// Free disk space an append must leave, bytes, and the setting that asks it (0: not checked).
+    disk_reserve: (u64, &'static str),
 }
 
 impl DatasetWriter {
@@ -721,7 +737,37 @@ impl DatasetWriter {
             poisoned: false,
             chunk_crc: crc32fast::Hasher::new(),
             crc32: Vec::new(),
+            disk_reserve: (0, ""),
         })
+    }
+
+    /// Refuses appends that would leave less than `bytes` free on the dataset's disk, naming `setting`
+    /// (the config field that asks it) in the error: a run that writes for ever stops before the disk
+    /// is full, its frames so far readable. Not checked where free space cannot be read (non-Unix).
+    pub fn set_disk_reserve(&mut self, bytes: u64, setting: &'static str) {
+        self.disk_reserve = (bytes, setting);
+    }
+
+    /// Checks that writing `len` more bytes, the records from frame `first` on, leaves the disk
+    /// reserve free.
+    fn check_disk_reserve(&self, len: usize, first: u64) -> Result<(), DatasetError> {
+        let (reserve, setting) = self.disk_reserve;
+        if reserve == 0 || len == 0 {
+            return Ok(());
+        }
+        let Some(free) = free_disk_bytes(&self.frames_path) else { return Ok(()) };
+        if free >= reserve.saturating_add(len as u64) {
+            return Ok(());
+        }
+        let gb = |b: u64| b as f64 / 1e9;
+        Err(DatasetError::invalid(
+            &self.frames_path,
+            format!(
+                "the disk has {:.2} GB free, less than the {:.2} GB reserve `{setting}` keeps free: frames from {first} on are not written (the {first} before are readable)",
+                gb(free),
+                gb(reserve),
+            ),
+        ))
     }
 
     /// The header being written.
@@ -755,10 +801,21 @@ impl DatasetWriter {
         }
         self.sequence.check(frame)?;
         self.codec.encode(frame, &mut self.record)?;
+        if self.chunk.is_none() {
+            self.check_disk_reserve(self.record.len(), self.len())?;
+        }
         let written = match &mut self.chunk {
             None => self.file.write_all(&self.record).and_then(|_| self.file.flush()),
             Some(chunk) => match chunk.push(&self.record) {
-                Ok(Some(compressed)) => self.file.write_all(&compressed).and_then(|_| self.file.flush()),
+                Ok(Some(compressed)) => {
+                    let first = (self.len() + 1).saturating_sub(self.codec.header.storage.zstd_chunk_frames);
+                    if let Err(e) = self.check_disk_reserve(compressed.len(), first) {
+                        // The chunk's records are gone with it: later records would leave a gap.
+                        self.poisoned = true;
+                        return Err(e);
+                    }
+                    self.file.write_all(&compressed).and_then(|_| self.file.flush())
+                }
                 Ok(None) => Ok(()),
                 Err(e) => Err(e),
             },

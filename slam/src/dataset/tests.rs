@@ -849,3 +849,35 @@ print(json.dumps(out))
     assert!(v["unscaled"].as_str().is_some_and(|m| m.contains("int16 ADC codes")), "{}", v["unscaled"]);
     assert_eq!((v["cut_n"].as_u64(), v["cut_partial_positive"].as_bool()), (Some(32), Some(true)));
 }
+
+#[test]
+#[cfg(unix)]
+fn a_writer_stops_before_the_disk_reserve_and_leaves_its_frames_readable() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    assert!(super::free_disk_bytes(dir.path()).expect("statvfs") > 0);
+    // No disk keeps an exabyte free: every record is refused, naming the setting, and nothing is lost.
+    let h = header();
+    let mut w = DatasetWriter::create(dir.path(), &h).expect("create");
+    w.append(&frame(&h, 0)).expect("frame 0");
+    w.set_disk_reserve(1 << 60, "dataset.disk_reserve_gb");
+    let err = w.append(&frame(&h, 1)).expect_err("reserve").to_string();
+    assert!(err.contains("less than the 1152921504.61 GB reserve `dataset.disk_reserve_gb`") && err.contains("frames from 1 on"), "{err}");
+    w.set_disk_reserve(0, "");
+    w.append(&frame(&h, 1)).expect("the full writer goes on");
+    assert_eq!(w.finish().expect("finish"), 2);
+    // A compact writer finds out when a chunk is full: its records are not written, the chunks before are.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let h = compact_header(4);
+    let mut w = DatasetWriter::create(dir.path(), &h).expect("create");
+    for i in 0..6 {
+        w.append(&frame(&h, i)).expect("append");
+    }
+    w.set_disk_reserve(1 << 60, "dataset.disk_reserve_gb");
+    w.append(&frame(&h, 6)).expect("buffered in the chunk");
+    let err = w.append(&frame(&h, 7)).expect_err("reserve").to_string();
+    assert!(err.contains("frames from 4 on are not written (the 4 before are readable)"), "{err}");
+    assert!(w.append(&frame(&h, 8)).is_err(), "a writer with a lost chunk takes no more frames");
+    drop(w);
+    let r = DatasetReader::open(dir.path()).expect("open");
+    assert_eq!(r.read_all().expect("read").frames, (0..4).map(|i| frame(&h, i)).collect::<Vec<_>>());
+}

@@ -16,6 +16,10 @@ use crate::waveform::{WaveformConfig, Window};
 /// A configuration value outside its valid range (`field` is the dotted path of the value).
 pub type ConfigError = crate::medium::ParameterError;
 
+/// Largest amplitude a pulse, the coupling or the noise RMS may have, in the channel's unit (Pa or V):
+/// beyond any sensor (1e9 Pa is 274 dB SPL), and far below where squared sums overflow.
+pub const MAX_AMPLITUDE: f64 = 1e9;
+
 /// Radar (radio waves at the speed of light) or sonar (sound in air).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -31,6 +35,14 @@ impl SensorKind {
         match self {
             SensorKind::Radar => WaveKind::Radio,
             SensorKind::Sonar => WaveKind::Acoustic,
+        }
+    }
+
+    /// The unit of the sensor's samples.
+    pub fn unit(self) -> &'static str {
+        match self {
+            SensorKind::Radar => "V",
+            SensorKind::Sonar => "Pa",
         }
     }
 }
@@ -411,6 +423,15 @@ impl SensorConfig {
         }
         for (i, p) in self.pulses.iter().enumerate() {
             p.validate(&f(&format!("pulses[{i}]")))?;
+            // The pulse is sampled over its support (f64 samples and their spectrum), bounded first.
+            let (start_s, end_s) = p.support_s();
+            let samples = ((end_s - start_s) * self.fs_hz).ceil();
+            let length_field = match p {
+                WaveformConfig::GaussianPulse { .. } => "bandwidth_minus10db_hz",
+                WaveformConfig::HyperbolicChirp { .. } => "duration_s",
+            };
+            echoslam_numerics::budget::check(&format!("a pulse of {samples:e} samples at fs_hz {:e}, which", self.fs_hz), 32.0 * samples)
+                .map_err(|message| ConfigError::new(f(&format!("pulses[{i}].{length_field}")), message))?;
             // Nyquist: the spectrum above −40 dB must lie below fs/2.
             let f_max = p.highest_frequency_hz(-40.0);
             if self.fs_hz <= 2.0 * f_max {
@@ -445,6 +466,13 @@ impl SensorConfig {
             ));
         }
         self.noise.validate(&f("noise"))?;
+        let noise_rms = self.noise.rms();
+        if !(noise_rms <= MAX_AMPLITUDE) {
+            return Err(ConfigError::new(
+                f("noise"),
+                format!("gives a noise RMS of {noise_rms:e} {0}, beyond {MAX_AMPLITUDE:e} {0}", self.kind.unit()),
+            ));
+        }
         if self.pulses_integrated == 0 {
             return Err(ConfigError::new(f("pulses_integrated"), "must be ≥ 1"));
         }
@@ -459,8 +487,8 @@ impl SensorConfig {
         }
         if self.coupling.enabled {
             let c = &self.coupling;
-            if !c.amplitude.is_finite() {
-                return Err(ConfigError::new(f("coupling.amplitude"), format!("must be finite, got {}", c.amplitude)));
+            if !(c.amplitude.abs() <= MAX_AMPLITUDE) {
+                return Err(ConfigError::new(f("coupling.amplitude"), format!("must be within ±{MAX_AMPLITUDE:e}, got {}", c.amplitude)));
             }
             if !(c.delay_s.is_finite() && c.delay_s >= 0.0) {
                 return Err(ConfigError::new(f("coupling.delay_s"), format!("must be finite and ≥ 0, got {}", c.delay_s)));
@@ -661,6 +689,25 @@ mod tests {
         assert_eq!(SensorConfig::preset("x2-radar").unwrap().output_shape(), (3, 2602));
         assert_eq!(SensorConfig::preset("batslam-sonar").unwrap().output_shape().0, 2);
         assert_eq!(SensorConfig::preset("batslam-sonar-monaural").unwrap().output_shape().0, 1);
+    }
+
+    /// Values whose echoes would overflow into NaN, or whose pulses would not fit in memory, are refused
+    /// naming the field (each was a NaN echo, a panic or an out-of-memory abort from `echo`).
+    #[test]
+    fn absurd_amplitudes_widths_and_lengths_are_refused_naming_the_field() {
+        let cases = [
+            ("preset = \"x2-radar\"\npulses = [{ type = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 1e-300, peak_amplitude = 0.2 }]", "pulses[0].bandwidth_minus10db_hz", "memory budget"),
+            ("preset = \"x2-radar\"\npulses = [{ type = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 3e9, peak_amplitude = 1e300 }]", "pulses[0].peak_amplitude", "≤ 1e9"),
+            ("preset = \"batslam-sonar\"\npulses = [{ type = \"hyperbolic_chirp\", start_hz = 100e3, end_hz = 20e3, duration_s = 1e12, peak_amplitude = 10, window = \"hamming\" }]", "pulses[0].duration_s", "memory budget"),
+            ("preset = \"batslam-sonar\"\nemitter = { pattern = { type = \"piston\", radius_m = 1e12 } }", "emitter.pattern.radius_m", "≤ 1 m"),
+            ("preset = \"x2-radar\"\nemitter = { pattern = { type = \"beam\", azimuth_beamwidth_deg = 1e-300, elevation_beamwidth_deg = 85, gain_dbi = 6 } }", "emitter.pattern.azimuth_beamwidth_deg", "[0.1, 360)"),
+            ("preset = \"x2-radar\"\nnoise = { type = \"thermal\", temperature_k = 1e300, noise_figure_db = 6, bandwidth_hz = 3e9, impedance_ohm = 50 }", "noise", "gives a noise RMS of 2.87"),
+            ("preset = \"x2-radar\"\ncoupling = { enabled = true, amplitude = -1e300, delay_s = 2.5e-10 }", "coupling.amplitude", "±1e9"),
+        ];
+        for (text, field, reason) in cases {
+            let e = SensorConfig::from_toml_str(text).and_then(|c| c.validate().map(|_| c)).expect_err(field).to_string();
+            assert!(e.starts_with(&format!("{field}:")) && e.contains(reason), "{field}: {e}");
+        }
     }
 
     #[test]

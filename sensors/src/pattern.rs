@@ -20,6 +20,11 @@ pub mod sofa;
 /// The largest gain or loss a pattern may state, dB (power): the largest dish antennas reach about
 /// 70 dBi, and beyond ±100 dB an echo's amplitude leaves the range its sums stay exact in (NaN echoes).
 pub const MAX_GAIN_DB: f64 = 100.0;
+/// Narrowest beam a pattern may state, degrees: narrower than any antenna at these wavelengths, and
+/// the beam's shape stays finite.
+pub const MIN_BEAMWIDTH_DEG: f64 = 0.1;
+/// Largest piston radius, metres (290 wavelengths at 100 kHz in air): the rim table grows with k·a.
+pub const MAX_PISTON_RADIUS_M: f64 = 1.0;
 
 /// Configuration of one emitter or receiver pattern (TOML: `type = "beam"`, ...).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -138,15 +143,24 @@ impl PatternConfig {
             }
         };
         let width = |name: &str, v: f64| -> Result<(), ConfigError> {
-            if v.is_finite() && v > 0.0 && v < 360.0 {
+            if v.is_finite() && (MIN_BEAMWIDTH_DEG..360.0).contains(&v) {
                 Ok(())
             } else {
-                Err(ConfigError::new(format!("{field}.{name}"), format!("must be in (0, 360) degrees, got {v}")))
+                Err(ConfigError::new(format!("{field}.{name}"), format!("must be in [{MIN_BEAMWIDTH_DEG}, 360) degrees, got {v}")))
             }
         };
         match self {
             PatternConfig::Isotropic => Ok(()),
-            PatternConfig::Piston { radius_m } => positive("radius_m", *radius_m),
+            PatternConfig::Piston { radius_m } => {
+                positive("radius_m", *radius_m)?;
+                if *radius_m > MAX_PISTON_RADIUS_M {
+                    return Err(ConfigError::new(
+                        format!("{field}.radius_m"),
+                        format!("must be ≤ {MAX_PISTON_RADIUS_M} m (a larger aperture: a measured pattern), got {radius_m}"),
+                    ));
+                }
+                Ok(())
+            }
             PatternConfig::Beam { azimuth_beamwidth_deg, elevation_beamwidth_deg, gain_dbi } => {
                 width("azimuth_beamwidth_deg", *azimuth_beamwidth_deg)?;
                 width("elevation_beamwidth_deg", *elevation_beamwidth_deg)?;

@@ -6,7 +6,7 @@
 
 use std::f64::consts::PI;
 
-use crate::config::ConfigError;
+use crate::config::{ConfigError, MAX_AMPLITUDE};
 
 /// Amplitude window of a chirp.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -75,11 +75,19 @@ impl WaveformConfig {
                 Err(ConfigError::new(format!("{field}.{name}"), format!("must be finite and > 0, got {v}")))
             }
         };
+        let amplitude = |v: f64| -> Result<(), ConfigError> {
+            positive("peak_amplitude", v)?;
+            if v <= MAX_AMPLITUDE {
+                Ok(())
+            } else {
+                Err(ConfigError::new(format!("{field}.peak_amplitude"), format!("must be ≤ {MAX_AMPLITUDE:e}, got {v}")))
+            }
+        };
         match self {
             WaveformConfig::GaussianPulse { centre_hz, bandwidth_minus10db_hz, peak_amplitude } => {
                 positive("centre_hz", *centre_hz)?;
                 positive("bandwidth_minus10db_hz", *bandwidth_minus10db_hz)?;
-                positive("peak_amplitude", *peak_amplitude)?;
+                amplitude(*peak_amplitude)?;
                 if *bandwidth_minus10db_hz >= 2.0 * centre_hz {
                     return Err(ConfigError::new(
                         format!("{field}.bandwidth_minus10db_hz"),
@@ -92,7 +100,7 @@ impl WaveformConfig {
                 positive("start_hz", *start_hz)?;
                 positive("end_hz", *end_hz)?;
                 positive("duration_s", *duration_s)?;
-                positive("peak_amplitude", *peak_amplitude)?;
+                amplitude(*peak_amplitude)?;
                 if start_hz == end_hz {
                     return Err(ConfigError::new(format!("{field}.end_hz"), "must differ from start_hz (empty band)"));
                 }

@@ -124,6 +124,11 @@ impl Default for WorldSpec {
     }
 }
 
+/// Largest relative permittivity ε' a material may state.
+pub const MAX_RELATIVE_PERMITTIVITY: f64 = 1e9;
+/// Largest conductivity a material may state, S/m.
+pub const MAX_CONDUCTIVITY_S_PER_M: f64 = 1e12;
+
 /// A custom material: either complete, or `like` a built-in one with some values replaced.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -659,13 +664,24 @@ impl MaterialSpec {
                 }
             }
         }
+        // Bounds far beyond any material (water ε' ≈ 80, silver σ ≈ 6.3e7 S/m) and far below where the
+        // Fresnel terms overflow into NaN echoes (about 1e150).
         if let Some(e) = self.relative_permittivity {
-            if !e.is_finite() || e < 1.0 {
-                return Err(FieldError::new(format!("{p}.relative_permittivity"), format!("{e} must be ≥ 1")));
+            if !e.is_finite() || !(1.0..=MAX_RELATIVE_PERMITTIVITY).contains(&e) {
+                return Err(FieldError::new(
+                    format!("{p}.relative_permittivity"),
+                    format!("{e} must be in 1..={MAX_RELATIVE_PERMITTIVITY:e}"),
+                ));
             }
         }
         if let Some(s) = self.conductivity_s_per_m {
             non_negative(&format!("{p}.conductivity_s_per_m"), s)?;
+            if s > MAX_CONDUCTIVITY_S_PER_M {
+                return Err(FieldError::new(
+                    format!("{p}.conductivity_s_per_m"),
+                    format!("{s} S/m must be ≤ {MAX_CONDUCTIVITY_S_PER_M:e} S/m"),
+                ));
+            }
         }
         if let Some(r) = self.roughness_m {
             non_negative(&format!("{p}.roughness_m"), r)?;

@@ -324,6 +324,13 @@ fn bad_inputs_name_the_field() {
     assert_eq!(f, "materials[0].name");
     let (f, _) = field_of(parse(&format!("{wall}[[materials]]\nname = \"x\"\nlike = \"brick\"\nabsorption = [0.1, 0.2]\n")));
     assert_eq!(f, "materials[0].absorption");
+    // Radio properties beyond any material, which would overflow the Fresnel terms into NaN echoes.
+    let (f, m) = field_of(parse(&format!("{wall}[[materials]]\nname = \"x\"\nlike = \"wood\"\nrelative_permittivity = 1e300\n")));
+    assert_eq!(f, "materials[0].relative_permittivity");
+    assert!(m.contains("must be in 1..=1e9"), "{m}");
+    let (f, m) = field_of(parse(&format!("{wall}[[materials]]\nname = \"x\"\nlike = \"wood\"\nconductivity_s_per_m = 1e200\n")));
+    assert_eq!(f, "materials[0].conductivity_s_per_m");
+    assert!(m.contains("must be ≤ 1e12 S/m"), "{m}");
     let (f, _) = field_of(parse(&format!("{wall}[[cylinders]]\ncentre_m = [1.0, 1.0]\nsegments = 2\n")));
     assert_eq!(f, "cylinders[0].segments");
     let (f, _) = field_of(parse(&format!("{wall}height_m = 4.0\n")));

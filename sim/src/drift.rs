@@ -223,20 +223,48 @@ impl DriftConfig {
         non_negative("turn_equivalent_radius_m", self.turn_equivalent_radius_m)?;
         let (radius_errors, track_error) = self.wheel_errors();
         for (field, scaled) in [
+            ("forward_scale_error", self.bias_factor * self.forward_scale_error),
             ("left_wheel_radius_error", radius_errors[0]),
             ("right_wheel_radius_error", radius_errors[1]),
             ("track_error", track_error),
         ] {
-            if !(scaled.is_finite() && scaled > -1.0) {
+            if !(scaled.is_finite() && scaled > -1.0 && scaled <= MAX_RELATIVE_ERROR) {
                 return Err(invalid(
                     field,
                     format!(
-                        "bias_factor × {field} = {scaled} must be finite and > −1 (a relative error)"
+                        "bias_factor × {field} = {scaled} must be in (−1, {MAX_RELATIVE_ERROR}] (a relative error)"
                     ),
                 ));
             }
         }
+        // The applied terms, each at most MAX_FACTOR × BatSLAM 2.0's value, as for the factors.
+        for (field, factor, value, batslam, unit) in [
+            ("forward_sigma_m_per_sqrt_m", "noise_factor", self.noise_factor * self.forward_sigma_m_per_sqrt_m, 0.03, "m/√m"),
+            ("lateral_sigma_m_per_sqrt_m", "noise_factor", self.noise_factor * self.lateral_sigma_m_per_sqrt_m, 0.01, "m/√m"),
+            ("heading_sigma_deg_per_sqrt_m", "noise_factor", self.noise_factor * self.heading_sigma_deg_per_sqrt_m, 1.0, "°/√m"),
+            ("heading_bias_deg_per_m", "bias_factor", self.bias_factor * self.heading_bias_deg_per_m.abs(), 0.6, "°/m"),
+        ] {
+            let limit = MAX_FACTOR * batslam;
+            if value > limit {
+                return Err(invalid(
+                    field,
+                    format!("{factor} × |{field}| = {value:e} {unit} must be ≤ {limit} {unit} ({MAX_FACTOR} × BatSLAM 2.0's {batslam})"),
+                ));
+            }
+        }
+        if self.turn_equivalent_radius_m > MAX_TURN_RADIUS_M {
+            return Err(invalid(
+                "turn_equivalent_radius_m",
+                format!("must be ≤ {MAX_TURN_RADIUS_M} m, got {}", self.turn_equivalent_radius_m),
+            ));
+        }
         non_negative("slip_rate_per_m", self.slip_rate_per_m)?;
+        if self.slip_rate_per_m > MAX_SLIP_RATE_PER_M {
+            return Err(invalid(
+                "slip_rate_per_m",
+                format!("must be ≤ {MAX_SLIP_RATE_PER_M} bursts per metre (one every centimetre), got {}", self.slip_rate_per_m),
+            ));
+        }
         non_negative("slip_duration_m", self.slip_duration_m)?;
         if self.slip_rate_per_m > 0.0 && self.slip_duration_m <= 0.0 {
             return Err(invalid(
@@ -267,6 +295,13 @@ pub fn antithetic_replicate(config: &DriftConfig, seed: u64, r: u64) -> (DriftCo
 
 /// Largest bias or noise factor accepted.
 pub const MAX_FACTOR: f64 = 100.0;
+/// Largest applied relative error of distance, wheel radius or track (MAX_FACTOR × BatSLAM 2.0's 2 %
+/// distance error: odometry three times the truth).
+pub const MAX_RELATIVE_ERROR: f64 = 2.0;
+/// Largest turn-equivalent radius, metres.
+pub const MAX_TURN_RADIUS_M: f64 = 10.0;
+/// Largest slip-burst rate, bursts per metre.
+pub const MAX_SLIP_RATE_PER_M: f64 = 100.0;
 
 /// Errors of drift settings and of datasets whose odometry is recomputed.
 #[derive(Debug, thiserror::Error)]
@@ -649,7 +684,15 @@ mod tests {
     #[test]
     fn invalid_fields_are_named() {
         type Corruption = fn(&mut DriftConfig);
-        let cases: [(Corruption, &str); 10] = [
+        let cases: [(Corruption, &str); 17] = [
+            // Finite but absurd terms: each applied term is bounded as the factors are.
+            (|c| c.forward_sigma_m_per_sqrt_m = 1e300, "drift.forward_sigma_m_per_sqrt_m"),
+            (|c| c.heading_bias_deg_per_m = -1e12, "drift.heading_bias_deg_per_m"),
+            (|c| c.forward_scale_error = 1e300, "drift.forward_scale_error"),
+            (|c| c.right_wheel_radius_error = 1e12, "drift.right_wheel_radius_error"),
+            (|c| c.track_error = 9.0, "drift.track_error"),
+            (|c| c.slip_rate_per_m = 1e300, "drift.slip_rate_per_m"),
+            (|c| c.turn_equivalent_radius_m = 1e300, "drift.turn_equivalent_radius_m"),
             (
                 |c| c.forward_sigma_m_per_sqrt_m = -0.1,
                 "drift.forward_sigma_m_per_sqrt_m",

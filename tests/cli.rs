@@ -268,6 +268,8 @@ fn a_billion_laps_run_in_bounded_memory() {
     std::fs::write(dir.path().join("laps.toml"), scenario).unwrap();
     let o = echoslam(&["simulate", "laps.toml", "--out", "dataset"], dir.path());
     assert!(o.status.success(), "simulate failed: {}", stderr(&o));
+    let note = "note: the run ended at its time limit (stop.duration_s = 3 s) before the controller's end (stop.when_controller_done) was met";
+    assert!(stderr(&o).contains(note), "{}", stderr(&o));
     let closed: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dataset/closed.json")).unwrap()).unwrap();
     assert!(closed["frames"].as_u64().unwrap() > 0, "{closed}");
 }

@@ -30,7 +30,7 @@ use crate::controllers::{
 use crate::drift::{DriftError, DriftModel};
 use crate::odometry::{compose, DiffDriveGeometry, Encoder, OdometryError};
 use crate::physics::{wrap_pi, PhysicsError, RobotPhysics};
-use crate::scenario::{ControllerKind, Scenario, ScenarioError};
+use crate::scenario::{ControllerKind, Scenario, ScenarioError, StopConfig};
 
 /// Frames whose echoes are rendered together (in parallel) before they are written.
 const RENDER_BATCH: usize = 32;
@@ -71,6 +71,18 @@ pub struct Progress {
 }
 
 impl RunSummary {
+    /// Says so when the run ended at its time limit before another stop rule it has was met.
+    pub fn time_limit_notice(&self, stop: &StopConfig, controller: ControllerKind) -> Option<String> {
+        let rules = stop.other_rules(controller);
+        (self.stop_reason == StopReason::Duration && !rules.is_empty()).then(|| {
+            format!(
+                "the run ended at its time limit (stop.duration_s = {} s) before {} was met",
+                self.duration_s.round(),
+                rules.join(" or ")
+            )
+        })
+    }
+
     /// The run's figures as JSON, as `metrics.json` gives them under `provenance.simulation`.
     pub fn figures(&self) -> serde_json::Value {
         serde_json::json!({

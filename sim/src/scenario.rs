@@ -100,7 +100,8 @@ impl Default for ControllerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StopConfig {
-    /// Stop after this much simulated time, seconds (unset: no time limit).
+    /// Stop after this much simulated time, seconds (default 3600 s, so that every run has a time limit;
+    /// inf: none).
     pub duration_s: Option<f64>,
     /// Stop after driving this far, metres (unset: no distance limit).
     pub distance_m: Option<f64>,
@@ -112,12 +113,25 @@ pub struct StopConfig {
 
 impl Default for StopConfig {
     fn default() -> Self {
-        StopConfig { duration_s: None, distance_m: None, laps: None, when_controller_done: true }
+        StopConfig { duration_s: Some(3600.0), distance_m: None, laps: None, when_controller_done: true }
     }
 }
 
-fn default_stop() -> StopConfig {
-    StopConfig { duration_s: Some(3600.0), ..StopConfig::default() }
+impl StopConfig {
+    /// The stop rules other than the time limit, as a user would name them (empty: none).
+    pub fn other_rules(&self, controller: ControllerKind) -> Vec<String> {
+        let mut rules = Vec::new();
+        if let Some(d) = self.distance_m {
+            rules.push(format!("stop.distance_m = {d} m"));
+        }
+        if let Some(l) = self.laps {
+            rules.push(format!("stop.laps = {l}"));
+        }
+        if self.when_controller_done && matches!(controller, ControllerKind::Route | ControllerKind::Replay) {
+            rules.push("the controller's end (stop.when_controller_done)".to_string());
+        }
+        rules
+    }
 }
 
 /// The stall watchdog: a run whose robot makes no progress stops with an error instead of running on
@@ -260,7 +274,6 @@ pub struct Scenario {
     pub start: Option<PoseConfig>,
     pub controller: ControllerConfig,
     pub motion: MotionLimits,
-    #[serde(default = "default_stop")]
     pub stop: StopConfig,
     #[serde(default = "default_sampling")]
     pub sampling: SamplingConfig,
@@ -294,7 +307,7 @@ impl Default for Scenario {
             start: None,
             controller: ControllerConfig::default(),
             motion: MotionLimits::default(),
-            stop: default_stop(),
+            stop: StopConfig::default(),
             sampling: default_sampling(),
             encoder: EncoderConfig::default(),
             drift: DriftConfig::default(),
@@ -453,7 +466,8 @@ impl Scenario {
             Some(v) if !(v > 0.0 && v.is_finite()) => Err(self.invalid(field, format!("must be > 0, got {v}"))),
             _ => Ok(()),
         };
-        positive("stop.duration_s", s.duration_s)?;
+        // inf is the one non-finite time limit: none, asked for.
+        positive("stop.duration_s", s.duration_s.filter(|d| *d != f64::INFINITY))?;
         positive("stop.distance_m", s.distance_m)?;
         positive("stop.laps", s.laps)?;
         if s.laps.is_some() && c.kind != ControllerKind::Route {
@@ -461,7 +475,8 @@ impl Scenario {
         }
         let finite_controller =
             matches!(c.kind, ControllerKind::Route | ControllerKind::Replay) && s.when_controller_done;
-        if s.duration_s.is_none() && s.distance_m.is_none() && s.laps.is_none() && !finite_controller {
+        let time_limit = s.duration_s.filter(|d| d.is_finite());
+        if time_limit.is_none() && s.distance_m.is_none() && s.laps.is_none() && !finite_controller {
             return Err(self.invalid("stop", "no stop condition: set stop.duration_s or stop.distance_m"));
         }
 
@@ -847,8 +862,20 @@ mod tests {
         }
         let kind = err("[controller]\nkind = \"teleport\"\n");
         assert!(kind.contains("unknown variant `teleport`"), "{kind}");
-        let no_stop = err("[controller]\nkind = \"meander\"\n[stop]\nwhen_controller_done = true\n");
+        let no_stop = err("[controller]\nkind = \"meander\"\n[stop]\nduration_s = inf\nwhen_controller_done = true\n");
         assert!(no_stop.starts_with("test.toml: stop: no stop condition"), "{no_stop}");
+    }
+
+    #[test]
+    fn every_run_has_a_time_limit_unless_it_asks_for_none() {
+        let stop = |text: &str| Scenario::from_toml_str(text, "t.toml").expect("valid").stop;
+        assert_eq!(stop("[stop]\ndistance_m = 5.0\n").duration_s, Some(3600.0));
+        assert_eq!(stop("[stop]\ndistance_m = 5.0\nduration_s = inf\n").duration_s, Some(f64::INFINITY));
+        let minus = Scenario::from_toml_str("[stop]\nduration_s = -inf\n", "t.toml").expect_err("-inf").to_string();
+        assert!(minus.contains("stop.duration_s: must be > 0"), "{minus}");
+        let rules = stop("[stop]\ndistance_m = 5.0\nlaps = 2\n").other_rules(ControllerKind::Route);
+        assert_eq!(rules, ["stop.distance_m = 5 m", "stop.laps = 2", "the controller's end (stop.when_controller_done)"]);
+        assert!(stop("").other_rules(ControllerKind::Meander).is_empty());
     }
 
     #[test]

@@ -306,6 +306,9 @@ fn run_in(
     )?;
     write_status(&out, "complete")?;
     println!("{}", output::summary_table(&metrics));
+    if let Some(notice) = summary.time_limit_notice(&run_file.scenario.stop, run_file.scenario.controller.kind) {
+        eprintln!("note: {notice}");
+    }
     let slam = if timings.slam_alongside { "SLAM alongside, done" } else { "SLAM" };
     println!(
         "simulated {:.0} s ({:.1} m) in {:.1} s; {slam} {:.1} s after; total {:.1} s. Results in {}",

@@ -40,6 +40,9 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         summary.controller_done,
         summary.min_clearance_m
     );
+    if let Some(notice) = summary.time_limit_notice(&run_file.scenario.stop, run_file.scenario.controller.kind) {
+        eprintln!("note: {notice}");
+    }
     println!("dataset in {}", args.out.display());
     Ok(())
 }

@@ -151,18 +151,26 @@ impl SonarCochleogramConfig {
         )
         .map_err(|message| config_error("frontend.channels", &message))?;
         positive(self.dynamic_range_db, "frontend.dynamic_range_db")?;
-        for (v, f) in [
+        // The kernel spans ±3σ; beyond the axis's own length smoothing is an average over it.
+        for (v, f, axis, length) in [
             (
                 self.smoothing_sigma_channels,
                 "frontend.smoothing_sigma_channels",
+                "channels",
+                self.channels,
             ),
             (
                 self.smoothing_sigma_time_bins,
                 "frontend.smoothing_sigma_time_bins",
+                "time_bins",
+                self.time_bins,
             ),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(config_error(f, "must be finite and ≥ 0"));
+            if !(v.is_finite() && v >= 0.0 && v <= length as f64) {
+                return Err(config_error(
+                    f,
+                    &format!("must be in 0..={length} (frontend.{axis}), got {v}"),
+                ));
             }
         }
         self.range_gain.validate("frontend.range_gain")

@@ -605,6 +605,13 @@ mod tests {
         });
         let err = config.validate().err().unwrap();
         assert!(err.to_string().starts_with("frontend.high_hz"), "{err}");
+        // A smoothing wider than its axis (a kernel of 6σ + 1 taps) is refused before it is built.
+        let wide = FrontEndConfig::SonarCochleogram(SonarCochleogramConfig {
+            smoothing_sigma_channels: 1e300,
+            ..Default::default()
+        });
+        let err = wide.validate().err().unwrap().to_string();
+        assert!(err.starts_with("frontend.smoothing_sigma_channels: must be in 0..=16 (frontend.channels)"), "{err}");
         let info = sensor("sonar", 500e3, 2, 1000, vec![0.0, 0.0]);
         let err = FrontEnd::new(&FrontEndConfig::default(), &header(vec![info]))
             .err()

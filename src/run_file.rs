@@ -4,7 +4,7 @@
 //! sonar → BatSLAM cochleogram.
 
 use anyhow::{bail, Context, Result};
-use echoslam_sensors::config::{SensorConfig, SensorKind};
+use echoslam_sensors::config::SensorKind;
 use echoslam_sim::scenario::Scenario;
 use echoslam_slam::frontend::{FrontEndConfig, RadarSpectrogramConfig, RawWaveformConfig, SonarCochleogramConfig};
 use echoslam_slam::pipeline::SlamConfig;
@@ -71,13 +71,10 @@ impl RunFile {
 /// The seeds' front-end for every sensor of the scenario.
 pub fn default_slam_runs(scenario: &Scenario) -> Result<Vec<(String, SlamConfig)>> {
     let mut runs = Vec::new();
-    for (i, spec) in scenario.sensors.iter().enumerate() {
+    for i in 0..scenario.sensors.len() {
         let sensor = scenario.sensor_name(i);
-        let preset = match SensorConfig::preset(&spec.preset) {
-            Some(preset) => preset,
-            // A sensor file: as the simulator reads it.
-            None => echoslam_sim::runner::sensor_config(scenario, i)?,
-        };
+        // The sensor as the simulator records it: preset or file, with the scenario's overrides.
+        let preset = echoslam_sim::runner::sensor_config(scenario, i)?;
         // The front-end reads inside the recorded range window (1 cm margin: the last sample lies up to one sample spacing short of the window end).
         let window = &preset.range_window;
         let clip = |min_m: f64, max_m: f64| (min_m.max(window.min_m), max_m.min(window.max_m - 0.01));
@@ -117,6 +114,20 @@ mod tests {
         let run = RunFile::load("office").unwrap();
         let names: Vec<&str> = run.slam.iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(names, ["radar-spectrogram", "radar-waveform", "sonar-cochleogram"]);
+    }
+
+    #[test]
+    fn default_runs_read_inside_the_window_the_scenario_records() {
+        let text = "world = \"arena\"\n[[sensors]]\nname = \"radar\"\npreset = \"x2-radar\"\noverrides = { range_window = { max_m = 6.0 } }\n";
+        let run = RunFile::from_toml_str(text, "test.toml", "test", None).unwrap();
+        for (name, config) in &run.slam {
+            let max = match &config.frontend {
+                FrontEndConfig::RadarSpectrogram(c) => c.range_max_m,
+                FrontEndConfig::RawWaveform(c) => c.range_max_m,
+                other => panic!("{name}: {other:?}"),
+            };
+            assert_eq!(max, 5.99, "{name}");
+        }
     }
 
     #[test]

@@ -388,17 +388,42 @@ fn simulate_with_slam(
     started: Instant,
     timings: &mut Timings,
 ) -> Result<(echoslam_sim::runner::RunSummary, echoslam_slam::Dataset, Vec<SlamRun>)> {
-    use echoslam_sim::runner::{self, Feed};
     // With a dataset on disk the report and recording read the echoes back from it; without, the feed
     // keeps a sample of them.
     let kept = if dataset_dir.is_some() { KeptEchoes::None } else { KeptEchoes::Sample { max_frames: KEPT_ECHO_FRAMES } };
+    let mut slam_started = None;
+    let scenario = (run_file.name.as_str(), &run_file.scenario);
+    let (summary, dataset, runs) = simulate_alongside(scenario, &run_file.slam, world, robot, dataset_dir, backend, kept, || {
+        timings.simulate_s = started.elapsed().as_secs_f64();
+        slam_started = Some(Instant::now());
+        write_status(out, "slam")
+    })?;
+    timings.slam_s = slam_started.map_or(0.0, |t| t.elapsed().as_secs_f64());
+    Ok((summary, dataset, runs))
+}
+
+/// Simulates `scenario` with every run of `slam` reading the frames as they are made, each on a thread
+/// of its own; a frame's echoes are let go once every run has read it (`kept` says what the returned
+/// dataset keeps of them). `simulated` is called when the simulation ends, before the runs are awaited.
+/// The scenario comes with the name its errors give.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn simulate_alongside(
+    (name, scenario): (&str, &echoslam_sim::scenario::Scenario),
+    slam: &[(String, echoslam_slam::pipeline::SlamConfig)],
+    world: &echoslam_worlds::World,
+    robot: &echoslam_robots::RobotModel,
+    dataset_dir: Option<&Path>,
+    backend: Backend,
+    kept: KeptEchoes,
+    simulated: impl FnOnce() -> Result<()>,
+) -> Result<(echoslam_sim::runner::RunSummary, echoslam_slam::Dataset, Vec<SlamRun>)> {
+    use echoslam_sim::runner::{self, Feed};
     let feed = FrameFeed::new(kept, MAX_FRAMES_WAITING);
-    let readers: Vec<_> = run_file.slam.iter().map(|_| feed.reader()).collect();
+    let readers: Vec<_> = slam.iter().map(|_| feed.reader()).collect();
     let bars = indicatif::MultiProgress::new();
     let sim_bar = bars.add(output::progress_bar(1000, "simulate"));
-    let (simulated, runs) = std::thread::scope(|scope| {
-        let workers: Vec<_> = run_file
-            .slam
+    let (summary, runs) = std::thread::scope(|scope| {
+        let workers: Vec<_> = slam
             .iter()
             .zip(readers)
             .map(|((name, config), frames)| {
@@ -417,8 +442,8 @@ fn simulate_with_slam(
                 })
             })
             .collect();
-        let simulated = runner::run_scenario_fed(
-            &run_file.scenario,
+        let summary = runner::run_scenario_fed(
+            scenario,
             world,
             robot,
             dataset_dir,
@@ -435,14 +460,11 @@ fn simulate_with_slam(
         // Also on failure: the runs then end after the frames there are.
         feed.close();
         sim_bar.finish_and_clear();
-        timings.simulate_s = started.elapsed().as_secs_f64();
-        let status = write_status(out, "slam");
-        let slam_started = Instant::now();
+        let summary = summary.map_err(anyhow::Error::from).and_then(|s| simulated().map(|()| s));
         let runs: Vec<Result<SlamRun>> = workers.into_iter().map(join).collect();
-        timings.slam_s = slam_started.elapsed().as_secs_f64();
-        (simulated.map_err(anyhow::Error::from).and_then(|s| status.map(|()| s)), runs)
+        (summary, runs)
     });
-    let summary = simulated.with_context(|| format!("simulating {}", run_file.name))?;
+    let summary = summary.with_context(|| format!("simulating {name}"))?;
     if let Some(note) = &summary.render_backend.note {
         eprintln!("echo rendering: {note}");
     }

@@ -11,7 +11,7 @@ use crate::report::plots;
 use crate::run_file::{default_slam_runs, RunFile};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use rayon::prelude::*;
+use crate::frame_feed::KeptEchoes;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -193,15 +193,8 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
         let mut scenario = base.scenario.clone();
         scenario.seed = scenario_seed(s);
         scenario.sensors = args.patterns.iter().map(|p| spec(p, s)).collect();
-        let bar = output::progress_bar(1000, &format!("simulate seed {s}"));
-        let summary = echoslam_sim::runner::run_scenario_on(&scenario, &world, &robot, None, args.backend, &mut |p| {
-            bar.set_position((p.fraction * 1000.0) as u64);
-        })
-        .with_context(|| format!("simulating {} with every pattern (seed {})", base.name, scenario.seed))?;
-        bar.finish_and_clear();
-        let dataset = summary.dataset.context("the simulator kept no in-memory dataset")?;
-        // The patterns' SLAM runs read their own sensor, by name; every (pattern, front-end) run is one
-        // parallel unit, which keeps both cores busy to the end.
+        // The patterns' SLAM runs read their own sensor, by name, alongside the simulation: a frame's
+        // echoes (every pattern's) are let go once every run has read it.
         let slam: Vec<Vec<(String, echoslam_slam::SlamConfig)>> = args
             .patterns
             .iter()
@@ -211,18 +204,19 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
                 default_slam_runs(&alone)
             })
             .collect::<Result<_>>()?;
-        let units: Vec<(usize, usize)> = slam.iter().enumerate().flat_map(|(p, runs)| (0..runs.len()).map(move |k| (p, k))).collect();
-        let bar = output::progress_bar(units.len() as u64, &format!("SLAM seed {s}"));
-        let mut runs = units
-            .par_iter()
-            .map(|&(p, k)| {
-                let (name, config) = &slam[p][k];
-                let run = evaluation::run_slam(name, config, &dataset, &mut |_| {});
-                bar.inc(1);
-                run
-            })
-            .collect::<Result<Vec<_>>>()?
-            .into_iter();
+        let all: Vec<(String, echoslam_slam::SlamConfig)> = slam.iter().flatten().cloned().collect();
+        let label = format!("{} with every pattern (seed {})", base.name, scenario.seed);
+        let (_, dataset, runs) = crate::commands::run::simulate_alongside(
+            (label.as_str(), &scenario),
+            &all,
+            &world,
+            &robot,
+            None,
+            args.backend,
+            KeptEchoes::None,
+            || Ok(()),
+        )?;
+        let mut runs = runs.into_iter();
         let seed_rows: Vec<SweepRow> = args
             .patterns
             .iter()
@@ -233,7 +227,6 @@ fn antenna_sweep(args: AntennaSweepArgs) -> Result<()> {
                 Ok(row(pattern.clone(), scenario.seed, &metrics))
             })
             .collect::<Result<_>>()?;
-        bar.finish_and_clear();
         rows.extend(seed_rows);
     }
     let seeds = args.seeds as usize;

@@ -399,7 +399,6 @@ fn bench_one(out: &Path, world: &BenchWorld, seed: u64, overrides: Option<&toml:
         crate::commands::run::simulate(&run_file, &dataset_dir, echoslam_sensors::gpu::Backend::Cpu)?;
         output::write_atomic(&marker, text.as_bytes())?;
     }
-    let dataset = crate::commands::slam::open_dataset(&dataset_dir)?;
     let configs: Vec<(String, SlamConfig)> = default_slam_runs(&run_file.scenario)?
         .into_iter()
         .map(|(name, config)| match overrides {
@@ -407,7 +406,8 @@ fn bench_one(out: &Path, world: &BenchWorld, seed: u64, overrides: Option<&toml:
             None => Ok((name, config)),
         })
         .collect::<Result<_>>()?;
-    let runs = crate::commands::run::run_all_slam(&configs, &dataset).with_context(|| format!("bench run {id}"))?;
+    // Each run reads the frames as it goes: memory holds templates, maps and the frames' motion.
+    let (runs, dataset) = crate::commands::slam::run_all_streamed(&configs, &dataset_dir).with_context(|| format!("bench run {id}"))?;
     let metrics = evaluation::evaluate(&dataset, &runs).with_context(|| format!("bench run {id}"))?;
     let run_dir = out.join("runs").join(&id);
     output::create_dir(&run_dir)?;

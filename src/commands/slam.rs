@@ -113,6 +113,27 @@ fn run_streamed(name: &str, config: &SlamConfig, path: &std::path::Path, keep_mo
     })
 }
 
+/// Every configuration over the dataset at `path`, side by side, each reading the frames as it goes
+/// (each run is deterministic alone); returns the runs in input order and the dataset's frames without
+/// their echoes (what scoring needs), gathered by the first run's reader.
+pub(crate) fn run_all_streamed(configs: &[(String, SlamConfig)], path: &std::path::Path) -> Result<(Vec<SlamRun>, echoslam_slam::Dataset)> {
+    let header = open_reader(path)?.header().clone();
+    let finished: Vec<(SlamRun, Vec<Frame>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = configs
+            .iter()
+            .enumerate()
+            .map(|(k, (name, config))| scope.spawn(move || run_streamed(name, config, path, k == 0)))
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+            .collect::<Result<Vec<_>>>()
+    })?;
+    let (runs, mut motion): (Vec<SlamRun>, Vec<Vec<Frame>>) = finished.into_iter().unzip();
+    let frames = motion.first_mut().map(std::mem::take).unwrap_or_default();
+    Ok((runs, echoslam_slam::Dataset { header, frames }))
+}
+
 pub fn run(args: SlamArgs) -> Result<()> {
     if args.stream {
         return run_stream(&args);
@@ -135,22 +156,7 @@ pub fn run(args: SlamArgs) -> Result<()> {
     for (name, config) in &configs {
         echoslam_slam::Slam::new(config, reader.header()).with_context(|| format!("SLAM run '{name}'"))?;
     }
-    // Several configurations run side by side, each reading the frames as it goes; each run is
-    // deterministic alone. The first also keeps the frames' motion for scoring.
-    let finished: Vec<(SlamRun, Vec<Frame>)> = std::thread::scope(|scope| {
-        let path = args.dataset.as_path();
-        let workers: Vec<_> = configs
-            .iter()
-            .enumerate()
-            .map(|(k, (name, config))| scope.spawn(move || run_streamed(name, config, path, k == 0)))
-            .collect();
-        workers
-            .into_iter()
-            .map(|w| w.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
-            .collect::<Result<Vec<_>>>()
-    })?;
-    let (runs, mut motion): (Vec<SlamRun>, Vec<Vec<Frame>>) = finished.into_iter().unzip();
-    let dataset = echoslam_slam::Dataset { header: reader.header().clone(), frames: std::mem::take(&mut motion[0]) };
+    let (runs, dataset) = run_all_streamed(&configs, &args.dataset)?;
     for run in &runs {
         output::write_slam_run(&out, run)?;
         output::write_tum(&out.join(format!("slam_{}_map.tum", run.name)), &evaluation::map_trajectory(run))?;

@@ -151,6 +151,7 @@ impl SonarCochleogramConfig {
         )
         .map_err(|message| config_error("frontend.channels", &message))?;
         positive(self.dynamic_range_db, "frontend.dynamic_range_db")?;
+        super::at_most(self.dynamic_range_db, super::MAX_DYNAMIC_RANGE_DB, "frontend.dynamic_range_db")?;
         // The kernel spans ±3σ; beyond the axis's own length smoothing is an average over it.
         for (v, f, axis, length) in [
             (

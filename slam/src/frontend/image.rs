@@ -79,7 +79,9 @@ pub struct GaussianSmoother {
 
 impl GaussianSmoother {
     pub fn new(sigma_bins: f64) -> GaussianSmoother {
-        if sigma_bins <= 0.0 {
+        // Below a thousandth of a bin the neighbours' weights are exp(−5e5) = 0: the identity (and σ² no
+        // longer underflows into 0/0).
+        if sigma_bins < 1e-3 {
             return GaussianSmoother {
                 kernel: vec![1.0],
                 half: 0,

@@ -297,6 +297,19 @@ impl FrontEnd {
     }
 }
 
+/// Largest dynamic range of a front-end's dB image, dB: an f32 power spans about 830 dB, and a floor
+/// 300 dB below the peak is below any echo.
+pub const MAX_DYNAMIC_RANGE_DB: f64 = 300.0;
+
+/// `value` ≤ `limit`, else an error naming `field`.
+pub(crate) fn at_most(value: f64, limit: f64, field: &str) -> Result<(), SlamError> {
+    if value <= limit {
+        Ok(())
+    } else {
+        Err(config_error(field, &format!("must be ≤ {limit}, got {value}")))
+    }
+}
+
 pub(crate) fn config_error(field: &str, message: &str) -> SlamError {
     SlamError::Config {
         field: field.to_string(),
@@ -567,6 +580,77 @@ mod tests {
                 other => panic!("expected BadFrame, got {other:?}"),
             }
         }
+    }
+
+    /// Every number of every front-end's configuration at ±1e300, 1e-300, 0, −1 and 1e12 in turn: refused
+    /// naming a `frontend.` field, or a finite template from a frame of echoes (never a panic or a hang:
+    /// smoothing widths of 1e12 built kernels of 6σ + 1 taps).
+    #[test]
+    fn every_front_end_number_at_an_extreme_is_refused_or_gives_a_finite_template() {
+        fn numbers(value: &toml::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+            match value {
+                toml::Value::Table(t) => t.iter().for_each(|(k, v)| {
+                    path.push(k.clone());
+                    numbers(v, path, out);
+                    path.pop();
+                }),
+                toml::Value::Integer(_) | toml::Value::Float(_) => out.push(path.clone()),
+                _ => {}
+            }
+        }
+        let sonar = sensor("sonar", 500e3, 2, 31_500, vec![0.0, 0.0]);
+        let radar = sensor("radar", 39e9, 3, 2602, vec![6.4e9, 7.3e9, 7.8e9]);
+        let header = header(vec![sonar.clone(), radar.clone()]);
+        let echoes: Vec<EchoBlock> = [&sonar, &radar]
+            .iter()
+            .map(|info| EchoBlock {
+                channels: info.channels,
+                samples: info.samples,
+                data: (0..info.channels * info.samples).map(|i| ((i as f32) * 0.37).sin() * 0.01).collect(),
+            })
+            .collect();
+        let frame = frame(0, echoes);
+        let mut failures = Vec::new();
+        let mut made = 0;
+        for config in [
+            FrontEndConfig::SonarCochleogram(SonarCochleogramConfig::default()),
+            FrontEndConfig::RadarSpectrogram(RadarSpectrogramConfig::default()),
+            FrontEndConfig::RawWaveform(RawWaveformConfig::default()),
+        ] {
+            let base = toml::Value::try_from(&config).expect("serialises");
+            let mut paths = Vec::new();
+            numbers(&base, &mut Vec::new(), &mut paths);
+            for path in &paths {
+                for value in [1e300f64, -1e300, 1e-300, 0.0, -1.0, 1e12] {
+                    let mut edited = base.clone();
+                    let slot = path.iter().fold(&mut edited, |v, k| &mut v[k.as_str()]);
+                    *slot = match slot {
+                        toml::Value::Integer(_) if value >= 0.0 && value.fract() == 0.0 => toml::Value::Integer(value as i64),
+                        toml::Value::Integer(_) => continue,
+                        _ => toml::Value::Float(value),
+                    };
+                    let case = format!("{} = {value:e}", path.join("."));
+                    let Ok(edited) = edited.try_into::<FrontEndConfig>() else { continue };
+                    let result = std::panic::catch_unwind(|| {
+                        let mut fe = match edited.validate().and_then(|()| FrontEnd::new(&edited, &header)) {
+                            Ok(fe) => fe,
+                            Err(SlamError::Config { field, .. }) if field.starts_with("frontend") => return Ok(false),
+                            Err(e) => return Err(format!("an error naming no front-end field: {e}")),
+                        };
+                        let t = fe.template(&frame).map_err(|e| format!("template: {e}"))?;
+                        if t.values.iter().all(|v| v.is_finite()) { Ok(true) } else { Err("a non-finite template".to_string()) }
+                    });
+                    match result {
+                        Ok(Ok(true)) => made += 1,
+                        Ok(Ok(false)) => {}
+                        Ok(Err(what)) => failures.push(format!("{case}: {what}")),
+                        Err(_) => failures.push(format!("{case}: panicked")),
+                    }
+                }
+            }
+        }
+        assert!(failures.is_empty(), "{}", failures.join("\n"));
+        assert!(made > 20, "only {made} templates made");
     }
 
     #[test]

@@ -76,6 +76,7 @@ impl RadarSpectrogramConfig {
         at_least(self.hop_samples, 1, "frontend.hop_samples")?;
         positive(self.half_bandwidth_hz, "frontend.half_bandwidth_hz")?;
         positive(self.dynamic_range_db, "frontend.dynamic_range_db")?;
+        super::at_most(self.dynamic_range_db, super::MAX_DYNAMIC_RANGE_DB, "frontend.dynamic_range_db")?;
         at_least(self.rows_per_channel, 1, "frontend.rows_per_channel")?;
         at_least(self.cols, 1, "frontend.cols")?;
         self.range_gain.validate("frontend.range_gain")
@@ -133,6 +134,14 @@ impl RadarSpectrogram {
                 ),
             ));
         }
+        // A template is channels × rows × cols f32, kept for every place: one must fit the budget many
+        // times over, checked before the resamplers are sized by it.
+        let (rows, cols) = (c.rows_per_channel as f64, c.cols as f64);
+        echoslam_numerics::budget::check(
+            &format!("1024 templates of {} channels × {rows} rows × {cols} columns, which", info.channels),
+            1024.0 * 4.0 * info.channels as f64 * rows * cols,
+        )
+        .map_err(|message| config_error(if rows >= cols { "frontend.rows_per_channel" } else { "frontend.cols" }, &message))?;
         let frames = 1 + (len - c.window_samples) / c.hop_samples;
         let bin_hz = info.fs_hz / c.window_samples as f64;
         let last_bin = c.window_samples / 2;

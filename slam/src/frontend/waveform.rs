@@ -77,6 +77,10 @@ impl Default for RawWaveformConfig {
     }
 }
 
+/// Largest sensitivity slope, 1/m: the weight k·r only scales a template, and beyond this its squared
+/// sums leave the range of f32.
+pub const MAX_SENSITIVITY_K_PER_M: f64 = 1e3;
+
 impl RawWaveformConfig {
     pub fn validate(&self) -> Result<(), SlamError> {
         positive(
@@ -91,6 +95,7 @@ impl RawWaveformConfig {
         if self.sensitivity_k_per_m < 0.0 {
             return Err(config_error("frontend.sensitivity_k_per_m", "must be ≥ 0"));
         }
+        super::at_most(self.sensitivity_k_per_m, MAX_SENSITIVITY_K_PER_M, "frontend.sensitivity_k_per_m")?;
         self.range_gain.validate("frontend.range_gain")
     }
 }

@@ -868,6 +868,24 @@ impl DatasetWriter {
     }
 }
 
+impl Drop for DatasetWriter {
+    /// A writer dropped unfinished (its run stopped on an error) still writes the records of the chunk
+    /// being filled, so every frame appended is on disk; the dataset stays unclosed. A crash, which runs
+    /// no destructor, loses at most that chunk.
+    fn drop(&mut self) {
+        if self.poisoned {
+            return;
+        }
+        if let Some(chunk) = &mut self.chunk {
+            if let Ok(Some(bytes)) = chunk.flush() {
+                if self.check_disk_reserve(bytes.len(), 0).is_ok() {
+                    let _ = self.file.write_all(&bytes).and_then(|_| self.file.flush());
+                }
+            }
+        }
+    }
+}
+
 /// Reads a dataset directory; another process may be appending to it at the same time (see
 /// [`refresh`](Self::refresh)).
 #[derive(Debug)]

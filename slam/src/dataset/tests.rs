@@ -718,8 +718,8 @@ fn an_interrupted_compact_dataset_reads_its_whole_chunks() {
     for i in 0..10 {
         w.append(&frame(&h, i)).expect("append");
     }
-    // A crash now: two chunks of 4 are on disk, the 2 frames of the third are lost.
-    drop(w);
+    // A crash now (no destructor runs): two chunks of 4 are on disk, the 2 frames of the third are lost.
+    std::mem::forget(w);
     let mut r = DatasetReader::open(dir.path()).expect("open");
     assert_eq!((r.len(), r.truncated_bytes()), (8, 0));
     assert!(r.unfinished_notice().expect("notice").contains("its 8 whole frames"));
@@ -740,6 +740,22 @@ fn an_interrupted_compact_dataset_reads_its_whole_chunks() {
     fs::write(&path, &garbage).expect("write");
     let err = DatasetReader::open(dir.path()).expect_err("garbage").to_string();
     assert!(err.contains("frames.zst") && err.contains(&format!("byte {}", first.compressed_bytes)), "{err}");
+}
+
+#[test]
+fn a_compact_writer_dropped_unfinished_writes_its_last_chunk() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let h = compact_header(4);
+    let mut w = DatasetWriter::create(dir.path(), &h).expect("create");
+    for i in 0..10 {
+        w.append(&frame(&h, i)).expect("append");
+    }
+    // A run that stops on an error drops its writer: every frame is on disk, the dataset unclosed.
+    drop(w);
+    let r = DatasetReader::open(dir.path()).expect("open");
+    assert_eq!((r.len(), r.truncated_bytes()), (10, 0));
+    assert!(r.unfinished_notice().expect("notice").contains("its 10 whole frames"));
+    assert_eq!(r.read_all().expect("read").frames, (0..10).map(|i| frame(&h, i)).collect::<Vec<_>>());
 }
 
 #[test]

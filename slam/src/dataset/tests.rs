@@ -710,14 +710,20 @@ fn a_sample_off_the_adc_grid_is_refused_naming_it_and_the_writer_goes_on() {
     assert_eq!(w.finish().expect("finish"), 2);
 }
 
-#[test]
-fn an_interrupted_compact_dataset_reads_its_whole_chunks() {
-    let dir = tempfile::tempdir().expect("tempdir");
+/// A compact writer in `dir` (chunks of 4) that has taken frames 0–9 and is not finished.
+fn ten_compact_frames(dir: &Path) -> (DatasetHeader, DatasetWriter) {
     let h = compact_header(4);
-    let mut w = DatasetWriter::create(dir.path(), &h).expect("create");
+    let mut w = DatasetWriter::create(dir, &h).expect("create");
     for i in 0..10 {
         w.append(&frame(&h, i)).expect("append");
     }
+    (h, w)
+}
+
+#[test]
+fn an_interrupted_compact_dataset_reads_its_whole_chunks() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (h, w) = ten_compact_frames(dir.path());
     // A crash now (no destructor runs): two chunks of 4 are on disk, the 2 frames of the third are lost.
     std::mem::forget(w);
     let mut r = DatasetReader::open(dir.path()).expect("open");
@@ -745,11 +751,7 @@ fn an_interrupted_compact_dataset_reads_its_whole_chunks() {
 #[test]
 fn a_compact_writer_dropped_unfinished_writes_its_last_chunk() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let h = compact_header(4);
-    let mut w = DatasetWriter::create(dir.path(), &h).expect("create");
-    for i in 0..10 {
-        w.append(&frame(&h, i)).expect("append");
-    }
+    let (h, w) = ten_compact_frames(dir.path());
     // A run that stops on an error drops its writer: every frame is on disk, the dataset unclosed.
     drop(w);
     let r = DatasetReader::open(dir.path()).expect("open");

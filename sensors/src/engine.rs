@@ -35,6 +35,8 @@ pub enum SensorError {
     PathReceiver { path: usize, receiver: usize, receivers: usize },
     #[error("path {path}: field `{field}` is not finite")]
     NonFinitePath { path: usize, field: &'static str },
+    #[error("sensor `{sensor}`: channel {channel} sample {sample} of the echo is {value}: the sensor's amplitudes, patterns and noise or the world's materials give no finite echo")]
+    NonFiniteEcho { sensor: String, channel: String, sample: usize, value: f64 },
 }
 
 /// The recorded waveforms of one pulse (all channels of one sensor).
@@ -381,7 +383,16 @@ impl EchoEngine {
                 cfg.adc.quantise(&mut self.samples);
             }
             self.samples[..blank_until].iter_mut().for_each(|v| *v = 0.0);
-            out.push(self.samples.iter().map(|v| *v as f32).collect());
+            let channel: Vec<f32> = self.samples.iter().map(|v| *v as f32).collect();
+            if let Some(sample) = channel.iter().position(|v| !v.is_finite()) {
+                return Err(SensorError::NonFiniteEcho {
+                    sensor: cfg.name.clone(),
+                    channel: self.labels[ch].clone(),
+                    sample,
+                    value: f64::from(channel[sample]),
+                });
+            }
+            out.push(channel);
         }
         Ok(Echo {
             fs_hz: fs,
@@ -922,6 +933,25 @@ mod tests {
         assert!((wall.delay_s - expected_len / c).abs() < 1e-12);
         // Wrong receiver count is an error naming the sensor.
         assert!(matches!(engine.render(&world, &e, &rx[..1], 0), Err(SensorError::ReceiverCount { .. })));
+    }
+
+    /// An echo that overflows (here a material built in code past the world file's bounds, ε' = 1e300)
+    /// is an error naming the sensor, channel and sample, not NaN samples handed on.
+    #[test]
+    fn a_non_finite_echo_is_an_error_naming_channel_and_sample() {
+        let mut metal = echoslam_worlds::Material::library("concrete").unwrap();
+        metal.radio.relative_permittivity = 1e300;
+        let world = World::shoebox([6.0, 4.0, 3.0], metal);
+        let cfg = SensorConfig::preset("x2-radar").unwrap();
+        let mut engine = EchoEngine::new(&cfg).unwrap();
+        let (e, rx) = cfg.placement(&Pose::from_position_yaw([2.0, 2.0, 1.0], 0.3));
+        match engine.render(&world, &e, &rx, 0) {
+            Err(SensorError::NonFiniteEcho { sensor, channel, value, .. }) => {
+                assert_eq!(sensor, "x2-radar");
+                assert!(cfg.receivers.iter().any(|r| channel.starts_with(&r.label)) && !value.is_finite(), "{channel} {value}");
+            }
+            other => panic!("expected NonFiniteEcho, got {:?}", other.map(|_| ())),
+        }
     }
 
     /// A path arriving after every pulse's synthesis range reaches no sample, so the engine does not

@@ -77,17 +77,7 @@ pub fn run(args: EchoArgs) -> Result<()> {
             bail!("--pose {}: the {what} is at {problem}", args.pose);
         }
     }
-    let (echo, paths) = engine.render_with_paths(&world, &emitter, &receivers, 0)?;
-    for (channel, label) in echo.channels.iter().zip(&echo.channel_labels) {
-        if let Some(i) = channel.iter().position(|v| !v.is_finite()) {
-            bail!(
-                "sensor {}: channel {label} sample {i} is {}: the sensor's amplitudes, patterns and noise or the world's materials give no finite echo at --pose {}",
-                config.name,
-                channel[i],
-                args.pose
-            );
-        }
-    }
+    let (echo, paths) = engine.render_with_paths(&world, &emitter, &receivers, 0).with_context(|| format!("--pose {}", args.pose))?;
     output::create_dir(&args.out)?;
     output::write_atomic(&args.out.join("paths.csv"), paths_csv(&paths, &world).as_bytes())?;
     for (k, (channel, label)) in echo.channels.iter().zip(&echo.channel_labels).enumerate() {

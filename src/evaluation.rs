@@ -171,6 +171,9 @@ fn run_slam_over<F: Deref<Target = Frame>>(
             progress(k + 1);
         }
     }
+    if let Some(last) = estimates.last_mut() {
+        last.events.extend(slam.finish());
+    }
     progress(estimates.len());
     let elapsed_s = start.elapsed_s();
     let timeline = match estimates.last() {
@@ -497,6 +500,7 @@ mod tests {
             to_exp: 1,
             sequence_length: 2,
             reason: echoslam_slam::loop_closure::RejectionReason::Interrupted,
+            drift: None,
         };
         let r = run(vec![estimate(0, 0, true, 0, vec![]), estimate(1, 1, true, 1, vec![]), estimate(2, 0, false, 2, vec![closure, rejected])]);
         let (links, rejected_by_reason, replaced) = loop_links(&r);

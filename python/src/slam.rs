@@ -293,6 +293,13 @@ impl PySlam {
         self.step_one(py, &frame)
     }
 
+    /// Ends the run: undoes the provisional loop closures no later closure confirmed, so that `map` and
+    /// `map_trajectory` give the finished map. Returns the undone closures as a list of event dicts.
+    fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let events = self.inner.finish();
+        from_json(py, &serde_json::to_value(&events).map_err(error)?)
+    }
+
     /// Each frame's pose in the final map (its experience's relaxed pose ⊕ odometry since): (frames, 3).
     fn map_trajectory<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let poses = self.inner.map_trajectory();

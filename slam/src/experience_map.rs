@@ -287,6 +287,13 @@ pub struct ExperienceMap {
     /// Where each recorded frame lies in the map: the experience it was at and the odometry since.
     #[serde(default)]
     frame_anchors: Vec<FrameAnchor>,
+    /// Each recorded frame's odometry increment (body frame of the frame before), so that the frames
+    /// of an undone ride on old experiences can be placed by dead reckoning ([`Self::revert_closure`]).
+    #[serde(default)]
+    frame_increments: Vec<Pose2>,
+    /// Odometry integrated since the last recorded frame.
+    #[serde(default)]
+    increment_since_frame: Pose2,
     /// The experiences the robot was at most recently, oldest first (at most `own_trail_experiences`).
     #[serde(default)]
     recent_arrivals: std::collections::VecDeque<usize>,
@@ -371,6 +378,8 @@ impl ExperienceMap {
             current_time_s: 0.0,
             needs_relaxation: false,
             frame_anchors: Vec::new(),
+            frame_increments: Vec::new(),
+            increment_since_frame: Pose2::default(),
             recent_arrivals: Default::default(),
             reanchor: None,
             scratch: SearchScratch::default(),
@@ -397,6 +406,13 @@ impl ExperienceMap {
         }
         if self.frame_anchors.iter().any(|a| a.experience.is_some_and(|e| e >= n)) {
             return Err("a frame anchor refers to a missing experience".into());
+        }
+        if !self.frame_increments.is_empty() && self.frame_increments.len() != self.frame_anchors.len() {
+            return Err(format!(
+                "{} frame increments for {} frame anchors",
+                self.frame_increments.len(),
+                self.frame_anchors.len()
+            ));
         }
         for (id, e) in self.experiences.iter().enumerate() {
             let p = e.pose;
@@ -466,6 +482,80 @@ impl ExperienceMap {
     /// anchor; call once per frame, after the map was updated.
     pub fn record_frame(&mut self) {
         self.frame_anchors.push(FrameAnchor { experience: self.current, offset: self.odometry_since });
+        if self.frame_increments.len() + 1 == self.frame_anchors.len() {
+            self.frame_increments.push(std::mem::take(&mut self.increment_since_frame));
+        }
+    }
+
+    /// Undoes loop closure `link`, made at recorded frame `frame` when the map held `experiences_before`
+    /// experiences, together with what the robot's rides on old experiences after it added, up to
+    /// `until` (the recorded frame and link index of the next loop closure, if one was made since).
+    /// Frames anchored to old experiences in that span are placed by dead reckoning from the robot's own
+    /// experience before them; the links that joined the robot's own experiences to old ones there are
+    /// undone, and each own experience the robot reached from an old one is joined by that dead
+    /// reckoning instead; a robot still on the old experiences is put back on its own. So the map is as
+    /// if the closure had never been made.
+    pub fn revert_closure(
+        &mut self,
+        link: usize,
+        frame: usize,
+        experiences_before: usize,
+        until: Option<(usize, usize)>,
+    ) {
+        self.undo_link(link);
+        let n = self.frame_anchors.len();
+        let (end_frame, end_link) = until.unwrap_or((n, self.links.len()));
+        if frame == 0 || frame >= n || self.frame_increments.len() != n {
+            return;
+        }
+        let old = |e: usize| e < experiences_before;
+        for l in link + 1..end_link.min(self.links.len()) {
+            let k = &self.links[l];
+            if !k.loop_closure && (old(k.from) || old(k.to)) {
+                self.undo_link(l);
+            }
+        }
+        let base = self.frame_anchors[frame - 1];
+        let (mut own, mut reckoned) = (base.experience, base.offset);
+        for k in frame..end_frame.min(n) {
+            reckoned = compose(&reckoned, &self.frame_increments[k]);
+            let anchor = self.frame_anchors[k];
+            match anchor.experience {
+                Some(e) if !old(e) => {
+                    if let Some(from) = own.filter(|&from| from != e && !self.linked(from, e)) {
+                        let d = compose(&reckoned, &relative(&anchor.offset, &Pose2::default()));
+                        self.push_dead_reckoned_link(from, e, d);
+                    }
+                    own = Some(e);
+                    reckoned = anchor.offset;
+                }
+                _ => self.frame_anchors[k] = FrameAnchor { experience: own, offset: reckoned },
+            }
+        }
+        // A robot still riding on the old experiences goes on from where dead reckoning puts it.
+        if until.is_none() && self.current.is_some_and(old) && own.is_some() {
+            self.current = own;
+            self.odometry_since = compose(&reckoned, &self.increment_since_frame);
+        }
+    }
+
+    /// Adds an odometry link from `from` to `to` measuring `d` (unit variance).
+    fn push_dead_reckoned_link(&mut self, from: usize, to: usize, d: Pose2) {
+        let index = self.links.len();
+        self.links.push(Link {
+            from,
+            to,
+            dx_m: d.x_m,
+            dy_m: d.y_m,
+            dyaw_rad: wrap_angle_rad(d.yaw_rad),
+            dt_s: self.experiences[to].time_s - self.experiences[from].time_s,
+            loop_closure: false,
+            active: true,
+            variance: 1.0,
+        });
+        self.experiences[from].links_out.push(index);
+        self.experiences[to].links_in.push(index);
+        self.needs_relaxation = true;
     }
 
     /// The anchor of every recorded frame, in order.
@@ -487,8 +577,9 @@ impl ExperienceMap {
 
     /// Adds an odometry increment (body frame of the previous frame).
     pub fn integrate_odometry(&mut self, forward_m: f64, left_m: f64, turn_rad: f64) {
-        self.odometry_since =
-            compose(&self.odometry_since, &Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad });
+        let increment = Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad };
+        self.odometry_since = compose(&self.odometry_since, &increment);
+        self.increment_since_frame = compose(&self.increment_since_frame, &increment);
     }
 
     /// The experience of `view_id` whose pose cell centre is nearest the packet, if within the match
@@ -1172,6 +1263,72 @@ mod tests {
             assert_eq!(m.hops_between(30, 0, 5, Direction::Either), None);
             assert!(!m.linked(30, 0));
             assert!(!m.links()[closure].active);
+        }
+    }
+
+    #[test]
+    fn reverting_a_closure_puts_its_rides_and_the_trail_after_them_back_on_dead_reckoning() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        let mut reckoned = Vec::new();
+        let mut robot = Pose2::default();
+        let mut frame = |m: &mut ExperienceMap, turn: f64, action: &dyn Fn(&mut ExperienceMap, f64)| {
+            m.integrate_odometry(1.0, 0.0, turn);
+            robot = compose(&robot, &Pose2 { x_m: 1.0, y_m: 0.0, yaw_rad: turn });
+            reckoned.push(robot);
+            let t = reckoned.len() as f64;
+            action(m, t);
+            m.relax();
+            m.record_frame();
+        };
+        let new = |m: &mut ExperienceMap, t: f64| {
+            m.create_experience(0, &packet(0.0, 0.0, 0.0), t);
+        };
+        // A 20 m corridor along x (experiences 0..20), a U-turn of two 90° turns 1 m apart, and back
+        // along a parallel corridor 1 m away.
+        for _ in 0..20 {
+            frame(&mut m, 0.0, &new);
+        }
+        frame(&mut m, std::f64::consts::FRAC_PI_2, &new);
+        frame(&mut m, std::f64::consts::FRAC_PI_2, &new);
+        for _ in 0..8 {
+            frame(&mut m, 0.0, &new);
+        }
+        // A false closure onto the first corridor's experience 10 (facing the other way), then a ride
+        // back along it over experiences 9 and 8, a skip to 6 (a link the ride adds), off onto a new
+        // trail, a return onto experience 3 and off again.
+        let (closure_frame, before) = (m.frame_anchors().len(), m.experiences().len());
+        frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(10, t, true)));
+        let closure = m.links().len() - 1;
+        frame(&mut m, 0.0, &|m, t| assert!(!m.travel_to(9, t, false)));
+        frame(&mut m, 0.0, &|m, t| assert!(!m.travel_to(8, t, false)));
+        frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(6, t, false)));
+        frame(&mut m, 0.0, &new);
+        frame(&mut m, 0.0, &new);
+        frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(3, t, false)));
+        frame(&mut m, 0.0, &new);
+        frame(&mut m, 0.0, &new);
+        let online = m.frame_poses();
+        let off = |poses: &[Pose2], k: usize| {
+            let (got, want) = (relative(&poses[0], &poses[k]), relative(&reckoned[0], &reckoned[k]));
+            (got.x_m - want.x_m).hypot(got.y_m - want.y_m)
+        };
+        assert!(off(&online, 33) > 1.0, "online, the ride runs on the old experiences");
+        m.revert_closure(closure, closure_frame, before, None);
+        m.relax();
+        // No link joins the first corridor to what the robot did after the closure any more.
+        let first_corridor = |e: usize| e <= 20;
+        let crossing: Vec<_> = (m.links().iter().enumerate())
+            .filter(|(_, l)| {
+                let joins = |a: usize, b: usize| first_corridor(a) && b >= before;
+                l.active && (l.loop_closure || joins(l.from, l.to) || joins(l.to, l.from))
+            })
+            .map(|(i, l)| (i, l.from, l.to))
+            .collect();
+        assert!(crossing.is_empty(), "links from the first corridor to the trail after the closure: {crossing:?}");
+        let poses = m.frame_poses();
+        assert_eq!(poses.len(), 39);
+        for k in 0..poses.len() {
+            assert!(off(&poses, k) < 1e-9, "frame {k}: {:?} against dead reckoning", relative(&poses[0], &poses[k]));
         }
     }
 

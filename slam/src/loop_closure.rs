@@ -95,6 +95,13 @@ pub struct LoopClosureConfig {
     /// have been within it had that closure not been made (it lies on the shortest path that made the
     /// bound tight); the sequence that tips the count then closes its loop. 0: never undo.
     pub undo_after_contradictions: usize,
+    /// A closure whose heading bound has reached `max_heading_difference_deg` (the path joining robot
+    /// and experience is so long that odometry cannot vouch for the closure's heading: a perpendicular
+    /// corridor fits as well as the same one) is provisional. The map takes it at once, but
+    /// `Slam::finish` undoes it unless a later closure whose own bound held has confirmed it (that
+    /// closure's path ran through it). On the training floors (seeds 11–14) the 3 closures of 137 with a
+    /// bound at its cap were the 3 wrong ones. false: every closure is final.
+    pub confirm_unbounded_closures: bool,
 }
 
 impl Default for LoopClosureConfig {
@@ -114,6 +121,7 @@ impl Default for LoopClosureConfig {
             drift_heading_deg_per_m: 0.4,
             drift_learning_factor: 2.0,
             undo_after_contradictions: 2,
+            confirm_unbounded_closures: true,
         }
     }
 }
@@ -218,6 +226,17 @@ pub struct ClosureDrift {
     /// Length of the shortest path along the map's links from the matched experience to the robot,
     /// in metres.
     pub path_m: f64,
+    /// The heading misclosure of that path as its links measured it (their turns summed, then wrapped
+    /// to ±180°), degrees, counter-clockwise positive: the heading error odometry accumulated along it.
+    #[serde(default)]
+    pub misclosure_deg: f64,
+    /// The forward distance driven along that path (each step's forward displacement, negative where
+    /// the path runs against a link), metres: what a heading bias per metre driven scales with.
+    #[serde(default)]
+    pub forward_m: f64,
+    /// The turns along that path summed without wrapping, degrees: what a track-width error scales with.
+    #[serde(default)]
+    pub turn_deg: f64,
 }
 
 /// The position misclosure of a chain of displacements that should return to its start (`steps` composed
@@ -371,6 +390,14 @@ impl LoopClosureVerifier {
             && drift.heading_deg <= bound(c.drift_heading_tolerance_deg, heading_per_m)
     }
 
+    /// True when the heading bound for `drift` has reached `max_heading_difference_deg`: odometry no
+    /// longer constrains the closure's heading (see [`LoopClosureConfig::confirm_unbounded_closures`]).
+    pub fn heading_unbounded(&self, drift: &ClosureDrift) -> bool {
+        let c = &self.config;
+        let [_, heading_per_m] = self.drift_rates();
+        c.drift_heading_tolerance_deg + heading_per_m * drift.path_m >= c.max_heading_difference_deg
+    }
+
     /// What closing the loop at `m` asks of the map: the heading correction, the position correction
     /// the bound applies to (see [`LoopClosureConfig::drift_spread_heading`]) and the length of the
     /// path along the map's links that joins the robot to `m`. None when no path joins them.
@@ -386,7 +413,15 @@ impl LoopClosureVerifier {
         } else {
             offset.x_m.hypot(offset.y_m)
         };
-        Some(ClosureDrift { position_m, heading_deg: offset.yaw_rad.abs().to_degrees(), path_m })
+        let turn_rad: f64 = steps.iter().map(|s| s.yaw_rad).sum();
+        Some(ClosureDrift {
+            position_m,
+            heading_deg: offset.yaw_rad.abs().to_degrees(),
+            path_m,
+            misclosure_deg: wrap_angle_rad(turn_rad).to_degrees(),
+            forward_m: steps.iter().map(|s| s.x_m).sum(),
+            turn_deg: turn_rad.to_degrees(),
+        })
     }
 
     /// The drift bound's rates in use: the configured ones, or `drift_learning_factor` × the median of

@@ -129,6 +129,13 @@ pub struct MapHypothesis {
     /// Per loop closure link: how many rejected sequences it has contradicted so far.
     #[serde(default)]
     contradictions: std::collections::BTreeMap<usize, usize>,
+    /// Loop closure links not yet confirmed (see [`LoopClosureConfig::confirm_unbounded_closures`]).
+    #[serde(default)]
+    provisional: std::collections::BTreeSet<usize>,
+    /// Every loop closure link this map made: the recorded frame it was made at and how many
+    /// experiences the map held then.
+    #[serde(default)]
+    closures_made: std::collections::BTreeMap<usize, (usize, usize)>,
 }
 
 impl MapHypothesis {
@@ -148,6 +155,8 @@ impl MapHypothesis {
             worst_ratings: 0,
             aberration_m: 0.0,
             contradictions: Default::default(),
+            provisional: Default::default(),
+            closures_made: Default::default(),
         })
     }
 
@@ -215,11 +224,25 @@ impl MapHypothesis {
                             to_exp: m,
                             sequence_length: sequence.len(),
                             reason: RejectionReason::BeyondDrift,
+                            drift: self.verifier.closure_drift(&self.map, m),
                         });
                         create(self, events);
                     } else if self.accepts() {
+                        let unbounded = self.verifier.config().confirm_unbounded_closures
+                            && (self.verifier.closure_drift(&self.map, m))
+                                .is_some_and(|d| self.verifier.heading_unbounded(&d));
+                        if !unbounded {
+                            self.confirm_closures_towards(m);
+                        }
                         let drift = self.verifier.learn_drift(&self.map, m);
-                        self.map.travel_to(m, input.time_s, true);
+                        let made_at = (self.map.frame_anchors().len(), self.map.experiences().len());
+                        if self.map.travel_to(m, input.time_s, true) {
+                            let link = self.map.links().len() - 1;
+                            self.closures_made.insert(link, made_at);
+                            if unbounded {
+                                self.provisional.insert(link);
+                            }
+                        }
                         events.push(SlamEvent::LoopClosureAccepted {
                             map: index,
                             from_exp: from,
@@ -237,6 +260,7 @@ impl MapHypothesis {
                             to_exp: m,
                             sequence_length: sequence.len(),
                             reason: RejectionReason::Declined,
+                            drift: None,
                         });
                         create(self, events);
                     }
@@ -274,13 +298,42 @@ impl MapHypothesis {
             }
             let contradictions = *count;
             self.contradictions.remove(&link);
+            self.provisional.remove(&link);
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
-            self.map.undo_link(link);
+            self.revert(link);
             self.map.relax();
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions });
             return self.verifier.within_drift(&self.map, m);
         }
         false
+    }
+
+    /// Undoes loop closure `link` of this map with the rides it led to ([`revert_closure`]).
+    fn revert(&mut self, link: usize) {
+        revert_closure(&self.closures_made, &mut self.map, link);
+    }
+
+    /// A closure towards `m` within its bound confirms the provisional closures its path runs through.
+    fn confirm_closures_towards(&mut self, m: usize) {
+        if self.provisional.is_empty() {
+            return;
+        }
+        let Some(current) = self.map.current() else { return };
+        for link in self.map.loop_closures_between(current, m, f64::INFINITY).unwrap_or_default() {
+            self.provisional.remove(&link);
+        }
+    }
+
+    /// The end of the run: reverts the closures nothing confirmed, newest first, with the rides they
+    /// led to ([`ExperienceMap::revert_closure`]; each reported as undone after 0 contradictions), and
+    /// relaxes the map without them.
+    pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
+        for link in std::mem::take(&mut self.provisional).into_iter().rev() {
+            let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
+            self.revert(link);
+            events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: 0 });
+        }
+        self.map.relax();
     }
 
     fn report_rejection(
@@ -291,9 +344,27 @@ impl MapHypothesis {
     ) {
         if let Some((to_exp, sequence_length, reason)) = rejected {
             let from_exp = self.map.current().unwrap_or(to_exp);
-            events.push(SlamEvent::LoopClosureRejected { map: index, from_exp, to_exp, sequence_length, reason });
+            let drift = None;
+            events.push(SlamEvent::LoopClosureRejected { map: index, from_exp, to_exp, sequence_length, reason, drift });
         }
     }
+}
+
+/// Undoes loop closure `link` of `map` with the rides it led to, up to the next closure still in the
+/// map ([`ExperienceMap::revert_closure`]); `closures_made` holds when each closure was made (the link
+/// alone is undone for one it does not hold: a map saved before it kept these records).
+fn revert_closure(
+    closures_made: &std::collections::BTreeMap<usize, (usize, usize)>,
+    map: &mut ExperienceMap,
+    link: usize,
+) {
+    let Some(&(frame, experiences_before)) = closures_made.get(&link) else {
+        map.undo_link(link);
+        return;
+    };
+    let next = closures_made.range(link + 1..).find(|(&l, _)| map.links()[l].active);
+    let until = next.map(|(&l, &(f, _))| (f, l));
+    map.revert_closure(link, frame, experiences_before, until);
 }
 
 /// The experience map layer of the pipeline: one map, or k hypotheses with ranking and replacement.
@@ -354,6 +425,13 @@ impl ExperienceMaps {
     /// The best ranked map.
     pub fn best(&self) -> &ExperienceMap {
         &self.hypotheses[self.best].map
+    }
+
+    /// The end of the run for every map (see [`MapHypothesis::finish`]).
+    pub fn finish(&mut self, events: &mut Vec<SlamEvent>) {
+        for (k, hypothesis) in self.hypotheses.iter_mut().enumerate() {
+            hypothesis.finish(k, events);
+        }
     }
 
     /// One frame for every map, then a ranking when one is due.
@@ -438,6 +516,7 @@ impl ExperienceMaps {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experience_map::relative;
 
     fn packet_at(k: usize) -> PacketCentre {
         // 0.1 m per frame = 0.4 cells of 0.25 m, wrapping in a 30-cell network.
@@ -534,6 +613,48 @@ mod tests {
         assert!(!events.iter().any(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })), "{events:?}");
         assert!(events.iter().any(|e| matches!(e, SlamEvent::LoopClosureRejected { reason: RejectionReason::BeyondDrift, .. })));
         assert!(m.best().links().iter().all(|l| !l.loop_closure));
+    }
+
+    #[test]
+    fn a_closure_odometry_cannot_vouch_for_is_undone_at_the_finish_with_its_ride() {
+        // Without a heading bound (∞) every closure's bound is at its cap: the corridor's false closure
+        // is taken online and is provisional; nothing confirms it before the finish.
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        let mut m =
+            ExperienceMaps::new(&ExperienceMapConfig::default(), &without_drift_bound(), &MultiEmConfig::default(), grid)
+                .unwrap();
+        let mut events = run_aliased_corridor(&mut m, 100);
+        assert_eq!(events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).count(), 1);
+        assert!(m.best().links().iter().any(|l| l.active && l.loop_closure));
+        let online = m.best().frame_poses();
+        let first = online[0];
+        assert!(relative(&first, &online[99]).x_m < 9.0, "online, the closure pulled the robot back");
+        let before = events.len();
+        m.finish(&mut events);
+        assert!(
+            matches!(events[before..], [SlamEvent::LoopClosureUndone { map: 0, contradictions: 0, .. }]),
+            "{:?}",
+            &events[before..]
+        );
+        assert!(m.best().links().iter().all(|l| !(l.active && l.loop_closure)));
+        // The finished map is the odometry: 0.1 m a frame along x, the frames after the closure included.
+        let poses = m.best().frame_poses();
+        for (k, p) in poses.iter().enumerate() {
+            let r = relative(&poses[0], p);
+            assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+        }
+        let mut again = Vec::new();
+        m.finish(&mut again);
+        assert!(again.is_empty(), "a second finish has nothing to undo");
+        // With confirmation off the closure is final.
+        let config = LoopClosureConfig { confirm_unbounded_closures: false, ..without_drift_bound() };
+        let mut kept =
+            ExperienceMaps::new(&ExperienceMapConfig::default(), &config, &MultiEmConfig::default(), grid).unwrap();
+        let mut events = run_aliased_corridor(&mut kept, 100);
+        let before = events.len();
+        kept.finish(&mut events);
+        assert_eq!(events.len(), before);
+        assert!(kept.best().links().iter().any(|l| l.active && l.loop_closure));
     }
 
     #[test]

@@ -84,10 +84,20 @@ pub enum SlamEvent {
         drift: Option<crate::loop_closure::ClosureDrift>,
     },
     /// Map `map` dropped a candidate loop closure towards `to_exp` after `sequence_length`
-    /// recognitions, for `reason`.
-    LoopClosureRejected { map: usize, from_exp: usize, to_exp: usize, sequence_length: usize, reason: RejectionReason },
+    /// recognitions, for `reason`; `drift` is what a complete sequence asked of the map (for
+    /// `BeyondDrift`).
+    LoopClosureRejected {
+        map: usize,
+        from_exp: usize,
+        to_exp: usize,
+        sequence_length: usize,
+        reason: RejectionReason,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        drift: Option<crate::loop_closure::ClosureDrift>,
+    },
     /// Map `map` undid its loop closure link from `from_exp` to `to_exp`: verified sequences that the
-    /// drift bound rejected became consistent without it, `contradictions` times.
+    /// drift bound rejected became consistent without it, `contradictions` times (0: a provisional
+    /// closure nothing confirmed, undone by [`Slam::finish`]).
     LoopClosureUndone { map: usize, from_exp: usize, to_exp: usize, contradictions: usize },
     /// Multi-hypothesis maps: map `replaced` was rated worst often enough and became a copy of `by`.
     MapReplaced { replaced: usize, by: usize },
@@ -305,6 +315,16 @@ impl Slam {
             view_distance: view.distance,
             events,
         })
+    }
+
+    /// Ends the run: undoes the loop closures that were provisional and that no later closure confirmed
+    /// (see [`LoopClosureConfig::confirm_unbounded_closures`](crate::loop_closure::LoopClosureConfig)),
+    /// so that [`map`](Self::map) and [`map_trajectory`](Self::map_trajectory) give the finished map.
+    /// Returns the undone closures as events. Stepping on afterwards continues without them.
+    pub fn finish(&mut self) -> Vec<SlamEvent> {
+        let mut events = Vec::new();
+        self.maps.finish(&mut events);
+        events
     }
 
     /// Refuses frames with non-finite odometry or time, or time running backwards.

@@ -4,6 +4,7 @@
 //! truth, the online SLAM trajectory must be at least three times better than the odometry.
 
 use echoslam_slam::frontend::Template;
+use echoslam_slam::loop_closure::RejectionReason;
 use echoslam_slam::pipeline::{Slam, SlamConfig, SlamEvent};
 use echoslam_slam::{Frame, Odometry, Pose2};
 use rand::{Rng, SeedableRng};
@@ -155,6 +156,14 @@ fn frame(index: usize, odometry: Odometry, truth: Pose2) -> Frame {
 
 struct Run {
     slam_rms_m: f64,
+    /// The finished map's trajectory ([`Slam::finish`], then [`Slam::map_trajectory`]).
+    final_map_rms_m: f64,
+    /// Provisional closures the finish undid.
+    undone_at_finish: usize,
+    /// Complete sequences the drift bound rejected, and closures undone online.
+    beyond_drift_or_undone: usize,
+    /// Per loop closure left in the finished map: how far apart its two places are in truth, metres.
+    final_closures_m: Vec<f64>,
     odometry_rms_m: f64,
     accepted: usize,
     rejected: usize,
@@ -163,6 +172,15 @@ struct Run {
 }
 
 fn run(config: &SlamConfig, laps: usize, seed: u64) -> Run {
+    run_with(config, laps, seed, None)
+}
+
+/// Frames per lap of [`ground_truth`]: 50 m at 0.1 m a frame and four corners of 9 frames.
+const LAP_FRAMES: usize = 536;
+
+/// A run whose frames in `aliased` see the template of the place 8 m back along the loop (x − 8 m):
+/// perceptual aliasing with the heading of the true place.
+fn run_with(config: &SlamConfig, laps: usize, seed: u64, aliased: Option<std::ops::Range<usize>>) -> Run {
     let truth = ground_truth(laps);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let odometry = drifting_odometry(&truth, &mut rng);
@@ -170,21 +188,52 @@ fn run(config: &SlamConfig, laps: usize, seed: u64) -> Run {
     let field = PlaceField::new(seed ^ 0x5EED);
     let mut slam = Slam::for_templates(config).expect("valid config");
     let mut estimates = Vec::with_capacity(truth.len());
-    let (mut accepted, mut rejected) = (0, 0);
+    let (mut accepted, mut rejected, mut beyond_drift_or_undone) = (0, 0, 0);
+    // Where each experience was made, and per closure kept: its two experiences and how far apart in
+    // truth the robot and the old experience were when it was made.
+    let mut made_at: Vec<Pose2> = Vec::new();
+    let mut closures: Vec<((usize, usize), f64)> = Vec::new();
     for (i, (t, o)) in truth.iter().zip(&odometry).enumerate() {
-        let template = field.template(t.x_m, t.y_m, 0.02, &mut rng);
+        let seen_x = if aliased.as_ref().is_some_and(|r| r.contains(&i)) { t.x_m - 8.0 } else { t.x_m };
+        let template = field.template(seen_x, t.y_m, 0.02, &mut rng);
         let estimate = slam.step_with_template(&frame(i, *o, *t), &template).expect("step");
         for e in &estimate.events {
-            match e {
-                SlamEvent::LoopClosureAccepted { .. } => accepted += 1,
-                SlamEvent::LoopClosureRejected { .. } => rejected += 1,
+            match *e {
+                SlamEvent::NewExperience { experience, .. } => {
+                    made_at.resize(experience + 1, *t);
+                }
+                SlamEvent::LoopClosureAccepted { from_exp, to_exp, .. } => {
+                    accepted += 1;
+                    let old = made_at[to_exp];
+                    closures.push(((from_exp, to_exp), (old.x_m - t.x_m).hypot(old.y_m - t.y_m)));
+                }
+                SlamEvent::LoopClosureRejected { reason, .. } => {
+                    rejected += 1;
+                    beyond_drift_or_undone += usize::from(reason == RejectionReason::BeyondDrift);
+                }
+                SlamEvent::LoopClosureUndone { from_exp, to_exp, .. } => {
+                    beyond_drift_or_undone += 1;
+                    closures.retain(|&(joins, _)| joins != (from_exp, to_exp));
+                }
                 _ => {}
             }
         }
         estimates.push(estimate.pose);
     }
+    let undone = slam.finish();
+    let undone_at_finish = undone.len();
+    for e in undone {
+        if let SlamEvent::LoopClosureUndone { from_exp, to_exp, .. } = e {
+            closures.retain(|&(joins, _)| joins != (from_exp, to_exp));
+        }
+    }
+    let final_closures_m = closures.into_iter().map(|(_, d)| d).collect();
     Run {
         slam_rms_m: aligned_rms_error_m(&estimates, &truth),
+        final_map_rms_m: aligned_rms_error_m(&slam.map_trajectory(), &truth),
+        undone_at_finish,
+        beyond_drift_or_undone,
+        final_closures_m,
         odometry_rms_m: aligned_rms_error_m(&dead_reckoning, &truth),
         accepted,
         rejected,
@@ -210,6 +259,10 @@ fn slam_beats_drifting_odometry_by_a_factor_three_on_a_50_m_loop() {
     assert!(r.accepted >= 1, "no loop closure accepted");
     assert!(r.odometry_rms_m > 1.0, "odometry drift too small to test ({} m)", r.odometry_rms_m);
     assert!(r.slam_rms_m < r.odometry_rms_m / 3.0, "SLAM {} m vs odometry {} m", r.slam_rms_m, r.odometry_rms_m);
+    // Every closure of a 50 m loop is within its drift bound: the finished map keeps them all.
+    assert_eq!(r.undone_at_finish, 0);
+    let (map, odometry) = (r.final_map_rms_m, r.odometry_rms_m);
+    assert!(map < odometry / 3.0, "final map {map} m vs odometry {odometry} m");
 }
 
 #[test]
@@ -222,4 +275,24 @@ fn multi_hypothesis_maps_also_close_the_loop() {
         r.slam_rms_m, r.odometry_rms_m, r.accepted, r.rejected
     );
     assert!(r.slam_rms_m < r.odometry_rms_m / 2.0, "SLAM {} m vs odometry {} m", r.slam_rms_m, r.odometry_rms_m);
+}
+
+#[test]
+fn a_place_aliased_in_the_third_lap_is_refused_and_the_map_stays_as_good() {
+    // 3 m of the third lap's first side (x = 10–13 m) look like the place 8 m back.
+    let start = 2 * LAP_FRAMES + 101;
+    let clean = run_with(&SlamConfig::default(), 4, 7, None);
+    let aliased = run_with(&SlamConfig::default(), 4, 7, Some(start..start + 30));
+    println!(
+        "aliased lap: final map RMS {:.3} m against {:.3} m without the alias (odometry {:.3} m); {} refused or undone",
+        aliased.final_map_rms_m, clean.final_map_rms_m, aliased.odometry_rms_m, aliased.beyond_drift_or_undone
+    );
+    assert!(aliased.beyond_drift_or_undone > clean.beyond_drift_or_undone, "the alias never completed a sequence");
+    assert!(aliased.final_closures_m.iter().all(|&d| d < 1.0), "wrong closures kept: {:?}", aliased.final_closures_m);
+    assert!(
+        aliased.final_map_rms_m < 1.05 * clean.final_map_rms_m + 0.02,
+        "final map {} m with the alias, {} m without",
+        aliased.final_map_rms_m,
+        clean.final_map_rms_m
+    );
 }

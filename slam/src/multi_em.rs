@@ -300,7 +300,9 @@ impl MapHypothesis {
             self.contradictions.remove(&link);
             self.provisional.remove(&link);
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
-            self.revert(link);
+            // The link alone: reverting the ride too, as the finish does, moves the robot mid-run (the
+            // default office run's raw waveform then lost 4 of its 6 closures, 0.20 → 0.88 of odometry).
+            self.map.undo_link(link);
             self.map.relax();
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions });
             return self.verifier.within_drift(&self.map, m);

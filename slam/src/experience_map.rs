@@ -748,6 +748,11 @@ impl ExperienceMap {
         self.needs_relaxation = true;
     }
 
+    /// Every link on the shortest path along links from `from` to `to`, if one is at most `max_m` long.
+    pub fn links_between(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<usize>> {
+        self.shortest_path(from, to, max_m).map(|(_, path)| path)
+    }
+
     /// The loop closure links on the shortest path along links from `from` to `to` (see
     /// [`path_length_between`](Self::path_length_between)), if one is at most `max_m` long.
     pub fn loop_closures_between(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<usize>> {

@@ -98,9 +98,11 @@ pub struct LoopClosureConfig {
     /// A closure whose heading bound has reached `max_heading_difference_deg` (the path joining robot
     /// and experience is so long that odometry cannot vouch for the closure's heading: a perpendicular
     /// corridor fits as well as the same one) is provisional. The map takes it at once, but
-    /// `Slam::finish` undoes it unless a later closure whose own bound held has confirmed it (that
-    /// closure's path ran through it). On the training floors (seeds 11–14) the 3 closures of 137 with a
-    /// bound at its cap were the 3 wrong ones. false: every closure is final.
+    /// `Slam::finish` reverts it unless a later closure whose own bound held has confirmed it (that
+    /// closure's path ran through it or through a link its ride made). On the training floors (seeds
+    /// 11–18, 265 closures) the finish reverted 6, all wrong (floor-105's perpendicular corridor 15–18 m
+    /// away, reached at the end of the run): wrong links in final maps 8 → 2, runs worse than odometry
+    /// 9 → 4; on the office (seeds 1–3) it reverts none. false: every closure is final.
     pub confirm_unbounded_closures: bool,
 }
 

@@ -315,15 +315,34 @@ impl MapHypothesis {
         revert_closure(&self.closures_made, &mut self.map, link);
     }
 
-    /// A closure towards `m` within its bound confirms the provisional closures its path runs through.
+    /// A closure towards `m` within its bound confirms the provisional closures its path depends on
+    /// ([`Self::closures_behind`]).
     fn confirm_closures_towards(&mut self, m: usize) {
         if self.provisional.is_empty() {
             return;
         }
         let Some(current) = self.map.current() else { return };
-        for link in self.map.loop_closures_between(current, m, f64::INFINITY).unwrap_or_default() {
+        for link in self.closures_behind(current, m) {
             self.provisional.remove(&link);
         }
+    }
+
+    /// The loop closures the shortest path from `from` to `to` depends on: those on it, and those whose
+    /// rides on old experiences made a link on it (a link made after the closure and before the next
+    /// one that touches an experience older than the closure).
+    fn closures_behind(&self, from: usize, to: usize) -> std::collections::BTreeSet<usize> {
+        let links = self.map.links();
+        let mut behind = std::collections::BTreeSet::new();
+        for l in self.map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
+            if links[l].loop_closure {
+                behind.insert(l);
+            } else if let Some((&closure, &(_, before))) = self.closures_made.range(..l).next_back() {
+                if links[l].from < before || links[l].to < before {
+                    behind.insert(closure);
+                }
+            }
+        }
+        behind
     }
 
     /// The end of the run: reverts the closures nothing confirmed, newest first, with the rides they

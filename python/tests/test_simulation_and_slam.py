@@ -51,6 +51,11 @@ def test_slam_estimates_equal_the_slam_command(cli, tmp_path, scenario_file):
     restored = echoslam.Slam.load(tmp_path / "state.json")
     assert [restored.step_frame(dataset.frame(i)) for i in range(half, len(dataset))] == expected[half:]
     assert restored.map_trajectory().shape == (len(dataset), 3)
+    # The finish reverts the provisional closures nothing confirmed, as events; a second has none left.
+    undone = restored.finish()
+    assert all("LoopClosureUndone" in event for event in undone)
+    assert restored.finish() == []
+    assert restored.map_trajectory().shape == (len(dataset), 3)
 
 
 def test_evaluate_gives_the_metrics_of_the_command(cli, tmp_path, scenario_file):

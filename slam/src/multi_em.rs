@@ -300,8 +300,9 @@ impl MapHypothesis {
             self.contradictions.remove(&link);
             self.provisional.remove(&link);
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
-            // The link alone: reverting the ride too, as the finish does, moves the robot mid-run (the
-            // default office run's raw waveform then lost 4 of its 6 closures, 0.20 → 0.88 of odometry).
+            // The link alone: reverting its ride too, as the finish does, would move the robot off the
+            // experiences it travels on mid-run (on the default office run the raw waveform then closes
+            // 2 loops instead of 6).
             self.map.undo_link(link);
             self.map.relax();
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions });
@@ -527,6 +528,10 @@ impl ExperienceMaps {
             let h = &mut self.hypotheses[worst];
             h.map = copy.map;
             h.verifier = copy.verifier;
+            // What refers to the map's links goes with it.
+            h.contradictions = copy.contradictions;
+            h.provisional = copy.provisional;
+            h.closures_made = copy.closures_made;
             h.worst_ratings = 0;
             h.aberration_m = copy.aberration_m;
             events.push(SlamEvent::MapReplaced { replaced: worst, by: best });
@@ -594,8 +599,10 @@ mod tests {
         let replaced: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::MapReplaced { .. })).collect();
         assert!(!replaced.is_empty(), "no replacement");
         assert!(matches!(replaced[0], SlamEvent::MapReplaced { replaced: 2, by: 0 | 1 }), "{replaced:?}");
-        // After the replacement map 2 is an odometric copy: no loop closure link remains.
+        // After the replacement map 2 is an odometric copy: no loop closure link remains, and no record
+        // of its own provisional closure (whose link index means nothing in the copy).
         assert!(m.hypotheses()[2].map.links().iter().all(|l| !l.loop_closure));
+        assert!(m.hypotheses()[2].provisional.is_empty() && m.hypotheses()[2].closures_made.is_empty());
         assert_ne!(m.best_index(), 2);
     }
 

@@ -539,22 +539,11 @@ impl ExperienceMap {
         }
     }
 
-    /// Adds an odometry link from `from` to `to` measuring `d` (unit variance).
+    /// Adds an odometry link from `from` to `to` measuring `d` (unit variance), timed by the two
+    /// experiences' times.
     fn push_dead_reckoned_link(&mut self, from: usize, to: usize, d: Pose2) {
-        let index = self.links.len();
-        self.links.push(Link {
-            from,
-            to,
-            dx_m: d.x_m,
-            dy_m: d.y_m,
-            dyaw_rad: wrap_angle_rad(d.yaw_rad),
-            dt_s: self.experiences[to].time_s - self.experiences[from].time_s,
-            loop_closure: false,
-            active: true,
-            variance: 1.0,
-        });
-        self.experiences[from].links_out.push(index);
-        self.experiences[to].links_in.push(index);
+        let time_s = self.current_time_s + (self.experiences[to].time_s - self.experiences[from].time_s);
+        self.push_link_with(from, to, time_s, false, Pose2 { yaw_rad: wrap_angle_rad(d.yaw_rad), ..d }, 1.0);
         self.needs_relaxation = true;
     }
 

@@ -381,23 +381,29 @@ impl LoopClosureVerifier {
     /// True when closing the loop at experience `m` asks a correction within the drift bound: position
     /// and heading offsets of `m` from the robot's map pose against the shortest path joining them.
     pub fn within_drift(&self, map: &ExperienceMap, m: usize) -> bool {
-        let c = &self.config;
-        let Some(drift) = self.closure_drift(map, m) else { return true };
-        if drift.heading_deg > c.max_heading_difference_deg {
-            return false;
-        }
-        let [fraction, heading_per_m] = self.drift_rates();
-        let bound = |tolerance: f64, rate: f64| if rate.is_infinite() { f64::INFINITY } else { tolerance + rate * drift.path_m };
-        drift.position_m <= bound(c.drift_tolerance_m, fraction)
-            && drift.heading_deg <= bound(c.drift_heading_tolerance_deg, heading_per_m)
+        self.closure_drift(map, m).is_none_or(|drift| self.drift_within(&drift))
+    }
+
+    /// True when a closure asking `drift` of the map is within the drift bound.
+    pub fn drift_within(&self, drift: &ClosureDrift) -> bool {
+        let [position_m, heading_deg] = self.bounds(drift.path_m);
+        drift.heading_deg <= self.config.max_heading_difference_deg
+            && drift.position_m <= position_m
+            && drift.heading_deg <= heading_deg
     }
 
     /// True when the heading bound for `drift` has reached `max_heading_difference_deg`: odometry no
     /// longer constrains the closure's heading (see [`LoopClosureConfig::confirm_unbounded_closures`]).
     pub fn heading_unbounded(&self, drift: &ClosureDrift) -> bool {
+        self.bounds(drift.path_m)[1] >= self.config.max_heading_difference_deg
+    }
+
+    /// The drift bound for a path of `path_m` metres with the rates in use: position (m) and heading (°).
+    fn bounds(&self, path_m: f64) -> [f64; 2] {
         let c = &self.config;
-        let [_, heading_per_m] = self.drift_rates();
-        c.drift_heading_tolerance_deg + heading_per_m * drift.path_m >= c.max_heading_difference_deg
+        let [fraction, heading_per_m] = self.drift_rates();
+        let bound = |tolerance: f64, rate: f64| if rate.is_infinite() { f64::INFINITY } else { tolerance + rate * path_m };
+        [bound(c.drift_tolerance_m, fraction), bound(c.drift_heading_tolerance_deg, heading_per_m)]
     }
 
     /// What closing the loop at `m` asks of the map: the heading correction, the position correction
@@ -444,14 +450,12 @@ impl LoopClosureVerifier {
         out
     }
 
-    /// Records the drift that closing the loop at `m` measures (call before the map takes the closure):
-    /// its correction beyond the absolute tolerances over the path that joins robot and `m`. Returns
-    /// what the closure asks ([`Self::closure_drift`]).
-    pub fn learn_drift(&mut self, map: &ExperienceMap, m: usize) -> Option<ClosureDrift> {
+    /// Records the drift rates a closure asking `drift` of the map measures (call before the map takes
+    /// the closure): its correction beyond the absolute tolerances over the path that joins its ends.
+    pub fn learn_drift(&mut self, drift: &ClosureDrift) {
         let c = &self.config;
-        let drift = self.closure_drift(map, m)?;
         if !(drift.path_m > 0.0) {
-            return Some(drift);
+            return;
         }
         let position = (drift.position_m - c.drift_tolerance_m).max(0.0) / drift.path_m;
         let heading = (drift.heading_deg - c.drift_heading_tolerance_deg).max(0.0) / drift.path_m;
@@ -459,7 +463,6 @@ impl LoopClosureVerifier {
         if self.measured_drift.len() > DRIFT_SAMPLES {
             self.measured_drift.remove(0);
         }
-        Some(drift)
     }
 
     /// True when experience `m` faces the robot's current heading estimate to within the limit.
@@ -682,16 +685,19 @@ mod tests {
         assert_eq!(v.drift_rates(), [0.1, bound.drift_heading_deg_per_m]);
         assert!(!v.within_drift(&map, 2));
         // A closure at 20 measures (5 m − 1 m) / 5 m = 0.8 m of drift per metre; twice that allows 2.
-        v.learn_drift(&map, 20);
+        let asks = |v: &LoopClosureVerifier, m: usize| v.closure_drift(&map, m).unwrap();
+        let at_20 = asks(&v, 20);
+        v.learn_drift(&at_20);
         assert!((v.drift_rates()[0] - 1.6).abs() < 1e-6, "{:?}", v.drift_rates());
         assert!(v.within_drift(&map, 2));
         // A closure within the absolute tolerance measures no drift: the median of (0, 0.8, 0) is 0.
-        v.learn_drift(&map, 37);
-        v.learn_drift(&map, 38);
+        let (at_37, at_38) = (asks(&v, 37), asks(&v, 38));
+        v.learn_drift(&at_37);
+        v.learn_drift(&at_38);
         assert_eq!(v.drift_rates()[0], 0.1);
         // With learning off the configured rates hold whatever the closures measured.
         let mut fixed = LoopClosureVerifier::new(&LoopClosureConfig { drift_learning_factor: 0.0, ..bound }).unwrap();
-        fixed.learn_drift(&map, 20);
+        fixed.learn_drift(&at_20);
         assert_eq!(fixed.drift_rates()[0], 0.1);
         assert!(!fixed.within_drift(&map, 2));
     }

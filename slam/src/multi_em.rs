@@ -216,7 +216,13 @@ impl MapHypothesis {
                 self.report_rejection(index, verdict.rejected, events);
                 if let Some(sequence) = verdict.accepted {
                     let from = current.unwrap_or(m);
-                    let within = self.verifier.within_drift(&self.map, m) || self.undo_contradicted(index, m, events);
+                    // What the closure asks, computed again only if an undo changed the map.
+                    let mut drift = self.verifier.closure_drift(&self.map, m);
+                    let mut within = drift.as_ref().is_none_or(|d| self.verifier.drift_within(d));
+                    if !within && self.undo_contradicted(index, m, events) {
+                        within = true;
+                        drift = self.verifier.closure_drift(&self.map, m);
+                    }
                     if !within {
                         events.push(SlamEvent::LoopClosureRejected {
                             map: index,
@@ -224,17 +230,18 @@ impl MapHypothesis {
                             to_exp: m,
                             sequence_length: sequence.len(),
                             reason: RejectionReason::BeyondDrift,
-                            drift: self.verifier.closure_drift(&self.map, m),
+                            drift,
                         });
                         create(self, events);
                     } else if self.accepts() {
                         let unbounded = self.verifier.config().confirm_unbounded_closures
-                            && (self.verifier.closure_drift(&self.map, m))
-                                .is_some_and(|d| self.verifier.heading_unbounded(&d));
+                            && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
                         if !unbounded {
                             self.confirm_closures_towards(m);
                         }
-                        let drift = self.verifier.learn_drift(&self.map, m);
+                        if let Some(d) = &drift {
+                            self.verifier.learn_drift(d);
+                        }
                         let made_at = (self.map.frame_anchors().len(), self.map.experiences().len());
                         if self.map.travel_to(m, input.time_s, true) {
                             let link = self.map.links().len() - 1;
@@ -311,11 +318,6 @@ impl MapHypothesis {
         false
     }
 
-    /// Undoes loop closure `link` of this map with the rides it led to ([`revert_closure`]).
-    fn revert(&mut self, link: usize) {
-        revert_closure(&self.closures_made, &mut self.map, link);
-    }
-
     /// A closure towards `m` within its bound confirms the provisional closures its path depends on
     /// ([`Self::closures_behind`]).
     fn confirm_closures_towards(&mut self, m: usize) {
@@ -352,7 +354,7 @@ impl MapHypothesis {
     pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
         for link in std::mem::take(&mut self.provisional).into_iter().rev() {
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
-            self.revert(link);
+            revert_closure(&self.closures_made, &mut self.map, link);
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: 0 });
         }
         self.map.relax();
@@ -560,6 +562,12 @@ mod tests {
         ExperienceMaps::new(&ExperienceMapConfig::default(), &without_drift_bound(), &config, grid).unwrap()
     }
 
+    /// One map (multi-EM off) with the safeguard `closure`.
+    fn single_map(closure: &LoopClosureConfig) -> ExperienceMaps {
+        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
+        ExperienceMaps::new(&ExperienceMapConfig::default(), closure, &MultiEmConfig::default(), grid).unwrap()
+    }
+
     /// The safeguard without its drift bound: the aliased corridor's false closure then completes, so
     /// that the tests can follow what the maps make of it.
     fn without_drift_bound() -> LoopClosureConfig {
@@ -608,10 +616,7 @@ mod tests {
 
     #[test]
     fn single_map_accepts_verified_closures_and_reports_motion() {
-        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
-        let mut m =
-            ExperienceMaps::new(&ExperienceMapConfig::default(), &without_drift_bound(), &MultiEmConfig::default(), grid)
-                .unwrap();
+        let mut m = single_map(&without_drift_bound());
         let events = run_aliased_corridor(&mut m, 100);
         assert_eq!(m.hypotheses().len(), 1);
         let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { map: 0, .. })).collect();
@@ -629,14 +634,7 @@ mod tests {
     #[test]
     fn the_drift_bound_rejects_the_corridor_alias() {
         // The alias asks the map to move the robot 5.5 m back, after 6 m of odometry that drifted not at all.
-        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
-        let mut m = ExperienceMaps::new(
-            &ExperienceMapConfig::default(),
-            &LoopClosureConfig::default(),
-            &MultiEmConfig::default(),
-            grid,
-        )
-        .unwrap();
+        let mut m = single_map(&LoopClosureConfig::default());
         let events = run_aliased_corridor(&mut m, 100);
         assert!(!events.iter().any(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })), "{events:?}");
         assert!(events.iter().any(|e| matches!(e, SlamEvent::LoopClosureRejected { reason: RejectionReason::BeyondDrift, .. })));
@@ -647,10 +645,7 @@ mod tests {
     fn a_closure_odometry_cannot_vouch_for_is_undone_at_the_finish_with_its_ride() {
         // Without a heading bound (∞) every closure's bound is at its cap: the corridor's false closure
         // is taken online and is provisional; nothing confirms it before the finish.
-        let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
-        let mut m =
-            ExperienceMaps::new(&ExperienceMapConfig::default(), &without_drift_bound(), &MultiEmConfig::default(), grid)
-                .unwrap();
+        let mut m = single_map(&without_drift_bound());
         let mut events = run_aliased_corridor(&mut m, 100);
         assert_eq!(events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).count(), 1);
         assert!(m.best().links().iter().any(|l| l.active && l.loop_closure));
@@ -676,8 +671,7 @@ mod tests {
         assert!(again.is_empty(), "a second finish has nothing to undo");
         // With confirmation off the closure is final.
         let config = LoopClosureConfig { confirm_unbounded_closures: false, ..without_drift_bound() };
-        let mut kept =
-            ExperienceMaps::new(&ExperienceMapConfig::default(), &config, &MultiEmConfig::default(), grid).unwrap();
+        let mut kept = single_map(&config);
         let mut events = run_aliased_corridor(&mut kept, 100);
         let before = events.len();
         kept.finish(&mut events);

@@ -18,8 +18,10 @@
 //!   would turn the robot round is aliasing: mirror-symmetric places (the two ends of a symmetric
 //!   corridor) give self-consistent sequences at 180°, which the checks above cannot see.
 //!
-//! While a sequence is pending the map is left alone: no link, no snap. A sequence that breaks is
-//! reported as rejected; the recognition that broke it starts a new sequence.
+//! While a sequence is pending the map is left alone: no link, no snap. Up to `max_pending_sequences`
+//! sequences are pending at once: a recognition that does not follow one starts its own beside it, so
+//! that a stray alias amid a true sequence does not end it. A sequence that takes no recognition for
+//! more than `max_gap_frames` frames is reported as rejected (with why its last one was refused).
 
 use serde::{Deserialize, Serialize};
 
@@ -49,6 +51,12 @@ pub struct LoopClosureConfig {
     pub odometry_tolerance_fraction: f64,
     /// Frames without a candidate that a pending sequence survives.
     pub max_gap_frames: usize,
+    /// Sequences pending at once. With 1 a recognition that does not follow the pending sequence ends
+    /// it and starts its own; with more, a stray alias amid a true sequence starts a sequence beside it
+    /// and the true one goes on. On the training floors (seeds 11–14 and 15–18, 72 runs each) 1 gave
+    /// median final map ÷ odometry 0.550 and 0.659 (0 and 2 runs with a wrong link), 2 gave 0.278 and
+    /// 0.455 (1 and 3); 3 and 5 gave the same as 2.
+    pub max_pending_sequences: usize,
     /// Largest difference, in degrees, between a matched experience's heading in the map and the
     /// robot's current heading estimate (180 = no heading check). It must exceed the heading drift
     /// accumulated between closures. On the training floors 60 against 90 let one run more of 36
@@ -98,11 +106,12 @@ pub struct LoopClosureConfig {
     /// A closure whose heading bound has reached `max_heading_difference_deg` (the path joining robot
     /// and experience is so long that odometry cannot vouch for the closure's heading: a perpendicular
     /// corridor fits as well as the same one) is provisional. The map takes it at once, but
-    /// `Slam::finish` reverts it unless a later closure whose own bound held has confirmed it (that
-    /// closure's path ran through it or through a link its ride made). On the training floors (seeds
-    /// 11–18, 265 closures) the finish reverted 6, all wrong (floor-105's perpendicular corridor 15–18 m
-    /// away, reached at the end of the run): wrong links in final maps 8 → 2, runs worse than odometry
-    /// 9 → 4; on the office (seeds 1–3) it reverts none. false: every closure is final.
+    /// `Slam::finish` reverts it unless a later closure has confirmed it: one whose path ran through it
+    /// or through a link its ride made, and that would have been within its own bound, heading bounded,
+    /// without it. A closure that leans on a provisional one without vouching for it so is provisional
+    /// too. On the training floors (seeds 11–18, 144 runs, 346 closures) the finish reverted 16, 14 of
+    /// them wrong: wrong links in final maps 18 → 4, runs worse than odometry 10 → 4, median final map
+    /// ÷ odometry unchanged. false: every closure is final.
     pub confirm_unbounded_closures: bool,
 }
 
@@ -115,6 +124,7 @@ impl Default for LoopClosureConfig {
             odometry_tolerance_m: 0.5,
             odometry_tolerance_fraction: 0.2,
             max_gap_frames: 2,
+            max_pending_sequences: 2,
             max_heading_difference_deg: 90.0,
             drift_tolerance_m: 1.5,
             drift_tolerance_fraction: 0.02,
@@ -154,6 +164,9 @@ impl LoopClosureConfig {
         }
         if self.max_gap_frames > 1000 {
             return e("max_gap_frames", "must be ≤ 1000 frames");
+        }
+        if self.max_pending_sequences == 0 || self.max_pending_sequences > 64 {
+            return e("max_pending_sequences", "must be in 1..=64 sequences");
         }
         if !(self.max_heading_difference_deg > 0.0 && self.max_heading_difference_deg <= 180.0) {
             return e("max_heading_difference_deg", "must be in (0, 180] degrees");
@@ -196,22 +209,53 @@ pub enum RejectionReason {
 pub struct Verdict {
     /// A complete sequence: the matched experiences in order; the last is where the loop closes.
     pub accepted: Option<Vec<usize>>,
-    /// A dropped sequence: its last matched experience, its length and why.
-    pub rejected: Option<(usize, usize, RejectionReason)>,
+    /// Dropped sequences: each one's last matched experience, its length and why (a recognition facing
+    /// the other way is reported as a sequence of length 1).
+    pub rejected: Vec<(usize, usize, RejectionReason)>,
+}
+
+/// One pending sequence of recognitions.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct PendingSequence {
+    /// Matched experiences, in order.
+    matches: Vec<usize>,
+    /// Direction the sequence runs along the old links (after its second recognition).
+    direction: Option<Direction>,
+    /// Odometry since the last recognition, in the robot frame at that moment.
+    odometry_since_last: Pose2,
+    /// Frames since the last recognition.
+    gap_frames: usize,
+    /// Why the latest recognition could not extend the sequence (none: it had no recognition).
+    refused: Option<RejectionReason>,
+}
+
+impl PendingSequence {
+    fn start(m: usize) -> Self {
+        Self { matches: vec![m], ..Default::default() }
+    }
+
+    fn extend(&mut self, m: usize, direction: Direction) {
+        self.matches.push(m);
+        self.direction = Some(direction);
+        self.odometry_since_last = Pose2::default();
+        self.gap_frames = 0;
+        self.refused = None;
+    }
+
+    /// Its report when dropped: last matched experience, length, why.
+    fn rejection(&self) -> (usize, usize, RejectionReason) {
+        let last = *self.matches.last().expect("a pending sequence has a recognition");
+        (last, self.matches.len(), self.refused.unwrap_or(RejectionReason::Interrupted))
+    }
 }
 
 /// The loop closure safeguard (see the module documentation).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LoopClosureVerifier {
     config: LoopClosureConfig,
-    /// Matched experiences of the pending sequence, in order.
-    pending: Vec<usize>,
-    /// Direction the pending sequence runs along the old links (after its second recognition).
-    direction: Option<Direction>,
-    /// Odometry since the last recognition of the pending sequence, in the robot frame at that moment.
-    odometry_since_last: Pose2,
-    /// Frames since the last recognition.
-    gap_frames: usize,
+    /// The pending sequences, oldest first (at most `max_pending_sequences`).
+    #[serde(default)]
+    sequences: Vec<PendingSequence>,
     /// Drift rates that the accepted closures measured: position (m per m of path beyond the absolute
     /// tolerance) and heading (degrees per m), oldest first.
     #[serde(default)]
@@ -275,14 +319,7 @@ impl LoopClosureVerifier {
     /// A safeguard with nothing pending.
     pub fn new(config: &LoopClosureConfig) -> Result<Self, SlamError> {
         config.validate("loop_closure")?;
-        Ok(Self {
-            config: config.clone(),
-            pending: Vec::new(),
-            direction: None,
-            odometry_since_last: Pose2::default(),
-            gap_frames: 0,
-            measured_drift: Vec::new(),
-        })
+        Ok(Self { config: config.clone(), sequences: Vec::new(), measured_drift: Vec::new() })
     }
 
     /// The configuration.
@@ -290,9 +327,14 @@ impl LoopClosureVerifier {
         &self.config
     }
 
-    /// Length of the pending sequence (0 when none).
+    /// Length of the longest pending sequence (0 when none).
     pub fn pending_len(&self) -> usize {
-        self.pending.len()
+        self.sequences.iter().map(|s| s.matches.len()).max().unwrap_or(0)
+    }
+
+    /// The experiences the pending sequences have matched (for checking a restored state).
+    pub fn pending_experiences(&self) -> impl Iterator<Item = usize> + '_ {
+        self.sequences.iter().flat_map(|s| s.matches.iter().copied())
     }
 
     /// True when `candidate` is local to the current experience (ordinary travel, no safeguard).
@@ -305,77 +347,108 @@ impl LoopClosureVerifier {
 
     /// Adds the frame's odometry increment (body frame).
     pub fn integrate_odometry(&mut self, forward_m: f64, left_m: f64, turn_rad: f64) {
-        if !self.pending.is_empty() {
-            self.odometry_since_last = compose(
-                &self.odometry_since_last,
-                &Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad },
-            );
+        let step = Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad };
+        for sequence in &mut self.sequences {
+            sequence.odometry_since_last = compose(&sequence.odometry_since_last, &step);
         }
     }
 
-    /// Drops the pending sequence without a verdict (e.g. after the map was replaced).
+    /// Drops the pending sequences without a verdict (e.g. after the map was replaced).
     pub fn clear(&mut self) {
-        self.pending.clear();
-        self.direction = None;
-        self.odometry_since_last = Pose2::default();
-        self.gap_frames = 0;
+        self.sequences.clear();
     }
 
     /// One frame: `candidate` is the distant experience recognised this frame, if any.
+    ///
+    /// Each pending sequence that the candidate follows (order, odometry) takes it; the others count
+    /// the frame as one without a recognition, so a stray alias between two recognitions of a true
+    /// sequence does not break it. A candidate that no sequence takes starts one of its own; beyond
+    /// `max_pending_sequences` the shortest pending one (the oldest of equals) is dropped for it.
     pub fn observe(&mut self, map: &mut ExperienceMap, candidate: Option<usize>) -> Verdict {
         let mut verdict = Verdict::default();
         let Some(m) = candidate else {
-            if !self.pending.is_empty() {
-                self.gap_frames += 1;
-                if self.gap_frames > self.config.max_gap_frames {
-                    verdict.rejected = self.reject(RejectionReason::Interrupted);
-                }
-            }
+            self.miss_all(&mut verdict);
             return verdict;
         };
         if !self.heading_agrees(map, m) {
-            // The candidate can neither extend the pending sequence nor start one.
-            verdict.rejected = self
-                .reject(RejectionReason::HeadingMismatch)
-                .or(Some((m, 1, RejectionReason::HeadingMismatch)));
+            // The candidate can neither extend a pending sequence nor start one: it is aliasing (a
+            // mirror-image place), and to the pending sequences a frame without a recognition.
+            self.miss_all(&mut verdict);
+            verdict.rejected.push((m, 1, RejectionReason::HeadingMismatch));
             return verdict;
         }
-        if let Some(&last) = self.pending.last() {
+        let mut taken = false;
+        for k in 0..self.sequences.len() {
+            let last = *self.sequences[k].matches.last().expect("a pending sequence has a recognition");
             if last == m {
                 // Still at the same old experience (slow motion): neither progress nor a break.
-                self.gap_frames = 0;
-                return verdict;
+                self.sequences[k].gap_frames = 0;
+                taken = true;
+                continue;
             }
-            match self.consistent(map, last, m) {
+            match self.consistent(map, &self.sequences[k], m) {
                 Ok(direction) => {
-                    self.direction = Some(direction);
-                    self.push(m);
+                    self.sequences[k].extend(m, direction);
+                    taken = true;
                 }
                 Err(reason) => {
-                    verdict.rejected = self.reject(reason);
-                    self.push(m);
+                    let sequence = &mut self.sequences[k];
+                    sequence.refused = Some(reason);
+                    sequence.gap_frames += 1;
                 }
             }
-        } else {
-            self.push(m);
         }
-        if self.pending.len() >= self.config.sequence_length {
-            verdict.accepted = Some(std::mem::take(&mut self.pending));
+        self.drop_interrupted(&mut verdict);
+        // Two sequences that now end at the same experience the same way are one: keep the longer.
+        let mut k = 0;
+        while k < self.sequences.len() {
+            let (last, direction) = (self.sequences[k].matches.last().copied(), self.sequences[k].direction);
+            let twin = (0..k).find(|&j| {
+                self.sequences[j].matches.last().copied() == last && self.sequences[j].direction == direction
+            });
+            match twin {
+                Some(j) => {
+                    let shorter = if self.sequences[j].matches.len() >= self.sequences[k].matches.len() { k } else { j };
+                    self.sequences.remove(shorter);
+                    if shorter == j {
+                        continue;
+                    }
+                }
+                None => k += 1,
+            }
+        }
+        if !taken {
+            if self.sequences.len() >= self.config.max_pending_sequences {
+                let weakest = (0..self.sequences.len())
+                    .min_by_key(|&j| self.sequences[j].matches.len())
+                    .expect("max_pending_sequences ≥ 1");
+                let dropped = self.sequences.remove(weakest);
+                verdict.rejected.push(dropped.rejection());
+            }
+            self.sequences.push(PendingSequence::start(m));
+        }
+        if let Some(done) = self.sequences.iter().position(|s| s.matches.len() >= self.config.sequence_length) {
+            verdict.accepted = Some(self.sequences.swap_remove(done).matches);
             self.clear();
         }
         verdict
     }
 
-    fn push(&mut self, m: usize) {
-        self.pending.push(m);
-        self.odometry_since_last = Pose2::default();
-        self.gap_frames = 0;
+    /// A frame without a recognition for every pending sequence.
+    fn miss_all(&mut self, verdict: &mut Verdict) {
+        for sequence in &mut self.sequences {
+            sequence.gap_frames += 1;
+        }
+        self.drop_interrupted(verdict);
     }
 
-    fn reject(&mut self, reason: RejectionReason) -> Option<(usize, usize, RejectionReason)> {
-        let out = self.pending.last().map(|&last| (last, self.pending.len(), reason));
-        self.clear();
-        out
+    /// Drops the sequences past `max_gap_frames` frames without a recognition they could take.
+    fn drop_interrupted(&mut self, verdict: &mut Verdict) {
+        let max_gap = self.config.max_gap_frames;
+        for sequence in self.sequences.iter().filter(|s| s.gap_frames > max_gap) {
+            verdict.rejected.push(sequence.rejection());
+        }
+        self.sequences.retain(|s| s.gap_frames <= max_gap);
     }
 
     /// True when closing the loop at experience `m` asks a correction within the drift bound: position
@@ -471,11 +544,17 @@ impl LoopClosureVerifier {
         difference.abs().to_degrees() <= self.config.max_heading_difference_deg
     }
 
-    /// Checks that `next` follows `last` along the old trajectory in the sequence's direction, and that
-    /// the odometry since `last` agrees with the map displacement from `last` to `next`.
-    fn consistent(&self, map: &mut ExperienceMap, last: usize, next: usize) -> Result<Direction, RejectionReason> {
+    /// Checks that `next` follows the sequence's last recognition along the old trajectory in its
+    /// direction, and that the odometry since then agrees with the map displacement to `next`.
+    fn consistent(
+        &self,
+        map: &mut ExperienceMap,
+        sequence: &PendingSequence,
+        next: usize,
+    ) -> Result<Direction, RejectionReason> {
+        let last = *sequence.matches.last().expect("a pending sequence has a recognition");
         let hops = self.config.max_hops_between_matches;
-        let direction = match self.direction {
+        let direction = match sequence.direction {
             Some(d) => map.hops_between(last, next, hops, d).map(|_| d),
             None => map
                 .hops_between(last, next, hops, Direction::Forward)
@@ -485,7 +564,7 @@ impl LoopClosureVerifier {
         .ok_or(RejectionReason::OutOfOrder)?;
         let experiences = map.experiences();
         let in_map = relative(&experiences[last].pose, &experiences[next].pose);
-        let odo = self.odometry_since_last;
+        let odo = sequence.odometry_since_last;
         let travelled = odo.x_m.hypot(odo.y_m);
         let mismatch = (in_map.x_m - odo.x_m).hypot(in_map.y_m - odo.y_m);
         let tolerance = self.config.odometry_tolerance_m + self.config.odometry_tolerance_fraction * travelled;
@@ -527,7 +606,7 @@ mod tests {
                 v.integrate_odometry(0.25, 0.0, 0.0);
             }
             let verdict = v.observe(&mut map, Some(m));
-            assert_eq!(verdict.rejected, None);
+            assert_eq!(verdict.rejected, vec![]);
             if i < 3 {
                 assert_eq!(verdict.accepted, None, "accepted after {} recognitions", i + 1);
             } else {
@@ -537,30 +616,67 @@ mod tests {
         assert_eq!(v.pending_len(), 0);
     }
 
+    /// One pending sequence at a time: what does not follow it ends it at once.
+    fn single(l: usize) -> LoopClosureConfig {
+        LoopClosureConfig { max_pending_sequences: 1, ..config(l) }
+    }
+
     #[test]
     fn out_of_order_and_odometry_mismatch_are_rejected() {
         let mut map = old_corridor();
-        let mut v = LoopClosureVerifier::new(&config(4)).unwrap();
+        let mut v = LoopClosureVerifier::new(&single(4)).unwrap();
         v.observe(&mut map, Some(10));
         v.integrate_odometry(0.25, 0.0, 0.0);
         v.observe(&mut map, Some(11));
         // A jump far along the trajectory: out of order.
         v.integrate_odometry(0.25, 0.0, 0.0);
         let verdict = v.observe(&mut map, Some(30));
-        assert_eq!(verdict.rejected, Some((11, 2, RejectionReason::OutOfOrder)));
+        assert_eq!(verdict.rejected, vec![(11, 2, RejectionReason::OutOfOrder)]);
         assert_eq!(v.pending_len(), 1);
         // Direction reversal after a forward step is out of order too.
         v.integrate_odometry(0.25, 0.0, 0.0);
-        assert_eq!(v.observe(&mut map, Some(31)).rejected, None);
+        assert_eq!(v.observe(&mut map, Some(31)).rejected, vec![]);
         v.integrate_odometry(-0.25, 0.0, 0.0);
         let verdict = v.observe(&mut map, Some(30));
-        assert_eq!(verdict.rejected.map(|r| r.2), Some(RejectionReason::OutOfOrder));
+        assert_eq!(verdict.rejected.iter().map(|r| r.2).collect::<Vec<_>>(), vec![RejectionReason::OutOfOrder]);
         // The map says 3 × 0.25 m, odometry says 2 m: mismatch.
         v.clear();
         v.observe(&mut map, Some(20));
         v.integrate_odometry(2.0, 0.0, 0.0);
         let verdict = v.observe(&mut map, Some(23));
-        assert_eq!(verdict.rejected, Some((20, 1, RejectionReason::OdometryMismatch)));
+        assert_eq!(verdict.rejected, vec![(20, 1, RejectionReason::OdometryMismatch)]);
+    }
+
+    #[test]
+    fn a_stray_alias_starts_a_sequence_beside_the_true_one_which_goes_on() {
+        // The robot drives along the old corridor (10, 11, 12, 13 …, 0.25 m apart); after 11 one frame
+        // recognises 30, 5 m on. With two sequences pending, 30 starts its own and the first goes on.
+        let mut map = old_corridor();
+        let mut v = LoopClosureVerifier::new(&config(4)).unwrap();
+        fn step(v: &mut LoopClosureVerifier, map: &mut ExperienceMap, m: usize) -> Verdict {
+            v.integrate_odometry(0.25, 0.0, 0.0);
+            v.observe(map, Some(m))
+        }
+        v.observe(&mut map, Some(10));
+        assert_eq!(step(&mut v, &mut map, 11).rejected, vec![]);
+        assert_eq!(step(&mut v, &mut map, 30).rejected, vec![], "the alias broke the pending sequence");
+        assert_eq!(v.pending_len(), 2);
+        assert_eq!(step(&mut v, &mut map, 13).rejected, vec![], "12 was the alias's frame, 13 follows 11 in 2 hops");
+        // 30's sequence has taken nothing since (13 and 14 are out of its order); the acceptance ends it.
+        let verdict = step(&mut v, &mut map, 14);
+        assert_eq!(verdict.rejected, vec![]);
+        assert_eq!(verdict.accepted, Some(vec![10, 11, 13, 14]));
+        assert_eq!(v.pending_len(), 0);
+        // One sequence at a time: the alias ends the true sequence, which never completes.
+        let mut map = old_corridor();
+        let mut one = LoopClosureVerifier::new(&single(4)).unwrap();
+        one.observe(&mut map, Some(10));
+        for (m, odometry) in [(11, 0.25), (30, 0.25), (13, 0.5), (14, 0.25)] {
+            one.integrate_odometry(odometry, 0.0, 0.0);
+            assert_eq!(one.observe(&mut map, Some(m)).accepted, None);
+        }
+        let bad = LoopClosureConfig { max_pending_sequences: 0, ..Default::default() };
+        assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("max_pending_sequences"));
     }
 
     #[test]
@@ -568,9 +684,9 @@ mod tests {
         let mut map = old_corridor();
         let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
         v.observe(&mut map, Some(5));
-        assert_eq!(v.observe(&mut map, None).rejected, None);
-        assert_eq!(v.observe(&mut map, None).rejected, None);
-        assert_eq!(v.observe(&mut map, None).rejected, Some((5, 1, RejectionReason::Interrupted)));
+        assert_eq!(v.observe(&mut map, None).rejected, vec![]);
+        assert_eq!(v.observe(&mut map, None).rejected, vec![]);
+        assert_eq!(v.observe(&mut map, None).rejected, vec![(5, 1, RejectionReason::Interrupted)]);
     }
 
     #[test]
@@ -582,7 +698,7 @@ mod tests {
             // Driving backwards along the old corridor: the map displacement is −0.25 m.
             v.integrate_odometry(-0.25, 0.0, 0.0);
             let verdict = v.observe(&mut map, Some(m));
-            assert_eq!(verdict.rejected, None);
+            assert_eq!(verdict.rejected, vec![]);
             if m == 18 {
                 assert_eq!(verdict.accepted, Some(vec![20, 19, 18]));
             }
@@ -722,16 +838,33 @@ mod tests {
         }
         let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
         let verdict = v.observe(&mut map, Some(5));
-        assert_eq!(verdict.rejected, Some((5, 1, RejectionReason::HeadingMismatch)));
+        assert_eq!(verdict.rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
         assert_eq!(v.pending_len(), 0);
         // With the check off (180°) the same recognitions form a sequence.
         let mut off = LoopClosureVerifier::new(&LoopClosureConfig { max_heading_difference_deg: 180.0, ..config(3) }).unwrap();
-        assert_eq!(off.observe(&mut map, Some(5)).rejected, None);
+        assert_eq!(off.observe(&mut map, Some(5)).rejected, vec![]);
         assert_eq!(off.pending_len(), 1);
         // A heading within the limit (the old corridor's own direction) is accepted.
         map.integrate_odometry(0.0, 0.0, std::f64::consts::PI - 0.5);
-        assert_eq!(v.observe(&mut map, Some(5)).rejected, None);
+        assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![]);
         let bad = LoopClosureConfig { max_heading_difference_deg: 0.0, ..Default::default() };
         assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("max_heading_difference_deg"));
+        // A pending sequence along the robot's own direction (experiences 20.., 1 m apart) survives a
+        // stray mirror-image recognition between two of its own: to it that frame has no recognition.
+        map.integrate_odometry(0.0, 0.0, 0.5 - std::f64::consts::PI);
+        let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
+        assert_eq!(v.observe(&mut map, Some(25)).rejected, vec![]);
+        v.integrate_odometry(0.5, 0.0, 0.0);
+        assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
+        assert_eq!(v.pending_len(), 1, "the alias broke the pending sequence");
+        v.integrate_odometry(0.5, 0.0, 0.0);
+        assert_eq!(v.observe(&mut map, Some(26)).rejected, vec![]);
+        assert_eq!(v.pending_len(), 2);
+        // More mirror-image frames than `max_gap_frames` (2) in a row interrupt it like missing ones.
+        assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
+        assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
+        let verdict = v.observe(&mut map, Some(5));
+        assert_eq!(verdict.rejected, vec![(26, 2, RejectionReason::Interrupted), (5, 1, RejectionReason::HeadingMismatch)]);
+        assert_eq!(v.pending_len(), 0);
     }
 }

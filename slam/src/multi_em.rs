@@ -234,11 +234,10 @@ impl MapHypothesis {
                         });
                         create(self, events);
                     } else if self.accepts() {
-                        let unbounded = self.verifier.config().confirm_unbounded_closures
-                            && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
-                        if !unbounded {
-                            self.confirm_closures_towards(m);
-                        }
+                        let confirming = self.verifier.config().confirm_unbounded_closures;
+                        let unbounded = confirming && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
+                        // A closure that leans on a provisional one it could not confirm stands or falls with it.
+                        let provisional = unbounded || (confirming && !self.confirm_closures_towards(m));
                         if let Some(d) = &drift {
                             self.verifier.learn_drift(d);
                         }
@@ -246,7 +245,7 @@ impl MapHypothesis {
                         if self.map.travel_to(m, input.time_s, true) {
                             let link = self.map.links().len() - 1;
                             self.closures_made.insert(link, made_at);
-                            if unbounded {
+                            if provisional {
                                 self.provisional.insert(link);
                             }
                         }
@@ -318,16 +317,36 @@ impl MapHypothesis {
         false
     }
 
-    /// A closure towards `m` within its bound confirms the provisional closures its path depends on
-    /// ([`Self::closures_behind`]).
-    fn confirm_closures_towards(&mut self, m: usize) {
+    /// A closure towards `m` within its bound confirms a provisional closure its path depends on
+    /// ([`Self::closures_behind`]) only if, with that closure reverted, it would still be within its
+    /// bound and bounded in heading: it must vouch for the provisional closure independently. A closure
+    /// that needs the provisional one (the robot rode an aliased corridor and closed again further
+    /// along the same alias) agrees with it by construction and confirms nothing. Returns false when
+    /// the path still depends on a provisional closure.
+    fn confirm_closures_towards(&mut self, m: usize) -> bool {
         if self.provisional.is_empty() {
-            return;
+            return true;
         }
-        let Some(current) = self.map.current() else { return };
+        let Some(current) = self.map.current() else { return true };
+        let mut independent_of_provisional = true;
         for link in self.closures_behind(current, m) {
-            self.provisional.remove(&link);
+            if !self.provisional.contains(&link) {
+                continue;
+            }
+            let mut without = self.map.clone();
+            revert_closure(&self.closures_made, &mut without, link);
+            without.relax();
+            let independent = self
+                .verifier
+                .closure_drift(&without, m)
+                .is_some_and(|d| self.verifier.drift_within(&d) && !self.verifier.heading_unbounded(&d));
+            if independent {
+                self.provisional.remove(&link);
+            } else {
+                independent_of_provisional = false;
+            }
         }
+        independent_of_provisional
     }
 
     /// The loop closures the shortest path from `from` to `to` depends on: those on it, and those whose
@@ -363,10 +382,10 @@ impl MapHypothesis {
     fn report_rejection(
         &self,
         index: usize,
-        rejected: Option<(usize, usize, RejectionReason)>,
+        rejected: Vec<(usize, usize, RejectionReason)>,
         events: &mut Vec<SlamEvent>,
     ) {
-        if let Some((to_exp, sequence_length, reason)) = rejected {
+        for (to_exp, sequence_length, reason) in rejected {
             let from_exp = self.map.current().unwrap_or(to_exp);
             let drift = None;
             events.push(SlamEvent::LoopClosureRejected { map: index, from_exp, to_exp, sequence_length, reason, drift });
@@ -432,6 +451,15 @@ impl ExperienceMaps {
         }
         for (k, h) in self.hypotheses.iter().enumerate() {
             h.map.check_state(view_count).map_err(|m| format!("map {k}: {m}"))?;
+            let experiences = h.map.experiences().len();
+            if let Some(e) = h.verifier.pending_experiences().find(|&e| e >= experiences) {
+                return Err(format!("map {k}: a pending loop closure sequence names experience {e} of {experiences}"));
+            }
+            let links = h.map.links().len();
+            let named = h.closures_made.keys().chain(&h.provisional).chain(h.contradictions.keys());
+            if let Some(l) = named.copied().find(|&l| l >= links) {
+                return Err(format!("map {k}: a loop closure record names link {l} of {links}"));
+            }
         }
         Ok(())
     }
@@ -677,6 +705,44 @@ mod tests {
         kept.finish(&mut events);
         assert_eq!(events.len(), before);
         assert!(kept.best().links().iter().any(|l| l.active && l.loop_closure));
+    }
+
+    #[test]
+    fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
+        // The heading bound 20° + 10°/m is at its 90° cap beyond 7 m of path. At 8 m the robot sees the
+        // places at 0.5..1.5 m (path ≈ 7.5 m): a provisional closure. It then rides on from there and at
+        // 10 m sees the places at 2.1..3.1 m, which the ride has put 0.5 m behind it: a closure within
+        // its bound, but only through the first one's ride. Without the first it would span 8 m of path,
+        // beyond the cap: it cannot vouch for the first, stays provisional, and the finish undoes both.
+        let closure = LoopClosureConfig {
+            drift_tolerance_m: f64::INFINITY,
+            drift_heading_deg_per_m: 10.0,
+            ..Default::default()
+        };
+        let mut m = single_map(&closure);
+        let mut events = Vec::new();
+        for k in 0..130 {
+            let view = match k {
+                80..90 => k - 75,
+                100..110 => k - 79,
+                _ => k,
+            };
+            let input = MapInput { view_id: view, packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
+            m.step(&input, &mut events);
+        }
+        let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
+        assert_eq!(accepted.len(), 2, "{accepted:?}");
+        let SlamEvent::LoopClosureAccepted { drift: Some(second), .. } = accepted[1] else { panic!("{accepted:?}") };
+        assert!(second.path_m < 7.0, "the second closure's bound held: {second:?}");
+        let before = events.len();
+        m.finish(&mut events);
+        let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
+        assert_eq!(undone, 2, "{:?}", &events[before..]);
+        let poses = m.best().frame_poses();
+        for (k, p) in poses.iter().enumerate() {
+            let r = relative(&poses[0], p);
+            assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+        }
     }
 
     #[test]

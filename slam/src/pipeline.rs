@@ -578,6 +578,22 @@ mod tests {
             }
         }
         assert!(matches!(Slam::load(dir.path().join("missing.json")), Err(SlamError::State { .. })));
+        // Loop closure records that name experiences or links the map does not have.
+        let pending = r#""sequences":[{"matches":[999999],"direction":null,"odometry_since_last":{"x_m":0.0,"y_m":0.0,"yaw_rad":0.0},"gap_frames":0,"refused":null}]"#;
+        let cases = [
+            ("pending.json", text.replacen("\"sequences\":[]", pending, 1), "pending loop closure sequence"),
+            ("provisional.json", text.replacen("\"provisional\":[]", "\"provisional\":[999999]", 1), "names link"),
+        ];
+        for (name, content, expected) in cases {
+            assert_ne!(content, text, "{name}: the state has no such field");
+            let path = dir.path().join(name);
+            std::fs::write(&path, content).unwrap();
+            match Slam::load(&path) {
+                Err(SlamError::State { message, .. }) => assert!(message.contains(expected), "{name}: {message}"),
+                Err(other) => panic!("{name}: wrong error {other}"),
+                Ok(_) => panic!("{name}: loaded"),
+            }
+        }
     }
 
     #[test]

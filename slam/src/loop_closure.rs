@@ -332,9 +332,16 @@ impl LoopClosureVerifier {
         self.sequences.iter().map(|s| s.matches.len()).max().unwrap_or(0)
     }
 
-    /// The experiences the pending sequences have matched (for checking a restored state).
-    pub fn pending_experiences(&self) -> impl Iterator<Item = usize> + '_ {
-        self.sequences.iter().flat_map(|s| s.matches.iter().copied())
+    /// Checks restored pending sequences against a map of `experiences` experiences: each has a
+    /// recognition, and each names an experience the map has. Returns what is wrong.
+    pub fn check_pending(&self, experiences: usize) -> Result<(), String> {
+        if self.sequences.iter().any(|s| s.matches.is_empty()) {
+            return Err("a pending loop closure sequence has no recognition".into());
+        }
+        match self.sequences.iter().flat_map(|s| s.matches.iter()).find(|&&e| e >= experiences) {
+            Some(e) => Err(format!("a pending loop closure sequence names experience {e} of {experiences}")),
+            None => Ok(()),
+        }
     }
 
     /// True when `candidate` is local to the current experience (ordinary travel, no safeguard).

@@ -451,10 +451,7 @@ impl ExperienceMaps {
         }
         for (k, h) in self.hypotheses.iter().enumerate() {
             h.map.check_state(view_count).map_err(|m| format!("map {k}: {m}"))?;
-            let experiences = h.map.experiences().len();
-            if let Some(e) = h.verifier.pending_experiences().find(|&e| e >= experiences) {
-                return Err(format!("map {k}: a pending loop closure sequence names experience {e} of {experiences}"));
-            }
+            h.verifier.check_pending(h.map.experiences().len()).map_err(|m| format!("map {k}: {m}"))?;
             let links = h.map.links().len();
             let named = h.closures_made.keys().chain(&h.provisional).chain(h.contradictions.keys());
             if let Some(l) = named.copied().find(|&l| l >= links) {

@@ -583,6 +583,7 @@ mod tests {
         let cases = [
             ("pending.json", text.replacen("\"sequences\":[]", pending, 1), "pending loop closure sequence"),
             ("provisional.json", text.replacen("\"provisional\":[]", "\"provisional\":[999999]", 1), "names link"),
+            ("empty-sequence.json", text.replacen("\"sequences\":[]", &pending.replace("999999", ""), 1), "no recognition"),
         ];
         for (name, content, expected) in cases {
             assert_ne!(content, text, "{name}: the state has no such field");

@@ -542,8 +542,8 @@ impl ExperienceMap {
     /// Adds an odometry link from `from` to `to` measuring `d` (unit variance), timed by the two
     /// experiences' times.
     fn push_dead_reckoned_link(&mut self, from: usize, to: usize, d: Pose2) {
-        let time_s = self.current_time_s + (self.experiences[to].time_s - self.experiences[from].time_s);
-        self.push_link_with(from, to, time_s, false, Pose2 { yaw_rad: wrap_angle_rad(d.yaw_rad), ..d }, 1.0);
+        let dt_s = self.experiences[to].time_s - self.experiences[from].time_s;
+        self.push_link_with(from, to, dt_s, false, Pose2 { yaw_rad: wrap_angle_rad(d.yaw_rad), ..d }, 1.0);
         self.needs_relaxation = true;
     }
 
@@ -640,7 +640,7 @@ impl ExperienceMap {
                 return false;
             }
             let odometry = self.odometry_since;
-            self.push_link_with(from, id, time_s, false, odometry, variance);
+            self.push_link_with(from, id, time_s - self.current_time_s, false, odometry, variance);
             self.needs_relaxation = true;
             self.arrive(id, time_s);
             self.reanchor = Some((from, odometry));
@@ -654,7 +654,7 @@ impl ExperienceMap {
         let added = from != id && !self.linked(from, id);
         if added {
             let displacement = relative(&self.experiences[from].pose, &self.experiences[id].pose);
-            self.push_link_with(from, id, time_s, false, displacement, 1.0);
+            self.push_link_with(from, id, time_s - self.current_time_s, false, displacement, 1.0);
         }
         self.arrive(id, time_s);
         self.odometry_since = offset;
@@ -680,7 +680,7 @@ impl ExperienceMap {
             return false;
         }
         let displacement = compose(&self.odometry_since, &relative(&offset, &Pose2::default()));
-        self.push_link_with(from, id, time_s, true, displacement, variance);
+        self.push_link_with(from, id, time_s - self.current_time_s, true, displacement, variance);
         self.needs_relaxation = true;
         self.arrive(id, time_s);
         self.odometry_since = offset;
@@ -700,10 +700,11 @@ impl ExperienceMap {
     }
 
     fn push_link(&mut self, from: usize, to: usize, time_s: f64, loop_closure: bool) {
-        self.push_link_with(from, to, time_s, loop_closure, self.odometry_since, 1.0);
+        self.push_link_with(from, to, time_s - self.current_time_s, loop_closure, self.odometry_since, 1.0);
     }
 
-    fn push_link_with(&mut self, from: usize, to: usize, time_s: f64, loop_closure: bool, d: Pose2, variance: f64) {
+    /// Adds a link from `from` to `to` measuring `d`, `dt_s` seconds long.
+    fn push_link_with(&mut self, from: usize, to: usize, dt_s: f64, loop_closure: bool, d: Pose2, variance: f64) {
         let index = self.links.len();
         self.links.push(Link {
             from,
@@ -711,7 +712,7 @@ impl ExperienceMap {
             dx_m: d.x_m,
             dy_m: d.y_m,
             dyaw_rad: d.yaw_rad,
-            dt_s: time_s - self.current_time_s,
+            dt_s,
             loop_closure,
             active: true,
             variance,

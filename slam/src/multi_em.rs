@@ -234,10 +234,11 @@ impl MapHypothesis {
                         });
                         create(self, events);
                     } else if self.accepts() {
-                        let confirming = self.verifier.config().confirm_unbounded_closures;
-                        let unbounded = confirming && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
-                        // A closure that leans on a provisional one it could not confirm stands or falls with it.
-                        let provisional = unbounded || (confirming && !self.confirm_closures_towards(m));
+                        let unbounded = self.verifier.config().confirm_unbounded_closures
+                            && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
+                        // A closure that leans on a provisional one it could not confirm stands or falls with it
+                        // (with confirmation off nothing is provisional, and this is false).
+                        let provisional = unbounded || !self.confirm_closures_towards(m);
                         if let Some(d) = &drift {
                             self.verifier.learn_drift(d);
                         }

@@ -6,9 +6,11 @@
 //! how the synthesis converges with the band count, one model component at a time.
 //!
 //! ```sh
-//! cargo run --release -p echoslam-sensors --example model_cost -- [PRESET] [REPS] [DIFFUSE_RAYS]
+//! cargo run --release -p echoslam-sensors --example model_cost -- [PRESET] [REPS] [DIFFUSE_RAYS] [REFERENCE_ORDER]
 //! ```
-//! `DIFFUSE_RAYS` overrides the preset's diffuse ray count (512 gives the sonar ≥ 1000 paths a pulse).
+//! `DIFFUSE_RAYS` overrides the preset's diffuse ray count (512 gives the sonar ≥ 1000 paths a pulse);
+//! `REFERENCE_ORDER` traces the converged reference to that many reflections (default: the preset's
+//! `max_order`), so that the error of a variant also counts the higher-order paths it leaves out.
 //! Errors are energy ratios over every sample of the route's pulses: `error` is Σ(y − y_ref)² / Σ y_ref²,
 //! `re noise` is Σ(y − y_ref)² / Σ n² with n the preset's own receiver noise on the same pulses (below
 //! 0 dB the approximation is smaller than the noise every recording carries).
@@ -53,8 +55,12 @@ fn converged(kind: SensorKind) -> Change {
 /// The variants tried for a sensor kind, the preset first: a label and the change to the preset.
 fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
     let s = &preset.synthesis;
-    let mut out: Vec<(String, Change)> =
-        vec![(format!("preset ({} bands, {} taps, floor {} dB)", s.bands, s.kernel_taps, s.spectrum_floor_db), |_| {})];
+    let mut out: Vec<(String, Change)> = vec![
+        (format!("preset ({} bands, {} taps, floor {} dB)", s.bands, s.kernel_taps, s.spectrum_floor_db), |_| {}),
+        ("no path floor".into(), |c| c.paths.noise_floor_db = f64::NEG_INFINITY),
+        ("path floor −30 dB".into(), |c| c.paths.noise_floor_db = -30.0),
+        ("path floor −50 dB".into(), |c| c.paths.noise_floor_db = -50.0),
+    ];
     match kind {
         SensorKind::Sonar => {
             out.push(("one arrival per path".into(), |c| c.synthesis.split_arrivals = false));
@@ -76,9 +82,12 @@ fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
             out.push(("kernel 8 taps".into(), |c| c.synthesis.kernel_taps = 8));
             out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
             out.push(("order 2".into(), |c| c.paths.max_order = 2));
+            out.push(("order 4".into(), |c| c.paths.max_order = 4));
+            out.push(("order 5".into(), |c| c.paths.max_order = 5));
         }
         SensorKind::Radar => {
             out.push(("split arrivals".into(), |c| c.synthesis.split_arrivals = true));
+            out.push(("order 4".into(), |c| c.paths.max_order = 4));
             out.push(("6 bands".into(), |c| c.synthesis.bands = 6));
             out.push(("4 bands".into(), |c| c.synthesis.bands = 4));
             out.push(("no finite apertures".into(), |c| c.paths.finite_aperture = false));
@@ -205,6 +214,11 @@ fn measure() {
         .collect();
     let mut converged_config = quiet(&base);
     converged(base.kind)(&mut converged_config);
+    // The band-count table keeps the preset's order: it measures synthesis, not the paths.
+    let band_reference = converged_config.clone();
+    if let Some(order) = args.get(3).and_then(|s| s.parse().ok()) {
+        converged_config.paths.max_order = order;
+    }
     let reference = render_all(&mut EchoEngine::new(&converged_config).expect("converged engine"));
     // The preset's own receiver noise on the same pulses: its noisy render less its clean one, same paths.
     let (noise_sq, noise_by_range) = {
@@ -234,7 +248,10 @@ fn measure() {
         base.paths.diffuse.rays,
         db(noise_sq / signal_sq)
     );
-    println!("Errors against the same paths synthesised with {} bands, {} taps, floor {} dB", s.bands, s.kernel_taps, s.spectrum_floor_db);
+    println!(
+        "Errors against the paths to order {} synthesised with {} bands, {} taps, floor {} dB",
+        converged_config.paths.max_order, s.bands, s.kernel_taps, s.spectrum_floor_db
+    );
     println!("| Variant | Paths per pulse | Arrivals per pulse | ms per pulse (trace + render) | Speed-up | Error re signal | Error re noise | Worst range tenth re noise |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for v in &variants {
@@ -253,7 +270,7 @@ fn measure() {
             db(worst)
         );
     }
-    convergence(&converged_config, &render_all, noise_sq);
+    convergence(&band_reference, &render_all, noise_sq);
 }
 
 /// How the synthesis converges with the band count, model component by component: each row renders the

@@ -5,7 +5,7 @@
 //! the difference of two runs with different repetition counts is the cost of the repeated passes alone.
 //!
 //! ```sh
-//! cargo run --release -p echoslam-sensors --example pulse_cost -- [trace|render] [PRESET] [REPS] [DIFFUSE_RAYS]
+//! cargo run --release -p echoslam-sensors --example pulse_cost -- [trace|render] [PRESET] [REPS] [DIFFUSE_RAYS] [PATH_FLOOR_DB]
 //! valgrind --tool=callgrind target/release/examples/pulse_cost trace x2-radar 3   # then with 1, subtract
 //! ```
 //! `ECHOSLAM_PULSE_DUMP=FILE` writes the traced paths and rendered echoes (Rust debug format, every value
@@ -32,7 +32,11 @@ fn measure() {
         eprintln!("stage must be trace or render, got {stage:?}");
         std::process::exit(2);
     }
-    let route::OfficeRoute { world, config, poses } = office_route(preset, args.get(3).and_then(|s| s.parse().ok()));
+    let route::OfficeRoute { world, mut config, poses } = office_route(preset, args.get(3).and_then(|s| s.parse().ok()));
+    // `-inf` traces every path up to the preset's order (see `paths.noise_floor_db`).
+    if let Some(db) = args.get(4).and_then(|s| s.parse().ok()) {
+        config.paths.noise_floor_db = db;
+    }
     let mut engine = EchoEngine::new(&config).expect("engine");
     let traced: Vec<_> = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace")).collect();
     if let Some(file) = std::env::var_os("ECHOSLAM_PULSE_DUMP") {

@@ -13,7 +13,7 @@ use rustfft::num_complex::Complex64;
 use crate::config::{ConfigError, SensorConfig};
 use crate::medium::WaveKind;
 use crate::arrivals::Arrivals;
-use crate::paths::{ApertureScratch, BandTransfer, PathTracer, Paths, TraceError};
+use crate::paths::{ApertureScratch, BandTransfer, FloorPatterns, PathFloor, PathTracer, Paths, TraceError};
 use crate::pattern::{BandPattern, Pattern, PatternError};
 use crate::pose::Pose;
 use crate::receiver::{add_noise, Butterworth};
@@ -91,6 +91,11 @@ pub struct EchoEngine {
     samples: Vec<f64>,
     /// Path transfers tabulated at every pulse's band centres for the last world's materials.
     band_transfer: Option<std::sync::Arc<BandTransfer>>,
+    /// The level a path must reach to be rendered (`paths.noise_floor_db` below the receiver noise); its
+    /// tracer keeps at least the paths that reach it.
+    floor: Option<PathFloor>,
+    /// Per path of the last paths gathered: whether it reaches `floor` (reused between renders).
+    kept: Vec<bool>,
 }
 
 impl EchoEngine {
@@ -147,7 +152,7 @@ impl EchoEngine {
         let emitter_bands = synthesizers.iter().map(|s| emitter.at_frequencies(s.band_centres_hz())).collect();
         let receiver_bands =
             synthesizers.iter().map(|s| receivers.iter().map(|r| r.at_frequencies(s.band_centres_hz())).collect()).collect();
-        let band_factors = synthesizers
+        let band_factors: Vec<Vec<f64>> = synthesizers
             .iter()
             .map(|s| {
                 s.band_centres_hz()
@@ -163,6 +168,11 @@ impl EchoEngine {
         let noise_power = (config.noise.rms() / (config.pulses_integrated as f64).sqrt()).powi(2);
         let floor = 10f64.powf(config.synthesis.noise_floor_db / 10.0);
         let arrival_floor = synthesizers.iter().map(|s| floor * noise_power / s.pulse_power()).collect();
+        let floor = path_floor(config, &emitter, &receivers, &synthesizers, &band_factors, noise_power);
+        let tracer = match &floor {
+            Some(floor) => tracer.leaving_out_below(floor.clone()),
+            None => tracer,
+        };
         let band_offsets = synthesizers
             .iter()
             .scan(0, |start, s| {
@@ -191,6 +201,8 @@ impl EchoEngine {
             gains: vec![Vec::new(); n_channels],
             samples: vec![0.0; n_out],
             band_transfer: None,
+            floor,
+            kept: Vec::new(),
         })
     }
 
@@ -236,14 +248,51 @@ impl EchoEngine {
     }
 
     /// Whether `other` can render from this engine's trace of the same poses (same tracer settings, wave
-    /// speed and receiver count, and this trace builds every path `other` can record): the trace does not
-    /// depend on patterns, pinnae or noise, so sensors that differ only in those can render from one
-    /// trace. The pulses and window only bound the length of the paths built ([`PathTracer::recording_up_to`]).
+    /// speed and receiver count, and this trace builds every path `other` can record). Without a path
+    /// floor the trace does not depend on patterns, pinnae or noise, so sensors that differ only in those
+    /// can render from one trace; under a floor ([`PathFloor`]) the patterns, band and noise set which
+    /// paths are left out, and this engine's floor must leave out no more than `other`'s. The pulses and
+    /// window only bound the length of the paths built ([`PathTracer::recording_up_to`]).
     pub fn traces_like(&self, other: &EchoEngine) -> bool {
-        self.config.paths == other.config.paths
+        self.can_trace_for(other) && self.tracer.keeps_all_above(other.floor.as_ref())
+    }
+
+    /// Whether this engine's tracer can be made to trace for `other` ([`EchoEngine::trace_also_for`]):
+    /// everything [`EchoEngine::traces_like`] asks but the floors.
+    pub fn can_trace_for(&self, other: &EchoEngine) -> bool {
+        let unfloored = |c: &crate::paths::PathTracerConfig| crate::paths::PathTracerConfig { noise_floor_db: 0.0, ..c.clone() };
+        unfloored(&self.config.paths) == unfloored(&other.config.paths)
             && self.speed_m_s.to_bits() == other.speed_m_s.to_bits()
             && self.config.receivers.len() == other.config.receivers.len()
             && self.tracer.max_built_length_m() >= other.tracer.max_built_length_m()
+    }
+
+    /// Widens this engine's trace to hold every path that reaches `floor` (another engine's
+    /// [`EchoEngine::floor`]; None: every path), so that the other engine can render from it: afterwards
+    /// [`EchoEngine::traces_like`] holds where [`EchoEngine::can_trace_for`] did. Every engine renders only
+    /// the paths that reach its own floor, so each engine's echoes stay what it renders alone.
+    pub fn trace_also_above(&mut self, floor: Option<&PathFloor>) {
+        self.tracer.also_keep_above(floor);
+    }
+
+    /// The level a path must reach to be rendered, if the engine has one ([`PathFloor`]).
+    pub fn floor(&self) -> Option<&PathFloor> {
+        self.floor.as_ref()
+    }
+
+    /// Marks in `self.kept` which of `paths` reach this engine's floor (all without one).
+    fn mark_kept(&mut self, paths: &Paths, world: &World) -> Result<(), SensorError> {
+        self.kept.clear();
+        match &self.floor {
+            None => self.kept.resize(paths.paths.len(), true),
+            Some(floor) => {
+                for path in &paths.paths {
+                    let reaches = self.tracer.path_reaches(world, path, floor, self.speed_m_s)?;
+                    self.kept.push(reaches);
+                }
+            }
+        }
+        Ok(())
     }
 
     fn check_receiver_count(&self, got: usize) -> Result<(), SensorError> {
@@ -256,7 +305,10 @@ impl EchoEngine {
 
     /// Renders one pulse from given paths (traced or hand-made); `world` supplies the materials of their
     /// interactions, the transfer is [`crate::paths::PathResponse`] (spreading, surfaces, air, diffuse weight).
+    /// Paths below the engine's floor ([`EchoEngine::floor`]) are left out, as its own trace leaves them
+    /// out, so a wider trace renders the same echo.
     pub fn render_paths(&mut self, paths: &Paths, world: &World, pulse_index: u64) -> Result<Echo, SensorError> {
+        self.mark_kept(paths, world)?;
         let table = self.band_transfer(world);
         self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
         self.synthesise_gathered(pulse_index)
@@ -286,12 +338,14 @@ impl EchoEngine {
 
     /// Renders one pulse from `paths` with a caller-supplied transfer: `transfer(path, f_hz, out)` writes
     /// the path's complex transfer (without patterns and delay) at each frequency of `f_hz` into `out`.
+    /// Every path is rendered (there is no world to bound it with).
     pub fn render_paths_with_transfer(
         &mut self,
         paths: &Paths,
         pulse_index: u64,
         mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<Echo, SensorError> {
+        self.kept.clear();
         self.gather(paths, |_, path, f_hz, out| {
             out.reset(f_hz.len());
             transfer(path, f_hz, out.single())
@@ -339,6 +393,7 @@ impl EchoEngine {
         if !usable {
             return self.render_paths(paths, world, pulse_index);
         }
+        self.mark_kept(paths, world)?;
         let table = self.band_transfer(world);
         let mut fill = table_transfer(&table, self.config.synthesis.split_arrivals);
         self.gather(paths, |index, path, f_hz, out| match &transfers.arrivals[index] {
@@ -434,7 +489,7 @@ impl EchoEngine {
             if !path.departure_local.iter().chain(&path.arrival_local).all(|v| v.is_finite()) {
                 return Err(SensorError::NonFinitePath { path: index, field: "departure_local/arrival_local" });
             }
-            if !self.reaches_a_window(path) {
+            if !self.reaches_a_window(path) || !self.kept.get(index).copied().unwrap_or(true) {
                 continue;
             }
             transfer(index, path, all_centres, &mut band_transfer);
@@ -487,6 +542,50 @@ impl EchoEngine {
         }
         Ok(())
     }
+}
+
+/// Largest factor by which Keys' cubic interpolation between band centres (Σ|w| of its four weights,
+/// boundary bands included) can raise a path's response above its largest band-centre value.
+const INTERPOLATION_PEAK: f64 = 1.25;
+
+/// The floor below which a path's echo cannot matter (`paths.noise_floor_db` below the receiver noise
+/// power, in every pulse), as an amplitude re the free field at 1 m with the patterns' gains: the echo's
+/// mean power over the received pulse is at most (patterns' gains × band factor × transfer bound ×
+/// [`INTERPOLATION_PEAK`])² × the pulse power, each factor at its largest over the band. None without noise or with the floor at −∞.
+fn path_floor(
+    config: &SensorConfig,
+    emitter: &Pattern,
+    receivers: &[Pattern],
+    synthesizers: &[Synthesizer],
+    band_factors: &[Vec<f64>],
+    noise_power: f64,
+) -> Option<PathFloor> {
+    let fraction = 10f64.powf(config.paths.noise_floor_db / 10.0);
+    if !(fraction > 0.0 && noise_power > 0.0) {
+        return None;
+    }
+    let frequencies_hz: Vec<f64> = synthesizers.iter().flat_map(|s| s.band_centres_hz().iter().copied()).collect();
+    let amplitude = synthesizers
+        .iter()
+        .zip(band_factors)
+        .map(|(s, factors)| {
+            let factor = factors.iter().copied().fold(0.0, f64::max);
+            (fraction * noise_power / s.pulse_power()).sqrt() / (factor * INTERPOLATION_PEAK)
+        })
+        .fold(f64::INFINITY, f64::min);
+    let configs = std::iter::once(&config.emitter.pattern).chain(config.receivers.iter().map(|r| &r.pattern)).cloned().collect();
+    let patterns = FloorPatterns::new(
+        emitter.at_frequencies(&frequencies_hz),
+        receivers.iter().map(|r| r.at_frequencies(&frequencies_hz)).collect(),
+        configs,
+    );
+    let wave = config.kind.wave();
+    let air = config.medium.air();
+    let air_np_per_m = match wave {
+        WaveKind::Acoustic => frequencies_hz.iter().map(|&f| air.db_per_m(f)).fold(f64::INFINITY, f64::min) * (std::f64::consts::LN_10 / 20.0),
+        WaveKind::Radio => 0.0,
+    };
+    (amplitude.is_finite() && amplitude > 0.0).then(|| PathFloor::new(amplitude, patterns, frequencies_hz, wave, air_np_per_m.max(0.0)))
 }
 
 /// The transfers of one frame's paths at an engine's band centres ([`EchoEngine::path_transfers`]).
@@ -555,6 +654,7 @@ impl EchoEngine {
 
     /// Stage (a) for given paths, with the transfer of [`EchoEngine::render_paths`].
     pub fn synthesis_inputs(&mut self, paths: &Paths, world: &World) -> Result<SynthesisInputs, SensorError> {
+        self.mark_kept(paths, world)?;
         let table = self.band_transfer(world);
         self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
         Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
@@ -566,6 +666,7 @@ impl EchoEngine {
         paths: &Paths,
         mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
     ) -> Result<SynthesisInputs, SensorError> {
+        self.kept.clear();
         self.gather(paths, |_, path, f_hz, out| {
             out.reset(f_hz.len());
             transfer(path, f_hz, out.single())
@@ -968,7 +1069,9 @@ mod tests {
         assert!(limit > 8.0 && limit < 0.5 * cfg.paths.max_path_length_m, "{limit} m");
         let (e, rx) = cfg.placement(&Pose::from_position_yaw([13.0, 6.5, 0.45], 0.0));
         let limited = engine.trace(&world, &e, &rx).unwrap();
-        let unlimited = PathTracer::new(cfg.paths.clone()).unwrap().try_trace(&world, &e, &rx, cfg.wave_speed_m_s()).unwrap();
+        let floor = engine.floor().expect("the radar has a path floor").clone();
+        let unlimited =
+            PathTracer::new(cfg.paths.clone()).unwrap().leaving_out_below(floor).try_trace(&world, &e, &rx, cfg.wave_speed_m_s()).unwrap();
         let kept: Vec<_> = unlimited.paths.iter().filter(|p| p.length_m <= limit).cloned().collect();
         assert!(kept.len() > 50 && kept.len() < unlimited.paths.len(), "{} of {} paths", kept.len(), unlimited.paths.len());
         assert_eq!(limited.paths, kept);
@@ -978,7 +1081,7 @@ mod tests {
         assert_eq!(bits(&engine.render_paths(&limited, &world, 2).unwrap()), bits(&from_all));
         // A trace serves another sensor only where it reaches as far as that sensor records.
         let longer = EchoEngine::new(&SensorConfig::preset("x2-radar").unwrap()).unwrap();
-        assert!(longer.traces_like(&engine) && !engine.traces_like(&longer));
+        assert!(longer.can_trace_for(&engine) && !engine.can_trace_for(&longer));
     }
 
     /// Another antenna renders the same paths from one engine's transfers exactly as it would alone;
@@ -990,9 +1093,19 @@ mod tests {
         let mut x2 = EchoEngine::new(&SensorConfig::preset("x2-radar").unwrap()).unwrap();
         let mut other = EchoEngine::new(&doughnut).unwrap();
         let mut p4 = EchoEngine::new(&SensorConfig::preset("p4-radar").unwrap()).unwrap();
-        assert!(x2.traces_like(&other) && x2.transfers_like(&other) && !x2.transfers_like(&p4));
+        // Their floors differ with the antennas: the x2's trace is widened to the doughnut's floor.
+        assert!(x2.can_trace_for(&other) && !x2.traces_like(&other) && x2.transfers_like(&other) && !x2.transfers_like(&p4));
         let (e, rx) = doughnut.placement(&Pose::from_position_yaw([13.0, 6.5, 0.45], 0.0));
+        let own = x2.trace(&world, &e, &rx).unwrap();
+        x2.trace_also_above(other.floor());
+        assert!(x2.traces_like(&other));
         let paths = x2.trace(&world, &e, &rx).unwrap();
+        // The widened trace holds the x2's own paths and more; each antenna renders from it what it renders alone.
+        assert!(paths.paths.len() > own.paths.len() && own.paths.iter().all(|p| paths.paths.contains(p)));
+        let bits_of = |echo: Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits_of(x2.render_paths(&paths, &world, 3).unwrap()), bits_of(x2.render_paths(&own, &world, 3).unwrap()));
+        let other_own = other.trace(&world, &e, &rx).unwrap();
+        assert_eq!(bits_of(other.render_paths(&paths, &world, 3).unwrap()), bits_of(other.render_paths(&other_own, &world, 3).unwrap()));
         assert!(paths.paths.len() > 100, "{} paths", paths.paths.len());
         let transfers = x2.path_transfers(&paths, &world);
         let bits = |echo: &Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();

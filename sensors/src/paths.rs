@@ -20,6 +20,7 @@
 //! [`path_transfer`] / [`PathResponse`] give each path's complex transfer at a frequency.
 
 mod bvh;
+mod floor;
 mod prepared;
 mod transfer;
 mod vec3;
@@ -29,6 +30,7 @@ mod tests;
 
 pub use crate::medium::{ParameterError, WaveKind};
 pub use bvh::RayCastCounts;
+pub use floor::{FloorPatterns, PathFloor, APERTURE_PEAK};
 pub use prepared::{PrepareError, PreparedWorld};
 pub use transfer::{fresnel_e, fresnel_edge_amplitude, path_transfer, ApertureScratch, BandTransfer, FresnelAperture, PathResponse};
 
@@ -222,6 +224,10 @@ pub struct PathTracerConfig {
     pub max_path_length_m: f64,
     /// Paths whose amplitude bound (re the free field at 1 m) is below this are dropped (dimensionless).
     pub min_relative_amplitude: f64,
+    /// An echo engine leaves a path out, before it is built, when the bound on its echo's mean power over
+    /// the received pulse lies this far below the receiver noise power, dB (−inf: every path up to
+    /// `max_order`). Every further reflection only lowers the bound, so this sets the order (see [`PathFloor`]).
+    pub noise_floor_db: f64,
     /// Multiply planar specular reflections by the finite-face Fresnel aperture (plates as radar targets).
     pub finite_aperture: bool,
     /// Diffuse scattering.
@@ -240,6 +246,7 @@ impl Default for PathTracerConfig {
             exhaustive_sequence_limit: 4096,
             max_path_length_m: 60.0,
             min_relative_amplitude: 1e-5,
+            noise_floor_db: -40.0,
             finite_aperture: true,
             diffuse: DiffuseConfig::default(),
             transmission: TransmissionConfig::default(),
@@ -278,6 +285,9 @@ impl PathTracerConfig {
         }
         if !(self.min_relative_amplitude.is_finite() && self.min_relative_amplitude >= 0.0) {
             return err("min_relative_amplitude", "must be finite and ≥ 0");
+        }
+        if !(self.noise_floor_db <= -10.0) {
+            return err("noise_floor_db", "must be −10 dB or lower (or -inf)");
         }
         if self.diffuse.enabled && (self.diffuse.rays == 0 || self.diffuse.rays > 10_000_000) {
             return err(
@@ -348,6 +358,9 @@ pub struct PathTracer {
     directions: Arc<RayDirections>,
     /// Longest path a receiver can record, m ([`PathTracer::recording_up_to`]; infinite by default).
     recorded_length_m: f64,
+    /// Paths that reach none of these floors are left out ([`PathTracer::leaving_out_below`]; none by
+    /// default: every path is kept). They share one band and wave.
+    floors: Option<Arc<Vec<PathFloor>>>,
 }
 
 /// The Fibonacci-sphere directions a tracer launches ([`fibonacci_sphere`] of the configured counts).
@@ -412,6 +425,7 @@ impl Clone for PathTracer {
             cells: self.cells.clone(),
             directions: self.directions.clone(),
             recorded_length_m: self.recorded_length_m,
+            floors: self.floors.clone(),
         }
     }
 }
@@ -443,7 +457,65 @@ impl PathTracer {
             discovery: fibonacci_sphere(config.discovery_rays),
             diffuse: fibonacci_sphere(config.diffuse.rays),
         });
-        Ok(PathTracer { config, cache: Mutex::new(None), cells: Arc::default(), directions, recorded_length_m: f64::INFINITY })
+        Ok(PathTracer {
+            config,
+            cache: Mutex::new(None),
+            cells: Arc::default(),
+            directions,
+            recorded_length_m: f64::INFINITY,
+            floors: None,
+        })
+    }
+
+    /// The same tracer leaving out every path whose amplitude bound lies below `floor` (see
+    /// [`PathFloor`]): an echo engine sets it from its receiver noise. Discovery is unchanged; the paths
+    /// kept are exactly those of the trace without a floor that pass the bound, in their order.
+    pub fn leaving_out_below(mut self, floor: PathFloor) -> Self {
+        self.floors = Some(Arc::new(vec![floor]));
+        // A preparation made without the floor's reflection table would bound every reflection by 1.
+        if let Ok(mut c) = self.cache.lock() {
+            *c = None;
+        }
+        self
+    }
+
+    /// Also keeps every path that reaches `floor` (None: every path), so that this tracer's trace holds
+    /// the paths another sensor's would. A floor over another band or wave than those held makes it keep
+    /// every path.
+    pub fn also_keep_above(&mut self, floor: Option<&PathFloor>) {
+        let widened = match (self.floors.as_deref(), floor) {
+            (None, _) | (Some(_), None) => None,
+            (Some(held), Some(f)) if held.iter().any(|g| g.admits_all_of(f)) => Some(held.clone()),
+            (Some(held), Some(f)) if held[0].frequencies_hz() == f.frequencies_hz() && held[0].wave() == f.wave() => {
+                Some(held.iter().cloned().chain([f.clone()]).collect())
+            }
+            (Some(_), Some(_)) => None,
+        };
+        // The floors held share the first one's band, whose reflection table the preparation keeps.
+        self.floors = widened.map(Arc::new);
+    }
+
+    /// The floors a path must reach one of to be kept; None when every path is kept.
+    pub fn floors(&self) -> Option<&[PathFloor]> {
+        self.floors.as_deref().map(Vec::as_slice)
+    }
+
+    /// Whether this tracer keeps every path a tracer under `floor` (None: no floor) keeps.
+    pub fn keeps_all_above(&self, floor: Option<&PathFloor>) -> bool {
+        match (self.floors(), floor) {
+            (None, _) => true,
+            (Some(held), Some(f)) => held.iter().any(|g| g.admits_all_of(f)),
+            (Some(_), None) => false,
+        }
+    }
+
+    /// Whether `path` (traced in `world` at `speed_m_s`) reaches `floor`: the test a trace under that floor
+    /// keeps a path by, so that a sensor renders the same paths from another sensor's wider trace.
+    pub fn path_reaches(&self, world: &World, path: &Path, floor: &PathFloor, speed_m_s: f64) -> Result<bool, TraceError> {
+        let prepared = self.prepared_for(world)?;
+        let peaks = prepared.reflection_peaks_for(floor);
+        // A bound that is not a number (an overflowing material) keeps the path: its echo says what is wrong.
+        Ok(!(floor::path_bound(floor, path, world, &prepared, peaks, speed_m_s) < floor.amplitude()))
     }
 
     /// The same tracer building no path longer than `length_m`: a sensor whose window ends at that
@@ -475,7 +547,9 @@ impl PathTracer {
 
     /// Prepares `world` for tracing (see [`PreparedWorld`]).
     pub fn prepare(&self, world: &World) -> Result<PreparedWorld, PrepareError> {
-        PreparedWorld::new(world, self.config.transmission.reference_frequency_hz)
+        let mut prepared = PreparedWorld::new(world, self.config.transmission.reference_frequency_hz)?;
+        prepared.reflection_peaks = self.floors().map(|f| floor::ReflectionPeaks::new(world, &f[0]));
+        Ok(prepared)
     }
 
     /// Traces all paths from `emitter` to every receiver at `speed_m_s`. The world's preparation is cached
@@ -570,6 +644,7 @@ impl PathTracer {
             receivers,
             speed_m_s,
             one_traversal_per_chain,
+            floors: self.floors().map(|f| (f, prepared.reflection_peaks_for(&f[0]))),
         };
         // Every path must be at most `max_length_m` long and pass the amplitude check
         // ([`Context::keeps`]); specular paths take it as they are built, the others here.
@@ -674,6 +749,9 @@ struct Context<'a> {
     one_traversal_per_chain: bool,
     /// Longest path built ([`PathTracer::max_built_length_m`]); discovery rays run to the configured one.
     max_length_m: f64,
+    /// The levels a path must reach one of, with the reflection table for their band when the
+    /// preparation holds one (else reflections are bounded by 1).
+    floors: Option<(&'a [PathFloor], Option<&'a floor::ReflectionPeaks>)>,
 }
 
 /// Where the next cast of a chain of wall crossings starts (the arithmetic its caller has always used).
@@ -850,7 +928,14 @@ impl Context<'_> {
     /// Whether a trace keeps `p`: at most `max_length_m` long, and its amplitude bound at least
     /// `min_relative_amplitude`.
     fn keeps(&self, p: &Path) -> bool {
-        p.length_m <= self.max_length_m && self.amplitude_bound(p) >= self.cfg.min_relative_amplitude
+        p.length_m <= self.max_length_m && self.amplitude_bound(p) >= self.cfg.min_relative_amplitude && self.reaches_floor(p)
+    }
+
+    /// Whether `p`'s amplitude bound over the band reaches one of the floors ([`PathFloor`]; true without).
+    fn reaches_floor(&self, p: &Path) -> bool {
+        let Some((floors, peaks)) = self.floors else { return true };
+        // A bound that is not a number (an overflowing material) keeps the path: its echo says what is wrong.
+        floors.iter().any(|f| !(floor::path_bound(f, p, self.world, self.prepared, peaks, self.speed_m_s) < f.amplitude()))
     }
 
     /// Upper bound of the path's amplitude over frequency (surface coefficients ≤ 1, scattering and
@@ -1255,8 +1340,54 @@ impl Context<'_> {
         if length > self.max_length_m {
             return None;
         }
-        // Every segment must be passable before any aperture is worked out (a candidate blocked on a
-        // later segment wasted the earlier ones' chords); then the interactions in path order.
+        // Reflection j: incidence from the segment arriving at it (coincident reflection points, a corner
+        // return on its edge, leave no segment between them; the ray then arrives along the line from the
+        // previous image, which holds in every case) and its face's aperture.
+        let reflection = |j: usize| {
+            let (prev, q) = (points[j], points[j + 1]);
+            let travelled: f64 = points[..=j + 1].windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+            let plane = &planes[seq[j] as usize];
+            let incoming = if q == prev { (q - images[j]).unit() } else { (q - prev).unit() };
+            let cos_i = incoming.dot(plane.normal).abs().min(1.0);
+            let aperture = self.cfg.finite_aperture.then(|| {
+                aperture(plane, q, incoming, cos_i, travelled, length - travelled, &plane.tri_component, triangles[j], &plane.triangles)
+            });
+            Interaction {
+                kind: InteractionKind::Specular,
+                triangle: triangles[j],
+                material: self.material(triangles[j]),
+                incidence_rad: cos_i.acos(),
+                point_m: q.0,
+                inside_material_m: 0.0,
+                aperture,
+            }
+        };
+        // Under a floor, the reflections come first: a candidate whose bound, with every crossing it may
+        // make at the largest factor an interface gives, is below every floor is not built (no segment
+        // is cast); a built path is then kept by its own bound ([`Self::reaches_floor`]). Without one,
+        // every segment must be passable before any aperture is worked out (a candidate blocked on a
+        // later segment wasted the earlier ones' chords).
+        let mut reflections: smallvec::SmallVec<[Interaction; 4]> = smallvec::SmallVec::new();
+        if let Some((floors, peaks)) = self.floors {
+            // The band (and so spreading, surfaces and apertures) is the floors' common one; the table
+            // entries around each incidence, which its stored angle may round into.
+            let band = &floors[0];
+            let mut b = band.spreading(length);
+            for j in 0..k {
+                let i = reflection(j);
+                let cos_i = i.incidence_rad.cos().abs();
+                b *= peaks.map_or(1.0, |p| p.at_least_around(i.material, cos_i))
+                    * i.aperture.map_or(1.0, |a| band.aperture_peak(&a, self.speed_m_s));
+                reflections.push(i);
+            }
+            let crossings = if self.cfg.transmission.enabled { self.cfg.transmission.max_crossings } else { 0 };
+            b *= peaks.map_or(1.0, |p| p.crossing_gain()).powi(crossings as i32 * (k as i32 + 1)) * (1.0 + 1e-9);
+            let departure = self.emitter.to_local_direction((points[1] - points[0]).unit().0);
+            let arrival = self.receivers[r].to_local_direction((points[k] - points[k + 1]).unit().0);
+            if floors.iter().all(|f| b * f.pattern_peak(r, departure, arrival) < f.amplitude()) {
+                return None;
+            }
+        }
         // The trace's amplitude check ([`Self::amplitude_bound`]: 1 / length times the crossings' bounds,
         // in path order) needs no aperture, so a path it would drop is not built. Same arithmetic, same
         // value: the paths kept are the same.
@@ -1269,44 +1400,13 @@ impl Context<'_> {
             return None;
         }
         let mut interactions = Vec::with_capacity(k + crossings.iter().map(Vec::len).sum::<usize>());
-        let mut travelled = 0.0;
         for j in 0..=k {
             interactions.append(&mut crossings[j]);
-            if j == k {
-                break;
+            if j < k {
+                interactions.push(reflections.get(j).copied().unwrap_or_else(|| reflection(j)));
             }
-            let (prev, q, next) = (points[j], points[j + 1], points[j + 2]);
-            travelled += (q - prev).norm();
-            let plane = &planes[seq[j] as usize];
-            // Coincident reflection points (a corner return on its edge) leave no segment between them;
-            // the ray then arrives along the line from the previous image, which holds in every case.
-            let incoming = if q == prev { (q - images[j]).unit() } else { (q - prev).unit() };
-            let cos_i = incoming.dot(plane.normal).abs().min(1.0);
-            let aperture = self.cfg.finite_aperture.then(|| {
-                aperture(
-                    plane,
-                    q,
-                    incoming,
-                    cos_i,
-                    travelled,
-                    length - travelled,
-                    &plane.tri_component,
-                    triangles[j],
-                    &plane.triangles,
-                )
-            });
-            let _ = next;
-            interactions.push(Interaction {
-                kind: InteractionKind::Specular,
-                triangle: triangles[j],
-                material: self.material(triangles[j]),
-                incidence_rad: cos_i.acos(),
-                point_m: q.0,
-                inside_material_m: 0.0,
-                aperture,
-            });
         }
-        Some(self.make_path(r, points, interactions, k as u32, 1.0, 1.0))
+        Some(self.make_path(r, points, interactions, k as u32, 1.0, 1.0)).filter(|p| self.reaches_floor(p))
     }
 
     /// The reflection points of `seq` traced back from `rx` along its `images` (emitter first), written to

@@ -431,6 +431,35 @@ impl BandPattern {
         self.gains(direction_local, row);
     }
 
+    /// An upper bound of |gain| over the prepared frequencies towards `direction_local`: the largest value
+    /// [`BandPattern::gains`] writes (for a pinna, the lobe at its widest and highest, a little above it),
+    /// found without a buffer.
+    pub fn peak_towards(&self, direction_local: [f64; 3]) -> f64 {
+        let d = normalised(direction_local);
+        match &self.kind {
+            BandKind::Constant => self.constant_value(d).norm(),
+            BandKind::Piston { sqrt_directivity, ka, jinc, .. } => {
+                if d[0] < 0.0 {
+                    return 0.0;
+                }
+                let sin_theta = (d[1] * d[1] + d[2] * d[2]).sqrt().min(1.0);
+                ka.iter().zip(sqrt_directivity).map(|(k, s)| (s * jinc.at(k * sin_theta)).abs()).fold(0.0, f64::max)
+            }
+            // The lobe peak·((1 − b)e^{κ(cos θ − 1)} + b) is largest at the largest peak and the smallest κ
+            // (the widest lobe); the notches only take away. One exponential instead of one per band.
+            BandKind::Pinna(params) => {
+                let PatternKind::Pinna(p) = &self.pattern.kind else { unreachable!("band kind follows the pattern kind") };
+                let kappa = params.iter().map(|q| q.0).fold(f64::INFINITY, f64::min);
+                let peak = params.iter().map(|q| q.1).fold(0.0, f64::max);
+                if params.is_empty() {
+                    return 0.0;
+                }
+                p.lobe_power_at(d[0], kappa, peak).sqrt()
+            }
+            BandKind::PerBand => self.f_hz.iter().map(|&f| self.pattern.gain(d, f).norm()).fold(0.0, f64::max),
+        }
+    }
+
     /// Writes the gain at every prepared frequency towards `direction_local` into `out` (same length).
     pub fn gains(&self, direction_local: [f64; 3], out: &mut [Complex64]) {
         let d = normalised(direction_local);

@@ -177,6 +177,11 @@ impl Pinna {
         self.lobe_power_with(d[0], kappa, peak)
     }
 
+    /// [`Pinna::lobe_power`] at cos θ = `cos_theta` with the lobe parameters (κ, peak).
+    pub(crate) fn lobe_power_at(&self, cos_theta: f64, kappa: f64, peak: f64) -> f64 {
+        self.lobe_power_with(cos_theta, kappa, peak)
+    }
+
     #[inline]
     fn lobe_power_with(&self, cos_theta: f64, kappa: f64, peak: f64) -> f64 {
         self.lobe_power_of((kappa * (cos_theta.clamp(-1.0, 1.0) - 1.0)).exp(), peak)

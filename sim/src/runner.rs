@@ -556,10 +556,21 @@ fn run_scenario_to(
         .map(|s| (mount_index(&s.emitter_mount), s.receiver_mounts.iter().map(|m| mount_index(m)).collect()))
         .collect();
     // Sensors that trace alike from the same mounts (e.g. one radar with several antennas) share one trace
-    // per frame: each renders from the paths of the first of them. Within such a group, sensors with the
-    // same band centres, medium and wave also share the paths' transfers.
+    // per frame: each renders from the paths of the first of them, whose trace is widened to every path
+    // the others' floors keep (each still renders only the paths its own floor keeps). Within such a
+    // group, sensors with the same band centres, medium and wave also share the paths' transfers.
+    let trace_from = {
+        let engines: Vec<&EchoEngine> = sensors.iter().map(|s| &s.engine).collect();
+        first_alike(sensors.len(), |j, i| sensor_mounts[j] == sensor_mounts[i] && engines[j].can_trace_for(engines[i]))
+    };
+    for (i, &from) in trace_from.iter().enumerate() {
+        if from != i {
+            let floor = sensors[i].engine.floor().cloned();
+            sensors[from].engine.trace_also_above(floor.as_ref());
+        }
+    }
     let engines: Vec<&EchoEngine> = sensors.iter().map(|s| &s.engine).collect();
-    let trace_from = first_alike(sensors.len(), |j, i| sensor_mounts[j] == sensor_mounts[i] && engines[j].traces_like(engines[i]));
+    debug_assert!(trace_from.iter().enumerate().all(|(i, &j)| engines[j].traces_like(engines[i])));
     let transfer_from = first_alike(sensors.len(), |j, i| trace_from[j] == trace_from[i] && engines[j].transfers_like(engines[i]));
     let shares_transfers = (0..sensors.len()).map(|i| transfer_from.iter().filter(|&&f| f == transfer_from[i]).count() > 1).collect();
     let sharing = Sharing { trace_from, transfer_from, shares_transfers };
@@ -1505,8 +1516,10 @@ mod office_tests {
         let robot = load_robot(&s).expect("robot");
         let sensors: Vec<SensorRuntime> = (0..s.sensors.len()).map(|i| build_sensor(&s, i, &robot).expect("sensor")).collect();
         let (radar, doughnut, sonar, monaural) = (&sensors[0].engine, &sensors[1].engine, &sensors[2].engine, &sensors[3].engine);
-        assert!(radar.traces_like(doughnut) && sonar.traces_like(&sensors[4].engine));
-        assert!(!radar.traces_like(sonar) && !sonar.traces_like(monaural));
+        // Their floors differ with their antennas: the run widens the first one's trace for the others.
+        assert!(radar.can_trace_for(doughnut) && sonar.can_trace_for(&sensors[4].engine));
+        assert!(!radar.traces_like(doughnut) && radar.floor().is_some());
+        assert!(!radar.can_trace_for(sonar) && !sonar.can_trace_for(monaural));
         let together = run_scenario_in(&s, &world, &robot, None, &mut |_| {}).expect("run").dataset.expect("dataset");
         assert!(together.frames.len() >= 5, "{} frames", together.frames.len());
         for (i, preset) in presets.iter().enumerate() {

@@ -88,6 +88,8 @@ pub struct PreparedWorld {
     pub(crate) material_transmits: Vec<bool>,
     /// Ray-casting hierarchy over `tri_vertices`.
     pub(crate) bvh: TriangleBvh,
+    /// The materials' largest specular reflections over the band of the tracer's floor, when it has one.
+    pub(crate) reflection_peaks: Option<super::floor::ReflectionPeaks>,
 }
 
 impl PreparedWorld {
@@ -229,6 +231,7 @@ impl PreparedWorld {
             spheres,
             material_scatter_bound,
             material_transmits,
+            reflection_peaks: None,
         })
     }
 

@@ -973,3 +973,38 @@ fn corner_echo_energy_is_continuous_across_corner_diagonals() {
     };
     assert_continuous(&low_box, "box edge", box_edge);
 }
+
+#[test]
+fn a_noise_floor_sets_the_order_of_shoebox_image_sources() {
+    // Plaster with α = 0.05 and no scattering at every band, no apertures, isotropic patterns, still air:
+    // the floor's bound of an image source of order n at distance d is exactly its amplitude √0.95ⁿ / d,
+    // so the trace keeps exactly the Allen–Berkley images of order ≤ 5 at or above the floor, in order.
+    let l = [6.0, 4.0, 3.0];
+    let (s, r) = ([1.3, 1.1, 1.2], [4.2, 2.7, 1.7]);
+    let world = shoebox(l);
+    let f_hz = [40e3, 60e3];
+    let iso = crate::pattern::Pattern::isotropic().at_frequencies(&f_hz);
+    let amplitude = 1.0 / 11.0;
+    let patterns = FloorPatterns::new(iso.clone(), vec![iso], vec![crate::pattern::PatternConfig::Isotropic; 2]);
+    let floor = PathFloor::new(amplitude, patterns, f_hz.to_vec(), WaveKind::Acoustic, 0.0);
+    let cfg = PathTracerConfig { finite_aperture: false, ..specular_only(5) };
+    let (emitter, receiver) = (Pose::from_position_yaw(s, 0.3), Pose::from_position_yaw(r, -1.0));
+    let all = tracer(cfg.clone()).trace(&world, &emitter, &[receiver], C_SOUND);
+    let floored = tracer(cfg).leaving_out_below(floor).trace(&world, &emitter, &[receiver], C_SOUND);
+    let reflection = 0.95f64.sqrt();
+    let images = allen_berkley(l, s, r, 5);
+    let amplitude_of = |d: f64, order: i64| reflection.powi(order as i32) / d;
+    assert!(images.iter().all(|&(d, n)| (amplitude_of(d, n) / amplitude - 1.0).abs() > 1e-6), "no image on the floor");
+    let expected: Vec<(f64, i64)> = images.iter().copied().filter(|&(d, n)| amplitude_of(d, n) >= amplitude).collect();
+    assert_eq!(all.paths.len(), images.len(), "without a floor: every image to order 5");
+    assert_eq!(floored.paths.len(), expected.len(), "with the floor: the images above it");
+    // It cuts within an order: some fourth-order images stay, others go (and every fifth-order one).
+    let of_order = |list: &[(f64, i64)], n: i64| list.iter().filter(|e| e.1 == n).count();
+    assert!(0 < of_order(&expected, 4) && of_order(&expected, 4) < of_order(&images, 4) && of_order(&expected, 5) == 0);
+    for (p, (d, n)) in floored.paths.iter().zip(&expected) {
+        assert!((p.length_m - d).abs() < 1e-5 && p.order as i64 == *n, "image at {d} m, order {n}: path {} m, order {}", p.length_m, p.order);
+    }
+    // The kept paths are those of the trace without the floor, unchanged and in their order.
+    let mut rest = all.paths.iter();
+    assert!(floored.paths.iter().all(|p| rest.any(|q| q == p)));
+}

@@ -5,7 +5,7 @@
 //! whether it passed. A check that cannot run here says so (`pass: None`) instead of passing.
 
 use echoslam_sensors::medium::{Medium, WaveKind, SPEED_OF_LIGHT_M_S};
-use echoslam_sensors::paths::{path_transfer, DiffuseConfig, PathTracer, PathTracerConfig, Paths};
+use echoslam_sensors::paths::{path_transfer, DiffuseConfig, FloorPatterns, PathFloor, PathTracer, PathTracerConfig, Paths};
 use echoslam_sensors::pattern::{Pattern, PatternConfig};
 use echoslam_sensors::receiver::{Butterworth, FilterConfig};
 use echoslam_sensors::surface::{fresnel_reflection, Polarization};
@@ -68,6 +68,7 @@ pub const SHOEBOX_CASES: [ShoeboxCase; 4] = [
 pub fn run_all(pyroomacoustics: Result<Vec<Vec<(f64, i64, f64)>>, String>) -> Vec<Check> {
     let mut checks = Vec::new();
     checks.extend(image_sources(&pyroomacoustics));
+    checks.push(noise_bounded_order());
     checks.extend(spreading());
     checks.extend(air_absorption());
     checks.extend(radar_targets());
@@ -223,6 +224,37 @@ fn image_sources(peer: &Result<Vec<Vec<(f64, i64, f64)>>, String>) -> Vec<Check>
         }
     }
     checks
+}
+
+/// The path floor in the shoebox (walls α = 0.1, isotropic patterns, no apertures, still air), where
+/// its bound of an image source of order n at distance d is exactly √(1−α)ⁿ / d: a trace to order 5
+/// under a floor keeps exactly the Allen–Berkley images at or above it, and leaves out the others.
+fn noise_bounded_order() -> Check {
+    const ORDER: i64 = 5;
+    const FLOOR: f64 = 1.0 / 11.0;
+    let world = World::shoebox(SHOEBOX_M, shoebox_material());
+    let f_hz = vec![40e3, 60e3];
+    let isotropic = Pattern::isotropic().at_frequencies(&f_hz);
+    let patterns = FloorPatterns::new(isotropic.clone(), vec![isotropic], vec![PatternConfig::Isotropic; 2]);
+    let floor = PathFloor::new(FLOOR, patterns, f_hz, WaveKind::Acoustic, 0.0);
+    let tracer = image_source_tracer(ORDER as u32).leaving_out_below(floor);
+    let case = &SHOEBOX_CASES[0];
+    let c = Medium::default().speed_of_sound_m_s();
+    let kept = trace(&world, &tracer, case.source_m, case.receiver_m, c);
+    let reflection = (1.0 - SHOEBOX_ABSORPTION).sqrt();
+    let images = allen_berkley(SHOEBOX_M, case.source_m, case.receiver_m, ORDER);
+    let mut above: Vec<(f64, i64)> = images.iter().copied().filter(|&(d, n)| reflection.powi(n as i32) / d >= FLOOR).collect();
+    above.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let same = kept.paths.len() == above.len()
+        && kept.paths.iter().zip(&above).all(|(p, (d, n))| (p.length_m - d).abs() < 1e-6 && p.order as i64 == *n);
+    let highest = above.iter().map(|a| a.1).max().unwrap_or(0);
+    Check::new(
+        format!("shoebox oblique, order ≤ {ORDER}, path floor {FLOOR:.4} (√(1−α)ⁿ/d): image sources kept"),
+        format!("{} of {} Allen–Berkley images (to order {highest})", above.len(), images.len()),
+        format!("{}{}", kept.paths.len(), if same { ", the same" } else { ", not the same" }),
+        "the same",
+        same,
+    )
 }
 
 fn spreading() -> Vec<Check> {

@@ -925,8 +925,8 @@ impl Context<'_> {
         }
     }
 
-    /// Whether a trace keeps `p`: at most `max_length_m` long, and its amplitude bound at least
-    /// `min_relative_amplitude`.
+    /// Whether a trace keeps `p`: at most `max_length_m` long, its amplitude bound at least
+    /// `min_relative_amplitude`, and reaching a floor where there is one.
     fn keeps(&self, p: &Path) -> bool {
         p.length_m <= self.max_length_m && self.amplitude_bound(p) >= self.cfg.min_relative_amplitude && self.reaches_floor(p)
     }
@@ -1369,14 +1369,15 @@ impl Context<'_> {
         // later segment wasted the earlier ones' chords).
         let mut reflections: smallvec::SmallVec<[Interaction; 4]> = smallvec::SmallVec::new();
         if let Some((floors, peaks)) = self.floors {
-            // The band (and so spreading, surfaces and apertures) is the floors' common one; the table
-            // entries around each incidence, which its stored angle may round into.
+            // The band (and so spreading, surfaces and apertures) is the floors' common one. The factors
+            // are the ones `reaches_floor` takes from the built path, each crossing it may make at the
+            // largest factor an interface gives.
             let band = &floors[0];
             let mut b = band.spreading(length);
             for j in 0..k {
                 let i = reflection(j);
                 let cos_i = i.incidence_rad.cos().abs();
-                b *= peaks.map_or(1.0, |p| p.at_least_around(i.material, cos_i))
+                b *= peaks.map_or(1.0, |p| p.at(i.material, cos_i))
                     * i.aperture.map_or(1.0, |a| band.aperture_peak(&a, self.speed_m_s));
                 reflections.push(i);
             }

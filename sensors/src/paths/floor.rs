@@ -256,21 +256,10 @@ impl ReflectionPeaks {
     /// The largest specular reflection of `material` over the band near |cos θ| = `cos_i`: the larger of
     /// the two table entries around it (1 for a material the table lacks).
     pub fn at(&self, material: u16, cos_i: f64) -> f64 {
-        self.around(material, cos_i, 0)
-    }
-
-    /// [`Self::at`] over `spread` more entries on each side: at least `at` for any |cos θ| within a
-    /// table step of `cos_i` (what a trace takes before the incidence it stores is rounded).
-    fn around(&self, material: u16, cos_i: f64, spread: usize) -> f64 {
         let Some(row) = self.table.get(material as usize) else { return 1.0 };
         let x = cos_i.clamp(0.0, 1.0) * Self::COS_STEPS as f64;
         let i = (x.floor() as usize).min(Self::COS_STEPS - 1);
-        row[i.saturating_sub(spread)..=(i + 1 + spread).min(Self::COS_STEPS)].iter().copied().fold(0.0, max_keeping_nan)
-    }
-
-    /// [`Self::at`] for a reflection whose stored incidence may round to a neighbouring entry.
-    pub fn at_least_around(&self, material: u16, cos_i: f64) -> f64 {
-        self.around(material, cos_i, 1)
+        max_keeping_nan(row[i], row[i + 1])
     }
 }
 

@@ -285,12 +285,7 @@ impl EchoEngine {
         self.kept.clear();
         match &self.floor {
             None => self.kept.resize(paths.paths.len(), true),
-            Some(floor) => {
-                for path in &paths.paths {
-                    let reaches = self.tracer.path_reaches(world, path, floor, self.speed_m_s)?;
-                    self.kept.push(reaches);
-                }
-            }
+            Some(floor) => self.tracer.paths_reaching(world, &paths.paths, floor, self.speed_m_s, &mut self.kept)?,
         }
         Ok(())
     }

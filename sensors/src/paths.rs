@@ -509,13 +509,16 @@ impl PathTracer {
         }
     }
 
-    /// Whether `path` (traced in `world` at `speed_m_s`) reaches `floor`: the test a trace under that floor
-    /// keeps a path by, so that a sensor renders the same paths from another sensor's wider trace.
-    pub fn path_reaches(&self, world: &World, path: &Path, floor: &PathFloor, speed_m_s: f64) -> Result<bool, TraceError> {
+    /// Whether each of `paths` (traced in `world` at `speed_m_s`) reaches `floor`, into `out`: the test a
+    /// trace under that floor keeps a path by, so that a sensor renders the same paths from another
+    /// sensor's wider trace.
+    pub fn paths_reaching(&self, world: &World, paths: &[Path], floor: &PathFloor, speed_m_s: f64, out: &mut Vec<bool>) -> Result<(), TraceError> {
         let prepared = self.prepared_for(world)?;
         let peaks = prepared.reflection_peaks_for(floor);
+        out.clear();
         // A bound that is not a number (an overflowing material) keeps the path: its echo says what is wrong.
-        Ok(!(floor::path_bound(floor, path, world, &prepared, peaks, speed_m_s) < floor.amplitude()))
+        out.extend(paths.iter().map(|p| !(floor::path_bound(floor, p, world, &prepared, peaks, speed_m_s) < floor.amplitude())));
+        Ok(())
     }
 
     /// The same tracer building no path longer than `length_m`: a sensor whose window ends at that

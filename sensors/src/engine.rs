@@ -236,7 +236,20 @@ impl EchoEngine {
         pulse_index: u64,
     ) -> Result<(Echo, Paths), SensorError> {
         let paths = self.trace(world, emitter, receivers)?;
-        let echo = self.render_paths(&paths, world, pulse_index)?;
+        // A trace under this engine's own floor alone holds only paths that reach it: none to check.
+        let own_floor_only = match (self.tracer.floors(), &self.floor) {
+            (Some([held]), Some(own)) => held == own,
+            (None, None) => true,
+            _ => false,
+        };
+        if own_floor_only {
+            self.kept.clear();
+        } else {
+            self.mark_kept(&paths, world)?;
+        }
+        let table = self.band_transfer(world);
+        self.gather(&paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
+        let echo = self.synthesise_gathered(pulse_index)?;
         Ok((echo, paths))
     }
 

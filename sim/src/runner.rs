@@ -573,7 +573,8 @@ fn run_scenario_to(
     debug_assert!(trace_from.iter().enumerate().all(|(i, &j)| engines[j].traces_like(engines[i])));
     let transfer_from = first_alike(sensors.len(), |j, i| trace_from[j] == trace_from[i] && engines[j].transfers_like(engines[i]));
     let shares_transfers = (0..sensors.len()).map(|i| transfer_from.iter().filter(|&&f| f == transfer_from[i]).count() > 1).collect();
-    let sharing = Sharing { trace_from, transfer_from, shares_transfers };
+    let shares_trace = (0..sensors.len()).map(|i| trace_from.iter().filter(|&&f| f == trace_from[i]).count() > 1).collect();
+    let sharing = Sharing { trace_from, transfer_from, shares_trace, shares_transfers };
 
     let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
     header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
@@ -932,6 +933,13 @@ fn render_and_write(
                             message: e.to_string(),
                         };
                         let from = sharing.trace_from[i];
+                        if !sharing.shares_trace[i] {
+                            // A trace of its own: traced and rendered in one step (its floor's paths only).
+                            let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
+                            let echo = engines[i].render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(failed)?;
+                            blocks.push(echo_block(&echo, s, p.frame.index)?);
+                            continue;
+                        }
                         if traced[from].is_none() {
                             let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
                             traced[from] = Some(engines[i].trace(world, &p.mounts[*emitter], &rx).map_err(failed)?);
@@ -975,6 +983,8 @@ fn render_and_write(
 struct Sharing {
     trace_from: Vec<usize>,
     transfer_from: Vec<usize>,
+    /// Whether another sensor renders from the same trace.
+    shares_trace: Vec<bool>,
     /// Whether another sensor renders from the same transfers (only then are they kept for the frame).
     shares_transfers: Vec<bool>,
 }

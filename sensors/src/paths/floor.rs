@@ -17,9 +17,9 @@
 //!   two neighbouring entries taken, checked against direct evaluation in the tests);
 //! - each finite-face aperture at its largest over the band from the Fresnel integrals' tail bound
 //!   ([`PathFloor::aperture_peak`]), at most the longest chord of the Cornu spiral, [`APERTURE_PEAK`];
-//! - each radio crossing at the larger of its magnitudes at the band's lowest and highest frequency (its
-//!   interface factors vary slowly over a band and the in-slab loss is nearly flat); before the crossings
-//!   are known, each one the path may make at the largest factor any interface gives;
+//! - each radio crossing's interface at its largest over the band at the path's incidence (tabulated as
+//!   the reflections are) and its slab at the band's least attenuation; before the crossings are known,
+//!   each one the path may make at the largest factor any interface gives;
 //! - diffuse weights, scattering shares and divergence as the trace's amplitude check takes them.
 
 use super::prepared::PreparedWorld;
@@ -27,7 +27,8 @@ use super::transfer::FresnelAperture;
 use super::{InteractionKind, Path};
 use crate::pattern::{BandPattern, PatternConfig};
 use crate::medium::WaveKind;
-use crate::surface::{acoustic_reflection, complex_permittivity, fresnel_reflection_cos, radio_crossing, select, Polarization};
+use crate::medium::SPEED_OF_LIGHT_M_S;
+use crate::surface::{acoustic_reflection, complex_permittivity, fresnel_reflection_cos, radio_crossing, select, slab_exponent_per_m, Polarization};
 use echoslam_worlds::World;
 
 /// Largest magnitude of a finite face's aperture factor F = Π_{u,v} [E(ν₂) − E(ν₁)] / (1 − j): the
@@ -97,7 +98,8 @@ impl PathFloor {
         (-self.air_np_per_m * length_m).exp() / length_m.max(1e-9)
     }
 
-    /// The larger magnitude of a radio crossing of `material` at the band's two ends.
+    /// The larger magnitude of a radio crossing of `material` at the band's two ends (where no table of
+    /// the band's crossings is at hand).
     pub(crate) fn crossing_peak(&self, world: &World, material: u16, incidence_rad: f64, inside_m: f64) -> f64 {
         let Some(m) = world.materials.get(material as usize) else { return 0.0 };
         let (lo, hi) = self.band_ends_hz();
@@ -184,8 +186,14 @@ pub(crate) struct ReflectionPeaks {
     pub wave: WaveKind,
     /// [material][i]: at |cos θ| = i / COS_STEPS.
     table: Vec<[f64; ReflectionPeaks::COS_STEPS + 1]>,
-    /// The largest factor one radio crossing's interface may give (√|1 − r²|, above 1 for very lossy
-    /// materials), at least 1: what a candidate's crossings may add before they are known.
+    /// Radio: [material][i], the largest |√(1 − r²)| of one crossing's interface over the band at
+    /// |cos θ| = i / COS_STEPS (above 1 for very lossy materials); empty for sound.
+    interface: Vec<[f64; ReflectionPeaks::COS_STEPS + 1]>,
+    /// Radio: per material, the least attenuation inside a slab over the band, Np/m (|e^{−j k0 (n − 1) d}|
+    /// = e^{−k0 |Im n| d}).
+    slab_np_per_m: Vec<f64>,
+    /// The largest entry of `interface`, at least 1: what a candidate's crossings may add before they
+    /// are known.
     crossing_gain: f64,
 }
 
@@ -225,27 +233,52 @@ impl ReflectionPeaks {
                 row
             })
             .collect();
-        let crossing_gain = match floor.wave {
-            WaveKind::Acoustic => 1.0,
+        let (interface, slab_np_per_m) = match floor.wave {
+            WaveKind::Acoustic => (Vec::new(), Vec::new()),
             WaveKind::Radio => world
                 .materials
                 .iter()
-                .flat_map(|m| {
-                    (0..=Self::COS_STEPS).flat_map(move |i| {
+                .map(|m| {
+                    let eps: Vec<_> = f_hz.iter().map(|&f| complex_permittivity(&m.radio, f)).collect();
+                    let mut row = [0.0; Self::COS_STEPS + 1];
+                    for (i, r) in row.iter_mut().enumerate() {
                         let incidence = (i as f64 / Self::COS_STEPS as f64).acos();
-                        f_hz.iter().map(move |&f| radio_crossing(&m.radio, f, incidence, 0.0, Polarization::Mean).norm())
-                    })
+                        *r = f_hz
+                            .iter()
+                            .map(|&f| radio_crossing(&m.radio, f, incidence, 0.0, Polarization::Mean).norm())
+                            .fold(0.0, max_keeping_nan);
+                    }
+                    let slab = eps
+                        .iter()
+                        .zip(f_hz)
+                        .map(|(&e, &f)| -slab_exponent_per_m(e, 2.0 * std::f64::consts::PI * f / SPEED_OF_LIGHT_M_S).re)
+                        .fold(f64::INFINITY, f64::min);
+                    (row, slab.max(0.0))
                 })
-                .fold(1.0, max_keeping_nan)
-                // Between the tabulated incidences √|1 − r²| moves by far less than this.
-                * (1.0 + 1e-3),
+                .unzip(),
         };
-        ReflectionPeaks { frequencies_hz: f_hz.clone(), wave: floor.wave, table, crossing_gain }
+        let crossing_gain = interface.iter().flatten().copied().fold(1.0, max_keeping_nan);
+        ReflectionPeaks { frequencies_hz: f_hz.clone(), wave: floor.wave, table, interface, slab_np_per_m, crossing_gain }
     }
 
     /// [`Self::crossing_gain`].
     pub fn crossing_gain(&self) -> f64 {
         self.crossing_gain
+    }
+
+    /// The largest magnitude of a radio crossing of `material` over the band at |cos θ| = `cos_i`, with
+    /// `inside_m` of slab behind it (None for a material the table lacks).
+    pub fn crossing(&self, material: u16, cos_i: f64, inside_m: f64) -> Option<f64> {
+        let row = self.interface.get(material as usize)?;
+        let interface = Self::lookup(row, cos_i);
+        Some(if inside_m > 0.0 { interface * (-self.slab_np_per_m[material as usize] * inside_m).exp() } else { interface })
+    }
+
+    /// The larger of the two entries of `row` around |cos θ| = `cos_i`.
+    fn lookup(row: &[f64; Self::COS_STEPS + 1], cos_i: f64) -> f64 {
+        let x = cos_i.clamp(0.0, 1.0) * Self::COS_STEPS as f64;
+        let i = (x.floor() as usize).min(Self::COS_STEPS - 1);
+        max_keeping_nan(row[i], row[i + 1])
     }
 
     /// Whether the table was made for `floor`'s band and surfaces.
@@ -256,10 +289,7 @@ impl ReflectionPeaks {
     /// The largest specular reflection of `material` over the band near |cos θ| = `cos_i`: the larger of
     /// the two table entries around it (1 for a material the table lacks).
     pub fn at(&self, material: u16, cos_i: f64) -> f64 {
-        let Some(row) = self.table.get(material as usize) else { return 1.0 };
-        let x = cos_i.clamp(0.0, 1.0) * Self::COS_STEPS as f64;
-        let i = (x.floor() as usize).min(Self::COS_STEPS - 1);
-        max_keeping_nan(row[i], row[i + 1])
+        self.table.get(material as usize).map_or(1.0, |row| Self::lookup(row, cos_i))
     }
 }
 
@@ -284,7 +314,9 @@ pub(crate) fn path_bound(floor: &PathFloor, path: &Path, world: &World, prepared
                     reflection(i.material, cos_i) * floor.rough_diffuse_peak(roughness, cos_i, speed_m_s)
                 }
             },
-            InteractionKind::Transmission => floor.crossing_peak(world, i.material, i.incidence_rad, i.inside_material_m),
+            InteractionKind::Transmission => peaks
+                .and_then(|p| p.crossing(i.material, cos_i, i.inside_material_m))
+                .unwrap_or_else(|| floor.crossing_peak(world, i.material, i.incidence_rad, i.inside_material_m)),
         };
     }
     a
@@ -346,8 +378,12 @@ mod tests {
                         let bound = peaks.at(m as u16, cos_i);
                         assert!(actual <= bound * (1.0 + 1e-12), "{} {wave:?} at cos {cos_i}, {f} Hz: {actual} > {bound}", material.name);
                         if wave == WaveKind::Radio {
-                            let crossing = radio_crossing(&material.radio, f, cos_i.acos(), 0.0, Polarization::Mean).norm();
-                            assert!(crossing <= peaks.crossing_gain() * (1.0 + 1e-12), "{}: crossing {crossing}", material.name);
+                            // Crossings with 0–30 cm of slab behind them.
+                            let inside = 0.3 * (cos_i * 7.31).fract();
+                            let crossing = radio_crossing(&material.radio, f, cos_i.acos(), inside, Polarization::Mean).norm();
+                            let bound = peaks.crossing(m as u16, cos_i, inside).expect("every material");
+                            assert!(crossing <= bound * (1.0 + 1e-12), "{} at cos {cos_i}, {inside} m: crossing {crossing} > {bound}", material.name);
+                            assert!(bound <= peaks.crossing_gain(), "{}: {bound}", material.name);
                         }
                     }
                 }

@@ -270,7 +270,7 @@ impl EchoEngine {
         self.can_trace_for(other) && self.tracer.keeps_all_above(other.floor.as_ref())
     }
 
-    /// Whether this engine's tracer can be made to trace for `other` ([`EchoEngine::trace_also_for`]):
+    /// Whether this engine's tracer can be made to trace for `other` ([`EchoEngine::trace_also_above`]):
     /// everything [`EchoEngine::traces_like`] asks but the floors.
     pub fn can_trace_for(&self, other: &EchoEngine) -> bool {
         let unfloored = |c: &crate::paths::PathTracerConfig| crate::paths::PathTracerConfig { noise_floor_db: 0.0, ..c.clone() };
@@ -559,7 +559,8 @@ const INTERPOLATION_PEAK: f64 = 1.25;
 /// The floor below which a path's echo cannot matter (`paths.noise_floor_db` below the receiver noise
 /// power, in every pulse), as an amplitude re the free field at 1 m with the patterns' gains: the echo's
 /// mean power over the received pulse is at most (patterns' gains × band factor × transfer bound ×
-/// [`INTERPOLATION_PEAK`])² × the pulse power, each factor at its largest over the band. None without noise or with the floor at −∞.
+/// [`INTERPOLATION_PEAK`])² × the pulse power, each factor at its largest over the band. None without
+/// noise or with the floor at −∞.
 fn path_floor(
     config: &SensorConfig,
     emitter: &Pattern,

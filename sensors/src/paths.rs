@@ -226,7 +226,7 @@ pub struct PathTracerConfig {
     pub min_relative_amplitude: f64,
     /// An echo engine leaves a path out, before it is built, when the bound on its echo's mean power over
     /// the received pulse lies this far below the receiver noise power, dB (−inf: every path up to
-    /// `max_order`). Every further reflection only lowers the bound, so this sets the order (see [`PathFloor`]).
+    /// `max_order`). Each path is bounded on its own, so this sets the order a path reaches (see [`PathFloor`]).
     pub noise_floor_db: f64,
     /// Multiply planar specular reflections by the finite-face Fresnel aperture (plates as radar targets).
     pub finite_aperture: bool,

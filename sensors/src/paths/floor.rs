@@ -3,10 +3,10 @@
 //! An echo engine knows its receiver noise and the band its echoes are made from; the tracer knows the
 //! geometry. [`PathFloor`] carries the first to the second as an amplitude (re the free field at 1 m,
 //! with the patterns' gains) and the patterns: a specular candidate whose upper bound stays below it is
-//! dropped before its segments are cast, and any other path before it is kept. A path that reflects once
-//! more than another is never louder than the bound of the shorter one's images: its unfolded length is at
-//! least the distance from their common image to the receiver and each reflection multiplies by at most
-//! the bound of its surface, so the order of a path is set by the noise, with `max_order` an upper limit.
+//! dropped before its segments are cast, and any other path before it is kept. Every candidate is bounded
+//! on its own, not through the shorter sequence it extends (a finite face's aperture can raise a field by
+//! up to [`APERTURE_PEAK`]), so the order a path reaches is set by the noise, with `max_order` an upper
+//! limit.
 //!
 //! The bound of a path's amplitude over the band is the product of:
 //! - the emitter's gain towards the path's departure and the receiver's towards its arrival, each at its

@@ -449,11 +449,11 @@ impl BandPattern {
             // (the widest lobe); the notches only take away. One exponential instead of one per band.
             BandKind::Pinna(params) => {
                 let PatternKind::Pinna(p) = &self.pattern.kind else { unreachable!("band kind follows the pattern kind") };
-                let kappa = params.iter().map(|q| q.0).fold(f64::INFINITY, f64::min);
-                let peak = params.iter().map(|q| q.1).fold(0.0, f64::max);
                 if params.is_empty() {
                     return 0.0;
                 }
+                let kappa = params.iter().map(|q| q.0).fold(f64::INFINITY, f64::min);
+                let peak = params.iter().map(|q| q.1).fold(0.0, f64::max);
                 p.lobe_power_at(d[0], kappa, peak).sqrt()
             }
             BandKind::PerBand => self.f_hz.iter().map(|&f| self.pattern.gain(d, f).norm()).fold(0.0, f64::max),

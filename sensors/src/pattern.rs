@@ -1227,4 +1227,42 @@ mod tests {
         assert!(matches!(cfg, PatternConfig::Beam { .. }));
         assert!(toml::from_str::<PatternConfig>("type = \"piston\"\nradius_m = 0.019\nbogus = 1").is_err());
     }
+
+    /// `peak_towards` bounds every band's gain in every direction (the path floor's pattern factor), and is
+    /// the largest of them exactly where the pattern has no notches.
+    #[test]
+    fn peak_towards_bounds_every_bands_gain() {
+        let sonar: Vec<f64> = (0..32).map(|i| 6e3 + 3.56e3 * i as f64).collect();
+        let radar: Vec<f64> = (0..30).map(|i| 5.5e9 + 1e8 * i as f64).collect();
+        let beam = PatternConfig::Beam { azimuth_beamwidth_deg: 65.0, elevation_beamwidth_deg: 85.0, gain_dbi: 6.0 };
+        let scanning = PatternConfig::FrequencyScanning {
+            centre_hz: 7.3e9,
+            scan_rate_deg_per_ghz: 20.0,
+            azimuth_beamwidth_deg: 30.0,
+            elevation_beamwidth_deg: 60.0,
+            gain_dbi: 10.0,
+        };
+        let cases = [
+            (PatternConfig::Piston { radius_m: 0.019 }, 343.2, &sonar),
+            (PatternConfig::Pinna(crate::pinna::PinnaConfig::default()), 343.2, &sonar),
+            (beam, 3e8, &radar),
+            (scanning, 3e8, &radar),
+            (PatternConfig::Doughnut { elevation_exponent: 2.0 }, 3e8, &radar),
+        ];
+        for (cfg, c, f_hz) in cases {
+            let band = Pattern::new(&cfg, c, "p").unwrap().at_frequencies(f_hz);
+            let mut gains = vec![Complex64::new(0.0, 0.0); f_hz.len()];
+            for i in 0..2000 {
+                let (az, el) = (i as f64 * 0.618_034 % 1.0 * 360.0 - 180.0, (i as f64 * 0.754_878 % 1.0) * 180.0 - 90.0);
+                let d = dir_az_el(az, el);
+                band.gains(d, &mut gains);
+                let largest = gains.iter().map(|g| g.norm()).fold(0.0, f64::max);
+                let peak = band.peak_towards(d);
+                assert!(largest <= peak * (1.0 + 1e-12), "{cfg:?} at ({az}, {el}): {largest} > {peak}");
+                if !matches!(cfg, PatternConfig::Pinna(_)) {
+                    assert!(peak <= largest * (1.0 + 1e-12), "{cfg:?}: the bound is the largest gain");
+                }
+            }
+        }
+    }
 }

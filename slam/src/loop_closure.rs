@@ -113,6 +113,13 @@ pub struct LoopClosureConfig {
     /// them wrong: wrong links in final maps 18 → 4, runs worse than odometry 10 → 4, median final map
     /// ÷ odometry unchanged. false: every closure is final.
     pub confirm_unbounded_closures: bool,
+    /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
+    /// this many more of the run's verified sequences that were rejected beyond the drift bound would be
+    /// within it than with it (each judged in the finished map, against the drift the run learnt); the
+    /// closure with the largest such gain goes first, and the audit repeats until none qualifies. A
+    /// wrong closure bends the map so that the true recognitions after it ask corrections beyond drift;
+    /// online undo sees this only when the closure lies on the path the bound is taken along. 0: no audit.
+    pub audit_contradictions: usize,
 }
 
 impl Default for LoopClosureConfig {
@@ -134,6 +141,7 @@ impl Default for LoopClosureConfig {
             drift_learning_factor: 2.0,
             undo_after_contradictions: 2,
             confirm_unbounded_closures: true,
+            audit_contradictions: 2,
         }
     }
 }
@@ -161,6 +169,9 @@ impl LoopClosureConfig {
         }
         if self.undo_after_contradictions > 1000 {
             return e("undo_after_contradictions", "must be ≤ 1000 sequences (0: never undo)");
+        }
+        if self.audit_contradictions > 1000 {
+            return e("audit_contradictions", "must be ≤ 1000 sequences (0: no audit)");
         }
         if self.max_gap_frames > 1000 {
             return e("max_gap_frames", "must be ≤ 1000 frames");
@@ -490,10 +501,16 @@ impl LoopClosureVerifier {
     /// the bound applies to (see [`LoopClosureConfig::drift_spread_heading`]) and the length of the
     /// path along the map's links that joins the robot to `m`. None when no path joins them.
     pub fn closure_drift(&self, map: &ExperienceMap, m: usize) -> Option<ClosureDrift> {
-        let offset = map.offset_to(m);
-        let current = map.current()?;
-        let mut steps = map.path_steps(m, current, f64::INFINITY)?;
-        steps.push(map.odometry_since_current());
+        self.drift_from(map, map.current()?, map.odometry_since_current(), m)
+    }
+
+    /// [`closure_drift`](Self::closure_drift) for a robot standing at `since` in experience `from`'s
+    /// frame (a recorded frame's anchor, for one).
+    pub fn drift_from(&self, map: &ExperienceMap, from: usize, since: Pose2, m: usize) -> Option<ClosureDrift> {
+        let experiences = map.experiences();
+        let offset = relative(&compose(&experiences[from].pose, &since), &experiences[m].pose);
+        let mut steps = map.path_steps(m, from, f64::INFINITY)?;
+        steps.push(since);
         let path_m: f64 = steps.iter().map(|s| s.x_m.hypot(s.y_m)).sum();
         let position_m = if self.config.drift_spread_heading {
             let left = residual_after_spreading_heading(&steps);

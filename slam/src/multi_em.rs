@@ -25,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SlamError;
-use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid};
+use crate::experience_map::{ExperienceMap, ExperienceMapConfig, FrameAnchor, PoseCellGrid};
 use crate::loop_closure::{LoopClosureConfig, LoopClosureVerifier, RejectionReason};
 use crate::pipeline::SlamEvent;
 use crate::pose_cells::PacketCentre;
@@ -136,6 +136,10 @@ pub struct MapHypothesis {
     /// experiences the map held then.
     #[serde(default)]
     closures_made: std::collections::BTreeMap<usize, (usize, usize)>,
+    /// The verified sequences rejected beyond the drift bound: the recorded frame each completed at and
+    /// the experience it matched (the finish's audit weighs the closures against them).
+    #[serde(default)]
+    beyond_drift: Vec<(usize, usize)>,
 }
 
 impl MapHypothesis {
@@ -157,6 +161,7 @@ impl MapHypothesis {
             contradictions: Default::default(),
             provisional: Default::default(),
             closures_made: Default::default(),
+            beyond_drift: Vec::new(),
         })
     }
 
@@ -224,6 +229,7 @@ impl MapHypothesis {
                         drift = self.verifier.closure_drift(&self.map, m);
                     }
                     if !within {
+                        self.beyond_drift.push((self.map.frame_anchors().len(), m));
                         events.push(SlamEvent::LoopClosureRejected {
                             map: index,
                             from_exp: from,
@@ -378,6 +384,52 @@ impl MapHypothesis {
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: 0 });
         }
         self.map.relax();
+        self.audit(index, events);
+    }
+
+    /// The finish's audit (see [`LoopClosureConfig::audit_contradictions`]): reverts, one at a time, the
+    /// closure whose reverting brings the most sequences rejected beyond drift within their bound, while
+    /// that gain reaches the configured count. Each revert is reported as undone after that many
+    /// contradictions.
+    fn audit(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
+        let needed = self.verifier.config().audit_contradictions;
+        if needed == 0 || self.beyond_drift.len() < needed {
+            return;
+        }
+        loop {
+            let within = self.beyond_drift_within(&self.map);
+            let mut best: Option<(usize, usize)> = None;
+            for &link in self.closures_made.keys() {
+                if !self.map.links()[link].active {
+                    continue;
+                }
+                let mut without = self.map.clone();
+                revert_closure(&self.closures_made, &mut without, link);
+                without.relax();
+                let gain = self.beyond_drift_within(&without).saturating_sub(within);
+                if gain >= needed && best.is_none_or(|(g, _)| gain > g) {
+                    best = Some((gain, link));
+                }
+            }
+            let Some((gain, link)) = best else { break };
+            let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
+            revert_closure(&self.closures_made, &mut self.map, link);
+            self.map.relax();
+            events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: gain });
+        }
+    }
+
+    /// How many of the sequences rejected beyond drift `map` puts within the drift bound, each from the
+    /// pose of the frame it completed at.
+    fn beyond_drift_within(&self, map: &ExperienceMap) -> usize {
+        let anchors = map.frame_anchors();
+        self.beyond_drift
+            .iter()
+            .filter(|&&(frame, m)| {
+                let Some(&FrameAnchor { experience: Some(from), offset }) = anchors.get(frame) else { return false };
+                self.verifier.drift_from(map, from, offset, m).is_some_and(|d| self.verifier.drift_within(&d))
+            })
+            .count()
     }
 
     fn report_rejection(
@@ -457,6 +509,12 @@ impl ExperienceMaps {
             let named = h.closures_made.keys().chain(&h.provisional).chain(h.contradictions.keys());
             if let Some(l) = named.copied().find(|&l| l >= links) {
                 return Err(format!("map {k}: a loop closure record names link {l} of {links}"));
+            }
+            let (frames, experiences) = (h.map.frame_anchors().len(), h.map.experiences().len());
+            if let Some(&(f, e)) = h.beyond_drift.iter().find(|&&(f, e)| f >= frames || e >= experiences) {
+                return Err(format!(
+                    "map {k}: a rejected sequence names frame {f} of {frames} or experience {e} of {experiences}"
+                ));
             }
         }
         Ok(())
@@ -560,6 +618,7 @@ impl ExperienceMaps {
             h.contradictions = copy.contradictions;
             h.provisional = copy.provisional;
             h.closures_made = copy.closures_made;
+            h.beyond_drift = copy.beyond_drift;
             h.worst_ratings = 0;
             h.aberration_m = copy.aberration_m;
             events.push(SlamEvent::MapReplaced { replaced: worst, by: best });
@@ -703,6 +762,65 @@ mod tests {
         kept.finish(&mut events);
         assert_eq!(events.len(), before);
         assert!(kept.best().links().iter().any(|l| l.active && l.loop_closure));
+    }
+
+    #[test]
+    fn the_finish_audit_reverts_a_closure_that_true_recognitions_contradict() {
+        // A straight corridor at 0.1 m a frame. Frames 150..160 see the views of 10..11 m again, 5 m
+        // further on, and a safeguard without a drift bound takes that false closure. From frame 250 the
+        // robot drives backwards to the start under the default bound, without online undo. Below 9 m it
+        // truly revisits the first pass, and the false closure makes each verified sequence there ask
+        // about 5 m, beyond drift.
+        let fooled = LoopClosureConfig { confirm_unbounded_closures: false, ..without_drift_bound() };
+        let strict = LoopClosureConfig { undo_after_contradictions: 0, ..Default::default() };
+        let unlearnt = 1000; // views that no experience holds
+        let run = |audit: usize| {
+            let mut m = single_map(&fooled);
+            let mut events = Vec::new();
+            let mut step = |m: &mut ExperienceMaps, k: usize, at: usize, view: usize, forward: f64| {
+                let input = MapInput { view_id: view, packet: packet_at(at), odometry: [forward, 0.0, 0.0], time_s: k as f64 * 0.1 };
+                m.step(&input, &mut events);
+            };
+            for k in 0..250 {
+                let view = if (150..160).contains(&k) { k - 50 } else { k };
+                step(&mut m, k, view, view, 0.1);
+            }
+            let strict = LoopClosureConfig { audit_contradictions: audit, ..strict.clone() };
+            m.hypotheses[0].verifier = LoopClosureVerifier::new(&strict).unwrap();
+            for k in 250..499 {
+                let at = 499 - k; // tenths of a metre from the start, after this frame's step back
+                step(&mut m, k, at, if at < 90 { at } else { unlearnt + at }, -0.1);
+            }
+            let before = events.len();
+            m.finish(&mut events);
+            (m, events, before)
+        };
+        let (kept, events, _) = run(0);
+        let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).count();
+        let rejected = events
+            .iter()
+            .filter(|e| matches!(e, SlamEvent::LoopClosureRejected { reason: RejectionReason::BeyondDrift, .. }))
+            .count();
+        assert_eq!(accepted, 1, "the false closure alone is taken");
+        assert!(rejected >= 3, "{rejected} true sequences rejected beyond drift");
+        assert!(kept.best().links().iter().any(|l| l.active && l.loop_closure), "without the audit it stays");
+        let (audited, events, before) = run(2);
+        let undone: Vec<_> = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).collect();
+        assert!(
+            matches!(undone[..], [SlamEvent::LoopClosureUndone { contradictions, .. }] if *contradictions == rejected),
+            "{undone:?} after {rejected} rejections"
+        );
+        assert!(audited.best().links().iter().all(|l| !(l.active && l.loop_closure)));
+        // Odometry is exact here, so the finished map is the corridor itself, to rounding.
+        let poses = audited.best().frame_poses();
+        let truth = |k: usize| 0.1 * if k < 250 { k + 1 } else { 499 - k } as f64;
+        for (k, p) in poses.iter().enumerate() {
+            let r = relative(&poses[0], p);
+            assert!((r.x_m - (truth(k) - truth(0))).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+        }
+        // A gain below the count reverts nothing.
+        let (strict_audit, _, _) = run(rejected + 1);
+        assert!(strict_audit.best().links().iter().any(|l| l.active && l.loop_closure));
     }
 
     #[test]

@@ -40,6 +40,11 @@ pub struct SlamBenchArgs {
     /// Only the worlds whose name contains one of these, comma-separated.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
+    /// Generated floors to run instead of the split's own, by layout seed: comma-separated seeds or
+    /// inclusive ranges (`107-118,150`). A larger training set for choosing parameters, or floors of
+    /// your own choice; the split's bundled worlds stay.
+    #[arg(long, value_delimiter = ',', value_parser = parse_floor_seeds)]
+    pub floors: Option<Vec<Vec<u64>>>,
     /// SLAM parameters merged key by key onto every run's config (a TOML file of `SlamConfig` keys
     /// such as `[loop_closure]`; the front-end stays each run's own).
     #[arg(long)]
@@ -133,6 +138,35 @@ pub fn generated_floor(seed: u64, short: bool) -> BenchWorld {
     };
     let (laps, reverse_laps, closing_laps) = if short { (2, 1, 0) } else { (2, 1, 1) };
     BenchWorld { name: floor.name.clone(), source: WorldSource::Floor { floor, laps, reverse_laps, closing_laps } }
+}
+
+/// Most generated floors one bench takes through `--floors`.
+const MAX_FLOORS: usize = 1000;
+
+/// One item of `--floors`: a layout seed or an inclusive range `A-B` of them.
+fn parse_floor_seeds(item: &str) -> Result<Vec<u64>, String> {
+    let seed = |s: &str| s.trim().parse::<u64>().map_err(|_| format!("{s:?} is not a floor seed (a whole number ≥ 0)"));
+    let (first, last) = match item.split_once('-') {
+        Some((a, b)) => (seed(a)?, seed(b)?),
+        None => (seed(item)?, seed(item)?),
+    };
+    if first > last {
+        return Err(format!("{item:?}: a range runs from the smaller seed to the larger"));
+    }
+    if last - first >= MAX_FLOORS as u64 {
+        return Err(format!("{item:?}: at most {MAX_FLOORS} floors"));
+    }
+    Ok((first..=last).collect())
+}
+
+/// The worlds of a split, with `floors` (layout seeds) in place of its generated floors when given.
+fn split_worlds_with(split: Split, floors: Option<&[u64]>) -> Vec<BenchWorld> {
+    let mut worlds = split_worlds(split);
+    if let Some(floors) = floors {
+        worlds.retain(|w| matches!(w.source, WorldSource::Bundled(_)));
+        worlds.extend(floors.iter().map(|&s| generated_floor(s, split == Split::Ci)));
+    }
+    worlds
 }
 
 /// The worlds of a split.
@@ -448,11 +482,20 @@ fn slam_bench(args: SlamBenchArgs) -> Result<()> {
     if seeds.iter().any(|&s| s > i64::MAX as u64) {
         bail!("--seeds: seeds must be ≤ {}", i64::MAX);
     }
-    let mut worlds = split_worlds(args.split);
+    let floors: Option<Vec<u64>> = args.floors.as_ref().map(|items| {
+        let mut seeds: Vec<u64> = items.iter().flatten().copied().collect();
+        seeds.sort_unstable();
+        seeds.dedup();
+        seeds
+    });
+    if floors.as_ref().is_some_and(|f| f.len() > MAX_FLOORS) {
+        bail!("--floors: at most {MAX_FLOORS} floors");
+    }
+    let mut worlds = split_worlds_with(args.split, floors.as_deref());
     if !args.only.is_empty() {
         worlds.retain(|w| args.only.iter().any(|o| w.name.contains(o.as_str())));
         if worlds.is_empty() {
-            let names: Vec<String> = split_worlds(args.split).into_iter().map(|w| w.name).collect();
+            let names: Vec<String> = split_worlds_with(args.split, floors.as_deref()).into_iter().map(|w| w.name).collect();
             bail!("--only {:?}: no world of split {} matches (its worlds: {})", args.only, args.split.name(), names.join(", "));
         }
     }
@@ -506,6 +549,20 @@ mod tests {
                 floor.validate().unwrap_or_else(|e| panic!("{}: {e}", w.name));
             }
         }
+    }
+
+    #[test]
+    fn floor_seeds_take_ranges_and_refuse_what_is_not_one() {
+        assert_eq!(parse_floor_seeds("107-110"), Ok(vec![107, 108, 109, 110]));
+        assert_eq!(parse_floor_seeds(" 150"), Ok(vec![150]));
+        for (bad, says) in [("110-107", "smaller"), ("x", "not a floor seed"), ("-3", "not a floor seed"), ("0-5000", "at most")] {
+            let err = parse_floor_seeds(bad).unwrap_err();
+            assert!(err.contains(says), "{bad}: {err}");
+        }
+        let worlds = split_worlds_with(Split::Test, Some(&[150, 151]));
+        let names: Vec<&str> = worlds.iter().map(|w| w.name.as_str()).collect();
+        assert!(names.contains(&"office") && names.contains(&"floor-150") && !names.contains(&"floor-201"), "{names:?}");
+        assert_eq!(split_worlds_with(Split::Train, Some(&[107])).len(), 1);
     }
 
     #[test]

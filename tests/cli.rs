@@ -235,6 +235,44 @@ fn slam_stream_refuses_options_it_ignores() {
     assert_clean_failure(&echoslam(&["slam", "-", "--stream", "--config", "a.toml", "--config", "a.toml"], dir.path()), "--stream runs one configuration");
 }
 
+/// A stream gives one estimate line per frame, then one `finish` line with the finished map: a pose
+/// per frame, equal to what `slam` writes as the final map for the same configuration.
+#[test]
+fn slam_stream_ends_with_the_finished_map() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate_short(dir.path(), 3.0);
+    let header = std::fs::read(dir.path().join("dataset/header.json")).unwrap();
+    let mut stream = b"ECHOSLM1".to_vec();
+    stream.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    stream.extend_from_slice(&header);
+    stream.extend_from_slice(&std::fs::read(dir.path().join("dataset/frames.bin")).unwrap());
+    std::fs::write(dir.path().join("stream.bin"), stream).unwrap();
+    let o = echoslam(&["slam", "stream.bin", "--stream"], dir.path());
+    assert!(o.status.success(), "slam --stream failed: {}", stderr(&o));
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let (finish, estimates) = lines.split_last().expect("at least the finish line");
+    assert!(estimates.len() > 10, "{} frames", estimates.len());
+    assert!(estimates.iter().all(|e| e.get("pose").is_some()), "every line but the last is an estimate");
+    let map = finish["finish"]["map_trajectory"].as_array().expect("a finished map");
+    assert_eq!(map.len(), estimates.len(), "one finished pose per frame");
+    assert!(finish["finish"]["events"].is_array());
+    std::fs::write(dir.path().join("default.toml"), "").unwrap();
+    let o = echoslam(&["slam", "dataset", "--config", "default.toml", "--out", "batch"], dir.path());
+    assert!(o.status.success(), "slam failed: {}", stderr(&o));
+    let tum = std::fs::read_to_string(dir.path().join("batch/slam_default_map.tum")).unwrap();
+    let rows: Vec<Vec<f64>> = tum
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), map.len());
+    for (row, pose) in rows.iter().zip(map) {
+        let (x, y) = (pose["x_m"].as_f64().unwrap(), pose["y_m"].as_f64().unwrap());
+        assert!((row[1] - x).abs() < 1e-6 && (row[2] - y).abs() < 1e-6, "batch {row:?} against stream {pose}");
+    }
+}
+
 /// Sizes that a setting multiplies into an allocation are checked against the memory budget first: an
 /// error naming the field and the size, no out-of-memory abort.
 #[test]

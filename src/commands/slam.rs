@@ -26,7 +26,8 @@ pub struct SlamArgs {
     pub stream: bool,
 }
 
-/// Online SLAM on a frame stream: one JSON line per frame, flushed, so a caller can read estimates live.
+/// Online SLAM on a frame stream: one JSON line per frame, flushed, so a caller can read estimates live;
+/// at the stream's end one `{"finish": …}` line with the finish's events and the finished map.
 fn run_stream(args: &SlamArgs) -> Result<()> {
     use std::io::Write as _;
     if let Some(out) = &args.out {
@@ -54,6 +55,13 @@ fn run_stream(args: &SlamArgs) -> Result<()> {
         out.write_all(b"\n")?;
         out.flush()?;
     }
+    // The stream's end is the run's: the closures nothing confirmed are reverted, and the finished map
+    // (what `slam` writes as the final map) follows as one last line.
+    let events = slam.finish();
+    let finished = serde_json::json!({ "finish": { "events": events, "map_trajectory": slam.map_trajectory() } });
+    serde_json::to_writer(&mut out, &finished)?;
+    out.write_all(b"\n")?;
+    out.flush()?;
     Ok(())
 }
 

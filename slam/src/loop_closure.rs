@@ -114,12 +114,27 @@ pub struct LoopClosureConfig {
     /// ÷ odometry unchanged. false: every closure is final.
     pub confirm_unbounded_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
-    /// this many more of the run's verified sequences that were rejected beyond the drift bound would be
-    /// within it than with it (each judged in the finished map, against the drift the run learnt); the
+    /// this many more of the verified sequences rejected beyond the drift bound after it was made would
+    /// be within it than with it (each judged in the finished map, against the drift the run learnt); the
     /// closure with the largest such gain goes first, and the audit repeats until none qualifies. A
     /// wrong closure bends the map so that the true recognitions after it ask corrections beyond drift;
     /// online undo sees this only when the closure lies on the path the bound is taken along. 0: no audit.
     pub audit_contradictions: usize,
+    /// The signed heading check: once accepted closures have measured the odometry's heading bias
+    /// (each closure whose path drove at least `heading_bias_min_path_m` forward gives its misclosure
+    /// per metre driven; the bias is their median over the latest nine), a closure's heading misclosure
+    /// must lie within `drift_heading_tolerance_deg` + this × its path length (degrees per metre) of what
+    /// the bias predicts for its forward distance. A bias (unequal wheels) turns the robot the same way
+    /// on every path, so a true closure's misclosure follows it, while an alias at 90° asks a correction
+    /// unrelated to it, often of the other sign. Random walk and wheel slips spread true closures around
+    /// the bias, hence the allowance per metre. On the training floors (101–106 at seeds 11–18 and
+    /// 107–118 at seeds 11–12, 216 runs, finish audit on) ∞, 0.2 and 0.3 (40 m paths) left 6, 3 and 3
+    /// runs with a wrong link, at median final map ÷ odometry 0.41 / 0.73 (the two sets), 0.42 / 0.72
+    /// and 0.42 / 0.72; 0.1 (20 m paths) left 2, but at 0.56 / 0.77. inf: no signed check.
+    pub heading_bias_residual_deg_per_m: f64,
+    /// Forward distance driven along a closure's path, in metres, from which it measures the heading bias
+    /// (shorter paths measure the random walk more than the bias).
+    pub heading_bias_min_path_m: f64,
 }
 
 impl Default for LoopClosureConfig {
@@ -142,6 +157,8 @@ impl Default for LoopClosureConfig {
             undo_after_contradictions: 2,
             confirm_unbounded_closures: true,
             audit_contradictions: 2,
+            heading_bias_residual_deg_per_m: 0.3,
+            heading_bias_min_path_m: 40.0,
         }
     }
 }
@@ -188,6 +205,8 @@ impl LoopClosureConfig {
             ("drift_heading_tolerance_deg", self.drift_heading_tolerance_deg),
             ("drift_heading_deg_per_m", self.drift_heading_deg_per_m),
             ("drift_learning_factor", self.drift_learning_factor),
+            ("heading_bias_residual_deg_per_m", self.heading_bias_residual_deg_per_m),
+            ("heading_bias_min_path_m", self.heading_bias_min_path_m),
         ] {
             if !(v >= 0.0) {
                 return e(field, "must be a number ≥ 0 (inf: no drift bound)");
@@ -271,6 +290,10 @@ pub struct LoopClosureVerifier {
     /// tolerance) and heading (degrees per m), oldest first.
     #[serde(default)]
     measured_drift: Vec<[f64; 2]>,
+    /// Heading misclosures per metre driven forward that the accepted closures measured (degrees per
+    /// metre, counter-clockwise positive), oldest first.
+    #[serde(default)]
+    measured_heading_bias: Vec<f64>,
 }
 
 /// What a loop closure asks of the map, against the path that joins its two ends.
@@ -330,7 +353,7 @@ impl LoopClosureVerifier {
     /// A safeguard with nothing pending.
     pub fn new(config: &LoopClosureConfig) -> Result<Self, SlamError> {
         config.validate("loop_closure")?;
-        Ok(Self { config: config.clone(), sequences: Vec::new(), measured_drift: Vec::new() })
+        Ok(Self { config: config.clone(), sequences: Vec::new(), measured_drift: Vec::new(), measured_heading_bias: Vec::new() })
     }
 
     /// The configuration.
@@ -481,6 +504,29 @@ impl LoopClosureVerifier {
         drift.heading_deg <= self.config.max_heading_difference_deg
             && drift.position_m <= position_m
             && drift.heading_deg <= heading_deg
+            && self.follows_heading_bias(drift)
+    }
+
+    /// The signed heading check (see [`LoopClosureConfig::heading_bias_residual_deg_per_m`]): true
+    /// until a bias has been measured.
+    fn follows_heading_bias(&self, drift: &ClosureDrift) -> bool {
+        let c = &self.config;
+        let Some(bias) = self.heading_bias() else { return true };
+        if c.heading_bias_residual_deg_per_m.is_infinite() {
+            return true;
+        }
+        let residual = wrap_angle_rad((drift.misclosure_deg - bias * drift.forward_m).to_radians()).abs().to_degrees();
+        residual <= c.drift_heading_tolerance_deg + c.heading_bias_residual_deg_per_m * drift.path_m
+    }
+
+    /// The odometry's heading bias measured so far (degrees per metre driven), if any closure did.
+    pub fn heading_bias(&self) -> Option<f64> {
+        if self.measured_heading_bias.is_empty() {
+            return None;
+        }
+        let mut samples = self.measured_heading_bias.clone();
+        samples.sort_by(f64::total_cmp);
+        Some(samples[samples.len() / 2])
     }
 
     /// True when the heading bound for `drift` has reached `max_heading_difference_deg`: odometry no
@@ -556,6 +602,12 @@ impl LoopClosureVerifier {
         }
         let position = (drift.position_m - c.drift_tolerance_m).max(0.0) / drift.path_m;
         let heading = (drift.heading_deg - c.drift_heading_tolerance_deg).max(0.0) / drift.path_m;
+        if drift.forward_m.abs() >= c.heading_bias_min_path_m && drift.misclosure_deg.is_finite() {
+            self.measured_heading_bias.push(drift.misclosure_deg / drift.forward_m);
+            if self.measured_heading_bias.len() > DRIFT_SAMPLES {
+                self.measured_heading_bias.remove(0);
+            }
+        }
         self.measured_drift.push([position, heading]);
         if self.measured_drift.len() > DRIFT_SAMPLES {
             self.measured_drift.remove(0);
@@ -840,6 +892,45 @@ mod tests {
         fixed.learn_drift(&at_20);
         assert_eq!(fixed.drift_rates()[0], 0.1);
         assert!(!fixed.within_drift(&map, 2));
+    }
+
+    #[test]
+    fn the_signed_heading_check_follows_the_measured_bias_and_refuses_an_alias_against_it() {
+        // What closures ask, by hand: misclosure and forward distance along their paths (degrees, m).
+        let asks = |misclosure_deg: f64, forward_m: f64| ClosureDrift {
+            position_m: 0.0,
+            heading_deg: misclosure_deg.abs(),
+            path_m: forward_m.abs(),
+            misclosure_deg,
+            forward_m,
+            turn_deg: misclosure_deg,
+        };
+        let signed = LoopClosureConfig { heading_bias_residual_deg_per_m: 0.2, ..Default::default() };
+        let mut v = LoopClosureVerifier::new(&signed).unwrap();
+        // Before any closure only the unsigned bound holds: 20° + 0.4°/m × 100 m = 60° takes both.
+        let (alias, true_closure) = (asks(40.0, 100.0), asks(-30.0, 100.0));
+        assert!(v.heading_bias().is_none());
+        assert!(v.drift_within(&alias) && v.drift_within(&true_closure));
+        // A path under 40 m measures no bias; a 50 m one measures −18° / 50 m = −0.36°/m.
+        v.learn_drift(&asks(-5.0, 10.0));
+        assert!(v.heading_bias().is_none());
+        v.learn_drift(&asks(-18.0, 50.0));
+        assert!((v.heading_bias().unwrap() + 0.36).abs() < 1e-12);
+        // Over 100 m the bias predicts −36°: −30° is 6° off, within 20° + 0.2°/m × 100 m = 40°; +40° is
+        // 76° off and refused. Driven backwards the prediction turns round with the distance.
+        assert!(v.drift_within(&true_closure));
+        assert!(!v.drift_within(&alias));
+        assert!(v.drift_within(&asks(30.0, -100.0)) && !v.drift_within(&asks(-40.0, -100.0)));
+        // The residual is an angle: +170° and −166° (wrapped) are 24° apart, not 336°.
+        let mut wrapped = LoopClosureVerifier::new(&signed).unwrap();
+        wrapped.learn_drift(&asks(-40.0, 40.0));
+        let far = ClosureDrift { heading_deg: 10.0, ..asks(170.0, 194.0) };
+        assert!(wrapped.drift_within(&far), "−1°/m × 194 m = −194° ≡ 166°, 4° from 170°");
+        // inf leaves the unsigned bound alone.
+        let unsigned = LoopClosureConfig { heading_bias_residual_deg_per_m: f64::INFINITY, ..Default::default() };
+        let mut off = LoopClosureVerifier::new(&unsigned).unwrap();
+        off.learn_drift(&asks(-18.0, 50.0));
+        assert!(off.drift_within(&alias));
     }
 
     #[test]

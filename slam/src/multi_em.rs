@@ -388,8 +388,8 @@ impl MapHypothesis {
     }
 
     /// The finish's audit (see [`LoopClosureConfig::audit_contradictions`]): reverts, one at a time, the
-    /// closure whose reverting brings the most sequences rejected beyond drift within their bound, while
-    /// that gain reaches the configured count. Each revert is reported as undone after that many
+    /// closure whose reverting brings the most sequences rejected beyond drift after it was made within
+    /// their bound, while that gain reaches the configured count. Each revert is reported as undone after that many
     /// contradictions.
     fn audit(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
         let needed = self.verifier.config().audit_contradictions;
@@ -397,16 +397,17 @@ impl MapHypothesis {
             return;
         }
         loop {
-            let within = self.beyond_drift_within(&self.map);
             let mut best: Option<(usize, usize)> = None;
-            for &link in self.closures_made.keys() {
+            for (&link, &(made_at, _)) in &self.closures_made {
                 if !self.map.links()[link].active {
                     continue;
                 }
                 let mut without = self.map.clone();
                 revert_closure(&self.closures_made, &mut without, link);
                 without.relax();
-                let gain = self.beyond_drift_within(&without).saturating_sub(within);
+                // Only what was rejected while the closure stood can speak against it.
+                let within = self.beyond_drift_within(&self.map, made_at);
+                let gain = self.beyond_drift_within(&without, made_at).saturating_sub(within);
                 if gain >= needed && best.is_none_or(|(g, _)| gain > g) {
                     best = Some((gain, link));
                 }
@@ -419,13 +420,16 @@ impl MapHypothesis {
         }
     }
 
-    /// How many of the sequences rejected beyond drift `map` puts within the drift bound, each from the
-    /// pose of the frame it completed at.
-    fn beyond_drift_within(&self, map: &ExperienceMap) -> usize {
+    /// How many of the sequences rejected beyond drift after recorded frame `after` `map` puts within the
+    /// drift bound, each from the pose of the frame it completed at.
+    fn beyond_drift_within(&self, map: &ExperienceMap, after: usize) -> usize {
         let anchors = map.frame_anchors();
         self.beyond_drift
             .iter()
             .filter(|&&(frame, m)| {
+                if frame <= after {
+                    return false;
+                }
                 let Some(&FrameAnchor { experience: Some(from), offset }) = anchors.get(frame) else { return false };
                 self.verifier.drift_from(map, from, offset, m).is_some_and(|d| self.verifier.drift_within(&d))
             })

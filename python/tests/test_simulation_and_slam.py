@@ -36,11 +36,15 @@ def test_slam_estimates_equal_the_slam_command(cli, tmp_path, scenario_file):
     config = "[loop_closure]\nsequence_length = 3\n"
     (tmp_path / "slam.toml").write_text(config)
     lines = cli("slam", "-", "--stream", "--config", "slam.toml", cwd=tmp_path, stdin=_stream(tmp_path / "dataset"))
-    expected = [json.loads(line) for line in lines.decode().splitlines()]
+    *expected, finished = [json.loads(line) for line in lines.decode().splitlines()]
     dataset = echoslam.Dataset.open(tmp_path / "dataset")
     slam = echoslam.Slam(dataset.header, config)
     estimates = [slam.step_frame(frame) for frame in dataset.frames()]
     assert estimates == expected
+    # The stream's last line is the finish: its events and the finished map, as finish() gives them.
+    assert slam.finish() == finished["finish"]["events"]
+    streamed_map = [[p["x_m"], p["y_m"], p["yaw_rad"]] for p in finished["finish"]["map_trajectory"]]
+    assert np.array_equal(slam.map_trajectory(), np.array(streamed_map))
     # step() with the parts of a frame gives the same; the state saved and loaded goes on the same way.
     again = echoslam.Slam(dataset.header, config)
     half = len(dataset) // 2

@@ -353,7 +353,8 @@ impl LoopClosureVerifier {
     /// A safeguard with nothing pending.
     pub fn new(config: &LoopClosureConfig) -> Result<Self, SlamError> {
         config.validate("loop_closure")?;
-        Ok(Self { config: config.clone(), sequences: Vec::new(), measured_drift: Vec::new(), measured_heading_bias: Vec::new() })
+        let config = config.clone();
+        Ok(Self { config, sequences: Vec::new(), measured_drift: Vec::new(), measured_heading_bias: Vec::new() })
     }
 
     /// The configuration.
@@ -511,22 +512,23 @@ impl LoopClosureVerifier {
     /// until a bias has been measured.
     fn follows_heading_bias(&self, drift: &ClosureDrift) -> bool {
         let c = &self.config;
-        let Some(bias) = self.heading_bias() else { return true };
         if c.heading_bias_residual_deg_per_m.is_infinite() {
             return true;
         }
+        let Some(bias) = self.heading_bias() else { return true };
         let residual = wrap_angle_rad((drift.misclosure_deg - bias * drift.forward_m).to_radians()).abs().to_degrees();
         residual <= c.drift_heading_tolerance_deg + c.heading_bias_residual_deg_per_m * drift.path_m
     }
 
     /// The odometry's heading bias measured so far (degrees per metre driven), if any closure did.
     pub fn heading_bias(&self) -> Option<f64> {
-        if self.measured_heading_bias.is_empty() {
-            return None;
-        }
-        let mut samples = self.measured_heading_bias.clone();
+        let all = &self.measured_heading_bias;
+        let recent = &all[all.len().saturating_sub(DRIFT_SAMPLES)..];
+        let mut samples = [0.0; DRIFT_SAMPLES];
+        let samples = &mut samples[..recent.len()];
+        samples.copy_from_slice(recent);
         samples.sort_by(f64::total_cmp);
-        Some(samples[samples.len() / 2])
+        samples.get(samples.len() / 2).copied()
     }
 
     /// True when the heading bound for `drift` has reached `max_heading_difference_deg`: odometry no

@@ -397,6 +397,7 @@ impl MapHypothesis {
             return;
         }
         loop {
+            let within_now: Vec<bool> = self.beyond_drift.iter().map(|&(frame, m)| self.within_bound(&self.map, frame, m)).collect();
             let mut best: Option<(usize, usize)> = None;
             for (&link, &(made_at, _)) in &self.closures_made {
                 if !self.map.links()[link].active {
@@ -406,8 +407,10 @@ impl MapHypothesis {
                 revert_closure(&self.closures_made, &mut without, link);
                 without.relax();
                 // Only what was rejected while the closure stood can speak against it.
-                let within = self.beyond_drift_within(&self.map, made_at);
-                let gain = self.beyond_drift_within(&without, made_at).saturating_sub(within);
+                let since = || self.beyond_drift.iter().zip(&within_now).filter(move |(&(frame, _), _)| frame > made_at);
+                let within_with = since().filter(|&(_, &w)| w).count();
+                let within_without = since().filter(|&(&(frame, m), _)| self.within_bound(&without, frame, m)).count();
+                let gain = within_without.saturating_sub(within_with);
                 if gain >= needed && best.is_none_or(|(g, _)| gain > g) {
                     best = Some((gain, link));
                 }
@@ -420,20 +423,11 @@ impl MapHypothesis {
         }
     }
 
-    /// How many of the sequences rejected beyond drift after recorded frame `after` `map` puts within the
-    /// drift bound, each from the pose of the frame it completed at.
-    fn beyond_drift_within(&self, map: &ExperienceMap, after: usize) -> usize {
-        let anchors = map.frame_anchors();
-        self.beyond_drift
-            .iter()
-            .filter(|&&(frame, m)| {
-                if frame <= after {
-                    return false;
-                }
-                let Some(&FrameAnchor { experience: Some(from), offset }) = anchors.get(frame) else { return false };
-                self.verifier.drift_from(map, from, offset, m).is_some_and(|d| self.verifier.drift_within(&d))
-            })
-            .count()
+    /// Whether `map` puts a sequence that completed at recorded frame `frame` on experience `m` within
+    /// the drift bound, judged from that frame's pose.
+    fn within_bound(&self, map: &ExperienceMap, frame: usize, m: usize) -> bool {
+        let Some(&FrameAnchor { experience: Some(from), offset }) = map.frame_anchors().get(frame) else { return false };
+        self.verifier.drift_from(map, from, offset, m).is_some_and(|d| self.verifier.drift_within(&d))
     }
 
     fn report_rejection(

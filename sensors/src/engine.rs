@@ -247,8 +247,7 @@ impl EchoEngine {
         } else {
             self.mark_kept(&paths, world)?;
         }
-        let table = self.band_transfer(world);
-        self.gather(&paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
+        self.gather_band(&paths, world)?;
         let echo = self.synthesise_gathered(pulse_index)?;
         Ok((echo, paths))
     }
@@ -317,9 +316,14 @@ impl EchoEngine {
     /// out, so a wider trace renders the same echo.
     pub fn render_paths(&mut self, paths: &Paths, world: &World, pulse_index: u64) -> Result<Echo, SensorError> {
         self.mark_kept(paths, world)?;
-        let table = self.band_transfer(world);
-        self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
+        self.gather_band(paths, world)?;
         self.synthesise_gathered(pulse_index)
+    }
+
+    /// Gathers the kept `paths` with their transfers from `world`'s band tables.
+    fn gather_band(&mut self, paths: &Paths, world: &World) -> Result<(), SensorError> {
+        let table = self.band_transfer(world);
+        self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))
     }
 
     /// Builds what rendering in `world` needs once (the tracer's preparation of the world, the
@@ -664,8 +668,7 @@ impl EchoEngine {
     /// Stage (a) for given paths, with the transfer of [`EchoEngine::render_paths`].
     pub fn synthesis_inputs(&mut self, paths: &Paths, world: &World) -> Result<SynthesisInputs, SensorError> {
         self.mark_kept(paths, world)?;
-        let table = self.band_transfer(world);
-        self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))?;
+        self.gather_band(paths, world)?;
         Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
     }
 

@@ -245,6 +245,14 @@ pub struct Link {
     pub variance: f64,
 }
 
+impl Link {
+    /// Length of the link's displacement in whole micrometres: the shortest-path searches add these, so
+    /// their order is total and their sums exact.
+    pub fn length_um(&self) -> u64 {
+        (self.dx_m.hypot(self.dy_m) * 1e6).round() as u64
+    }
+}
+
 fn link_is_active() -> bool {
     true
 }
@@ -307,6 +315,10 @@ pub struct ExperienceMap {
     relax_scratch: RelaxScratch,
     #[serde(skip)]
     tree_solver: TreeSolver,
+    /// Each link's length as [`Link::length_um`] gives it, for the shortest-path searches (empty after
+    /// loading a saved map: the searches then work it out per link).
+    #[serde(skip)]
+    link_lengths_um: Vec<u64>,
 }
 
 /// Dense copies of the poses and links that relaxation works on.
@@ -385,6 +397,7 @@ impl ExperienceMap {
             scratch: SearchScratch::default(),
             relax_scratch: RelaxScratch::default(),
             tree_solver: TreeSolver::default(),
+            link_lengths_um: Vec::new(),
         })
     }
 
@@ -717,6 +730,9 @@ impl ExperienceMap {
             active: true,
             variance,
         });
+        if self.link_lengths_um.len() == index {
+            self.link_lengths_um.push(self.links[index].length_um());
+        }
         self.experiences[from].links_out.push(index);
         self.experiences[to].links_in.push(index);
     }
@@ -814,38 +830,41 @@ impl ExperienceMap {
     /// the path's length in metres and its links (indices, from `to` back to `from`).
     fn shortest_path(&self, from: usize, to: usize, max_m: f64) -> Option<(f64, Vec<usize>)> {
         use std::cmp::Reverse;
-        use std::collections::{BinaryHeap, HashMap};
+        use std::collections::BinaryHeap;
         let n = self.experiences.len();
         if from >= n || to >= n {
             return None;
         }
-        // Distances as integer micrometres keep the heap's order total and deterministic.
-        let mut best: HashMap<usize, (u64, Option<usize>)> = HashMap::new();
+        // Distances as integer micrometres keep the heap's order total and deterministic. Per experience:
+        // the best distance so far and the link it came by (`NO_LINK` for `from` and the unreached).
+        const NO_LINK: usize = usize::MAX;
+        let mut best = vec![(u64::MAX, NO_LINK); n];
         let mut heap = BinaryHeap::new();
         let limit = (max_m.max(0.0) * 1e6).min(u64::MAX as f64 / 2.0) as u64;
-        best.insert(from, (0, None));
+        best[from].0 = 0;
         heap.push(Reverse((0u64, from)));
         while let Some(Reverse((d, node))) = heap.pop() {
             if node == to {
                 let mut path = Vec::new();
                 let mut at = to;
-                while let Some(&(_, Some(l))) = best.get(&at) {
+                while best[at].1 != NO_LINK {
+                    let l = best[at].1;
                     path.push(l);
                     let link = &self.links[l];
                     at = if link.from == at { link.to } else { link.from };
                 }
                 return Some((d as f64 * 1e-6, path));
             }
-            if best.get(&node).is_some_and(|&(b, _)| d > b) {
+            if d > best[node].0 {
                 continue;
             }
             let e = &self.experiences[node];
             for &l in e.links_out.iter().chain(&e.links_in) {
                 let link = &self.links[l];
                 let other = if link.from == node { link.to } else { link.from };
-                let next = d + (link.dx_m.hypot(link.dy_m) * 1e6).round() as u64;
-                if next <= limit && best.get(&other).is_none_or(|&(b, _)| next < b) {
-                    best.insert(other, (next, Some(l)));
+                let next = d + self.link_lengths_um.get(l).copied().unwrap_or_else(|| link.length_um());
+                if next <= limit && next < best[other].0 {
+                    best[other] = (next, l);
                     heap.push(Reverse((next, other)));
                 }
             }

@@ -398,20 +398,32 @@ impl MapHypothesis {
         }
         loop {
             let within_now: Vec<bool> = self.beyond_drift.iter().map(|&(frame, m)| self.within_bound(&self.map, frame, m)).collect();
+            // Only what was rejected while a closure stood can speak against it, and at most the part of
+            // that which is beyond the bound now can come within it: the closures are tried in decreasing
+            // order of that most, and those that cannot beat the best so far (ties go to the older link)
+            // are not tried at all.
+            let since = |made_at: usize| {
+                self.beyond_drift.iter().zip(&within_now).filter(move |(&(frame, _), _)| frame > made_at)
+            };
+            let mut tries: Vec<(usize, usize, usize)> = self
+                .closures_made
+                .iter()
+                .filter(|(&link, _)| self.map.links()[link].active)
+                .map(|(&link, &(made_at, _))| (since(made_at).filter(|&(_, &w)| !w).count(), link, made_at))
+                .collect();
+            tries.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
             let mut best: Option<(usize, usize)> = None;
-            for (&link, &(made_at, _)) in &self.closures_made {
-                if !self.map.links()[link].active {
-                    continue;
+            for (most, link, made_at) in tries {
+                if most < needed || best.is_some_and(|(g, l)| most < g || (most == g && link > l)) {
+                    break;
                 }
                 let mut without = self.map.clone();
                 revert_closure(&self.closures_made, &mut without, link);
                 without.relax();
-                // Only what was rejected while the closure stood can speak against it.
-                let since = || self.beyond_drift.iter().zip(&within_now).filter(move |(&(frame, _), _)| frame > made_at);
-                let within_with = since().filter(|&(_, &w)| w).count();
-                let within_without = since().filter(|&(&(frame, m), _)| self.within_bound(&without, frame, m)).count();
+                let within_with = since(made_at).filter(|&(_, &w)| w).count();
+                let within_without = since(made_at).filter(|&(&(frame, m), _)| self.within_bound(&without, frame, m)).count();
                 let gain = within_without.saturating_sub(within_with);
-                if gain >= needed && best.is_none_or(|(g, _)| gain > g) {
+                if gain >= needed && best.is_none_or(|(g, l)| gain > g || (gain == g && link < l)) {
                     best = Some((gain, link));
                 }
             }

@@ -759,6 +759,47 @@ impl ExperienceMap {
         self.shortest_path(from, to, max_m).map(|(_, path)| path)
     }
 
+    /// The shortest path from `from` to `to` with no length limit (see
+    /// [`path_length_between`](Self::path_length_between)): its length in micrometres (the sum of
+    /// [`Link::length_um`]) and its links, from `to` back to `from`.
+    pub fn shortest_route(&self, from: usize, to: usize) -> Option<(u64, Vec<usize>)> {
+        self.shortest_path_um(from, to, u64::MAX / 2)
+    }
+
+    /// Length in micrometres of the shortest path from any of `sources` to each experience (`u64::MAX`
+    /// where none reaches): Dijkstra from all of them at once.
+    pub fn distances_um_from(&self, sources: &[usize]) -> Vec<u64> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let mut best = vec![u64::MAX; self.experiences.len()];
+        let mut heap = BinaryHeap::new();
+        let n = best.len();
+        for &s in sources.iter().filter(|&&s| s < n) {
+            best[s] = 0;
+            heap.push(Reverse((0u64, s)));
+        }
+        while let Some(Reverse((d, node))) = heap.pop() {
+            if d > best[node] {
+                continue;
+            }
+            let e = &self.experiences[node];
+            for &l in e.links_out.iter().chain(&e.links_in) {
+                let link = &self.links[l];
+                let other = if link.from == node { link.to } else { link.from };
+                let next = d.saturating_add(self.link_length_um(l));
+                if next < best[other] {
+                    best[other] = next;
+                    heap.push(Reverse((next, other)));
+                }
+            }
+        }
+        best
+    }
+
+    fn link_length_um(&self, l: usize) -> u64 {
+        self.link_lengths_um.get(l).copied().unwrap_or_else(|| self.links[l].length_um())
+    }
+
     /// The loop closure links on the shortest path along links from `from` to `to` (see
     /// [`path_length_between`](Self::path_length_between)), if one is at most `max_m` long.
     pub fn loop_closures_between(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<usize>> {
@@ -829,6 +870,12 @@ impl ExperienceMap {
     /// Dijkstra from `from` to `to` over the links, each as long as its displacement, bounded by `max_m`:
     /// the path's length in metres and its links (indices, from `to` back to `from`).
     fn shortest_path(&self, from: usize, to: usize, max_m: f64) -> Option<(f64, Vec<usize>)> {
+        let limit = (max_m.max(0.0) * 1e6).min(u64::MAX as f64 / 2.0) as u64;
+        self.shortest_path_um(from, to, limit).map(|(length, path)| (length as f64 * 1e-6, path))
+    }
+
+    /// [`shortest_path`](Self::shortest_path) in micrometres, bounded by `limit` µm.
+    fn shortest_path_um(&self, from: usize, to: usize, limit: u64) -> Option<(u64, Vec<usize>)> {
         use std::cmp::Reverse;
         use std::collections::BinaryHeap;
         let n = self.experiences.len();
@@ -840,7 +887,6 @@ impl ExperienceMap {
         const NO_LINK: usize = usize::MAX;
         let mut best = vec![(u64::MAX, NO_LINK); n];
         let mut heap = BinaryHeap::new();
-        let limit = (max_m.max(0.0) * 1e6).min(u64::MAX as f64 / 2.0) as u64;
         best[from].0 = 0;
         heap.push(Reverse((0u64, from)));
         while let Some(Reverse((d, node))) = heap.pop() {
@@ -853,7 +899,7 @@ impl ExperienceMap {
                     let link = &self.links[l];
                     at = if link.from == at { link.to } else { link.from };
                 }
-                return Some((d as f64 * 1e-6, path));
+                return Some((d, path));
             }
             if d > best[node].0 {
                 continue;
@@ -862,7 +908,7 @@ impl ExperienceMap {
             for &l in e.links_out.iter().chain(&e.links_in) {
                 let link = &self.links[l];
                 let other = if link.from == node { link.to } else { link.from };
-                let next = d + self.link_lengths_um.get(l).copied().unwrap_or_else(|| link.length_um());
+                let next = d + self.link_length_um(l);
                 if next <= limit && next < best[other].0 {
                     best[other] = (next, l);
                     heap.push(Reverse((next, other)));
@@ -878,9 +924,16 @@ impl ExperienceMap {
     /// links measured it.
     pub fn path_steps(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<Pose2>> {
         let (_, path) = self.shortest_path(from, to, max_m)?;
+        Some(self.route_steps(&path, to))
+    }
+
+    /// The link displacements along `path` (links from `to` back to the start, as
+    /// [`shortest_route`](Self::shortest_route) gives them), each turned to the direction of travel,
+    /// from the start to `to`.
+    pub fn route_steps(&self, path: &[usize], to: usize) -> Vec<Pose2> {
         let mut at = to;
         let mut steps = Vec::with_capacity(path.len());
-        for &l in &path {
+        for &l in path {
             let link = &self.links[l];
             let d = Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad };
             if link.to == at {
@@ -892,7 +945,7 @@ impl ExperienceMap {
             }
         }
         steps.reverse();
-        Some(steps)
+        steps
     }
 
     /// True when the map places the robot within the local match tolerances of experience `id`.
@@ -1278,6 +1331,37 @@ mod tests {
             assert!(!m.linked(30, 0));
             assert!(!m.links()[closure].active);
         }
+    }
+
+    #[test]
+    fn routes_and_distances_follow_the_links_in_micrometres() {
+        let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
+        // A 30 m corridor of 1 m links and a 0.5 m closure from its far end onto its start.
+        for k in 0..31 {
+            m.create_experience(k, &packet(0.0, 0.0, 0.0), k as f64);
+            m.integrate_odometry(1.0, 0.0, 0.0);
+        }
+        m.integrate_odometry(-0.5, 0.0, 0.0);
+        assert!(m.travel_to(0, 31.0, true));
+        let closure = m.links().len() - 1;
+        // The links' own displacements: 1 m each and the closure's.
+        let closure_um = m.links()[closure].length_um();
+        assert_eq!(m.links()[0].length_um(), 1_000_000);
+        let (length, links) = m.shortest_route(0, 29).unwrap();
+        assert_eq!((length, links.len()), (closure_um + 1_000_000, 2));
+        assert_eq!(links[1], closure, "links run from the target back to the start");
+        let steps = m.route_steps(&links, 29);
+        assert_eq!(steps.len(), 2);
+        assert_eq!(m.path_steps(0, 29, f64::INFINITY), Some(steps));
+        // From two sources at once: each experience's nearer one, along either way round.
+        let d = m.distances_um_from(&[0, 10]);
+        assert_eq!((d[0], d[10], d[5], d[13]), (0, 0, 5_000_000, 3_000_000));
+        assert_eq!(d[29], closure_um + 1_000_000);
+        assert_eq!(d[20], 10_000_000);
+        m.undo_link(closure);
+        assert_eq!(m.shortest_route(0, 29).map(|(l, _)| l), Some(29_000_000));
+        assert_eq!(m.distances_um_from(&[0])[30], 30_000_000);
+        assert_eq!(m.distances_um_from(&[99]), vec![u64::MAX; 31]);
     }
 
     #[test]

@@ -555,9 +555,14 @@ impl LoopClosureVerifier {
     /// [`closure_drift`](Self::closure_drift) for a robot standing at `since` in experience `from`'s
     /// frame (a recorded frame's anchor, for one).
     pub fn drift_from(&self, map: &ExperienceMap, from: usize, since: Pose2, m: usize) -> Option<ClosureDrift> {
+        Some(self.drift_along(map, from, since, m, map.path_steps(m, from, f64::INFINITY)?))
+    }
+
+    /// [`drift_from`](Self::drift_from) along given `steps`: the link displacements of the shortest path
+    /// from `m` to `from`, as [`ExperienceMap::route_steps`] gives them.
+    pub fn drift_along(&self, map: &ExperienceMap, from: usize, since: Pose2, m: usize, mut steps: Vec<Pose2>) -> ClosureDrift {
         let experiences = map.experiences();
         let offset = relative(&compose(&experiences[from].pose, &since), &experiences[m].pose);
-        let mut steps = map.path_steps(m, from, f64::INFINITY)?;
         steps.push(since);
         let path_m: f64 = steps.iter().map(|s| s.x_m.hypot(s.y_m)).sum();
         let position_m = if self.config.drift_spread_heading {
@@ -567,14 +572,14 @@ impl LoopClosureVerifier {
             offset.x_m.hypot(offset.y_m)
         };
         let turn_rad: f64 = steps.iter().map(|s| s.yaw_rad).sum();
-        Some(ClosureDrift {
+        ClosureDrift {
             position_m,
             heading_deg: offset.yaw_rad.abs().to_degrees(),
             path_m,
             misclosure_deg: wrap_angle_rad(turn_rad).to_degrees(),
             forward_m: steps.iter().map(|s| s.x_m).sum(),
             turn_deg: turn_rad.to_degrees(),
-        })
+        }
     }
 
     /// The drift bound's rates in use: the configured ones, or `drift_learning_factor` × the median of

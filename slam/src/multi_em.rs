@@ -25,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SlamError;
-use crate::experience_map::{ExperienceMap, ExperienceMapConfig, FrameAnchor, PoseCellGrid};
+use crate::experience_map::{ExperienceMap, ExperienceMapConfig, FrameAnchor, Link, PoseCellGrid};
 use crate::loop_closure::{LoopClosureConfig, LoopClosureVerifier, RejectionReason};
 use crate::pipeline::SlamEvent;
 use crate::pose_cells::PacketCentre;
@@ -397,19 +397,25 @@ impl MapHypothesis {
             return;
         }
         loop {
-            let within_now: Vec<bool> = self.beyond_drift.iter().map(|&(frame, m)| self.within_bound(&self.map, frame, m)).collect();
+            // Each rejected sequence's shortest path in the map as it stands: its start, length and links.
+            let routes: Vec<Option<AuditRoute>> =
+                self.beyond_drift.iter().map(|&(frame, m)| AuditRoute::new(&self.map, frame, m)).collect();
+            let within_now: Vec<bool> = routes
+                .iter()
+                .zip(&self.beyond_drift)
+                .map(|(route, &(frame, m))| route.as_ref().is_some_and(|r| self.route_within(&self.map, r, frame, m)))
+                .collect();
             // Only what was rejected while a closure stood can speak against it, and at most the part of
             // that which is beyond the bound now can come within it: the closures are tried in decreasing
             // order of that most, and those that cannot beat the best so far (ties go to the older link)
             // are not tried at all.
-            let since = |made_at: usize| {
-                self.beyond_drift.iter().zip(&within_now).filter(move |(&(frame, _), _)| frame > made_at)
-            };
+            let rejected = &self.beyond_drift;
+            let since = |made_at: usize| (0..rejected.len()).filter(move |&r| rejected[r].0 > made_at);
             let mut tries: Vec<(usize, usize, usize)> = self
                 .closures_made
                 .iter()
                 .filter(|(&link, _)| self.map.links()[link].active)
-                .map(|(&link, &(made_at, _))| (since(made_at).filter(|&(_, &w)| !w).count(), link, made_at))
+                .map(|(&link, &(made_at, _))| (since(made_at).filter(|&r| !within_now[r]).count(), link, made_at))
                 .collect();
             tries.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
             let mut best: Option<(usize, usize)> = None;
@@ -420,8 +426,21 @@ impl MapHypothesis {
                 let mut without = self.map.clone();
                 revert_closure(&self.closures_made, &mut without, link);
                 without.relax();
-                let within_with = since(made_at).filter(|&(_, &w)| w).count();
-                let within_without = since(made_at).filter(|&(&(frame, m), _)| self.within_bound(&without, frame, m)).count();
+                let change = RevertedLinks::between(&self.map, &without);
+                let within_with = since(made_at).filter(|&r| within_now[r]).count();
+                let within_without = since(made_at)
+                    .filter(|&r| {
+                        let (frame, m) = self.beyond_drift[r];
+                        match &routes[r] {
+                            Some(route) if change.keeps(&without, route, frame, m) => {
+                                let within = self.route_within(&without, route, frame, m);
+                                debug_assert_eq!(within, self.within_bound(&without, frame, m), "kept route of {r}");
+                                within
+                            }
+                            _ => self.within_bound(&without, frame, m),
+                        }
+                    })
+                    .count();
                 let gain = within_without.saturating_sub(within_with);
                 if gain >= needed && best.is_none_or(|(g, l)| gain > g || (gain == g && link < l)) {
                     best = Some((gain, link));
@@ -433,6 +452,13 @@ impl MapHypothesis {
             self.map.relax();
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: gain });
         }
+    }
+
+    /// [`within_bound`](Self::within_bound) along a known shortest path.
+    fn route_within(&self, map: &ExperienceMap, route: &AuditRoute, frame: usize, m: usize) -> bool {
+        let offset = map.frame_anchors()[frame].offset;
+        let steps = map.route_steps(&route.links, route.from);
+        self.verifier.drift_within(&self.verifier.drift_along(map, route.from, offset, m, steps))
     }
 
     /// Whether `map` puts a sequence that completed at recorded frame `frame` on experience `m` within
@@ -459,6 +485,62 @@ impl MapHypothesis {
 /// Undoes loop closure `link` of `map` with the rides it led to, up to the next closure still in the
 /// map ([`ExperienceMap::revert_closure`]); `closures_made` holds when each closure was made (the link
 /// alone is undone for one it does not hold: a map saved before it kept these records).
+/// The shortest path from a rejected sequence's experience to the experience its frame was at, in the
+/// map the audit starts a round from.
+struct AuditRoute {
+    /// The frame's experience.
+    from: usize,
+    length_um: u64,
+    /// Links from `from` back to the sequence's experience.
+    links: Vec<usize>,
+}
+
+impl AuditRoute {
+    fn new(map: &ExperienceMap, frame: usize, m: usize) -> Option<AuditRoute> {
+        let from = map.frame_anchors().get(frame)?.experience?;
+        let (length_um, links) = map.shortest_route(m, from)?;
+        Some(AuditRoute { from, length_um, links })
+    }
+}
+
+/// What reverting a closure changed in the map's links, to tell which shortest paths it leaves as they
+/// were: it only deactivates links and appends dead-reckoned ones.
+struct RevertedLinks {
+    /// Per link of the map before: whether the revert deactivated it.
+    removed: Vec<bool>,
+    /// The appended links' shortest length (µm) and the distance from the nearest of their ends to each
+    /// experience in the map before (µm); none appended: no distances.
+    added: Option<(u64, Vec<u64>)>,
+}
+
+impl RevertedLinks {
+    fn between(before: &ExperienceMap, after: &ExperienceMap) -> RevertedLinks {
+        let (old, new) = (before.links(), after.links());
+        let removed = old.iter().zip(new).map(|(a, b)| a.active && !b.active).collect();
+        let appended: Vec<&Link> = new[old.len()..].iter().filter(|l| l.active).collect();
+        let added = (!appended.is_empty()).then(|| {
+            let ends: Vec<usize> = appended.iter().flat_map(|l| [l.from, l.to]).collect();
+            (appended.iter().map(|l| l.length_um()).min().unwrap_or(0), before.distances_um_from(&ends))
+        });
+        RevertedLinks { removed, added }
+    }
+
+    /// True when `route` (shortest in the map before) is still the shortest path the map after gives for
+    /// the sequence at `frame` on `m`, link for link. It is if the frame keeps its experience, no link of
+    /// the route was deactivated, and every path through an appended link is strictly longer: such a
+    /// path runs from `m` to an appended link's end and from one to the frame's experience over links
+    /// of the map before, so it is at least those two distances plus the shortest appended link. The
+    /// search's choice among paths of one length is then unchanged too: no node of the route can be
+    /// reached as early through an appended link, and deactivating links only takes rivals away.
+    fn keeps(&self, after: &ExperienceMap, route: &AuditRoute, frame: usize, m: usize) -> bool {
+        after.frame_anchors()[frame].experience == Some(route.from)
+            && !route.links.iter().any(|&l| self.removed[l])
+            && self.added.as_ref().is_none_or(|(shortest, reach)| {
+                reach[m].saturating_add(*shortest).saturating_add(reach[route.from]) > route.length_um
+            })
+    }
+}
+
 fn revert_closure(
     closures_made: &std::collections::BTreeMap<usize, (usize, usize)>,
     map: &mut ExperienceMap,

@@ -120,6 +120,12 @@ pub struct LoopClosureConfig {
     /// wrong closure bends the map so that the true recognitions after it ask corrections beyond drift;
     /// online undo sees this only when the closure lies on the path the bound is taken along. 0: no audit.
     pub audit_contradictions: usize,
+    /// The most closures the audit tries over all its rounds (0: no limit). Each try reverts one closure
+    /// and solves the whole map again, O(experiences + loop links²), so the audit grows with the cube of
+    /// a run's length: a 3 km office run tries 38–289, a 1 km run 3, the default run none. Once the
+    /// budget is spent, the round under way reverts the best closure it has tried (closures are tried
+    /// in decreasing order of what they could gain) and the audit ends.
+    pub audit_max_tries: usize,
     /// The signed heading check: once accepted closures have measured the odometry's heading bias
     /// (each closure whose path drove at least `heading_bias_min_path_m` forward gives its misclosure
     /// per metre driven; the bias is their median over the latest nine), a closure's heading misclosure
@@ -157,6 +163,7 @@ impl Default for LoopClosureConfig {
             undo_after_contradictions: 2,
             confirm_unbounded_closures: true,
             audit_contradictions: 2,
+            audit_max_tries: 64,
             heading_bias_residual_deg_per_m: 0.3,
             heading_bias_min_path_m: 40.0,
         }
@@ -189,6 +196,9 @@ impl LoopClosureConfig {
         }
         if self.audit_contradictions > 1000 {
             return e("audit_contradictions", "must be ≤ 1000 sequences (0: no audit)");
+        }
+        if self.audit_max_tries > 1_000_000 {
+            return e("audit_max_tries", "must be ≤ 1000000 closures (0: no limit)");
         }
         if self.max_gap_frames > 1000 {
             return e("max_gap_frames", "must be ≤ 1000 frames");

@@ -396,7 +396,11 @@ impl MapHypothesis {
         if needed == 0 || self.beyond_drift.len() < needed {
             return;
         }
-        loop {
+        let mut tries_left = match self.verifier.config().audit_max_tries {
+            0 => usize::MAX,
+            n => n,
+        };
+        while tries_left > 0 {
             // Each rejected sequence's shortest path in the map as it stands: its start, length and links.
             let routes: Vec<Option<AuditRoute>> =
                 self.beyond_drift.iter().map(|&(frame, m)| AuditRoute::new(&self.map, frame, m)).collect();
@@ -420,9 +424,10 @@ impl MapHypothesis {
             tries.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
             let mut best: Option<(usize, usize)> = None;
             for (most, link, made_at) in tries {
-                if most < needed || best.is_some_and(|(g, l)| most < g || (most == g && link > l)) {
+                if tries_left == 0 || most < needed || best.is_some_and(|(g, l)| most < g || (most == g && link > l)) {
                     break;
                 }
+                tries_left -= 1;
                 let mut without = self.map.clone();
                 revert_closure(&self.closures_made, &mut without, link);
                 without.relax();
@@ -866,7 +871,7 @@ mod tests {
         let fooled = LoopClosureConfig { confirm_unbounded_closures: false, ..without_drift_bound() };
         let strict = LoopClosureConfig { undo_after_contradictions: 0, ..Default::default() };
         let unlearnt = 1000; // views that no experience holds
-        let run = |audit: usize| {
+        let run = |audit: usize, audit_max_tries: usize| {
             let mut m = single_map(&fooled);
             let mut events = Vec::new();
             let mut step = |m: &mut ExperienceMaps, k: usize, at: usize, view: usize, forward: f64| {
@@ -877,7 +882,7 @@ mod tests {
                 let view = if (150..160).contains(&k) { k - 50 } else { k };
                 step(&mut m, k, view, view, 0.1);
             }
-            let strict = LoopClosureConfig { audit_contradictions: audit, ..strict.clone() };
+            let strict = LoopClosureConfig { audit_contradictions: audit, audit_max_tries, ..strict.clone() };
             m.hypotheses[0].verifier = LoopClosureVerifier::new(&strict).unwrap();
             for k in 250..499 {
                 let at = 499 - k; // tenths of a metre from the start, after this frame's step back
@@ -887,7 +892,7 @@ mod tests {
             m.finish(&mut events);
             (m, events, before)
         };
-        let (kept, events, _) = run(0);
+        let (kept, events, _) = run(0, 0);
         let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).count();
         let rejected = events
             .iter()
@@ -896,7 +901,7 @@ mod tests {
         assert_eq!(accepted, 1, "the false closure alone is taken");
         assert!(rejected >= 3, "{rejected} true sequences rejected beyond drift");
         assert!(kept.best().links().iter().any(|l| l.active && l.loop_closure), "without the audit it stays");
-        let (audited, events, before) = run(2);
+        let (audited, events, before) = run(2, 0);
         let undone: Vec<_> = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).collect();
         assert!(
             matches!(undone[..], [SlamEvent::LoopClosureUndone { contradictions, .. }] if *contradictions == rejected),
@@ -911,8 +916,11 @@ mod tests {
             assert!((r.x_m - (truth(k) - truth(0))).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
         }
         // A gain below the count reverts nothing.
-        let (strict_audit, _, _) = run(rejected + 1);
+        let (strict_audit, _, _) = run(rejected + 1, 0);
         assert!(strict_audit.best().links().iter().any(|l| l.active && l.loop_closure));
+        // A budget of one try: the round that spends it still reverts the best closure it tried.
+        let (budgeted, _, _) = run(2, 1);
+        assert_eq!(budgeted.best().frame_poses(), poses);
     }
 
     #[test]

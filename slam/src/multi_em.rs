@@ -389,8 +389,9 @@ impl MapHypothesis {
 
     /// The finish's audit (see [`LoopClosureConfig::audit_contradictions`]): reverts, one at a time, the
     /// closure whose reverting brings the most sequences rejected beyond drift after it was made within
-    /// their bound, while that gain reaches the configured count. Each revert is reported as undone
-    /// after that many contradictions.
+    /// their bound, while that gain reaches the configured count and the budget of tries
+    /// ([`LoopClosureConfig::audit_max_tries`]) lasts. Each revert is reported as undone after that many
+    /// contradictions.
     fn audit(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
         let needed = self.verifier.config().audit_contradictions;
         if needed == 0 || self.beyond_drift.len() < needed {

@@ -345,6 +345,9 @@ struct RelaxScratch {
     taken: usize,
 }
 
+/// No link: a search's start, or an experience it did not reach.
+const NO_LINK: usize = usize::MAX;
+
 /// A link's end points and displacement, as relaxation reads it.
 #[derive(Clone, Copy, Debug)]
 struct RelaxLink {
@@ -769,31 +772,7 @@ impl ExperienceMap {
     /// Length in micrometres of the shortest path from any of `sources` to each experience (`u64::MAX`
     /// where none reaches): Dijkstra from all of them at once.
     pub fn distances_um_from(&self, sources: &[usize]) -> Vec<u64> {
-        use std::cmp::Reverse;
-        use std::collections::BinaryHeap;
-        let mut best = vec![u64::MAX; self.experiences.len()];
-        let mut heap = BinaryHeap::new();
-        let n = best.len();
-        for &s in sources.iter().filter(|&&s| s < n) {
-            best[s] = 0;
-            heap.push(Reverse((0u64, s)));
-        }
-        while let Some(Reverse((d, node))) = heap.pop() {
-            if d > best[node] {
-                continue;
-            }
-            let e = &self.experiences[node];
-            for &l in e.links_out.iter().chain(&e.links_in) {
-                let link = &self.links[l];
-                let other = if link.from == node { link.to } else { link.from };
-                let next = d.saturating_add(self.link_length_um(l));
-                if next < best[other] {
-                    best[other] = next;
-                    heap.push(Reverse((next, other)));
-                }
-            }
-        }
-        best
+        self.dijkstra_um(sources, None, u64::MAX / 2).0.into_iter().map(|(d, _)| d).collect()
     }
 
     fn link_length_um(&self, l: usize) -> u64 {
@@ -876,30 +855,40 @@ impl ExperienceMap {
 
     /// [`shortest_path`](Self::shortest_path) in micrometres, bounded by `limit` µm.
     fn shortest_path_um(&self, from: usize, to: usize, limit: u64) -> Option<(u64, Vec<usize>)> {
-        use std::cmp::Reverse;
-        use std::collections::BinaryHeap;
         let n = self.experiences.len();
         if from >= n || to >= n {
             return None;
         }
-        // Distances as integer micrometres keep the heap's order total and deterministic. Per experience:
-        // the best distance so far and the link it came by (`NO_LINK` for `from` and the unreached).
-        const NO_LINK: usize = usize::MAX;
+        let (best, reached) = self.dijkstra_um(&[from], Some(to), limit);
+        let length = reached?;
+        let mut path = Vec::new();
+        let mut at = to;
+        while best[at].1 != NO_LINK {
+            let l = best[at].1;
+            path.push(l);
+            let link = &self.links[l];
+            at = if link.from == at { link.to } else { link.from };
+        }
+        Some((length, path))
+    }
+
+    /// Dijkstra over the links from `sources` (those in range), up to `limit` µm, stopping once `target`
+    /// is reached: per experience the best distance found (`u64::MAX` unreached) and the link it came by
+    /// (`NO_LINK` for a source and the unreached), and `target`'s distance if reached. Distances are
+    /// integer micrometres, so the heap's order is total and deterministic.
+    fn dijkstra_um(&self, sources: &[usize], target: Option<usize>, limit: u64) -> (Vec<(u64, usize)>, Option<u64>) {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let n = self.experiences.len();
         let mut best = vec![(u64::MAX, NO_LINK); n];
         let mut heap = BinaryHeap::new();
-        best[from].0 = 0;
-        heap.push(Reverse((0u64, from)));
+        for &s in sources.iter().filter(|&&s| s < n) {
+            best[s].0 = 0;
+            heap.push(Reverse((0u64, s)));
+        }
         while let Some(Reverse((d, node))) = heap.pop() {
-            if node == to {
-                let mut path = Vec::new();
-                let mut at = to;
-                while best[at].1 != NO_LINK {
-                    let l = best[at].1;
-                    path.push(l);
-                    let link = &self.links[l];
-                    at = if link.from == at { link.to } else { link.from };
-                }
-                return Some((d, path));
+            if Some(node) == target {
+                return (best, Some(d));
             }
             if d > best[node].0 {
                 continue;
@@ -915,7 +904,7 @@ impl ExperienceMap {
                 }
             }
         }
-        None
+        (best, None)
     }
 
     /// The link displacements met along the shortest path from `from` to `to` (see

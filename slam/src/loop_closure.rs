@@ -121,10 +121,10 @@ pub struct LoopClosureConfig {
     /// online undo sees this only when the closure lies on the path the bound is taken along. 0: no audit.
     pub audit_contradictions: usize,
     /// The most closures the audit tries over all its rounds (0: no limit). Each try reverts one closure
-    /// and solves the whole map again, O(experiences + loop links²), so the audit grows with the cube of
-    /// a run's length: a 3 km office run tries 38–289, a 1 km run 3, the default run none. Once the
-    /// budget is spent, the round under way reverts the best closure it has tried (closures are tried
-    /// in decreasing order of what they could gain) and the audit ends.
+    /// and solves the whole map again from scratch, O(experiences × loop links + loop links³), so an
+    /// unbounded audit grows faster than a run's length; runs of a kilometre stay far inside the budget.
+    /// Once it is spent, the round under way reverts the best closure it has tried (closures are tried in
+    /// decreasing order of what they could gain) and the audit ends.
     pub audit_max_tries: usize,
     /// The signed heading check: once accepted closures have measured the odometry's heading bias
     /// (each closure whose path drove at least `heading_bias_min_path_m` forward gives its misclosure

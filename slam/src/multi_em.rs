@@ -463,8 +463,8 @@ impl MapHypothesis {
     /// [`within_bound`](Self::within_bound) along a known shortest path.
     fn route_within(&self, map: &ExperienceMap, route: &AuditRoute, frame: usize, m: usize) -> bool {
         let offset = map.frame_anchors()[frame].offset;
-        let steps = map.route_steps(&route.links, route.from);
-        self.verifier.drift_within(&self.verifier.drift_along(map, route.from, offset, m, steps))
+        let drift = self.verifier.drift_along(map, route.from, offset, m, route.steps.clone());
+        self.verifier.drift_within(&drift)
     }
 
     /// Whether `map` puts a sequence that completed at recorded frame `frame` on experience `m` within
@@ -499,13 +499,16 @@ struct AuditRoute {
     length_um: u64,
     /// Links from `from` back to the sequence's experience.
     links: Vec<usize>,
+    /// Their displacements in the direction of travel ([`ExperienceMap::route_steps`]).
+    steps: Vec<crate::dataset::Pose2>,
 }
 
 impl AuditRoute {
     fn new(map: &ExperienceMap, frame: usize, m: usize) -> Option<AuditRoute> {
         let from = map.frame_anchors().get(frame)?.experience?;
         let (length_um, links) = map.shortest_route(m, from)?;
-        Some(AuditRoute { from, length_um, links })
+        let steps = map.route_steps(&links, from);
+        Some(AuditRoute { from, length_um, links, steps })
     }
 }
 

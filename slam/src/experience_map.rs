@@ -47,8 +47,10 @@ pub struct ExperienceMapConfig {
     /// place becomes a new experience. Pose cells match within `match_threshold_cells` (0.5 m and 20°
     /// together), and every such link writes that slop into the map as if it were odometry: on generated
     /// floors unchecked links alone left maps 2–5× worse than odometry. `inf` gives OpenRatSLAM's rule.
+    #[serde(with = "crate::unbounded")]
     pub local_match_tolerance_m: f64,
     /// The same limit for the heading, in degrees.
+    #[serde(with = "crate::unbounded")]
     pub local_match_tolerance_deg: f64,
     /// A recognised local experience among the last this many the robot was at lies on its own trail:
     /// odometry alone placed it, so travelling there keeps the robot's pose (now held in that

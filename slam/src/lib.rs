@@ -15,6 +15,7 @@ pub mod map_solver;
 pub mod multi_em;
 pub mod pipeline;
 pub mod pose_cells;
+mod unbounded;
 pub mod views;
 
 pub use dataset::{

@@ -70,11 +70,13 @@ pub struct LoopClosureConfig {
     /// another corridor asks a correction far beyond the drift of the path that joins them. On the
     /// training floors (seeds 11–14, 72 runs) 1, 1.5 and 2 m left 4, 4 and 5 runs worse than odometry, 3,
     /// 3 and 5 with a wrong link, median final map ÷ odometry 0.69, 0.65 and 0.64.
+    #[serde(with = "crate::unbounded")]
     pub drift_tolerance_m: f64,
     /// Part of the drift bound proportional to that path length (dimensionless). Raise it for odometry
     /// whose distance (not heading) drifts more. On the training floors (seeds 11–14, 72 runs, with the
     /// heading rate 0.4°/m, 1 m and the spread by length alone) 0.02 left 4 runs worse than odometry and
     /// 3 with a wrong link, median final map ÷ odometry 0.67; 0.03 left 4 and 4, median 0.64; 0.05 9 and 9.
+    #[serde(with = "crate::unbounded")]
     pub drift_tolerance_fraction: f64,
     /// The position bound applies to what is left of the correction once the heading correction has been
     /// spread along that path, in proportion to each link's length or to each link's turn, whichever
@@ -89,15 +91,18 @@ pub struct LoopClosureConfig {
     pub drift_spread_heading: bool,
     /// The heading correction bound: `drift_heading_tolerance_deg` + `drift_heading_deg_per_m` × the
     /// path length, in degrees (never above `max_heading_difference_deg`).
+    #[serde(with = "crate::unbounded")]
     pub drift_heading_tolerance_deg: f64,
     /// Part of the heading bound per metre of that path, degrees per metre. The training floors' true
     /// closures asked up to 0.6°/m over 60–80 m loops; on them (seeds 11–14, 72 runs, 1 m + 3 % on the
     /// residual spread by length) 0.2, 0.3, 0.4 and 0.6°/m gave median final map ÷ odometry 0.80, 0.68,
     /// 0.64 and 0.64 with 3, 4, 4 and 4 runs carrying a wrong link; 0.4 with the fraction 0.02, 0.67 and 3.
+    #[serde(with = "crate::unbounded")]
     pub drift_heading_deg_per_m: f64,
     /// The bound learns the odometry's drift: each accepted closure measures a drift rate (its correction
     /// beyond the absolute tolerances over the path), and the rates in use are the larger of the
     /// configured ones and this factor × the median over the latest nine closures. 0: fixed rates.
+    #[serde(with = "crate::unbounded")]
     pub drift_learning_factor: f64,
     /// A loop closure is undone once this many verified sequences, rejected by the drift bound, would
     /// have been within it had that closure not been made (it lies on the shortest path that made the
@@ -137,9 +142,11 @@ pub struct LoopClosureConfig {
     /// 107–118 at seeds 11–12, 216 runs, finish audit on) ∞, 0.2 and 0.3 (40 m paths) left 6, 3 and 3
     /// runs with a wrong link, at median final map ÷ odometry 0.41 / 0.73 (the two sets), 0.42 / 0.72
     /// and 0.42 / 0.72; 0.1 (20 m paths) left 2, but at 0.56 / 0.77. inf: no signed check.
+    #[serde(with = "crate::unbounded")]
     pub heading_bias_residual_deg_per_m: f64,
     /// Forward distance driven along a closure's path, in metres, from which it measures the heading bias
     /// (shorter paths measure the random walk more than the bias).
+    #[serde(with = "crate::unbounded")]
     pub heading_bias_min_path_m: f64,
 }
 

@@ -551,6 +551,26 @@ mod tests {
     }
 
     #[test]
+    fn a_state_with_unbounded_settings_loads_and_continues_identically() {
+        // Infinity is a valid setting (no drift bound, no signed heading check, OpenRatSLAM's local
+        // matching); the state must read back as it was written although JSON has no number for it.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("state.json");
+        let mut config = SlamConfig::default();
+        config.loop_closure.drift_tolerance_m = f64::INFINITY;
+        config.loop_closure.heading_bias_residual_deg_per_m = f64::INFINITY;
+        config.experience_map.local_match_tolerance_m = f64::INFINITY;
+        let mut original = Slam::for_templates(&config).unwrap();
+        run(&mut original, 0..150);
+        original.save(&path).unwrap();
+        let mut restored = Slam::load(&path).unwrap();
+        assert_eq!(restored.config().loop_closure.drift_tolerance_m, f64::INFINITY);
+        assert_eq!(restored.config().experience_map.local_match_tolerance_m, f64::INFINITY);
+        assert_eq!(run(&mut original, 150..300), run(&mut restored, 150..300));
+        assert_eq!(original.map(), restored.map());
+    }
+
+    #[test]
     fn corrupt_foreign_or_missing_state_files_are_state_errors() {
         let dir = tempfile::tempdir().unwrap();
         let mut slam = Slam::for_templates(&SlamConfig::default()).unwrap();

@@ -963,11 +963,30 @@ impl ExperienceMap {
             Relaxation::Passes => self.relax_passes(self.config.relaxation_iterations),
             Relaxation::LeastSquares => self.relax_exactly(),
         };
+        self.place_reanchored_robot();
+        moved
+    }
+
+    /// After a soft recognition, the robot is where the relaxed map's odometry puts it.
+    fn place_reanchored_robot(&mut self) {
         if let (Some((from, odometry)), Some(current)) = (self.reanchor.take(), self.current) {
-            // A soft recognition: the robot is where the relaxed map's odometry puts it.
             let robot = compose(&self.experiences[from].pose, &odometry);
             self.odometry_since = relative(&self.experiences[current].pose, &robot);
         }
+    }
+
+    /// [`relax`](Self::relax) for a trial copy that is judged and dropped: the least-squares solve finds
+    /// the loop links' multipliers by conjugate gradients instead of factoring (see
+    /// [`crate::map_solver`]), so the poses agree with `relax`'s to within its tolerance, not bit for bit.
+    pub fn relax_once(&mut self) -> f64 {
+        if self.config.relaxation == Relaxation::Passes || !self.needs_relaxation {
+            return self.relax();
+        }
+        self.needs_relaxation = false;
+        let c = &self.config;
+        self.tree_solver.link_variance = [c.link_variance, c.link_variance_per_m, c.link_variance_per_rad];
+        let moved = self.tree_solver.solve_once(&mut self.experiences, &self.links);
+        self.place_reanchored_robot();
         moved
     }
 

@@ -19,12 +19,25 @@
 //! the rest is a few sweeps over the tree (O(N)). The least-squares poses are fixed up to a turn and a
 //! shift of the whole map; the passes keep the map's mean heading and mean position (each moves a link's
 //! two ends by opposite amounts), and so does the solve.
+//!
+//! Undoing a link makes the tree and the factor again, at O(N k + k³). A map that is solved once and
+//! then dropped (the trials of the loop closure checks and of the finish's audit) needs no factor:
+//! [`TreeSolver::solve_once`] finds λ by conjugate gradients, each product with Σ + P W Pᵀ two sweeps
+//! over the tree (O(N + k)), to a residual of [`ITERATIVE_TOLERANCE`] of the right-hand side.
 
 use crate::dataset::Pose2;
 use crate::eval::{trig, wrap_angle_rad};
 use crate::experience_map::{Experience, Link};
 
 const NONE: u32 = u32::MAX;
+
+/// Conjugate gradients stop once the residual of Σ + P W Pᵀ λ = ρ is this fraction of |ρ| (2-norm). The
+/// error of λ is then at most the condition number times this (about 10⁴ on the office's 3 km maps).
+pub(crate) const ITERATIVE_TOLERANCE: f64 = 1e-12;
+
+/// Iterations of conjugate gradients assumed when choosing between them and the factor: they took 170
+/// to 340 on the office's 3 km maps (condition numbers 10³ to 10⁴).
+const ASSUMED_ITERATIONS: f64 = 300.0;
 
 /// The spanning tree, the loop links and the factor of Σ + P Pᵀ, kept between solves: links are only
 /// ever appended, so each solve adds what is new.
@@ -52,8 +65,10 @@ pub(crate) struct TreeSolver {
     tree_yaw: Vec<f64>,
     /// Links that are not in the tree (loop links), in link order.
     loops: Vec<LoopLink>,
-    /// Cholesky factor L of Σ + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries.
+    /// Cholesky factor L of Σ + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries. It holds the
+    /// first `factored` loop links; a solve by conjugate gradients leaves the rest out.
     factor: Vec<f64>,
+    factored: usize,
     /// Scratch, one entry per experience: subtree sums, then values integrated down the tree.
     along: Vec<f64>,
     along_y: Vec<f64>,
@@ -67,6 +82,12 @@ pub(crate) struct TreeSolver {
     /// Scratch, one entry per loop link.
     rhs: Vec<f64>,
     rhs_y: Vec<f64>,
+    /// Scratch of the conjugate gradients: per experience, and four vectors per loop link.
+    cg_node: Vec<f64>,
+    cg: [Vec<f64>; 4],
+    /// Iterate whatever the costs (tests of the conjugate gradients on small maps).
+    #[cfg(test)]
+    always_iterate: bool,
 }
 
 impl Default for TreeSolver {
@@ -84,6 +105,7 @@ impl Default for TreeSolver {
             tree_yaw: Vec::new(),
             loops: Vec::new(),
             factor: Vec::new(),
+            factored: 0,
             along: Vec::new(),
             along_y: Vec::new(),
             yaw: Vec::new(),
@@ -93,6 +115,10 @@ impl Default for TreeSolver {
             gauge: Vec::new(),
             rhs: Vec::new(),
             rhs_y: Vec::new(),
+            cg_node: Vec::new(),
+            cg: Default::default(),
+            #[cfg(test)]
+            always_iterate: false,
         }
     }
 }
@@ -105,6 +131,8 @@ struct LoopLink {
     to: u32,
     /// Its heading residual with every tree link exact (rad, wrapped).
     yaw_residual_rad: f64,
+    /// Its variance, σ² ([`Link::variance`]; 1 where that is not positive).
+    variance: f64,
 }
 
 impl TreeSolver {
@@ -116,12 +144,27 @@ impl TreeSolver {
     /// frame (root at the origin, heading 0) and then turned and shifted onto the means. A map saved
     /// and read back therefore goes on bit for bit as it would have.
     pub(crate) fn solve(&mut self, experiences: &mut [Experience], links: &[Link]) -> f64 {
-        self.take_in(experiences, links);
+        self.take_in(experiences, links, true);
+        self.complete_factor();
+        self.solve_taken_in(experiences, links, false)
+    }
+
+    /// [`solve`](Self::solve) for a map that is dropped afterwards: λ by conjugate gradients where the
+    /// factor does not hold every loop link, and no factor rows made (see the module documentation).
+    /// The poses agree with [`solve`](Self::solve)'s to the error that [`ITERATIVE_TOLERANCE`] leaves.
+    pub(crate) fn solve_once(&mut self, experiences: &mut [Experience], links: &[Link]) -> f64 {
+        self.take_in(experiences, links, false);
+        self.solve_taken_in(experiences, links, true)
+    }
+
+    fn solve_taken_in(&mut self, experiences: &mut [Experience], links: &[Link], iterative: bool) -> f64 {
         let n = experiences.len();
         // Headings: the loop links' residuals are fixed once the tree is, so only λ changes with k.
         self.rhs.clear();
         self.rhs.extend(self.loops.iter().map(|l| l.yaw_residual_rad));
-        solve_packed(&self.factor, &mut self.rhs);
+        let mut rhs = std::mem::take(&mut self.rhs);
+        self.solve_loops(&mut rhs, iterative);
+        self.rhs = rhs;
         self.along.clear();
         self.along.resize(n, 0.0);
         for (l, &lambda) in self.loops.iter().zip(&self.rhs) {
@@ -182,8 +225,10 @@ impl TreeSolver {
             self.rhs.push(b[0] - a[0] - d[0]);
             self.rhs_y.push(b[1] - a[1] - d[1]);
         }
-        solve_packed(&self.factor, &mut self.rhs);
-        solve_packed(&self.factor, &mut self.rhs_y);
+        let (mut rhs, mut rhs_y) = (std::mem::take(&mut self.rhs), std::mem::take(&mut self.rhs_y));
+        self.solve_loops(&mut rhs, iterative);
+        self.solve_loops(&mut rhs_y, iterative);
+        (self.rhs, self.rhs_y) = (rhs, rhs_y);
         self.along.iter_mut().for_each(|v| *v = 0.0);
         self.along_y.clear();
         self.along_y.resize(n, 0.0);
@@ -234,7 +279,7 @@ impl TreeSolver {
     /// Takes in the links added since the last call. A new experience hangs off the tree, a link within
     /// a tree becomes a loop link (one new row of the factor); a link that joins two trees (only a map
     /// read from a file can hold one) makes the whole structure again.
-    fn take_in(&mut self, experiences: &[Experience], links: &[Link]) {
+    fn take_in(&mut self, experiences: &[Experience], links: &[Link], factor: bool) {
         let n = experiences.len();
         let known = self.parent.len();
         self.parent.resize(n, NONE);
@@ -251,13 +296,13 @@ impl TreeSolver {
                 continue; // a link from an experience to itself, or an undone one, constrains nothing
             }
             if self.root[a] == self.root[b] {
-                self.push_loop(index, link);
+                self.push_loop(index, link, factor);
             } else if !self.in_tree[b] {
                 self.attach(b, a, index, true, link);
             } else if !self.in_tree[a] {
                 self.attach(a, b, index, false, link);
             } else {
-                self.rebuild(experiences, links);
+                self.rebuild(experiences, links, factor);
                 return;
             }
         }
@@ -285,9 +330,30 @@ impl TreeSolver {
         self.order.push(child as u32);
     }
 
-    /// Adds a loop link: its row of Σ + P Pᵀ from its tree path, then the factor's new row.
-    fn push_loop(&mut self, index: usize, link: &Link) {
+    /// Adds a loop link; with `factor`, and while the factor holds every loop link before it, also its
+    /// row of the factor ([`factor_next`](Self::factor_next)).
+    fn push_loop(&mut self, index: usize, link: &Link, factor: bool) {
         let (a, b) = (link.from, link.to);
+        let yaw_residual_rad = wrap_angle_rad(self.tree_yaw[b] - self.tree_yaw[a] - link.dyaw_rad);
+        let variance = if link.variance > 0.0 { link.variance } else { 1.0 };
+        self.loops.push(LoopLink { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad, variance });
+        if factor && self.factored + 1 == self.loops.len() {
+            self.factor_next();
+        }
+    }
+
+    /// Makes the factor's rows for the loop links it does not hold yet.
+    fn complete_factor(&mut self) {
+        while self.factored < self.loops.len() {
+            self.factor_next();
+        }
+    }
+
+    /// The factor's next row: loop link `factored`'s row of Σ + P Pᵀ from its tree path, then forward
+    /// substitution against the rows before it.
+    fn factor_next(&mut self) {
+        let LoopLink { from: a, to: b, variance, .. } = self.loops[self.factored];
+        let (a, b) = (a as usize, b as usize);
         // P's row for this link: +1 on the tree links from the common ancestor down to `b`, −1 down to
         // `a`; a tree link's entry is the subtree sum of +1 at b and −1 at a below it. Integrated down
         // the tree, the difference between another loop link's ends is the signed overlap of the paths.
@@ -303,13 +369,10 @@ impl TreeSolver {
         }
         let phi = &self.along;
         let overlap = |from: u32, to: u32| phi[to as usize] - phi[from as usize];
-        let mut row: Vec<f64> = self.loops.iter().map(|l| overlap(l.from, l.to)).collect();
-        let variance = if link.variance > 0.0 { link.variance } else { 1.0 };
+        let k = self.factored;
+        let mut row: Vec<f64> = self.loops[..k].iter().map(|l| overlap(l.from, l.to)).collect();
         let diagonal = variance + overlap(a as u32, b as u32);
-        let yaw_residual_rad = wrap_angle_rad(self.tree_yaw[b] - self.tree_yaw[a] - link.dyaw_rad);
-        self.loops.push(LoopLink { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad });
         // Forward substitution L y = row; then the diagonal entry √(m_kk − |y|²) (≥ √σ²: Σ + P Pᵀ ≥ Σ).
-        let k = row.len();
         for i in 0..k {
             let start = i * (i + 1) / 2;
             let li = &self.factor[start..start + i + 1];
@@ -319,6 +382,98 @@ impl TreeSolver {
         let squares: f64 = row.iter().map(|y| y * y).sum();
         self.factor.extend_from_slice(&row);
         self.factor.push((diagonal - squares).max(variance).sqrt());
+        self.factored += 1;
+    }
+
+    /// Solves (Σ + P W Pᵀ) λ = `b` in place: by the factor where it holds every loop link, else (with
+    /// `iterative`, where they cost less than the missing rows) by conjugate gradients, falling back to
+    /// completing the factor if they do not reach [`ITERATIVE_TOLERANCE`] within 10 k + 100 iterations.
+    fn solve_loops(&mut self, b: &mut [f64], iterative: bool) {
+        if iterative && self.iterating_costs_less() && self.conjugate_gradients(b) {
+            return;
+        }
+        self.complete_factor();
+        solve_packed(&self.factor, b);
+    }
+
+    /// Whether the three solves of a relaxation by conjugate gradients ([`ASSUMED_ITERATIONS`] each, a
+    /// product with Σ + P W Pᵀ about 4 N + 8 k operations) cost less than the factor's missing rows
+    /// (each about 3 N for its tree path and i²/2 for its substitution). The factor wins on maps with
+    /// few loop links per experience (the radar's), iterating on maps that are mostly loops.
+    fn iterating_costs_less(&self) -> bool {
+        let (n, k, f) = (self.parent.len() as f64, self.loops.len() as f64, self.factored as f64);
+        let rows = (k - f) * 3.0 * n + (k * k * k - f * f * f) / 6.0;
+        let iterating = 3.0 * ASSUMED_ITERATIONS * (4.0 * n + 8.0 * k);
+        #[cfg(test)]
+        if self.always_iterate {
+            return f < k;
+        }
+        f < k && iterating < rows
+    }
+
+    /// Conjugate gradients from λ = 0 for (Σ + P W Pᵀ) λ = `b`, the result in `b`. Returns false (and
+    /// leaves `b`) when the residual did not reach [`ITERATIVE_TOLERANCE`] of |b|.
+    fn conjugate_gradients(&mut self, b: &mut [f64]) -> bool {
+        let k = b.len();
+        let mut cg = std::mem::take(&mut self.cg);
+        let [x, r, p, product] = &mut cg;
+        for v in [&mut *x, &mut *r, &mut *p, &mut *product] {
+            v.clear();
+            v.resize(k, 0.0);
+        }
+        r.copy_from_slice(b);
+        p.copy_from_slice(b);
+        let mut rr = dot(r, r);
+        let stop = ITERATIVE_TOLERANCE * ITERATIVE_TOLERANCE * rr;
+        let mut converged = rr <= stop;
+        for _ in 0..10 * k + 100 {
+            if converged {
+                break;
+            }
+            self.apply(p, product);
+            let alpha = rr / dot(p, product);
+            for i in 0..k {
+                x[i] += alpha * p[i];
+                r[i] -= alpha * product[i];
+            }
+            let next = dot(r, r);
+            let beta = next / rr;
+            for i in 0..k {
+                p[i] = r[i] + beta * p[i];
+            }
+            rr = next;
+            converged = rr <= stop;
+        }
+        if converged {
+            b.copy_from_slice(x);
+        }
+        self.cg = cg;
+        converged
+    }
+
+    /// `product` = (Σ + P W Pᵀ) `x`: Pᵀ x is the subtree sum of ±x at the loop links' ends on each tree
+    /// link, W P Pᵀ x integrated down the tree differs between a loop link's ends by its row's product.
+    fn apply(&mut self, x: &[f64], product: &mut [f64]) {
+        let node = &mut self.cg_node;
+        node.clear();
+        node.resize(self.parent.len(), 0.0);
+        for (l, &v) in self.loops.iter().zip(x) {
+            node[l.to as usize] += v;
+            node[l.from as usize] -= v;
+        }
+        for &c in self.order.iter().rev() {
+            let (c, p) = (c as usize, self.parent[c as usize]);
+            if p != NONE {
+                node[p as usize] += node[c];
+            }
+        }
+        for &c in &self.order {
+            let (c, p) = (c as usize, self.parent[c as usize]);
+            node[c] = if p == NONE { 0.0 } else { node[p as usize] + self.weight[c] * node[c] };
+        }
+        for ((l, &v), out) in self.loops.iter().zip(x).zip(product.iter_mut()) {
+            *out = l.variance * v + node[l.to as usize] - node[l.from as usize];
+        }
     }
 
     /// Replaces `along` (and `along_y` with `both`) on every experience by the sum over its subtree
@@ -337,7 +492,7 @@ impl TreeSolver {
 
     /// Makes the tree again from all links: breadth first from each tree's lowest experience, links
     /// taken in their order; every other link closes a loop.
-    fn rebuild(&mut self, experiences: &[Experience], links: &[Link]) {
+    fn rebuild(&mut self, experiences: &[Experience], links: &[Link], factor: bool) {
         *self = TreeSolver { along: std::mem::take(&mut self.along), link_variance: self.link_variance, ..Default::default() };
         let n = experiences.len();
         self.parent = vec![NONE; n];
@@ -372,7 +527,7 @@ impl TreeSolver {
         }
         for (index, link) in links.iter().enumerate() {
             if !in_tree_link[index] && link.from != link.to && link.active {
-                self.push_loop(index, link);
+                self.push_loop(index, link, factor);
             }
         }
         self.known_links = links.len();
@@ -513,7 +668,7 @@ mod tests {
         // One solve from scratch, from the dead-reckoned poses, through the breadth-first rebuild.
         let mut experiences = dead_reckoned(&m);
         let mut solver = TreeSolver::default();
-        solver.rebuild(&experiences, m.links());
+        solver.rebuild(&experiences, m.links(), true);
         solver.solve(&mut experiences, m.links());
         assert_eq!(solver.loop_count(), m.links().len() - (m.len() - 1));
         // The same poses up to the gauge: compare after removing each map's mean.
@@ -533,6 +688,29 @@ mod tests {
             worst = worst.max(wrap_angle_rad(grown.pose.yaw_rad - once.pose.yaw_rad - turn).abs());
         }
         assert!(worst < 1e-9, "grown and one-shot solutions differ by {worst}");
+    }
+
+    #[test]
+    fn a_solve_once_by_conjugate_gradients_agrees_with_the_factored_solve() {
+        for (seed, variance) in [(7, [1.0, 0.0, 0.0]), (8, [0.2, 0.5, 2.0])] {
+            let m = random_map(seed, 12);
+            let (mut exact, mut once) = (dead_reckoned(&m), dead_reckoned(&m));
+            let mut factored = TreeSolver { link_variance: variance, ..Default::default() };
+            let mut iterative = TreeSolver { link_variance: variance, always_iterate: true, ..Default::default() };
+            factored.solve(&mut exact, m.links());
+            iterative.solve_once(&mut once, m.links());
+            assert!(iterative.loop_count() > 80, "{} loop links", iterative.loop_count());
+            assert_eq!(iterative.factored, 0, "the solve made factor rows");
+            let mut worst = 0.0f64;
+            for (a, b) in exact.iter().zip(&once) {
+                worst = worst.max((a.pose.x_m - b.pose.x_m).abs()).max((a.pose.y_m - b.pose.y_m).abs());
+                worst = worst.max(wrap_angle_rad(a.pose.yaw_rad - b.pose.yaw_rad).abs());
+            }
+            assert!(worst < 1e-11, "seed {seed}: the solves differ by {worst}");
+            // A later exact solve completes the factor, row for row as a factored build makes it.
+            iterative.solve(&mut once, m.links());
+            assert_eq!(iterative.factor, factored.factor);
+        }
     }
 
     /// Drives `m` round a square of 4 × 10 links (1.1 m on the first side, 1 m on the others, each corner

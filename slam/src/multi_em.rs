@@ -300,7 +300,7 @@ impl MapHypothesis {
         for link in suspects {
             let mut without = self.map.clone();
             without.undo_link(link);
-            without.relax();
+            without.relax_once();
             if !self.verifier.within_drift(&without, m) {
                 continue;
             }
@@ -342,7 +342,7 @@ impl MapHypothesis {
             }
             let mut without = self.map.clone();
             revert_closure(&self.closures_made, &mut without, link);
-            without.relax();
+            without.relax_once();
             let independent = self
                 .verifier
                 .closure_drift(&without, m)
@@ -431,7 +431,7 @@ impl MapHypothesis {
                 tries_left -= 1;
                 let mut without = self.map.clone();
                 revert_closure(&self.closures_made, &mut without, link);
-                without.relax();
+                without.relax_once();
                 let change = RevertedLinks::between(&self.map, &without);
                 let within_with = since(made_at).filter(|&r| within_now[r]).count();
                 let within_without = since(made_at)

@@ -975,9 +975,11 @@ impl ExperienceMap {
         }
     }
 
-    /// [`relax`](Self::relax) for a trial copy that is judged and dropped: the least-squares solve finds
-    /// the loop links' multipliers by conjugate gradients instead of factoring (see
-    /// [`crate::map_solver`]), so the poses agree with `relax`'s to within its tolerance, not bit for bit.
+    /// [`relax`](Self::relax) for a map that gains no loop link soon (a trial copy that is judged and
+    /// dropped, the map at the end of a run): where it costs less, the least-squares solve finds the
+    /// loop links' multipliers by conjugate gradients instead of factoring (see [`crate::map_solver`]),
+    /// and the poses agree with `relax`'s to within its tolerance, not bit for bit. A later `relax`
+    /// makes the factor then.
     pub fn relax_once(&mut self) -> f64 {
         if self.config.relaxation == Relaxation::Passes || !self.needs_relaxation {
             return self.relax();

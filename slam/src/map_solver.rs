@@ -66,8 +66,9 @@ pub(crate) struct TreeSolver {
     /// Links that are not in the tree (loop links), in link order.
     loops: Vec<LoopLink>,
     /// Cholesky factor L of Σ + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries. It holds the
-    /// first `factored` loop links; a solve by conjugate gradients leaves the rest out.
-    factor: Vec<f64>,
+    /// first `factored` loop links; a solve by conjugate gradients leaves the rest out. Shared between
+    /// copies of a map until one of them adds a row: a trial copy undoes a link and drops it unread.
+    factor: std::sync::Arc<Vec<f64>>,
     factored: usize,
     /// Scratch, one entry per experience: subtree sums, then values integrated down the tree.
     along: Vec<f64>,
@@ -104,7 +105,7 @@ impl Default for TreeSolver {
             order: Vec::new(),
             tree_yaw: Vec::new(),
             loops: Vec::new(),
-            factor: Vec::new(),
+            factor: Default::default(),
             factored: 0,
             along: Vec::new(),
             along_y: Vec::new(),
@@ -380,8 +381,9 @@ impl TreeSolver {
             row[i] = (row[i] - s) / li[i];
         }
         let squares: f64 = row.iter().map(|y| y * y).sum();
-        self.factor.extend_from_slice(&row);
-        self.factor.push((diagonal - squares).max(variance).sqrt());
+        let factor = std::sync::Arc::make_mut(&mut self.factor);
+        factor.extend_from_slice(&row);
+        factor.push((diagonal - squares).max(variance).sqrt());
         self.factored += 1;
     }
 

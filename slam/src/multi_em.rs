@@ -383,7 +383,8 @@ impl MapHypothesis {
             revert_closure(&self.closures_made, &mut self.map, link);
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: 0 });
         }
-        self.map.relax();
+        // The run is over, so the solve need not leave a factor for later closures.
+        self.map.relax_once();
         self.audit(index, events);
     }
 
@@ -455,7 +456,7 @@ impl MapHypothesis {
             let Some((gain, link)) = best else { break };
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
             revert_closure(&self.closures_made, &mut self.map, link);
-            self.map.relax();
+            self.map.relax_once();
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: gain });
         }
     }

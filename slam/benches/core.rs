@@ -43,17 +43,17 @@ fn closed_loop(experiences: usize) -> ExperienceMap {
     map
 }
 
-/// Laps of a 1 250-experience loop with drifting odometry; from the second lap on, every 8th step
-/// closes a loop on the previous lap's experience at the same place. Relaxed after every step.
-fn lapped_loop(laps: usize) -> ExperienceMap {
+/// Laps of a `per_lap`-experience loop with drifting odometry; from the second lap on, every
+/// `every`-th step closes a loop on the previous lap's experience at the same place. Relaxed after
+/// every step.
+fn lapped_loop(per_lap: usize, laps: usize, every: usize) -> ExperienceMap {
     let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
     let mut map = ExperienceMap::new(&ExperienceMapConfig::default(), grid).expect("default config");
-    let per_lap = 1250;
     let turn = std::f64::consts::TAU / per_lap as f64 * 1.01;
     let mut at_phase = vec![0; per_lap];
     for k in 0..laps * per_lap {
         map.integrate_odometry(0.25, 0.0, turn);
-        if k >= per_lap && k % 8 == 0 {
+        if k >= per_lap && k % every == 0 {
             map.travel_to(at_phase[k % per_lap], k as f64 * 0.1, true);
         } else {
             at_phase[k % per_lap] = map.create_experience(k, &PacketCentre::default(), k as f64 * 0.1);
@@ -70,7 +70,7 @@ fn relaxation(c: &mut Criterion) {
     });
     // The least-squares relaxation of one more loop closure: its row of the factor and the solve.
     for laps in [2, 4] {
-        let map = lapped_loop(laps);
+        let map = lapped_loop(1250, laps, 8);
         let loops = map.links().len() + 1 - map.len();
         eprintln!("least-squares bench: {} experiences, {loops} loop links", map.len());
         let name = format!("experience_map/least_squares_closure_{}_experiences_{loops}_loops", map.len());
@@ -83,6 +83,27 @@ fn relaxation(c: &mut Criterion) {
                     m
                 },
                 |m| m.relax(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    // Undoing a loop link, then one relaxation: the factor made again (`relax`) or the multipliers by
+    // conjugate gradients (`relax_once`, as the closure checks and the audit relax their trial copies),
+    // on a map that is mostly loops, as the cochleogram's (2 564 experiences, 1 532 loop links at 3 km).
+    let map = lapped_loop(250, 10, 2);
+    let loops = map.links().len() + 1 - map.len();
+    let undone = map.links().iter().rposition(|l| l.loop_closure).expect("a loop closure");
+    eprintln!("undo bench: {} experiences, {loops} loop links", map.len());
+    for (method, once) in [("factor", false), ("conjugate_gradients", true)] {
+        let name = format!("experience_map/undo_and_relax_{}_experiences_{loops}_loops_{method}", map.len());
+        c.bench_function(&name, |b| {
+            b.iter_batched_ref(
+                || {
+                    let mut m = map.clone();
+                    m.undo_link(undone);
+                    m
+                },
+                |m| if once { m.relax_once() } else { m.relax() },
                 BatchSize::LargeInput,
             )
         });

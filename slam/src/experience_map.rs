@@ -307,10 +307,6 @@ pub struct ExperienceMap {
     /// The experiences the robot was at most recently, oldest first (at most `own_trail_experiences`).
     #[serde(default)]
     recent_arrivals: std::collections::VecDeque<usize>,
-    /// Distance driven since the robot last arrived at an experience by a recognition or a loop
-    /// closure, m: how long odometry alone has placed it.
-    #[serde(default)]
-    dead_reckoned_m: f64,
     /// After a soft recognition, until the next relaxation: the experience the robot came from and the
     /// odometry since it, which place the robot once the map has moved.
     #[serde(skip)]
@@ -402,7 +398,6 @@ impl ExperienceMap {
             frame_increments: Vec::new(),
             increment_since_frame: Pose2::default(),
             recent_arrivals: Default::default(),
-            dead_reckoned_m: 0.0,
             reanchor: None,
             scratch: SearchScratch::default(),
             relax_scratch: RelaxScratch::default(),
@@ -592,13 +587,6 @@ impl ExperienceMap {
         let increment = Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad };
         self.odometry_since = compose(&self.odometry_since, &increment);
         self.increment_since_frame = compose(&self.increment_since_frame, &increment);
-        self.dead_reckoned_m += forward_m.hypot(left_m);
-    }
-
-    /// Distance the robot has driven since it last arrived at an experience by a recognition off its
-    /// own trail or by a loop closure, in metres (odometry alone has placed it since).
-    pub fn dead_reckoned_m(&self) -> f64 {
-        self.dead_reckoned_m
     }
 
     /// The experience of `view_id` whose pose cell centre is nearest the packet, if within the match
@@ -641,9 +629,6 @@ impl ExperienceMap {
     /// Travels to an existing experience: adds a link from the current one (by the odometry since) if
     /// there is none in either direction, and makes it current. Returns true when a link was added.
     pub fn travel_to(&mut self, id: usize, time_s: f64, loop_closure: bool) -> bool {
-        if loop_closure {
-            self.dead_reckoned_m = 0.0;
-        }
         let mut added = false;
         if let Some(from) = self.current {
             if from != id && !self.linked(from, id) {
@@ -661,7 +646,6 @@ impl ExperienceMap {
     /// [`ExperienceMapConfig::recognition_variance`]). Returns true when a link was added.
     pub fn travel_locally(&mut self, id: usize, time_s: f64) -> bool {
         if !self.recent_arrivals.contains(&id) {
-            self.dead_reckoned_m = 0.0;
             let variance = self.config.recognition_variance;
             let Some(from) = self.current else { return self.travel_to(id, time_s, false) };
             if variance == 0.0 || from == id {
@@ -714,7 +698,6 @@ impl ExperienceMap {
             return false;
         }
         let displacement = compose(&self.odometry_since, &relative(&offset, &Pose2::default()));
-        self.dead_reckoned_m = 0.0;
         self.push_link_with(from, id, time_s - self.current_time_s, true, displacement, variance);
         self.needs_relaxation = true;
         self.arrive(id, time_s);

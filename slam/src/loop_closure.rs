@@ -638,15 +638,10 @@ impl LoopClosureVerifier {
         }
     }
 
-    /// True when experience `m` faces the robot's current heading estimate to within the limit:
-    /// `max_heading_difference_deg`, or the heading drift bound over the distance odometry alone has
-    /// placed the robot where that is larger. A robot that has dead-reckoned so far that its heading
-    /// may be off by more than the limit would otherwise reject every true recognition, and never be
-    /// placed again (as both front-ends were for a long stretch of the office's 10 km run).
+    /// True when experience `m` faces the robot's current heading estimate to within the limit.
     fn heading_agrees(&self, map: &ExperienceMap, m: usize) -> bool {
         let difference = wrap_angle_rad(map.experiences()[m].pose.yaw_rad - map.pose().yaw_rad);
-        let limit = self.config.max_heading_difference_deg.max(self.bounds(map.dead_reckoned_m())[1]);
-        difference.abs().to_degrees() <= limit
+        difference.abs().to_degrees() <= self.config.max_heading_difference_deg
     }
 
     /// Checks that `next` follows the sequence's last recognition along the old trajectory in its
@@ -984,21 +979,6 @@ mod tests {
         let verdict = v.observe(&mut map, Some(5));
         assert_eq!(verdict.rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
         assert_eq!(v.pending_len(), 0);
-        // Dead-reckoned so far that the heading drift bound (20° + 0.4°/m) passes 180°, the robot may
-        // face any way in the map: the same recognition agrees, until a recognition places it again.
-        assert!((map.dead_reckoned_m() - 44.75).abs() < 1e-9, "{}", map.dead_reckoned_m());
-        let mut far = map.clone();
-        for k in 60..460 {
-            far.create_experience(k, &PacketCentre::default(), k as f64);
-            far.integrate_odometry(1.0, 0.0, 0.0);
-        }
-        assert!((far.dead_reckoned_m() - 444.75).abs() < 1e-9);
-        assert_eq!(v.observe(&mut far, Some(5)).rejected, vec![]);
-        assert_eq!(v.pending_len(), 1);
-        far.travel_locally(30, 460.0);
-        assert_eq!(far.dead_reckoned_m(), 0.0);
-        let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
-        assert_eq!(v.observe(&mut far, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
         // With the check off (180°) the same recognitions form a sequence.
         let mut off = LoopClosureVerifier::new(&LoopClosureConfig { max_heading_difference_deg: 180.0, ..config(3) }).unwrap();
         assert_eq!(off.observe(&mut map, Some(5)).rejected, vec![]);

@@ -377,8 +377,8 @@ impl RobotPhysics {
     /// joint's angle in f32 without bound and poses the wheel from it, so the wheel's pose, hence the
     /// encoders, would lose resolution as the robot drives: a P3-DX wheel passes 16 384 rad after 1.6 km,
     /// where f32 steps by 2⁻⁹ rad, several per cent of a step's rolling, and the odometry would drift by
-    /// more than the drift model says. Within ±π the angle resolves 2.4·10⁻⁷ rad. The wheel's pose is the same after a whole turn
-    /// and the joint has no limit, so nothing else sees the change.
+    /// more than the drift model says. Within ±π the angle resolves 2.4·10⁻⁷ rad. The wheel's pose is
+    /// the same after a whole turn and the joint has no limit, so nothing else sees the change.
     fn unwind_wheel_joints(&mut self) {
         use std::f32::consts::{PI, TAU};
         for joint in &self.joints {

@@ -981,13 +981,10 @@ impl ExperienceMap {
     /// and the poses agree with `relax`'s to within its tolerance, not bit for bit. A later `relax`
     /// makes the factor then.
     pub fn relax_once(&mut self) -> f64 {
-        if self.config.relaxation == Relaxation::Passes || !self.needs_relaxation {
+        if self.config.relaxation == Relaxation::Passes {
             return self.relax();
         }
-        self.needs_relaxation = false;
-        let c = &self.config;
-        self.tree_solver.link_variance = [c.link_variance, c.link_variance_per_m, c.link_variance_per_rad];
-        let moved = self.tree_solver.solve_once(&mut self.experiences, &self.links);
+        let moved = self.solve_least_squares(true);
         self.place_reanchored_robot();
         moved
     }
@@ -996,13 +993,23 @@ impl ExperienceMap {
     /// the last solve. Returns the largest move of an experience (metres or radians; 0 when nothing
     /// needed relaxing).
     pub fn relax_exactly(&mut self) -> f64 {
+        self.solve_least_squares(false)
+    }
+
+    /// The least-squares solve if a loop link came since the last one: [`TreeSolver::solve`], or with
+    /// `once` [`TreeSolver::solve_once`].
+    fn solve_least_squares(&mut self, once: bool) -> f64 {
         if !self.needs_relaxation {
             return 0.0;
         }
         self.needs_relaxation = false;
         let c = &self.config;
         self.tree_solver.link_variance = [c.link_variance, c.link_variance_per_m, c.link_variance_per_rad];
-        self.tree_solver.solve(&mut self.experiences, &self.links)
+        if once {
+            self.tree_solver.solve_once(&mut self.experiences, &self.links)
+        } else {
+            self.tree_solver.solve(&mut self.experiences, &self.links)
+        }
     }
 
     /// Like [`relax`](Self::relax) with an explicit number of passes.

@@ -126,8 +126,9 @@ pub struct LoopClosureConfig {
     /// online undo sees this only when the closure lies on the path the bound is taken along. 0: no audit.
     pub audit_contradictions: usize,
     /// The most closures the audit tries over all its rounds (0: no limit). Each try reverts one closure
-    /// and solves the whole map again from scratch, O(experiences × loop links + loop links³), so an
-    /// unbounded audit grows faster than a run's length; runs of a kilometre stay far inside the budget.
+    /// and solves the whole map again (by the factor, O(experiences × loop links + loop links³), or by
+    /// conjugate gradients where they cost less), so an unbounded audit grows faster than a run's
+    /// length; runs of a kilometre stay far inside the budget.
     /// Once it is spent, the round under way reverts the best closure it has tried (closures are tried in
     /// decreasing order of what they could gain) and the audit ends.
     pub audit_max_tries: usize,

@@ -362,12 +362,7 @@ impl TreeSolver {
         self.along.resize(self.parent.len(), 0.0);
         self.along[b] += 1.0;
         self.along[a] -= 1.0;
-        self.subtree_sums(false);
-        for &c in &self.order {
-            let p = self.parent[c as usize];
-            let c = c as usize;
-            self.along[c] = if p == NONE { 0.0 } else { self.along[p as usize] + self.weight[c] * self.along[c] };
-        }
+        integrate_down_tree(&self.order, &self.parent, &self.weight, &mut self.along);
         let phi = &self.along;
         let overlap = |from: u32, to: u32| phi[to as usize] - phi[from as usize];
         let k = self.factored;
@@ -463,16 +458,7 @@ impl TreeSolver {
             node[l.to as usize] += v;
             node[l.from as usize] -= v;
         }
-        for &c in self.order.iter().rev() {
-            let (c, p) = (c as usize, self.parent[c as usize]);
-            if p != NONE {
-                node[p as usize] += node[c];
-            }
-        }
-        for &c in &self.order {
-            let (c, p) = (c as usize, self.parent[c as usize]);
-            node[c] = if p == NONE { 0.0 } else { node[p as usize] + self.weight[c] * node[c] };
-        }
+        integrate_down_tree(&self.order, &self.parent, &self.weight, node);
         for ((l, &v), out) in self.loops.iter().zip(x).zip(product.iter_mut()) {
             *out = l.variance * v + node[l.to as usize] - node[l.from as usize];
         }
@@ -533,6 +519,23 @@ impl TreeSolver {
             }
         }
         self.known_links = links.len();
+    }
+}
+
+/// Replaces values placed on experiences by φ: each tree link's subtree sum s (children before parents),
+/// integrated down the tree as φ(child) = φ(parent) + w(child) · s(child), roots at 0. With ±1 at a loop
+/// link's ends placed, φ(to) − φ(from) of another loop link is the weighted, signed overlap of their tree
+/// paths: one row of P W Pᵀ, or with any x placed, (P W Pᵀ x) for every loop link at once.
+fn integrate_down_tree(order: &[u32], parent: &[u32], weight: &[f64], values: &mut [f64]) {
+    for &c in order.iter().rev() {
+        let (c, p) = (c as usize, parent[c as usize]);
+        if p != NONE {
+            values[p as usize] += values[c];
+        }
+    }
+    for &c in order {
+        let (c, p) = (c as usize, parent[c as usize]);
+        values[c] = if p == NONE { 0.0 } else { values[p as usize] + weight[c] * values[c] };
     }
 }
 

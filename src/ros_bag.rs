@@ -25,7 +25,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
 use echoslam_slam::dataset::{adc_code, code_value, Pose3};
-use echoslam_slam::eval;
 use echoslam_slam::{DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, SensorInfo, Storage};
 use serde::Deserialize;
 
@@ -186,7 +185,7 @@ pub fn export(reader: &DatasetReader, path: &Path) -> Result<ExportReport> {
             let frame = frame?;
             let o = &frame.odometry;
             // Dead reckoning as the evaluation does it (`eval::dead_reckoning`).
-            pose = eval::compose(&pose, &Pose2 { x_m: o.dx_m, y_m: o.dy_m, yaw_rad: o.dyaw_rad });
+            pose = pose.moved_by(o);
             let t = nanoseconds(frame.time_s);
             let message = |channel_id: u16| mcap::records::MessageHeader { channel_id, sequence: frame.index as u32, log_time: t, publish_time: t };
             w.write_to_known_channel(&message(frame_channel), &cdr::f64_array(&frame_record(&frame)))?;
@@ -491,8 +490,8 @@ fn interpolate(track: &VecDeque<Timed>, t: u64) -> Option<Pose2> {
     let a = track.get(after.checked_sub(1)?)?;
     let f = (t - a.time_ns) as f64 / (b.time_ns - a.time_ns) as f64;
     let (p, q) = (a.pose, b.pose);
-    let turn = eval::wrap_angle_rad(q.yaw_rad - p.yaw_rad);
-    Some(Pose2 { x_m: p.x_m + f * (q.x_m - p.x_m), y_m: p.y_m + f * (q.y_m - p.y_m), yaw_rad: eval::wrap_angle_rad(p.yaw_rad + f * turn) })
+    let turn = echoslam_numerics::wrap_angle_rad(q.yaw_rad - p.yaw_rad);
+    Some(Pose2 { x_m: p.x_m + f * (q.x_m - p.x_m), y_m: p.y_m + f * (q.y_m - p.y_m), yaw_rad: echoslam_numerics::wrap_angle_rad(p.yaw_rad + f * turn) })
 }
 
 /// One message of an echo topic as a block of channels × samples.
@@ -627,7 +626,7 @@ fn import_mapped(path: &Path, map: &TopicMap, out: &Path) -> Result<ImportReport
                 start_ns = Some(frame.time_ns);
             }
             let odometry = previous.map_or_else(Odometry::default, |p| {
-                let step = eval::relative_pose(&p, &pose);
+                let step = p.between(&pose);
                 Odometry { dx_m: step.x_m, dy_m: step.y_m, dyaw_rad: step.yaw_rad }
             });
             previous = Some(pose);

@@ -11,7 +11,7 @@ use echoslam_sensors::receiver::{Butterworth, FilterConfig};
 use echoslam_sensors::surface::{fresnel_reflection, Polarization};
 use echoslam_sensors::synthesis::{SynthesisConfig, Synthesizer};
 use echoslam_sensors::waveform::{WaveformConfig, Window};
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::{AcousticProperties, Material, RadioProperties, World};
 use realfft::num_complex::Complex64;
 use std::f64::consts::PI;
@@ -108,7 +108,7 @@ fn image_source_tracer(max_order: u32) -> PathTracer {
 }
 
 fn trace(world: &World, tracer: &PathTracer, s: [f64; 3], r: [f64; 3], speed: f64) -> Paths {
-    tracer.trace(world, &Pose::from_position_yaw(s, 0.0), &[Pose::from_position_yaw(r, 0.0)], speed)
+    tracer.trace(world, &Pose3::from_position_yaw(s, 0.0), &[Pose3::from_position_yaw(r, 0.0)], speed)
 }
 
 /// Allen–Berkley images of the shoebox: (distance to the receiver, order), more than 1 mm away.

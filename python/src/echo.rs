@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
@@ -30,7 +30,7 @@ fn sensor_pose(
     config: &SensorConfig,
     row: &[f64],
     what: &str,
-) -> Result<Pose, String> {
+) -> Result<Pose3, String> {
     if !(3..=4).contains(&row.len()) || row.iter().any(|v| !v.is_finite()) {
         return Err(format!(
             "{what}: expected finite x_m, y_m, yaw_rad[, z_m], got {row:?}"
@@ -55,7 +55,7 @@ fn sensor_pose(
         .get(3)
         .copied()
         .unwrap_or_else(|| default_height_m(config));
-    Ok(Pose::from_position_yaw([x, y, z], row[2]))
+    Ok(Pose3::from_position_yaw([x, y, z], row[2]))
 }
 
 #[pymethods]

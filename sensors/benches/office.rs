@@ -9,10 +9,10 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use echoslam_robots::RobotModel;
-use echoslam_sensors::config::{compose, SensorConfig};
+use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
 use echoslam_sensors::paths::{Path, PathTracer, Paths};
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use rustfft::num_complex::Complex64;
 use std::hint::black_box;
@@ -49,7 +49,7 @@ impl Mounted {
     }
 
     /// Mount pose of `name` for the chassis level on the floor at (x, y, yaw) (as the simulator places it).
-    fn mount(&self, chassis: &Pose, name: &str) -> Pose {
+    fn mount(&self, chassis: &Pose3, name: &str) -> Pose3 {
         let frame = self.robot.mount(name).expect("preset mount on the robot");
         let [roll, pitch, yaw] = frame.rpy_rad;
         let q = |axis: usize, a: f64| {
@@ -57,13 +57,13 @@ impl Mounted {
             q[axis + 1] = (0.5 * a).sin();
             q
         };
-        let local = Pose { position_m: frame.xyz_m, rotation_wxyz: q(2, yaw) };
-        let local = compose(&local, &Pose { position_m: [0.0; 3], rotation_wxyz: q(1, pitch) });
-        let local = compose(&local, &Pose { position_m: [0.0; 3], rotation_wxyz: q(0, roll) });
-        compose(chassis, &local)
+        let local = Pose3 { position_m: frame.xyz_m, rotation_wxyz: q(2, yaw) };
+        let local = local.compose(&Pose3 { position_m: [0.0; 3], rotation_wxyz: q(1, pitch) });
+        let local = local.compose(&Pose3 { position_m: [0.0; 3], rotation_wxyz: q(0, roll) });
+        chassis.compose(&local)
     }
 
-    fn poses(&self, chassis: &Pose) -> (Pose, Vec<Pose>) {
+    fn poses(&self, chassis: &Pose3) -> (Pose3, Vec<Pose3>) {
         let e = self.mount(chassis, &self.config.emitter.mount);
         let rx = self.config.receivers.iter().map(|r| self.mount(chassis, &r.mount)).collect();
         (e, rx)
@@ -71,7 +71,7 @@ impl Mounted {
 }
 
 /// `n` chassis poses evenly spaced along the world's first route, heading along the route.
-fn route_poses(world: &World, n: usize) -> Vec<Pose> {
+fn route_poses(world: &World, n: usize) -> Vec<Pose3> {
     let route = world.routes.first().expect("bundled world has a route");
     let segments = route.segments();
     let total = route.length_m();
@@ -83,7 +83,7 @@ fn route_poses(world: &World, n: usize) -> Vec<Pose> {
                 if s <= len || std::ptr::eq(b, &segments.last().expect("segments").1) {
                     let t = (s / len).min(1.0);
                     let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
-                    return Pose::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw);
+                    return Pose3::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw);
                 }
                 s -= len;
             }

@@ -6,7 +6,7 @@ use echoslam_sensors::medium::{Medium, WaveKind, SPEED_OF_LIGHT_M_S};
 use echoslam_sensors::paths::{
     PathResponse, PathTracer, PathTracerConfig, Paths, TransmissionConfig,
 };
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::{AcousticProperties, Material, RadioProperties, World};
 use parry3d::math::Vector;
 use parry3d::shape::TriMesh;
@@ -184,10 +184,10 @@ fn bench_paths(c: &mut Criterion) {
         .build()
         .expect("thread pool");
     let medium = Medium::default();
-    let emitter = Pose::from_position_yaw([2.8, 2.1, 0.5], 0.3);
+    let emitter = Pose3::from_position_yaw([2.8, 2.1, 0.5], 0.3);
     let ears = [
-        Pose::from_position_yaw(emitter.to_world_point([0.0, 0.02, 0.0]), 0.8),
-        Pose::from_position_yaw(emitter.to_world_point([0.0, -0.02, 0.0]), -0.2),
+        Pose3::from_position_yaw(emitter.to_world_point([0.0, 0.02, 0.0]), 0.8),
+        Pose3::from_position_yaw(emitter.to_world_point([0.0, -0.02, 0.0]), -0.2),
     ];
     // Default settings, with 512 diffuse rays (≥ 1000 paths for two ears).
     let mut sonar_config = PathTracerConfig::default();

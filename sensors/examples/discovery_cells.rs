@@ -10,7 +10,7 @@ use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::receiver::NoiseConfig;
 use echoslam_sensors::engine::EchoEngine;
 use echoslam_sensors::paths::PathTracer;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 
 mod route;
@@ -36,7 +36,7 @@ fn study() {
     config.noise = NoiseConfig::None;
     let speed = config.wave_speed_m_s();
     let chassis = route_poses(&world, 0.14);
-    let poses: Vec<(Pose, Vec<Pose>)> = chassis
+    let poses: Vec<(Pose3, Vec<Pose3>)> = chassis
         .iter()
         .map(|c| {
             let e = mount(&robot, c, &config.emitter.mount);

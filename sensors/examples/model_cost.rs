@@ -18,7 +18,7 @@
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::{Echo, EchoEngine};
 use echoslam_sensors::paths::Paths;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use echoslam_sensors::pattern::PatternConfig;
 use echoslam_sensors::receiver::NoiseConfig;
@@ -120,7 +120,7 @@ struct Variant {
 
 /// A variant's echoes without noise and ADC but with the arrivals its noise floor leaves out: the render
 /// with noise less the same noise alone (same seed and pulse, no paths, no coupling).
-fn clean_renders(config: &SensorConfig, world: &World, poses: &[(Pose, Vec<Pose>)]) -> Vec<Echo> {
+fn clean_renders(config: &SensorConfig, world: &World, poses: &[(Pose3, Vec<Pose3>)]) -> Vec<Echo> {
     let mut noisy = EchoEngine::new(&SensorConfig { adc: quiet(config).adc, ..config.clone() }).expect("variant engine");
     let mut noise_only = SensorConfig { adc: quiet(config).adc, ..config.clone() };
     noise_only.coupling.enabled = false;

@@ -8,7 +8,7 @@
 
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::EchoEngine;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use rayon::prelude::*;
 
@@ -20,12 +20,12 @@ fn main() {
     let config = SensorConfig::preset(preset).expect("a sensor preset");
     let z = if config.kind == SensorKind::Sonar { 0.5 } else { 0.4 };
     let text = std::fs::read_to_string(file).expect("a poses file");
-    let poses: Vec<Pose> = text
+    let poses: Vec<Pose3> = text
         .lines()
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().expect("a number")).collect();
-            Pose::from_position_yaw([v[0], v[1], z], v[2])
+            Pose3::from_position_yaw([v[0], v[1], z], v[2])
         })
         .collect();
     let mut engine = EchoEngine::new(&config).expect("engine");

@@ -8,7 +8,8 @@ use crate::medium::{Medium, WaveKind};
 use crate::paths::PathTracerConfig;
 use crate::pattern::{MeasuredPattern, PatternConfig};
 use crate::pinna::PinnaConfig;
-use crate::pose::Pose;
+use crate::Pose3;
+use echoslam_numerics::se3::quaternion_product;
 use crate::receiver::{AdcConfig, FilterConfig, FilterKind, NoiseConfig};
 use crate::synthesis::SynthesisConfig;
 use crate::waveform::{WaveformConfig, Window};
@@ -64,15 +65,15 @@ pub struct MountOffset {
 
 impl MountOffset {
     /// The offset as a pose in the emitter frame.
-    pub fn pose(&self) -> Pose {
+    pub fn pose(&self) -> Pose3 {
         let q = |axis: usize, deg: f64| {
             let h = 0.5 * deg.to_radians();
             let mut q = [h.cos(), 0.0, 0.0, 0.0];
             q[1 + axis] = h.sin();
             q
         };
-        let r = quat_mul(quat_mul(q(2, self.yaw_deg), q(1, self.pitch_deg)), q(0, self.roll_deg));
-        Pose { position_m: self.position_m, rotation_wxyz: r }
+        let r = quaternion_product(quaternion_product(q(2, self.yaw_deg), q(1, self.pitch_deg)), q(0, self.roll_deg));
+        Pose3 { position_m: self.position_m, rotation_wxyz: r }
     }
 
     fn validate(&self, field: &str) -> Result<(), ConfigError> {
@@ -86,23 +87,6 @@ impl MountOffset {
         }
         Ok(())
     }
-}
-
-/// Hamilton product of quaternions (w, x, y, z).
-fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
-}
-
-/// `parent` ∘ `child`: the pose of a frame given in `parent`'s local frame, in the world.
-pub fn compose(parent: &Pose, child: &Pose) -> Pose {
-    let n = parent.rotation_wxyz.iter().map(|c| c * c).sum::<f64>().sqrt().max(1e-300);
-    let p = parent.rotation_wxyz.map(|c| c / n);
-    Pose { position_m: parent.to_world_point(child.position_m), rotation_wxyz: quat_mul(p, child.rotation_wxyz) }
 }
 
 /// The emitter: its mount on the robot and its pattern.
@@ -403,8 +387,8 @@ impl SensorConfig {
 
     /// Emitter and receiver poses for a sensor at `sensor_pose` (the emitter's pose), using the
     /// receivers' default offsets.
-    pub fn placement(&self, sensor_pose: &Pose) -> (Pose, Vec<Pose>) {
-        (*sensor_pose, self.receivers.iter().map(|r| compose(sensor_pose, &r.offset.pose())).collect())
+    pub fn placement(&self, sensor_pose: &Pose3) -> (Pose3, Vec<Pose3>) {
+        (*sensor_pose, self.receivers.iter().map(|r| sensor_pose.compose(&r.offset.pose())).collect())
     }
 
     /// Checks every field; errors name the field path (e.g. `fs_hz`, `receivers[1].pattern.gain_dbi`).
@@ -807,7 +791,7 @@ mod tests {
     #[test]
     fn placement_turns_the_ears() {
         let c = SensorConfig::preset("batslam-sonar").unwrap();
-        let sensor = Pose::from_position_yaw([1.0, 2.0, 0.5], std::f64::consts::FRAC_PI_2);
+        let sensor = Pose3::from_position_yaw([1.0, 2.0, 0.5], std::f64::consts::FRAC_PI_2);
         let (e, rx) = c.placement(&sensor);
         assert_eq!(e, sensor);
         // Left ear: 5 cm to the sensor's left (world −x when facing +y), axis turned 40° further left.

@@ -15,7 +15,7 @@ use crate::medium::WaveKind;
 use crate::arrivals::Arrivals;
 use crate::paths::{ApertureScratch, BandTransfer, FloorPatterns, PathFloor, PathTracer, Paths, TraceError};
 use crate::pattern::{BandPattern, Pattern, PatternError};
-use crate::pose::Pose;
+use crate::Pose3;
 use crate::receiver::{add_noise, Butterworth};
 use crate::synthesis::Synthesizer;
 use echoslam_worlds::World;
@@ -223,7 +223,7 @@ impl EchoEngine {
 
     /// Traces the paths from `emitter` to `receivers` (one pose per configured receiver) in `world` and
     /// renders one pulse. `pulse_index` selects the noise realisation (with the config's seed).
-    pub fn render(&mut self, world: &World, emitter: &Pose, receivers: &[Pose], pulse_index: u64) -> Result<Echo, SensorError> {
+    pub fn render(&mut self, world: &World, emitter: &Pose3, receivers: &[Pose3], pulse_index: u64) -> Result<Echo, SensorError> {
         Ok(self.render_with_paths(world, emitter, receivers, pulse_index)?.0)
     }
 
@@ -231,8 +231,8 @@ impl EchoEngine {
     pub fn render_with_paths(
         &mut self,
         world: &World,
-        emitter: &Pose,
-        receivers: &[Pose],
+        emitter: &Pose3,
+        receivers: &[Pose3],
         pulse_index: u64,
     ) -> Result<(Echo, Paths), SensorError> {
         let paths = self.trace(world, emitter, receivers)?;
@@ -254,7 +254,7 @@ impl EchoEngine {
 
     /// The paths from `emitter` to `receivers` (one pose per configured receiver) in `world`: the first
     /// half of [`EchoEngine::render`], for renders that share one trace ([`EchoEngine::traces_like`]).
-    pub fn trace(&self, world: &World, emitter: &Pose, receivers: &[Pose]) -> Result<Paths, SensorError> {
+    pub fn trace(&self, world: &World, emitter: &Pose3, receivers: &[Pose3]) -> Result<Paths, SensorError> {
         self.check_receiver_count(receivers.len())?;
         Ok(self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?)
     }
@@ -659,7 +659,7 @@ pub struct SynthesisInputs {
 impl EchoEngine {
     /// Stage (a): traces the paths from `emitter` to `receivers` in `world` and gathers their synthesis
     /// inputs.
-    pub fn trace_inputs(&mut self, world: &World, emitter: &Pose, receivers: &[Pose]) -> Result<SynthesisInputs, SensorError> {
+    pub fn trace_inputs(&mut self, world: &World, emitter: &Pose3, receivers: &[Pose3]) -> Result<SynthesisInputs, SensorError> {
         self.check_receiver_count(receivers.len())?;
         let paths = self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?;
         self.synthesis_inputs(&paths, world)
@@ -786,7 +786,7 @@ mod tests {
     }
 
     /// Single-bounce path emitter → point → receiver `r` (point scatterer), directions from the geometry.
-    fn point_path(emitter: &Pose, rx: &Pose, r: usize, point: [f64; 3], speed: f64) -> Path {
+    fn point_path(emitter: &Pose3, rx: &Pose3, r: usize, point: [f64; 3], speed: f64) -> Path {
         let out = sub(point, emitter.position_m);
         let back = sub(point, rx.position_m);
         let (d1, d2) = (norm(out), norm(back));
@@ -818,7 +818,7 @@ mod tests {
         let cfg = SensorConfig { emitter: crate::config::EmitterConfig { pattern: crate::pattern::PatternConfig::Isotropic, ..cfg.emitter.clone() }, ..cfg };
         let mut engine = EchoEngine::new(&cfg).unwrap();
         let c = cfg.wave_speed_m_s();
-        let (e, rx) = cfg.placement(&Pose::default());
+        let (e, rx) = cfg.placement(&Pose3::default());
         let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [2.0, 0.3, 0.1], c), point_path(&e, &rx[1], 1, [3.1, -1.0, 0.0], c)] };
         let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
         let (n_ch, n) = cfg.output_shape();
@@ -889,7 +889,7 @@ mod tests {
         let cfg = quiet(SensorConfig::preset("batslam-sonar").unwrap());
         let mut engine = EchoEngine::new(&cfg).unwrap();
         let c = cfg.wave_speed_m_s();
-        let (e, rx) = cfg.placement(&Pose::from_position_yaw([1.0, 1.0, 0.5], 0.3));
+        let (e, rx) = cfg.placement(&Pose3::from_position_yaw([1.0, 1.0, 0.5], 0.3));
         // A point reflector 45° to the left of the sensor's axis, 2.5 m away.
         let a = 0.3 + std::f64::consts::FRAC_PI_4;
         let point = [1.0 + 2.5 * a.cos(), 1.0 + 2.5 * a.sin(), 0.5];
@@ -910,7 +910,7 @@ mod tests {
         let mut a = EchoEngine::new(&cfg).unwrap();
         let mut b = a.clone();
         let c = cfg.wave_speed_m_s();
-        let (e, rx) = cfg.placement(&Pose::default());
+        let (e, rx) = cfg.placement(&Pose3::default());
         let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [1.5, 0.2, 0.0], c), point_path(&e, &rx[1], 1, [1.5, 0.2, 0.0], c)] };
         let x = a.render_paths_with_transfer(&paths, 7, free_field).unwrap();
         let y = b.render_paths_with_transfer(&paths, 7, free_field).unwrap();
@@ -928,7 +928,7 @@ mod tests {
         let cfg = SensorConfig::preset("batslam-sonar").unwrap();
         let mut engine = EchoEngine::new(&cfg).unwrap();
         let c = cfg.wave_speed_m_s();
-        let (e, rx) = cfg.placement(&Pose::default());
+        let (e, rx) = cfg.placement(&Pose3::default());
         let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [1.5, 0.2, 0.0], c), point_path(&e, &rx[1], 1, [2.5, -0.4, 0.1], c)] };
         let whole = engine.render_paths_with_transfer(&paths, 3, free_field).unwrap();
         let inputs = engine.synthesis_inputs_with_transfer(&paths, free_field).unwrap();
@@ -956,7 +956,7 @@ mod tests {
         let cfg = SensorConfig { noise: NoiseConfig::None, ..SensorConfig::preset("batslam-sonar").unwrap() };
         let mut engine = EchoEngine::new(&cfg).unwrap();
         let c = cfg.wave_speed_m_s();
-        let (e, rx) = cfg.placement(&Pose::default());
+        let (e, rx) = cfg.placement(&Pose3::default());
         // A near reflector whose echo starts inside the blanking window and ends after it.
         let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [0.4, 0.1, 0.0], c)] };
         let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
@@ -1027,7 +1027,7 @@ mod tests {
         cfg.paths.diffuse.enabled = false;
         let mut engine = EchoEngine::new(&cfg).unwrap();
         // 2 m from the wall x = 12, in the middle of the room, facing it.
-        let (e, rx) = cfg.placement(&Pose::from_position_yaw([10.0, 6.0, 6.0], 0.0));
+        let (e, rx) = cfg.placement(&Pose3::from_position_yaw([10.0, 6.0, 6.0], 0.0));
         let (echo, paths) = engine.render_with_paths(&world, &e, &rx, 0).unwrap();
         let c = cfg.wave_speed_m_s();
         let wall = paths
@@ -1057,7 +1057,7 @@ mod tests {
         let world = World::shoebox([6.0, 4.0, 3.0], metal);
         let cfg = SensorConfig::preset("x2-radar").unwrap();
         let mut engine = EchoEngine::new(&cfg).unwrap();
-        let (e, rx) = cfg.placement(&Pose::from_position_yaw([2.0, 2.0, 1.0], 0.3));
+        let (e, rx) = cfg.placement(&Pose3::from_position_yaw([2.0, 2.0, 1.0], 0.3));
         match engine.render(&world, &e, &rx, 0) {
             Err(SensorError::NonFiniteEcho { sensor, channel, value, .. }) => {
                 assert_eq!(sensor, "x2-radar");
@@ -1079,7 +1079,7 @@ mod tests {
         let limit = engine.tracer().max_built_length_m();
         // Two-way 8 m plus the synthesis margin (kernel and band-weight tails, a few ns).
         assert!(limit > 8.0 && limit < 0.5 * cfg.paths.max_path_length_m, "{limit} m");
-        let (e, rx) = cfg.placement(&Pose::from_position_yaw([13.0, 6.5, 0.45], 0.0));
+        let (e, rx) = cfg.placement(&Pose3::from_position_yaw([13.0, 6.5, 0.45], 0.0));
         let limited = engine.trace(&world, &e, &rx).unwrap();
         let floor = engine.floor().expect("the radar has a path floor").clone();
         let unlimited =
@@ -1107,7 +1107,7 @@ mod tests {
         let mut p4 = EchoEngine::new(&SensorConfig::preset("p4-radar").unwrap()).unwrap();
         // Their floors differ with the antennas: the x2's trace is widened to the doughnut's floor.
         assert!(x2.can_trace_for(&other) && !x2.traces_like(&other) && x2.transfers_like(&other) && !x2.transfers_like(&p4));
-        let (e, rx) = doughnut.placement(&Pose::from_position_yaw([13.0, 6.5, 0.45], 0.0));
+        let (e, rx) = doughnut.placement(&Pose3::from_position_yaw([13.0, 6.5, 0.45], 0.0));
         let own = x2.trace(&world, &e, &rx).unwrap();
         x2.trace_also_above(other.floor());
         assert!(x2.traces_like(&other));

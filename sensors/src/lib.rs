@@ -3,7 +3,7 @@
 //! models, antenna / transducer / pinna (ERTF) patterns, transmit waveforms, receivers, and the synthesis of
 //! the waveforms a UWB radar or a binaural bat-like sonar records.
 //!
-//! Main types: [`Pose`], [`paths::Paths`], [`paths::PathTracer`], [`config::SensorConfig`],
+//! Main types: [`paths::Paths`], [`paths::PathTracer`], [`config::SensorConfig`],
 //! [`engine::EchoEngine`]. Depends on worlds and parry3d only; never on physics, simulation or SLAM.
 
 pub mod arrivals;
@@ -15,10 +15,10 @@ pub mod medium;
 pub mod paths;
 pub mod pattern;
 pub mod pinna;
-pub mod pose;
 pub mod receiver;
 pub mod surface;
 pub mod synthesis;
 pub mod waveform;
 
-pub use pose::Pose;
+/// Poses of sensors in the world: the math crate's.
+pub use echoslam_numerics::Pose3;

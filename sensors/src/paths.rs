@@ -34,13 +34,13 @@ pub use floor::{FloorPatterns, PathFloor, APERTURE_PEAK};
 pub use prepared::{PrepareError, PreparedWorld};
 pub use transfer::{fresnel_e, fresnel_edge_amplitude, path_transfer, ApertureScratch, BandTransfer, FresnelAperture, PathResponse};
 
-use crate::pose::Pose;
+use crate::Pose3;
 use crate::surface::{radio_crossing, Polarization};
 use echoslam_worlds::World;
 use prepared::{NO_ELEMENT, SPHERE_BASE};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
-use vec3::{fibonacci_sphere, V3};
+use vec3::{fibonacci_sphere, Vec3};
 
 /// How a path interacted with one surface.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -139,7 +139,7 @@ impl Default for ScatteringLobe {
 impl ScatteringLobe {
     /// Radiant intensity per steradian of unit scattered power towards `out` (unit), for surface normal
     /// `normal` (unit, on the outgoing side) and specular direction `specular` (unit), 1/sr.
-    fn density_per_sr(&self, out: V3, normal: V3, specular: V3) -> f64 {
+    fn density_per_sr(&self, out: Vec3, normal: Vec3, specular: Vec3) -> f64 {
         let cos_out = out.dot(normal).max(0.0);
         let cos_psi = out.dot(specular).max(0.0);
         let n = self.directional_exponent;
@@ -336,9 +336,9 @@ pub enum TraceError {
     #[error(transparent)]
     World(#[from] PrepareError),
     #[error("emitter pose is not finite or its quaternion is zero: {0:?}")]
-    Emitter(Pose),
+    Emitter(Pose3),
     #[error("receiver {index}: pose is not finite or its quaternion is zero: {pose:?}")]
-    Receiver { index: usize, pose: Pose },
+    Receiver { index: usize, pose: Pose3 },
     #[error("propagation speed must be finite and > 0 m/s, got {0}")]
     Speed(f64),
     #[error(
@@ -366,8 +366,8 @@ pub struct PathTracer {
 /// The Fibonacci-sphere directions a tracer launches ([`fibonacci_sphere`] of the configured counts).
 #[derive(Debug)]
 struct RayDirections {
-    discovery: Vec<V3>,
-    diffuse: Vec<V3>,
+    discovery: Vec<Vec3>,
+    diffuse: Vec<Vec3>,
 }
 
 /// The candidate sequences discovered from each cell's centre, for one prepared world. Each entry is a
@@ -447,7 +447,7 @@ const FACE_TOLERANCE_M: f64 = 1e-6;
 const EDGE_TOLERANCE_M: f64 = 1e-9;
 /// Offset of the receiver for the trace that confirms a reflection on an edge, m: a hundred face
 /// tolerances, so that trace is off the edge, in a direction no bundled mesh is aligned with.
-const EDGE_PROBE_M: V3 = V3([3.1e-5, 5.3e-5, 7.9e-5]);
+const EDGE_PROBE_M: Vec3 = Vec3([3.1e-5, 5.3e-5, 7.9e-5]);
 
 impl PathTracer {
     /// A tracer with `config` (checked with [`PathTracerConfig::validate`]).
@@ -561,8 +561,8 @@ impl PathTracer {
     pub fn trace(
         &self,
         world: &World,
-        emitter: &Pose,
-        receivers: &[Pose],
+        emitter: &Pose3,
+        receivers: &[Pose3],
         speed_m_s: f64,
     ) -> Paths {
         self.try_trace(world, emitter, receivers, speed_m_s)
@@ -573,8 +573,8 @@ impl PathTracer {
     pub fn try_trace(
         &self,
         world: &World,
-        emitter: &Pose,
-        receivers: &[Pose],
+        emitter: &Pose3,
+        receivers: &[Pose3],
         speed_m_s: f64,
     ) -> Result<Paths, TraceError> {
         let prepared = self.prepared_for(world)?;
@@ -606,8 +606,8 @@ impl PathTracer {
         &self,
         prepared: &PreparedWorld,
         world: &World,
-        emitter: &Pose,
-        receivers: &[Pose],
+        emitter: &Pose3,
+        receivers: &[Pose3],
         speed_m_s: f64,
     ) -> Result<Paths, TraceError> {
         self.trace_with(prepared, world, emitter, receivers, speed_m_s, true)
@@ -619,8 +619,8 @@ impl PathTracer {
         &self,
         prepared: &PreparedWorld,
         world: &World,
-        emitter: &Pose,
-        receivers: &[Pose],
+        emitter: &Pose3,
+        receivers: &[Pose3],
         speed_m_s: f64,
         one_traversal_per_chain: bool,
     ) -> Result<Paths, TraceError> {
@@ -742,11 +742,11 @@ struct Context<'a> {
     cells: &'a Mutex<DiscoveredCells>,
     cfg: &'a PathTracerConfig,
     /// [`fibonacci_sphere`] of `cfg.discovery_rays`.
-    discovery_directions: &'a [V3],
+    discovery_directions: &'a [Vec3],
     prepared: &'a PreparedWorld,
     world: &'a World,
-    emitter: &'a Pose,
-    receivers: &'a [Pose],
+    emitter: &'a Pose3,
+    receivers: &'a [Pose3],
     speed_m_s: f64,
     /// Serve a chain of wall crossings from one BVH traversal (false: one cast per crossing).
     one_traversal_per_chain: bool,
@@ -774,12 +774,12 @@ struct Hit {
 }
 
 impl Context<'_> {
-    fn emitter_position(&self) -> V3 {
-        V3(self.emitter.position_m)
+    fn emitter_position(&self) -> Vec3 {
+        Vec3(self.emitter.position_m)
     }
 
-    fn receiver_position(&self, r: usize) -> V3 {
-        V3(self.receivers[r].position_m)
+    fn receiver_position(&self, r: usize) -> Vec3 {
+        Vec3(self.receivers[r].position_m)
     }
 
     fn material(&self, triangle: u32) -> u16 {
@@ -788,7 +788,7 @@ impl Context<'_> {
 
     /// First hit of the ray from `origin` along unit `dir` within `max_m`, ignoring the first
     /// SURFACE_EPSILON_M.
-    fn cast(&self, origin: V3, dir: V3, max_m: f64) -> Option<Hit> {
+    fn cast(&self, origin: Vec3, dir: Vec3, max_m: f64) -> Option<Hit> {
         let start = origin + dir * SURFACE_EPSILON_M;
         let max = (max_m - SURFACE_EPSILON_M).max(0.0);
         self.prepared.bvh.closest(start, dir, max).map(|(t, triangle)| Hit {
@@ -799,14 +799,14 @@ impl Context<'_> {
 
     /// Checks the segment a → b. None: blocked. Some(crossings): passable, with the transmissions on the way
     /// (empty when free). Hits within SURFACE_EPSILON_M of either end are ignored (reflection points).
-    fn transit(&self, a: V3, b: V3) -> Option<Vec<Interaction>> {
+    fn transit(&self, a: Vec3, b: Vec3) -> Option<Vec<Interaction>> {
         self.transit_with_bounds(a, b, |_| {})
     }
 
     /// [`Self::transit`], handing each crossing's amplitude bound ([`Self::interaction_bound`], the same
     /// value) to `bound` in path order: the specular candidates' amplitude check needs them, and working
     /// them out again cost as much as the crossings' coefficients here.
-    fn transit_with_bounds(&self, a: V3, b: V3, mut bound: impl FnMut(f64)) -> Option<Vec<Interaction>> {
+    fn transit_with_bounds(&self, a: Vec3, b: Vec3, mut bound: impl FnMut(f64)) -> Option<Vec<Interaction>> {
         let delta = b - a;
         let length = delta.norm();
         if length <= 2.0 * SURFACE_EPSILON_M {
@@ -906,7 +906,7 @@ impl Context<'_> {
     fn make_path(
         &self,
         r: usize,
-        points: &[V3],
+        points: &[Vec3],
         interactions: Vec<Interaction>,
         order: u32,
         diffuse_weight: f64,
@@ -978,7 +978,7 @@ impl Context<'_> {
     }
 
     /// Outward surface normal at `point` on the hit triangle: the analytic sphere normal, or the face normal.
-    fn surface_normal(&self, triangle: u32, point: V3) -> V3 {
+    fn surface_normal(&self, triangle: u32, point: Vec3) -> Vec3 {
         let e = self.element(triangle);
         if e != NO_ELEMENT && e >= SPHERE_BASE {
             let s = &self.prepared.spheres[(e - SPHERE_BASE) as usize];
@@ -1022,7 +1022,7 @@ impl Context<'_> {
             return set;
         }
         // Discovery by ray launching from the emitter and (reversed) from distant receivers.
-        let mut seeds: Vec<(V3, bool)> = vec![(self.emitter_position(), false)];
+        let mut seeds: Vec<(Vec3, bool)> = vec![(self.emitter_position(), false)];
         if self.cfg.discover_from_receivers {
             for r in 0..self.receivers.len() {
                 let p = self.receiver_position(r);
@@ -1034,7 +1034,7 @@ impl Context<'_> {
             }
         }
         let rays = self.discovery_directions;
-        let mut exact: Vec<(V3, bool)> = Vec::new();
+        let mut exact: Vec<(Vec3, bool)> = Vec::new();
         let mut shared: Vec<([i64; 3], bool, Arc<CellSequences>)> = Vec::new();
         for &(position, reversed) in &seeds {
             match self.discovery_cell(position) {
@@ -1071,7 +1071,7 @@ impl Context<'_> {
 
     /// The discovery rays from every `(origin, reversed)` seed, in parallel; each ray's sequences reversed
     /// for reversed seeds (receivers: the path runs back to them).
-    fn discover_all(&self, seeds: &[(V3, bool)], rays: &[V3], exhaustive: &[bool]) -> Vec<Vec<Sequence>> {
+    fn discover_all(&self, seeds: &[(Vec3, bool)], rays: &[Vec3], exhaustive: &[bool]) -> Vec<Vec<Sequence>> {
         seeds
             .iter()
             .flat_map(|&(origin, reversed)| rays.iter().map(move |&d| (origin, d, reversed)))
@@ -1101,13 +1101,13 @@ impl Context<'_> {
 
     /// The discovery cell holding `position` and its centre, when cells are on and nothing lies between
     /// the two (a centre behind a wall would see another room).
-    fn discovery_cell(&self, position: V3) -> Option<([i64; 3], V3)> {
+    fn discovery_cell(&self, position: Vec3) -> Option<([i64; 3], Vec3)> {
         let edge = self.cfg.discovery_cell_m;
         if edge <= 0.0 {
             return None;
         }
         let key = position.0.map(|c| (c / edge).floor() as i64);
-        let centre = V3(key.map(|k| (k as f64 + 0.5) * edge));
+        let centre = Vec3(key.map(|k| (k as f64 + 0.5) * edge));
         let delta = centre - position;
         let distance = delta.norm();
         let clear = distance <= SURFACE_EPSILON_M
@@ -1118,7 +1118,7 @@ impl Context<'_> {
     /// The sequences discovered from the centre of cell `key` (sorted, distinct): from the shared table, or
     /// discovered now and kept. No lock is held while discovering, so two pulses may both discover a new
     /// cell; they find the same sequences, and the first to finish keeps them.
-    fn cell_sequences(&self, key: [i64; 3], centre: V3, rays: &[V3], exhaustive: &[bool]) -> Arc<CellSequences> {
+    fn cell_sequences(&self, key: [i64; 3], centre: Vec3, rays: &[Vec3], exhaustive: &[bool]) -> Arc<CellSequences> {
         let world = self.prepared.id;
         if let Ok(cells) = self.cells.lock() {
             if cells.world == Some(world) {
@@ -1160,8 +1160,8 @@ impl Context<'_> {
     #[allow(clippy::too_many_arguments)]
     fn discover(
         &self,
-        origin: V3,
-        dir: V3,
+        origin: Vec3,
+        dir: Vec3,
         budget_m: f64,
         crossings_left: u32,
         prefix: &mut Sequence,
@@ -1218,12 +1218,12 @@ impl Context<'_> {
     #[allow(clippy::too_many_arguments)]
     fn crossing_chain(
         &self,
-        origin: V3,
-        dir: V3,
+        origin: Vec3,
+        dir: Vec3,
         max_m: f64,
         steps: usize,
         restart: Restart,
-        mut visit: impl FnMut(usize, V3, f64, Hit) -> bool,
+        mut visit: impl FnMut(usize, Vec3, f64, Hit) -> bool,
     ) {
         const BUFFER: usize = 8;
         /// Hits closer than this are ties whose order only a real cast settles, m.
@@ -1314,7 +1314,7 @@ impl Context<'_> {
         }
         // On the stack: most candidates fail the face test below, and a pulse tries thousands.
         // Images I_0 = E, I_j = mirror of I_{j−1} in plane j.
-        let mut images = [V3::ZERO; MAX_SEQUENCE + 1];
+        let mut images = [Vec3::ZERO; MAX_SEQUENCE + 1];
         images[0] = e;
         for (j, &p) in seq.iter().enumerate() {
             images[j + 1] = planes[p as usize].mirror(images[j]);
@@ -1330,7 +1330,7 @@ impl Context<'_> {
         // plane shares (a dihedral or trihedral corner return at a square pose) is the limit of the paths
         // beside it: valid in exactly the plane order that stays valid when the receiver moves off the
         // edge, so that order is kept and the others, then equal to it, are not (no path is lost or doubled).
-        let mut points = [V3::ZERO; MAX_SEQUENCE + 2];
+        let mut points = [Vec3::ZERO; MAX_SEQUENCE + 2];
         let points = &mut points[..k + 2];
         points[0] = e;
         points[k + 1] = rx;
@@ -1419,7 +1419,7 @@ impl Context<'_> {
     /// (within [`EDGE_TOLERANCE_M`]: an edge or vertex the planes share), which is allowed only in the
     /// exact trace (`out` given) and must be confirmed by a trace from beside the edge.
     #[inline(always)]
-    fn back_trace(&self, seq: &[u32], images: &[V3], rx: V3, mut out: Option<(&mut [V3], &mut [u32])>) -> Option<bool> {
+    fn back_trace(&self, seq: &[u32], images: &[Vec3], rx: Vec3, mut out: Option<(&mut [Vec3], &mut [u32])>) -> Option<bool> {
         let planes = &self.prepared.planes;
         let k = seq.len();
         let mut degenerate = false;
@@ -1504,7 +1504,7 @@ impl Context<'_> {
     }
 
     /// Diffuse rain of one ray of solid angle `solid_angle_sr` along world direction `dir`.
-    fn diffuse_paths(&self, dir: V3, solid_angle_sr: f64) -> Vec<Path> {
+    fn diffuse_paths(&self, dir: Vec3, solid_angle_sr: f64) -> Vec<Path> {
         // Sized up front: each path below copies the ray's prefix and adds to it, and growing a copy
         // made to its length reallocates it (a third of a sonar trace's allocations).
         let max_order = self.cfg.diffuse.max_order as usize;
@@ -1672,8 +1672,8 @@ fn enumerate_sequences(
 #[allow(clippy::too_many_arguments)]
 fn aperture(
     plane: &prepared::Plane,
-    q: V3,
-    incoming: V3,
+    q: Vec3,
+    incoming: Vec3,
     cos_i: f64,
     r1: f64,
     r2: f64,

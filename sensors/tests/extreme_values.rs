@@ -5,7 +5,7 @@
 
 use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
-use echoslam_sensors::pose::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -94,7 +94,7 @@ fn outcome(text: &str, world: &World) -> Result<Option<usize>, String> {
         Err(_) => return Err("an empty error".to_string()),
     };
     let yaw = 0.3f64;
-    let pose = Pose { position_m: [2.0, 2.0, 1.0], rotation_wxyz: [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()] };
+    let pose = Pose3 { position_m: [2.0, 2.0, 1.0], rotation_wxyz: [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()] };
     let (emitter, receivers) = config.placement(&pose);
     match engine.render(world, &emitter, &receivers, 0) {
         Err(_) => Ok(None),

@@ -14,7 +14,7 @@ use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_sensors::paths::{Path, Paths};
 use echoslam_sensors::receiver::NoiseConfig;
 use echoslam_sensors::waveform::{WaveformConfig, Window};
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::{Material, World};
 use rustfft::num_complex::{Complex32, Complex64};
 use std::io::Write;
@@ -139,7 +139,7 @@ fn traced_office_like_room_matches_the_cpu() {
     let Some(gpu) = gpu_renderer(&engine) else { return };
     let requests: Vec<PulseRequest> = (0..4)
         .map(|i| {
-            let (emitter, receivers) = cfg.placement(&Pose::from_position_yaw([1.5 + 0.7 * i as f64, 1.8, 1.2], 0.4 * i as f64));
+            let (emitter, receivers) = cfg.placement(&Pose3::from_position_yaw([1.5 + 0.7 * i as f64, 1.8, 1.2], 0.4 * i as f64));
             PulseRequest { emitter, receivers, pulse_index: i }
         })
         .collect();

@@ -7,11 +7,11 @@ use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::receiver::NoiseConfig;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 
 /// Sensor poses 30 cm up, at the middle of the first three segments of the office's route, facing along them.
-fn poses(world: &World) -> Vec<Pose> {
+fn poses(world: &World) -> Vec<Pose3> {
     let route = world.routes.first().expect("the office has a route");
     route
         .segments()
@@ -19,7 +19,7 @@ fn poses(world: &World) -> Vec<Pose> {
         .take(3)
         .map(|(a, b)| {
             let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
-            Pose::from_position_yaw([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.3], yaw)
+            Pose3::from_position_yaw([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.3], yaw)
         })
         .collect()
 }

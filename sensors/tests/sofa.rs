@@ -14,7 +14,7 @@ use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::engine::EchoEngine;
 use echoslam_sensors::pattern::{Pattern, PatternConfig};
 use echoslam_sensors::receiver::NoiseConfig;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::{Material, World};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -196,7 +196,7 @@ fn a_sofa_export_of_the_parametric_pinna_renders_the_pinna_echoes() {
     let world = World::shoebox([6.0, 4.0, 3.0], Material::library("concrete").unwrap());
     let mut reference = EchoEngine::new(&cfg).unwrap();
     let mut from_sofa = EchoEngine::new(&measured).unwrap();
-    for (i, pose) in [Pose::from_position_yaw([2.0, 1.5, 1.2], 0.3), Pose::from_position_yaw([4.1, 2.6, 1.0], 2.4)].iter().enumerate() {
+    for (i, pose) in [Pose3::from_position_yaw([2.0, 1.5, 1.2], 0.3), Pose3::from_position_yaw([4.1, 2.6, 1.0], 2.4)].iter().enumerate() {
         let (emitter, receivers) = cfg.placement(pose);
         let a = reference.render(&world, &emitter, &receivers, i as u64).unwrap();
         let b = from_sofa.render(&world, &emitter, &receivers, i as u64).unwrap();

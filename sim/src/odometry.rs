@@ -2,14 +2,14 @@
 //!
 //! An [`Encoder`] turns a continuous wheel angle into cumulative integer ticks (floor quantisation);
 //! [`diff_drive_increment`] turns tick increments into a body-frame pose increment by exact arc
-//! integration (the robot moves on a circular arc while both wheel speeds are constant); [`compose`] and
-//! [`relative`] move between poses and increments.
+//! integration (the robot moves on a circular arc while both wheel speeds are constant); the math
+//! crate's `Pose2::moved_by` and `Odometry::between` move between poses and increments.
 //!
 //! Units: angles in radians, distances in metres, ticks as signed integers (forward rotation counts up).
 
 use std::f64::consts::TAU;
 
-use echoslam_slam::{Odometry, Pose2};
+use echoslam_slam::Odometry;
 use serde::{Deserialize, Serialize};
 
 /// Ticks per wheel revolution of the Pioneer P3-DX: a 500-line encoder on the motor shaft × the 19.7:1
@@ -219,25 +219,10 @@ pub fn sinc(u: f64) -> f64 {
     }
 }
 
-/// Wraps an angle to (−π, π] radians (the evaluation's convention, so both crates agree bit for bit).
-pub use echoslam_slam::eval::wrap_angle_rad;
-
-/// The pose after moving by `increment` (given in `pose`'s body frame); heading wrapped to (−π, π].
-pub fn compose(pose: Pose2, increment: Odometry) -> Pose2 {
-    let step = Pose2 { x_m: increment.dx_m, y_m: increment.dy_m, yaw_rad: increment.dyaw_rad };
-    echoslam_slam::eval::compose(&pose, &step)
-}
-
-/// The increment from `from` to `to`, in `from`'s body frame; heading change wrapped to (−π, π].
-/// `compose(from, relative(from, to))` is `to`.
-pub fn relative(from: Pose2, to: Pose2) -> Odometry {
-    let step = echoslam_slam::eval::relative_pose(&from, &to);
-    Odometry { dx_m: step.x_m, dy_m: step.y_m, dyaw_rad: step.yaw_rad }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use echoslam_slam::Pose2;
     use std::f64::consts::PI;
 
     const TRACK_M: f64 = 0.33;
@@ -395,7 +380,7 @@ mod tests {
         );
         let mut pose = Pose2::default();
         for k in 1..=1000 {
-            pose = compose(pose, inc);
+            pose = pose.moved_by(&inc);
             if k == 250 {
                 assert!(
                     (pose.x_m - radius).abs() < 1e-12 && (pose.y_m - radius).abs() < 1e-12,
@@ -416,57 +401,6 @@ mod tests {
         let inc = diff_drive_increment([9850, 9850], 9850, [RADIUS_M, 1.01 * RADIUS_M], TRACK_M);
         let left = TAU * RADIUS_M;
         assert!((inc.dyaw_rad - 0.01 * left / TRACK_M).abs() < 1e-14);
-    }
-
-    #[test]
-    fn relative_inverts_compose() {
-        let poses = [
-            Pose2 {
-                x_m: 1.0,
-                y_m: -2.0,
-                yaw_rad: 3.0,
-            },
-            Pose2 {
-                x_m: -0.5,
-                y_m: 4.0,
-                yaw_rad: -3.1,
-            },
-            Pose2 {
-                x_m: 0.0,
-                y_m: 0.0,
-                yaw_rad: 0.0,
-            },
-        ];
-        for from in poses {
-            for to in poses {
-                let back = compose(from, relative(from, to));
-                assert!((back.x_m - to.x_m).abs() < 1e-12 && (back.y_m - to.y_m).abs() < 1e-12);
-                assert!(wrap_angle_rad(back.yaw_rad - to.yaw_rad).abs() < 1e-12);
-            }
-        }
-        // A pose facing +y: moving 1 m "forward" is +y in the world.
-        let facing_y = Pose2 {
-            x_m: 0.0,
-            y_m: 0.0,
-            yaw_rad: PI / 2.0,
-        };
-        let moved = compose(
-            facing_y,
-            Odometry {
-                dx_m: 1.0,
-                dy_m: 0.0,
-                dyaw_rad: 0.0,
-            },
-        );
-        assert!(moved.x_m.abs() < 1e-15 && (moved.y_m - 1.0).abs() < 1e-15);
-    }
-
-    #[test]
-    fn angles_wrap_into_minus_pi_to_pi() {
-        assert_eq!(wrap_angle_rad(PI), PI);
-        assert_eq!(wrap_angle_rad(-PI), PI);
-        assert!((wrap_angle_rad(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-15);
-        assert!((wrap_angle_rad(-7.0) - (-7.0 + TAU)).abs() < 1e-15);
     }
 
     #[test]

@@ -19,10 +19,10 @@
 //! clearance query is skipped wherever it cannot lower a running minimum.
 
 use echoslam_robots::RobotModel;
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use echoslam_slam::Pose2;
 use echoslam_worlds::{SurfaceKind, World};
-use parry3d::math::{Pose as IsoPose, Vector};
+use parry3d::math::{Pose3 as IsoPose, Vector};
 use parry3d::query::{self, Ray, RayCast};
 use parry3d::shape::{Cuboid, Cylinder, TriMesh};
 use rapier3d::glamx::{DQuat, DVec3, Quat};
@@ -440,7 +440,7 @@ impl RobotPhysics {
     }
 
     /// World pose of the sensor mount `name` (robot mount frame composed with the chassis pose).
-    pub fn mount_pose(&self, name: &str) -> Result<Pose, PhysicsError> {
+    pub fn mount_pose(&self, name: &str) -> Result<Pose3, PhysicsError> {
         let frame = self.robot.mounts.get(name).ok_or_else(|| PhysicsError::UnknownMount {
             name: name.to_string(),
             known: self.robot.mounts.keys().cloned().collect::<Vec<_>>().join(", "),
@@ -450,7 +450,7 @@ impl RobotPhysics {
         let local_q = DQuat::from_rotation_z(yaw) * DQuat::from_rotation_y(pitch) * DQuat::from_rotation_x(roll);
         let p = t + q * DVec3::from_array(frame.xyz_m);
         let r = (q * local_q).normalize();
-        Ok(Pose { position_m: p.to_array(), rotation_wxyz: [r.w, r.x, r.y, r.z] })
+        Ok(Pose3 { position_m: p.to_array(), rotation_wxyz: [r.w, r.x, r.y, r.z] })
     }
 
     /// Moves the robot, level and at rest, to `pose` (a kidnap). Wheel angles keep their values, so
@@ -695,7 +695,7 @@ mod tests {
                 r * robot.wheel_radius_m * sim.dt_s(),
                 robot.track_m,
             );
-            model = crate::odometry::compose(model, inc);
+            model = model.moved_by(&inc);
         }
         (sim, model)
     }

@@ -18,7 +18,6 @@ use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::{EchoEngine, PathTransfers, SensorError};
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
-use echoslam_sensors::Pose;
 use echoslam_slam::{Dataset, DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, SensorInfo};
 use echoslam_worlds::World;
 use rayon::prelude::*;
@@ -28,7 +27,7 @@ use crate::controllers::{
     Observation, Replay, RouteFollower, WallFollower,
 };
 use crate::drift::{DriftError, DriftModel};
-use crate::odometry::{compose, DiffDriveGeometry, Encoder, OdometryError};
+use crate::odometry::{DiffDriveGeometry, Encoder, OdometryError};
 use crate::physics::{wrap_pi, PhysicsError, RobotPhysics};
 use crate::scenario::{ControllerKind, Scenario, ScenarioError, StopConfig};
 
@@ -388,15 +387,10 @@ fn start_pose(scenario: &Scenario, world: &World) -> Result<Pose2, SimError> {
     Ok(route_start(route))
 }
 
-fn pose3(p: &Pose) -> Pose3 {
-    Pose3 { position_m: p.position_m, rotation_wxyz: p.rotation_wxyz }
-}
-
 /// A frame waiting for its echoes.
 struct Pending {
+    /// The frame; its `mount_poses` are the world poses of the header's mounts, in header order.
     frame: Frame,
-    /// World pose of every header mount, in header order.
-    mounts: Vec<Pose>,
 }
 
 /// Where frames go: a dataset folder, and as well memory or the caller's feed.
@@ -742,9 +736,9 @@ fn drive_and_record(
         let delta = [ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]];
         *last_ticks = ticks;
         let odometry: Odometry = drift.odometry_from_ticks(delta, geometry);
-        *dead_reckoned = compose(*dead_reckoned, odometry);
+        *dead_reckoned = dead_reckoned.moved_by(&odometry);
         let gt = physics.chassis_pose();
-        let mount_poses: Vec<Pose> = mounts.iter().map(|m| physics.mount_pose(m)).collect::<Result<_, _>>()?;
+        let mount_poses: Vec<Pose3> = mounts.iter().map(|m| physics.mount_pose(m)).collect::<Result<_, _>>()?;
         let index = summary.frames;
         summary.frames += 1;
         summary.ground_truth.push(gt);
@@ -757,10 +751,9 @@ fn drive_and_record(
                 odometry,
                 wheel_ticks: Some(ticks),
                 ground_truth: Some(gt),
-                mount_poses: mount_poses.iter().map(pose3).collect(),
+                mount_poses,
                 echoes: Vec::new(),
             },
-            mounts: mount_poses,
         };
         Ok(out.send(Recorded { pending, progress }).is_ok())
     };
@@ -824,7 +817,7 @@ fn drive_and_record(
             let target = match (k.to, k.by) {
                 (Some(to), _) => to.to_pose2(),
                 (None, Some(by)) => {
-                    compose(here, Odometry { dx_m: by.x_m, dy_m: by.y_m, dyaw_rad: by.yaw_deg.to_radians() })
+                    here.moved_by(&Odometry { dx_m: by.x_m, dy_m: by.y_m, dyaw_rad: by.yaw_deg.to_radians() })
                 }
                 (None, None) => here,
             };
@@ -935,14 +928,14 @@ fn render_and_write(
                         let from = sharing.trace_from[i];
                         if !sharing.shares_trace[i] {
                             // A trace of its own: traced and rendered in one step (its floor's paths only).
-                            let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
-                            let echo = engines[i].render(world, &p.mounts[*emitter], &rx, p.frame.index).map_err(failed)?;
+                            let rx: Vec<Pose3> = receivers.iter().map(|&k| p.frame.mount_poses[k]).collect();
+                            let echo = engines[i].render(world, &p.frame.mount_poses[*emitter], &rx, p.frame.index).map_err(failed)?;
                             blocks.push(echo_block(&echo, s, p.frame.index)?);
                             continue;
                         }
                         if traced[from].is_none() {
-                            let rx: Vec<Pose> = receivers.iter().map(|&k| p.mounts[k]).collect();
-                            traced[from] = Some(engines[i].trace(world, &p.mounts[*emitter], &rx).map_err(failed)?);
+                            let rx: Vec<Pose3> = receivers.iter().map(|&k| p.frame.mount_poses[k]).collect();
+                            traced[from] = Some(engines[i].trace(world, &p.frame.mount_poses[*emitter], &rx).map_err(failed)?);
                         }
                         let paths = traced[from].as_ref().expect("traced above");
                         let echo = if sharing.shares_transfers[i] {
@@ -1058,8 +1051,8 @@ fn render_batch_on_gpu(
         let requests: Vec<PulseRequest> = pending
             .iter()
             .map(|p| PulseRequest {
-                emitter: p.mounts[*emitter],
-                receivers: receivers.iter().map(|&k| p.mounts[k]).collect(),
+                emitter: p.frame.mount_poses[*emitter],
+                receivers: receivers.iter().map(|&k| p.frame.mount_poses[k]).collect(),
                 pulse_index: p.frame.index,
             })
             .collect();
@@ -1138,31 +1131,22 @@ mod tests {
             path_m += (gt.x_m - last.x_m).hypot(gt.y_m - last.y_m);
             last = gt;
             let angles = physics.wheel_angles();
-            from_angles = compose(
-                from_angles,
-                arc_increment((angles[0] - last_angles[0]) * r, (angles[1] - last_angles[1]) * r, b),
-            );
+            from_angles = from_angles.moved_by(&arc_increment((angles[0] - last_angles[0]) * r, (angles[1] - last_angles[1]) * r, b));
             last_angles = angles;
             if step.is_multiple_of(25) {
                 // Ticks at 10 Hz, like frames.
                 let ticks = encoder.ticks_pair(angles).expect("ticks");
-                from_ticks = compose(
-                    from_ticks,
-                    crate::odometry::diff_drive_increment(
+                from_ticks = from_ticks.moved_by(&crate::odometry::diff_drive_increment(
                         [ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]],
                         n,
                         [r, r],
                         b,
-                    ),
-                );
+                    ));
                 last_ticks = ticks;
             }
         }
         let ticks = encoder.ticks_pair(physics.wheel_angles()).expect("ticks");
-        from_ticks = compose(
-            from_ticks,
-            crate::odometry::diff_drive_increment([ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]], n, [r, r], b),
-        );
+        from_ticks = from_ticks.moved_by(&crate::odometry::diff_drive_increment([ticks[0] - last_ticks[0], ticks[1] - last_ticks[1]], n, [r, r], b));
         assert!(controller.finished(), "the lap was not completed in 200 s");
         let gt = physics.chassis_pose();
         let (slip_m, slip_rad) = pose_error(from_angles, gt);

@@ -69,31 +69,8 @@ pub struct ClosedDataset {
     pub crc32: Vec<u32>,
 }
 
-/// A planar pose: position in metres, heading in radians (counter-clockwise from +x).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Pose2 {
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-}
-
-/// A 3-D pose: position in metres and unit quaternion (w, x, y, z) from the sensor frame to the world.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Pose3 {
-    pub position_m: [f64; 3],
-    pub rotation_wxyz: [f64; 4],
-}
-
-/// The odometry increment since the previous frame, in the previous frame's body frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Odometry {
-    /// Forward displacement in metres.
-    pub dx_m: f64,
-    /// Leftward displacement in metres.
-    pub dy_m: f64,
-    /// Heading change in radians (counter-clockwise positive).
-    pub dyaw_rad: f64,
-}
+/// Poses and odometry increments, the math crate's (serialised as they are named there).
+pub use echoslam_numerics::{Odometry, Pose2, Pose3};
 
 /// One sensor's echoes in one frame: `channels × samples` samples, row-major (channel-major).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -259,14 +236,6 @@ impl DatasetError {
             message: message.into(),
         }
     }
-}
-
-impl Pose3 {
-    /// The identity pose at the origin.
-    pub const IDENTITY: Pose3 = Pose3 {
-        position_m: [0.0; 3],
-        rotation_wxyz: [1.0, 0.0, 0.0, 0.0],
-    };
 }
 
 impl EchoBlock {

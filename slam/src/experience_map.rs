@@ -275,8 +275,7 @@ pub struct FrameAnchor {
     pub offset: Pose2,
 }
 
-/// Pose algebra shared with evaluation: `compose` = a ⊕ b, `relative` = a⁻¹ ⊕ b, angles in (−π, π].
-pub use crate::eval::{compose, relative_pose as relative, wrap_angle_rad};
+use echoslam_numerics::wrap_angle_rad;
 
 /// The experience map (see the module documentation).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -491,7 +490,7 @@ impl ExperienceMap {
     /// before the first experience).
     pub fn pose(&self) -> Pose2 {
         match self.current {
-            Some(c) => compose(&self.experiences[c].pose, &self.odometry_since),
+            Some(c) => self.experiences[c].pose.compose(&self.odometry_since),
             None => self.odometry_since,
         }
     }
@@ -536,12 +535,12 @@ impl ExperienceMap {
         let base = self.frame_anchors[frame - 1];
         let (mut own, mut reckoned) = (base.experience, base.offset);
         for k in frame..end_frame.min(n) {
-            reckoned = compose(&reckoned, &self.frame_increments[k]);
+            reckoned = reckoned.compose(&self.frame_increments[k]);
             let anchor = self.frame_anchors[k];
             match anchor.experience {
                 Some(e) if !old(e) => {
                     if let Some(from) = own.filter(|&from| from != e && !self.linked(from, e)) {
-                        let d = compose(&reckoned, &relative(&anchor.offset, &Pose2::default()));
+                        let d = reckoned.compose(&anchor.offset.inverse());
                         self.push_dead_reckoned_link(from, e, d);
                     }
                     own = Some(e);
@@ -553,7 +552,7 @@ impl ExperienceMap {
         // A robot still riding on the old experiences goes on from where dead reckoning puts it.
         if until.is_none() && self.current.is_some_and(old) && own.is_some() {
             self.current = own;
-            self.odometry_since = compose(&reckoned, &self.increment_since_frame);
+            self.odometry_since = reckoned.compose(&self.increment_since_frame);
         }
     }
 
@@ -576,7 +575,7 @@ impl ExperienceMap {
         self.frame_anchors
             .iter()
             .map(|a| match a.experience {
-                Some(e) => compose(&self.experiences[e].pose, &a.offset),
+                Some(e) => self.experiences[e].pose.compose(&a.offset),
                 None => a.offset,
             })
             .collect()
@@ -585,8 +584,8 @@ impl ExperienceMap {
     /// Adds an odometry increment (body frame of the previous frame).
     pub fn integrate_odometry(&mut self, forward_m: f64, left_m: f64, turn_rad: f64) {
         let increment = Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad };
-        self.odometry_since = compose(&self.odometry_since, &increment);
-        self.increment_since_frame = compose(&self.increment_since_frame, &increment);
+        self.odometry_since = self.odometry_since.compose(&increment);
+        self.increment_since_frame = self.increment_since_frame.compose(&increment);
     }
 
     /// The experience of `view_id` whose pose cell centre is nearest the packet, if within the match
@@ -668,10 +667,10 @@ impl ExperienceMap {
             self.arrive(id, time_s);
             return false;
         };
-        let offset = relative(&self.experiences[id].pose, &self.pose());
+        let offset = self.experiences[id].pose.between(&self.pose());
         let added = from != id && !self.linked(from, id);
         if added {
-            let displacement = relative(&self.experiences[from].pose, &self.experiences[id].pose);
+            let displacement = self.experiences[from].pose.between(&self.experiences[id].pose);
             self.push_link_with(from, id, time_s - self.current_time_s, false, displacement, 1.0);
         }
         self.arrive(id, time_s);
@@ -682,7 +681,7 @@ impl ExperienceMap {
     /// The robot's pose in `id`'s frame after a recognition of `id`: the part of the map's offset that
     /// the arrival gains leave ([`ExperienceMapConfig::arrival_position_gain`]).
     fn offset_kept_on_arrival(&self, id: usize) -> Pose2 {
-        let offset = relative(&self.experiences[id].pose, &self.pose());
+        let offset = self.experiences[id].pose.between(&self.pose());
         let (keep_xy, keep_yaw) = (1.0 - self.config.arrival_position_gain, 1.0 - self.config.arrival_heading_gain);
         Pose2 { x_m: keep_xy * offset.x_m, y_m: keep_xy * offset.y_m, yaw_rad: keep_yaw * offset.yaw_rad }
     }
@@ -697,7 +696,7 @@ impl ExperienceMap {
         if from == id || self.linked(from, id) || !(variance > 0.0 && variance.is_finite()) {
             return false;
         }
-        let displacement = compose(&self.odometry_since, &relative(&offset, &Pose2::default()));
+        let displacement = self.odometry_since.compose(&offset.inverse());
         self.push_link_with(from, id, time_s - self.current_time_s, true, displacement, variance);
         self.needs_relaxation = true;
         self.arrive(id, time_s);
@@ -931,7 +930,7 @@ impl ExperienceMap {
                 steps.push(d);
                 at = link.from;
             } else {
-                steps.push(relative(&d, &Pose2::default()));
+                steps.push(d.inverse());
                 at = link.to;
             }
         }
@@ -949,7 +948,7 @@ impl ExperienceMap {
     /// Where experience `id` lies seen from the robot's pose in the map (its frame): the correction a
     /// link from here to `id` would ask of the map, metres and radians.
     pub fn offset_to(&self, id: usize) -> Pose2 {
-        relative(&self.pose(), &self.experiences[id].pose)
+        self.pose().between(&self.experiences[id].pose)
     }
 
     /// Graph relaxation (OpenRatSLAM's experience map correction): for every link, the position and
@@ -970,8 +969,8 @@ impl ExperienceMap {
     /// After a soft recognition, the robot is where the relaxed map's odometry puts it.
     fn place_reanchored_robot(&mut self) {
         if let (Some((from, odometry)), Some(current)) = (self.reanchor.take(), self.current) {
-            let robot = compose(&self.experiences[from].pose, &odometry);
-            self.odometry_since = relative(&self.experiences[current].pose, &robot);
+            let robot = self.experiences[from].pose.compose(&odometry);
+            self.odometry_since = self.experiences[current].pose.between(&robot);
         }
     }
 
@@ -1122,7 +1121,7 @@ impl ExperienceMap {
             .map(|link| {
                 let from = self.experiences[link.from].pose;
                 let to = self.experiences[link.to].pose;
-                let p = compose(&from, &Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad });
+                let p = from.compose(&Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad });
                 (to.x_m - p.x_m).powi(2) + (to.y_m - p.y_m).powi(2)
             })
             .sum()
@@ -1278,8 +1277,8 @@ mod tests {
     fn compose_and_relative_are_inverse() {
         let a = Pose2 { x_m: 1.0, y_m: -2.0, yaw_rad: 0.7 };
         let d = Pose2 { x_m: 0.3, y_m: 0.4, yaw_rad: -2.0 };
-        let b = compose(&a, &d);
-        let r = relative(&a, &b);
+        let b = a.compose(&d);
+        let r = a.between(&b);
         assert!((r.x_m - d.x_m).abs() < 1e-12 && (r.y_m - d.y_m).abs() < 1e-12);
         assert!((r.yaw_rad - d.yaw_rad).abs() < 1e-12);
     }
@@ -1310,7 +1309,7 @@ mod tests {
             assert!(!m.close_loop(0, 80.0, offset, 0.0), "a variance must be positive");
             assert!(m.close_loop(0, 80.0, offset, variance));
             m.relax();
-            let solved = relative(&m.experiences()[0].pose, &m.pose());
+            let solved = m.experiences()[0].pose.between(&m.pose());
             let error = (solved.x_m - offset.x_m).hypot(solved.y_m - offset.y_m).max((solved.yaw_rad - offset.yaw_rad).abs());
             assert!(error < tolerance, "variance {variance}: solved {solved:?}, measured {offset:?}");
             // The link itself carries the odometry and the offset: the map is consistent there.
@@ -1342,7 +1341,7 @@ mod tests {
             // (the passes creep there, so only the exact solve is checked for it).
             let first = m.experiences()[0].pose;
             for (e, o) in m.experiences().iter().zip(&odometric).filter(|_| relaxation == Relaxation::LeastSquares) {
-                let r = relative(&first, &e.pose);
+                let r = first.between(&e.pose);
                 assert!((r.x_m - o.x_m).abs() < 1e-3 && r.y_m.abs() < 1e-3, "{relaxation:?}: {r:?} against {o:?}");
             }
             assert_eq!(m.path_length_between(30, 0, 100.0).map(|d| d.round()), Some(30.0));
@@ -1390,7 +1389,7 @@ mod tests {
         let mut robot = Pose2::default();
         let mut frame = |m: &mut ExperienceMap, turn: f64, action: &dyn Fn(&mut ExperienceMap, f64)| {
             m.integrate_odometry(1.0, 0.0, turn);
-            robot = compose(&robot, &Pose2 { x_m: 1.0, y_m: 0.0, yaw_rad: turn });
+            robot = robot.compose(&Pose2 { x_m: 1.0, y_m: 0.0, yaw_rad: turn });
             reckoned.push(robot);
             let t = reckoned.len() as f64;
             action(m, t);
@@ -1426,7 +1425,7 @@ mod tests {
         frame(&mut m, 0.0, &new);
         let online = m.frame_poses();
         let off = |poses: &[Pose2], k: usize| {
-            let (got, want) = (relative(&poses[0], &poses[k]), relative(&reckoned[0], &reckoned[k]));
+            let (got, want) = (poses[0].between(&poses[k]), reckoned[0].between(&reckoned[k]));
             (got.x_m - want.x_m).hypot(got.y_m - want.y_m)
         };
         assert!(off(&online, 33) > 1.0, "online, the ride runs on the old experiences");
@@ -1445,7 +1444,7 @@ mod tests {
         let poses = m.frame_poses();
         assert_eq!(poses.len(), 39);
         for k in 0..poses.len() {
-            assert!(off(&poses, k) < 1e-9, "frame {k}: {:?} against dead reckoning", relative(&poses[0], &poses[k]));
+            assert!(off(&poses, k) < 1e-9, "frame {k}: {:?} against dead reckoning", poses[0].between(&poses[k]));
         }
     }
 
@@ -1680,7 +1679,7 @@ mod tests {
             let links = m.links().len();
             assert!(!m.travel_locally(3, 5.0), "the link exists: none is added");
             assert_eq!((m.current(), m.links().len()), (Some(3), links));
-            (before, relative(&m.experiences()[3].pose, &before), m.pose(), m.odometry_since_current())
+            (before, m.experiences()[3].pose.between(&before), m.pose(), m.odometry_since_current())
         };
         let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
         // OpenRatSLAM: on the experience, heading included.

@@ -27,7 +27,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::Pose2;
 use crate::error::SlamError;
-use crate::experience_map::{compose, relative, wrap_angle_rad, Direction, ExperienceMap};
+use crate::experience_map::{Direction, ExperienceMap};
+use echoslam_numerics::wrap_angle_rad;
 
 /// Parameters of the loop closure safeguard.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -344,7 +345,7 @@ pub struct ClosureDrift {
 /// both ways, in proportion to each step's length and to each step's turn, and the smaller residual is
 /// the one returned.
 pub fn residual_after_spreading_heading(steps: &[Pose2]) -> Pose2 {
-    let chain = steps.iter().fold(Pose2::default(), |a, s| compose(&a, s));
+    let chain = steps.iter().fold(Pose2::default(), |a, s| a.compose(s));
     let spread = |share: &dyn Fn(&Pose2) -> f64| {
         let total: f64 = steps.iter().map(share).sum();
         if !(total > 0.0) {
@@ -352,7 +353,7 @@ pub fn residual_after_spreading_heading(steps: &[Pose2]) -> Pose2 {
         }
         steps.iter().fold(Pose2::default(), |a, s| {
             let turn = s.yaw_rad - chain.yaw_rad * share(s) / total;
-            compose(&a, &Pose2 { yaw_rad: turn, ..*s })
+            a.compose(&Pose2 { yaw_rad: turn, ..*s })
         })
     };
     let by_length = spread(&|s| s.x_m.hypot(s.y_m));
@@ -409,7 +410,7 @@ impl LoopClosureVerifier {
     pub fn integrate_odometry(&mut self, forward_m: f64, left_m: f64, turn_rad: f64) {
         let step = Pose2 { x_m: forward_m, y_m: left_m, yaw_rad: turn_rad };
         for sequence in &mut self.sequences {
-            sequence.odometry_since_last = compose(&sequence.odometry_since_last, &step);
+            sequence.odometry_since_last = sequence.odometry_since_last.compose(&step);
         }
     }
 
@@ -580,7 +581,7 @@ impl LoopClosureVerifier {
     /// from `m` to `from`, as [`ExperienceMap::route_steps`] gives them.
     pub fn drift_along(&self, map: &ExperienceMap, from: usize, since: Pose2, m: usize, mut steps: Vec<Pose2>) -> ClosureDrift {
         let experiences = map.experiences();
-        let offset = relative(&compose(&experiences[from].pose, &since), &experiences[m].pose);
+        let offset = (experiences[from].pose.compose(&since)).between(&experiences[m].pose);
         steps.push(since);
         let path_m: f64 = steps.iter().map(|s| s.x_m.hypot(s.y_m)).sum();
         let position_m = if self.config.drift_spread_heading {
@@ -664,7 +665,7 @@ impl LoopClosureVerifier {
         }
         .ok_or(RejectionReason::OutOfOrder)?;
         let experiences = map.experiences();
-        let in_map = relative(&experiences[last].pose, &experiences[next].pose);
+        let in_map = experiences[last].pose.between(&experiences[next].pose);
         let odo = sequence.odometry_since_last;
         let travelled = odo.x_m.hypot(odo.y_m);
         let mismatch = (in_map.x_m - odo.x_m).hypot(in_map.y_m - odo.y_m);
@@ -840,7 +841,7 @@ mod tests {
     #[test]
     fn spreading_the_heading_misclosure_explains_a_heading_drift_and_leaves_an_alias_offset() {
         let steps = drifting_square(25, 0.18);
-        let chain = steps.iter().fold(Pose2::default(), |a, s| compose(&a, s));
+        let chain = steps.iter().fold(Pose2::default(), |a, s| a.compose(s));
         assert!(chain.x_m.hypot(chain.y_m) > 5.0, "18° of drift opens the 100 m loop by {chain:?}");
         let left = residual_after_spreading_heading(&steps);
         assert!(left.x_m.hypot(left.y_m) < 1e-9 && left.yaw_rad.abs() < 1e-12, "{left:?}");
@@ -849,7 +850,7 @@ mod tests {
             .into_iter()
             .map(|s| Pose2 { yaw_rad: s.yaw_rad * 1.03, ..s })
             .collect();
-        let chain = corners.iter().fold(Pose2::default(), |a, s| compose(&a, s));
+        let chain = corners.iter().fold(Pose2::default(), |a, s| a.compose(s));
         assert!(chain.x_m.hypot(chain.y_m) > 2.0, "{chain:?}");
         let left = residual_after_spreading_heading(&corners);
         assert!(left.x_m.hypot(left.y_m) < 1e-9, "{left:?}");

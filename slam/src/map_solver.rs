@@ -26,7 +26,8 @@
 //! over the tree (O(N + k)), to a residual of [`ITERATIVE_TOLERANCE`] of the right-hand side.
 
 use crate::dataset::Pose2;
-use crate::eval::{trig, wrap_angle_rad};
+use crate::eval::trig;
+use echoslam_numerics::wrap_angle_rad;
 use crate::experience_map::{Experience, Link};
 
 const NONE: u32 = u32::MAX;

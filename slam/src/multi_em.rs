@@ -731,7 +731,6 @@ impl ExperienceMaps {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experience_map::relative;
 
     fn packet_at(k: usize) -> PacketCentre {
         // 0.1 m per frame = 0.4 cells of 0.25 m, wrapping in a 30-cell network.
@@ -838,7 +837,7 @@ mod tests {
         assert!(m.best().links().iter().any(|l| l.active && l.loop_closure));
         let online = m.best().frame_poses();
         let first = online[0];
-        assert!(relative(&first, &online[99]).x_m < 9.0, "online, the closure pulled the robot back");
+        assert!(first.between(&online[99]).x_m < 9.0, "online, the closure pulled the robot back");
         let before = events.len();
         m.finish(&mut events);
         assert!(
@@ -850,7 +849,7 @@ mod tests {
         // The finished map is the odometry: 0.1 m a frame along x, the frames after the closure included.
         let poses = m.best().frame_poses();
         for (k, p) in poses.iter().enumerate() {
-            let r = relative(&poses[0], p);
+            let r = poses[0].between(p);
             assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
         }
         let mut again = Vec::new();
@@ -917,7 +916,7 @@ mod tests {
         let poses = audited.best().frame_poses();
         let truth = |k: usize| 0.1 * if k < 250 { k + 1 } else { 499 - k } as f64;
         for (k, p) in poses.iter().enumerate() {
-            let r = relative(&poses[0], p);
+            let r = poses[0].between(p);
             assert!((r.x_m - (truth(k) - truth(0))).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
         }
         // A gain below the count reverts nothing.
@@ -961,7 +960,7 @@ mod tests {
         assert_eq!(undone, 2, "{:?}", &events[before..]);
         let poses = m.best().frame_poses();
         for (k, p) in poses.iter().enumerate() {
-            let r = relative(&poses[0], p);
+            let r = poses[0].between(p);
             assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
         }
     }

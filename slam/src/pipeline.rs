@@ -274,10 +274,7 @@ impl Slam {
         // Where the map puts the robot now (before this frame's map step): stored with new views and
         // used by the Takeuchi matcher's check that the candidates' stored positions are not spread out.
         let odometry = frame.odometry;
-        let hint = crate::eval::compose(
-            &self.maps.best().pose(),
-            &Pose2 { x_m: odometry.dx_m, y_m: odometry.dy_m, yaw_rad: odometry.dyaw_rad },
-        );
+        let hint = self.maps.best().pose().moved_by(&odometry);
         let view = self.views.observe(template, Some([hint.x_m, hint.y_m]))?;
         let view_count = self.views.len();
         if view.view_id >= view_count {
@@ -660,7 +657,7 @@ mod tests {
             let yaw = turns[k] * std::f64::consts::PI;
             if s < start + legs[k] || k == 3 {
                 let along = s - start;
-                truth = Pose2 { x_m: origin[0] + along * yaw.cos(), y_m: origin[1] + along * yaw.sin(), yaw_rad: crate::eval::wrap_angle_rad(yaw) };
+                truth = Pose2 { x_m: origin[0] + along * yaw.cos(), y_m: origin[1] + along * yaw.sin(), yaw_rad: echoslam_numerics::wrap_angle_rad(yaw) };
                 break;
             }
             origin = [origin[0] + legs[k] * yaw.cos(), origin[1] + legs[k] * yaw.sin()];
@@ -687,7 +684,7 @@ mod tests {
         for i in 0..1000 {
             let (frame, template, true_pose) = aliased_rectangle(i);
             let o = frame.odometry;
-            dead_reckoned = crate::eval::compose(&dead_reckoned, &Pose2 { x_m: o.dx_m, y_m: o.dy_m, yaw_rad: o.dyaw_rad });
+            dead_reckoned = dead_reckoned.moved_by(&o);
             let estimate = slam.step_with_template(&frame, &template).unwrap();
             if estimate.experience_id >= experience_truth.len() {
                 experience_truth.resize(estimate.experience_id + 1, true_pose);

@@ -10,7 +10,7 @@ use clap::Args;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
 use echoslam_sensors::engine::EchoEngine;
 use echoslam_sensors::paths::{InteractionKind, Paths};
-use echoslam_sensors::Pose;
+use echoslam_sensors::Pose3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -46,7 +46,7 @@ pub fn load_sensor(name: &str) -> Result<SensorConfig> {
 }
 
 /// Parses `x,y,yaw_deg[,z]`.
-fn parse_pose(text: &str, default_z_m: f64) -> Result<Pose> {
+fn parse_pose(text: &str, default_z_m: f64) -> Result<Pose3> {
     let values: Vec<f64> = text
         .split(',')
         .map(|v| v.trim().parse::<f64>().with_context(|| format!("--pose {text}: '{v}' is not a number")))
@@ -55,7 +55,7 @@ fn parse_pose(text: &str, default_z_m: f64) -> Result<Pose> {
         bail!("--pose {text}: expected x,y,yaw_deg[,z] with finite numbers");
     }
     let z = values.get(3).copied().unwrap_or(default_z_m);
-    Ok(Pose::from_position_yaw([values[0], values[1], z], values[2].to_radians()))
+    Ok(Pose3::from_position_yaw([values[0], values[1], z], values[2].to_radians()))
 }
 
 pub fn run(args: EchoArgs) -> Result<()> {

@@ -4,8 +4,8 @@
 #![allow(dead_code)]
 
 use echoslam_robots::RobotModel;
-use echoslam_sensors::config::{compose, SensorConfig};
-use echoslam_sensors::Pose;
+use echoslam_sensors::config::SensorConfig;
+use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 
 /// What the pulse examples run: the bundled office, a sensor preset on the pioneer-p3dx, and the
@@ -14,7 +14,7 @@ use echoslam_worlds::World;
 pub struct OfficeRoute {
     pub world: World,
     pub config: SensorConfig,
-    pub poses: Vec<(Pose, Vec<Pose>)>,
+    pub poses: Vec<(Pose3, Vec<Pose3>)>,
 }
 
 /// The [`OfficeRoute`] of `preset`, with `diffuse_rays` diffuse rays where given; exits with a message
@@ -53,13 +53,13 @@ pub fn thread_cpu_ns() -> Option<u64> {
 }
 
 /// The mount pose of `name` on the robot for a chassis pose.
-pub fn mount(robot: &RobotModel, chassis: &Pose, name: &str) -> Pose {
+pub fn mount(robot: &RobotModel, chassis: &Pose3, name: &str) -> Pose3 {
     let frame = robot.mount(name).expect("preset mount on the robot");
-    compose(chassis, &Pose { position_m: frame.xyz_m, rotation_wxyz: frame.quaternion_wxyz() })
+    chassis.compose(&Pose3 { position_m: frame.xyz_m, rotation_wxyz: frame.quaternion_wxyz() })
 }
 
 /// Chassis poses every `step_m` along the world's first route, heading along it.
-pub fn route_poses(world: &World, step_m: f64) -> Vec<Pose> {
+pub fn route_poses(world: &World, step_m: f64) -> Vec<Pose3> {
     let route = world.routes.first().expect("bundled world has a route");
     let mut out = Vec::new();
     let mut s0 = 0.0;
@@ -69,7 +69,7 @@ pub fn route_poses(world: &World, step_m: f64) -> Vec<Pose> {
         let mut s = s0;
         while s < len {
             let t = s / len;
-            out.push(Pose::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw));
+            out.push(Pose3::from_position_yaw([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0], yaw));
             s += step_m;
         }
         s0 = s - len;

@@ -16,7 +16,7 @@ use std::str::FromStr;
 use rayon::prelude::*;
 
 use crate::engine::{Echo, EchoEngine, SensorError, SynthesisInputs};
-use crate::pose::Pose;
+use crate::Pose3;
 use echoslam_worlds::World;
 
 #[cfg(feature = "gpu")]
@@ -67,9 +67,9 @@ pub const GPU_COMPILED: bool = cfg!(feature = "gpu");
 #[derive(Clone, Debug, PartialEq)]
 pub struct PulseRequest {
     /// Emitter pose (world frame).
-    pub emitter: Pose,
+    pub emitter: Pose3,
     /// Receiver poses, one per configured receiver.
-    pub receivers: Vec<Pose>,
+    pub receivers: Vec<Pose3>,
     /// Noise realisation (frame index).
     pub pulse_index: u64,
 }

@@ -10,7 +10,7 @@
 //! (`local_ray_intersection_with_triangle`: two-sided, edges inclusive, hits from t = 0) in f64, so the
 //! tracer's hits are exact to f64 rounding instead of f32.
 
-use super::vec3::V3;
+use super::vec3::Vec3;
 
 /// Leaves hold at most this many triangles.
 const LEAF_SIZE: usize = 4;
@@ -111,7 +111,7 @@ struct SlabRay {
 }
 
 impl SlabRay {
-    fn new(origin: V3, dir: V3) -> Self {
+    fn new(origin: Vec3, dir: Vec3) -> Self {
         // Zero direction components: a huge finite inverse keeps the slab products finite (no 0·∞).
         let inverse = dir.0.map(|d| 1.0 / if d.abs() < 1e-300 { 1e-300f64.copysign(d) } else { d });
         Self { origin: origin.0, inverse, negative: [inverse[0] < 0.0, inverse[1] < 0.0, inverse[2] < 0.0] }
@@ -169,10 +169,10 @@ impl SlabRay {
 /// One triangle as vertex a and edges ab, ac, with its index in the world mesh.
 #[derive(Clone, Copy, Debug)]
 struct Tri {
-    a: V3,
-    ab: V3,
-    ac: V3,
-    n: V3,
+    a: Vec3,
+    ab: Vec3,
+    ac: Vec3,
+    n: Vec3,
     id: u32,
 }
 
@@ -224,7 +224,7 @@ impl Aabb {
 
 impl TriangleBvh {
     /// The hierarchy over `triangles` (vertices in metres; index i is triangle i of the mesh).
-    pub fn new(triangles: &[[V3; 3]]) -> TriangleBvh {
+    pub fn new(triangles: &[[Vec3; 3]]) -> TriangleBvh {
         let bounds: Vec<Aabb> = triangles
             .iter()
             .map(|t| {
@@ -257,13 +257,13 @@ impl TriangleBvh {
     /// Closest hit of the ray `origin + t·dir` with 0 ≤ t ≤ `max_t` (`dir` need not be unit; t is in units
     /// of |dir|): (t, triangle index).
     #[inline]
-    pub fn closest(&self, origin: V3, dir: V3, max_t: f64) -> Option<(f64, u32)> {
+    pub fn closest(&self, origin: Vec3, dir: Vec3, max_t: f64) -> Option<(f64, u32)> {
         self.traverse::<false>(origin, dir, max_t, &mut RayCastCounts::default())
     }
 
     /// Whether any triangle meets the ray within 0 ≤ t ≤ `max_t`.
     #[inline]
-    pub fn any(&self, origin: V3, dir: V3, max_t: f64) -> bool {
+    pub fn any(&self, origin: Vec3, dir: Vec3, max_t: f64) -> bool {
         self.traverse::<true>(origin, dir, max_t, &mut RayCastCounts::default()).is_some()
     }
 
@@ -274,8 +274,8 @@ impl TriangleBvh {
     /// [`TriangleBvh::slot_triangle`]. One traversal instead of one per hit for a chain of crossings.
     pub fn nearest(
         &self,
-        origin: V3,
-        dir: V3,
+        origin: Vec3,
+        dir: Vec3,
         max_t: f64,
         hits: &mut [(f64, u32)],
         stops: impl Fn(u32) -> bool,
@@ -294,8 +294,8 @@ impl TriangleBvh {
     #[target_feature(enable = "avx2")]
     unsafe fn nearest_avx2(
         &self,
-        origin: V3,
-        dir: V3,
+        origin: Vec3,
+        dir: Vec3,
         max_t: f64,
         hits: &mut [(f64, u32)],
         stops: impl Fn(u32) -> bool,
@@ -307,8 +307,8 @@ impl TriangleBvh {
     #[inline(always)]
     fn nearest_portable(
         &self,
-        origin: V3,
-        dir: V3,
+        origin: Vec3,
+        dir: Vec3,
         max_t: f64,
         hits: &mut [(f64, u32)],
         stops: impl Fn(u32) -> bool,
@@ -361,7 +361,7 @@ impl TriangleBvh {
 
     /// t of the ray's hit on the triangle in `slot` (as [`TriangleBvh::closest`] computes it), if any.
     #[inline]
-    pub fn slot_hit(&self, slot: u32, origin: V3, dir: V3) -> Option<f64> {
+    pub fn slot_hit(&self, slot: u32, origin: Vec3, dir: Vec3) -> Option<f64> {
         ray_triangle(&self.tris[slot as usize], origin, dir)
     }
 
@@ -372,7 +372,7 @@ impl TriangleBvh {
     }
 
     /// [`TriangleBvh::closest`] counting the work done.
-    pub fn closest_counted(&self, origin: V3, dir: V3, max_t: f64) -> (Option<(f64, u32)>, RayCastCounts) {
+    pub fn closest_counted(&self, origin: Vec3, dir: Vec3, max_t: f64) -> (Option<(f64, u32)>, RayCastCounts) {
         let mut counts = RayCastCounts::default();
         let hit = self.traverse::<false>(origin, dir, max_t, &mut counts);
         (hit, counts)
@@ -382,7 +382,7 @@ impl TriangleBvh {
     /// four slab tests of a node then in one register per coordinate (the same arithmetic: no fused
     /// multiply-adds).
     #[inline]
-    fn traverse<const ANY: bool>(&self, origin: V3, dir: V3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
+    fn traverse<const ANY: bool>(&self, origin: Vec3, dir: Vec3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2 (checked just above).
@@ -393,12 +393,12 @@ impl TriangleBvh {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn traverse_avx2<const ANY: bool>(&self, origin: V3, dir: V3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
+    unsafe fn traverse_avx2<const ANY: bool>(&self, origin: Vec3, dir: Vec3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
         self.traverse_portable::<ANY>(origin, dir, max_t, counts)
     }
 
     #[inline(always)]
-    fn traverse_portable<const ANY: bool>(&self, origin: V3, dir: V3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
+    fn traverse_portable<const ANY: bool>(&self, origin: Vec3, dir: Vec3, max_t: f64, counts: &mut RayCastCounts) -> Option<(f64, u32)> {
         if self.nodes.is_empty() || max_t.is_nan() || max_t < 0.0 {
             return None;
         }
@@ -553,7 +553,7 @@ fn build(nodes: &mut Vec<Node>, order: &mut [u32], offset: usize, bounds: &[Aabb
 
 /// parry3d's `local_ray_intersection_with_triangle` in f64: t of the hit (two-sided, edges inclusive).
 #[inline]
-fn ray_triangle(tri: &Tri, origin: V3, dir: V3) -> Option<f64> {
+fn ray_triangle(tri: &Tri, origin: Vec3, dir: Vec3) -> Option<f64> {
     let n = tri.n;
     let d = n.dot(dir);
     if d == 0.0 {
@@ -581,13 +581,13 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn triangles(world: &World) -> Vec<[V3; 3]> {
+    fn triangles(world: &World) -> Vec<[Vec3; 3]> {
         let v = world.mesh.vertices();
-        world.mesh.indices().iter().map(|i| i.map(|k| V3::from_f32(v[k as usize]))).collect()
+        world.mesh.indices().iter().map(|i| i.map(|k| super::super::vec3::from_parry(v[k as usize]))).collect()
     }
 
     /// Brute force over every triangle: the smallest t (the reference for the hierarchy).
-    fn brute_force(tris: &[[V3; 3]], origin: V3, dir: V3, max_t: f64) -> Option<f64> {
+    fn brute_force(tris: &[[Vec3; 3]], origin: Vec3, dir: Vec3, max_t: f64) -> Option<f64> {
         tris.iter()
             .filter_map(|&[a, b, c]| {
                 let (ab, ac) = (b - a, c - a);
@@ -606,19 +606,19 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let (mut hits, mut parry_agree, n) = (0, 0, 3000);
         for i in 0..n {
-            let origin = V3::new(
+            let origin = Vec3::new(
                 rng.random_range(aabb.mins.x as f64..aabb.maxs.x as f64),
                 rng.random_range(aabb.mins.y as f64..aabb.maxs.y as f64),
                 rng.random_range(0.05..2.9),
             );
             // Every few rays axis-aligned (zero direction components), the rest uniform on the sphere.
             let dir = if i % 7 == 0 {
-                [V3::new(1.0, 0.0, 0.0), V3::new(0.0, -1.0, 0.0), V3::new(0.0, 0.0, 1.0)][i % 3]
+                [Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, -1.0, 0.0), Vec3::new(0.0, 0.0, 1.0)][i % 3]
             } else {
                 let z: f64 = rng.random_range(-1.0..1.0);
                 let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
                 let r = (1.0 - z * z).sqrt();
-                V3::new(r * a.cos(), r * a.sin(), z)
+                Vec3::new(r * a.cos(), r * a.sin(), z)
             };
             let max_t = if i % 2 == 0 { 60.0 } else { rng.random_range(0.0..5.0) };
             let want = brute_force(&tris, origin, dir, max_t);
@@ -633,7 +633,7 @@ mod tests {
                 assert_eq!(ray_triangle(&Tri { a, ab, ac, n: ab.cross(ac), id: tri }, origin, dir), Some(t));
             }
             // parry3d (f32) finds the same first hit to f32 precision.
-            let ray = Ray::new(origin.to_f32(), dir.to_f32());
+            let ray = Ray::new(super::super::vec3::to_parry(origin), super::super::vec3::to_parry(dir));
             let p = world.mesh.cast_local_ray(&ray, max_t as f32, false).map(|t| t as f64);
             match (got, p) {
                 (Some((t, _)), Some(tp)) if (t - tp).abs() < 1e-4 * (1.0 + t) => parry_agree += 1,
@@ -664,7 +664,7 @@ mod tests {
                     // Heights off every surface (an origin in a triangle's plane is a degenerate case of
                     // the triangle test).
                     for z in [0.27, 1.13] {
-                        let o = V3::new(aabb.mins.x as f64 + 0.35 + i as f64, aabb.mins.y as f64 + 0.35 + j as f64, z);
+                        let o = Vec3::new(aabb.mins.x as f64 + 0.35 + i as f64, aabb.mins.y as f64 + 0.35 + j as f64, z);
                         for d in &dirs {
                             // Every hit within reach, in (t, slot) order: the reference.
                             let mut all: Vec<(f64, u32)> =
@@ -699,7 +699,7 @@ mod tests {
         let mut total = RayCastCounts::default();
         let rays = super::super::vec3::fibonacci_sphere(512);
         for d in &rays {
-            let (_, c) = bvh.closest_counted(V3::new(5.0, 6.5, 0.5), *d, 60.0);
+            let (_, c) = bvh.closest_counted(Vec3::new(5.0, 6.5, 0.5), *d, 60.0);
             total.nodes += c.nodes;
             total.triangles += c.triangles;
         }

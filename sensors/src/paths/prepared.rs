@@ -2,7 +2,7 @@
 //! analytic spheres fitted to tessellated balls, and per-material flags.
 
 use super::bvh::{RayCastCounts, TriangleBvh};
-use super::vec3::V3;
+use super::vec3::{self, Vec3};
 use crate::surface::{acoustic_max_scattering, radio_slab_transmission, Polarization};
 use echoslam_worlds::World;
 use smallvec::SmallVec;
@@ -40,12 +40,12 @@ pub(crate) const NO_ELEMENT: u32 = u32::MAX;
 /// One face plane: every triangle of the mesh lying in it (coplanar merge), with 2-D coordinates.
 pub(crate) struct Plane {
     /// Unit normal (canonical sign: the largest component positive).
-    pub normal: V3,
+    pub normal: Vec3,
     /// Offset: n · x = offset for points x of the plane, m.
     pub offset_m: f64,
-    pub origin: V3,
-    pub e1: V3,
-    pub e2: V3,
+    pub origin: Vec3,
+    pub e1: Vec3,
+    pub e2: Vec3,
     pub triangles: Vec<u32>,
     /// 2-D vertices of each triangle in (e1, e2) about `origin`, counter-clockwise.
     pub tri2d: Vec<[[f64; 2]; 3]>,
@@ -62,7 +62,7 @@ pub(crate) struct Plane {
 
 /// A sphere recognised in the mesh (a closed tessellated ball), reflected analytically.
 pub(crate) struct Sphere {
-    pub centre: V3,
+    pub centre: Vec3,
     pub radius_m: f64,
     pub triangles: Vec<u32>,
 }
@@ -75,9 +75,9 @@ pub struct PreparedWorld {
     /// preparation is kept under this.
     pub(crate) id: u64,
     /// Triangle vertices in f64, metres.
-    pub(crate) tri_vertices: Vec<[V3; 3]>,
+    pub(crate) tri_vertices: Vec<[Vec3; 3]>,
     /// Unit normal of each triangle from its winding (points into free space).
-    pub(crate) tri_normal: Vec<V3>,
+    pub(crate) tri_normal: Vec<Vec3>,
     /// Plane or sphere element of each triangle.
     pub(crate) tri_element: Vec<u32>,
     pub(crate) planes: Vec<Plane>,
@@ -98,7 +98,7 @@ impl PreparedWorld {
     pub fn new(world: &World, transmission_reference_hz: f64) -> Result<Self, PrepareError> {
         let mesh = &world.mesh;
         let indices = mesh.indices();
-        let vertices: Vec<V3> = mesh.vertices().iter().map(|v| V3::from_f32(*v)).collect();
+        let vertices: Vec<Vec3> = mesh.vertices().iter().map(|v| vec3::from_parry(*v)).collect();
         if let Some(bad) = vertices.iter().position(|v| !v.is_finite()) {
             return Err(PrepareError::NonFiniteVertex {
                 world: world.name.clone(),
@@ -122,7 +122,7 @@ impl PreparedWorld {
                 });
             }
         }
-        let tri_vertices: Vec<[V3; 3]> = indices
+        let tri_vertices: Vec<[Vec3; 3]> = indices
             .iter()
             .map(|i| {
                 [
@@ -132,11 +132,11 @@ impl PreparedWorld {
                 ]
             })
             .collect();
-        let tri_scaled_normal: Vec<V3> = tri_vertices
+        let tri_scaled_normal: Vec<Vec3> = tri_vertices
             .iter()
             .map(|[a, b, c]| (*b - *a).cross(*c - *a))
             .collect();
-        let tri_normal: Vec<V3> = tri_scaled_normal.iter().map(|n| n.unit()).collect();
+        let tri_normal: Vec<Vec3> = tri_scaled_normal.iter().map(|n| n.unit()).collect();
 
         // Canonical vertex ids by quantised position (meshes often duplicate vertices per face).
         let canonical = canonical_vertices(&vertices);
@@ -162,7 +162,7 @@ impl PreparedWorld {
         // Coplanar merge of the remaining triangles.
         let mut plane_of_key: HashMap<(i64, i64, i64, i64), u32> = HashMap::new();
         let mut plane_triangles: Vec<Vec<u32>> = Vec::new();
-        let mut plane_normal: Vec<(V3, f64)> = Vec::new();
+        let mut plane_normal: Vec<(Vec3, f64)> = Vec::new();
         for t in 0..indices.len() {
             if tri_element[t] != NO_ELEMENT || tri_scaled_normal[t].norm() < 1e-12 {
                 continue;
@@ -248,12 +248,12 @@ impl PreparedWorld {
     /// First hit of the ray from `origin_m` along `direction` (unit) within `max_m`: distance (m) and
     /// triangle index — the tracer's ray cast (f64, two-sided triangles, edges inclusive).
     pub fn cast_ray(&self, origin_m: [f64; 3], direction: [f64; 3], max_m: f64) -> Option<(f64, u32)> {
-        self.bvh.closest(V3(origin_m), V3(direction), max_m)
+        self.bvh.closest(Vec3(origin_m), Vec3(direction), max_m)
     }
 
     /// [`PreparedWorld::cast_ray`] with the count of box and triangle tests it took.
     pub fn cast_ray_counted(&self, origin_m: [f64; 3], direction: [f64; 3], max_m: f64) -> (Option<(f64, u32)>, RayCastCounts) {
-        self.bvh.closest_counted(V3(origin_m), V3(direction), max_m)
+        self.bvh.closest_counted(Vec3(origin_m), Vec3(direction), max_m)
     }
 
     /// Whether this preparation was made from (an identical copy of) `world`.
@@ -289,7 +289,7 @@ pub(crate) fn fingerprint(world: &World) -> u64 {
     h
 }
 
-fn canonical_vertices(vertices: &[V3]) -> Vec<u32> {
+fn canonical_vertices(vertices: &[Vec3]) -> Vec<u32> {
     let mut map: HashMap<(i64, i64, i64), u32> = HashMap::new();
     vertices
         .iter()
@@ -349,17 +349,17 @@ fn components(tris: &[[u32; 3]]) -> (Vec<u32>, usize) {
 }
 
 fn build_plane(
-    n: V3,
+    n: Vec3,
     offset_m: f64,
     triangles: Vec<u32>,
-    tri_vertices: &[[V3; 3]],
+    tri_vertices: &[[Vec3; 3]],
     tri_canon: &[[u32; 3]],
 ) -> Plane {
     let origin = n * offset_m;
     let helper = if n.0[0].abs() < 0.9 {
-        V3::new(1.0, 0.0, 0.0)
+        Vec3::new(1.0, 0.0, 0.0)
     } else {
-        V3::new(0.0, 1.0, 0.0)
+        Vec3::new(0.0, 1.0, 0.0)
     };
     let e1 = helper.cross(n).unit();
     let e2 = n.cross(e1);
@@ -446,18 +446,18 @@ fn build_plane(
 impl Plane {
     /// Signed distance of `x` from the plane along the canonical normal, m.
     #[inline]
-    pub fn signed_distance(&self, x: V3) -> f64 {
+    pub fn signed_distance(&self, x: Vec3) -> f64 {
         self.normal.dot(x) - self.offset_m
     }
 
     /// Mirror image of `x` in the plane.
     #[inline]
-    pub fn mirror(&self, x: V3) -> V3 {
+    pub fn mirror(&self, x: Vec3) -> Vec3 {
         x - self.normal * (2.0 * self.signed_distance(x))
     }
 
     #[inline]
-    pub fn to_2d(&self, x: V3) -> [f64; 2] {
+    pub fn to_2d(&self, x: Vec3) -> [f64; 2] {
         let d = x - self.origin;
         [d.dot(self.e1), d.dot(self.e2)]
     }
@@ -572,8 +572,8 @@ fn interval_distance((lo, hi): (f64, f64)) -> f64 {
 /// Finds closed tessellated balls: vertex-connected components of ≥ 32 triangles whose vertices lie within
 /// 2 % of a common radius about their centroid and whose face normals all point away from it.
 fn find_spheres(
-    tri_vertices: &[[V3; 3]],
-    tri_normal: &[V3],
+    tri_vertices: &[[Vec3; 3]],
+    tri_normal: &[Vec3],
     tri_canon: &[[u32; 3]],
 ) -> Vec<Sphere> {
     let (labels, count) = components(tri_canon);
@@ -585,7 +585,7 @@ fn find_spheres(
         .into_iter()
         .filter(|tris| tris.len() >= 32)
         .filter_map(|tris| {
-            let mut centre = V3::ZERO;
+            let mut centre = Vec3::ZERO;
             let mut weight = 0.0;
             for &t in &tris {
                 let [a, b, c] = tri_vertices[t as usize];

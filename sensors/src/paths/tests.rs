@@ -178,7 +178,7 @@ fn single_large_wall_monostatic_delay_and_amplitude() {
             0,
         );
         let world = soup.world(vec![brick.clone()]);
-        let pose = Pose::from_position_yaw([0.0, 0.0, 0.0], 0.0);
+        let pose = Pose3::from_position_yaw([0.0, 0.0, 0.0], 0.0);
         for (wave, fs, f_hz) in [
             (WaveKind::Radio, FS_RADAR_HZ, 7.3e9),
             (WaveKind::Acoustic, FS_SONAR_HZ, 40e3),
@@ -277,8 +277,8 @@ fn shoebox_specular_paths_match_allen_berkley_to_order_three() {
     for cfg in [specular_only(3), discovery_only, cells] {
         let paths = tracer(cfg.clone()).trace(
             &world,
-            &Pose::from_position_yaw(s, 0.3),
-            &[Pose::from_position_yaw(r, -1.0)],
+            &Pose3::from_position_yaw(s, 0.3),
+            &[Pose3::from_position_yaw(r, -1.0)],
             C_SOUND,
         );
         assert_eq!(
@@ -299,7 +299,7 @@ fn shoebox_specular_paths_match_allen_berkley_to_order_three() {
 #[test]
 fn obstacle_removes_the_first_order_wall_path() {
     let l = [6.0, 4.0, 3.0];
-    let sensor = Pose::from_position_yaw([1.0, 2.0, 1.5], 0.0);
+    let sensor = Pose3::from_position_yaw([1.0, 2.0, 1.5], 0.0);
     let has_far_wall_echo = |world: &World| {
         tracer(specular_only(1))
             .trace(world, &sensor, &[sensor], C_SOUND)
@@ -346,7 +346,7 @@ fn radar_plate_follows_the_radar_equation() {
     let world = soup.world(vec![metal()]);
     let mut levels = Vec::new();
     for range in [3.0, 5.0, 8.0, 12.0] {
-        let pose = Pose::from_position_yaw([-range, 0.0, 0.0], 0.0);
+        let pose = Pose3::from_position_yaw([-range, 0.0, 0.0], 0.0);
         let paths = tracer(specular_only(1)).trace(&world, &pose, &[pose], SPEED_OF_LIGHT_M_S);
         assert_eq!(paths.paths.len(), 1, "one plate echo at {range} m");
         let h = path_transfer(
@@ -390,7 +390,7 @@ fn radar_sphere_follows_the_optical_cross_section() {
     assert_eq!(prepared.sphere_count(), 1);
     let sigma = std::f64::consts::PI * a * a;
     for range in [3.0, 5.0, 8.0, 12.0] {
-        let pose = Pose::from_position_yaw([-range, 0.3, 0.2], 0.0);
+        let pose = Pose3::from_position_yaw([-range, 0.3, 0.2], 0.0);
         let paths = tracer(specular_only(1)).trace(&world, &pose, &[pose], SPEED_OF_LIGHT_M_S);
         assert_eq!(paths.paths.len(), 1, "one sphere echo at {range} m");
         let p = &paths.paths[0];
@@ -421,8 +421,8 @@ fn partition_world(thickness: f64, m: Material) -> World {
 
 #[test]
 fn drywall_passes_a_transmitted_path_and_metal_blocks() {
-    let tx = Pose::from_position_yaw([0.0, 0.0, 0.0], 0.0);
-    let rx = Pose::from_position_yaw([4.0, 0.0, 0.0], std::f64::consts::PI);
+    let tx = Pose3::from_position_yaw([0.0, 0.0, 0.0], 0.0);
+    let rx = Pose3::from_position_yaw([4.0, 0.0, 0.0], std::f64::consts::PI);
     let radar = PathTracerConfig {
         transmission: TransmissionConfig {
             enabled: true,
@@ -489,8 +489,8 @@ pub(crate) fn furnished_room() -> World {
 #[test]
 fn reciprocity_swapping_emitter_and_receiver() {
     let world = furnished_room();
-    let a = Pose::from_position_yaw([1.1, 1.3, 1.2], 0.4);
-    let b = Pose::from_position_yaw([5.2, 2.9, 1.6], 2.0);
+    let a = Pose3::from_position_yaw([1.1, 1.3, 1.2], 0.4);
+    let b = Pose3::from_position_yaw([5.2, 2.9, 1.6], 2.0);
     let medium = Medium::default();
     for cfg in [
         specular_only(3),
@@ -533,10 +533,10 @@ fn reciprocity_swapping_emitter_and_receiver() {
 #[test]
 fn identical_paths_with_one_and_two_threads() {
     let world = furnished_room();
-    let emitter = Pose::from_position_yaw([1.1, 1.3, 1.2], 0.4);
+    let emitter = Pose3::from_position_yaw([1.1, 1.3, 1.2], 0.4);
     let ears = [
-        Pose::from_position_yaw([1.12, 1.31, 1.2], 0.9),
-        Pose::from_position_yaw([1.12, 1.29, 1.2], -0.1),
+        Pose3::from_position_yaw([1.12, 1.31, 1.2], 0.9),
+        Pose3::from_position_yaw([1.12, 1.29, 1.2], -0.1),
     ];
     let cfg = PathTracerConfig {
         exhaustive_sequence_limit: 8,
@@ -562,10 +562,10 @@ fn identical_paths_with_one_and_two_threads() {
 #[test]
 fn paths_are_sorted_as_a_stable_sort_of_the_paths_would_sort_them() {
     let world = furnished_room();
-    let emitter = Pose::from_position_yaw([1.1, 1.3, 1.2], 0.4);
+    let emitter = Pose3::from_position_yaw([1.1, 1.3, 1.2], 0.4);
     let ears = [
-        Pose::from_position_yaw([1.12, 1.31, 1.2], 0.9),
-        Pose::from_position_yaw([1.12, 1.29, 1.2], -0.1),
+        Pose3::from_position_yaw([1.12, 1.31, 1.2], 0.9),
+        Pose3::from_position_yaw([1.12, 1.29, 1.2], -0.1),
     ];
     let traced = tracer(PathTracerConfig::default()).trace(&world, &emitter, &ears, C_SOUND);
     // Out of order, with exact duplicates told apart by a field the order ignores (so that a sort that
@@ -623,12 +623,12 @@ fn discovery_cells_give_the_same_paths_in_any_order_and_thread_count() {
         ..PathTracerConfig::default()
     };
     // Poses 0.2 m apart: neighbours share cells, so which pulse fills a cell depends on the order.
-    let poses: Vec<(Pose, [Pose; 2])> = (0..6)
+    let poses: Vec<(Pose3, [Pose3; 2])> = (0..6)
         .map(|k| {
             let (x, y) = (0.9 + 0.2 * k as f64, 1.3 + 0.05 * k as f64);
             (
-                Pose::from_position_yaw([x, y, 1.2], 0.4),
-                [Pose::from_position_yaw([x + 0.02, y + 0.01, 1.2], 0.9), Pose::from_position_yaw([x + 0.02, y - 0.01, 1.2], -0.1)],
+                Pose3::from_position_yaw([x, y, 1.2], 0.4),
+                [Pose3::from_position_yaw([x + 0.02, y + 0.01, 1.2], 0.9), Pose3::from_position_yaw([x + 0.02, y - 0.01, 1.2], -0.1)],
             )
         })
         .collect();
@@ -652,7 +652,7 @@ fn a_discovery_cell_centre_behind_a_wall_falls_back_to_the_exact_position() {
     // A metal slab x ∈ [2.0, 2.2]; the emitter at x = 1.5 lies in the 5 m cell [0, 5)³ whose centre (2.5, 2.5,
     // 2.5) is behind the slab, where the rays would see nothing of the emitter's side.
     let world = partition_world(0.2, metal());
-    let sensor = Pose::from_position_yaw([1.5, 0.5, 0.5], 0.0);
+    let sensor = Pose3::from_position_yaw([1.5, 0.5, 0.5], 0.0);
     let exact = PathTracerConfig {
         exhaustive_sequence_limit: 0,
         discover_from_receivers: false,
@@ -685,7 +685,7 @@ fn diffuse_energy_of_a_lambertian_wall_matches_the_integral_and_ray_count() {
         0,
     );
     let world = soup.world(vec![material("rough", 0.0, 1.0, 3.0, 0.0)]);
-    let pose = Pose::default();
+    let pose = Pose3::default();
     let medium = still_air();
     let energy = |rays: usize| {
         let cfg = PathTracerConfig {
@@ -722,8 +722,8 @@ fn diffuse_energy_of_a_lambertian_wall_matches_the_integral_and_ray_count() {
 #[test]
 fn direct_path_transfer_is_spreading_times_air_absorption() {
     let world = shoebox([6.0, 4.0, 3.0]);
-    let a = Pose::from_position_yaw([1.0, 1.0, 1.0], 0.0);
-    let b = Pose::from_position_yaw([5.0, 4.0, 1.0], 0.0);
+    let a = Pose3::from_position_yaw([1.0, 1.0, 1.0], 0.0);
+    let b = Pose3::from_position_yaw([5.0, 4.0, 1.0], 0.0);
     let medium = Medium::default();
     let paths = tracer(specular_only(0)).trace(&world, &a, &[b], medium.speed_of_sound_m_s());
     assert_eq!(paths.paths.len(), 1);
@@ -781,7 +781,7 @@ fn config_validates_and_round_trips() {
     let world = shoebox([6.0, 4.0, 3.0]);
     let t = tracer(PathTracerConfig::default());
     assert!(matches!(
-        t.try_trace(&world, &Pose::default(), &[], -1.0),
+        t.try_trace(&world, &Pose3::default(), &[], -1.0),
         Err(TraceError::Speed(_))
     ));
 }
@@ -798,7 +798,7 @@ fn clones_of_a_warmed_tracer_share_its_preparation() {
     let copy = cold.clone();
     assert!(Arc::ptr_eq(&prepared, &copy.cached().expect("shared")));
     // Tracing with the clone keeps using it.
-    let pose = Pose::from_position_yaw([5.0, 6.5, 0.45], 0.0);
+    let pose = Pose3::from_position_yaw([5.0, 6.5, 0.45], 0.0);
     copy.try_trace(&world, &pose, &[pose], C_SOUND).expect("trace");
     assert!(Arc::ptr_eq(&prepared, &copy.cached().expect("still shared")));
 }
@@ -818,8 +818,8 @@ fn one_traversal_per_crossing_chain_gives_the_paths_of_one_cast_per_crossing() {
     for (a, b) in route.segments().iter().take(4) {
         let (x, y) = (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]));
         let yaw = (b[1] - a[1]).atan2(b[0] - a[0]);
-        let emitter = Pose::from_position_yaw([x, y, 0.45], yaw);
-        let receivers = [Pose::from_position_yaw([x + 0.1 * yaw.cos(), y + 0.1 * yaw.sin(), 0.45], yaw)];
+        let emitter = Pose3::from_position_yaw([x, y, 0.45], yaw);
+        let receivers = [Pose3::from_position_yaw([x + 0.1 * yaw.cos(), y + 0.1 * yaw.sin(), 0.45], yaw)];
         let chained = tracer
             .trace_with(&prepared, &world, &emitter, &receivers, speed, true)
             .expect("trace");
@@ -846,8 +846,8 @@ fn assert_matches_image_sources(world: &World, l: [f64; 3], s: [f64; 3], r: [f64
         .collect();
     let paths = tracer(cfg.clone()).trace(
         world,
-        &Pose::from_position_yaw(s, 0.0),
-        &[Pose::from_position_yaw(r, 0.0)],
+        &Pose3::from_position_yaw(s, 0.0),
+        &[Pose3::from_position_yaw(r, 0.0)],
         C_SOUND,
     );
     // Equal lengths (the monostatic pose has many) in order of reflection count on both sides.
@@ -902,8 +902,8 @@ fn assert_continuous(world: &World, case: &str, at: impl Fn(f64) -> ([f64; 3], [
         let (emitter, ear, yaw) = at(step);
         let paths = tracer(specular_only(3)).trace(
             world,
-            &Pose::from_position_yaw(emitter, yaw),
-            &[Pose::from_position_yaw(ear, yaw)],
+            &Pose3::from_position_yaw(emitter, yaw),
+            &[Pose3::from_position_yaw(ear, yaw)],
             C_SOUND,
         );
         let energies: Vec<f64> = paths.paths.iter().map(|p| 1.0 / (p.length_m * p.length_m)).collect();
@@ -988,7 +988,7 @@ fn a_noise_floor_sets_the_order_of_shoebox_image_sources() {
     let patterns = FloorPatterns::new(iso.clone(), vec![iso], vec![crate::pattern::PatternConfig::Isotropic; 2]);
     let floor = PathFloor::new(amplitude, patterns, f_hz.to_vec(), WaveKind::Acoustic, 0.0);
     let cfg = PathTracerConfig { finite_aperture: false, ..specular_only(5) };
-    let (emitter, receiver) = (Pose::from_position_yaw(s, 0.3), Pose::from_position_yaw(r, -1.0));
+    let (emitter, receiver) = (Pose3::from_position_yaw(s, 0.3), Pose3::from_position_yaw(r, -1.0));
     let all = tracer(cfg.clone()).trace(&world, &emitter, &[receiver], C_SOUND);
     let floored = tracer(cfg).leaving_out_below(floor).trace(&world, &emitter, &[receiver], C_SOUND);
     let reflection = 0.95f64.sqrt();

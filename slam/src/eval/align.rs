@@ -1,4 +1,4 @@
-//! Rigid (optionally scaled) alignment of two planar point sets, closed form, and SE(2) helpers.
+//! Rigid (optionally scaled) alignment of two planar point sets, closed form.
 //!
 //! Umeyama (1991), "Least-squares estimation of transformation parameters between two point
 //! patterns", eqs. (40)–(42): with centred point sets and cross-covariance Σ = (1/n) Σ qᵢ pᵢᵀ, the
@@ -10,47 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{check_poses, input_error, EvalError, StampedPose2};
 use crate::dataset::Pose2;
-
-/// Wraps an angle to (−π, π] radians.
-pub fn wrap_angle_rad(angle_rad: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    // Fast path for angles at most one turn out, the sums and differences of wrapped angles that map
-    // relaxation and pose composition produce (one subtraction, no fmod).
-    let in_range = |a: f64| a > -PI && a <= PI;
-    if in_range(angle_rad) {
-        return angle_rad;
-    }
-    let once = if angle_rad > 0.0 { angle_rad - TAU } else { angle_rad + TAU };
-    if in_range(once) {
-        return once;
-    }
-    let mut a = angle_rad.rem_euclid(TAU);
-    if a > PI {
-        a -= TAU;
-    }
-    a
-}
-
-/// `a ⊕ b`: pose `b` (expressed in `a`'s body frame) in `a`'s parent frame.
-pub fn compose(a: &Pose2, b: &Pose2) -> Pose2 {
-    let (s, c) = a.yaw_rad.sin_cos();
-    Pose2 {
-        x_m: a.x_m + c * b.x_m - s * b.y_m,
-        y_m: a.y_m + s * b.x_m + c * b.y_m,
-        yaw_rad: wrap_angle_rad(a.yaw_rad + b.yaw_rad),
-    }
-}
-
-/// `a⁻¹ ⊕ b`: pose `b` expressed in `a`'s body frame.
-pub fn relative_pose(a: &Pose2, b: &Pose2) -> Pose2 {
-    let (s, c) = a.yaw_rad.sin_cos();
-    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    Pose2 {
-        x_m: c * dx + s * dy,
-        y_m: -s * dx + c * dy,
-        yaw_rad: wrap_angle_rad(b.yaw_rad - a.yaw_rad),
-    }
-}
+use echoslam_numerics::wrap_angle_rad;
 
 /// A planar similarity p ↦ s·R(θ)·p + t; `scale` is 1 for a rigid alignment.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -214,24 +174,6 @@ pub fn align_poses(
 mod tests {
     use super::*;
 
-    #[test]
-    fn wrapped_angles_lie_in_the_half_open_interval_and_keep_their_direction() {
-        use std::f64::consts::{PI, TAU};
-        assert_eq!(wrap_angle_rad(PI), PI);
-        assert_eq!(wrap_angle_rad(-PI), PI);
-        assert_eq!(wrap_angle_rad(0.25), 0.25);
-        assert_eq!(wrap_angle_rad(-0.25), -0.25);
-        assert!(wrap_angle_rad(f64::NAN).is_nan());
-        // Every path (in range, one turn out, many turns out) against the direction it stands for.
-        for k in -4000..=4000 {
-            let a = k as f64 * 0.01;
-            let w = wrap_angle_rad(a);
-            assert!(w > -PI && w <= PI, "{a} → {w}");
-            assert!((w.sin() - a.sin()).abs() < 1e-12 && (w.cos() - a.cos()).abs() < 1e-12, "{a} → {w}");
-            assert!(((a - w) / TAU - ((a - w) / TAU).round()).abs() < 1e-12, "{a} → {w}: not whole turns");
-        }
-    }
-
     fn lissajous(n: usize) -> Vec<Pose2> {
         (0..n)
             .map(|i| {
@@ -316,25 +258,5 @@ mod tests {
             false
         )
         .is_err());
-    }
-
-    #[test]
-    fn compose_and_relative_are_inverse() {
-        let a = Pose2 {
-            x_m: 1.0,
-            y_m: -2.0,
-            yaw_rad: 2.8,
-        };
-        let b = Pose2 {
-            x_m: -0.5,
-            y_m: 4.0,
-            yaw_rad: -2.9,
-        };
-        let back = compose(&a, &relative_pose(&a, &b));
-        assert!((back.x_m - b.x_m).abs() < 1e-12 && (back.y_m - b.y_m).abs() < 1e-12);
-        assert!(wrap_angle_rad(back.yaw_rad - b.yaw_rad).abs() < 1e-12);
-        assert_eq!(wrap_angle_rad(std::f64::consts::PI), std::f64::consts::PI);
-        assert!((wrap_angle_rad(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15);
-        assert!((wrap_angle_rad(7.0) - (7.0 - std::f64::consts::TAU)).abs() < 1e-15);
     }
 }

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::align::{relative_pose, wrap_angle_rad};
+use echoslam_numerics::wrap_angle_rad;
 use super::{check_poses, input_error, EvalError};
 use crate::dataset::Pose2;
 
@@ -93,7 +93,7 @@ pub fn check_link(
     claimed_relative: &Pose2,
     config: &LoopLinkEvalConfig,
 ) -> LinkCheck {
-    let truth = relative_pose(gt_from, gt_to);
+    let truth = gt_from.between(gt_to);
     let position_error_m =
         (truth.x_m - claimed_relative.x_m).hypot(truth.y_m - claimed_relative.y_m);
     let heading_error_rad = wrap_angle_rad(truth.yaw_rad - claimed_relative.yaw_rad).abs();

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::Pose2;
 
-pub use align::{align_points, align_poses, compose, relative_pose, wrap_angle_rad, Alignment2};
+pub use align::{align_points, align_poses, Alignment2};
 pub use loop_links::{
     check_link, loop_link_correctness, LinkCheck, LoopLink, LoopLinkEvalConfig, LoopLinkStats,
 };

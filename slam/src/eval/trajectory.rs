@@ -4,7 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::align::{align_poses, compose, wrap_angle_rad, Alignment2};
+use super::align::{align_poses, Alignment2};
+use echoslam_numerics::wrap_angle_rad;
 use super::{check_poses, check_times, input_error, EvalError, StampedPose2};
 use crate::dataset::{Frame, Pose2};
 
@@ -298,14 +299,7 @@ pub fn dead_reckoning(frames: &[Frame], start: Pose2) -> Vec<StampedPose2> {
         .iter()
         .map(|f| {
             let o = &f.odometry;
-            pose = compose(
-                &pose,
-                &Pose2 {
-                    x_m: o.dx_m,
-                    y_m: o.dy_m,
-                    yaw_rad: o.dyaw_rad,
-                },
-            );
+            pose = pose.moved_by(o);
             StampedPose2 {
                 time_s: f.time_s,
                 pose,

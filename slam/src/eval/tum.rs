@@ -138,7 +138,7 @@ mod tests {
             assert_eq!(a.time_s, b.time_s);
             assert_eq!(a.pose.x_m, b.pose.x_m);
             assert_eq!(a.pose.y_m, b.pose.y_m);
-            assert!(super::super::wrap_angle_rad(a.pose.yaw_rad - b.pose.yaw_rad).abs() < 1e-12);
+            assert!(echoslam_numerics::wrap_angle_rad(a.pose.yaw_rad - b.pose.yaw_rad).abs() < 1e-12);
         }
         // No temporary file is left behind.
         assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 1);

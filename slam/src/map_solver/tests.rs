@@ -85,7 +85,7 @@ fn dead_reckoned(m: &ExperienceMap) -> Vec<Experience> {
         if !placed[link.to] {
             let from = experiences[link.from].pose;
             let d = Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad };
-            experiences[link.to].pose = crate::experience_map::compose(&from, &d);
+            experiences[link.to].pose = from.compose(&d);
             placed[link.to] = true;
         }
     }
@@ -240,7 +240,7 @@ fn a_consistent_map_is_left_where_it_is() {
     }
     // Back to experience 3 by odometry that agrees with the map: the loop link closes no error.
     let here = m.experiences()[m.current().unwrap()].pose;
-    let exact = crate::experience_map::relative(&here, &m.experiences()[3].pose);
+    let exact = here.between(&m.experiences()[3].pose);
     m.integrate_odometry(exact.x_m, exact.y_m, exact.yaw_rad);
     assert!(m.travel_to(3, 31.0, true));
     let before = m.experiences().to_vec();

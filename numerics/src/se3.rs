@@ -76,6 +76,17 @@ impl Pose3 {
         [r[0] + self.position_m[0], r[1] + self.position_m[1], r[2] + self.position_m[2]]
     }
 
+    /// The rotation as a matrix (of the unit quaternion): p_parent = R · p_local + position.
+    #[inline]
+    pub fn rotation_matrix(&self) -> Matrix3 {
+        let [w, x, y, z] = self.unit_rotation();
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    }
+
     /// `self ∘ child`: the pose of a frame given in this pose's local frame, in this pose's parent frame.
     #[inline]
     pub fn compose(&self, child: &Pose3) -> Pose3 {
@@ -234,6 +245,10 @@ mod tests {
         for axis in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] {
             assert_close(pose.to_world_direction(axis), matrix_vector(&r, axis), 1e-15);
         }
+        for (row, want) in pose.rotation_matrix().iter().zip(&r) {
+            assert_close(*row, *want, 1e-15);
+        }
+        assert_close(rpy_from_rotation(&pose.rotation_matrix()), rpy, 1e-14);
     }
 
     #[test]

@@ -21,7 +21,6 @@
 
 mod error;
 mod parse;
-mod transform;
 
 pub use error::RobotError;
 
@@ -41,12 +40,12 @@ impl MountFrame {
     /// Unit quaternion (w, x, y, z) that rotates mount-frame vectors into base_link:
     /// q = q_z(yaw) · q_y(pitch) · q_x(roll).
     pub fn quaternion_wxyz(&self) -> [f64; 4] {
-        transform::quaternion_wxyz_from_rpy(self.rpy_rad)
+        echoslam_numerics::se3::quaternion_wxyz_from_rpy(self.rpy_rad)
     }
 
     /// Rotation matrix (row-major) from the mount frame to base_link: Rz(yaw) · Ry(pitch) · Rx(roll).
     pub fn rotation_matrix(&self) -> [[f64; 3]; 3] {
-        transform::rotation_from_rpy(self.rpy_rad)
+        echoslam_numerics::se3::rotation_from_rpy(self.rpy_rad)
     }
 
     /// The mount's boresight (its x axis) as a unit vector in base_link.
@@ -57,7 +56,8 @@ impl MountFrame {
 
     /// A point given in the mount frame (metres), expressed in base_link (metres).
     pub fn transform_point(&self, point_m: [f64; 3]) -> [f64; 3] {
-        transform::Transform::from_xyz_rpy(self.xyz_m, self.rpy_rad).transform_point(point_m)
+        let r = echoslam_numerics::se3::matrix_vector(&self.rotation_matrix(), point_m);
+        [r[0] + self.xyz_m[0], r[1] + self.xyz_m[1], r[2] + self.xyz_m[2]]
     }
 }
 

@@ -5,7 +5,8 @@ use std::collections::{BTreeMap, HashMap, VecDeque};
 
 use urdf_rs::{Geometry, Joint, JointType, Link, Pose};
 
-use crate::transform::{dot, mat_mul, norm, transpose, Transform};
+use echoslam_numerics::se3::{matrix_product, rpy_from_rotation, transpose, Pose3};
+use echoslam_numerics::Vec3;
 use crate::{
     BodyInertial, Inertial, MountFrame, RobotDescription, RobotError, RobotModel, LEFT_WHEEL_JOINT,
     RIGHT_WHEEL_JOINT,
@@ -26,7 +27,7 @@ const RADIUS_MATCH_TOLERANCE_M: f64 = 1e-9;
 /// A link's frame relative to base_link and whether it is fixed to base_link.
 #[derive(Clone, Copy)]
 struct LinkPose {
-    transform: Transform,
+    transform: Pose3,
     /// True when every joint from base_link to this link is `fixed`.
     rigid: bool,
 }
@@ -163,7 +164,7 @@ impl<'a> Parser<'a> {
         poses.insert(
             BASE_LINK,
             LinkPose {
-                transform: Transform::IDENTITY,
+                transform: Pose3::IDENTITY,
                 rigid: true,
             },
         );
@@ -197,7 +198,7 @@ impl<'a> Parser<'a> {
     }
 
     /// A URDF origin as a transform, after checking its numbers are finite.
-    fn pose(&self, pose: &Pose, element: &str) -> Result<Transform, RobotError> {
+    fn pose(&self, pose: &Pose, element: &str) -> Result<Pose3, RobotError> {
         if pose
             .xyz
             .iter()
@@ -212,7 +213,7 @@ impl<'a> Parser<'a> {
                 ),
             ));
         }
-        Ok(Transform::from_xyz_rpy(pose.xyz.0, pose.rpy.0))
+        Ok(Pose3::from_xyz_rpy(pose.xyz.0, pose.rpy.0))
     }
 
     fn link(&self, name: &str) -> Result<&'a Link, RobotError> {
@@ -225,7 +226,7 @@ impl<'a> Parser<'a> {
     fn link_pose(&self, name: &str) -> LinkPose {
         // Every link has a pose: `link_poses` fails on disconnected links.
         self.poses.get(name).copied().unwrap_or(LinkPose {
-            transform: Transform::IDENTITY,
+            transform: Pose3::IDENTITY,
             rigid: false,
         })
     }
@@ -372,19 +373,19 @@ impl<'a> Parser<'a> {
         let pose = self.link_pose(link_name).transform;
 
         let axis = joint.axis.xyz.0;
-        let axis_norm = norm(axis);
+        let axis_norm = Vec3(axis).norm();
         if !(axis_norm.is_finite() && axis_norm > 0.0) {
             return Err(self.invalid(
                 format!("joint[{joint_name}]/axis"),
                 format!("axis {axis:?} must be a finite non-zero vector"),
             ));
         }
-        let axis_base = pose.rotate([
+        let axis_base = pose.to_world_direction([
             axis[0] / axis_norm,
             axis[1] / axis_norm,
             axis[2] / axis_norm,
         ]);
-        if 1.0 - dot(axis_base, [0.0, 1.0, 0.0]).abs() > AXIS_TOLERANCE {
+        if 1.0 - axis_base[1].abs() > AXIS_TOLERANCE {
             return Err(self.invalid(
                 format!("joint[{joint_name}]/axis"),
                 format!("a differential-drive wheel turns about base_link's y axis; this axis is {axis_base:?} in base_link"),
@@ -412,7 +413,7 @@ impl<'a> Parser<'a> {
         )?;
         let shape_pose =
             pose.compose(&self.pose(origin, &format!("link[{link_name}]/{element}/origin"))?);
-        if 1.0 - dot(shape_pose.rotate([0.0, 0.0, 1.0]), axis_base).abs() > AXIS_TOLERANCE {
+        if 1.0 - Vec3(shape_pose.to_world_direction([0.0, 0.0, 1.0])).dot(Vec3(axis_base)).abs() > AXIS_TOLERANCE {
             return Err(self.invalid(
                 format!("link[{link_name}]/{element}/origin"),
                 "the cylinder's axis (its z axis) must be along the wheel joint axis",
@@ -425,7 +426,7 @@ impl<'a> Parser<'a> {
             )
         })?;
         Ok(Wheel {
-            centre_m: shape_pose.translation_m,
+            centre_m: shape_pose.position_m,
             radius_m,
             width_m,
             inertial,
@@ -460,7 +461,7 @@ impl<'a> Parser<'a> {
             .link_pose(CHASSIS_LINK)
             .transform
             .compose(&self.pose(origin, &origin_element)?);
-        if !box_pose.is_unrotated(1e-9) {
+        if !is_unrotated(&box_pose, 1e-9) {
             return Err(self.invalid(
                 origin_element,
                 "the chassis box must be aligned with base_link (no net rotation)",
@@ -474,7 +475,7 @@ impl<'a> Parser<'a> {
         })?;
         Ok(Chassis {
             half_extents_m,
-            offset_m: box_pose.translation_m,
+            offset_m: box_pose.position_m,
             inertial,
             com_m,
         })
@@ -502,7 +503,7 @@ impl<'a> Parser<'a> {
             .link_pose(CASTER_LINK)
             .transform
             .compose(&self.pose(origin, &origin_element)?)
-            .translation_m;
+            .position_m;
         if (centre[2] - radius_m).abs() > CONTACT_TOLERANCE_M {
             return Err(self.invalid(
                 format!("joint to link[{CASTER_LINK}]/origin"),
@@ -593,11 +594,9 @@ impl<'a> Parser<'a> {
             [i.ixy, i.iyy, i.iyz],
             [i.ixz, i.iyz, i.izz],
         ];
-        let in_base = mat_mul(
-            &mat_mul(&frame.rotation, &local),
-            &transpose(&frame.rotation),
-        );
-        Ok(Some((mass, frame.translation_m, in_base, diag)))
+        let rotation = frame.rotation_matrix();
+        let in_base = matrix_product(&matrix_product(&rotation, &local), &transpose(&rotation));
+        Ok(Some((mass, frame.position_m, in_base, diag)))
     }
 
     /// Every link fixed to base_link, lumped: total mass, centre of mass, and the parallel-axis sum of the
@@ -619,7 +618,7 @@ impl<'a> Parser<'a> {
         let mut inertia_kg_m2 = [[0.0; 3]; 3];
         for (mass, com, tensor) in &parts {
             let d = [com[0] - com_m[0], com[1] - com_m[1], com[2] - com_m[2]];
-            let d2 = dot(d, d);
+            let d2 = Vec3(d).dot(Vec3(d));
             for r in 0..3 {
                 for c in 0..3 {
                     let kronecker = if r == c { 1.0 } else { 0.0 };
@@ -647,13 +646,19 @@ impl<'a> Parser<'a> {
                 (
                     l.name.clone(),
                     MountFrame {
-                        xyz_m: t.translation_m,
-                        rpy_rad: t.rpy_rad(),
+                        xyz_m: t.position_m,
+                        rpy_rad: rpy_from_rotation(&t.rotation_matrix()),
                     },
                 )
             })
             .collect()
     }
+}
+
+/// True when the pose's rotation is the identity within `tolerance` per matrix element.
+fn is_unrotated(pose: &Pose3, tolerance: f64) -> bool {
+    let r = pose.rotation_matrix();
+    (0..3).all(|i| (0..3).all(|j| (r[i][j] - f64::from(u8::from(i == j))).abs() <= tolerance))
 }
 
 /// The first collision shape matching `is_kind`, else the first such visual shape.

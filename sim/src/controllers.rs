@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::physics::wrap_pi;
+use echoslam_numerics::wrap_angle_rad;
 
 mod route_plan;
 use route_plan::{LegLine, RoutePlan};
@@ -301,7 +301,7 @@ impl Pursuit {
         if distance < 1e-6 {
             return VelocityCommand::default();
         }
-        let alpha = wrap_pi(dy.atan2(dx) - pose.yaw_rad);
+        let alpha = wrap_angle_rad(dy.atan2(dx) - pose.yaw_rad);
         if alpha.abs() > self.turn_in_place_rad {
             return VelocityCommand { v_m_s: 0.0, omega_rad_s: self.max_yaw_rate_rad_s * alpha.signum() };
         }
@@ -1223,7 +1223,7 @@ mod tests {
             let c = follower.command(&Observation { time_s: t, pose: *pose, distance_m: 0.0, ranges_m: &[] });
             pose.x_m += c.v_m_s * pose.yaw_rad.cos() * dt;
             pose.y_m += c.v_m_s * pose.yaw_rad.sin() * dt;
-            pose.yaw_rad = wrap_pi(pose.yaw_rad + c.omega_rad_s * dt);
+            pose.yaw_rad = wrap_angle_rad(pose.yaw_rad + c.omega_rad_s * dt);
             t += dt;
         }
         t

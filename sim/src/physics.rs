@@ -18,11 +18,12 @@
 //! the static trimesh cost little. So a step takes few substeps with several solver passes each, and the
 //! clearance query is skipped wherever it cannot lower a running minimum.
 
+use echoslam_numerics::wrap_angle_rad;
 use echoslam_robots::RobotModel;
 use echoslam_sensors::Pose3;
 use echoslam_slam::Pose2;
 use echoslam_worlds::{SurfaceKind, World};
-use parry3d::math::{Pose3 as IsoPose, Vector};
+use parry3d::math::{Pose as IsoPose, Vector};
 use parry3d::query::{self, Ray, RayCast};
 use parry3d::shape::{Cuboid, Cylinder, TriMesh};
 use rapier3d::glamx::{DQuat, DVec3, Quat};
@@ -368,7 +369,7 @@ impl RobotPhysics {
         self.time_s = self.steps as f64 * self.dt_s;
         let twists = self.wheel_twists();
         for ((angle, twist), last) in self.wheel_angles_rad.iter_mut().zip(twists).zip(self.last_twist_rad) {
-            *angle += wrap_pi(twist - last);
+            *angle += wrap_angle_rad(twist - last);
         }
         self.last_twist_rad = twists;
     }
@@ -652,16 +653,6 @@ fn dquat(q: Quat) -> DQuat {
     q.as_dquat()
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a.rem_euclid(two_pi);
-    if r > std::f64::consts::PI {
-        r -= two_pi;
-    }
-    r
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -726,7 +717,7 @@ mod tests {
         let end = sim.chassis_pose();
         let path = std::f64::consts::TAU;
         let error = distance(end, model);
-        let heading_error = wrap_pi(end.yaw_rad - model.yaw_rad);
+        let heading_error = wrap_angle_rad(end.yaw_rad - model.yaw_rad);
         println!(
             "circle: end error {error:.4} m over a {path:.3} m circle ({:.3} %), heading error {heading_error:.4} rad",
             100.0 * error / path
@@ -914,7 +905,7 @@ mod tests {
         sim.step();
         let after = sim.wheel_angles();
         assert!(distance(sim.chassis_pose(), target) < 5e-3, "{:?}", sim.chassis_pose());
-        assert!((wrap_pi(sim.chassis_pose().yaw_rad - target.yaw_rad)).abs() < 5e-3);
+        assert!((wrap_angle_rad(sim.chassis_pose().yaw_rad - target.yaw_rad)).abs() < 5e-3);
         assert!((after[0] - before[0]).abs() < 0.02 && (after[1] - before[1]).abs() < 0.02, "{before:?} → {after:?}");
         for _ in 0..250 {
             sim.set_wheel_speeds(3.0, 3.0);

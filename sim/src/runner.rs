@@ -28,7 +28,8 @@ use crate::controllers::{
 };
 use crate::drift::{DriftError, DriftModel};
 use crate::odometry::{DiffDriveGeometry, Encoder, OdometryError};
-use crate::physics::{wrap_pi, PhysicsError, RobotPhysics};
+use crate::physics::{PhysicsError, RobotPhysics};
+use echoslam_numerics::wrap_angle_rad;
 use crate::scenario::{ControllerKind, Scenario, ScenarioError, StopConfig};
 
 /// Frames whose echoes are rendered together (in parallel) before they are written.
@@ -852,7 +853,7 @@ fn drive_and_record(
 
         let pose = physics.chassis_pose();
         let moved = (pose.x_m - last_pose.x_m).hypot(pose.y_m - last_pose.y_m);
-        let turned = wrap_pi(pose.yaw_rad - last_pose.yaw_rad).abs();
+        let turned = wrap_angle_rad(pose.yaw_rad - last_pose.yaw_rad).abs();
         last_pose = pose;
         distance_m += moved;
         since_frame = (since_frame.0 + moved, since_frame.1 + dt, since_frame.2 + turned);
@@ -1091,7 +1092,7 @@ mod tests {
     }
 
     fn pose_error(a: Pose2, b: Pose2) -> (f64, f64) {
-        ((a.x_m - b.x_m).hypot(a.y_m - b.y_m), wrap_pi(a.yaw_rad - b.yaw_rad))
+        ((a.x_m - b.x_m).hypot(a.y_m - b.y_m), wrap_angle_rad(a.yaw_rad - b.yaw_rad))
     }
 
     #[test]
@@ -1154,7 +1155,7 @@ mod tests {
         let (total_m, total_rad) = pose_error(from_ticks, gt);
         let rolled_m = 0.5 * (physics.wheel_angles()[0] + physics.wheel_angles()[1]) * r;
         let wheel_turn_rad = (physics.wheel_angles()[1] - physics.wheel_angles()[0]) * r / b;
-        let true_turn_rad = wrap_pi(gt.yaw_rad - start.yaw_rad) + std::f64::consts::TAU;
+        let true_turn_rad = wrap_angle_rad(gt.yaw_rad - start.yaw_rad) + std::f64::consts::TAU;
         // Quantisation bound: each frame's heading is off by at most 2 ticks / track, so position by at
         // most that times the path; heading itself telescopes to within 2 ticks.
         let tick_m = std::f64::consts::TAU * r / n as f64;
@@ -1189,7 +1190,7 @@ mod tests {
             "yaw slip {} rad",
             wheel_turn_rad - true_turn_rad
         );
-        assert!((slip_rad - wrap_pi(from_angles.yaw_rad - gt.yaw_rad)).abs() < 1e-12);
+        assert!((slip_rad - wrap_angle_rad(from_angles.yaw_rad - gt.yaw_rad)).abs() < 1e-12);
         assert!(total_m < 0.01 * path_m, "odometry off by {total_m} m after {path_m} m");
         assert!(total_rad.abs() < 1.5f64.to_radians());
     }

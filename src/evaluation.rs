@@ -499,7 +499,7 @@ mod tests {
             from_exp: 2,
             to_exp: 1,
             sequence_length: 2,
-            reason: echoslam_slam::loop_closure::RejectionReason::Interrupted,
+            reason: echoslam_slam::experience_map::loop_closure::RejectionReason::Interrupted,
             drift: None,
         };
         let r = run(vec![estimate(0, 0, true, 0, vec![]), estimate(1, 1, true, 1, vec![]), estimate(2, 0, false, 2, vec![closure, rejected])]);

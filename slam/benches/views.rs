@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use echoslam_slam::frontend::{Normalisation, Template};
-use echoslam_slam::views::{LocalViewConfig, LocalViews, MatcherConfig};
+use echoslam_slam::local_view::{LocalViewConfig, LocalViews, MatcherConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -10,13 +10,10 @@ pub mod error;
 pub mod eval;
 pub mod experience_map;
 pub mod frontend;
-pub mod loop_closure;
-pub mod map_solver;
-pub mod multi_em;
+pub mod local_view;
 pub mod pipeline;
 pub mod pose_cells;
 mod unbounded;
-pub mod views;
 
 pub use dataset::{
     Dataset, DatasetError, DatasetHeader, DatasetReader, DatasetWriter, EchoBlock, Frame, Odometry,

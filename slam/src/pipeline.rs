@@ -14,10 +14,10 @@ use crate::dataset::{DatasetHeader, Frame, Pose2};
 use crate::error::SlamError;
 use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid};
 use crate::frontend::{FrontEnd, FrontEndConfig, Template};
-use crate::loop_closure::{LoopClosureConfig, RejectionReason};
-use crate::multi_em::{ExperienceMaps, MapInput, MultiEmConfig};
+use crate::experience_map::loop_closure::{LoopClosureConfig, RejectionReason};
+use crate::experience_map::multi_hypothesis::{ExperienceMaps, MapInput, MultiEmConfig};
 use crate::pose_cells::{PoseCellConfig, PoseCellNetwork, ViewInput};
-use crate::views::{LocalViewConfig, LocalViews};
+use crate::local_view::{LocalViewConfig, LocalViews};
 
 /// Every parameter of the SLAM core, grouped by module.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -47,7 +47,7 @@ impl SlamConfig {
     /// matcher's a_t).
     pub fn resolved_views(&self) -> LocalViewConfig {
         let mut views = self.views.clone();
-        if let crate::views::MatcherConfig::Euclidean { adaptive_threshold: a @ None } = &mut views.matcher {
+        if let crate::local_view::MatcherConfig::Euclidean { adaptive_threshold: a @ None } = &mut views.matcher {
             *a = Some(self.frontend.default_adaptive_threshold());
         }
         views
@@ -81,7 +81,7 @@ pub enum SlamEvent {
         to_exp: usize,
         sequence_length: usize,
         #[serde(default)]
-        drift: Option<crate::loop_closure::ClosureDrift>,
+        drift: Option<crate::experience_map::loop_closure::ClosureDrift>,
     },
     /// Map `map` dropped a candidate loop closure towards `to_exp` after `sequence_length`
     /// recognitions, for `reason`; `drift` is what a complete sequence asked of the map (for
@@ -93,7 +93,7 @@ pub enum SlamEvent {
         sequence_length: usize,
         reason: RejectionReason,
         #[serde(default, skip_serializing_if = "Option::is_none")]
-        drift: Option<crate::loop_closure::ClosureDrift>,
+        drift: Option<crate::experience_map::loop_closure::ClosureDrift>,
     },
     /// Map `map` undid its loop closure link from `from_exp` to `to_exp`: verified sequences that the
     /// drift bound rejected became consistent without it, `contradictions` times (0: a provisional
@@ -315,7 +315,7 @@ impl Slam {
     }
 
     /// Ends the run: undoes the loop closures that were provisional and that no later closure confirmed
-    /// (see [`LoopClosureConfig::confirm_unbounded_closures`](crate::loop_closure::LoopClosureConfig)),
+    /// (see [`LoopClosureConfig::confirm_unbounded_closures`](crate::experience_map::loop_closure::LoopClosureConfig)),
     /// so that [`map`](Self::map) and [`map_trajectory`](Self::map_trajectory) give the finished map.
     /// Returns the undone closures as events. Stepping on afterwards continues without them.
     pub fn finish(&mut self) -> Vec<SlamEvent> {

@@ -4,7 +4,7 @@
 //! truth, the online SLAM trajectory must be at least three times better than the odometry.
 
 use echoslam_slam::frontend::Template;
-use echoslam_slam::loop_closure::RejectionReason;
+use echoslam_slam::experience_map::loop_closure::RejectionReason;
 use echoslam_slam::pipeline::{Slam, SlamConfig, SlamEvent};
 use echoslam_slam::{Frame, Odometry, Pose2};
 use rand::{Rng, SeedableRng};

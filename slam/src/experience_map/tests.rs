@@ -1,3 +1,4 @@
+use super::relaxation::largest_move_and_restart;
 use super::*;
 
 fn grid() -> PoseCellGrid {

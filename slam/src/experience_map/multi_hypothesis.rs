@@ -1,7 +1,7 @@
 //! Multi-hypothesis experience maps (RatSLAM on humanoids, Müller et al., §2.2, eq. 1–3).
 //!
 //! k ≥ 2 experience maps see the same stream of views, pose cell packets and odometry, and each takes
-//! loop closures independently: when the safeguard of [`crate::loop_closure`] completes a sequence,
+//! loop closures independently: when the safeguard of [`super::loop_closure`] completes a sequence,
 //! map k accepts the closure with its own probability p_k (drawn from a seeded RNG) and otherwise
 //! declines it and keeps mapping by odometry. The maps thus hold different hypotheses of the travelled
 //! path. Every `ranking_interval_s` (the seed: 2 s) each map is compared with the map of means:
@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::SlamError;
 use crate::experience_map::{ExperienceMap, ExperienceMapConfig, FrameAnchor, Link, PoseCellGrid};
-use crate::loop_closure::{LoopClosureConfig, LoopClosureVerifier, RejectionReason};
+use crate::experience_map::loop_closure::{LoopClosureConfig, LoopClosureVerifier, RejectionReason};
 use crate::pipeline::SlamEvent;
 use crate::pose_cells::PacketCentre;
 

@@ -119,7 +119,7 @@ fn route_graph_merges_junctions() {
         Route { name: "a".into(), points: vec![[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]], closed: false },
         Route { name: "b".into(), points: vec![[5.0, 0.01], [5.0, 5.0]], closed: false },
     ];
-    let g = RouteGraph::from_routes(&routes, 0.05);
+    let g = WaypointGraph::from_routes(&routes, 0.05);
     assert_eq!(g.nodes.len(), 4);
     assert_eq!(g.junctions(), vec![1]);
 }

@@ -872,7 +872,7 @@ print(json.dumps(out))
 #[cfg(unix)]
 fn a_writer_stops_before_the_disk_reserve_and_leaves_its_frames_readable() {
     let dir = tempfile::tempdir().expect("tempdir");
-    assert!(super::free_disk_bytes(dir.path()).expect("statvfs") > 0);
+    assert!(super::writer::free_disk_bytes(dir.path()).expect("statvfs") > 0);
     // No disk keeps an exabyte free: every record is refused, naming the setting, and nothing is lost.
     let h = header();
     let mut w = DatasetWriter::create(dir.path(), &h).expect("create");

@@ -19,6 +19,7 @@ use echoslam_sensors::engine::{EchoEngine, PathTransfers, SensorError};
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_slam::{Dataset, DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, SensorInfo};
+use echoslam_numerics::wrap_angle_rad;
 use echoslam_worlds::World;
 use rayon::prelude::*;
 
@@ -29,7 +30,6 @@ use crate::controllers::{
 use crate::drift::{DriftError, DriftModel};
 use crate::odometry::{DiffDriveGeometry, Encoder, OdometryError};
 use crate::physics::{PhysicsError, RobotPhysics};
-use echoslam_numerics::wrap_angle_rad;
 use crate::scenario::{ControllerKind, Scenario, ScenarioError, StopConfig};
 
 mod drive;

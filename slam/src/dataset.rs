@@ -526,12 +526,12 @@ impl Frame {
 
 /// Checks the index sequence and time order of consecutive frames (shared by file and stream writers).
 #[derive(Clone, Debug, Default)]
-pub(crate) struct Sequence {
+pub(crate) struct FrameOrder {
     next_index: u64,
     last_time_s: Option<f64>,
 }
 
-impl Sequence {
+impl FrameOrder {
     pub fn check(&self, frame: &Frame) -> Result<(), DatasetError> {
         if frame.index != self.next_index {
             return Err(DatasetError::BadFrame {

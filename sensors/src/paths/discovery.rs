@@ -17,13 +17,13 @@ pub(super) struct DiscoveredCells {
 /// What discovery from one cell's centre found, sorted and distinct: as found (paths leaving the cell) and
 /// reversed (paths arriving there).
 pub(super) struct CellSequences {
-    pub(super) forward: Vec<Sequence>,
-    pub(super) reversed: Vec<Sequence>,
+    pub(super) forward: Vec<PlaneSequence>,
+    pub(super) reversed: Vec<PlaneSequence>,
 }
 
 /// The sorted union of sorted, distinct lists.
-pub(super) fn merge_sorted(lists: &[&[Sequence]]) -> Vec<Sequence> {
-    let mut merged: Vec<Sequence> = Vec::new();
+pub(super) fn merge_sorted(lists: &[&[PlaneSequence]]) -> Vec<PlaneSequence> {
+    let mut merged: Vec<PlaneSequence> = Vec::new();
     for list in lists {
         if merged.is_empty() {
             merged = list.to_vec();
@@ -60,14 +60,14 @@ pub(super) const MAX_SEQUENCE: usize = 12;
 /// the `Vec<u32>` of its elements (lexicographic, a prefix first): unused slots are 0, below any element,
 /// and the length breaks ties.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub(super) struct Sequence {
+pub(super) struct PlaneSequence {
     elements: [u32; MAX_SEQUENCE],
     len: u8,
 }
 
-impl Sequence {
-    pub(super) fn from_slice(elements: &[u32]) -> Sequence {
-        let mut s = Sequence::default();
+impl PlaneSequence {
+    pub(super) fn from_slice(elements: &[u32]) -> PlaneSequence {
+        let mut s = PlaneSequence::default();
         for &e in elements {
             s.push(e);
         }
@@ -102,10 +102,10 @@ pub(super) fn enumerate_sequences(
     planes: u32,
     depth: usize,
     seq: &mut Vec<u32>,
-    set: &mut Vec<Sequence>,
+    set: &mut Vec<PlaneSequence>,
 ) {
     if depth == seq.len() {
-        set.push(Sequence::from_slice(seq));
+        set.push(PlaneSequence::from_slice(seq));
         return;
     }
     for p in 0..planes {
@@ -119,12 +119,12 @@ pub(super) fn enumerate_sequences(
 
 impl Context<'_> {
     /// All candidate element sequences (plane / sphere ids, emitter first), deduplicated and sorted.
-    pub(super) fn candidate_sequences(&self) -> Vec<Sequence> {
+    pub(super) fn candidate_sequences(&self) -> Vec<PlaneSequence> {
         let planes = self.prepared.planes.len();
         let spheres = self.prepared.spheres.len();
         let max_order = self.cfg.max_order as usize;
         // Collected, then sorted and deduplicated: the order a BTreeSet would give, at a fraction of the cost.
-        let mut set: Vec<Sequence> = Vec::new();
+        let mut set: Vec<PlaneSequence> = Vec::new();
         let mut exhaustive = vec![false; max_order + 1];
         // Exhaustive enumeration per order where affordable.
         for order in 1..=max_order {
@@ -138,8 +138,8 @@ impl Context<'_> {
             if count.is_some_and(|c| c <= self.cfg.exhaustive_sequence_limit) {
                 exhaustive[order] = true;
                 if order == 1 {
-                    set.extend((0..planes as u32).map(|p| Sequence::from_slice(&[p])));
-                    set.extend((0..spheres as u32).map(|s| Sequence::from_slice(&[SPHERE_BASE + s])));
+                    set.extend((0..planes as u32).map(|p| PlaneSequence::from_slice(&[p])));
+                    set.extend((0..spheres as u32).map(|s| PlaneSequence::from_slice(&[SPHERE_BASE + s])));
                 } else {
                     let mut seq = vec![0u32; order];
                     enumerate_sequences(planes as u32, 0, &mut seq, &mut set);
@@ -182,7 +182,7 @@ impl Context<'_> {
         } else {
             // Rays find the same sequences over and over: deduplicate through a hash set first, so that
             // only the distinct ones are sorted (the sort fixes the order; the set's order is irrelevant).
-            let mut distinct: FxHashSet<Sequence> =
+            let mut distinct: FxHashSet<PlaneSequence> =
                 set.drain(..).collect();
             for seqs in self.discover_all(&exact, rays, &exhaustive) {
                 distinct.extend(seqs);
@@ -194,14 +194,14 @@ impl Context<'_> {
             return set;
         }
         // The cells' lists are sorted already: merged, not hashed again.
-        let mut lists: Vec<&[Sequence]> = vec![&set];
+        let mut lists: Vec<&[PlaneSequence]> = vec![&set];
         lists.extend(shared.iter().map(|(_, reversed, c)| if *reversed { &c.reversed[..] } else { &c.forward[..] }));
         merge_sorted(&lists)
     }
 
     /// The discovery rays from every `(origin, reversed)` seed, in parallel; each ray's sequences reversed
     /// for reversed seeds (receivers: the path runs back to them).
-    pub(super) fn discover_all(&self, seeds: &[(Vec3, bool)], rays: &[Vec3], exhaustive: &[bool]) -> Vec<Vec<Sequence>> {
+    pub(super) fn discover_all(&self, seeds: &[(Vec3, bool)], rays: &[Vec3], exhaustive: &[bool]) -> Vec<Vec<PlaneSequence>> {
         seeds
             .iter()
             .flat_map(|&(origin, reversed)| rays.iter().map(move |&d| (origin, d, reversed)))
@@ -209,7 +209,7 @@ impl Context<'_> {
             .par_iter()
             .map(|&(origin, dir, reversed)| {
                 let mut out = Vec::new();
-                let mut prefix = Sequence::default();
+                let mut prefix = PlaneSequence::default();
                 self.discover(
                     origin,
                     dir,
@@ -257,14 +257,14 @@ impl Context<'_> {
                 }
             }
         }
-        let mut distinct: FxHashSet<Sequence> =
+        let mut distinct: FxHashSet<PlaneSequence> =
             Default::default();
         for seqs in self.discover_all(&[(centre, false)], rays, exhaustive) {
             distinct.extend(seqs);
         }
-        let mut forward: Vec<Sequence> = distinct.into_iter().collect();
+        let mut forward: Vec<PlaneSequence> = distinct.into_iter().collect();
         forward.sort_unstable();
-        let mut reversed: Vec<Sequence> = forward
+        let mut reversed: Vec<PlaneSequence> = forward
             .iter()
             .map(|s| {
                 let mut s = *s;
@@ -294,9 +294,9 @@ impl Context<'_> {
         dir: Vec3,
         budget_m: f64,
         crossings_left: u32,
-        prefix: &mut Sequence,
+        prefix: &mut PlaneSequence,
         exhaustive: &[bool],
-        out: &mut Vec<Sequence>,
+        out: &mut Vec<PlaneSequence>,
     ) {
         if prefix.len() >= self.cfg.max_order as usize || budget_m <= 0.0 {
             return;

@@ -62,7 +62,7 @@ impl Context<'_> {
         }
         let planes = &self.prepared.planes;
         let k = seq.len();
-        // A `Sequence` holds at most MAX_SEQUENCE elements; a longer slice cannot come from the tracer.
+        // A `PlaneSequence` holds at most MAX_SEQUENCE elements; a longer slice cannot come from the tracer.
         if k > MAX_SEQUENCE {
             return None;
         }

@@ -32,7 +32,7 @@ pub enum PrepareError {
     NonFiniteVertex { world: String, vertex: usize },
 }
 
-/// Sequence element ids at or above this are spheres (`id - SPHERE_BASE`); below are planes.
+/// PlaneSequence element ids at or above this are spheres (`id - SPHERE_BASE`); below are planes.
 pub(crate) const SPHERE_BASE: u32 = 1 << 30;
 /// Element id of degenerate triangles (never reflect).
 pub(crate) const NO_ELEMENT: u32 = u32::MAX;

@@ -8,7 +8,7 @@ use std::io::{ErrorKind, Read, Write};
 
 use super::header_file::{header_from_json, header_to_json};
 use super::layout::RecordCodec;
-use super::{DatasetError, DatasetHeader, Frame, RecordLayout, Sequence};
+use super::{DatasetError, DatasetHeader, Frame, FrameOrder, RecordLayout};
 
 /// The first 8 bytes of a frame stream.
 pub const STREAM_MAGIC: [u8; 8] = *b"ECHOSLM1";
@@ -36,7 +36,7 @@ fn stream_invalid(message: impl Into<String>) -> DatasetError {
 pub struct FrameEncoder<W: Write> {
     writer: W,
     codec: RecordCodec,
-    sequence: Sequence,
+    frame_order: FrameOrder,
     record: Vec<u8>,
 }
 
@@ -60,26 +60,26 @@ impl<W: Write> FrameEncoder<W> {
         Ok(Self {
             writer,
             codec,
-            sequence: Sequence::default(),
+            frame_order: FrameOrder::default(),
             record: Vec::new(),
         })
     }
 
     /// Validates and writes one frame's record, then flushes.
     pub fn encode(&mut self, frame: &Frame) -> Result<(), DatasetError> {
-        self.sequence.check(frame)?;
+        self.frame_order.check(frame)?;
         self.codec.encode(frame, &mut self.record)?;
         self.writer
             .write_all(&self.record)
             .and_then(|_| self.writer.flush())
             .map_err(stream_io)?;
-        self.sequence.advance(frame);
+        self.frame_order.advance(frame);
         Ok(())
     }
 
     /// Frames written so far.
     pub fn len(&self) -> u64 {
-        self.sequence.count()
+        self.frame_order.count()
     }
 
     /// True before the first frame.

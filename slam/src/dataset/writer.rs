@@ -72,7 +72,7 @@ pub struct DatasetWriter {
     codec: RecordCodec,
     /// The records of the chunk being filled, for a compressed dataset.
     chunk: Option<ChunkBuffer>,
-    sequence: Sequence,
+    frame_order: FrameOrder,
     record: Vec<u8>,
     /// Set when a write failed part-way: later records would be misaligned, so appends are refused.
     poisoned: bool,
@@ -148,7 +148,7 @@ impl DatasetWriter {
             file,
             codec,
             chunk,
-            sequence: Sequence::default(),
+            frame_order: FrameOrder::default(),
             record: Vec::new(),
             poisoned: false,
             chunk_crc: crc32fast::Hasher::new(),
@@ -198,7 +198,7 @@ impl DatasetWriter {
 
     /// Frames written so far.
     pub fn len(&self) -> u64 {
-        self.sequence.count()
+        self.frame_order.count()
     }
 
     /// True before the first frame.
@@ -215,7 +215,7 @@ impl DatasetWriter {
                 "an earlier write failed part-way; no further frames can be appended",
             ));
         }
-        self.sequence.check(frame)?;
+        self.frame_order.check(frame)?;
         self.codec.encode(frame, &mut self.record)?;
         if self.chunk.is_none() {
             self.check_disk_reserve(self.record.len(), self.len())?;
@@ -240,7 +240,7 @@ impl DatasetWriter {
             self.poisoned = true;
             return Err(DatasetError::io(&self.frames_path, e));
         }
-        self.sequence.advance(frame);
+        self.frame_order.advance(frame);
         self.chunk_crc.update(&self.record);
         if self.len() % CHECKSUM_CHUNK_FRAMES == 0 {
             let full = std::mem::replace(&mut self.chunk_crc, crc32fast::Hasher::new());

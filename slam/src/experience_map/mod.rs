@@ -19,16 +19,16 @@ mod relaxation;
 mod routes;
 pub mod solver;
 
-use relaxation::RelaxScratch;
-use routes::SearchScratch;
-
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Pose2;
-use crate::eval::trig;
-use solver::TreeSolver;
 use crate::error::SlamError;
+use crate::eval::trig;
 use crate::pose_cells::{wrapped_difference_cells, PacketCentre};
+use echoslam_numerics::wrap_angle_rad;
+use relaxation::RelaxScratch;
+use routes::SearchScratch;
+use solver::TreeSolver;
 
 /// Parameters of one experience map.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -283,8 +283,6 @@ pub struct FrameAnchor {
     /// Odometry since that experience (before the first experience: since the start), metres/radians.
     pub offset: Pose2,
 }
-
-use echoslam_numerics::wrap_angle_rad;
 
 /// The experience map (see the module documentation).
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -146,12 +146,6 @@ pub struct RunSummary {
     pub render_backend: RenderBackendUsed,
 }
 
-/// A frame waiting for its echoes.
-struct Pending {
-    /// The frame; its `mount_poses` are the world poses of the header's mounts, in header order.
-    frame: Frame,
-}
-
 /// Where frames go: a dataset folder, and as well memory or the caller's feed.
 struct Sink<'f> {
     disk: Option<Box<DatasetWriter>>,
@@ -366,7 +360,7 @@ fn run_scenario_to(
     let drive = |out: SyncSender<Recorded>| drive_and_record(scenario, state, &encoder, &geometry, &mounts, out);
     let render = |rx: Receiver<Recorded>| -> Result<Sink, SimError> {
         let mut sink = sink;
-        let mut batch: Vec<Pending> = Vec::with_capacity(RENDER_BATCH);
+        let mut batch: Vec<Frame> = Vec::with_capacity(RENDER_BATCH);
         // A batch is also rendered once its first frame has waited a second, so that frames reach the
         // file at least every second however slowly they come (each frame renders alike in any batch).
         let mut waiting_since = std::time::Instant::now();
@@ -374,7 +368,7 @@ fn run_scenario_to(
             if batch.is_empty() {
                 waiting_since = std::time::Instant::now();
             }
-            batch.push(recorded.pending);
+            batch.push(recorded.frame);
             if let Some(p) = recorded.progress {
                 progress(p);
             }

@@ -15,9 +15,10 @@ pub(super) struct DriveState<'w> {
     pub(super) start_clearance: f64,
 }
 
-/// A recorded frame on its way to rendering, with the progress report to give when it arrives.
+/// A recorded frame on its way to rendering (no echoes yet; its `mount_poses` are the world poses of the
+/// header's mounts, in header order), with the progress report to give when it arrives.
 pub(super) struct Recorded {
-    pub(super) pending: Pending,
+    pub(super) frame: Frame,
     pub(super) progress: Option<Progress>,
 }
 
@@ -97,18 +98,16 @@ pub(super) fn drive_and_record(
         summary.ground_truth.push(gt);
         summary.odometry_poses.push(*dead_reckoned);
         summary.frame_times_s.push(physics.time_s());
-        let pending = Pending {
-            frame: Frame {
-                index,
-                time_s: physics.time_s(),
-                odometry,
-                wheel_ticks: Some(ticks),
-                ground_truth: Some(gt),
-                mount_poses,
-                echoes: Vec::new(),
-            },
+        let frame = Frame {
+            index,
+            time_s: physics.time_s(),
+            odometry,
+            wheel_ticks: Some(ticks),
+            ground_truth: Some(gt),
+            mount_poses,
+            echoes: Vec::new(),
         };
-        Ok(out.send(Recorded { pending, progress }).is_ok())
+        Ok(out.send(Recorded { frame, progress }).is_ok())
     };
 
     // Frame 0 at rest at the start.

@@ -6,7 +6,7 @@ use super::*;
 /// Renders the echoes of `pending` in parallel on the current rayon pool (one engine clone per worker)
 /// and writes the frames in index order; empties `pending`.
 pub(super) fn render_and_write(
-    pending: &mut Vec<Pending>,
+    pending: &mut Vec<Frame>,
     sink: &mut Sink<'_>,
     world: &World,
     sensors: &[SensorRuntime],
@@ -32,39 +32,38 @@ pub(super) fn render_and_write(
                     let mut transfers: Vec<Option<PathTransfers>> = vec![None; engines.len()];
                     for (i, (s, (emitter, receivers))) in sensors.iter().zip(sensor_mounts).enumerate() {
                         let failed = |e: SensorError| SimError::Render {
-                            frame: p.frame.index,
+                            frame: p.index,
                             sensor: s.name.clone(),
                             message: e.to_string(),
                         };
                         let from = sharing.trace_from[i];
                         if !sharing.shares_trace[i] {
                             // A trace of its own: traced and rendered in one step (its floor's paths only).
-                            let rx: Vec<Pose3> = receivers.iter().map(|&k| p.frame.mount_poses[k]).collect();
-                            let echo = engines[i].render(world, &p.frame.mount_poses[*emitter], &rx, p.frame.index).map_err(failed)?;
-                            blocks.push(echo_block(&echo, s, p.frame.index)?);
+                            let rx: Vec<Pose3> = receivers.iter().map(|&k| p.mount_poses[k]).collect();
+                            let echo = engines[i].render(world, &p.mount_poses[*emitter], &rx, p.index).map_err(failed)?;
+                            blocks.push(echo_block(&echo, s, p.index)?);
                             continue;
                         }
                         if traced[from].is_none() {
-                            let rx: Vec<Pose3> = receivers.iter().map(|&k| p.frame.mount_poses[k]).collect();
-                            traced[from] = Some(engines[i].trace(world, &p.frame.mount_poses[*emitter], &rx).map_err(failed)?);
+                            let rx: Vec<Pose3> = receivers.iter().map(|&k| p.mount_poses[k]).collect();
+                            traced[from] = Some(engines[i].trace(world, &p.mount_poses[*emitter], &rx).map_err(failed)?);
                         }
                         let paths = traced[from].as_ref().expect("traced above");
                         let echo = if sharing.shares_transfers[i] {
                             let from = sharing.transfer_from[i];
                             let t = transfers[from].get_or_insert_with(|| engines[i].path_transfers(paths, world));
-                            engines[i].render_paths_with_transfers(paths, world, t, p.frame.index)
+                            engines[i].render_paths_with_transfers(paths, world, t, p.index)
                         } else {
-                            engines[i].render_paths(paths, world, p.frame.index)
+                            engines[i].render_paths(paths, world, p.index)
                         };
-                        blocks.push(echo_block(&echo.map_err(failed)?, s, p.frame.index)?);
+                        blocks.push(echo_block(&echo.map_err(failed)?, s, p.index)?);
                     }
                     Ok(blocks)
                 },
             )
             .collect()
     };
-    for (p, echoes) in pending.drain(..).zip(rendered) {
-        let mut frame = p.frame;
+    for (mut frame, echoes) in pending.drain(..).zip(rendered) {
         frame.echoes = echoes?;
         if let Some(w) = &mut sink.disk {
             w.append(&frame)?;
@@ -151,7 +150,7 @@ pub(super) fn gpu_renderers(
 
 /// Every pending frame's echoes, one GPU batch per sensor; blocks in frame order.
 pub(super) fn render_batch_on_gpu(
-    pending: &[Pending],
+    pending: &[Frame],
     world: &World,
     sensors: &[SensorRuntime],
     renderers: &[BatchRenderer],
@@ -162,19 +161,19 @@ pub(super) fn render_batch_on_gpu(
         let requests: Vec<PulseRequest> = pending
             .iter()
             .map(|p| PulseRequest {
-                emitter: p.frame.mount_poses[*emitter],
-                receivers: receivers.iter().map(|&k| p.frame.mount_poses[k]).collect(),
-                pulse_index: p.frame.index,
+                emitter: p.mount_poses[*emitter],
+                receivers: receivers.iter().map(|&k| p.mount_poses[k]).collect(),
+                pulse_index: p.index,
             })
             .collect();
         let echoes = renderer.render(world, &requests).map_err(|e| match e {
             BatchError::Sensor { request, source } => {
-                SimError::Render { frame: pending[request].frame.index, sensor: s.name.clone(), message: source.to_string() }
+                SimError::Render { frame: pending[request].index, sensor: s.name.clone(), message: source.to_string() }
             }
-            other => SimError::Render { frame: pending[0].frame.index, sensor: s.name.clone(), message: other.to_string() },
+            other => SimError::Render { frame: pending[0].index, sensor: s.name.clone(), message: other.to_string() },
         })?;
         for ((frame_blocks, echo), p) in blocks.iter_mut().zip(&echoes).zip(pending) {
-            frame_blocks.push(echo_block(echo, s, p.frame.index)?);
+            frame_blocks.push(echo_block(echo, s, p.index)?);
         }
     }
     Ok(blocks)

@@ -56,8 +56,7 @@ impl MountFrame {
 
     /// A point given in the mount frame (metres), expressed in base_link (metres).
     pub fn transform_point(&self, point_m: [f64; 3]) -> [f64; 3] {
-        let r = echoslam_numerics::se3::matrix_vector(&self.rotation_matrix(), point_m);
-        [r[0] + self.xyz_m[0], r[1] + self.xyz_m[1], r[2] + self.xyz_m[2]]
+        echoslam_numerics::Pose3::from_xyz_rpy(self.xyz_m, self.rpy_rad).to_world_point(point_m)
     }
 }
 

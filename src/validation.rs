@@ -570,7 +570,7 @@ fn fractional_delay() -> Vec<Check> {
         .into_iter()
         .map(|(name, waveform, fs, t0, n)| {
             let bands = 12;
-            let mut synthesizer = match Synthesizer::new(
+            let synthesizer = match Synthesizer::new(
                 &waveform.sample(fs),
                 t0,
                 n,
@@ -588,7 +588,7 @@ fn fractional_delay() -> Vec<Check> {
             let delays: Vec<f64> = paths.iter().map(|p| p.0).collect();
             let gains: Vec<Complex64> = paths.iter().flat_map(|p| std::iter::repeat_n(Complex64::new(p.1, 0.0), bands)).collect();
             let mut out = vec![0.0; n];
-            synthesizer.synthesise(&delays, &gains, &mut out);
+            synthesizer.synthesise(&mut synthesizer.scratch(), &delays, &gains, &mut out);
             let reference: Vec<f64> =
                 (0..n).map(|i| paths.iter().map(|(tau, a)| a * waveform.value_at(t0 + i as f64 / fs - tau)).sum()).collect();
             let peak = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, EchoScene, PathSource};
 use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use numpy::ndarray::{Array1, Array2, Array3};
@@ -22,6 +22,8 @@ pub struct PyEchoEngine {
     world: Arc<World>,
     config: SensorConfig,
     engine: EchoEngine,
+    /// The engine's scene of `world`, shared by the rendering threads.
+    scene: EchoScene,
 }
 
 /// Checks a sensor pose as `echoslam echo` does: finite, inside the world's bounds, not in a solid.
@@ -62,14 +64,15 @@ fn sensor_pose(
 impl PyEchoEngine {
     #[new]
     fn new(world: &PyWorld, sensor: &PySensor) -> PyResult<PyEchoEngine> {
-        let mut engine = EchoEngine::new(&sensor.config)
+        let engine = EchoEngine::new(&sensor.config)
             .map_err(|e| error(format!("sensor {}: {e}", sensor.config.name)))?;
-        // Tabulate the world's material transfers once, so the per-thread clones share them.
-        engine.prepare_for(&world.inner).map_err(error)?;
+        // The world's BVH and material transfers, built once for every render of this engine.
+        let scene = engine.prepare(&world.inner).map_err(error)?;
         Ok(PyEchoEngine {
             world: world.inner.clone(),
             config: sensor.config.clone(),
             engine,
+            scene,
         })
     }
 
@@ -88,7 +91,7 @@ impl PyEchoEngine {
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
         let poses = poses.as_array();
         let rows: Vec<Vec<f64>> = poses.rows().into_iter().map(|r| r.to_vec()).collect();
-        let (world, config, engine) = (&*self.world, &self.config, &self.engine);
+        let (world, config, engine, scene) = (&*self.world, &self.config, &self.engine, &self.scene);
         let (channels, samples) = (engine.channel_count(), config.output_shape().1);
         let rendered: Result<Vec<f32>, String> = py.detach(|| {
             let placed = rows
@@ -105,10 +108,11 @@ impl PyEchoEngine {
                 .zip(placed.par_iter())
                 .enumerate()
                 .try_for_each_init(
-                    || engine.clone(),
-                    |engine, (i, (out, (emitter, receivers)))| {
+                    || engine.scratch(),
+                    |scratch, (i, (out, (emitter, receivers)))| {
+                        let source = PathSource::Trace { world, scene, emitter, receivers };
                         let echo = engine
-                            .render(world, emitter, receivers, first_pulse + i as u64)
+                            .render(scratch, source, first_pulse + i as u64)
                             .map_err(|e| format!("poses[{i}]: {e}"))?;
                         for (k, channel) in echo.channels.iter().enumerate() {
                             out[k * samples..(k + 1) * samples].copy_from_slice(channel);
@@ -135,7 +139,7 @@ impl PyEchoEngine {
         let pose = sensor_pose(&self.world, &self.config, &row, "pose").map_err(error)?;
         let (emitter, receivers) = self.config.placement(&pose);
         let paths = py
-            .detach(|| self.engine.trace(&self.world, &emitter, &receivers))
+            .detach(|| self.engine.trace(&self.world, &self.scene, &emitter, &receivers))
             .map_err(error)?;
         let paths = &paths.paths;
         let out = PyDict::new(py);

@@ -141,16 +141,11 @@ pub fn simulate(
                 ControlFlow::Break(())
             }
         };
-        runner::run_scenario_fed(
-            &scenario,
-            &world,
-            &robot,
-            out.as_deref(),
-            echoslam_sensors::gpu::Backend::Cpu,
-            &mut |_| {},
-            &mut feed,
-        )
-        .map_err(|e| context(&e))
+        let mut run = runner::ScenarioRun::new(&scenario).world(&world).robot(&robot);
+        if let Some(dir) = out.as_deref() {
+            run = run.out_dir(dir);
+        }
+        run.feed(&mut feed).run().map_err(|e| context(&e))
     });
     let (rx, first) = py.detach(move || {
         let first = rx.recv();

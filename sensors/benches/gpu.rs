@@ -6,7 +6,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::{EchoEngine, SynthesisInputs};
+use echoslam_sensors::engine::{EchoEngine, PathSource, SynthesisInputs};
 use echoslam_sensors::gpu::plan::DirectPlan;
 use echoslam_sensors::gpu::{Backend, BatchRenderer};
 use echoslam_sensors::paths::Path;
@@ -27,9 +27,13 @@ fn bench_batch(c: &mut Criterion) {
     group.throughput(Throughput::Elements(BATCH as u64));
     for preset in ["batslam-sonar", "x2-radar"] {
         let config = SensorConfig::preset(preset).expect("preset");
-        let mut engine = EchoEngine::new(&config).expect("engine");
+        let engine = EchoEngine::new(&config).expect("engine");
+        let mut scratch = engine.scratch();
         let inputs: Vec<SynthesisInputs> = (0..BATCH as u64)
-            .map(|s| engine.synthesis_inputs_with_transfer(&config.synthetic_paths(PATHS, s), free_field).expect("inputs"))
+            .map(|s| {
+                let source = PathSource::Custom { paths: &config.synthetic_paths(PATHS, s), transfer: &free_field };
+                engine.synthesis_inputs(&mut scratch, source).expect("inputs")
+            })
             .collect();
         let indices: Vec<u64> = (0..BATCH as u64).collect();
         let id = format!("{preset}/{BATCH}x{PATHS}");

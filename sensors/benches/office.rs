@@ -10,7 +10,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::paths::{Path, PathTracer, Paths};
 use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
@@ -109,40 +109,44 @@ fn stage_table(world: &World, preset: &str, diffuse_rays: Option<usize>) {
     if let Some(rays) = diffuse_rays {
         m.config.paths.diffuse.rays = rays;
     }
-    let mut engine = EchoEngine::new(&m.config).expect("engine");
+    let engine = EchoEngine::new(&m.config).expect("engine");
+    let scene = engine.prepare(world).expect("world");
+    let mut scratch = engine.scratch();
     let speed = m.config.wave_speed_m_s();
     let poses: Vec<_> = route_poses(world, POSES).iter().map(|c| m.poses(c)).collect();
     // Every pass with a fresh tracer, so that each pose discovers its cell: the cost of a first visit (the
     // poses lie metres apart, in distinct cells). `warm` traces them again with their cells discovered.
     let fresh = || {
         let tracer = PathTracer::new(m.config.paths.clone()).expect("valid");
-        tracer.warm(world).expect("world");
-        tracer
+        let prepared = tracer.prepare(world).expect("world");
+        (tracer, prepared)
     };
-    let tracers: Vec<PathTracer> = (0..PASSES).map(|_| fresh()).collect();
+    let tracers: Vec<_> = (0..PASSES).map(|_| fresh()).collect();
     let (traced, trace) = cpu_ms(|| {
         let mut traced = Vec::new();
-        for tracer in &tracers {
-            traced = poses.iter().map(|(e, rx)| tracer.try_trace(world, e, rx, speed).expect("trace")).collect::<Vec<_>>();
+        for (tracer, prepared) in &tracers {
+            traced = poses.iter().map(|(e, rx)| tracer.trace_prepared(prepared, world, e, rx, speed).expect("trace")).collect::<Vec<_>>();
         }
         traced
     });
     let (_, warm) = cpu_ms(|| {
-        for tracer in &tracers {
-            black_box(poses.iter().map(|(e, rx)| tracer.try_trace(world, e, rx, speed).expect("trace")).collect::<Vec<_>>());
+        for (tracer, prepared) in &tracers {
+            black_box(poses.iter().map(|(e, rx)| tracer.trace_prepared(prepared, world, e, rx, speed).expect("trace")).collect::<Vec<_>>());
         }
     });
     let (_, full) = cpu_ms(|| {
         for _ in 0..PASSES {
             for (k, p) in traced.iter().enumerate() {
-                black_box(engine.render_paths(p, world, k as u64).expect("render"));
+                let source = PathSource::Paths { world, scene: &scene, paths: p, transfers: None };
+                black_box(engine.render(&mut scratch, source, k as u64).expect("render"));
             }
         }
     });
     let (_, synth) = cpu_ms(|| {
         for _ in 0..PASSES {
             for (k, p) in traced.iter().enumerate() {
-                black_box(engine.render_paths_with_transfer(p, k as u64, free_field).expect("render"));
+                let source = PathSource::Custom { paths: p, transfer: &free_field };
+                black_box(engine.render(&mut scratch, source, k as u64).expect("render"));
             }
         }
     });
@@ -151,7 +155,8 @@ fn stage_table(world: &World, preset: &str, diffuse_rays: Option<usize>) {
     let (_, fixed) = cpu_ms(|| {
         for _ in 0..PASSES {
             for k in 0..POSES {
-                black_box(engine.render_paths_with_transfer(&empty, k as u64, free_field).expect("render"));
+                let source = PathSource::Custom { paths: &empty, transfer: &free_field };
+                black_box(engine.render(&mut scratch, source, k as u64).expect("render"));
             }
         }
     });
@@ -186,9 +191,11 @@ fn throughput_tables(world: &World) {
         let mut cfg = m.config.paths.clone();
         cfg.max_order = order;
         let tracer = PathTracer::new(cfg).expect("valid");
-        tracer.try_trace(world, &poses[0].0, &poses[0].1, speed).ok();
+        let prepared = tracer.prepare(world).expect("world");
         let (n, ms) = cpu_ms(|| {
-            (0..PASSES).map(|_| poses.iter().map(|(e, rx)| tracer.try_trace(world, e, rx, speed).expect("trace").paths.len()).sum::<usize>()).sum::<usize>()
+            (0..PASSES)
+                .map(|_| poses.iter().map(|(e, rx)| tracer.trace_prepared(&prepared, world, e, rx, speed).expect("trace").paths.len()).sum::<usize>())
+                .sum::<usize>()
         });
         let pulses = (POSES * PASSES) as f64;
         eprintln!("sonar order {order}: {:.0} paths/pulse, {:.2} ms/pulse, {:.0} k paths/s", n as f64 / pulses, ms / pulses, n as f64 / ms);
@@ -203,9 +210,11 @@ fn throughput_tables(world: &World) {
             let speed = m.config.wave_speed_m_s();
             let tracer = PathTracer::new(m.config.paths.clone()).expect("valid");
             let poses: Vec<_> = route_poses(&w, 8).iter().map(|c| m.poses(c)).collect();
-            tracer.try_trace(&w, &poses[0].0, &poses[0].1, speed).ok();
+            let prepared = tracer.prepare(&w).expect("world");
             let (n, ms) = cpu_ms(|| {
-                (0..PASSES).map(|_| poses.iter().map(|(e, rx)| tracer.try_trace(&w, e, rx, speed).expect("trace").paths.len()).sum::<usize>()).sum::<usize>()
+                (0..PASSES)
+                    .map(|_| poses.iter().map(|(e, rx)| tracer.trace_prepared(&prepared, &w, e, rx, speed).expect("trace").paths.len()).sum::<usize>())
+                    .sum::<usize>()
             });
             let pulses = (8 * PASSES) as f64;
             eprintln!(
@@ -328,20 +337,21 @@ fn bench_office(c: &mut Criterion) {
     let mut group = c.benchmark_group("office");
     for preset in ["batslam-sonar", "x2-radar"] {
         let m = Mounted::new(preset);
-        let mut engine = EchoEngine::new(&m.config).expect("engine");
+        let engine = EchoEngine::new(&m.config).expect("engine");
+        let scene = engine.prepare(&world).expect("world");
+        let mut scratch = engine.scratch();
         let poses: Vec<_> = route_poses(&world, 4).iter().map(|c| m.poses(c)).collect();
-        let speed = m.config.wave_speed_m_s();
-        let traced: Vec<Paths> =
-            pool.install(|| poses.iter().map(|(e, rx)| engine.tracer().try_trace(&world, e, rx, speed).expect("trace")).collect());
+        let traced: Vec<Paths> = pool.install(|| poses.iter().map(|(e, rx)| engine.trace(&world, &scene, e, rx).expect("trace")).collect());
         group.throughput(Throughput::Elements(traced.iter().map(|p| p.paths.len() as u64).sum()));
         group.bench_function(BenchmarkId::new("trace_4_poses", preset), |b| {
-            b.iter(|| pool.install(|| poses.iter().map(|(e, rx)| engine.tracer().try_trace(&world, e, rx, speed).expect("trace").paths.len()).sum::<usize>()))
+            b.iter(|| pool.install(|| poses.iter().map(|(e, rx)| engine.trace(&world, &scene, e, rx).expect("trace").paths.len()).sum::<usize>()))
         });
         group.bench_function(BenchmarkId::new("render_paths_4_poses", preset), |b| {
             b.iter(|| {
                 pool.install(|| {
                     for (k, p) in traced.iter().enumerate() {
-                        black_box(engine.render_paths(p, &world, k as u64).expect("render"));
+                        let source = PathSource::Paths { world: &world, scene: &scene, paths: p, transfers: None };
+                        black_box(engine.render(&mut scratch, source, k as u64).expect("render"));
                     }
                 })
             })
@@ -350,7 +360,8 @@ fn bench_office(c: &mut Criterion) {
             b.iter(|| {
                 pool.install(|| {
                     for (k, (e, rx)) in poses.iter().enumerate() {
-                        black_box(engine.render(&world, e, rx, k as u64).expect("render"));
+                        let source = PathSource::Trace { world: &world, scene: &scene, emitter: e, receivers: rx };
+                        black_box(engine.render(&mut scratch, source, k as u64).expect("render"));
                     }
                 })
             })

@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::paths::Path;
 use echoslam_sensors::synthesis::Synthesizer;
 use rustfft::num_complex::Complex64;
@@ -19,14 +19,16 @@ fn bench_render(c: &mut Criterion) {
     let mut group = c.benchmark_group("render_pulse");
     for preset in ["batslam-sonar", "x2-radar"] {
         let config = SensorConfig::preset(preset).expect("preset");
-        let mut engine = EchoEngine::new(&config).expect("engine");
+        let engine = EchoEngine::new(&config).expect("engine");
+        let mut scratch = engine.scratch();
         for n in [1000usize, 5000] {
             let paths = config.synthetic_paths(n, 1);
             group.bench_with_input(BenchmarkId::new(preset, n), &paths, |b, paths| {
                 let mut pulse = 0u64;
                 b.iter(|| {
                     pulse += 1;
-                    black_box(engine.render_paths_with_transfer(paths, pulse, free_field).expect("render"))
+                    let source = PathSource::Custom { paths, transfer: &free_field };
+                    black_box(engine.render(&mut scratch, source, pulse).expect("render"))
                 })
             });
         }
@@ -38,7 +40,8 @@ fn bench_synthesis_only(c: &mut Criterion) {
     let mut group = c.benchmark_group("synthesise_channel");
     for preset in ["batslam-sonar", "x2-radar"] {
         let config = SensorConfig::preset(preset).expect("preset");
-        let mut synth = first_pulse_synthesizer(&config);
+        let synth = first_pulse_synthesizer(&config);
+        let mut scratch = synth.scratch();
         let bands = synth.bands();
         for n in [1000usize, 5000] {
             let paths = config.synthetic_paths(n, 2);
@@ -47,7 +50,7 @@ fn bench_synthesis_only(c: &mut Criterion) {
             let mut out = vec![0.0; synth.output_len()];
             group.bench_function(BenchmarkId::new(preset, n), |b| {
                 b.iter(|| {
-                    synth.synthesise(&delays, &gains, &mut out);
+                    synth.synthesise(&mut scratch, &delays, &gains, &mut out);
                     black_box(out[0])
                 })
             });

@@ -8,7 +8,8 @@
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::SensorConfig;
 use echoslam_sensors::receiver::NoiseConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
+use echoslam_sensors::paths::PreparedWorld;
 use echoslam_sensors::paths::PathTracer;
 use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
@@ -43,16 +44,25 @@ fn study() {
             (e, config.receivers.iter().map(|r| mount(&robot, c, &r.mount)).collect())
         })
         .collect();
-    let mut engine = EchoEngine::new(&config).expect("engine");
-    let render = |engine: &mut EchoEngine, tracer: &PathTracer| -> (Vec<Vec<Vec<f32>>>, usize, f64) {
+    let engine = EchoEngine::new(&config).expect("engine");
+    let scene = engine.prepare(&world).expect("world");
+    let mut scratch = engine.scratch();
+    let mut render = |(tracer, prepared): &(PathTracer, PreparedWorld)| -> (Vec<Vec<Vec<f32>>>, usize, f64) {
         let start = thread_cpu_ns();
-        let traced: Vec<_> = poses.iter().map(|(e, rx)| tracer.try_trace(&world, e, rx, speed).expect("trace")).collect();
+        let traced: Vec<_> = poses.iter().map(|(e, rx)| tracer.trace_prepared(prepared, &world, e, rx, speed).expect("trace")).collect();
         let ms = match (start, thread_cpu_ns()) {
             (Some(a), Some(b)) => (b - a) as f64 / 1e6,
             _ => f64::NAN,
         };
         let paths = traced.iter().map(|p| p.paths.len()).sum();
-        let echoes = traced.iter().enumerate().map(|(k, p)| engine.render_paths(p, &world, k as u64).expect("render").channels).collect();
+        let echoes = traced
+            .iter()
+            .enumerate()
+            .map(|(k, paths)| {
+                let source = PathSource::Paths { world: &world, scene: &scene, paths, transfers: None };
+                engine.render(&mut scratch, source, k as u64).expect("render").channels
+            })
+            .collect();
         (echoes, paths, ms)
     };
     let tracer_with = |rays: usize, cell_m: f64| {
@@ -60,8 +70,8 @@ fn study() {
         paths.discovery_rays = rays;
         paths.discovery_cell_m = cell_m;
         let tracer = PathTracer::new(paths).expect("valid");
-        tracer.warm(&world).expect("world");
-        tracer
+        let prepared = tracer.prepare(&world).expect("world");
+        (tracer, prepared)
     };
     let planes = echoslam_sensors::paths::PreparedWorld::new(&world, config.paths.transmission.reference_frequency_hz)
         .expect("office")
@@ -70,7 +80,7 @@ fn study() {
         "{preset}: {} pulses along the office's first route ({planes} planes), reference {reference_rays} rays",
         poses.len()
     );
-    let (reference, reference_paths, _) = render(&mut engine, &tracer_with(reference_rays, 0.0));
+    let (reference, reference_paths, _) = render(&tracer_with(reference_rays, 0.0));
     let n = poses.len() as f64;
     println!("| Discovery | Paths/pulse | Trace CPU ms/pulse, first lap / second | Relative RMS difference, mean / worst pulse | Cells (sequences held) |");
     println!("|---|---:|---:|---:|---:|");
@@ -80,10 +90,10 @@ fn study() {
             continue;
         }
         let tracer = tracer_with(rays, cell);
-        let (echoes, paths, ms) = render(&mut engine, &tracer);
+        let (echoes, paths, ms) = render(&tracer);
         // A second lap: every cell already discovered (the default run drives six).
-        let (_, _, warm_ms) = if cell > 0.0 { render(&mut engine, &tracer) } else { (Vec::new(), 0, ms) };
-        let (cells, held) = tracer.discovery_cells_held();
+        let (_, _, warm_ms) = if cell > 0.0 { render(&tracer) } else { (Vec::new(), 0, ms) };
+        let (cells, held) = tracer.1.discovery_cells_held();
         let errors: Vec<f64> = echoes
             .iter()
             .zip(&reference)

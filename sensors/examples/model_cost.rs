@@ -16,7 +16,7 @@
 //! 0 dB the approximation is smaller than the noise every recording carries).
 
 use echoslam_sensors::config::{SensorConfig, SensorKind};
-use echoslam_sensors::engine::{Echo, EchoEngine};
+use echoslam_sensors::engine::{Echo, EchoEngine, EchoScene, EchoScratch, PathSource};
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
@@ -110,7 +110,7 @@ fn variants(kind: SensorKind, preset: &SensorConfig) -> Vec<(String, Change)> {
 /// the route's pulses.
 struct Variant {
     label: String,
-    engine: EchoEngine,
+    engine: Renderer,
     clean: Vec<Echo>,
     paths_per_pulse: f64,
     /// Arrivals synthesised per pulse, every channel (coupling included).
@@ -118,20 +118,42 @@ struct Variant {
     ms_per_pulse: Vec<f64>,
 }
 
+/// An engine with its scene of the route's world and one scratch (the example renders on one thread).
+struct Renderer {
+    engine: EchoEngine,
+    scene: EchoScene,
+    scratch: EchoScratch,
+}
+
+impl Renderer {
+    fn new(config: &SensorConfig, world: &World) -> Renderer {
+        let engine = EchoEngine::new(config).expect("variant engine");
+        let scene = engine.prepare(world).expect("world");
+        let scratch = engine.scratch();
+        Renderer { engine, scene, scratch }
+    }
+
+    fn render(&mut self, world: &World, emitter: &Pose3, receivers: &[Pose3], pulse: u64) -> Echo {
+        let source = PathSource::Trace { world, scene: &self.scene, emitter, receivers };
+        self.engine.render(&mut self.scratch, source, pulse).expect("render")
+    }
+}
+
 /// A variant's echoes without noise and ADC but with the arrivals its noise floor leaves out: the render
 /// with noise less the same noise alone (same seed and pulse, no paths, no coupling).
 fn clean_renders(config: &SensorConfig, world: &World, poses: &[(Pose3, Vec<Pose3>)]) -> Vec<Echo> {
-    let mut noisy = EchoEngine::new(&SensorConfig { adc: quiet(config).adc, ..config.clone() }).expect("variant engine");
+    let mut noisy = Renderer::new(&SensorConfig { adc: quiet(config).adc, ..config.clone() }, world);
     let mut noise_only = SensorConfig { adc: quiet(config).adc, ..config.clone() };
     noise_only.coupling.enabled = false;
-    let mut noise_only = EchoEngine::new(&noise_only).expect("variant engine");
+    let mut noise_only = Renderer::new(&noise_only, world);
     let none = Paths { paths: Vec::new() };
     poses
         .iter()
         .enumerate()
         .map(|(k, (e, rx))| {
-            let mut echo = noisy.render(world, e, rx, k as u64).expect("render");
-            let noise = noise_only.render_paths(&none, world, k as u64).expect("render");
+            let mut echo = noisy.render(world, e, rx, k as u64);
+            let source = PathSource::Paths { world, scene: &noise_only.scene, paths: &none, transfers: None };
+            let noise = noise_only.engine.render(&mut noise_only.scratch, source, k as u64).expect("render");
             for (c, n) in echo.channels.iter_mut().zip(&noise.channels) {
                 c.iter_mut().zip(n).for_each(|(v, n)| *v = (*v as f64 - *n as f64) as f32);
             }
@@ -192,8 +214,9 @@ fn measure() {
     let preset = args.first().map(String::as_str).unwrap_or("batslam-sonar");
     let reps: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(3).max(1);
     let route::OfficeRoute { world, config: base, poses } = office_route(preset, args.get(2).and_then(|s| s.parse().ok()));
-    let render_all = |engine: &mut EchoEngine| -> Vec<Echo> {
-        poses.iter().enumerate().map(|(k, (e, rx))| engine.render(&world, e, rx, k as u64).expect("render")).collect()
+    let render_all = |config: &SensorConfig| -> Vec<Echo> {
+        let mut engine = Renderer::new(config, &world);
+        poses.iter().enumerate().map(|(k, (e, rx))| engine.render(&world, e, rx, k as u64)).collect()
     };
     let mut variants: Vec<Variant> = variants(base.kind, &base)
         .into_iter()
@@ -201,12 +224,13 @@ fn measure() {
             let mut config = base.clone();
             change(&mut config);
             let clean = clean_renders(&config, &world, &poses);
-            let mut engine = EchoEngine::new(&config).expect("variant engine");
+            let mut engine = Renderer::new(&config, &world);
             let (mut paths, mut arrivals) = (0, 0);
             for (e, rx) in &poses {
-                let traced = engine.trace(&world, e, rx).expect("trace");
+                let traced = engine.engine.trace(&world, &engine.scene, e, rx).expect("trace");
                 paths += traced.paths.len();
-                arrivals += engine.synthesis_inputs(&traced, &world).expect("inputs").delays_s.iter().map(Vec::len).sum::<usize>();
+                let source = PathSource::Paths { world: &world, scene: &engine.scene, paths: &traced, transfers: None };
+                arrivals += engine.engine.synthesis_inputs(&mut engine.scratch, source).expect("inputs").delays_s.iter().map(Vec::len).sum::<usize>();
             }
             let per_pulse = |n: usize| n as f64 / poses.len() as f64;
             Variant { label, engine, clean, paths_per_pulse: per_pulse(paths), arrivals_per_pulse: per_pulse(arrivals), ms_per_pulse: Vec::new() }
@@ -219,11 +243,10 @@ fn measure() {
     if let Some(order) = args.get(3).and_then(|s| s.parse().ok()) {
         converged_config.paths.max_order = order;
     }
-    let reference = render_all(&mut EchoEngine::new(&converged_config).expect("converged engine"));
+    let reference = render_all(&converged_config);
     // The preset's own receiver noise on the same pulses: its noisy render less its clean one, same paths.
     let (noise_sq, noise_by_range) = {
-        let mut noisy = EchoEngine::new(&SensorConfig { adc: quiet(&base).adc, ..base.clone() }).expect("engine");
-        let noisy = render_all(&mut noisy);
+        let noisy = render_all(&SensorConfig { adc: quiet(&base).adc, ..base.clone() });
         (sum_sq_diff(&noisy, &variants[0].clean), sum_sq_diff_by_range(&noisy, &variants[0].clean))
     };
     // Timed passes, the variants taking turns so that the machine's drift spreads over all of them.
@@ -231,7 +254,7 @@ fn measure() {
         for v in &mut variants {
             let start = thread_cpu_ns();
             for (k, (e, rx)) in poses.iter().enumerate() {
-                black_box(v.engine.render(&world, e, rx, k as u64).expect("render"));
+                black_box(v.engine.render(&world, e, rx, k as u64));
             }
             if let (Some(a), Some(b)) = (start, thread_cpu_ns()) {
                 v.ms_per_pulse.push((b - a) as f64 / 1e6 / poses.len() as f64);
@@ -240,7 +263,7 @@ fn measure() {
     }
     let (signal_sq, preset_ms) = (sum_sq(&reference), median(&variants[0].ms_per_pulse));
     let s = &converged_config.synthesis;
-    let centres = variants[0].engine.band_centres_hz(0);
+    let centres = variants[0].engine.engine.band_centres_hz(0);
     let spacing_khz = if centres.len() > 1 { (centres[1] - centres[0]) / 1e3 } else { f64::NAN };
     println!(
         "{preset}, {} poses, {} diffuse rays, median of {reps} passes; receiver noise {} re signal; band spacing {spacing_khz:.2} kHz",
@@ -277,7 +300,7 @@ fn measure() {
 /// same paths at three band counts and compares them with the converged model's (its floor and kernel).
 /// A component whose response, split into arrivals, keeps structure finer than the band spacing (the
 /// pinna's notches) converges slowly.
-fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&mut EchoEngine) -> Vec<Echo>, noise_sq: f64) {
+fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&SensorConfig) -> Vec<Echo>, noise_sq: f64) {
     let reference_bands = converged.synthesis.bands;
     let counts = [reference_bands / 8, reference_bands / 4, reference_bands / 2];
     let rows: [(&str, Change); 5] = [
@@ -307,7 +330,7 @@ fn convergence(converged: &SensorConfig, render_all: &dyn Fn(&mut EchoEngine) ->
         let at = |bands: usize| {
             let mut c = config.clone();
             c.synthesis.bands = bands;
-            render_all(&mut EchoEngine::new(&c).expect("engine"))
+            render_all(&c)
         };
         let reference = at(reference_bands);
         let cells: Vec<String> = counts

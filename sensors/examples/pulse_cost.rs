@@ -11,7 +11,7 @@
 //! `ECHOSLAM_PULSE_DUMP=FILE` writes the traced paths and rendered echoes (Rust debug format, every value
 //! to the bit) to compare two builds with `cmp`.
 
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use std::hint::black_box;
 
 mod route;
@@ -37,20 +37,25 @@ fn measure() {
     if let Some(db) = args.get(4).and_then(|s| s.parse().ok()) {
         config.paths.noise_floor_db = db;
     }
-    let mut engine = EchoEngine::new(&config).expect("engine");
-    let traced: Vec<_> = poses.iter().map(|(e, rx)| engine.trace(&world, e, rx).expect("trace")).collect();
+    let engine = EchoEngine::new(&config).expect("engine");
+    let scene = engine.prepare(&world).expect("world");
+    let mut scratch = engine.scratch();
+    let mut render = |paths, k: usize| {
+        let source = PathSource::Paths { world: &world, scene: &scene, paths, transfers: None };
+        engine.render(&mut scratch, source, k as u64).expect("render")
+    };
+    let traced: Vec<_> = poses.iter().map(|(e, rx)| engine.trace(&world, &scene, e, rx).expect("trace")).collect();
     if let Some(file) = std::env::var_os("ECHOSLAM_PULSE_DUMP") {
-        let echoes: Vec<_> =
-            traced.iter().enumerate().map(|(k, p)| engine.render_paths(p, &world, k as u64).expect("render")).collect();
+        let echoes: Vec<_> = traced.iter().enumerate().map(|(k, p)| render(p, k)).collect();
         std::fs::write(file, format!("{traced:?}\n{echoes:?}\n")).expect("dump written");
     }
     let start = thread_cpu_ns();
     for _ in 0..reps {
         for (k, ((e, rx), paths)) in poses.iter().zip(&traced).enumerate() {
             if stage == "trace" {
-                black_box(engine.trace(&world, e, rx).expect("trace"));
+                black_box(engine.trace(&world, &scene, e, rx).expect("trace"));
             } else {
-                black_box(engine.render_paths(paths, &world, k as u64).expect("render"));
+                black_box(render(paths, k));
             }
         }
     }

@@ -7,7 +7,7 @@
 //! `python/examples/render_cost.py`).
 
 use echoslam_sensors::config::{SensorConfig, SensorKind};
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use rayon::prelude::*;
@@ -28,18 +28,19 @@ fn main() {
             Pose3::from_position_yaw([v[0], v[1], z], v[2])
         })
         .collect();
-    let mut engine = EchoEngine::new(&config).expect("engine");
-    engine.prepare_for(&world).expect("materials");
+    let engine = EchoEngine::new(&config).expect("engine");
+    let scene = engine.prepare(&world).expect("materials");
     let (channels, samples) = (engine.channel_count(), config.output_shape().1);
     let mut best = f64::INFINITY;
     for _ in 0..3 {
         let start = std::time::Instant::now();
         let mut out = vec![0f32; poses.len() * channels * samples];
         out.par_chunks_mut(channels * samples).zip(poses.par_iter()).enumerate().for_each_init(
-            || engine.clone(),
-            |engine, (i, (out, pose))| {
+            || engine.scratch(),
+            |scratch, (i, (out, pose))| {
                 let (emitter, receivers) = config.placement(pose);
-                let echo = engine.render(&world, &emitter, &receivers, i as u64).expect("render");
+                let source = PathSource::Trace { world: &world, scene: &scene, emitter: &emitter, receivers: &receivers };
+                let echo = engine.render(scratch, source, i as u64).expect("render");
                 for (k, channel) in echo.channels.iter().enumerate() {
                     out[k * samples..(k + 1) * samples].copy_from_slice(channel);
                 }

@@ -13,11 +13,11 @@ use rustfft::num_complex::Complex64;
 use crate::config::{ConfigError, SensorConfig};
 use crate::medium::WaveKind;
 use crate::arrivals::Arrivals;
-use crate::paths::{ApertureScratch, BandTransfer, FloorPatterns, PathFloor, PathTracer, Paths, TraceError};
+use crate::paths::{ApertureScratch, BandTransfer, FloorPatterns, PathFloor, PathTracer, Paths, PreparedWorld, TraceError};
 use crate::pattern::{BandPattern, Pattern, PatternError};
 use crate::Pose3;
 use crate::receiver::{add_noise, Butterworth};
-use crate::synthesis::Synthesizer;
+use crate::synthesis::{SynthesisScratch, Synthesizer};
 use echoslam_worlds::World;
 
 /// Why the engine could not be built or could not render.
@@ -60,7 +60,9 @@ struct Channel {
     pulse: usize,
 }
 
-/// A sensor ready to render: patterns built, FFTs planned, buffers allocated once. Clone one per thread.
+/// A sensor ready to render: patterns built, FFTs planned. Immutable once built, so one engine serves
+/// every thread (`&EchoEngine` or `Arc<EchoEngine>`); each thread brings its own [`EchoScratch`], and
+/// each world its [`EchoScene`].
 #[derive(Clone)]
 pub struct EchoEngine {
     config: SensorConfig,
@@ -85,17 +87,55 @@ pub struct EchoEngine {
     channels: Vec<Channel>,
     labels: Vec<String>,
     centres_hz: Vec<f64>,
-    /// Per channel: delays and gains (B per path), reused between renders.
-    delays: Vec<Vec<f64>>,
-    gains: Vec<Vec<Complex64>>,
-    samples: Vec<f64>,
-    /// Path transfers tabulated at every pulse's band centres for the last world's materials.
-    band_transfer: Option<std::sync::Arc<BandTransfer>>,
     /// The level a path must reach to be rendered (`paths.noise_floor_db` below the receiver noise); its
     /// tracer keeps at least the paths that reach it.
     floor: Option<PathFloor>,
-    /// Per path of the last paths gathered: whether it reaches `floor` (reused between renders).
+}
+
+/// The working memory of one thread's renders, reused between them ([`EchoEngine::scratch`]). A scratch
+/// made for one engine may serve another; its buffers are resized where they do not fit.
+#[derive(Clone, Debug, Default)]
+pub struct EchoScratch {
+    /// Per channel: delays and gains (B per path).
+    delays: Vec<Vec<f64>>,
+    gains: Vec<Vec<Complex64>>,
+    samples: Vec<f64>,
+    /// Per path of the paths gathered: whether it reaches the engine's floor.
     kept: Vec<bool>,
+    /// One per pulse.
+    synthesis: Vec<SynthesisScratch>,
+}
+
+/// What an engine needs of one world, built once per world ([`EchoEngine::prepare`]) and shared by every
+/// thread: the tracer's preparation of the world (with its discovery cells) and the path-transfer
+/// tables of the world's materials at the engine's band centres. Traces and renders refuse a scene of
+/// another world.
+#[derive(Clone)]
+pub struct EchoScene {
+    prepared: std::sync::Arc<PreparedWorld>,
+    transfer: std::sync::Arc<BandTransfer>,
+}
+
+impl EchoScene {
+    /// The tracer's preparation of the world.
+    pub fn prepared(&self) -> &PreparedWorld {
+        &self.prepared
+    }
+}
+
+/// Where a render's paths come from, and their transfers.
+pub enum PathSource<'a> {
+    /// Traced now from `emitter` to `receivers` (one pose per configured receiver) in `world`.
+    Trace { world: &'a World, scene: &'a EchoScene, emitter: &'a Pose3, receivers: &'a [Pose3] },
+    /// Paths traced in `world` (by this engine or another one, [`EchoEngine::traces_like`]) or hand-made,
+    /// with the transfers another engine computed for them ([`EchoEngine::path_transfers`]) if any. Paths
+    /// below the engine's floor ([`EchoEngine::floor`]) are left out, as its own trace leaves them out,
+    /// so a wider trace renders the same echo.
+    Paths { world: &'a World, scene: &'a EchoScene, paths: &'a Paths, transfers: Option<&'a PathTransfers> },
+    /// Paths with a caller-supplied transfer: `transfer(path, f_hz, out)` writes the path's complex
+    /// transfer (without patterns and delay) at each frequency of `f_hz` into `out`. Every path is
+    /// rendered (there is no world to bound it with).
+    Custom { paths: &'a Paths, transfer: &'a dyn Fn(&crate::paths::Path, &[f64], &mut [Complex64]) },
 }
 
 impl EchoEngine {
@@ -147,7 +187,6 @@ impl EchoEngine {
                 centres_hz.push(fc);
             }
         }
-        let n_channels = channels.len();
         let wave = config.kind.wave();
         let emitter_bands = synthesizers.iter().map(|s| emitter.at_frequencies(s.band_centres_hz())).collect();
         let receiver_bands =
@@ -197,13 +236,42 @@ impl EchoEngine {
             channels,
             labels,
             centres_hz,
-            delays: vec![Vec::new(); n_channels],
-            gains: vec![Vec::new(); n_channels],
-            samples: vec![0.0; n_out],
-            band_transfer: None,
             floor,
-            kept: Vec::new(),
         })
+    }
+
+    /// Working memory for this engine's renders (one per thread).
+    pub fn scratch(&self) -> EchoScratch {
+        let mut scratch = EchoScratch::default();
+        self.fit(&mut scratch);
+        scratch
+    }
+
+    /// Sizes `scratch` for this engine.
+    fn fit(&self, scratch: &mut EchoScratch) {
+        let n_channels = self.channels.len();
+        scratch.delays.resize_with(n_channels, Vec::new);
+        scratch.gains.resize_with(n_channels, Vec::new);
+        scratch.samples.resize(self.config.samples_per_channel(), 0.0);
+        if scratch.synthesis.len() != self.synthesizers.len() {
+            scratch.synthesis = self.synthesizers.iter().map(Synthesizer::scratch).collect();
+        }
+    }
+
+    /// Builds what rendering in `world` needs (see [`EchoScene`]); once per world, shared by every thread.
+    pub fn prepare(&self, world: &World) -> Result<EchoScene, SensorError> {
+        let prepared = self.tracer.prepare(world).map_err(TraceError::from)?;
+        let transfer = BandTransfer::new(world, &self.config.medium, self.wave, &self.all_band_centres_hz);
+        Ok(EchoScene { prepared: std::sync::Arc::new(prepared), transfer: std::sync::Arc::new(transfer) })
+    }
+
+    /// The scene's transfer tables, when they were made for `world` at this engine's band centres.
+    fn tables<'s>(&self, scene: &'s EchoScene, world: &World) -> Result<&'s BandTransfer, SensorError> {
+        if scene.transfer.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz) && scene.prepared.matches(world) {
+            Ok(&scene.transfer)
+        } else {
+            Err(TraceError::StalePreparation(world.name.clone()).into())
+        }
     }
 
     /// The configuration the engine was built from.
@@ -221,42 +289,69 @@ impl EchoEngine {
         self.synthesizers[pulse].band_centres_hz()
     }
 
-    /// Traces the paths from `emitter` to `receivers` (one pose per configured receiver) in `world` and
-    /// renders one pulse. `pulse_index` selects the noise realisation (with the config's seed).
-    pub fn render(&mut self, world: &World, emitter: &Pose3, receivers: &[Pose3], pulse_index: u64) -> Result<Echo, SensorError> {
-        Ok(self.render_with_paths(world, emitter, receivers, pulse_index)?.0)
-    }
-
-    /// [`EchoEngine::render`], also returning the traced paths.
-    pub fn render_with_paths(
-        &mut self,
-        world: &World,
-        emitter: &Pose3,
-        receivers: &[Pose3],
-        pulse_index: u64,
-    ) -> Result<(Echo, Paths), SensorError> {
-        let paths = self.trace(world, emitter, receivers)?;
-        // A trace under this engine's own floor alone holds only paths that reach it: none to check.
-        let own_floor_only = match (self.tracer.floors(), &self.floor) {
-            (Some([held]), Some(own)) => held == own,
-            (None, None) => true,
-            _ => false,
-        };
-        if own_floor_only {
-            self.kept.clear();
-        } else {
-            self.mark_kept(&paths, world)?;
-        }
-        self.gather_band(&paths, world)?;
-        let echo = self.synthesise_gathered(pulse_index)?;
-        Ok((echo, paths))
-    }
-
-    /// The paths from `emitter` to `receivers` (one pose per configured receiver) in `world`: the first
-    /// half of [`EchoEngine::render`], for renders that share one trace ([`EchoEngine::traces_like`]).
-    pub fn trace(&self, world: &World, emitter: &Pose3, receivers: &[Pose3]) -> Result<Paths, SensorError> {
+    /// The paths from `emitter` to `receivers` (one pose per configured receiver) in `world`, for renders
+    /// that share one trace ([`EchoEngine::traces_like`], [`PathSource::Paths`]).
+    pub fn trace(&self, world: &World, scene: &EchoScene, emitter: &Pose3, receivers: &[Pose3]) -> Result<Paths, SensorError> {
         self.check_receiver_count(receivers.len())?;
-        Ok(self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?)
+        Ok(self.tracer.trace_prepared(&scene.prepared, world, emitter, receivers, self.speed_m_s)?)
+    }
+
+    /// Renders one pulse from `source`; `pulse_index` selects the noise realisation (with the config's
+    /// seed). The result does not depend on the scratch's history.
+    pub fn render(&self, scratch: &mut EchoScratch, source: PathSource<'_>, pulse_index: u64) -> Result<Echo, SensorError> {
+        self.gather_source(scratch, source)?;
+        self.synthesise_gathered(scratch, pulse_index)
+    }
+
+    /// Traces (if `source` asks for it), marks the paths this engine renders and gathers their delays and
+    /// band gains into `scratch`.
+    fn gather_source(&self, scratch: &mut EchoScratch, source: PathSource<'_>) -> Result<(), SensorError> {
+        self.fit(scratch);
+        match source {
+            PathSource::Trace { world, scene, emitter, receivers } => {
+                let paths = self.trace(world, scene, emitter, receivers)?;
+                // A trace under this engine's own floor alone holds only paths that reach it: none to check.
+                let own_floor_only = match (self.tracer.floors(), &self.floor) {
+                    (Some([held]), Some(own)) => held == own,
+                    (None, None) => true,
+                    _ => false,
+                };
+                if own_floor_only {
+                    scratch.kept.clear();
+                } else {
+                    self.mark_kept(scratch, scene, &paths, world)?;
+                }
+                let tables = self.tables(scene, world)?;
+                self.gather(scratch, &paths, table_transfer(tables, self.config.synthesis.split_arrivals))
+            }
+            PathSource::Paths { world, scene, paths, transfers } => {
+                let tables = self.tables(scene, world)?;
+                self.mark_kept(scratch, scene, paths, world)?;
+                let mut fill = table_transfer(tables, self.config.synthesis.split_arrivals);
+                match transfers.filter(|t| self.can_use(t, paths, world)) {
+                    Some(t) => self.gather(scratch, paths, |index, path, f_hz, out| match &t.arrivals[index] {
+                        Some(a) => out.clone_from(a),
+                        None => fill(index, path, f_hz, out),
+                    }),
+                    None => self.gather(scratch, paths, fill),
+                }
+            }
+            PathSource::Custom { paths, transfer } => {
+                scratch.kept.clear();
+                self.gather(scratch, paths, |_, path, f_hz, out| {
+                    out.reset(f_hz.len());
+                    transfer(path, f_hz, out.single())
+                })
+            }
+        }
+    }
+
+    /// Whether `transfers` were made for `paths` with this engine's band centres, medium and wave (bit for
+    /// bit what this engine would compute); others are not used but computed.
+    fn can_use(&self, transfers: &PathTransfers, paths: &Paths, world: &World) -> bool {
+        transfers.arrivals.len() == paths.paths.len()
+            && transfers.split == self.config.synthesis.split_arrivals
+            && transfers.tables.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz)
     }
 
     /// Whether `other` can render from this engine's trace of the same poses (same tracer settings, wave
@@ -292,12 +387,12 @@ impl EchoEngine {
         self.floor.as_ref()
     }
 
-    /// Marks in `self.kept` which of `paths` reach this engine's floor (all without one).
-    fn mark_kept(&mut self, paths: &Paths, world: &World) -> Result<(), SensorError> {
-        self.kept.clear();
+    /// Marks in `scratch.kept` which of `paths` reach this engine's floor (all without one).
+    fn mark_kept(&self, scratch: &mut EchoScratch, scene: &EchoScene, paths: &Paths, world: &World) -> Result<(), SensorError> {
+        scratch.kept.clear();
         match &self.floor {
-            None => self.kept.resize(paths.paths.len(), true),
-            Some(floor) => self.tracer.paths_reaching(world, &paths.paths, floor, self.speed_m_s, &mut self.kept)?,
+            None => scratch.kept.resize(paths.paths.len(), true),
+            Some(floor) => self.tracer.paths_reaching(&scene.prepared, world, &paths.paths, floor, self.speed_m_s, &mut scratch.kept)?,
         }
         Ok(())
     }
@@ -310,68 +405,12 @@ impl EchoEngine {
         Ok(())
     }
 
-    /// Renders one pulse from given paths (traced or hand-made); `world` supplies the materials of their
-    /// interactions, the transfer is [`crate::paths::PathResponse`] (spreading, surfaces, air, diffuse weight).
-    /// Paths below the engine's floor ([`EchoEngine::floor`]) are left out, as its own trace leaves them
-    /// out, so a wider trace renders the same echo.
-    pub fn render_paths(&mut self, paths: &Paths, world: &World, pulse_index: u64) -> Result<Echo, SensorError> {
-        self.mark_kept(paths, world)?;
-        self.gather_band(paths, world)?;
-        self.synthesise_gathered(pulse_index)
-    }
-
-    /// Gathers the kept `paths` with their transfers from `world`'s band tables.
-    fn gather_band(&mut self, paths: &Paths, world: &World) -> Result<(), SensorError> {
-        let table = self.band_transfer(world);
-        self.gather(paths, table_transfer(&table, self.config.synthesis.split_arrivals))
-    }
-
-    /// Builds what rendering in `world` needs once (the tracer's preparation of the world, the
-    /// band-transfer tables), so that the clones of this engine made afterwards share it.
-    pub fn prepare_for(&mut self, world: &World) -> Result<(), SensorError> {
-        self.tracer.warm(world)?;
-        self.band_transfer(world);
-        Ok(())
-    }
-
-    /// The path-transfer tables of `world` at all pulses' band centres (in [`EchoEngine::gather`]'s
-    /// order), rebuilt when the world's materials change.
-    fn band_transfer(&mut self, world: &World) -> std::sync::Arc<BandTransfer> {
-        let centres = &self.all_band_centres_hz;
-        match &self.band_transfer {
-            Some(t) if t.matches(world, &self.config.medium, self.wave, centres) => t.clone(),
-            _ => {
-                let t = std::sync::Arc::new(BandTransfer::new(world, &self.config.medium, self.wave, centres));
-                self.band_transfer = Some(t.clone());
-                t
-            }
-        }
-    }
-
-    /// Renders one pulse from `paths` with a caller-supplied transfer: `transfer(path, f_hz, out)` writes
-    /// the path's complex transfer (without patterns and delay) at each frequency of `f_hz` into `out`.
-    /// Every path is rendered (there is no world to bound it with).
-    pub fn render_paths_with_transfer(
-        &mut self,
-        paths: &Paths,
-        pulse_index: u64,
-        mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
-    ) -> Result<Echo, SensorError> {
-        self.kept.clear();
-        self.gather(paths, |_, path, f_hz, out| {
-            out.reset(f_hz.len());
-            transfer(path, f_hz, out.single())
-        })?;
-        self.synthesise_gathered(pulse_index)
-    }
-
     /// The transfers of `paths` in `world` at this engine's band centres, for other engines to render the
-    /// same paths from ([`EchoEngine::render_paths_with_transfers`]): the transfer does not depend on
-    /// patterns, pinnae or noise.
-    pub fn path_transfers(&mut self, paths: &Paths, world: &World) -> PathTransfers {
-        let table = self.band_transfer(world);
+    /// same paths from ([`PathSource::Paths`]): the transfer does not depend on patterns, pinnae or noise.
+    pub fn path_transfers(&self, world: &World, scene: &EchoScene, paths: &Paths) -> Result<PathTransfers, SensorError> {
+        let tables = self.tables(scene, world)?;
         let split = self.config.synthesis.split_arrivals;
-        let mut fill = table_transfer(&table, split);
+        let mut fill = table_transfer(tables, split);
         let arrivals: Vec<Option<Arrivals>> = paths
             .paths
             .iter()
@@ -386,33 +425,7 @@ impl EchoEngine {
             })
             .collect();
         drop(fill);
-        PathTransfers { tables: table, split, arrivals }
-    }
-
-    /// [`EchoEngine::render_paths`] with the paths' transfers given, bit for bit the same echo when they
-    /// were made by an engine with the same band centres, medium and wave ([`EchoEngine::path_transfers`]);
-    /// transfers made for anything else are not used but computed here.
-    pub fn render_paths_with_transfers(
-        &mut self,
-        paths: &Paths,
-        world: &World,
-        transfers: &PathTransfers,
-        pulse_index: u64,
-    ) -> Result<Echo, SensorError> {
-        let usable = transfers.arrivals.len() == paths.paths.len()
-            && transfers.split == self.config.synthesis.split_arrivals
-            && transfers.tables.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz);
-        if !usable {
-            return self.render_paths(paths, world, pulse_index);
-        }
-        self.mark_kept(paths, world)?;
-        let table = self.band_transfer(world);
-        let mut fill = table_transfer(&table, self.config.synthesis.split_arrivals);
-        self.gather(paths, |index, path, f_hz, out| match &transfers.arrivals[index] {
-            Some(a) => out.clone_from(a),
-            None => fill(index, path, f_hz, out),
-        })?;
-        self.synthesise_gathered(pulse_index)
+        Ok(PathTransfers { tables: scene.transfer.clone(), split, arrivals })
     }
 
     /// Whether `other` computes the same path transfers as this engine (same wave, medium and band
@@ -433,55 +446,35 @@ impl EchoEngine {
     }
 
     /// Synthesis, noise, ADC and blanking of every channel from the gathered delays and gains.
-    fn synthesise_gathered(&mut self, pulse_index: u64) -> Result<Echo, SensorError> {
-        let cfg = &self.config;
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        rng.set_stream(pulse_index);
-        let noise_rms = cfg.noise.rms() / (cfg.pulses_integrated as f64).sqrt();
-        let fs = cfg.fs_hz;
-        let t0 = cfg.window_start_s();
-        let blank_until = ((cfg.blanking_s - t0) * fs).ceil().clamp(0.0, self.samples.len() as f64) as usize;
-        let mut out = Vec::with_capacity(self.channels.len());
-        for (ch, channel) in self.channels.iter().enumerate() {
-            let synth = &mut self.synthesizers[channel.pulse];
-            synth.synthesise(&self.delays[ch], &self.gains[ch], &mut self.samples);
-            add_noise(&mut self.samples, noise_rms, &mut rng);
-            if cfg.adc.enabled {
-                cfg.adc.quantise(&mut self.samples);
-            }
-            self.samples[..blank_until].iter_mut().for_each(|v| *v = 0.0);
-            let channel: Vec<f32> = self.samples.iter().map(|v| *v as f32).collect();
+    fn synthesise_gathered(&self, scratch: &mut EchoScratch, pulse_index: u64) -> Result<Echo, SensorError> {
+        let EchoScratch { delays, gains, samples, synthesis, .. } = scratch;
+        let echo = self.receiver_chain(samples, pulse_index, |ch, out| {
+            let pulse = self.channels[ch].pulse;
+            self.synthesizers[pulse].synthesise(&mut synthesis[pulse], &delays[ch], &gains[ch], out)
+        });
+        for (channel, label) in echo.channels.iter().zip(&self.labels) {
             if let Some(sample) = channel.iter().position(|v| !v.is_finite()) {
                 return Err(SensorError::NonFiniteEcho {
-                    sensor: cfg.name.clone(),
-                    channel: self.labels[ch].clone(),
+                    sensor: self.config.name.clone(),
+                    channel: label.clone(),
                     sample,
                     value: f64::from(channel[sample]),
                 });
             }
-            out.push(channel);
         }
-        Ok(Echo {
-            fs_hz: fs,
-            t0_s: t0,
-            channels: out,
-            channel_labels: self.labels.clone(),
-            channel_centre_hz: self.centres_hz.clone(),
-        })
+        Ok(echo)
     }
 
     /// Collects per channel the delays and band gains (emitter × receiver pattern × transfer) of `paths`.
     fn gather(
-        &mut self,
+        &self,
+        scratch: &mut EchoScratch,
         paths: &Paths,
         mut transfer: impl FnMut(usize, &crate::paths::Path, &[f64], &mut Arrivals),
     ) -> Result<(), SensorError> {
-        for d in &mut self.delays {
-            d.clear();
-        }
-        for g in &mut self.gains {
-            g.clear();
-        }
+        let EchoScratch { delays, gains, kept, .. } = scratch;
+        delays.iter_mut().for_each(Vec::clear);
+        gains.iter_mut().for_each(Vec::clear);
         let n_receivers = self.config.receivers.len();
         let (all_centres, offsets) = (&self.all_band_centres_hz, &self.band_offsets);
         let mut band_transfer = Arrivals::new(all_centres.len());
@@ -501,7 +494,7 @@ impl EchoEngine {
             if !path.departure_local.iter().chain(&path.arrival_local).all(|v| v.is_finite()) {
                 return Err(SensorError::NonFinitePath { path: index, field: "departure_local/arrival_local" });
             }
-            if !self.reaches_a_window(path) || !self.kept.get(index).copied().unwrap_or(true) {
+            if !self.reaches_a_window(path) || !kept.get(index).copied().unwrap_or(true) {
                 continue;
             }
             transfer(index, path, all_centres, &mut band_transfer);
@@ -531,7 +524,7 @@ impl EchoEngine {
                     let h = &band_transfer.gains(k)[offsets[pulse]..offsets[pulse] + bands];
                     for q in 0..patterns.len() {
                         let p = patterns.gains(q);
-                        let gains = &mut self.gains[channel];
+                        let gains = &mut gains[channel];
                         let start = gains.len();
                         gains.extend(p.iter().zip(h).map(|(p, h)| p * h));
                         // An arrival this far below the noise is left out (see `synthesis.noise_floor_db`).
@@ -539,7 +532,7 @@ impl EchoEngine {
                             gains.truncate(start);
                             continue;
                         }
-                        self.delays[channel].push(path.delay_s + band_transfer.offset_s(k) + patterns.offset_s(q));
+                        delays[channel].push(path.delay_s + band_transfer.offset_s(k) + patterns.offset_s(q));
                     }
                 }
             }
@@ -548,8 +541,8 @@ impl EchoEngine {
             let c = &self.config.coupling;
             for (ch, channel) in self.channels.iter().enumerate() {
                 let bands = self.synthesizers[channel.pulse].bands();
-                self.delays[ch].push(c.delay_s);
-                self.gains[ch].extend(std::iter::repeat_n(Complex64::new(c.amplitude, 0.0), bands));
+                delays[ch].push(c.delay_s);
+                gains[ch].extend(std::iter::repeat_n(Complex64::new(c.amplitude, 0.0), bands));
             }
         }
         Ok(())
@@ -654,36 +647,13 @@ pub struct SynthesisInputs {
 }
 
 /// Render split in two stages so other synthesis backends reuse the path gathering and the receiver
-/// chain: (a) [`EchoEngine::trace_inputs`] / [`EchoEngine::synthesis_inputs`], (b) a synthesis of each
-/// channel followed by [`EchoEngine::receiver_chain_with`].
+/// chain: (a) [`EchoEngine::synthesis_inputs`], (b) a synthesis of each channel followed by
+/// [`EchoEngine::receiver_chain_with`] ([`EchoEngine::render_inputs`] on the CPU).
 impl EchoEngine {
-    /// Stage (a): traces the paths from `emitter` to `receivers` in `world` and gathers their synthesis
-    /// inputs.
-    pub fn trace_inputs(&mut self, world: &World, emitter: &Pose3, receivers: &[Pose3]) -> Result<SynthesisInputs, SensorError> {
-        self.check_receiver_count(receivers.len())?;
-        let paths = self.tracer.try_trace(world, emitter, receivers, self.speed_m_s)?;
-        self.synthesis_inputs(&paths, world)
-    }
-
-    /// Stage (a) for given paths, with the transfer of [`EchoEngine::render_paths`].
-    pub fn synthesis_inputs(&mut self, paths: &Paths, world: &World) -> Result<SynthesisInputs, SensorError> {
-        self.mark_kept(paths, world)?;
-        self.gather_band(paths, world)?;
-        Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
-    }
-
-    /// Stage (a) with a caller-supplied transfer (see [`EchoEngine::render_paths_with_transfer`]).
-    pub fn synthesis_inputs_with_transfer(
-        &mut self,
-        paths: &Paths,
-        mut transfer: impl FnMut(&crate::paths::Path, &[f64], &mut [Complex64]),
-    ) -> Result<SynthesisInputs, SensorError> {
-        self.kept.clear();
-        self.gather(paths, |_, path, f_hz, out| {
-            out.reset(f_hz.len());
-            transfer(path, f_hz, out.single())
-        })?;
-        Ok(SynthesisInputs { delays_s: self.delays.clone(), gains: self.gains.clone() })
+    /// Stage (a): the synthesis inputs of `source`, as [`EchoEngine::render`] gathers them.
+    pub fn synthesis_inputs(&self, scratch: &mut EchoScratch, source: PathSource<'_>) -> Result<SynthesisInputs, SensorError> {
+        self.gather_source(scratch, source)?;
+        Ok(SynthesisInputs { delays_s: scratch.delays.clone(), gains: scratch.gains.clone() })
     }
 
     /// One label per output channel, as in [`Echo::channel_labels`].
@@ -719,37 +689,41 @@ impl EchoEngine {
     }
 
     /// Stage (b) on the CPU reference: synthesises every channel of `inputs` and runs the receiver chain;
-    /// equals [`EchoEngine::render_paths_with_transfer`] for the same paths, bit for bit.
-    pub fn render_inputs(&mut self, inputs: &SynthesisInputs, pulse_index: u64) -> Echo {
-        let mut synthesizers = std::mem::take(&mut self.synthesizers);
-        let pulses: Vec<usize> = self.channels.iter().map(|c| c.pulse).collect();
-        let echo = self.receiver_chain_with(pulse_index, |ch, out| {
-            synthesizers[pulses[ch]].synthesise(&inputs.delays_s[ch], &inputs.gains[ch], out)
-        });
-        self.synthesizers = synthesizers;
-        echo
+    /// equals [`EchoEngine::render`] of the same source, bit for bit.
+    pub fn render_inputs(&self, scratch: &mut EchoScratch, inputs: &SynthesisInputs, pulse_index: u64) -> Echo {
+        self.fit(scratch);
+        let EchoScratch { samples, synthesis, .. } = scratch;
+        self.receiver_chain(samples, pulse_index, |ch, out| {
+            let pulse = self.channels[ch].pulse;
+            self.synthesizers[pulse].synthesise(&mut synthesis[pulse], &inputs.delays_s[ch], &inputs.gains[ch], out)
+        })
     }
 
     /// Stage (b)'s receiver chain: `synthesise(channel, out)` writes the clean signal of each channel (in
     /// channel order, `out` holds [`SensorConfig::samples_per_channel`] samples); noise (pulse
     /// `pulse_index`'s realisation), ADC and blanking follow exactly as in [`EchoEngine::render`].
-    pub fn receiver_chain_with(&mut self, pulse_index: u64, mut synthesise: impl FnMut(usize, &mut [f64])) -> Echo {
+    pub fn receiver_chain_with(&self, scratch: &mut EchoScratch, pulse_index: u64, synthesise: impl FnMut(usize, &mut [f64])) -> Echo {
+        self.fit(scratch);
+        self.receiver_chain(&mut scratch.samples, pulse_index, synthesise)
+    }
+
+    fn receiver_chain(&self, samples: &mut [f64], pulse_index: u64, mut synthesise: impl FnMut(usize, &mut [f64])) -> Echo {
         let cfg = &self.config;
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         rng.set_stream(pulse_index);
         let noise_rms = cfg.noise.rms() / (cfg.pulses_integrated as f64).sqrt();
         let fs = cfg.fs_hz;
         let t0 = cfg.window_start_s();
-        let blank_until = ((cfg.blanking_s - t0) * fs).ceil().clamp(0.0, self.samples.len() as f64) as usize;
+        let blank_until = ((cfg.blanking_s - t0) * fs).ceil().clamp(0.0, samples.len() as f64) as usize;
         let mut out = Vec::with_capacity(self.channels.len());
         for ch in 0..self.channels.len() {
-            synthesise(ch, &mut self.samples);
-            add_noise(&mut self.samples, noise_rms, &mut rng);
+            synthesise(ch, samples);
+            add_noise(samples, noise_rms, &mut rng);
             if cfg.adc.enabled {
-                cfg.adc.quantise(&mut self.samples);
+                cfg.adc.quantise(samples);
             }
-            self.samples[..blank_until].iter_mut().for_each(|v| *v = 0.0);
-            out.push(self.samples.iter().map(|v| *v as f32).collect());
+            samples[..blank_until].iter_mut().for_each(|v| *v = 0.0);
+            out.push(samples.iter().map(|v| *v as f32).collect());
         }
         Echo { fs_hz: fs, t0_s: t0, channels: out, channel_labels: self.labels.clone(), channel_centre_hz: self.centres_hz.clone() }
     }

@@ -44,8 +44,8 @@ use crate::surface::{radio_crossing, Polarization};
 use echoslam_worlds::World;
 use prepared::{NO_ELEMENT, SPHERE_BASE};
 use rayon::prelude::*;
-use std::sync::{Arc, Mutex};
-use discovery::{DiscoveredCells, MAX_SEQUENCE};
+use std::sync::Arc;
+use discovery::MAX_SEQUENCE;
 use vec3::{fibonacci_sphere, Vec3};
 
 /// How a path interacted with one surface.
@@ -141,12 +141,12 @@ pub enum TraceError {
     StalePreparation(String),
 }
 
-/// Propagation path tracer. Holds its configuration and a cache of the last [`PreparedWorld`].
+/// Propagation path tracer: its configuration and what every trace shares, immutable once built. What
+/// depends on a world lives in that world's [`PreparedWorld`] ([`PathTracer::prepare`]), which the
+/// caller keeps and passes to [`PathTracer::trace_prepared`].
+#[derive(Clone)]
 pub struct PathTracer {
     config: PathTracerConfig,
-    cache: Mutex<Option<Arc<PreparedWorld>>>,
-    /// Sequences discovered per cell (see [`PathTracerConfig::discovery_cell_m`]), shared with clones.
-    cells: Arc<Mutex<DiscoveredCells>>,
     /// The ray directions of discovery and of diffuse scattering, computed once: every trace launches
     /// the same ones, and their sines and cosines cost a tenth of a trace whose cells are known.
     directions: Arc<RayDirections>,
@@ -162,19 +162,6 @@ pub struct PathTracer {
 struct RayDirections {
     discovery: Vec<Vec3>,
     diffuse: Vec<Vec3>,
-}
-
-impl Clone for PathTracer {
-    fn clone(&self) -> Self {
-        PathTracer {
-            config: self.config.clone(),
-            cache: Mutex::new(self.cached()),
-            cells: self.cells.clone(),
-            directions: self.directions.clone(),
-            recorded_length_m: self.recorded_length_m,
-            floors: self.floors.clone(),
-        }
-    }
 }
 
 impl std::fmt::Debug for PathTracer {
@@ -206,8 +193,6 @@ impl PathTracer {
         });
         Ok(PathTracer {
             config,
-            cache: Mutex::new(None),
-            cells: Arc::default(),
             directions,
             recorded_length_m: f64::INFINITY,
             floors: None,
@@ -219,10 +204,6 @@ impl PathTracer {
     /// kept are exactly those of the trace without a floor that pass the bound, in their order.
     pub fn leaving_out_below(mut self, floor: PathFloor) -> Self {
         self.floors = Some(Arc::new(vec![floor]));
-        // A preparation made without the floor's reflection table would bound every reflection by 1.
-        if let Ok(mut c) = self.cache.lock() {
-            *c = None;
-        }
         self
     }
 
@@ -256,15 +237,25 @@ impl PathTracer {
         }
     }
 
-    /// Whether each of `paths` (traced in `world` at `speed_m_s`) reaches `floor`, into `out`: the test a
-    /// trace under that floor keeps a path by, so that a sensor renders the same paths from another
-    /// sensor's wider trace.
-    pub fn paths_reaching(&self, world: &World, paths: &[Path], floor: &PathFloor, speed_m_s: f64, out: &mut Vec<bool>) -> Result<(), TraceError> {
-        let prepared = self.prepared_for(world)?;
+    /// Whether each of `paths` (traced in `world`, prepared as `prepared`, at `speed_m_s`) reaches
+    /// `floor`, into `out`: the test a trace under that floor keeps a path by, so that a sensor renders
+    /// the same paths from another sensor's wider trace.
+    pub fn paths_reaching(
+        &self,
+        prepared: &PreparedWorld,
+        world: &World,
+        paths: &[Path],
+        floor: &PathFloor,
+        speed_m_s: f64,
+        out: &mut Vec<bool>,
+    ) -> Result<(), TraceError> {
+        if !prepared.matches(world) {
+            return Err(TraceError::StalePreparation(world.name.clone()));
+        }
         let peaks = prepared.reflection_peaks_for(floor);
         out.clear();
         // A bound that is not a number (an overflowing material) keeps the path: its echo says what is wrong.
-        out.extend(paths.iter().map(|p| !(floor::path_bound(floor, p, world, &prepared, peaks, speed_m_s) < floor.amplitude())));
+        out.extend(paths.iter().map(|p| !(floor::path_bound(floor, p, world, prepared, peaks, speed_m_s) < floor.amplitude())));
         Ok(())
     }
 
@@ -286,25 +277,18 @@ impl PathTracer {
         &self.config
     }
 
-    /// Discovery cells held and the sequences they keep (forward and reversed together).
-    pub fn discovery_cells_held(&self) -> (usize, usize) {
-        self.cells.lock().map(|c| (c.cells.len(), c.cells.values().map(|v| v.forward.len() + v.reversed.len()).sum())).unwrap_or((0, 0))
-    }
-
-    fn cached(&self) -> Option<Arc<PreparedWorld>> {
-        self.cache.lock().map(|c| c.clone()).unwrap_or(None)
-    }
-
-    /// Prepares `world` for tracing (see [`PreparedWorld`]).
+    /// Prepares `world` for this tracer's traces (see [`PreparedWorld`]): build it once per world and pass
+    /// it to every [`PathTracer::trace_prepared`] (it also holds the discovery cells those traces fill).
     pub fn prepare(&self, world: &World) -> Result<PreparedWorld, PrepareError> {
         let mut prepared = PreparedWorld::new(world, self.config.transmission.reference_frequency_hz)?;
         prepared.reflection_peaks = self.floors().map(|f| floor::ReflectionPeaks::new(world, &f[0]));
         Ok(prepared)
     }
 
-    /// Traces all paths from `emitter` to every receiver at `speed_m_s`. The world's preparation is cached
-    /// (recomputed when the mesh changes; checking costs O(vertices)). Invalid input (non-finite poses,
-    /// speed ≤ 0, inconsistent world) yields no paths: use [`PathTracer::try_trace`] to get the reason.
+    /// Traces all paths from `emitter` to every receiver at `speed_m_s`, preparing `world` for this one
+    /// trace (for many traces, [`PathTracer::prepare`] once and [`PathTracer::trace_prepared`]). Invalid
+    /// input (non-finite poses, speed ≤ 0, inconsistent world) yields no paths: use
+    /// [`PathTracer::try_trace`] to get the reason.
     pub fn trace(
         &self,
         world: &World,
@@ -324,31 +308,12 @@ impl PathTracer {
         receivers: &[Pose3],
         speed_m_s: f64,
     ) -> Result<Paths, TraceError> {
-        let prepared = self.prepared_for(world)?;
+        let prepared = self.prepare(world)?;
         self.trace_prepared(&prepared, world, emitter, receivers, speed_m_s)
     }
 
-    /// Prepares `world` now and keeps it, so that the clones of this tracer made afterwards (one per
-    /// rendering thread) share the preparation instead of each building its own.
-    pub fn warm(&self, world: &World) -> Result<(), TraceError> {
-        self.prepared_for(world).map(|_| ())
-    }
-
-    /// The cached preparation of `world`, made (and cached) when there is none for it.
-    fn prepared_for(&self, world: &World) -> Result<Arc<PreparedWorld>, TraceError> {
-        match self.cached() {
-            Some(p) if p.matches(world) => Ok(p),
-            _ => {
-                let p = Arc::new(self.prepare(world)?);
-                if let Ok(mut c) = self.cache.lock() {
-                    *c = Some(p.clone());
-                }
-                Ok(p)
-            }
-        }
-    }
-
-    /// Traces with an explicit preparation of `world` (made by [`PathTracer::prepare`]).
+    /// Traces with this tracer's preparation of `world` ([`PathTracer::prepare`]); a preparation of
+    /// another mesh is refused ([`TraceError::StalePreparation`]).
     pub fn trace_prepared(
         &self,
         prepared: &PreparedWorld,
@@ -380,11 +345,10 @@ impl PathTracer {
         if !(speed_m_s.is_finite() && speed_m_s > 0.0) {
             return Err(TraceError::Speed(speed_m_s));
         }
-        if prepared.tri_vertices.len() != world.mesh.indices().len() {
+        if prepared.tri_vertices.len() != world.mesh.indices().len() || !prepared.matches(world) {
             return Err(TraceError::StalePreparation(world.name.clone()));
         }
         let ctx = &Context {
-            cells: &self.cells,
             cfg: &self.config,
             max_length_m: self.max_built_length_m(),
             discovery_directions: &self.directions.discovery,
@@ -486,7 +450,6 @@ fn total_order_bits(x: f64) -> u64 {
 
 /// Everything one trace needs, shared by the parallel workers.
 struct Context<'a> {
-    cells: &'a Mutex<DiscoveredCells>,
     cfg: &'a PathTracerConfig,
     /// [`fibonacci_sphere`] of `cfg.discovery_rays`.
     discovery_directions: &'a [Vec3],

@@ -13,6 +13,8 @@ use crate::config::ConfigError;
 use crate::arrivals::Arrivals;
 use crate::pinna::{Pinna, PinnaConfig};
 use beam_shape::BeamShape;
+#[cfg(test)]
+use beam_shape::LobeGrid;
 pub use measured::MeasuredPattern;
 pub use piston::{bessel_j1, jinc, piston_directivity, RIM_SPLIT_SPREAD};
 pub(crate) use piston::sphere_mean;

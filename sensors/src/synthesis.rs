@@ -162,7 +162,8 @@ pub fn fft_friendly_len(at_least: usize) -> usize {
     }
 }
 
-/// Plans and buffers to synthesise channels of one transmitted pulse at one sample rate.
+/// The plan to synthesise channels of one transmitted pulse at one sample rate: immutable, shared by
+/// every thread, each of which brings its own [`SynthesisScratch`].
 #[derive(Clone)]
 pub struct Synthesizer {
     fs_hz: f64,
@@ -186,6 +187,12 @@ pub struct Synthesizer {
     kernel: FractionalDelayKernel,
     baseband_fft: Arc<dyn Fft<f64>>,
     inverse_fft: Arc<dyn ComplexToReal<f64>>,
+}
+
+/// The working buffers of one [`Synthesizer::synthesise`] call, owned by the caller and reused between
+/// calls ([`Synthesizer::scratch`]).
+#[derive(Clone, Debug, Default)]
+pub struct SynthesisScratch {
     trains: Vec<Complex64>,
     spectrum: Vec<Complex64>,
     time: Vec<f64>,
@@ -279,8 +286,6 @@ impl Synthesizer {
         let mut planner = FftPlanner::<f64>::new();
         let baseband_fft = planner.plan_fft_forward(baseband_len);
         let inverse_fft = real_planner.plan_fft_inverse(fft_len);
-        let fft_scratch = vec![Complex64::new(0.0, 0.0); baseband_fft.get_inplace_scratch_len()];
-        let inverse_scratch = inverse_fft.make_scratch_vec();
         Ok(Synthesizer {
             fs_hz: fs,
             fft_len,
@@ -299,13 +304,25 @@ impl Synthesizer {
             kernel: FractionalDelayKernel::new(config.kernel_taps),
             baseband_fft,
             inverse_fft,
-            trains: vec![Complex64::new(0.0, 0.0); bands * baseband_len],
-            spectrum: vec![Complex64::new(0.0, 0.0); fft_len / 2 + 1],
-            time: vec![0.0; fft_len],
-            fft_scratch,
-            inverse_scratch,
-            taps: vec![0.0; config.kernel_taps],
         })
+    }
+
+    /// Buffers sized for this plan's [`Synthesizer::synthesise`].
+    pub fn scratch(&self) -> SynthesisScratch {
+        let mut scratch = SynthesisScratch::default();
+        self.fit(&mut scratch);
+        scratch
+    }
+
+    /// Sizes `scratch` for this plan (a scratch made for another plan, or a default one, is resized).
+    fn fit(&self, scratch: &mut SynthesisScratch) {
+        let zero = Complex64::new(0.0, 0.0);
+        scratch.trains.resize(self.bands() * self.baseband_len, zero);
+        scratch.spectrum.resize(self.fft_len / 2 + 1, zero);
+        scratch.time.resize(self.fft_len, 0.0);
+        scratch.fft_scratch.resize(self.baseband_fft.get_inplace_scratch_len(), zero);
+        scratch.inverse_scratch.resize(self.inverse_fft.get_scratch_len(), zero);
+        scratch.taps.resize(self.kernel.taps, 0.0);
     }
 
     /// Frequencies f_b at which each path's response must be given, Hz (increasing).
@@ -351,14 +368,17 @@ impl Synthesizer {
 
     /// Synthesises one channel: path p has delay `delays_s[p]` and complex response `gains[p·B + b]` at
     /// band centre b. Writes `output_len` samples to `out`.
-    pub fn synthesise(&mut self, delays_s: &[f64], gains: &[Complex64], out: &mut [f64]) {
+    /// `scratch` holds the working buffers (any scratch: it is resized to this plan when it does not fit).
+    pub fn synthesise(&self, scratch: &mut SynthesisScratch, delays_s: &[f64], gains: &[Complex64], out: &mut [f64]) {
+        self.fit(scratch);
+        let SynthesisScratch { trains, spectrum, time, fft_scratch, inverse_scratch, taps: kernel_taps } = scratch;
         let bands = self.bands();
         assert_eq!(gains.len(), delays_s.len() * bands, "gains must hold B values per path");
         assert_eq!(out.len(), self.output_len, "output buffer length");
         let m_len = self.baseband_len;
         let taps = self.kernel.taps;
         let half = taps / 2;
-        self.trains.iter_mut().for_each(|c| *c = Complex64::new(0.0, 0.0));
+        trains.iter_mut().for_each(|c| *c = Complex64::new(0.0, 0.0));
         let df = self.fs_hz / self.fft_len as f64;
         let k0 = self.band_bins[0] as f64;
         let spacing = self.band_spacing_bins as f64;
@@ -371,7 +391,7 @@ impl Synthesizer {
             // Baseband position d = δ·r; first tap at m0 − L/2 + 1.
             let d = delta * self.baseband_rate_hz;
             let m0 = d.floor();
-            self.kernel.fill(d - m0, &mut self.taps);
+            self.kernel.fill(d - m0, kernel_taps);
             let first = (m0 as i64 - half as i64 + 1).rem_euclid(m_len as i64) as usize;
             // e^{−j2π f_b δ} for f_b = (k0 + b·s)·df by recurrence.
             let mut rot = Complex64::from_polar(1.0, -2.0 * PI * k0 * df * delta);
@@ -380,38 +400,38 @@ impl Synthesizer {
             for (b, gb) in g.iter().enumerate() {
                 let a = gb * rot;
                 rot *= step;
-                let row = &mut self.trains[b * m_len..(b + 1) * m_len];
+                let row = &mut trains[b * m_len..(b + 1) * m_len];
                 if first + taps <= m_len {
-                    for (slot, h) in row[first..first + taps].iter_mut().zip(&self.taps) {
+                    for (slot, h) in row[first..first + taps].iter_mut().zip(kernel_taps.iter()) {
                         *slot += a * *h;
                     }
                 } else {
-                    for (l, h) in self.taps.iter().enumerate() {
+                    for (l, h) in kernel_taps.iter().enumerate() {
                         row[(first + l) % m_len] += a * *h;
                     }
                 }
             }
         }
-        self.spectrum.iter_mut().for_each(|c| *c = Complex64::new(0.0, 0.0));
+        spectrum.iter_mut().for_each(|c| *c = Complex64::new(0.0, 0.0));
         for b in 0..bands {
-            let row = &mut self.trains[b * m_len..(b + 1) * m_len];
-            self.baseband_fft.process_with_scratch(row, &mut self.fft_scratch);
+            let row = &mut trains[b * m_len..(b + 1) * m_len];
+            self.baseband_fft.process_with_scratch(row, fft_scratch);
             let kb = self.band_bins[b];
             let (start, values) = &self.band_spectra[b];
             for (i, xw) in values.iter().enumerate() {
                 let k = start + i;
                 let m = (k as i64 - kb as i64).rem_euclid(m_len as i64) as usize;
-                self.spectrum[k] += xw * row[m];
+                spectrum[k] += xw * row[m];
             }
         }
-        let last = self.spectrum.len() - 1;
-        self.spectrum[0].im = 0.0;
-        self.spectrum[last].im = 0.0;
+        let last = spectrum.len() - 1;
+        spectrum[0].im = 0.0;
+        spectrum[last].im = 0.0;
         self.inverse_fft
-            .process_with_scratch(&mut self.spectrum, &mut self.time, &mut self.inverse_scratch)
+            .process_with_scratch(spectrum, time, inverse_scratch)
             .expect("buffers sized by the plan; DC and Nyquist imaginary parts cleared");
         let scale = 1.0 / self.fft_len as f64;
-        for (o, y) in out.iter_mut().zip(&self.time[self.output_offset..self.output_offset + self.output_len]) {
+        for (o, y) in out.iter_mut().zip(&time[self.output_offset..self.output_offset + self.output_len]) {
             *o = y * scale;
         }
     }
@@ -534,7 +554,7 @@ mod tests {
         for (w, fs, t0, n, bands) in [(chirp(), 500e3, 2e-3, 6000, 10), (radar_pulse(), 39e9, 1e-9, 1200, 6)] {
             let sampled = w.sample(fs);
             let synth_cfg = SynthesisConfig { bands, ..SynthesisConfig::default() };
-            let mut s = Synthesizer::new(&sampled, t0, n, &synth_cfg, &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
+            let s = Synthesizer::new(&sampled, t0, n, &synth_cfg, &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
             // Delays at arbitrary sub-sample positions inside the window.
             let span = n as f64 / fs;
             let paths: Vec<(f64, f64)> =
@@ -542,7 +562,7 @@ mod tests {
             let delays: Vec<f64> = paths.iter().map(|p| p.0).collect();
             let gains: Vec<Complex64> = paths.iter().flat_map(|p| std::iter::repeat(Complex64::new(p.1, 0.0)).take(bands)).collect();
             let mut out = vec![0.0; n];
-            s.synthesise(&delays, &gains, &mut out);
+            s.synthesise(&mut s.scratch(), &delays, &gains, &mut out);
             let reference = direct(&w, t0, fs, n, &paths);
             let err: Vec<f64> = out.iter().zip(&reference).map(|(a, b)| a - b).collect();
             let rel = max_abs(&err) / max_abs(&reference);
@@ -557,12 +577,12 @@ mod tests {
         let w = radar_pulse();
         let t0 = 0.0;
         let n = 2600;
-        let mut s = Synthesizer::new(&w.sample(fs), t0, n, &SynthesisConfig { bands: 6, ..Default::default() }, &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
+        let s = Synthesizer::new(&w.sample(fs), t0, n, &SynthesisConfig { bands: 6, ..Default::default() }, &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
         for frac in [0.0, 0.25, 0.5, 0.73] {
             let tau = (1000.0 + frac) / fs;
             let gains = vec![Complex64::new(1.0, 0.0); 6];
             let mut out = vec![0.0; n];
-            s.synthesise(&[tau], &gains, &mut out);
+            s.synthesise(&mut s.scratch(), &[tau], &gains, &mut out);
             // Envelope peak by the analytic signal is overkill: fit a parabola to the three largest samples
             // of the squared signal's local energy (sum over a carrier period) around the maximum.
             let energy: Vec<f64> = (0..n).map(|i| {
@@ -588,11 +608,11 @@ mod tests {
         let w = chirp();
         let n = 4000;
         let t0 = 1e-3;
-        let mut s = Synthesizer::new(&w.sample(fs), t0, n, &SynthesisConfig::default(), &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
+        let s = Synthesizer::new(&w.sample(fs), t0, n, &SynthesisConfig::default(), &|_| Complex64::new(1.0, 0.0), 0.0, "t").unwrap();
         let tau = 3.3e-3 + 0.4 / fs;
         let gains: Vec<Complex64> = s.band_centres_hz().iter().map(|f| Complex64::new(f / 60e3, 0.0)).collect();
         let mut out = vec![0.0; n];
-        s.synthesise(&[tau], &gains, &mut out);
+        s.synthesise(&mut s.scratch(), &[tau], &gains, &mut out);
         // Reference: gain f/60 kHz is the derivative operator / (2π·60 kHz) applied with a phase of −90°:
         // a(f) = f/f_r ⇒ y(t) = (1/(2π f_r)) · H{x'}(t)… simpler: compare spectra bin by bin.
         let mut planner = RealFftPlanner::<f64>::new();

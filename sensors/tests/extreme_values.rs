@@ -4,7 +4,7 @@
 //! was one such value on one field.
 
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::Pose3;
 use echoslam_worlds::World;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -88,7 +88,7 @@ fn outcome(text: &str, world: &World) -> Result<Option<usize>, String> {
         Err(e) if !e.field.is_empty() && !e.message.is_empty() => return Ok(None),
         Err(e) => return Err(format!("an error that names no field: {e}")),
     };
-    let mut engine = match EchoEngine::new(&config) {
+    let engine = match EchoEngine::new(&config) {
         Ok(engine) => engine,
         Err(e) if !e.to_string().is_empty() => return Ok(None),
         Err(_) => return Err("an empty error".to_string()),
@@ -96,7 +96,10 @@ fn outcome(text: &str, world: &World) -> Result<Option<usize>, String> {
     let yaw = 0.3f64;
     let pose = Pose3 { position_m: [2.0, 2.0, 1.0], rotation_wxyz: [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()] };
     let (emitter, receivers) = config.placement(&pose);
-    match engine.render(world, &emitter, &receivers, 0) {
+    let rendered = engine.prepare(world).and_then(|scene| {
+        engine.render(&mut engine.scratch(), PathSource::Trace { world, scene: &scene, emitter: &emitter, receivers: &receivers }, 0)
+    });
+    match rendered {
         Err(_) => Ok(None),
         Ok(echo) => {
             let samples: usize = echo.channels.iter().map(|c| c.len()).sum();

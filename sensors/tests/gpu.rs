@@ -8,7 +8,7 @@
 #![cfg(feature = "gpu")]
 
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::{Echo, EchoEngine, SynthesisInputs};
+use echoslam_sensors::engine::{Echo, EchoEngine, PathSource, SynthesisInputs};
 use echoslam_sensors::gpu::plan::DirectPlan;
 use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_sensors::paths::{Path, Paths};
@@ -80,13 +80,18 @@ fn worst_difference(gpu: &[Echo], cpu: &[Echo]) -> f64 {
     worst
 }
 
+/// Stage (a) of `paths` with a hand-made transfer.
+fn inputs_with(engine: &EchoEngine, paths: &Paths, transfer: fn(&Path, &[f64], &mut [Complex64])) -> SynthesisInputs {
+    engine.synthesis_inputs(&mut engine.scratch(), PathSource::Custom { paths, transfer: &transfer }).unwrap()
+}
+
 fn compare_hand_made(preset: &str, paths_per_pulse: usize, full_chain: bool) {
     let base = SensorConfig::preset(preset).unwrap();
     let cfg = if full_chain { base } else { quiet(base) };
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let Some(gpu) = gpu_renderer(&engine) else { return };
     let inputs: Vec<SynthesisInputs> =
-        (0..4).map(|s| engine.synthesis_inputs_with_transfer(&cfg.synthetic_paths(paths_per_pulse, s), dispersive).unwrap()).collect();
+        (0..4).map(|s| inputs_with(&engine, &cfg.synthetic_paths(paths_per_pulse, s), dispersive)).collect();
     let indices = [0, 1, 7, 30];
     let on_gpu = gpu.render_inputs(&inputs, &indices).unwrap();
     let on_cpu = BatchRenderer::new(engine.clone(), Backend::Cpu).unwrap().render_inputs(&inputs, &indices).unwrap();
@@ -135,7 +140,7 @@ fn traced_office_like_room_matches_the_cpu() {
     let world = World::shoebox([6.0, 4.0, 3.0], Material::library("concrete").unwrap());
     let mut cfg = quiet(SensorConfig::preset("batslam-sonar").unwrap());
     cfg.paths.max_order = 2;
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let Some(gpu) = gpu_renderer(&engine) else { return };
     let requests: Vec<PulseRequest> = (0..4)
         .map(|i| {
@@ -143,9 +148,18 @@ fn traced_office_like_room_matches_the_cpu() {
             PulseRequest { emitter, receivers, pulse_index: i }
         })
         .collect();
-    let on_gpu = gpu.render(&world, &requests).unwrap();
-    let on_cpu: Vec<Echo> = requests.iter().map(|r| engine.render(&world, &r.emitter, &r.receivers, r.pulse_index).unwrap()).collect();
-    let paths = engine.trace_inputs(&world, &requests[0].emitter, &requests[0].receivers).unwrap();
+    let scene = engine.prepare(&world).unwrap();
+    let on_gpu = gpu.render(&world, &scene, &requests).unwrap();
+    let mut scratch = engine.scratch();
+    let on_cpu: Vec<Echo> = requests
+        .iter()
+        .map(|r| {
+            let source = PathSource::Trace { world: &world, scene: &scene, emitter: &r.emitter, receivers: &r.receivers };
+            engine.render(&mut scratch, source, r.pulse_index).unwrap()
+        })
+        .collect();
+    let first = PathSource::Trace { world: &world, scene: &scene, emitter: &requests[0].emitter, receivers: &requests[0].receivers };
+    let paths = engine.synthesis_inputs(&mut scratch, first).unwrap();
     let n_paths: usize = paths.delays_s.iter().map(Vec::len).sum();
     let worst = worst_difference(&on_gpu, &on_cpu);
     eprintln!("traced room: {n_paths} paths in pulse 0, worst relative RMS difference {worst:.2e}");
@@ -162,12 +176,12 @@ fn single_radar_path_is_centred_on_its_exact_delay() {
     cfg.coupling.enabled = false;
     cfg.filters.clear();
     cfg.pulses = vec![WaveformConfig::GaussianPulse { centre_hz: 7.3e9, bandwidth_minus10db_hz: 0.3e9, peak_amplitude: 1.0 }];
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let Some(gpu) = gpu_renderer(&engine) else { return };
     let (c, fs, t0) = (cfg.wave_speed_m_s(), cfg.fs_hz, cfg.window_start_s());
     for frac in [0.0, 0.3, 0.71] {
         let delay_s = t0 + (700.0 + frac) / fs;
-        let inputs = engine.synthesis_inputs_with_transfer(&Paths { paths: vec![one_path(delay_s, c)] }, free_field).unwrap();
+        let inputs = inputs_with(&engine, &Paths { paths: vec![one_path(delay_s, c)] }, free_field);
         let y = &gpu.render_inputs(&[inputs], &[0]).unwrap()[0].channels[0];
         let (mut moment, mut energy) = (0.0, 0.0);
         for (i, v) in y.iter().enumerate() {
@@ -191,14 +205,14 @@ fn single_sonar_path_is_the_delayed_pulse_over_r() {
     cfg.synthesis.spectrum_floor_db = -80.0;
     let pulse = WaveformConfig::HyperbolicChirp { start_hz: 100e3, end_hz: 20e3, duration_s: 3e-3, window: Window::Hann, peak_amplitude: 1.0 };
     cfg.pulses = vec![pulse.clone()];
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let Some(gpu) = gpu_renderer(&engine) else { return };
     let (c, fs, t0) = (cfg.wave_speed_m_s(), cfg.fs_hz, cfg.window_start_s());
     for frac in [0.0, 0.37] {
         let delay_s = t0 + (3000.0 + frac) / fs;
         let path = one_path(delay_s, c);
         let r = path.length_m;
-        let inputs = engine.synthesis_inputs_with_transfer(&Paths { paths: vec![path] }, free_field).unwrap();
+        let inputs = inputs_with(&engine, &Paths { paths: vec![path] }, free_field);
         let y = &gpu.render_inputs(&[inputs], &[0]).unwrap()[0].channels[0];
         let reference: Vec<f64> = (0..y.len()).map(|i| pulse.value_at(t0 + i as f64 / fs - delay_s) / r).collect();
         let peak = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));

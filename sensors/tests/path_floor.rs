@@ -4,7 +4,7 @@
 //! pulse), for the radar and the sonar presets in the bundled office.
 
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::receiver::NoiseConfig;
 use echoslam_sensors::Pose3;
@@ -43,22 +43,27 @@ fn check(preset: &str) {
     quiet.noise = NoiseConfig::None;
     quiet.adc.enabled = false;
     quiet.coupling.enabled = false;
-    let mut alone = EchoEngine::new(&quiet).expect("engine");
+    let alone = EchoEngine::new(&quiet).expect("engine");
+    let (alone_scene, unbounded_scene, bounded_scene) =
+        (alone.prepare(&world).expect("world"), unbounded.prepare(&world).expect("world"), bounded.prepare(&world).expect("world"));
+    let mut scratch = alone.scratch();
     let noise_power = (config.noise.rms() / (config.pulses_integrated as f64).sqrt()).powi(2);
     let pulse_samples: Vec<f64> = config.pulses.iter().map(|p| p.sample(config.fs_hz).samples.len() as f64).collect();
     let receivers = config.receivers.len();
     let (mut dropped, mut kept, mut loudest) = (0, 0, 0.0f64);
     for (k, pose) in poses(&world).iter().enumerate() {
         let rx = vec![*pose; receivers];
-        let all = unbounded.trace(&world, pose, &rx).expect("trace");
-        let some = bounded.trace(&world, pose, &rx).expect("trace");
+        let all = unbounded.trace(&world, &unbounded_scene, pose, &rx).expect("trace");
+        let some = bounded.trace(&world, &bounded_scene, pose, &rx).expect("trace");
         // The kept paths are the unbounded trace's, unchanged and in order.
         let mut rest = all.paths.iter();
         assert!(some.paths.iter().all(|p| rest.any(|q| q == p)), "{preset} pose {k}: kept paths are the unbounded trace's");
         kept += some.paths.len();
         for p in all.paths.iter().filter(|p| !some.paths.contains(p)) {
             dropped += 1;
-            let echo = alone.render_paths(&Paths { paths: vec![p.clone()] }, &world, k as u64).expect("render");
+            let paths = Paths { paths: vec![p.clone()] };
+            let source = PathSource::Paths { world: &world, scene: &alone_scene, paths: &paths, transfers: None };
+            let echo = alone.render(&mut scratch, source, k as u64).expect("render");
             for (ch, samples) in echo.channels.iter().enumerate() {
                 let energy: f64 = samples.iter().map(|&v| (v as f64).powi(2)).sum();
                 let power = energy / pulse_samples[ch / receivers] / noise_power;

@@ -11,7 +11,7 @@ use std::io::Write;
 use std::path::Path;
 
 use echoslam_sensors::config::SensorConfig;
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::pattern::{Pattern, PatternConfig};
 use echoslam_sensors::receiver::NoiseConfig;
 use echoslam_sensors::Pose3;
@@ -194,12 +194,16 @@ fn a_sofa_export_of_the_parametric_pinna_renders_the_pinna_echoes() {
 
     // Echoes in a concrete room at two poses: the same to within the grid's error.
     let world = World::shoebox([6.0, 4.0, 3.0], Material::library("concrete").unwrap());
-    let mut reference = EchoEngine::new(&cfg).unwrap();
-    let mut from_sofa = EchoEngine::new(&measured).unwrap();
+    let reference = EchoEngine::new(&cfg).unwrap();
+    let from_sofa = EchoEngine::new(&measured).unwrap();
+    let render = |engine: &EchoEngine, emitter: &Pose3, receivers: &[Pose3], pulse: u64| {
+        let scene = engine.prepare(&world).unwrap();
+        engine.render(&mut engine.scratch(), PathSource::Trace { world: &world, scene: &scene, emitter, receivers }, pulse).unwrap()
+    };
     for (i, pose) in [Pose3::from_position_yaw([2.0, 1.5, 1.2], 0.3), Pose3::from_position_yaw([4.1, 2.6, 1.0], 2.4)].iter().enumerate() {
         let (emitter, receivers) = cfg.placement(pose);
-        let a = reference.render(&world, &emitter, &receivers, i as u64).unwrap();
-        let b = from_sofa.render(&world, &emitter, &receivers, i as u64).unwrap();
+        let a = render(&reference, &emitter, &receivers, i as u64);
+        let b = render(&from_sofa, &emitter, &receivers, i as u64);
         for (c, (x, y)) in a.channels.iter().zip(&b.channels).enumerate() {
             let diff: f64 = x.iter().zip(y).map(|(p, q)| (f64::from(*p) - f64::from(*q)).powi(2)).sum();
             let total: f64 = x.iter().map(|p| f64::from(*p).powi(2)).sum();

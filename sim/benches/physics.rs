@@ -88,7 +88,7 @@ fn physics_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("runner");
     group.sample_size(10);
     group.bench_function("office_20_simulated_seconds_no_sensors", |b| {
-        b.iter(|| echoslam_sim::runner::run_scenario_in(&scenario, &world, &robot, None, &mut |_| {}).expect("run"))
+        b.iter(|| echoslam_sim::ScenarioRun::new(&scenario).world(&world).robot(&robot).run().expect("run"))
     });
 
     // A whole run's real-time factor: 20 simulated seconds of the office scenario with its radar and
@@ -97,7 +97,7 @@ fn physics_step(c: &mut Criterion) {
     let mut scenario = Scenario::bundled("office").expect("office scenario");
     scenario.stop.duration_s = Some(20.0);
     group.bench_function("office_20_simulated_seconds_radar_and_sonar", |b| {
-        b.iter(|| echoslam_sim::runner::run_scenario_in(&scenario, &world, &robot, None, &mut |_| {}).expect("run"))
+        b.iter(|| echoslam_sim::ScenarioRun::new(&scenario).world(&world).robot(&robot).run().expect("run"))
     });
     group.finish();
 }

@@ -1,7 +1,7 @@
 //! The simulated robot: rapier3d physics of a differential-drive robot in a meshed world
 //! ([`physics::RobotPhysics`]), controllers that drive it ([`controllers`]), wheel encoders and odometry
 //! ([`odometry`]), odometry drift models ([`drift`]), scenario files ([`scenario::Scenario`]) and the runner
-//! that records an `echoslam_slam::Dataset` frame by frame ([`runner::run_scenario`]).
+//! that records an `echoslam_slam::Dataset` frame by frame ([`runner::ScenarioRun`]).
 //!
 //! Data flow of one run: controller → wheel speeds → physics step → wheel angles → encoder ticks → clean
 //! odometry → drift → at each sampling event a frame with ground truth, mount poses and echoes.
@@ -18,5 +18,5 @@ pub mod scenario;
 
 pub use controllers::{Controller, VelocityCommand};
 pub use physics::{PhysicsConfig, PhysicsError, RobotPhysics};
-pub use runner::{run_scenario, Progress, RunSummary, SimError};
+pub use runner::{Progress, RunSummary, ScenarioRun, SimError};
 pub use scenario::{Scenario, ScenarioError};

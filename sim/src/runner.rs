@@ -15,7 +15,7 @@ use std::sync::mpsc::{Receiver, SyncSender};
 
 use echoslam_robots::RobotModel;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
-use echoslam_sensors::engine::{EchoEngine, PathTransfers, SensorError};
+use echoslam_sensors::engine::{EchoEngine, EchoScene, PathSource, PathTransfers, SensorError};
 use echoslam_sensors::paths::Paths;
 use echoslam_sensors::gpu::{Backend, BatchError, BatchRenderer, PulseRequest};
 use echoslam_slam::{Dataset, DatasetHeader, DatasetWriter, EchoBlock, Frame, Odometry, Pose2, Pose3, SensorInfo};
@@ -37,9 +37,9 @@ mod render;
 mod setup;
 
 pub use render::RenderBackendUsed;
-pub use setup::{load_robot, load_world, sensor_config, sensor_noise_seed};
+pub use setup::{load_robot, load_world, sensor_config, sensor_engine, sensor_noise_seed};
 use drive::{drive_and_record, DriveState, Recorded};
-use render::{first_alike, gpu_renderers, render_and_write, Sharing};
+use render::{first_alike, gpu_renderers, render_and_write, Rendering, Sharing};
 use setup::{build_controller, build_sensor, field_error, start_pose, SensorRuntime};
 
 /// Frames whose echoes are rendered together (in parallel) before they are written.
@@ -159,75 +159,116 @@ enum Kept<'f> {
     Fed(&'f mut dyn FnMut(Feed) -> ControlFlow<()>),
 }
 
-/// What [`run_scenario_fed`] hands over as the run is recorded: the dataset header first, then every
+/// What [`ScenarioRun::feed`] hands over as the run is recorded: the dataset header first, then every
 /// frame in order, as soon as it is rendered and written.
 pub enum Feed<'a> {
     Header(&'a DatasetHeader),
     Frame(Frame),
 }
 
-/// Runs `scenario`, writing the dataset to `out_dir` (a new folder; `None` keeps it in memory, in the
-/// summary). `progress` is called (on the calling thread) as every frame reaches rendering. Physics,
-/// controller and odometry run on a thread of their own; echoes render on the calling thread's rayon pool
-/// (wrap the call in `ThreadPool::install` to choose it).
-pub fn run_scenario(
-    scenario: &Scenario,
-    out_dir: Option<&Path>,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<RunSummary, SimError> {
-    scenario.validate()?;
-    let world = load_world(scenario)?;
-    let robot = load_robot(scenario)?;
-    run_scenario_in(scenario, &world, &robot, out_dir, progress)
-}
-
-/// [`run_scenario`] with the world and robot already loaded (the scenario's `world` and `robot` are
-/// then only provenance).
-pub fn run_scenario_in(
-    scenario: &Scenario,
-    world: &World,
-    robot: &RobotModel,
-    out_dir: Option<&Path>,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<RunSummary, SimError> {
-    run_scenario_on(scenario, world, robot, out_dir, Backend::Cpu, progress)
-}
-
-/// [`run_scenario_in`] with echoes rendered on `backend`: the CPU engine (the reference), the GPU batch
-/// synthesis (feature `gpu` of echoslam-sensors; GPU and CPU agree to 1e-3 relative RMS), or `Auto`, which
-/// falls back to the CPU when no GPU adapter exists. [`RunSummary::render_backend`] says which rendered
-/// and why; the dataset's provenance records it.
-pub fn run_scenario_on(
-    scenario: &Scenario,
-    world: &World,
-    robot: &RobotModel,
-    out_dir: Option<&Path>,
+/// One run of a scenario, set up step by step and started with [`ScenarioRun::run`]:
+///
+/// ```no_run
+/// # use echoslam_sim::{runner::ScenarioRun, scenario::Scenario};
+/// # let scenario: Scenario = unimplemented!();
+/// let summary = ScenarioRun::new(&scenario).out_dir(std::path::Path::new("out/dataset")).run()?;
+/// # Ok::<(), echoslam_sim::runner::SimError>(())
+/// ```
+///
+/// Physics, controller and odometry run on a thread of their own; echoes render on the calling thread's
+/// rayon pool (wrap the call in `ThreadPool::install` to choose it).
+pub struct ScenarioRun<'a> {
+    scenario: &'a Scenario,
+    world: Option<&'a World>,
+    robot: Option<&'a RobotModel>,
+    out_dir: Option<&'a Path>,
     backend: Backend,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<RunSummary, SimError> {
-    let kept = if out_dir.is_none() { Kept::Memory(Vec::new()) } else { Kept::Dropped };
-    run_scenario_to(scenario, world, robot, out_dir, kept, backend, progress)
+    progress: Option<&'a mut dyn FnMut(Progress)>,
+    feed: Option<&'a mut dyn FnMut(Feed) -> ControlFlow<()>>,
 }
 
-/// [`run_scenario_on`] handing the header, then every frame as soon as it is made (and written to
-/// `out_dir` where given), to `feed` (on the calling thread): bit for bit what reading the folder back
-/// gives, while the run goes on (a whole run does SLAM alongside the simulation this way). `feed`
-/// returning `Break` stops the run with [`SimError::Stopped`].
-pub fn run_scenario_fed(
-    scenario: &Scenario,
-    world: &World,
-    robot: &RobotModel,
-    out_dir: Option<&Path>,
-    backend: Backend,
-    progress: &mut dyn FnMut(Progress),
-    feed: &mut dyn FnMut(Feed) -> ControlFlow<()>,
-) -> Result<RunSummary, SimError> {
-    run_scenario_to(scenario, world, robot, out_dir, Kept::Fed(feed), backend, progress)
+impl<'a> ScenarioRun<'a> {
+    /// A run of `scenario` as it stands: its world and robot loaded from the files it names, the dataset
+    /// kept in memory (in [`RunSummary::dataset`]), echoes rendered on the CPU.
+    pub fn new(scenario: &'a Scenario) -> Self {
+        ScenarioRun { scenario, world: None, robot: None, out_dir: None, backend: Backend::Cpu, progress: None, feed: None }
+    }
+
+    /// Runs in `world`, already loaded (the scenario's `world` is then only provenance).
+    pub fn world(mut self, world: &'a World) -> Self {
+        self.world = Some(world);
+        self
+    }
+
+    /// Runs with `robot`, already loaded (the scenario's `robot` is then only provenance).
+    pub fn robot(mut self, robot: &'a RobotModel) -> Self {
+        self.robot = Some(robot);
+        self
+    }
+
+    /// Writes the dataset to `out_dir`, a new folder, instead of keeping it in memory.
+    pub fn out_dir<P: AsRef<Path> + ?Sized>(mut self, out_dir: &'a P) -> Self {
+        self.out_dir = Some(out_dir.as_ref());
+        self
+    }
+
+    /// Renders the echoes on `backend`: the CPU engine (the reference), the GPU batch synthesis (feature
+    /// `gpu` of echoslam-sensors; GPU and CPU agree to 1e-3 relative RMS), or `Auto`, which falls back to
+    /// the CPU when no GPU adapter exists. [`RunSummary::render_backend`] says which rendered and why; the
+    /// dataset's provenance records it.
+    pub fn backend(mut self, backend: Backend) -> Self {
+        self.backend = backend;
+        self
+    }
+
+    /// Calls `progress` (on the calling thread) as every frame reaches rendering.
+    pub fn progress(mut self, progress: &'a mut dyn FnMut(Progress)) -> Self {
+        self.progress = Some(progress);
+        self
+    }
+
+    /// Hands the header, then every frame as soon as it is made (and written, with an out folder), to
+    /// `feed` on the calling thread instead of keeping them: bit for bit what reading the folder back
+    /// gives, while the run goes on (a whole run does SLAM alongside the simulation this way). `feed`
+    /// returning `Break` stops the run with [`SimError::Stopped`].
+    pub fn feed(mut self, feed: &'a mut dyn FnMut(Feed) -> ControlFlow<()>) -> Self {
+        self.feed = Some(feed);
+        self
+    }
+
+    /// Validates the scenario, loads what was not given and runs it.
+    pub fn run(self) -> Result<RunSummary, SimError> {
+        let ScenarioRun { scenario, world, robot, out_dir, backend, progress, feed } = self;
+        scenario.validate()?;
+        let loaded_world;
+        let world = match world {
+            Some(world) => world,
+            None => {
+                loaded_world = load_world(scenario)?;
+                &loaded_world
+            }
+        };
+        let loaded_robot;
+        let robot = match robot {
+            Some(robot) => robot,
+            None => {
+                loaded_robot = load_robot(scenario)?;
+                &loaded_robot
+            }
+        };
+        let kept = match (feed, out_dir) {
+            (Some(feed), _) => Kept::Fed(feed),
+            (None, None) => Kept::Memory(Vec::new()),
+            (None, Some(_)) => Kept::Dropped,
+        };
+        let mut no_progress = |_: Progress| {};
+        let progress = progress.unwrap_or(&mut no_progress);
+        record(scenario, world, robot, out_dir, kept, backend, progress)
+    }
 }
 
-/// The run behind [`run_scenario_on`] and [`run_scenario_fed`]: the dataset to `out_dir` where given,
-/// each frame then `kept`.
-fn run_scenario_to(
+/// The run behind [`ScenarioRun::run`]: the dataset to `out_dir` where given, each frame then `kept`.
+fn record(
     scenario: &Scenario,
     world: &World,
     robot: &RobotModel,
@@ -272,12 +313,6 @@ fn run_scenario_to(
 
     let mut sensors: Vec<SensorRuntime> =
         (0..scenario.sensors.len()).map(|i| build_sensor(scenario, i, robot)).collect::<Result<_, _>>()?;
-    // Prepared once here, the world's BVH and transfer tables are shared by every worker's engine clone.
-    for s in &mut sensors {
-        s.engine
-            .prepare_for(world)
-            .map_err(|e| SimError::Sensor { sensor: s.name.clone(), message: e.to_string() })?;
-    }
     let (gpu, render_backend) = gpu_renderers(&sensors, backend)?;
     let mut mounts: Vec<String> = Vec::new();
     for s in &sensors {
@@ -322,6 +357,13 @@ fn run_scenario_to(
     let shares_transfers = (0..sensors.len()).map(|i| transfer_from.iter().filter(|&&f| f == transfer_from[i]).count() > 1).collect();
     let shares_trace = (0..sensors.len()).map(|i| trace_from.iter().filter(|&&f| f == trace_from[i]).count() > 1).collect();
     let sharing = Sharing { trace_from, transfer_from, shares_trace, shares_transfers };
+    // Each sensor's scene of the world (its BVH, discovery cells and transfer tables), built once and
+    // shared by every rendering worker.
+    let scenes = sensors
+        .iter()
+        .map(|s| s.engine.prepare(world).map_err(|e| SimError::Sensor { sensor: s.name.clone(), message: e.to_string() }))
+        .collect::<Result<Vec<_>, _>>()?;
+    let rendering = Rendering { world, sensors: &sensors, scenes, gpu, sensor_mounts: &sensor_mounts, sharing };
 
     let mut header = DatasetHeader::new(sensors.iter().map(|s| s.info.clone()).collect(), mounts.clone());
     header.ticks_per_revolution = scenario.encoder.ticks_per_revolution;
@@ -373,10 +415,10 @@ fn run_scenario_to(
                 progress(p);
             }
             if batch.len() >= RENDER_BATCH || waiting_since.elapsed() >= std::time::Duration::from_secs(1) {
-                render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &sharing)?;
+                render_and_write(&mut batch, &mut sink, &rendering)?;
             }
         }
-        render_and_write(&mut batch, &mut sink, world, &sensors, gpu.as_deref(), &sensor_mounts, &sharing)?;
+        render_and_write(&mut batch, &mut sink, &rendering)?;
         Ok(sink)
     };
 
@@ -406,5 +448,3 @@ fn run_scenario_to(
 #[cfg(test)]
 mod tests;
 
-#[cfg(test)]
-mod office_tests;

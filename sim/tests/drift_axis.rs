@@ -2,7 +2,7 @@
 //! factor b from the calibrated robot at b = 0.
 
 use echoslam_sim::drift::{antithetic_replicate, reapply_drift, DriftConfig};
-use echoslam_sim::runner::{load_robot, load_world, run_scenario_in};
+use echoslam_sim::runner::{load_robot, load_world, ScenarioRun};
 use echoslam_sim::scenario::{bundled_names, Scenario, StopConfig};
 use echoslam_slam::eval::{
     dead_reckoning, evaluate_trajectory, StampedPose2, TrajectoryEvalConfig,
@@ -26,7 +26,7 @@ fn short_run(name: &str, distance_m: f64) -> (Scenario, Dataset) {
     };
     let world = load_world(&scenario).expect("world");
     let robot = load_robot(&scenario).expect("robot");
-    let run = run_scenario_in(&scenario, &world, &robot, None, &mut |_| {}).expect("simulated run");
+    let run = ScenarioRun::new(&scenario).world(&world).robot(&robot).run().expect("simulated run");
     (scenario, run.dataset.expect("in-memory dataset"))
 }
 

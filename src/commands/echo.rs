@@ -8,7 +8,7 @@ use crate::report::{npy, spectrogram};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use echoslam_sensors::config::{SensorConfig, SensorKind};
-use echoslam_sensors::engine::EchoEngine;
+use echoslam_sensors::engine::{EchoEngine, PathSource};
 use echoslam_sensors::paths::{InteractionKind, Paths};
 use echoslam_sensors::Pose3;
 use std::fmt::Write as _;
@@ -67,7 +67,7 @@ pub fn run(args: EchoArgs) -> Result<()> {
     if let Some(problem) = world.position_problem(x, y) {
         bail!("--pose {}: {problem}", args.pose);
     }
-    let mut engine = EchoEngine::new(&config).with_context(|| format!("sensor {}", config.name))?;
+    let engine = EchoEngine::new(&config).with_context(|| format!("sensor {}", config.name))?;
     let (emitter, receivers) = config.placement(&pose);
     // Emitter and receivers between floor (z = 0) and ceiling, where the world's free space is.
     let placed = std::iter::once(("emitter".to_string(), &emitter))
@@ -77,7 +77,10 @@ pub fn run(args: EchoArgs) -> Result<()> {
             bail!("--pose {}: the {what} is at {problem}", args.pose);
         }
     }
-    let (echo, paths) = engine.render_with_paths(&world, &emitter, &receivers, 0).with_context(|| format!("--pose {}", args.pose))?;
+    let scene = engine.prepare(&world).with_context(|| format!("world {}", world.name))?;
+    let paths = engine.trace(&world, &scene, &emitter, &receivers).with_context(|| format!("--pose {}", args.pose))?;
+    let source = PathSource::Paths { world: &world, scene: &scene, paths: &paths, transfers: None };
+    let echo = engine.render(&mut engine.scratch(), source, 0).with_context(|| format!("--pose {}", args.pose))?;
     output::create_dir(&args.out)?;
     output::write_atomic(&args.out.join("paths.csv"), paths_csv(&paths, &world).as_bytes())?;
     for (k, (channel, label)) in echo.channels.iter().zip(&echo.channel_labels).enumerate() {

@@ -348,10 +348,12 @@ fn simulate_loaded(
 ) -> Result<echoslam_sim::runner::RunSummary> {
     let context = || format!("simulating {}", run_file.name);
     let bar = output::progress_bar(1000, "simulate");
-    let summary = echoslam_sim::runner::run_scenario_on(&run_file.scenario, world, robot, dataset_dir, backend, &mut |p| {
-        bar.set_position((p.fraction * 1000.0) as u64);
-    })
-    .with_context(context)?;
+    let mut progress = |p: echoslam_sim::Progress| bar.set_position((p.fraction * 1000.0) as u64);
+    let mut run = echoslam_sim::ScenarioRun::new(&run_file.scenario).world(world).robot(robot).backend(backend);
+    if let Some(dir) = dataset_dir {
+        run = run.out_dir(dir);
+    }
+    let summary = run.progress(&mut progress).run().with_context(context)?;
     bar.finish_and_clear();
     if let Some(note) = &summary.render_backend.note {
         eprintln!("echo rendering: {note}");
@@ -442,21 +444,19 @@ pub(crate) fn simulate_alongside(
                 })
             })
             .collect();
-        let summary = runner::run_scenario_fed(
-            scenario,
-            world,
-            robot,
-            dataset_dir,
-            backend,
-            &mut |p| sim_bar.set_position((p.fraction * 1000.0) as u64),
-            &mut |fed| {
-                match fed {
-                    Feed::Header(header) => feed.set_header(header),
-                    Feed::Frame(frame) => feed.push(frame),
-                }
-                std::ops::ControlFlow::Continue(())
-            },
-        );
+        let mut progress = |p: echoslam_sim::Progress| sim_bar.set_position((p.fraction * 1000.0) as u64);
+        let mut hand_over = |fed: Feed| {
+            match fed {
+                Feed::Header(header) => feed.set_header(header),
+                Feed::Frame(frame) => feed.push(frame),
+            }
+            std::ops::ControlFlow::Continue(())
+        };
+        let mut run = runner::ScenarioRun::new(scenario).world(world).robot(robot).backend(backend);
+        if let Some(dir) = dataset_dir {
+            run = run.out_dir(dir);
+        }
+        let summary = run.progress(&mut progress).feed(&mut hand_over).run();
         // Also on failure: the runs then end after the frames there are.
         feed.close();
         sim_bar.finish_and_clear();

@@ -8,6 +8,28 @@ fn free_field(path: &Path, _f: &[f64], out: &mut [Complex64]) {
     out.iter_mut().for_each(|o| *o = Complex64::new(1.0 / path.length_m, 0.0));
 }
 
+/// Renders `paths` with the free-field transfer on a fresh scratch.
+fn render_free(engine: &EchoEngine, paths: &Paths, pulse: u64) -> Result<Echo, SensorError> {
+    engine.render(&mut engine.scratch(), PathSource::Custom { paths, transfer: &free_field }, pulse)
+}
+
+/// Traces and renders one pulse in `world` (a scene made for this call).
+fn render_traced(engine: &EchoEngine, world: &World, emitter: &Pose3, receivers: &[Pose3], pulse: u64) -> Result<Echo, SensorError> {
+    let scene = engine.prepare(world)?;
+    engine.render(&mut engine.scratch(), PathSource::Trace { world, scene: &scene, emitter, receivers }, pulse)
+}
+
+/// Renders given paths in `world`, with another engine's transfers if given.
+fn render_paths(engine: &EchoEngine, paths: &Paths, world: &World, transfers: Option<&PathTransfers>, pulse: u64) -> Result<Echo, SensorError> {
+    let scene = engine.prepare(world)?;
+    engine.render(&mut engine.scratch(), PathSource::Paths { world, scene: &scene, paths, transfers }, pulse)
+}
+
+/// Traces in `world` (a scene made for this call).
+fn trace(engine: &EchoEngine, world: &World, emitter: &Pose3, receivers: &[Pose3]) -> Result<Paths, SensorError> {
+    engine.trace(world, &engine.prepare(world)?, emitter, receivers)
+}
+
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
@@ -47,11 +69,11 @@ fn quiet(mut c: SensorConfig) -> SensorConfig {
 fn free_field_echo_has_delay_and_one_over_r_amplitude() {
     let cfg = quiet(SensorConfig::preset("batslam-sonar-isotropic-ears").unwrap());
     let cfg = SensorConfig { emitter: crate::config::EmitterConfig { pattern: crate::pattern::PatternConfig::Isotropic, ..cfg.emitter.clone() }, ..cfg };
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let c = cfg.wave_speed_m_s();
     let (e, rx) = cfg.placement(&Pose3::default());
     let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [2.0, 0.3, 0.1], c), point_path(&e, &rx[1], 1, [3.1, -1.0, 0.0], c)] };
-    let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
+    let echo = render_free(&engine, &paths, 0).unwrap();
     let (n_ch, n) = cfg.output_shape();
     assert_eq!((echo.channels.len(), echo.channels[0].len()), (n_ch, n));
     let lp = Butterworth::new(&cfg.filters[0], "f").unwrap();
@@ -118,14 +140,14 @@ fn lag_samples(a: &[f32], b: &[f32]) -> f64 {
 #[test]
 fn reflector_on_the_left_is_earlier_and_louder_in_the_left_ear() {
     let cfg = quiet(SensorConfig::preset("batslam-sonar").unwrap());
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let c = cfg.wave_speed_m_s();
     let (e, rx) = cfg.placement(&Pose3::from_position_yaw([1.0, 1.0, 0.5], 0.3));
     // A point reflector 45° to the left of the sensor's axis, 2.5 m away.
     let a = 0.3 + std::f64::consts::FRAC_PI_4;
     let point = [1.0 + 2.5 * a.cos(), 1.0 + 2.5 * a.sin(), 0.5];
     let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, point, c), point_path(&e, &rx[1], 1, point, c)] };
-    let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
+    let echo = render_free(&engine, &paths, 0).unwrap();
     let expected_itd = (paths.paths[1].delay_s - paths.paths[0].delay_s) * cfg.fs_hz;
     assert!(expected_itd > 50.0, "geometry: ITD {expected_itd} samples");
     let lag = lag_samples(&echo.channels[1], &echo.channels[0]);
@@ -138,34 +160,39 @@ fn reflector_on_the_left_is_earlier_and_louder_in_the_left_ear() {
 #[test]
 fn same_seed_same_bytes_and_pulse_index_changes_noise() {
     let cfg = SensorConfig::preset("batslam-sonar").unwrap();
-    let mut a = EchoEngine::new(&cfg).unwrap();
-    let mut b = a.clone();
+    let a = EchoEngine::new(&cfg).unwrap();
+    let b = a.clone();
     let c = cfg.wave_speed_m_s();
     let (e, rx) = cfg.placement(&Pose3::default());
     let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [1.5, 0.2, 0.0], c), point_path(&e, &rx[1], 1, [1.5, 0.2, 0.0], c)] };
-    let x = a.render_paths_with_transfer(&paths, 7, free_field).unwrap();
-    let y = b.render_paths_with_transfer(&paths, 7, free_field).unwrap();
+    let mut scratch = a.scratch();
+    let mut render = |pulse| a.render(&mut scratch, PathSource::Custom { paths: &paths, transfer: &free_field }, pulse).unwrap();
+    let x = render(7);
+    let y = render_free(&b, &paths, 7).unwrap();
     let bytes = |e: &Echo| e.channels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
     assert_eq!(bytes(&x), bytes(&y));
-    let z = a.render_paths_with_transfer(&paths, 8, free_field).unwrap();
+    let z = render(8);
     assert_ne!(bytes(&x), bytes(&z));
+    // A scratch's history does not change a render.
+    assert_eq!(bytes(&render(7)), bytes(&x));
     // A fresh engine gives the same bytes again.
-    let w = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&paths, 7, free_field).unwrap();
+    let w = render_free(&EchoEngine::new(&cfg).unwrap(), &paths, 7).unwrap();
     assert_eq!(bytes(&x), bytes(&w));
 }
 
 #[test]
 fn two_stage_render_equals_render_bit_for_bit() {
     let cfg = SensorConfig::preset("batslam-sonar").unwrap();
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let c = cfg.wave_speed_m_s();
     let (e, rx) = cfg.placement(&Pose3::default());
     let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [1.5, 0.2, 0.0], c), point_path(&e, &rx[1], 1, [2.5, -0.4, 0.1], c)] };
-    let whole = engine.render_paths_with_transfer(&paths, 3, free_field).unwrap();
-    let inputs = engine.synthesis_inputs_with_transfer(&paths, free_field).unwrap();
+    let whole = render_free(&engine, &paths, 3).unwrap();
+    let mut scratch = engine.scratch();
+    let inputs = engine.synthesis_inputs(&mut scratch, PathSource::Custom { paths: &paths, transfer: &free_field }).unwrap();
     assert_eq!(inputs.delays_s.len(), engine.channel_count());
     assert_eq!(inputs.gains[0].len(), inputs.delays_s[0].len() * engine.synthesizer(0).bands());
-    let staged = engine.render_inputs(&inputs, 3);
+    let staged = engine.render_inputs(&mut scratch, &inputs, 3);
     assert_eq!(whole, staged);
 }
 
@@ -174,23 +201,23 @@ fn noise_rms_and_pulse_integration() {
     let mut cfg = quiet(SensorConfig::preset("batslam-sonar").unwrap());
     cfg.noise = NoiseConfig::Rms { rms: 1e-3 };
     let rms = |e: &Echo| (e.channels[0].iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.channels[0].len() as f64).sqrt();
-    let one = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
+    let one = render_free(&EchoEngine::new(&cfg).unwrap(), &Paths::default(), 0).unwrap();
     // 28 264 samples: standard error of the RMS ≈ 0.4 %; allow 2 %.
     assert!((rms(&one) / 1e-3 - 1.0).abs() < 0.02, "{}", rms(&one));
     cfg.pulses_integrated = 16;
-    let sixteen = EchoEngine::new(&cfg).unwrap().render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
+    let sixteen = render_free(&EchoEngine::new(&cfg).unwrap(), &Paths::default(), 0).unwrap();
     assert!((rms(&sixteen) / 0.25e-3 - 1.0).abs() < 0.02, "{}", rms(&sixteen));
 }
 
 #[test]
 fn adc_and_blanking_in_the_chain() {
     let cfg = SensorConfig { noise: NoiseConfig::None, ..SensorConfig::preset("batslam-sonar").unwrap() };
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let c = cfg.wave_speed_m_s();
     let (e, rx) = cfg.placement(&Pose3::default());
     // A near reflector whose echo starts inside the blanking window and ends after it.
     let paths = Paths { paths: vec![point_path(&e, &rx[0], 0, [0.4, 0.1, 0.0], c)] };
-    let echo = engine.render_paths_with_transfer(&paths, 0, free_field).unwrap();
+    let echo = render_free(&engine, &paths, 0).unwrap();
     let step = cfg.adc.step();
     let y = &echo.channels[0];
     assert!(y.iter().all(|v| ((*v as f64) / step - ((*v as f64) / step).round()).abs() < 1e-3), "values on the ADC grid");
@@ -205,8 +232,8 @@ fn adc_and_blanking_in_the_chain() {
 fn radar_coupling_pulse_and_channels_per_pulse() {
     let mut cfg = SensorConfig::preset("x2-radar").unwrap();
     cfg.noise = NoiseConfig::None;
-    let mut engine = EchoEngine::new(&cfg).unwrap();
-    let echo = engine.render_paths_with_transfer(&Paths::default(), 0, free_field).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
+    let echo = render_free(&engine, &Paths::default(), 0).unwrap();
     assert_eq!(echo.channel_labels, vec!["rx@6.40GHz", "rx@7.30GHz", "rx@7.80GHz"]);
     let coupling = cfg.coupling.clone();
     for (ch, y) in echo.channels.iter().enumerate() {
@@ -229,7 +256,7 @@ fn radar_direct_path_follows_friis() {
     // frequency; for a narrow pulse the envelope peak is A·c/(4π f_c·3) within the spectral spread.
     let mut cfg = quiet(SensorConfig::preset("x2-radar-isotropic").unwrap());
     cfg.pulses = vec![crate::waveform::WaveformConfig::GaussianPulse { centre_hz: 7.3e9, bandwidth_minus10db_hz: 0.3e9, peak_amplitude: 1.0 }];
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let c = cfg.wave_speed_m_s();
     let path = Path {
         receiver: 0,
@@ -242,7 +269,7 @@ fn radar_direct_path_follows_friis() {
         diffuse_weight: 1.0,
         divergence: 1.0,
     };
-    let echo = engine.render_paths_with_transfer(&Paths { paths: vec![path] }, 0, free_field).unwrap();
+    let echo = render_free(&engine, &Paths { paths: vec![path] }, 0).unwrap();
     let peak = echo.channels[0].iter().fold(0.0f32, |m, v| m.max(v.abs())) as f64;
     let expected = c / (4.0 * std::f64::consts::PI * 7.3e9 * 3.0);
     assert!((peak / expected - 1.0).abs() < 0.01, "{peak} vs {expected}");
@@ -256,10 +283,12 @@ fn wall_echo_from_the_tracer_arrives_at_two_d_over_c() {
     cfg.blanking_s = 3.2e-3;
     cfg.paths.max_order = 1;
     cfg.paths.diffuse.enabled = false;
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     // 2 m from the wall x = 12, in the middle of the room, facing it.
     let (e, rx) = cfg.placement(&Pose3::from_position_yaw([10.0, 6.0, 6.0], 0.0));
-    let (echo, paths) = engine.render_with_paths(&world, &e, &rx, 0).unwrap();
+    let scene = engine.prepare(&world).unwrap();
+    let paths = engine.trace(&world, &scene, &e, &rx).unwrap();
+    let echo = engine.render(&mut engine.scratch(), PathSource::Trace { world: &world, scene: &scene, emitter: &e, receivers: &rx }, 0).unwrap();
     let c = cfg.wave_speed_m_s();
     let wall = paths
         .paths
@@ -276,7 +305,7 @@ fn wall_echo_from_the_tracer_arrives_at_two_d_over_c() {
     assert!(t_max > wall.delay_s && t_max < wall.delay_s + 3e-3, "peak at {t_max:.4e} s, wall delay {:.4e} s", wall.delay_s);
     assert!((wall.delay_s - expected_len / c).abs() < 1e-12);
     // Wrong receiver count is an error naming the sensor.
-    assert!(matches!(engine.render(&world, &e, &rx[..1], 0), Err(SensorError::ReceiverCount { .. })));
+    assert!(matches!(render_traced(&engine, &world, &e, &rx[..1], 0), Err(SensorError::ReceiverCount { .. })));
 }
 
 /// An echo that overflows (here a material built in code past the world file's bounds, ε' = 1e300)
@@ -287,9 +316,9 @@ fn a_non_finite_echo_is_an_error_naming_channel_and_sample() {
     metal.radio.relative_permittivity = 1e300;
     let world = World::shoebox([6.0, 4.0, 3.0], metal);
     let cfg = SensorConfig::preset("x2-radar").unwrap();
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let (e, rx) = cfg.placement(&Pose3::from_position_yaw([2.0, 2.0, 1.0], 0.3));
-    match engine.render(&world, &e, &rx, 0) {
+    match render_traced(&engine, &world, &e, &rx, 0) {
         Err(SensorError::NonFiniteEcho { sensor, channel, value, .. }) => {
             assert_eq!(sensor, "x2-radar");
             assert!(cfg.receivers.iter().any(|r| channel.starts_with(&r.label)) && !value.is_finite(), "{channel} {value}");
@@ -306,12 +335,12 @@ fn paths_beyond_the_window_are_not_built_and_change_no_sample() {
     let world = World::bundled("office").unwrap();
     let mut cfg = SensorConfig::preset("x2-radar").unwrap();
     cfg.range_window.max_m = 4.0;
-    let mut engine = EchoEngine::new(&cfg).unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
     let limit = engine.tracer().max_built_length_m();
     // Two-way 8 m plus the synthesis margin (kernel and band-weight tails, a few ns).
     assert!(limit > 8.0 && limit < 0.5 * cfg.paths.max_path_length_m, "{limit} m");
     let (e, rx) = cfg.placement(&Pose3::from_position_yaw([13.0, 6.5, 0.45], 0.0));
-    let limited = engine.trace(&world, &e, &rx).unwrap();
+    let limited = trace(&engine, &world, &e, &rx).unwrap();
     let floor = engine.floor().expect("the radar has a path floor").clone();
     let unlimited =
         PathTracer::new(cfg.paths.clone()).unwrap().leaving_out_below(floor).try_trace(&world, &e, &rx, cfg.wave_speed_m_s()).unwrap();
@@ -319,9 +348,9 @@ fn paths_beyond_the_window_are_not_built_and_change_no_sample() {
     assert!(kept.len() > 50 && kept.len() < unlimited.paths.len(), "{} of {} paths", kept.len(), unlimited.paths.len());
     assert_eq!(limited.paths, kept);
     let bits = |echo: &Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
-    let from_all = engine.render_paths(&unlimited, &world, 2).unwrap();
+    let from_all = render_paths(&engine, &unlimited, &world, None, 2).unwrap();
     assert!(from_all.channels.iter().flatten().any(|v| *v != 0.0));
-    assert_eq!(bits(&engine.render_paths(&limited, &world, 2).unwrap()), bits(&from_all));
+    assert_eq!(bits(&render_paths(&engine, &limited, &world, None, 2).unwrap()), bits(&from_all));
     // A trace serves another sensor only where it reaches as far as that sensor records.
     let longer = EchoEngine::new(&SensorConfig::preset("x2-radar").unwrap()).unwrap();
     assert!(longer.can_trace_for(&engine) && !engine.can_trace_for(&longer));
@@ -334,34 +363,73 @@ fn shared_path_transfers_render_bit_for_bit() {
     let world = World::bundled("office").unwrap();
     let doughnut = SensorConfig::preset("x2-radar-doughnut").unwrap();
     let mut x2 = EchoEngine::new(&SensorConfig::preset("x2-radar").unwrap()).unwrap();
-    let mut other = EchoEngine::new(&doughnut).unwrap();
-    let mut p4 = EchoEngine::new(&SensorConfig::preset("p4-radar").unwrap()).unwrap();
+    let other = EchoEngine::new(&doughnut).unwrap();
+    let p4 = EchoEngine::new(&SensorConfig::preset("p4-radar").unwrap()).unwrap();
     // Their floors differ with the antennas: the x2's trace is widened to the doughnut's floor.
     assert!(x2.can_trace_for(&other) && !x2.traces_like(&other) && x2.transfers_like(&other) && !x2.transfers_like(&p4));
     let (e, rx) = doughnut.placement(&Pose3::from_position_yaw([13.0, 6.5, 0.45], 0.0));
-    let own = x2.trace(&world, &e, &rx).unwrap();
+    let own = trace(&x2, &world, &e, &rx).unwrap();
     x2.trace_also_above(other.floor());
     assert!(x2.traces_like(&other));
-    let paths = x2.trace(&world, &e, &rx).unwrap();
+    let paths = trace(&x2, &world, &e, &rx).unwrap();
     // The widened trace holds the x2's own paths and more; each antenna renders from it what it renders alone.
     assert!(paths.paths.len() > own.paths.len() && own.paths.iter().all(|p| paths.paths.contains(p)));
     let bits_of = |echo: Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits_of(x2.render_paths(&paths, &world, 3).unwrap()), bits_of(x2.render_paths(&own, &world, 3).unwrap()));
-    let other_own = other.trace(&world, &e, &rx).unwrap();
-    assert_eq!(bits_of(other.render_paths(&paths, &world, 3).unwrap()), bits_of(other.render_paths(&other_own, &world, 3).unwrap()));
+    assert_eq!(bits_of(render_paths(&x2, &paths, &world, None, 3).unwrap()), bits_of(render_paths(&x2, &own, &world, None, 3).unwrap()));
+    let other_own = trace(&other, &world, &e, &rx).unwrap();
+    assert_eq!(bits_of(render_paths(&other, &paths, &world, None, 3).unwrap()), bits_of(render_paths(&other, &other_own, &world, None, 3).unwrap()));
     assert!(paths.paths.len() > 100, "{} paths", paths.paths.len());
-    let transfers = x2.path_transfers(&paths, &world);
+    let transfers = x2.path_transfers(&world, &x2.prepare(&world).unwrap(), &paths).unwrap();
     let bits = |echo: &Echo| echo.channels.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
-    let alone = other.render_paths(&paths, &world, 3).unwrap();
+    let alone = render_paths(&other, &paths, &world, None, 3).unwrap();
     assert!(alone.channels.iter().flatten().any(|v| *v != 0.0));
-    assert_eq!(bits(&other.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&alone));
-    assert_eq!(bits(&x2.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&x2.render_paths(&paths, &world, 3).unwrap()));
+    assert_eq!(bits(&render_paths(&other, &paths, &world, Some(&transfers), 3).unwrap()), bits(&alone));
+    assert_eq!(bits(&render_paths(&x2, &paths, &world, Some(&transfers), 3).unwrap()), bits(&render_paths(&x2, &paths, &world, None, 3).unwrap()));
     // Rows the maker did not fill (outside its windows) are computed by the renderer, never read.
     let mut partial = transfers.clone();
     for arrivals in partial.arrivals.iter_mut().step_by(3) {
         *arrivals = None;
     }
-    assert_eq!(bits(&other.render_paths_with_transfers(&paths, &world, &partial, 3).unwrap()), bits(&alone));
-    let p4_alone = p4.render_paths(&paths, &world, 3).unwrap();
-    assert_eq!(bits(&p4.render_paths_with_transfers(&paths, &world, &transfers, 3).unwrap()), bits(&p4_alone));
+    assert_eq!(bits(&render_paths(&other, &paths, &world, Some(&partial), 3).unwrap()), bits(&alone));
+    let p4_alone = render_paths(&p4, &paths, &world, None, 3).unwrap();
+    assert_eq!(bits(&render_paths(&p4, &paths, &world, Some(&transfers), 3).unwrap()), bits(&p4_alone));
+}
+
+/// One engine and one scene serve every thread: renders on a pool of four workers, each with its own
+/// scratch, are bit for bit the renders of one thread in order.
+#[test]
+fn one_engine_and_scene_render_on_many_threads_as_on_one() {
+    let world = World::shoebox([6.0, 4.0, 3.0], echoslam_worlds::Material::library("concrete").unwrap());
+    let mut cfg = SensorConfig::preset("batslam-sonar").unwrap();
+    cfg.paths.max_order = 2;
+    let engine = EchoEngine::new(&cfg).unwrap();
+    let scene = engine.prepare(&world).unwrap();
+    let poses: Vec<(Pose3, Vec<Pose3>)> =
+        (0..8).map(|i| cfg.placement(&Pose3::from_position_yaw([1.2 + 0.5 * i as f64, 1.5 + 0.1 * i as f64, 1.2], 0.7 * i as f64))).collect();
+    let render = |scratch: &mut EchoScratch, i: usize| {
+        let (emitter, receivers) = &poses[i];
+        engine.render(scratch, PathSource::Trace { world: &world, scene: &scene, emitter, receivers }, i as u64).unwrap()
+    };
+    let mut scratch = engine.scratch();
+    let in_order: Vec<Echo> = (0..poses.len()).map(|i| render(&mut scratch, i)).collect();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+    let in_parallel: Vec<Echo> = pool.install(|| {
+        use rayon::prelude::*;
+        (0..poses.len()).into_par_iter().rev().map_init(|| engine.scratch(), |scratch, i| render(scratch, i)).collect::<Vec<_>>()
+    });
+    let in_parallel: Vec<Echo> = in_parallel.into_iter().rev().collect();
+    assert_eq!(in_order, in_parallel);
+}
+
+/// A scene of another world is refused, not silently rebuilt.
+#[test]
+fn a_scene_of_another_world_is_refused() {
+    let concrete = echoslam_worlds::Material::library("concrete").unwrap();
+    let (small, large) = (World::shoebox([6.0, 4.0, 3.0], concrete.clone()), World::shoebox([7.0, 4.0, 3.0], concrete));
+    let cfg = SensorConfig::preset("batslam-sonar").unwrap();
+    let engine = EchoEngine::new(&cfg).unwrap();
+    let scene = engine.prepare(&small).unwrap();
+    let (e, rx) = cfg.placement(&Pose3::from_position_yaw([2.0, 2.0, 1.2], 0.0));
+    let source = PathSource::Trace { world: &large, scene: &scene, emitter: &e, receivers: &rx };
+    assert!(matches!(engine.render(&mut engine.scratch(), source, 0), Err(SensorError::Trace(TraceError::StalePreparation(_)))));
 }

@@ -1,7 +1,7 @@
 //! Batch rendering of many pulses (poses or frames) at once, on the CPU engine or on a GPU.
 //!
 //! Both backends share the engine's stage (a), path tracing and gathering each path's delay and band gains
-//! ([`EchoEngine::trace_inputs`]), and its receiver chain (noise, ADC, blanking:
+//! ([`EchoEngine::synthesis_inputs`]), and its receiver chain (noise, ADC, blanking:
 //! [`EchoEngine::receiver_chain_with`]). They differ in the synthesis only: the CPU runs the engine's
 //! [`crate::synthesis::Synthesizer`] (fractional-delay kernel, error below −60 dB); the GPU (feature
 //! `gpu`, wgpu on Vulkan) evaluates the same band-interpolated model as an exact sum over paths per
@@ -15,7 +15,7 @@ use std::str::FromStr;
 
 use rayon::prelude::*;
 
-use crate::engine::{Echo, EchoEngine, SensorError, SynthesisInputs};
+use crate::engine::{Echo, EchoEngine, EchoScene, PathSource, SensorError, SynthesisInputs};
 use crate::Pose3;
 use echoslam_worlds::World;
 
@@ -153,14 +153,19 @@ impl BatchRenderer {
         &self.engine
     }
 
-    /// Traces and renders every request; echoes in request order.
-    pub fn render(&self, world: &World, requests: &[PulseRequest]) -> Result<Vec<Echo>, BatchError> {
+    /// Traces and renders every request in `world` (`scene`: the engine's [`EchoEngine::prepare`] of
+    /// it); echoes in request order.
+    pub fn render(&self, world: &World, scene: &EchoScene, requests: &[PulseRequest]) -> Result<Vec<Echo>, BatchError> {
+        let engine = &self.engine;
         let inputs: Vec<SynthesisInputs> = requests
             .par_iter()
             .enumerate()
             .map_init(
-                || self.engine.clone(),
-                |engine, (i, r)| engine.trace_inputs(world, &r.emitter, &r.receivers).map_err(|source| BatchError::Sensor { request: i, source }),
+                || engine.scratch(),
+                |scratch, (i, r)| {
+                    let source = PathSource::Trace { world, scene, emitter: &r.emitter, receivers: &r.receivers };
+                    engine.synthesis_inputs(scratch, source).map_err(|source| BatchError::Sensor { request: i, source })
+                },
             )
             .collect::<Result<_, _>>()?;
         let indices: Vec<u64> = requests.iter().map(|r| r.pulse_index).collect();
@@ -168,7 +173,7 @@ impl BatchRenderer {
     }
 
     /// Renders pulses from their gathered synthesis inputs (stage (a) done by the caller, e.g. with
-    /// [`EchoEngine::synthesis_inputs_with_transfer`]); `pulse_indices[i]` selects request i's noise.
+    /// [`EchoEngine::synthesis_inputs`]); `pulse_indices[i]` selects request i's noise.
     pub fn render_inputs(&self, inputs: &[SynthesisInputs], pulse_indices: &[u64]) -> Result<Vec<Echo>, BatchError> {
         if inputs.len() != pulse_indices.len() {
             return Err(BatchError::Inputs(format!("{} inputs but {} pulse indices", inputs.len(), pulse_indices.len())));
@@ -184,7 +189,7 @@ impl BatchRenderer {
         Ok(inputs
             .par_iter()
             .zip(pulse_indices)
-            .map_init(|| self.engine.clone(), |engine, (x, &index)| engine.render_inputs(x, index))
+            .map_init(|| self.engine.scratch(), |scratch, (x, &index)| self.engine.render_inputs(scratch, x, index))
             .collect())
     }
 }
@@ -225,9 +230,9 @@ fn render_on_gpu(engine: &EchoEngine, gpu: &GpuSynthesis, inputs: &[SynthesisInp
         .par_iter()
         .zip(pulse_indices)
         .map_init(
-            || (engine.clone(), Vec::new(), Vec::new()),
-            |(engine, spectrum, time), (bands, &index)| {
-                engine.receiver_chain_with(index, |ch, out| plans[ch].to_time(&bands[ch], spectrum, time, out))
+            || (engine.scratch(), Vec::new(), Vec::new()),
+            |(scratch, spectrum, time), (bands, &index)| {
+                engine.receiver_chain_with(scratch, index, |ch, out| plans[ch].to_time(&bands[ch], spectrum, time, out))
             },
         )
         .collect())
@@ -306,9 +311,10 @@ mod tests {
             let mut cfg = SensorConfig::preset(preset).unwrap();
             cfg.noise = crate::receiver::NoiseConfig::None;
             cfg.adc.enabled = false;
-            let mut engine = EchoEngine::new(&cfg).unwrap();
+            let engine = EchoEngine::new(&cfg).unwrap();
             let paths = cfg.synthetic_paths(40, 5);
-            let inputs = engine.synthesis_inputs_with_transfer(&paths, free_field).unwrap();
+            let source = PathSource::Custom { paths: &paths, transfer: &free_field };
+            let inputs = engine.synthesis_inputs(&mut engine.scratch(), source).unwrap();
             for ch in 0..engine.channel_count() {
                 let q = engine.channel_pulse(ch);
                 let plan = plan::DirectPlan::new(&engine, q).unwrap();
@@ -318,8 +324,8 @@ mod tests {
                 let (mut spec, mut time, mut direct) = (Vec::new(), Vec::new(), vec![0.0; n_out]);
                 plan.to_time(&band32, &mut spec, &mut time, &mut direct);
                 let mut kernel = vec![0.0; n_out];
-                let mut synth = engine.synthesizer(q).clone();
-                synth.synthesise(&inputs.delays_s[ch], &inputs.gains[ch], &mut kernel);
+                let synth = engine.synthesizer(q);
+                synth.synthesise(&mut synth.scratch(), &inputs.delays_s[ch], &inputs.gains[ch], &mut kernel);
                 let err = rel_rms(&direct, &kernel);
                 assert!(err < 1e-3, "{preset} channel {ch}: relative RMS difference {err:.2e}");
             }
@@ -342,16 +348,19 @@ mod tests {
     #[test]
     fn cpu_batch_equals_single_renders() {
         let cfg = SensorConfig::preset("batslam-sonar").unwrap();
-        let mut engine = EchoEngine::new(&cfg).unwrap();
-        let inputs: Vec<SynthesisInputs> =
-            (0..3).map(|s| engine.synthesis_inputs_with_transfer(&cfg.synthetic_paths(30, s), free_field).unwrap()).collect();
+        let engine = EchoEngine::new(&cfg).unwrap();
+        let mut scratch = engine.scratch();
+        let inputs: Vec<SynthesisInputs> = (0..3)
+            .map(|s| engine.synthesis_inputs(&mut scratch, PathSource::Custom { paths: &cfg.synthetic_paths(30, s), transfer: &free_field }).unwrap())
+            .collect();
         let indices = [4, 9, 2];
         let batch = BatchRenderer::new(engine.clone(), Backend::Cpu).unwrap();
         assert_eq!(batch.backend(), Backend::Cpu);
         assert!(batch.note().is_none());
         let echoes = batch.render_inputs(&inputs, &indices).unwrap();
         for (s, echo) in echoes.iter().enumerate() {
-            let single = engine.render_paths_with_transfer(&cfg.synthetic_paths(30, s as u64), indices[s], free_field).unwrap();
+            let source = PathSource::Custom { paths: &cfg.synthetic_paths(30, s as u64), transfer: &free_field };
+            let single = engine.render(&mut scratch, source, indices[s]).unwrap();
             assert_eq!(echo, &single, "request {s}");
         }
         assert!(matches!(batch.render_inputs(&inputs, &indices[..2]), Err(BatchError::Inputs(_))));

@@ -8,9 +8,9 @@ use rustc_hash::FxHashSet;
 /// function of the world, the configuration and the cell alone, so which pulse filled it (and in which
 /// thread) does not change any trace.
 #[derive(Default)]
-pub(super) struct DiscoveredCells {
-    /// The preparation (its [`PreparedWorld::id`]) the entries belong to.
-    pub(super) world: Option<u64>,
+pub(crate) struct DiscoveredCells {
+    /// The tracer configuration the entries were discovered with.
+    pub(super) config: Option<PathTracerConfig>,
     pub(super) cells: std::collections::HashMap<[i64; 3], Arc<CellSequences>>,
 }
 
@@ -249,9 +249,8 @@ impl Context<'_> {
     /// discovered now and kept. No lock is held while discovering, so two pulses may both discover a new
     /// cell; they find the same sequences, and the first to finish keeps them.
     pub(super) fn cell_sequences(&self, key: [i64; 3], centre: Vec3, rays: &[Vec3], exhaustive: &[bool]) -> Arc<CellSequences> {
-        let world = self.prepared.id;
-        if let Ok(cells) = self.cells.lock() {
-            if cells.world == Some(world) {
+        if let Ok(cells) = self.prepared.cells.lock() {
+            if cells.config.as_ref() == Some(self.cfg) {
                 if let Some(found) = cells.cells.get(&key) {
                     return found.clone();
                 }
@@ -274,9 +273,9 @@ impl Context<'_> {
             .collect();
         reversed.sort_unstable();
         let sequences = Arc::new(CellSequences { forward, reversed });
-        if let Ok(mut cells) = self.cells.lock() {
-            if cells.world != Some(world) {
-                cells.world = Some(world);
+        if let Ok(mut cells) = self.prepared.cells.lock() {
+            if cells.config.as_ref() != Some(self.cfg) {
+                cells.config = Some(self.cfg.clone());
                 cells.cells.clear();
             }
             return cells.cells.entry(key).or_insert(sequences).clone();

@@ -67,13 +67,11 @@ pub(crate) struct Sphere {
     pub triangles: Vec<u32>,
 }
 
-/// Precomputed tracing data of one world. Build it once per world ([`PreparedWorld::new`]) and pass it to
-/// [`super::PathTracer::trace_prepared`]; [`super::PathTracer::trace`] keeps one cached automatically.
+/// Precomputed tracing data of one world, and the discovery cells its traces fill. A tracer builds it
+/// once per world ([`super::PathTracer::prepare`]); every trace with that tracer takes it by reference,
+/// from any thread.
 pub struct PreparedWorld {
     pub(crate) fingerprint: u64,
-    /// Distinct for every preparation made in this process (clones share it): what is cached from a
-    /// preparation is kept under this.
-    pub(crate) id: u64,
     /// Triangle vertices in f64, metres.
     pub(crate) tri_vertices: Vec<[Vec3; 3]>,
     /// Unit normal of each triangle from its winding (points into free space).
@@ -90,6 +88,9 @@ pub struct PreparedWorld {
     pub(crate) bvh: TriangleBvh,
     /// The materials' largest specular reflections over the band of the tracer's floor, when it has one.
     pub(crate) reflection_peaks: Option<super::floor::ReflectionPeaks>,
+    /// Sequences discovered per cell (see [`super::PathTracerConfig::discovery_cell_m`]), filled by the
+    /// traces in this world.
+    pub(crate) cells: std::sync::Mutex<super::discovery::DiscoveredCells>,
 }
 
 impl PreparedWorld {
@@ -223,7 +224,6 @@ impl PreparedWorld {
         Ok(PreparedWorld {
             bvh: TriangleBvh::new(&tri_vertices),
             fingerprint: fingerprint(world),
-            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             tri_vertices,
             tri_normal,
             tri_element,
@@ -232,6 +232,7 @@ impl PreparedWorld {
             material_scatter_bound,
             material_transmits,
             reflection_peaks: None,
+            cells: Default::default(),
         })
     }
 
@@ -256,14 +257,16 @@ impl PreparedWorld {
         self.bvh.closest_counted(Vec3(origin_m), Vec3(direction), max_m)
     }
 
+    /// Discovery cells held and the sequences they keep (forward and reversed together).
+    pub fn discovery_cells_held(&self) -> (usize, usize) {
+        self.cells.lock().map(|c| (c.cells.len(), c.cells.values().map(|v| v.forward.len() + v.reversed.len()).sum())).unwrap_or((0, 0))
+    }
+
     /// Whether this preparation was made from (an identical copy of) `world`.
     pub fn matches(&self, world: &World) -> bool {
         self.fingerprint == fingerprint(world)
     }
 }
-
-/// The next [`PreparedWorld::id`].
-static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// FNV-1a over vertex bits, indices and materials: identifies a world's geometry cheaply (O(n)).
 pub(crate) fn fingerprint(world: &World) -> u64 {

@@ -634,16 +634,20 @@ fn discovery_cells_give_the_same_paths_in_any_order_and_thread_count() {
         .collect();
     let alone: Vec<Paths> = poses.iter().map(|(e, ears)| tracer(cfg.clone()).trace(&world, e, ears, C_SOUND)).collect();
     let shared = tracer(cfg.clone());
-    let forwards: Vec<Paths> = poses.iter().map(|(e, ears)| shared.trace(&world, e, ears, C_SOUND)).collect();
+    let shared_world = shared.prepare(&world).expect("world");
+    let forwards: Vec<Paths> =
+        poses.iter().map(|(e, ears)| shared.trace_prepared(&shared_world, &world, e, ears, C_SOUND).expect("trace")).collect();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("thread pool");
     let backwards = tracer(cfg.clone());
-    let mut reversed: Vec<Paths> =
-        pool.install(|| poses.iter().rev().map(|(e, ears)| backwards.trace(&world, e, ears, C_SOUND)).collect());
+    let backwards_world = backwards.prepare(&world).expect("world");
+    let mut reversed: Vec<Paths> = pool.install(|| {
+        poses.iter().rev().map(|(e, ears)| backwards.trace_prepared(&backwards_world, &world, e, ears, C_SOUND).expect("trace")).collect()
+    });
     reversed.reverse();
     assert!(alone.iter().all(|p| p.paths.len() > 100), "{:?} paths", alone.iter().map(|p| p.paths.len()).collect::<Vec<_>>());
     assert_eq!(alone, forwards, "a shared tracer traces what a fresh one does");
     assert_eq!(alone, reversed, "the order in which cells fill does not matter");
-    let (cells, _) = shared.discovery_cells_held();
+    let (cells, _) = shared_world.discovery_cells_held();
     assert!((2..=12).contains(&cells), "{cells} cells for 6 poses in 0.5 m cells (emitter and ears)");
 }
 
@@ -787,20 +791,13 @@ fn config_validates_and_round_trips() {
 }
 
 #[test]
-fn clones_of_a_warmed_tracer_share_its_preparation() {
-    // The runner warms each sensor's tracer once and then clones one engine per rendering worker: the
-    // clones must reuse that preparation, not build the world's hierarchy again.
-    let world = World::bundled("office").expect("bundled office");
-    let cold = tracer(PathTracerConfig::default());
-    assert!(cold.clone().cached().is_none());
-    cold.warm(&world).expect("warm");
-    let prepared = cold.cached().expect("prepared after warm");
-    let copy = cold.clone();
-    assert!(Arc::ptr_eq(&prepared, &copy.cached().expect("shared")));
-    // Tracing with the clone keeps using it.
-    let pose = Pose3::from_position_yaw([5.0, 6.5, 0.45], 0.0);
-    copy.try_trace(&world, &pose, &[pose], C_SOUND).expect("trace");
-    assert!(Arc::ptr_eq(&prepared, &copy.cached().expect("still shared")));
+fn a_preparation_of_another_world_is_refused() {
+    let (small, large) = (shoebox([6.0, 4.0, 3.0]), shoebox([8.0, 4.0, 3.0]));
+    let t = tracer(PathTracerConfig::default());
+    let prepared = t.prepare(&small).expect("world");
+    let pose = Pose3::from_position_yaw([2.0, 2.0, 1.5], 0.0);
+    assert!(t.trace_prepared(&prepared, &small, &pose, &[pose], C_SOUND).is_ok());
+    assert!(matches!(t.trace_prepared(&prepared, &large, &pose, &[pose], C_SOUND), Err(TraceError::StalePreparation(_))));
 }
 
 #[test]

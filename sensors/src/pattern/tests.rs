@@ -279,6 +279,20 @@ fn pattern_config_reads_from_toml() {
     assert!(toml::from_str::<PatternConfig>("type = \"piston\"\nradius_m = 0.019\nbogus = 1").is_err());
 }
 
+#[test]
+fn the_beam_floor_solve_sums_the_sphere_mean_bit_for_bit() {
+    // The solve's precomputed exponents must give exactly the sphere mean of the lobe (the solved floor
+    // and so every beam pattern's gains depend on those bits).
+    for (az, el, gain) in [(60.0, 30.0, 12.0), (90.0, 90.0, 5.0), (20.0, 45.0, 16.0)] {
+        let shape = BeamShape::new(az, el, gain, "pattern").unwrap();
+        let grid = LobeGrid::new(&shape);
+        for c in [shape.c, std::f64::consts::LN_2, 0.3] {
+            let direct = sphere_mean(180, |d| BeamShape { c, ..shape }.lobe(d));
+            assert_eq!(grid.mean(c).to_bits(), direct.to_bits(), "{az}° × {el}°, {gain} dBi, c = {c}");
+        }
+    }
+}
+
 /// `peak_towards` bounds every band's gain in every direction (the path floor's pattern factor), and is
 /// the largest of them exactly where the pattern has no notches.
 #[test]

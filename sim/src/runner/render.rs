@@ -3,34 +3,42 @@
 
 use super::*;
 
-/// Renders the echoes of `pending` in parallel on the current rayon pool (one engine clone per worker)
-/// and writes the frames in index order; empties `pending`.
-pub(super) fn render_and_write(
-    pending: &mut Vec<Frame>,
-    sink: &mut Sink<'_>,
-    world: &World,
-    sensors: &[SensorRuntime],
-    gpu: Option<&[BatchRenderer]>,
-    sensor_mounts: &[(usize, Vec<usize>)],
-    sharing: &Sharing,
-) -> Result<(), SimError> {
+/// What rendering a run's frames needs: the world, the sensors with their scenes of it, the GPU
+/// renderers if any, each sensor's mounts and which sensors share traces and transfers.
+pub(super) struct Rendering<'a> {
+    pub(super) world: &'a World,
+    pub(super) sensors: &'a [SensorRuntime],
+    /// One per sensor ([`EchoEngine::prepare`]).
+    pub(super) scenes: Vec<EchoScene>,
+    pub(super) gpu: Option<Vec<BatchRenderer>>,
+    /// Per sensor: the index of its emitter mount and of its receiver mounts in the frames' mount poses.
+    pub(super) sensor_mounts: &'a [(usize, Vec<usize>)],
+    pub(super) sharing: Sharing,
+}
+
+/// Renders the echoes of `pending` in parallel on the current rayon pool (the engines and scenes shared,
+/// one scratch per sensor and worker) and writes the frames in index order; empties `pending`.
+pub(super) fn render_and_write(pending: &mut Vec<Frame>, sink: &mut Sink<'_>, rendering: &Rendering<'_>) -> Result<(), SimError> {
     if pending.is_empty() {
         return Ok(());
     }
+    let Rendering { world, sensors, scenes, gpu, sensor_mounts, sharing } = rendering;
+    let world = *world;
     let rendered: Vec<Result<Vec<EchoBlock>, SimError>> = if sensors.is_empty() {
         pending.iter().map(|_| Ok(Vec::new())).collect()
     } else if let Some(renderers) = gpu {
-        render_batch_on_gpu(pending, world, sensors, renderers, sensor_mounts)?.into_iter().map(Ok).collect()
+        render_batch_on_gpu(pending, world, sensors, scenes, renderers, sensor_mounts)?.into_iter().map(Ok).collect()
     } else {
         pending
             .par_iter()
             .map_init(
-                || sensors.iter().map(|s| s.engine.clone()).collect::<Vec<_>>(),
-                |engines, p| {
-                    let mut blocks = Vec::with_capacity(engines.len());
-                    let mut traced: Vec<Option<Paths>> = vec![None; engines.len()];
-                    let mut transfers: Vec<Option<PathTransfers>> = vec![None; engines.len()];
-                    for (i, (s, (emitter, receivers))) in sensors.iter().zip(sensor_mounts).enumerate() {
+                || sensors.iter().map(|s| s.engine.scratch()).collect::<Vec<_>>(),
+                |scratches, p| {
+                    let mut blocks = Vec::with_capacity(sensors.len());
+                    let mut traced: Vec<Option<Paths>> = vec![None; sensors.len()];
+                    let mut transfers: Vec<Option<PathTransfers>> = vec![None; sensors.len()];
+                    for (i, (s, (emitter, receivers))) in sensors.iter().zip(sensor_mounts.iter()).enumerate() {
+                        let (engine, scene, scratch) = (&s.engine, &scenes[i], &mut scratches[i]);
                         let failed = |e: SensorError| SimError::Render {
                             frame: p.index,
                             sensor: s.name.clone(),
@@ -40,23 +48,28 @@ pub(super) fn render_and_write(
                         if !sharing.shares_trace[i] {
                             // A trace of its own: traced and rendered in one step (its floor's paths only).
                             let rx: Vec<Pose3> = receivers.iter().map(|&k| p.mount_poses[k]).collect();
-                            let echo = engines[i].render(world, &p.mount_poses[*emitter], &rx, p.index).map_err(failed)?;
+                            let source = PathSource::Trace { world, scene, emitter: &p.mount_poses[*emitter], receivers: &rx };
+                            let echo = engine.render(scratch, source, p.index).map_err(failed)?;
                             blocks.push(echo_block(&echo, s, p.index)?);
                             continue;
                         }
                         if traced[from].is_none() {
                             let rx: Vec<Pose3> = receivers.iter().map(|&k| p.mount_poses[k]).collect();
-                            traced[from] = Some(engines[i].trace(world, &p.mount_poses[*emitter], &rx).map_err(failed)?);
+                            traced[from] = Some(engine.trace(world, scene, &p.mount_poses[*emitter], &rx).map_err(failed)?);
                         }
                         let paths = traced[from].as_ref().expect("traced above");
-                        let echo = if sharing.shares_transfers[i] {
+                        let shared = if sharing.shares_transfers[i] {
                             let from = sharing.transfer_from[i];
-                            let t = transfers[from].get_or_insert_with(|| engines[i].path_transfers(paths, world));
-                            engines[i].render_paths_with_transfers(paths, world, t, p.index)
+                            if transfers[from].is_none() {
+                                transfers[from] = Some(engine.path_transfers(world, scene, paths).map_err(failed)?);
+                            }
+                            transfers[from].as_ref()
                         } else {
-                            engines[i].render_paths(paths, world, p.index)
+                            None
                         };
-                        blocks.push(echo_block(&echo.map_err(failed)?, s, p.index)?);
+                        let source = PathSource::Paths { world, scene, paths, transfers: shared };
+                        let echo = engine.render(scratch, source, p.index).map_err(failed)?;
+                        blocks.push(echo_block(&echo, s, p.index)?);
                     }
                     Ok(blocks)
                 },
@@ -153,11 +166,12 @@ pub(super) fn render_batch_on_gpu(
     pending: &[Frame],
     world: &World,
     sensors: &[SensorRuntime],
+    scenes: &[EchoScene],
     renderers: &[BatchRenderer],
     sensor_mounts: &[(usize, Vec<usize>)],
 ) -> Result<Vec<Vec<EchoBlock>>, SimError> {
     let mut blocks: Vec<Vec<EchoBlock>> = pending.iter().map(|_| Vec::with_capacity(sensors.len())).collect();
-    for ((s, renderer), (emitter, receivers)) in sensors.iter().zip(renderers).zip(sensor_mounts) {
+    for (((s, scene), renderer), (emitter, receivers)) in sensors.iter().zip(scenes).zip(renderers).zip(sensor_mounts) {
         let requests: Vec<PulseRequest> = pending
             .iter()
             .map(|p| PulseRequest {
@@ -166,7 +180,7 @@ pub(super) fn render_batch_on_gpu(
                 pulse_index: p.index,
             })
             .collect();
-        let echoes = renderer.render(world, &requests).map_err(|e| match e {
+        let echoes = renderer.render(world, scene, &requests).map_err(|e| match e {
             BatchError::Sensor { request, source } => {
                 SimError::Render { frame: pending[request].index, sensor: s.name.clone(), message: source.to_string() }
             }

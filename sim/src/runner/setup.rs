@@ -116,6 +116,12 @@ pub fn sensor_config(scenario: &Scenario, i: usize) -> Result<SensorConfig, SimE
     Ok(config)
 }
 
+/// The echo engine of the scenario's sensor `i` on `robot`, built as a run builds it (preset and
+/// overrides merged, mounts checked against the robot).
+pub fn sensor_engine(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<EchoEngine, SimError> {
+    build_sensor(scenario, i, robot).map(|s| s.engine)
+}
+
 pub(super) fn build_sensor(scenario: &Scenario, i: usize, robot: &RobotModel) -> Result<SensorRuntime, SimError> {
     let spec = &scenario.sensors[i];
     let field = format!("sensors[{i}]");

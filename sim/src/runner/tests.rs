@@ -126,7 +126,7 @@ fn runner_odometry_without_drift_follows_ground_truth() {
     let s = loop_scenario();
     let mut fractions = Vec::new();
     let summary =
-        run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |p| fractions.push(p.fraction))
+        ScenarioRun::new(&s).world(&fixtures::open_room()).robot(&fixtures::pioneer_like()).progress(&mut |p| fractions.push(p.fraction)).run()
             .expect("run");
     assert!(summary.controller_done && summary.stop_reason == StopReason::ControllerDone);
     assert!((summary.laps_done - 1.0).abs() < 1e-9);
@@ -165,9 +165,9 @@ fn runner_odometry_carries_the_configured_drift_bias() {
     let mut s = loop_scenario();
     s.controller.route =
         RouteFollowerConfig { route: "line".into(), laps: 1, reverse_laps: 0, ..Default::default() };
-    let clean = run_scenario_in(&s, &world, &robot, None, &mut |_| {}).expect("clean run");
+    let clean = ScenarioRun::new(&s).world(&world).robot(&robot).run().expect("clean run");
     s.drift = DriftConfig { bias_factor: 1.0, ..DriftConfig::none() };
-    let drifted = run_scenario_in(&s, &world, &robot, None, &mut |_| {}).expect("drifted run");
+    let drifted = ScenarioRun::new(&s).world(&world).robot(&robot).run().expect("drifted run");
     assert_eq!(clean.ground_truth, drifted.ground_truth, "drift must not change the physics");
     let (cf, df) = (&clean.dataset.expect("memory").frames, &drifted.dataset.expect("memory").frames);
     let arc = |o: &Odometry| crate::odometry::arc_length_m(o);
@@ -190,7 +190,7 @@ fn recorded_ticks_redrifted_with_the_seed_reproduce_the_recorded_odometry() {
     s.drift = DriftConfig { slip_rate_per_m: 0.2, left_wheel_radius_error: 0.003, ..DriftConfig::default() };
     s.stop = StopConfig { duration_s: Some(20.0), ..StopConfig::default() };
     let run =
-        run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {}).expect("run");
+        ScenarioRun::new(&s).world(&fixtures::open_room()).robot(&fixtures::pioneer_like()).run().expect("run");
     let dataset = run.dataset.expect("memory");
     let again = crate::drift::reapply_drift(&dataset, &s.drift, s.seed).expect("re-drift");
     for (a, b) in dataset.frames.iter().zip(&again.frames) {
@@ -210,7 +210,7 @@ fn kidnaps_move_the_robot_without_telling_odometry() {
     });
     s.stop = StopConfig { duration_s: Some(12.0), ..StopConfig::default() };
     let summary =
-        run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {}).expect("run");
+        ScenarioRun::new(&s).world(&fixtures::open_room()).robot(&fixtures::pioneer_like()).run().expect("run");
     assert_eq!(summary.kidnaps_done, 1);
     let i = summary.frame_times_s.iter().position(|&t| t > 5.0).expect("a frame after the kidnap");
     let (_, gt_turn) = pose_error(summary.ground_truth[i], summary.ground_truth[i - 1]);
@@ -224,7 +224,7 @@ fn kidnaps_move_the_robot_without_telling_odometry() {
         to: Some(PoseConfig { x_m: 12.0, y_m: 5.0, yaw_deg: 0.0 }),
         ..Default::default()
     });
-    let err = run_scenario_in(&s, &fixtures::open_room(), &fixtures::pioneer_like(), None, &mut |_| {})
+    let err = ScenarioRun::new(&s).world(&fixtures::open_room()).robot(&fixtures::pioneer_like()).run()
         .expect_err("refused");
     assert!(err.to_string().contains("kidnaps[0]: target (12.000, 5.000) overlaps a solid"), "{err}");
 }
@@ -234,7 +234,7 @@ fn bad_inputs_are_errors_naming_the_field() {
     let world = fixtures::open_room();
     let robot = fixtures::pioneer_like();
     let run =
-        |s: &Scenario| run_scenario_in(s, &world, &robot, None, &mut |_| {}).expect_err("rejected").to_string();
+        |s: &Scenario| ScenarioRun::new(s).world(&world).robot(&robot).run().expect_err("rejected").to_string();
     // Start and kidnap targets outside the world's bounds are refused, naming the field.
     let mut s = loop_scenario();
     s.start = Some(crate::scenario::PoseConfig { x_m: 500.0, y_m: 2.0, yaw_deg: 0.0 });
@@ -251,12 +251,12 @@ fn bad_inputs_are_errors_naming_the_field() {
     assert!(e.contains("kidnaps[0]: target (-40, 2) is outside world"), "{e}");
     let mut s = loop_scenario();
     s.world = "atlantis".into();
-    let e = run_scenario(&s, None, &mut |_| {}).expect_err("unknown world").to_string();
+    let e = ScenarioRun::new(&s).run().expect_err("unknown world").to_string();
     assert!(e.starts_with("defaults: world: \"atlantis\" is neither a bundled world"), "{e}");
     let mut s = loop_scenario();
     s.world = "office".into();
     s.robot = "r2d2".into();
-    let e = run_scenario(&s, None, &mut |_| {}).expect_err("unknown robot").to_string();
+    let e = ScenarioRun::new(&s).run().expect_err("unknown robot").to_string();
     assert!(e.starts_with("defaults: robot: \"r2d2\" is neither a bundled robot"), "{e}");
     let mut s = loop_scenario();
     s.controller.route.route = "nowhere".into();

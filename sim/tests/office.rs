@@ -1,5 +1,13 @@
-use super::*;
-use crate::scenario::StopConfig;
+//! Whole runs in the bundled office and the other bundled scenarios: collision-free, complete,
+//! reproducible across thread counts, trace sharing and the GPU backend against the CPU reference.
+
+use std::ops::ControlFlow;
+use std::path::Path;
+
+use echoslam_sensors::gpu::Backend;
+use echoslam_sim::runner::{load_robot, load_world, sensor_engine, Feed, RenderBackendUsed, RunSummary, ScenarioRun, StopReason};
+use echoslam_sim::scenario::{bundled_names, Scenario, SensorSpec, StopConfig};
+use echoslam_slam::{Dataset, EchoBlock};
 
 /// Runs `scenario` into a fresh folder on a pool of `threads` workers; returns the summary and the
 /// bytes of the dataset files.
@@ -7,7 +15,7 @@ fn run_to_disk(scenario: &Scenario, threads: usize) -> (RunSummary, Vec<u8>, Vec
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("dataset");
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
-    let summary = pool.install(|| run_scenario(scenario, Some(&out), &mut |_| {})).expect("run");
+    let summary = pool.install(|| ScenarioRun::new(scenario).out_dir(&out).run()).expect("run");
     let header = std::fs::read(out.join(echoslam_slam::dataset::HEADER_FILE)).expect("header");
     (summary, header, records(&out))
 }
@@ -67,16 +75,16 @@ fn office_twenty_minutes_is_collision_free_complete_and_reproducible() {
 /// wall.
 #[test]
 fn bundled_scenarios_run() {
-    for name in crate::scenario::bundled_names() {
+    for name in bundled_names() {
         let mut s = Scenario::bundled(name).expect("bundled");
         let world = load_world(&s).expect("world");
         let robot = load_robot(&s).expect("robot");
         for i in 0..s.sensors.len() {
-            build_sensor(&s, i, &robot).unwrap_or_else(|e| panic!("{name}: sensor {i}: {e}"));
+            sensor_engine(&s, i, &robot).unwrap_or_else(|e| panic!("{name}: sensor {i}: {e}"));
         }
         s.sensors.clear();
         s.stop = StopConfig { duration_s: Some(20.0), ..StopConfig::default() };
-        let r = run_scenario_in(&s, &world, &robot, None, &mut |_| {}).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let r = ScenarioRun::new(&s).world(&world).robot(&robot).run().unwrap_or_else(|e| panic!("{name}: {e}"));
         println!(
             "{name}: {:.1} m in 20 s, {} frames, min clearance {:.3} m",
             r.distance_m, r.frames, r.min_clearance_m
@@ -94,7 +102,7 @@ fn sensors_sharing_a_trace_render_what_they_render_alone() {
     s.stop = StopConfig { duration_s: Some(3.0), ..StopConfig::default() };
     let presets = ["x2-radar", "x2-radar-doughnut", "batslam-sonar", "batslam-sonar-monaural", "batslam-sonar-isotropic-ears"];
     // A lower order keeps the test quick; the seed is stated, as the sensors' indices differ below.
-    let spec = |preset: &str| crate::scenario::SensorSpec {
+    let spec = |preset: &str| SensorSpec {
         preset: preset.into(),
         overrides: toml::from_str("seed = 5\npaths = { max_order = 2 }\nrange_window = { max_m = 5.0 }").expect("toml"),
         ..Default::default()
@@ -102,18 +110,18 @@ fn sensors_sharing_a_trace_render_what_they_render_alone() {
     s.sensors = presets.iter().map(|p| spec(p)).collect();
     let world = load_world(&s).expect("world");
     let robot = load_robot(&s).expect("robot");
-    let sensors: Vec<SensorRuntime> = (0..s.sensors.len()).map(|i| build_sensor(&s, i, &robot).expect("sensor")).collect();
-    let (radar, doughnut, sonar, monaural) = (&sensors[0].engine, &sensors[1].engine, &sensors[2].engine, &sensors[3].engine);
+    let engines: Vec<_> = (0..s.sensors.len()).map(|i| sensor_engine(&s, i, &robot).expect("sensor")).collect();
+    let (radar, doughnut, sonar, monaural) = (&engines[0], &engines[1], &engines[2], &engines[3]);
     // Their floors differ with their antennas: the run widens the first one's trace for the others.
-    assert!(radar.can_trace_for(doughnut) && sonar.can_trace_for(&sensors[4].engine));
+    assert!(radar.can_trace_for(doughnut) && sonar.can_trace_for(&engines[4]));
     assert!(!radar.traces_like(doughnut) && radar.floor().is_some());
     assert!(!radar.can_trace_for(sonar) && !sonar.can_trace_for(monaural));
-    let together = run_scenario_in(&s, &world, &robot, None, &mut |_| {}).expect("run").dataset.expect("dataset");
+    let together = ScenarioRun::new(&s).world(&world).robot(&robot).run().expect("run").dataset.expect("dataset");
     assert!(together.frames.len() >= 5, "{} frames", together.frames.len());
     for (i, preset) in presets.iter().enumerate() {
         let mut alone_scenario = s.clone();
         alone_scenario.sensors = vec![spec(preset)];
-        let alone = run_scenario_in(&alone_scenario, &world, &robot, None, &mut |_| {}).expect("run").dataset.expect("dataset");
+        let alone = ScenarioRun::new(&alone_scenario).world(&world).robot(&robot).run().expect("run").dataset.expect("dataset");
         assert_eq!(alone.frames.len(), together.frames.len());
         for (a, t) in alone.frames.iter().zip(&together.frames) {
             assert!(a.echoes[0].data.iter().any(|v| *v != 0.0), "{preset}: frame {} silent", a.index);
@@ -135,7 +143,7 @@ fn gpu_backend_matches_the_cpu_reference_or_falls_back_with_a_reason() {
     }
     let world = load_world(&s).expect("world");
     let robot = load_robot(&s).expect("robot");
-    let run = |backend| run_scenario_on(&s, &world, &robot, None, backend, &mut |_| {});
+    let run = |backend| ScenarioRun::new(&s).world(&world).robot(&robot).backend(backend).run();
     let cpu = run(Backend::Cpu).expect("cpu run");
     assert_eq!(cpu.render_backend, RenderBackendUsed { backend: Backend::Cpu, note: None });
     let auto = run(Backend::Auto).expect("auto never fails for want of a GPU");
@@ -197,7 +205,7 @@ fn echo_datasets_are_byte_identical_across_thread_counts() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("d");
     s.seed -= 1;
-    run_scenario(&s, Some(&out), &mut |_| {}).expect("run");
+    ScenarioRun::new(&s).out_dir(&out).run().expect("run");
     let dataset = echoslam_slam::Dataset::load(&out).expect("readable dataset");
     assert_eq!(records(&out), frames_a);
     s.seed += 1;
@@ -217,7 +225,7 @@ fn echo_datasets_are_byte_identical_across_thread_counts() {
         }
         ControlFlow::Continue(())
     };
-    run_scenario_fed(&s, &world, &robot, Some(&kept_out), Backend::Cpu, &mut |_| {}, &mut feed).expect("run");
+    ScenarioRun::new(&s).world(&world).robot(&robot).out_dir(&kept_out).feed(&mut feed).run().expect("run");
     assert_eq!(records(&kept_out), frames_a);
     let fed = Dataset { header: header.expect("header handed over"), frames };
     assert!(fed == dataset, "the dataset handed over differs from the one read back");

@@ -265,10 +265,20 @@ impl EchoEngine {
         Ok(EchoScene { prepared: std::sync::Arc::new(prepared), transfer: std::sync::Arc::new(transfer) })
     }
 
-    /// The scene's transfer tables, when they were made for `world` at this engine's band centres.
+    /// The scene's transfer tables, when they were made for `world`'s materials at this engine's band
+    /// centres.
     fn tables<'s>(&self, scene: &'s EchoScene, world: &World) -> Result<&'s BandTransfer, SensorError> {
-        if scene.transfer.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz) && scene.prepared.matches(world) {
+        if scene.transfer.matches(world, &self.config.medium, self.wave, &self.all_band_centres_hz) {
             Ok(&scene.transfer)
+        } else {
+            Err(TraceError::StalePreparation(world.name.clone()).into())
+        }
+    }
+
+    /// Refuses a scene whose preparation was made from another mesh than `world`'s (O(vertices)).
+    fn check_scene(&self, scene: &EchoScene, world: &World) -> Result<(), SensorError> {
+        if scene.prepared.matches(world) {
+            Ok(())
         } else {
             Err(TraceError::StalePreparation(world.name.clone()).into())
         }
@@ -293,6 +303,7 @@ impl EchoEngine {
     /// that share one trace ([`EchoEngine::traces_like`], [`PathSource::Paths`]).
     pub fn trace(&self, world: &World, scene: &EchoScene, emitter: &Pose3, receivers: &[Pose3]) -> Result<Paths, SensorError> {
         self.check_receiver_count(receivers.len())?;
+        self.check_scene(scene, world)?;
         Ok(self.tracer.trace_prepared(&scene.prepared, world, emitter, receivers, self.speed_m_s)?)
     }
 
@@ -392,7 +403,10 @@ impl EchoEngine {
         scratch.kept.clear();
         match &self.floor {
             None => scratch.kept.resize(paths.paths.len(), true),
-            Some(floor) => self.tracer.paths_reaching(&scene.prepared, world, &paths.paths, floor, self.speed_m_s, &mut scratch.kept)?,
+            Some(floor) => {
+                self.check_scene(scene, world)?;
+                self.tracer.paths_reaching(&scene.prepared, world, &paths.paths, floor, self.speed_m_s, &mut scratch.kept)?
+            }
         }
         Ok(())
     }
@@ -549,76 +563,6 @@ impl EchoEngine {
     }
 }
 
-/// Largest factor by which Keys' cubic interpolation between band centres (Σ|w| of its four weights,
-/// boundary bands included) can raise a path's response above its largest band-centre value.
-const INTERPOLATION_PEAK: f64 = 1.25;
-
-/// The floor below which a path's echo cannot matter (`paths.noise_floor_db` below the receiver noise
-/// power, in every pulse), as an amplitude re the free field at 1 m with the patterns' gains: the echo's
-/// mean power over the received pulse is at most (patterns' gains × band factor × transfer bound ×
-/// [`INTERPOLATION_PEAK`])² × the pulse power, each factor at its largest over the band. None without
-/// noise or with the floor at −∞.
-fn path_floor(
-    config: &SensorConfig,
-    emitter: &Pattern,
-    receivers: &[Pattern],
-    synthesizers: &[Synthesizer],
-    band_factors: &[Vec<f64>],
-    noise_power: f64,
-) -> Option<PathFloor> {
-    let fraction = 10f64.powf(config.paths.noise_floor_db / 10.0);
-    if !(fraction > 0.0 && noise_power > 0.0) {
-        return None;
-    }
-    let frequencies_hz: Vec<f64> = synthesizers.iter().flat_map(|s| s.band_centres_hz().iter().copied()).collect();
-    let amplitude = synthesizers
-        .iter()
-        .zip(band_factors)
-        .map(|(s, factors)| {
-            let factor = factors.iter().copied().fold(0.0, f64::max);
-            (fraction * noise_power / s.pulse_power()).sqrt() / (factor * INTERPOLATION_PEAK)
-        })
-        .fold(f64::INFINITY, f64::min);
-    let configs = std::iter::once(&config.emitter.pattern).chain(config.receivers.iter().map(|r| &r.pattern)).cloned().collect();
-    let patterns = FloorPatterns::new(
-        emitter.at_frequencies(&frequencies_hz),
-        receivers.iter().map(|r| r.at_frequencies(&frequencies_hz)).collect(),
-        configs,
-    );
-    let wave = config.kind.wave();
-    let air = config.medium.air();
-    let air_np_per_m = match wave {
-        WaveKind::Acoustic => frequencies_hz.iter().map(|&f| air.db_per_m(f)).fold(f64::INFINITY, f64::min) * (std::f64::consts::LN_10 / 20.0),
-        WaveKind::Radio => 0.0,
-    };
-    (amplitude.is_finite() && amplitude > 0.0).then(|| PathFloor::new(amplitude, patterns, frequencies_hz, wave, air_np_per_m.max(0.0)))
-}
-
-/// The transfers of one frame's paths at an engine's band centres ([`EchoEngine::path_transfers`]).
-#[derive(Clone, Debug)]
-pub struct PathTransfers {
-    /// The tables they were computed with (world materials, medium, wave and band centres).
-    tables: std::sync::Arc<BandTransfer>,
-    /// Whether the transfers were split into arrivals (`synthesis.split_arrivals`).
-    split: bool,
-    /// Per path, its arrivals at every band centre; None where the maker did not compute them (paths
-    /// outside its windows).
-    arrivals: Vec<Option<Arrivals>>,
-}
-
-/// The transfer of a path from `table`: split into arrivals, or one arrival.
-fn table_transfer(table: &BandTransfer, split: bool) -> impl FnMut(usize, &crate::paths::Path, &[f64], &mut Arrivals) + '_ {
-    let mut scratch = ApertureScratch::default();
-    move |_, path, f_hz, out| {
-        if split {
-            table.fill_arrivals(path, out, &mut scratch);
-        } else {
-            out.reset(f_hz.len());
-            table.fill(path, out.single());
-        }
-    }
-}
-
 /// A pattern's gains towards `direction` over `bands` band centres as arrivals: `constant` when the
 /// pattern is the same at every frequency, its rim arrivals when `split` (see [`BandPattern::arrivals`]).
 fn pattern_arrivals(pattern: &BandPattern, constant: Option<Complex64>, direction: [f64; 3], bands: usize, split: bool, out: &mut Arrivals) {
@@ -738,6 +682,13 @@ fn frequency_label(f_hz: f64) -> String {
         format!("{:.1}kHz", f_hz / 1e3)
     }
 }
+
+mod floor;
+mod transfers;
+
+use floor::path_floor;
+use transfers::table_transfer;
+pub use transfers::PathTransfers;
 
 #[cfg(test)]
 mod tests;

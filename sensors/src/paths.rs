@@ -26,6 +26,7 @@ mod discovery;
 mod image_source;
 mod floor;
 mod prepared;
+mod fresnel;
 mod transfer;
 mod vec3;
 
@@ -37,7 +38,8 @@ pub use bvh::RayCastCounts;
 pub use config::{DiffuseConfig, PathTracerConfig, ScatteringLobe, TransmissionConfig};
 pub use floor::{FloorPatterns, PathFloor, APERTURE_PEAK};
 pub use prepared::{PrepareError, PreparedWorld};
-pub use transfer::{fresnel_e, fresnel_edge_amplitude, path_transfer, ApertureScratch, BandTransfer, FresnelAperture, PathResponse};
+pub use fresnel::{fresnel_e, fresnel_edge_amplitude};
+pub use transfer::{path_transfer, ApertureScratch, BandTransfer, FresnelAperture, PathResponse};
 
 use crate::Pose3;
 use crate::surface::{radio_crossing, Polarization};
@@ -249,9 +251,6 @@ impl PathTracer {
         speed_m_s: f64,
         out: &mut Vec<bool>,
     ) -> Result<(), TraceError> {
-        if !prepared.matches(world) {
-            return Err(TraceError::StalePreparation(world.name.clone()));
-        }
         let peaks = prepared.reflection_peaks_for(floor);
         out.clear();
         // A bound that is not a number (an overflowing material) keeps the path: its echo says what is wrong.
@@ -312,8 +311,9 @@ impl PathTracer {
         self.trace_prepared(&prepared, world, emitter, receivers, speed_m_s)
     }
 
-    /// Traces with this tracer's preparation of `world` ([`PathTracer::prepare`]); a preparation of
-    /// another mesh is refused ([`TraceError::StalePreparation`]).
+    /// Traces with this tracer's preparation of `world` ([`PathTracer::prepare`]). Only the triangle count
+    /// is checked here ([`TraceError::StalePreparation`]); [`PreparedWorld::matches`] tells whether a
+    /// preparation was made from this very mesh (O(vertices), which an engine checks once per pulse).
     pub fn trace_prepared(
         &self,
         prepared: &PreparedWorld,
@@ -345,7 +345,7 @@ impl PathTracer {
         if !(speed_m_s.is_finite() && speed_m_s > 0.0) {
             return Err(TraceError::Speed(speed_m_s));
         }
-        if prepared.tri_vertices.len() != world.mesh.indices().len() || !prepared.matches(world) {
+        if prepared.tri_vertices.len() != world.mesh.indices().len() {
             return Err(TraceError::StalePreparation(world.name.clone()));
         }
         let ctx = &Context {

@@ -791,13 +791,14 @@ fn config_validates_and_round_trips() {
 }
 
 #[test]
-fn a_preparation_of_another_world_is_refused() {
+fn a_preparation_knows_the_mesh_it_was_made_from() {
     let (small, large) = (shoebox([6.0, 4.0, 3.0]), shoebox([8.0, 4.0, 3.0]));
     let t = tracer(PathTracerConfig::default());
     let prepared = t.prepare(&small).expect("world");
+    assert!(prepared.matches(&small) && !prepared.matches(&large));
     let pose = Pose3::from_position_yaw([2.0, 2.0, 1.5], 0.0);
     assert!(t.trace_prepared(&prepared, &small, &pose, &[pose], C_SOUND).is_ok());
-    assert!(matches!(t.trace_prepared(&prepared, &large, &pose, &[pose], C_SOUND), Err(TraceError::StalePreparation(_))));
+    assert!(matches!(t.trace_prepared(&prepared, &World::bundled("lab").unwrap(), &pose, &[pose], C_SOUND), Err(TraceError::StalePreparation(_))));
 }
 
 #[test]

@@ -132,7 +132,7 @@ mod tests {
 
     #[test]
     fn slam_tables_are_taken_out_and_validated() {
-        let text = "world = \"arena\"\n[[sensors]]\nname = \"sonar\"\npreset = \"batslam-sonar\"\n[[slam]]\nname = \"mine\"\n[slam.frontend]\nkind = \"SonarCochleogram\"\nsensor = \"sonar\"\n";
+        let text = "world = \"arena\"\n[[sensors]]\nname = \"sonar\"\npreset = \"batslam-sonar\"\n[[slam]]\nname = \"mine\"\n[slam.frontend]\nkind = \"sonar_cochleogram\"\nsensor = \"sonar\"\n";
         let run = RunFile::from_toml_str(text, "test.toml", "test", None).unwrap();
         assert_eq!(run.slam.len(), 1);
         assert_eq!(run.slam[0].0, "mine");

@@ -65,7 +65,7 @@ fn bad_bench_arguments_are_clear_errors() {
     std::fs::write(dir.path().join("typo.toml"), "[loop_closure]\nsequence_lenght = 3\n").unwrap();
     let o = echoslam(&["bench", "slam", "--split", "ci", "--slam", "typo.toml"], dir.path());
     assert!(!o.status.success() && stderr(&o).contains("sequence_lenght"), "{}", stderr(&o));
-    std::fs::write(dir.path().join("frontend.toml"), "[frontend]\nkind = \"RawWaveform\"\n").unwrap();
+    std::fs::write(dir.path().join("frontend.toml"), "[frontend]\nkind = \"raw_waveform\"\n").unwrap();
     let o = echoslam(&["bench", "slam", "--split", "ci", "--slam", "frontend.toml"], dir.path());
     assert!(!o.status.success() && stderr(&o).contains("frontend"), "{}", stderr(&o));
 }

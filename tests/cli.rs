@@ -284,7 +284,7 @@ fn absurd_sizes_are_refused_before_they_are_allocated() {
     write("fs.toml", "preset = \"batslam-sonar\"\nfs_hz = 1e15\n");
     assert_clean_failure(&echoslam(&["echo", "--sensor", "fs.toml", "--out", "x"], dir.path()), "memory budget");
     simulate_short(dir.path(), 1.0);
-    write("coch.toml", "[frontend]\nkind = \"SonarCochleogram\"\nsensor = \"sonar\"\nchannels = 1000000\ntime_bins = 20000\n");
+    write("coch.toml", "[frontend]\nkind = \"sonar_cochleogram\"\nsensor = \"sonar\"\nchannels = 1000000\ntime_bins = 20000\n");
     assert_clean_failure(&echoslam(&["slam", "dataset", "--config", "coch.toml", "--out", "x"], dir.path()), "frontend.channels: 1024 templates");
     // The budget is configurable: a tiny one refuses the default sonar too.
     let o = Command::new(env!("CARGO_BIN_EXE_echoslam"))
@@ -484,7 +484,7 @@ fn slam_runs_sharing_a_front_end_equal_their_runs_alone() {
     let dir = tempfile::tempdir().unwrap();
     simulate_short(dir.path(), 4.0);
     std::fs::write(dir.path().join("a.toml"), "").unwrap();
-    std::fs::write(dir.path().join("b.toml"), "[experience_map]\nlocal_match_tolerance_m = inf\nlocal_match_tolerance_deg = inf\n[views.matcher]\nkind = \"Euclidean\"\nadaptive_threshold = 2.0\n").unwrap();
+    std::fs::write(dir.path().join("b.toml"), "[experience_map]\nlocal_match_tolerance_m = inf\nlocal_match_tolerance_deg = inf\n[views.matcher]\nkind = \"euclidean\"\nadaptive_threshold = 2.0\n").unwrap();
     let o = echoslam(&["slam", "dataset", "--config", "a.toml", "--config", "b.toml", "--out", "both"], dir.path());
     assert!(o.status.success(), "slam failed: {}", stderr(&o));
     for name in ["a", "b"] {

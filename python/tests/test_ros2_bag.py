@@ -168,7 +168,7 @@ def test_a_bag_from_ros2_tools_converts_through_a_topic_map_and_runs(cli, tmp_pa
     cx, cy, _ = _circle(0.25 * 2)
     assert abs(gt[1, 0] - cx) < 1e-3 and abs(gt[1, 1] - cy) < 1e-3
     # The synthetic pulses are 1 ms long (0.17 m of range): the cochleogram reads what there is.
-    (tmp_path / "slam.toml").write_text('[frontend]\nkind = "SonarCochleogram"\nsensor = "sonar"\nrange_min_m = 0.02\nrange_max_m = 0.15\n')
+    (tmp_path / "slam.toml").write_text('[frontend]\nkind = "sonar_cochleogram"\nsensor = "sonar"\nrange_min_m = 0.02\nrange_max_m = 0.15\n')
     cli("slam", "dataset", "--config", "slam.toml", "--out", "slam", cwd=tmp_path)
     metrics = json.loads((tmp_path / "slam" / "metrics.json").read_text())
     # Scored against the bag's ground truth, every frame matched.

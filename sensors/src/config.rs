@@ -537,14 +537,34 @@ pub fn merge_overrides(base: &mut toml::Table, over: &toml::Table) {
     merge_tables(base, over.clone());
 }
 
-fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+/// Merges `over` into `base` key by key, reading a variant's legacy `type` tag as `kind` first.
+fn merge_tables(base: &mut toml::Table, mut over: toml::Table) {
+    rename_legacy_tags(&mut over);
     for (k, v) in over {
         match (base.get_mut(&k), v) {
-            // A table naming its variant (`type = ...`) replaces the base: fields differ between variants.
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if !o.contains_key("type") => merge_tables(b, o),
+            // A table naming its variant (`kind = ...`) replaces the base: fields differ between variants.
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if !o.contains_key("kind") => merge_tables(b, o),
             (_, v) => {
                 base.insert(k, v);
             }
+        }
+    }
+}
+
+/// Renames the variant tag `type` (patterns, pulses and noise of files written before every variant
+/// table was tagged `kind`) to `kind` in `table` and the tables inside it. A table holding both keeps
+/// them, so deserialising it names the unknown field.
+fn rename_legacy_tags(table: &mut toml::Table) {
+    if !table.contains_key("kind") {
+        if let Some(tag) = table.remove("type") {
+            table.insert("kind".into(), tag);
+        }
+    }
+    for (_, value) in table.iter_mut() {
+        match value {
+            toml::Value::Table(inner) => rename_legacy_tags(inner),
+            toml::Value::Array(items) => items.iter_mut().filter_map(toml::Value::as_table_mut).for_each(rename_legacy_tags),
+            _ => {}
         }
     }
 }

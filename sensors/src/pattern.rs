@@ -36,9 +36,9 @@ pub const MIN_BEAMWIDTH_DEG: f64 = 0.1;
 /// Largest piston radius, metres (290 wavelengths at 100 kHz in air): the rim table grows with k·a.
 pub const MAX_PISTON_RADIUS_M: f64 = 1.0;
 
-/// Configuration of one emitter or receiver pattern (TOML: `type = "beam"`, ...).
+/// Configuration of one emitter or receiver pattern (TOML: `kind = "beam"`, ...).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PatternConfig {
     /// Equal gain in every direction (0 dBi).
     Isotropic,

@@ -265,7 +265,7 @@ fn quantise_portable(x: &mut [f64], step: f64, min_code: f64, max_code: f64) {
 
 /// Receiver noise, white over the output band, added at the ADC input.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum NoiseConfig {
     /// No noise.
     #[default]

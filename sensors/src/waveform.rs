@@ -32,9 +32,9 @@ impl Window {
     }
 }
 
-/// One transmitted pulse (TOML: `type = "gaussian_pulse"` or `type = "hyperbolic_chirp"`).
+/// One transmitted pulse (TOML: `kind = "gaussian_pulse"` or `kind = "hyperbolic_chirp"`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum WaveformConfig {
     /// s(t) = A·exp(−t²/(2σ²))·cos(2π f_c t), σ = √(ln 10)/(π·B) so that the power spectrum is 10 dB down
     /// at f_c ± B/2; truncated where the envelope falls below 1e−7 (|t| > 5.68 σ).

@@ -30,20 +30,20 @@ pub fn run(args: ConfigArgs) -> Result<()> {
     let slam = toml::to_string(&echoslam_slam::pipeline::SlamConfig::default())?;
     for line in slam.lines() {
         println!("# {line}");
-        if line == "kind = \"Euclidean\"" {
+        if line == "kind = \"euclidean\"" {
             println!("# adaptive_threshold: unset = the front-end's own a_t: {}", front_end_thresholds());
         }
     }
     Ok(())
 }
 
-/// Each front-end's default a_t, as `RadarSpectrogram 0.6, ...`.
+/// Each front-end's default a_t, as `radar_spectrogram 0.6, ...`.
 fn front_end_thresholds() -> String {
     use echoslam_slam::frontend::{FrontEndConfig, RadarSpectrogramConfig, RawWaveformConfig, SonarCochleogramConfig};
     [
-        ("RadarSpectrogram", FrontEndConfig::RadarSpectrogram(RadarSpectrogramConfig::default())),
-        ("RawWaveform", FrontEndConfig::RawWaveform(RawWaveformConfig::default())),
-        ("SonarCochleogram", FrontEndConfig::SonarCochleogram(SonarCochleogramConfig::default())),
+        ("radar_spectrogram", FrontEndConfig::RadarSpectrogram(RadarSpectrogramConfig::default())),
+        ("raw_waveform", FrontEndConfig::RawWaveform(RawWaveformConfig::default())),
+        ("sonar_cochleogram", FrontEndConfig::SonarCochleogram(SonarCochleogramConfig::default())),
     ]
     .iter()
     .map(|(name, f)| format!("{name} {}", f.default_adaptive_threshold()))

@@ -20,12 +20,12 @@ fn every_preset_validates_and_has_a_fixed_shape() {
 #[test]
 fn absurd_amplitudes_widths_and_lengths_are_refused_naming_the_field() {
     let cases = [
-        ("preset = \"x2-radar\"\npulses = [{ type = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 1e-300, peak_amplitude = 0.2 }]", "pulses[0].bandwidth_minus10db_hz", "memory budget"),
-        ("preset = \"x2-radar\"\npulses = [{ type = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 3e9, peak_amplitude = 1e300 }]", "pulses[0].peak_amplitude", "≤ 1e9"),
-        ("preset = \"batslam-sonar\"\npulses = [{ type = \"hyperbolic_chirp\", start_hz = 100e3, end_hz = 20e3, duration_s = 1e12, peak_amplitude = 10, window = \"hamming\" }]", "pulses[0].duration_s", "memory budget"),
-        ("preset = \"batslam-sonar\"\nemitter = { pattern = { type = \"piston\", radius_m = 1e12 } }", "emitter.pattern.radius_m", "≤ 1 m"),
-        ("preset = \"x2-radar\"\nemitter = { pattern = { type = \"beam\", azimuth_beamwidth_deg = 1e-300, elevation_beamwidth_deg = 85, gain_dbi = 6 } }", "emitter.pattern.azimuth_beamwidth_deg", "[0.1, 360)"),
-        ("preset = \"x2-radar\"\nnoise = { type = \"thermal\", temperature_k = 1e300, noise_figure_db = 6, bandwidth_hz = 3e9, impedance_ohm = 50 }", "noise", "gives a noise RMS of 2.87"),
+        ("preset = \"x2-radar\"\npulses = [{ kind = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 1e-300, peak_amplitude = 0.2 }]", "pulses[0].bandwidth_minus10db_hz", "memory budget"),
+        ("preset = \"x2-radar\"\npulses = [{ kind = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 3e9, peak_amplitude = 1e300 }]", "pulses[0].peak_amplitude", "≤ 1e9"),
+        ("preset = \"batslam-sonar\"\npulses = [{ kind = \"hyperbolic_chirp\", start_hz = 100e3, end_hz = 20e3, duration_s = 1e12, peak_amplitude = 10, window = \"hamming\" }]", "pulses[0].duration_s", "memory budget"),
+        ("preset = \"batslam-sonar\"\nemitter = { pattern = { kind = \"piston\", radius_m = 1e12 } }", "emitter.pattern.radius_m", "≤ 1 m"),
+        ("preset = \"x2-radar\"\nemitter = { pattern = { kind = \"beam\", azimuth_beamwidth_deg = 1e-300, elevation_beamwidth_deg = 85, gain_dbi = 6 } }", "emitter.pattern.azimuth_beamwidth_deg", "[0.1, 360)"),
+        ("preset = \"x2-radar\"\nnoise = { kind = \"thermal\", temperature_k = 1e300, noise_figure_db = 6, bandwidth_hz = 3e9, impedance_ohm = 50 }", "noise", "gives a noise RMS of 2.87"),
         ("preset = \"x2-radar\"\ncoupling = { enabled = true, amplitude = -1e300, delay_s = 2.5e-10 }", "coupling.amplitude", "±1e9"),
     ];
     for (text, field, reason) in cases {
@@ -97,7 +97,7 @@ fn a_measured_pattern_file_is_found_beside_the_sensor_file() {
     }
     std::fs::write(dir.join("grid.csv"), text).unwrap();
     // The preset's beam is replaced whole by a measured grid (no beam fields left to refuse it).
-    let sensor = "preset = \"x2-radar\"\n[emitter.pattern]\ntype = \"measured\"\nfile = \"grid.csv\"\noutside_gain_db = -30.0\n";
+    let sensor = "preset = \"x2-radar\"\n[emitter.pattern]\nkind = \"measured\"\nfile = \"grid.csv\"\noutside_gain_db = -30.0\n";
     let c = SensorConfig::from_toml_str_in(sensor, Some(&dir)).unwrap();
     assert_eq!(c.emitter.pattern, PatternConfig::Measured { file: dir.join("grid.csv"), outside_gain_db: -30.0 });
     // Read as if from the working directory, the same text cannot find the grid and says where it looked.
@@ -106,10 +106,25 @@ fn a_measured_pattern_file_is_found_beside_the_sensor_file() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Files that tag patterns, pulses and noise with `type` (its name before every variant table was
+/// tagged `kind`) read the same; a table with both tags names the unknown field.
+#[test]
+fn the_legacy_type_tag_reads_as_kind() {
+    let new = "preset = \"x2-radar\"\nnoise = { kind = \"rms\", rms = 1e-5 }\npulses = [{ kind = \"gaussian_pulse\", centre_hz = 7.3e9, bandwidth_minus10db_hz = 1.4e9, peak_amplitude = 1.0 }]\n[emitter.pattern]\nkind = \"piston\"\nradius_m = 0.01\n";
+    let old = new.replace("kind = ", "type = ");
+    assert_eq!(SensorConfig::from_toml_str(&old).unwrap(), SensorConfig::from_toml_str(new).unwrap());
+    let mut merged = toml::Table::try_from(SensorConfig::preset("x2-radar").unwrap()).unwrap();
+    merge_overrides(&mut merged, &toml::from_str("noise = { type = \"rms\", rms = 1e-5 }").unwrap());
+    assert_eq!(toml::Value::Table(merged).try_into::<SensorConfig>().unwrap().noise, NoiseConfig::Rms { rms: 1e-5 });
+    let both = "preset = \"x2-radar\"\nnoise = { kind = \"rms\", type = \"rms\", rms = 1e-5 }\n";
+    let e = SensorConfig::from_toml_str(both).unwrap_err().to_string();
+    assert!(e.contains("type"), "{e}");
+}
+
 #[test]
 fn toml_overrides_a_preset() {
     let c = SensorConfig::from_toml_str(
-        "preset = \"x2-radar\"\nseed = 42\n[range_window]\nmax_m = 5.0\n[noise]\ntype = \"rms\"\nrms = 1e-5\n",
+        "preset = \"x2-radar\"\nseed = 42\n[range_window]\nmax_m = 5.0\n[noise]\nkind = \"rms\"\nrms = 1e-5\n",
     )
     .unwrap();
     assert_eq!(c.seed, 42);

@@ -274,9 +274,9 @@ fn absurd_but_finite_gains_are_refused_naming_the_field() {
 #[test]
 fn pattern_config_reads_from_toml() {
     let cfg: PatternConfig =
-        toml::from_str("type = \"beam\"\nazimuth_beamwidth_deg = 65.0\nelevation_beamwidth_deg = 85.0\ngain_dbi = 6.0").unwrap();
+        toml::from_str("kind = \"beam\"\nazimuth_beamwidth_deg = 65.0\nelevation_beamwidth_deg = 85.0\ngain_dbi = 6.0").unwrap();
     assert!(matches!(cfg, PatternConfig::Beam { .. }));
-    assert!(toml::from_str::<PatternConfig>("type = \"piston\"\nradius_m = 0.019\nbogus = 1").is_err());
+    assert!(toml::from_str::<PatternConfig>("kind = \"piston\"\nradius_m = 0.019\nbogus = 1").is_err());
 }
 
 #[test]

@@ -316,7 +316,7 @@ fn scenario_overrides_can_swap_a_pattern_for_a_measured_grid_beside_the_scenario
     let mut s = loop_scenario();
     s.base_dir = Some(dir.path().to_path_buf());
     let overrides: toml::Table =
-        toml::from_str("emitter = { pattern = { type = \"measured\", file = \"grid.csv\", outside_gain_db = -30.0 } }")
+        toml::from_str("emitter = { pattern = { kind = \"measured\", file = \"grid.csv\", outside_gain_db = -30.0 } }")
             .unwrap();
     s.sensors.push(crate::scenario::SensorSpec { preset: "x2-radar".into(), overrides, ..Default::default() });
     // The preset's beam table is replaced whole (its fields would not fit a measured pattern) and the

@@ -40,7 +40,7 @@ pub struct ExperienceMapConfig {
     /// Fraction of a link's error corrected at each end per relaxation pass, with `relaxation =
     /// "passes"` (OpenRatSLAM exp_correction 0.5; above 0.5 the relaxation overshoots and is unstable).
     pub correction: f64,
-    /// How the map is relaxed after a loop closure: `"least-squares"` (exact, at each closure) or
+    /// How the map is relaxed after a loop closure: `"least_squares"` (exact, at each closure) or
     /// `"passes"` (OpenRatSLAM's; see [`Relaxation`]).
     pub relaxation: Relaxation,
     /// Relaxation passes over all links per step, with `relaxation = "passes"` (OpenRatSLAM exp_loops 10;
@@ -91,7 +91,7 @@ pub struct ExperienceMapConfig {
     /// odometry, 7, 7, 6 and 7 with a wrong link, median final map ÷ odometry 0.68, 0.68, 0.71 and 0.75;
     /// (1, 0) also for the soft recognitions' links (`recognition_variance`) 7, 6 and 0.72.
     pub arrival_heading_gain: f64,
-    /// With `relaxation = "least-squares"`: the variance of each odometry link between successive
+    /// With `relaxation = "least_squares"`: the variance of each odometry link between successive
     /// experiences is `link_variance` + `link_variance_per_m` × its length (m) + `link_variance_per_rad` ×
     /// its turn (rad), the unit of every other link's variance. 1, 0, 0 weighs every link alike, as
     /// RatSLAM's correction does; odometry's errors grow with distance and turning. On the training
@@ -127,8 +127,9 @@ impl Default for ExperienceMapConfig {
 }
 
 /// How the experience map is relaxed.
+/// TOML: `"least_squares"` or `"passes"` (the older `"least-squares"` is read too).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[serde(rename_all = "snake_case")]
 pub enum Relaxation {
     /// OpenRatSLAM's correction: passes over the links, each moving both ends of a link by `correction` ×
     /// its error, `relaxation_iterations` per step (stopping once a pass moves no experience by
@@ -142,6 +143,7 @@ pub enum Relaxation {
     /// ([`solver`]). The map's mean position and mean heading stay where they were, as under
     /// the passes.
     #[default]
+    #[serde(alias = "least-squares")]
     LeastSquares,
 }
 

@@ -36,15 +36,19 @@ pub struct Template {
     pub values: Vec<f32>,
 }
 
-/// Which front-end turns echoes into templates, with its parameters (TOML/JSON: `kind = "..."`).
+/// Which front-end turns echoes into templates, with its parameters (TOML/JSON: `kind = "radar_spectrogram"`,
+/// `"sonar_cochleogram"` or `"raw_waveform"`; files that spell the tags as the variants are read too).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum FrontEndConfig {
     /// RadarSLAM: STFT spectrograms of the radar pulses.
+    #[serde(alias = "RadarSpectrogram")]
     RadarSpectrogram(RadarSpectrogramConfig),
     /// BatSLAM: binaural gammatone cochleogram.
+    #[serde(alias = "SonarCochleogram")]
     SonarCochleogram(SonarCochleogramConfig),
     /// Takeuchi et al.: the echo envelope / waveform as the place signature.
+    #[serde(alias = "RawWaveform")]
     RawWaveform(RawWaveformConfig),
 }
 
@@ -89,14 +93,17 @@ impl FrontEndConfig {
 /// A time-varying (range) gain applied to every raw sample before the front-end's processing, to offset
 /// spherical spreading and absorption so that distant echoes weigh as much as near ones.
 /// Range of a sample at time t after emission: r = c·t/2 (monostatic round trip).
+/// Tags as in [`FrontEndConfig`]: `kind = "power"` (`"Power"` is read too).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RangeGain {
     /// No gain (1 everywhere).
     #[default]
+    #[serde(alias = "None")]
     None,
     /// gain = (max(r, reference_range_m) / reference_range_m)^exponent; exponent 1 undoes 1/r amplitude
     /// spreading, 2 the radar 1/r² amplitude law.
+    #[serde(alias = "Power")]
     Power {
         /// Exponent n of r^n (dimensionless).
         #[serde(default = "one")]
@@ -106,6 +113,7 @@ pub enum RangeGain {
         reference_range_m: f64,
     },
     /// gain = 10^(db_per_m · r / 20): undoes an absorption of `db_per_m` dB per metre of range.
+    #[serde(alias = "DecibelsPerMetre")]
     DecibelsPerMetre {
         /// Gain slope in dB per metre of range.
         #[serde(default = "one")]

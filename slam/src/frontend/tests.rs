@@ -149,15 +149,16 @@ fn config_round_trips_through_toml_and_rejects_unknown_fields() {
         let back: FrontEndConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, config, "{text}");
     }
-    let partial: FrontEndConfig =
-        toml::from_str("kind = \"SonarCochleogram\"\nchannels = 8\n").unwrap();
-    match partial {
-        FrontEndConfig::SonarCochleogram(c) => assert_eq!(c.channels, 8),
-        other => panic!("{other:?}"),
+    assert!(toml::to_string(&FrontEndConfig::default()).unwrap().starts_with("kind = \"sonar_cochleogram\""));
+    // The tag's older spelling (the variant's name) is read as well.
+    for tag in ["sonar_cochleogram", "SonarCochleogram"] {
+        let partial: FrontEndConfig = toml::from_str(&format!("kind = \"{tag}\"\nchannels = 8\n")).unwrap();
+        match partial {
+            FrontEndConfig::SonarCochleogram(c) => assert_eq!(c.channels, 8),
+            other => panic!("{other:?}"),
+        }
     }
-    assert!(
-        toml::from_str::<FrontEndConfig>("kind = \"SonarCochleogram\"\nchanels = 8\n").is_err()
-    );
+    assert!(toml::from_str::<FrontEndConfig>("kind = \"sonar_cochleogram\"\nchanels = 8\n").is_err());
 }
 
 #[test]

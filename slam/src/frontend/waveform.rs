@@ -15,13 +15,16 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// Which signal of the range window forms the template.
+/// Tags as in [`super::FrontEndConfig`]: `kind = "envelope"` (`"Envelope"` is read too).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RawSignal {
     /// Magnitude of the analytic signal (Hilbert transform by FFT over the range window).
     #[default]
+    #[serde(alias = "Envelope")]
     Envelope,
     /// Full-wave rectified samples smoothed by a 1st-order low-pass (cheaper envelope).
+    #[serde(alias = "RectifiedLowpass")]
     RectifiedLowpass {
         /// Low-pass cut-off (Hz).
         #[serde(default = "default_cutoff_hz")]
@@ -29,6 +32,7 @@ pub enum RawSignal {
     },
     /// The samples themselves (keep `output_samples` = 0 or near the sample count: averaging an RF
     /// waveform over several samples cancels it).
+    #[serde(alias = "Waveform")]
     Waveform,
 }
 

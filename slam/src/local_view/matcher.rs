@@ -4,12 +4,14 @@
 use super::*;
 
 /// How templates are compared and when a new view is stored (TOML/JSON: `kind = "..."`).
+/// Tags as in [`crate::frontend::FrontEndConfig`]: `kind = "euclidean"` (`"Euclidean"` is read too).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum MatcherConfig {
     /// BatSLAM eq. 12–13. `distance` is the Euclidean distance. With one template stored τ = a_t·d_1, so
     /// the second view matches only if it is identical to the first; in general a view matches when it
     /// is markedly closer (factor a_t) to its nearest template than the RMS distance to all of them.
+    #[serde(alias = "Euclidean")]
     Euclidean {
         /// Scale a_t of the adaptive threshold τ = a_t · RMS of all distances (BatSLAM: 0.5). Unset: the
         /// front-end's own ([`crate::frontend::FrontEndConfig::default_adaptive_threshold`]; BatSLAM's 0.5
@@ -19,6 +21,7 @@ pub enum MatcherConfig {
     },
     /// Takeuchi et al. `distance` is E_ij (dimensionless; 0 for identical templates, ≈ 2 for unrelated
     /// ones of equal energy).
+    #[serde(alias = "Takeuchi")]
     Takeuchi {
         /// Tolerance ε: templates with E ≤ E_min + ε are candidates (the seed's value reads ".05").
         #[serde(default = "default_epsilon")]

@@ -257,3 +257,6 @@ impl Context<'_> {
         Some(self.make_path(r, &[e, q, rx], interactions, 1, 1.0, divergence)).filter(|p| self.keeps(p))
     }
 }
+
+#[cfg(test)]
+mod tests;

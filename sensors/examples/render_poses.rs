@@ -1,6 +1,7 @@
 //! Renders a batch of poses in parallel into one (poses, channels, samples) array, as the Python
-//! package's `EchoEngine.render` does (one engine clone per rayon worker, each writing its poses' part
-//! of the output), and prints the wall time: the Rust side of the Python binding's cost.
+//! package's `EchoEngine.render` does (one shared engine and scene, a scratch per rayon worker, each
+//! writing its poses' part of the output), and prints the wall time: the Rust side of the Python
+//! binding's cost.
 //!
 //! `cargo run --release -p echoslam-sensors --example render_poses -- batslam-sonar poses.csv`
 //! renders the office poses of `poses.csv` (one `x_m,y_m,yaw_rad` line per pose, e.g. written by

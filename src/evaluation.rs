@@ -9,7 +9,7 @@ use echoslam_slam::eval::{
 };
 use echoslam_slam::frontend::{FrontEnd, Template};
 use echoslam_slam::pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};
-use echoslam_slam::{Dataset, DatasetHeader, Frame, Pose2};
+use echoslam_slam::{Dataset, DatasetHeader, ExperienceId, Frame, Pose2, ViewId};
 use serde::Serialize;
 use std::ops::Deref;
 use std::time::Instant;
@@ -181,7 +181,7 @@ fn run_slam_over<F: Deref<Target = Frame>>(
         None => timeline.finish(),
     };
     let templates = slam.views().len();
-    let example_template = if templates > 0 { slam.views().template(0).to_vec() } else { Vec::new() };
+    let example_template = if templates > 0 { slam.views().template(ViewId(0)).to_vec() } else { Vec::new() };
     Ok(SlamRun {
         name: name.to_string(),
         template_shape: template_shape(config, header, example_template.len()),
@@ -369,7 +369,7 @@ pub fn evaluate(dataset: &Dataset, runs: &[SlamRun]) -> Result<Metrics> {
         let place = eval::place_recognition(&recognitions, &truth_poses, &times, &PlaceRecognitionConfig::default())?;
         let (links, rejected_by_reason, replaced) = loop_links(run);
         let loops = eval::loop_link_correctness(&links, &truth_poses, &LoopLinkEvalConfig::default())?;
-        let experience_views: Vec<usize> = run.map.nodes.iter().map(|n| n.2).collect();
+        let experience_views: Vec<ViewId> = run.map.nodes.iter().map(|n| n.2).collect();
         let sharing = eval::template_sharing(&experience_views, run.templates)?;
         slam.push((
             run.name.clone(),
@@ -406,13 +406,14 @@ pub fn recognitions(run: &SlamRun) -> Vec<Option<usize>> {
         .iter()
         .enumerate()
         .map(|(k, e)| {
-            if e.view_id >= first_frame_of_view.len() {
-                first_frame_of_view.resize(e.view_id + 1, usize::MAX);
+            let view = e.view_id.index();
+            if view >= first_frame_of_view.len() {
+                first_frame_of_view.resize(view + 1, usize::MAX);
             }
-            if first_frame_of_view[e.view_id] == usize::MAX {
-                first_frame_of_view[e.view_id] = k;
+            if first_frame_of_view[view] == usize::MAX {
+                first_frame_of_view[view] = k;
             }
-            let first = first_frame_of_view[e.view_id];
+            let first = first_frame_of_view[view];
             (!e.new_view && first < k).then_some(first)
         })
         .collect()
@@ -422,10 +423,10 @@ pub fn recognitions(run: &SlamRun) -> Vec<Option<usize>> {
 /// frame → the frame that created the old experience; the claim is "same place"), the rejected
 /// candidates counted by reason, and the number of map replacements.
 fn loop_links(run: &SlamRun) -> (Vec<LoopLink>, std::collections::BTreeMap<String, usize>, usize) {
-    let mut frame_of_experience: std::collections::HashMap<(usize, usize), usize> = Default::default();
+    let mut frame_of_experience: std::collections::HashMap<(usize, ExperienceId), usize> = Default::default();
     let (mut links, mut rejected, mut replaced) = (Vec::new(), std::collections::BTreeMap::new(), 0);
     // The experiences each link joins, to drop the links undone later.
-    let mut joins: Vec<(usize, usize)> = Vec::new();
+    let mut joins: Vec<(ExperienceId, ExperienceId)> = Vec::new();
     for (k, e) in run.estimates.iter().enumerate() {
         frame_of_experience.entry((0, e.experience_id)).or_insert(k);
         for event in &e.events {
@@ -461,8 +462,8 @@ mod tests {
             frame_index: k as u64,
             time_s: k as f64,
             pose: Pose2::default(),
-            experience_id: experience,
-            view_id: view,
+            experience_id: ExperienceId(experience),
+            view_id: ViewId(view),
             new_view,
             view_distance: 0.0,
             events,
@@ -493,11 +494,11 @@ mod tests {
 
     #[test]
     fn accepted_closures_link_the_current_frame_to_the_old_experience_frame() {
-        let closure = SlamEvent::LoopClosureAccepted { map: 0, from_exp: 2, to_exp: 0, sequence_length: 5, drift: None };
+        let closure = SlamEvent::LoopClosureAccepted { map: 0, from_exp: ExperienceId(2), to_exp: ExperienceId(0), sequence_length: 5, drift: None };
         let rejected = SlamEvent::LoopClosureRejected {
             map: 0,
-            from_exp: 2,
-            to_exp: 1,
+            from_exp: ExperienceId(2),
+            to_exp: ExperienceId(1),
             sequence_length: 2,
             reason: echoslam_slam::experience_map::loop_closure::RejectionReason::Interrupted,
             drift: None,

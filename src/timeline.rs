@@ -2,6 +2,7 @@
 //! graph growing and the pose-cell activity over time (the final map alone shows neither).
 
 use echoslam_slam::pipeline::{Estimate, Slam};
+use echoslam_slam::ExperienceId;
 
 /// Samples over a whole run; the experience graph is sampled less often than the pose cells because it
 /// grows to thousands of nodes.
@@ -80,7 +81,8 @@ impl TimelineRecorder {
             return;
         }
         let views = slam.views();
-        let template = if estimate.view_id < views.len() { views.template(estimate.view_id).to_vec() } else { Vec::new() };
+        let seen = estimate.view_id.index() < views.len();
+        let template = if seen { views.template(estimate.view_id).to_vec() } else { Vec::new() };
         let graph = (k % self.graph_every == 0 || last).then(|| graph_sample(slam));
         self.samples.push(TimelineSample { frame: k, activity: activity_image(slam), template, graph });
         if self.streaming && self.samples.len() >= 2 * STATE_SAMPLES {
@@ -133,7 +135,8 @@ fn activity_image(slam: &Slam) -> ActivityImage {
 
 fn graph_sample(slam: &Slam) -> GraphSample {
     let map = slam.map();
-    let index: std::collections::HashMap<usize, usize> = map.nodes.iter().enumerate().map(|(i, n)| (n.0, i)).collect();
+    let index: std::collections::HashMap<ExperienceId, usize> =
+        map.nodes.iter().enumerate().map(|(i, n)| (n.0, i)).collect();
     let nodes = map.nodes.iter().map(|n| [n.1.x_m as f32, n.1.y_m as f32]).collect();
     let edges = map.edges.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
     GraphSample { nodes, edges }

@@ -7,7 +7,7 @@ use echoslam_slam::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCell
 use echoslam_slam::frontend::Template;
 use echoslam_slam::pipeline::{Slam, SlamConfig};
 use echoslam_slam::pose_cells::{PacketCentre, PoseCellConfig, PoseCellNetwork, ViewInput};
-use echoslam_slam::{Frame, Odometry};
+use echoslam_slam::{ExperienceId, Frame, Odometry, ViewId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -15,13 +15,14 @@ fn pose_cell_step(c: &mut Criterion) {
     let mut network = PoseCellNetwork::new(&PoseCellConfig::default()).expect("default config");
     // Learn some views so the step includes an injection.
     for k in 0..50 {
-        network.step(0.1, 0.0, 0.02, Some(ViewInput { view_id: k, is_new: true, view_count: k + 1 })).unwrap();
+        network.step(0.1, 0.0, 0.02, Some(ViewInput { view_id: ViewId(k), is_new: true, view_count: k + 1 })).unwrap();
     }
     let mut k = 0;
     c.bench_function("pose_cells/step_30x30x36_with_injection", |b| {
         b.iter(|| {
             k = (k + 1) % 30;
-            network.step(0.1, 0.0, 0.02, Some(ViewInput { view_id: k, is_new: false, view_count: 100 })).unwrap()
+            let view = ViewInput { view_id: ViewId(k), is_new: false, view_count: 100 };
+            network.step(0.1, 0.0, 0.02, Some(view)).unwrap()
         })
     });
     c.bench_function("pose_cells/step_30x30x36_odometry_only", |b| {
@@ -37,9 +38,9 @@ fn closed_loop(experiences: usize) -> ExperienceMap {
     for k in 0..experiences {
         map.integrate_odometry(0.25, 0.0, turn);
         let packet = PacketCentre { x_cells: (k % 30) as f64, ..Default::default() };
-        map.create_experience(k, &packet, k as f64 * 0.1);
+        map.create_experience(ViewId(k), &packet, k as f64 * 0.1);
     }
-    map.travel_to(0, experiences as f64 * 0.1, true);
+    map.travel_to(ExperienceId(0), experiences as f64 * 0.1, true);
     map
 }
 
@@ -50,13 +51,13 @@ fn lapped_loop(per_lap: usize, laps: usize, every: usize) -> ExperienceMap {
     let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
     let mut map = ExperienceMap::new(&ExperienceMapConfig::default(), grid).expect("default config");
     let turn = std::f64::consts::TAU / per_lap as f64 * 1.01;
-    let mut at_phase = vec![0; per_lap];
+    let mut at_phase = vec![ExperienceId(0); per_lap];
     for k in 0..laps * per_lap {
         map.integrate_odometry(0.25, 0.0, turn);
         if k >= per_lap && k % every == 0 {
             map.travel_to(at_phase[k % per_lap], k as f64 * 0.1, true);
         } else {
-            at_phase[k % per_lap] = map.create_experience(k, &PacketCentre::default(), k as f64 * 0.1);
+            at_phase[k % per_lap] = map.create_experience(ViewId(k), &PacketCentre::default(), k as f64 * 0.1);
         }
         map.relax();
     }
@@ -79,7 +80,7 @@ fn relaxation(c: &mut Criterion) {
                 || {
                     let mut m = map.clone();
                     m.integrate_odometry(0.25, 0.0, 0.0);
-                    m.travel_to(10, 1e6, true);
+                    m.travel_to(ExperienceId(10), 1e6, true);
                     m
                 },
                 |m| m.relax(),

@@ -94,7 +94,7 @@ fn bench(c: &mut Criterion) {
             let hit = views.recognise(&revisit).unwrap();
             if n > all.len() / 3 {
                 assert!(
-                    !hit.is_new && hit.view_id == all.len() / 3,
+                    !hit.is_new && hit.view_id.index() == all.len() / 3,
                     "{name} {n}: {hit:?}"
                 );
             }

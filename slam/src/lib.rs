@@ -10,6 +10,7 @@ pub mod error;
 pub mod eval;
 pub mod experience_map;
 pub mod frontend;
+pub mod ids;
 pub mod local_view;
 pub mod pipeline;
 pub mod pose_cells;
@@ -21,4 +22,5 @@ pub use dataset::{
 };
 pub use dataset::{FrameDecoder, FrameEncoder};
 pub use error::SlamError;
+pub use ids::{ExperienceId, ViewId};
 pub use pipeline::{Estimate, MapSnapshot, Slam, SlamConfig, SlamEvent};

@@ -14,6 +14,7 @@ use crate::dataset::{DatasetHeader, Frame, Pose2};
 use crate::error::SlamError;
 use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid};
 use crate::frontend::{FrontEnd, FrontEndConfig, Template};
+use crate::ids::{ExperienceId, ViewId};
 use crate::experience_map::loop_closure::{LoopClosureConfig, RejectionReason};
 use crate::experience_map::multi_hypothesis::{ExperienceMaps, MapInput, MultiEmConfig};
 use crate::pose_cells::{PoseCellConfig, PoseCellNetwork, ViewInput};
@@ -69,16 +70,16 @@ impl SlamConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum SlamEvent {
     /// A new experience was created (in the reported map).
-    NewExperience { experience: usize, view: usize },
+    NewExperience { experience: ExperienceId, view: ViewId },
     /// The robot travelled to an existing experience (in the reported map).
-    Recognition { view: usize, experience: usize },
+    Recognition { view: ViewId, experience: ExperienceId },
     /// Map `map` accepted a loop closure after `sequence_length` consistent recognitions: a link from
     /// `from_exp` to the old experience `to_exp`, asking the map for the correction `drift` (none where
     /// no path joined the two).
     LoopClosureAccepted {
         map: usize,
-        from_exp: usize,
-        to_exp: usize,
+        from_exp: ExperienceId,
+        to_exp: ExperienceId,
         sequence_length: usize,
         #[serde(default)]
         drift: Option<crate::experience_map::loop_closure::ClosureDrift>,
@@ -88,8 +89,8 @@ pub enum SlamEvent {
     /// `BeyondDrift`).
     LoopClosureRejected {
         map: usize,
-        from_exp: usize,
-        to_exp: usize,
+        from_exp: ExperienceId,
+        to_exp: ExperienceId,
         sequence_length: usize,
         reason: RejectionReason,
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -98,7 +99,7 @@ pub enum SlamEvent {
     /// Map `map` undid its loop closure link from `from_exp` to `to_exp`: verified sequences that the
     /// drift bound rejected became consistent without it, `contradictions` times (0: a provisional
     /// closure nothing confirmed, undone by [`Slam::finish`]).
-    LoopClosureUndone { map: usize, from_exp: usize, to_exp: usize, contradictions: usize },
+    LoopClosureUndone { map: usize, from_exp: ExperienceId, to_exp: ExperienceId, contradictions: usize },
     /// Multi-hypothesis maps: map `replaced` was rated worst often enough and became a copy of `by`.
     MapReplaced { replaced: usize, by: usize },
 }
@@ -113,9 +114,9 @@ pub struct Estimate {
     /// Robot pose in the map frame (the odometry frame of the first frame, corrected by the map).
     pub pose: Pose2,
     /// The current experience (of the best ranked map).
-    pub experience_id: usize,
+    pub experience_id: ExperienceId,
     /// The local view (template) matched or created.
-    pub view_id: usize,
+    pub view_id: ViewId,
     /// True when the template was new.
     pub new_view: bool,
     /// Distance of the template to its best stored match (the matcher's unit).
@@ -128,11 +129,11 @@ pub struct Estimate {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MapSnapshot {
     /// (experience id, pose in the map frame, view id, creation time in s).
-    pub nodes: Vec<(usize, Pose2, usize, f64)>,
+    pub nodes: Vec<(ExperienceId, Pose2, ViewId, f64)>,
     /// (from, to) of every link.
-    pub edges: Vec<(usize, usize)>,
+    pub edges: Vec<(ExperienceId, ExperienceId)>,
     /// (from, to) of the links that closed loops (a subset of `edges`).
-    pub loop_closures: Vec<(usize, usize)>,
+    pub loop_closures: Vec<(ExperienceId, ExperienceId)>,
 }
 
 /// Version of the state file format written by [`Slam::save`].
@@ -277,7 +278,7 @@ impl Slam {
         let hint = self.maps.best().pose().moved_by(&odometry);
         let view = self.views.observe(template, Some([hint.x_m, hint.y_m]))?;
         let view_count = self.views.len();
-        if view.view_id >= view_count {
+        if view.view_id.index() >= view_count {
             return Err(SlamError::BadFrame {
                 index: frame.index,
                 message: format!("view matcher returned id {} of {view_count} views", view.view_id),
@@ -348,7 +349,12 @@ impl Slam {
     pub fn map(&self) -> MapSnapshot {
         let map = self.maps.best();
         MapSnapshot {
-            nodes: map.experiences().iter().enumerate().map(|(id, e)| (id, e.pose, e.view_id, e.time_s)).collect(),
+            nodes: map
+                .experiences()
+                .iter()
+                .enumerate()
+                .map(|(id, e)| (ExperienceId::new(id), e.pose, e.view_id, e.time_s))
+                .collect(),
             edges: map.links().iter().filter(|l| l.active).map(|l| (l.from, l.to)).collect(),
             loop_closures: map.links().iter().filter(|l| l.active && l.loop_closure).map(|l| (l.from, l.to)).collect(),
         }

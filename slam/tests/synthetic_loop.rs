@@ -6,7 +6,7 @@
 use echoslam_slam::frontend::Template;
 use echoslam_slam::experience_map::loop_closure::RejectionReason;
 use echoslam_slam::pipeline::{Slam, SlamConfig, SlamEvent};
-use echoslam_slam::{Frame, Odometry, Pose2};
+use echoslam_slam::{ExperienceId, Frame, Odometry, Pose2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -192,7 +192,7 @@ fn run_with(config: &SlamConfig, laps: usize, seed: u64, aliased: Option<std::op
     // Where each experience was made, and per closure kept: its two experiences and how far apart in
     // truth the robot and the old experience were when it was made.
     let mut made_at: Vec<Pose2> = Vec::new();
-    let mut closures: Vec<((usize, usize), f64)> = Vec::new();
+    let mut closures: Vec<((ExperienceId, ExperienceId), f64)> = Vec::new();
     for (i, (t, o)) in truth.iter().zip(&odometry).enumerate() {
         let seen_x = if aliased.as_ref().is_some_and(|r| r.contains(&i)) { t.x_m - 8.0 } else { t.x_m };
         let template = field.template(seen_x, t.y_m, 0.02, &mut rng);
@@ -200,11 +200,11 @@ fn run_with(config: &SlamConfig, laps: usize, seed: u64, aliased: Option<std::op
         for e in &estimate.events {
             match *e {
                 SlamEvent::NewExperience { experience, .. } => {
-                    made_at.resize(experience + 1, *t);
+                    made_at.resize(experience.index() + 1, *t);
                 }
                 SlamEvent::LoopClosureAccepted { from_exp, to_exp, .. } => {
                     accepted += 1;
-                    let old = made_at[to_exp];
+                    let old = made_at[to_exp.index()];
                     closures.push(((from_exp, to_exp), (old.x_m - t.x_m).hypot(old.y_m - t.y_m)));
                 }
                 SlamEvent::LoopClosureRejected { reason, .. } => {

@@ -122,13 +122,14 @@ pub fn write_run_report(
         add(&mut md, &file, &format!("{}: trajectories over the floor plan (aligned; SLAM: the final map), cf. RadarSLAM Fig. 5", run.name));
 
         let nodes = xy(&run.map.nodes.iter().map(|n| n.1).collect::<Vec<_>>());
+        let edges: Vec<(usize, usize)> = run.map.edges.iter().map(|&(a, b)| (a.index(), b.index())).collect();
         let file = format!("experience_map_{}.png", run.name);
-        plots::graph(&out.join(&file), &format!("{}: experience map (map frame)", run.name), &floor_for_map(&nodes), &nodes, &run.map.edges, None)?;
+        plots::graph(&out.join(&file), &format!("{}: experience map (map frame)", run.name), &floor_for_map(&nodes), &nodes, &edges, None)?;
         add(&mut md, &file, &format!("{}: experience map graph in its own frame", run.name));
 
         // Experiences at their ground-truth place, coloured by how many experiences share the template.
         let gt_nodes: Vec<[f64; 2]> = node_ground_truth(run, &truth_xy);
-        let sharing: Vec<f64> = run.map.nodes.iter().map(|n| run.sharing.get(n.2).copied().unwrap_or(0) as f64).collect();
+        let sharing: Vec<f64> = run.map.nodes.iter().map(|n| run.sharing.get(n.2.index()).copied().unwrap_or(0) as f64).collect();
         let file = format!("template_sharing_map_{}.png", run.name);
         plots::graph(&out.join(&file), &format!("{}: experiences coloured by template sharing (blue 1 → red max)", run.name), &floor, &gt_nodes, &[], Some(&sharing))?;
         add(&mut md, &file, &format!("{}: experiences at their true place, coloured by template sharing (RadarSLAM Fig. 7A)", run.name));
@@ -177,7 +178,7 @@ fn floor_for_map(nodes: &[[f64; 2]]) -> Floor<'static> {
 fn node_ground_truth(run: &SlamRun, truth_xy: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut first_frame = vec![None; run.map.nodes.len()];
     for (k, e) in run.estimates.iter().enumerate() {
-        if let Some(slot) = first_frame.get_mut(e.experience_id) {
+        if let Some(slot) = first_frame.get_mut(e.experience_id.index()) {
             slot.get_or_insert(k);
         }
     }

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{input_error, EvalError};
+use crate::ids::ViewId;
 
 /// Sharing statistics (JSON keys = field names).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -24,12 +25,12 @@ pub struct TemplateSharing {
 
 impl TemplateSharing {
     /// For each experience, how many *other* experiences share its template (the colour of Fig. 7A).
-    pub fn others_sharing(&self, experience_templates: &[usize]) -> Vec<usize> {
+    pub fn others_sharing(&self, experience_templates: &[ViewId]) -> Vec<usize> {
         experience_templates
             .iter()
             .map(|&t| {
                 self.experiences_per_template
-                    .get(t)
+                    .get(t.index())
                     .map_or(0, |n| n.saturating_sub(1))
             })
             .collect()
@@ -39,12 +40,12 @@ impl TemplateSharing {
 /// Sharing statistics from the template id of each experience (`experience_templates[e]`), with
 /// `template_count` templates in all (ids `0..template_count`).
 pub fn template_sharing(
-    experience_templates: &[usize],
+    experience_templates: &[ViewId],
     template_count: usize,
 ) -> Result<TemplateSharing, EvalError> {
     let mut per_template = vec![0usize; template_count];
     for (e, &t) in experience_templates.iter().enumerate() {
-        let slot = per_template.get_mut(t).ok_or_else(|| {
+        let slot = per_template.get_mut(t.index()).ok_or_else(|| {
             input_error(
                 format!("experience_templates[{e}]"),
                 format!("template id {t} is out of range (there are {template_count} templates)"),
@@ -75,14 +76,14 @@ mod tests {
     #[test]
     fn histogram_of_a_hand_made_map() {
         // 8 experiences over 6 templates: template 0 ×1, 1 ×3, 2 ×1, 3 ×0, 4 ×2, 5 ×1.
-        let exp = [0, 1, 1, 2, 4, 1, 4, 5];
+        let exp = [0, 1, 1, 2, 4, 1, 4, 5].map(ViewId::new);
         let s = template_sharing(&exp, 6).expect("stats");
         assert_eq!(s.experiences_per_template, [1, 3, 1, 0, 2, 1]);
         assert_eq!(s.histogram, [1, 3, 1, 1]);
         // Used templates: 5; single-experience: 3 → 0.6.
         assert_eq!(s.single_experience_share, Some(0.6));
         assert_eq!(s.others_sharing(&exp), [0, 2, 2, 0, 1, 2, 1, 0]);
-        let msg = template_sharing(&[0, 7], 6).expect_err("range").to_string();
+        let msg = template_sharing(&[ViewId::new(0), ViewId::new(7)], 6).expect_err("range").to_string();
         assert!(
             msg.contains("experience_templates[1]") && msg.contains("7"),
             "{msg}"

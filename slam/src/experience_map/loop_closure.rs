@@ -28,6 +28,7 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::Pose2;
 use crate::error::SlamError;
 use crate::experience_map::{Direction, ExperienceMap};
+use crate::ids::ExperienceId;
 use echoslam_numerics::wrap_angle_rad;
 
 /// Parameters of the loop closure safeguard.
@@ -257,17 +258,17 @@ pub enum RejectionReason {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Verdict {
     /// A complete sequence: the matched experiences in order; the last is where the loop closes.
-    pub accepted: Option<Vec<usize>>,
+    pub accepted: Option<Vec<ExperienceId>>,
     /// Dropped sequences: each one's last matched experience, its length and why (a recognition facing
     /// the other way is reported as a sequence of length 1).
-    pub rejected: Vec<(usize, usize, RejectionReason)>,
+    pub rejected: Vec<(ExperienceId, usize, RejectionReason)>,
 }
 
 /// One pending sequence of recognitions.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct PendingSequence {
     /// Matched experiences, in order.
-    matches: Vec<usize>,
+    matches: Vec<ExperienceId>,
     /// Direction the sequence runs along the old links (after its second recognition).
     direction: Option<Direction>,
     /// Odometry since the last recognition, in the robot frame at that moment.
@@ -279,11 +280,11 @@ struct PendingSequence {
 }
 
 impl PendingSequence {
-    fn start(m: usize) -> Self {
+    fn start(m: ExperienceId) -> Self {
         Self { matches: vec![m], ..Default::default() }
     }
 
-    fn extend(&mut self, m: usize, direction: Direction) {
+    fn extend(&mut self, m: ExperienceId, direction: Direction) {
         self.matches.push(m);
         self.direction = Some(direction);
         self.odometry_since_last = Pose2::default();
@@ -292,7 +293,7 @@ impl PendingSequence {
     }
 
     /// Its report when dropped: last matched experience, length, why.
-    fn rejection(&self) -> (usize, usize, RejectionReason) {
+    fn rejection(&self) -> (ExperienceId, usize, RejectionReason) {
         let last = *self.matches.last().expect("a pending sequence has a recognition");
         (last, self.matches.len(), self.refused.unwrap_or(RejectionReason::Interrupted))
     }
@@ -392,14 +393,14 @@ impl LoopClosureVerifier {
         if self.sequences.iter().any(|s| s.matches.is_empty()) {
             return Err("a pending loop closure sequence has no recognition".into());
         }
-        match self.sequences.iter().flat_map(|s| s.matches.iter()).find(|&&e| e >= experiences) {
+        match self.sequences.iter().flat_map(|s| s.matches.iter()).find(|&&e| e.index() >= experiences) {
             Some(e) => Err(format!("a pending loop closure sequence names experience {e} of {experiences}")),
             None => Ok(()),
         }
     }
 
     /// True when `candidate` is local to the current experience (ordinary travel, no safeguard).
-    pub fn is_local(&self, map: &mut ExperienceMap, candidate: usize) -> bool {
+    pub fn is_local(&self, map: &mut ExperienceMap, candidate: ExperienceId) -> bool {
         match map.current() {
             None => true,
             Some(current) => map.hops_between(current, candidate, self.config.local_hops, Direction::Either).is_some(),
@@ -425,7 +426,7 @@ impl LoopClosureVerifier {
     /// the frame as one without a recognition, so a stray alias between two recognitions of a true
     /// sequence does not break it. A candidate that no sequence takes starts one of its own; beyond
     /// `max_pending_sequences` the shortest pending one (the oldest of equals) is dropped for it.
-    pub fn observe(&mut self, map: &mut ExperienceMap, candidate: Option<usize>) -> Verdict {
+    pub fn observe(&mut self, map: &mut ExperienceMap, candidate: Option<ExperienceId>) -> Verdict {
         let mut verdict = Verdict::default();
         let Some(m) = candidate else {
             self.miss_all(&mut verdict);
@@ -514,7 +515,7 @@ impl LoopClosureVerifier {
 
     /// True when closing the loop at experience `m` asks a correction within the drift bound: position
     /// and heading offsets of `m` from the robot's map pose against the shortest path joining them.
-    pub fn within_drift(&self, map: &ExperienceMap, m: usize) -> bool {
+    pub fn within_drift(&self, map: &ExperienceMap, m: ExperienceId) -> bool {
         self.closure_drift(map, m).is_none_or(|drift| self.drift_within(&drift))
     }
 
@@ -567,21 +568,33 @@ impl LoopClosureVerifier {
     /// What closing the loop at `m` asks of the map: the heading correction, the position correction
     /// the bound applies to (see [`LoopClosureConfig::drift_spread_heading`]) and the length of the
     /// path along the map's links that joins the robot to `m`. None when no path joins them.
-    pub fn closure_drift(&self, map: &ExperienceMap, m: usize) -> Option<ClosureDrift> {
+    pub fn closure_drift(&self, map: &ExperienceMap, m: ExperienceId) -> Option<ClosureDrift> {
         self.drift_from(map, map.current()?, map.odometry_since_current(), m)
     }
 
     /// [`closure_drift`](Self::closure_drift) for a robot standing at `since` in experience `from`'s
     /// frame (a recorded frame's anchor, for one).
-    pub fn drift_from(&self, map: &ExperienceMap, from: usize, since: Pose2, m: usize) -> Option<ClosureDrift> {
+    pub fn drift_from(
+        &self,
+        map: &ExperienceMap,
+        from: ExperienceId,
+        since: Pose2,
+        m: ExperienceId,
+    ) -> Option<ClosureDrift> {
         Some(self.drift_along(map, from, since, m, map.path_steps(m, from, f64::INFINITY)?))
     }
 
     /// [`drift_from`](Self::drift_from) along given `steps`: the link displacements of the shortest path
     /// from `m` to `from`, as [`ExperienceMap::route_steps`] gives them.
-    pub fn drift_along(&self, map: &ExperienceMap, from: usize, since: Pose2, m: usize, mut steps: Vec<Pose2>) -> ClosureDrift {
-        let experiences = map.experiences();
-        let offset = (experiences[from].pose.compose(&since)).between(&experiences[m].pose);
+    pub fn drift_along(
+        &self,
+        map: &ExperienceMap,
+        from: ExperienceId,
+        since: Pose2,
+        m: ExperienceId,
+        mut steps: Vec<Pose2>,
+    ) -> ClosureDrift {
+        let offset = (map.experience(from).pose.compose(&since)).between(&map.experience(m).pose);
         steps.push(since);
         let path_m: f64 = steps.iter().map(|s| s.x_m.hypot(s.y_m)).sum();
         let position_m = if self.config.drift_spread_heading {
@@ -641,8 +654,8 @@ impl LoopClosureVerifier {
     }
 
     /// True when experience `m` faces the robot's current heading estimate to within the limit.
-    fn heading_agrees(&self, map: &ExperienceMap, m: usize) -> bool {
-        let difference = wrap_angle_rad(map.experiences()[m].pose.yaw_rad - map.pose().yaw_rad);
+    fn heading_agrees(&self, map: &ExperienceMap, m: ExperienceId) -> bool {
+        let difference = wrap_angle_rad(map.experience(m).pose.yaw_rad - map.pose().yaw_rad);
         difference.abs().to_degrees() <= self.config.max_heading_difference_deg
     }
 
@@ -652,7 +665,7 @@ impl LoopClosureVerifier {
         &self,
         map: &mut ExperienceMap,
         sequence: &PendingSequence,
-        next: usize,
+        next: ExperienceId,
     ) -> Result<Direction, RejectionReason> {
         let last = *sequence.matches.last().expect("a pending sequence has a recognition");
         let hops = self.config.max_hops_between_matches;
@@ -664,8 +677,7 @@ impl LoopClosureVerifier {
                 .or_else(|| map.hops_between(last, next, hops, Direction::Backward).map(|_| Direction::Backward)),
         }
         .ok_or(RejectionReason::OutOfOrder)?;
-        let experiences = map.experiences();
-        let in_map = experiences[last].pose.between(&experiences[next].pose);
+        let in_map = map.experience(last).pose.between(&map.experience(next).pose);
         let odo = sequence.odometry_since_last;
         let travelled = odo.x_m.hypot(odo.y_m);
         let mismatch = (in_map.x_m - odo.x_m).hypot(in_map.y_m - odo.y_m);

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::Pose2;
 use crate::error::SlamError;
 use crate::eval::trig;
+use crate::ids::{ExperienceId, ViewId};
 use crate::pose_cells::{wrapped_difference_cells, PacketCentre};
 use echoslam_numerics::wrap_angle_rad;
 use relaxation::RelaxScratch;
@@ -218,7 +219,7 @@ pub struct Experience {
     /// Pose in the map frame (metres, radians); moved by relaxation.
     pub pose: Pose2,
     /// The local view (template) id seen here.
-    pub view_id: usize,
+    pub view_id: ViewId,
     /// The pose cell packet centre when the experience was created.
     pub pose_cell: PacketCentre,
     /// Time of creation, in seconds of the run.
@@ -233,8 +234,10 @@ pub struct Experience {
 /// frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Link {
-    pub from: usize,
-    pub to: usize,
+    /// The experience the link leaves.
+    pub from: ExperienceId,
+    /// The experience it arrives at.
+    pub to: ExperienceId,
     /// Forward displacement in the from-experience frame, metres.
     pub dx_m: f64,
     /// Leftward displacement in the from-experience frame, metres.
@@ -279,7 +282,7 @@ fn unit_variance() -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameAnchor {
     /// The current experience at the frame (none before the first one).
-    pub experience: Option<usize>,
+    pub experience: Option<ExperienceId>,
     /// Odometry since that experience (before the first experience: since the start), metres/radians.
     pub offset: Pose2,
 }
@@ -292,8 +295,8 @@ pub struct ExperienceMap {
     experiences: Vec<Experience>,
     links: Vec<Link>,
     /// Experiences of each view id.
-    by_view: Vec<Vec<usize>>,
-    current: Option<usize>,
+    by_view: Vec<Vec<ExperienceId>>,
+    current: Option<ExperienceId>,
     /// Odometry since the robot was at the current experience, in that experience's frame.
     odometry_since: Pose2,
     /// Time the robot was at the current experience.
@@ -312,11 +315,11 @@ pub struct ExperienceMap {
     increment_since_frame: Pose2,
     /// The experiences the robot was at most recently, oldest first (at most `own_trail_experiences`).
     #[serde(default)]
-    recent_arrivals: std::collections::VecDeque<usize>,
+    recent_arrivals: std::collections::VecDeque<ExperienceId>,
     /// After a soft recognition, until the next relaxation: the experience the robot came from and the
     /// odometry since it, which place the robot once the map has moved.
     #[serde(skip)]
-    reanchor: Option<(usize, Pose2)>,
+    reanchor: Option<(ExperienceId, Pose2)>,
     #[serde(skip)]
     scratch: SearchScratch,
     #[serde(skip)]
@@ -370,19 +373,19 @@ impl ExperienceMap {
     /// Returns what is wrong.
     pub fn check_state(&self, view_count: usize) -> Result<(), String> {
         let n = self.experiences.len();
-        if self.current.is_some_and(|c| c >= n) {
+        if self.current.is_some_and(|c| c.index() >= n) {
             return Err("current experience out of range".into());
         }
         if self.by_view.len() > view_count {
             return Err(format!("experiences of {} views, but only {view_count} views exist", self.by_view.len()));
         }
-        if self.by_view.iter().flatten().any(|&id| id >= n) {
+        if self.by_view.iter().flatten().any(|&id| id.index() >= n) {
             return Err("view index refers to a missing experience".into());
         }
-        if self.links.iter().any(|l| l.from >= n || l.to >= n) {
+        if self.links.iter().any(|l| l.from.index() >= n || l.to.index() >= n) {
             return Err("a link refers to a missing experience".into());
         }
-        if self.frame_anchors.iter().any(|a| a.experience.is_some_and(|e| e >= n)) {
+        if self.frame_anchors.iter().any(|a| a.experience.is_some_and(|e| e.index() >= n)) {
             return Err("a frame anchor refers to a missing experience".into());
         }
         if !self.frame_increments.is_empty() && self.frame_increments.len() != self.frame_anchors.len() {
@@ -400,7 +403,7 @@ impl ExperienceMap {
             if e.links_out.iter().chain(&e.links_in).any(|&l| l >= self.links.len()) {
                 return Err(format!("experience {id} refers to a missing link"));
             }
-            if e.view_id >= view_count {
+            if e.view_id.index() >= view_count {
                 return Err(format!("experience {id} refers to missing view {}", e.view_id));
             }
         }
@@ -415,6 +418,11 @@ impl ExperienceMap {
     /// All experiences, by id.
     pub fn experiences(&self) -> &[Experience] {
         &self.experiences
+    }
+
+    /// Experience `id`; panics if it is not in this map, like slice indexing.
+    pub fn experience(&self, id: ExperienceId) -> &Experience {
+        &self.experiences[id.index()]
     }
 
     /// All links, in creation order.
@@ -433,7 +441,7 @@ impl ExperienceMap {
     }
 
     /// The experience the robot is at (the last one it created or travelled to).
-    pub fn current(&self) -> Option<usize> {
+    pub fn current(&self) -> Option<ExperienceId> {
         self.current
     }
 
@@ -451,7 +459,7 @@ impl ExperienceMap {
     /// before the first experience).
     pub fn pose(&self) -> Pose2 {
         match self.current {
-            Some(c) => self.experiences[c].pose.compose(&self.odometry_since),
+            Some(c) => self.experiences[c.index()].pose.compose(&self.odometry_since),
             None => self.odometry_since,
         }
     }
@@ -486,7 +494,7 @@ impl ExperienceMap {
         if frame == 0 || frame >= n || self.frame_increments.len() != n {
             return;
         }
-        let old = |e: usize| e < experiences_before;
+        let old = |e: ExperienceId| e.index() < experiences_before;
         for l in link + 1..end_link.min(self.links.len()) {
             let k = &self.links[l];
             if !k.loop_closure && (old(k.from) || old(k.to)) {
@@ -519,8 +527,8 @@ impl ExperienceMap {
 
     /// Adds an odometry link from `from` to `to` measuring `d` (unit variance), timed by the two
     /// experiences' times.
-    fn push_dead_reckoned_link(&mut self, from: usize, to: usize, d: Pose2) {
-        let dt_s = self.experiences[to].time_s - self.experiences[from].time_s;
+    fn push_dead_reckoned_link(&mut self, from: ExperienceId, to: ExperienceId, d: Pose2) {
+        let dt_s = self.experiences[to.index()].time_s - self.experiences[from.index()].time_s;
         self.push_link_with(from, to, dt_s, false, Pose2 { yaw_rad: wrap_angle_rad(d.yaw_rad), ..d }, 1.0);
         self.needs_relaxation = true;
     }
@@ -536,7 +544,7 @@ impl ExperienceMap {
         self.frame_anchors
             .iter()
             .map(|a| match a.experience {
-                Some(e) => self.experiences[e].pose.compose(&a.offset),
+                Some(e) => self.experiences[e.index()].pose.compose(&a.offset),
                 None => a.offset,
             })
             .collect()
@@ -551,10 +559,10 @@ impl ExperienceMap {
 
     /// The experience of `view_id` whose pose cell centre is nearest the packet, if within the match
     /// threshold (ties: the lower id).
-    pub fn find_match(&self, view_id: usize, packet: &PacketCentre) -> Option<usize> {
-        let mut best: Option<(usize, f64)> = None;
-        for &id in self.by_view.get(view_id)? {
-            let d = self.grid.distance_cells(&self.experiences[id].pose_cell, packet);
+    pub fn find_match(&self, view_id: ViewId, packet: &PacketCentre) -> Option<ExperienceId> {
+        let mut best: Option<(ExperienceId, f64)> = None;
+        for &id in self.by_view.get(view_id.index())? {
+            let d = self.grid.distance_cells(&self.experiences[id.index()].pose_cell, packet);
             if d <= self.config.match_threshold_cells && best.is_none_or(|(_, bd)| d < bd) {
                 best = Some((id, d));
             }
@@ -564,8 +572,8 @@ impl ExperienceMap {
 
     /// Creates an experience at the robot's pose, linked from the current one by the odometry since,
     /// and makes it current. Returns its id.
-    pub fn create_experience(&mut self, view_id: usize, packet: &PacketCentre, time_s: f64) -> usize {
-        let id = self.experiences.len();
+    pub fn create_experience(&mut self, view_id: ViewId, packet: &PacketCentre, time_s: f64) -> ExperienceId {
+        let id = ExperienceId::new(self.experiences.len());
         self.experiences.push(Experience {
             pose: self.pose(),
             view_id,
@@ -574,10 +582,10 @@ impl ExperienceMap {
             links_out: Vec::new(),
             links_in: Vec::new(),
         });
-        if self.by_view.len() <= view_id {
-            self.by_view.resize_with(view_id + 1, Vec::new);
+        if self.by_view.len() <= view_id.index() {
+            self.by_view.resize_with(view_id.index() + 1, Vec::new);
         }
-        self.by_view[view_id].push(id);
+        self.by_view[view_id.index()].push(id);
         if let Some(from) = self.current {
             // The new experience sits exactly where the link puts it: no inconsistency.
             self.push_link(from, id, time_s, false);
@@ -588,7 +596,7 @@ impl ExperienceMap {
 
     /// Travels to an existing experience: adds a link from the current one (by the odometry since) if
     /// there is none in either direction, and makes it current. Returns true when a link was added.
-    pub fn travel_to(&mut self, id: usize, time_s: f64, loop_closure: bool) -> bool {
+    pub fn travel_to(&mut self, id: ExperienceId, time_s: f64, loop_closure: bool) -> bool {
         let mut added = false;
         if let Some(from) = self.current {
             if from != id && !self.linked(from, id) {
@@ -604,7 +612,7 @@ impl ExperienceMap {
     /// Travels to `id`, an experience near the robot: on the robot's own trail keeping its pose, otherwise
     /// as a recognition (see [`ExperienceMapConfig::own_trail_experiences`] and
     /// [`ExperienceMapConfig::recognition_variance`]). Returns true when a link was added.
-    pub fn travel_locally(&mut self, id: usize, time_s: f64) -> bool {
+    pub fn travel_locally(&mut self, id: ExperienceId, time_s: f64) -> bool {
         if !self.recent_arrivals.contains(&id) {
             let variance = self.config.recognition_variance;
             let Some(from) = self.current else { return self.travel_to(id, time_s, false) };
@@ -628,10 +636,10 @@ impl ExperienceMap {
             self.arrive(id, time_s);
             return false;
         };
-        let offset = self.experiences[id].pose.between(&self.pose());
+        let offset = self.experiences[id.index()].pose.between(&self.pose());
         let added = from != id && !self.linked(from, id);
         if added {
-            let displacement = self.experiences[from].pose.between(&self.experiences[id].pose);
+            let displacement = self.experiences[from.index()].pose.between(&self.experiences[id.index()].pose);
             self.push_link_with(from, id, time_s - self.current_time_s, false, displacement, 1.0);
         }
         self.arrive(id, time_s);
@@ -641,8 +649,8 @@ impl ExperienceMap {
 
     /// The robot's pose in `id`'s frame after a recognition of `id`: the part of the map's offset that
     /// the arrival gains leave ([`ExperienceMapConfig::arrival_position_gain`]).
-    fn offset_kept_on_arrival(&self, id: usize) -> Pose2 {
-        let offset = self.experiences[id].pose.between(&self.pose());
+    fn offset_kept_on_arrival(&self, id: ExperienceId) -> Pose2 {
+        let offset = self.experiences[id.index()].pose.between(&self.pose());
         let (keep_xy, keep_yaw) = (1.0 - self.config.arrival_position_gain, 1.0 - self.config.arrival_heading_gain);
         Pose2 { x_m: keep_xy * offset.x_m, y_m: keep_xy * offset.y_m, yaw_rad: keep_yaw * offset.yaw_rad }
     }
@@ -652,7 +660,7 @@ impl ExperienceMap {
     /// The link from the current experience carries the odometry since composed with the inverse of
     /// `offset`, and the robot stays at `offset` from `id`. Returns false (and changes nothing) when the
     /// two are already linked, or there is no current experience, or `variance` is not positive.
-    pub fn close_loop(&mut self, id: usize, time_s: f64, offset: Pose2, variance: f64) -> bool {
+    pub fn close_loop(&mut self, id: ExperienceId, time_s: f64, offset: Pose2, variance: f64) -> bool {
         let Some(from) = self.current else { return false };
         if from == id || self.linked(from, id) || !(variance > 0.0 && variance.is_finite()) {
             return false;
@@ -665,7 +673,7 @@ impl ExperienceMap {
         true
     }
 
-    fn arrive(&mut self, id: usize, time_s: f64) {
+    fn arrive(&mut self, id: ExperienceId, time_s: f64) {
         if self.current != Some(id) && self.config.own_trail_experiences > 0 {
             if self.recent_arrivals.len() >= self.config.own_trail_experiences {
                 self.recent_arrivals.pop_front();
@@ -677,12 +685,20 @@ impl ExperienceMap {
         self.current_time_s = time_s;
     }
 
-    fn push_link(&mut self, from: usize, to: usize, time_s: f64, loop_closure: bool) {
+    fn push_link(&mut self, from: ExperienceId, to: ExperienceId, time_s: f64, loop_closure: bool) {
         self.push_link_with(from, to, time_s - self.current_time_s, loop_closure, self.odometry_since, 1.0);
     }
 
     /// Adds a link from `from` to `to` measuring `d`, `dt_s` seconds long.
-    fn push_link_with(&mut self, from: usize, to: usize, dt_s: f64, loop_closure: bool, d: Pose2, variance: f64) {
+    fn push_link_with(
+        &mut self,
+        from: ExperienceId,
+        to: ExperienceId,
+        dt_s: f64,
+        loop_closure: bool,
+        d: Pose2,
+        variance: f64,
+    ) {
         let index = self.links.len();
         self.links.push(Link {
             from,
@@ -698,8 +714,8 @@ impl ExperienceMap {
         if self.link_lengths_um.len() == index {
             self.link_lengths_um.push(self.links[index].length_um());
         }
-        self.experiences[from].links_out.push(index);
-        self.experiences[to].links_in.push(index);
+        self.experiences[from.index()].links_out.push(index);
+        self.experiences[to.index()].links_in.push(index);
     }
 
     /// Undoes link `index`: it no longer constrains the map nor joins its experiences (searches, the
@@ -711,8 +727,8 @@ impl ExperienceMap {
         }
         link.active = false;
         let (from, to) = (link.from, link.to);
-        self.experiences[from].links_out.retain(|&l| l != index);
-        self.experiences[to].links_in.retain(|&l| l != index);
+        self.experiences[from.index()].links_out.retain(|&l| l != index);
+        self.experiences[to.index()].links_in.retain(|&l| l != index);
         // Both relaxations take their links in again from the start.
         self.tree_solver = TreeSolver::default();
         self.relax_scratch = RelaxScratch::default();
@@ -720,7 +736,7 @@ impl ExperienceMap {
     }
 
     /// True when the map places the robot within the local match tolerances of experience `id`.
-    pub fn near(&self, id: usize) -> bool {
+    pub fn near(&self, id: ExperienceId) -> bool {
         let offset = self.offset_to(id);
         offset.x_m.hypot(offset.y_m) <= self.config.local_match_tolerance_m
             && offset.yaw_rad.abs().to_degrees() <= self.config.local_match_tolerance_deg
@@ -728,8 +744,8 @@ impl ExperienceMap {
 
     /// Where experience `id` lies seen from the robot's pose in the map (its frame): the correction a
     /// link from here to `id` would ask of the map, metres and radians.
-    pub fn offset_to(&self, id: usize) -> Pose2 {
-        self.pose().between(&self.experiences[id].pose)
+    pub fn offset_to(&self, id: ExperienceId) -> Pose2 {
+        self.pose().between(&self.experiences[id.index()].pose)
     }
 
 }

@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SlamError;
 use crate::experience_map::{ExperienceMap, ExperienceMapConfig, FrameAnchor, Link, PoseCellGrid};
 use crate::experience_map::loop_closure::{LoopClosureConfig, LoopClosureVerifier, RejectionReason};
+use crate::ids::{ExperienceId, ViewId};
 use crate::pipeline::SlamEvent;
 use crate::pose_cells::PacketCentre;
 
@@ -103,7 +104,7 @@ impl MultiEmConfig {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MapInput {
     /// The active local view (template) id.
-    pub view_id: usize,
+    pub view_id: ViewId,
     /// The pose cell packet after this frame's network step.
     pub packet: PacketCentre,
     /// Odometry increment (body frame): forward metres, leftward metres, turn radians.
@@ -139,7 +140,7 @@ pub struct MapHypothesis {
     /// The verified sequences rejected beyond the drift bound: the recorded frame each completed at and
     /// the experience it matched (the finish's audit weighs the closures against them).
     #[serde(default)]
-    beyond_drift: Vec<(usize, usize)>,
+    beyond_drift: Vec<(usize, ExperienceId)>,
 }
 
 impl MapHypothesis {
@@ -289,7 +290,7 @@ impl MapHypothesis {
     /// that shorten the path from the robot to `m` are to blame, one of them is wrong: the newest one
     /// whose removal would bring the sequence within the bound gains a contradiction, and once it has
     /// `undo_after_contradictions` it is undone. Returns true when the sequence is now within the bound.
-    fn undo_contradicted(&mut self, index: usize, m: usize, events: &mut Vec<SlamEvent>) -> bool {
+    fn undo_contradicted(&mut self, index: usize, m: ExperienceId, events: &mut Vec<SlamEvent>) -> bool {
         let needed = self.verifier.config().undo_after_contradictions;
         let Some(current) = self.map.current() else { return false };
         if needed == 0 {
@@ -330,7 +331,7 @@ impl MapHypothesis {
     /// that needs the provisional one (the robot rode an aliased corridor and closed again further
     /// along the same alias) agrees with it by construction and confirms nothing. Returns false when
     /// the path still depends on a provisional closure.
-    fn confirm_closures_towards(&mut self, m: usize) -> bool {
+    fn confirm_closures_towards(&mut self, m: ExperienceId) -> bool {
         if self.provisional.is_empty() {
             return true;
         }
@@ -359,14 +360,14 @@ impl MapHypothesis {
     /// The loop closures the shortest path from `from` to `to` depends on: those on it, and those whose
     /// rides on old experiences made a link on it (a link made after the closure and before the next
     /// one that touches an experience older than the closure).
-    fn closures_behind(&self, from: usize, to: usize) -> std::collections::BTreeSet<usize> {
+    fn closures_behind(&self, from: ExperienceId, to: ExperienceId) -> std::collections::BTreeSet<usize> {
         let links = self.map.links();
         let mut behind = std::collections::BTreeSet::new();
         for l in self.map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
             if links[l].loop_closure {
                 behind.insert(l);
             } else if let Some((&closure, &(_, before))) = self.closures_made.range(..l).next_back() {
-                if links[l].from < before || links[l].to < before {
+                if links[l].from.index() < before || links[l].to.index() < before {
                     behind.insert(closure);
                 }
             }
@@ -462,7 +463,7 @@ impl MapHypothesis {
     }
 
     /// [`within_bound`](Self::within_bound) along a known shortest path.
-    fn route_within(&self, map: &ExperienceMap, route: &AuditRoute, frame: usize, m: usize) -> bool {
+    fn route_within(&self, map: &ExperienceMap, route: &AuditRoute, frame: usize, m: ExperienceId) -> bool {
         let offset = map.frame_anchors()[frame].offset;
         let drift = self.verifier.drift_along(map, route.from, offset, m, route.steps.clone());
         self.verifier.drift_within(&drift)
@@ -470,7 +471,7 @@ impl MapHypothesis {
 
     /// Whether `map` puts a sequence that completed at recorded frame `frame` on experience `m` within
     /// the drift bound, judged from that frame's pose.
-    fn within_bound(&self, map: &ExperienceMap, frame: usize, m: usize) -> bool {
+    fn within_bound(&self, map: &ExperienceMap, frame: usize, m: ExperienceId) -> bool {
         let Some(&FrameAnchor { experience: Some(from), offset }) = map.frame_anchors().get(frame) else { return false };
         self.verifier.drift_from(map, from, offset, m).is_some_and(|d| self.verifier.drift_within(&d))
     }
@@ -478,7 +479,7 @@ impl MapHypothesis {
     fn report_rejection(
         &self,
         index: usize,
-        rejected: Vec<(usize, usize, RejectionReason)>,
+        rejected: Vec<(ExperienceId, usize, RejectionReason)>,
         events: &mut Vec<SlamEvent>,
     ) {
         for (to_exp, sequence_length, reason) in rejected {
@@ -496,7 +497,7 @@ impl MapHypothesis {
 /// map the audit starts a round from.
 struct AuditRoute {
     /// The frame's experience.
-    from: usize,
+    from: ExperienceId,
     length_um: u64,
     /// Links from `from` back to the sequence's experience.
     links: Vec<usize>,
@@ -505,7 +506,7 @@ struct AuditRoute {
 }
 
 impl AuditRoute {
-    fn new(map: &ExperienceMap, frame: usize, m: usize) -> Option<AuditRoute> {
+    fn new(map: &ExperienceMap, frame: usize, m: ExperienceId) -> Option<AuditRoute> {
         let from = map.frame_anchors().get(frame)?.experience?;
         let (length_um, links) = map.shortest_route(m, from)?;
         let steps = map.route_steps(&links, from);
@@ -529,7 +530,7 @@ impl RevertedLinks {
         let removed = old.iter().zip(new).map(|(a, b)| a.active && !b.active).collect();
         let appended: Vec<&Link> = new[old.len()..].iter().filter(|l| l.active).collect();
         let added = (!appended.is_empty()).then(|| {
-            let ends: Vec<usize> = appended.iter().flat_map(|l| [l.from, l.to]).collect();
+            let ends: Vec<ExperienceId> = appended.iter().flat_map(|l| [l.from, l.to]).collect();
             (appended.iter().map(|l| l.length_um()).min().unwrap_or(0), before.distances_um_from(&ends))
         });
         RevertedLinks { removed, added }
@@ -542,11 +543,11 @@ impl RevertedLinks {
     /// of the map before, so it is at least those two distances plus the shortest appended link. The
     /// search's choice among paths of one length is then unchanged too: no node of the route can be
     /// reached as early through an appended link, and deactivating links only takes rivals away.
-    fn keeps(&self, after: &ExperienceMap, route: &AuditRoute, frame: usize, m: usize) -> bool {
+    fn keeps(&self, after: &ExperienceMap, route: &AuditRoute, frame: usize, m: ExperienceId) -> bool {
         after.frame_anchors()[frame].experience == Some(route.from)
             && !route.links.iter().any(|&l| self.removed[l])
             && self.added.as_ref().is_none_or(|(shortest, reach)| {
-                reach[m].saturating_add(*shortest).saturating_add(reach[route.from]) > route.length_um
+                reach[m.index()].saturating_add(*shortest).saturating_add(reach[route.from.index()]) > route.length_um
             })
     }
 }
@@ -613,7 +614,7 @@ impl ExperienceMaps {
                 return Err(format!("map {k}: a loop closure record names link {l} of {links}"));
             }
             let (frames, experiences) = (h.map.frame_anchors().len(), h.map.experiences().len());
-            if let Some(&(f, e)) = h.beyond_drift.iter().find(|&&(f, e)| f >= frames || e >= experiences) {
+            if let Some(&(f, e)) = h.beyond_drift.iter().find(|&&(f, e)| f >= frames || e.index() >= experiences) {
                 return Err(format!(
                     "map {k}: a rejected sequence names frame {f} of {frames} or experience {e} of {experiences}"
                 ));
@@ -665,12 +666,12 @@ impl ExperienceMaps {
 
     /// Mean position (eq. 1) of the experiences of all maps that match `view_id` at `packet`, in
     /// metres, and how many maps contributed.
-    pub fn mean_position_m(&self, view_id: usize, packet: &PacketCentre) -> Option<([f64; 2], usize)> {
+    pub fn mean_position_m(&self, view_id: ViewId, packet: &PacketCentre) -> Option<([f64; 2], usize)> {
         let mut sum = [0.0, 0.0];
         let mut n = 0;
         for h in &self.hypotheses {
             if let Some(id) = h.map.find_match(view_id, packet) {
-                let p = h.map.experiences()[id].pose;
+                let p = h.map.experience(id).pose;
                 sum[0] += p.x_m;
                 sum[1] += p.y_m;
                 n += 1;

@@ -56,8 +56,8 @@ impl ExperienceMap {
     /// After a soft recognition, the robot is where the relaxed map's odometry puts it.
     fn place_reanchored_robot(&mut self) {
         if let (Some((from, odometry)), Some(current)) = (self.reanchor.take(), self.current) {
-            let robot = self.experiences[from].pose.compose(&odometry);
-            self.odometry_since = self.experiences[current].pose.between(&robot);
+            let robot = self.experiences[from.index()].pose.compose(&odometry);
+            self.odometry_since = self.experiences[current.index()].pose.between(&robot);
         }
     }
 
@@ -114,8 +114,8 @@ impl ExperienceMap {
         let map_links = &self.links[*taken..];
         *taken = self.links.len();
         links.extend(map_links.iter().filter(|l| l.active).map(|l| RelaxLink {
-            from: l.from as u32,
-            to: l.to as u32,
+            from: l.from.index() as u32,
+            to: l.to.index() as u32,
             dx_m: l.dx_m,
             dy_m: l.dy_m,
             dyaw_rad: l.dyaw_rad,
@@ -206,8 +206,8 @@ impl ExperienceMap {
         self.links
             .iter()
             .map(|link| {
-                let from = self.experiences[link.from].pose;
-                let to = self.experiences[link.to].pose;
+                let from = self.experiences[link.from.index()].pose;
+                let to = self.experiences[link.to.index()].pose;
                 let p = from.compose(&Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad });
                 (to.x_m - p.x_m).powi(2) + (to.y_m - p.y_m).powi(2)
             })

@@ -17,20 +17,20 @@ pub(super) struct SearchScratch {
 
 impl ExperienceMap {
     /// Every link on the shortest path along links from `from` to `to`, if one is at most `max_m` long.
-    pub fn links_between(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<usize>> {
+    pub fn links_between(&self, from: ExperienceId, to: ExperienceId, max_m: f64) -> Option<Vec<usize>> {
         self.shortest_path(from, to, max_m).map(|(_, path)| path)
     }
 
     /// The shortest path from `from` to `to` with no length limit (see
     /// [`path_length_between`](Self::path_length_between)): its length in micrometres (the sum of
     /// [`Link::length_um`]) and its links, from `to` back to `from`.
-    pub fn shortest_route(&self, from: usize, to: usize) -> Option<(u64, Vec<usize>)> {
+    pub fn shortest_route(&self, from: ExperienceId, to: ExperienceId) -> Option<(u64, Vec<usize>)> {
         self.shortest_path_um(from, to, u64::MAX / 2)
     }
 
     /// Length in micrometres of the shortest path from any of `sources` to each experience (`u64::MAX`
     /// where none reaches): Dijkstra from all of them at once.
-    pub fn distances_um_from(&self, sources: &[usize]) -> Vec<u64> {
+    pub fn distances_um_from(&self, sources: &[ExperienceId]) -> Vec<u64> {
         self.dijkstra_um(sources, None, u64::MAX / 2).0.into_iter().map(|(d, _)| d).collect()
     }
 
@@ -40,19 +40,27 @@ impl ExperienceMap {
 
     /// The loop closure links on the shortest path along links from `from` to `to` (see
     /// [`path_length_between`](Self::path_length_between)), if one is at most `max_m` long.
-    pub fn loop_closures_between(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<usize>> {
+    pub fn loop_closures_between(&self, from: ExperienceId, to: ExperienceId, max_m: f64) -> Option<Vec<usize>> {
         self.shortest_path(from, to, max_m).map(|(_, path)| path.into_iter().filter(|&l| self.links[l].loop_closure).collect())
     }
 
     /// True when a link joins `a` and `b` in either direction.
-    pub fn linked(&self, a: usize, b: usize) -> bool {
-        self.experiences[a].links_out.iter().any(|&l| self.links[l].to == b)
-            || self.experiences[a].links_in.iter().any(|&l| self.links[l].from == b)
+    pub fn linked(&self, a: ExperienceId, b: ExperienceId) -> bool {
+        let e = &self.experiences[a.index()];
+        e.links_out.iter().any(|&l| self.links[l].to == b)
+            || e.links_in.iter().any(|&l| self.links[l].from == b)
     }
 
     /// Number of links on the shortest path from `from` to `to` following `direction`, if at most
     /// `max_hops` (0 when they are the same experience). Breadth-first, allocation-free once warm.
-    pub fn hops_between(&mut self, from: usize, to: usize, max_hops: usize, direction: Direction) -> Option<usize> {
+    pub fn hops_between(
+        &mut self,
+        from: ExperienceId,
+        to: ExperienceId,
+        max_hops: usize,
+        direction: Direction,
+    ) -> Option<usize> {
+        let (from, to) = (from.index(), to.index());
         if from >= self.experiences.len() || to >= self.experiences.len() {
             return None;
         }
@@ -78,8 +86,8 @@ impl ExperienceMap {
                 let e = &self.experiences[node];
                 let forward = matches!(direction, Direction::Forward | Direction::Either);
                 let backward = matches!(direction, Direction::Backward | Direction::Either);
-                let outgoing = e.links_out.iter().filter(|_| forward).map(|&l| self.links[l].to);
-                let incoming = e.links_in.iter().filter(|_| backward).map(|&l| self.links[l].from);
+                let outgoing = e.links_out.iter().filter(|_| forward).map(|&l| self.links[l].to.index());
+                let incoming = e.links_in.iter().filter(|_| backward).map(|&l| self.links[l].from.index());
                 for n in outgoing.chain(incoming) {
                     if n == to {
                         return Some(hop);
@@ -101,32 +109,32 @@ impl ExperienceMap {
     /// Length in metres of the shortest path along links (either direction; each link as long as its
     /// odometric displacement) from `from` to `to`, if at most `max_m`: how far odometry alone carries the
     /// robot between two experiences, hence how much drift can separate them in the map. Dijkstra, bounded.
-    pub fn path_length_between(&self, from: usize, to: usize, max_m: f64) -> Option<f64> {
+    pub fn path_length_between(&self, from: ExperienceId, to: ExperienceId, max_m: f64) -> Option<f64> {
         self.shortest_path(from, to, max_m).map(|(length, _)| length)
     }
 
     /// Dijkstra from `from` to `to` over the links, each as long as its displacement, bounded by `max_m`:
     /// the path's length in metres and its links (indices, from `to` back to `from`).
-    fn shortest_path(&self, from: usize, to: usize, max_m: f64) -> Option<(f64, Vec<usize>)> {
+    fn shortest_path(&self, from: ExperienceId, to: ExperienceId, max_m: f64) -> Option<(f64, Vec<usize>)> {
         let limit = (max_m.max(0.0) * 1e6).min(u64::MAX as f64 / 2.0) as u64;
         self.shortest_path_um(from, to, limit).map(|(length, path)| (length as f64 * 1e-6, path))
     }
 
     /// [`shortest_path`](Self::shortest_path) in micrometres, bounded by `limit` µm.
-    fn shortest_path_um(&self, from: usize, to: usize, limit: u64) -> Option<(u64, Vec<usize>)> {
+    fn shortest_path_um(&self, from: ExperienceId, to: ExperienceId, limit: u64) -> Option<(u64, Vec<usize>)> {
         let n = self.experiences.len();
-        if from >= n || to >= n {
+        if from.index() >= n || to.index() >= n {
             return None;
         }
-        let (best, reached) = self.dijkstra_um(&[from], Some(to), limit);
+        let (best, reached) = self.dijkstra_um(&[from], Some(to.index()), limit);
         let length = reached?;
         let mut path = Vec::new();
-        let mut at = to;
+        let mut at = to.index();
         while best[at].1 != NO_LINK {
             let l = best[at].1;
             path.push(l);
             let link = &self.links[l];
-            at = if link.from == at { link.to } else { link.from };
+            at = if link.from.index() == at { link.to.index() } else { link.from.index() };
         }
         Some((length, path))
     }
@@ -135,13 +143,18 @@ impl ExperienceMap {
     /// is reached: per experience the best distance found (`u64::MAX` unreached) and the link it came by
     /// (`NO_LINK` for a source and the unreached), and `target`'s distance if reached. Distances are
     /// integer micrometres, so the heap's order is total and deterministic.
-    fn dijkstra_um(&self, sources: &[usize], target: Option<usize>, limit: u64) -> (Vec<(u64, usize)>, Option<u64>) {
+    fn dijkstra_um(
+        &self,
+        sources: &[ExperienceId],
+        target: Option<usize>,
+        limit: u64,
+    ) -> (Vec<(u64, usize)>, Option<u64>) {
         use std::cmp::Reverse;
         use std::collections::BinaryHeap;
         let n = self.experiences.len();
         let mut best = vec![(u64::MAX, NO_LINK); n];
         let mut heap = BinaryHeap::new();
-        for &s in sources.iter().filter(|&&s| s < n) {
+        for s in sources.iter().map(|s| s.index()).filter(|&s| s < n) {
             best[s].0 = 0;
             heap.push(Reverse((0u64, s)));
         }
@@ -155,7 +168,7 @@ impl ExperienceMap {
             let e = &self.experiences[node];
             for &l in e.links_out.iter().chain(&e.links_in) {
                 let link = &self.links[l];
-                let other = if link.from == node { link.to } else { link.from };
+                let other = if link.from.index() == node { link.to.index() } else { link.from.index() };
                 let next = d + self.link_length_um(l);
                 if next <= limit && next < best[other].0 {
                     best[other] = (next, l);
@@ -170,7 +183,7 @@ impl ExperienceMap {
     /// [`path_length_between`](Self::path_length_between)), each turned to the direction of travel, if
     /// the path is at most `max_m` long: composed in order they carry `from`'s pose to `to`'s as the
     /// links measured it.
-    pub fn path_steps(&self, from: usize, to: usize, max_m: f64) -> Option<Vec<Pose2>> {
+    pub fn path_steps(&self, from: ExperienceId, to: ExperienceId, max_m: f64) -> Option<Vec<Pose2>> {
         let (_, path) = self.shortest_path(from, to, max_m)?;
         Some(self.route_steps(&path, to))
     }
@@ -178,7 +191,7 @@ impl ExperienceMap {
     /// The link displacements along `path` (links from `to` back to the start, as
     /// [`shortest_route`](Self::shortest_route) gives them), each turned to the direction of travel,
     /// from the start to `to`.
-    pub fn route_steps(&self, path: &[usize], to: usize) -> Vec<Pose2> {
+    pub fn route_steps(&self, path: &[usize], to: ExperienceId) -> Vec<Pose2> {
         let mut at = to;
         let mut steps = Vec::with_capacity(path.len());
         for &l in path {

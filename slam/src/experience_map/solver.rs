@@ -204,7 +204,7 @@ impl TreeSolver {
         self.cos.resize(n, 0.0);
         trig::sin_cos_batch(&self.yaw, &mut self.sin, &mut self.cos);
         let turned = |sin: &[f64], cos: &[f64], link: &Link| {
-            let (s, c) = (sin[link.from], cos[link.from]);
+            let (s, c) = (sin[link.from.index()], cos[link.from.index()]);
             [c * link.dx_m - s * link.dy_m, s * link.dx_m + c * link.dy_m]
         };
         // Positions with every tree link exact, each root at the origin.
@@ -293,7 +293,7 @@ impl TreeSolver {
         self.weight.resize(n, 0.0);
         for index in self.known_links..links.len() {
             let link = &links[index];
-            let (a, b) = (link.from, link.to);
+            let (a, b) = (link.from.index(), link.to.index());
             if a == b || !link.active {
                 continue; // a link from an experience to itself, or an undone one, constrains nothing
             }
@@ -335,7 +335,7 @@ impl TreeSolver {
     /// Adds a loop link; with `factor`, and while the factor holds every loop link before it, also its
     /// row of the factor ([`factor_next`](Self::factor_next)).
     fn push_loop(&mut self, index: usize, link: &Link, factor: bool) {
-        let (a, b) = (link.from, link.to);
+        let (a, b) = (link.from.index(), link.to.index());
         let yaw_residual_rad = wrap_angle_rad(self.tree_yaw[b] - self.tree_yaw[a] - link.dyaw_rad);
         let variance = if link.variance > 0.0 { link.variance } else { 1.0 };
         self.loops.push(LoopLink { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad, variance });
@@ -504,7 +504,8 @@ impl TreeSolver {
                 adjacent.sort_unstable();
                 for index in adjacent {
                     let link = &links[index];
-                    let (other, forward) = if link.from == u { (link.to, true) } else { (link.from, false) };
+                    let (from, to) = (link.from.index(), link.to.index());
+                    let (other, forward) = if from == u { (to, true) } else { (from, false) };
                     if other == u || self.in_tree[other] {
                         continue;
                     }

@@ -22,11 +22,11 @@ fn compose_and_relative_are_inverse() {
 #[test]
 fn matching_respects_view_threshold_and_wrap_around() {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
-    let a = m.create_experience(3, &packet(29.5, 0.5, 35.5), 0.0);
+    let a = m.create_experience(ViewId(3), &packet(29.5, 0.5, 35.5), 0.0);
     // 1 cell away across the wrap in every axis: √3 < 2.
-    assert_eq!(m.find_match(3, &packet(0.5, 1.5, 0.5)), Some(a));
-    assert_eq!(m.find_match(3, &packet(3.0, 0.5, 35.5)), None);
-    assert_eq!(m.find_match(4, &packet(29.5, 0.5, 35.5)), None);
+    assert_eq!(m.find_match(ViewId(3), &packet(0.5, 1.5, 0.5)), Some(a));
+    assert_eq!(m.find_match(ViewId(3), &packet(3.0, 0.5, 35.5)), None);
+    assert_eq!(m.find_match(ViewId(4), &packet(29.5, 0.5, 35.5)), None);
 }
 
 #[test]
@@ -37,13 +37,13 @@ fn a_closure_with_a_known_offset_is_solved_to_that_offset() {
     for (variance, tolerance) in [(1e-6, 1e-3), (1.0, 0.05)] {
         let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
         for k in 0..80 {
-            m.create_experience(k, &packet(0.0, 0.0, 0.0), k as f64);
+            m.create_experience(ViewId(k), &packet(0.0, 0.0, 0.0), k as f64);
             let turn = if k % 20 == 19 { std::f64::consts::FRAC_PI_2 * 1.02 } else { 0.0 };
             m.integrate_odometry(0.5, 0.0, turn);
         }
         m.integrate_odometry(offset.x_m, offset.y_m, offset.yaw_rad);
-        assert!(!m.close_loop(0, 80.0, offset, 0.0), "a variance must be positive");
-        assert!(m.close_loop(0, 80.0, offset, variance));
+        assert!(!m.close_loop(ExperienceId(0), 80.0, offset, 0.0), "a variance must be positive");
+        assert!(m.close_loop(ExperienceId(0), 80.0, offset, variance));
         m.relax();
         let solved = m.experiences()[0].pose.between(&m.pose());
         let error = (solved.x_m - offset.x_m).hypot(solved.y_m - offset.y_m).max((solved.yaw_rad - offset.yaw_rad).abs());
@@ -61,16 +61,16 @@ fn an_undone_loop_link_leaves_the_odometric_map_and_joins_nothing() {
         let mut m = ExperienceMap::new(&config, grid()).unwrap();
         // A 30 m corridor, then a wrong closure back onto its start from its far end.
         for k in 0..31 {
-            m.create_experience(k, &packet(0.0, 0.0, 0.0), k as f64);
+            m.create_experience(ViewId(k), &packet(0.0, 0.0, 0.0), k as f64);
             m.integrate_odometry(1.0, 0.0, 0.0);
         }
         let odometric: Vec<Pose2> = m.experiences().iter().map(|e| e.pose).collect();
-        assert!(m.travel_to(0, 31.0, true));
+        assert!(m.travel_to(ExperienceId(0), 31.0, true));
         m.relax();
         assert!(m.experiences()[30].pose.x_m < 29.0, "the closure pulled the far end in");
-        assert_eq!(m.path_length_between(30, 0, 100.0).map(|d| d.round()), Some(1.0));
+        assert_eq!(m.path_length_between(ExperienceId(30), ExperienceId(0), 100.0).map(|d| d.round()), Some(1.0));
         let closure = m.links().iter().position(|l| l.loop_closure).unwrap();
-        assert_eq!(m.loop_closures_between(30, 0, 100.0), Some(vec![closure]));
+        assert_eq!(m.loop_closures_between(ExperienceId(30), ExperienceId(0), 100.0), Some(vec![closure]));
         m.undo_link(closure);
         m.relax();
         // The corridor is straight and 30 m long again, wherever the relaxation left it as a whole
@@ -80,9 +80,9 @@ fn an_undone_loop_link_leaves_the_odometric_map_and_joins_nothing() {
             let r = first.between(&e.pose);
             assert!((r.x_m - o.x_m).abs() < 1e-3 && r.y_m.abs() < 1e-3, "{relaxation:?}: {r:?} against {o:?}");
         }
-        assert_eq!(m.path_length_between(30, 0, 100.0).map(|d| d.round()), Some(30.0));
-        assert_eq!(m.hops_between(30, 0, 5, Direction::Either), None);
-        assert!(!m.linked(30, 0));
+        assert_eq!(m.path_length_between(ExperienceId(30), ExperienceId(0), 100.0).map(|d| d.round()), Some(30.0));
+        assert_eq!(m.hops_between(ExperienceId(30), ExperienceId(0), 5, Direction::Either), None);
+        assert!(!m.linked(ExperienceId(30), ExperienceId(0)));
         assert!(!m.links()[closure].active);
     }
 }
@@ -92,30 +92,30 @@ fn routes_and_distances_follow_the_links_in_micrometres() {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
     // A 30 m corridor of 1 m links and a 0.5 m closure from its far end onto its start.
     for k in 0..31 {
-        m.create_experience(k, &packet(0.0, 0.0, 0.0), k as f64);
+        m.create_experience(ViewId(k), &packet(0.0, 0.0, 0.0), k as f64);
         m.integrate_odometry(1.0, 0.0, 0.0);
     }
     m.integrate_odometry(-0.5, 0.0, 0.0);
-    assert!(m.travel_to(0, 31.0, true));
+    assert!(m.travel_to(ExperienceId(0), 31.0, true));
     let closure = m.links().len() - 1;
     // The links' own displacements: 1 m each and the closure's.
     let closure_um = m.links()[closure].length_um();
     assert_eq!(m.links()[0].length_um(), 1_000_000);
-    let (length, links) = m.shortest_route(0, 29).unwrap();
+    let (length, links) = m.shortest_route(ExperienceId(0), ExperienceId(29)).unwrap();
     assert_eq!((length, links.len()), (closure_um + 1_000_000, 2));
     assert_eq!(links[1], closure, "links run from the target back to the start");
-    let steps = m.route_steps(&links, 29);
+    let steps = m.route_steps(&links, ExperienceId(29));
     assert_eq!(steps.len(), 2);
-    assert_eq!(m.path_steps(0, 29, f64::INFINITY), Some(steps));
+    assert_eq!(m.path_steps(ExperienceId(0), ExperienceId(29), f64::INFINITY), Some(steps));
     // From two sources at once: each experience's nearer one, along either way round.
-    let d = m.distances_um_from(&[0, 10]);
+    let d = m.distances_um_from(&[0, 10].map(ExperienceId));
     assert_eq!((d[0], d[10], d[5], d[13]), (0, 0, 5_000_000, 3_000_000));
     assert_eq!(d[29], closure_um + 1_000_000);
     assert_eq!(d[20], 10_000_000);
     m.undo_link(closure);
-    assert_eq!(m.shortest_route(0, 29).map(|(l, _)| l), Some(29_000_000));
-    assert_eq!(m.distances_um_from(&[0])[30], 30_000_000);
-    assert_eq!(m.distances_um_from(&[99]), vec![u64::MAX; 31]);
+    assert_eq!(m.shortest_route(ExperienceId(0), ExperienceId(29)).map(|(l, _)| l), Some(29_000_000));
+    assert_eq!(m.distances_um_from(&[0].map(ExperienceId))[30], 30_000_000);
+    assert_eq!(m.distances_um_from(&[99].map(ExperienceId)), vec![u64::MAX; 31]);
 }
 
 #[test]
@@ -133,7 +133,7 @@ fn reverting_a_closure_puts_its_rides_and_the_trail_after_them_back_on_dead_reck
         m.record_frame();
     };
     let new = |m: &mut ExperienceMap, t: f64| {
-        m.create_experience(0, &packet(0.0, 0.0, 0.0), t);
+        m.create_experience(ViewId(0), &packet(0.0, 0.0, 0.0), t);
     };
     // A 20 m corridor along x (experiences 0..20), a U-turn of two 90° turns 1 m apart, and back
     // along a parallel corridor 1 m away.
@@ -149,14 +149,14 @@ fn reverting_a_closure_puts_its_rides_and_the_trail_after_them_back_on_dead_reck
     // back along it over experiences 9 and 8, a skip to 6 (a link the ride adds), off onto a new
     // trail, a return onto experience 3 and off again.
     let (closure_frame, before) = (m.frame_anchors().len(), m.experiences().len());
-    frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(10, t, true)));
+    frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(ExperienceId(10), t, true)));
     let closure = m.links().len() - 1;
-    frame(&mut m, 0.0, &|m, t| assert!(!m.travel_to(9, t, false)));
-    frame(&mut m, 0.0, &|m, t| assert!(!m.travel_to(8, t, false)));
-    frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(6, t, false)));
+    frame(&mut m, 0.0, &|m, t| assert!(!m.travel_to(ExperienceId(9), t, false)));
+    frame(&mut m, 0.0, &|m, t| assert!(!m.travel_to(ExperienceId(8), t, false)));
+    frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(ExperienceId(6), t, false)));
     frame(&mut m, 0.0, &new);
     frame(&mut m, 0.0, &new);
-    frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(3, t, false)));
+    frame(&mut m, 0.0, &|m, t| assert!(m.travel_to(ExperienceId(3), t, false)));
     frame(&mut m, 0.0, &new);
     frame(&mut m, 0.0, &new);
     let online = m.frame_poses();
@@ -171,7 +171,7 @@ fn reverting_a_closure_puts_its_rides_and_the_trail_after_them_back_on_dead_reck
     let first_corridor = |e: usize| e <= 20;
     let crossing: Vec<_> = (m.links().iter().enumerate())
         .filter(|(_, l)| {
-            let joins = |a: usize, b: usize| first_corridor(a) && b >= before;
+            let joins = |a: ExperienceId, b: ExperienceId| first_corridor(a.index()) && b.index() >= before;
             l.active && (l.loop_closure || joins(l.from, l.to) || joins(l.to, l.from))
         })
         .map(|(i, l)| (i, l.from, l.to))
@@ -192,7 +192,7 @@ fn drifting_square() -> (ExperienceMap, Vec<(f64, f64)>) {
     let (mut x, mut y, mut th) = (0.0f64, 0.0f64, 0.0f64);
     let side = 10;
     let mut view = 0;
-    m.create_experience(view, &packet(0.0, 0.0, 0.0), 0.0);
+    m.create_experience(ViewId(view), &packet(0.0, 0.0, 0.0), 0.0);
     truth.push((x, y));
     for k in 0..4 * side {
         // Move 1 m, then turn 90° at each corner.
@@ -206,12 +206,12 @@ fn drifting_square() -> (ExperienceMap, Vec<(f64, f64)>) {
         }
         if k + 1 < 4 * side {
             view += 1;
-            m.create_experience(view, &packet(view as f64, 0.0, 0.0), k as f64 + 1.0);
+            m.create_experience(ViewId(view), &packet(view as f64, 0.0, 0.0), k as f64 + 1.0);
             truth.push((x, y));
         }
     }
     // Back at the start: close the loop on experience 0.
-    assert!(m.travel_to(0, 40.0, true));
+    assert!(m.travel_to(ExperienceId(0), 40.0, true));
     (m, truth)
 }
 
@@ -276,15 +276,15 @@ fn relaxation_reduces_the_loop_error_of_a_drifting_square() {
 fn reference_pass(m: &mut ExperienceMap) {
     let c = m.config.correction;
     for link in m.links.clone() {
-        let from = m.experiences[link.from].pose;
-        let to = m.experiences[link.to].pose;
+        let from = m.experiences[link.from.index()].pose;
+        let to = m.experiences[link.to.index()].pose;
         let (s, co) = trig::sin_cos(from.yaw_rad);
         let ex = (to.x_m - (from.x_m + co * link.dx_m - s * link.dy_m)) * c;
         let ey = (to.y_m - (from.y_m + s * link.dx_m + co * link.dy_m)) * c;
         let eyaw = wrap_angle_rad(to.yaw_rad - (from.yaw_rad + link.dyaw_rad)) * c;
-        let f = &mut m.experiences[link.from].pose;
+        let f = &mut m.experiences[link.from.index()].pose;
         (f.x_m, f.y_m, f.yaw_rad) = (f.x_m + ex, f.y_m + ey, wrap_angle_rad(f.yaw_rad + eyaw));
-        let t = &mut m.experiences[link.to].pose;
+        let t = &mut m.experiences[link.to.index()].pose;
         (t.x_m, t.y_m, t.yaw_rad) = (t.x_m - ex, t.y_m - ey, wrap_angle_rad(t.yaw_rad - eyaw));
     }
 }
@@ -305,7 +305,7 @@ fn passes_on_dense_copies_equal_the_reference_pass_bit_for_bit() {
         let last = m.experiences().len() - 1;
         for map in [&mut m, &mut reference] {
             map.integrate_odometry(0.3, 0.1, 0.05);
-            map.travel_to(last - 3 * (round + 1), 1e3 + round as f64, true);
+            map.travel_to(ExperienceId(last - 3 * (round + 1)), 1e3 + round as f64, true);
         }
     }
 }
@@ -339,7 +339,7 @@ fn frame_poses_follow_their_experiences_through_relaxation() {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
     m.integrate_odometry(0.5, 0.0, 0.0);
     m.record_frame(); // before any experience: the odometry itself
-    m.create_experience(0, &packet(0.0, 0.0, 0.0), 0.0);
+    m.create_experience(ViewId(0), &packet(0.0, 0.0, 0.0), 0.0);
     m.integrate_odometry(1.0, 0.0, std::f64::consts::FRAC_PI_2);
     m.record_frame();
     let online = m.pose();
@@ -361,7 +361,7 @@ fn consistent_graph_needs_no_relaxation() {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
     for k in 0..10 {
         m.integrate_odometry(0.5, 0.0, 0.1);
-        m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+        m.create_experience(ViewId(k), &packet(k as f64, 0.0, 0.0), k as f64);
     }
     let poses: Vec<Pose2> = m.experiences().iter().map(|e| e.pose).collect();
     assert_eq!(m.relax(), 0.0);
@@ -373,7 +373,7 @@ fn consistent_graph_needs_no_relaxation() {
 fn driven(config: ExperienceMapConfig, steps: impl Iterator<Item = (f64, f64)>) -> ExperienceMap {
     let mut m = ExperienceMap::new(&config, grid()).unwrap();
     for (k, (forward_m, turn_rad)) in steps.enumerate() {
-        m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+        m.create_experience(ViewId(k), &packet(k as f64, 0.0, 0.0), k as f64);
         m.integrate_odometry(forward_m, 0.0, turn_rad);
     }
     m
@@ -389,8 +389,8 @@ fn travelling_back_along_the_own_trail_keeps_the_pose_and_bends_nothing() {
     };
     let mut m = trail(ExperienceMapConfig::default());
     let (before, poses) = (m.pose(), m.experiences().iter().map(|e| e.pose).collect::<Vec<_>>());
-    assert!(m.travel_locally(2, 5.0));
-    assert_eq!(m.current(), Some(2));
+    assert!(m.travel_locally(ExperienceId(2), 5.0));
+    assert_eq!(m.current(), Some(ExperienceId(2)));
     let after = m.pose();
     assert!((after.x_m - before.x_m).abs() < 1e-12 && (after.y_m - before.y_m).abs() < 1e-12);
     assert!(wrap_angle_rad(after.yaw_rad - before.yaw_rad).abs() < 1e-12);
@@ -400,7 +400,7 @@ fn travelling_back_along_the_own_trail_keeps_the_pose_and_bends_nothing() {
     }
     // OpenRatSLAM's rule: the robot stands on the recognised experience.
     let mut open = trail(ExperienceMapConfig { own_trail_experiences: 0, recognition_variance: 0.0, ..Default::default() });
-    open.travel_locally(2, 5.0);
+    open.travel_locally(ExperienceId(2), 5.0);
     assert_eq!(open.odometry_since_current(), Pose2::default());
 }
 
@@ -413,8 +413,8 @@ fn arriving_along_an_old_link_moves_the_robot_by_the_arrival_gains() {
         let mut m = driven(config, [(0.25, 0.0), (0.25, 0.0), (0.25, 0.0), (0.25, 0.3), (0.1, 0.2)].into_iter());
         let before = m.pose();
         let links = m.links().len();
-        assert!(!m.travel_locally(3, 5.0), "the link exists: none is added");
-        assert_eq!((m.current(), m.links().len()), (Some(3), links));
+        assert!(!m.travel_locally(ExperienceId(3), 5.0), "the link exists: none is added");
+        assert_eq!((m.current(), m.links().len()), (Some(ExperienceId(3)), links));
         (before, m.experiences()[3].pose.between(&before), m.pose(), m.odometry_since_current())
     };
     let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
@@ -445,16 +445,16 @@ fn a_soft_recognition_bends_the_map_by_its_weight_and_the_robot_follows_the_bent
     };
     let recognised = |recognition_variance: f64| {
         let mut m = square(ExperienceMapConfig { own_trail_experiences: 3, recognition_variance, ..Default::default() });
-        assert!(m.travel_locally(0, 100.0));
+        assert!(m.travel_locally(ExperienceId(0), 100.0));
         m.relax();
         m
     };
     // The link weighs as one odometry link against the loop's 39: it keeps 1/40 of the 0.2 m, and the
     // robot stands where the bent map's odometry puts it, 5 mm from experience 0.
-    let gap = recognised(1.0).offset_to(0);
+    let gap = recognised(1.0).offset_to(ExperienceId(0));
     assert!((gap.x_m.hypot(gap.y_m) - 0.2 / 40.0).abs() < 2e-4 && gap.yaw_rad.abs() < 1e-9, "{gap:?}");
     // Ten times the variance: the link keeps 10/49 of it.
-    let gap = recognised(10.0).offset_to(0);
+    let gap = recognised(10.0).offset_to(ExperienceId(0));
     assert!((gap.x_m.hypot(gap.y_m) - 0.2 * 10.0 / 49.0).abs() < 2e-3, "{gap:?}");
     // OpenRatSLAM's snap: the robot stands on experience 0.
     let snap = recognised(0.0);
@@ -465,7 +465,7 @@ fn a_soft_recognition_bends_the_map_by_its_weight_and_the_robot_follows_the_bent
 fn pose_is_current_experience_plus_odometry_since() {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
     m.integrate_odometry(1.0, 0.0, std::f64::consts::FRAC_PI_2);
-    m.create_experience(0, &packet(0.0, 0.0, 0.0), 0.0);
+    m.create_experience(ViewId(0), &packet(0.0, 0.0, 0.0), 0.0);
     m.integrate_odometry(2.0, 0.0, 0.0);
     let p = m.pose();
     assert!((p.x_m - 1.0).abs() < 1e-12 && (p.y_m - 2.0).abs() < 1e-12, "{p:?}");
@@ -477,12 +477,12 @@ fn hops_follow_the_requested_direction() {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
     for k in 0..6 {
         m.integrate_odometry(0.5, 0.0, 0.0);
-        m.create_experience(k, &packet(k as f64, 0.0, 0.0), k as f64);
+        m.create_experience(ViewId(k), &packet(k as f64, 0.0, 0.0), k as f64);
     }
-    assert_eq!(m.hops_between(1, 4, 5, Direction::Forward), Some(3));
-    assert_eq!(m.hops_between(4, 1, 5, Direction::Forward), None);
-    assert_eq!(m.hops_between(4, 1, 5, Direction::Backward), Some(3));
-    assert_eq!(m.hops_between(0, 5, 3, Direction::Either), None);
+    assert_eq!(m.hops_between(ExperienceId(1), ExperienceId(4), 5, Direction::Forward), Some(3));
+    assert_eq!(m.hops_between(ExperienceId(4), ExperienceId(1), 5, Direction::Forward), None);
+    assert_eq!(m.hops_between(ExperienceId(4), ExperienceId(1), 5, Direction::Backward), Some(3));
+    assert_eq!(m.hops_between(ExperienceId(0), ExperienceId(5), 3, Direction::Either), None);
 }
 
 /// Relaxation as one combined update of position and heading per link, pass after pass: the
@@ -495,17 +495,17 @@ fn relax_one_link_at_a_time(map: &ExperienceMap, passes: usize) -> (Vec<[f64; 3]
     for _ in 0..passes {
         let start = poses.clone();
         for link in &map.links {
-            let (from, to) = (poses[link.from], poses[link.to]);
+            let (from, to) = (poses[link.from.index()], poses[link.to.index()]);
             let (s, co) = trig::sin_cos(from[2]);
             let predicted_x = from[0] + co * link.dx_m - s * link.dy_m;
             let predicted_y = from[1] + s * link.dx_m + co * link.dy_m;
             let ex = (to[0] - predicted_x) * c;
             let ey = (to[1] - predicted_y) * c;
             let eyaw = wrap_angle_rad(to[2] - (from[2] + link.dyaw_rad)) * c;
-            poses[link.from] = [from[0] + ex, from[1] + ey, wrap_angle_rad(from[2] + eyaw)];
+            poses[link.from.index()] = [from[0] + ex, from[1] + ey, wrap_angle_rad(from[2] + eyaw)];
             // A link from an experience to itself ends where the update of its start left it.
-            let to = poses[link.to];
-            poses[link.to] = [to[0] - ex, to[1] - ey, wrap_angle_rad(to[2] - eyaw)];
+            let to = poses[link.to.index()];
+            poses[link.to.index()] = [to[0] - ex, to[1] - ey, wrap_angle_rad(to[2] - eyaw)];
         }
         moved = start.iter().zip(&poses).fold(0.0f64, |m, (a, b)| {
             let d = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).max(wrap_angle_rad(b[2] - a[2]).abs());
@@ -523,7 +523,7 @@ fn relaxation_gives_the_one_link_at_a_time_update_bit_for_bit() {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid()).unwrap();
-    m.create_experience(0, &packet(0.0, 0.0, 0.0), 0.0);
+    m.create_experience(ViewId(0), &packet(0.0, 0.0, 0.0), 0.0);
     let mut time_s = 0.0;
     let mut compared = 0;
     for step in 0..1500 {
@@ -542,9 +542,9 @@ fn relaxation_gives_the_one_link_at_a_time_update_bit_for_bit() {
         } else if step % 7 == 3 && m.len() > 10 {
             // Loop closures to old experiences, some in bursts (links that start where the last ended).
             let target = rng.random_range(0..m.len() - 5);
-            m.travel_to(target, time_s, true);
+            m.travel_to(ExperienceId(target), time_s, true);
         } else {
-            m.create_experience(step, &packet(0.0, 0.0, 0.0), time_s);
+            m.create_experience(ViewId(step), &packet(0.0, 0.0, 0.0), time_s);
         }
         if step % 50 == 49 {
             // Tolerance 0 with few passes, then the default tolerance (passes stop early), both on the

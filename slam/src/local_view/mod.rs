@@ -18,6 +18,7 @@ mod store;
 
 use crate::error::SlamError;
 use crate::frontend::Template;
+use crate::ids::ViewId;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 pub use matcher::{position_variance_m2, MatcherConfig, BATSLAM_ADAPTIVE_THRESHOLD};
@@ -133,7 +134,7 @@ impl LocalViewConfig {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ViewMatch {
     /// The matched view, or the new one when `is_new`.
-    pub view_id: usize,
+    pub view_id: ViewId,
     /// Whether the template was stored as a new view.
     pub is_new: bool,
     /// The matcher's distance to the nearest stored view (before storing); +∞ for the very first view.
@@ -141,7 +142,7 @@ pub struct ViewMatch {
     /// Stored views within the matcher's acceptance and near the best (Euclidean: d ≤ τ and
     /// d ≤ candidate_ratio·d_min; Takeuchi: E ≤ E_min + ε; MAD: ≤ threshold and ≤ candidate_ratio·d_min),
     /// nearest first, at most `max_candidates`, as (view id, distance).
-    pub candidates: Vec<(usize, f64)>,
+    pub candidates: Vec<(ViewId, f64)>,
 }
 
 /// Working buffers reused between calls.
@@ -195,13 +196,13 @@ impl LocalViews {
 
     /// Stored template `id` as matched (after the matcher's sensitivity weight, if any); panics if
     /// `id ≥ len()`, like slice indexing.
-    pub fn template(&self, id: usize) -> &[f32] {
-        self.store.row(id)
+    pub fn template(&self, id: ViewId) -> &[f32] {
+        self.store.row(id.index())
     }
 
     /// Position hint stored with view `id` (m).
-    pub fn position(&self, id: usize) -> Option<[f64; 2]> {
-        self.positions[id]
+    pub fn position(&self, id: ViewId) -> Option<[f64; 2]> {
+        self.positions[id.index()]
     }
 
     /// Matches `template` against all stored views and stores it as a new view when none matches;
@@ -241,7 +242,7 @@ impl LocalViews {
         &mut self,
         template: &Template,
         position_hint_m: Option<[f64; 2]>,
-    ) -> Result<usize, SlamError> {
+    ) -> Result<ViewId, SlamError> {
         self.check(&template.values)?;
         if self.store.dim == 0 {
             self.start(template.values.len())?;
@@ -251,7 +252,7 @@ impl LocalViews {
         self.store.push(&query[..self.store.dim]);
         self.positions.push(position_hint_m);
         self.scratch.query = query;
-        Ok(self.store.len() - 1)
+        Ok(ViewId::new(self.store.len() - 1))
     }
 
     fn match_query(&mut self, query: &[f32]) -> Result<ViewMatch, SlamError> {
@@ -285,7 +286,7 @@ impl LocalViews {
                 let distance = best_sq.sqrt();
                 if distance <= tau {
                     Ok(ViewMatch {
-                        view_id: best,
+                        view_id: ViewId::new(best),
                         is_new: false,
                         distance,
                         candidates,
@@ -320,14 +321,14 @@ impl LocalViews {
                 let accepted = e_min <= max_distance && {
                     let known: Vec<[f64; 2]> = candidates
                         .iter()
-                        .filter_map(|&(i, _)| self.positions[i])
+                        .filter_map(|&(i, _)| self.position(i))
                         .collect();
                     position_variance_m2(&known) <= variance_limit_m2
                 };
                 candidates.truncate(max_candidates);
                 if accepted {
                     Ok(ViewMatch {
-                        view_id: best,
+                        view_id: ViewId::new(best),
                         is_new: false,
                         distance: e_min,
                         candidates,
@@ -354,7 +355,7 @@ impl LocalViews {
                 );
                 if distance <= threshold {
                     Ok(ViewMatch {
-                        view_id: best,
+                        view_id: ViewId::new(best),
                         is_new: false,
                         distance,
                         candidates,
@@ -367,12 +368,12 @@ impl LocalViews {
     }
 
     /// The evaluated views that `accept` maps to a distance, nearest first (ties: lower id), at most `max`.
-    fn candidates(&self, accept: impl Fn(f64) -> Option<f64>, max: usize) -> Vec<(usize, f64)> {
-        let mut out: Vec<(usize, f64)> = self
+    fn candidates(&self, accept: impl Fn(f64) -> Option<f64>, max: usize) -> Vec<(ViewId, f64)> {
+        let mut out: Vec<(ViewId, f64)> = self
             .scratch
             .evaluated
             .iter()
-            .filter_map(|&(i, v)| accept(v).map(|d| (i, d)))
+            .filter_map(|&(i, v)| accept(v).map(|d| (ViewId::new(i), d)))
             .collect();
         out.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         out.truncate(max);
@@ -380,9 +381,9 @@ impl LocalViews {
     }
 
     /// The outcome "new view" (its id is the next free one).
-    fn new_view(&self, distance: f64, candidates: Vec<(usize, f64)>) -> ViewMatch {
+    fn new_view(&self, distance: f64, candidates: Vec<(ViewId, f64)>) -> ViewMatch {
         ViewMatch {
-            view_id: self.store.len(),
+            view_id: ViewId::new(self.store.len()),
             is_new: true,
             distance,
             candidates,

@@ -1,4 +1,5 @@
 use super::*;
+use crate::ids::ViewId;
 use crate::frontend::Normalisation;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -45,20 +46,20 @@ fn euclidean_identical_template_matches_and_a_different_one_is_new() {
     let first = views.observe(&a, None).unwrap();
     assert_eq!(
         (first.view_id, first.is_new, first.distance),
-        (0, true, f64::INFINITY)
+        (ViewId(0), true, f64::INFINITY)
     );
     // One stored template: τ = 0.5·d_1 < d_1, so b is new.
     let second = views.observe(&b, None).unwrap();
     assert!(
-        second.is_new && second.view_id == 1 && second.distance > 0.1,
+        second.is_new && second.view_id == ViewId(1) && second.distance > 0.1,
         "{second:?}"
     );
     let again = views.observe(&a, None).unwrap();
-    assert_eq!((again.view_id, again.is_new), (0, false));
+    assert_eq!((again.view_id, again.is_new), (ViewId(0), false));
     assert!(again.distance < 1e-3, "{}", again.distance);
-    assert_eq!(again.candidates[0].0, 0);
+    assert_eq!(again.candidates[0].0, ViewId(0));
     assert_eq!(views.len(), 2);
-    assert_eq!(views.template(0), &a.values[..]);
+    assert_eq!(views.template(ViewId(0)), &a.values[..]);
 }
 
 #[test]
@@ -73,13 +74,13 @@ fn euclidean_threshold_is_half_the_rms_of_all_distances() {
     assert_eq!(views.len(), 3, "far apart templates are all new");
     // q = (1, 0): d = 1, 9, √101 → RMS = √((1 + 81 + 101)/3) = 7.81, τ = 3.91 → matches view 0.
     let m = views.observe(&template(vec![1.0, 0.0]), None).unwrap();
-    assert_eq!((m.view_id, m.is_new), (0, false));
+    assert_eq!((m.view_id, m.is_new), (ViewId(0), false));
     assert!((m.distance - 1.0).abs() < 1e-6);
-    assert_eq!(m.candidates, vec![(0, 1.0)]);
+    assert_eq!(m.candidates, vec![(ViewId(0), 1.0)]);
     // q = (4, 4): d = √32 = 5.66, √52, √52 → RMS = 6.93, τ = 3.46 < 5.66 → new view 3.
     let m = views.observe(&template(vec![4.0, 4.0]), None).unwrap();
     assert!(
-        m.is_new && m.view_id == 3 && (m.distance - 32f64.sqrt()).abs() < 1e-5,
+        m.is_new && m.view_id == ViewId(3) && (m.distance - 32f64.sqrt()).abs() < 1e-5,
         "{m:?}"
     );
     assert!(m.candidates.is_empty());
@@ -155,9 +156,9 @@ fn takeuchi_variance_check_rejects_candidates_spread_in_space() {
         // Variance of {(0,0), (5,0)} = 6.25 m² > 0.3 → rejected; of {(0,0), (0.2,0)} = 0.01 m² → accepted.
         assert_eq!(m.is_new, expect_new, "{m:?}");
         if expect_new {
-            assert_eq!((m.view_id, views.position(2)), (2, Some([0.1, 0.0])));
+            assert_eq!((m.view_id, views.position(ViewId(2))), (ViewId(2), Some([0.1, 0.0])));
         } else {
-            assert_eq!(m.view_id, 0, "ties go to the lower id");
+            assert_eq!(m.view_id, ViewId(0), "ties go to the lower id");
         }
     }
     assert!((position_variance_m2(&[[0.0, 0.0], [5.0, 0.0]]) - 6.25).abs() < 1e-12);
@@ -297,8 +298,8 @@ fn coarse_index_parallel_scans_and_saved_state_give_identical_results() {
             },
         ] {
             let got = run(&config, &templates);
-            let ids: Vec<(usize, bool)> = got.iter().map(|m| (m.view_id, m.is_new)).collect();
-            let want: Vec<(usize, bool)> =
+            let ids: Vec<(ViewId, bool)> = got.iter().map(|m| (m.view_id, m.is_new)).collect();
+            let want: Vec<(ViewId, bool)> =
                 reference.iter().map(|m| (m.view_id, m.is_new)).collect();
             assert_eq!(ids, want);
             // The candidates too: a distance given up past the search radius never drops one.

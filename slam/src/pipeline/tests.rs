@@ -235,12 +235,12 @@ fn run_aliased(config: &SlamConfig) -> (Vec<f64>, f64, f64) {
         let o = frame.odometry;
         dead_reckoned = dead_reckoned.moved_by(&o);
         let estimate = slam.step_with_template(&frame, &template).unwrap();
-        if estimate.experience_id >= experience_truth.len() {
-            experience_truth.resize(estimate.experience_id + 1, true_pose);
+        if estimate.experience_id.index() >= experience_truth.len() {
+            experience_truth.resize(estimate.experience_id.index() + 1, true_pose);
         }
         for event in &estimate.events {
             if let SlamEvent::LoopClosureAccepted { to_exp, .. } = *event {
-                let old = experience_truth[to_exp];
+                let old = experience_truth[to_exp.index()];
                 closures.push((old.x_m - true_pose.x_m).hypot(old.y_m - true_pose.y_m));
             }
         }
@@ -276,7 +276,7 @@ fn snapshot_sharing_and_activity_are_consistent() {
     let map = slam.map();
     assert!(!map.nodes.is_empty());
     assert_eq!(map.nodes.len(), slam.experience_map().len());
-    assert!(map.edges.iter().all(|&(a, b)| a < map.nodes.len() && b < map.nodes.len()));
+    assert!(map.edges.iter().all(|&(a, b)| a.index() < map.nodes.len() && b.index() < map.nodes.len()));
     let sharing = slam.template_sharing();
     assert_eq!(sharing.len(), slam.views().len());
     assert_eq!(sharing.iter().sum::<usize>(), map.nodes.len());
@@ -285,7 +285,7 @@ fn snapshot_sharing_and_activity_are_consistent() {
     let total: f64 = activity.iter().map(|&a| a as f64).sum();
     assert!((total - 1.0).abs() < 1e-5);
     let last = estimates.last().unwrap();
-    assert!(last.experience_id < map.nodes.len());
+    assert!(last.experience_id.index() < map.nodes.len());
     // Two and a half laps of a 12 m circle: the loop was closed at least once.
     let closures = estimates
         .iter()

@@ -18,6 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::SlamError;
+use crate::ids::ViewId;
 use convolution::{gaussian_kernel, is_zero, separable_convolve};
 
 mod convolution;
@@ -190,7 +191,7 @@ pub struct PacketCentre {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewInput {
     /// Id of the active local view cell (template).
-    pub view_id: usize,
+    pub view_id: ViewId,
     /// True when the template was created this step (association only, no injection).
     pub is_new: bool,
     /// Number of templates that exist now (to recognise the newest ones, which do not inject).
@@ -388,8 +389,8 @@ impl PoseCellNetwork {
     }
 
     /// Learnt links of a view cell, if it has any.
-    pub fn view_links(&self, view_id: usize) -> Option<&ViewLinks> {
-        self.views.get(view_id)
+    pub fn view_links(&self, view_id: ViewId) -> Option<&ViewLinks> {
+        self.views.get(view_id.index())
     }
 
     /// One network iteration (RatSLAM §4): calibration by the active view, path integration by the
@@ -417,7 +418,7 @@ impl PoseCellNetwork {
             links.fatigue = (links.fatigue - self.config.view_fatigue_recovery_per_step as f32).max(0.0);
         }
         if let Some(view) = view {
-            let old_enough = view.view_id + self.config.newest_views_without_injection < view.view_count;
+            let old_enough = view.view_id.index() + self.config.newest_views_without_injection < view.view_count;
             if !view.is_new && old_enough {
                 self.inject(view.view_id);
             }
@@ -478,7 +479,8 @@ impl PoseCellNetwork {
     /// the peak, V the view cell's activity (1 for a new view, `recognised_view_activity` for a
     /// recognised one); β clamped to [0, (βV)max]. Activity is taken relative to the peak so a link's
     /// growth per association does not depend on how wide the packet is.
-    fn associate(&mut self, view_id: usize, view_activity: f32) {
+    fn associate(&mut self, view_id: ViewId, view_activity: f32) {
+        let view_id = view_id.index();
         if self.views.len() <= view_id {
             self.views.resize_with(view_id + 1, ViewLinks::default);
         }
@@ -524,9 +526,9 @@ impl PoseCellNetwork {
 
     /// Visual calibration, RatSLAM eq. 4: the view injects `view_injection_energy` × its fatigue factor,
     /// spread over its learnt cells in proportion to the saturated link strengths min(β, (βV)max).
-    fn inject(&mut self, view_id: usize) {
+    fn inject(&mut self, view_id: ViewId) {
         let limit = self.config.view_fatigue_limit as f32;
-        let Some(links) = self.views.get_mut(view_id) else { return };
+        let Some(links) = self.views.get_mut(view_id.index()) else { return };
         let factor = (1.0 - links.fatigue / limit).max(0.0);
         links.fatigue += self.config.view_fatigue_per_injection as f32;
         let total: f64 = links.strengths.iter().map(|&b| b as f64).sum();

@@ -39,7 +39,7 @@ fn kernels_are_normalised_gaussians() {
 fn activity_stays_normalised_after_every_step() {
     let mut n = network();
     for i in 0..30 {
-        let view = ViewInput { view_id: i % 5, is_new: i < 5, view_count: 50 };
+        let view = ViewInput { view_id: ViewId(i % 5), is_new: i < 5, view_count: 50 };
         n.step(0.07, 0.01, 0.05, Some(view)).unwrap();
         assert!((total(&n) - 1.0).abs() < 1e-5, "step {i}: total {}", total(&n));
         assert!(n.activity().iter().all(|&a| a >= 0.0));
@@ -152,14 +152,14 @@ fn recognition_moves_the_packet_only_after_several_consistent_frames() {
     n.reset_to_cell(5, 5, 0);
     let mut learnt = Vec::new();
     for k in 0..30 {
-        n.step(0.1, 0.0, 0.0, Some(ViewInput { view_id: k, is_new: true, view_count: k + 1 })).unwrap();
+        n.step(0.1, 0.0, 0.0, Some(ViewInput { view_id: ViewId(k), is_new: true, view_count: k + 1 })).unwrap();
         learnt.push(n.centre());
     }
     // Lap 2: the same path seen from a packet that drifted to (5, 20).
     n.reset_to_cell(5, 20, 0);
     let mut moved_after = None;
     for k in 0..30 {
-        n.step(0.1, 0.0, 0.0, Some(ViewInput { view_id: k, is_new: false, view_count: 200 })).unwrap();
+        n.step(0.1, 0.0, 0.0, Some(ViewInput { view_id: ViewId(k), is_new: false, view_count: 200 })).unwrap();
         let err = planar_error_cells(&n, learnt[k].x_cells, learnt[k].y_cells);
         if k == 0 {
             assert!(err > 10.0, "one recognition already moved the packet ({err} cells)");
@@ -177,13 +177,13 @@ fn recognition_moves_the_packet_only_after_several_consistent_frames() {
 #[test]
 fn newest_views_and_new_templates_do_not_inject() {
     let mut n = network();
-    n.step(0.0, 0.0, 0.0, Some(ViewInput { view_id: 0, is_new: true, view_count: 1 })).unwrap();
+    n.step(0.0, 0.0, 0.0, Some(ViewInput { view_id: ViewId(0), is_new: true, view_count: 1 })).unwrap();
     n.reset_to_cell(20, 20, 18);
     let before = n.activity().to_vec();
     // Known view but among the ten newest: no injection, so nothing changes without motion except
     // the association (which does not touch activity).
     let mut m = n.clone();
-    m.step(0.0, 0.0, 0.0, Some(ViewInput { view_id: 0, is_new: false, view_count: 5 })).unwrap();
+    m.step(0.0, 0.0, 0.0, Some(ViewInput { view_id: ViewId(0), is_new: false, view_count: 5 })).unwrap();
     n.step(0.0, 0.0, 0.0, None).unwrap();
     assert_eq!(m.activity(), n.activity());
     assert_ne!(before.as_slice(), n.activity());

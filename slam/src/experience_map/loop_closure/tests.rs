@@ -1,5 +1,6 @@
 use super::*;
 use crate::experience_map::{ExperienceMapConfig, PoseCellGrid};
+use crate::ids::ViewId;
 use crate::pose_cells::PacketCentre;
 
 /// A straight old trajectory of 20 experiences 0.25 m apart along +x, then the robot elsewhere.
@@ -8,7 +9,7 @@ fn old_corridor() -> ExperienceMap {
     let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid).unwrap();
     for k in 0..40 {
         let p = PacketCentre { x_cells: k as f64, ..Default::default() };
-        m.create_experience(k, &p, k as f64);
+        m.create_experience(ViewId(k), &p, k as f64);
         m.integrate_odometry(0.25, 0.0, 0.0);
     }
     m
@@ -26,12 +27,12 @@ fn a_consistent_sequence_is_accepted_only_when_complete() {
         if i > 0 {
             v.integrate_odometry(0.25, 0.0, 0.0);
         }
-        let verdict = v.observe(&mut map, Some(m));
+        let verdict = v.observe(&mut map, Some(ExperienceId(m)));
         assert_eq!(verdict.rejected, vec![]);
         if i < 3 {
             assert_eq!(verdict.accepted, None, "accepted after {} recognitions", i + 1);
         } else {
-            assert_eq!(verdict.accepted, Some(vec![2, 3, 4, 5]));
+            assert_eq!(verdict.accepted, Some([2, 3, 4, 5].map(ExperienceId).to_vec()));
         }
     }
     assert_eq!(v.pending_len(), 0);
@@ -46,26 +47,26 @@ fn single(l: usize) -> LoopClosureConfig {
 fn out_of_order_and_odometry_mismatch_are_rejected() {
     let mut map = old_corridor();
     let mut v = LoopClosureVerifier::new(&single(4)).unwrap();
-    v.observe(&mut map, Some(10));
+    v.observe(&mut map, Some(ExperienceId(10)));
     v.integrate_odometry(0.25, 0.0, 0.0);
-    v.observe(&mut map, Some(11));
+    v.observe(&mut map, Some(ExperienceId(11)));
     // A jump far along the trajectory: out of order.
     v.integrate_odometry(0.25, 0.0, 0.0);
-    let verdict = v.observe(&mut map, Some(30));
-    assert_eq!(verdict.rejected, vec![(11, 2, RejectionReason::OutOfOrder)]);
+    let verdict = v.observe(&mut map, Some(ExperienceId(30)));
+    assert_eq!(verdict.rejected, vec![(ExperienceId(11), 2, RejectionReason::OutOfOrder)]);
     assert_eq!(v.pending_len(), 1);
     // Direction reversal after a forward step is out of order too.
     v.integrate_odometry(0.25, 0.0, 0.0);
-    assert_eq!(v.observe(&mut map, Some(31)).rejected, vec![]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(31))).rejected, vec![]);
     v.integrate_odometry(-0.25, 0.0, 0.0);
-    let verdict = v.observe(&mut map, Some(30));
+    let verdict = v.observe(&mut map, Some(ExperienceId(30)));
     assert_eq!(verdict.rejected.iter().map(|r| r.2).collect::<Vec<_>>(), vec![RejectionReason::OutOfOrder]);
     // The map says 3 × 0.25 m, odometry says 2 m: mismatch.
     v.clear();
-    v.observe(&mut map, Some(20));
+    v.observe(&mut map, Some(ExperienceId(20)));
     v.integrate_odometry(2.0, 0.0, 0.0);
-    let verdict = v.observe(&mut map, Some(23));
-    assert_eq!(verdict.rejected, vec![(20, 1, RejectionReason::OdometryMismatch)]);
+    let verdict = v.observe(&mut map, Some(ExperienceId(23)));
+    assert_eq!(verdict.rejected, vec![(ExperienceId(20), 1, RejectionReason::OdometryMismatch)]);
 }
 
 #[test]
@@ -76,9 +77,9 @@ fn a_stray_alias_starts_a_sequence_beside_the_true_one_which_goes_on() {
     let mut v = LoopClosureVerifier::new(&config(4)).unwrap();
     fn step(v: &mut LoopClosureVerifier, map: &mut ExperienceMap, m: usize) -> Verdict {
         v.integrate_odometry(0.25, 0.0, 0.0);
-        v.observe(map, Some(m))
+        v.observe(map, Some(ExperienceId(m)))
     }
-    v.observe(&mut map, Some(10));
+    v.observe(&mut map, Some(ExperienceId(10)));
     assert_eq!(step(&mut v, &mut map, 11).rejected, vec![]);
     assert_eq!(step(&mut v, &mut map, 30).rejected, vec![], "the alias broke the pending sequence");
     assert_eq!(v.pending_len(), 2);
@@ -86,15 +87,15 @@ fn a_stray_alias_starts_a_sequence_beside_the_true_one_which_goes_on() {
     // 30's sequence has taken nothing since (13 and 14 are out of its order); the acceptance ends it.
     let verdict = step(&mut v, &mut map, 14);
     assert_eq!(verdict.rejected, vec![]);
-    assert_eq!(verdict.accepted, Some(vec![10, 11, 13, 14]));
+    assert_eq!(verdict.accepted, Some([10, 11, 13, 14].map(ExperienceId).to_vec()));
     assert_eq!(v.pending_len(), 0);
     // One sequence at a time: the alias ends the true sequence, which never completes.
     let mut map = old_corridor();
     let mut one = LoopClosureVerifier::new(&single(4)).unwrap();
-    one.observe(&mut map, Some(10));
+    one.observe(&mut map, Some(ExperienceId(10)));
     for (m, odometry) in [(11, 0.25), (30, 0.25), (13, 0.5), (14, 0.25)] {
         one.integrate_odometry(odometry, 0.0, 0.0);
-        assert_eq!(one.observe(&mut map, Some(m)).accepted, None);
+        assert_eq!(one.observe(&mut map, Some(ExperienceId(m))).accepted, None);
     }
     let bad = LoopClosureConfig { max_pending_sequences: 0, ..Default::default() };
     assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("max_pending_sequences"));
@@ -104,29 +105,29 @@ fn a_stray_alias_starts_a_sequence_beside_the_true_one_which_goes_on() {
 fn gaps_interrupt_a_pending_sequence() {
     let mut map = old_corridor();
     let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
-    v.observe(&mut map, Some(5));
+    v.observe(&mut map, Some(ExperienceId(5)));
     assert_eq!(v.observe(&mut map, None).rejected, vec![]);
     assert_eq!(v.observe(&mut map, None).rejected, vec![]);
-    assert_eq!(v.observe(&mut map, None).rejected, vec![(5, 1, RejectionReason::Interrupted)]);
+    assert_eq!(v.observe(&mut map, None).rejected, vec![(ExperienceId(5), 1, RejectionReason::Interrupted)]);
 }
 
 #[test]
 fn reverse_traversal_is_consistent_and_locality_uses_hops() {
     let mut map = old_corridor();
     let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
-    v.observe(&mut map, Some(20));
+    v.observe(&mut map, Some(ExperienceId(20)));
     for m in [19, 18] {
         // Driving backwards along the old corridor: the map displacement is −0.25 m.
         v.integrate_odometry(-0.25, 0.0, 0.0);
-        let verdict = v.observe(&mut map, Some(m));
+        let verdict = v.observe(&mut map, Some(ExperienceId(m)));
         assert_eq!(verdict.rejected, vec![]);
         if m == 18 {
-            assert_eq!(verdict.accepted, Some(vec![20, 19, 18]));
+            assert_eq!(verdict.accepted, Some([20, 19, 18].map(ExperienceId).to_vec()));
         }
     }
     // The current experience is 39: 35 is local, 20 is not.
-    assert!(v.is_local(&mut map, 35));
-    assert!(!v.is_local(&mut map, 20));
+    assert!(v.is_local(&mut map, ExperienceId(35)));
+    assert!(!v.is_local(&mut map, ExperienceId(20)));
 }
 
 #[test]
@@ -136,12 +137,12 @@ fn the_drift_bound_grows_with_the_path_that_joins_robot_and_experience() {
     let map = old_corridor();
     let bound = LoopClosureConfig { drift_tolerance_m: 1.0, drift_tolerance_fraction: 0.1, ..config(3) };
     let v = LoopClosureVerifier::new(&bound).unwrap();
-    assert!(v.within_drift(&map, 37), "a correction within the absolute tolerance");
-    assert!(!v.within_drift(&map, 2), "9.5 m asked after 9.5 m of odometry: 1 m + 10 % allows 1.95 m");
+    assert!(v.within_drift(&map, ExperienceId(37)), "a correction within the absolute tolerance");
+    assert!(!v.within_drift(&map, ExperienceId(2)), "9.5 m asked after 9.5 m of odometry: 1 m + 10 % allows 1.95 m");
     let loose = LoopClosureConfig { drift_tolerance_fraction: 0.95, ..bound.clone() };
-    assert!(LoopClosureVerifier::new(&loose).unwrap().within_drift(&map, 2), "1 m + 95 % of 9.5 m ≥ 9.5 m");
+    assert!(LoopClosureVerifier::new(&loose).unwrap().within_drift(&map, ExperienceId(2)), "1 m + 95 % of 9.5 m ≥ 9.5 m");
     let off = LoopClosureConfig { drift_tolerance_m: f64::INFINITY, ..config(3) };
-    assert!(LoopClosureVerifier::new(&off).unwrap().within_drift(&map, 2));
+    assert!(LoopClosureVerifier::new(&off).unwrap().within_drift(&map, ExperienceId(2)));
     let bad = LoopClosureConfig { drift_tolerance_fraction: f64::NAN, ..config(3) };
     assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("loop_closure.drift_tolerance_fraction"));
 }
@@ -187,7 +188,7 @@ fn the_drift_bound_accepts_what_a_heading_drift_explains_and_rejects_an_alias() 
     let map_of = |steps: &[Pose2]| {
         let mut m = ExperienceMap::new(&ExperienceMapConfig::default(), grid).unwrap();
         for (k, s) in steps.iter().enumerate() {
-            m.create_experience(k, &PacketCentre { x_cells: k as f64, ..Default::default() }, k as f64);
+            m.create_experience(ViewId(k), &PacketCentre { x_cells: k as f64, ..Default::default() }, k as f64);
             m.integrate_odometry(s.x_m, s.y_m, s.yaw_rad);
         }
         m
@@ -197,20 +198,20 @@ fn the_drift_bound_accepts_what_a_heading_drift_explains_and_rejects_an_alias() 
     let steps = drifting_square(25, 0.18);
     let map = map_of(&steps);
     let spread = LoopClosureVerifier::new(&config(3)).unwrap();
-    let drift = spread.closure_drift(&map, 0).unwrap();
+    let drift = spread.closure_drift(&map, ExperienceId(0)).unwrap();
     assert!((drift.path_m - 100.0).abs() < 1e-9 && (drift.heading_deg - 18.0).abs() < 1e-6, "{drift:?}");
     assert!(drift.position_m < 1e-6, "{drift:?}");
-    assert!(spread.within_drift(&map, 0));
+    assert!(spread.within_drift(&map, ExperienceId(0)));
     let whole = LoopClosureVerifier::new(&LoopClosureConfig { drift_spread_heading: false, ..config(3) }).unwrap();
-    assert!(whole.closure_drift(&map, 0).unwrap().position_m > 5.0);
-    assert!(!whole.within_drift(&map, 0), "the whole correction is beyond 1 m + 2 %");
+    assert!(whole.closure_drift(&map, ExperienceId(0)).unwrap().position_m > 5.0);
+    assert!(!whole.within_drift(&map, ExperienceId(0)), "the whole correction is beyond 1 m + 2 %");
     // In a parallel corridor 6 m over, the same loop asks 6 m that no heading drift explains.
     let mut alias = steps.clone();
     alias.last_mut().unwrap().y_m = 6.0;
     let map = map_of(&alias);
-    let drift = spread.closure_drift(&map, 0).unwrap();
+    let drift = spread.closure_drift(&map, ExperienceId(0)).unwrap();
     assert!((drift.position_m - 6.0).abs() < 0.4, "{drift:?}");
-    assert!(!spread.within_drift(&map, 0));
+    assert!(!spread.within_drift(&map, ExperienceId(0)));
 }
 
 #[test]
@@ -220,13 +221,13 @@ fn the_drift_bound_learns_the_drift_that_accepted_closures_measure() {
     let bound = LoopClosureConfig { drift_tolerance_m: 1.0, drift_tolerance_fraction: 0.1, ..config(3) };
     let mut v = LoopClosureVerifier::new(&bound).unwrap();
     assert_eq!(v.drift_rates(), [0.1, bound.drift_heading_deg_per_m]);
-    assert!(!v.within_drift(&map, 2));
+    assert!(!v.within_drift(&map, ExperienceId(2)));
     // A closure at 20 measures (5 m − 1 m) / 5 m = 0.8 m of drift per metre; twice that allows 2.
-    let asks = |v: &LoopClosureVerifier, m: usize| v.closure_drift(&map, m).unwrap();
+    let asks = |v: &LoopClosureVerifier, m: usize| v.closure_drift(&map, ExperienceId(m)).unwrap();
     let at_20 = asks(&v, 20);
     v.learn_drift(&at_20);
     assert!((v.drift_rates()[0] - 1.6).abs() < 1e-6, "{:?}", v.drift_rates());
-    assert!(v.within_drift(&map, 2));
+    assert!(v.within_drift(&map, ExperienceId(2)));
     // A closure within the absolute tolerance measures no drift: the median of (0, 0.8, 0) is 0.
     let (at_37, at_38) = (asks(&v, 37), asks(&v, 38));
     v.learn_drift(&at_37);
@@ -236,7 +237,7 @@ fn the_drift_bound_learns_the_drift_that_accepted_closures_measure() {
     let mut fixed = LoopClosureVerifier::new(&LoopClosureConfig { drift_learning_factor: 0.0, ..bound }).unwrap();
     fixed.learn_drift(&at_20);
     assert_eq!(fixed.drift_rates()[0], 0.1);
-    assert!(!fixed.within_drift(&map, 2));
+    assert!(!fixed.within_drift(&map, ExperienceId(2)));
 }
 
 #[test]
@@ -284,46 +285,46 @@ fn a_recognition_facing_the_other_way_is_rejected() {
     // aliases it in mirror image: each step is consistent, but the headings are 180° apart.
     let grid = PoseCellGrid { dim_xy: 30, dim_theta: 36 };
     let mut map = ExperienceMap::new(&ExperienceMapConfig::default(), grid).unwrap();
-    map.create_experience(0, &PacketCentre::default(), 0.0);
+    map.create_experience(ViewId(0), &PacketCentre::default(), 0.0);
     map.integrate_odometry(0.0, 0.0, std::f64::consts::PI);
     for k in 1..20 {
-        map.create_experience(k, &PacketCentre { x_cells: k as f64, ..Default::default() }, k as f64);
+        map.create_experience(ViewId(k), &PacketCentre { x_cells: k as f64, ..Default::default() }, k as f64);
         map.integrate_odometry(0.25, 0.0, 0.0);
     }
     // Turn round and drive back 40 m through new experiences; now heading ≈ 0 in the map.
     map.integrate_odometry(0.0, 0.0, std::f64::consts::PI);
     for k in 20..60 {
-        map.create_experience(k, &PacketCentre::default(), k as f64);
+        map.create_experience(ViewId(k), &PacketCentre::default(), k as f64);
         map.integrate_odometry(1.0, 0.0, 0.0);
     }
     let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
-    let verdict = v.observe(&mut map, Some(5));
-    assert_eq!(verdict.rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
+    let verdict = v.observe(&mut map, Some(ExperienceId(5)));
+    assert_eq!(verdict.rejected, vec![(ExperienceId(5), 1, RejectionReason::HeadingMismatch)]);
     assert_eq!(v.pending_len(), 0);
     // With the check off (180°) the same recognitions form a sequence.
     let mut off = LoopClosureVerifier::new(&LoopClosureConfig { max_heading_difference_deg: 180.0, ..config(3) }).unwrap();
-    assert_eq!(off.observe(&mut map, Some(5)).rejected, vec![]);
+    assert_eq!(off.observe(&mut map, Some(ExperienceId(5))).rejected, vec![]);
     assert_eq!(off.pending_len(), 1);
     // A heading within the limit (the old corridor's own direction) is accepted.
     map.integrate_odometry(0.0, 0.0, std::f64::consts::PI - 0.5);
-    assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(5))).rejected, vec![]);
     let bad = LoopClosureConfig { max_heading_difference_deg: 0.0, ..Default::default() };
     assert!(bad.validate("loop_closure").unwrap_err().to_string().contains("max_heading_difference_deg"));
     // A pending sequence along the robot's own direction (experiences 20.., 1 m apart) survives a
     // stray mirror-image recognition between two of its own: to it that frame has no recognition.
     map.integrate_odometry(0.0, 0.0, 0.5 - std::f64::consts::PI);
     let mut v = LoopClosureVerifier::new(&config(3)).unwrap();
-    assert_eq!(v.observe(&mut map, Some(25)).rejected, vec![]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(25))).rejected, vec![]);
     v.integrate_odometry(0.5, 0.0, 0.0);
-    assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(5))).rejected, vec![(ExperienceId(5), 1, RejectionReason::HeadingMismatch)]);
     assert_eq!(v.pending_len(), 1, "the alias broke the pending sequence");
     v.integrate_odometry(0.5, 0.0, 0.0);
-    assert_eq!(v.observe(&mut map, Some(26)).rejected, vec![]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(26))).rejected, vec![]);
     assert_eq!(v.pending_len(), 2);
     // More mirror-image frames than `max_gap_frames` (2) in a row interrupt it like missing ones.
-    assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
-    assert_eq!(v.observe(&mut map, Some(5)).rejected, vec![(5, 1, RejectionReason::HeadingMismatch)]);
-    let verdict = v.observe(&mut map, Some(5));
-    assert_eq!(verdict.rejected, vec![(26, 2, RejectionReason::Interrupted), (5, 1, RejectionReason::HeadingMismatch)]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(5))).rejected, vec![(ExperienceId(5), 1, RejectionReason::HeadingMismatch)]);
+    assert_eq!(v.observe(&mut map, Some(ExperienceId(5))).rejected, vec![(ExperienceId(5), 1, RejectionReason::HeadingMismatch)]);
+    let verdict = v.observe(&mut map, Some(ExperienceId(5)));
+    assert_eq!(verdict.rejected, vec![(ExperienceId(26), 2, RejectionReason::Interrupted), (ExperienceId(5), 1, RejectionReason::HeadingMismatch)]);
     assert_eq!(v.pending_len(), 0);
 }

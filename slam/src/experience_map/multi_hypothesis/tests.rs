@@ -34,7 +34,7 @@ fn run_aliased_corridor(m: &mut ExperienceMaps, frames: usize) -> Vec<SlamEvent>
     let mut events = Vec::new();
     for k in 0..frames {
         let (view, packet) = if (60..70).contains(&k) { (k - 55, packet_at(k - 55)) } else { (k, packet_at(k)) };
-        let input = MapInput { view_id: view, packet, odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
+        let input = MapInput { view_id: ViewId(view), packet, odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
         m.step(&input, &mut events);
     }
     events
@@ -147,7 +147,7 @@ fn the_finish_audit_reverts_a_closure_that_true_recognitions_contradict() {
         let mut m = single_map(&fooled);
         let mut events = Vec::new();
         let mut step = |m: &mut ExperienceMaps, k: usize, at: usize, view: usize, forward: f64| {
-            let input = MapInput { view_id: view, packet: packet_at(at), odometry: [forward, 0.0, 0.0], time_s: k as f64 * 0.1 };
+            let input = MapInput { view_id: ViewId(view), packet: packet_at(at), odometry: [forward, 0.0, 0.0], time_s: k as f64 * 0.1 };
             m.step(&input, &mut events);
         };
         for k in 0..250 {
@@ -215,7 +215,7 @@ fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
             100..110 => k - 79,
             _ => k,
         };
-        let input = MapInput { view_id: view, packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
+        let input = MapInput { view_id: ViewId(view), packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
         m.step(&input, &mut events);
     }
     let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();

@@ -1,5 +1,6 @@
 use super::*;
 use crate::experience_map::{ExperienceMap, ExperienceMapConfig, PoseCellGrid, Relaxation};
+use crate::ids::{ExperienceId, ViewId};
 use crate::pose_cells::PacketCentre;
 use rand::{Rng, SeedableRng};
 
@@ -15,7 +16,7 @@ fn packet() -> PacketCentre {
 
 /// A link's errors: heading wrap(θ_to − θ_from − Δθ) (rad) and position p_to − p_from − R(θ_from) Δp (m).
 fn link_errors(experiences: &[Experience], link: &Link) -> (f64, [f64; 2]) {
-    let (from, to) = (experiences[link.from].pose, experiences[link.to].pose);
+    let (from, to) = (experiences[link.from.index()].pose, experiences[link.to.index()].pose);
     let (s, c) = from.yaw_rad.sin_cos();
     let heading = wrap_angle_rad(to.yaw_rad - from.yaw_rad - link.dyaw_rad);
     let x = to.x_m - from.x_m - (c * link.dx_m - s * link.dy_m);
@@ -31,11 +32,11 @@ fn largest_imbalance(experiences: &[Experience], links: &[Link]) -> (f64, f64) {
     let mut position = vec![[0.0; 2]; experiences.len()];
     for link in links.iter().filter(|l| l.from != l.to) {
         let (h, p) = link_errors(experiences, link);
-        heading[link.to] += h;
-        heading[link.from] -= h;
+        heading[link.to.index()] += h;
+        heading[link.from.index()] -= h;
         for k in 0..2 {
-            position[link.to][k] += p[k];
-            position[link.from][k] -= p[k];
+            position[link.to.index()][k] += p[k];
+            position[link.from.index()][k] -= p[k];
         }
     }
     let h = heading.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -50,8 +51,8 @@ fn random_map(seed: u64, laps: usize) -> ExperienceMap {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut m = least_squares_map();
     let per_lap = 60;
-    let mut at_phase = vec![0; per_lap];
-    m.create_experience(0, &packet(), 0.0);
+    let mut at_phase = vec![ExperienceId(0); per_lap];
+    m.create_experience(ViewId(0), &packet(), 0.0);
     for step in 1..laps * per_lap {
         let turn = std::f64::consts::TAU / per_lap as f64;
         m.integrate_odometry(0.5 * rng.random_range(1.0..1.04), rng.random_range(-0.01..0.01), turn * rng.random_range(1.0..1.06));
@@ -59,7 +60,7 @@ fn random_map(seed: u64, laps: usize) -> ExperienceMap {
         if step > per_lap && (rng.random_range(0.0..1.0) < 0.15 || (step % 13 < 3)) {
             m.travel_to(at_phase[phase], time_s, true);
         } else {
-            at_phase[phase] = m.create_experience(step, &packet(), time_s);
+            at_phase[phase] = m.create_experience(ViewId(step), &packet(), time_s);
         }
         m.relax();
     }
@@ -82,11 +83,11 @@ fn dead_reckoned(m: &ExperienceMap) -> Vec<Experience> {
     let mut placed = vec![false; experiences.len()];
     placed[0] = true;
     for link in m.links() {
-        if !placed[link.to] {
-            let from = experiences[link.from].pose;
+        if !placed[link.to.index()] {
+            let from = experiences[link.from.index()].pose;
             let d = Pose2 { x_m: link.dx_m, y_m: link.dy_m, yaw_rad: link.dyaw_rad };
-            experiences[link.to].pose = from.compose(&d);
-            placed[link.to] = true;
+            experiences[link.to.index()].pose = from.compose(&d);
+            placed[link.to.index()] = true;
         }
     }
     experiences
@@ -146,7 +147,7 @@ fn a_solve_once_by_conjugate_gradients_agrees_with_the_factored_solve() {
 /// Drives `m` round a square of 4 × 10 links (1.1 m on the first side, 1 m on the others, each corner
 /// turning 3 % too far) and closes the loop at the first experience. Returns the side's link count.
 fn misclose_a_square(m: &mut ExperienceMap) -> usize {
-    m.create_experience(0, &packet(), 0.0);
+    m.create_experience(ViewId(0), &packet(), 0.0);
     let side = 10;
     for k in 0..4 * side {
         m.integrate_odometry(if k < side { 1.1 } else { 1.0 }, 0.0, 0.0);
@@ -154,10 +155,10 @@ fn misclose_a_square(m: &mut ExperienceMap) -> usize {
             m.integrate_odometry(0.0, 0.0, std::f64::consts::FRAC_PI_2 * 1.03);
         }
         if k + 1 < 4 * side {
-            m.create_experience(k + 1, &packet(), k as f64 + 1.0);
+            m.create_experience(ViewId(k + 1), &packet(), k as f64 + 1.0);
         }
     }
-    assert!(m.travel_to(0, 40.0, true));
+    assert!(m.travel_to(ExperienceId(0), 40.0, true));
     side
 }
 
@@ -233,16 +234,16 @@ fn with_variance_per_metre_a_misclosure_is_spread_in_proportion_to_link_length()
 #[test]
 fn a_consistent_map_is_left_where_it_is() {
     let mut m = least_squares_map();
-    m.create_experience(0, &packet(), 0.0);
+    m.create_experience(ViewId(0), &packet(), 0.0);
     for k in 0..30 {
         m.integrate_odometry(0.5, 0.01, 0.2);
-        m.create_experience(k + 1, &packet(), k as f64);
+        m.create_experience(ViewId(k + 1), &packet(), k as f64);
     }
     // Back to experience 3 by odometry that agrees with the map: the loop link closes no error.
-    let here = m.experiences()[m.current().unwrap()].pose;
+    let here = m.experience(m.current().unwrap()).pose;
     let exact = here.between(&m.experiences()[3].pose);
     m.integrate_odometry(exact.x_m, exact.y_m, exact.yaw_rad);
-    assert!(m.travel_to(3, 31.0, true));
+    assert!(m.travel_to(ExperienceId(3), 31.0, true));
     let before = m.experiences().to_vec();
     let moved = m.relax();
     assert!(moved < 1e-12, "moved {moved}");
@@ -258,7 +259,7 @@ fn separate_trees_joined_later_and_links_to_themselves_are_solved() {
     // them (the tree must be made again), and links from an experience to itself.
     let experience = |x: f64, y: f64, yaw: f64| Experience {
         pose: Pose2 { x_m: x, y_m: y, yaw_rad: yaw },
-        view_id: 0,
+        view_id: ViewId(0),
         pose_cell: packet(),
         time_s: 0.0,
         links_out: Vec::new(),
@@ -270,6 +271,7 @@ fn separate_trees_joined_later_and_links_to_themselves_are_solved() {
     fn link(from: usize, to: usize, dx: f64, dyaw: f64, experiences: &mut [Experience], links: &mut Vec<Link>) {
         experiences[from].links_out.push(links.len());
         experiences[to].links_in.push(links.len());
+        let (from, to) = (ExperienceId(from), ExperienceId(to));
         links.push(Link { from, to, dx_m: dx, dy_m: 0.05, dyaw_rad: dyaw, dt_s: 1.0, loop_closure: false, active: true, variance: 1.0 });
     }
     for i in 0..9 {

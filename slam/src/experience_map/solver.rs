@@ -65,7 +65,7 @@ pub(crate) struct TreeSolver {
     /// Per experience: the heading integrated along the tree from its root (heading 0), not wrapped (rad).
     tree_yaw: Vec<f64>,
     /// Links that are not in the tree (loop links), in link order.
-    loops: Vec<LoopLink>,
+    loops: Vec<LoopConstraint>,
     /// Cholesky factor L of Σ + P Pᵀ (L Lᵀ), packed by rows: row i holds its i + 1 entries. It holds the
     /// first `factored` loop links; a solve by conjugate gradients leaves the rest out. Shared between
     /// copies of a map until one of them adds a row: a trial copy undoes a link and drops it unread.
@@ -125,10 +125,12 @@ impl Default for TreeSolver {
     }
 }
 
-/// A link that closes a loop of the tree.
+/// What the solve keeps of a link that closes a loop of the tree.
 #[derive(Clone, Copy, Debug)]
-struct LoopLink {
+struct LoopConstraint {
+    /// The link's index in the map's links.
     link: u32,
+    /// Its ends, as positions in the experience arrays.
     from: u32,
     to: u32,
     /// Its heading residual with every tree link exact (rad, wrapped).
@@ -338,7 +340,7 @@ impl TreeSolver {
         let (a, b) = (link.from.index(), link.to.index());
         let yaw_residual_rad = wrap_angle_rad(self.tree_yaw[b] - self.tree_yaw[a] - link.dyaw_rad);
         let variance = if link.variance > 0.0 { link.variance } else { 1.0 };
-        self.loops.push(LoopLink { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad, variance });
+        self.loops.push(LoopConstraint { link: index as u32, from: a as u32, to: b as u32, yaw_residual_rad, variance });
         if factor && self.factored + 1 == self.loops.len() {
             self.factor_next();
         }
@@ -354,7 +356,7 @@ impl TreeSolver {
     /// The factor's next row: loop link `factored`'s row of Σ + P Pᵀ from its tree path, then forward
     /// substitution against the rows before it.
     fn factor_next(&mut self) {
-        let LoopLink { from: a, to: b, variance, .. } = self.loops[self.factored];
+        let LoopConstraint { from: a, to: b, variance, .. } = self.loops[self.factored];
         let (a, b) = (a as usize, b as usize);
         // P's row for this link: +1 on the tree links from the common ancestor down to `b`, −1 down to
         // `a`; a tree link's entry is the subtree sum of +1 at b and −1 at a below it. Integrated down

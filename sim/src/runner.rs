@@ -3,11 +3,11 @@
 //! frame, cumulative wheel ticks, mount poses, echoes) into a dataset, frame by frame.
 //!
 //! Physics runs on a thread of its own, sending recorded frames through a bounded channel; the calling
-//! thread renders their echoes in batches of frames in parallel (rayon: the engines and scenes shared, a scratch per worker) while
-//! physics drives on. Every render depends only on the frame's poses and index, and frames are written in
-//! index order, so the dataset is byte-identical whatever the thread count. Sensors that trace alike from
-//! the same mounts (one radar with several antennas) render from one trace and one set of path transfers
-//! per frame.
+//! thread renders their echoes in batches of frames in parallel (rayon: the engines and scenes shared, a
+//! scratch per worker) while physics drives on. Every render depends only on the frame's poses and
+//! index, and frames are written in index order, so the dataset is byte-identical whatever the thread
+//! count. Sensors that trace alike from the same mounts (one radar with several antennas) render from one
+//! trace and one set of path transfers per frame.
 
 use std::ops::ControlFlow;
 use std::path::Path;

@@ -139,7 +139,7 @@ mod tests {
         let unnamed = text.replace("name = \"mine\"\n", "");
         let err = RunFile::from_toml_str(&unnamed, "test.toml", "test", None).err().unwrap().to_string();
         assert!(err.contains("slam[0].name"), "{err}");
-        let typo = text.replace("kind = \"SonarCochleogram\"", "kind = \"SonarCochleogram\"\nchanels = 3");
+        let typo = text.replace("kind = \"sonar_cochleogram\"", "kind = \"sonar_cochleogram\"\nchanels = 3");
         let err = format!("{:#}", RunFile::from_toml_str(&typo, "test.toml", "test", None).err().unwrap());
         assert!(err.contains("chanels"), "{err}");
     }

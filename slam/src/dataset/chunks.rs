@@ -236,3 +236,6 @@ impl ChunkBuffer {
         Ok(Some(compressed))
     }
 }
+
+#[cfg(test)]
+mod tests;

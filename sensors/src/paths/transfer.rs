@@ -20,8 +20,6 @@ use echoslam_worlds::{AcousticProperties, RadioProperties, World};
 use rustfft::num_complex::Complex64;
 
 use super::fresnel::{edge_amplitude_tabulated, fresnel_e, fresnel_e_batch};
-#[cfg(test)]
-use super::fresnel::{fresnel_edge_amplitude, FRESNEL_SMALL_X2};
 
 /// Physical-optics aperture of a specular reflection on a finite planar face, in the Fresnel
 /// (quadratic-phase) approximation: the face is replaced by the rectangle spanned by its chords through

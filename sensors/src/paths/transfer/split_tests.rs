@@ -1,5 +1,5 @@
 use super::*;
-use crate::paths::{Interaction, InteractionKind};
+use crate::paths::{fresnel_edge_amplitude, Interaction, InteractionKind};
 
 /// The edge amplitude is E(x) less its geometric-optics step, its phase taken out; the table gives it.
 #[test]

@@ -116,13 +116,6 @@ pub struct EchoScene {
     transfer: std::sync::Arc<BandTransfer>,
 }
 
-impl EchoScene {
-    /// The tracer's preparation of the world.
-    pub fn prepared(&self) -> &PreparedWorld {
-        &self.prepared
-    }
-}
-
 /// Where a render's paths come from, and their transfers.
 pub enum PathSource<'a> {
     /// Traced now from `emitter` to `receivers` (one pose per configured receiver) in `world`.

@@ -267,7 +267,8 @@ impl<'a> ScenarioRun<'a> {
     }
 }
 
-/// The run behind [`ScenarioRun::run`]: the dataset to `out_dir` where given, each frame then `kept`.
+/// The run behind [`ScenarioRun::run`] (the scenario validated there): the dataset to `out_dir` where
+/// given, each frame then `kept`.
 fn record(
     scenario: &Scenario,
     world: &World,
@@ -277,7 +278,6 @@ fn record(
     backend: Backend,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunSummary, SimError> {
-    scenario.validate()?;
     let start = start_pose(scenario, world)?;
     if let Some(problem) = world.position_problem(start.x_m, start.y_m) {
         return Err(field_error(scenario, "start", format!("the robot's start {problem}")));

@@ -8,6 +8,16 @@ use std::path::Path;
 
 use crate::budget;
 
+/// The dotted path of field `name` under `prefix` (`"sensors[0]"`, `"fs_hz"` → `"sensors[0].fs_hz"`; an
+/// empty prefix gives `name`), as config errors name the bad field.
+pub fn field_path(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() {
+        name.to_string()
+    } else {
+        format!("{prefix}.{name}")
+    }
+}
+
 /// The most bytes read from an input that is not a regular file, 256 MiB.
 pub const STREAM_LIMIT_BYTES: u64 = 256 << 20;
 
@@ -48,6 +58,12 @@ pub fn read_to_string(path: &Path) -> io::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_field_path_joins_prefix_and_name_with_a_dot() {
+        assert_eq!(field_path("sensors[0].paths", "max_order"), "sensors[0].paths.max_order");
+        assert_eq!(field_path("", "fs_hz"), "fs_hz");
+    }
 
     #[test]
     fn a_device_that_never_ends_is_an_error_not_a_hang() {

@@ -398,7 +398,7 @@ impl SensorConfig {
 
     /// [`SensorConfig::validate`] with `prefix` prepended to field paths (e.g. `sensors.radar`).
     pub fn validate_at(&self, prefix: &str) -> Result<(), ConfigError> {
-        let f = |name: &str| if prefix.is_empty() { name.to_string() } else { format!("{prefix}.{name}") };
+        let f = |name: &str| echoslam_numerics::input::field_path(prefix, name);
         if !(self.fs_hz.is_finite() && self.fs_hz > 0.0) {
             return Err(ConfigError::new(f("fs_hz"), format!("must be finite and > 0, got {}", self.fs_hz)));
         }

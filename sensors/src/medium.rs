@@ -73,13 +73,7 @@ const TRIPLE_POINT_K: f64 = 273.16;
 impl Medium {
     /// Checks every field; `prefix` is prepended to field names in errors (e.g. `"sensor.medium"`).
     pub fn validate(&self, prefix: &str) -> Result<(), ParameterError> {
-        let field = |name: &str| {
-            if prefix.is_empty() {
-                name.to_string()
-            } else {
-                format!("{prefix}.{name}")
-            }
-        };
+        let field = |name: &str| echoslam_numerics::input::field_path(prefix, name);
         if !self.temperature_c.is_finite() || !(-100.0..=100.0).contains(&self.temperature_c) {
             return Err(ParameterError::new(
                 field("temperature_c"),

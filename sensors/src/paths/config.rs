@@ -143,13 +143,7 @@ impl Default for PathTracerConfig {
 impl PathTracerConfig {
     /// Checks every field; `prefix` is prepended to field names in errors (e.g. `"sonar.paths"`).
     pub fn validate(&self, prefix: &str) -> Result<(), ParameterError> {
-        let field = |name: &str| {
-            if prefix.is_empty() {
-                name.to_string()
-            } else {
-                format!("{prefix}.{name}")
-            }
-        };
+        let field = |name: &str| echoslam_numerics::input::field_path(prefix, name);
         let err = |name: &str, msg: &str| Err(ParameterError::new(field(name), msg));
         if self.max_order > 12 {
             return err("max_order", "must be at most 12");

@@ -104,7 +104,7 @@ pub(super) fn doc_of(path: &str) -> &'static str {
 /// Every leaf key path of a TOML table (`a.b.c`; entries of arrays of tables as `name[].key`).
 pub(super) fn leaf_paths(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
     for (key, value) in table {
-        let path = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+        let path = echoslam_numerics::input::field_path(prefix, key);
         match value {
             toml::Value::Table(t) if !path.ends_with("overrides") => leaf_paths(t, &path, out),
             toml::Value::Array(items) if items.first().is_some_and(toml::Value::is_table) => {

@@ -101,8 +101,7 @@ impl Default for PoseCellConfig {
 }
 
 fn config_error(prefix: &str, field: &str, message: impl Into<String>) -> SlamError {
-    let field = if prefix.is_empty() { field.to_string() } else { format!("{prefix}.{field}") };
-    SlamError::Config { field, message: message.into() }
+    SlamError::Config { field: echoslam_numerics::input::field_path(prefix, field), message: message.into() }
 }
 
 impl PoseCellConfig {

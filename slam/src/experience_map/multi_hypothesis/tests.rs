@@ -234,6 +234,42 @@ fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
 }
 
 #[test]
+fn a_closure_confirms_nothing_through_a_chain_of_unconfirmed_ones() {
+    // The first two closures as above (a provisional one, and one leaning on its ride). At 11.5 m the
+    // robot sees the places at 3.7..4.7 m: a third closure within its bound through the second's ride.
+    // With the second reverted its path (6.7 m) is bounded again, but only through the first one's
+    // ride: it vouches for neither, and the finish undoes all three.
+    let closure = LoopClosureConfig {
+        drift_tolerance_m: f64::INFINITY,
+        drift_heading_deg_per_m: 10.0,
+        ..Default::default()
+    };
+    let mut m = single_map(&closure);
+    let mut events = Vec::new();
+    for k in 0..150 {
+        let view = match k {
+            80..90 => k - 75,
+            100..110 => k - 79,
+            115..125 => k - 78,
+            _ => k,
+        };
+        let input = MapInput { view_id: ViewId(view), packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
+        m.step(&input, &mut events);
+    }
+    let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).count();
+    assert_eq!(accepted, 3, "{events:?}");
+    let before = events.len();
+    m.finish(&mut events);
+    let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
+    assert_eq!(undone, 3, "{:?}", &events[before..]);
+    let poses = m.best().frame_poses();
+    for (k, p) in poses.iter().enumerate() {
+        let r = poses[0].between(p);
+        assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+    }
+}
+
+#[test]
 fn acceptance_draws_are_deterministic() {
     let mut a = maps(vec![0.5, 0.5]);
     let mut b = maps(vec![0.5, 0.5]);

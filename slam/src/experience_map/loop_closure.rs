@@ -115,14 +115,14 @@ pub struct LoopClosureConfig {
     /// corridor fits as well as the same one) is provisional. The map takes it at once, but
     /// `Slam::finish` reverts it unless a later closure has confirmed it: one whose path ran through it
     /// or through a link its ride made, and that would have been within its own bound, heading bounded,
-    /// without it, along a path that leans on no other provisional closure. A closure that leans on a
-    /// provisional one without vouching for it so is provisional too. On the training floors (seeds
-    /// 11–18, 144 runs, 346 closures) the finish reverted 16, 14 of them wrong: wrong links in final
-    /// maps 18 → 4, runs worse than odometry 10 → 4, median final map ÷ odometry unchanged. Refusing
-    /// confirmations that lean on another provisional closure (a chain of aliased closures, each riding
-    /// on the one before) then took the runs with a wrong link from 7 to 0 and those worse than odometry
-    /// from 7 to 1 on the same runs, and from 4 to 3 and 4 to 3 on floors 107–118 (seeds 11–12), medians
-    /// unchanged. false: every closure is final.
+    /// with every provisional closure reverted. A closure that leans on a provisional one without
+    /// vouching for it so is provisional too. On the training floors (seeds 11–18, 144 runs, 346
+    /// closures) the finish reverted 16, 14 of them wrong: wrong links in final maps 18 → 4, runs worse
+    /// than odometry 10 → 4, median final map ÷ odometry unchanged. Reverting every provisional closure
+    /// for the check, not only the one confirmed (a chain of aliased closures, each riding on the one
+    /// before, otherwise confirms itself), then took the runs with a wrong link from 7 to 0 and those
+    /// worse than odometry from 7 to 1 on the same runs, and from 7 to 6 and 7 to 6 on floors 107–118
+    /// (seeds 11–14, 144 runs), medians unchanged. false: every closure is final.
     pub confirm_unbounded_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
     /// this many more of the verified sequences rejected beyond the drift bound after it was made would

@@ -325,62 +325,47 @@ impl MapHypothesis {
         false
     }
 
-    /// A closure towards `m` within its bound confirms a provisional closure its path depends on
-    /// ([`Self::closures_behind`]) only if, with that closure reverted, it would still be within its
-    /// bound and bounded in heading, along a path that leans on no other provisional closure: it must
-    /// vouch for the provisional closure independently. A closure that needs the provisional one (the
-    /// robot rode an aliased corridor and closed again further along the same alias), directly or
-    /// through an earlier provisional closure that one leans on, agrees with it by construction and
-    /// confirms nothing. Returns false when the path still depends on a provisional closure.
+    /// A closure towards `m` within its bound confirms the provisional closures its path depends on
+    /// ([`Self::closures_behind`]) only if, with every provisional closure reverted, it would still be
+    /// within its bound and bounded in heading: it must vouch for them from the map that odometry and
+    /// confirmed closures made. A closure that needs a provisional one (the robot rode an aliased
+    /// corridor and closed again further along the same alias, or along a chain of such closures)
+    /// agrees with it by construction and confirms nothing. Returns false when the path still depends
+    /// on a provisional closure.
     fn confirm_closures_towards(&mut self, m: ExperienceId) -> bool {
         if self.provisional.is_empty() {
             return true;
         }
         let Some(current) = self.map.current() else { return true };
-        let mut independent_of_provisional = true;
-        let links_before = self.map.links().len();
-        for link in self.closures_behind(&self.map, current, m, links_before) {
-            if !self.provisional.contains(&link) {
-                continue;
-            }
-            let mut without = self.map.clone();
+        let behind: Vec<usize> =
+            self.closures_behind(current, m).into_iter().filter(|link| self.provisional.contains(link)).collect();
+        if behind.is_empty() {
+            return true;
+        }
+        let mut without = self.map.clone();
+        for &link in self.provisional.iter().rev() {
             revert_closure(&self.closures_made, &mut without, link);
-            without.relax_once();
-            let independent = self
-                .verifier
-                .closure_drift(&without, m)
-                .is_some_and(|d| self.verifier.drift_within(&d) && !self.verifier.heading_unbounded(&d))
-                && self
-                    .closures_behind(&without, current, m, links_before)
-                    .iter()
-                    .all(|other| *other == link || !self.provisional.contains(other));
-            if independent {
+        }
+        without.relax_once();
+        let independent = self
+            .verifier
+            .closure_drift(&without, m)
+            .is_some_and(|d| self.verifier.drift_within(&d) && !self.verifier.heading_unbounded(&d));
+        if independent {
+            for link in behind {
                 self.provisional.remove(&link);
-            } else {
-                independent_of_provisional = false;
             }
         }
-        independent_of_provisional
+        independent
     }
 
-    /// The loop closures the shortest path from `from` to `to` in `map` (this map or a trial copy of it)
-    /// depends on: those on it, and those whose rides on old experiences made a link on it (a link made
-    /// after the closure and before the next one that touches an experience older than the closure).
-    /// Links from `links_before` on are the dead reckoning a trial revert put in place of a ride, and
-    /// depend on no closure.
-    fn closures_behind(
-        &self,
-        map: &ExperienceMap,
-        from: ExperienceId,
-        to: ExperienceId,
-        links_before: usize,
-    ) -> std::collections::BTreeSet<usize> {
-        let links = map.links();
+    /// The loop closures the shortest path from `from` to `to` depends on: those on it, and those whose
+    /// rides on old experiences made a link on it (a link made after the closure and before the next
+    /// one that touches an experience older than the closure).
+    fn closures_behind(&self, from: ExperienceId, to: ExperienceId) -> std::collections::BTreeSet<usize> {
+        let links = self.map.links();
         let mut behind = std::collections::BTreeSet::new();
-        for l in map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
-            if l >= links_before {
-                continue;
-            }
+        for l in self.map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
             if links[l].loop_closure {
                 behind.insert(l);
             } else if let Some((&closure, &(_, before))) = self.closures_made.range(..l).next_back() {

@@ -115,14 +115,16 @@ pub struct LoopClosureConfig {
     /// corridor fits as well as the same one) is provisional. The map takes it at once, but
     /// `Slam::finish` reverts it unless a later closure has confirmed it: one whose path ran through it
     /// or through a link its ride made, and that would have been within its own bound, heading bounded,
-    /// with every provisional closure reverted. A closure that leans on a provisional one without
-    /// vouching for it so is provisional too. On the training floors (seeds 11–18, 144 runs, 346
-    /// closures) the finish reverted 16, 14 of them wrong: wrong links in final maps 18 → 4, runs worse
-    /// than odometry 10 → 4, median final map ÷ odometry unchanged. Reverting every provisional closure
-    /// for the check, not only the one confirmed (a chain of aliased closures, each riding on the one
-    /// before, otherwise confirms itself), then took the runs with a wrong link from 7 to 0 and those
-    /// worse than odometry from 7 to 1 on the same runs, and from 7 to 6 and 7 to 6 on floors 107–118
-    /// (seeds 11–14, 144 runs), medians unchanged. false: every closure is final.
+    /// without it. A closure that leans on a provisional one without vouching for it so is provisional
+    /// too. On the training floors (seeds 11–18, 144 runs, 346 closures) the finish reverted 16, 14 of
+    /// them wrong: wrong links in final maps 18 → 4, runs worse than odometry 10 → 4, median final map
+    /// ÷ odometry unchanged. A confirmation whose path leans on other unsettled closures holds only
+    /// while they do, and a closure stands on those it confirmed: the finish reverts every closure
+    /// that stands on a reverted one (a chain of aliased closures, each riding on the one before,
+    /// otherwise confirms itself). That took the runs with a wrong link from 7 to 0 and those worse
+    /// than odometry from 7 to 1 on the same runs, and from 7 to 6 and 7 to 6 on floors 107–118
+    /// (seeds 11–14, 144 runs), medians unchanged and no true closure lost. false: every closure is
+    /// final.
     pub confirm_unbounded_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
     /// this many more of the verified sequences rejected beyond the drift bound after it was made would

@@ -137,8 +137,9 @@ pub struct MapHypothesis {
     /// experiences the map held then.
     #[serde(default)]
     closures_made: std::collections::BTreeMap<usize, (usize, usize)>,
-    /// Per loop closure link that stands on others: the provisional closures its standing leaned on
-    /// when it was made or confirmed. The finish reverts it when any of them is reverted.
+    /// Per loop closure link that stands on others: the unsettled closures (provisional, or standing on
+    /// others) its standing leaned on when it was made or confirmed. The finish reverts it when any of
+    /// them is reverted.
     #[serde(default)]
     stands_on: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>>,
     /// The verified sequences rejected beyond the drift bound: the recorded frame each completed at and
@@ -424,6 +425,7 @@ impl MapHypothesis {
     pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
         let fallen = self.fallen_at_finish();
         self.provisional.clear();
+        self.stands_on.clear();
         for link in fallen.into_iter().rev() {
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
             revert_closure(&self.closures_made, &mut self.map, link);

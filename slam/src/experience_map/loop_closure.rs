@@ -118,13 +118,12 @@ pub struct LoopClosureConfig {
     /// without it. A closure that leans on a provisional one without vouching for it so is provisional
     /// too. On the training floors (seeds 11–18, 144 runs, 346 closures) the finish reverted 16, 14 of
     /// them wrong: wrong links in final maps 18 → 4, runs worse than odometry 10 → 4, median final map
-    /// ÷ odometry unchanged. A confirmation whose path leans on other unsettled closures holds only
-    /// while they do, and a closure stands on those it confirmed: the finish reverts every closure
-    /// that stands on a reverted one (a chain of aliased closures, each riding on the one before,
-    /// otherwise confirms itself). That took the runs with a wrong link from 7 to 0 and those worse
-    /// than odometry from 7 to 1 on the same runs, and from 7 to 6 and 7 to 6 on floors 107–118
-    /// (seeds 11–14, 144 runs), medians unchanged and no true closure lost. false: every closure is
-    /// final.
+    /// ÷ odometry unchanged. Known limit: a chain of closures, each riding on the one before, can
+    /// confirm an aliased provisional closure, since each is judged with only the closure it vouches
+    /// for reverted. Refusing that (a confirmation standing on the closures its path leans on, the
+    /// finish reverting what stands on a reverted one) removed those wrong links on the training
+    /// floors but also reverted chains of true closures on long routes, whose heading bounds sit at
+    /// their cap, so it is not done. false: every closure is final.
     pub confirm_unbounded_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
     /// this many more of the verified sequences rejected beyond the drift bound after it was made would

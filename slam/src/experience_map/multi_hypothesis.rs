@@ -137,11 +137,6 @@ pub struct MapHypothesis {
     /// experiences the map held then.
     #[serde(default)]
     closures_made: std::collections::BTreeMap<usize, (usize, usize)>,
-    /// Per loop closure link that stands on others: the unsettled closures (provisional, or standing on
-    /// others) its standing leaned on when it was made or confirmed. The finish reverts it when any of
-    /// them is reverted.
-    #[serde(default)]
-    stands_on: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>>,
     /// The verified sequences rejected beyond the drift bound: the recorded frame each completed at and
     /// the experience it matched (the finish's audit weighs the closures against them).
     #[serde(default)]
@@ -167,7 +162,6 @@ impl MapHypothesis {
             contradictions: Default::default(),
             provisional: Default::default(),
             closures_made: Default::default(),
-            stands_on: Default::default(),
             beyond_drift: Vec::new(),
         })
     }
@@ -251,8 +245,7 @@ impl MapHypothesis {
                             && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
                         // A closure that leans on a provisional one it could not confirm stands or falls with it
                         // (with confirmation off nothing is provisional, and this is false).
-                        let (confirmed, stands_on) = self.confirm_closures_towards(m);
-                        let provisional = unbounded || !confirmed;
+                        let provisional = unbounded || !self.confirm_closures_towards(m);
                         if let Some(d) = &drift {
                             self.verifier.learn_drift(d);
                         }
@@ -262,8 +255,6 @@ impl MapHypothesis {
                             self.closures_made.insert(link, made_at);
                             if provisional {
                                 self.provisional.insert(link);
-                            } else if !stands_on.is_empty() {
-                                self.stands_on.insert(link, stands_on);
                             }
                         }
                         events.push(SlamEvent::LoopClosureAccepted {
@@ -338,25 +329,16 @@ impl MapHypothesis {
     /// ([`Self::closures_behind`]) only if, with that closure reverted, it would still be within its
     /// bound and bounded in heading: it must vouch for the provisional closure independently. A closure
     /// that needs the provisional one (the robot rode an aliased corridor and closed again further
-    /// along the same alias) agrees with it by construction and confirms nothing. Standing is
-    /// conditional where the path leans on an uncertain closure (provisional, or standing on others):
-    /// a confirmed closure stands on the uncertain ones its confirming path leaned on, and the new
-    /// closure stands on those it confirmed and the uncertain ones behind it ([`Self::stands_on`]).
-    /// Returns whether every provisional closure behind the path is now confirmed, and what the new
-    /// closure stands on.
-    fn confirm_closures_towards(&mut self, m: ExperienceId) -> (bool, std::collections::BTreeSet<usize>) {
-        let mut stands_on = std::collections::BTreeSet::new();
-        if self.provisional.is_empty() && self.stands_on.is_empty() {
-            return (true, stands_on);
+    /// along the same alias) agrees with it by construction and confirms nothing. Returns false when
+    /// the path still depends on a provisional closure.
+    fn confirm_closures_towards(&mut self, m: ExperienceId) -> bool {
+        if self.provisional.is_empty() {
+            return true;
         }
-        let Some(current) = self.map.current() else { return (true, stands_on) };
-        let links_before = self.map.links().len();
+        let Some(current) = self.map.current() else { return true };
         let mut independent_of_provisional = true;
-        for link in self.closures_behind(&self.map, current, m, links_before) {
+        for link in self.closures_behind(current, m) {
             if !self.provisional.contains(&link) {
-                if self.stands_on.contains_key(&link) {
-                    stands_on.insert(link);
-                }
                 continue;
             }
             let mut without = self.map.clone();
@@ -367,46 +349,21 @@ impl MapHypothesis {
                 .closure_drift(&without, m)
                 .is_some_and(|d| self.verifier.drift_within(&d) && !self.verifier.heading_unbounded(&d));
             if independent {
-                let leaned_on: std::collections::BTreeSet<usize> = self
-                    .closures_behind(&without, current, m, links_before)
-                    .into_iter()
-                    .filter(|&other| other != link && self.uncertain(other))
-                    .collect();
-                if !leaned_on.is_empty() {
-                    self.stands_on.entry(link).or_default().extend(leaned_on);
-                }
                 self.provisional.remove(&link);
-                stands_on.insert(link);
             } else {
                 independent_of_provisional = false;
             }
         }
-        (independent_of_provisional, stands_on)
+        independent_of_provisional
     }
 
-    /// True for a loop closure whose standing is not settled: provisional, or standing on others.
-    fn uncertain(&self, link: usize) -> bool {
-        self.provisional.contains(&link) || self.stands_on.contains_key(&link)
-    }
-
-    /// The loop closures the shortest path from `from` to `to` in `map` (this map or a trial copy of it)
-    /// depends on: those on it, and those whose rides on old experiences made a link on it (a link made
-    /// after the closure and before the next one that touches an experience older than the closure).
-    /// Links from `links_before` on are the dead reckoning a trial revert put in place of a ride, and
-    /// depend on no closure.
-    fn closures_behind(
-        &self,
-        map: &ExperienceMap,
-        from: ExperienceId,
-        to: ExperienceId,
-        links_before: usize,
-    ) -> std::collections::BTreeSet<usize> {
-        let links = map.links();
+    /// The loop closures the shortest path from `from` to `to` depends on: those on it, and those whose
+    /// rides on old experiences made a link on it (a link made after the closure and before the next
+    /// one that touches an experience older than the closure).
+    fn closures_behind(&self, from: ExperienceId, to: ExperienceId) -> std::collections::BTreeSet<usize> {
+        let links = self.map.links();
         let mut behind = std::collections::BTreeSet::new();
-        for l in map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
-            if l >= links_before {
-                continue;
-            }
+        for l in self.map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
             if links[l].loop_closure {
                 behind.insert(l);
             } else if let Some((&closure, &(_, before))) = self.closures_made.range(..l).next_back() {
@@ -418,15 +375,11 @@ impl MapHypothesis {
         behind
     }
 
-    /// The end of the run: reverts the closures nothing confirmed and those that stand on a closure
-    /// that falls ([`Self::fallen_at_finish`]), newest first, with the rides they led to
-    /// ([`ExperienceMap::revert_closure`]; each reported as undone after 0 contradictions), and relaxes
-    /// the map without them.
+    /// The end of the run: reverts the closures nothing confirmed, newest first, with the rides they
+    /// led to ([`ExperienceMap::revert_closure`]; each reported as undone after 0 contradictions), and
+    /// relaxes the map without them.
     pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
-        let fallen = self.fallen_at_finish();
-        self.provisional.clear();
-        self.stands_on.clear();
-        for link in fallen.into_iter().rev() {
+        for link in std::mem::take(&mut self.provisional).into_iter().rev() {
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
             revert_closure(&self.closures_made, &mut self.map, link);
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: 0 });
@@ -434,27 +387,6 @@ impl MapHypothesis {
         // The run is over, so the solve need not leave a factor for later closures.
         self.map.relax_once();
         self.audit(index, events);
-    }
-
-    /// The active loop closures the finish reverts: the provisional ones, and, until none is added,
-    /// every closure that stands on one of those or on a closure already undone (a confirmation is only
-    /// as good as the closures it leaned on: a chain of aliased closures otherwise confirms itself).
-    fn fallen_at_finish(&self) -> std::collections::BTreeSet<usize> {
-        let links = self.map.links();
-        let mut fallen = self.provisional.clone();
-        let gone = |l: usize, fallen: &std::collections::BTreeSet<usize>| fallen.contains(&l) || !links[l].active;
-        loop {
-            let more: Vec<usize> = self
-                .stands_on
-                .iter()
-                .filter(|&(&l, on)| links[l].active && !fallen.contains(&l) && on.iter().any(|&o| gone(o, &fallen)))
-                .map(|(&l, _)| l)
-                .collect();
-            if more.is_empty() {
-                return fallen;
-            }
-            fallen.extend(more);
-        }
     }
 
     /// The finish's audit (see [`LoopClosureConfig::audit_contradictions`]): reverts, one at a time, the
@@ -677,8 +609,7 @@ impl ExperienceMaps {
             h.map.check_state(view_count).map_err(|m| format!("map {k}: {m}"))?;
             h.verifier.check_pending(h.map.experiences().len()).map_err(|m| format!("map {k}: {m}"))?;
             let links = h.map.links().len();
-            let stood_on = h.stands_on.iter().flat_map(|(l, on)| std::iter::once(l).chain(on));
-            let named = h.closures_made.keys().chain(&h.provisional).chain(h.contradictions.keys()).chain(stood_on);
+            let named = h.closures_made.keys().chain(&h.provisional).chain(h.contradictions.keys());
             if let Some(l) = named.copied().find(|&l| l >= links) {
                 return Err(format!("map {k}: a loop closure record names link {l} of {links}"));
             }
@@ -790,7 +721,6 @@ impl ExperienceMaps {
             h.contradictions = copy.contradictions;
             h.provisional = copy.provisional;
             h.closures_made = copy.closures_made;
-            h.stands_on = copy.stands_on;
             h.beyond_drift = copy.beyond_drift;
             h.worst_ratings = 0;
             h.aberration_m = copy.aberration_m;

@@ -195,65 +195,42 @@ fn the_finish_audit_reverts_a_closure_that_true_recognitions_contradict() {
     assert_eq!(budgeted.best().frame_poses(), poses);
 }
 
-/// The safeguard of the chained-closure tests: no position bound, and a heading bound of 20° + 10°/m,
-/// at its 90° cap beyond 7 m of path.
-fn short_heading_bound() -> LoopClosureConfig {
-    LoopClosureConfig { drift_tolerance_m: f64::INFINITY, drift_heading_deg_per_m: 10.0, ..Default::default() }
-}
-
-/// A straight corridor at 0.1 m a frame for `frames` frames, with exact odometry; in each
-/// `(frames, back)` of `revisits` the robot sees the views (and packets) of `back` frames earlier.
-fn drive_with_revisits(m: &mut ExperienceMaps, frames: usize, revisits: &[(std::ops::Range<usize>, usize)]) -> Vec<SlamEvent> {
+#[test]
+fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
+    // The heading bound 20° + 10°/m is at its 90° cap beyond 7 m of path. At 8 m the robot sees the
+    // places at 0.5..1.5 m (path ≈ 7.5 m): a provisional closure. It then rides on from there and at
+    // 10 m sees the places at 2.1..3.1 m, which the ride has put 0.5 m behind it: a closure within
+    // its bound, but only through the first one's ride. Without the first it would span 8 m of path,
+    // beyond the cap: it cannot vouch for the first, stays provisional, and the finish undoes both.
+    let closure = LoopClosureConfig {
+        drift_tolerance_m: f64::INFINITY,
+        drift_heading_deg_per_m: 10.0,
+        ..Default::default()
+    };
+    let mut m = single_map(&closure);
     let mut events = Vec::new();
-    for k in 0..frames {
-        let view = revisits.iter().find(|(at, _)| at.contains(&k)).map_or(k, |(_, back)| k - back);
+    for k in 0..130 {
+        let view = match k {
+            80..90 => k - 75,
+            100..110 => k - 79,
+            _ => k,
+        };
         let input = MapInput { view_id: ViewId(view), packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
         m.step(&input, &mut events);
     }
-    events
-}
-
-/// Finishes the run and checks that it undid `undone` closures and left the odometry: 0.1 m a frame
-/// along x.
-fn finish_to_odometry(m: &mut ExperienceMaps, events: &mut Vec<SlamEvent>, undone: usize) {
+    let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
+    assert_eq!(accepted.len(), 2, "{accepted:?}");
+    let SlamEvent::LoopClosureAccepted { drift: Some(second), .. } = accepted[1] else { panic!("{accepted:?}") };
+    assert!(second.path_m < 7.0, "the second closure's bound held: {second:?}");
     let before = events.len();
-    m.finish(events);
-    let count = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
-    assert_eq!(count, undone, "{:?}", &events[before..]);
+    m.finish(&mut events);
+    let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
+    assert_eq!(undone, 2, "{:?}", &events[before..]);
     let poses = m.best().frame_poses();
     for (k, p) in poses.iter().enumerate() {
         let r = poses[0].between(p);
         assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
     }
-}
-
-#[test]
-fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
-    // At 8 m the robot sees the places at 0.5..1.5 m (path ≈ 7.5 m): a provisional closure. It then
-    // rides on from there and at 10 m sees the places at 2.1..3.1 m, which the ride has put 0.5 m
-    // behind it: a closure within its bound, but only through the first one's ride. Without the first
-    // it would span 8 m of path, beyond the cap: it cannot vouch for the first, stays provisional, and
-    // the finish undoes both.
-    let mut m = single_map(&short_heading_bound());
-    let mut events = drive_with_revisits(&mut m, 130, &[(80..90, 75), (100..110, 79)]);
-    let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
-    assert_eq!(accepted.len(), 2, "{accepted:?}");
-    let SlamEvent::LoopClosureAccepted { drift: Some(second), .. } = accepted[1] else { panic!("{accepted:?}") };
-    assert!(second.path_m < 7.0, "the second closure's bound held: {second:?}");
-    finish_to_odometry(&mut m, &mut events, 2);
-}
-
-#[test]
-fn a_closure_confirms_nothing_through_a_chain_of_unconfirmed_ones() {
-    // The first two closures as above (a provisional one, and one leaning on its ride). At 11.5 m the
-    // robot sees the places at 3.7..4.7 m: a third closure within its bound through the second's ride.
-    // With the second reverted its path (6.7 m) is bounded again, but only through the first one's
-    // ride: it vouches for neither, and the finish undoes all three.
-    let mut m = single_map(&short_heading_bound());
-    let mut events = drive_with_revisits(&mut m, 150, &[(80..90, 75), (100..110, 79), (115..125, 78)]);
-    let accepted = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).count();
-    assert_eq!(accepted, 3, "{events:?}");
-    finish_to_odometry(&mut m, &mut events, 3);
 }
 
 #[test]

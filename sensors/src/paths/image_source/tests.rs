@@ -44,7 +44,6 @@ fn shoebox_specular_paths_match_allen_berkley_to_order_three() {
     let l = [6.0, 4.0, 3.0];
     let (s, r) = ([1.3, 1.1, 1.2], [4.2, 2.7, 1.7]);
     let world = shoebox(l);
-    let expected = allen_berkley(l, s, r, 3);
     let discovery_only = PathTracerConfig {
         exhaustive_sequence_limit: 0,
         discovery_rays: 4096,
@@ -56,37 +55,27 @@ fn shoebox_specular_paths_match_allen_berkley_to_order_three() {
         ..discovery_only.clone()
     };
     for cfg in [specular_only(3), discovery_only, cells] {
-        let paths = tracer(cfg.clone()).trace(
-            &world,
-            &Pose3::from_position_yaw(s, 0.3),
-            &[Pose3::from_position_yaw(r, -1.0)],
-            C_SOUND,
-        );
-        assert_eq!(
-            paths.paths.len(),
-            expected.len(),
-            "path count (exhaustive limit {})",
-            cfg.exhaustive_sequence_limit
-        );
-        for (p, (dist, order)) in paths.paths.iter().zip(&expected) {
-            let err = (p.delay_s - dist / C_SOUND).abs() * FS_SONAR_HZ;
-            assert!(err < 0.1, "image at {dist} m: delay off by {err} samples");
-            assert!((p.length_m - dist).abs() < 1e-5);
-            assert_eq!(p.order as i64, *order, "order of the image at {dist} m");
-        }
+        assert_matches_image_sources(&world, l, (s, 0.3), (r, -1.0), &cfg);
     }
 }
 
-/// Traced specular paths of a shoebox against its image sources, one by one: count, delay and order.
-fn assert_matches_image_sources(world: &World, l: [f64; 3], s: [f64; 3], r: [f64; 3], cfg: &PathTracerConfig) {
+/// Traced specular paths of a shoebox against its image sources, one by one: count, length, delay and
+/// order; emitter and receiver as (position, yaw in radians).
+fn assert_matches_image_sources(
+    world: &World,
+    l: [f64; 3],
+    (s, s_yaw): ([f64; 3], f64),
+    (r, r_yaw): ([f64; 3], f64),
+    cfg: &PathTracerConfig,
+) {
     let expected: Vec<(f64, i64)> = allen_berkley(l, s, r, cfg.max_order as i64)
         .into_iter()
         .filter(|(dist, _)| *dist > 1e-3)
         .collect();
     let paths = tracer(cfg.clone()).trace(
         world,
-        &Pose3::from_position_yaw(s, 0.0),
-        &[Pose3::from_position_yaw(r, 0.0)],
+        &Pose3::from_position_yaw(s, s_yaw),
+        &[Pose3::from_position_yaw(r, r_yaw)],
         C_SOUND,
     );
     // Equal lengths (the monostatic pose has many) in order of reflection count on both sides.
@@ -105,6 +94,7 @@ fn assert_matches_image_sources(world: &World, l: [f64; 3], s: [f64; 3], r: [f64
     for (p, (dist, order)) in paths.paths.iter().zip(&expected) {
         let err = (p.delay_s - dist / C_SOUND).abs() * FS_SONAR_HZ;
         assert!(err < 0.01, "image at {dist} m: delay off by {err} samples");
+        assert!((p.length_m - dist).abs() < 1e-5, "image at {dist} m: length {} m", p.length_m);
         assert_eq!(p.order as i64, *order, "order of the image at {dist} m");
     }
 }
@@ -129,7 +119,7 @@ fn reflection_points_on_shared_edges_and_vertices_are_found_once() {
     ];
     for (s, r) in cases {
         for cfg in [specular_only(3), discovery.clone()] {
-            assert_matches_image_sources(&world, l, s, r, &cfg);
+            assert_matches_image_sources(&world, l, (s, 0.0), (r, 0.0), &cfg);
         }
     }
 }

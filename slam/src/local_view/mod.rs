@@ -152,6 +152,8 @@ struct Scratch {
     query_coarse: Vec<f32>,
     bounds: Vec<f32>,
     order: Vec<(f64, usize)>,
+    /// The nearest of `order`, sorted.
+    nearest: Vec<(f64, usize)>,
     evaluated: Vec<(usize, f64)>,
 }
 

@@ -55,31 +55,47 @@ pub(super) fn search(
             .map(|(i, &b)| (lower(i, b), i))
             .filter(|&(v, _)| v <= cutoff),
     );
-    // The nearest bounds first, so the radius shrinks early; the rest in any order, each still checked
-    // against the radius (the order changes the work, not the result: the best's ties go to the lower
-    // id, and the candidates are sorted). Sorting every visited bound cost as much as the distances.
+    // The nearest bounds first, so the radius shrinks early; then the rest in the order of the store, so
+    // that rows are read front to back (the order changes the work, not the result: the best's ties go
+    // to the lower id, and the candidates are sorted). Sorting every visited bound cost as much as the
+    // distances, and visiting them in bound order made every row read a cache miss.
     let by_bound = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
     let nearest = SORTED_NEAREST_BOUNDS.min(s.order.len());
-    if nearest < s.order.len() {
-        s.order.select_nth_unstable_by(nearest, by_bound);
+    s.nearest.clear();
+    s.nearest.extend_from_slice(&s.order);
+    if nearest < s.nearest.len() {
+        s.nearest.select_nth_unstable_by(nearest, by_bound);
+        s.nearest.truncate(nearest);
     }
-    s.order[..nearest].sort_by(by_bound);
-    for (k, &(bound, i)) in s.order.iter().enumerate() {
+    s.nearest.sort_by(by_bound);
+    let mut visit = |bound: f64, i: usize, evaluated: &mut Vec<(usize, f64)>| -> bool {
         let r = radius(best.1);
         if bound > r {
-            // Past the sorted ones, every bound is at least the last sorted one's.
-            if k < nearest {
-                break;
-            }
-            continue;
+            return false;
         }
         // A template beyond the radius can be neither the best nor a candidate (both lie within it, and it
         // only shrinks): its distance is given up once past it.
-        let Some(d_sq) = store::sq_dist_within(query, store.padded_row(i), sq_limit(i, r)) else { continue };
-        let v = value(i, d_sq as f64);
-        s.evaluated.push((i, v));
-        if v < best.1 || (v == best.1 && i < best.0) {
-            best = (i, v);
+        let limit = sq_limit(i, r);
+        if let Some(d_sq) = store::sq_dist_within(query, store.padded_row(i), limit) {
+            let v = value(i, d_sq as f64);
+            evaluated.push((i, v));
+            if v < best.1 || (v == best.1 && i < best.0) {
+                best = (i, v);
+            }
+        }
+        true
+    };
+    for &(bound, i) in &s.nearest {
+        // Past a sorted bound beyond the radius, every bound is beyond it.
+        if !visit(bound, i, &mut s.evaluated) {
+            return best;
+        }
+    }
+    if let Some(&last) = s.nearest.last().filter(|_| nearest < s.order.len()) {
+        for &(bound, i) in &s.order {
+            if by_bound(&(bound, i), &last) == std::cmp::Ordering::Greater {
+                visit(bound, i, &mut s.evaluated);
+            }
         }
     }
     best

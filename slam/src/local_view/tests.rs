@@ -247,13 +247,18 @@ fn bad_templates_are_errors() {
 
 /// A run of templates drifting along a path and revisiting it, as a robot would see.
 fn route(rng: &mut ChaCha8Rng, places: usize, visits: usize) -> Vec<Template> {
+    noisy_route(rng, places, visits, 0.004)
+}
+
+/// [`route`] with uniform noise of width `noise` on every value (0.05: a noise power a fifth of the images').
+fn noisy_route(rng: &mut ChaCha8Rng, places: usize, visits: usize, noise: f32) -> Vec<Template> {
     let place_templates: Vec<Template> = (0..places).map(|_| blobs(rng, 16, 64)).collect();
     let mut out = Vec::new();
     for _ in 0..visits {
         for t in &place_templates {
             let mut v = t.values.clone();
             v.iter_mut()
-                .for_each(|x| *x += 0.004 * (rng.random::<f32>() - 0.5));
+                .for_each(|x| *x += noise * (rng.random::<f32>() - 0.5));
             out.push(template(v));
         }
     }
@@ -331,6 +336,28 @@ fn coarse_index_parallel_scans_and_saved_state_give_identical_results() {
         "{\"config\":{},\"dim\":2,\"templates\":[1.0],\"positions\":[null]}"
     )
     .is_err());
+}
+
+#[test]
+fn the_coarse_index_gives_the_exhaustive_results_on_noise_dominated_templates() {
+    // Noisy templates leave thousands of candidates past the sorted nearest ones (the radar's case).
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let templates = noisy_route(&mut rng, 400, 2, 0.05);
+    for matcher in [MatcherConfig::default(), takeuchi(0.05, 0.5, 0.0).matcher] {
+        // Four coarse dimensions: loose bounds, so the nearest often lies past the sorted ones.
+        let base = LocalViewConfig { matcher, coarse_dims: 4, coarse_train_templates: 200, ..Default::default() };
+        let exhaustive = run(&LocalViewConfig { coarse_dims: 0, ..base.clone() }, &templates);
+        let indexed = run(&base, &templates);
+        let parallel = run(&LocalViewConfig { parallel_min_templates: 1, ..base.clone() }, &templates);
+        let recognised = indexed.iter().filter(|m| !m.is_new).count();
+        assert!(recognised > 100, "only {recognised} templates recognised");
+        assert_eq!(indexed, parallel);
+        let key = |m: &[ViewMatch]| m.iter().map(|m| (m.view_id, m.is_new, m.candidates.iter().map(|c| c.0).collect::<Vec<_>>())).collect::<Vec<_>>();
+        assert_eq!(key(&indexed), key(&exhaustive));
+        for (g, w) in indexed.iter().zip(&exhaustive) {
+            assert!(g.distance == w.distance || (g.distance - w.distance).abs() <= 1e-5 * w.distance.max(1e-3), "{} vs {}", g.distance, w.distance);
+        }
+    }
 }
 
 #[test]

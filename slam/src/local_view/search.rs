@@ -76,6 +76,9 @@ pub(super) fn search(
         // A template beyond the radius can be neither the best nor a candidate (both lie within it, and it
         // only shrinks): its distance is given up once past it.
         let limit = sq_limit(i, r);
+        if store.half_exceeds(i, query, limit, BOUND_SLACK) {
+            return true;
+        }
         if let Some(d_sq) = store::sq_dist_within(query, store.padded_row(i), limit) {
             let v = value(i, d_sq as f64);
             evaluated.push((i, v));

@@ -12,6 +12,12 @@
 //! the small coarse rows and compute exact distances only where the bound cannot rule a template out.
 //! Results stay exact. Until the basis exists (fewer templates than `train_templates`) searches are
 //! exhaustive, which is cheap at that size.
+//!
+//! Each template is kept a second time in bfloat16 (2 bytes a value), with the norm of its rounding
+//! error. A template that the coarse bound cannot rule out is first ruled out, where it can be, from that
+//! copy: |q − b| ≥ |q − b̃| − |b̃ − b|. Noisy templates (radar) spread their distances over every value, so
+//! most candidates are given up only after much of a row; reading half the bytes for them is what
+//! matters, and only the few that survive are read in f32 for their exact distance.
 
 use rayon::prelude::*;
 
@@ -38,6 +44,11 @@ pub(crate) struct TemplateStore {
     /// vectorises over templates without horizontal sums.
     pub coarse: Vec<Vec<f32>>,
     pub norm_sq: Vec<f64>,
+    /// Every template again in bfloat16 (the same rows and padding), for ruling templates out at half
+    /// the bytes read.
+    half: Vec<u16>,
+    /// |b̃ − b| of each template's bfloat16 row (its rounding error), rounded up.
+    half_error: Vec<f32>,
     /// Σ of all templates, for the sum of squared distances to all of them in O(dim).
     sum: Vec<f64>,
     sum_norm_sq: f64,
@@ -90,10 +101,27 @@ impl TemplateStore {
         }
     }
 
+    /// Whether template `i`'s bfloat16 row proves |query − row i|² > `limit` (`query` padded to the
+    /// stride): |q − b| ≥ |q − b̃| − |b̃ − b| over every prefix of the values, and `slack` covers the f32
+    /// sums' rounding.
+    pub fn half_exceeds(&self, i: usize, query: &[f32], limit: f32, slack: f64) -> bool {
+        let threshold = ((limit as f64).sqrt() + self.half_error[i] as f64).powi(2) / (1.0 - slack);
+        let row = &self.half[i * self.stride..(i + 1) * self.stride];
+        exceeds_bf16(query, row, f32_above(threshold))
+    }
+
     pub fn push(&mut self, values: &[f32]) {
         debug_assert_eq!(values.len(), self.dim);
         self.values.extend_from_slice(values);
         self.values.resize((self.len + 1) * self.stride, 0.0);
+        let mut error_sq = 0.0f64;
+        for &x in values {
+            let h = to_bf16(x);
+            error_sq += (from_bf16(h) as f64 - x as f64).powi(2);
+            self.half.push(h);
+        }
+        self.half.resize((self.len + 1) * self.stride, 0);
+        self.half_error.push(f32_above(error_sq.sqrt() * (1.0 + 1e-9)));
         let norm_sq: f64 = values.iter().map(|&v| (v as f64) * (v as f64)).sum();
         self.norm_sq.push(norm_sq);
         self.sum_norm_sq += norm_sq;
@@ -332,6 +360,76 @@ fn sq_distances_inline(query: &[f32], rows: &[f32], stride: usize, out: &mut [f3
     }
 }
 
+/// The bfloat16 nearest to `x` (ties to even; `x` finite).
+fn to_bf16(x: f32) -> u16 {
+    let bits = x.to_bits();
+    ((bits + 0x7FFF + ((bits >> 16) & 1)) >> 16) as u16
+}
+
+#[inline(always)]
+fn from_bf16(h: u16) -> f32 {
+    f32::from_bits((h as u32) << 16)
+}
+
+/// The least f32 that is ≥ `x` (+∞ beyond f32's range).
+fn f32_above(x: f64) -> f32 {
+    let f = x as f32;
+    if (f as f64) < x { f.next_up() } else { f }
+}
+
+/// Whether Σ (q_j − b̃_j)² over some prefix of whole [`PAD`]-value chunks exceeds `threshold` (`q` and
+/// the bfloat16 row `b` of equal length, a multiple of `PAD`). Squares only add, so the first prefix
+/// that exceeds it settles it.
+fn exceeds_bf16(q: &[f32], b: &[u16], threshold: f32) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            return unsafe { exceeds_bf16_avx512(q, b, threshold) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { exceeds_bf16_avx2(q, b, threshold) };
+        }
+    }
+    exceeds_bf16_inline(q, b, threshold)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn exceeds_bf16_avx512(q: &[f32], b: &[u16], threshold: f32) -> bool {
+    exceeds_bf16_inline(q, b, threshold)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn exceeds_bf16_avx2(q: &[f32], b: &[u16], threshold: f32) -> bool {
+    exceeds_bf16_inline(q, b, threshold)
+}
+
+#[inline(always)]
+fn exceeds_bf16_inline(q: &[f32], b: &[u16], threshold: f32) -> bool {
+    let mut acc = [[0.0f32; PAD]; 2];
+    let block = CHUNKS_PER_LOOK * PAD;
+    for (gq, gb) in q.chunks(block).zip(b.chunks(block)) {
+        for (k, (cq, cb)) in gq.chunks_exact(PAD).zip(gb.chunks_exact(PAD)).enumerate() {
+            let acc = &mut acc[k & 1];
+            for l in 0..PAD {
+                let d = cq[l] - from_bf16(cb[l]);
+                acc[l] += d * d;
+            }
+        }
+        let mut lanes = [0.0f32; PAD];
+        for l in 0..PAD {
+            lanes[l] = acc[0][l] + acc[1][l];
+        }
+        if reduce(lanes) > threshold {
+            return true;
+        }
+    }
+    false
+}
+
 /// |a − b|² of two slices whose length is a multiple of [`PAD`].
 pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
     let mut out = [0.0f32];
@@ -525,6 +623,53 @@ mod tests {
         let norm: f64 = a.iter().map(|&x| (x as f64).powi(2)).sum();
         let total: f64 = exact.iter().map(|&d| d as f64).sum();
         assert!((store.sum_sq_distances(&a, norm) - total).abs() < 1e-4 * total);
+    }
+
+    #[test]
+    fn the_bfloat16_rows_never_rule_out_a_template_within_the_limit_and_rule_out_far_ones() {
+        // Noisy rows, as a radar's templates: shared structure under white noise.
+        let dim = 768;
+        let mut state = 12345u64;
+        let mut noise = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.06
+        };
+        let mut make = |t: usize| -> Vec<f32> {
+            (0..dim)
+                .map(|i| ((t % 7) as f32 * 0.37 + i as f32 * 0.01).sin() * 0.03 + noise())
+                .collect()
+        };
+        let mut store = TemplateStore::default();
+        store.init(dim, 32, 400);
+        for t in 0..1000 {
+            store.push(&make(t));
+        }
+        let (mut ruled_out, mut far) = (0, 0);
+        for q in 0..20 {
+            let mut query = Vec::new();
+            store.pad_into(&make(5000 + q), &mut query);
+            let mut exact = Vec::new();
+            store.exact_sq_distances(&query, &mut exact, usize::MAX);
+            let nearest = exact.iter().copied().fold(f32::INFINITY, f32::min);
+            for (i, &d) in exact.iter().enumerate() {
+                assert!(!store.half_exceeds(i, &query, d, crate::local_view::BOUND_SLACK), "template {i} ruled out at its own distance {d}");
+                if d > 1.2 * nearest {
+                    far += 1;
+                    ruled_out += store.half_exceeds(i, &query, nearest, crate::local_view::BOUND_SLACK) as usize;
+                }
+            }
+        }
+        assert!(far > 10_000 && ruled_out == far, "{ruled_out} of {far} far templates ruled out");
+    }
+
+    #[test]
+    fn bfloat16_rounds_to_nearest_and_a_tie_to_even() {
+        for x in [0.0f32, 1.0, -1.0, 0.1, 3.14159, -2.5e-3, 1e-30, 65504.0] {
+            let y = from_bf16(to_bf16(x));
+            assert!((y - x).abs() <= x.abs() / 256.0, "{x} → {y}");
+        }
+        assert_eq!(from_bf16(to_bf16(1.0 + 1.0 / 256.0)), 1.0, "a tie goes to even");
+        assert_eq!(from_bf16(to_bf16(1.0 + 3.0 / 256.0)), 1.0 + 4.0 / 256.0, "a tie goes to even");
     }
 
     #[test]

@@ -3,7 +3,9 @@
 //! a revisit (noisy copy of a stored template, matches), a new place (matches nothing; `recognise`, so
 //! the store does not grow), the exhaustive scan for comparison, and the MAD matcher. The exhaustive
 //! scans report bytes scanned per second; `memory/copy` gives the machine's copy bandwidth over a buffer
-//! as large as the 36 858-template store, the limit a scan is compared with.
+//! as large as the 36 858-template store, the limit a scan is compared with. `euclidean_noisy` stores the
+//! same images under white noise of about their own power, as a radar's templates are: distances then
+//! spread over every value, no coarse bound rules much out, and a new place is the costly query.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use echoslam_slam::frontend::{Normalisation, Template};
@@ -39,13 +41,53 @@ fn blobs(rng: &mut ChaCha8Rng) -> Template {
 }
 
 fn noisy(rng: &mut ChaCha8Rng, t: &Template) -> Template {
+    with_noise(rng, t, 0.004)
+}
+
+/// `t` plus uniform noise of width `width` on every value.
+fn with_noise(rng: &mut ChaCha8Rng, t: &Template, width: f32) -> Template {
     Template {
         values: t
             .values
             .iter()
-            .map(|x| x + 0.004 * (rng.random::<f32>() - 0.5))
+            .map(|x| x + width * (rng.random::<f32>() - 0.5))
             .collect(),
     }
+}
+
+/// New places among noise-dominated templates (noise power about that of the images).
+fn noisy_new_places(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let width = 0.1;
+    let sizes = [10_000usize, 36_858];
+    let all: Vec<Template> = (0..*sizes.last().unwrap())
+        .map(|_| {
+            let t = blobs(&mut rng);
+            with_noise(&mut rng, &t, width)
+        })
+        .collect();
+    let new_places: Vec<Template> = (0..16)
+        .map(|_| {
+            let t = blobs(&mut rng);
+            with_noise(&mut rng, &t, width)
+        })
+        .collect();
+    let mut group = c.benchmark_group("views");
+    group.throughput(Throughput::Elements(1));
+    for &n in &sizes {
+        let mut views = LocalViews::new(&LocalViewConfig::default()).unwrap();
+        for t in &all[..n] {
+            views.insert(t, None).unwrap();
+        }
+        let mut k = 0;
+        group.bench_with_input(BenchmarkId::new("euclidean_noisy/new_place", n), &n, |b, _| {
+            b.iter(|| {
+                k = (k + 1) % new_places.len();
+                views.recognise(&new_places[k]).unwrap()
+            })
+        });
+    }
+    group.finish();
 }
 
 fn bench(c: &mut Criterion) {
@@ -150,5 +192,5 @@ fn copy_bandwidth(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench, copy_bandwidth);
+criterion_group!(benches, bench, noisy_new_places, copy_bandwidth);
 criterion_main!(benches);

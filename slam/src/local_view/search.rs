@@ -68,7 +68,9 @@ pub(super) fn search(
         s.nearest.truncate(nearest);
     }
     s.nearest.sort_by(by_bound);
-    let mut visit = |bound: f64, i: usize, evaluated: &mut Vec<(usize, f64)>| -> bool {
+    // The sorted nearest are the likeliest to lie within the radius: their f32 rows are read at once.
+    // Past them, most candidates lie beyond it and are ruled out from their bfloat16 rows first.
+    let mut visit = |bound: f64, i: usize, evaluated: &mut Vec<(usize, f64)>, half_first: bool| -> bool {
         let r = radius(best.1);
         if bound > r {
             return false;
@@ -76,7 +78,7 @@ pub(super) fn search(
         // A template beyond the radius can be neither the best nor a candidate (both lie within it, and it
         // only shrinks): its distance is given up once past it.
         let limit = sq_limit(i, r);
-        if store.half_exceeds(i, query, limit, BOUND_SLACK) {
+        if half_first && store.half_exceeds(i, query, limit, BOUND_SLACK) {
             return true;
         }
         if let Some(d_sq) = store::sq_dist_within(query, store.padded_row(i), limit) {
@@ -90,14 +92,14 @@ pub(super) fn search(
     };
     for &(bound, i) in &s.nearest {
         // Past a sorted bound beyond the radius, every bound is beyond it.
-        if !visit(bound, i, &mut s.evaluated) {
+        if !visit(bound, i, &mut s.evaluated, false) {
             return best;
         }
     }
     if let Some(&last) = s.nearest.last().filter(|_| nearest < s.order.len()) {
         for &(bound, i) in &s.order {
             if by_bound(&(bound, i), &last) == std::cmp::Ordering::Greater {
-                visit(bound, i, &mut s.evaluated);
+                visit(bound, i, &mut s.evaluated, true);
             }
         }
     }

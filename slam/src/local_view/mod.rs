@@ -8,8 +8,9 @@
 //! - `MeanAbsoluteDifference` (OpenRatSLAM): minimum over small column shifts of the mean |a − b|.
 //!
 //! Searches are exact. They scan a coarse index (an orthogonal projection, see `store`) whose distances
-//! bound the exact ones from below, then compute exact distances in increasing order of the bound until
-//! the bound exceeds what could still matter (the best distance, or the threshold for candidates).
+//! bound the exact ones from below, then compute exact distances wherever the bound does not exceed what
+//! could still matter (the best distance, or the threshold for candidates): the nearest bounds first,
+//! the rest in store order, each first checked on the template's bfloat16 copy.
 
 mod matcher;
 mod search;

@@ -1,5 +1,5 @@
-//! A saved view store: the templates, their positions and the configuration; the coarse index and sums
-//! are rebuilt on loading.
+//! A saved view store: the templates, their positions and the configuration; the coarse index, the
+//! bfloat16 copies and the sums are rebuilt on loading.
 
 use super::*;
 

@@ -21,6 +21,8 @@
 
 use rayon::prelude::*;
 
+use super::search::f32_at_least;
+
 /// Row padding (values); kernels work on chunks of this many values.
 pub const PAD: usize = 16;
 /// Templates per parallel work item.
@@ -107,7 +109,7 @@ impl TemplateStore {
     pub fn half_exceeds(&self, i: usize, query: &[f32], limit: f32, slack: f64) -> bool {
         let threshold = ((limit as f64).sqrt() + self.half_error[i] as f64).powi(2) / (1.0 - slack);
         let row = &self.half[i * self.stride..(i + 1) * self.stride];
-        exceeds_bf16(query, row, f32_above(threshold))
+        exceeds_bf16(query, row, f32_at_least(threshold))
     }
 
     pub fn push(&mut self, values: &[f32]) {
@@ -121,7 +123,7 @@ impl TemplateStore {
             self.half.push(h);
         }
         self.half.resize((self.len + 1) * self.stride, 0);
-        self.half_error.push(f32_above(error_sq.sqrt() * (1.0 + 1e-9)));
+        self.half_error.push(f32_at_least(error_sq.sqrt() * (1.0 + 1e-9)));
         let norm_sq: f64 = values.iter().map(|&v| (v as f64) * (v as f64)).sum();
         self.norm_sq.push(norm_sq);
         self.sum_norm_sq += norm_sq;
@@ -369,12 +371,6 @@ fn to_bf16(x: f32) -> u16 {
 #[inline(always)]
 fn from_bf16(h: u16) -> f32 {
     f32::from_bits((h as u32) << 16)
-}
-
-/// The least f32 that is ≥ `x` (+∞ beyond f32's range).
-fn f32_above(x: f64) -> f32 {
-    let f = x as f32;
-    if (f as f64) < x { f.next_up() } else { f }
 }
 
 /// Whether Σ (q_j − b̃_j)² over some prefix of whole [`PAD`]-value chunks exceeds `threshold` (`q` and

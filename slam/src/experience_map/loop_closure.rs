@@ -116,14 +116,17 @@ pub struct LoopClosureConfig {
     /// `Slam::finish` reverts it unless a later closure has confirmed it: one whose path ran through it
     /// or through a link its ride made, and that would have been within its own bound, heading bounded,
     /// without it. A closure that leans on a provisional one without vouching for it so is provisional
-    /// too. On the training floors (seeds 11–18, 144 runs, 346 closures) the finish reverted 16, 14 of
-    /// them wrong: wrong links in final maps 18 → 4, runs worse than odometry 10 → 4, median final map
-    /// ÷ odometry unchanged. Known limit: a chain of closures, each riding on the one before, can
-    /// confirm an aliased provisional closure, since each is judged with only the closure it vouches
-    /// for reverted. Refusing that (a confirmation standing on the closures its path leans on, the
-    /// finish reverting what stands on a reverted one) removed those wrong links on the training
-    /// floors but also reverted chains of true closures on long routes, whose heading bounds sit at
-    /// their cap, so it is not done. false: every closure is final.
+    /// too. A closure rests on the closures that may yet fall (provisional ones, and those resting on
+    /// one) that its path leaned on, and a confirmation on those the path without the confirmed closure
+    /// still ran through: the finish reverts, with each closure nothing confirmed (or undone online),
+    /// every closure resting on it, transitively. Otherwise a chain along an alias stands: a robot that
+    /// rides an aliased corridor closes again along it, and each closure vouches for the one before
+    /// through the first one's ride. On the training floors (216 runs: 101–106 at seeds 11–18, 107–118
+    /// at seeds 11–12) this took the runs with a wrong link from 11 to 3 and those worse than odometry
+    /// from 11 to 4, every median final map ÷ odometry unchanged; requiring instead that a confirmation
+    /// stand on no provisional closure at all did the same there, but reverted chains of true closures
+    /// on the office (seed 2, radar spectrogram 0.18 → 0.68 of odometry's error). Known limit: closures
+    /// that confirm each other in a cycle stand together. false: every closure is final.
     pub confirm_unbounded_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
     /// this many more of the verified sequences rejected beyond the drift bound after it was made would

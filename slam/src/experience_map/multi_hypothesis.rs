@@ -133,6 +133,10 @@ pub struct MapHypothesis {
     /// Loop closure links not yet confirmed (see [`LoopClosureConfig::confirm_unbounded_closures`]).
     #[serde(default)]
     provisional: std::collections::BTreeSet<usize>,
+    /// Per loop closure link: the closures, provisional or resting on one at the time, that its
+    /// acceptance or its confirmation of another leaned on. The finish reverts it with any of them.
+    #[serde(default)]
+    rests_on: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>>,
     /// Every loop closure link this map made: the recorded frame it was made at and how many
     /// experiences the map held then.
     #[serde(default)]
@@ -161,6 +165,7 @@ impl MapHypothesis {
             aberration_m: 0.0,
             contradictions: Default::default(),
             provisional: Default::default(),
+            rests_on: Default::default(),
             closures_made: Default::default(),
             beyond_drift: Vec::new(),
         })
@@ -245,6 +250,7 @@ impl MapHypothesis {
                             && drift.as_ref().is_some_and(|d| self.verifier.heading_unbounded(d));
                         // A closure that leans on a provisional one it could not confirm stands or falls with it
                         // (with confirmation off nothing is provisional, and this is false).
+                        let leaned = self.uncertain_behind(&self.map, m, None);
                         let provisional = unbounded || !self.confirm_closures_towards(m);
                         if let Some(d) = &drift {
                             self.verifier.learn_drift(d);
@@ -255,6 +261,9 @@ impl MapHypothesis {
                             self.closures_made.insert(link, made_at);
                             if provisional {
                                 self.provisional.insert(link);
+                            }
+                            if !leaned.is_empty() {
+                                self.rests_on.insert(link, leaned);
                             }
                         }
                         events.push(SlamEvent::LoopClosureAccepted {
@@ -350,6 +359,9 @@ impl MapHypothesis {
                 .is_some_and(|d| self.verifier.drift_within(&d) && !self.verifier.heading_unbounded(&d));
             if independent {
                 self.provisional.remove(&link);
+                // Its confirmation stands on the provisional closures the path without it runs through.
+                let under = self.uncertain_behind(&without, m, Some(link));
+                self.rests_on.entry(link).or_default().extend(under);
             } else {
                 independent_of_provisional = false;
             }
@@ -361,25 +373,53 @@ impl MapHypothesis {
     /// rides on old experiences made a link on it (a link made after the closure and before the next
     /// one that touches an experience older than the closure).
     fn closures_behind(&self, from: ExperienceId, to: ExperienceId) -> std::collections::BTreeSet<usize> {
-        let links = self.map.links();
-        let mut behind = std::collections::BTreeSet::new();
-        for l in self.map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
-            if links[l].loop_closure {
-                behind.insert(l);
-            } else if let Some((&closure, &(_, before))) = self.closures_made.range(..l).next_back() {
-                if links[l].from.index() < before || links[l].to.index() < before {
-                    behind.insert(closure);
-                }
-            }
+        closures_behind_in(&self.map, &self.closures_made, from, to)
+    }
+
+    /// The closures, other than `except`, that the path in `map` from the robot to `m` depends on
+    /// ([`Self::closures_behind`]) and that may yet fall: provisional ones, and those resting on one.
+    fn uncertain_behind(
+        &self,
+        map: &ExperienceMap,
+        m: ExperienceId,
+        except: Option<usize>,
+    ) -> std::collections::BTreeSet<usize> {
+        if self.provisional.is_empty() && self.rests_on.is_empty() {
+            return Default::default();
         }
-        behind
+        let Some(current) = map.current() else { return Default::default() };
+        let may_fall = |l: &usize| self.provisional.contains(l) || self.rests_on.contains_key(l);
+        closures_behind_in(map, &self.closures_made, current, m)
+            .into_iter()
+            .filter(|l| Some(*l) != except && may_fall(l) && map.links()[*l].active)
+            .collect()
     }
 
     /// The end of the run: reverts the closures nothing confirmed, newest first, with the rides they
     /// led to ([`ExperienceMap::revert_closure`]; each reported as undone after 0 contradictions), and
     /// relaxes the map without them.
     pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
-        for link in std::mem::take(&mut self.provisional).into_iter().rev() {
+        // With the unconfirmed closures go those that rest on one (or on a closure undone online):
+        // chains along an alias confirm each other only through each other's rides.
+        let mut reverted = std::mem::take(&mut self.provisional);
+        let links = self.map.links();
+        reverted.extend(self.closures_made.keys().copied().filter(|&l| !links[l].active));
+        loop {
+            let more: Vec<usize> = self
+                .rests_on
+                .iter()
+                .filter(|&(l, on)| !reverted.contains(l) && on.iter().any(|p| reverted.contains(p)))
+                .map(|(&l, _)| l)
+                .collect();
+            if more.is_empty() {
+                break;
+            }
+            reverted.extend(more);
+        }
+        for link in reverted.into_iter().rev() {
+            if !self.map.links()[link].active {
+                continue;
+            }
             let (from_exp, to_exp) = (self.map.links()[link].from, self.map.links()[link].to);
             revert_closure(&self.closures_made, &mut self.map, link);
             events.push(SlamEvent::LoopClosureUndone { map: index, from_exp, to_exp, contradictions: 0 });
@@ -552,6 +592,27 @@ impl RevertedLinks {
     }
 }
 
+/// [`MapHypothesis::closures_behind`] in `map`, whose closures `closures_made` records.
+fn closures_behind_in(
+    map: &ExperienceMap,
+    closures_made: &std::collections::BTreeMap<usize, (usize, usize)>,
+    from: ExperienceId,
+    to: ExperienceId,
+) -> std::collections::BTreeSet<usize> {
+    let links = map.links();
+    let mut behind = std::collections::BTreeSet::new();
+    for l in map.links_between(from, to, f64::INFINITY).unwrap_or_default() {
+        if links[l].loop_closure {
+            behind.insert(l);
+        } else if let Some((&closure, &(_, before))) = closures_made.range(..l).next_back() {
+            if links[l].from.index() < before || links[l].to.index() < before {
+                behind.insert(closure);
+            }
+        }
+    }
+    behind
+}
+
 fn revert_closure(
     closures_made: &std::collections::BTreeMap<usize, (usize, usize)>,
     map: &mut ExperienceMap,
@@ -610,6 +671,7 @@ impl ExperienceMaps {
             h.verifier.check_pending(h.map.experiences().len()).map_err(|m| format!("map {k}: {m}"))?;
             let links = h.map.links().len();
             let named = h.closures_made.keys().chain(&h.provisional).chain(h.contradictions.keys());
+            let named = named.chain(h.rests_on.iter().flat_map(|(l, on)| std::iter::once(l).chain(on)));
             if let Some(l) = named.copied().find(|&l| l >= links) {
                 return Err(format!("map {k}: a loop closure record names link {l} of {links}"));
             }
@@ -720,6 +782,7 @@ impl ExperienceMaps {
             // What refers to the map's links goes with it.
             h.contradictions = copy.contradictions;
             h.provisional = copy.provisional;
+            h.rests_on = copy.rests_on;
             h.closures_made = copy.closures_made;
             h.beyond_drift = copy.beyond_drift;
             h.worst_ratings = 0;

@@ -234,6 +234,45 @@ fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
 }
 
 #[test]
+fn a_chain_of_closures_along_an_unconfirmed_one_falls_with_it() {
+    // As above, and at 12 m the robot sees the places at 3.5..4.5 m: a third closure, within its bound
+    // through the second's ride. With the second reverted its path still runs through the first one's
+    // ride, along the same alias (about 5 m, bounded), so it confirms the second: a confirmation that
+    // rests on the first, as the third, which leaned on the second, does. Nothing confirms the first,
+    // and the finish undoes all three.
+    let closure = LoopClosureConfig {
+        drift_tolerance_m: f64::INFINITY,
+        drift_heading_deg_per_m: 10.0,
+        ..Default::default()
+    };
+    let mut m = single_map(&closure);
+    let mut events = Vec::new();
+    for k in 0..150 {
+        let view = match k {
+            80..90 => k - 75,
+            100..110 => k - 79,
+            120..130 => k - 85,
+            _ => k,
+        };
+        let input = MapInput { view_id: ViewId(view), packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
+        m.step(&input, &mut events);
+    }
+    let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
+    assert_eq!(accepted.len(), 3, "{accepted:?}");
+    let SlamEvent::LoopClosureAccepted { drift: Some(third), .. } = accepted[2] else { panic!("{accepted:?}") };
+    assert!(third.path_m < 7.0, "the third closure's bound held: {third:?}");
+    let before = events.len();
+    m.finish(&mut events);
+    let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
+    assert_eq!(undone, 3, "{:?}", &events[before..]);
+    let poses = m.best().frame_poses();
+    for (k, p) in poses.iter().enumerate() {
+        let r = poses[0].between(p);
+        assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+    }
+}
+
+#[test]
 fn acceptance_draws_are_deterministic() {
     let mut a = maps(vec![0.5, 0.5]);
     let mut b = maps(vec![0.5, 0.5]);

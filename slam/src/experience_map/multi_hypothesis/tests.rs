@@ -195,13 +195,11 @@ fn the_finish_audit_reverts_a_closure_that_true_recognitions_contradict() {
     assert_eq!(budgeted.best().frame_poses(), poses);
 }
 
-#[test]
-fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
-    // The heading bound 20° + 10°/m is at its 90° cap beyond 7 m of path. At 8 m the robot sees the
-    // places at 0.5..1.5 m (path ≈ 7.5 m): a provisional closure. It then rides on from there and at
-    // 10 m sees the places at 2.1..3.1 m, which the ride has put 0.5 m behind it: a closure within
-    // its bound, but only through the first one's ride. Without the first it would span 8 m of path,
-    // beyond the cap: it cannot vouch for the first, stays provisional, and the finish undoes both.
+/// A straight corridor at 0.1 m a frame, where the frames in each of `aliases` (frames, how many
+/// places back) see the views of places that many frames behind, under a heading bound of 20° +
+/// 10°/m (at its 90° cap beyond 7 m of path). Checks that every alias is taken as a closure, the last
+/// one within its bound, and that the finish undoes them all and leaves the odometry.
+fn every_closure_along_the_alias_is_undone(frames: usize, aliases: &[(std::ops::Range<usize>, usize)]) {
     let closure = LoopClosureConfig {
         drift_tolerance_m: f64::INFINITY,
         drift_heading_deg_per_m: 10.0,
@@ -209,28 +207,34 @@ fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
     };
     let mut m = single_map(&closure);
     let mut events = Vec::new();
-    for k in 0..130 {
-        let view = match k {
-            80..90 => k - 75,
-            100..110 => k - 79,
-            _ => k,
-        };
+    for k in 0..frames {
+        let view = aliases.iter().find(|(range, _)| range.contains(&k)).map_or(k, |(_, back)| k - back);
         let input = MapInput { view_id: ViewId(view), packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
         m.step(&input, &mut events);
     }
     let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
-    assert_eq!(accepted.len(), 2, "{accepted:?}");
-    let SlamEvent::LoopClosureAccepted { drift: Some(second), .. } = accepted[1] else { panic!("{accepted:?}") };
-    assert!(second.path_m < 7.0, "the second closure's bound held: {second:?}");
+    assert_eq!(accepted.len(), aliases.len(), "{accepted:?}");
+    let SlamEvent::LoopClosureAccepted { drift: Some(last), .. } = accepted[aliases.len() - 1] else { panic!("{accepted:?}") };
+    assert!(last.path_m < 7.0, "the last closure's bound held: {last:?}");
     let before = events.len();
     m.finish(&mut events);
     let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
-    assert_eq!(undone, 2, "{:?}", &events[before..]);
+    assert_eq!(undone, aliases.len(), "{:?}", &events[before..]);
     let poses = m.best().frame_poses();
     for (k, p) in poses.iter().enumerate() {
         let r = poses[0].between(p);
         assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
     }
+}
+
+#[test]
+fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
+    // At 8 m the robot sees the places at 0.5..1.5 m (path ≈ 7.5 m): a provisional closure. It then
+    // rides on from there and at 10 m sees the places at 2.1..3.1 m, which the ride has put 0.5 m
+    // behind it: a closure within its bound, but only through the first one's ride. Without the first
+    // it would span 8 m of path, beyond the cap: it cannot vouch for the first, stays provisional, and
+    // the finish undoes both.
+    every_closure_along_the_alias_is_undone(130, &[(80..90, 75), (100..110, 79)]);
 }
 
 #[test]
@@ -240,36 +244,7 @@ fn a_chain_of_closures_along_an_unconfirmed_one_falls_with_it() {
     // ride, along the same alias (about 5 m, bounded), so it confirms the second: a confirmation that
     // rests on the first, as the third, which leaned on the second, does. Nothing confirms the first,
     // and the finish undoes all three.
-    let closure = LoopClosureConfig {
-        drift_tolerance_m: f64::INFINITY,
-        drift_heading_deg_per_m: 10.0,
-        ..Default::default()
-    };
-    let mut m = single_map(&closure);
-    let mut events = Vec::new();
-    for k in 0..150 {
-        let view = match k {
-            80..90 => k - 75,
-            100..110 => k - 79,
-            120..130 => k - 85,
-            _ => k,
-        };
-        let input = MapInput { view_id: ViewId(view), packet: packet_at(view), odometry: [0.1, 0.0, 0.0], time_s: k as f64 * 0.1 };
-        m.step(&input, &mut events);
-    }
-    let accepted: Vec<_> = events.iter().filter(|e| matches!(e, SlamEvent::LoopClosureAccepted { .. })).collect();
-    assert_eq!(accepted.len(), 3, "{accepted:?}");
-    let SlamEvent::LoopClosureAccepted { drift: Some(third), .. } = accepted[2] else { panic!("{accepted:?}") };
-    assert!(third.path_m < 7.0, "the third closure's bound held: {third:?}");
-    let before = events.len();
-    m.finish(&mut events);
-    let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
-    assert_eq!(undone, 3, "{:?}", &events[before..]);
-    let poses = m.best().frame_poses();
-    for (k, p) in poses.iter().enumerate() {
-        let r = poses[0].between(p);
-        assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
-    }
+    every_closure_along_the_alias_is_undone(150, &[(80..90, 75), (100..110, 79), (120..130, 85)]);
 }
 
 #[test]

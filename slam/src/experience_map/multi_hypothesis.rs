@@ -359,7 +359,7 @@ impl MapHypothesis {
                 .is_some_and(|d| self.verifier.drift_within(&d) && !self.verifier.heading_unbounded(&d));
             if independent {
                 self.provisional.remove(&link);
-                // Its confirmation stands on the provisional closures the path without it runs through.
+                // The confirmation rests on the closures that may yet fall on the path without it.
                 let under = self.uncertain_behind(&without, m, Some(link));
                 self.rests_on.entry(link).or_default().extend(under);
             } else {
@@ -395,9 +395,9 @@ impl MapHypothesis {
             .collect()
     }
 
-    /// The end of the run: reverts the closures nothing confirmed, newest first, with the rides they
-    /// led to ([`ExperienceMap::revert_closure`]; each reported as undone after 0 contradictions), and
-    /// relaxes the map without them.
+    /// The end of the run: reverts the closures nothing confirmed and those resting on them, newest
+    /// first, with the rides they led to ([`ExperienceMap::revert_closure`]; each reported as undone
+    /// after 0 contradictions), and relaxes the map without them.
     pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
         // With the unconfirmed closures go those that rest on one (or on a closure undone online):
         // chains along an alias confirm each other only through each other's rides.

@@ -151,6 +151,7 @@ struct StateOut<'a> {
     pose_cells: &'a PoseCellNetwork,
     maps: &'a ExperienceMaps,
     last_time_s: Option<f64>,
+    recent_templates: &'a std::collections::VecDeque<Vec<f32>>,
 }
 
 /// The saved state, owned for reading.
@@ -164,6 +165,8 @@ struct StateIn {
     pose_cells: PoseCellNetwork,
     maps: ExperienceMaps,
     last_time_s: Option<f64>,
+    #[serde(default)]
+    recent_templates: std::collections::VecDeque<Vec<f32>>,
 }
 
 /// Only the format name and version, read first so a foreign or newer file gets a clear message.
@@ -182,6 +185,8 @@ pub struct Slam {
     pose_cells: PoseCellNetwork,
     maps: ExperienceMaps,
     last_time_s: Option<f64>,
+    /// The latest templates, newest last, that the next one is averaged with (`views.frames_averaged`).
+    recent_templates: std::collections::VecDeque<Vec<f32>>,
 }
 
 impl std::fmt::Debug for Slam {
@@ -218,7 +223,7 @@ impl Slam {
         let pose_cells = PoseCellNetwork::new(&config.pose_cells)?;
         let grid = PoseCellGrid { dim_xy: config.pose_cells.dim_xy, dim_theta: config.pose_cells.dim_theta };
         let maps = ExperienceMaps::new(&config.experience_map, &config.loop_closure, &config.multi_em, grid)?;
-        Ok(Slam { config: config.clone(), header, frontend: None, views, pose_cells, maps, last_time_s: None })
+        Ok(Slam { config: config.clone(), header, frontend: None, views, pose_cells, maps, last_time_s: None, recent_templates: Default::default() })
     }
 
     /// The configuration.
@@ -262,6 +267,32 @@ impl Slam {
         self.step_with_template(frame, &template)
     }
 
+    /// `template` averaged with the latest ones (`views.frames_averaged`; None when that is 1).
+    fn averaged(&mut self, frame: &Frame, template: &Template) -> Result<Option<Template>, SlamError> {
+        let count = self.config.views.frames_averaged;
+        if count <= 1 {
+            return Ok(None);
+        }
+        if let Some(previous) = self.recent_templates.back().filter(|p| p.len() != template.values.len()) {
+            return Err(SlamError::BadFrame {
+                index: frame.index,
+                message: format!("template of {} values after templates of {}", template.values.len(), previous.len()),
+            });
+        }
+        self.recent_templates.push_back(template.values.clone());
+        while self.recent_templates.len() > count {
+            self.recent_templates.pop_front();
+        }
+        let mut sum = vec![0.0f64; template.values.len()];
+        for values in &self.recent_templates {
+            for (s, &v) in sum.iter_mut().zip(values) {
+                *s += v as f64;
+            }
+        }
+        let n = self.recent_templates.len() as f64;
+        Ok(Some(Template { values: sum.into_iter().map(|s| (s / n) as f32).collect() }))
+    }
+
     /// One frame from a ready template: the frame supplies index, time and odometry (its echoes are
     /// not read).
     pub fn step_with_template(&mut self, frame: &Frame, template: &Template) -> Result<Estimate, SlamError> {
@@ -276,7 +307,8 @@ impl Slam {
         // used by the Takeuchi matcher's check that the candidates' stored positions are not spread out.
         let odometry = frame.odometry;
         let hint = self.maps.best().pose().moved_by(&odometry);
-        let view = self.views.observe(template, Some([hint.x_m, hint.y_m]))?;
+        let averaged = self.averaged(frame, template)?;
+        let view = self.views.observe(averaged.as_ref().unwrap_or(template), Some([hint.x_m, hint.y_m]))?;
         let view_count = self.views.len();
         if view.view_id.index() >= view_count {
             return Err(SlamError::BadFrame {
@@ -394,6 +426,7 @@ impl Slam {
             pose_cells: &self.pose_cells,
             maps: &self.maps,
             last_time_s: self.last_time_s,
+            recent_templates: &self.recent_templates,
         };
         let text = serde_json::to_string(&state).map_err(|e| state_error(format!("cannot serialise: {e}")))?;
         let file_name = path.file_name().ok_or_else(|| state_error("not a file path".into()))?;
@@ -449,6 +482,7 @@ impl Slam {
             pose_cells: state.pose_cells,
             maps: state.maps,
             last_time_s: state.last_time_s,
+            recent_templates: state.recent_templates,
         })
     }
 }

@@ -97,6 +97,44 @@ fn save_and_load_continue_identically() {
 }
 
 #[test]
+fn averaged_frames_are_matched_and_stored_as_their_mean_and_survive_a_save() {
+    // Templates far apart (one-hot, × 100) are each new, so the store holds every average.
+    let one_hot = |i: usize| Template { values: (0..8).map(|j| if j == i % 8 { 100.0 } else { 0.0 }).collect() };
+    let mut config = SlamConfig::default();
+    config.views.frames_averaged = 3;
+    let odometry = Odometry { dx_m: 0.1, dy_m: 0.0, dyaw_rad: 0.0 };
+    let mut slam = Slam::for_templates(&config).unwrap();
+    for i in 0..4 {
+        slam.step_with_template(&frame_at(i, odometry), &one_hot(i)).unwrap();
+    }
+    assert_eq!(slam.views().len(), 4);
+    let expected: [&[f32]; 4] = [
+        &[100.0, 0.0, 0.0, 0.0],
+        &[50.0, 50.0, 0.0, 0.0],
+        &[100.0 / 3.0, 100.0 / 3.0, 100.0 / 3.0, 0.0],
+        &[0.0, 100.0 / 3.0, 100.0 / 3.0, 100.0 / 3.0],
+    ];
+    for (k, want) in expected.iter().enumerate() {
+        let stored = &slam.views().template(ViewId(k))[..4];
+        assert!(stored.iter().zip(*want).all(|(a, b)| (a - b).abs() < 1e-4), "view {k}: {stored:?}");
+    }
+    // The latest templates are part of the state.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("state.json");
+    slam.save(&path).unwrap();
+    let mut restored = Slam::load(&path).unwrap();
+    for i in 4..12 {
+        let (a, b) = (slam.step_with_template(&frame_at(i, odometry), &one_hot(i)), restored.step_with_template(&frame_at(i, odometry), &one_hot(i)));
+        assert_eq!(a.unwrap(), b.unwrap());
+    }
+    // A template of another length is refused, naming the frame.
+    let err = slam.step_with_template(&frame_at(12, odometry), &Template { values: vec![1.0; 5] }).unwrap_err();
+    assert!(matches!(err, SlamError::BadFrame { index: 12, .. }), "{err}");
+    config.views.frames_averaged = 0;
+    assert!(Slam::for_templates(&config).unwrap_err().to_string().starts_with("views.frames_averaged:"));
+}
+
+#[test]
 fn a_state_with_unbounded_settings_loads_and_continues_identically() {
     // Infinity is a valid setting (no drift bound, no signed heading check, OpenRatSLAM's local
     // matching); the state must read back as it was written although JSON has no number for it.

@@ -116,18 +116,24 @@ pub struct LoopClosureConfig {
     /// `Slam::finish` reverts it unless a later closure has confirmed it: one whose path ran through it
     /// or through a link its ride made, and that would have been within its own bound, heading bounded,
     /// without it. A closure that leans on a provisional one without vouching for it so is provisional
-    /// too. A closure rests on the closures that may yet fall (provisional ones, and those resting on
-    /// one) that its path leaned on, and a confirmation on those the path without the confirmed closure
-    /// still ran through: the finish reverts, with each closure nothing confirmed (or undone online),
-    /// every closure resting on it, transitively. Otherwise a chain along an alias stands: a robot that
-    /// rides an aliased corridor closes again along it, and each closure vouches for the one before
-    /// through the first one's ride. On the training floors (216 runs: 101–106 at seeds 11–18, 107–118
-    /// at seeds 11–12) this took the runs with a wrong link from 11 to 3 and those worse than odometry
-    /// from 11 to 4, every median final map ÷ odometry unchanged; requiring instead that a confirmation
-    /// stand on no provisional closure at all did the same there, but reverted chains of true closures
-    /// on the office (seed 2, radar spectrogram 0.18 → 0.68 of odometry's error). Known limit: closures
-    /// that confirm each other in a cycle stand together. false: every closure is final.
+    /// too. On the training floors (seeds 11–18, 144 runs, 346 closures) the finish reverted 16, 14 of
+    /// them wrong: wrong links in final maps 18 → 4, runs worse than odometry 10 → 4, median final map
+    /// ÷ odometry unchanged. Known limit: a chain of closures, each riding on the one before, can
+    /// confirm an aliased provisional closure, since each is judged with only the closure it vouches
+    /// for reverted (see `revert_resting_closures`). false: every closure is final.
     pub confirm_unbounded_closures: bool,
+    /// The finish also reverts every closure resting on one it reverts, transitively: a closure rests on
+    /// the closures that may yet fall (provisional ones, and those resting on one) that its path leaned
+    /// on, and a confirmation on those that the path without the confirmed closure still ran through;
+    /// the closures undone online count as reverted. This undoes chains along an alias (a robot that
+    /// rides an aliased corridor closes again along it, each closure vouching for the one before
+    /// through the first one's ride): on the training floors (216 runs: 101–106 at seeds 11–18, 107–118
+    /// at seeds 11–12) it took the runs with a wrong link from 11 to 3 and those worse than odometry
+    /// from 11 to 4, every median unchanged, and the test split not at all. But on the office's long
+    /// routes (`bench long`) true chains rest on closures nothing confirms: final map ÷ odometry at 1,
+    /// 2, 5 and 10 km went from 0.07 / 0.22 / 0.08 … 0.31 / 0.19 / 0.20 to 0.07 / 0.87 / 0.08 … 0.61 /
+    /// 0.99 / 0.20 (spectrogram / raw waveform / cochleogram). Off by default for that reason.
+    pub revert_resting_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
     /// this many more of the verified sequences rejected beyond the drift bound after it was made would
     /// be within it than with it (each judged in the finished map, against the drift the run learnt); the
@@ -180,6 +186,7 @@ impl Default for LoopClosureConfig {
             drift_learning_factor: 2.0,
             undo_after_contradictions: 2,
             confirm_unbounded_closures: true,
+            revert_resting_closures: false,
             audit_contradictions: 2,
             audit_max_tries: 64,
             heading_bias_residual_deg_per_m: 0.3,

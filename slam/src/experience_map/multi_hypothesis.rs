@@ -395,16 +395,20 @@ impl MapHypothesis {
             .collect()
     }
 
-    /// The end of the run: reverts the closures nothing confirmed and those resting on them, newest
-    /// first, with the rides they led to ([`ExperienceMap::revert_closure`]; each reported as undone
+    /// The end of the run: reverts the closures nothing confirmed (and, with
+    /// [`LoopClosureConfig::revert_resting_closures`], those resting on them), newest first, with the rides they led to ([`ExperienceMap::revert_closure`]; each reported as undone
     /// after 0 contradictions), and relaxes the map without them.
     pub fn finish(&mut self, index: usize, events: &mut Vec<SlamEvent>) {
-        // With the unconfirmed closures go those that rest on one (or on a closure undone online):
-        // chains along an alias confirm each other only through each other's rides.
+        // With `revert_resting_closures`, the unconfirmed closures take those resting on them (or on a
+        // closure undone online) along: chains along an alias confirm each other only through each
+        // other's rides.
         let mut reverted = std::mem::take(&mut self.provisional);
         let links = self.map.links();
-        reverted.extend(self.closures_made.keys().copied().filter(|&l| !links[l].active));
-        loop {
+        let with_resting = self.verifier.config().revert_resting_closures;
+        if with_resting {
+            reverted.extend(self.closures_made.keys().copied().filter(|&l| !links[l].active));
+        }
+        while with_resting {
             let more: Vec<usize> = self
                 .rests_on
                 .iter()

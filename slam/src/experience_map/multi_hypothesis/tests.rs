@@ -198,11 +198,13 @@ fn the_finish_audit_reverts_a_closure_that_true_recognitions_contradict() {
 /// A straight corridor at 0.1 m a frame, where the frames in each of `aliases` (frames, how many
 /// places back) see the views of places that many frames behind, under a heading bound of 20° +
 /// 10°/m (at its 90° cap beyond 7 m of path). Checks that every alias is taken as a closure, the last
-/// one within its bound, and that the finish undoes them all and leaves the odometry.
-fn every_closure_along_the_alias_is_undone(frames: usize, aliases: &[(std::ops::Range<usize>, usize)]) {
+/// one within its bound; returns how many the finish undid, and checks that the finish leaves the
+/// odometry when it undid them all.
+fn closures_undone_along_the_alias(frames: usize, aliases: &[(std::ops::Range<usize>, usize)], revert_resting_closures: bool) -> usize {
     let closure = LoopClosureConfig {
         drift_tolerance_m: f64::INFINITY,
         drift_heading_deg_per_m: 10.0,
+        revert_resting_closures,
         ..Default::default()
     };
     let mut m = single_map(&closure);
@@ -219,12 +221,14 @@ fn every_closure_along_the_alias_is_undone(frames: usize, aliases: &[(std::ops::
     let before = events.len();
     m.finish(&mut events);
     let undone = events[before..].iter().filter(|e| matches!(e, SlamEvent::LoopClosureUndone { .. })).count();
-    assert_eq!(undone, aliases.len(), "{:?}", &events[before..]);
-    let poses = m.best().frame_poses();
-    for (k, p) in poses.iter().enumerate() {
-        let r = poses[0].between(p);
-        assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+    if undone == aliases.len() {
+        let poses = m.best().frame_poses();
+        for (k, p) in poses.iter().enumerate() {
+            let r = poses[0].between(p);
+            assert!((r.x_m - 0.1 * k as f64).abs() < 1e-9 && r.y_m.abs() < 1e-9, "frame {k}: {r:?}");
+        }
     }
+    undone
 }
 
 #[test]
@@ -234,17 +238,19 @@ fn a_closure_that_leans_on_an_unconfirmed_one_is_undone_with_it() {
     // behind it: a closure within its bound, but only through the first one's ride. Without the first
     // it would span 8 m of path, beyond the cap: it cannot vouch for the first, stays provisional, and
     // the finish undoes both.
-    every_closure_along_the_alias_is_undone(130, &[(80..90, 75), (100..110, 79)]);
+    assert_eq!(closures_undone_along_the_alias(130, &[(80..90, 75), (100..110, 79)], false), 2);
 }
 
 #[test]
-fn a_chain_of_closures_along_an_unconfirmed_one_falls_with_it() {
+fn a_chain_of_closures_along_an_unconfirmed_one_falls_with_it_when_resting_closures_are_reverted() {
     // As above, and at 12 m the robot sees the places at 3.5..4.5 m: a third closure, within its bound
     // through the second's ride. With the second reverted its path still runs through the first one's
     // ride, along the same alias (about 5 m, bounded), so it confirms the second: a confirmation that
-    // rests on the first, as the third, which leaned on the second, does. Nothing confirms the first,
-    // and the finish undoes all three.
-    every_closure_along_the_alias_is_undone(150, &[(80..90, 75), (100..110, 79), (120..130, 85)]);
+    // rests on the first, as the third, which leaned on the second, does. Nothing confirms the first:
+    // the finish undoes it alone by default, all three with `revert_resting_closures`.
+    let aliases = [(80..90, 75), (100..110, 79), (120..130, 85)];
+    assert_eq!(closures_undone_along_the_alias(150, &aliases, false), 1);
+    assert_eq!(closures_undone_along_the_alias(150, &aliases, true), 3);
 }
 
 #[test]

@@ -347,8 +347,8 @@ impl Slam {
         })
     }
 
-    /// Ends the run: undoes the loop closures that were provisional and that no later closure confirmed,
-    /// with those resting on them (see [`LoopClosureConfig::confirm_unbounded_closures`](crate::experience_map::loop_closure::LoopClosureConfig)),
+    /// Ends the run: undoes the loop closures that were provisional and that no later closure confirmed
+    /// (see [`LoopClosureConfig::confirm_unbounded_closures`](crate::experience_map::loop_closure::LoopClosureConfig)),
     /// so that [`map`](Self::map) and [`map_trajectory`](Self::map_trajectory) give the finished map.
     /// Returns the undone closures as events. Stepping on afterwards continues without them.
     pub fn finish(&mut self) -> Vec<SlamEvent> {

@@ -130,9 +130,9 @@ pub struct LoopClosureConfig {
     /// through the first one's ride): on the training floors (216 runs: 101–106 at seeds 11–18, 107–118
     /// at seeds 11–12) it took the runs with a wrong link from 11 to 3 and those worse than odometry
     /// from 11 to 4, every median unchanged, and the test split not at all. But on the office's long
-    /// routes (`bench long`) true chains rest on closures nothing confirms: final map ÷ odometry at 1,
-    /// 2, 5 and 10 km went from 0.07 / 0.22 / 0.08 … 0.31 / 0.19 / 0.20 to 0.07 / 0.87 / 0.08 … 0.61 /
-    /// 0.99 / 0.20 (spectrogram / raw waveform / cochleogram). Off by default for that reason.
+    /// routes (`bench long`) true chains rest on closures nothing confirms: final map ÷ odometry
+    /// (spectrogram / raw waveform / cochleogram) went from 0.07 / 0.22 / 0.08 to 0.07 / 0.87 / 0.08 at
+    /// 1 km and from 0.31 / 0.19 / 0.20 to 0.61 / 0.99 / 0.20 at 10 km. Off by default for that reason.
     pub revert_resting_closures: bool,
     /// The audit at the finish: a loop closure is reverted with its rides when, without it, at least
     /// this many more of the verified sequences rejected beyond the drift bound after it was made would

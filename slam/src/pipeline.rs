@@ -267,8 +267,9 @@ impl Slam {
         self.step_with_template(frame, &template)
     }
 
-    /// `template` averaged with the latest ones (`views.frames_averaged`; None when that is 1).
-    fn averaged(&mut self, frame: &Frame, template: &Template) -> Result<Option<Template>, SlamError> {
+    /// `template` averaged with the latest ones (`views.frames_averaged`; None when that is 1). The
+    /// latest are kept by [`Self::remember`] once the views have taken the frame.
+    fn averaged(&self, frame: &Frame, template: &Template) -> Result<Option<Template>, SlamError> {
         let count = self.config.views.frames_averaged;
         if count <= 1 {
             return Ok(None);
@@ -279,18 +280,28 @@ impl Slam {
                 message: format!("template of {} values after templates of {}", template.values.len(), previous.len()),
             });
         }
-        self.recent_templates.push_back(template.values.clone());
-        while self.recent_templates.len() > count {
-            self.recent_templates.pop_front();
-        }
+        let earlier = self.recent_templates.len().min(count - 1);
         let mut sum = vec![0.0f64; template.values.len()];
-        for values in &self.recent_templates {
+        let latest = self.recent_templates.iter().skip(self.recent_templates.len() - earlier);
+        for values in latest.chain(std::iter::once(&template.values)) {
             for (s, &v) in sum.iter_mut().zip(values) {
                 *s += v as f64;
             }
         }
-        let n = self.recent_templates.len() as f64;
+        let n = (earlier + 1) as f64;
         Ok(Some(Template { values: sum.into_iter().map(|s| (s / n) as f32).collect() }))
+    }
+
+    /// Keeps `template` among the latest (the `views.frames_averaged` − 1 newest are needed).
+    fn remember(&mut self, template: &Template) {
+        let keep = self.config.views.frames_averaged.saturating_sub(1);
+        if keep == 0 {
+            return;
+        }
+        self.recent_templates.push_back(template.values.clone());
+        while self.recent_templates.len() > keep {
+            self.recent_templates.pop_front();
+        }
     }
 
     /// One frame from a ready template: the frame supplies index, time and odometry (its echoes are
@@ -309,6 +320,7 @@ impl Slam {
         let hint = self.maps.best().pose().moved_by(&odometry);
         let averaged = self.averaged(frame, template)?;
         let view = self.views.observe(averaged.as_ref().unwrap_or(template), Some([hint.x_m, hint.y_m]))?;
+        self.remember(template);
         let view_count = self.views.len();
         if view.view_id.index() >= view_count {
             return Err(SlamError::BadFrame {

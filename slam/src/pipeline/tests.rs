@@ -130,6 +130,11 @@ fn averaged_frames_are_matched_and_stored_as_their_mean_and_survive_a_save() {
     // A template of another length is refused, naming the frame.
     let err = slam.step_with_template(&frame_at(12, odometry), &Template { values: vec![1.0; 5] }).unwrap_err();
     assert!(matches!(err, SlamError::BadFrame { index: 12, .. }), "{err}");
+    // So is one the views refuse (a NaN), and neither enters the average.
+    let mut bad = one_hot(12);
+    bad.values[0] = f32::NAN;
+    assert!(slam.step_with_template(&frame_at(12, odometry), &bad).is_err());
+    assert_eq!(slam.step_with_template(&frame_at(12, odometry), &one_hot(12)).unwrap(), restored.step_with_template(&frame_at(12, odometry), &one_hot(12)).unwrap());
     config.views.frames_averaged = 0;
     assert!(Slam::for_templates(&config).unwrap_err().to_string().starts_with("views.frames_averaged:"));
 }

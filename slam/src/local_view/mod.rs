@@ -48,10 +48,11 @@ pub struct LocalViewConfig {
     /// Frames whose templates are averaged into each one matched and stored: the current frame's and
     /// the previous ones' (fewer at the start), value by value. Receiver noise falls by √K while the
     /// scene blurs over the K poses (0.15 m apart on the bench). 1: each frame alone. On the training
-    /// floors (216 runs; seeds 11–18 of 101–106, 11–12 of 107–118) 4 took the raw waveform's median
-    /// final map ÷ odometry from 1.00 (few closures) to 0.61, 0.61 and 0.76, runs worse than odometry
-    /// 2 → 2 and with a wrong link 2 → 3, but halved the radar spectrogram's closures (its medians
-    /// 0.29 → 0.92, 0.43 → 0.84) and 2, 3 and 6 did not do better; so 1. Measured afterwards on the
+    /// floors (216 runs; seeds 11–18 of 101–106, 11–12 of 107–118; `loop_closure.revert_resting_closures`
+    /// on) 4 took the raw waveform's median final map ÷ odometry from 1.00 (few closures) to 0.61, 0.61
+    /// and 0.76, runs worse than odometry 2 → 2 and with a wrong link 2 → 3 (at the defaults, 101–106
+    /// seeds 11–14: 0.95 → 0.61, 3 → 3, 4 → 4), but halved the radar spectrogram's closures (its medians
+    /// 0.29 → 0.92, 0.43 → 0.84), and 2, 3 and 6 did not do better; so 1. Measured afterwards on the
     /// test split, 4 did not carry over to the raw waveform (45 runs: median still 1.00, runs worse
     /// than odometry 3 → 5, with a wrong link 5 → 6; the office's median 0.35 → 0.14).
     pub frames_averaged: usize,

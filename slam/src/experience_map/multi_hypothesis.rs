@@ -384,7 +384,8 @@ impl MapHypothesis {
         m: ExperienceId,
         except: Option<usize>,
     ) -> std::collections::BTreeSet<usize> {
-        if self.provisional.is_empty() && self.rests_on.is_empty() {
+        // Only the finish's `revert_resting_closures` reads what closures rest on.
+        if !self.verifier.config().revert_resting_closures || (self.provisional.is_empty() && self.rests_on.is_empty()) {
             return Default::default();
         }
         let Some(current) = map.current() else { return Default::default() };

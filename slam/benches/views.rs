@@ -60,18 +60,16 @@ fn noisy_new_places(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     let width = 0.1;
     let sizes = [10_000usize, 36_858];
-    let all: Vec<Template> = (0..*sizes.last().unwrap())
-        .map(|_| {
-            let t = blobs(&mut rng);
-            with_noise(&mut rng, &t, width)
-        })
-        .collect();
-    let new_places: Vec<Template> = (0..16)
-        .map(|_| {
-            let t = blobs(&mut rng);
-            with_noise(&mut rng, &t, width)
-        })
-        .collect();
+    let mut noisy_blobs = |count: usize| -> Vec<Template> {
+        (0..count)
+            .map(|_| {
+                let t = blobs(&mut rng);
+                with_noise(&mut rng, &t, width)
+            })
+            .collect()
+    };
+    let all = noisy_blobs(*sizes.last().unwrap());
+    let new_places = noisy_blobs(16);
     let mut group = c.benchmark_group("views");
     group.throughput(Throughput::Elements(1));
     for &n in &sizes {
